@@ -1,0 +1,55 @@
+# ilc-motion: set-up, build, run and test. Every target builds what it needs.
+SHELL := /bin/bash
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+STAMP := $(VENV)/.installed
+ROS_ENV := scripts/ros_env.sh
+SRC := $(shell find ros_ws/src -type f -not -path '*/__pycache__/*')
+BUILD_STAMP := ros_ws/install/.built
+
+# Arguments passed through to the experiment, e.g. make run ARGS="--iterations 10"
+ARGS ?=
+
+.PHONY: all venv build run test unit integration bench clean distclean
+
+all: build
+
+$(STAMP): requirements.txt constraints.txt
+	@if [ -z "$$ROS_DISTRO" ]; then \
+	  test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV); \
+	  $(VENV)/bin/python -m pip install --quiet --upgrade pip; \
+	  $(VENV)/bin/python -m pip install --quiet -r requirements.txt -c constraints.txt; \
+	else \
+	  test -x $(VENV)/bin/python || $(PYTHON) -m venv --system-site-packages $(VENV); \
+	fi
+	@touch $@
+
+venv: $(STAMP)
+
+$(BUILD_STAMP): $(STAMP) $(SRC)
+	cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary- \
+	  2>&1 | tail -n 5
+	@touch $@
+
+build: $(BUILD_STAMP)
+
+run: build
+	$(ROS_ENV) python scripts/run_experiment.py $(ARGS)
+
+test: build
+	$(ROS_ENV) python -m pytest tests $(ARGS)
+
+unit: build
+	$(ROS_ENV) python -m pytest tests/unit $(ARGS)
+
+integration: build
+	$(ROS_ENV) python -m pytest tests/integration $(ARGS)
+
+bench: build
+	$(ROS_ENV) python benchmarks/run_benchmarks.py $(ARGS)
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,1 @@
+"""PD feedback loop and PD-type iterative learning controller (ILC) learner."""

@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'slider_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ilc-motion developers',
+    maintainer_email='dev@ilc-motion.invalid',
+    description='Lockstep simulation of the belt-driven slider (paper eq. 1-4, Table 1).',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'slider_sim = slider_sim.slider_sim_node:main',
+        ],
+    },
+)

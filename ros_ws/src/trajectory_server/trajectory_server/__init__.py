@@ -1,0 +1,1 @@
+"""Serves the repeating reference trajectory, latched, as trajectory_msgs/JointTrajectory."""

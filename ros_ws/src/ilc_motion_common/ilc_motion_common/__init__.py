@@ -1,0 +1,1 @@
+"""Shared topic names, QoS profiles, parameter validation and message codecs."""

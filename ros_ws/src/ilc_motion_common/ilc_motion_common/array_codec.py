@@ -1,0 +1,96 @@
+"""Encode and decode whole-trial arrays in ``std_msgs/Float64MultiArray`` layouts.
+
+Pure Python and numpy (no rclpy): the layout is described by ``(label, size,
+stride)`` triples that the nodes copy into ``MultiArrayDimension``.
+
+- feed-forward Δu_k: one dimension, label ``"trial=<k>"``, size N, stride N.
+- trial data of trial k: ``dim[0]`` label ``"trial=<k>;signals=t,r,y,..."``,
+  size S, stride S·N; ``dim[1]`` label ``"sample"``, size N, stride N; data is
+  row-major S × N.
+"""
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+#: Signals of a trial, in their order in ``ilc/trial_data``.
+TRIAL_SIGNALS: tuple[str, ...] = ('t', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u')
+
+
+class CodecError(ValueError):
+    """A label or a data block does not match the documented layout."""
+
+
+Dim = tuple[str, int, int]
+
+
+def parse_label(label: str) -> dict[str, str]:
+    """``"trial=3;signals=t,r"`` -> ``{'trial': '3', 'signals': 't,r'}``."""
+    fields: dict[str, str] = {}
+    for part in filter(None, label.split(';')):
+        key, sep, value = part.partition('=')
+        if not sep or not key:
+            raise CodecError(f'malformed label field {part!r} in {label!r}')
+        fields[key.strip()] = value.strip()
+    return fields
+
+
+def trial_index(label: str) -> int:
+    """The trial index k in a label, or CodecError."""
+    fields = parse_label(label)
+    try:
+        k = int(fields['trial'])
+    except (KeyError, ValueError):
+        raise CodecError(f'label {label!r} has no integer trial=<k> field') from None
+    if k < 0:
+        raise CodecError(f'negative trial index in label {label!r}')
+    return k
+
+
+def encode_feedforward(k: int, delta_u: np.ndarray) -> tuple[list[Dim], np.ndarray]:
+    """Layout and data of Δu_k [A]."""
+    data = np.ascontiguousarray(delta_u, dtype=np.float64).ravel()
+    return [(f'trial={int(k)}', data.size, data.size)], data
+
+
+def decode_feedforward(dims: Sequence[Dim], data: np.ndarray) -> tuple[int, np.ndarray]:
+    """(k, Δu_k) from a feed-forward layout; CodecError when it is malformed."""
+    if len(dims) != 1:
+        raise CodecError(f'feed-forward needs 1 dimension, got {len(dims)}')
+    label, size, _stride = dims[0]
+    values = np.asarray(data, dtype=np.float64)
+    if values.size != size:
+        raise CodecError(f'feed-forward dim size {size} != data length {values.size}')
+    return trial_index(label), values
+
+
+def encode_trial(k: int, signals: Mapping[str, np.ndarray]) -> tuple[list[Dim], np.ndarray]:
+    """Layout and data of trial k; ``signals`` must hold every name in TRIAL_SIGNALS."""
+    missing = [name for name in TRIAL_SIGNALS if name not in signals]
+    if missing:
+        raise CodecError(f'trial data lacks signals {missing}')
+    rows = [np.asarray(signals[name], dtype=np.float64).ravel() for name in TRIAL_SIGNALS]
+    n = rows[0].size
+    if any(row.size != n for row in rows):
+        raise CodecError('trial signals differ in length: '
+                         + ', '.join(f'{s}={r.size}' for s, r in zip(TRIAL_SIGNALS, rows)))
+    s = len(rows)
+    label = f'trial={int(k)};signals={",".join(TRIAL_SIGNALS)}'
+    return [(label, s, s * n), ('sample', n, n)], np.concatenate(rows)
+
+
+def decode_trial(dims: Sequence[Dim], data: np.ndarray) -> tuple[int, dict[str, np.ndarray]]:
+    """(k, {signal: array}) from a trial-data layout; CodecError when malformed."""
+    if len(dims) != 2:
+        raise CodecError(f'trial data needs 2 dimensions, got {len(dims)}')
+    (label, s, _), (_, n, _) = dims
+    fields = parse_label(label)
+    names = fields.get('signals', '').split(',')
+    if len(names) != s:
+        raise CodecError(f'label names {len(names)} signals but dim[0].size is {s}')
+    values = np.asarray(data, dtype=np.float64)
+    if values.size != s * n:
+        raise CodecError(f'trial data has {values.size} values, layout needs {s}×{n}')
+    block = values.reshape(s, n)
+    return trial_index(label), {name: block[i] for i, name in enumerate(names)}

@@ -1,0 +1,26 @@
+"""QoS profiles of the ilc-motion topics (see README, "Topics")."""
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                       ReliabilityPolicy)
+
+from . import topics
+
+#: Per-sample lockstep traffic (state, command) and trial start: reliable, volatile.
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+
+#: Once-per-trial data (reference, trial data, feed-forward): reliable and latched,
+#: so a late joiner (a restarted node, the recorder) still gets the last message.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: QoS of every topic, by name, for the recorder and the tests.
+BY_TOPIC = {
+    topics.TRIAL_START: STREAM,
+    topics.REFERENCE: LATCHED,
+    topics.SLIDER_STATE: STREAM,
+    topics.SLIDER_COMMAND: STREAM,
+    topics.TRIAL_DATA: LATCHED,
+    topics.FEEDFORWARD: LATCHED,
+}

@@ -1,0 +1,13 @@
+"""Topic names of the ilc-motion graph (relative, so a namespace or remap applies)."""
+
+TRIAL_START = 'trial/start'
+REFERENCE = 'reference'
+SLIDER_STATE = 'slider/state'
+SLIDER_COMMAND = 'slider/command'
+CLOCK = 'clock'
+TRIAL_DATA = 'ilc/trial_data'
+FEEDFORWARD = 'ilc/feedforward'
+
+#: Joint name in the reference and the state; the command names the motor.
+SLIDER_JOINT = 'slider'
+MOTOR_JOINT = 'slider_motor'

@@ -1,0 +1,1 @@
+"""Orchestration, recording and analysis tools for ilc-motion (run outside the nodes)."""

@@ -1,0 +1,62 @@
+"""Shared fixtures: a private ROS domain per test, node processes, a test node."""
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from pathlib import Path
+from typing import Callable, Iterator
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# Discovery stays on this machine, whatever the caller's shell says.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_STATIC_PEERS', None)
+sys.path.insert(0, str(ROOT / 'scripts'))
+
+
+@pytest.fixture
+def domain_id() -> Iterator[int]:
+    """A ROS_DOMAIN_ID reserved for this test alone."""
+    from ilc_motion.launcher import DomainLease
+    with DomainLease() as lease:
+        yield lease.domain_id
+
+
+@pytest.fixture
+def launch_node(domain_id: int, tmp_path: Path) -> Iterator[Callable]:
+    """``launch_node(NodeSpec) -> NodeProcess``: start a node in the test's domain;
+    every node started is stopped (SIGINT, then harder) at the end of the test."""
+    from ilc_motion.launcher import NodeProcess
+    started: list[NodeProcess] = []
+
+    def _launch(spec) -> NodeProcess:
+        proc = NodeProcess(spec, domain_id, tmp_path / 'logs').start()
+        started.append(proc)
+        return proc
+
+    yield _launch
+    for proc in reversed(started):
+        proc.stop(timeout_s=5.0)
+
+
+@pytest.fixture
+def ros_node(domain_id: int) -> Iterator:
+    """An rclpy node in the test's domain, spun by a background executor thread."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = rclpy.create_node('test_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        thread.join(timeout=2.0)

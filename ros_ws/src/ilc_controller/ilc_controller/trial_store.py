@@ -1,0 +1,125 @@
+"""Persistent store of learned trials, so a restarted learner resumes (pure numpy).
+
+One file per trial, ``<directory>/trial_0007.npz``, holding the trial's signals
+(the trial_data keys, arrays), ``next_delta_u`` (Δu_{k+1} [A] computed from it) and
+``trial`` (k). Files are written to a temporary file in the same directory, flushed
+and fsync'ed, then renamed with ``os.replace`` (atomic on POSIX), so a reader never
+sees a half-written trial; leftover temporary files are ignored.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+__all__ = ['TrialStore']
+
+_NAME = re.compile(r'^trial_(\d{4,})\.npz$')
+_RESERVED = ('next_delta_u', 'trial')
+
+
+class TrialStore:
+    """Directory of ``trial_<k:04d>.npz`` files (created if missing)."""
+
+    def __init__(self, directory: str | os.PathLike[str]) -> None:
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+
+    def path(self, k: int) -> Path:
+        """File of trial k."""
+        return self.directory / f'trial_{self._index(k):04d}.npz'
+
+    @staticmethod
+    def _index(k: int) -> int:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+            raise ValueError(f'trial index must be an integer >= 0, got {k!r}')
+        return int(k)
+
+    def save(self, k: int, trial: Mapping[str, np.ndarray], next_delta_u: np.ndarray) -> Path:
+        """Store trial k and Δu_{k+1} [A] atomically; returns the file path."""
+        k = self._index(k)
+        arrays: dict[str, np.ndarray] = {}
+        for key, value in trial.items():
+            if key in _RESERVED:
+                raise ValueError(f'trial signal name {key!r} is reserved by the store')
+            arrays[str(key)] = np.asarray(value)
+        arrays['next_delta_u'] = np.asarray(next_delta_u, dtype=float)
+        arrays['trial'] = np.asarray(k, dtype=np.int64)
+        final = self.path(k)
+        fd, tmp = tempfile.mkstemp(prefix=f'.{final.stem}.', suffix='.tmp', dir=self.directory)
+        try:
+            with os.fdopen(fd, 'wb') as fh:
+                np.savez(fh, **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, final)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+            raise
+        self._fsync_dir()
+        return final
+
+    def _fsync_dir(self) -> None:
+        try:
+            dfd = os.open(self.directory, os.O_RDONLY)
+        except OSError:
+            return
+        try:
+            os.fsync(dfd)
+        except OSError:
+            pass
+        finally:
+            os.close(dfd)
+
+    def indices(self) -> list[int]:
+        """Stored trial indices, ascending (scans the directory)."""
+        out = []
+        for entry in os.scandir(self.directory):
+            m = _NAME.match(entry.name)
+            if m and entry.is_file():
+                out.append(int(m.group(1)))
+        return sorted(out)
+
+    def has(self, k: int) -> bool:
+        """True if trial k is stored."""
+        return self.path(k).is_file()
+
+    def load(self, k: int) -> dict[str, np.ndarray]:
+        """Trial k's signals plus 'next_delta_u' [A] and 'trial' (int).
+
+        Raises FileNotFoundError if trial k is not stored, ValueError if the file
+        is unreadable.
+        """
+        path = self.path(k)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                out = {key: data[key] for key in data.files}
+        except FileNotFoundError:
+            raise
+        except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, ...
+            raise ValueError(f'{path}: unreadable trial file: {exc}') from exc
+        if 'next_delta_u' not in out or 'trial' not in out:
+            raise ValueError(f'{path}: not a trial file (no next_delta_u / trial)')
+        out['trial'] = int(out['trial'])
+        return out
+
+    def latest(self) -> tuple[int, np.ndarray] | None:
+        """(k, Δu_{k+1}) of the highest stored trial, or None if none is stored.
+        An unreadable file is skipped (with a warning) in favour of the one before."""
+        for k in reversed(self.indices()):
+            try:
+                data = self.load(k)
+            except (ValueError, FileNotFoundError) as exc:
+                warnings.warn(f'skipping trial {k}: {exc}', RuntimeWarning, stacklevel=2)
+                continue
+            return k, np.asarray(data['next_delta_u'], dtype=float)
+        return None

@@ -1,0 +1,578 @@
+"""Plant models of the belt-driven slider and the per-sample lockstep simulator.
+
+Pure numpy / scipy (no rclpy). Units are SI: m, s, N, A. Sign convention: x and v
+are positive along the rail away from the home end; a positive motor current i
+gives a positive force km*i on the slider; Coulomb friction opposes the slider's
+velocity relative to the frame.
+
+Two models (paper eq. 1-4 and Table 1):
+
+* ``LinearFrictionPlant.rigid``: states [v, x] of the slider (eq. 4) with the
+  Coulomb friction dc*tanh(1000*v) of eq. 1,
+  ``m*dv/dt = km*i - d*v - dc*tanh(slope*v) + F_dist``.
+* ``LinearFrictionPlant.flexible``: motor (mass mm), slider (mass m) and frame
+  (mass mf), absolute positions, states [v_m, x_m, v_s, x_s, v_f, x_f]:
+
+  - motor:  ``mm*dv_m/dt = km*i - kb*(x_m - x_s) - cb*(v_m - v_s)``
+  - slider: ``m*dv_s/dt = kb*(x_m - x_s) + cb*(v_m - v_s) - d*(v_s - v_f) + F_c + F_dist``
+  - frame:  ``mf*dv_f/dt = -kf*x_f - cf*v_f - km*i + d*(v_s - v_f) - F_c``
+
+  (the motor's reaction -km*i and the friction's reaction act on the frame), with
+  ``F_c = -dc*tanh(slope*(v_s - v_f))``. The output is the slider position on the
+  rail, ``y = x_s - x_f``, and the measured velocity is ``v_s - v_f``.
+
+Both are ``dx/dt = A x + b_i*i + b_f*(F_c + F_dist)``. ``discretize`` gives the exact
+zero-order-hold map of the linear part over one substep (matrix exponential of an
+augmented matrix); the Coulomb and disturbance forces are held over a substep.
+The exact ZOH keeps the stiff flexible model (motor/belt mode near 14 kHz) stable
+at any substep; the held Coulomb term needs substeps well below m/(dc*slope)
+(0.6 ms for the rigid model; the default 10 substeps of 0.1 ms are fine).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Protocol
+
+import numpy as np
+import scipy.linalg
+
+__all__ = [
+    'RigidParams',
+    'FlexibleParams',
+    'Disturbance',
+    'LinearFrictionPlant',
+    'DiscretePlant',
+    'SliderSimulation',
+    'simulate_closed_loop',
+]
+
+
+def _check_fields(obj: Any, nonnegative: frozenset[str] = frozenset()) -> None:
+    """Raise ValueError naming the first field that is non-finite or non-positive.
+
+    Fields listed in ``nonnegative`` may also be zero.
+    """
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f'{type(obj).__name__}.{f.name} must be a number, got {value!r}') from None
+        if not math.isfinite(value):
+            raise ValueError(f'{type(obj).__name__}.{f.name} must be finite, got {value!r}')
+        if f.name in nonnegative:
+            if value < 0.0:
+                raise ValueError(f'{type(obj).__name__}.{f.name} must be >= 0, got {value!r}')
+        elif value <= 0.0:
+            raise ValueError(f'{type(obj).__name__}.{f.name} must be > 0, got {value!r}')
+
+
+@dataclass(frozen=True)
+class RigidParams:
+    """Parameters of the rigid slider (paper eq. 4, Table 1).
+
+    Attributes
+    ----------
+    mass_kg : slider mass m [kg], > 0.
+    motor_constant_n_per_a : motor constant km [N/A], > 0.
+    viscous_friction_ns_per_m : viscous friction d [N s/m], >= 0.
+    coulomb_friction_n : Coulomb friction level dc [N], >= 0 (0 = linear plant).
+    coulomb_slope_s_per_m : slope of tanh(slope*v) [s/m] (paper: 1000), > 0.
+    """
+
+    mass_kg: float = 0.3
+    motor_constant_n_per_a: float = 5.7
+    viscous_friction_ns_per_m: float = 3.0
+    coulomb_friction_n: float = 0.5
+    coulomb_slope_s_per_m: float = 1000.0
+
+    def validate(self) -> 'RigidParams':
+        """Raise ValueError naming the field if a value is non-finite or out of range."""
+        _check_fields(self, frozenset({'viscous_friction_ns_per_m', 'coulomb_friction_n'}))
+        return self
+
+
+@dataclass(frozen=True)
+class FlexibleParams:
+    """Belt and frame flexibility of the higher-order "true" plant (Table 1).
+
+    Attributes
+    ----------
+    motor_mass_kg : equivalent translational motor inertia mm [kg], > 0.
+    belt_stiffness_n_per_m, belt_damping_ns_per_m : belt kb [N/m] > 0, cb [N s/m] >= 0.
+    frame_mass_kg : frame mass mf [kg], > 0.
+    frame_stiffness_n_per_m, frame_damping_ns_per_m : frame to ground kf [N/m] > 0,
+        cf [N s/m] >= 0.
+    """
+
+    motor_mass_kg: float = 1e-5
+    belt_stiffness_n_per_m: float = 80e3
+    belt_damping_ns_per_m: float = 1.0
+    frame_mass_kg: float = 0.8
+    frame_stiffness_n_per_m: float = 6e3
+    frame_damping_ns_per_m: float = 6.0
+
+    def validate(self) -> 'FlexibleParams':
+        """Raise ValueError naming the field if a value is non-finite or out of range."""
+        _check_fields(self, frozenset({'belt_damping_ns_per_m', 'frame_damping_ns_per_m'}))
+        return self
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Repeating step force on the slider [N], positive along +x, from ``start_s``
+    (time from the trial's start) to the end of the trial."""
+
+    force_n: float = 2.0
+    start_s: float = 8.0
+
+    def __post_init__(self) -> None:
+        for name in ('force_n', 'start_s'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
+                raise ValueError(f'Disturbance.{name} must be a finite number, got {value!r}')
+        if self.start_s < 0.0:
+            raise ValueError(f'Disturbance.start_s must be >= 0, got {self.start_s!r}')
+
+    def force_at(self, t: float) -> float:
+        """Disturbance force [N] at time ``t`` [s] from the trial's start."""
+        return float(self.force_n) if t >= self.start_s else 0.0
+
+
+class _ForceSource(Protocol):  # anything with force_at(t) can be a disturbance
+    def force_at(self, t: float) -> float: ...
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """Exact ZOH discretization of the linear part over one substep ``h = dt/substeps``.
+
+    x[j+1] = phi @ x[j] + gamma_i * i + gamma_f * (F_c[j] + F_dist[j]).
+    """
+
+    phi: np.ndarray
+    gamma_i: np.ndarray
+    gamma_f: np.ndarray
+    c_v: np.ndarray
+    c_y: np.ndarray
+    dt: float
+    substeps: int
+    coulomb_friction_n: float
+    coulomb_slope_s_per_m: float
+    motor_constant_n_per_a: float
+
+    @property
+    def h(self) -> float:
+        """Substep [s]."""
+        return self.dt / self.substeps
+
+
+class LinearFrictionPlant:
+    """Continuous model dx/dt = A x + b_i*i + b_f*F_c + b_dist*F_dist, y = c_y x.
+
+    F_c = -dc*tanh(slope * c_v x) is the Coulomb friction on the slider (N) and
+    F_dist an external force on the slider (N); b_dist = b_f except for the
+    flexible model, where the friction reacts on the frame and the disturbance
+    does not. Build with :meth:`rigid` or
+    :meth:`flexible`.
+    """
+
+    def __init__(self, a: np.ndarray, b_i: np.ndarray, b_f: np.ndarray, c_v: np.ndarray,
+                 c_y: np.ndarray, coulomb_friction_n: float, coulomb_slope_s_per_m: float,
+                 motor_constant_n_per_a: float, b_dist: np.ndarray | None = None,
+                 rest_direction: np.ndarray | None = None, name: str = 'custom') -> None:
+        self.a = np.array(a, dtype=float)
+        n = self.a.shape[0]
+        if self.a.shape != (n, n):
+            raise ValueError(f'A must be square, got shape {self.a.shape}')
+        self.b_i = np.array(b_i, dtype=float).reshape(n)
+        self.b_f = np.array(b_f, dtype=float).reshape(n)
+        self.c_v = np.array(c_v, dtype=float).reshape(n)
+        self.c_y = np.array(c_y, dtype=float).reshape(n)
+        self.b_dist = self.b_f.copy() if b_dist is None else np.array(b_dist, dtype=float).reshape(n)
+        if rest_direction is None:
+            rest_direction = self.c_y / float(self.c_y @ self.c_y)
+        self.rest_direction = np.array(rest_direction, dtype=float).reshape(n)
+        for label, arr in (('A', self.a), ('b_i', self.b_i), ('b_f', self.b_f),
+                           ('b_dist', self.b_dist), ('c_v', self.c_v), ('c_y', self.c_y),
+                           ('rest_direction', self.rest_direction)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f'{label} must be finite')
+        self.coulomb_friction_n = float(coulomb_friction_n)
+        self.coulomb_slope_s_per_m = float(coulomb_slope_s_per_m)
+        self.motor_constant_n_per_a = float(motor_constant_n_per_a)
+        self.name = name
+
+    @property
+    def n_states(self) -> int:
+        return self.a.shape[0]
+
+    @classmethod
+    def rigid(cls, params: RigidParams | None = None) -> 'LinearFrictionPlant':
+        """Rigid slider, states [v (m/s), x (m)] (paper eq. 4, Coulomb as eq. 1)."""
+        p = (params or RigidParams()).validate()
+        m, d = p.mass_kg, p.viscous_friction_ns_per_m
+        return cls(
+            a=[[-d / m, 0.0], [1.0, 0.0]],
+            b_i=[p.motor_constant_n_per_a / m, 0.0],
+            b_f=[1.0 / m, 0.0],
+            c_v=[1.0, 0.0],
+            c_y=[0.0, 1.0],
+            coulomb_friction_n=p.coulomb_friction_n,
+            coulomb_slope_s_per_m=p.coulomb_slope_s_per_m,
+            motor_constant_n_per_a=p.motor_constant_n_per_a,
+            name='rigid',
+        )
+
+    @classmethod
+    def flexible(cls, params: RigidParams | None = None,
+                 flex: FlexibleParams | None = None) -> 'LinearFrictionPlant':
+        """Motor, belt, slider and flexible frame; states
+        [v_m, x_m, v_s, x_s, v_f, x_f] (m/s, m; absolute), y = x_s - x_f."""
+        p = (params or RigidParams()).validate()
+        f = (flex or FlexibleParams()).validate()
+        m, d, km = p.mass_kg, p.viscous_friction_ns_per_m, p.motor_constant_n_per_a
+        mm, kb, cb = f.motor_mass_kg, f.belt_stiffness_n_per_m, f.belt_damping_ns_per_m
+        mf, kf, cf = f.frame_mass_kg, f.frame_stiffness_n_per_m, f.frame_damping_ns_per_m
+        vm, xm, vs, xs, vf, xf = range(6)
+        a = np.zeros((6, 6))
+        a[xm, vm] = a[xs, vs] = a[xf, vf] = 1.0
+        # motor: km*i - kb*(xm - xs) - cb*(vm - vs)
+        a[vm, xm], a[vm, xs], a[vm, vm], a[vm, vs] = -kb / mm, kb / mm, -cb / mm, cb / mm
+        # slider: kb*(xm - xs) + cb*(vm - vs) - d*(vs - vf) + F
+        a[vs, xm], a[vs, xs] = kb / m, -kb / m
+        a[vs, vm], a[vs, vs], a[vs, vf] = cb / m, -(cb + d) / m, d / m
+        # frame: -kf*xf - cf*vf - km*i + d*(vs - vf) - F_c
+        a[vf, xf], a[vf, vf], a[vf, vs] = -kf / mf, -(cf + d) / mf, d / mf
+        b_i = np.zeros(6)
+        b_i[vm], b_i[vf] = km / mm, -km / mf
+        # Coulomb friction acts between slider and frame (reaction on the frame);
+        # the disturbance is an external force on the slider (from the ground).
+        b_f = np.zeros(6)
+        b_f[vs], b_f[vf] = 1.0 / m, -1.0 / mf
+        b_dist = np.zeros(6)
+        b_dist[vs] = 1.0 / m
+        c_v = np.zeros(6)
+        c_v[vs], c_v[vf] = 1.0, -1.0
+        c_y = np.zeros(6)
+        c_y[xs], c_y[xf] = 1.0, -1.0
+        rest = np.zeros(6)
+        rest[xm] = rest[xs] = 1.0  # slider and motor moved together: no spring loaded
+        return cls(a, b_i, b_f, c_v, c_y, p.coulomb_friction_n, p.coulomb_slope_s_per_m,
+                   km, b_dist=b_dist, rest_direction=rest, name='flexible')
+
+    def discretize(self, dt: float, substeps: int = 10) -> DiscretePlant:
+        """Exact ZOH of the linear part over ``h = dt/substeps`` [s].
+
+        Uses ``expm([[A, B], [0, 0]] h) = [[Phi, Gamma], [0, I]]`` with
+        B = [b_i, b_f, b_dist]; ``gamma_f`` is returned as a 2-column array
+        (Coulomb input, disturbance input).
+        """
+        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'dt must be a finite number > 0, got {dt!r}')
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f'substeps must be an integer >= 1, got {substeps!r}')
+        substeps = int(substeps)
+        h = float(dt) / substeps
+        n = self.n_states
+        b = np.column_stack([self.b_i, self.b_f, self.b_dist])
+        aug = np.zeros((n + 3, n + 3))
+        aug[:n, :n] = self.a
+        aug[:n, n:] = b
+        e = scipy.linalg.expm(aug * h)
+        return DiscretePlant(
+            phi=e[:n, :n].copy(),
+            gamma_i=e[:n, n].copy(),
+            gamma_f=e[:n, n + 1:n + 3].copy(),
+            c_v=self.c_v.copy(),
+            c_y=self.c_y.copy(),
+            dt=float(dt),
+            substeps=substeps,
+            coulomb_friction_n=self.coulomb_friction_n,
+            coulomb_slope_s_per_m=self.coulomb_slope_s_per_m,
+            motor_constant_n_per_a=self.motor_constant_n_per_a,
+        )
+
+    def initial_state(self, position_m: float = 0.0) -> np.ndarray:
+        """State at rest with the slider at ``position_m`` on the rail (frame at rest
+        at 0, belt unstretched): ``position_m * rest_direction``."""
+        return float(position_m) * self.rest_direction
+
+
+class SliderSimulation:
+    """Per-sample simulator of a :class:`LinearFrictionPlant` (lockstep).
+
+    Parameters
+    ----------
+    plant : the continuous model.
+    dt : sample time [s].
+    substeps : ZOH substeps per sample (Coulomb and disturbance held per substep).
+    disturbance : force on the slider [N] as a function of trial time (``force_at``).
+    noise_std_m : standard deviation of white measurement noise on the position [m]
+        (the velocity is measured without noise).
+    noise_seed : the noise RNG of trial k is seeded with (noise_seed, k).
+    current_limit_a : saturation |i| <= limit [A] (inf = none).
+    initial_position_m : position at rest at every reset [m].
+
+    Attributes
+    ----------
+    n : current sample index (0 after ``reset``).
+    time_s : n*dt [s].
+    last_force_n : km*i applied during the previous step [N] (0 after reset).
+    """
+
+    _NOISE_CHUNK = 4096
+
+    def __init__(self, plant: LinearFrictionPlant, dt: float, substeps: int = 10,
+                 disturbance: _ForceSource | None = None, noise_std_m: float = 0.0,
+                 noise_seed: int = 0, current_limit_a: float = math.inf,
+                 initial_position_m: float = 0.0) -> None:
+        if not (math.isfinite(noise_std_m) and noise_std_m >= 0.0):
+            raise ValueError(f'noise_std_m must be finite and >= 0, got {noise_std_m!r}')
+        if math.isnan(current_limit_a) or current_limit_a <= 0.0:
+            raise ValueError(f'current_limit_a must be > 0 (inf = none), got {current_limit_a!r}')
+        if not math.isfinite(initial_position_m):
+            raise ValueError(f'initial_position_m must be finite, got {initial_position_m!r}')
+        self.plant = plant
+        self.disc = plant.discretize(dt, substeps)
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.disturbance = disturbance
+        self.noise_std_m = float(noise_std_m)
+        self.noise_seed = int(noise_seed)
+        self.current_limit_a = float(current_limit_a)
+        self.initial_position_m = float(initial_position_m)
+        self._x0 = plant.initial_state(self.initial_position_m)
+        d = self.disc
+        self._h = d.h
+        self._dc = d.coulomb_friction_n
+        self._slope = d.coulomb_slope_s_per_m
+        self._km = d.motor_constant_n_per_a
+        self._rigid = (plant.n_states == 2 and plant.c_v.tolist() == [1.0, 0.0]
+                       and plant.c_y.tolist() == [0.0, 1.0])
+        if self._rigid:
+            # Plain Python floats: far cheaper than numpy ops on 2-vectors.
+            (self._p00, self._p01), (self._p10, self._p11) = d.phi.tolist()
+            self._gi0, self._gi1 = d.gamma_i.tolist()
+            (self._gc0, self._gd0), (self._gc1, self._gd1) = d.gamma_f.tolist()
+        else:
+            self._precompute_convolution()
+        self.reset(0)
+
+    # ------------------------------------------------------------------ API
+    def reset(self, trial: int = 0) -> None:
+        """Back to rest at the initial position, n = 0; reseed the noise with
+        (noise_seed, trial)."""
+        self.trial = int(trial)
+        self.n = 0
+        self.last_force_n = 0.0
+        self.last_current_a = 0.0
+        x = self._x0.copy()
+        if self._rigid:
+            self._v, self._x = float(x[0]), float(x[1])
+        else:
+            self._state = x
+            self._y, self._vr = (self._out @ x).tolist()
+        self._rng = np.random.default_rng([self.noise_seed, self.trial]) if self.noise_std_m > 0 else None
+        self._noise_buf: list[float] = []
+        self._noise_idx = 0
+        self._noise_now = self._next_noise()
+
+    @property
+    def time_s(self) -> float:
+        """Trial time of the current sample, n*dt [s]."""
+        return self.n * self.dt
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the plant state vector (see LinearFrictionPlant)."""
+        if self._rigid:
+            return np.array([self._v, self._x])
+        return self._state.copy()
+
+    def true_output(self) -> tuple[float, float]:
+        """Noise-free (position [m], velocity [m/s]) of the slider on the rail."""
+        if self._rigid:
+            return self._x, self._v
+        return self._y, self._vr
+
+    def measurement(self) -> tuple[float, float]:
+        """Measured (position [m], velocity [m/s]) at the current sample n; position
+        includes the measurement noise. Repeated calls give the same values."""
+        y, v = self.true_output()
+        return y + self._noise_now, v
+
+    def step(self, current_a: float) -> None:
+        """Apply motor current ``current_a`` [A] (saturated at ±current_limit_a) over
+        one sample, n += 1. Raises ValueError for a non-finite current."""
+        i = float(current_a)
+        if not math.isfinite(i):
+            raise ValueError(f'motor current must be finite, got {current_a!r}')
+        lim = self.current_limit_a
+        if i > lim:
+            i = lim
+        elif i < -lim:
+            i = -lim
+        dist = self.disturbance
+        t0 = self.n * self.dt
+        h = self._h
+        dc, slope = self._dc, self._slope
+        tanh = math.tanh
+        if self._rigid:
+            v, x = self._v, self._x
+            p00, p01, p10, p11 = self._p00, self._p01, self._p10, self._p11
+            gc0, gc1, gd0, gd1 = self._gc0, self._gc1, self._gd0, self._gd1
+            ui0, ui1 = self._gi0 * i, self._gi1 * i
+            if dist is None:
+                for _ in range(self.substeps):
+                    fc = -dc * tanh(slope * v)
+                    v, x = (p00 * v + p01 * x + ui0 + gc0 * fc,
+                            p10 * v + p11 * x + ui1 + gc1 * fc)
+            else:
+                for j in range(self.substeps):
+                    fc = -dc * tanh(slope * v)
+                    fd = dist.force_at(t0 + j * h)
+                    v, x = (p00 * v + p01 * x + ui0 + gc0 * fc + gd0 * fd,
+                            p10 * v + p11 * x + ui1 + gc1 * fc + gd1 * fd)
+            self._v, self._x = v, x
+        else:
+            # Same arithmetic as the per-substep recursion
+            #   x[j+1] = phi x[j] + gamma_i i + gamma_c F_c[j] + gamma_d F_d[j],
+            # but with the free response and the impulse responses precomputed:
+            # per sample two matrix-vector products plus a scalar loop over the
+            # substeps for the (sequential) Coulomb force.
+            x0 = self._state
+            nsub = self.substeps
+            vrel = (self._mv @ x0 + self._wi * i).tolist()
+            hc, hd = self._hc, self._hd
+            fc = [0.0] * nsub
+            fd = [0.0] * nsub
+            any_fd = False
+            if dist is not None:
+                for j in range(nsub):
+                    f = dist.force_at(t0 + j * h)
+                    if f:
+                        fd[j] = f
+                        any_fd = True
+                if any_fd:
+                    for l in range(nsub):
+                        f = fd[l]
+                        if f:
+                            for j in range(l + 1, nsub):
+                                vrel[j] += hd[j - 1 - l] * f
+            if dc:
+                for l in range(nsub):
+                    f = -dc * tanh(slope * vrel[l])
+                    fc[l] = f
+                    for j in range(l + 1, nsub):
+                        vrel[j] += hc[j - 1 - l] * f
+            s = self._phi_s @ x0 + self._gi_s * i
+            if dc:
+                s += self._cc @ fc
+            if any_fd:
+                s += self._cd @ fd
+            self._state = s
+            self._y, self._vr = (self._out @ s).tolist()
+        self.last_current_a = i
+        self.last_force_n = self._km * i
+        self.n += 1
+        self._noise_now = self._next_noise()
+
+    # ------------------------------------------------------------ internals
+    def _precompute_convolution(self) -> None:
+        d = self.disc
+        nsub, n = self.substeps, self.plant.n_states
+        powers = [np.eye(n)]
+        for _ in range(nsub):
+            powers.append(d.phi @ powers[-1])
+        gi, gc, gd, cv = d.gamma_i, d.gamma_f[:, 0], d.gamma_f[:, 1], d.c_v
+        # velocity seen by the Coulomb term at substep j (before its force)
+        self._mv = np.array([cv @ powers[j] for j in range(nsub)])
+        acc = np.zeros(n)
+        wi = []
+        for j in range(nsub):
+            wi.append(float(cv @ acc))
+            acc = acc + powers[j] @ gi
+        self._wi = np.array(wi)
+        self._hc = [float(cv @ powers[k] @ gc) for k in range(nsub)]
+        self._hd = [float(cv @ powers[k] @ gd) for k in range(nsub)]
+        # state at the end of the sample
+        self._phi_s = powers[nsub]
+        self._gi_s = acc
+        self._cc = np.column_stack([powers[nsub - 1 - l] @ gc for l in range(nsub)])
+        self._cd = np.column_stack([powers[nsub - 1 - l] @ gd for l in range(nsub)])
+        self._out = np.vstack([d.c_y, d.c_v])
+
+    def _next_noise(self) -> float:
+        if self._rng is None:
+            return 0.0
+        if self._noise_idx >= len(self._noise_buf):
+            self._noise_buf = (self._rng.standard_normal(self._NOISE_CHUNK) * self.noise_std_m).tolist()
+            self._noise_idx = 0
+        value = self._noise_buf[self._noise_idx]
+        self._noise_idx += 1
+        return value
+
+
+class _HasCommand(Protocol):
+    def command(self, e_m: float, e_dot_mps: float) -> float: ...
+
+
+def simulate_closed_loop(sim: SliderSimulation, reference: Any, pd: _HasCommand,
+                         delta_u: np.ndarray | None = None, trial: int = 0) -> dict[str, np.ndarray]:
+    """Run one trial in pure numpy, in the nodes' sample order.
+
+    For n = 0 .. N-1: measure (y_n, v_n); u_fb = pd.command(r_n - y_n, r_dot_n - v_n);
+    u_n = u_fb + delta_u[n]; sim.step(u_n). The simulator is reset (trial ``trial``)
+    first.
+
+    Parameters
+    ----------
+    sim : the simulator (its dt must equal reference.dt).
+    reference : a ``Reference`` (dt, position [m], velocity [m/s]).
+    pd : anything with ``command(e_m, e_dot_mps) -> A``.
+    delta_u : learned feed-forward [A], N values (None = zeros).
+
+    Returns
+    -------
+    dict with the trial_data signals t [s], r [m], y [m], v [m/s], e [m],
+    u_fb [A], u_ff [A], u [A] (u before saturation), each of N values.
+    """
+    r = np.asarray(reference.position, dtype=float)
+    rd = np.asarray(reference.velocity, dtype=float)
+    n_samples = r.shape[0]
+    if abs(float(reference.dt) - sim.dt) > 1e-12 * sim.dt:
+        raise ValueError(f'reference dt {reference.dt} differs from the simulator dt {sim.dt}')
+    if delta_u is None:
+        du = np.zeros(n_samples)
+    else:
+        du = np.asarray(delta_u, dtype=float)
+        if du.shape != (n_samples,):
+            raise ValueError(f'delta_u must have {n_samples} values, got shape {du.shape}')
+    sim.reset(trial)
+    y = np.empty(n_samples)
+    v = np.empty(n_samples)
+    u_fb = np.empty(n_samples)
+    r_l, rd_l, du_l = r.tolist(), rd.tolist(), du.tolist()
+    y_l, v_l, ufb_l = [0.0] * n_samples, [0.0] * n_samples, [0.0] * n_samples
+    command, measure, step = pd.command, sim.measurement, sim.step
+    for n in range(n_samples):
+        yn, vn = measure()
+        fb = command(r_l[n] - yn, rd_l[n] - vn)
+        y_l[n], v_l[n], ufb_l[n] = yn, vn, fb
+        step(fb + du_l[n])
+    y[:] = y_l
+    v[:] = v_l
+    u_fb[:] = ufb_l
+    return {
+        't': np.arange(n_samples) * float(reference.dt),
+        'r': r.copy(),
+        'y': y,
+        'v': v,
+        'e': r - y,
+        'u_fb': u_fb,
+        'u_ff': du.copy(),
+        'u': u_fb + du,
+    }

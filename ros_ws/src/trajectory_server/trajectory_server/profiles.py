@@ -1,0 +1,297 @@
+"""Reference profiles for the slider (pure numpy, no rclpy).
+
+A reference holds position r [m], velocity dr/dt [m/s] and acceleration
+d²r/dt² [m/s²] at the samples t_n = n*dt, n = 0 .. N-1, of one trial. Positions
+are along the rail, positive away from the home end.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ['Reference', 'printer_profile', 'sinusoid_profile', 'csv_profile', 'make_reference',
+           'PROFILES']
+
+
+def _positive(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {value!r}') from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f'{name} must be finite and > 0, got {value!r}')
+    return value
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {value!r}') from None
+    if not math.isfinite(value):
+        raise ValueError(f'{name} must be finite, got {value!r}')
+    return value
+
+
+def _samples(name: str, duration: float, dt: float) -> int:
+    """duration/dt as an integer, ValueError if it is not (nearly) one."""
+    k = round(duration / dt)
+    if abs(k * dt - duration) > 1e-9 * max(duration, dt):
+        raise ValueError(f'{name} = {duration!r} s is not a whole number of samples of dt = {dt!r} s')
+    return int(k)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Reference of one trial: N samples at sample time ``dt`` [s].
+
+    Attributes
+    ----------
+    dt : sample time [s].
+    position, velocity, acceleration : arrays of N floats [m], [m/s], [m/s²]
+        (stored as read-only float64 copies).
+    """
+
+    dt: float
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ('position', 'velocity', 'acceleration'):
+            arr = np.array(getattr(self, name), dtype=float)  # copy
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, 'dt', float(self.dt))
+        self.validate()
+
+    @property
+    def n(self) -> int:
+        """Number of samples N."""
+        return int(self.position.shape[0])
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times n*dt [s], n = 0 .. N-1."""
+        return np.arange(self.n) * self.dt
+
+    @property
+    def duration_s(self) -> float:
+        """N*dt [s]."""
+        return self.n * self.dt
+
+    def validate(self) -> 'Reference':
+        """Raise ValueError unless dt > 0 and the three arrays are 1-D, finite, of
+        equal length N >= 1."""
+        _positive('Reference.dt', self.dt)
+        n = None
+        for name in ('position', 'velocity', 'acceleration'):
+            arr = getattr(self, name)
+            if arr.ndim != 1:
+                raise ValueError(f'Reference.{name} must be 1-D, got shape {arr.shape}')
+            if n is None:
+                n = arr.shape[0]
+                if n < 1:
+                    raise ValueError('Reference.position must have at least one sample')
+            elif arr.shape[0] != n:
+                raise ValueError(f'Reference.{name} has {arr.shape[0]} samples, position has {n}')
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise ValueError(f'Reference.{name} is not finite at sample {int(bad[0])}')
+        return self
+
+
+def _quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum-jerk blend s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its first two derivatives
+    with respect to τ (exact 0 / 1 at τ = 0, 1)."""
+    s = tau ** 3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+    ds = tau ** 2 * (30.0 + tau * (-60.0 + 30.0 * tau))
+    dds = tau * (60.0 + tau * (-180.0 + 120.0 * tau))
+    return s, ds, dds
+
+
+def printer_profile(dt: float = 1e-3, duration_s: float = 10.0, stroke_m: float = 0.1,
+                    move_time_s: float = 0.2, dwell_s: float = 0.5,
+                    start_m: float = 0.0) -> Reference:
+    """Printer-like back-and-forth motion: dwell, move out, dwell, move back, ...
+
+    The trial starts at rest at ``start_m`` with a dwell of ``dwell_s``; each move is
+    a quintic (minimum-jerk) blend over ``move_time_s`` from one end to the other
+    (``start_m`` ↔ ``start_m + stroke_m``), followed by a dwell of ``dwell_s``. Moves
+    that would not end by ``duration_s`` are not started: the profile ends at rest.
+    The peak speed is 1.875·|stroke|/move_time, the peak acceleration
+    5.7735·|stroke|/move_time².
+
+    Parameters
+    ----------
+    dt : sample time [s]; move_time_s and dwell_s must be whole numbers of samples.
+    duration_s : trial length [s] (N = duration/dt samples).
+    stroke_m : signed move length [m] (positive: first move along +x).
+    move_time_s : duration of one move [s].
+    dwell_s : rest before the first move and after every move [s].
+    start_m : home position [m].
+    """
+    dt = _positive('dt', dt)
+    duration_s = _positive('duration_s', duration_s)
+    stroke_m = _finite('stroke_m', stroke_m)
+    move_time_s = _positive('move_time_s', move_time_s)
+    dwell_s = _finite('dwell_s', dwell_s)
+    if dwell_s < 0.0:
+        raise ValueError(f'dwell_s must be >= 0, got {dwell_s!r}')
+    start_m = _finite('start_m', start_m)
+    n = _samples('duration_s', duration_s, dt)
+    m = _samples('move_time_s', move_time_s, dt)
+    w = _samples('dwell_s', dwell_s, dt)
+    if n < 1 or m < 1:
+        raise ValueError('duration_s and move_time_s must be at least one sample')
+    pos = np.full(n, start_m)
+    vel = np.zeros(n)
+    acc = np.zeros(n)
+    j = np.arange(m + 1)
+    s, ds, dds = _quintic(j / m)  # τ = j/m exactly rational: s[0] = 0, s[m] = 1
+    direction = 1.0
+    here = start_m
+    k0 = w  # first sample of the move; the move ends (τ = 1) at sample k0 + m
+    while k0 + m <= n - 1:
+        seg = slice(k0, k0 + m + 1)
+        pos[seg] = here + direction * stroke_m * s
+        vel[seg] = direction * stroke_m / move_time_s * ds
+        acc[seg] = direction * stroke_m / move_time_s ** 2 * dds
+        here = here + direction * stroke_m
+        pos[k0 + m + 1:] = here
+        direction = -direction
+        k0 += m + w
+    return Reference(dt, pos, vel, acc)
+
+
+def sinusoid_profile(dt: float, duration_s: float, amplitude_m: float, frequency_hz: float,
+                     offset_m: float = 0.0) -> Reference:
+    """r(t) = offset + A·sin(2π f t) [m] with its exact derivatives.
+
+    Note that the velocity at t = 0 is 2π f A, so a plant at rest has an initial
+    velocity error.
+    """
+    dt = _positive('dt', dt)
+    duration_s = _positive('duration_s', duration_s)
+    amplitude_m = _finite('amplitude_m', amplitude_m)
+    frequency_hz = _finite('frequency_hz', frequency_hz)
+    if frequency_hz < 0.0:
+        raise ValueError(f'frequency_hz must be >= 0, got {frequency_hz!r}')
+    offset_m = _finite('offset_m', offset_m)
+    n = _samples('duration_s', duration_s, dt)
+    t = np.arange(n) * dt
+    w = 2.0 * math.pi * frequency_hz
+    return Reference(dt, offset_m + amplitude_m * np.sin(w * t),
+                     amplitude_m * w * np.cos(w * t),
+                     -amplitude_m * w * w * np.sin(w * t))
+
+
+def csv_profile(path: str | os.PathLike[str], dt: float | None = None) -> Reference:
+    """Reference from a CSV file with a header row and columns
+    ``t,position[,velocity[,acceleration]]`` (s, m, m/s, m/s²).
+
+    Time must start at 0 and be uniformly spaced (relative tolerance 1e-6); if
+    ``dt`` is given it must match the spacing. Missing velocity / acceleration
+    columns are derived with second-order finite differences (``np.gradient``).
+    Blank lines and lines starting with ``#`` are skipped. Errors are ValueError
+    naming the file and line (row) number.
+    """
+    path = os.fspath(path)
+    if dt is not None:
+        dt = _positive('dt', dt)
+    rows: list[tuple[int, list[float]]] = []
+    header: list[str] | None = None
+    try:
+        fh = open(path, newline='', encoding='utf-8')
+    except OSError as exc:
+        raise ValueError(f'{path}: cannot open reference file: {exc.strerror}') from None
+    with fh:
+        for lineno, fields in enumerate(csv.reader(fh), start=1):
+            cells = [c.strip() for c in fields]
+            if not cells or all(c == '' for c in cells) or cells[0].startswith('#'):
+                continue
+            if header is None:
+                try:
+                    float(cells[0])
+                except ValueError:
+                    pass
+                else:
+                    raise ValueError(f'{path}: row {lineno}: header row required '
+                                     '(t,position[,velocity[,acceleration]]), got numbers')
+                if not 2 <= len(cells) <= 4:
+                    raise ValueError(f'{path}: row {lineno}: header must name 2 to 4 columns '
+                                     f'(t,position[,velocity[,acceleration]]), got {len(cells)}')
+                header = cells
+                continue
+            if len(cells) != len(header):
+                raise ValueError(f'{path}: row {lineno}: expected {len(header)} columns '
+                                 f'({",".join(header)}), got {len(cells)}')
+            values = []
+            for col, cell in zip(header, cells):
+                try:
+                    value = float(cell)
+                except ValueError:
+                    raise ValueError(f'{path}: row {lineno}: column {col!r}: '
+                                     f'not a number: {cell!r}') from None
+                if not math.isfinite(value):
+                    raise ValueError(f'{path}: row {lineno}: column {col!r}: '
+                                     f'not finite: {cell!r}')
+                values.append(value)
+            rows.append((lineno, values))
+    if header is None:
+        raise ValueError(f'{path}: empty reference file (header row required)')
+    if len(rows) < 3:
+        raise ValueError(f'{path}: need at least 3 data rows, got {len(rows)}')
+    data = np.array([v for _, v in rows])
+    lines = [ln for ln, _ in rows]
+    t = data[:, 0]
+    if abs(t[0]) > 1e-9:
+        raise ValueError(f'{path}: row {lines[0]}: time must start at 0, got {t[0]!r}')
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0.0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise ValueError(f'{path}: row {lines[k]}: time is not increasing '
+                         f'({t[k - 1]!r} -> {t[k]!r})')
+    spacing = (t[-1] - t[0]) / (len(t) - 1)
+    tol = 1e-6 * spacing
+    bad = np.flatnonzero(np.abs(steps - spacing) > tol)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise ValueError(f'{path}: row {lines[k]}: non-uniform time step '
+                         f'{steps[k - 1]!r} s (expected {spacing!r} s)')
+    # the times are uniform; prefer the nominal dt when it matches
+    if dt is not None:
+        if abs(spacing - dt) > 1e-6 * dt:
+            raise ValueError(f'{path}: time step {spacing!r} s does not match dt = {dt!r} s')
+        spacing = dt
+    pos = data[:, 1]
+    vel = data[:, 2] if data.shape[1] > 2 else np.gradient(pos, spacing, edge_order=2)
+    acc = data[:, 3] if data.shape[1] > 3 else np.gradient(vel, spacing, edge_order=2)
+    return Reference(float(spacing), pos, vel, acc)
+
+
+PROFILES: dict[str, Callable[..., Reference]] = {
+    'printer': printer_profile,
+    'sinusoid': sinusoid_profile,
+    'csv': csv_profile,
+}
+
+
+def make_reference(profile: str, **kwargs: Any) -> Reference:
+    """Build a reference by name: 'printer', 'sinusoid' or 'csv' (kwargs go to
+    the profile function)."""
+    try:
+        fn = PROFILES[profile]
+    except KeyError:
+        raise ValueError(f'unknown profile {profile!r}; choose one of {sorted(PROFILES)}') from None
+    try:
+        return fn(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f'profile {profile!r}: {exc}') from None

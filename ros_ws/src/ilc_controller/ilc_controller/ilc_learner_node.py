@@ -1,0 +1,192 @@
+"""ilc_learner: learns Δu_{k+1} from trial k and publishes it (latched).
+
+Thin adapter over :class:`ilc_controller.ilc.PDTypeILC` and
+:class:`ilc_controller.trial_store.TrialStore`.
+
+Topics (relative names, see docs/ARCHITECTURE.md):
+- sub ``reference`` (latched JointTrajectory): N and dt.
+- sub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k.
+- pub ``ilc/feedforward`` (latched Float64MultiArray): Δu_k [A] tagged ``trial=<k>``.
+
+Once the reference is known it publishes zeros tagged 0, or, with ``resume`` and a
+``storage_dir`` holding trials 0..j, the stored Δu_{j+1} tagged j+1. Trial data k is
+learned only when k is the next expected trial; each trial is stored (when
+``storage_dir`` is set) before Δu_{k+1} is published. ``enabled: false`` keeps the
+PD-only loop: every Δu is zero.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from ilc_controller.ilc import ILCSettings, PDTypeILC
+from ilc_controller.trial_store import TrialStore
+from ilc_motion_common import qos, topics
+from ilc_motion_common.array_codec import CodecError, decode_trial, encode_feedforward
+from ilc_motion_common.messages import from_multiarray, to_multiarray
+from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
+                                      exit_on_parameter_error)
+from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+
+#: Parameters of ilc_learner; config/ilc_learner.yaml holds the same defaults.
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('enabled', True, 'learn (true) or keep Δu = 0, PD only (false)'),
+    ParamSpec('learning_signal', 'feedback', "learning signal s_k: 'feedback' (PD output "
+              "u_fb, paper eq. 16) or 'error' (e = r − y)", choices=('feedback', 'error')),
+    ParamSpec('kp', 1.0, 'proportional learning gain (1 for feedback; A/m for error)',
+              -1e9, 1e9),
+    ParamSpec('kd_s', 0.0128, 'derivative learning gain [s] for feedback (A·s/m for '
+              'error); paper: m/(km·Kd)', -1e9, 1e9),
+    ParamSpec('lead_samples', 1, 'phase lead λ of the learning operator [samples]', 0, 100000),
+    ParamSpec('q_cutoff_hz', 0.0, 'zero-phase Butterworth Q-filter cut-off [Hz] '
+              '(0 = no Q-filter; below Nyquist)', 0.0, 1e9),
+    ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10),
+    ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
+    ParamSpec('resume', True, 'resume from the last trial in storage_dir'),
+)
+
+
+class ILCLearnerNode(Node):
+    """Stores trial k, computes Δu_{k+1} and publishes it tagged k+1."""
+
+    def __init__(self) -> None:
+        super().__init__('ilc_learner')
+        p = declare_parameters(self, PARAMETERS)
+        try:
+            self._settings = ILCSettings(p['kp'], p['kd_s'], p['lead_samples'],
+                                         p['learning_signal'], p['q_cutoff_hz'], p['q_order'])
+        except ValueError as exc:
+            raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._enabled = p['enabled']
+        self._resume = p['resume']
+        try:
+            self._store = TrialStore(p['storage_dir']) if p['storage_dir'] else None
+        except OSError as exc:
+            raise ParameterError([f'storage_dir {p["storage_dir"]!r}: {exc}'],
+                                 self.get_fully_qualified_name()) from None
+        self._ilc: PDTypeILC | None = None
+        self._n = 0
+        self._dt = 0.0
+        self._expected: int | None = None   # next trial to learn
+        self._delta_u = np.empty(0)         # Δu_k of the expected trial k
+        self._pub = self.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
+                                 qos.LATCHED)
+        self.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial_data,
+                                 qos.LATCHED)
+        self.get_logger().info(
+            f"ready: {'learning' if self._enabled else 'disabled (Δu = 0)'}, {self._settings}, "
+            f"storage {p['storage_dir'] or 'none'}")
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            ref = reference_from_msg(msg)
+        except ReferenceMessageError as exc:
+            self.get_logger().error(f'reference rejected: {exc}')
+            return
+        if self._ilc is not None:
+            if ref.n != self._n or ref.dt != self._dt:
+                self.get_logger().error(
+                    f'reference changed ({self._n} samples at {self._dt} s -> {ref.n} at '
+                    f'{ref.dt} s) while learning: ignored; restart the learner with a new '
+                    'storage_dir to learn another reference')
+            return
+        try:
+            self._ilc = PDTypeILC(self._settings, ref.dt)
+        except ValueError as exc:
+            raise ParameterError([f'with the reference dt {ref.dt} s: {exc}'],
+                                 self.get_fully_qualified_name()) from None
+        self._n, self._dt = ref.n, ref.dt
+        k, delta_u = 0, np.zeros(ref.n)
+        latest = self._store.latest() if self._store is not None else None
+        if latest is not None and not self._resume:
+            self.get_logger().warn(f'{self._store.directory} holds trials up to {latest[0]}, '
+                                   'resume is false: starting at trial 0 (they are overwritten)')
+        elif latest is not None:
+            j, stored = latest
+            if stored.shape != (ref.n,):
+                raise ParameterError(
+                    [f'{self._store.directory}: stored Δu_{j + 1} has {stored.size} samples, '
+                     f'the reference has {ref.n}; use another storage_dir or resume:=false'],
+                    self.get_fully_qualified_name())
+            k, delta_u = j + 1, stored
+            self.get_logger().info(f'resumed from {self._store.directory}: trials 0..{j} '
+                                   'stored')
+        self._publish(k, delta_u if self._enabled else np.zeros(ref.n))
+
+    def _on_trial_data(self, msg: Float64MultiArray) -> None:
+        try:
+            k, trial = decode_trial(*from_multiarray(msg))
+        except CodecError as exc:
+            self.get_logger().error(f'malformed trial data rejected: {exc}')
+            return
+        if self._expected is None:
+            self.get_logger().error(f'trial data {k} before the reference: ignored')
+            return
+        if k < self._expected:
+            self.get_logger().info(f'trial {k} already learned: ignored')
+            return
+        if k > self._expected:
+            self.get_logger().error(f'trial data {k} rejected: expected trial {self._expected}')
+            return
+        wrong = [f'{name} has {value.size}' for name, value in trial.items()
+                 if value.size != self._n]
+        if wrong:
+            self.get_logger().error(f'trial data {k} rejected: {", ".join(wrong)} samples, '
+                                    f'the reference has {self._n}')
+            return
+        if 'u_ff' in trial and not np.allclose(trial['u_ff'], self._delta_u, rtol=0.0,
+                                               atol=1e-12):
+            self.get_logger().warn(f'trial {k}: the u_ff the controller applied differs from '
+                                   f'the Δu_{k} published (max diff '
+                                   f'{float(np.max(np.abs(trial["u_ff"] - self._delta_u))):.3e} A)')
+        if self._enabled:
+            try:
+                next_du = self._ilc.update(self._delta_u, trial)
+            except ValueError as exc:
+                self.get_logger().error(f'trial data {k} rejected: {exc}')
+                return
+        else:
+            next_du = np.zeros(self._n)
+        if self._store is not None:
+            self._store.save(k, trial, next_du)
+        e = trial.get('e')
+        if e is not None:
+            self.get_logger().info(f'learned trial {k}: max |e| '
+                                   f'{float(np.max(np.abs(e))):.3e} m')
+        self._publish(k + 1, next_du)
+
+    def _publish(self, k: int, delta_u: np.ndarray) -> None:
+        self._expected = k
+        self._delta_u = np.array(delta_u, dtype=np.float64)
+        self._pub.publish(to_multiarray(*encode_feedforward(k, self._delta_u)))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run ilc_learner; exit code 1 on a bad configuration."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ILCLearnerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ParameterError as exc:
+        return exit_on_parameter_error(exc, 'ilc_learner')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

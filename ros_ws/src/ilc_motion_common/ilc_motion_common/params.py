@@ -1,0 +1,171 @@
+"""Declare node parameters from a spec, and refuse bad configurations clearly.
+
+A node lists its parameters as :class:`ParamSpec` entries (name, default,
+description, range, read-only, allowed strings). :func:`declare_parameters`
+declares them all, then checks
+
+- every value is in range (rclpy rejects out-of-range values at declaration;
+  the rejection is turned into one readable line per parameter),
+- every value has the declared type (e.g. ``mass_kg: 1`` instead of ``1.0``),
+- string parameters with ``choices`` hold one of them,
+- no parameter override (``--params-file`` / ``-p``) names an undeclared parameter
+  (rclpy silently ignores those; a typo would otherwise go unnoticed),
+
+and raises one :class:`ParameterError` listing every problem. The node's ``main()``
+logs the message and exits with code 1 (see :func:`exit_on_parameter_error`).
+
+The spec is plain data (no rclpy import at module level), so tests can compare it
+with the YAML files in ``config/`` without a ROS graph.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+
+if TYPE_CHECKING:  # pragma: no cover
+    from rclpy.node import Node
+
+#: Parameters rclpy declares by itself on every node.
+BUILTIN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+ParamValue = bool | int | float | str | list
+
+
+class ParameterError(ValueError):
+    """A node's configuration is unusable: unknown names, bad values or types.
+
+    Attributes:
+        problems: one human-readable line per offending parameter.
+        node_name: fully qualified name of the node (or '' when unknown).
+    """
+
+    def __init__(self, problems: Sequence[str], node_name: str = '') -> None:
+        self.problems = list(problems)
+        self.node_name = node_name
+        where = f' of node {node_name}' if node_name else ''
+        super().__init__(f'invalid parameters{where}:\n  - ' + '\n  - '.join(self.problems))
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default value (its type is the parameter's type),
+    description with units, optional inclusive range [min_value, max_value],
+    allowed strings, and whether it may change at run time."""
+
+    name: str
+    default: ParamValue
+    description: str
+    min_value: float | int | None = None
+    max_value: float | int | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = True
+
+    def __post_init__(self) -> None:
+        if (self.min_value is None) != (self.max_value is None):
+            raise ValueError(f'{self.name}: give both min_value and max_value, or neither')
+        if self.min_value is not None and isinstance(self.default, bool):
+            raise ValueError(f'{self.name}: a bool parameter has no range')
+        if self.choices is not None and self.default not in self.choices:
+            raise ValueError(f'{self.name}: default {self.default!r} not in {self.choices}')
+        if self.min_value is not None and not (self.min_value <= self.default <= self.max_value):
+            raise ValueError(f'{self.name}: default {self.default!r} outside '
+                             f'[{self.min_value}, {self.max_value}]')
+
+    def descriptor(self):
+        """The rcl_interfaces ParameterDescriptor of this spec."""
+        from rcl_interfaces.msg import (FloatingPointRange, IntegerRange,
+                                        ParameterDescriptor)
+        desc = ParameterDescriptor(description=self.description, read_only=self.read_only)
+        if self.min_value is not None:
+            if isinstance(self.default, int):
+                desc.integer_range = [IntegerRange(from_value=int(self.min_value),
+                                                   to_value=int(self.max_value), step=0)]
+            else:
+                desc.floating_point_range = [FloatingPointRange(
+                    from_value=float(self.min_value), to_value=float(self.max_value), step=0.0)]
+            desc.additional_constraints = f'{self.min_value} <= value <= {self.max_value}'
+        if self.choices is not None:
+            desc.additional_constraints = 'one of: ' + ', '.join(self.choices)
+        return desc
+
+
+def _type_name(value: Any) -> str:
+    return {bool: 'bool', int: 'integer', float: 'double', str: 'string'}.get(
+        type(value), type(value).__name__)
+
+
+def declare_parameters(node: 'Node', specs: Iterable[ParamSpec]) -> dict[str, ParamValue]:
+    """Declare every spec on ``node`` and return ``{name: value}`` (overrides applied).
+
+    Raises:
+        ParameterError: listing every out-of-range, wrongly typed, not-allowed or
+            unknown parameter (all of them, not only the first).
+    """
+    from rclpy.exceptions import (InvalidParameterTypeException,
+                                  InvalidParameterValueException)
+    specs = list(specs)
+    problems: list[str] = []
+    values: dict[str, ParamValue] = {}
+    overrides = getattr(node, '_parameter_overrides', {})
+    for spec in specs:
+        given = overrides[spec.name].value if spec.name in overrides else spec.default
+        try:
+            if (isinstance(spec.default, float) and isinstance(given, int)
+                    and not isinstance(given, bool)):
+                # '-p mass_kg:=1' is an integer for rcl; accept it for a double parameter.
+                param = node.declare_parameter(spec.name, float(given), spec.descriptor(),
+                                               ignore_override=True)
+            else:
+                param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        except InvalidParameterValueException:
+            problems.append(f'{spec.name} = {given!r} is out of range '
+                            f'[{spec.min_value}, {spec.max_value}]: {spec.description}')
+            continue
+        except InvalidParameterTypeException:
+            problems.append(f'{spec.name} = {given!r} has type {_type_name(given)}, expected '
+                            f'{_type_name(spec.default)} (e.g. {spec.default!r})')
+            continue
+        value = param.value
+        if spec.choices is not None and value not in spec.choices:
+            problems.append(f'{spec.name} = {value!r} is not one of {", ".join(spec.choices)}')
+            continue
+        values[spec.name] = value
+    declared = {spec.name for spec in specs}
+    unknown = sorted(name for name in overrides
+                     if name not in declared and not node.has_parameter(name)
+                     and name not in BUILTIN_PARAMETERS)
+    if unknown:
+        problems.append('unknown parameter(s): ' + ', '.join(unknown)
+                        + '; known: ' + ', '.join(sorted(declared)))
+    if problems:
+        raise ParameterError(problems, node.get_fully_qualified_name())
+    return values
+
+
+def spec_defaults(specs: Iterable[ParamSpec]) -> dict[str, ParamValue]:
+    """``{name: default}`` of a spec (what the package's config YAML must hold)."""
+    return {spec.name: spec.default for spec in specs}
+
+
+def check_spec_against_yaml(specs: Iterable[ParamSpec],
+                            yaml_params: Mapping[str, Any]) -> list[str]:
+    """Differences between a spec and a ``ros__parameters`` mapping (empty = equal):
+    missing or extra keys, different values or types."""
+    defaults = spec_defaults(specs)
+    diffs = [f'missing in YAML: {name}' for name in sorted(set(defaults) - set(yaml_params))]
+    diffs += [f'not declared by the node: {name}'
+              for name in sorted(set(yaml_params) - set(defaults))]
+    for name in sorted(set(defaults) & set(yaml_params)):
+        want, got = defaults[name], yaml_params[name]
+        if type(want) is not type(got) or want != got:
+            diffs.append(f'{name}: YAML {got!r} ({_type_name(got)}) != '
+                         f'code {want!r} ({_type_name(want)})')
+    return diffs
+
+
+def exit_on_parameter_error(exc: ParameterError, fallback_logger: str) -> int:
+    """Log ``exc`` as an error through rclpy's logging and return the exit code 1."""
+    import rclpy.logging
+    name = exc.node_name.lstrip('/').replace('/', '.') or fallback_logger
+    rclpy.logging.get_logger(name).error(str(exc))
+    return 1

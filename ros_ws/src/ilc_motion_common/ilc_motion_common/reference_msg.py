@@ -1,0 +1,94 @@
+"""The reference trajectory as ``trajectory_msgs/JointTrajectory`` (topic ``reference``).
+
+``joint_names = ['slider']``; ``points[n]``: positions ``[r]`` m, velocities ``[ṙ]``
+m/s, accelerations ``[r̈]`` m/s², ``time_from_start = n·dt`` (exact integer ns).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from . import topics
+
+
+class ReferenceMessageError(ValueError):
+    """A reference message does not follow the contract."""
+
+
+@dataclass(frozen=True)
+class ReferenceArrays:
+    """A decoded reference: dt [s], and N-value arrays r [m], ṙ [m/s], r̈ [m/s²]."""
+
+    dt: float
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.position.size)
+
+    @property
+    def dt_ns(self) -> int:
+        """Sample time in integer nanoseconds (what the stamps use)."""
+        return int(round(self.dt * 1e9))
+
+
+def reference_to_msg(dt: float, position, velocity, acceleration) -> JointTrajectory:
+    """Build the reference message from dt [s] and N-value arrays (m, m/s, m/s²)."""
+    dt_ns = int(round(float(dt) * 1e9))
+    if dt_ns <= 0:
+        raise ReferenceMessageError(f'dt must be > 0, got {dt!r}')
+    r = np.asarray(position, dtype=np.float64).ravel()
+    rd = np.asarray(velocity, dtype=np.float64).ravel()
+    rdd = np.asarray(acceleration, dtype=np.float64).ravel()
+    if not r.size == rd.size == rdd.size or r.size == 0:
+        raise ReferenceMessageError(
+            f'position/velocity/acceleration lengths differ or are 0: {r.size}, {rd.size}, '
+            f'{rdd.size}')
+    points = []
+    for n, (p, v, a) in enumerate(zip(r.tolist(), rd.tolist(), rdd.tolist())):
+        sec, nsec = divmod(n * dt_ns, 1_000_000_000)
+        points.append(JointTrajectoryPoint(positions=[p], velocities=[v], accelerations=[a],
+                                           time_from_start=Duration(sec=sec, nanosec=nsec)))
+    return JointTrajectory(joint_names=[topics.SLIDER_JOINT], points=points)
+
+
+def reference_from_msg(msg: JointTrajectory) -> ReferenceArrays:
+    """Decode and check a reference message (one joint, uniform time, all fields).
+
+    Raises:
+        ReferenceMessageError: with the first offending point.
+    """
+    if list(msg.joint_names) != [topics.SLIDER_JOINT]:
+        raise ReferenceMessageError(
+            f'joint_names must be [{topics.SLIDER_JOINT!r}], got {list(msg.joint_names)}')
+    pts = msg.points
+    n = len(pts)
+    if n < 2:
+        raise ReferenceMessageError(f'a reference needs at least 2 points, got {n}')
+    r = np.empty(n)
+    rd = np.empty(n)
+    rdd = np.empty(n)
+    tfs = np.empty(n, dtype=np.int64)
+    for i, p in enumerate(pts):
+        if len(p.positions) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1:
+            raise ReferenceMessageError(
+                f'point {i}: need 1 position, velocity and acceleration, got '
+                f'{len(p.positions)}, {len(p.velocities)}, {len(p.accelerations)}')
+        r[i] = p.positions[0]
+        rd[i] = p.velocities[0]
+        rdd[i] = p.accelerations[0]
+        tfs[i] = p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+    dt_ns = int(tfs[1] - tfs[0])
+    expected = np.arange(n, dtype=np.int64) * dt_ns + tfs[0]
+    if tfs[0] != 0 or dt_ns <= 0 or not np.array_equal(tfs, expected):
+        bad = int(np.argmax(tfs != expected)) if dt_ns > 0 else 1
+        raise ReferenceMessageError(
+            f'time_from_start must be n·dt from 0 with a uniform dt; point {bad} breaks it')
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(rd)) and np.all(np.isfinite(rdd))):
+        raise ReferenceMessageError('reference holds non-finite values')
+    return ReferenceArrays(dt_ns / 1e9, r, rd, rdd)

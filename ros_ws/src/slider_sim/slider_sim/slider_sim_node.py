@@ -1,0 +1,251 @@
+"""slider_sim: the plant in lockstep (thin adapter over :mod:`slider_sim.plant`).
+
+Topics (relative names, see docs/ARCHITECTURE.md):
+- sub ``trial/start`` (std_msgs/UInt32): reset to rest, publish state 0 of trial k.
+- sub ``slider/command`` (sensor_msgs/JointState, effort [i] A): integrate one sample
+  when the stamp equals the current sample's stamp n·dt, then publish state n+1.
+- pub ``slider/state`` (sensor_msgs/JointState): stamp n·dt, position [y] m,
+  velocity [v] m/s, effort [F = km·i] N applied during the previous step.
+- pub ``clock`` (rosgraph_msgs/Clock): the state's stamp (parameter ``publish_clock``).
+
+State 0 is resent every ``first_state_resend_s`` until command 0 arrives (discovery
+and ordering races), at most ``max_first_state_resends`` times.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt32
+
+from ilc_motion_common import qos, topics
+from ilc_motion_common.executors import fast_executor, spin_until_shutdown
+from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
+                                      exit_on_parameter_error)
+from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
+                              RigidParams, SliderSimulation)
+
+_BIG = 1e9  # generous upper bound of physical parameters
+
+#: Parameters of slider_sim; config/slider_sim.yaml holds the same defaults.
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('model', 'rigid', "plant model: 'rigid' (paper eq. 4) or 'flexible' "
+              '(motor, belt, slider and frame, Table 1)', choices=('rigid', 'flexible')),
+    ParamSpec('dt_s', 0.001, 'sample time dt [s]', 1e-6, 1.0),
+    ParamSpec('substeps', 10, 'integration substeps per sample (ZOH, Coulomb held)', 1, 1000),
+    ParamSpec('mass_kg', 0.3, 'slider mass m [kg]', 1e-9, _BIG),
+    ParamSpec('motor_constant_n_per_a', 5.7, 'motor constant km [N/A]', 1e-9, _BIG),
+    ParamSpec('viscous_friction_ns_per_m', 3.0, 'viscous friction d [N·s/m]', 0.0, _BIG),
+    ParamSpec('coulomb_friction_n', 0.5, 'Coulomb friction level dc [N]', 0.0, _BIG),
+    ParamSpec('coulomb_slope_s_per_m', 1000.0, 'slope of dc·tanh(slope·v) [s/m]', 1e-9, _BIG),
+    ParamSpec('motor_mass_kg', 1e-5, "flexible model: motor inertia as a mass [kg]",
+              1e-12, _BIG),
+    ParamSpec('belt_stiffness_n_per_m', 80e3, 'flexible model: belt stiffness [N/m]',
+              1e-9, _BIG),
+    ParamSpec('belt_damping_ns_per_m', 1.0, 'flexible model: belt damping [N·s/m]', 0.0, _BIG),
+    ParamSpec('frame_mass_kg', 0.8, 'flexible model: frame mass [kg]', 1e-9, _BIG),
+    ParamSpec('frame_stiffness_n_per_m', 6e3, 'flexible model: frame-to-ground stiffness '
+              '[N/m]', 1e-9, _BIG),
+    ParamSpec('frame_damping_ns_per_m', 6.0, 'flexible model: frame-to-ground damping '
+              '[N·s/m]', 0.0, _BIG),
+    ParamSpec('disturbance_force_n', 2.0, 'repeating step force on the slider [N] '
+              '(0 = none)', -_BIG, _BIG),
+    ParamSpec('disturbance_start_s', 8.0, 'trial time the step force starts [s]', 0.0, _BIG),
+    ParamSpec('noise_std_m', 0.0, 'position measurement noise, standard deviation [m]',
+              0.0, 1.0),
+    ParamSpec('noise_seed', 0, 'noise RNG seed; trial k uses (noise_seed, k)', 0, 2**31 - 1),
+    ParamSpec('current_limit_a', 0.0, 'motor current saturation |i| <= limit [A] (0 = none)',
+              0.0, _BIG),
+    ParamSpec('initial_position_m', 0.0, 'slider position at rest at each trial start [m]',
+              -_BIG, _BIG),
+    ParamSpec('first_state_resend_s', 0.2, 'resend state 0 after this long without '
+              'command 0 [s]', 0.001, 60.0),
+    ParamSpec('max_first_state_resends', 100, 'give up resending state 0 after this many '
+              'resends (error logged)', 1, 1_000_000),
+    ParamSpec('publish_clock', True, 'publish clock (sim time = state stamp) with every state'),
+)
+
+_NS_PER_S = 1_000_000_000
+
+
+def build_simulation(p: dict) -> SliderSimulation:
+    """The simulator from declared parameter values (ValueError on bad physics)."""
+    rigid = RigidParams(p['mass_kg'], p['motor_constant_n_per_a'],
+                        p['viscous_friction_ns_per_m'], p['coulomb_friction_n'],
+                        p['coulomb_slope_s_per_m'])
+    if p['model'] == 'flexible':
+        flex = FlexibleParams(p['motor_mass_kg'], p['belt_stiffness_n_per_m'],
+                              p['belt_damping_ns_per_m'], p['frame_mass_kg'],
+                              p['frame_stiffness_n_per_m'], p['frame_damping_ns_per_m'])
+        plant = LinearFrictionPlant.flexible(rigid, flex)
+    else:
+        plant = LinearFrictionPlant.rigid(rigid)
+    disturbance = (Disturbance(p['disturbance_force_n'], p['disturbance_start_s'])
+                   if p['disturbance_force_n'] != 0.0 else None)
+    limit = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
+    return SliderSimulation(plant, p['dt_s'], p['substeps'], disturbance, p['noise_std_m'],
+                            p['noise_seed'], limit, p['initial_position_m'])
+
+
+class SliderSimNode(Node):
+    """Lockstep plant: publishes state n, integrates on command n, publishes n+1."""
+
+    def __init__(self) -> None:
+        super().__init__('slider_sim')
+        p = declare_parameters(self, PARAMETERS)
+        try:
+            self._sim = build_simulation(p)
+        except ValueError as exc:
+            raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._dt_ns = int(round(p['dt_s'] * 1e9))
+        self._max_resends = p['max_first_state_resends']
+        self._publish_clock = p['publish_clock']
+        self._clock_subscribed = False
+        self._active = False          # a trial is running
+        self._trial = -1
+        self._n = 0                   # current sample index (mirrors sim.n)
+        self._exp_sec = 0             # stamp of the current sample's state
+        self._exp_nsec = 0
+        self._resends = 0
+        self.stale_commands = 0       # counts of ignored commands
+        self.bad_commands = 0
+        self._state = JointState()
+        self._state.name = [topics.SLIDER_JOINT]
+        self._clock_msg = ClockMsg()
+
+        self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE, qos.STREAM)
+        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
+        self.create_subscription(UInt32, topics.TRIAL_START, self._on_trial_start, qos.STREAM)
+        self.create_subscription(JointState, topics.SLIDER_COMMAND, self._on_command,
+                                 qos.STREAM)
+        # Steady clock: this node drives sim time itself, it must not wait on it.
+        self._resend_timer = self.create_timer(
+            p['first_state_resend_s'], self._on_resend_timer,
+            clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+        self.get_logger().info(
+            f"ready: {p['model']} model, dt {p['dt_s']} s, {p['substeps']} substeps, "
+            f"disturbance {p['disturbance_force_n']} N from {p['disturbance_start_s']} s, "
+            f"noise {p['noise_std_m']} m, current limit "
+            f"{p['current_limit_a'] or 'none'} A")
+
+    # ----------------------------------------------------------- callbacks
+    def _on_trial_start(self, msg: UInt32) -> None:
+        k = int(msg.data)
+        if self._active and self._n > 0:
+            self.get_logger().info(f'trial {k}: reset (trial {self._trial} stopped at sample '
+                                   f'{self._n})')
+        self._trial = k
+        self._sim.reset(k)
+        self._n = 0
+        self._exp_sec = self._exp_nsec = 0
+        self._active = True
+        self._resends = 0
+        self.stale_commands = 0
+        self._update_clock_subscribers()
+        self._publish_state()
+        self._resend_timer.reset()
+
+    def _on_resend_timer(self) -> None:
+        if not (self._active and self._n == 0):
+            self._resend_timer.cancel()
+            return
+        if self._resends >= self._max_resends:
+            self._resend_timer.cancel()
+            self.get_logger().error(
+                f'trial {self._trial}: no command for sample 0 after {self._resends} resends '
+                'of state 0; is pd_controller running and does it have the reference and '
+                f'the feed-forward tagged {self._trial}? Giving up (next trial/start retries)')
+            return
+        self._resends += 1
+        self._publish_state()
+
+    def _on_command(self, msg: JointState) -> None:
+        stamp = msg.header.stamp
+        if not self._active or stamp.sec != self._exp_sec or stamp.nanosec != self._exp_nsec:
+            self._ignore_command(stamp)
+            return
+        effort = msg.effort
+        if len(effort) != 1:
+            self.bad_commands += 1
+            self.get_logger().error(f'command for sample {self._n} has {len(effort)} effort '
+                                    'values, expected 1 (motor current [A]); ignored')
+            return
+        current = effort[0]
+        if not math.isfinite(current):
+            self.bad_commands += 1
+            self.get_logger().error(
+                f'trial {self._trial} sample {self._n}: non-finite motor current {current!r} A '
+                f'ignored ({self.bad_commands} bad commands so far); the trial waits for a '
+                'finite command')
+            return
+        if self._n == 0:
+            self._resend_timer.cancel()
+            if self._resends:
+                self.get_logger().info(f'trial {self._trial}: command 0 arrived after '
+                                       f'{self._resends} resend(s) of state 0')
+        self._sim.step(current)
+        self._n += 1
+        self._exp_sec, self._exp_nsec = divmod(self._n * self._dt_ns, _NS_PER_S)
+        if not self._n % 1000:
+            self._update_clock_subscribers()
+        self._publish_state()
+
+    # ------------------------------------------------------------- helpers
+    def _publish_state(self) -> None:
+        y, v = self._sim.measurement()
+        state = self._state
+        stamp = state.header.stamp
+        stamp.sec = self._exp_sec
+        stamp.nanosec = self._exp_nsec
+        state.position = [y]
+        state.velocity = [v]
+        state.effort = [self._sim.last_force_n]
+        self._state_pub.publish(state)
+        if self._clock_subscribed:
+            self._clock_msg.clock = stamp
+            self._clock_pub.publish(self._clock_msg)
+
+    def _update_clock_subscribers(self) -> None:
+        # Publishing clock costs ~6 µs a sample: skip it while nobody listens
+        # (checked at every trial start and every 1000 samples).
+        self._clock_subscribed = (self._publish_clock
+                                  and self._clock_pub.get_subscription_count() > 0)
+
+    def _ignore_command(self, stamp) -> None:
+        self.stale_commands += 1
+        got = stamp.sec * _NS_PER_S + stamp.nanosec
+        what = ('no trial running' if not self._active else
+                f'expected sample {self._n} of trial {self._trial}')
+        self.get_logger().warn(
+            f'ignored command stamped {got / 1e9:.6f} s (sample {got / self._dt_ns:.1f}): '
+            f'{what}; {self.stale_commands} ignored so far', throttle_duration_sec=1.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run slider_sim; exit code 1 on a bad configuration."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SliderSimNode()
+        executor = fast_executor()
+        executor.add_node(node)
+        spin_until_shutdown(executor)
+    except ParameterError as exc:
+        return exit_on_parameter_error(exc, 'slider_sim')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,326 @@
+"""The four nodes on live topics, each test in its own ROS domain.
+
+Every wait is on an event with a deadline (``Probe.wait_for`` / ``wait_until``),
+never a fixed sleep. Expected values come from the pure maths modules.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from ilc_motion.launcher import NodeProcess, NodeSpec, wait_until  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, UInt32  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from ilc_motion_common import qos, topics  # noqa: E402
+from ilc_motion_common.array_codec import (decode_feedforward, decode_trial,  # noqa: E402
+                                           encode_feedforward, encode_trial)
+from ilc_motion_common.messages import from_multiarray, to_multiarray  # noqa: E402
+from ilc_motion_common.reference_msg import reference_from_msg  # noqa: E402
+
+DT = 0.001
+DT_NS = 1_000_000
+STARTUP_S = 20.0   # node start + discovery on a loaded 2-core machine
+SIM = ('slider_sim', 'slider_sim')
+TRAJ = ('trajectory_server', 'trajectory_server')
+PD = ('ilc_controller', 'pd_controller')
+LEARNER = ('ilc_controller', 'ilc_learner')
+
+
+def spec(which: tuple[str, str], **parameters: Any) -> NodeSpec:
+    package, executable = which
+    return NodeSpec(package, executable, executable, parameters=parameters)
+
+
+class Probe:
+    """Subscriptions that collect messages, and publishers, on the test's node."""
+
+    def __init__(self, node) -> None:
+        self.node = node
+        self.cond = threading.Condition()
+        self.msgs: dict[str, list] = defaultdict(list)
+
+    def listen(self, topic: str, msg_type, qos_profile) -> None:
+        def callback(msg, topic=topic) -> None:
+            with self.cond:
+                self.msgs[topic].append(msg)
+                self.cond.notify_all()
+        self.node.create_subscription(msg_type, topic, callback, qos_profile)
+
+    def wait_for(self, predicate: Callable[[], Any], timeout_s: float, what: str) -> Any:
+        """Wait until ``predicate()`` (called under the lock) is ready and return it:
+        ready = not None, not False and not an empty list (arrays count as ready)."""
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while True:
+                result = predicate()
+                if result is not None and result is not False and not (
+                        isinstance(result, list) and not result):
+                    return result
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise TimeoutError(f'timed out after {timeout_s:.1f} s waiting for {what}')
+                self.cond.wait(min(remaining, 0.1))
+
+    def states(self, n: int) -> list[JointState]:
+        """Received states stamped n·dt."""
+        return [m for m in self.msgs[topics.SLIDER_STATE]
+                if m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == n * DT_NS]
+
+    def feedforward(self, k: int):
+        for msg in reversed(self.msgs[topics.FEEDFORWARD]):
+            tag, values = decode_feedforward(*from_multiarray(msg))
+            if tag == k:
+                return values.copy()
+        return None
+
+    def trial(self, k: int):
+        for msg in reversed(self.msgs[topics.TRIAL_DATA]):
+            tag, signals = decode_trial(*from_multiarray(msg))
+            if tag == k:
+                return {name: value.copy() for name, value in signals.items()}
+        return None
+
+
+@pytest.fixture
+def probe(ros_node) -> Probe:
+    return Probe(ros_node)
+
+
+def wait_matched(publisher, subscribers: int, timeout_s: float = STARTUP_S) -> None:
+    wait_until(lambda: publisher.get_subscription_count() >= subscribers, timeout_s,
+               what=f'{subscribers} subscriber(s) on {publisher.topic_name}')
+
+
+def wait_publishers(node, topic: str, count: int = 1, timeout_s: float = STARTUP_S) -> None:
+    wait_until(lambda: node.count_publishers(topic) >= count, timeout_s,
+               what=f'{count} publisher(s) on {topic}')
+
+
+def command(n: int, current_a: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(n * DT_NS, 1_000_000_000)
+    msg.name = [topics.MOTOR_JOINT]
+    msg.effort = [current_a]
+    return msg
+
+
+def default_simulation(**overrides: Any):
+    """The simulator slider_sim builds from its default parameters (plus overrides)."""
+    from slider_sim.slider_sim_node import PARAMETERS, build_simulation
+    params = {s.name: s.default for s in PARAMETERS}
+    params.update(overrides)
+    return build_simulation(params)
+
+
+def exits_with_error(proc: NodeProcess, text: str) -> None:
+    assert proc.wait(timeout_s=STARTUP_S) == 1, proc.log_text()
+    log = proc.log_text()
+    assert text in log, log
+    assert 'Traceback' not in log, log
+
+
+# --------------------------------------------------------------------------- plant
+def test_plant_resends_state_0_and_answers_a_command_with_the_next_state(
+        launch_node, probe: Probe) -> None:
+    probe.listen(topics.SLIDER_STATE, JointState, qos.STREAM)
+    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
+    sim_proc = launch_node(spec(SIM, disturbance_start_s=0.0))
+    wait_matched(start, 1)
+    wait_matched(cmd, 1)
+    wait_publishers(probe.node, topics.SLIDER_STATE)
+    start.publish(UInt32(data=3))
+    # No command yet: the plant publishes state 0 and resends it.
+    probe.wait_for(lambda: len(probe.states(0)) >= 2, 5.0, 'state 0 resent')
+    cmd.publish(command(0, 1.5))
+    (state1,) = probe.wait_for(lambda: probe.states(1), 5.0, 'state 1')
+
+    sim = default_simulation(disturbance_start_s=0.0)
+    sim.reset(3)
+    y0, v0 = sim.measurement()
+    sim.step(1.5)
+    y1, v1 = sim.measurement()
+    state0 = probe.states(0)[0]
+    assert list(state0.name) == [topics.SLIDER_JOINT]
+    assert (state0.position[0], state0.velocity[0], state0.effort[0]) == (y0, v0, 0.0)
+    np.testing.assert_allclose([state1.position[0], state1.velocity[0]], [y1, v1],
+                               rtol=0, atol=1e-15)
+    assert state1.effort[0] == pytest.approx(5.7 * 1.5)
+    assert y1 > 0.0 and v1 > 0.0
+    assert sim_proc.is_running()
+
+
+def test_plant_logs_and_ignores_nan_and_inf_commands(launch_node, probe: Probe) -> None:
+    probe.listen(topics.SLIDER_STATE, JointState, qos.STREAM)
+    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
+    sim_proc = launch_node(spec(SIM, first_state_resend_s=5.0))
+    wait_matched(start, 1)
+    wait_matched(cmd, 1)
+    wait_publishers(probe.node, topics.SLIDER_STATE)
+    start.publish(UInt32(data=0))
+    probe.wait_for(lambda: probe.states(0), 5.0, 'state 0')
+    for bad in (math.nan, math.inf, -math.inf):
+        cmd.publish(command(0, bad))
+    wait_until(lambda: sim_proc.log_text().count('non-finite motor current') >= 3, 5.0,
+               what='three errors about non-finite currents')
+    assert sim_proc.is_running()
+    assert not probe.states(1), 'a bad command must not advance the plant'
+    cmd.publish(command(0, 0.5))
+    probe.wait_for(lambda: probe.states(1), 5.0, 'state 1 after a good command')
+    assert 'nan' in sim_proc.log_text() and 'inf' in sim_proc.log_text()
+
+
+# ----------------------------------------------------------------------- reference
+def test_reference_is_latched_and_complete(launch_node, probe: Probe) -> None:
+    from trajectory_server.profiles import printer_profile
+    proc = launch_node(spec(TRAJ, duration_s=1.5))
+    wait_until(lambda: 'published reference' in proc.log_text(), STARTUP_S,
+               what='the reference to be published')
+    probe.listen(topics.REFERENCE, JointTrajectory, qos.LATCHED)  # subscribe late
+    (msg,) = probe.wait_for(lambda: probe.msgs[topics.REFERENCE], STARTUP_S, 'the reference')
+    expected = printer_profile(dt=DT, duration_s=1.5)
+    assert list(msg.joint_names) == [topics.SLIDER_JOINT]
+    assert len(msg.points) == expected.n == 1500
+    for n in (0, 1, 777, 1499):
+        p = msg.points[n]
+        assert len(p.positions) == len(p.velocities) == len(p.accelerations) == 1
+        assert p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec == n * DT_NS
+    ref = reference_from_msg(msg)
+    assert ref.dt == DT
+    np.testing.assert_array_equal(ref.position, expected.position)
+    np.testing.assert_array_equal(ref.velocity, expected.velocity)
+    np.testing.assert_array_equal(ref.acceleration, expected.acceleration)
+
+
+# ------------------------------------------------------------------------- learner
+def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
+        launch_node, probe: Probe, tmp_path: Path) -> None:
+    from ilc_controller.ilc import ILCSettings, pd_type_update
+    from ilc_controller.trial_store import TrialStore
+    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
+    data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
+    store_dir = tmp_path / 'learner'
+    launch_node(spec(TRAJ, duration_s=0.5))
+    learner = launch_node(spec(LEARNER, storage_dir=str(store_dir)))
+    du0 = probe.wait_for(lambda: probe.feedforward(0), STARTUP_S, 'Δu tagged 0')
+    np.testing.assert_array_equal(du0, np.zeros(500))
+
+    rng = np.random.default_rng(1)
+    n = 500
+    r = np.sin(np.arange(n) * DT * 4.0)
+    y = r - 1e-3 * rng.standard_normal(n)
+    u_fb = rng.standard_normal(n)
+    trial = {'t': np.arange(n) * DT, 'r': r, 'y': y, 'v': np.zeros(n), 'e': r - y,
+             'u_fb': u_fb, 'u_ff': np.zeros(n), 'u': u_fb}
+    wait_matched(data_pub, 1)
+    data_pub.publish(to_multiarray(*encode_trial(0, trial)))
+    du1 = probe.wait_for(lambda: probe.feedforward(1), 10.0, 'Δu tagged 1')
+    expected = pd_type_update(np.zeros(n), u_fb, DT, ILCSettings())
+    np.testing.assert_allclose(du1, expected, rtol=0, atol=1e-12)
+    stored = TrialStore(store_dir).load(0)
+    np.testing.assert_array_equal(stored['u_fb'], u_fb)
+    np.testing.assert_allclose(stored['next_delta_u'], expected, rtol=0, atol=1e-12)
+
+    # Trial data 0 again: already learned, ignored (no trial learned twice).
+    data_pub.publish(to_multiarray(*encode_trial(0, trial)))
+    wait_until(lambda: 'trial 0 already learned' in learner.log_text(), 10.0,
+               what='the duplicate to be ignored')
+    assert probe.feedforward(2) is None
+    # Malformed: wrong length for trial 1 -> clear error, learner alive.
+    short = {name: value[:100] for name, value in trial.items()}
+    data_pub.publish(to_multiarray(*encode_trial(1, short)))
+    wait_until(lambda: 'trial data 1 rejected' in learner.log_text(), 10.0,
+               what='the short trial to be rejected')
+    assert learner.is_running()
+
+
+# ---------------------------------------------------------------- lockstep loop
+def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) -> None:
+    from ilc_controller.pd import PDController
+    from slider_sim.plant import simulate_closed_loop
+    from trajectory_server.profiles import printer_profile
+    probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
+    ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
+    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    n = 1000
+    delta_u = 0.05 * np.sin(np.arange(n) * DT * 2 * math.pi * 3.0)
+    ff_pub.publish(to_multiarray(*encode_feedforward(0, delta_u)))
+    launch_node(spec(TRAJ, duration_s=1.0))
+    sim_params = dict(disturbance_start_s=0.5, noise_std_m=1e-6, noise_seed=7)
+    launch_node(spec(SIM, **sim_params))
+    pd = launch_node(spec(PD))
+    wait_matched(start, 2)
+    wait_matched(ff_pub, 1)
+    wait_until(lambda: 'reference: 1000 samples' in pd.log_text()
+               and 'feed-forward tagged 0: 1000 values' in pd.log_text(), STARTUP_S,
+               what='the controller to get the reference and Δu_0')
+    t0 = time.monotonic()
+    start.publish(UInt32(data=0))
+    trial = probe.wait_for(lambda: probe.trial(0), 20.0, 'trial data 0')
+    wall = time.monotonic() - t0
+
+    sim = default_simulation(**sim_params)
+    expected = simulate_closed_loop(sim, printer_profile(dt=DT, duration_s=1.0),
+                                    PDController(207.8, 4.10), delta_u, trial=0)
+    for name in ('t', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u'):
+        np.testing.assert_allclose(trial[name], expected[name], rtol=0, atol=1e-9,
+                                   err_msg=name)
+    assert np.max(np.abs(trial['e'])) > 1e-4  # a real trial, not zeros
+    print(f'lockstep: {n} samples in {wall:.2f} s ({n / wall:.0f} round trips/s)')
+
+
+def test_controller_rejects_feedforward_of_the_wrong_length(launch_node, probe: Probe) -> None:
+    probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
+    ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
+    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    launch_node(spec(TRAJ, duration_s=0.3))
+    launch_node(spec(SIM))
+    pd = launch_node(spec(PD))
+    wait_until(lambda: 'reference: 300 samples' in pd.log_text(), STARTUP_S,
+               what='the controller to get the reference')
+    wait_matched(ff_pub, 1)
+    good = np.full(300, 0.01)
+    ff_pub.publish(to_multiarray(*encode_feedforward(0, good)))
+    wait_until(lambda: 'feed-forward tagged 0: 300 values' in pd.log_text(), 10.0,
+               what='the good feed-forward to be accepted')
+    ff_pub.publish(to_multiarray(*encode_feedforward(0, np.ones(299))))
+    wait_until(lambda: 'feed-forward tagged 0 rejected: 299 values' in pd.log_text(), 10.0,
+               what='the wrong-length feed-forward to be rejected')
+    assert pd.is_running()
+    # The previous (good) Δu tagged 0 is kept: trial 0 runs with it.
+    wait_matched(start, 2)
+    start.publish(UInt32(data=0))
+    trial = probe.wait_for(lambda: probe.trial(0), 20.0, 'trial data 0')
+    np.testing.assert_array_equal(trial['u_ff'], good)
+
+
+# ------------------------------------------------------------ bad configuration
+@pytest.mark.parametrize('which, parameters, message', [
+    (SIM, {'mass_kgg': 0.3}, 'unknown parameter(s): mass_kgg'),
+    (SIM, {'mass_kg': -0.3}, 'mass_kg = -0.3 is out of range'),
+    (SIM, {'dt_s': 0.0}, 'dt_s = 0.0 is out of range'),
+    (LEARNER, {'learning_signal': 'psychic'}, "learning_signal = 'psychic' is not one of"),
+    (TRAJ, {'profile': 'csv', 'csv_path': '/nonexistent/ref.csv'}, 'cannot open'),
+], ids=['unknown', 'negative-mass', 'zero-dt', 'bad-choice', 'missing-csv'])
+def test_bad_parameters_exit_with_code_1_and_a_clear_message(
+        launch_node, which, parameters, message) -> None:
+    exits_with_error(launch_node(spec(which, **parameters)), message)
+
+
+def test_malformed_csv_reference_exits_with_code_1(launch_node, tmp_path: Path) -> None:
+    csv = tmp_path / 'ref.csv'
+    csv.write_text('t,position\n0.0,0.0\n0.001,0.1\n0.002,oops\n0.003,0.2\n')
+    proc = launch_node(spec(TRAJ, profile='csv', csv_path=str(csv)))
+    exits_with_error(proc, 'row 4')

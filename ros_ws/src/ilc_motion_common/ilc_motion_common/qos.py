@@ -5,7 +5,11 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
 from . import topics
 
 #: Per-sample lockstep traffic (state, command) and trial start: reliable, volatile.
-STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+#: The depth is the publisher's resend window: the lockstep pair never has more
+#: than one sample in flight, but the recorder (another process, which can be
+#: starved of CPU for 100+ ms on a loaded machine) must still get every sample,
+#: so a reliable writer keeps 2000 samples (2 s at 1 kHz) for it.
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
 

@@ -1,0 +1,259 @@
+#!/usr/bin/env python3
+"""Benchmarks of the lockstep loop (run on demand: ``make bench``; figures printed).
+
+1. bare rclpy ping-pong between two processes (EventsExecutor, sensor_msgs/JointState,
+   10,000 round trips): round trips/s — the ceiling for a lockstep step;
+2. the lockstep closed loop: slider_sim + pd_controller (started by the launcher) run
+   one 10 s trial at 1 kHz: wall time and steps/s (this process serves the reference
+   and a zero Δu, as trajectory_server and ilc_learner would);
+3. recording overhead: the same trial with the BagRecorder in this process;
+4. last line: ``lockstep/ping-pong ratio: X.XX`` (steps/s over round trips/s).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'scripts'))
+
+from ilc_motion.launcher import (DomainLease, NodeProcess, NodeSpec,  # noqa: E402
+                                 package_prefix, ros_environment, wait_until)
+
+
+# -- 1. ping-pong ------------------------------------------------------------------------
+
+def _pingpong_role(role: str, round_trips: int) -> None:
+    """Child process: ``pong`` echoes ``ping`` -> ``pong``; ``ping`` times the round trips
+    and prints ``round_trips_per_s <value>``."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    node = rclpy.create_node(f'bench_{role}')
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    if role == 'pong':
+        pub = node.create_publisher(JointState, 'pong', qos)
+        node.create_subscription(JointState, 'ping', pub.publish, qos)
+        try:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+        return
+    pub = node.create_publisher(JointState, 'ping', qos)
+    msg = JointState(name=['slider'], position=[0.0], velocity=[0.0], effort=[0.0])
+    state = {'count': 0, 't_end': 0.0}
+    done = threading.Event()
+
+    def on_pong(reply: JointState) -> None:
+        state['count'] += 1
+        if state['count'] >= round_trips:
+            state['t_end'] = time.perf_counter()
+            done.set()
+            return
+        msg.header.stamp.nanosec = state['count']
+        pub.publish(msg)
+
+    sub = node.create_subscription(JointState, 'pong', on_pong, qos)
+    deadline = time.monotonic() + 30.0
+    while (pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1) and \
+            time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    time.sleep(0.5)  # let the pong side's own discovery settle too
+    t0 = time.perf_counter()
+    pub.publish(msg)
+    while not done.is_set() and time.monotonic() < deadline + 60.0:
+        executor.spin_once(timeout_sec=0.5)
+    rate = state['count'] / (state['t_end'] - t0) if done.is_set() else 0.0
+    print(f'round_trips_per_s {rate:.1f}', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def bench_pingpong(domain_id: int, round_trips: int) -> float:
+    """Round trips/s between two processes."""
+    env = ros_environment(domain_id)
+    me = [sys.executable, str(Path(__file__).resolve())]
+    pong = subprocess.Popen(me + ['--role', 'pong'], env=env, start_new_session=True)
+    try:
+        out = subprocess.run(me + ['--role', 'ping', '--round-trips', str(round_trips)],
+                             env=env, capture_output=True, text=True, timeout=120)
+    finally:
+        pong.send_signal(2)
+        try:
+            pong.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            pong.kill()
+    for line in out.stdout.splitlines():
+        if line.startswith('round_trips_per_s'):
+            return float(line.split()[1])
+    raise RuntimeError(f'ping-pong failed:\n{out.stdout}\n{out.stderr}')
+
+
+# -- 2./3. lockstep trial ---------------------------------------------------------------------
+
+class _Bench:
+    """This process's side of the lockstep benchmark: reference, Δu, trial start."""
+
+    def __init__(self, domain_id: int, duration_s: float, dt: float) -> None:
+        import numpy as np
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from std_msgs.msg import Float64MultiArray, UInt32
+        from trajectory_msgs.msg import JointTrajectory
+
+        from ilc_motion.recorder import ExecutorThread, make_executor
+        from ilc_motion_common import qos, topics
+        from ilc_motion_common.array_codec import encode_feedforward, trial_index
+        from ilc_motion_common.messages import to_multiarray
+        from ilc_motion_common.reference_msg import reference_to_msg
+        from trajectory_server.profiles import printer_profile
+        self.np, self.rclpy = np, rclpy
+        self._encode_ff, self._to_multiarray = encode_feedforward, to_multiarray
+        self._uint32 = UInt32
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('bench_orchestrator', context=self.context)
+        ref = printer_profile(dt=dt, duration_s=duration_s)
+        self.n = ref.n
+        self.ref_pub = self.node.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
+        self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration))
+        self.ff_pub = self.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD,
+                                                 qos.LATCHED)
+        self.start_pub = self.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+        self.done: dict[int, float] = {}
+
+        def on_trial(msg: Float64MultiArray) -> None:
+            self.done[trial_index(msg.layout.dim[0].label)] = time.perf_counter()
+        self.node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, on_trial,
+                                      qos.LATCHED)
+        self.executor = make_executor(self.context)
+        self.executor.add_node(self.node)
+        self.spinner = ExecutorThread(self.executor).start()
+        self.recorder = None
+
+    def add_recorder(self) -> None:
+        from ilc_motion.recorder import BagRecorder
+        self.spinner.stop()
+        self.recorder = BagRecorder(context=self.context)
+        from ilc_motion.recorder import ExecutorThread, make_executor
+        self.executor = make_executor(self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.recorder)
+        self.spinner = ExecutorThread(self.executor).start()
+        wait_until(lambda: self.start_pub.get_subscription_count() >= 3, 30.0,
+                   what='recorder matched')
+
+    def trial(self, k: int, bag: Path | None = None) -> float:
+        """Run trial k (zero Δu); returns its wall time [s]."""
+        self.ff_pub.publish(self._to_multiarray(*self._encode_ff(k, self.np.zeros(self.n))))
+        time.sleep(0.3)  # Δu_k reaches pd_controller (latched) before the start
+        if bag is not None and self.recorder is not None:
+            self.recorder.start_bag(bag)
+        t0 = time.perf_counter()
+        self.start_pub.publish(self._uint32(data=k))
+        wait_until(lambda: k in self.done, 120.0, poll_s=0.001, what=f'trial data {k}')
+        wall = self.done[k] - t0
+        if self.recorder is not None and bag is not None:
+            wait_until(lambda: self.recorder.bag_count('slider/command') >= self.n, 30.0,
+                       what='recorder drained')
+            summary = self.recorder.close_bag()
+            print(f'  recorded: {summary.count("slider/state")} states, '
+                  f'{summary.count("slider/command")} commands')
+        return wall
+
+    def close(self) -> None:
+        self.spinner.stop()
+        if self.recorder is not None:
+            self.recorder.destroy_node()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
+                   repeats: int) -> dict[str, list[float]]:
+    """Wall times [s] of lockstep trials without and with the recorder."""
+    specs = [NodeSpec('slider_sim', 'slider_sim', 'slider_sim', params_files=[
+                 package_prefix('slider_sim') / 'share/slider_sim/config/slider_sim.yaml'],
+                 parameters={'dt_s': dt}),
+             NodeSpec('ilc_controller', 'pd_controller', 'pd_controller', params_files=[
+                 package_prefix('ilc_controller') / 'share/ilc_controller/config/'
+                 'pd_controller.yaml'])]
+    procs = [NodeProcess(spec, domain_id, work / 'logs').start() for spec in specs]
+    bench = None
+    try:
+        bench = _Bench(domain_id, duration_s, dt)
+        wait_until(lambda: bench.start_pub.get_subscription_count() >= 2
+                   and bench.ref_pub.get_subscription_count() >= 1, 60.0,
+                   what='slider_sim and pd_controller matched')
+        out: dict[str, list[float]] = {'plain': [], 'recorded': []}
+        k = 0
+        bench.trial(k)  # warm-up (first-state resend, caches)
+        for _ in range(repeats):
+            k += 1
+            out['plain'].append(bench.trial(k))
+        bench.add_recorder()
+        for _ in range(repeats):
+            k += 1
+            out['recorded'].append(bench.trial(k, bag=work / f'bag_{k:04d}'))
+        return out
+    finally:
+        if bench is not None:
+            bench.close()
+        for proc in procs:
+            proc.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--role', choices=['ping', 'pong'], help=argparse.SUPPRESS)
+    parser.add_argument('--round-trips', type=int, default=10_000,
+                        help='ping-pong round trips (default %(default)s)')
+    parser.add_argument('--duration', type=float, default=10.0,
+                        help='lockstep trial length [s] (default %(default)s)')
+    parser.add_argument('--repeats', type=int, default=2,
+                        help='timed trials per configuration (default %(default)s)')
+    args = parser.parse_args(argv)
+    if args.role:
+        _pingpong_role(args.role, args.round_trips)
+        return 0
+    dt = 1e-3
+    n = int(round(args.duration / dt))
+    print(f'machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, '
+          f'Python {platform.python_version()}, {platform.platform()}')
+    with DomainLease() as lease:
+        print(f'ROS_DOMAIN_ID {lease.domain_id}, localhost discovery')
+        rate = bench_pingpong(lease.domain_id, args.round_trips)
+        print(f'ping-pong (EventsExecutor, JointState, {args.round_trips} round trips): '
+              f'{rate:,.0f} round trips/s ({1e6 / rate:.0f} µs each)')
+        with tempfile.TemporaryDirectory(prefix='ilc_bench_') as tmp:
+            walls = bench_lockstep(lease.domain_id, Path(tmp), args.duration, dt, args.repeats)
+    plain, rec = min(walls['plain']), min(walls['recorded'])
+    steps = n / plain
+    print(f'lockstep trial ({args.duration:g} s at 1 kHz, N = {n}): wall '
+          + ', '.join(f'{w:.2f}' for w in walls['plain'])
+          + f' s -> best {plain:.2f} s, {steps:,.0f} steps/s')
+    print(f'with recorder: wall ' + ', '.join(f'{w:.2f}' for w in walls['recorded'])
+          + f' s -> best {rec:.2f} s, {n / rec:,.0f} steps/s, '
+          f'overhead {100 * (rec / plain - 1):+.0f} %')
+    print(f'lockstep/ping-pong ratio: {steps / rate:.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

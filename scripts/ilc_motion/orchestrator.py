@@ -1,0 +1,660 @@
+"""Run an ILC experiment: start the graph, run trials in lockstep, record, report.
+
+:class:`Orchestrator` leases a ROS domain, starts every node as its own process
+(package YAML ``<prefix>/share/<pkg>/config/<node>.yaml`` + the experiment's
+overrides), waits until the graph is ready (reference latched and received,
+feed-forward of the first trial received, plant and controller subscriptions
+matched), then runs trial 0 (PD only) and ILC iterations 1, 2, ... following the
+lockstep protocol of docs/ARCHITECTURE.md:
+
+for every trial k: start the bag ``bags/trial_<k>``, publish ``trial/start`` k,
+wait for ``ilc/trial_data`` k and ``ilc/feedforward`` k + 1, wait until the bag
+holds N + 1 states and N commands, close the bag, compute max|e|, RMS and
+ε = Σ|r − y| and print a progress line.
+
+Run folder ``runs/<YYYYmmdd-HHMMSS>_<name>/``: ``bags/``, ``params.yaml``,
+``summary.csv``, ``summary.json``, ``logs/`` (node logs), ``learner/`` (trial store).
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import platform
+import subprocess
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import yaml
+from rich.markup import escape
+
+from .launcher import (DomainLease, LaunchError, NodeProcess, NodeSpec, package_prefix,
+                       wait_until)
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_RUNS_DIR = REPO_ROOT / 'runs'
+
+#: (node name, package, executable) of the graph, in start order.
+GRAPH: tuple[tuple[str, str, str], ...] = (
+    ('trajectory_server', 'trajectory_server', 'trajectory_server'),
+    ('slider_sim', 'slider_sim', 'slider_sim'),
+    ('pd_controller', 'ilc_controller', 'pd_controller'),
+    ('ilc_learner', 'ilc_controller', 'ilc_learner'),
+)
+NODE_NAMES = tuple(name for name, _, _ in GRAPH)
+
+
+class ExperimentError(RuntimeError):
+    """The experiment failed (a node died or stalled, data was lost, bad config)."""
+
+
+# -- configuration ------------------------------------------------------------------------
+
+@dataclass
+class ExperimentConfig:
+    """Settings of an experiment (the experiment YAML, overridden by the CLI).
+
+    Attributes:
+        name: run name (folder suffix).
+        iterations: ILC iterations after trial 0 (trials 0 .. iterations).
+        tolerance_m: stop when max|e| <= tolerance [m] (0 = run every iteration).
+        pd_only: learner disabled (Δu = 0); only trial 0 unless iterations is given.
+        record: write one bag per trial.
+        ready_timeout_s: deadline for the graph to become ready [s].
+        trial_timeout_s: deadline for one trial's data and next feed-forward [s].
+        bag_drain_timeout_s: deadline for the recorder to hold the whole trial [s].
+        strict_bags: abort on a bag that lacks samples (default: warn, go on; the run
+            then ends with :attr:`Orchestrator.incomplete_bags` non-empty).
+        nodes: per-node parameter overrides, ``{node name: {param: value}}``.
+    """
+
+    name: str = 'experiment'
+    iterations: int = 30
+    tolerance_m: float = 0.0
+    pd_only: bool = False
+    record: bool = True
+    ready_timeout_s: float = 60.0
+    trial_timeout_s: float = 60.0
+    bag_drain_timeout_s: float = 10.0
+    strict_bags: bool = False
+    nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @classmethod
+    def from_yaml(cls, path: Path | str) -> 'ExperimentConfig':
+        """Read an experiment file; unknown keys or nodes raise ExperimentError."""
+        with open(path) as handle:
+            raw = yaml.safe_load(handle) or {}
+        if not isinstance(raw, dict):
+            raise ExperimentError(f'{path}: an experiment file is a mapping')
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ExperimentError(f'{path}: unknown keys {unknown} (known: {sorted(known)})')
+        config = cls(**raw)
+        config.nodes = {k: dict(v or {}) for k, v in (config.nodes or {}).items()}
+        bad = sorted(set(config.nodes) - set(NODE_NAMES))
+        if bad:
+            raise ExperimentError(f'{path}: unknown nodes {bad} (nodes: {list(NODE_NAMES)})')
+        config.validate()
+        return config
+
+    def validate(self) -> None:
+        if self.iterations < 0:
+            raise ExperimentError(f'iterations must be >= 0, got {self.iterations}')
+        if not (self.tolerance_m >= 0.0 and math.isfinite(self.tolerance_m)):
+            raise ExperimentError(f'tolerance_m must be finite and >= 0, got {self.tolerance_m}')
+        for name in ('ready_timeout_s', 'trial_timeout_s', 'bag_drain_timeout_s'):
+            if not getattr(self, name) > 0:
+                raise ExperimentError(f'{name} must be > 0')
+
+
+def load_node_defaults(node: str, package: str) -> dict[str, Any]:
+    """``ros__parameters`` of ``<prefix>/share/<package>/config/<node>.yaml``
+    (``/**`` and ``<node>`` sections merged), {} when the file does not exist."""
+    path = package_defaults_path(node, package)
+    if not path.is_file():
+        return {}
+    with open(path) as handle:
+        raw = yaml.safe_load(handle) or {}
+    params: dict[str, Any] = {}
+    for key in ('/**', node, f'/{node}'):
+        params.update((raw.get(key) or {}).get('ros__parameters') or {})
+    return params
+
+
+def package_defaults_path(node: str, package: str) -> Path:
+    return package_prefix(package) / 'share' / package / 'config' / f'{node}.yaml'
+
+
+# -- ROS side: a control node in the orchestrator's process --------------------------------
+
+class _Control:
+    """Publishes ``trial/start``; follows reference, trial data and feed-forward."""
+
+    def __init__(self, context: Any) -> None:
+        import rclpy
+        from std_msgs.msg import Float64MultiArray, UInt32
+        from trajectory_msgs.msg import JointTrajectory
+
+        from ilc_motion_common import qos, topics
+        self._uint32 = UInt32
+        self.node = rclpy.create_node('ilc_orchestrator', context=context)
+        self._cond = threading.Condition()
+        self.reference: Any = None          # ReferenceArrays
+        self.reference_error: str | None = None
+        self.trial_data: dict[int, dict[str, np.ndarray]] = {}
+        self.trial_data_time: dict[int, float] = {}
+        self.feedforward_tags: list[int] = []
+        self.start_pub = self.node.create_publisher(UInt32, topics.TRIAL_START,
+                                                    qos.BY_TOPIC[topics.TRIAL_START])
+        self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
+                                      qos.BY_TOPIC[topics.REFERENCE])
+        self.node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial,
+                                      qos.BY_TOPIC[topics.TRIAL_DATA])
+        self.node.create_subscription(Float64MultiArray, topics.FEEDFORWARD, self._on_ff,
+                                      qos.BY_TOPIC[topics.FEEDFORWARD])
+
+    def _on_reference(self, msg: Any) -> None:
+        from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+        try:
+            ref = reference_from_msg(msg)
+        except ReferenceMessageError as exc:
+            with self._cond:
+                self.reference_error = str(exc)
+            return
+        with self._cond:
+            self.reference = ref
+            self._cond.notify_all()
+
+    def _on_trial(self, msg: Any) -> None:
+        from ilc_motion_common.array_codec import CodecError, decode_trial
+        from ilc_motion_common.messages import from_multiarray
+        try:
+            dims, data = from_multiarray(msg)
+            k, signals = decode_trial(dims, np.array(data, copy=True))
+        except CodecError as exc:
+            self.node.get_logger().error(f'malformed trial data: {exc}')
+            return
+        with self._cond:
+            self.trial_data[k] = signals
+            self.trial_data_time[k] = time.monotonic()
+            self._cond.notify_all()
+
+    def _on_ff(self, msg: Any) -> None:
+        from ilc_motion_common.array_codec import CodecError, trial_index
+        try:
+            k = trial_index(msg.layout.dim[0].label)
+        except (CodecError, IndexError) as exc:
+            self.node.get_logger().error(f'malformed feed-forward: {exc}')
+            return
+        with self._cond:
+            self.feedforward_tags.append(k)
+            self._cond.notify_all()
+
+    def has_feedforward(self, k: int) -> bool:
+        with self._cond:
+            return k in self.feedforward_tags
+
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float,
+                 check: Callable[[], None] | None = None, poll_s: float = 0.05) -> bool:
+        """Wait until ``predicate()`` (under the lock); call ``check()`` every ``poll_s``
+        (raises to abort, e.g. a node died). Returns False on timeout."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while not predicate():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._cond.wait(min(poll_s, remaining))
+                if check is not None:
+                    self._cond.release()
+                    try:
+                        check()
+                    finally:
+                        self._cond.acquire()
+        return True
+
+    def node_names_on(self, topic: str, kind: str) -> set[str]:
+        """Names of the nodes publishing (``kind='pub'``) or subscribing to ``topic``."""
+        name = self.node.resolve_topic_name(topic)
+        infos = (self.node.get_publishers_info_by_topic(name) if kind == 'pub'
+                 else self.node.get_subscriptions_info_by_topic(name))
+        return {info.node_name for info in infos}
+
+    def publish_start(self, k: int) -> None:
+        self.start_pub.publish(self._uint32(data=int(k)))
+
+
+# -- results ------------------------------------------------------------------------------
+
+@dataclass
+class TrialResult:
+    """Figures of one trial: errors [m], wall time [s], recorded message counts."""
+
+    k: int
+    max_abs_error_m: float
+    rms_error_m: float
+    sum_abs_error_m: float
+    trial_wall_s: float
+    states_recorded: int | None
+    commands_recorded: int | None
+    bag_complete: bool | None = None
+
+    def row(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+SUMMARY_FIELDS = [f.name for f in dataclasses.fields(TrialResult)]
+
+
+def _metrics(r: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    try:
+        from ilc_controller.metrics import trial_metrics
+    except ImportError:  # the analysis maths is not built: same formulas
+        e = np.asarray(r) - np.asarray(y)
+        return float(np.max(np.abs(e))), float(np.sqrt(np.mean(e * e))), float(np.sum(np.abs(e)))
+    m = trial_metrics(r, y)
+    return m.max_abs_error_m, m.rms_error_m, m.sum_abs_error_m
+
+
+def _versions() -> dict[str, str]:
+    out = {'python': platform.python_version(), 'platform': platform.platform()}
+    for dist in ('ros-jazzy-rclpy', 'rclpy', 'numpy', 'scipy', 'rosbags', 'mcap',
+                 'mcap-ros2-support', 'rich', 'PyYAML'):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    out['rmw_implementation'] = os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)')
+    return out
+
+
+def _git() -> dict[str, Any]:
+    def git(*args: str) -> str:
+        return subprocess.run(['git', '-C', str(REPO_ROOT), *args], capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+    try:
+        return {'commit': git('rev-parse', 'HEAD') or None,
+                'dirty': bool(git('status', '--porcelain'))}
+    except (OSError, subprocess.SubprocessError):
+        return {'commit': None, 'dirty': None}
+
+
+def _tail(text: str, lines: int = 20) -> str:
+    return '\n'.join(text.rstrip().splitlines()[-lines:])
+
+
+# -- the orchestrator ---------------------------------------------------------------------
+
+class Orchestrator:
+    """Runs one experiment; use :meth:`run` (it cleans up in ``finally``).
+
+    Args:
+        config: the experiment.
+        run_dir: the run folder (created; default ``runs/<YYYYmmdd-HHMMSS>_<name>``).
+        domain_id: ROS_DOMAIN_ID to lease (default: any free one in 1..101).
+        console: rich Console for progress (default: a new one).
+        executor_kind: ``'events'`` or ``'single'`` for the recorder/control executor.
+    """
+
+    def __init__(self, config: ExperimentConfig, run_dir: Path | None = None,
+                 domain_id: int | None = None, console: Any = None,
+                 executor_kind: str = 'events') -> None:
+        from rich.console import Console
+        config.validate()
+        self.config = config
+        stamp = datetime.now().strftime('%Y%m%d-%H%M%S')
+        self.run_dir = Path(run_dir) if run_dir is not None else \
+            DEFAULT_RUNS_DIR / f'{stamp}_{config.name}'
+        self.console = console if console is not None else Console()
+        self.domain_id_request = domain_id
+        self.executor_kind = executor_kind
+        self.results: list[TrialResult] = []
+        self.n_samples: int | None = None   # N of the reference
+        self.incomplete_bags: list[str] = []  # one message per bag that lost samples
+        self.dt_s: float | None = None      # sample time [s]
+        self.processes: dict[str, NodeProcess] = {}
+        self.effective_params: dict[str, dict[str, Any]] = {}
+        self._context: Any = None
+        self._spinner: Any = None
+        self._recorder: Any = None
+        self._control: _Control | None = None
+        self._lease: DomainLease | None = None
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _node_specs(self) -> list[NodeSpec]:
+        specs = []
+        for name, package, executable in GRAPH:
+            overrides = dict(self.config.nodes.get(name, {}))
+            if name == 'ilc_learner':
+                overrides.setdefault('storage_dir', str((self.run_dir / 'learner').resolve()))
+                if self.config.pd_only:
+                    overrides['enabled'] = False
+            defaults_file = package_defaults_path(name, package)
+            params_files = [defaults_file] if defaults_file.is_file() else []
+            effective = load_node_defaults(name, package)
+            effective.update(overrides)
+            self.effective_params[name] = effective
+            specs.append(NodeSpec(package, executable, name, params_files=params_files,
+                                  parameters=overrides))
+        return specs
+
+    def _write_params(self) -> None:
+        doc = {
+            'experiment': dataclasses.asdict(self.config),
+            'nodes': self.effective_params,
+            'domain_id': self._lease.domain_id if self._lease else None,
+            'run_dir': str(self.run_dir.resolve()),
+            'started': datetime.now().isoformat(timespec='seconds'),
+            'host': platform.node(),
+            'cpus': os.cpu_count(),
+            'git': _git(),
+            'versions': _versions(),
+        }
+        with open(self.run_dir / 'params.yaml', 'w') as handle:
+            yaml.safe_dump(doc, handle, sort_keys=False)
+
+    def _start_ros(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        from .recorder import BagRecorder, ExecutorThread, make_executor
+        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ.pop('ROS_STATIC_PEERS', None)
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self._control = _Control(self._context)
+        executor = make_executor(self._context, self.executor_kind)
+        executor.add_node(self._control.node)
+        if self.config.record:
+            self._recorder = BagRecorder(context=self._context)
+            executor.add_node(self._recorder)
+        self._spinner = ExecutorThread(executor).start()
+
+    def _check_nodes(self) -> None:
+        """Raise ExperimentError when a node process has exited (with its log tail)."""
+        for name, proc in self.processes.items():
+            code = proc.poll()
+            if code is not None:
+                raise ExperimentError(
+                    f'node {name} exited with code {code}; last lines of {proc.log_path}:\n'
+                    + _tail(proc.log_text()))
+        if self._spinner is not None and self._spinner.error is not None:
+            raise ExperimentError(f'executor thread failed: {self._spinner.error!r}')
+
+    def _wait_ready(self) -> int:
+        """Wait for the graph; returns the first trial index (the first feed-forward tag)."""
+        control = self._control
+        assert control is not None
+        timeout = self.config.ready_timeout_s
+        deadline = time.monotonic() + timeout
+
+        def remaining() -> float:
+            return max(0.1, deadline - time.monotonic())
+
+        def stage(what: str, predicate: Callable[[], bool]) -> None:
+            if not control.wait_for(predicate, remaining(), check=self._check_nodes):
+                raise ExperimentError(
+                    f'graph not ready after {timeout:.0f} s: {what}\n' + self._log_tails())
+
+        stage('no reference received from trajectory_server',
+              lambda: control.reference is not None or control.reference_error is not None)
+        if control.reference_error:
+            raise ExperimentError(f'reference rejected: {control.reference_error}')
+        stage('no feed-forward received from ilc_learner',
+              lambda: bool(control.feedforward_tags))
+        first = min(control.feedforward_tags)
+        from ilc_motion_common import topics
+        needs = [
+            (topics.TRIAL_START, 'sub', {'slider_sim', 'pd_controller'}),
+            (topics.SLIDER_STATE, 'pub', {'slider_sim'}),
+            (topics.SLIDER_STATE, 'sub', {'pd_controller'}),
+            (topics.SLIDER_COMMAND, 'pub', {'pd_controller'}),
+            (topics.SLIDER_COMMAND, 'sub', {'slider_sim'}),
+            (topics.TRIAL_DATA, 'sub', {'ilc_learner'}),
+        ]
+        if self._recorder is not None:
+            needs += [(topics.SLIDER_STATE, 'sub', {self._recorder.get_name()}),
+                      (topics.SLIDER_COMMAND, 'sub', {self._recorder.get_name()})]
+
+        def matched() -> bool:
+            return all(nodes <= control.node_names_on(topic, kind) for topic, kind, nodes in needs)
+
+        def count_matched() -> bool:
+            # Our own publisher is matched with the plant and the controller (+ recorder).
+            want = 2 + (1 if self._recorder is not None else 0)
+            return control.start_pub.get_subscription_count() >= want
+
+        try:
+            wait_until(lambda: (self._check_nodes() or True) and matched() and count_matched(),
+                       remaining(), poll_s=0.02, what='plant and controller topics matched')
+        except TimeoutError as exc:
+            missing = [f'{kind} {topic}: {sorted(nodes - control.node_names_on(topic, kind))}'
+                       for topic, kind, nodes in needs
+                       if not nodes <= control.node_names_on(topic, kind)]
+            raise ExperimentError(f'{exc}; missing {missing}\n' + self._log_tails()) from None
+        return first
+
+    def _log_tails(self, lines: int = 8) -> str:
+        parts = []
+        for name, proc in self.processes.items():
+            state = 'running' if proc.is_running() else f'exited {proc.poll()}'
+            parts.append(f'--- {name} ({state}), {proc.log_path}:\n{_tail(proc.log_text(), lines)}')
+        return '\n'.join(parts)
+
+    # -- one trial ------------------------------------------------------------------------
+    def _run_trial(self, k: int) -> TrialResult:
+        from ilc_motion_common import topics
+        control = self._control
+        assert control is not None and control.reference is not None
+        n = control.reference.n
+        recorder = self._recorder
+        bag_path = self.run_dir / 'bags' / f'trial_{k:04d}'
+        ff_replayed = 0  # the latched Δu_k the recorder re-wrote at bag start
+        if recorder is not None:
+            recorder.start_bag(bag_path)
+            ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
+        summary = None
+        try:
+            t0 = time.monotonic()
+            control.publish_start(k)
+            timeout = self.config.trial_timeout_s
+            if not control.wait_for(lambda: k in control.trial_data, timeout,
+                                    check=self._check_nodes):
+                raise ExperimentError(f'trial {k}: no trial data after {timeout:.0f} s; '
+                                      + self._stall_report(k))
+            wall = control.trial_data_time[k] - t0
+            if not control.wait_for(lambda: (k + 1) in control.feedforward_tags, timeout,
+                                    check=self._check_nodes):
+                raise ExperimentError(f'trial {k}: ilc_learner published no feed-forward '
+                                      f'{k + 1} within {timeout:.0f} s\n'
+                                      + self._log_tails())
+            if recorder is not None:
+                def complete() -> bool:
+                    return (recorder.bag_distinct_stamps(topics.SLIDER_STATE) >= n + 1
+                            and recorder.bag_count(topics.SLIDER_COMMAND) >= n
+                            and recorder.bag_count(topics.TRIAL_DATA) >= 1
+                            and recorder.bag_count(topics.FEEDFORWARD) >= ff_replayed + 1)
+                try:
+                    wait_until(complete, self.config.bag_drain_timeout_s, poll_s=0.005,
+                               what='the recorder to hold the whole trial')
+                except TimeoutError:
+                    pass  # reported by the count check below
+        finally:
+            if recorder is not None:
+                summary = recorder.close_bag()
+        signals = control.trial_data[k]
+        r, y = signals['r'], signals['y']
+        if r.size != n:
+            raise ExperimentError(f'trial {k}: trial data has {r.size} samples, reference {n}')
+        figures = _metrics(r, y)
+        states = commands = None
+        if summary is not None:
+            states = summary.count(topics.SLIDER_STATE)
+            commands = summary.count(topics.SLIDER_COMMAND)
+            distinct = summary.distinct_stamps.get(recorder.resolve_topic_name(
+                topics.SLIDER_STATE), 0)
+            problems = list(summary.errors)
+            if distinct != n + 1:
+                problems.append(f'{distinct} distinct states recorded, expected N + 1 = {n + 1}')
+            if commands != n:
+                problems.append(f'{commands} commands recorded, expected N = {n}')
+            if problems:
+                message = f'trial {k}: bag {bag_path} is incomplete: ' + '; '.join(problems)
+                if self.config.strict_bags:
+                    raise ExperimentError(message)
+                self.incomplete_bags.append(message)
+                self.console.print(f'[red]{escape(message)}[/] (the trial itself is fine: its '
+                                   'figures come from the controller\'s trial data)')
+            if states > distinct:
+                self.console.print(f'[yellow]trial {k}: {states - distinct} resent state(s) '
+                                   'recorded twice[/]')
+        complete = None if summary is None else (distinct == n + 1 and commands == n
+                                                  and not summary.errors)
+        return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
+                           commands_recorded=commands, bag_complete=complete)
+
+    def _stall_report(self, k: int) -> str:
+        """Which node died or stalled in trial k, with the tails of the logs."""
+        from ilc_motion_common import topics
+        dead = [name for name, p in self.processes.items() if not p.is_running()]
+        lines = []
+        if dead:
+            lines.append(f'dead nodes: {dead}')
+        if self._recorder is not None:
+            s = self._recorder.bag_count(topics.SLIDER_STATE)
+            c = self._recorder.bag_count(topics.SLIDER_COMMAND)
+            n = self._control.reference.n if self._control and self._control.reference else '?'
+            if s == 0:
+                lines.append('slider_sim published no state (stalled before state 0)')
+            elif c < s - 1 or c == 0:
+                lines.append(f'pd_controller stalled: {c} commands for {s} states')
+            elif c < (n if isinstance(n, int) else c + 1):
+                lines.append(f'slider_sim stalled after {s} states / {c} commands of N = {n}')
+            else:
+                lines.append(f'all {c} commands sent; pd_controller did not publish trial data')
+        return '\n'.join(lines) + '\n' + self._log_tails(15)
+
+    # -- outputs --------------------------------------------------------------------------
+    def _write_summary(self) -> None:
+        rows = [r.row() for r in self.results]
+        with open(self.run_dir / 'summary.csv', 'w', newline='') as handle:
+            writer = csv.DictWriter(handle, fieldnames=SUMMARY_FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+        doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
+               'trials': rows}
+        with open(self.run_dir / 'summary.json', 'w') as handle:
+            json.dump(doc, handle, indent=2)
+
+    def _progress(self, res: TrialResult, first: bool) -> None:
+        if first:
+            self.console.print(escape(f'{"k":>3} {"max|e| [m]":>11} {"RMS [m]":>11} '
+                                      f'{"eps=sum|e| [m]":>14} {"wall [s]":>8} '
+                                      f'{"states":>7} {"cmds":>6}'), style='bold')
+        rec = '' if res.states_recorded is None else \
+            f' {res.states_recorded:>7d} {res.commands_recorded:>6d}'
+        self.console.print(f'{res.k:>3d} {res.max_abs_error_m:>11.3e} {res.rms_error_m:>11.3e} '
+                           f'{res.sum_abs_error_m:>14.4e} {res.trial_wall_s:>8.2f}{rec}')
+
+    # -- main entry -----------------------------------------------------------------------
+    def run(self) -> list[TrialResult]:
+        """Run the experiment. Raises ExperimentError (or KeyboardInterrupt); every node
+        is stopped and every bag closed in any case."""
+        cfg = self.config
+        t_setup = time.monotonic()
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            (self.run_dir / 'logs').mkdir(exist_ok=True)
+            self._lease = DomainLease(self.domain_id_request)
+            domain_id = self._lease.domain_id
+            specs = self._node_specs()
+            self._write_params()
+            self.console.print(f'run folder [bold]{self.run_dir}[/] (ROS_DOMAIN_ID {domain_id})')
+            for spec in specs:
+                self.processes[spec.name] = NodeProcess(spec, domain_id,
+                                                        self.run_dir / 'logs').start()
+            self._start_ros(domain_id)
+            first = self._wait_ready()
+            ref = self._control.reference
+            self.n_samples, self.dt_s = ref.n, ref.dt
+            self.console.print(
+                f'graph ready in {time.monotonic() - t_setup:.1f} s: N = {ref.n} samples, '
+                f'dt = {ref.dt * 1e3:g} ms, first trial {first}'
+                + (' (resumed)' if first else ''))
+            last = cfg.iterations  # trials 0 .. iterations (a resumed run ends there too)
+            for k in range(first, last + 1):
+                res = self._run_trial(k)
+                self.results.append(res)
+                self._write_summary()
+                self._progress(res, first=(k == first))
+                if cfg.tolerance_m > 0 and res.max_abs_error_m <= cfg.tolerance_m:
+                    self.console.print(f'[green]max|e| {res.max_abs_error_m:.3e} m <= tolerance '
+                                       f'{cfg.tolerance_m:.3e} m after trial {k}[/]')
+                    break
+            return self.results
+        except LaunchError as exc:
+            raise ExperimentError(str(exc)) from exc
+        finally:
+            self.shutdown()
+            if self.results:
+                self._write_summary()
+
+    def shutdown(self) -> None:
+        """Close the bag, stop every node (SIGINT first), tear ROS down, release the domain."""
+        if self._recorder is not None:
+            try:
+                self._recorder.close_bag()
+            except Exception as exc:  # never mask the original error
+                self.console.print(f'[red]closing the bag failed: {exc!r}[/]')
+        stoppers = [threading.Thread(target=p.stop, kwargs={'timeout_s': 5.0})
+                    for p in self.processes.values()]
+        for t in stoppers:
+            t.start()
+        for t in stoppers:
+            t.join()
+        if self._spinner is not None:
+            self._spinner.stop()
+            self._spinner = None
+        for node in ([self._recorder] if self._recorder is not None else []) + \
+                ([self._control.node] if self._control is not None else []):
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        self._recorder = None
+        self._control = None
+        if self._context is not None:
+            import rclpy
+            rclpy.try_shutdown(context=self._context)
+            self._context = None
+        if self._lease is not None:
+            self._lease.release()
+            self._lease = None
+
+
+def config_with_overrides(base: ExperimentConfig, **changes: Any) -> ExperimentConfig:
+    """A copy of ``base`` with the non-None ``changes`` applied."""
+    values = {k: v for k, v in changes.items() if v is not None}
+    return dataclasses.replace(base, **values)
+
+
+def merge_node_overrides(config: ExperimentConfig,
+                         extra: Mapping[str, Mapping[str, Any]]) -> ExperimentConfig:
+    """``config`` with ``extra`` node overrides merged in (extra wins)."""
+    nodes = {k: dict(v) for k, v in config.nodes.items()}
+    for node, params in extra.items():
+        if node not in NODE_NAMES:
+            raise ExperimentError(f'unknown node {node!r} (nodes: {list(NODE_NAMES)})')
+        nodes.setdefault(node, {}).update(params)
+    return dataclasses.replace(config, nodes=nodes)

@@ -1,0 +1,342 @@
+"""Record the ilc-motion topics to rosbag2 MCAP bags, one bag per trial.
+
+:class:`BagRecorder` is an rclpy node that lives in the orchestrator's process
+(spun by an executor thread, see :class:`ExecutorThread`). It subscribes with
+``raw=True`` to every topic of the graph and writes the serialized CDR bytes
+unchanged with ``rosbags.rosbag2.Writer(version=9, storage_plugin=MCAP)``; the
+message definitions are embedded as ``ros2msg`` schemas (rosbags typestore
+``ROS2_JAZZY``), so Foxglove, PlotJuggler, ``ros2 bag info``, rosbags' AnyReader
+and ``mcap`` + ``mcap-ros2-support`` read the bags.
+
+- Timestamps are receive times [ns since the epoch] taken in the callback.
+- Latched topics that are re-sent by nobody during a trial (reference,
+  feed-forward) are re-written at each :meth:`BagRecorder.start_bag` with the
+  last message received earlier, so every trial's bag holds them.
+- Per bag, the recorder counts messages per topic and, for stamped topics
+  (state, command), the distinct header stamps, so the orchestrator can check
+  that a bag holds exactly N + 1 states and N commands.
+- The stream subscriptions use a deep reader history (``stream_depth``): the DDS
+  receive thread queues messages while the executor thread catches up, so a
+  busy machine delays the recording but loses nothing.
+"""
+from __future__ import annotations
+
+import struct
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ilc_motion_common import qos as ilc_qos
+from ilc_motion_common import topics
+
+__all__ = ['TopicSpec', 'DEFAULT_TOPICS', 'BagSummary', 'BagRecorder', 'ExecutorThread',
+           'make_executor']
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One recorded topic.
+
+    Attributes:
+        name: topic name, relative (resolved in the recorder's namespace).
+        msgtype: ROS 2 type name, e.g. ``'sensor_msgs/msg/JointState'``.
+        qos: the topic's QoS (reliability, durability and depth of the contract).
+        replay_at_bag_start: re-write the last message received before a bag
+            starts at the start of that bag (latched once-per-trial topics).
+        stamped: the message starts with a ``std_msgs/Header``; count distinct stamps.
+    """
+
+    name: str
+    msgtype: str
+    qos: QoSProfile
+    replay_at_bag_start: bool = False
+    stamped: bool = False
+
+
+#: The graph's topics (docs/ARCHITECTURE.md, "Topics"). ``clock`` is left out: it
+#: repeats the state stamps at 1 kHz; add ``TopicSpec(topics.CLOCK, ...)`` to record it.
+DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
+    TopicSpec(topics.TRIAL_START, 'std_msgs/msg/UInt32', ilc_qos.BY_TOPIC[topics.TRIAL_START]),
+    TopicSpec(topics.REFERENCE, 'trajectory_msgs/msg/JointTrajectory',
+              ilc_qos.BY_TOPIC[topics.REFERENCE], replay_at_bag_start=True),
+    TopicSpec(topics.SLIDER_STATE, 'sensor_msgs/msg/JointState',
+              ilc_qos.BY_TOPIC[topics.SLIDER_STATE], stamped=True),
+    TopicSpec(topics.SLIDER_COMMAND, 'sensor_msgs/msg/JointState',
+              ilc_qos.BY_TOPIC[topics.SLIDER_COMMAND], stamped=True),
+    TopicSpec(topics.TRIAL_DATA, 'std_msgs/msg/Float64MultiArray',
+              ilc_qos.BY_TOPIC[topics.TRIAL_DATA]),
+    TopicSpec(topics.FEEDFORWARD, 'std_msgs/msg/Float64MultiArray',
+              ilc_qos.BY_TOPIC[topics.FEEDFORWARD], replay_at_bag_start=True),
+)
+
+_STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header
+
+
+def _ros_type(msgtype: str) -> Any:
+    """The rclpy message class of ``'pkg/msg/Type'``."""
+    import importlib
+    pkg, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def _bag_qos(profile: QoSProfile) -> Any:
+    """rosbags ``Qos`` (offered QoS in metadata.yaml) of an rclpy profile."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    history = (QosHistory.KEEP_ALL if profile.history == HistoryPolicy.KEEP_ALL
+               else QosHistory.KEEP_LAST)
+    reliability = (QosReliability.RELIABLE if profile.reliability == ReliabilityPolicy.RELIABLE
+                   else QosReliability.BEST_EFFORT)
+    durability = (QosDurability.TRANSIENT_LOCAL
+                  if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                  else QosDurability.VOLATILE)
+    zero = QosTime(sec=0, nsec=0)
+    return Qos(history=history, depth=int(profile.depth), reliability=reliability,
+               durability=durability, deadline=zero, lifespan=zero,
+               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=zero,
+               avoid_ros_namespace_conventions=False)
+
+
+@dataclass
+class BagSummary:
+    """What one closed bag holds.
+
+    Attributes:
+        path: the bag directory (``metadata.yaml`` + ``*.mcap``).
+        counts: messages written per topic (as named in the bag, e.g. ``/slider/state``).
+        distinct_stamps: distinct header stamps per stamped topic.
+        duplicate_stamps: messages per stamped topic whose stamp was already written
+            (e.g. a state 0 the plant resent).
+        start_ns, end_ns: receive time of the first and last message [ns].
+        errors: write errors (the recorder keeps going and reports them here).
+    """
+
+    path: Path
+    counts: dict[str, int] = field(default_factory=dict)
+    distinct_stamps: dict[str, int] = field(default_factory=dict)
+    duplicate_stamps: dict[str, int] = field(default_factory=dict)
+    start_ns: int = 0
+    end_ns: int = 0
+    errors: list[str] = field(default_factory=list)
+
+    def count(self, topic: str) -> int:
+        """Messages of ``topic`` (with or without the leading slash)."""
+        return self.counts.get(topic if topic.startswith('/') else '/' + topic, 0)
+
+
+class _OpenBag:
+    """The writer and the bookkeeping of the bag being written."""
+
+    def __init__(self, path: Path, specs: Sequence[tuple[TopicSpec, str]]) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.path = path
+        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.connections: dict[str, Any] = {}
+        self.summary = BagSummary(path=path)
+        self.stamps: dict[str, set[tuple[int, int]]] = {}
+        for spec, resolved in specs:
+            self.connections[resolved] = self.writer.add_connection(
+                resolved, spec.msgtype, typestore=typestore,
+                offered_qos_profiles=[_bag_qos(spec.qos)])
+            self.summary.counts[resolved] = 0
+            if spec.stamped:
+                self.stamps[resolved] = set()
+                self.summary.duplicate_stamps[resolved] = 0
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        self.writer.write(self.connections[topic], stamp_ns, data)
+        summary = self.summary
+        summary.counts[topic] += 1
+        if not summary.start_ns:
+            summary.start_ns = stamp_ns
+        summary.end_ns = max(summary.end_ns, stamp_ns)
+        seen = self.stamps.get(topic)
+        if seen is not None and len(data) >= 12:
+            stamp = _STAMP.unpack_from(data, 4)
+            if stamp in seen:
+                summary.duplicate_stamps[topic] += 1
+            else:
+                seen.add(stamp)
+
+    def close(self) -> BagSummary:
+        self.writer.close()
+        self.summary.distinct_stamps = {t: len(s) for t, s in self.stamps.items()}
+        return self.summary
+
+
+class BagRecorder(Node):
+    """rclpy node that records the graph's topics, one bag per trial.
+
+    Args:
+        topics: what to record (default: :data:`DEFAULT_TOPICS`).
+        node_name: name of the recorder node.
+        stream_depth: reader history depth of volatile stream topics; make it at
+            least N + 1 so a slow executor never overflows it (default 20,000).
+        **node_kwargs: passed to ``rclpy.node.Node`` (e.g. ``context``, ``namespace``).
+    """
+
+    def __init__(self, topics: Iterable[TopicSpec] = DEFAULT_TOPICS,
+                 node_name: str = 'ilc_recorder', stream_depth: int = 20_000,
+                 **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self._lock = threading.Lock()
+        self._bag: _OpenBag | None = None
+        self._specs: list[tuple[TopicSpec, str]] = []
+        self._latched: dict[str, bytes] = {}
+        self._received: dict[str, int] = {}
+        for spec in topics:
+            profile = spec.qos
+            if profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+                profile = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                                     depth=max(int(profile.depth), stream_depth),
+                                     reliability=profile.reliability,
+                                     durability=profile.durability)
+            sub = self.create_subscription(_ros_type(spec.msgtype), spec.name,
+                                           self._callback_for(spec), profile, raw=True)
+            self._specs.append((spec, sub.topic_name))
+            self._received[sub.topic_name] = 0
+
+    # -- callbacks (executor thread) -------------------------------------------------
+    def _callback_for(self, spec: TopicSpec) -> Callable[[bytes], None]:
+        # The resolved name is only known once the subscription exists: look it up lazily.
+        holder: dict[str, str] = {}
+
+        def callback(data: bytes) -> None:
+            now = time.time_ns()
+            topic = holder.get('topic')
+            if topic is None:
+                topic = holder['topic'] = next(
+                    name for s, name in self._specs if s is spec)
+            with self._lock:
+                self._received[topic] += 1
+                if spec.replay_at_bag_start:
+                    self._latched[topic] = bytes(data)
+                bag = self._bag
+                if bag is not None:
+                    try:
+                        bag.write(topic, now, data)
+                    except Exception as exc:  # keep recording; report at close
+                        bag.summary.errors.append(f'{topic}: {exc!r}')
+        return callback
+
+    # -- bag control (any thread) ------------------------------------------------------
+    @property
+    def topic_names(self) -> list[str]:
+        """Resolved names of the recorded topics."""
+        return [name for _, name in self._specs]
+
+    def start_bag(self, path: Path | str) -> None:
+        """Open a new bag at ``path`` (must not exist) and write the last latched
+        messages received before (reference, feed-forward) into it.
+
+        Raises:
+            RuntimeError: a bag is already open.
+            rosbags.rosbag2.WriterError: ``path`` exists.
+        """
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with self._lock:
+            if self._bag is not None:
+                raise RuntimeError(f'a bag is already open: {self._bag.path}')
+            bag = _OpenBag(path, self._specs)
+            now = time.time_ns()
+            for topic, data in self._latched.items():
+                bag.write(topic, now, data)
+            self._bag = bag
+
+    def close_bag(self) -> BagSummary | None:
+        """Close the open bag (writes the MCAP index and ``metadata.yaml``).
+
+        Returns:
+            the bag's summary, or None when no bag was open.
+        """
+        with self._lock:
+            bag, self._bag = self._bag, None
+        return None if bag is None else bag.close()
+
+    @property
+    def is_recording(self) -> bool:
+        return self._bag is not None
+
+    def bag_count(self, topic: str) -> int:
+        """Messages of ``topic`` written to the open bag so far (0 when none is open)."""
+        name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
+        with self._lock:
+            bag = self._bag
+            return 0 if bag is None else bag.summary.counts.get(name, 0)
+
+    def bag_distinct_stamps(self, topic: str) -> int:
+        """Distinct header stamps of a stamped ``topic`` in the open bag."""
+        name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
+        with self._lock:
+            bag = self._bag
+            return 0 if bag is None else len(bag.stamps.get(name, ()))
+
+    def received(self, topic: str) -> int:
+        """Messages of ``topic`` received since the recorder started (in or out of bags)."""
+        name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
+        with self._lock:
+            return self._received.get(name, 0)
+
+    def destroy_node(self) -> None:
+        """Close any open bag, then destroy the node."""
+        self.close_bag()
+        super().destroy_node()
+
+
+def make_executor(context: Any, kind: str = 'events') -> Any:
+    """An executor for ``context``: ``'events'`` (rclpy.experimental.EventsExecutor,
+    the fastest here) or ``'single'`` (SingleThreadedExecutor)."""
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:  # pragma: no cover - older rclpy
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
+class ExecutorThread:
+    """Spin an executor in a daemon thread with ``spin_once(timeout)`` until
+    :meth:`stop`. (``EventsExecutor.shutdown()`` from another thread while it is
+    in ``spin()`` can hang here; a stop flag plus join does not.)
+
+    Args:
+        executor: the executor, nodes already added.
+        period_s: spin_once timeout [s], i.e. the stop latency.
+    """
+
+    def __init__(self, executor: Any, period_s: float = 0.05) -> None:
+        self.executor = executor
+        self._period_s = period_s
+        self._stop = threading.Event()
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name='ros-executor', daemon=True)
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self.executor.spin_once(timeout_sec=self._period_s)
+        except BaseException as exc:  # surfaced by the owner through .error
+            if not self._stop.is_set():
+                self.error = exc
+
+    def start(self) -> 'ExecutorThread':
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop spinning, join the thread, shut the executor down."""
+        self._stop.set()
+        self._thread.join(timeout=timeout_s)
+        if not self._thread.is_alive():
+            self.executor.shutdown(timeout_sec=timeout_s)

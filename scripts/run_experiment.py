@@ -1,0 +1,132 @@
+#!/usr/bin/env python3
+"""Run an iterative-learning-control experiment on the simulated slider.
+
+Starts trajectory_server, slider_sim, pd_controller and ilc_learner as separate
+processes in a private ROS domain (localhost discovery only), runs trial 0 (PD
+only) and ILC iterations in lockstep, records one rosbag2/MCAP bag per trial and
+writes runs/<YYYYmmdd-HHMMSS>_<name>/ with bags/, params.yaml, summary.csv,
+summary.json, logs/ and learner/.
+
+Exit codes: 0 done, 1 failed (a node died or stalled), 2 bad configuration,
+3 done but a bag lost samples, 130 interrupted.
+
+Examples:
+  scripts/ros_env.sh python scripts/run_experiment.py                # the paper's experiment
+  make run ARGS="--iterations 10 --tolerance 1e-5"
+  make run ARGS="--pd-only --name baseline"
+  make run ARGS="--set slider_sim.noise_std_m=1e-6 --set ilc_learner.q_cutoff_hz=100.0"
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from ilc_motion.orchestrator import (ExperimentConfig, ExperimentError,  # noqa: E402
+                                     Orchestrator, config_with_overrides,
+                                     merge_node_overrides)
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent / 'config' / 'default_experiment.yaml'
+
+
+def _parse_set(items: list[str]) -> dict[str, dict]:
+    """``node.param=value`` (value parsed as YAML: 1.0 float, 1 int, true bool)."""
+    out: dict[str, dict] = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        node, dot, param = key.partition('.')
+        if not sep or not dot or not node or not param:
+            raise argparse.ArgumentTypeError(f'--set needs node.param=value, got {item!r}')
+        out.setdefault(node, {})[param] = yaml.safe_load(value)
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='run_experiment.py', description=__doc__.split('\n\n')[0],
+        epilog='\n\n'.join(__doc__.split('\n\n')[1:]),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--config', type=Path, default=DEFAULT_CONFIG, metavar='YAML',
+                        help='experiment file: per-node parameter overrides under "nodes:", '
+                             'and iterations / tolerance_m / timeouts (default: %(default)s)')
+    parser.add_argument('--iterations', type=int, default=None, metavar='K',
+                        help='ILC iterations after trial 0 (default: from the config, 30; '
+                             '0 with --pd-only)')
+    parser.add_argument('--tolerance', type=float, default=None, metavar='M',
+                        help='stop when max|e| <= M metres (default: config, 0 = run all)')
+    parser.add_argument('--pd-only', action='store_true',
+                        help='disable learning (Δu = 0): PD feedback only')
+    parser.add_argument('--name', default=None, help='run name (folder suffix; default: config)')
+    parser.add_argument('--run-dir', type=Path, default=None, metavar='DIR',
+                        help='run folder (default: runs/<YYYYmmdd-HHMMSS>_<name>)')
+    parser.add_argument('--domain-id', type=int, default=None, metavar='ID',
+                        help='ROS_DOMAIN_ID to use, 1..101 (default: any free one)')
+    parser.add_argument('--no-record', action='store_true', help='do not write bags')
+    parser.add_argument('--strict-bags', action='store_true',
+                        help='abort at the first bag that lacks samples (default: warn, '
+                             'finish the experiment, exit code 3)')
+    parser.add_argument('--trial-timeout', type=float, default=None, metavar='S',
+                        help='deadline for one trial in seconds (default: config, 60)')
+    parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                        help='override one node parameter (repeatable), e.g. '
+                             'slider_sim.noise_std_m=1e-6')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from rich.console import Console
+    console = Console(highlight=False)
+    try:
+        config = ExperimentConfig.from_yaml(args.config)
+        iterations = args.iterations
+        if iterations is None and args.pd_only:
+            iterations = 0
+        config = config_with_overrides(
+            config, iterations=iterations, tolerance_m=args.tolerance, name=args.name,
+            trial_timeout_s=args.trial_timeout, pd_only=True if args.pd_only else None,
+            record=False if args.no_record else None,
+            strict_bags=True if args.strict_bags else None)
+        config = merge_node_overrides(config, _parse_set(args.set))
+        config.validate()
+    except (OSError, yaml.YAMLError, ExperimentError, TypeError,
+            argparse.ArgumentTypeError) as exc:
+        console.print(f'[red]configuration error:[/] {exc}')
+        return 2
+
+    def on_sigterm(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(f'signal {signum}')
+    signal.signal(signal.SIGTERM, on_sigterm)
+    signal.signal(signal.SIGINT, on_sigterm)
+
+    orchestrator = Orchestrator(config, run_dir=args.run_dir, domain_id=args.domain_id,
+                                console=console)
+    try:
+        results = orchestrator.run()
+    except KeyboardInterrupt:
+        console.print(f'[yellow]interrupted: nodes stopped, bags closed; partial results in '
+                      f'{orchestrator.run_dir}[/]')
+        return 130
+    except ExperimentError as exc:
+        console.print(f'[red]experiment failed:[/] {exc}')
+        console.print(f'logs: {orchestrator.run_dir / "logs"}')
+        return 1
+    first, last = results[0], results[-1]
+    if orchestrator.incomplete_bags:
+        console.print(f'[red]{len(orchestrator.incomplete_bags)} bag(s) lost samples[/] (the '
+                      'recorder was starved of CPU longer than the writers\' history lasts):\n'
+                      + '\n'.join(orchestrator.incomplete_bags))
+        return 3
+    console.print(f'[bold green]done[/]: {len(results)} trials, max|e| '
+                  f'{first.max_abs_error_m:.3e} m (trial {first.k}) -> '
+                  f'{last.max_abs_error_m:.3e} m (trial {last.k}); {orchestrator.run_dir}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,146 @@
+"""End-to-end: a short orchestrated experiment, checked with an independent bag reader.
+
+The experiment runs through the CLI (scripts/run_experiment.py) in its own process;
+the bags are read with ``mcap`` + ``mcap_ros2`` (not scripts/ilc_motion/bags.py),
+so the recorder, the orchestrator's figures and the bag format are checked
+independently of the project's reader.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+ITERATIONS = 3
+DURATION_S = 2.0
+DT_S = 1e-3
+N = int(round(DURATION_S / DT_S))
+
+
+@pytest.fixture(scope='module')
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Run a 2 s, 3-iteration experiment once for every test of this module."""
+    base = tmp_path_factory.mktemp('experiment')
+    config = {
+        'name': 'it', 'iterations': ITERATIONS, 'tolerance_m': 0.0,
+        'trial_timeout_s': 30.0, 'ready_timeout_s': 30.0,
+        'nodes': {
+            'trajectory_server': {'profile': 'printer', 'dt_s': DT_S, 'duration_s': DURATION_S},
+            'slider_sim': {'dt_s': DT_S, 'disturbance_force_n': 2.0,
+                           'disturbance_start_s': 1.5},
+        },
+    }
+    config_path = base / 'experiment.yaml'
+    config_path.write_text(yaml.safe_dump(config))
+    run = base / 'run'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.pop('ROS_STATIC_PEERS', None)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), '--config',
+         str(config_path), '--run-dir', str(run)],
+        env=env, capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, f'experiment failed:\n{proc.stdout}\n{proc.stderr}'
+    return run
+
+
+def _decoded(mcap_path: Path, topic: str) -> list:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(mcap_path, 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        return [decoded for _s, _c, _m, decoded in reader.iter_decoded_messages(topics=[topic])]
+
+
+def _mcap_file(bag: Path) -> Path:
+    files = sorted(bag.glob('*.mcap'))
+    assert len(files) == 1, f'{bag}: expected one .mcap, got {files}'
+    return files[0]
+
+
+def _error_from_mcap(mcap_path: Path) -> np.ndarray:
+    """e = r − y over the N samples, from the standard messages alone."""
+    refs = _decoded(mcap_path, '/reference')
+    assert refs, 'no reference in the bag'
+    points = refs[-1].points
+    r = np.array([p.positions[0] for p in points])
+    tfs = np.array([p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in points])
+    dt_ns = int(tfs[1] - tfs[0])
+    y = np.full(r.size, np.nan)
+    for state in _decoded(mcap_path, '/slider/state'):
+        stamp = state.header.stamp.sec * 10**9 + state.header.stamp.nanosec
+        n, rem = divmod(stamp, dt_ns)
+        assert rem == 0, f'state stamp {stamp} ns is not a multiple of dt'
+        if n < r.size:
+            y[n] = state.position[0]
+    assert not np.isnan(y).any(), 'a sample has no state'
+    return r - y
+
+
+def test_run_folder_and_params(run_dir: Path) -> None:
+    for name in ('params.yaml', 'summary.csv', 'summary.json', 'logs', 'learner', 'bags'):
+        assert (run_dir / name).exists(), name
+    params = yaml.safe_load((run_dir / 'params.yaml').read_text())
+    assert set(params['nodes']) == {'trajectory_server', 'slider_sim', 'pd_controller',
+                                    'ilc_learner'}
+    assert params['nodes']['trajectory_server']['duration_s'] == DURATION_S
+    assert params['experiment']['iterations'] == ITERATIONS
+    assert 'commit' in params['git'] and params['versions']['python']
+    assert sorted(p.name for p in (run_dir / 'learner').glob('trial_*.npz')) == \
+        [f'trial_{k:04d}.npz' for k in range(ITERATIONS + 1)]
+
+
+def test_bags_hold_every_sample_and_match_the_summary(run_dir: Path) -> None:
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    trials = summary['trials']
+    assert [t['k'] for t in trials] == list(range(ITERATIONS + 1))
+    assert summary['n_samples'] == N
+    for row in trials:
+        mcap_path = _mcap_file(run_dir / 'bags' / f'trial_{row["k"]:04d}')
+        states = _decoded(mcap_path, '/slider/state')
+        commands = _decoded(mcap_path, '/slider/command')
+        stamps = {s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states}
+        assert len(stamps) == N + 1, 'every state n = 0..N, none lost'
+        # the plant may resend state 0 (discovery race): that copy is recorded too
+        assert len(states) == row['states_recorded']
+        assert len(states) in (N + 1, N + 2)
+        assert len(commands) == N == row['commands_recorded']
+        assert [m.data for m in _decoded(mcap_path, '/trial/start')] == [row['k']]
+        ff_tags = {m.layout.dim[0].label for m in _decoded(mcap_path, '/ilc/feedforward')}
+        assert {f'trial={row["k"]}', f'trial={row["k"] + 1}'} <= ff_tags
+        e = _error_from_mcap(mcap_path)
+        np.testing.assert_allclose(np.max(np.abs(e)), row['max_abs_error_m'], rtol=1e-9)
+        np.testing.assert_allclose(np.sqrt(np.mean(e * e)), row['rms_error_m'], rtol=1e-9)
+        np.testing.assert_allclose(np.sum(np.abs(e)), row['sum_abs_error_m'], rtol=1e-9)
+    assert trials[-1]['max_abs_error_m'] < trials[0]['max_abs_error_m']
+    assert trials[-1]['sum_abs_error_m'] < trials[0]['sum_abs_error_m']
+
+
+def test_rosbag2_metadata_names_mcap_and_ros2msg_schemas(run_dir: Path) -> None:
+    from mcap.reader import make_reader
+    bag = run_dir / 'bags' / 'trial_0000'
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['storage_identifier'] == 'mcap'
+    assert meta['version'] == 9
+    assert meta['relative_file_paths'] == [_mcap_file(bag).name]
+    topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+    assert topics['/slider/state']['topic_metadata']['type'] == 'sensor_msgs/msg/JointState'
+    assert topics['/slider/command']['message_count'] == N
+    assert topics['/reference']['topic_metadata']['type'] == \
+        'trajectory_msgs/msg/JointTrajectory'
+    assert 'transient_local' in str(topics['/reference']['topic_metadata']['offered_qos_profiles'])
+    with open(_mcap_file(bag), 'rb') as handle:
+        summary = make_reader(handle).get_summary()
+    assert summary is not None
+    schemas = {s.name: s for s in summary.schemas.values()}
+    for name in ('sensor_msgs/msg/JointState', 'trajectory_msgs/msg/JointTrajectory',
+                 'std_msgs/msg/Float64MultiArray', 'std_msgs/msg/UInt32'):
+        assert schemas[name].encoding == 'ros2msg'
+        assert schemas[name].data  # the definition is embedded
+    assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}

@@ -1,0 +1,113 @@
+"""BagRecorder with small publishers of our own: counts, latched replay, read-back."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+
+@pytest.fixture
+def recorder_graph(domain_id: int):
+    """(recorder, publisher node) in one private context, spun by an executor thread."""
+    from rclpy.signals import SignalHandlerOptions
+
+    from ilc_motion.recorder import BagRecorder, ExecutorThread, make_executor
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    recorder = BagRecorder(context=context)
+    pub_node = rclpy.create_node('fake_graph', context=context)
+    executor = make_executor(context)
+    executor.add_node(recorder)
+    executor.add_node(pub_node)
+    spinner = ExecutorThread(executor).start()
+    try:
+        yield recorder, pub_node
+    finally:
+        spinner.stop()
+        recorder.destroy_node()
+        pub_node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path: Path):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import UInt32
+
+    from ilc_motion import bags
+    from ilc_motion.launcher import wait_until
+    from ilc_motion_common import qos, topics
+    from ilc_motion_common.array_codec import encode_feedforward, encode_trial
+    from ilc_motion_common.messages import to_multiarray
+    from ilc_motion_common.reference_msg import reference_to_msg
+
+    recorder, node = recorder_graph
+    n_samples, dt = 50, 1e-3
+    pubs = {name: node.create_publisher(
+        {topics.TRIAL_START: UInt32, topics.SLIDER_STATE: JointState,
+         topics.SLIDER_COMMAND: JointState}.get(name, None) or _latched_type(name), name,
+        qos.BY_TOPIC[name]) for name in qos.BY_TOPIC}
+    wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 10.0,
+               what='recorder subscriptions matched')
+    r = np.sin(np.arange(n_samples) * 0.1)
+    pubs[topics.REFERENCE].publish(reference_to_msg(dt, r, np.zeros_like(r), np.zeros_like(r)))
+    pubs[topics.FEEDFORWARD].publish(to_multiarray(*encode_feedforward(0, np.zeros(n_samples))))
+    wait_until(lambda: recorder.received(topics.FEEDFORWARD) == 1
+               and recorder.received(topics.REFERENCE) == 1, 10.0, what='latched messages')
+
+    for trial in (0, 1):
+        bag = tmp_path / f'trial_{trial:04d}'
+        recorder.start_bag(bag)
+        pubs[topics.TRIAL_START].publish(UInt32(data=trial))
+        y = r - 0.01 * (trial + 1) * np.cos(np.arange(n_samples + 1))[:n_samples]
+        for n in range(n_samples + 1):
+            state = JointState(name=['slider'], position=[float(y[min(n, n_samples - 1)])],
+                               velocity=[0.0], effort=[0.0])
+            state.header.stamp.sec, state.header.stamp.nanosec = divmod(n * 1_000_000, 10**9)
+            before = recorder.received(topics.SLIDER_STATE)
+            pubs[topics.SLIDER_STATE].publish(state)
+            wait_until(lambda: recorder.received(topics.SLIDER_STATE) > before, 5.0)
+            if n < n_samples:
+                cmd = JointState(name=['slider_motor'], effort=[0.1 * n])
+                cmd.header.stamp = state.header.stamp
+                pubs[topics.SLIDER_COMMAND].publish(cmd)
+        signals = {s: np.zeros(n_samples) for s in ('t', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u')}
+        signals['r'], signals['y'] = r, y[:n_samples]
+        pubs[topics.TRIAL_DATA].publish(to_multiarray(*encode_trial(trial, signals)))
+        pubs[topics.FEEDFORWARD].publish(
+            to_multiarray(*encode_feedforward(trial + 1, np.full(n_samples, trial + 1.0))))
+        wait_until(lambda: recorder.bag_count(topics.FEEDFORWARD) == 2
+                   and recorder.bag_count(topics.SLIDER_COMMAND) == n_samples
+                   and recorder.bag_count(topics.TRIAL_DATA) == 1, 10.0, what='bag complete')
+        summary = recorder.close_bag()
+        assert summary is not None and not summary.errors
+        assert summary.count(topics.SLIDER_STATE) == n_samples + 1
+        assert summary.distinct_stamps['/slider/state'] == n_samples + 1
+        assert summary.count(topics.SLIDER_COMMAND) == n_samples
+        assert summary.count(topics.REFERENCE) == 1  # replayed latched reference
+        assert (bag / 'metadata.yaml').is_file()
+
+        counts = bags.topic_counts(bag)
+        assert counts['/slider/state'] == n_samples + 1
+        assert counts['/reference'] == 1 and counts['/ilc/feedforward'] == 2
+        assert sorted(bags.read_feedforward(bag)) == [trial, trial + 1]
+        assert bags.read_trial_start(bag) == [trial]
+        err = bags.error_from_bag(bag)
+        np.testing.assert_allclose(err.e, r - y[:n_samples], rtol=0, atol=0)
+        k, data = bags.read_trial_data(bag)
+        assert k == trial
+        np.testing.assert_array_equal(data['y'], y[:n_samples])
+        ref = bags.read_reference(bag)
+        assert ref.n == n_samples and ref.dt == pytest.approx(dt)
+        assert bags.read_commands(bag).current[-1] == pytest.approx(0.1 * (n_samples - 1))
+
+
+def _latched_type(name: str):
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    from ilc_motion_common import topics
+    return JointTrajectory if name == topics.REFERENCE else Float64MultiArray

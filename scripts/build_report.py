@@ -1,0 +1,19 @@
+#!/usr/bin/env python3
+"""Markdown + PNG report of a run folder, from its trial bags only.
+
+    scripts/ros_env.sh python scripts/build_report.py RUN_DIR [--out RUN_DIR/report]
+
+Exit code 0: report written; 1: no folder, no bags, or no readable bag.
+See scripts/ilc_motion/report.py.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from ilc_motion.report import main  # noqa: E402
+
+if __name__ == '__main__':
+    sys.exit(main())

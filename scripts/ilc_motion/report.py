@@ -1,0 +1,728 @@
+"""Markdown + PNG report of a run folder, computed from its trial bags only.
+
+``build_report(run_dir, out_dir)`` reads ``<run>/bags/trial_*`` (rosbag2 MCAP, via
+:mod:`ilc_motion.bags`; no ROS needed), computes the tracking error of every trial
+from the standard messages (state stamps matched to reference samples,
+:func:`ilc_motion.bags.error_from_bag`) and writes ``report.md`` with the
+counterparts of the paper's Figs 6-9:
+
+- ``fig6_pd_only.png``: PD-only trial, r and y vs t, e vs t;
+- ``fig7_lffc_pd.png`` (+ ``fig7b_lffc_parameters.png``): LFFC + PD trial, if any;
+- ``fig8_ilc.png``: last ILC iteration's y over r, and ε = Σ|r − y| per iteration;
+- ``fig9_last_iteration_error.png``: last iteration's e vs t, disturbance marked;
+- ``learning_curve.png``: max|e| and RMS per iteration (log scale);
+
+plus the paper-vs-measured table (pass/fail) and the per-trial table.
+``params.yaml`` and ``summary.json`` are optional: labels, phase overrides, the
+disturbance start and the ideal LFFC parameters come from them when present.
+
+Phase of a trial: ``lffc`` if its bag has ``lffc/parameters`` (or its trial data
+a ``u_lffc`` signal), ``pd`` if its feed-forward Δu_k is all zero, ``ilc``
+otherwise; a ``phase`` in summary.json's trial rows overrides.
+
+Added here because :mod:`ilc_motion.bags` lacks it: :func:`read_lffc_parameters`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import bags
+
+__all__ = ['PAPER', 'LFFC_PARAMETERS', 'ReportError', 'BadBag', 'LffcParameters',
+           'TrialResult', 'RunData', 'read_lffc_parameters', 'analyse_bag', 'load_run',
+           'paper_comparison', 'build_report', 'main']
+
+LFFC_PARAMETERS = '/lffc/parameters'
+
+#: The paper's figures (section 5) [m].
+PAPER = {'pd_peak_m': 7e-3, 'lffc_peak_m': 3e-3, 'ilc_peak_m': 2e-4}
+DEFAULT_DISTURBANCE_S = 8.0
+PARAM_UNITS = {'a_m': 'A·s²/m', 'b_m': 'A·s/m', 'c_m': 'A', 'd_m': 'A'}
+PHASE_COLORS = {'pd': 'tab:red', 'lffc': 'tab:orange', 'ilc': 'tab:blue'}
+
+
+class ReportError(Exception):
+    """The run folder cannot be reported on (message says why)."""
+
+
+@dataclass(frozen=True)
+class BadBag:
+    """A trial bag that could not be read: directory and reason."""
+
+    path: Path
+    reason: str
+
+
+@dataclass(frozen=True)
+class LffcParameters:
+    """``lffc/parameters`` messages: trial time t [s] (receive time mapped onto the
+    states' stamps), names (a_m, b_m, c_m, d_m), values M × 4 (A·s²/m, A·s/m, A, A)."""
+
+    t: np.ndarray
+    names: tuple[str, ...]
+    values: np.ndarray
+
+
+@dataclass
+class TrialResult:
+    """One trial, from its bag: error signals [s, m], figures [m], message counts."""
+
+    k: int
+    bag: Path
+    phase: str
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    e: np.ndarray
+    max_abs_error_m: float
+    rms_error_m: float
+    sum_abs_error_m: float
+    states: int
+    commands: int
+    lffc: LffcParameters | None = None
+    signals: dict[str, np.ndarray] | None = None
+    notes: list[str] = field(default_factory=list)
+    source: str = 'states'  # where e came from: 'states' (+ reference) or 'trial data'
+
+
+@dataclass
+class RunData:
+    """A run folder's readable trials (by k), unreadable bags and optional metadata."""
+
+    run_dir: Path
+    trials: list[TrialResult]
+    bad: list[BadBag]
+    params: dict[str, Any] | None
+    summary: dict[str, Any] | None
+    disturbance_start_s: float
+    disturbance_source: str
+    warnings: list[str] = field(default_factory=list)
+
+    def of_phase(self, phase: str) -> list[TrialResult]:
+        return [t for t in self.trials if t.phase == phase]
+
+    @property
+    def name(self) -> str:
+        for doc, keys in ((self.summary, ('name',)), (self.params, ('experiment', 'name'))):
+            value: Any = doc
+            for key in keys:
+                value = value.get(key) if isinstance(value, dict) else None
+            if isinstance(value, str) and value:
+                return value
+        return self.run_dir.name
+
+
+# -- reading ------------------------------------------------------------------------------
+
+def read_lffc_parameters(path: Path | str, state_receive_ns: np.ndarray | None = None,
+                         state_t: np.ndarray | None = None) -> LffcParameters | None:
+    """The ``lffc/parameters`` messages of a bag, or None if it has none.
+
+    Each message's receive time is mapped onto trial time by interpolating the
+    states' (receive time, stamp) pairs when given, else it is the time since the
+    first message [s].
+    """
+    recv: list[int] = []
+    rows: list[np.ndarray] = []
+    names: tuple[str, ...] = ('a_m', 'b_m', 'c_m', 'd_m')
+    for ts, msg in bags._messages(path, LFFC_PARAMETERS):
+        label = msg.layout.dim[0].label if len(msg.layout.dim) else ''
+        fields = bags._label_fields(label)
+        if fields.get('names'):
+            names = tuple(s.strip() for s in fields['names'].split(','))
+        recv.append(int(ts))
+        rows.append(np.asarray(msg.data, dtype=np.float64))
+    if not rows:
+        return None
+    width = len(names)
+    values = np.full((len(rows), width), np.nan)
+    for i, row in enumerate(rows):
+        values[i, :min(width, row.size)] = row[:width]
+    recv_a = np.asarray(recv, dtype=np.float64)
+    if state_receive_ns is not None and state_t is not None and state_t.size >= 2:
+        t = np.interp(recv_a, state_receive_ns.astype(np.float64), state_t)
+    else:
+        t = (recv_a - recv_a[0]) * 1e-9
+    return LffcParameters(t, names, values)
+
+
+def _bag_index(path: Path) -> int | None:
+    m = re.search(r'(\d+)$', path.name)
+    return int(m.group(1)) if m else None
+
+
+def _short(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f'{type(exc).__name__}: {text[0] if text else ""}'[:300]
+
+
+def _check_bag_files(path: Path) -> None:
+    if not (path / 'metadata.yaml').is_file():
+        raise ReportError('metadata.yaml missing')
+    if not any(path.glob('*.mcap')) and not any(path.glob('*.db3')):
+        raise ReportError('no .mcap (or .db3) storage file')
+
+
+def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) -> TrialResult:
+    """Read one trial bag and compute its error figures.
+
+    Raises:
+        ReportError, bags.BagError or a rosbags error: the bag is unreadable.
+    """
+    path = Path(path)
+    _check_bag_files(path)
+    counts = bags.topic_counts(path)
+    notes: list[str] = []
+    signals = None
+    k: int | None = None
+    if counts.get(bags.TRIAL_DATA, 0):
+        k, signals = bags.read_trial_data(path)
+    source = 'states'
+    try:
+        err = bags.error_from_bag(path)
+    except bags.BagError as exc:
+        if signals is None or 'r' not in signals or 'y' not in signals:
+            raise
+        # the recorder lost states, but the controller's trial data is complete
+        r, y = signals['r'], signals['y']
+        n = np.arange(r.size)
+        t = signals['t'] if 't' in signals else n * bags.read_reference(path).dt
+        err = bags.ErrorData(n, t, r, y, r - y)
+        source = 'trial data'
+        notes.append(f'{str(exc).replace(f"{path}: ", "")}: error taken from ilc/trial_data')
+    if source == 'states' and signals is not None and signals.get('e') is not None \
+            and signals['e'].size == err.e.size:
+        diff = float(np.max(np.abs(signals['e'] - err.e)))
+        if diff > 1e-9:
+            notes.append(f'trial data e differs from the bag states by {diff:.2e} m')
+    if k is None and counts.get(bags.TRIAL_START, 0):
+        starts = bags.read_trial_start(path)
+        k = starts[-1] if starts else None
+    if k is None:
+        k = _bag_index(path)
+    if k is None:
+        raise ReportError('cannot tell the trial index (no trial data, trial/start or '
+                          'trial_NNNN name)')
+
+    lffc = None
+    if counts.get(LFFC_PARAMETERS, 0):
+        states = bags.read_states(path)
+        lffc = read_lffc_parameters(path, states.receive_ns, states.t)
+    ff = bags.read_feedforward(path) if counts.get(bags.FEEDFORWARD, 0) else {}
+    du = ff.get(k)
+    if du is None and signals is not None:
+        du = signals.get('u_ff')
+    if lffc is not None or (signals is not None and 'u_lffc' in signals):
+        phase = 'lffc'
+    elif du is not None:
+        phase = 'pd' if not np.any(du) else 'ilc'
+    else:
+        phase = 'pd' if k == 0 else 'ilc'
+        notes.append(f'no feed-forward Δu_{k} in the bag: phase guessed from k')
+    if phase_override and k in phase_override:
+        phase = phase_override[k]
+
+    e = err.e
+    return TrialResult(
+        k=int(k), bag=path, phase=phase, t=err.t, r=err.r, y=err.y, e=e,
+        max_abs_error_m=float(np.max(np.abs(e))), rms_error_m=float(np.sqrt(np.mean(e * e))),
+        sum_abs_error_m=float(np.sum(np.abs(e))),
+        states=int(counts.get(bags.SLIDER_STATE, 0)),
+        commands=int(counts.get(bags.SLIDER_COMMAND, 0)),
+        lffc=lffc, signals=signals, notes=notes, source=source)
+
+
+def _load_optional(path: Path, warnings: list[str]) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    try:
+        with open(path) as handle:
+            if path.suffix == '.json':
+                doc = json.load(handle)
+            else:
+                import yaml
+                doc = yaml.safe_load(handle)
+    except Exception as exc:  # noqa: BLE001 - optional labels only
+        warnings.append(f'{path.name} ignored ({_short(exc)})')
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _node_param(params: dict[str, Any] | None, node: str, name: str) -> Any:
+    """params.yaml ``nodes.<node>.<name>`` (or ``<node>.<name>`` at the top level)."""
+    if not isinstance(params, dict):
+        return None
+    for base in (params.get('nodes'), params):
+        if isinstance(base, dict) and isinstance(base.get(node), dict):
+            if name in base[node]:
+                return base[node][name]
+    return None
+
+
+def _phase_overrides(summary: dict[str, Any] | None) -> dict[int, str]:
+    out: dict[int, str] = {}
+    rows = summary.get('trials') if isinstance(summary, dict) else None
+    for row in rows if isinstance(rows, list) else []:
+        if isinstance(row, dict) and row.get('phase') and row.get('k') is not None:
+            try:
+                out[int(row['k'])] = str(row['phase']).lower()
+            except (TypeError, ValueError):
+                continue
+    return out
+
+
+def _find_bags(run_dir: Path) -> list[Path]:
+    found = bags.trial_bags(run_dir)
+    if not found:  # a folder of trial bags itself
+        found = sorted(p for p in run_dir.glob('trial_*') if p.is_dir())
+    if not found and (run_dir / 'metadata.yaml').is_file():  # a single bag
+        found = [run_dir]
+    return found
+
+
+def load_run(run_dir: Path | str, log: Any = None) -> RunData:
+    """Read every trial bag of a run folder; unreadable bags are collected, not fatal.
+
+    Raises:
+        ReportError: no folder, no bags, or no readable bag.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ReportError(f'run folder {run_dir} does not exist')
+    paths = _find_bags(run_dir)
+    if not paths:
+        raise ReportError(f'no trial bags in {run_dir} (expected {run_dir}/bags/trial_NNNN/)')
+    warnings: list[str] = []
+    params = _load_optional(run_dir / 'params.yaml', warnings)
+    summary = _load_optional(run_dir / 'summary.json', warnings)
+    overrides = _phase_overrides(summary)
+    trials: list[TrialResult] = []
+    bad: list[BadBag] = []
+    for path in paths:
+        try:
+            trials.append(analyse_bag(path, overrides))
+        except Exception as exc:  # noqa: BLE001 - any unreadable bag is reported
+            if isinstance(exc, (ReportError, bags.BagError)):
+                reason = str(exc).replace(f'{path}: ', '')
+            else:
+                reason = _short(exc) + ' (truncated or corrupt bag?)'
+            bad.append(BadBag(path, reason))
+            if log:
+                log(f'unreadable bag {path}: {reason}')
+    if not trials:
+        raise ReportError(f'none of the {len(paths)} bags in {run_dir} is readable: ' +
+                          '; '.join(f'{b.path.name}: {b.reason}' for b in bad))
+    seen: dict[int, TrialResult] = {}
+    for trial in trials:
+        if trial.k in seen:
+            warnings.append(f'trial {trial.k} appears in {seen[trial.k].bag.name} and '
+                            f'{trial.bag.name}: the later bag is used')
+        seen[trial.k] = trial
+    trials = [seen[k] for k in sorted(seen)]
+    dist = _node_param(params, 'slider_sim', 'disturbance_start_s')
+    if isinstance(dist, (int, float)) and math.isfinite(dist):
+        start, source = float(dist), 'params.yaml slider_sim.disturbance_start_s'
+    else:
+        start, source = DEFAULT_DISTURBANCE_S, 'default (paper, no params.yaml value)'
+    return RunData(run_dir, trials, bad, params, summary, start, source, warnings)
+
+
+# -- figures ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One line of the paper-vs-measured table."""
+
+    figure: str
+    paper: str
+    measured: str
+    trial: str
+    result: str  # 'PASS', 'FAIL' or 'n/a'
+
+
+def _sci(x: float) -> str:
+    """7e-03 -> 7e-3."""
+    mant, _, exp = f'{x:.0e}'.partition('e')
+    return f'{mant}e{int(exp)}'
+
+
+def _fmt(x: float | None) -> str:
+    return '—' if x is None or not math.isfinite(x) else f'{x:.3e}'
+
+
+def paper_comparison(run: RunData) -> list[ComparisonRow]:
+    """Paper figures beside the measured ones (pass = measured below the paper's bound)."""
+    rows = []
+
+    def peak(figure: str, trial: TrialResult | None, bound: float, what: str) -> None:
+        if trial is None:
+            rows.append(ComparisonRow(figure, f'< {_sci(bound)} m', f'no {what} trial', '—', 'n/a'))
+        else:
+            rows.append(ComparisonRow(figure, f'< {_sci(bound)} m', f'{_fmt(trial.max_abs_error_m)} m',
+                                      f'k = {trial.k}',
+                                      'PASS' if trial.max_abs_error_m < bound else 'FAIL'))
+
+    pd, lffc, ilc = run.of_phase('pd'), run.of_phase('lffc'), run.of_phase('ilc')
+    peak('PD-only peak max|e| (Fig. 6)', pd[0] if pd else None, PAPER['pd_peak_m'], 'PD-only')
+    peak('LFFC + PD peak max|e| (Fig. 7)', lffc[0] if lffc else None, PAPER['lffc_peak_m'],
+         'LFFC')
+    peak('ILC last-iteration peak max|e| (Fig. 9)', ilc[-1] if ilc else None,
+         PAPER['ilc_peak_m'], 'ILC')
+    bound = PAPER['ilc_peak_m']
+    first = next((i for i, t in enumerate(ilc) if t.max_abs_error_m < bound), None)
+    if not ilc:
+        rows.append(ComparisonRow(f'ILC iterations to max|e| < {_sci(bound)} m (Figs. 8-9)',
+                                  'not stated (reached)', 'no ILC trial', '—', 'n/a'))
+    elif first is None:
+        rows.append(ComparisonRow(f'ILC iterations to max|e| < {_sci(bound)} m (Figs. 8-9)',
+                                  'not stated (reached)', f'not reached in {len(ilc)} iterations',
+                                  f'k = {ilc[0].k}..{ilc[-1].k}', 'FAIL'))
+    else:
+        rows.append(ComparisonRow(f'ILC iterations to max|e| < {_sci(bound)} m (Figs. 8-9)',
+                                  'not stated (reached)', f'{first + 1} ILC iterations',
+                                  f'k = {ilc[first].k}', 'PASS'))
+    return rows
+
+
+def _plt() -> Any:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    plt.rcParams.update({'figure.dpi': 110, 'axes.grid': True, 'grid.alpha': 0.35,
+                         'font.size': 9, 'legend.fontsize': 8})
+    return plt
+
+
+def _disturbance_line(ax: Any, run: RunData, t: np.ndarray) -> None:
+    """Dashed line at the disturbance start, if it falls inside the trial."""
+    ts = run.disturbance_start_s
+    if t.size and t[0] <= ts <= t[-1]:
+        ax.axvline(ts, color='tab:purple', ls='--', lw=1.0,
+                   label=f'disturbance start t = {ts:g} s')
+
+
+def _bound_lines(ax: Any, bound: float, e: np.ndarray) -> None:
+    """±bound [m] lines; when the error is far below the bound (< 20 %) they would
+    flatten it, so the bound is only named in the legend (off scale)."""
+    peak = float(np.max(np.abs(e))) if e.size else 0.0
+    if peak >= 0.2 * bound:
+        ax.axhline(bound, color='gray', ls=':', lw=1.0, label=f'paper bound ±{_sci(bound)} m')
+        ax.axhline(-bound, color='gray', ls=':', lw=1.0)
+    else:
+        ax.plot([], [], ' ', label=f'paper bound ±{_sci(bound)} m (off scale)')
+
+
+def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str, bound: float,
+                     out: Path) -> None:
+    """r, y vs t; e vs t with the paper's bound; currents if the trial data has them."""
+    sig = trial.signals or {}
+    currents = [s for s in ('u_fb', 'u_lffc', 'u_ff') if s in sig
+                and sig[s].size == trial.t.size and np.any(sig[s])]
+    if [c for c in currents if c != 'u_fb'] and 'u' in sig and sig['u'].size == trial.t.size:
+        currents.append('u')
+    rows = 3 if currents else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(8.0, 2.5 * rows + 0.6), sharex=True,
+                             layout='constrained')
+    ax = axes[0]
+    ax.plot(trial.t, trial.r, color='k', lw=1.6, label='reference r')
+    ax.plot(trial.t, trial.y, color='tab:blue', lw=1.0, ls='--', label='output y')
+    ax.set_ylabel('position [m]')
+    ax.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False,
+                  borderaxespad=0.2)
+    fig.suptitle(f'{title} — trial k = {trial.k} ({run.name})')
+    ax = axes[1]
+    ax.plot(trial.t, trial.e, color='tab:red', lw=0.9, label='error e = r − y')
+    _bound_lines(ax, bound, trial.e)
+    _disturbance_line(ax, run, trial.t)
+    ax.set_ylabel('tracking error [m]')
+    ax.ticklabel_format(axis='y', style='sci', scilimits=(-2, 2))
+    ax.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False,
+                  borderaxespad=0.2)
+    if currents:
+        ax = axes[2]
+        labels = {'u_fb': 'PD output u_fb', 'u_lffc': 'LFFC feed-forward u_lffc',
+                  'u_ff': 'ILC feed-forward Δu', 'u': 'total command u'}
+        for s in currents:
+            ax.plot(trial.t, sig[s], lw=0.9, label=labels[s])
+        ax.set_ylabel('motor current [A]')
+        ax.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False,
+                  borderaxespad=0.2)
+    axes[-1].set_xlabel('time t [s]')
+    fig.savefig(out)
+    plt.close(fig)
+
+
+def _ideal_lffc(run: RunData) -> dict[str, Any]:
+    """Ideal a_m = m/km, b_m = d/km, c_m = dc/km and d_m = −F_dist/km (a step at the
+    disturbance start), from params.yaml slider_sim (empty if absent)."""
+    p = {name: _node_param(run.params, 'slider_sim', name) for name in
+         ('mass_kg', 'motor_constant_n_per_a', 'viscous_friction_ns_per_m',
+          'coulomb_friction_n', 'disturbance_force_n')}
+    km = p['motor_constant_n_per_a']
+    if not isinstance(km, (int, float)) or km <= 0:
+        return {}
+    out: dict[str, Any] = {}
+    for name, key in (('a_m', 'mass_kg'), ('b_m', 'viscous_friction_ns_per_m'),
+                      ('c_m', 'coulomb_friction_n')):
+        if isinstance(p[key], (int, float)):
+            out[name] = float(p[key]) / km
+    force = p['disturbance_force_n']
+    out['d_m'] = ('step', 0.0, -float(force) / km if isinstance(force, (int, float)) else 0.0)
+    return out
+
+
+def _lffc_parameter_figure(plt: Any, run: RunData, trial: TrialResult, out: Path) -> None:
+    lp = trial.lffc
+    assert lp is not None
+    ideal = _ideal_lffc(run)
+    n = len(lp.names)
+    fig, axes = plt.subplots(n, 1, figsize=(8.0, 1.9 * n + 0.6), sharex=True)
+    axes = np.atleast_1d(axes)
+    t_end = float(trial.t[-1]) if trial.t.size else float(lp.t[-1])
+    for i, (ax, name) in enumerate(zip(axes, lp.names)):
+        style = '-' if lp.t.size > 20 else 'o-'
+        ax.plot(lp.t, lp.values[:, i], style, color='tab:orange', lw=1.2, ms=3,
+                label=f'learned {name}')
+        target = ideal.get(name)
+        if isinstance(target, tuple):
+            _, before, after = target
+            ts = run.disturbance_start_s
+            ax.step([0.0, ts, t_end], [before, after, after], where='post', color='k',
+                    ls='--', lw=1.0, label=f'ideal −F_dist/km ({after:.4g} from {ts:g} s)')
+        elif target is not None:
+            ax.axhline(target, color='k', ls='--', lw=1.0, label=f'ideal {target:.4g}')
+        ax.set_ylabel(f'{name} [{PARAM_UNITS.get(name, "?")}]')
+        ax.legend(loc='best', framealpha=0.85)
+    axes[0].set_title(f'LFFC parameters during trial k = {trial.k}'
+                      + ('' if ideal else ' (no params.yaml: ideal values unknown)'))
+    axes[-1].set_xlabel('trial time t [s] (receive time mapped onto state stamps)')
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+
+
+def _ilc_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
+    """Fig. 8: last iteration's y over r; ε = Σ|r − y| per iteration."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 3.8))
+    ax1.plot(last.t, last.r, color='k', lw=1.8, label='reference r')
+    ax1.plot(last.t, last.y, color='tab:cyan', lw=0.9, ls='--', label=f'output y (k = {last.k})')
+    ax1.set_xlabel('time t [s]')
+    ax1.set_ylabel('position [m]')
+    ax1.set_title('last ILC iteration: output over reference')
+    ax1.legend(loc='center right', framealpha=0.85)
+    for phase in ('pd', 'lffc', 'ilc'):
+        ts = run.of_phase(phase)
+        if ts:
+            ax2.plot([t.k for t in ts], [t.sum_abs_error_m for t in ts], 'o',
+                     color=PHASE_COLORS[phase], ms=4, label=phase.upper(), zorder=3)
+    ax2.plot([t.k for t in run.trials], [t.sum_abs_error_m for t in run.trials], '-',
+             color='gray', lw=0.8, zorder=2)
+    ax2.set_xlabel('iteration (trial k)')
+    ax2.set_ylabel('ε = Σₙ |rₙ − yₙ|  [m]')
+    ax2.set_title('error norm per iteration (paper eq. 7)')
+    ax2.set_ylim(bottom=0.0)
+    ax2.legend(loc='upper right')
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+
+
+def _last_error_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
+    fig, ax = plt.subplots(figsize=(8.0, 3.6), layout='constrained')
+    ax.plot(last.t, last.e, color='tab:blue', lw=0.9, label=f'error e = r − y (k = {last.k})')
+    _bound_lines(ax, PAPER['ilc_peak_m'], last.e)
+    _disturbance_line(ax, run, last.t)
+    ax.set_xlabel('time t [s]')
+    ax.set_ylabel('tracking error [m]')
+    ax.ticklabel_format(axis='y', style='sci', scilimits=(-2, 2))
+    fig.suptitle(f'last ILC iteration k = {last.k}: max|e| = {last.max_abs_error_m:.2e} m')
+    ax.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False,
+              borderaxespad=0.2)
+    fig.savefig(out)
+    plt.close(fig)
+
+
+def _learning_curve(plt: Any, run: RunData, out: Path) -> None:
+    """max|e| and RMS e per iteration on a log scale, markers coloured by phase."""
+    fig, ax = plt.subplots(figsize=(9.0, 3.8))
+    ks = [t.k for t in run.trials]
+    ax.semilogy(ks, [t.max_abs_error_m for t in run.trials], '-', color='tab:blue', lw=1.2,
+                label='max|e|')
+    ax.semilogy(ks, [t.rms_error_m for t in run.trials], '--', color='tab:green', lw=1.2,
+                label='RMS e')
+    for phase in ('pd', 'lffc', 'ilc'):
+        ts = run.of_phase(phase)
+        if ts:
+            ax.semilogy([t.k for t in ts], [t.max_abs_error_m for t in ts], 'o', ms=5,
+                        color=PHASE_COLORS[phase], label=f'{phase.upper()} trial', zorder=3)
+            ax.semilogy([t.k for t in ts], [t.rms_error_m for t in ts], 'o', ms=5,
+                        color=PHASE_COLORS[phase], zorder=3)
+    for name, key, color in (('PD', 'pd_peak_m', 'tab:red'), ('LFFC', 'lffc_peak_m', 'tab:orange'),
+                             ('ILC', 'ilc_peak_m', 'tab:blue')):
+        ax.axhline(PAPER[key], color=color, ls=':', lw=1.0,
+                   label=f'paper {name} bound {_sci(PAPER[key])} m')
+    ax.set_xlabel('iteration (trial k)')
+    ax.set_ylabel('tracking error [m] (log scale)')
+    ax.set_title(f'learning curve — {run.name}')
+    ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+
+
+# -- markdown -----------------------------------------------------------------------------
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    out = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
+    out += ['| ' + ' | '.join(str(c).replace('|', '\\|') for c in row) + ' |' for row in rows]
+    return out
+
+
+def _count(got: int, expected: int) -> str:
+    return str(got) if got == expected else f'{got} ⚠'
+
+
+def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
+                 log: Any = None) -> Path:
+    """Write ``report.md`` and the PNG figures; returns the report path.
+
+    Raises:
+        ReportError: no folder, no bags, or none readable.
+    """
+    run = load_run(run_dir, log=log)
+    out = Path(out_dir) if out_dir is not None else run.run_dir / 'report'
+    out.mkdir(parents=True, exist_ok=True)
+    plt = _plt()
+    md: list[str] = [f'# ilc-motion report: {run.name}', '',
+                     f'Run folder: `{run.run_dir}`. Computed from the trial bags only '
+                     f'(e = r − y, state stamps matched to reference samples); '
+                     f'{len(run.trials)} readable trial bag(s)'
+                     + (f', **{len(run.bad)} unreadable**' if run.bad else '') + '.', '']
+    if run.bad:
+        md += ['## Unreadable bags', '',
+               'These bags were skipped; the report is built from the others.', '']
+        md += [f'- `{b.path.name}`: {b.reason}' for b in run.bad] + ['']
+    pd, lffc, ilc = run.of_phase('pd'), run.of_phase('lffc'), run.of_phase('ilc')
+    first_n = run.trials[0].t.size
+    dt = float(run.trials[0].t[1] - run.trials[0].t[0]) if first_n > 1 else float('nan')
+    md += [f'N = {first_n} samples, dt = {dt * 1e3:.3g} ms; trials: '
+           f'{len(pd)} PD-only, {len(lffc)} LFFC + PD, {len(ilc)} ILC. '
+           f'Disturbance start t = {run.disturbance_start_s:g} s ({run.disturbance_source})'
+           + ('' if first_n and run.trials[0].t[0] <= run.disturbance_start_s
+              <= run.trials[0].t[-1] else ', outside the trial: not marked') + '.', '']
+
+    md += ['## Paper vs measured', '']
+    md += _table(['figure', 'paper', 'measured', 'trial', 'result'],
+                 [(r.figure, r.paper, r.measured, r.trial, f'**{r.result}**')
+                  for r in paper_comparison(run)]) + ['']
+
+    figures: list[str] = []
+    md += ['## Fig. 6 counterpart: PD only', '']
+    if pd:
+        _tracking_figure(plt, run, pd[0], 'PD only (paper Fig. 6)', PAPER['pd_peak_m'],
+                         out / 'fig6_pd_only.png')
+        figures.append('fig6_pd_only.png')
+        md += [f'Trial k = {pd[0].k}: max|e| = {_fmt(pd[0].max_abs_error_m)} m '
+               f'(paper: < 7e-3 m).', '', '![PD only](fig6_pd_only.png)', '']
+    else:
+        md += ['No PD-only trial (all-zero feed-forward) among the readable bags.', '']
+
+    md += ['## Fig. 7 counterpart: LFFC + PD', '']
+    if lffc:
+        t = lffc[0]
+        _tracking_figure(plt, run, t, 'LFFC + PD (paper Fig. 7)', PAPER['lffc_peak_m'],
+                         out / 'fig7_lffc_pd.png')
+        figures.append('fig7_lffc_pd.png')
+        md += [f'Trial k = {t.k}: max|e| = {_fmt(t.max_abs_error_m)} m (paper: < 3e-3 m).', '',
+               '![LFFC + PD](fig7_lffc_pd.png)', '']
+        if t.lffc is not None:
+            _lffc_parameter_figure(plt, run, t, out / 'fig7b_lffc_parameters.png')
+            figures.append('fig7b_lffc_parameters.png')
+            last_vals = ', '.join(f'{n} = {v:.4g} {PARAM_UNITS.get(n, "")}'
+                                  for n, v in zip(t.lffc.names, t.lffc.values[-1]))
+            ideal = _ideal_lffc(run)
+            ideal_txt = ', '.join(f'{n} = {v:.4g}' for n, v in ideal.items()
+                                  if not isinstance(v, tuple))
+            md += [f'Learned parameters ({t.lffc.values.shape[0]} messages), last: {last_vals}.'
+                   + (f' Ideal (params.yaml): {ideal_txt}.' if ideal_txt else ''), '',
+                   '![LFFC parameters](fig7b_lffc_parameters.png)', '']
+        else:
+            md += ['The bag holds no `lffc/parameters` messages.', '']
+    else:
+        md += ['No LFFC trial in this run (no bag with `lffc/parameters`).', '']
+
+    md += ['## Fig. 8 / 9 counterparts: ILC', '']
+    if ilc:
+        last = ilc[-1]
+        _ilc_figure(plt, run, last, out / 'fig8_ilc.png')
+        _last_error_figure(plt, run, last, out / 'fig9_last_iteration_error.png')
+        figures += ['fig8_ilc.png', 'fig9_last_iteration_error.png']
+        after = last.t >= run.disturbance_start_s
+        before = ~after
+        split = ''
+        if np.any(after) and np.any(before):
+            split = (f' Before the disturbance max|e| = {_fmt(float(np.max(np.abs(last.e[before]))))}'
+                     f' m, from t = {run.disturbance_start_s:g} s on '
+                     f'{_fmt(float(np.max(np.abs(last.e[after]))))} m.')
+        md += [f'Last ILC iteration k = {last.k}: max|e| = {_fmt(last.max_abs_error_m)} m, '
+               f'ε = {last.sum_abs_error_m:.4g} m (paper: < 2e-4 m).' + split, '',
+               '![ILC](fig8_ilc.png)', '', '![last iteration error](fig9_last_iteration_error.png)',
+               '']
+    else:
+        md += ['No ILC trial among the readable bags.', '']
+
+    _learning_curve(plt, run, out / 'learning_curve.png')
+    figures.append('learning_curve.png')
+    md += ['## Learning curve', '', '![learning curve](learning_curve.png)', '']
+
+    md += ['## Trials', '']
+    md += _table(['k', 'phase', 'max\\|e\\| [m]', 'RMS e [m]', 'ε = Σ\\|e\\| [m]', 'states',
+                  'commands', 'bag', 'e from'],
+                 [(str(t.k), t.phase, f'{t.max_abs_error_m:.6e}', f'{t.rms_error_m:.6e}',
+                   f'{t.sum_abs_error_m:.6e}', _count(t.states, t.t.size + 1),
+                   _count(t.commands, t.t.size), f'`{t.bag.name}`', t.source)
+                  for t in run.trials]) + ['']
+    md += ['States / commands: messages in the bag (expected N + 1 / N; ⚠ = fewer or '
+           'more). "e from": the bag\'s states matched to the reference, or the trial data '
+           'when the bag lost states.', '']
+    notes = [f'- k = {t.k}: {n}' for t in run.trials for n in t.notes] + \
+            [f'- {w}' for w in run.warnings]
+    if notes:
+        md += ['## Notes', ''] + notes + ['']
+    md += ['Figures: ' + ', '.join(f'`{f}`' for f in figures) + '.', '']
+    report = out / 'report.md'
+    report.write_text('\n'.join(md))
+    return report
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: ``build_report.py RUN_DIR [--out DIR]``; exit 1 with a clear message on errors."""
+    import argparse
+    parser = argparse.ArgumentParser(description='Markdown + PNG report of an ilc-motion run '
+                                     'folder, computed from its trial bags.')
+    parser.add_argument('run_dir', type=Path, help='run folder (runs/<stamp>_<name>/)')
+    parser.add_argument('--out', type=Path, default=None,
+                        help='output folder (default RUN_DIR/report)')
+    args = parser.parse_args(argv)
+
+    def log(msg: str) -> None:
+        print(f'warning: {msg}', file=sys.stderr)
+
+    try:
+        report = build_report(args.run_dir, args.out, log=log)
+    except ReportError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f'error: cannot write the report: {exc}', file=sys.stderr)
+        return 1
+    print(f'report: {report}')
+    return 0

@@ -1,0 +1,166 @@
+"""Write small synthetic ilc-motion trial bags without ROS (tests, demos).
+
+The bags follow docs/ARCHITECTURE.md exactly as the recorder writes them:
+rosbag2 version 9, MCAP storage, CDR data serialized with the rosbags
+``ROS2_JAZZY`` typestore, absolute topic names (``/reference`` ...), receive
+timestamps in ns. :func:`write_trial_bag` writes one trial: trial start,
+reference, Δu_k, the N + 1 states and N commands interleaved, optional LFFC
+parameters, the trial data and Δu_{k+1}.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ['write_trial_bag', 'TOPIC_TYPES']
+
+#: Topic -> ROS 2 type of every topic a trial bag may hold.
+TOPIC_TYPES: dict[str, str] = {
+    '/trial/start': 'std_msgs/msg/UInt32',
+    '/reference': 'trajectory_msgs/msg/JointTrajectory',
+    '/ilc/feedforward': 'std_msgs/msg/Float64MultiArray',
+    '/slider/state': 'sensor_msgs/msg/JointState',
+    '/slider/command': 'sensor_msgs/msg/JointState',
+    '/lffc/parameters': 'std_msgs/msg/Float64MultiArray',
+    '/ilc/trial_data': 'std_msgs/msg/Float64MultiArray',
+}
+
+
+class _Msgs:
+    """Message builders on the rosbags Jazzy typestore."""
+
+    def __init__(self) -> None:
+        from rosbags.typesys import Stores, get_typestore
+        self.ts = get_typestore(Stores.ROS2_JAZZY)
+        self.T = self.ts.types
+
+    def cdr(self, msg: Any) -> bytes:
+        return bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
+
+    def time(self, ns: int) -> Any:
+        sec, nsec = divmod(int(ns), 1_000_000_000)
+        return self.T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec)
+
+    def header(self, ns: int) -> Any:
+        return self.T['std_msgs/msg/Header'](stamp=self.time(ns), frame_id='')
+
+    def joint_state(self, stamp_ns: int, name: str, position: Sequence[float] = (),
+                    velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> Any:
+        f = np.float64
+        return self.T['sensor_msgs/msg/JointState'](
+            header=self.header(stamp_ns), name=[name], position=np.array(position, f),
+            velocity=np.array(velocity, f), effort=np.array(effort, f))
+
+    def multiarray(self, dims: Sequence[tuple[str, int, int]], data: np.ndarray) -> Any:
+        dim_t = self.T['std_msgs/msg/MultiArrayDimension']
+        layout = self.T['std_msgs/msg/MultiArrayLayout'](
+            dim=[dim_t(label=lbl, size=int(s), stride=int(st)) for lbl, s, st in dims],
+            data_offset=0)
+        return self.T['std_msgs/msg/Float64MultiArray'](
+            layout=layout, data=np.asarray(data, dtype=np.float64).ravel())
+
+    def reference(self, dt: float, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> Any:
+        point_t = self.T['trajectory_msgs/msg/JointTrajectoryPoint']
+        dur_t = self.T['builtin_interfaces/msg/Duration']
+        dt_ns = int(round(dt * 1e9))
+        pts = []
+        for n in range(r.size):
+            sec, nsec = divmod(n * dt_ns, 1_000_000_000)
+            pts.append(point_t(positions=np.array([r[n]]), velocities=np.array([rd[n]]),
+                               accelerations=np.array([rdd[n]]), effort=np.array([], float),
+                               time_from_start=dur_t(sec=sec, nanosec=nsec)))
+        return self.T['trajectory_msgs/msg/JointTrajectory'](
+            header=self.header(0), joint_names=['slider'], points=pts)
+
+
+def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: float = 1e-3,
+                    *, delta_u: np.ndarray | None = None, next_delta_u: np.ndarray | None = None,
+                    u_fb: np.ndarray | None = None, u_lffc: np.ndarray | None = None,
+                    lffc_parameters: Sequence[tuple[float, Sequence[float]]] | None = None,
+                    start_ns: int = 1_700_000_000_000_000_000, wall_duration_s: float = 0.5,
+                    trial_data: bool = True, n_states: int | None = None) -> Path:
+    """Write one trial bag (directory ``path``, must not exist).
+
+    Args:
+        k: trial index.
+        r, y: reference and measured position, N values [m] (y may have N + 1
+            values; else the end state repeats y[N-1]).
+        dt: sample time [s].
+        delta_u, next_delta_u: Δu_k and Δu_{k+1} [A] (zeros / not written if None).
+        u_fb, u_lffc: PD and LFFC currents [A] for the trial data (u_lffc adds the signal).
+        lffc_parameters: (trial time [s], (a_m, b_m, c_m, d_m)) messages on
+            ``lffc/parameters``, received when the state at that time is.
+        start_ns: receive time of the first message [ns since the epoch].
+        wall_duration_s: receive-time span of the states [s].
+        trial_data: write ``ilc/trial_data`` at the end.
+        n_states: write only the first n_states states and commands (a trial that
+            broke off; default all N + 1 states).
+
+    Returns:
+        The bag directory.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    m = _Msgs()
+    r = np.asarray(r, dtype=np.float64)
+    n_samples = r.size
+    y = np.asarray(y, dtype=np.float64)
+    y_states = y if y.size == n_samples + 1 else np.append(y, y[-1])
+    rd = np.gradient(r, dt)
+    rdd = np.gradient(rd, dt)
+    du = np.zeros(n_samples) if delta_u is None else np.asarray(delta_u, dtype=np.float64)
+    ufb = np.zeros(n_samples) if u_fb is None else np.asarray(u_fb, dtype=np.float64)
+    dt_ns = int(round(dt * 1e9))
+    step_ns = int(wall_duration_s * 1e9 / max(n_samples, 1))
+    params = sorted(lffc_parameters or [], key=lambda p: p[0])
+
+    path = Path(path)
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    try:
+        topics = list(TOPIC_TYPES)
+        if not params:
+            topics.remove('/lffc/parameters')
+        conns = {t: writer.add_connection(t, TOPIC_TYPES[t], typestore=m.ts) for t in topics}
+
+        def put(topic: str, ns: int, msg: Any) -> None:
+            writer.write(conns[topic], ns, m.cdr(msg))
+
+        put('/trial/start', start_ns, m.T['std_msgs/msg/UInt32'](data=int(k)))
+        put('/reference', start_ns + 1, m.reference(dt, r, rd, rdd))
+        put('/ilc/feedforward', start_ns + 2,
+            m.multiarray([(f'trial={k}', n_samples, n_samples)], du))
+        t0 = start_ns + 1000
+        p_i = 0
+        for n in range(n_samples + 1 if n_states is None else n_states):
+            recv = t0 + n * step_ns
+            put('/slider/state', recv, m.joint_state(n * dt_ns, 'slider', [y_states[n]],
+                                                     [0.0], [0.0]))
+            while p_i < len(params) and params[p_i][0] <= n * dt + 1e-12:
+                label = f'trial={k};names=a_m,b_m,c_m,d_m'
+                put('/lffc/parameters', recv + 1,
+                    m.multiarray([(label, 4, 4)], np.asarray(params[p_i][1], dtype=float)))
+                p_i += 1
+            if n < n_samples:
+                u = float(ufb[n] + du[n] + (0.0 if u_lffc is None else u_lffc[n]))
+                put('/slider/command', recv + 2, m.joint_state(n * dt_ns, 'slider_motor',
+                                                                effort=[u]))
+        end = t0 + (n_samples + 1) * step_ns
+        if trial_data:
+            sig = {'t': np.arange(n_samples) * dt, 'r': r, 'y': y_states[:n_samples],
+                   'v': np.zeros(n_samples), 'e': r - y_states[:n_samples], 'u_fb': ufb,
+                   'u_ff': du}
+            if u_lffc is not None:
+                sig['u_lffc'] = np.asarray(u_lffc, dtype=np.float64)
+            sig['u'] = ufb + du + (0.0 if u_lffc is None else sig['u_lffc'])
+            names = list(sig)
+            dims = [(f'trial={k};signals={",".join(names)}', len(names), len(names) * n_samples),
+                    ('sample', n_samples, n_samples)]
+            put('/ilc/trial_data', end, m.multiarray(dims, np.vstack([sig[s] for s in names])))
+        if next_delta_u is not None:
+            put('/ilc/feedforward', end + 1,
+                m.multiarray([(f'trial={k + 1}', n_samples, n_samples)], next_delta_u))
+    finally:
+        writer.close()
+    return path

@@ -136,6 +136,8 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
         raise ConfigError(f'cannot read {path}: {exc}') from None
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: top level must be a mapping of node names')
+    if isinstance(data.get('nodes'), dict):  # an experiment file or a run's params.yaml
+        data = data['nodes']
     for node in DEFAULTS:
         section = data.get(node)
         if section is None:

@@ -7,7 +7,12 @@ only) and ILC iterations in lockstep, records one rosbag2/MCAP bag per trial and
 writes runs/<YYYYmmdd-HHMMSS>_<name>/ with bags/, params.yaml, summary.csv,
 summary.json, logs/ and learner/.
 
-Exit codes: 0 done, 1 failed (a node died or stalled), 2 bad configuration,
+Before any trial, the ILC design is checked by the convergence analysis
+(scripts/analyze_convergence.py; report in convergence.txt and convergence.png):
+a design it flags is refused unless --allow-unsafe-design is given.
+
+Exit codes: 0 done, 1 failed (a node died or stalled), 2 bad configuration or a
+refused design,
 3 done but a bag lost samples, 130 interrupted.
 
 Examples:
@@ -27,8 +32,8 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ilc_motion.orchestrator import (ExperimentConfig, ExperimentError,  # noqa: E402
-                                     Orchestrator, config_with_overrides,
+from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,  # noqa: E402
+                                     ExperimentError, Orchestrator, config_with_overrides,
                                      merge_node_overrides)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / 'config' / 'default_experiment.yaml'
@@ -72,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
                              'finish the experiment, exit code 3)')
     parser.add_argument('--trial-timeout', type=float, default=None, metavar='S',
                         help='deadline for one trial in seconds (default: config, 60)')
+    parser.add_argument('--allow-unsafe-design', action='store_true',
+                        help='run an ILC design that the convergence analysis flags (default: '
+                             'refuse it with exit code 2)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='override one node parameter (repeatable), e.g. '
                              'slider_sim.noise_std_m=1e-6')
@@ -91,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
             config, iterations=iterations, tolerance_m=args.tolerance, name=args.name,
             trial_timeout_s=args.trial_timeout, pd_only=True if args.pd_only else None,
             record=False if args.no_record else None,
-            strict_bags=True if args.strict_bags else None)
+            strict_bags=True if args.strict_bags else None,
+            design_check='warn' if args.allow_unsafe_design else None)
         config = merge_node_overrides(config, _parse_set(args.set))
         config.validate()
     except (OSError, yaml.YAMLError, ExperimentError, TypeError,
@@ -112,6 +121,9 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'[yellow]interrupted: nodes stopped, bags closed; partial results in '
                       f'{orchestrator.run_dir}[/]')
         return 130
+    except DesignRefused as exc:
+        console.print(f'[red]refused:[/] {exc}')
+        return 2
     except ExperimentError as exc:
         console.print(f'[red]experiment failed:[/] {exc}')
         console.print(f'logs: {orchestrator.run_dir / "logs"}')

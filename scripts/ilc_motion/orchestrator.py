@@ -24,6 +24,7 @@ import math
 import os
 import platform
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -52,6 +53,14 @@ GRAPH: tuple[tuple[str, str, str], ...] = (
 NODE_NAMES = tuple(name for name, _, _ in GRAPH)
 
 
+DESIGN_CHECKS = ('refuse', 'warn', 'off')
+ANALYZE_SCRIPT = Path(__file__).resolve().parents[1] / 'analyze_convergence.py'
+
+
+class DesignRefused(RuntimeError):
+    """The convergence analysis flagged the ILC design and design_check is 'refuse'."""
+
+
 class ExperimentError(RuntimeError):
     """The experiment failed (a node died or stalled, data was lost, bad config)."""
 
@@ -73,6 +82,10 @@ class ExperimentConfig:
         bag_drain_timeout_s: deadline for the recorder to hold the whole trial [s].
         strict_bags: abort on a bag that lacks samples (default: warn, go on; the run
             then ends with :attr:`Orchestrator.incomplete_bags` non-empty).
+        design_check: convergence analysis of the ILC design before any trial
+            (scripts/analyze_convergence.py): 'refuse' a design it flags (not
+            monotonically convergent, or a sampled learning circle above 1),
+            'warn' and run it anyway, or 'off'.
         nodes: per-node parameter overrides, ``{node name: {param: value}}``.
     """
 
@@ -85,6 +98,7 @@ class ExperimentConfig:
     trial_timeout_s: float = 60.0
     bag_drain_timeout_s: float = 10.0
     strict_bags: bool = False
+    design_check: str = 'refuse'
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @classmethod
@@ -111,6 +125,9 @@ class ExperimentConfig:
             raise ExperimentError(f'iterations must be >= 0, got {self.iterations}')
         if not (self.tolerance_m >= 0.0 and math.isfinite(self.tolerance_m)):
             raise ExperimentError(f'tolerance_m must be finite and >= 0, got {self.tolerance_m}')
+        if self.design_check not in DESIGN_CHECKS:
+            raise ExperimentError(f'design_check must be one of {list(DESIGN_CHECKS)}, '
+                                  f'got {self.design_check!r}')
         for name in ('ready_timeout_s', 'trial_timeout_s', 'bag_drain_timeout_s'):
             if not getattr(self, name) > 0:
                 raise ExperimentError(f'{name} must be > 0')
@@ -362,6 +379,37 @@ class Orchestrator:
         with open(self.run_dir / 'params.yaml', 'w') as handle:
             yaml.safe_dump(doc, handle, sort_keys=False)
 
+    def _check_design(self) -> None:
+        """Run the convergence analysis on the effective parameters (params.yaml)
+        before any trial; its text goes to convergence.txt, its Nyquist plot to
+        convergence.png. Raises DesignRefused for a flagged design when
+        design_check is 'refuse'."""
+        if self.config.design_check == 'off' or self.config.pd_only:
+            return
+        proc = subprocess.run(
+            [sys.executable, str(ANALYZE_SCRIPT), '--config', str(self.run_dir / 'params.yaml'),
+             '--plot', str(self.run_dir / 'convergence.png')],
+            capture_output=True, text=True, timeout=300)
+        text = proc.stdout + proc.stderr
+        (self.run_dir / 'convergence.txt').write_text(text)
+        if proc.returncode == 0:
+            verdict = next((line.strip() for line in text.splitlines()
+                            if line.startswith('design OK')), 'design OK')
+            self.console.print(f'convergence analysis: {escape(verdict)} '
+                               f'(convergence.txt, convergence.png)')
+            return
+        if proc.returncode != 2:
+            raise ExperimentError(f'convergence analysis failed (exit {proc.returncode}):\n'
+                                  + _tail(text))
+        self.console.print(escape(text.rstrip()), style='yellow')
+        if self.config.design_check == 'refuse':
+            raise DesignRefused(
+                'the convergence analysis flags this ILC design (see above and '
+                f'{self.run_dir / "convergence.txt"}); change the gains, lead or Q-filter, '
+                'or pass --allow-unsafe-design to run it anyway')
+        self.console.print('[yellow]warning: running a flagged ILC design '
+                           '(--allow-unsafe-design)[/]')
+
     def _start_ros(self, domain_id: int) -> None:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
@@ -581,6 +629,7 @@ class Orchestrator:
             specs = self._node_specs()
             self._write_params()
             self.console.print(f'run folder [bold]{self.run_dir}[/] (ROS_DOMAIN_ID {domain_id})')
+            self._check_design()
             for spec in specs:
                 self.processes[spec.name] = NodeProcess(spec, domain_id,
                                                         self.run_dir / 'logs').start()

@@ -144,3 +144,21 @@ def test_rosbag2_metadata_names_mcap_and_ros2msg_schemas(run_dir: Path) -> None:
         assert schemas[name].encoding == 'ros2msg'
         assert schemas[name].data  # the definition is embedded
     assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}
+
+
+def test_flagged_ilc_design_is_refused_before_any_node_starts(tmp_path: Path) -> None:
+    """The paper's law without lead fails the sampled learning circle (2.08 at
+    Nyquist): the orchestrator refuses it with exit code 2 and leaves the analysis
+    (text + Nyquist plot) in the run folder; no trial runs."""
+    run = tmp_path / 'run'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), '--run-dir', str(run),
+         '--set', 'ilc_learner.lead_samples=0', '--iterations', '1'],
+        env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert 'refused' in proc.stdout and '--allow-unsafe-design' in proc.stdout
+    assert 'FLAGGED' in (run / 'convergence.txt').read_text()
+    assert (run / 'convergence.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert not (run / 'bags').exists() or not any((run / 'bags').iterdir())
+    assert not (run / 'summary.json').exists()

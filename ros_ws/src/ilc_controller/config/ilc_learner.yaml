@@ -10,3 +10,8 @@
     q_order: 2                   # Butterworth order per pass
     storage_dir: ''              # trial store ('' = none); the orchestrator passes runs/<run>/learner
     resume: true                 # resume from the last stored trial
+    # divergence guard: stop learning and publish the best Δu so far
+    divergence_patience: 3       # max|e| grew in this many consecutive trials (0 = off)
+    divergence_bound_m: 0.0      # absolute bound on max|e| [m] (0 = factor × trial-0 max|e|)
+    divergence_bound_factor: 10.0  # relative bound (0 = none)
+    divergence_tolerance: 0.0    # growth counts when max|e_k| > (1 + tol)·max|e_k-1|

@@ -13,6 +13,17 @@ Once the reference is known it publishes zeros tagged 0, or, with ``resume`` and
 learned only when k is the next expected trial; each trial is stored (when
 ``storage_dir`` is set) before Δu_{k+1} is published. ``enabled: false`` keeps the
 PD-only loop: every Δu is zero.
+
+Faults (see docs/ERRORS.md):
+- trial data the controller marked invalid (``valid=0`` / ``lost>0`` in its label:
+  lockstep states were lost) is not learned nor stored: the learner logs an error,
+  keeps Δu_k published and still expects trial k.
+- divergence guard (:mod:`ilc_controller.divergence`): when max|e| grows in
+  ``divergence_patience`` consecutive trials or exceeds the bound, learning stops
+  and the best Δu so far (the Δu of the trial with the smallest max|e|) is published
+  for every further trial, its label saying ``learning=frozen;best_trial=<j>``.
+- pub ``ilc/learner_status`` (latched std_msgs/String): ``state=learning|frozen|
+  disabled;next_trial=<k>;best_trial=<j>;...;event=<what happened last>``.
 """
 from __future__ import annotations
 
@@ -22,16 +33,19 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
+from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
 from ilc_controller.ilc import ILCSettings, PDTypeILC
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
-from ilc_motion_common.array_codec import CodecError, decode_trial, encode_feedforward
+from ilc_motion_common.array_codec import (CodecError, decode_trial, encode_feedforward,
+                                           label_fields)
+from ilc_motion_common.lockstep import health_from_label
 from ilc_motion_common.messages import from_multiarray, to_multiarray
 from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error)
+                                      exit_on_parameter_error, init_or_exit)
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
 
 #: Parameters of ilc_learner; config/ilc_learner.yaml holds the same defaults.
@@ -49,7 +63,19 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10),
     ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
     ParamSpec('resume', True, 'resume from the last trial in storage_dir'),
+    ParamSpec('divergence_patience', 3, 'stop learning (publish the best Δu so far) when '
+              'max|e| grows in this many consecutive trials (0 = never)', 0, 1_000_000),
+    ParamSpec('divergence_bound_m', 0.0, 'stop learning when max|e| exceeds this [m] '
+              '(0 = divergence_bound_factor × max|e| of the first trial)', 0.0, 1e9),
+    ParamSpec('divergence_bound_factor', 10.0, 'relative bound on max|e|, × max|e| of '
+              'the first trial (0 = none; used when divergence_bound_m is 0)', 0.0, 1e9),
+    ParamSpec('divergence_tolerance', 0.0, 'relative growth of max|e| that counts for '
+              'divergence_patience: max|e_k| > (1 + tolerance)·max|e_k−1|', 0.0, 1e9),
 )
+
+#: Latched status topic of the learner (std_msgs/String, key=value;... fields).
+LEARNER_STATUS = 'ilc/learner_status'
+
 
 
 class ILCLearnerNode(Node):
@@ -70,12 +96,21 @@ class ILCLearnerNode(Node):
         except OSError as exc:
             raise ParameterError([f'storage_dir {p["storage_dir"]!r}: {exc}'],
                                  self.get_fully_qualified_name()) from None
+        try:
+            self._guard_settings = DivergenceSettings(
+                p['divergence_patience'], p['divergence_bound_m'],
+                p['divergence_bound_factor'], p['divergence_tolerance'])
+        except ValueError as exc:
+            raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._guard = DivergenceGuard(self._guard_settings)
+        self._last_event = 'started'
         self._ilc: PDTypeILC | None = None
         self._n = 0
         self._dt = 0.0
         self._expected: int | None = None   # next trial to learn
         self._delta_u = np.empty(0)         # Δu_k of the expected trial k
         self._pub = self.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
+        self._status_pub = self.create_publisher(String, LEARNER_STATUS, qos.LATCHED)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                  qos.LATCHED)
         self.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial_data,
@@ -118,12 +153,34 @@ class ILCLearnerNode(Node):
             k, delta_u = j + 1, stored
             self.get_logger().info(f'resumed from {self._store.directory}: trials 0..{j} '
                                    'stored')
+            if self._enabled:
+                self._replay_guard(j)
         self._publish(k, delta_u if self._enabled else np.zeros(ref.n))
+
+    def _replay_guard(self, last: int) -> None:
+        """Rebuild the divergence guard from the stored trials 0..last."""
+        delta_u = np.zeros(self._n)
+        for j in range(last + 1):
+            try:
+                data = self._store.load(j)
+            except (ValueError, FileNotFoundError) as exc:
+                self.get_logger().warn(f'divergence guard not rebuilt past trial {j}: {exc}')
+                return
+            e = np.asarray(data.get('e', np.empty(0)), dtype=float)
+            if e.size == self._n:
+                self._guard.observe(j, float(np.max(np.abs(e))), delta_u)
+            delta_u = np.asarray(data['next_delta_u'], dtype=float)
+        if self._guard.frozen:
+            self.get_logger().warn(
+                f'learning FROZEN (from the stored trials): {self._guard.reason}; the best '
+                f'Δu (trial {self._guard.best_trial}) is published for every trial')
 
     def _on_trial_data(self, msg: Float64MultiArray) -> None:
         try:
-            k, trial = decode_trial(*from_multiarray(msg))
-        except CodecError as exc:
+            dims, data = from_multiarray(msg)
+            k, trial = decode_trial(dims, data)
+            health = health_from_label(label_fields(dims))
+        except (CodecError, ValueError) as exc:
             self.get_logger().error(f'malformed trial data rejected: {exc}')
             return
         if self._expected is None:
@@ -135,42 +192,107 @@ class ILCLearnerNode(Node):
         if k > self._expected:
             self.get_logger().error(f'trial data {k} rejected: expected trial {self._expected}')
             return
+        if not health.valid:
+            self._last_event = f'rejected_invalid_trial_{k}'
+            self.get_logger().error(
+                f'trial data {k} rejected: the controller marked it invalid (lockstep '
+                f'{health.describe()}): not learned, not stored; Δu_{k} stays published '
+                f'and trial {k} is expected again')
+            self._publish_status()
+            return
         wrong = [f'{name} has {value.size}' for name, value in trial.items()
                  if value.size != self._n]
         if wrong:
             self.get_logger().error(f'trial data {k} rejected: {", ".join(wrong)} samples, '
                                     f'the reference has {self._n}')
             return
+        bad = [name for name, value in trial.items() if not np.all(np.isfinite(value))]
+        if bad:
+            self._last_event = f'rejected_nonfinite_trial_{k}'
+            self.get_logger().error(f'trial data {k} rejected: non-finite values in '
+                                    f'{", ".join(bad)}: not learned, not stored')
+            self._publish_status()
+            return
         if 'u_ff' in trial and not np.allclose(trial['u_ff'], self._delta_u, rtol=0.0,
                                                atol=1e-12):
             self.get_logger().warn(f'trial {k}: the u_ff the controller applied differs from '
                                    f'the Δu_{k} published (max diff '
                                    f'{float(np.max(np.abs(trial["u_ff"] - self._delta_u))):.3e} A)')
+        e = trial.get('e')
+        peak = float(np.max(np.abs(e))) if e is not None else None
         if self._enabled:
-            try:
-                next_du = self._ilc.update(self._delta_u, trial)
-            except ValueError as exc:
-                self.get_logger().error(f'trial data {k} rejected: {exc}')
-                return
+            guard = self._guard
+            was_frozen = guard.frozen
+            candidate = None
+            if not was_frozen:
+                # Update first: a trial the law rejects must not enter the guard's history.
+                try:
+                    candidate = self._ilc.update(self._delta_u, trial)
+                except ValueError as exc:
+                    self.get_logger().error(f'trial data {k} rejected: {exc}')
+                    return
+            decision = None
+            if peak is not None:
+                decision = guard.observe(k, peak, self._delta_u)
+            if decision is not None and decision.frozen:
+                next_du = decision.best_delta_u
+                if decision.tripped_now:
+                    self._last_event = f'diverged_at_trial_{k}'
+                    self.get_logger().warn(
+                        f'DIVERGENCE: {decision.reason}. Learning STOPPED: publishing the '
+                        f'best Δu so far (from trial {decision.best_trial}, max|e| '
+                        f'{decision.best_max_abs_error_m:.3e} m) tagged {k + 1} and for '
+                        'every further trial; restart the learner (new storage_dir) after '
+                        'fixing the learning gains / lead / Q-filter')
+                elif was_frozen:
+                    self.get_logger().warn(
+                        f'trial {k}: learning frozen ({guard.reason}); Δu_{k + 1} = the '
+                        f'best Δu (trial {decision.best_trial})', throttle_duration_sec=10.0)
+            else:
+                next_du = candidate
+                self._last_event = f'learned_trial_{k}'
         else:
             next_du = np.zeros(self._n)
+            self._last_event = f'stored_trial_{k}'
         if self._store is not None:
             self._store.save(k, trial, next_du)
-        e = trial.get('e')
-        if e is not None:
-            self.get_logger().info(f'learned trial {k}: max |e| '
-                                   f'{float(np.max(np.abs(e))):.3e} m')
+        if peak is not None:
+            self.get_logger().info(f'learned trial {k}: max |e| {peak:.3e} m'
+                                   + (' (learning frozen)' if self._guard.frozen else ''))
         self._publish(k + 1, next_du)
+
+    def _learning_state(self) -> str:
+        if not self._enabled:
+            return 'disabled'
+        return 'frozen' if self._guard.frozen else 'learning'
 
     def _publish(self, k: int, delta_u: np.ndarray) -> None:
         self._expected = k
         self._delta_u = np.array(delta_u, dtype=np.float64)
-        self._pub.publish(to_multiarray(*encode_feedforward(k, self._delta_u)))
+        extra = None
+        if self._guard.frozen:
+            extra = {'learning': 'frozen', 'best_trial': self._guard.best_trial}
+        self._pub.publish(to_multiarray(*encode_feedforward(k, self._delta_u, extra)))
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        g = self._guard
+        fields = [f'state={self._learning_state()}', f'next_trial={self._expected}']
+        if g.best_trial is not None:
+            fields += [f'best_trial={g.best_trial}',
+                       f'best_max_abs_e_m={g.best_max_abs_error_m:.6e}']
+        if g.history:
+            fields.append(f'last_max_abs_e_m={g.history[-1][1]:.6e}')
+        if g.frozen:
+            fields.append(f'frozen_at_trial={g.tripped_at}')
+        fields.append(f'event={self._last_event}')
+        self._status_pub.publish(String(data=';'.join(fields)))
 
 
 def main(args: list[str] | None = None) -> int:
     """Run ilc_learner; exit code 1 on a bad configuration."""
-    rclpy.init(args=args)
+    if init_or_exit(args, 'ilc_learner'):
+        return 1
     node = None
     try:
         node = ILCLearnerNode()

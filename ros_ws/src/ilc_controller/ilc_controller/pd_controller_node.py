@@ -9,10 +9,21 @@ Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``trial/start`` (UInt32): reset the buffers for trial k.
 - sub ``slider/state`` (JointState): answer state n with command n (same stamp).
 - pub ``slider/command`` (JointState, effort [i] A).
-- pub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k after sample N−1.
+- pub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k after sample N−1,
+  its label ending in the lockstep counters ``valid=1;lost=0;dup=0;stale=0;bad=0``
+  (:mod:`ilc_motion_common.lockstep`).
+
+Faults are detected on the cold path only (the expected state costs one stamp
+compare and one finiteness test): a state with a gap in its stamp (lost states),
+a duplicate, a stale state or a bad state (non-finite, missing values, stamp off
+the n·dt grid) is counted, logged, and never integrated silently; a trial with
+lost samples (NaN in its data) is marked ``valid=0``. A feed-forward tagged for
+another trial than the pending one is ignored with a warning (the controller waits
+for the right tag).
 """
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
@@ -27,9 +38,10 @@ from ilc_controller.pd import PDController
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import CodecError, decode_feedforward, encode_trial
 from ilc_motion_common.executors import fast_executor, spin_until_shutdown
+from ilc_motion_common.lockstep import LockstepCounters
 from ilc_motion_common.messages import from_multiarray, to_multiarray
 from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error)
+                                      exit_on_parameter_error, init_or_exit)
 from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceMessageError,
                                                reference_from_msg)
 
@@ -69,6 +81,8 @@ class PDControllerNode(Node):
         self._next = 0                            # next sample to answer
         self._y = self._v = self._u_fb = self._u = np.empty(0)
         self.ignored_states = 0
+        self.counters = LockstepCounters()        # this trial's unexpected states
+        self._faults_logged: set[str] = set()
 
         self._cmd = JointState()
         self._cmd.name = [topics.MOTOR_JOINT]
@@ -119,6 +133,10 @@ class PDControllerNode(Node):
         self._ff = values.copy()
         self.get_logger().info(f'feed-forward tagged {k}: {values.size} values, max |Δu| '
                                f'{float(np.max(np.abs(values), initial=0.0)):.3e} A')
+        pending = self._pending_trial
+        if pending is not None and k != pending:
+            self.get_logger().warn(f'feed-forward tagged {k} ignored for trial {pending}: '
+                                   f'still waiting for the feed-forward tagged {pending}')
         self._try_arm()
 
     def _on_trial_start(self, msg: UInt32) -> None:
@@ -140,8 +158,12 @@ class PDControllerNode(Node):
             self.get_logger().info(f'trial {k}: waiting for the reference')
             return
         if self._ff_k != k:
+            # info, not warn: the learner's Δu may simply not be here yet (the
+            # orchestrator saw it first); a wrong tag arriving is warned in
+            # _on_feedforward.
             self.get_logger().info(f'trial {k}: waiting for the feed-forward tagged {k} '
-                                   f'(have {self._ff_k})')
+                                   f'(have {self._ff_k}); states are ignored until it '
+                                   'arrives')
             return
         self._pending_trial = None
         self._trial = k
@@ -159,6 +181,8 @@ class PDControllerNode(Node):
         for buf in (self._y, self._v, self._u_fb, self._u):
             buf.fill(0.0)
         self.ignored_states = 0
+        self.counters.reset()
+        self._faults_logged.clear()
         self._active = True
 
     def _publish_trial_data(self) -> None:
@@ -173,9 +197,19 @@ class PDControllerNode(Node):
             'u_ff': self._trial_ff,
             'u': self._u,
         }
-        self._data_pub.publish(to_multiarray(*encode_trial(self._trial, signals)))
-        self.get_logger().info(f'trial {self._trial} done: max |e| '
-                               f'{float(np.max(np.abs(signals["e"]))):.3e} m')
+        c = self.counters
+        self._data_pub.publish(to_multiarray(*encode_trial(self._trial, signals,
+                                                           c.label_fields())))
+        e = signals['e']
+        peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else math.nan
+        if c.valid:
+            log = self.get_logger().warn if not c.clean else self.get_logger().info
+            log(f'trial {self._trial} done: max |e| {peak:.3e} m; lockstep: {c.summary()}')
+        else:
+            self.get_logger().error(
+                f'trial {self._trial} INVALID (published with valid=0, lost samples are NaN; '
+                f'the learner will not learn from it): max |e| {peak:.3e} m over the '
+                f'received samples; lockstep: {c.summary()}')
 
     # ------------------------------------------------------------ hot path
     def _on_state(self, msg: JointState) -> None:
@@ -186,12 +220,20 @@ class PDControllerNode(Node):
         n = self._next
         stamp_ns = stamp.sec * _NS_PER_S + stamp.nanosec
         if stamp_ns != n * self._dt_ns:
-            self._unexpected_state(stamp_ns, stamp)
+            self._unexpected_state(msg, stamp_ns)
             return
-        y = msg.position[0]
-        v = msg.velocity[0]
+        try:
+            y = msg.position[0]
+            v = msg.velocity[0]
+        except IndexError:
+            self._bad_state(n, f'{len(msg.position)} position / {len(msg.velocity)} velocity '
+                               'values, expected 1 each')
+            return
         u_fb = self._pd.command(self._r_list[n] - y, self._rd_list[n] - v)
         u = u_fb + self._ff_list[n]
+        if u - u != 0.0:  # NaN or ±inf: y or v not finite (Δu was checked finite)
+            self._bad_state(n, f'non-finite position {y!r} m / velocity {v!r} m/s')
+            return
         cmd = self._cmd
         cmd.header.stamp = stamp
         cmd.effort = [u]
@@ -205,26 +247,75 @@ class PDControllerNode(Node):
             self._active = False
             self._publish_trial_data()
 
-    def _unexpected_state(self, stamp_ns: int, stamp) -> None:
+    # ------------------------------------------------ cold path: faults
+    def _bad_state(self, n: int, what: str) -> None:
+        c = self.counters
+        c.bad += 1
+        text = (f'trial {self._trial} sample {n}: bad state ({what}): not answered, not '
+                f'stored ({c.bad} bad states this trial); waiting for a good state {n}')
+        # Each different fault is logged at once (the first few per trial), repeats of a
+        # flood are throttled; the count in the trial data label is always exact.
+        if what not in self._faults_logged and len(self._faults_logged) < 10:
+            self._faults_logged.add(what)
+            self.get_logger().error(text)
+        else:
+            self.get_logger().error(text, throttle_duration_sec=1.0)
+
+    def _unexpected_state(self, msg: JointState, stamp_ns: int) -> None:
         n = self._next
-        if n > 0 and stamp_ns == (n - 1) * self._dt_ns:
-            # The plant resent the state we answered (our command may have been lost
-            # while discovery completed): answer it again, identically.
+        dt_ns = self._dt_ns
+        c = self.counters
+        m, off_grid = divmod(stamp_ns, dt_ns)
+        if off_grid:
+            self._bad_state(n, f'stamp {stamp_ns / 1e9:.9f} s is not a multiple of dt')
+            return
+        if n > 0 and m == n - 1:
+            # A repeat of the state we answered (the plant resends state 0 while our
+            # command may have been lost in discovery): answer it again, identically.
+            same = (len(msg.position) == 1 and len(msg.velocity) == 1
+                    and msg.position[0] == self._y[n - 1] and msg.velocity[0] == self._v[n - 1])
+            if not same:
+                c.bad += 1
+                c.conflicts += 1
+                self.get_logger().error(
+                    f'trial {self._trial}: a second state {n - 1} with different values '
+                    f'(position {list(msg.position)} vs {self._y[n - 1]!r} m): is a second '
+                    'plant publishing? Not answered; the trial is marked invalid')
+                return
+            c.dup += 1
             cmd = self._cmd
-            cmd.header.stamp = stamp
+            cmd.header.stamp = msg.header.stamp
             cmd.effort = [float(self._u[n - 1])]
             self._cmd_pub.publish(cmd)
+            if n > 1:  # a resend of state 0 is part of the start-up handshake
+                self.get_logger().warn(
+                    f'trial {self._trial}: duplicate state {n - 1} answered again with the '
+                    f'same command ({c.dup} duplicates this trial)', throttle_duration_sec=1.0)
             return
-        self.ignored_states += 1
-        self.get_logger().warn(
-            f'trial {self._trial}: ignored state stamped {stamp_ns / 1e9:.6f} s, expected '
-            f'sample {n} ({n * self._dt_ns / 1e9:.6f} s); {self.ignored_states} ignored so far',
-            throttle_duration_sec=1.0)
+        if m < n or m >= self._n_samples:
+            c.stale += 1
+            self.get_logger().warn(
+                f'trial {self._trial}: stale state {m} ({stamp_ns / 1e9:.6f} s) ignored, '
+                f'expected state {n}; {c.stale} stale this trial', throttle_duration_sec=1.0)
+            return
+        # m > n: states n .. m−1 never arrived. Never integrate over the gap: mark the
+        # lost samples NaN, the trial invalid, and answer state m so the loop goes on.
+        lost = m - n
+        c.lost += lost
+        for buf in (self._y, self._v, self._u_fb, self._u):
+            buf[n:m] = np.nan
+        self.get_logger().error(
+            f'trial {self._trial}: state {m} arrived while expecting {n}: {lost} state(s) '
+            f'lost ({c.lost} this trial); samples {n}..{m - 1} are NaN and the trial will be '
+            'published with valid=0 (not learned)')
+        self._next = m
+        self._on_state(msg)
 
 
 def main(args: list[str] | None = None) -> int:
     """Run pd_controller; exit code 1 on a bad configuration."""
-    rclpy.init(args=args)
+    if init_or_exit(args, 'pd_controller'):
+        return 1
     node = None
     try:
         node = PDControllerNode()

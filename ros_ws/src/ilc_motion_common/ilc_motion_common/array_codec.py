@@ -48,10 +48,27 @@ def trial_index(label: str) -> int:
     return k
 
 
-def encode_feedforward(k: int, delta_u: np.ndarray) -> tuple[list[Dim], np.ndarray]:
-    """Layout and data of Δu_k [A]."""
+def format_fields(fields: Mapping[str, object] | None) -> str:
+    """``{'lost': 0, 'valid': 1}`` -> ``";lost=0;valid=1"`` (insertion order; '' when
+    empty). Keys and values must not hold ``;`` or ``=``: CodecError."""
+    if not fields:
+        return ''
+    parts = []
+    for key, value in fields.items():
+        key, value = str(key), str(value)
+        if not key or any(c in key + value for c in ';=') or key in ('trial', 'signals'):
+            raise CodecError(f'label field {key!r}={value!r}: the key may not be empty, '
+                             "'trial' or 'signals', and neither may hold ; or =")
+        parts.append(f'{key}={value}')
+    return ';' + ';'.join(parts)
+
+
+def encode_feedforward(k: int, delta_u: np.ndarray,
+                       extra: Mapping[str, object] | None = None) -> tuple[list[Dim], np.ndarray]:
+    """Layout and data of Δu_k [A]; ``extra`` key=value fields follow ``trial=<k>``
+    in the label (e.g. the learner's ``learning=frozen``)."""
     data = np.ascontiguousarray(delta_u, dtype=np.float64).ravel()
-    return [(f'trial={int(k)}', data.size, data.size)], data
+    return [(f'trial={int(k)}{format_fields(extra)}', data.size, data.size)], data
 
 
 def decode_feedforward(dims: Sequence[Dim], data: np.ndarray) -> tuple[int, np.ndarray]:
@@ -65,8 +82,12 @@ def decode_feedforward(dims: Sequence[Dim], data: np.ndarray) -> tuple[int, np.n
     return trial_index(label), values
 
 
-def encode_trial(k: int, signals: Mapping[str, np.ndarray]) -> tuple[list[Dim], np.ndarray]:
-    """Layout and data of trial k; ``signals`` must hold every name in TRIAL_SIGNALS."""
+def encode_trial(k: int, signals: Mapping[str, np.ndarray],
+                 extra: Mapping[str, object] | None = None) -> tuple[list[Dim], np.ndarray]:
+    """Layout and data of trial k; ``signals`` must hold every name in TRIAL_SIGNALS.
+    ``extra`` key=value fields follow ``signals=...`` in the dim[0] label (the
+    controller's lockstep counters ``valid=1;lost=0;...``, see
+    :mod:`ilc_motion_common.lockstep`)."""
     missing = [name for name in TRIAL_SIGNALS if name not in signals]
     if missing:
         raise CodecError(f'trial data lacks signals {missing}')
@@ -76,8 +97,15 @@ def encode_trial(k: int, signals: Mapping[str, np.ndarray]) -> tuple[list[Dim], 
         raise CodecError('trial signals differ in length: '
                          + ', '.join(f'{s}={r.size}' for s, r in zip(TRIAL_SIGNALS, rows)))
     s = len(rows)
-    label = f'trial={int(k)};signals={",".join(TRIAL_SIGNALS)}'
+    label = f'trial={int(k)};signals={",".join(TRIAL_SIGNALS)}{format_fields(extra)}'
     return [(label, s, s * n), ('sample', n, n)], np.concatenate(rows)
+
+
+def label_fields(dims: Sequence[Dim]) -> dict[str, str]:
+    """Every key=value field of dim[0]'s label (trial data or feed-forward)."""
+    if not dims:
+        raise CodecError('layout has no dimensions')
+    return parse_label(dims[0][0])
 
 
 def decode_trial(dims: Sequence[Dim], data: np.ndarray) -> tuple[int, dict[str, np.ndarray]]:

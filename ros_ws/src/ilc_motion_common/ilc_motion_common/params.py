@@ -169,3 +169,81 @@ def exit_on_parameter_error(exc: ParameterError, fallback_logger: str) -> int:
     name = exc.node_name.lstrip('/').replace('/', '.') or fallback_logger
     rclpy.logging.get_logger(name).error(str(exc))
     return 1
+
+
+def params_file_problems(argv: Sequence[str]) -> list[str]:
+    """Readable problems with the ``--params-file`` files named in ``argv``: missing
+    or unreadable files, YAML syntax errors (with line and column), and a structure
+    rcl refuses (the file must map node names, optionally nested in namespaces, to
+    ``{ros__parameters: {name: value}}``). Empty when every file looks fine."""
+    import yaml
+    problems: list[str] = []
+    paths = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == '--params-file']
+    for path in paths:
+        try:
+            with open(path, encoding='utf-8') as fh:
+                text = fh.read()
+        except OSError as exc:
+            problems.append(f'params file {path}: cannot read it: {exc.strerror}')
+            continue
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, 'problem_mark', None)
+            where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+            what = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+            problems.append(f'params file {path}: not valid YAML{where}: {what}')
+            continue
+        problems += [f'params file {path}: {p}' for p in _structure_problems(doc)]
+    return problems
+
+
+def _structure_problems(doc: Any, where: str = '') -> list[str]:
+    if doc is None and not where:
+        return ['the file is empty']
+    if not isinstance(doc, dict):
+        return [f'{where or "the top level"} must be a mapping of node names to '
+                "{ros__parameters: {...}}, got " + type(doc).__name__]
+    if 'ros__parameters' in doc:
+        params = doc['ros__parameters']
+        out = [] if isinstance(params, dict) else [
+            f'{where}/ros__parameters must be a mapping of parameter names to values']
+        others = sorted(str(k) for k in doc if k != 'ros__parameters')
+        if others:
+            out.append(f'{where}: keys {others} next to ros__parameters are not allowed')
+        return out
+    out: list[str] = []
+    for key, value in doc.items():
+        path = f'{where}/{key}'
+        if not isinstance(value, dict):
+            out.append(f'{path!r} holds a value but no ros__parameters section: parameters '
+                       "go in a 'ros__parameters:' mapping under the node name "
+                       "(pd_controller: {ros__parameters: {kp_a_per_m: 207.8}})")
+        else:
+            out += _structure_problems(value, path)
+    return out
+
+
+def init_or_exit(args: Sequence[str] | None, node_name: str) -> bool:
+    """``rclpy.init(args=args)``; when rcl refuses the command line (typically a
+    malformed ``--params-file``) write one clear error line per problem to stderr and
+    return True: the caller exits with code 1 (no traceback)."""
+    import sys
+
+    import rclpy
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rclpy's RCLError: rcl could not parse the arguments
+        argv = list(args) if args is not None else list(sys.argv)
+        problems = params_file_problems(argv)
+        rcl_text = ' '.join(str(exc).split())
+        # rcl appends ", at /path/file.c:123" source locations: drop them.
+        import re
+        rcl_text = re.sub(r',? at [^ ,]+\.c:\d+', '', rcl_text)
+        lines = problems or [f'rcl refused the command line: {rcl_text}']
+        sys.stderr.write(f'[ERROR] [{node_name}]: cannot start, invalid configuration:\n'
+                         + ''.join(f'  - {line}\n' for line in lines)
+                         + (f'  (rcl: {rcl_text})\n' if problems else ''))
+        sys.stderr.flush()
+        return True
+    return False

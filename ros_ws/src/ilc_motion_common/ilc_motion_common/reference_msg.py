@@ -77,18 +77,34 @@ def reference_from_msg(msg: JointTrajectory) -> ReferenceArrays:
     for i, p in enumerate(pts):
         if len(p.positions) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1:
             raise ReferenceMessageError(
-                f'point {i}: need 1 position, velocity and acceleration, got '
-                f'{len(p.positions)}, {len(p.velocities)}, {len(p.accelerations)}')
+                f'point {i}: needs exactly 1 position, 1 velocity and 1 acceleration, got '
+                f'{len(p.positions)} / {len(p.velocities)} / {len(p.accelerations)} '
+                '(mismatched position/velocity/acceleration lengths)')
         r[i] = p.positions[0]
         rd[i] = p.velocities[0]
         rdd[i] = p.accelerations[0]
         tfs[i] = p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
-    dt_ns = int(tfs[1] - tfs[0])
-    expected = np.arange(n, dtype=np.int64) * dt_ns + tfs[0]
-    if tfs[0] != 0 or dt_ns <= 0 or not np.array_equal(tfs, expected):
-        bad = int(np.argmax(tfs != expected)) if dt_ns > 0 else 1
+    if tfs[0] != 0:
         raise ReferenceMessageError(
-            f'time_from_start must be n·dt from 0 with a uniform dt; point {bad} breaks it')
-    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(rd)) and np.all(np.isfinite(rdd))):
-        raise ReferenceMessageError('reference holds non-finite values')
+            f'time_from_start of point 0 must be 0, got {tfs[0] / 1e9!r} s')
+    steps = np.diff(tfs)
+    back = np.flatnonzero(steps <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise ReferenceMessageError(
+            f'time_from_start is not increasing at point {i} ({tfs[i - 1] / 1e9!r} s -> '
+            f'{tfs[i] / 1e9!r} s)')
+    dt_ns = int(steps[0])
+    uneven = np.flatnonzero(steps != dt_ns)
+    if uneven.size:
+        i = int(uneven[0]) + 1
+        raise ReferenceMessageError(
+            f'time_from_start must be n·dt with a uniform dt = {dt_ns / 1e9!r} s; point {i} '
+            f'is at {tfs[i] / 1e9!r} s, expected {i * dt_ns / 1e9!r} s')
+    for name, values in (('position', r), ('velocity', rd), ('acceleration', rdd)):
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise ReferenceMessageError(
+                f'reference holds non-finite values: {name} of point {int(bad[0])} is '
+                f'{float(values[bad[0]])!r}')
     return ReferenceArrays(dt_ns / 1e9, r, rd, rdd)

@@ -27,7 +27,7 @@ from std_msgs.msg import UInt32
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import fast_executor, spin_until_shutdown
 from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error)
+                                      exit_on_parameter_error, init_or_exit)
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
                               RigidParams, SliderSimulation)
 
@@ -140,6 +140,10 @@ class SliderSimNode(Node):
         if self._active and self._n > 0:
             self.get_logger().info(f'trial {k}: reset (trial {self._trial} stopped at sample '
                                    f'{self._n})')
+        if self._active and (self.stale_commands or self.bad_commands):
+            self.get_logger().warn(
+                f'trial {self._trial}: {self.stale_commands} stale/unexpected and '
+                f'{self.bad_commands} bad command(s) were ignored (never integrated)')
         self._trial = k
         self._sim.reset(k)
         self._n = 0
@@ -147,6 +151,7 @@ class SliderSimNode(Node):
         self._active = True
         self._resends = 0
         self.stale_commands = 0
+        self.bad_commands = 0
         self._update_clock_subscribers()
         self._publish_state()
         self._resend_timer.reset()
@@ -229,7 +234,8 @@ class SliderSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run slider_sim; exit code 1 on a bad configuration."""
-    rclpy.init(args=args)
+    if init_or_exit(args, 'slider_sim'):
+        return 1
     node = None
     try:
         node = SliderSimNode()

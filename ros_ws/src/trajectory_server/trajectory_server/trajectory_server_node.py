@@ -17,7 +17,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error)
+                                      exit_on_parameter_error, init_or_exit)
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_to_msg
 from trajectory_server.profiles import (Reference, csv_profile, printer_profile,
                                         sinusoid_profile)
@@ -80,7 +80,8 @@ class TrajectoryServerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run trajectory_server; exit code 1 on a bad configuration."""
-    rclpy.init(args=args)
+    if init_or_exit(args, 'trajectory_server'):
+        return 1
     node = None
     try:
         node = TrajectoryServerNode()

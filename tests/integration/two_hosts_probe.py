@@ -1,0 +1,99 @@
+"""Helper of test_two_hosts.py: run one lockstep trial and write its data as JSON.
+
+Started by the test (possibly with ``ip netns exec``) in the ROS domain and
+discovery environment it is given; the test process itself never joins the
+namespaces. Waits, with deadlines, until the learner's Δu tagged 0 is here and
+slider_sim + pd_controller subscribe to ``trial/start``, starts trial 0, waits for
+its trial data and the learned Δu tagged 1, and writes
+``{"label": ..., "signals": {name: [...]}, "delta_u_1": [...]}`` (floats round-trip
+exactly through JSON).
+
+Usage: two_hosts_probe.py OUT.json [--timeout S]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import Float64MultiArray, UInt32
+
+from ilc_motion_common import qos, topics
+from ilc_motion_common.array_codec import decode_feedforward, decode_trial
+from ilc_motion_common.messages import from_multiarray
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument('out')
+    parser.add_argument('--timeout', type=float, default=60.0)
+    args = parser.parse_args()
+    deadline = time.monotonic() + args.timeout
+    rclpy.init()
+    node = rclpy.create_node('two_hosts_probe')
+    cond = threading.Condition()
+    got: dict = {'ff': {}, 'trial': {}}
+
+    def on_ff(msg) -> None:
+        k, values = decode_feedforward(*from_multiarray(msg))
+        with cond:
+            got['ff'][k] = values.tolist()
+            cond.notify_all()
+
+    def on_trial(msg) -> None:
+        dims, data = from_multiarray(msg)
+        k, signals = decode_trial(dims, data)
+        with cond:
+            got['trial'][k] = (dims[0][0], {n: v.tolist() for n, v in signals.items()})
+            cond.notify_all()
+
+    node.create_subscription(Float64MultiArray, topics.FEEDFORWARD, on_ff, qos.LATCHED)
+    node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, on_trial, qos.LATCHED)
+    start = node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+
+    def wait(predicate, what: str) -> None:
+        with cond:
+            while not predicate():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise TimeoutError(f'two_hosts_probe: timed out waiting for {what}')
+                cond.wait(min(remaining, 0.05))
+
+    try:
+        wait(lambda: 0 in got['ff'], 'Δu tagged 0 from ilc_learner')
+        wait(lambda: start.get_subscription_count() >= 2,
+             'slider_sim and pd_controller on trial/start')
+        t0 = time.monotonic()
+        start.publish(UInt32(data=0))
+        wait(lambda: 0 in got['trial'], 'trial data 0')
+        wall = time.monotonic() - t0
+        wait(lambda: 1 in got['ff'], 'Δu tagged 1 from ilc_learner')
+        label, signals = got['trial'][0]
+        with open(args.out, 'w') as fh:
+            json.dump({'label': label, 'signals': signals, 'delta_u_1': got['ff'][1],
+                       'wall_s': wall}, fh)
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)   # never leave a thread inside rcl at exit
+        executor.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -10,17 +10,20 @@ BUILD_STAMP := ros_ws/install/.built
 # Arguments passed through to the experiment, e.g. make run ARGS="--iterations 10"
 ARGS ?=
 
-.PHONY: all venv build run test unit integration bench clean distclean
+.PHONY: all venv build run test unit integration bench soak clean distclean
 
 all: build
 
-$(STAMP): requirements.txt constraints.txt
+# Without a sourced ROS: everything from PyPI (ROS 2 Jazzy wheels included).
+# With a system Jazzy sourced: a venv that sees the system packages, plus the tools.
+$(STAMP): requirements.txt requirements-tools.txt constraints.txt
 	@if [ -z "$$ROS_DISTRO" ]; then \
 	  test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV); \
 	  $(VENV)/bin/python -m pip install --quiet --upgrade pip; \
 	  $(VENV)/bin/python -m pip install --quiet -r requirements.txt -c constraints.txt; \
 	else \
-	  test -x $(VENV)/bin/python || $(PYTHON) -m venv --system-site-packages $(VENV); \
+	  test -x $(VENV)/bin/python || python3 -m venv --system-site-packages $(VENV); \
+	  $(VENV)/bin/python -m pip install --quiet -r requirements-tools.txt; \
 	fi
 	@touch $@
 
@@ -47,6 +50,10 @@ integration: build
 
 bench: build
 	$(ROS_ENV) python benchmarks/run_benchmarks.py $(ARGS)
+
+# Long run (not part of make test): make soak ARGS="--iterations 20"
+soak: build
+	$(ROS_ENV) python scripts/soak.py $(ARGS)
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

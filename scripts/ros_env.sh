@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
 # Run a command inside the project's ROS 2 environment:
 #   scripts/ros_env.sh <command> [args...]
-# - uses the project venv (.venv) when there is no system ROS sourced,
+# - activates the project venv (.venv); without a sourced system ROS its prefix
+#   (the PyPI ROS wheels) is the ament underlay,
 # - sources the colcon workspace overlay (ros_ws/install/setup.bash) if built,
 # - keeps DDS discovery on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
 #   unless the caller already chose a range.
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-if [ -z "${ROS_DISTRO:-}" ] && [ -x "$root/.venv/bin/python" ]; then
+if [ -x "$root/.venv/bin/python" ]; then
   # shellcheck disable=SC1091
   source "$root/.venv/bin/activate"
+fi
+if [ -z "${ROS_DISTRO:-}" ] && [ -x "$root/.venv/bin/python" ]; then
   # The venv prefix holds the ament index of the PyPI ROS wheels: it is the underlay.
   case ":${AMENT_PREFIX_PATH:-}:" in
     *":$root/.venv:"*) ;;

@@ -2,7 +2,8 @@
 # (quintic 0 <-> 0.1 m moves in 0.2 s, 0.5 s dwells, 10 s), 2 N step disturbance
 # from t = 8 s, PD 10 Hz (Kp = 207.8 A/m, Kd = 4.1 A s/m), PD-type ILC learning
 # from the feedback output (eq. 16) with H = 1 + 0.0128 s and a one-sample lead.
-# Trial 0 is PD only; iterations 1..30 apply the learned feed-forward.
+# Trial 0 is PD only, trial 1 LFFC + PD (MRAS learning feed-forward, section 3), and
+# iterations 2..30 apply the ILC feed-forward initialised from the LFFC's (section 5).
 name: paper
 iterations: 30
 tolerance_m: 0.0          # stop when max|e| <= tolerance [m] (0 = run every iteration)
@@ -25,6 +26,7 @@ nodes:                    # per-node parameter overrides (on top of config/<node
   pd_controller:
     kp_a_per_m: 207.8
     kd_as_per_m: 4.1
+    lffc_trials: 1        # trial 1 is LFFC + PD (paper section 5); ILC starts from its u_ff
   ilc_learner:
     learning_signal: feedback
     kp: 1.0

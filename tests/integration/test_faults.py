@@ -169,6 +169,33 @@ def test_duplicate_and_stale_states_are_counted_and_not_integrated(
     assert pd.is_running()
 
 
+def test_a_clean_trial_then_one_with_duplicates_keeps_the_controller_up(
+        launch_node, probe: Probe) -> None:
+    """Regression: the end-of-trial log line is info for a clean trial and a warning
+    otherwise; rclpy refuses two severities at one call site, which killed the
+    controller on the first unclean trial after a clean one."""
+    n = 40
+    plant, ff, pd = ready_controller(launch_node, probe, n)
+    for k, duplicate in ((0, False), (1, True)):
+        if k:
+            ff.publish(to_multiarray(*encode_feedforward(k, np.zeros(n))))
+        plant.probe.msgs[topics.SLIDER_COMMAND].clear()
+        plant.start.publish(UInt32(data=k))
+        # State 0 once, after the controller armed: no resend, so trial 0 is clean.
+        wait_until(lambda: f'trial {k} armed' in pd.log_text(), 10.0,
+                   what=f'the controller to arm trial {k}')
+        plant.run(range(0, 10))
+        if duplicate:
+            plant.step(9, count=2)
+        plant.run(range(10, n))
+        fields = plant.trial_label(k)
+        assert fields['valid'] == '1', fields
+        assert fields['dup'] == ('1' if duplicate else '0'), fields
+    wait_until(lambda: 'trial 1 done' in pd.log_text(), 10.0, what='the end of trial 1')
+    assert pd.is_running(), pd.log_text()
+    assert 'Traceback' not in pd.log_text()
+
+
 def test_non_finite_or_empty_state_is_an_error_not_integrated(launch_node, probe: Probe) -> None:
     n = 30
     plant, _, pd = ready_controller(launch_node, probe, n)

@@ -60,3 +60,24 @@ def test_trial_data_with_wrong_size_is_refused():
 
 def test_parse_label_fields():
     assert parse_label('trial=2;signals=t,r') == {'trial': '2', 'signals': 't,r'}
+
+
+def test_extra_signals_follow_the_standard_ones_in_mapping_order():
+    n = 4
+    signals = {name: np.full(n, float(i)) for i, name in enumerate(TRIAL_SIGNALS)}
+    extra = {'u_lffc': np.full(n, 10.0), 'lffc_a_m': np.full(n, 11.0),
+             'lffc_b_m': np.full(n, 12.0)}
+    mixed = dict(extra)
+    mixed.update(signals)   # extras first in the mapping: still after TRIAL_SIGNALS
+    dims, data = encode_trial(2, mixed, {'valid': 1, 'lffc': 1})
+    names = list(TRIAL_SIGNALS) + list(extra)
+    assert dims[0] == (f'trial=2;signals={",".join(names)};valid=1;lffc=1', len(names),
+                       len(names) * n)
+    k, decoded = decode_trial(dims, data)
+    assert k == 2 and list(decoded) == names
+    for name in names:
+        np.testing.assert_array_equal(decoded[name], mixed[name])
+    with pytest.raises(CodecError, match='differ in length'):
+        encode_trial(0, {**signals, 'u_lffc': np.zeros(n + 1)})
+    with pytest.raises(CodecError, match='signal name'):
+        encode_trial(0, {**signals, 'a,b': np.zeros(n)})

@@ -8,6 +8,13 @@ Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k.
 - pub ``ilc/feedforward`` (latched Float64MultiArray): Δu_k [A] tagged ``trial=<k>``.
 
+The base of the update is the feed-forward the controller actually applied in
+trial k, ``u_ff`` of its trial data: Δu_{k+1} = Q(u_ff,k + L·s_k). In an ILC trial
+u_ff is the published Δu_k (a difference is warned); in an LFFC trial (label
+``lffc=1``, pd_controller's ``lffc_trials``) it is the LFFC feed-forward, so the ILC
+starts from what the LFFC learned (paper section 5). Trial data without ``u_ff``
+falls back to the published Δu_k.
+
 Once the reference is known it publishes zeros tagged 0, or, with ``resume`` and a
 ``storage_dir`` holding trials 0..j, the stored Δu_{j+1} tagged j+1. Trial data k is
 learned only when k is the next expected trial; each trial is stored (when
@@ -20,7 +27,8 @@ Faults (see docs/ERRORS.md):
   keeps Δu_k published and still expects trial k.
 - divergence guard (:mod:`ilc_controller.divergence`): when max|e| grows in
   ``divergence_patience`` consecutive trials or exceeds the bound, learning stops
-  and the best Δu so far (the Δu of the trial with the smallest max|e|) is published
+  and the best Δu so far (the feed-forward applied in the trial with the smallest
+  max|e|, an LFFC trial's u_lffc included) is published
   for every further trial, its label saying ``learning=frozen;best_trial=<j>``.
 - pub ``ilc/learner_status`` (latched std_msgs/String): ``state=learning|frozen|
   disabled;next_trial=<k>;best_trial=<j>;...;event=<what happened last>``.
@@ -167,8 +175,11 @@ class ILCLearnerNode(Node):
                 self.get_logger().warn(f'divergence guard not rebuilt past trial {j}: {exc}')
                 return
             e = np.asarray(data.get('e', np.empty(0)), dtype=float)
+            applied = np.asarray(data['u_ff'], dtype=float) if 'u_ff' in data else delta_u
+            if applied.shape != (self._n,):
+                applied = delta_u
             if e.size == self._n:
-                self._guard.observe(j, float(np.max(np.abs(e))), delta_u)
+                self._guard.observe(j, float(np.max(np.abs(e))), applied)
             delta_u = np.asarray(data['next_delta_u'], dtype=float)
         if self._guard.frozen:
             self.get_logger().warn(
@@ -213,11 +224,22 @@ class ILCLearnerNode(Node):
                                     f'{", ".join(bad)}: not learned, not stored')
             self._publish_status()
             return
-        if 'u_ff' in trial and not np.allclose(trial['u_ff'], self._delta_u, rtol=0.0,
-                                               atol=1e-12):
-            self.get_logger().warn(f'trial {k}: the u_ff the controller applied differs from '
-                                   f'the Δu_{k} published (max diff '
-                                   f'{float(np.max(np.abs(trial["u_ff"] - self._delta_u))):.3e} A)')
+        # The base of the update: the feed-forward the controller applied in trial k.
+        lffc_trial = label_fields(dims).get('lffc') == '1'
+        if 'u_ff' in trial:
+            base = np.array(trial['u_ff'], dtype=np.float64)
+            if lffc_trial:
+                self.get_logger().info(
+                    f'ILC initialised from the LFFC feed-forward of trial {k} (max |u_ff| '
+                    f'{float(np.max(np.abs(base), initial=0.0)):.3e} A; the published '
+                    f'Δu_{k} was not applied)')
+            elif not np.allclose(base, self._delta_u, rtol=0.0, atol=1e-12):
+                self.get_logger().warn(f'trial {k}: the u_ff the controller applied differs '
+                                       f'from the Δu_{k} published (max diff '
+                                       f'{float(np.max(np.abs(base - self._delta_u))):.3e} A); '
+                                       'learning from the applied u_ff')
+        else:
+            base = self._delta_u
         e = trial.get('e')
         peak = float(np.max(np.abs(e))) if e is not None else None
         if self._enabled:
@@ -227,13 +249,13 @@ class ILCLearnerNode(Node):
             if not was_frozen:
                 # Update first: a trial the law rejects must not enter the guard's history.
                 try:
-                    candidate = self._ilc.update(self._delta_u, trial)
+                    candidate = self._ilc.update(base, trial)
                 except ValueError as exc:
                     self.get_logger().error(f'trial data {k} rejected: {exc}')
                     return
             decision = None
             if peak is not None:
-                decision = guard.observe(k, peak, self._delta_u)
+                decision = guard.observe(k, peak, base)
             if decision is not None and decision.frozen:
                 next_du = decision.best_delta_u
                 if decision.tripped_now:

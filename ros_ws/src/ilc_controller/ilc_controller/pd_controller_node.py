@@ -1,7 +1,17 @@
 """pd_controller: PD feedback plus learned feed-forward, in lockstep with slider_sim.
 
-u_n = Kp·e_n + Kd·ė_n + Δu_k[n] [A], e = r − y, ė = ṙ − v (thin adapter over
-:class:`ilc_controller.pd.PDController`).
+u_n = Kp·e_n + Kd·ė_n + u_ff[n] [A], e = r − y, ė = ṙ − v (thin adapter over
+:class:`ilc_controller.pd.PDController`), where the feed-forward u_ff is
+
+- Δu_k[n], the learner's feed-forward tagged k, in trial 0 (PD only, Δu_0 = 0) and
+  in every trial k > ``lffc_trials`` (ILC + PD);
+- u_lffc[n], the MRAS-based learning feed-forward (paper section 3,
+  :class:`ilc_controller.lffc.MRASFeedforward`) in the LFFC trials
+  1 ≤ k ≤ ``lffc_trials``: u_lffc = a_m·r̈ + b_m·ṙ + c_m·tanh(slope·ṙ) + d_m with the
+  reference inputs computed once per trial at arming, and the parameters adapted
+  each sample with the PD output (θ += dt·γ·φ·u_fb). The parameters persist from
+  one LFFC trial to the next (in this process). Δu_k tagged k is still needed to
+  arm the trial (unchanged protocol) but is not applied.
 
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``reference`` (latched JointTrajectory): r, ṙ and N, dt.
@@ -11,7 +21,15 @@ Topics (relative names, see docs/ARCHITECTURE.md):
 - pub ``slider/command`` (JointState, effort [i] A).
 - pub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k after sample N−1,
   its label ending in the lockstep counters ``valid=1;lost=0;dup=0;stale=0;bad=0``
-  (:mod:`ilc_motion_common.lockstep`).
+  (:mod:`ilc_motion_common.lockstep`). ``u_ff`` is the feed-forward applied. An LFFC
+  trial adds ``;lffc=1`` to the label and the signals ``u_lffc``, ``lffc_a_m``,
+  ``lffc_b_m``, ``lffc_c_m``, ``lffc_d_m`` (the parameters used at each sample,
+  A·s²/m, A·s/m, A, A) after the standard ones.
+- pub ``lffc/parameters`` (latched Float64MultiArray, LFFC trials only): (a_m, b_m,
+  c_m, d_m) after m samples of adaptation (the ones sample m uses), label
+  ``trial=<k>;sample=<m>;names=a_m,b_m,c_m,d_m``, every ``lffc_publish_every``
+  samples and at the end of the trial (m = N: the parameters the next LFFC trial
+  starts with).
 
 Faults are detected on the cold path only (the expected state costs one stamp
 compare and one finiteness test): a state with a gap in its stamp (lost states),
@@ -23,6 +41,7 @@ for the right tag).
 """
 from __future__ import annotations
 
+import array
 import math
 import sys
 
@@ -31,9 +50,10 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, UInt32
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt32
 from trajectory_msgs.msg import JointTrajectory
 
+from ilc_controller.lffc import PARAMETER_NAMES, LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import CodecError, decode_feedforward, encode_trial
@@ -45,10 +65,33 @@ from ilc_motion_common.params import (ParameterError, ParamSpec, declare_paramet
 from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceMessageError,
                                                reference_from_msg)
 
+_LFFC = LFFCSettings()  # the LFFC defaults (ilc_controller.lffc)
+
 #: Parameters of pd_controller; config/pd_controller.yaml holds the same defaults.
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('kp_a_per_m', 207.8, 'proportional gain Kp [A/m]', 0.0, 1e9),
     ParamSpec('kd_as_per_m', 4.10, 'derivative gain Kd [A·s/m]', 0.0, 1e9),
+    ParamSpec('lffc_trials', 0, 'trials 1..lffc_trials run LFFC + PD (MRAS learning '
+              'feed-forward replaces Δu_k; its parameters carry over); trial 0 is PD only, '
+              'later trials PD + Δu_k (0 = no LFFC)', 0, 1_000_000),
+    ParamSpec('lffc_gain_acceleration', _LFFC.gain_acceleration,
+              'LFFC adaptation gain γ_a of the normalised acceleration parameter [1/s] '
+              '(0 freezes it)', 0.0, 1e9),
+    ParamSpec('lffc_gain_velocity', _LFFC.gain_velocity,
+              'LFFC adaptation gain γ_b of the normalised viscous parameter [1/s]', 0.0, 1e9),
+    ParamSpec('lffc_gain_coulomb', _LFFC.gain_coulomb,
+              'LFFC adaptation gain γ_c of the Coulomb parameter [1/s]', 0.0, 1e9),
+    ParamSpec('lffc_gain_bias', _LFFC.gain_bias,
+              'LFFC adaptation gain γ_d of the constant (bias) parameter [1/s]', 0.0, 1e9),
+    ParamSpec('lffc_acceleration_scale_mps2', _LFFC.acceleration_scale_mps2,
+              'LFFC regressor scale r̈_s: typical reference acceleration [m/s²]', 1e-9, 1e9),
+    ParamSpec('lffc_velocity_scale_mps', _LFFC.velocity_scale_mps,
+              'LFFC regressor scale ṙ_s: typical reference velocity [m/s]', 1e-9, 1e9),
+    ParamSpec('lffc_coulomb_slope_s_per_m', _LFFC.coulomb_slope_s_per_m,
+              'slope of the LFFC Coulomb regressor tanh(slope·ṙ) [s/m] (paper eq. 1: 1000)',
+              1e-9, 1e9),
+    ParamSpec('lffc_publish_every', 100, 'samples between lffc/parameters messages in an '
+              'LFFC trial (one more at its end)', 1, 1_000_000_000),
 )
 
 _NS_PER_S = 1_000_000_000
@@ -61,6 +104,28 @@ class PDControllerNode(Node):
         super().__init__('pd_controller')
         p = declare_parameters(self, PARAMETERS)
         self._pd = PDController(p['kp_a_per_m'], p['kd_as_per_m'])
+        # LFFC mode (trials 1..lffc_trials): one MRASFeedforward for the node's life,
+        # so its parameters carry over from one LFFC trial to the next.
+        self._lffc_trials = p['lffc_trials']
+        self._lffc: MRASFeedforward | None = None
+        if self._lffc_trials > 0:
+            try:
+                self._lffc = MRASFeedforward(LFFCSettings(
+                    gain_acceleration=p['lffc_gain_acceleration'],
+                    gain_velocity=p['lffc_gain_velocity'],
+                    gain_coulomb=p['lffc_gain_coulomb'],
+                    gain_bias=p['lffc_gain_bias'],
+                    acceleration_scale_mps2=p['lffc_acceleration_scale_mps2'],
+                    velocity_scale_mps=p['lffc_velocity_scale_mps'],
+                    coulomb_slope_s_per_m=p['lffc_coulomb_slope_s_per_m']))
+            except ValueError as exc:
+                raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._lffc_every = p['lffc_publish_every']
+        self._lffc_on = False                     # the active trial is an LFFC trial
+        self._lffc_rd: list[float] = []           # reference inputs of the LFFC trial
+        self._lffc_rdd: list[float] = []
+        self._u_lffc = np.empty(0)
+        self._lffc_theta: list[tuple[float, ...]] = []  # normalised θ used at sample n
         self._ref: ReferenceArrays | None = None  # latest reference
         # The active trial's reference (python lists: cheapest per-sample indexing).
         self._n_samples = 0
@@ -89,13 +154,22 @@ class PDControllerNode(Node):
         self._cmd_pub = self.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
         self._data_pub = self.create_publisher(Float64MultiArray, topics.TRIAL_DATA,
                                                qos.LATCHED)
+        self._lffc_pub = None
+        self._lffc_msg = Float64MultiArray()
+        if self._lffc is not None:
+            self._lffc_pub = self.create_publisher(Float64MultiArray, topics.LFFC_PARAMETERS,
+                                                   qos.LFFC_PARAMETERS)
+            self._lffc_msg.layout.dim = [MultiArrayDimension(label='', size=4, stride=4)]
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                  qos.LATCHED)
         self.create_subscription(Float64MultiArray, topics.FEEDFORWARD, self._on_feedforward,
                                  qos.LATCHED)
         self.create_subscription(UInt32, topics.TRIAL_START, self._on_trial_start, qos.STREAM)
         self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM)
-        self.get_logger().info(f"ready: Kp {p['kp_a_per_m']} A/m, Kd {p['kd_as_per_m']} A·s/m")
+        lffc = (f'; LFFC + PD in trials 1..{self._lffc_trials} ({self._lffc.settings})'
+                if self._lffc is not None else '; no LFFC')
+        self.get_logger().info(f"ready: Kp {p['kp_a_per_m']} A/m, Kd {p['kd_as_per_m']} A·s/m"
+                               + lffc)
 
     # ------------------------------------------------------ once per trial
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -180,10 +254,24 @@ class PDControllerNode(Node):
             self._y, self._v, self._u_fb, self._u = (np.empty(n) for _ in range(4))
         for buf in (self._y, self._v, self._u_fb, self._u):
             buf.fill(0.0)
+        self._lffc_on = self._lffc is not None and 1 <= k <= self._lffc_trials
+        if self._lffc_on:
+            rd_ff, rdd_ff = self._lffc.reference_inputs(ref.position, ref.velocity,
+                                                        ref.acceleration, ref.dt)
+            self._lffc_rd, self._lffc_rdd = rd_ff.tolist(), rdd_ff.tolist()
+            self._u_lffc = np.zeros(n)
+            self._lffc_theta = [(0.0, 0.0, 0.0, 0.0)] * n
+            a, b, c, d = self._lffc.parameters
+            self.get_logger().info(
+                f'trial {k}: LFFC + PD (LFFC trials 1..{self._lffc_trials}): the LFFC '
+                f'feed-forward replaces Δu_{k} in this trial (Δu_{k} is not applied); '
+                f'start parameters a_m {a:.6g} A·s²/m, b_m {b:.6g} A·s/m, c_m {c:.6g} A, '
+                f'd_m {d:.6g} A')
         self.ignored_states = 0
         self.counters.reset()
         self._faults_logged.clear()
         self._active = True
+        self.get_logger().info(f'trial {k} armed: {n} samples, feed-forward tagged {k}')
 
     def _publish_trial_data(self) -> None:
         n = self._n_samples
@@ -198,13 +286,33 @@ class PDControllerNode(Node):
             'u': self._u,
         }
         c = self.counters
-        self._data_pub.publish(to_multiarray(*encode_trial(self._trial, signals,
-                                                           c.label_fields())))
+        fields: dict[str, int] = c.label_fields()
+        if self._lffc_on:
+            signals['u_ff'] = self._u_lffc
+            signals['u_lffc'] = self._u_lffc
+            # θ (normalised) -> physical units exactly as MRASFeedforward.parameters does.
+            s = self._lffc.settings
+            theta = np.array(self._lffc_theta, dtype=np.float64).reshape(n, 4)
+            signals['lffc_a_m'] = theta[:, 0] * (1.0 / float(s.acceleration_scale_mps2))
+            signals['lffc_b_m'] = theta[:, 1] * (1.0 / float(s.velocity_scale_mps))
+            signals['lffc_c_m'] = theta[:, 2].copy()
+            signals['lffc_d_m'] = theta[:, 3].copy()
+            fields['lffc'] = 1
+        self._data_pub.publish(to_multiarray(*encode_trial(self._trial, signals, fields)))
         e = signals['e']
         peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else math.nan
+        if self._lffc_on:
+            a, b, c_m, d = self._lffc.parameters
+            self.get_logger().info(
+                f'trial {self._trial}: LFFC parameters at the end: a_m {a:.6g} A·s²/m, '
+                f'b_m {b:.6g} A·s/m, c_m {c_m:.6g} A, d_m {d:.6g} A')
         if c.valid:
-            log = self.get_logger().warn if not c.clean else self.get_logger().info
-            log(f'trial {self._trial} done: max |e| {peak:.3e} m; lockstep: {c.summary()}')
+            # One call site per severity: rclpy refuses a second severity at one site.
+            text = f'trial {self._trial} done: max |e| {peak:.3e} m; lockstep: {c.summary()}'
+            if c.clean:
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warn(text)
         else:
             self.get_logger().error(
                 f'trial {self._trial} INVALID (published with valid=0, lost samples are NaN; '
@@ -229,6 +337,9 @@ class PDControllerNode(Node):
             self._bad_state(n, f'{len(msg.position)} position / {len(msg.velocity)} velocity '
                                'values, expected 1 each')
             return
+        if self._lffc_on:
+            self._on_state_lffc(stamp, n, y, v)
+            return
         u_fb = self._pd.command(self._r_list[n] - y, self._rd_list[n] - v)
         u = u_fb + self._ff_list[n]
         if u - u != 0.0:  # NaN or ±inf: y or v not finite (Δu was checked finite)
@@ -246,6 +357,47 @@ class PDControllerNode(Node):
         if n + 1 == self._n_samples:
             self._active = False
             self._publish_trial_data()
+
+    def _on_state_lffc(self, stamp, n: int, y: float, v: float) -> None:
+        """The hot path of an LFFC trial (state n checked by ``_on_state``):
+        u = u_fb + u_lffc, then θ adapts with u_fb (the same order as
+        ``slider_sim.plant.simulate_closed_loop(..., lffc=...)``). Kept separate so
+        the ILC / PD path pays one bool test for the LFFC mode."""
+        u_fb = self._pd.command(self._r_list[n] - y, self._rd_list[n] - v)
+        lffc = self._lffc
+        u_ff = lffc.feedforward(self._lffc_rd[n], self._lffc_rdd[n])
+        u = u_fb + u_ff
+        if u - u != 0.0:  # NaN or ±inf: y or v not finite, or the LFFC blew up
+            self._bad_state(n, f'non-finite position {y!r} m / velocity {v!r} m/s or LFFC '
+                               f'feed-forward {u_ff!r} A')
+            return
+        cmd = self._cmd
+        cmd.header.stamp = stamp
+        cmd.effort = [u]
+        self._cmd_pub.publish(cmd)
+        self._y[n] = y
+        self._v[n] = v
+        self._u_fb[n] = u_fb
+        self._u[n] = u
+        self._u_lffc[n] = u_ff
+        self._lffc_theta[n] = lffc.normalized_parameters   # the θ u_ff used
+        lffc.adapt(u_fb, self._dt)
+        m = n + 1
+        self._next = m
+        if m == self._n_samples:
+            self._active = False
+            self._publish_lffc_parameters(m)
+            self._publish_trial_data()
+        elif m % self._lffc_every == 0:
+            self._publish_lffc_parameters(m)
+
+    def _publish_lffc_parameters(self, m: int) -> None:
+        """(a_m, b_m, c_m, d_m) after m samples of this trial's adaptation."""
+        msg = self._lffc_msg
+        msg.layout.dim[0].label = (f'trial={self._trial};sample={m};names='
+                                   + ','.join(PARAMETER_NAMES))
+        msg.data = array.array('d', self._lffc.parameters)
+        self._lffc_pub.publish(msg)
 
     # ------------------------------------------------ cold path: faults
     def _bad_state(self, n: int, what: str) -> None:
@@ -304,6 +456,9 @@ class PDControllerNode(Node):
         c.lost += lost
         for buf in (self._y, self._v, self._u_fb, self._u):
             buf[n:m] = np.nan
+        if self._lffc_on:
+            self._u_lffc[n:m] = np.nan
+            self._lffc_theta[n:m] = [(math.nan,) * 4] * lost
         self.get_logger().error(
             f'trial {self._trial}: state {m} arrived while expecting {n}: {lost} state(s) '
             f'lost ({c.lost} this trial); samples {n}..{m - 1} are NaN and the trial will be '

@@ -6,7 +6,8 @@ stride)`` triples that the nodes copy into ``MultiArrayDimension``.
 - feed-forward Δu_k: one dimension, label ``"trial=<k>"``, size N, stride N.
 - trial data of trial k: ``dim[0]`` label ``"trial=<k>;signals=t,r,y,..."``,
   size S, stride S·N; ``dim[1]`` label ``"sample"``, size N, stride N; data is
-  row-major S × N.
+  row-major S × N: the TRIAL_SIGNALS first, then any extra signals (an LFFC trial's
+  ``u_lffc``, ``lffc_a_m``, ``lffc_b_m``, ``lffc_c_m``, ``lffc_d_m``).
 """
 from __future__ import annotations
 
@@ -85,19 +86,31 @@ def decode_feedforward(dims: Sequence[Dim], data: np.ndarray) -> tuple[int, np.n
 def encode_trial(k: int, signals: Mapping[str, np.ndarray],
                  extra: Mapping[str, object] | None = None) -> tuple[list[Dim], np.ndarray]:
     """Layout and data of trial k; ``signals`` must hold every name in TRIAL_SIGNALS.
-    ``extra`` key=value fields follow ``signals=...`` in the dim[0] label (the
-    controller's lockstep counters ``valid=1;lost=0;...``, see
-    :mod:`ilc_motion_common.lockstep`)."""
+
+    Signals not in TRIAL_SIGNALS (e.g. an LFFC trial's ``u_lffc``, ``lffc_a_m``, ...)
+    follow the standard ones, in the mapping's (insertion) order, so a producer that
+    builds its mapping the same way always gets the same layout; their names must be
+    non-empty and hold none of ``, ; =``. ``extra`` key=value fields follow
+    ``signals=...`` in the dim[0] label (the controller's lockstep counters
+    ``valid=1;lost=0;...``, see :mod:`ilc_motion_common.lockstep`, and ``lffc=1``)."""
     missing = [name for name in TRIAL_SIGNALS if name not in signals]
     if missing:
         raise CodecError(f'trial data lacks signals {missing}')
-    rows = [np.asarray(signals[name], dtype=np.float64).ravel() for name in TRIAL_SIGNALS]
+    names = list(TRIAL_SIGNALS)
+    for name in signals:
+        if name in TRIAL_SIGNALS:
+            continue
+        name = str(name)
+        if not name or any(c in name for c in ',;='):
+            raise CodecError(f'signal name {name!r} must be non-empty and hold none of , ; =')
+        names.append(name)
+    rows = [np.asarray(signals[name], dtype=np.float64).ravel() for name in names]
     n = rows[0].size
     if any(row.size != n for row in rows):
         raise CodecError('trial signals differ in length: '
-                         + ', '.join(f'{s}={r.size}' for s, r in zip(TRIAL_SIGNALS, rows)))
+                         + ', '.join(f'{s}={r.size}' for s, r in zip(names, rows)))
     s = len(rows)
-    label = f'trial={int(k)};signals={",".join(TRIAL_SIGNALS)}{format_fields(extra)}'
+    label = f'trial={int(k)};signals={",".join(names)}{format_fields(extra)}'
     return [(label, s, s * n), ('sample', n, n)], np.concatenate(rows)
 
 

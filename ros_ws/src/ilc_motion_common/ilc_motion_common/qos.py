@@ -19,6 +19,12 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: ``lffc/parameters`` (pd_controller, LFFC trials only): reliable, latched, depth 1.
+#: Kept out of BY_TOPIC until the recorder's DEFAULT_TOPICS records it
+#: (tests/integration/test_recorder.py publishes on every BY_TOPIC entry and waits for
+#: the recorder to match each one).
+LFFC_PARAMETERS = LATCHED
+
 #: QoS of every topic, by name, for the recorder and the tests.
 BY_TOPIC = {
     topics.TRIAL_START: STREAM,

@@ -7,6 +7,8 @@ SLIDER_COMMAND = 'slider/command'
 CLOCK = 'clock'
 TRIAL_DATA = 'ilc/trial_data'
 FEEDFORWARD = 'ilc/feedforward'
+#: LFFC parameters (a_m, b_m, c_m, d_m) during an LFFC trial (pd_controller, latched).
+LFFC_PARAMETERS = 'lffc/parameters'
 
 #: Joint name in the reference and the state; the command names the motor.
 SLIDER_JOINT = 'slider'

@@ -7,7 +7,14 @@
    one 10 s trial at 1 kHz: wall time and steps/s (this process serves the reference
    and a zero Δu, as trajectory_server and ilc_learner would);
 3. recording overhead: the same trial with the BagRecorder in this process;
-4. last line: ``lockstep/ping-pong ratio: X.XX`` (steps/s over round trips/s).
+4. ILC update time against the trial length N = 10^3 .. 10^6
+   (``ilc_controller.ilc.pd_type_update``, without and with a zero-phase Q-filter):
+   µs per update and µs per sample (flat = linear growth);
+5. analysis time: ``scripts/build_report.py``'s ``main`` on a run folder of 50
+   synthetic trial bags (``ilc_motion.synthetic.write_trial_bag``, 2 s trials);
+6. last line: ``lockstep/ping-pong ratio: X.XX`` (steps/s over round trips/s).
+
+4 and 5 need no ROS graph and run first; ``--only-offline`` runs just them.
 """
 from __future__ import annotations
 
@@ -219,6 +226,92 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
             proc.stop()
 
 
+# -- 4. ILC update against N ------------------------------------------------------------------
+
+def bench_ilc_update(sizes: list[int], dt: float = 1e-3,
+                     min_time_s: float = 0.3) -> list[dict[str, float]]:
+    """Best-of time [µs] of one ``pd_type_update`` per N, without / with a 100 Hz
+    Q-filter (order 2). Each size repeats until ``min_time_s`` (at least 3 runs)."""
+    import numpy as np
+
+    from ilc_controller.ilc import ILCSettings, pd_type_update
+    rng = np.random.default_rng(0)
+    variants = {'no Q': ILCSettings(), 'Q 100 Hz': ILCSettings(q_cutoff_hz=100.0)}
+    out = []
+    for n in sizes:
+        du = rng.standard_normal(n) * 1e-2
+        sig = rng.standard_normal(n) * 1e-2
+        row: dict[str, float] = {'n': n}
+        for label, settings in variants.items():
+            pd_type_update(du, sig, dt, settings)  # warm-up (imports, caches)
+            times = []
+            t_end = time.perf_counter() + min_time_s
+            while len(times) < 3 or time.perf_counter() < t_end:
+                t0 = time.perf_counter()
+                pd_type_update(du, sig, dt, settings)
+                times.append(time.perf_counter() - t0)
+                if len(times) >= 1000:
+                    break
+            row[label] = min(times) * 1e6
+        out.append(row)
+    return out
+
+
+# -- 5. analysis of a 50-iteration run ---------------------------------------------------------
+
+def bench_analysis(work: Path, trials: int = 50, duration_s: float = 2.0,
+                   dt: float = 1e-3) -> dict[str, float]:
+    """Write a run folder of ``trials`` synthetic bags, time build_report's main [s]."""
+    import contextlib
+    import io
+
+    import numpy as np
+
+    from ilc_motion.synthetic import write_trial_bag
+    from trajectory_server.profiles import printer_profile
+    ref = printer_profile(dt=dt, duration_s=duration_s)
+    run = work / 'analysis_run'
+    t0 = time.perf_counter()
+    shape = np.sin(2 * np.pi * ref.t / duration_s)
+    du = np.zeros(ref.n)
+    for k in range(trials):
+        e = 5e-3 * 0.7 ** k * shape
+        next_du = du + 1e-2 * 0.7 ** k * shape
+        write_trial_bag(run / 'bags' / f'trial_{k:04d}', k, ref.position, ref.position - e,
+                        dt, delta_u=du, next_delta_u=next_du, u_fb=207.8 * e,
+                        start_ns=1_700_000_000_000_000_000 + k * 10**10)
+        du = next_du
+    t_write = time.perf_counter() - t0
+    sys.path.insert(0, str(ROOT / 'scripts'))
+    from ilc_motion.report import main as report_main
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        code = report_main([str(run), '--out', str(work / 'report')])
+    t_report = time.perf_counter() - t0
+    if code != 0:
+        raise RuntimeError(f'build_report failed with exit code {code}')
+    return {'trials': trials, 'n': ref.n, 'write_s': t_write, 'report_s': t_report}
+
+
+def print_offline(args: argparse.Namespace) -> None:
+    sizes = [10 ** e for e in range(3, args.ilc_max_exp + 1)]
+    rows = bench_ilc_update(sizes)
+    print('ILC update pd_type_update (best of repeats):')
+    print(f'  {"N":>9} {"no Q [µs]":>11} {"µs/sample":>10} {"Q 100 Hz [µs]":>14} '
+          f'{"µs/sample":>10}')
+    for row in rows:
+        n = int(row['n'])
+        print(f'  {n:>9,d} {row["no Q"]:>11,.0f} {row["no Q"] / n:>10.4f} '
+              f'{row["Q 100 Hz"]:>14,.0f} {row["Q 100 Hz"] / n:>10.4f}')
+    with tempfile.TemporaryDirectory(prefix='ilc_bench_analysis_') as tmp:
+        a = bench_analysis(Path(tmp), trials=args.analysis_trials,
+                           duration_s=args.analysis_duration)
+    print(f'analysis: build_report.py main on {a["trials"]} synthetic trial bags '
+          f'(N = {a["n"]} each): {a["report_s"]:.2f} s '
+          f'({a["report_s"] / a["trials"] * 1e3:.0f} ms/trial; writing the bags took '
+          f'{a["write_s"]:.2f} s)')
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--role', choices=['ping', 'pong'], help=argparse.SUPPRESS)
@@ -228,6 +321,15 @@ def main(argv: list[str] | None = None) -> int:
                         help='lockstep trial length [s] (default %(default)s)')
     parser.add_argument('--repeats', type=int, default=2,
                         help='timed trials per configuration (default %(default)s)')
+    parser.add_argument('--ilc-max-exp', type=int, default=6,
+                        help='ILC update benchmark up to N = 10^E (default %(default)s)')
+    parser.add_argument('--analysis-trials', type=int, default=50,
+                        help='synthetic trial bags for the analysis benchmark '
+                             '(default %(default)s)')
+    parser.add_argument('--analysis-duration', type=float, default=2.0,
+                        help='length of each synthetic trial [s] (default %(default)s)')
+    parser.add_argument('--only-offline', action='store_true',
+                        help='only the benchmarks without ROS (ILC update, analysis)')
     args = parser.parse_args(argv)
     if args.role:
         _pingpong_role(args.role, args.round_trips)
@@ -236,6 +338,10 @@ def main(argv: list[str] | None = None) -> int:
     n = int(round(args.duration / dt))
     print(f'machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, '
           f'Python {platform.python_version()}, {platform.platform()}')
+    print(f'load average (1/5/15 min): ' + ', '.join(f'{x:.2f}' for x in os.getloadavg()))
+    print_offline(args)
+    if args.only_offline:
+        return 0
     with DomainLease() as lease:
         print(f'ROS_DOMAIN_ID {lease.domain_id}, localhost discovery')
         rate = bench_pingpong(lease.domain_id, args.round_trips)

@@ -11,9 +11,14 @@ Before any trial, the ILC design is checked by the convergence analysis
 (scripts/analyze_convergence.py; report in convergence.txt and convergence.png):
 a design it flags is refused unless --allow-unsafe-design is given.
 
-Exit codes: 0 done, 1 failed (a node died or stalled), 2 bad configuration or a
-refused design,
-3 done but a bag lost samples, 130 interrupted.
+A node process that dies is restarted with the same parameters (at most
+max_restarts times per node, experiment file; the learner resumes from its trial
+store) and the trial it broke runs again; its bag is kept as
+bags/trial_<k>_aborted. Faults are listed under "events" in summary.json.
+
+Exit codes: 0 done, 1 failed (a node died too often or stalled), 2 bad
+configuration or a refused design, 3 done but a bag lost samples, 130 interrupted
+(SIGINT or SIGTERM: every node is stopped and every bag written so far is closed).
 
 Examples:
   scripts/ros_env.sh python scripts/run_experiment.py                # the paper's experiment
@@ -108,15 +113,22 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'[red]configuration error:[/] {exc}')
         return 2
 
-    def on_sigterm(signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt(f'signal {signum}')
-    signal.signal(signal.SIGTERM, on_sigterm)
-    signal.signal(signal.SIGINT, on_sigterm)
-
     orchestrator = Orchestrator(config, run_dir=args.run_dir, domain_id=args.domain_id,
                                 console=console)
+
+    def on_signal(signum: int, _frame: object) -> None:
+        # One interrupt is enough: further signals must not break the clean shutdown
+        # (which is bounded: every node gets SIGINT, SIGTERM, SIGKILL, 5 s each).
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        orchestrator.interrupt(signum)  # raises KeyboardInterrupt, or defers it
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+
     try:
         results = orchestrator.run()
+        if orchestrator.pending_interrupt is not None:  # signalled during the shutdown
+            raise KeyboardInterrupt
     except KeyboardInterrupt:
         console.print(f'[yellow]interrupted: nodes stopped, bags closed; partial results in '
                       f'{orchestrator.run_dir}[/]')
@@ -129,6 +141,10 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'logs: {orchestrator.run_dir / "logs"}')
         return 1
     first, last = results[0], results[-1]
+    if orchestrator.restarts:
+        console.print(f'[yellow]recovered from {sum(orchestrator.restarts.values())} node '
+                      f'exit(s) {orchestrator.restarts}; aborted bags: '
+                      f'{orchestrator.aborted_bags or "none"}[/]')
     if orchestrator.incomplete_bags:
         console.print(f'[red]{len(orchestrator.incomplete_bags)} bag(s) lost samples[/] (the '
                       'recorder was starved of CPU longer than the writers\' history lasts):\n'

@@ -15,6 +15,8 @@ messages in the bag.
 """
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
@@ -251,6 +253,18 @@ def error_from_bag(path: Path | str) -> ErrorData:
     return ErrorData(n, ref.t[n], r, y, r - y)
 
 
+_TRIAL_BAG = re.compile(r'trial_\d+')
+
+
 def trial_bags(run_dir: Path | str) -> list[Path]:
-    """The trial bags of a run folder (``<run>/bags/trial_NNNN``), in trial order."""
-    return sorted(p for p in (Path(run_dir) / 'bags').glob('trial_*') if p.is_dir())
+    """The trial bags of a run folder (``<run>/bags/trial_NNNN``), in trial order.
+
+    Bags of aborted trials (``trial_NNNN_aborted``, a trial the orchestrator ran
+    again after a node died) are left out: see :func:`aborted_bags`."""
+    return sorted(p for p in (Path(run_dir) / 'bags').glob('trial_*')
+                  if p.is_dir() and _TRIAL_BAG.fullmatch(p.name))
+
+
+def aborted_bags(run_dir: Path | str) -> list[Path]:
+    """Bags of aborted trials of a run folder (``<run>/bags/trial_NNNN_aborted[_j]``)."""
+    return sorted(p for p in (Path(run_dir) / 'bags').glob('trial_*_aborted*') if p.is_dir())

@@ -13,10 +13,32 @@ holds N + 1 states and N commands, close the bag, compute max|e|, RMS and
 ε = Σ|r − y| and print a progress line.
 
 Run folder ``runs/<YYYYmmdd-HHMMSS>_<name>/``: ``bags/``, ``params.yaml``,
-``summary.csv``, ``summary.json``, ``logs/`` (node logs), ``learner/`` (trial store).
+``summary.csv``, ``summary.json``, ``logs/`` (node logs), ``learner/`` (trial store),
+``processes.json`` (the pids of the orchestrator and of every node process).
+
+Faults (docs/ERRORS.md): a node process that exits is noticed within ~50 ms
+(the wait loops poll the processes) and restarted with the same parameters
+(the learner with ``resume: true`` on the same ``storage_dir``), at most
+``max_restarts`` times per node:
+
+- slider_sim or pd_controller dies while trial k runs: the trial's bag is closed
+  and set aside as ``bags/trial_<k>_aborted`` (still a readable bag), the node is
+  restarted and trial k runs again. The controller publishes trial data only after
+  sample N − 1, so the learner never sees the partial trial.
+- ilc_learner dies (idle, or after trial k's data was published): it is restarted,
+  the orchestrator waits for the feed-forward it resumed (Δu_j tagged j, j = the
+  first trial not in its store) and goes on with trial j; if trial k's data was
+  published but never stored (the restarted learner resumed at k), trial k runs
+  again (the lockstep plant is deterministic: the same data), its first bag set
+  aside as ``trial_<k>_aborted``. No trial is lost, none is learned twice (the
+  learner ignores trial data it has stored).
+- trajectory_server dies: restarted; the trial in progress is not affected.
+
+Every fault is printed and listed under ``events`` in summary.json.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -31,7 +53,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 import yaml
@@ -65,6 +87,47 @@ class ExperimentError(RuntimeError):
     """The experiment failed (a node died or stalled, data was lost, bad config)."""
 
 
+class NodeDied(ExperimentError):
+    """A node process exited. Attributes: ``name`` (node), ``code`` (exit code,
+    negative = killed by that signal), ``log_tail`` (last lines of its log)."""
+
+    def __init__(self, name: str, code: int, log_path: Path, log_tail: str) -> None:
+        super().__init__(f'node {name} exited with code {code}; last lines of {log_path}:\n'
+                         + log_tail)
+        self.name = name
+        self.code = code
+        self.log_tail = log_tail
+
+
+class _Rerun(Exception):
+    """Internal: go back and run trial ``k`` (again)."""
+
+    def __init__(self, k: int, reason: str) -> None:
+        super().__init__(reason)
+        self.k = k
+        self.reason = reason
+
+
+#: Endpoints each node must have (again) before it counts as up: (topic, 'pub'|'sub').
+NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
+    'trajectory_server': (('reference', 'pub'),),
+    'slider_sim': (('trial/start', 'sub'), ('slider/state', 'pub'),
+                   ('slider/command', 'sub')),
+    'pd_controller': (('trial/start', 'sub'), ('slider/state', 'sub'),
+                      ('slider/command', 'pub'), ('ilc/trial_data', 'pub'),
+                      ('ilc/feedforward', 'sub'), ('reference', 'sub')),
+    'ilc_learner': (('ilc/trial_data', 'sub'), ('ilc/feedforward', 'pub'),
+                    ('reference', 'sub')),
+}
+#: Nodes a running trial does not need (restarted once the trial's data is in).
+_NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
+
+#: ``on_event(event, k, orchestrator)`` hook (tests: fault injection). Events:
+#: 'trial_started' (trial/start k published), 'trial_data' (trial data k received),
+#: 'trial_done' (trial k's result recorded), 'node_restarted' (k = current trial).
+EventHook = Callable[[str, int, 'Orchestrator'], None]
+
+
 # -- configuration ------------------------------------------------------------------------
 
 @dataclass
@@ -82,6 +145,12 @@ class ExperimentConfig:
         bag_drain_timeout_s: deadline for the recorder to hold the whole trial [s].
         strict_bags: abort on a bag that lacks samples (default: warn, go on; the run
             then ends with :attr:`Orchestrator.incomplete_bags` non-empty).
+        max_restarts: restarts allowed per node when its process exits (0 = a node
+            that exits fails the experiment, as before).
+        restart_timeout_s: deadline for a restarted node to be up again [s].
+        learner_resume_grace_s: after a learner restart, how long to wait for it to
+            learn the latched trial data of the last trial before that trial is run
+            again [s].
         design_check: convergence analysis of the ILC design before any trial
             (scripts/analyze_convergence.py): 'refuse' a design it flags (not
             monotonically convergent, or a sampled learning circle above 1),
@@ -98,6 +167,9 @@ class ExperimentConfig:
     trial_timeout_s: float = 60.0
     bag_drain_timeout_s: float = 10.0
     strict_bags: bool = False
+    max_restarts: int = 3
+    restart_timeout_s: float = 30.0
+    learner_resume_grace_s: float = 3.0
     design_check: str = 'refuse'
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -128,9 +200,12 @@ class ExperimentConfig:
         if self.design_check not in DESIGN_CHECKS:
             raise ExperimentError(f'design_check must be one of {list(DESIGN_CHECKS)}, '
                                   f'got {self.design_check!r}')
-        for name in ('ready_timeout_s', 'trial_timeout_s', 'bag_drain_timeout_s'):
+        for name in ('ready_timeout_s', 'trial_timeout_s', 'bag_drain_timeout_s',
+                     'restart_timeout_s', 'learner_resume_grace_s'):
             if not getattr(self, name) > 0:
                 raise ExperimentError(f'{name} must be > 0')
+        if self.max_restarts < 0:
+            raise ExperimentError(f'max_restarts must be >= 0, got {self.max_restarts}')
 
 
 def load_node_defaults(node: str, package: str) -> dict[str, Any]:
@@ -166,6 +241,7 @@ class _Control:
         self.node = rclpy.create_node('ilc_orchestrator', context=context)
         self._cond = threading.Condition()
         self.reference: Any = None          # ReferenceArrays
+        self.reference_count = 0            # references received (a restart re-sends it)
         self.reference_error: str | None = None
         self.trial_data: dict[int, dict[str, np.ndarray]] = {}
         self.trial_data_time: dict[int, float] = {}
@@ -189,6 +265,7 @@ class _Control:
             return
         with self._cond:
             self.reference = ref
+            self.reference_count += 1
             self._cond.notify_all()
 
     def _on_trial(self, msg: Any) -> None:
@@ -219,6 +296,38 @@ class _Control:
     def has_feedforward(self, k: int) -> bool:
         with self._cond:
             return k in self.feedforward_tags
+
+    def feedforward_mark(self) -> int:
+        """Feed-forward messages received so far (for :meth:`tags_since`)."""
+        with self._cond:
+            return len(self.feedforward_tags)
+
+    def tags_since(self, mark: int) -> list[int]:
+        """Tags of the feed-forwards received after :meth:`feedforward_mark` was ``mark``."""
+        with self._cond:
+            return list(self.feedforward_tags[mark:])
+
+    def forget_trial(self, k: int) -> None:
+        """Drop trial k's data (a rerun of trial k waits for fresh data)."""
+        with self._cond:
+            self.trial_data.pop(k, None)
+            self.trial_data_time.pop(k, None)
+
+    def forget_trials_before(self, k: int) -> None:
+        """Drop the data of trials < k (8·N doubles each: a long run must not grow)."""
+        with self._cond:
+            for old in [j for j in self.trial_data if j < k]:
+                del self.trial_data[old]
+                self.trial_data_time.pop(old, None)
+
+    def endpoint_gids(self, topic: str, kind: str, node_name: str) -> set[tuple[int, ...]]:
+        """GIDs of ``node_name``'s publishers (``kind='pub'``) or subscriptions on
+        ``topic``. A killed process's endpoints stay in the graph until its DDS lease
+        ends (~20 s with Fast DDS): a restarted node is recognised by new GIDs."""
+        name = self.node.resolve_topic_name(topic)
+        infos = (self.node.get_publishers_info_by_topic(name) if kind == 'pub'
+                 else self.node.get_subscriptions_info_by_topic(name))
+        return {tuple(info.endpoint_gid) for info in infos if info.node_name == node_name}
 
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float,
                  check: Callable[[], None] | None = None, poll_s: float = 0.05) -> bool:
@@ -254,7 +363,8 @@ class _Control:
 
 @dataclass
 class TrialResult:
-    """Figures of one trial: errors [m], wall time [s], recorded message counts."""
+    """Figures of one trial: errors [m], wall time [s], recorded message counts
+    (``states_distinct``: distinct state stamps in the bag, N + 1 when none was lost)."""
 
     k: int
     max_abs_error_m: float
@@ -264,6 +374,7 @@ class TrialResult:
     states_recorded: int | None
     commands_recorded: int | None
     bag_complete: bool | None = None
+    states_distinct: int | None = None
 
     def row(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -320,11 +431,13 @@ class Orchestrator:
         domain_id: ROS_DOMAIN_ID to lease (default: any free one in 1..101).
         console: rich Console for progress (default: a new one).
         executor_kind: ``'events'`` or ``'single'`` for the recorder/control executor.
+        on_event: optional hook ``on_event(event, k, orchestrator)`` called in the
+            orchestrator's thread (see :data:`EventHook`); tests inject faults with it.
     """
 
     def __init__(self, config: ExperimentConfig, run_dir: Path | None = None,
                  domain_id: int | None = None, console: Any = None,
-                 executor_kind: str = 'events') -> None:
+                 executor_kind: str = 'events', on_event: EventHook | None = None) -> None:
         from rich.console import Console
         config.validate()
         self.config = config
@@ -339,12 +452,47 @@ class Orchestrator:
         self.incomplete_bags: list[str] = []  # one message per bag that lost samples
         self.dt_s: float | None = None      # sample time [s]
         self.processes: dict[str, NodeProcess] = {}
+        self.specs: dict[str, NodeSpec] = {}
         self.effective_params: dict[str, dict[str, Any]] = {}
+        self.on_event = on_event
+        self.events: list[dict[str, Any]] = []   # faults and what was done about them
+        self.restarts: dict[str, int] = {}       # restarts per node
+        self.aborted_bags: list[str] = []        # bags set aside (trial run again)
+        self.current_trial: int | None = None
+        self.pending_interrupt: int | None = None  # a signal deferred by a critical section
+        self._critical = 0
+        self._t_start = time.monotonic()
         self._context: Any = None
         self._spinner: Any = None
         self._recorder: Any = None
         self._control: _Control | None = None
         self._lease: DomainLease | None = None
+
+    # -- interrupts (SIGINT / SIGTERM) ------------------------------------------------------
+    def interrupt(self, signum: int) -> None:
+        """Body of a SIGINT/SIGTERM handler (main thread): raise KeyboardInterrupt now,
+        or, inside a critical section (opening or closing a bag, starting a node
+        process, shutting down), when that section ends, so that no bag is left
+        half-written and no started process is left untracked."""
+        if self._critical:
+            self.pending_interrupt = signum
+            return
+        raise KeyboardInterrupt(f'signal {signum}')
+
+    @contextlib.contextmanager
+    def _uninterruptible(self) -> Iterator[None]:
+        self._critical += 1
+        try:
+            yield
+        finally:
+            self._critical -= 1
+        if not self._critical and self.pending_interrupt is not None:
+            raise KeyboardInterrupt(f'signal {self.pending_interrupt}')
+
+    @property
+    def recorder(self) -> Any:
+        """The BagRecorder node while the experiment runs (None without recording)."""
+        return self._recorder
 
     # -- set-up ---------------------------------------------------------------------------
     def _node_specs(self) -> list[NodeSpec]:
@@ -429,16 +577,149 @@ class Orchestrator:
             executor.add_node(self._recorder)
         self._spinner = ExecutorThread(executor).start()
 
-    def _check_nodes(self) -> None:
-        """Raise ExperimentError when a node process has exited (with its log tail)."""
+    def _check_nodes(self, tolerate: frozenset[str] = frozenset()) -> None:
+        """Raise NodeDied when a node process (not in ``tolerate``) has exited, with its
+        log tail; ExperimentError when the executor thread failed."""
         for name, proc in self.processes.items():
             code = proc.poll()
-            if code is not None:
-                raise ExperimentError(
-                    f'node {name} exited with code {code}; last lines of {proc.log_path}:\n'
-                    + _tail(proc.log_text()))
+            if code is not None and name not in tolerate:
+                raise NodeDied(name, code, proc.log_path, _tail(proc.log_text()))
         if self._spinner is not None and self._spinner.error is not None:
             raise ExperimentError(f'executor thread failed: {self._spinner.error!r}')
+
+    # -- faults: restart a node -----------------------------------------------------------
+    def _note(self, event: str, node: str | None = None, detail: str = '') -> None:
+        """Record a fault event (summary.json ``events``) and print it."""
+        entry = {'t_s': round(time.monotonic() - self._t_start, 3),
+                 'monotonic_s': time.monotonic(), 'event': event, 'node': node,
+                 'trial': self.current_trial, 'detail': detail}
+        self.events.append(entry)
+        who = f' {node}' if node else ''
+        self.console.print(f'[yellow]fault: {event}{escape(who)} (trial {self.current_trial})'
+                           + (f': {escape(detail)}' if detail else '') + '[/]')
+
+    def _hook(self, event: str, k: int) -> None:
+        if self.on_event is not None:
+            self.on_event(event, k, self)
+
+    def _write_processes(self) -> None:
+        """``processes.json``: pids of the orchestrator and of the node processes."""
+        doc = {'orchestrator': os.getpid(),
+               'domain_id': self._lease.domain_id if self._lease else None,
+               'nodes': {name: p.pid for name, p in self.processes.items()
+                         if p.process is not None},
+               'restarts': dict(self.restarts)}
+        tmp = self.run_dir / 'processes.json.tmp'
+        tmp.write_text(json.dumps(doc, indent=2))
+        os.replace(tmp, self.run_dir / 'processes.json')
+
+    def _restart_node(self, died: NodeDied) -> int:
+        """Start ``died.name`` again with the same parameters (the learner with
+        ``resume: true``) and wait until its endpoints (new GIDs) are in the graph
+        (trajectory_server: until its reference is received again).
+
+        Returns:
+            the feed-forward mark (:meth:`_Control.feedforward_mark`) taken before the
+            start, so the caller can wait for what a restarted learner publishes.
+        Raises:
+            ExperimentError: restarts exhausted, or the node did not come back in time.
+        """
+        control = self._control
+        assert control is not None and self._lease is not None
+        name = died.name
+        count = self.restarts.get(name, 0) + 1
+        if count > self.config.max_restarts:
+            raise ExperimentError(f'{died}\n(node {name} exited {count} times; max_restarts '
+                                  f'is {self.config.max_restarts}: giving up)')
+        self.restarts[name] = count
+        self._note('node_died', name, f'exit code {died.code}; restart {count} of '
+                   f'{self.config.max_restarts}')
+        old = {(topic, kind): control.endpoint_gids(topic, kind, name)
+               for topic, kind in NODE_ENDPOINTS.get(name, ())}
+        mark = control.feedforward_mark()
+        ref_mark = control.reference_count
+        spec = self.specs[name]
+        if name == 'ilc_learner':
+            spec = dataclasses.replace(spec, parameters={**spec.parameters, 'resume': True})
+        log_dir = self.run_dir / 'logs'
+        with open(log_dir / f'{name}.log', 'a') as handle:
+            handle.write(f'--- [orchestrator] {name} exited with code {died.code}; '
+                         f'restart {count} ---\n')
+        with self._uninterruptible():
+            self.processes[name] = NodeProcess(spec, self._lease.domain_id, log_dir).start()
+            self._write_processes()
+
+        def up() -> bool:
+            return all(control.endpoint_gids(topic, kind, name) - gids
+                       for (topic, kind), gids in old.items())
+
+        def check() -> None:
+            self._check_nodes(tolerate=frozenset(self.processes) - {name})
+
+        timeout = self.config.restart_timeout_s
+        if not control.wait_for(up, timeout, check=check):
+            raise ExperimentError(f'restarted {name} not in the graph after {timeout:.0f} s\n'
+                                  + self._log_tails())
+        if name == 'trajectory_server' and not control.wait_for(
+                lambda: control.reference_count > ref_mark, timeout, check=check):
+            raise ExperimentError(f'restarted trajectory_server sent no reference in '
+                                  f'{timeout:.0f} s\n' + self._log_tails())
+        self._note('node_restarted', name, f'pid {self.processes[name].pid}')
+        self._hook('node_restarted', self.current_trial if self.current_trial is not None
+                   else -1)
+        return mark
+
+    def _await_learner_resumed(self, mark: int, want: int) -> int:
+        """After a learner restart: wait for its first feed-forward, then (up to
+        ``learner_resume_grace_s``) for the one tagged ``want``. Returns ``want`` if it
+        came, else the highest tag the restarted learner published (the trial it
+        resumed at)."""
+        control = self._control
+        assert control is not None
+        timeout = self.config.restart_timeout_s
+        if not control.wait_for(lambda: control.feedforward_mark() > mark, timeout,
+                                check=self._check_nodes):
+            raise ExperimentError(f'restarted ilc_learner published no feed-forward in '
+                                  f'{timeout:.0f} s\n' + self._log_tails())
+        control.wait_for(lambda: want in control.tags_since(mark),
+                         self.config.learner_resume_grace_s, check=self._check_nodes)
+        tags = control.tags_since(mark)
+        resumed = want if want in tags else max(tags)
+        self._note('learner_resumed', 'ilc_learner',
+                   f'feed-forward tags {tags} after the restart; next trial {resumed}')
+        return resumed
+
+    def _recover(self, died: NodeDied, k: int) -> int:
+        """Restart ``died.name``; returns the trial to run next (``k`` unless a
+        restarted learner resumed elsewhere)."""
+        mark = self._restart_node(died)
+        if died.name != 'ilc_learner':
+            return k
+        resumed = self._await_learner_resumed(mark, k)
+        if resumed > k:
+            raise ExperimentError(f'the restarted learner resumed at trial {resumed}, '
+                                  f'but trial {k} was never run')
+        return self._rewind(resumed) if resumed < k else k
+
+    def _rewind(self, k: int) -> int:
+        """Forget the results of trials >= k (their bags are set aside); returns k."""
+        for res in [r for r in self.results if r.k >= k]:
+            self._set_aside(self.run_dir / 'bags' / f'trial_{res.k:04d}')
+        self.results = [r for r in self.results if r.k < k]
+        return k
+
+    def _set_aside(self, bag: Path) -> Path | None:
+        """Rename a closed bag of a trial that runs again to ``<bag>_aborted[_j]``."""
+        if not bag.exists():
+            return None
+        target = bag.with_name(bag.name + '_aborted')
+        j = 2
+        while target.exists():
+            target = bag.with_name(f'{bag.name}_aborted_{j}')
+            j += 1
+        os.replace(bag, target)
+        self.aborted_bags.append(str(target.relative_to(self.run_dir)))
+        return target
 
     def _wait_ready(self) -> int:
         """Wait for the graph; returns the first trial index (the first feed-forward tag)."""
@@ -508,25 +789,31 @@ class Orchestrator:
         n = control.reference.n
         recorder = self._recorder
         bag_path = self.run_dir / 'bags' / f'trial_{k:04d}'
+        self.current_trial = k
+        control.forget_trial(k)  # a rerun waits for fresh data
+        self._set_aside(bag_path)  # a bag of an earlier, abandoned run of trial k
         ff_replayed = 0  # the latched Δu_k the recorder re-wrote at bag start
-        if recorder is not None:
-            recorder.start_bag(bag_path)
-            ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
         summary = None
+        aborted = True  # until the trial's data and Δu_{k+1} are in
         try:
+            if recorder is not None:
+                with self._uninterruptible():
+                    recorder.start_bag(bag_path)
+                    ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
             t0 = time.monotonic()
             control.publish_start(k)
+            self._hook('trial_started', k)
             timeout = self.config.trial_timeout_s
+            # The plant and the controller run the trial; the learner and the reference
+            # server are not in the loop: if they die now, they are restarted after it.
             if not control.wait_for(lambda: k in control.trial_data, timeout,
-                                    check=self._check_nodes):
+                                    check=lambda: self._check_nodes(tolerate=_NOT_IN_LOOP)):
                 raise ExperimentError(f'trial {k}: no trial data after {timeout:.0f} s; '
                                       + self._stall_report(k))
             wall = control.trial_data_time[k] - t0
-            if not control.wait_for(lambda: (k + 1) in control.feedforward_tags, timeout,
-                                    check=self._check_nodes):
-                raise ExperimentError(f'trial {k}: ilc_learner published no feed-forward '
-                                      f'{k + 1} within {timeout:.0f} s\n'
-                                      + self._log_tails())
+            self._hook('trial_data', k)
+            self._await_feedforward(k + 1, timeout)
+            aborted = False
             if recorder is not None:
                 def complete() -> bool:
                     return (recorder.bag_distinct_stamps(topics.SLIDER_STATE) >= n + 1
@@ -540,8 +827,12 @@ class Orchestrator:
                     pass  # reported by the count check below
         finally:
             if recorder is not None:
-                summary = recorder.close_bag()
+                with self._uninterruptible():
+                    summary = recorder.close_bag()
+                    if aborted:
+                        self._set_aside(bag_path)
         signals = control.trial_data[k]
+        control.forget_trials_before(k)
         r, y = signals['r'], signals['y']
         if r.size != n:
             raise ExperimentError(f'trial {k}: trial data has {r.size} samples, reference {n}')
@@ -570,7 +861,31 @@ class Orchestrator:
         complete = None if summary is None else (distinct == n + 1 and commands == n
                                                   and not summary.errors)
         return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
-                           commands_recorded=commands, bag_complete=complete)
+                           commands_recorded=commands, bag_complete=complete,
+                           states_distinct=None if summary is None else distinct)
+
+    def _await_feedforward(self, want: int, timeout: float) -> None:
+        """Wait for Δu tagged ``want`` (= k + 1 after trial k). A node that died meanwhile
+        is restarted; a restarted learner that did not learn trial ``want − 1`` from
+        the latched trial data raises :class:`_Rerun`."""
+        control = self._control
+        assert control is not None
+        while True:
+            try:
+                self._check_nodes()
+                if not control.wait_for(lambda: want in control.feedforward_tags, timeout,
+                                        check=self._check_nodes):
+                    raise ExperimentError(f'trial {want - 1}: ilc_learner published no '
+                                          f'feed-forward {want} within {timeout:.0f} s\n'
+                                          + self._log_tails())
+                return
+            except NodeDied as died:
+                mark = self._restart_node(died)
+                if died.name == 'ilc_learner':
+                    resumed = self._await_learner_resumed(mark, want)
+                    if resumed != want:
+                        raise _Rerun(resumed, f'the restarted learner resumed at trial '
+                                     f'{resumed}: trial {want - 1} was not learned') from None
 
     def _stall_report(self, k: int) -> str:
         """Which node died or stalled in trial k, with the tails of the logs."""
@@ -601,7 +916,8 @@ class Orchestrator:
             writer.writeheader()
             writer.writerows(rows)
         doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
-               'trials': rows}
+               'trials': rows, 'events': self.events, 'restarts': self.restarts,
+               'aborted_bags': self.aborted_bags}
         with open(self.run_dir / 'summary.json', 'w') as handle:
             json.dump(doc, handle, indent=2)
 
@@ -630,10 +946,13 @@ class Orchestrator:
             self._write_params()
             self.console.print(f'run folder [bold]{self.run_dir}[/] (ROS_DOMAIN_ID {domain_id})')
             self._check_design()
-            for spec in specs:
-                self.processes[spec.name] = NodeProcess(spec, domain_id,
-                                                        self.run_dir / 'logs').start()
-            self._start_ros(domain_id)
+            with self._uninterruptible():
+                for spec in specs:
+                    self.specs[spec.name] = spec
+                    self.processes[spec.name] = NodeProcess(spec, domain_id,
+                                                            self.run_dir / 'logs').start()
+                self._write_processes()
+                self._start_ros(domain_id)
             first = self._wait_ready()
             ref = self._control.reference
             self.n_samples, self.dt_s = ref.n, ref.dt
@@ -642,28 +961,51 @@ class Orchestrator:
                 f'dt = {ref.dt * 1e3:g} ms, first trial {first}'
                 + (' (resumed)' if first else ''))
             last = cfg.iterations  # trials 0 .. iterations (a resumed run ends there too)
-            for k in range(first, last + 1):
-                res = self._run_trial(k)
-                self.results.append(res)
-                self._write_summary()
-                self._progress(res, first=(k == first))
+            k = first
+            header = True
+            while k <= last:
+                try:
+                    self._check_nodes()  # a node that died between trials
+                    res = self._run_trial(k)
+                except NodeDied as died:  # the plant or the controller died in trial k
+                    self.current_trial = k
+                    k = self._recover(died, k)
+                    continue
+                except _Rerun as rerun:
+                    self._note('trial_rerun', None, rerun.reason)
+                    k = self._rewind(rerun.k)
+                    continue
+                with self._uninterruptible():
+                    self.results.append(res)
+                    self._write_summary()
+                self._progress(res, first=header)
+                header = False
+                self._hook('trial_done', k)
                 if cfg.tolerance_m > 0 and res.max_abs_error_m <= cfg.tolerance_m:
                     self.console.print(f'[green]max|e| {res.max_abs_error_m:.3e} m <= tolerance '
                                        f'{cfg.tolerance_m:.3e} m after trial {k}[/]')
                     break
+                k += 1
             return self.results
         except LaunchError as exc:
             raise ExperimentError(str(exc)) from exc
         finally:
-            self.shutdown()
-            if self.results:
-                self._write_summary()
+            self._critical += 1  # a signal now is only noted (pending_interrupt)
+            try:
+                self.shutdown()
+                if self.results or self.events:
+                    self._write_summary()
+            finally:
+                self._critical -= 1
 
     def shutdown(self) -> None:
         """Close the bag, stop every node (SIGINT first), tear ROS down, release the domain."""
         if self._recorder is not None:
             try:
+                open_bag = self._recorder.open_bag_path
                 self._recorder.close_bag()
+                if open_bag is not None:  # interrupted mid-trial
+                    self._set_aside(open_bag)
             except Exception as exc:  # never mask the original error
                 self.console.print(f'[red]closing the bag failed: {exc!r}[/]')
         stoppers = [threading.Thread(target=p.stop, kwargs={'timeout_s': 5.0})

@@ -266,6 +266,12 @@ class BagRecorder(Node):
     def is_recording(self) -> bool:
         return self._bag is not None
 
+    @property
+    def open_bag_path(self) -> Path | None:
+        """Directory of the bag being written, None when no bag is open."""
+        with self._lock:
+            return None if self._bag is None else self._bag.path
+
     def bag_count(self, topic: str) -> int:
         """Messages of ``topic`` written to the open bag so far (0 when none is open)."""
         name = topic if topic.startswith('/') else self.resolve_topic_name(topic)

@@ -72,6 +72,12 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
               ilc_qos.BY_TOPIC[topics.TRIAL_DATA]),
     TopicSpec(topics.FEEDFORWARD, 'std_msgs/msg/Float64MultiArray',
               ilc_qos.BY_TOPIC[topics.FEEDFORWARD], replay_at_bag_start=True),
+    # Not replayed at bag start: a bag holds lffc/parameters only if its trial ran LFFC
+    # (the report tells LFFC trials by it).
+    TopicSpec(topics.LFFC_PARAMETERS, 'std_msgs/msg/Float64MultiArray',
+              ilc_qos.LFFC_PARAMETERS),
+    TopicSpec(topics.LEARNER_STATUS, 'std_msgs/msg/String', ilc_qos.LATCHED,
+              replay_at_bag_start=True),
 )
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header

@@ -82,7 +82,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 )
 
 #: Latched status topic of the learner (std_msgs/String, key=value;... fields).
-LEARNER_STATUS = 'ilc/learner_status'
+LEARNER_STATUS = topics.LEARNER_STATUS
 
 
 

@@ -7,6 +7,7 @@ SLIDER_COMMAND = 'slider/command'
 CLOCK = 'clock'
 TRIAL_DATA = 'ilc/trial_data'
 FEEDFORWARD = 'ilc/feedforward'
+LEARNER_STATUS = 'ilc/learner_status'
 #: LFFC parameters (a_m, b_m, c_m, d_m) during an LFFC trial (pd_controller, latched).
 LFFC_PARAMETERS = 'lffc/parameters'
 

@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='experiment file: per-node parameter overrides under "nodes:", '
                              'and iterations / tolerance_m / timeouts (default: %(default)s)')
     parser.add_argument('--iterations', type=int, default=None, metavar='K',
-                        help='ILC iterations after trial 0 (default: from the config, 30; '
+                        help='trials after trial 0 (default: from the config: 31, i.e. 1 LFFC + 30 ILC; '
                              '0 with --pd-only)')
     parser.add_argument('--tolerance', type=float, default=None, metavar='M',
                         help='stop when max|e| <= M metres (default: config, 0 = run all)')

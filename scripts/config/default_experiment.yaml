@@ -3,9 +3,10 @@
 # from t = 8 s, PD 10 Hz (Kp = 207.8 A/m, Kd = 4.1 A s/m), PD-type ILC learning
 # from the feedback output (eq. 16) with H = 1 + 0.0128 s and a one-sample lead.
 # Trial 0 is PD only, trial 1 LFFC + PD (MRAS learning feed-forward, section 3), and
-# iterations 2..30 apply the ILC feed-forward initialised from the LFFC's (section 5).
+# trials 2..31 (30 ILC iterations) apply the ILC feed-forward initialised from the
+# LFFC's (section 5). `iterations` counts the trials after trial 0.
 name: paper
-iterations: 30
+iterations: 31
 tolerance_m: 0.0          # stop when max|e| <= tolerance [m] (0 = run every iteration)
 trial_timeout_s: 60.0     # deadline for one trial [s]
 ready_timeout_s: 60.0     # deadline for the graph to come up [s]

@@ -39,7 +39,6 @@ import sys
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
@@ -52,8 +51,8 @@ from ilc_motion_common.array_codec import (CodecError, decode_trial, encode_feed
                                            label_fields)
 from ilc_motion_common.lockstep import health_from_label
 from ilc_motion_common.messages import from_multiarray, to_multiarray
-from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error, init_or_exit)
+from ilc_motion_common.executors import run_node
+from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
 
 #: Parameters of ilc_learner; config/ilc_learner.yaml holds the same defaults.
@@ -313,23 +312,7 @@ class ILCLearnerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run ilc_learner; exit code 1 on a bad configuration."""
-    if init_or_exit(args, 'ilc_learner'):
-        return 1
-    node = None
-    try:
-        node = ILCLearnerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as exc:
-        return exit_on_parameter_error(exc, 'ilc_learner')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ILCLearnerNode, 'ilc_learner', args)
 
 
 if __name__ == '__main__':

@@ -47,7 +47,6 @@ import sys
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt32
@@ -57,11 +56,10 @@ from ilc_controller.lffc import PARAMETER_NAMES, LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import CodecError, decode_feedforward, encode_trial
-from ilc_motion_common.executors import fast_executor, spin_until_shutdown
+from ilc_motion_common.executors import run_node
 from ilc_motion_common.lockstep import LockstepCounters
 from ilc_motion_common.messages import from_multiarray, to_multiarray
-from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error, init_or_exit)
+from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceMessageError,
                                                reference_from_msg)
 
@@ -469,23 +467,7 @@ class PDControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run pd_controller; exit code 1 on a bad configuration."""
-    if init_or_exit(args, 'pd_controller'):
-        return 1
-    node = None
-    try:
-        node = PDControllerNode()
-        executor = fast_executor()
-        executor.add_node(node)
-        spin_until_shutdown(executor)
-    except ParameterError as exc:
-        return exit_on_parameter_error(exc, 'pd_controller')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PDControllerNode, 'pd_controller', args, lockstep=True)
 
 
 if __name__ == '__main__':

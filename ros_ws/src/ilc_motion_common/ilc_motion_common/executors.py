@@ -1,10 +1,11 @@
-"""Executor choice for the lockstep hot path."""
+"""Executor choice for the lockstep hot path, and the common main() of the nodes."""
 from __future__ import annotations
 
-from typing import Optional
+from typing import Callable, Optional, Sequence
 
 import rclpy
 from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
 
 
 def fast_executor(context: Optional[rclpy.Context] = None) -> Executor:
@@ -33,3 +34,46 @@ def spin_until_shutdown(executor: Executor, context: Optional[rclpy.Context] = N
     context = context if context is not None else rclpy.get_default_context()
     while context.ok():
         executor.spin_once(timeout_sec=period_s)
+
+
+def run_node(node_factory: Callable[[], Node], name: str,
+             args: Optional[Sequence[str]] = None, lockstep: bool = False) -> int:
+    """The ``main()`` of every ilc-motion node (ros2/demos style): init rclpy (a
+    command line rcl refuses, e.g. a malformed ``--params-file``, exits 1 with a
+    clear message), build the node (a bad parameter exits 1, no traceback), spin
+    until Ctrl-C / SIGTERM / shutdown, then destroy the node and shut down.
+
+    Args:
+        node_factory: builds the node (may raise ParameterError).
+        name: the node's name for messages before the node exists.
+        args: command line (None: sys.argv).
+        lockstep: spin the lockstep hot path with :func:`fast_executor` and
+            :func:`spin_until_shutdown`; otherwise a SingleThreadedExecutor.
+    Returns:
+        The process exit code: 0, or 1 for a bad configuration.
+    """
+    from rclpy.executors import ExternalShutdownException
+
+    from .params import ParameterError, exit_on_parameter_error, init_or_exit
+    if init_or_exit(args, name):
+        return 1
+    node = None
+    try:
+        node = node_factory()
+        if lockstep:
+            executor = fast_executor()
+            executor.add_node(node)
+            spin_until_shutdown(executor)
+        else:
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            executor.spin()
+    except ParameterError as exc:
+        return exit_on_parameter_error(exc, name)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

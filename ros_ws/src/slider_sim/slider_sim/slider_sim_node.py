@@ -18,16 +18,14 @@ import sys
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt32
 
 from ilc_motion_common import qos, topics
-from ilc_motion_common.executors import fast_executor, spin_until_shutdown
-from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error, init_or_exit)
+from ilc_motion_common.executors import run_node
+from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
                               RigidParams, SliderSimulation)
 
@@ -234,23 +232,7 @@ class SliderSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run slider_sim; exit code 1 on a bad configuration."""
-    if init_or_exit(args, 'slider_sim'):
-        return 1
-    node = None
-    try:
-        node = SliderSimNode()
-        executor = fast_executor()
-        executor.add_node(node)
-        spin_until_shutdown(executor)
-    except ParameterError as exc:
-        return exit_on_parameter_error(exc, 'slider_sim')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SliderSimNode, 'slider_sim', args, lockstep=True)
 
 
 if __name__ == '__main__':

@@ -11,13 +11,12 @@ from __future__ import annotations
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
 from ilc_motion_common import qos, topics
-from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
-                                      exit_on_parameter_error, init_or_exit)
+from ilc_motion_common.executors import run_node
+from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_to_msg
 from trajectory_server.profiles import (Reference, csv_profile, printer_profile,
                                         sinusoid_profile)
@@ -80,23 +79,7 @@ class TrajectoryServerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run trajectory_server; exit code 1 on a bad configuration."""
-    if init_or_exit(args, 'trajectory_server'):
-        return 1
-    node = None
-    try:
-        node = TrajectoryServerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as exc:
-        return exit_on_parameter_error(exc, 'trajectory_server')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(TrajectoryServerNode, 'trajectory_server', args)
 
 
 if __name__ == '__main__':

@@ -102,8 +102,7 @@ def test_fast_replay_delivers_every_message_unchanged(small_bag: Path, domain_id
     proc = _replay(small_bag, domain_id, '--rate', '0')
     _finish(proc)
     wait_until(lambda: probe.count() >= total, 20.0, what=f'{total} replayed messages')
-    time.sleep(0.2)  # nothing extra arrives
-    with probe.lock:
+    with probe.lock:  # the replay has exited: an extra message would make the counts differ
         assert {t: len(v) for t, v in probe.got.items()} == \
             {t: len(v) for t, v in expected.items()}
         for topic, msgs in expected.items():
@@ -118,7 +117,6 @@ def test_topic_filter(small_bag: Path, domain_id: int, ros_node) -> None:
     _finish(proc)
     want = len(expected['/reference']) + len(expected['/slider/state'])
     wait_until(lambda: probe.count() >= want, 20.0, what='filtered messages')
-    time.sleep(0.3)
     with probe.lock:
         assert probe.got['/slider/state'] == expected['/slider/state']
         assert probe.got['/reference'] == expected['/reference']
@@ -161,15 +159,17 @@ def test_run_folder_skips_a_truncated_bag(small_bag: Path, domain_id: int, ros_n
     err = _finish(proc)
     assert 'trial_0004' in err and 'skipping unreadable bag' in err
     wait_until(lambda: probe.count() >= N + 1, 20.0, what='states')
-    time.sleep(0.2)
     with probe.lock:
         assert probe.got['/slider/state'] == expected['/slider/state']
 
 
-def test_ctrl_c_stops_cleanly(small_bag: Path, domain_id: int) -> None:
+def test_ctrl_c_stops_cleanly(small_bag: Path, domain_id: int, ros_node) -> None:
     import signal
-    proc = _replay(small_bag, domain_id, '--rate', '0.02', '--wait-subscribers', '0')
-    time.sleep(3.0)            # the bag lasts 75 s at this rate
+    probe = Probe(ros_node, ['/slider/state'])
+    proc = _replay(small_bag, domain_id, '--rate', '0.02', '--topics', 'slider/state')
+    # Interrupt once it is publishing (the bag lasts 75 s at this rate).
+    wait_until(lambda: probe.count() >= 2 or proc.poll() is not None, 30.0,
+               what='the replay to publish')
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)

@@ -131,15 +131,22 @@ def exits_with_error(proc: NodeProcess, text: str) -> None:
 
 
 # --------------------------------------------------------------------------- plant
-def test_plant_resends_state_0_and_answers_a_command_with_the_next_state(
-        launch_node, probe: Probe) -> None:
+def plant_under_probe(launch_node, probe: Probe, **params):
+    """slider_sim with ``params``, the probe listening to its state and holding the
+    trial/start and command publishers, all matched: (start, cmd, sim process)."""
     probe.listen(topics.SLIDER_STATE, JointState, qos.STREAM)
     start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
     cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
-    sim_proc = launch_node(spec(SIM, disturbance_start_s=0.0))
+    sim_proc = launch_node(spec(SIM, **params))
     wait_matched(start, 1)
     wait_matched(cmd, 1)
     wait_publishers(probe.node, topics.SLIDER_STATE)
+    return start, cmd, sim_proc
+
+
+def test_plant_resends_state_0_and_answers_a_command_with_the_next_state(
+        launch_node, probe: Probe) -> None:
+    start, cmd, sim_proc = plant_under_probe(launch_node, probe, disturbance_start_s=0.0)
     start.publish(UInt32(data=3))
     # No command yet: the plant publishes state 0 and resends it.
     probe.wait_for(lambda: len(probe.states(0)) >= 2, 5.0, 'state 0 resent')
@@ -162,13 +169,7 @@ def test_plant_resends_state_0_and_answers_a_command_with_the_next_state(
 
 
 def test_plant_logs_and_ignores_nan_and_inf_commands(launch_node, probe: Probe) -> None:
-    probe.listen(topics.SLIDER_STATE, JointState, qos.STREAM)
-    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
-    cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
-    sim_proc = launch_node(spec(SIM, first_state_resend_s=5.0))
-    wait_matched(start, 1)
-    wait_matched(cmd, 1)
-    wait_publishers(probe.node, topics.SLIDER_STATE)
+    start, cmd, sim_proc = plant_under_probe(launch_node, probe, first_state_resend_s=5.0)
     start.publish(UInt32(data=0))
     probe.wait_for(lambda: probe.states(0), 5.0, 'state 0')
     for bad in (math.nan, math.inf, -math.inf):

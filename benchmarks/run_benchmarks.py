@@ -120,7 +120,9 @@ class _Bench:
         import numpy as np
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        from std_msgs.msg import Float64MultiArray, UInt32
+        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+
+from ilc_motion_common.graph_guard import trial_start_msg
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion.recorder import ExecutorThread, make_executor
@@ -131,7 +133,8 @@ class _Bench:
         from trajectory_server.profiles import printer_profile
         self.np, self.rclpy = np, rclpy
         self._encode_ff, self._to_multiarray = encode_feedforward, to_multiarray
-        self._uint32 = UInt32
+        from ilc_motion_common.graph_guard import trial_start_msg
+        self._start_msg = trial_start_msg
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -142,7 +145,7 @@ class _Bench:
         self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration))
         self.ff_pub = self.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD,
                                                  qos.LATCHED)
-        self.start_pub = self.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
         self.done: dict[int, float] = {}
 
         def on_trial(msg: Float64MultiArray) -> None:
@@ -173,7 +176,7 @@ class _Bench:
         if bag is not None and self.recorder is not None:
             self.recorder.start_bag(bag)
         t0 = time.perf_counter()
-        self.start_pub.publish(self._uint32(data=k))
+        self.start_pub.publish(self._start_msg(k, 0, self.n))
         wait_until(lambda: k in self.done, 120.0, poll_s=0.001, what=f'trial data {k}')
         wall = self.done[k] - t0
         if self.recorder is not None and bag is not None:

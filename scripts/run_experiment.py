@@ -17,7 +17,8 @@ store) and the trial it broke runs again; its bag is kept as
 bags/trial_<k>_aborted. Faults are listed under "events" in summary.json.
 
 Exit codes: 0 done, 1 failed (a node died too often or stalled), 2 bad
-configuration or a refused design, 3 done but a bag lost samples, 130 interrupted
+configuration or a refused design, 3 done but a bag lost samples, 4 done but a
+trial applied a feed-forward that was not the learner's, 130 interrupted
 (SIGINT or SIGTERM: every node is stopped and every bag written so far is closed).
 
 Examples:
@@ -38,8 +39,8 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,  # noqa: E402
-                                     ExperimentError, Orchestrator, config_with_overrides,
-                                     merge_node_overrides)
+                                     ExperimentError, Orchestrator, check_shared_parameters,
+                                     config_with_overrides, merge_node_overrides)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / 'config' / 'default_experiment.yaml'
 
@@ -108,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             design_check='warn' if args.allow_unsafe_design else None)
         config = merge_node_overrides(config, _parse_set(args.set))
         config.validate()
+        check_shared_parameters(config)
     except (OSError, yaml.YAMLError, ExperimentError, TypeError,
             argparse.ArgumentTypeError) as exc:
         console.print(f'[red]configuration error:[/] {exc}')
@@ -145,9 +147,12 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'[yellow]recovered from {sum(orchestrator.restarts.values())} node '
                       f'exit(s) {orchestrator.restarts}; aborted bags: '
                       f'{orchestrator.aborted_bags or "none"}[/]')
+    if orchestrator.foreign_feedforward_trials:
+        console.print(f'[red]trial(s) {orchestrator.foreign_feedforward_trials} applied a '
+                      'feed-forward that was not the learner\'s[/] (summary.json events)')
+        return 4
     if orchestrator.incomplete_bags:
-        console.print(f'[red]{len(orchestrator.incomplete_bags)} bag(s) lost samples[/] (the '
-                      'recorder was starved of CPU longer than the writers\' history lasts):\n'
+        console.print(f'[red]{len(orchestrator.incomplete_bags)} bag(s) lost samples:[/]\n'
                       + '\n'.join(orchestrator.incomplete_bags))
         return 3
     console.print(f'[bold green]done[/]: {len(results)} trials, max|e| '

@@ -225,7 +225,7 @@ def read_feedforward(path: Path | str) -> dict[int, np.ndarray]:
 
 def read_trial_start(path: Path | str) -> list[int]:
     """Trial indices published on ``trial/start`` during the bag."""
-    return [int(msg.data) for _, msg in _messages(path, TRIAL_START)]
+    return [int(msg.data[0]) for _, msg in _messages(path, TRIAL_START)]
 
 
 def error_from_bag(path: Path | str) -> ErrorData:

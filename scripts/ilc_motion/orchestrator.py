@@ -33,6 +33,18 @@ Faults (docs/ERRORS.md): a node process that exits is noticed within ~50 ms
   aside as ``trial_<k>_aborted``. No trial is lost, none is learned twice (the
   learner ignores trial data it has stored).
 - trajectory_server dies: restarted; the trial in progress is not affected.
+- a trial stalls (no trial data within ``trial_timeout_s`` although every node is
+  alive, e.g. a process paused longer than the DDS lease): its bag is set aside as
+  ``trial_<k>_aborted`` and the trial runs again, at most ``max_trial_reruns``
+  times. Shorter stalls recover inside the trial: the plant resends a state whose
+  command has not come (``slider_sim`` ``stall_resend_s``).
+
+Trust: the run folder holds ``graph.key`` (mode 0600); every node gets its path
+(``graph_key_file``) and refuses steering messages without its tag
+(:mod:`ilc_motion_common.graph_auth`). The orchestrator itself only counts trial data
+and feed-forwards that carry the tag, and checks that the feed-forward each ILC
+trial applied is the learner's Δu_k; a trial that applied another one is an event
+(``foreign_feedforward_applied``) and makes the run exit non-zero.
 
 Every fault is printed and listed under ``events`` in summary.json.
 """
@@ -122,6 +134,16 @@ NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
 #: Nodes a running trial does not need (restarted once the trial's data is in).
 _NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
 
+#: Quantities several nodes declare that must agree: parameter -> nodes. Set one
+#: (experiment file or --set) and the orchestrator gives it to all; two different
+#: values are refused before anything starts.
+SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
+    'dt_s': ('trajectory_server', 'slider_sim'),
+    'current_limit_a': ('slider_sim', 'pd_controller'),
+}
+#: Tolerance when comparing the applied feed-forward with the learner's Δu_k [A].
+_FEEDFORWARD_ATOL_A = 1e-12
+
 #: ``on_event(event, k, orchestrator)`` hook (tests: fault injection). Events:
 #: 'trial_started' (trial/start k published), 'trial_data' (trial data k received),
 #: 'trial_done' (trial k's result recorded), 'node_restarted' (k = current trial).
@@ -151,6 +173,8 @@ class ExperimentConfig:
         learner_resume_grace_s: after a learner restart, how long to wait for it to
             learn the latched trial data of the last trial before that trial is run
             again [s].
+        max_trial_reruns: how often one trial may run again after it stalled (no trial
+            data within trial_timeout_s while every node was alive).
         design_check: convergence analysis of the ILC design before any trial
             (scripts/analyze_convergence.py): 'refuse' a design it flags (not
             monotonically convergent, or a sampled learning circle above 1),
@@ -170,6 +194,7 @@ class ExperimentConfig:
     max_restarts: int = 3
     restart_timeout_s: float = 30.0
     learner_resume_grace_s: float = 3.0
+    max_trial_reruns: int = 2
     design_check: str = 'refuse'
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -206,6 +231,8 @@ class ExperimentConfig:
                 raise ExperimentError(f'{name} must be > 0')
         if self.max_restarts < 0:
             raise ExperimentError(f'max_restarts must be >= 0, got {self.max_restarts}')
+        if self.max_trial_reruns < 0:
+            raise ExperimentError(f'max_trial_reruns must be >= 0, got {self.max_trial_reruns}')
 
 
 def load_node_defaults(node: str, package: str) -> dict[str, Any]:
@@ -231,22 +258,26 @@ def package_defaults_path(node: str, package: str) -> Path:
 class _Control:
     """Publishes ``trial/start``; follows reference, trial data and feed-forward."""
 
-    def __init__(self, context: Any) -> None:
+    def __init__(self, context: Any, key: Any = None) -> None:
         import rclpy
-        from std_msgs.msg import Float64MultiArray, UInt32
+        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion_common import qos, topics
-        self._uint32 = UInt32
+        self._key = key                     # GraphKey: only tagged messages count
+        self._start_seq = 0
         self.node = rclpy.create_node('ilc_orchestrator', context=context)
         self._cond = threading.Condition()
         self.reference: Any = None          # ReferenceArrays
         self.reference_count = 0            # references received (a restart re-sends it)
         self.reference_error: str | None = None
         self.trial_data: dict[int, dict[str, np.ndarray]] = {}
+        self.trial_fields: dict[int, dict[str, str]] = {}   # label fields of trial data k
         self.trial_data_time: dict[int, float] = {}
         self.feedforward_tags: list[int] = []
-        self.start_pub = self.node.create_publisher(UInt32, topics.TRIAL_START,
+        self.feedforwards: dict[int, np.ndarray] = {}      # the learner's Δu_k by tag
+        self.refused: dict[str, int] = {}                  # untagged messages per topic
+        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START,
                                                     qos.BY_TOPIC[topics.TRIAL_START])
         self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                       qos.BY_TOPIC[topics.REFERENCE])
@@ -256,9 +287,13 @@ class _Control:
                                       qos.BY_TOPIC[topics.FEEDFORWARD])
 
     def _on_reference(self, msg: Any) -> None:
-        from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+        from ilc_motion_common.reference_msg import (ReferenceAuthError,
+                                                     ReferenceMessageError, reference_from_msg)
         try:
-            ref = reference_from_msg(msg)
+            ref = reference_from_msg(msg, self._key)
+        except ReferenceAuthError as exc:
+            self._refuse('reference', str(exc))
+            return
         except ReferenceMessageError as exc:
             with self._cond:
                 self.reference_error = str(exc)
@@ -268,29 +303,49 @@ class _Control:
             self.reference_count += 1
             self._cond.notify_all()
 
+    def _refuse(self, topic: str, what: str) -> None:
+        with self._cond:
+            self.refused[topic] = self.refused.get(topic, 0) + 1
+        self.node.get_logger().error(f'REFUSED {topic} without the graph key\'s tag: {what}',
+                                     throttle_duration_sec=1.0)
+
     def _on_trial(self, msg: Any) -> None:
-        from ilc_motion_common.array_codec import CodecError, decode_trial
-        from ilc_motion_common.messages import from_multiarray
+        from ilc_motion_common.array_codec import CodecError, decode_trial, label_fields
+        from ilc_motion_common.graph_guard import checked_multiarray
+        checked = checked_multiarray(msg, self._key)
+        if checked is None:
+            self._refuse('ilc/trial_data', 'bad tag')
+            return
         try:
-            dims, data = from_multiarray(msg)
+            dims, data = checked
             k, signals = decode_trial(dims, np.array(data, copy=True))
+            fields = label_fields(dims)
         except CodecError as exc:
             self.node.get_logger().error(f'malformed trial data: {exc}')
             return
         with self._cond:
             self.trial_data[k] = signals
+            self.trial_fields[k] = fields
             self.trial_data_time[k] = time.monotonic()
             self._cond.notify_all()
 
     def _on_ff(self, msg: Any) -> None:
-        from ilc_motion_common.array_codec import CodecError, trial_index
+        from ilc_motion_common.array_codec import CodecError, decode_feedforward
+        from ilc_motion_common.graph_guard import checked_multiarray
+        checked = checked_multiarray(msg, self._key)
+        if checked is None:
+            self._refuse('ilc/feedforward', 'bad tag')
+            return
         try:
-            k = trial_index(msg.layout.dim[0].label)
+            k, values = decode_feedforward(*checked)
         except (CodecError, IndexError) as exc:
             self.node.get_logger().error(f'malformed feed-forward: {exc}')
             return
         with self._cond:
             self.feedforward_tags.append(k)
+            self.feedforwards[k] = np.array(values, copy=True)
+            for old in sorted(self.feedforwards)[:-4]:
+                del self.feedforwards[old]
             self._cond.notify_all()
 
     def has_feedforward(self, k: int) -> bool:
@@ -355,8 +410,11 @@ class _Control:
                  else self.node.get_subscriptions_info_by_topic(name))
         return {info.node_name for info in infos}
 
-    def publish_start(self, k: int) -> None:
-        self.start_pub.publish(self._uint32(data=int(k)))
+    def publish_start(self, k: int, n_samples: int) -> None:
+        """``trial/start`` k of N samples, with the next seq, tagged."""
+        from ilc_motion_common.graph_guard import trial_start_msg
+        self._start_seq += 1
+        self.start_pub.publish(trial_start_msg(k, self._start_seq, n_samples, self._key))
 
 
 # -- results ------------------------------------------------------------------------------
@@ -458,6 +516,9 @@ class Orchestrator:
         self.events: list[dict[str, Any]] = []   # faults and what was done about them
         self.restarts: dict[str, int] = {}       # restarts per node
         self.aborted_bags: list[str] = []        # bags set aside (trial run again)
+        self.trial_reruns: dict[int, int] = {}   # reruns of a stalled trial, per trial
+        self.foreign_feedforward_trials: list[int] = []  # applied Δu was not the learner's
+        self._key: Any = None                    # the run's GraphKey
         self.current_trial: int | None = None
         self.pending_interrupt: int | None = None  # a signal deferred by a critical section
         self._critical = 0
@@ -495,21 +556,29 @@ class Orchestrator:
         return self._recorder
 
     # -- set-up ---------------------------------------------------------------------------
-    def _node_specs(self) -> list[NodeSpec]:
+    def _node_specs(self, key_file: Path | None = None) -> list[NodeSpec]:
+        """Every node's spec: package defaults + the experiment's overrides, the shared
+        quantities (:data:`SHARED_PARAMETERS`) resolved, the graph key's path."""
+        from ilc_motion_common.graph_auth import KEY_PARAMETER
+        overrides = {name: dict(self.config.nodes.get(name, {})) for name in NODE_NAMES}
+        defaults = {name: load_node_defaults(name, package) for name, package, _ in GRAPH}
+        for param, value in check_shared_parameters(self.config).items():
+            for node in SHARED_PARAMETERS[param]:
+                overrides[node][param] = value
         specs = []
         for name, package, executable in GRAPH:
-            overrides = dict(self.config.nodes.get(name, {}))
+            own = overrides[name]
             if name == 'ilc_learner':
-                overrides.setdefault('storage_dir', str((self.run_dir / 'learner').resolve()))
+                own.setdefault('storage_dir', str((self.run_dir / 'learner').resolve()))
                 if self.config.pd_only:
-                    overrides['enabled'] = False
+                    own['enabled'] = False
+            if key_file is not None:
+                own[KEY_PARAMETER] = str(key_file.resolve())
             defaults_file = package_defaults_path(name, package)
             params_files = [defaults_file] if defaults_file.is_file() else []
-            effective = load_node_defaults(name, package)
-            effective.update(overrides)
-            self.effective_params[name] = effective
+            self.effective_params[name] = {**defaults[name], **own}
             specs.append(NodeSpec(package, executable, name, params_files=params_files,
-                                  parameters=overrides))
+                                  parameters=own))
         return specs
 
     def _write_params(self) -> None:
@@ -569,7 +638,7 @@ class Orchestrator:
         self._context = rclpy.Context()
         rclpy.init(context=self._context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self._control = _Control(self._context)
+        self._control = _Control(self._context, self._key)
         executor = make_executor(self._context, self.executor_kind)
         executor.add_node(self._control.node)
         if self.config.record:
@@ -801,23 +870,25 @@ class Orchestrator:
                     recorder.start_bag(bag_path)
                     ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
             t0 = time.monotonic()
-            control.publish_start(k)
+            control.publish_start(k, n)
             self._hook('trial_started', k)
             timeout = self.config.trial_timeout_s
             # The plant and the controller run the trial; the learner and the reference
             # server are not in the loop: if they die now, they are restarted after it.
             if not control.wait_for(lambda: k in control.trial_data, timeout,
                                     check=lambda: self._check_nodes(tolerate=_NOT_IN_LOOP)):
-                raise ExperimentError(f'trial {k}: no trial data after {timeout:.0f} s; '
-                                      + self._stall_report(k))
+                self._stalled(k, timeout)
             wall = control.trial_data_time[k] - t0
             self._hook('trial_data', k)
+            self._check_applied_feedforward(k)
             self._await_feedforward(k + 1, timeout)
             aborted = False
             if recorder is not None:
+                dt_ns = control.reference.dt_ns
+
                 def complete() -> bool:
-                    return (recorder.bag_distinct_stamps(topics.SLIDER_STATE) >= n + 1
-                            and recorder.bag_count(topics.SLIDER_COMMAND) >= n
+                    return (recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) >= n + 1
+                            and recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) >= n
                             and recorder.bag_count(topics.TRIAL_DATA) >= 1
                             and recorder.bag_count(topics.FEEDFORWARD) >= ff_replayed + 1)
                 try:
@@ -838,31 +909,90 @@ class Orchestrator:
             raise ExperimentError(f'trial {k}: trial data has {r.size} samples, reference {n}')
         figures = _metrics(r, y)
         states = commands = None
+        complete = None
+        distinct = None
         if summary is not None:
             states = summary.count(topics.SLIDER_STATE)
             commands = summary.count(topics.SLIDER_COMMAND)
-            distinct = summary.distinct_stamps.get(recorder.resolve_topic_name(
-                topics.SLIDER_STATE), 0)
-            problems = list(summary.errors)
-            if distinct != n + 1:
-                problems.append(f'{distinct} distinct states recorded, expected N + 1 = {n + 1}')
-            if commands != n:
-                problems.append(f'{commands} commands recorded, expected N = {n}')
-            if problems:
-                message = f'trial {k}: bag {bag_path} is incomplete: ' + '; '.join(problems)
-                if self.config.strict_bags:
-                    raise ExperimentError(message)
-                self.incomplete_bags.append(message)
-                self.console.print(f'[red]{escape(message)}[/] (the trial itself is fine: its '
-                                   'figures come from the controller\'s trial data)')
-            if states > distinct:
-                self.console.print(f'[yellow]trial {k}: {states - distinct} resent state(s) '
-                                   'recorded twice[/]')
-        complete = None if summary is None else (distinct == n + 1 and commands == n
-                                                  and not summary.errors)
+            complete, distinct = self._check_bag(k, bag_path, summary, n)
         return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
                            commands_recorded=commands, bag_complete=complete,
                            states_distinct=None if summary is None else distinct)
+
+    def _check_bag(self, k: int, bag_path: Path, summary: Any, n: int) -> tuple[bool, int]:
+        """Does the closed bag of trial k hold every sample: states 0..N, commands
+        0..N−1 (distinct stamps on the trial's grid: repeats are duplicates, not extra
+        samples; foreign stamps off the grid do not count)? Prints what it holds on
+        top. Returns (complete, distinct states)."""
+        from ilc_motion_common import topics
+
+        from .recorder import count_on_grid
+        assert self._control is not None and self._recorder is not None
+        dt_ns = self._control.reference.dt_ns
+        sets = {topic: summary.stamp_sets.get(self._recorder.resolve_topic_name(topic), set())
+                for topic in (topics.SLIDER_STATE, topics.SLIDER_COMMAND)}
+        states = count_on_grid(sets[topics.SLIDER_STATE], dt_ns, n + 1)
+        commands = count_on_grid(sets[topics.SLIDER_COMMAND], dt_ns, n)
+        problems = list(summary.errors)
+        if states != n + 1:
+            problems.append(f'{n + 1 - states} of the N + 1 = {n + 1} states are not in it')
+        if commands != n:
+            problems.append(f'{n - commands} of the N = {n} commands are not in it')
+        if problems:
+            message = (f'trial {k}: bag {bag_path} lost samples: ' + '; '.join(problems)
+                       + ' (the recorder did not get them before the writers\' history '
+                       'moved on, e.g. starved of CPU)')
+            if self.config.strict_bags:
+                raise ExperimentError(message)
+            self.incomplete_bags.append(message)
+            self.console.print(f'[red]{escape(message)}[/] (the trial itself is fine: its '
+                               'figures come from the controller\'s trial data)')
+        extra = {topic: summary.count(topic) - count for topic, count in
+                 ((topics.SLIDER_STATE, states), (topics.SLIDER_COMMAND, commands))}
+        off_grid = {topic: len(sets[topic]) - count for topic, count in
+                    ((topics.SLIDER_STATE, states), (topics.SLIDER_COMMAND, commands))}
+        for topic in extra:
+            dups = extra[topic] - off_grid[topic]
+            if dups or off_grid[topic]:
+                self.console.print(
+                    f'[yellow]trial {k}: {topic}: {dups} duplicate(s) of recorded samples '
+                    f'(resends after a stall or a restart){"" if not off_grid[topic] else f", {off_grid[topic]} message(s) with a stamp not of this trial"}[/]')
+        return not problems, states
+
+    def _stalled(self, k: int, timeout: float) -> None:
+        """Trial k gave no data within ``timeout`` with every node alive: raise
+        :class:`_Rerun` (the bag is set aside) while reruns are left, else fail."""
+        report = self._stall_report(k)
+        done = self.trial_reruns.get(k, 0)
+        if done >= self.config.max_trial_reruns:
+            raise ExperimentError(f'trial {k}: no trial data after {timeout:.0f} s, '
+                                  f'{done} rerun(s) already; ' + report)
+        self.trial_reruns[k] = done + 1
+        first_line = report.splitlines()[0] if report.strip() else ''
+        self._note('trial_stalled', None, f'no trial data after {timeout:.0f} s ({first_line}); '
+                   f'rerun {done + 1} of {self.config.max_trial_reruns}')
+        raise _Rerun(k, f'trial {k} stalled')
+
+    def _check_applied_feedforward(self, k: int) -> None:
+        """An ILC / PD trial must have applied the learner's Δu_k (an LFFC trial applies
+        its own u_lffc). Anything else is an event, and the run ends non-zero."""
+        control = self._control
+        assert control is not None
+        if control.trial_fields.get(k, {}).get('lffc') == '1':
+            return
+        applied = control.trial_data[k].get('u_ff')
+        learned = control.feedforwards.get(k)
+        if applied is None:
+            return
+        if learned is None or learned.shape != applied.shape or not np.allclose(
+                applied, learned, rtol=0.0, atol=_FEEDFORWARD_ATOL_A, equal_nan=False):
+            diff = (float(np.max(np.abs(applied - learned)))
+                    if learned is not None and learned.shape == applied.shape else math.nan)
+            self.foreign_feedforward_trials.append(k)
+            self._note('foreign_feedforward_applied', 'pd_controller',
+                       f'trial {k} applied a feed-forward that is not the learner\'s Δu_{k} '
+                       f'(max |difference| {diff:.3e} A, max |u_ff| '
+                       f'{float(np.max(np.abs(applied))):.3e} A)')
 
     def _await_feedforward(self, want: int, timeout: float) -> None:
         """Wait for Δu tagged ``want`` (= k + 1 after trial k). A node that died meanwhile
@@ -917,7 +1047,8 @@ class Orchestrator:
             writer.writerows(rows)
         doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
                'trials': rows, 'events': self.events, 'restarts': self.restarts,
-               'aborted_bags': self.aborted_bags}
+               'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
+               'foreign_feedforward_trials': self.foreign_feedforward_trials}
         with open(self.run_dir / 'summary.json', 'w') as handle:
             json.dump(doc, handle, indent=2)
 
@@ -942,7 +1073,10 @@ class Orchestrator:
             (self.run_dir / 'logs').mkdir(exist_ok=True)
             self._lease = DomainLease(self.domain_id_request)
             domain_id = self._lease.domain_id
-            specs = self._node_specs()
+            from ilc_motion_common.graph_auth import create_key_file
+            key_file = self.run_dir / 'graph.key'
+            self._key = create_key_file(key_file)
+            specs = self._node_specs(key_file)
             self._write_params()
             self.console.print(f'run folder [bold]{self.run_dir}[/] (ROS_DOMAIN_ID {domain_id})')
             self._check_design()
@@ -1032,6 +1166,38 @@ class Orchestrator:
         if self._lease is not None:
             self._lease.release()
             self._lease = None
+
+
+def resolve_shared(overrides: Mapping[str, Mapping[str, Any]],
+                   defaults: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The one value of each :data:`SHARED_PARAMETERS` quantity: the value the
+    experiment sets (for any of its nodes), else the common package default.
+
+    Raises:
+        ExperimentError: two nodes are given (or default to) different values.
+    """
+    out: dict[str, Any] = {}
+    for param, nodes in SHARED_PARAMETERS.items():
+        given = {node: overrides[node][param] for node in nodes
+                 if param in overrides.get(node, {})}
+        source = given or {node: defaults[node][param] for node in nodes
+                           if param in defaults.get(node, {})}
+        values = set(source.values())
+        if len(values) > 1:
+            what = ', '.join(f'{node}.{param}={value!r}' for node, value in source.items())
+            raise ExperimentError(f'{param} must be the same for {", ".join(nodes)} '
+                                  f'(set it once, for any of them): {what}')
+        if values:
+            out[param] = values.pop()
+    return out
+
+
+def check_shared_parameters(config: ExperimentConfig) -> dict[str, Any]:
+    """:func:`resolve_shared` for an experiment (package defaults from the ament
+    index): the value of each shared quantity, or ExperimentError before any node starts."""
+    overrides = {name: dict(config.nodes.get(name, {})) for name in NODE_NAMES}
+    defaults = {name: load_node_defaults(name, package) for name, package, _ in GRAPH}
+    return resolve_shared(overrides, defaults)
 
 
 def config_with_overrides(base: ExperimentConfig, **changes: Any) -> ExperimentConfig:

@@ -61,7 +61,8 @@ class TopicSpec:
 #: The graph's topics (docs/ARCHITECTURE.md, "Topics"). ``clock`` is left out: it
 #: repeats the state stamps at 1 kHz; add ``TopicSpec(topics.CLOCK, ...)`` to record it.
 DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
-    TopicSpec(topics.TRIAL_START, 'std_msgs/msg/UInt32', ilc_qos.BY_TOPIC[topics.TRIAL_START]),
+    TopicSpec(topics.TRIAL_START, 'std_msgs/msg/UInt32MultiArray',
+              ilc_qos.BY_TOPIC[topics.TRIAL_START]),
     TopicSpec(topics.REFERENCE, 'trajectory_msgs/msg/JointTrajectory',
               ilc_qos.BY_TOPIC[topics.REFERENCE], replay_at_bag_start=True),
     TopicSpec(topics.SLIDER_STATE, 'sensor_msgs/msg/JointState',
@@ -81,6 +82,19 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
 )
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header
+
+
+def count_on_grid(stamps: Iterable[tuple[int, int]], dt_ns: int, count: int) -> int:
+    """How many of the samples n = 0 .. count−1 (stamp n·dt) are among ``stamps``
+    ((sec, nanosec) pairs): duplicates, foreign stamps off the grid or past the end
+    do not count."""
+    end = count * dt_ns
+    hits = 0
+    for sec, nsec in stamps:
+        t = sec * 1_000_000_000 + nsec
+        if 0 <= t < end and t % dt_ns == 0:
+            hits += 1
+    return hits
 
 
 def _ros_type(msgtype: str) -> Any:
@@ -116,6 +130,8 @@ class BagSummary:
         path: the bag directory (``metadata.yaml`` + ``*.mcap``).
         counts: messages written per topic (as named in the bag, e.g. ``/slider/state``).
         distinct_stamps: distinct header stamps per stamped topic.
+        stamp_sets: those stamps, (sec, nanosec), per stamped topic (see
+            :func:`count_on_grid`).
         duplicate_stamps: messages per stamped topic whose stamp was already written
             (e.g. a state 0 the plant resent).
         start_ns, end_ns: receive time of the first and last message [ns].
@@ -125,6 +141,7 @@ class BagSummary:
     path: Path
     counts: dict[str, int] = field(default_factory=dict)
     distinct_stamps: dict[str, int] = field(default_factory=dict)
+    stamp_sets: dict[str, set[tuple[int, int]]] = field(default_factory=dict)
     duplicate_stamps: dict[str, int] = field(default_factory=dict)
     start_ns: int = 0
     end_ns: int = 0
@@ -175,6 +192,7 @@ class _OpenBag:
     def close(self) -> BagSummary:
         self.writer.close()
         self.summary.distinct_stamps = {t: len(s) for t, s in self.stamps.items()}
+        self.summary.stamp_sets = self.stamps
         return self.summary
 
 
@@ -291,6 +309,15 @@ class BagRecorder(Node):
         with self._lock:
             bag = self._bag
             return 0 if bag is None else len(bag.stamps.get(name, ()))
+
+    def bag_on_grid(self, topic: str, dt_ns: int, count: int) -> int:
+        """Samples 0 .. count−1 of a stamped ``topic`` in the open bag
+        (:func:`count_on_grid`)."""
+        name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
+        with self._lock:
+            bag = self._bag
+            stamps = set() if bag is None else set(bag.stamps.get(name, ()))
+        return count_on_grid(stamps, dt_ns, count)
 
     def received(self, topic: str) -> int:
         """Messages of ``topic`` received since the recorder started (in or out of bags)."""

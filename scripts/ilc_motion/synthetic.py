@@ -18,7 +18,7 @@ __all__ = ['write_trial_bag', 'TOPIC_TYPES']
 
 #: Topic -> ROS 2 type of every topic a trial bag may hold.
 TOPIC_TYPES: dict[str, str] = {
-    '/trial/start': 'std_msgs/msg/UInt32',
+    '/trial/start': 'std_msgs/msg/UInt32MultiArray',
     '/reference': 'trajectory_msgs/msg/JointTrajectory',
     '/ilc/feedforward': 'std_msgs/msg/Float64MultiArray',
     '/slider/state': 'sensor_msgs/msg/JointState',
@@ -60,6 +60,14 @@ class _Msgs:
             data_offset=0)
         return self.T['std_msgs/msg/Float64MultiArray'](
             layout=layout, data=np.asarray(data, dtype=np.float64).ravel())
+
+    def trial_start(self, k: int, n_samples: int) -> Any:
+        """``trial/start`` [k, seq, N] (seq = k + 1, no tag)."""
+        dim_t = self.T['std_msgs/msg/MultiArrayDimension']
+        layout = self.T['std_msgs/msg/MultiArrayLayout'](
+            dim=[dim_t(label='', size=3, stride=3)], data_offset=0)
+        return self.T['std_msgs/msg/UInt32MultiArray'](
+            layout=layout, data=np.array([k, k + 1, n_samples], dtype=np.uint32))
 
     def reference(self, dt: float, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> Any:
         point_t = self.T['trajectory_msgs/msg/JointTrajectoryPoint']
@@ -127,7 +135,7 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
         def put(topic: str, ns: int, msg: Any) -> None:
             writer.write(conns[topic], ns, m.cdr(msg))
 
-        put('/trial/start', start_ns, m.T['std_msgs/msg/UInt32'](data=int(k)))
+        put('/trial/start', start_ns, m.trial_start(k, n_samples))
         put('/reference', start_ns + 1, m.reference(dt, r, rd, rdd))
         put('/ilc/feedforward', start_ns + 2,
             m.multiarray([(f'trial={k}', n_samples, n_samples)], du))

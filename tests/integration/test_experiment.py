@@ -111,8 +111,9 @@ def test_bags_hold_every_sample_and_match_the_summary(run_dir: Path) -> None:
         assert len(states) == row['states_recorded']
         assert len(states) in (N + 1, N + 2)
         assert len(commands) == N == row['commands_recorded']
-        assert [m.data for m in _decoded(mcap_path, '/trial/start')] == [row['k']]
-        ff_tags = {m.layout.dim[0].label for m in _decoded(mcap_path, '/ilc/feedforward')}
+        assert [m.data[0] for m in _decoded(mcap_path, '/trial/start')] == [row['k']]
+        ff_tags = {m.layout.dim[0].label.split(';auth=')[0]
+                   for m in _decoded(mcap_path, '/ilc/feedforward')}
         assert {f'trial={row["k"]}', f'trial={row["k"] + 1}'} <= ff_tags
         e = _error_from_mcap(mcap_path)
         np.testing.assert_allclose(np.max(np.abs(e)), row['max_abs_error_m'], rtol=1e-9)
@@ -140,7 +141,7 @@ def test_rosbag2_metadata_names_mcap_and_ros2msg_schemas(run_dir: Path) -> None:
     assert summary is not None
     schemas = {s.name: s for s in summary.schemas.values()}
     for name in ('sensor_msgs/msg/JointState', 'trajectory_msgs/msg/JointTrajectory',
-                 'std_msgs/msg/Float64MultiArray', 'std_msgs/msg/UInt32'):
+                 'std_msgs/msg/Float64MultiArray', 'std_msgs/msg/UInt32MultiArray'):
         assert schemas[name].encoding == 'ros2msg'
         assert schemas[name].data  # the definition is embedded
     assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}

@@ -17,7 +17,8 @@ rclpy = pytest.importorskip('rclpy')
 from builtin_interfaces.msg import Duration  # noqa: E402
 from ilc_motion.launcher import NodeSpec, wait_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String, UInt32  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String, UInt32MultiArray  # noqa: E402
+from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 from test_nodes import (DT, DT_NS, LEARNER, PD, STARTUP_S, TRAJ, Probe,  # noqa: E402
                         exits_with_error, spec, wait_matched)
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -53,7 +54,7 @@ class FakePlant:
         self.probe = probe
         probe.listen(topics.SLIDER_COMMAND, JointState, qos.STREAM)
         probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
-        self.start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+        self.start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
         self.states = probe.node.create_publisher(JointState, topics.SLIDER_STATE, qos.STREAM)
 
     def commands(self, n: int) -> list[JointState]:
@@ -123,7 +124,7 @@ def test_gap_in_the_states_is_reported_and_the_trial_is_not_learned(
     plant.wait_matched()
     wait_until(lambda: f'feed-forward tagged 0: {n} values' in pd.log_text(), STARTUP_S,
                what='the controller to get Δu_0')
-    plant.start.publish(UInt32(data=0))
+    plant.start.publish(trial_start_msg(0, 0))
     plant.first_state()
     plant.run(range(1, 50))
     plant.step(52)                      # states 50 and 51 "lost"
@@ -151,7 +152,7 @@ def test_duplicate_and_stale_states_are_counted_and_not_integrated(
         launch_node, probe: Probe) -> None:
     n = 60
     plant, _, pd = ready_controller(launch_node, probe, n)
-    plant.start.publish(UInt32(data=0))
+    plant.start.publish(trial_start_msg(0, 0))
     plant.first_state()
     plant.run(range(1, 10))
     first = plant.commands(9)[0]
@@ -180,7 +181,7 @@ def test_a_clean_trial_then_one_with_duplicates_keeps_the_controller_up(
         if k:
             ff.publish(to_multiarray(*encode_feedforward(k, np.zeros(n))))
         plant.probe.msgs[topics.SLIDER_COMMAND].clear()
-        plant.start.publish(UInt32(data=k))
+        plant.start.publish(trial_start_msg(k, 0))
         # State 0 once, after the controller armed: no resend, so trial 0 is clean.
         wait_until(lambda: f'trial {k} armed' in pd.log_text(), 10.0,
                    what=f'the controller to arm trial {k}')
@@ -199,7 +200,7 @@ def test_a_clean_trial_then_one_with_duplicates_keeps_the_controller_up(
 def test_non_finite_or_empty_state_is_an_error_not_integrated(launch_node, probe: Probe) -> None:
     n = 30
     plant, _, pd = ready_controller(launch_node, probe, n)
-    plant.start.publish(UInt32(data=0))
+    plant.start.publish(trial_start_msg(0, 0))
     plant.first_state()
     plant.run(range(1, 5))
     for bad in (state(5, y=math.nan), state(5, v=math.inf), state(5, y=-math.inf)):
@@ -225,11 +226,12 @@ def test_feedforward_for_the_wrong_trial_is_ignored_until_the_right_tag(
         launch_node, probe: Probe) -> None:
     n = 20
     plant, ff, pd = ready_controller(launch_node, probe, n)
-    plant.start.publish(UInt32(data=1))    # only Δu tagged 0 is there
-    wait_until(lambda: 'trial 1: waiting for the feed-forward tagged 1 (have 0)'
+    plant.start.publish(trial_start_msg(1, 0))    # only Δu tagged 0 is there
+    wait_until(lambda: 'trial 1: waiting for the feed-forward tagged 1 (have [0])'
                in pd.log_text(), 10.0, what='the controller to wait for tag 1')
     ff.publish(to_multiarray(*encode_feedforward(2, np.full(n, 9.9))))
-    wait_until(lambda: 'feed-forward tagged 2 ignored for trial 1' in pd.log_text(), 10.0,
+    wait_until(lambda: 'feed-forward tagged 2 held; trial 1 still waits' in pd.log_text(),
+               10.0,
                what='the wrong tag to be ignored')
     plant.states.publish(state(0))          # not armed: ignored
     ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 0.123))))
@@ -240,6 +242,42 @@ def test_feedforward_for_the_wrong_trial_is_ignored_until_the_right_tag(
     plant.run(range(1, n))
     trial = probe.wait_for(lambda: probe.trial(1), 10.0, 'trial data 1')
     np.testing.assert_array_equal(trial['u_ff'], np.full(n, 0.123))
+    assert pd.is_running()
+
+
+def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
+        launch_node, probe: Probe) -> None:
+    """Issue 7, fault 3: Δu_0 is held, a Δu tagged 1 (a future trial) arrives before
+    trial/start 0; trial 0 must still run with Δu_0 (today's main replaced it)."""
+    n = 20
+    plant, ff, pd = ready_controller(launch_node, probe, n)   # Δu_0 = 0 is held
+    ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 5.0))))
+    wait_until(lambda: 'feed-forward tagged 1: 20 values' in pd.log_text(), 10.0,
+               what='the future tag')
+    plant.start.publish(trial_start_msg(0, 0))
+    wait_until(lambda: 'trial 0 armed' in pd.log_text(), 10.0, what='trial 0 armed')
+    cmd0 = plant.first_state()
+    assert cmd0[0].effort[0] == 0.0    # Δu_0[0], not 5 A
+    plant.run(range(1, n))
+    trial = probe.wait_for(lambda: probe.trial(0), 10.0, 'trial data 0')
+    np.testing.assert_array_equal(trial['u_ff'], np.zeros(n))
+    # and trial 1 still arms with the Δu_1 held for it
+    plant.start.publish(trial_start_msg(1, 0))
+    wait_until(lambda: 'trial 1 armed: 20 samples, feed-forward tagged 1' in pd.log_text(),
+               10.0, what='trial 1 armed')
+
+
+def test_feedforward_above_the_current_limit_is_refused(launch_node, probe: Probe) -> None:
+    """A feed-forward the drive cannot apply (|Δu| > current_limit_a) is refused; the
+    held one stays."""
+    n = 20
+    plant, ff, pd = ready_controller(launch_node, probe, n)
+    ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 1e6))))
+    wait_until(lambda: 'feed-forward tagged 1 rejected: max |Δu| 1.000e+06 A exceeds the '
+               'current limit 10 A' in pd.log_text(), 10.0, what='the refusal')
+    plant.start.publish(trial_start_msg(1, 0))
+    wait_until(lambda: 'waiting for the feed-forward tagged 1 (have [0])' in pd.log_text(),
+               10.0, what='trial 1 waiting')
     assert pd.is_running()
 
 
@@ -282,7 +320,7 @@ def test_bad_reference_is_rejected_by_controller_and_learner_and_the_old_one_kep
     plant.wait_matched()
     wait_until(lambda: f'feed-forward tagged 0: {n} values' in pd.log_text(), 10.0,
                what='Δu_0 to be accepted against the old reference')
-    plant.start.publish(UInt32(data=0))
+    plant.start.publish(trial_start_msg(0, 0))
     plant.first_state()
     plant.run(range(1, n))
     assert plant.trial_label(0)['valid'] == '1'
@@ -354,7 +392,8 @@ def test_malformed_yaml_params_file_exits_1_with_a_clear_message(
 @pytest.mark.parametrize('text, message', [
     (NO_SECTION, "holds a value but no ros__parameters section"),
     ('pd_controller:\n  ros__parameters:\n    kp_a_per_m: 1.0\n    kp_a_per_mm: 2.0\n',
-     'unknown parameter(s): kp_a_per_mm; known: kd_as_per_m, kp_a_per_m'),
+     'unknown parameter(s): kp_a_per_mm; known: current_limit_a, graph_key_file, '
+     'kd_as_per_m, kp_a_per_m'),
     ('/**:\n  ros__parameters:\n    kd_as_per_m: fast\n',
      "kd_as_per_m = 'fast' has type string, expected double"),
 ], ids=['no-ros__parameters', 'unknown-key', 'wrong-type'])

@@ -16,7 +16,8 @@ rclpy = pytest.importorskip('rclpy')
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,  # noqa: E402
                        ReliabilityPolicy)
-from std_msgs.msg import Float64MultiArray, UInt32  # noqa: E402
+from std_msgs.msg import Float64MultiArray, UInt32MultiArray  # noqa: E402
+from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 
 from ilc_motion.launcher import wait_until  # noqa: E402
 from ilc_motion_common import qos, topics  # noqa: E402
@@ -69,7 +70,7 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
     probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
     probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
     probe.listen(topics.LFFC_PARAMETERS, Float64MultiArray, LFFC_READER)
-    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     sim_params = dict(disturbance_start_s=0.5, noise_std_m=1e-6, noise_seed=3)
     launch_node(spec(TRAJ, duration_s=n * DT))
     launch_node(spec(SIM, **sim_params))
@@ -80,7 +81,7 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
 
     def run(k: int) -> dict[str, np.ndarray]:
         probe.wait_for(lambda: probe.feedforward(k), STARTUP_S, f'Δu tagged {k}')
-        start.publish(UInt32(data=k))
+        start.publish(trial_start_msg(k, 0))
         return probe.wait_for(lambda: probe.trial(k), 30.0, f'trial data {k}')
 
     trials = [run(k) for k in range(3)]

@@ -19,7 +19,8 @@ rclpy = pytest.importorskip('rclpy')
 
 from ilc_motion.launcher import NodeProcess, NodeSpec, wait_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, UInt32  # noqa: E402
+from std_msgs.msg import Float64MultiArray, UInt32MultiArray  # noqa: E402
+from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ilc_motion_common import qos, topics  # noqa: E402
@@ -135,7 +136,7 @@ def plant_under_probe(launch_node, probe: Probe, **params):
     """slider_sim with ``params``, the probe listening to its state and holding the
     trial/start and command publishers, all matched: (start, cmd, sim process)."""
     probe.listen(topics.SLIDER_STATE, JointState, qos.STREAM)
-    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
     sim_proc = launch_node(spec(SIM, **params))
     wait_matched(start, 1)
@@ -147,7 +148,7 @@ def plant_under_probe(launch_node, probe: Probe, **params):
 def test_plant_resends_state_0_and_answers_a_command_with_the_next_state(
         launch_node, probe: Probe) -> None:
     start, cmd, sim_proc = plant_under_probe(launch_node, probe, disturbance_start_s=0.0)
-    start.publish(UInt32(data=3))
+    start.publish(trial_start_msg(3, 0))
     # No command yet: the plant publishes state 0 and resends it.
     probe.wait_for(lambda: len(probe.states(0)) >= 2, 5.0, 'state 0 resent')
     cmd.publish(command(0, 1.5))
@@ -170,7 +171,7 @@ def test_plant_resends_state_0_and_answers_a_command_with_the_next_state(
 
 def test_plant_logs_and_ignores_nan_and_inf_commands(launch_node, probe: Probe) -> None:
     start, cmd, sim_proc = plant_under_probe(launch_node, probe, first_state_resend_s=5.0)
-    start.publish(UInt32(data=0))
+    start.publish(trial_start_msg(0, 0))
     probe.wait_for(lambda: probe.states(0), 5.0, 'state 0')
     for bad in (math.nan, math.inf, -math.inf):
         cmd.publish(command(0, bad))
@@ -254,7 +255,7 @@ def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) 
     from trajectory_server.profiles import printer_profile
     probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
     ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     n = 1000
     delta_u = 0.05 * np.sin(np.arange(n) * DT * 2 * math.pi * 3.0)
     ff_pub.publish(to_multiarray(*encode_feedforward(0, delta_u)))
@@ -268,7 +269,7 @@ def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) 
                and 'feed-forward tagged 0: 1000 values' in pd.log_text(), STARTUP_S,
                what='the controller to get the reference and Δu_0')
     t0 = time.monotonic()
-    start.publish(UInt32(data=0))
+    start.publish(trial_start_msg(0, 0))
     trial = probe.wait_for(lambda: probe.trial(0), 20.0, 'trial data 0')
     wall = time.monotonic() - t0
 
@@ -285,7 +286,7 @@ def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) 
 def test_controller_rejects_feedforward_of_the_wrong_length(launch_node, probe: Probe) -> None:
     probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
     ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     launch_node(spec(TRAJ, duration_s=0.3))
     launch_node(spec(SIM))
     pd = launch_node(spec(PD))
@@ -302,7 +303,7 @@ def test_controller_rejects_feedforward_of_the_wrong_length(launch_node, probe: 
     assert pd.is_running()
     # The previous (good) Δu tagged 0 is kept: trial 0 runs with it.
     wait_matched(start, 2)
-    start.publish(UInt32(data=0))
+    start.publish(trial_start_msg(0, 0))
     trial = probe.wait_for(lambda: probe.trial(0), 20.0, 'trial data 0')
     np.testing.assert_array_equal(trial['u_ff'], good)
 

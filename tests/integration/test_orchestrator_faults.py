@@ -207,7 +207,7 @@ def test_plant_killed_mid_trial_aborts_the_bag_and_reruns_the_trial(
     states = _decoded(aborted, '/slider/state')
     assert N // 2 <= len(states) < N + 1
     assert _decoded(aborted, '/ilc/trial_data') == []
-    assert [m.data for m in _decoded(aborted, '/trial/start')] == [2]
+    assert [m.data[0] for m in _decoded(aborted, '/trial/start')] == [2]
     assert (run / 'bags' / 'trial_0002_aborted' / 'metadata.yaml').is_file()
     # The controller published trial data 2 once only (the full rerun), never the
     # partial trial: the learner learned trial 2 exactly once, from the rerun.
@@ -339,7 +339,7 @@ def test_two_experiments_at_once_do_not_see_each_other(baseline: Path,
             for ref in refs:
                 np.testing.assert_allclose([p.positions[0] for p in ref.points], own,
                                            rtol=0, atol=1e-15)
-            assert [m.data for m in _decoded(mcap, '/trial/start')] == [k]
+            assert [m.data[0] for m in _decoded(mcap, '/trial/start')] == [k]
     # run a (same config as the baseline, run alone) has the baseline's figures exactly
     base = summary(baseline)['trials'][:iterations + 1]
     assert [r['max_abs_error_m'] for r in summary(runs['a'])['trials']] == \

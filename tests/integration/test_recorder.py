@@ -35,7 +35,9 @@ def recorder_graph(domain_id: int):
 
 def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path: Path):
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import UInt32
+    from std_msgs.msg import UInt32MultiArray
+
+    from ilc_motion_common.graph_guard import trial_start_msg
 
     from ilc_motion import bags
     from ilc_motion.launcher import wait_until
@@ -47,7 +49,7 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
     recorder, node = recorder_graph
     n_samples, dt = 50, 1e-3
     pubs = {name: node.create_publisher(
-        {topics.TRIAL_START: UInt32, topics.SLIDER_STATE: JointState,
+        {topics.TRIAL_START: UInt32MultiArray, topics.SLIDER_STATE: JointState,
          topics.SLIDER_COMMAND: JointState}.get(name, None) or _latched_type(name), name,
         qos.BY_TOPIC[name]) for name in qos.BY_TOPIC}
     wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 10.0,
@@ -61,7 +63,7 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
     for trial in (0, 1):
         bag = tmp_path / f'trial_{trial:04d}'
         recorder.start_bag(bag)
-        pubs[topics.TRIAL_START].publish(UInt32(data=trial))
+        pubs[topics.TRIAL_START].publish(trial_start_msg(trial, 0))
         y = r - 0.01 * (trial + 1) * np.cos(np.arange(n_samples + 1))[:n_samples]
         for n in range(n_samples + 1):
             state = JointState(name=['slider'], position=[float(y[min(n, n_samples - 1)])],

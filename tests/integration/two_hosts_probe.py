@@ -20,7 +20,9 @@ import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import Float64MultiArray, UInt32
+from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+
+from ilc_motion_common.graph_guard import trial_start_msg
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import decode_feedforward, decode_trial
@@ -53,7 +55,7 @@ def main() -> int:
 
     node.create_subscription(Float64MultiArray, topics.FEEDFORWARD, on_ff, qos.LATCHED)
     node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, on_trial, qos.LATCHED)
-    start = node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    start = node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     stop = threading.Event()
@@ -78,7 +80,7 @@ def main() -> int:
         wait(lambda: start.get_subscription_count() >= 2,
              'slider_sim and pd_controller on trial/start')
         t0 = time.monotonic()
-        start.publish(UInt32(data=0))
+        start.publish(trial_start_msg(0, 0))
         wait(lambda: 0 in got['trial'], 'trial data 0')
         wall = time.monotonic() - t0
         wait(lambda: 1 in got['ff'], 'Δu tagged 1 from ilc_learner')

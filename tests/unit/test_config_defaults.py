@@ -48,10 +48,13 @@ def test_brief_defaults() -> None:
     from ilc_controller.pd_controller_node import PARAMETERS as PD
     from slider_sim.slider_sim_node import PARAMETERS as SIM
     from trajectory_server.trajectory_server_node import PARAMETERS as TRAJ
+    from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
+    pd = {s.name: s.default for s in PD}
+    assert pd['current_limit_a'] == DEFAULT_CURRENT_LIMIT_A == 10.0
     sim = {s.name: s.default for s in SIM}
     assert (sim['model'], sim['dt_s'], sim['substeps']) == ('rigid', 0.001, 10)
     assert (sim['disturbance_force_n'], sim['disturbance_start_s']) == (2.0, 8.0)
-    assert (sim['noise_std_m'], sim['current_limit_a']) == (0.0, 0.0)
+    assert (sim['noise_std_m'], sim['current_limit_a']) == (0.0, DEFAULT_CURRENT_LIMIT_A)
     assert (sim['mass_kg'], sim['motor_constant_n_per_a'], sim['viscous_friction_ns_per_m'],
             sim['coulomb_friction_n']) == (0.3, 5.7, 3.0, 0.5)
     assert (sim['belt_stiffness_n_per_m'], sim['frame_mass_kg'],

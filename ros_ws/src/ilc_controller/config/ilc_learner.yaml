@@ -15,3 +15,4 @@
     divergence_bound_m: 0.0      # absolute bound on max|e| [m] (0 = factor × trial-0 max|e|)
     divergence_bound_factor: 10.0  # relative bound (0 = none)
     divergence_tolerance: 0.0    # growth counts when max|e_k| > (1 + tol)·max|e_k-1|
+    graph_key_file: ''           # graph key (set by the orchestrator; '' = none)

@@ -14,3 +14,5 @@
     lffc_velocity_scale_mps: 1.0          # regressor scale ṙ_s [m/s]
     lffc_coulomb_slope_s_per_m: 1000.0    # tanh(slope·ṙ) slope [s/m]
     lffc_publish_every: 100               # samples between lffc/parameters messages
+    current_limit_a: 10.0                 # refuse a feed-forward above |i| [A] (0 = none)
+    graph_key_file: ''                    # graph key (set by the orchestrator; '' = none)

@@ -49,11 +49,14 @@ from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (CodecError, decode_trial, encode_feedforward,
                                            label_fields)
-from ilc_motion_common.lockstep import health_from_label
-from ilc_motion_common.messages import from_multiarray, to_multiarray
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, checked_multiarray,
+                                           load_node_key, sign_multiarray)
+from ilc_motion_common.lockstep import health_from_label
+from ilc_motion_common.messages import to_multiarray
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
-from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+from ilc_motion_common.reference_msg import (ReferenceAuthError, ReferenceMessageError,
+                                               reference_from_msg)
 
 #: Parameters of ilc_learner; config/ilc_learner.yaml holds the same defaults.
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -78,6 +81,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'the first trial (0 = none; used when divergence_bound_m is 0)', 0.0, 1e9),
     ParamSpec('divergence_tolerance', 0.0, 'relative growth of max|e| that counts for '
               'divergence_patience: max|e_k| > (1 + tolerance)·max|e_k−1|', 0.0, 1e9),
+    KEY_PARAM_SPEC,
 )
 
 #: Latched status topic of the learner (std_msgs/String, key=value;... fields).
@@ -91,6 +95,11 @@ class ILCLearnerNode(Node):
     def __init__(self) -> None:
         super().__init__('ilc_learner')
         p = declare_parameters(self, PARAMETERS)
+        self._key = load_node_key(self, p[KEY_PARAM_SPEC.name])
+        self._refused = {topics.REFERENCE: RefusalLog(self, topics.REFERENCE,
+                                                      'trajectory_server'),
+                         topics.TRIAL_DATA: RefusalLog(self, topics.TRIAL_DATA,
+                                                       'pd_controller')}
         try:
             self._settings = ILCSettings(p['kp'], p['kd_s'], p['lead_samples'],
                                          p['learning_signal'], p['q_cutoff_hz'], p['q_order'])
@@ -128,7 +137,10 @@ class ILCLearnerNode(Node):
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         try:
-            ref = reference_from_msg(msg)
+            ref = reference_from_msg(msg, self._key)
+        except ReferenceAuthError as exc:
+            self._refused[topics.REFERENCE].refuse(str(exc))
+            return
         except ReferenceMessageError as exc:
             self.get_logger().error(f'reference rejected: {exc}')
             return
@@ -186,8 +198,13 @@ class ILCLearnerNode(Node):
                 f'Δu (trial {self._guard.best_trial}) is published for every trial')
 
     def _on_trial_data(self, msg: Float64MultiArray) -> None:
+        checked = checked_multiarray(msg, self._key)
+        if checked is None:
+            self._refused[topics.TRIAL_DATA].refuse(
+                f'label {msg.layout.dim[0].label[:60]!r}' if msg.layout.dim else 'no layout')
+            return
         try:
-            dims, data = from_multiarray(msg)
+            dims, data = checked
             k, trial = decode_trial(dims, data)
             health = health_from_label(label_fields(dims))
         except (CodecError, ValueError) as exc:
@@ -293,7 +310,8 @@ class ILCLearnerNode(Node):
         extra = None
         if self._guard.frozen:
             extra = {'learning': 'frozen', 'best_trial': self._guard.best_trial}
-        self._pub.publish(to_multiarray(*encode_feedforward(k, self._delta_u, extra)))
+        self._pub.publish(sign_multiarray(
+            to_multiarray(*encode_feedforward(k, self._delta_u, extra)), self._key))
         self._publish_status()
 
     def _publish_status(self) -> None:

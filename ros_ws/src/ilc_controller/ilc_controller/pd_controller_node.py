@@ -16,7 +16,7 @@ u_n = Kp·e_n + Kd·ė_n + u_ff[n] [A], e = r − y, ė = ṙ − v (thin adapte
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``reference`` (latched JointTrajectory): r, ṙ and N, dt.
 - sub ``ilc/feedforward`` (latched Float64MultiArray): Δu_k tagged ``trial=<k>``.
-- sub ``trial/start`` (UInt32): reset the buffers for trial k.
+- sub ``trial/start`` (UInt32MultiArray ``[k, seq, N]``): reset the buffers for trial k.
 - sub ``slider/state`` (JointState): answer state n with command n (same stamp).
 - pub ``slider/command`` (JointState, effort [i] A).
 - pub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k after sample N−1,
@@ -36,20 +36,27 @@ compare and one finiteness test): a state with a gap in its stamp (lost states),
 a duplicate, a stale state or a bad state (non-finite, missing values, stamp off
 the n·dt grid) is counted, logged, and never integrated silently; a trial with
 lost samples (NaN in its data) is marked ``valid=0``. A feed-forward tagged for
-another trial than the pending one is ignored with a warning (the controller waits
-for the right tag).
+another trial than the pending one is held for that trial and never displaces the
+one the pending trial needs (one Δu per tag, the newest few tags). A feed-forward
+whose magnitude exceeds ``current_limit_a`` is refused.
+
+With ``graph_key_file`` set (the orchestrator sets it), every input that steers the
+machine (reference, feed-forward, ``trial/start``, state) must carry the graph key's
+tag (:mod:`ilc_motion_common.graph_auth`); others are refused with an error naming
+the topic's other publishers. Commands and trial data are tagged.
 """
 from __future__ import annotations
 
 import array
 import math
+import struct
 import sys
 
 import numpy as np
 import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt32
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt32MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from ilc_controller.lffc import PARAMETER_NAMES, LFFCSettings, MRASFeedforward
@@ -57,11 +64,14 @@ from ilc_controller.pd import PDController
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import CodecError, decode_feedforward, encode_trial
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, checked_multiarray,
+                                           load_node_key, read_trial_start, sign_multiarray)
+from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.lockstep import LockstepCounters
-from ilc_motion_common.messages import from_multiarray, to_multiarray
+from ilc_motion_common.messages import to_multiarray
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
-from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceMessageError,
-                                               reference_from_msg)
+from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceAuthError,
+                                               ReferenceMessageError, reference_from_msg)
 
 _LFFC = LFFCSettings()  # the LFFC defaults (ilc_controller.lffc)
 
@@ -90,7 +100,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               1e-9, 1e9),
     ParamSpec('lffc_publish_every', 100, 'samples between lffc/parameters messages in an '
               'LFFC trial (one more at its end)', 1, 1_000_000_000),
+    ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'refuse a feed-forward with '
+              '|Δu| above this motor current [A] (the drive limit, as slider_sim\'s; '
+              '0 = none)', 0.0, 1e9),
+    KEY_PARAM_SPEC,
 )
+
+#: Feed-forwards held at once, one per trial tag (the newest tags are kept).
+_FEEDFORWARDS_HELD = 4
 
 _NS_PER_S = 1_000_000_000
 
@@ -101,6 +118,12 @@ class PDControllerNode(Node):
     def __init__(self) -> None:
         super().__init__('pd_controller')
         p = declare_parameters(self, PARAMETERS)
+        self._key = load_node_key(self, p[KEY_PARAM_SPEC.name])
+        self._current_limit = p['current_limit_a'] or math.inf
+        self._refused = {topic: RefusalLog(self, topic, producer) for topic, producer in (
+            (topics.REFERENCE, 'trajectory_server'), (topics.FEEDFORWARD, 'ilc_learner'),
+            (topics.TRIAL_START, 'ilc_orchestrator'), (topics.SLIDER_STATE, 'slider_sim'))}
+        self._start_seq = 0                       # seq of the last trial/start accepted
         self._pd = PDController(p['kp_a_per_m'], p['kd_as_per_m'])
         # LFFC mode (trials 1..lffc_trials): one MRASFeedforward for the node's life,
         # so its parameters carry over from one LFFC trial to the next.
@@ -132,9 +155,8 @@ class PDControllerNode(Node):
         self._r = np.empty(0)
         self._r_list: list[float] = []
         self._rd_list: list[float] = []
-        # Feed-forward Δu_k: tag and values (None until one arrives).
-        self._ff_k: int | None = None
-        self._ff = np.empty(0)
+        # Feed-forwards Δu_k by tag k (the newest _FEEDFORWARDS_HELD tags).
+        self._ff: dict[int, np.ndarray] = {}
         self._trial_ff = np.empty(0)
         self._ff_list: list[float] = []
         # Trial state.
@@ -162,7 +184,8 @@ class PDControllerNode(Node):
                                  qos.LATCHED)
         self.create_subscription(Float64MultiArray, topics.FEEDFORWARD, self._on_feedforward,
                                  qos.LATCHED)
-        self.create_subscription(UInt32, topics.TRIAL_START, self._on_trial_start, qos.STREAM)
+        self.create_subscription(UInt32MultiArray, topics.TRIAL_START, self._on_trial_start,
+                                 qos.STREAM)
         self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM)
         lffc = (f'; LFFC + PD in trials 1..{self._lffc_trials} ({self._lffc.settings})'
                 if self._lffc is not None else '; no LFFC')
@@ -172,47 +195,71 @@ class PDControllerNode(Node):
     # ------------------------------------------------------ once per trial
     def _on_reference(self, msg: JointTrajectory) -> None:
         try:
-            ref = reference_from_msg(msg)
+            ref = reference_from_msg(msg, self._key)
+        except ReferenceAuthError as exc:
+            self._refused[topics.REFERENCE].refuse(str(exc))
+            return
         except ReferenceMessageError as exc:
             self.get_logger().error(f'reference rejected: {exc}')
             return
         self._ref = ref
         n = ref.n
-        if self._ff_k is not None and self._ff.size != n:
-            self.get_logger().error(f'feed-forward tagged {self._ff_k} has {self._ff.size} '
+        for k in [k for k, ff in self._ff.items() if ff.size != n]:
+            self.get_logger().error(f'feed-forward tagged {k} has {self._ff[k].size} '
                                     f'values but the new reference has {n}: dropped')
-            self._ff_k = None
+            del self._ff[k]
         self.get_logger().info(f'reference: {n} samples, dt {ref.dt} s')
         self._try_arm()
 
     def _on_feedforward(self, msg: Float64MultiArray) -> None:
+        held = f'keeping the ones tagged {sorted(self._ff)}'
+        checked = checked_multiarray(msg, self._key)
+        if checked is None:
+            self._refused[topics.FEEDFORWARD].refuse(
+                f'label {msg.layout.dim[0].label[:60]!r}' if msg.layout.dim else 'no layout')
+            return
         try:
-            k, values = decode_feedforward(*from_multiarray(msg))
+            k, values = decode_feedforward(*checked)
         except CodecError as exc:
-            self.get_logger().error(f'feed-forward rejected (malformed: {exc}); '
-                                    f'keeping the one tagged {self._ff_k}')
+            self.get_logger().error(f'feed-forward rejected (malformed: {exc}); {held}')
             return
         if self._ref is not None and values.size != self._ref.n:
             self.get_logger().error(
                 f'feed-forward tagged {k} rejected: {values.size} values, the reference has '
-                f'{self._ref.n}; keeping the one tagged {self._ff_k}')
+                f'{self._ref.n}; {held}')
             return
         if not np.all(np.isfinite(values)):
             self.get_logger().error(f'feed-forward tagged {k} rejected: non-finite values; '
-                                    f'keeping the one tagged {self._ff_k}')
+                                    f'{held}')
             return
-        self._ff_k = k
-        self._ff = values.copy()
+        peak = float(np.max(np.abs(values), initial=0.0))
+        if peak > self._current_limit:
+            self.get_logger().error(
+                f'feed-forward tagged {k} rejected: max |Δu| {peak:.3e} A exceeds the current '
+                f'limit {self._current_limit:g} A (current_limit_a); {held}')
+            return
+        self._ff[k] = values.copy()
+        for old in sorted(self._ff)[:-_FEEDFORWARDS_HELD]:
+            del self._ff[old]
         self.get_logger().info(f'feed-forward tagged {k}: {values.size} values, max |Δu| '
-                               f'{float(np.max(np.abs(values), initial=0.0)):.3e} A')
+                               f'{peak:.3e} A')
         pending = self._pending_trial
         if pending is not None and k != pending:
-            self.get_logger().warn(f'feed-forward tagged {k} ignored for trial {pending}: '
-                                   f'still waiting for the feed-forward tagged {pending}')
+            self.get_logger().warn(f'feed-forward tagged {k} held; trial {pending} still '
+                                   f'waits for the feed-forward tagged {pending}')
         self._try_arm()
 
-    def _on_trial_start(self, msg: UInt32) -> None:
-        k = int(msg.data)
+    def _on_trial_start(self, msg: UInt32MultiArray) -> None:
+        try:
+            k, seq, _n = read_trial_start(msg, self._key)
+        except ValueError as exc:
+            self._refused[topics.TRIAL_START].refuse(str(exc))
+            return
+        if self._key is not None and seq <= self._start_seq:
+            self._refused[topics.TRIAL_START].refuse(f'trial {k}: seq {seq} already used '
+                                                     '(a replay)')
+            return
+        self._start_seq = seq
         if self._active:
             self.get_logger().warn(f'trial {k} starts while trial {self._trial} was at sample '
                                    f'{self._next}: abandoned')
@@ -229,12 +276,13 @@ class PDControllerNode(Node):
         if ref is None:
             self.get_logger().info(f'trial {k}: waiting for the reference')
             return
-        if self._ff_k != k:
+        ff = self._ff.get(k)
+        if ff is None:
             # info, not warn: the learner's Δu may simply not be here yet (the
             # orchestrator saw it first); a wrong tag arriving is warned in
             # _on_feedforward.
             self.get_logger().info(f'trial {k}: waiting for the feed-forward tagged {k} '
-                                   f'(have {self._ff_k}); states are ignored until it '
+                                   f'(have {sorted(self._ff)}); states are ignored until it '
                                    'arrives')
             return
         self._pending_trial = None
@@ -246,8 +294,10 @@ class PDControllerNode(Node):
         self._r = ref.position
         self._r_list = ref.position.tolist()
         self._rd_list = ref.velocity.tolist()
-        self._trial_ff = self._ff
-        self._ff_list = self._ff.tolist()
+        for old in [j for j in self._ff if j < k]:
+            del self._ff[old]
+        self._trial_ff = ff
+        self._ff_list = ff.tolist()
         if self._y.size != n:
             self._y, self._v, self._u_fb, self._u = (np.empty(n) for _ in range(4))
         for buf in (self._y, self._v, self._u_fb, self._u):
@@ -296,7 +346,8 @@ class PDControllerNode(Node):
             signals['lffc_c_m'] = theta[:, 2].copy()
             signals['lffc_d_m'] = theta[:, 3].copy()
             fields['lffc'] = 1
-        self._data_pub.publish(to_multiarray(*encode_trial(self._trial, signals, fields)))
+        self._data_pub.publish(sign_multiarray(
+            to_multiarray(*encode_trial(self._trial, signals, fields)), self._key))
         e = signals['e']
         peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else math.nan
         if self._lffc_on:
@@ -325,6 +376,8 @@ class PDControllerNode(Node):
             return
         n = self._next
         stamp_ns = stamp.sec * _NS_PER_S + stamp.nanosec
+        if self._key is not None and not self._authentic(msg, stamp_ns):
+            return
         if stamp_ns != n * self._dt_ns:
             self._unexpected_state(msg, stamp_ns)
             return
@@ -336,17 +389,14 @@ class PDControllerNode(Node):
                                'values, expected 1 each')
             return
         if self._lffc_on:
-            self._on_state_lffc(stamp, n, y, v)
+            self._on_state_lffc(stamp, stamp_ns, n, y, v)
             return
         u_fb = self._pd.command(self._r_list[n] - y, self._rd_list[n] - v)
         u = u_fb + self._ff_list[n]
         if u - u != 0.0:  # NaN or ±inf: y or v not finite (Δu was checked finite)
             self._bad_state(n, f'non-finite position {y!r} m / velocity {v!r} m/s')
             return
-        cmd = self._cmd
-        cmd.header.stamp = stamp
-        cmd.effort = [u]
-        self._cmd_pub.publish(cmd)
+        self._send(stamp, stamp_ns, u)
         self._y[n] = y
         self._v[n] = v
         self._u_fb[n] = u_fb
@@ -356,7 +406,7 @@ class PDControllerNode(Node):
             self._active = False
             self._publish_trial_data()
 
-    def _on_state_lffc(self, stamp, n: int, y: float, v: float) -> None:
+    def _on_state_lffc(self, stamp, stamp_ns: int, n: int, y: float, v: float) -> None:
         """The hot path of an LFFC trial (state n checked by ``_on_state``):
         u = u_fb + u_lffc, then θ adapts with u_fb (the same order as
         ``slider_sim.plant.simulate_closed_loop(..., lffc=...)``). Kept separate so
@@ -369,10 +419,7 @@ class PDControllerNode(Node):
             self._bad_state(n, f'non-finite position {y!r} m / velocity {v!r} m/s or LFFC '
                                f'feed-forward {u_ff!r} A')
             return
-        cmd = self._cmd
-        cmd.header.stamp = stamp
-        cmd.effort = [u]
-        self._cmd_pub.publish(cmd)
+        self._send(stamp, stamp_ns, u)
         self._y[n] = y
         self._v[n] = v
         self._u_fb[n] = u_fb
@@ -388,6 +435,27 @@ class PDControllerNode(Node):
             self._publish_trial_data()
         elif m % self._lffc_every == 0:
             self._publish_lffc_parameters(m)
+
+    def _send(self, stamp, stamp_ns: int, u: float) -> None:
+        """Publish command u [A] for the state stamped ``stamp`` (tagged with the key)."""
+        cmd = self._cmd
+        cmd.header.stamp = stamp
+        cmd.effort = [u]
+        if self._key is not None:
+            cmd.header.frame_id = self._key.command_tag(self._trial, stamp_ns, u)
+        self._cmd_pub.publish(cmd)
+
+    def _authentic(self, msg: JointState, stamp_ns: int) -> bool:
+        """The state carries the graph key's tag for this trial (else refused, logged)."""
+        try:
+            ok = self._key.state_ok(msg.header.frame_id, self._trial, stamp_ns,
+                                    msg.position[0], msg.velocity[0], msg.effort[0])
+        except (IndexError, TypeError, struct.error):
+            ok = False
+        if not ok:
+            self._refused[topics.SLIDER_STATE].refuse(
+                f'trial {self._trial}, stamp {stamp_ns / 1e9:.6f} s')
+        return ok
 
     def _publish_lffc_parameters(self, m: int) -> None:
         """(a_m, b_m, c_m, d_m) after m samples of this trial's adaptation."""
@@ -433,10 +501,7 @@ class PDControllerNode(Node):
                     'plant publishing? Not answered; the trial is marked invalid')
                 return
             c.dup += 1
-            cmd = self._cmd
-            cmd.header.stamp = msg.header.stamp
-            cmd.effort = [float(self._u[n - 1])]
-            self._cmd_pub.publish(cmd)
+            self._send(msg.header.stamp, stamp_ns, float(self._u[n - 1]))
             if n > 1:  # a resend of state 0 is part of the start-up handshake
                 self.get_logger().warn(
                     f'trial {self._trial}: duplicate state {n - 1} answered again with the '

@@ -1,7 +1,9 @@
 """The reference trajectory as ``trajectory_msgs/JointTrajectory`` (topic ``reference``).
 
 ``joint_names = ['slider']``; ``points[n]``: positions ``[r]`` m, velocities ``[ṙ]``
-m/s, accelerations ``[r̈]`` m/s², ``time_from_start = n·dt`` (exact integer ns).
+m/s, accelerations ``[r̈]`` m/s², ``time_from_start = n·dt`` (exact integer ns);
+``header.frame_id``: the graph key's tag (:mod:`ilc_motion_common.graph_auth`), ''
+without a key.
 """
 from __future__ import annotations
 
@@ -12,10 +14,15 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from . import topics
+from .graph_auth import GraphKey
 
 
 class ReferenceMessageError(ValueError):
     """A reference message does not follow the contract."""
+
+
+class ReferenceAuthError(ReferenceMessageError):
+    """A reference whose graph-key tag is missing or wrong."""
 
 
 @dataclass(frozen=True)
@@ -37,8 +44,14 @@ class ReferenceArrays:
         return int(round(self.dt * 1e9))
 
 
-def reference_to_msg(dt: float, position, velocity, acceleration) -> JointTrajectory:
-    """Build the reference message from dt [s] and N-value arrays (m, m/s, m/s²)."""
+def _tag(key: GraphKey, dt_ns: int, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> str:
+    return key.reference_tag(dt_ns, (r.tobytes(), rd.tobytes(), rdd.tobytes()))
+
+
+def reference_to_msg(dt: float, position, velocity, acceleration,
+                     key: GraphKey | None = None) -> JointTrajectory:
+    """Build the reference message from dt [s] and N-value arrays (m, m/s, m/s²),
+    tagged with ``key`` when given."""
     dt_ns = int(round(float(dt) * 1e9))
     if dt_ns <= 0:
         raise ReferenceMessageError(f'dt must be > 0, got {dt!r}')
@@ -54,14 +67,19 @@ def reference_to_msg(dt: float, position, velocity, acceleration) -> JointTrajec
         sec, nsec = divmod(n * dt_ns, 1_000_000_000)
         points.append(JointTrajectoryPoint(positions=[p], velocities=[v], accelerations=[a],
                                            time_from_start=Duration(sec=sec, nanosec=nsec)))
-    return JointTrajectory(joint_names=[topics.SLIDER_JOINT], points=points)
+    msg = JointTrajectory(joint_names=[topics.SLIDER_JOINT], points=points)
+    if key is not None:
+        msg.header.frame_id = _tag(key, dt_ns, r, rd, rdd)
+    return msg
 
 
-def reference_from_msg(msg: JointTrajectory) -> ReferenceArrays:
-    """Decode and check a reference message (one joint, uniform time, all fields).
+def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None) -> ReferenceArrays:
+    """Decode and check a reference message (one joint, uniform time, all fields;
+    with ``key``, its tag).
 
     Raises:
         ReferenceMessageError: with the first offending point.
+        ReferenceAuthError: ``key`` given and the tag is missing or wrong.
     """
     if list(msg.joint_names) != [topics.SLIDER_JOINT]:
         raise ReferenceMessageError(
@@ -107,4 +125,7 @@ def reference_from_msg(msg: JointTrajectory) -> ReferenceArrays:
             raise ReferenceMessageError(
                 f'reference holds non-finite values: {name} of point {int(bad[0])} is '
                 f'{float(values[bad[0]])!r}')
+    if key is not None and not key.same(msg.header.frame_id, _tag(key, dt_ns, r, rd, rdd)):
+        raise ReferenceAuthError(f'{n} points at dt {dt_ns / 1e9!r} s: missing or wrong '
+                                 'graph-key tag')
     return ReferenceArrays(dt_ns / 1e9, r, rd, rdd)

@@ -23,8 +23,10 @@
     disturbance_start_s: 8.0           # [s]
     noise_std_m: 0.0                   # position noise std [m]
     noise_seed: 0
-    current_limit_a: 0.0               # |i| limit [A] (0 = none)
+    current_limit_a: 10.0              # |i| limit [A] (0 = none; ilc_motion_common.limits)
     initial_position_m: 0.0            # [m]
     first_state_resend_s: 0.2          # resend state 0 after [s]
     max_first_state_resends: 100
+    stall_resend_s: 0.5                # resend a stalled state n > 0 after [s]
     publish_clock: true
+    graph_key_file: ''                 # graph key (set by the orchestrator; '' = none)

@@ -1,7 +1,8 @@
 """slider_sim: the plant in lockstep (thin adapter over :mod:`slider_sim.plant`).
 
 Topics (relative names, see docs/ARCHITECTURE.md):
-- sub ``trial/start`` (std_msgs/UInt32): reset to rest, publish state 0 of trial k.
+- sub ``trial/start`` (std_msgs/UInt32MultiArray ``[k, seq, N]``): reset to rest,
+  publish state 0 of trial k.
 - sub ``slider/command`` (sensor_msgs/JointState, effort [i] A): integrate one sample
   when the stamp equals the current sample's stamp n·dt, then publish state n+1.
 - pub ``slider/state`` (sensor_msgs/JointState): stamp n·dt, position [y] m,
@@ -9,7 +10,16 @@ Topics (relative names, see docs/ARCHITECTURE.md):
 - pub ``clock`` (rosgraph_msgs/Clock): the state's stamp (parameter ``publish_clock``).
 
 State 0 is resent every ``first_state_resend_s`` until command 0 arrives (discovery
-and ordering races), at most ``max_first_state_resends`` times.
+and ordering races), at most ``max_first_state_resends`` times. A trial that stalls
+later (no command for the current state n within ``stall_resend_s``: a paused
+process, a message lost while DDS re-matched the endpoints after a long pause) gets
+state n resent every ``stall_resend_s`` until the command comes or the trial ends or
+is replaced; the controller answers a repeat of the state it answered with the same
+command, so either lost direction recovers.
+
+With ``graph_key_file`` set (the orchestrator sets it), commands and ``trial/start``
+must carry the graph key's tag (:mod:`ilc_motion_common.graph_auth`): others are
+refused and logged with the topic's other publishers; states are tagged.
 """
 from __future__ import annotations
 
@@ -21,10 +31,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt32
+from std_msgs.msg import UInt32MultiArray
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
+                                           read_trial_start)
+from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
                               RigidParams, SliderSimulation)
@@ -58,15 +71,18 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('noise_std_m', 0.0, 'position measurement noise, standard deviation [m]',
               0.0, 1.0),
     ParamSpec('noise_seed', 0, 'noise RNG seed; trial k uses (noise_seed, k)', 0, 2**31 - 1),
-    ParamSpec('current_limit_a', 0.0, 'motor current saturation |i| <= limit [A] (0 = none)',
-              0.0, _BIG),
+    ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'motor current saturation '
+              '|i| <= limit [A] (0 = none; a real drive always has one)', 0.0, _BIG),
     ParamSpec('initial_position_m', 0.0, 'slider position at rest at each trial start [m]',
               -_BIG, _BIG),
     ParamSpec('first_state_resend_s', 0.2, 'resend state 0 after this long without '
               'command 0 [s]', 0.001, 60.0),
     ParamSpec('max_first_state_resends', 100, 'give up resending state 0 after this many '
               'resends (error logged)', 1, 1_000_000),
+    ParamSpec('stall_resend_s', 0.5, 'resend the current state n > 0 when its command has '
+              'not come for this long [s] (a stalled lockstep exchange)', 0.001, 60.0),
     ParamSpec('publish_clock', True, 'publish clock (sim time = state stamp) with every state'),
+    KEY_PARAM_SPEC,
 )
 
 _NS_PER_S = 1_000_000_000
@@ -101,6 +117,7 @@ class SliderSimNode(Node):
             self._sim = build_simulation(p)
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._key = load_node_key(self, p[KEY_PARAM_SPEC.name])
         self._dt_ns = int(round(p['dt_s'] * 1e9))
         self._max_resends = p['max_first_state_resends']
         self._publish_clock = p['publish_clock']
@@ -111,21 +128,32 @@ class SliderSimNode(Node):
         self._exp_sec = 0             # stamp of the current sample's state
         self._exp_nsec = 0
         self._resends = 0
+        self._start_seq = 0           # seq of the last trial/start accepted
+        self._n_samples = 0           # N of the trial (0 = unknown: resend at the end too)
+        self._stall_n = -1            # sample seen by the previous stall check
+        self.stall_resends = 0        # states n > 0 resent this trial
         self.stale_commands = 0       # counts of ignored commands
+        self.duplicate_commands = 0   # a second answer to a resent state (harmless)
         self.bad_commands = 0
+        self._refused_commands = RefusalLog(self, topics.SLIDER_COMMAND, 'pd_controller')
+        self._refused_starts = RefusalLog(self, topics.TRIAL_START, 'ilc_orchestrator')
         self._state = JointState()
         self._state.name = [topics.SLIDER_JOINT]
         self._clock_msg = ClockMsg()
 
         self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE, qos.STREAM)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
-        self.create_subscription(UInt32, topics.TRIAL_START, self._on_trial_start, qos.STREAM)
+        self.create_subscription(UInt32MultiArray, topics.TRIAL_START, self._on_trial_start,
+                                 qos.STREAM)
         self.create_subscription(JointState, topics.SLIDER_COMMAND, self._on_command,
                                  qos.STREAM)
         # Steady clock: this node drives sim time itself, it must not wait on it.
         self._resend_timer = self.create_timer(
             p['first_state_resend_s'], self._on_resend_timer,
             clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+        self._stall_timer = self.create_timer(
+            p['stall_resend_s'], self._on_stall_timer,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"ready: {p['model']} model, dt {p['dt_s']} s, {p['substeps']} substeps, "
             f"disturbance {p['disturbance_force_n']} N from {p['disturbance_start_s']} s, "
@@ -133,8 +161,16 @@ class SliderSimNode(Node):
             f"{p['current_limit_a'] or 'none'} A")
 
     # ----------------------------------------------------------- callbacks
-    def _on_trial_start(self, msg: UInt32) -> None:
-        k = int(msg.data)
+    def _on_trial_start(self, msg: UInt32MultiArray) -> None:
+        try:
+            k, seq, n_samples = read_trial_start(msg, self._key)
+        except ValueError as exc:
+            self._refused_starts.refuse(str(exc))
+            return
+        if self._key is not None and seq <= self._start_seq:
+            self._refused_starts.refuse(f'trial {k}: seq {seq} already used (a replay)')
+            return
+        self._start_seq = seq
         if self._active and self._n > 0:
             self.get_logger().info(f'trial {k}: reset (trial {self._trial} stopped at sample '
                                    f'{self._n})')
@@ -142,13 +178,20 @@ class SliderSimNode(Node):
             self.get_logger().warn(
                 f'trial {self._trial}: {self.stale_commands} stale/unexpected and '
                 f'{self.bad_commands} bad command(s) were ignored (never integrated)')
+        if self._active and self.stall_resends:
+            self.get_logger().warn(f'trial {self._trial}: {self.stall_resends} state(s) '
+                                   'resent after a stall')
         self._trial = k
+        self._n_samples = n_samples
         self._sim.reset(k)
         self._n = 0
         self._exp_sec = self._exp_nsec = 0
         self._active = True
         self._resends = 0
+        self._stall_n = -1
+        self.stall_resends = 0
         self.stale_commands = 0
+        self.duplicate_commands = 0
         self.bad_commands = 0
         self._update_clock_subscribers()
         self._publish_state()
@@ -168,10 +211,26 @@ class SliderSimNode(Node):
         self._resends += 1
         self._publish_state()
 
+    def _on_stall_timer(self) -> None:
+        """Resend state n when no command came since the previous check (n > 0; state 0
+        has its own resend timer), until the trial's end state N."""
+        n = self._n
+        stalled = self._active and n > 0 and n == self._stall_n \
+            and not (self._n_samples and n >= self._n_samples)
+        self._stall_n = n if self._active else -1
+        if not stalled:
+            return
+        self.stall_resends += 1
+        self.get_logger().warn(f'trial {self._trial}: no command for state {n} for '
+                               f'{self._stall_timer.timer_period_ns / 1e9:g} s or more: '
+                               f'resending it ({self.stall_resends} resends this trial)',
+                               throttle_duration_sec=2.0)
+        self._publish_state()
+
     def _on_command(self, msg: JointState) -> None:
         stamp = msg.header.stamp
         if not self._active or stamp.sec != self._exp_sec or stamp.nanosec != self._exp_nsec:
-            self._ignore_command(stamp)
+            self._ignore_command(msg)
             return
         effort = msg.effort
         if len(effort) != 1:
@@ -186,6 +245,12 @@ class SliderSimNode(Node):
                 f'trial {self._trial} sample {self._n}: non-finite motor current {current!r} A '
                 f'ignored ({self.bad_commands} bad commands so far); the trial waits for a '
                 'finite command')
+            return
+        key = self._key
+        if key is not None and not key.command_ok(
+                msg.header.frame_id, self._trial, self._n * self._dt_ns, current):
+            self._refused_commands.refuse(f'trial {self._trial} sample {self._n}: '
+                                          f'{current!r} A')
             return
         if self._n == 0:
             self._resend_timer.cancel()
@@ -206,9 +271,13 @@ class SliderSimNode(Node):
         stamp = state.header.stamp
         stamp.sec = self._exp_sec
         stamp.nanosec = self._exp_nsec
+        force = self._sim.last_force_n
         state.position = [y]
         state.velocity = [v]
-        state.effort = [self._sim.last_force_n]
+        state.effort = [force]
+        if self._key is not None:
+            state.header.frame_id = self._key.state_tag(self._trial, self._n * self._dt_ns,
+                                                        y, v, force)
         self._state_pub.publish(state)
         if self._clock_subscribed:
             self._clock_msg.clock = stamp
@@ -220,9 +289,14 @@ class SliderSimNode(Node):
         self._clock_subscribed = (self._publish_clock
                                   and self._clock_pub.get_subscription_count() > 0)
 
-    def _ignore_command(self, stamp) -> None:
-        self.stale_commands += 1
+    def _ignore_command(self, msg: JointState) -> None:
+        stamp = msg.header.stamp
         got = stamp.sec * _NS_PER_S + stamp.nanosec
+        if self._active and self._n > 0 and got == (self._n - 1) * self._dt_ns:
+            # The controller answered a resent state n − 1 again: already integrated.
+            self.duplicate_commands += 1
+            return
+        self.stale_commands += 1
         what = ('no trial running' if not self._active else
                 f'expected sample {self._n} of trial {self._trial}')
         self.get_logger().warn(

@@ -15,3 +15,4 @@
     offset_m: 0.0            # [m]
     # csv: columns t,position[,velocity[,acceleration]] with a header row
     csv_path: ''
+    graph_key_file: ''       # graph key (set by the orchestrator; '' = none)

@@ -16,6 +16,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, load_node_key
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_to_msg
 from trajectory_server.profiles import (Reference, csv_profile, printer_profile,
@@ -39,6 +40,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('csv_path', '', "'csv': file with a header row and columns "
               't,position[,velocity[,acceleration]] (s, m, m/s, m/s²); its time step '
               'must equal dt_s'),
+    KEY_PARAM_SPEC,
 )
 
 
@@ -62,11 +64,13 @@ class TrajectoryServerNode(Node):
     def __init__(self) -> None:
         super().__init__('trajectory_server')
         p = declare_parameters(self, PARAMETERS)
+        key = load_node_key(self, p[KEY_PARAM_SPEC.name])
         try:
             ref = build_reference(p)
             if ref.n < 2:
                 raise ValueError(f'the reference needs at least 2 samples, got {ref.n}')
-            self._msg = reference_to_msg(ref.dt, ref.position, ref.velocity, ref.acceleration)
+            self._msg = reference_to_msg(ref.dt, ref.position, ref.velocity, ref.acceleration,
+                                         key)
         except (ValueError, ReferenceMessageError) as exc:
             raise ParameterError([f'profile {p["profile"]!r}: {exc}'],
                                  self.get_fully_qualified_name()) from None

@@ -1,0 +1,156 @@
+"""Authentication of the messages that steer the machine (pure Python, no rclpy).
+
+Why: Fast DDS in the PyPI wheels is built without DDS security, and rclpy 7.1.6's
+message info carries no publisher GID (only timestamps and sequence numbers), so a
+subscriber cannot tell which publisher sent a message. Any node in the domain could
+otherwise publish a feed-forward of 1e6 A, a command, or a ``trial/start``.
+
+How: the orchestrator makes a random 256-bit key per run, writes it to a file only
+its user can read (:func:`create_key_file`) and gives every node its path in the
+parameter ``graph_key_file``. Each steering message then carries a tag: the first
+8 bytes of HMAC-SHA256(key, kind | content), hex. A receiver with the key refuses a
+message whose tag is missing or wrong. The key never travels over DDS.
+
+Where the tag is (every topic keeps its standard type):
+
+- ``slider/state``, ``slider/command`` (JointState) and ``reference``
+  (JointTrajectory): ``header.frame_id``. State and command tags cover the trial
+  index, the stamp and the values, so a replayed message of another trial is refused.
+- ``ilc/feedforward``, ``ilc/trial_data`` (Float64MultiArray): ``;auth=<tag>`` ends
+  ``layout.dim[0].label``; the tag covers the rest of the label and the data.
+- ``trial/start`` (UInt32MultiArray ``data = [k, seq]``): ``layout.dim[0].label =
+  "auth=<tag>"``; seq grows with every start the orchestrator sends, and a node
+  refuses a seq it has already seen (a replayed start cannot reset a trial).
+
+A node without ``graph_key_file`` (run by hand with ``ros2 run``) neither signs nor
+checks, as any ROS node, and says so at start.
+"""
+from __future__ import annotations
+
+import hmac
+import os
+import secrets
+import struct
+from pathlib import Path
+from typing import Iterable
+
+#: The node parameter holding the key file's path ('' = no authentication).
+KEY_PARAMETER = 'graph_key_file'
+#: Label field of a Float64MultiArray that holds the tag (always the last field).
+LABEL_FIELD = 'auth'
+TAG_HEX_CHARS = 16  # 8 bytes of HMAC-SHA256
+
+# One byte per message kind, so a tag of one kind is never valid for another.
+STATE = b'S'
+COMMAND = b'C'
+REFERENCE = b'R'
+TRIAL_START = b'T'
+ARRAY = b'A'
+
+_STATE = struct.Struct('<IQddd')    # trial, stamp [ns], position [m], velocity [m/s], effort [N]
+_COMMAND = struct.Struct('<IQd')    # trial, stamp [ns], current [A]
+_START = struct.Struct('<II')       # trial, seq
+_LABEL_SUFFIX = f';{LABEL_FIELD}='
+
+
+class KeyFileError(ValueError):
+    """The key file is missing, unreadable, malformed or readable by others."""
+
+
+def create_key_file(path: Path | str) -> 'GraphKey':
+    """Write a new random key (64 hex digits) to ``path``, mode 0600; return it."""
+    path = Path(path)
+    raw = secrets.token_bytes(32)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, 'w') as handle:
+        handle.write(raw.hex() + '\n')
+    return GraphKey(raw)
+
+
+def load_key(path: str) -> 'GraphKey | None':
+    """The key in ``path`` (None for ''). KeyFileError with the reason otherwise."""
+    if not path:
+        return None
+    try:
+        st = os.stat(path)
+        text = Path(path).read_text().strip()
+    except OSError as exc:
+        raise KeyFileError(f'{KEY_PARAMETER} {path!r}: {exc.strerror}') from None
+    if st.st_mode & 0o077:
+        raise KeyFileError(f'{KEY_PARAMETER} {path!r} is readable by other users '
+                           f'(mode {st.st_mode & 0o777:o}); it must be 0600')
+    try:
+        raw = bytes.fromhex(text)
+    except ValueError:
+        raw = b''
+    if len(raw) < 16:
+        raise KeyFileError(f'{KEY_PARAMETER} {path!r} does not hold a hex key of at least '
+                           '16 bytes')
+    return GraphKey(raw)
+
+
+class GraphKey:
+    """Signs and checks the tags of one graph's messages (see the module docstring)."""
+
+    def __init__(self, raw: bytes) -> None:
+        self._key = bytes(raw)
+
+    def _tag(self, kind: bytes, *parts: bytes | memoryview) -> str:
+        if len(parts) == 1:
+            return hmac.digest(self._key, kind + bytes(parts[0]), 'sha256')[:8].hex()
+        mac = hmac.new(self._key, kind, 'sha256')
+        for part in parts:
+            mac.update(part)
+        return mac.digest()[:8].hex()
+
+    @staticmethod
+    def same(tag: str, expected: str) -> bool:
+        """Constant-time comparison of two tags."""
+        return hmac.compare_digest(tag, expected)
+
+    # -- per sample (hot path: one struct.pack and one HMAC, ~2 µs) ----------------------
+    def state_tag(self, trial: int, stamp_ns: int, position_m: float, velocity_mps: float,
+                  effort_n: float) -> str:
+        return hmac.digest(self._key, STATE + _STATE.pack(trial, stamp_ns, position_m,
+                                                          velocity_mps, effort_n),
+                           'sha256')[:8].hex()
+
+    def command_tag(self, trial: int, stamp_ns: int, current_a: float) -> str:
+        return hmac.digest(self._key, COMMAND + _COMMAND.pack(trial, stamp_ns, current_a),
+                           'sha256')[:8].hex()
+
+    def state_ok(self, tag: str, trial: int, stamp_ns: int, position_m: float,
+                 velocity_mps: float, effort_n: float) -> bool:
+        return self.same(tag, self.state_tag(trial, stamp_ns, position_m, velocity_mps,
+                                              effort_n))
+
+    def command_ok(self, tag: str, trial: int, stamp_ns: int, current_a: float) -> bool:
+        return self.same(tag, self.command_tag(trial, stamp_ns, current_a))
+
+    # -- once per trial --------------------------------------------------------------------
+    def start_tag(self, trial: int, seq: int) -> str:
+        return self._tag(TRIAL_START, _START.pack(trial, seq))
+
+    def start_ok(self, tag: str, trial: int, seq: int) -> bool:
+        return self.same(tag, self.start_tag(trial, seq))
+
+    def reference_tag(self, dt_ns: int, arrays: Iterable[bytes | memoryview]) -> str:
+        """Tag of a reference: dt [ns] and the r, ṙ, r̈ arrays as float64 bytes."""
+        return self._tag(REFERENCE, struct.pack('<Q', dt_ns), *arrays)
+
+    def sign_label(self, label: str, data: bytes | memoryview) -> str:
+        """``label`` with ``;auth=<tag>`` appended; the tag covers label and data."""
+        return label + _LABEL_SUFFIX + self._tag(ARRAY, label.encode(), data)
+
+    def check_label(self, label: str, data: bytes | memoryview) -> str | None:
+        """The label without its tag when the tag is right, else None."""
+        body, sep, tag = label.rpartition(_LABEL_SUFFIX)
+        if not sep or ';' in tag:
+            return None
+        return body if self.same(tag, self._tag(ARRAY, body.encode(), data)) else None
+
+
+def strip_label_tag(label: str) -> str:
+    """A label without its ``;auth=`` field (for readers that do not check it)."""
+    body, sep, tag = label.rpartition(_LABEL_SUFFIX)
+    return body if sep and ';' not in tag else label

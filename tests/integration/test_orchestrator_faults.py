@@ -40,9 +40,10 @@ NOTICE_S = 2.0  # deadline for the orchestrator to notice a dead node [s]
 
 
 def experiment(stroke_m: float = 0.1, iterations: int = ITERATIONS,
-               name: str = 'faults') -> dict[str, Any]:
-    """A short experiment: 1 s printer reference, 2 N disturbance from 0.7 s."""
-    return {
+               name: str = 'faults', **settings: Any) -> dict[str, Any]:
+    """A short experiment: 1 s printer reference, 2 N disturbance from 0.7 s;
+    ``settings`` override experiment keys (e.g. ``trial_timeout_s``)."""
+    return {**{
         'name': name, 'iterations': iterations, 'tolerance_m': 0.0,
         'trial_timeout_s': 20.0, 'ready_timeout_s': 30.0, 'design_check': 'off',
         'restart_timeout_s': 20.0, 'strict_bags': True,
@@ -52,7 +53,7 @@ def experiment(stroke_m: float = 0.1, iterations: int = ITERATIONS,
             'slider_sim': {'dt_s': DT_S, 'disturbance_force_n': 2.0,
                            'disturbance_start_s': 0.7},
         },
-    }
+    }, **settings}
 
 
 def run_in_process(run_dir: Path, on_event: Callable | None = None,
@@ -87,18 +88,28 @@ def summary(run_dir: Path) -> dict[str, Any]:
     return json.loads((run_dir / 'summary.json').read_text())
 
 
-def assert_bag_complete(bag: Path, k: int) -> None:
+def _stamps(messages: list) -> set[int]:
+    return {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in messages}
+
+
+def assert_bag_complete(bag: Path, k: int, exact: bool = True) -> None:
+    """States 0..N and commands 0..N−1 all in the bag; ``exact``: nothing more (no
+    resend answered twice, no foreign command)."""
     mcap = _mcap_file(bag)
-    states = _decoded(mcap, '/slider/state')
-    stamps = {s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states}
-    assert len(stamps) == N + 1, f'{bag}: {len(stamps)} distinct states'
-    assert len(_decoded(mcap, '/slider/command')) == N
+    states = _stamps(_decoded(mcap, '/slider/state'))
+    assert {n * 1_000_000 for n in range(N + 1)} <= states, f'{bag}: states missing'
+    assert len(states) == N + 1 or not exact, f'{bag}: {len(states)} distinct states'
+    commands = _decoded(mcap, '/slider/command')
+    assert {n * 1_000_000 for n in range(N)} <= _stamps(commands), f'{bag}: commands missing'
+    assert len(commands) == N or not exact, f'{bag}: {len(commands)} commands'
     data = _decoded(mcap, '/ilc/trial_data')
     assert [m.layout.dim[0].label.startswith(f'trial={k};') for m in data] == [True]
 
 
-def assert_same_learning_as_baseline(run_dir: Path, baseline: Path) -> None:
-    """Each trial stored once, learned once, and the final Δu of the uninterrupted run."""
+def assert_same_learning_as_baseline(run_dir: Path, baseline: Path,
+                                     exact_bags: bool = True) -> None:
+    """Each trial stored once, learned once, and the final Δu of the uninterrupted run;
+    every bag complete (``exact_bags``: and nothing more, see assert_bag_complete)."""
     assert sorted(p.name for p in (run_dir / 'learner').glob('trial_*.npz')) == \
         [f'trial_{k:04d}.npz' for k in range(ITERATIONS + 1)]
     assert learned_counts(run_dir) == {k: 1 for k in range(ITERATIONS + 1)}
@@ -113,7 +124,7 @@ def assert_same_learning_as_baseline(run_dir: Path, baseline: Path) -> None:
         assert row['max_abs_error_m'] == pytest.approx(row0['max_abs_error_m'], rel=1e-12)
         assert row['bag_complete'] is True
     for k in range(ITERATIONS + 1):
-        assert_bag_complete(run_dir / 'bags' / f'trial_{k:04d}', k)
+        assert_bag_complete(run_dir / 'bags' / f'trial_{k:04d}', k, exact_bags)
 
 
 @pytest.fixture(scope='module')

@@ -1,0 +1,223 @@
+"""Faults from outside the graph (issue 7): a paused process, a foreign node that
+publishes on the graph's topics, a restarted controller.
+
+Each test runs the short orchestrated experiment of test_orchestrator_faults (1 s
+trials, 5 trials) and injects the fault at an exact protocol point through the
+orchestrator's ``on_event`` hook; the run must end as an uninterrupted one: same
+figures, same final Δu, complete bags. The foreign node is a plain rclpy node in
+the run's domain (its own context), as any other process on the machine could be.
+"""
+from __future__ import annotations
+
+import array
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from ilc_motion.launcher import wait_until  # noqa: E402
+from ilc_motion.orchestrator import Orchestrator  # noqa: E402
+from test_experiment import _decoded, _mcap_file  # noqa: E402
+from test_orchestrator_faults import (N, assert_same_learning_as_baseline,  # noqa: E402
+                                      run_in_process, summary)
+
+PAUSE_S = 25.0  # longer than Fast DDS's 20 s participant lease
+
+
+@pytest.fixture(scope='module')
+def baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    run = tmp_path_factory.mktemp('baseline') / 'run'
+    orch = run_in_process(run)
+    assert not orch.events and not orch.incomplete_bags
+    return run
+
+
+def _half_of_trial(orch: Orchestrator, k: int) -> None:
+    wait_until(lambda: orch.recorder.bag_count('slider/state') >= N // 2, 15.0,
+               poll_s=0.002, what=f'half of trial {k}')
+
+
+def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
+                                                        tmp_path: Path) -> None:
+    """SIGSTOP slider_sim for 25 s in the middle of trial 2, then SIGCONT: the plant
+    resends the stalled state and the trial finishes (today's main stayed stuck with
+    equal state and command counts and failed after the trial deadline)."""
+    paused: dict[str, float] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_started' and k == 2 and not paused:
+            _half_of_trial(orch, k)
+            pid = orch.processes['slider_sim'].pid
+            os.killpg(pid, signal.SIGSTOP)
+            paused['t'] = time.monotonic()
+            time.sleep(PAUSE_S)  # the fault itself: the process is stopped this long
+            os.killpg(pid, signal.SIGCONT)
+
+    run = tmp_path / 'run'
+    orch = run_in_process(run, on_event, trial_timeout_s=PAUSE_S + 30.0)
+    assert paused
+    assert not orch.restarts and not orch.aborted_bags and not orch.incomplete_bags
+    assert [e['event'] for e in orch.events] == []
+    assert summary(run)['trials'][2]['trial_wall_s'] >= PAUSE_S
+    log = (run / 'logs' / 'slider_sim.log').read_text(errors='replace')
+    assert 'resending it' in log
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+
+
+def test_controller_paused_past_the_trial_deadline_reruns_the_trial(
+        baseline: Path, tmp_path: Path) -> None:
+    """pd_controller stopped for longer than trial_timeout_s: the trial stalls, its bag
+    is set aside and the trial runs again (today's main failed the run with exit 1)."""
+    paused: dict[str, Any] = {}
+    timeout_s = 8.0
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_started' and k == 2 and not paused:
+            _half_of_trial(orch, k)
+            pid = orch.processes['pd_controller'].pid
+            os.killpg(pid, signal.SIGSTOP)
+            paused['t'] = time.monotonic()
+            # resumed by a thread once the orchestrator has given up on this run of trial 2
+            threading.Timer(timeout_s + 2.0, os.killpg, (pid, signal.SIGCONT)).start()
+
+    run = tmp_path / 'run'
+    orch = run_in_process(run, on_event, trial_timeout_s=timeout_s)
+    assert [e['event'] for e in orch.events] == ['trial_stalled', 'trial_rerun']
+    assert orch.aborted_bags == ['bags/trial_0002_aborted']
+    assert orch.trial_reruns == {2: 1}
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+
+
+def test_restarted_controller_gives_no_false_lost_samples_alarm(
+        baseline: Path, tmp_path: Path) -> None:
+    """Kill pd_controller mid-trial: it is restarted and the trial reruns. A resent state
+    0 answered twice is a duplicate, not a lost sample: no incomplete bag (today's main
+    reported 'incomplete: 10001 commands' and exited 3)."""
+    killed: dict[str, bool] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_started' and k == 2 and not killed:
+            _half_of_trial(orch, k)
+            orch.processes['pd_controller'].kill()
+            killed['yes'] = True
+
+    run = tmp_path / 'run'
+    orch = run_in_process(run, on_event)
+    assert orch.restarts == {'pd_controller': 1}
+    assert orch.incomplete_bags == []
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+
+
+# -- a foreign node on the graph ------------------------------------------------------------
+
+class Intruder:
+    """A node of another process's making in the run's domain, named 'intruder'."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+
+        from ilc_motion_common import qos, topics
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('intruder', context=self.context)
+        self.ff = self.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD,
+                                             qos.LATCHED)
+        self.start = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START,
+                                                qos.STREAM)
+        self.command = self.node.create_publisher(JointState, topics.SLIDER_COMMAND,
+                                                  qos.STREAM)
+        self.genuine: list[Any] = []   # the learner's feed-forwards, as received
+        self.node.create_subscription(Float64MultiArray, topics.FEEDFORWARD,
+                                      self.genuine.append, qos.LATCHED)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def matched(self) -> bool:
+        """Matched with the controller, the orchestrator and the recorder (feed-forward),
+        the plant, the controller and the recorder (start), the plant and the recorder
+        (command)."""
+        return (self.ff.get_subscription_count() >= 3 and self.start.get_subscription_count()
+                >= 3 and self.command.get_subscription_count() >= 2)
+
+    def close(self) -> None:
+        import rclpy
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path) -> None:
+    """Between Δu_2 and trial/start 2 a foreign node publishes: a well-formed 1e6 A
+    feed-forward tagged 2; the learner's own Δu_2 message copied with 1e6 A in it; a
+    feed-forward tagged 3; trial/start 4294967295; and, during trial 2, commands of
+    1e3 A with the current stamps. Each is refused and logged with the sender; the run
+    ends as the uninterrupted one (today's main applied the 1e6 A: max|e| 5e3 m)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from ilc_motion_common.array_codec import encode_feedforward, trial_index
+    from ilc_motion_common.graph_auth import strip_label_tag
+    from ilc_motion_common.graph_guard import trial_start_msg
+    from ilc_motion_common.messages import to_multiarray
+    state: dict[str, Any] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_done' and k == 1:      # Δu_2 is out, trial/start 2 is not
+            intruder = state['intruder'] = Intruder(orch._lease.domain_id)
+            wait_until(intruder.matched, 15.0, what='the intruder matched')
+            wait_until(lambda: any(trial_index(strip_label_tag(m.layout.dim[0].label)) == 2
+                                   for m in intruder.genuine), 10.0, what="the learner's Δu_2")
+            copy = next(m for m in intruder.genuine
+                        if trial_index(strip_label_tag(m.layout.dim[0].label)) == 2)
+            forged = Float64MultiArray(layout=copy.layout)
+            forged.data = array.array('d', np.full(N, 1e6).tobytes())
+            pd_log = orch.processes['pd_controller'].log_text
+            # one at a time: the latched topics keep one message (depth 1)
+            for i, msg in enumerate((to_multiarray(*encode_feedforward(2, np.full(N, 1e6))),
+                                     forged,
+                                     to_multiarray(*encode_feedforward(3, np.full(N, 1e6)))),
+                                    start=1):
+                intruder.ff.publish(msg)
+                wait_until(lambda: pd_log().count('REFUSED ilc/feedforward') >= i, 15.0,
+                           what=f'the controller to refuse feed-forward {i}')
+            intruder.start.publish(trial_start_msg(4294967295, 1 << 31))
+            sim_log = orch.processes['slider_sim'].log_text
+            wait_until(lambda: 'REFUSED trial/start' in pd_log()
+                       and 'REFUSED trial/start' in sim_log(), 15.0,
+                       what='the controller and the plant to refuse the trial/start')
+        elif event == 'trial_started' and k == 2 and 'intruder' in state:
+            _half_of_trial(orch, k)
+            for n in range(N // 2, N // 2 + 20):
+                cmd = JointState(name=['slider_motor'], effort=[1e3])
+                cmd.header.stamp.nanosec = n * 1_000_000
+                state['intruder'].command.publish(cmd)
+
+    run = tmp_path / 'run'
+    try:
+        orch = run_in_process(run, on_event)
+    finally:
+        if 'intruder' in state:
+            state['intruder'].close()
+    assert orch.foreign_feedforward_trials == [] and not orch.events
+    pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
+    sim_log = (run / 'logs' / 'slider_sim.log').read_text(errors='replace')
+    assert 'intruder (gid' in pd_log  # the sender is named
+    assert 'REFUSED trial/start' in sim_log and 'REFUSED trial/start' in pd_log
+    # the plant refused or ignored every foreign command (none of 1e3 A was integrated)
+    for k in range(5):
+        mcap = _mcap_file(run / 'bags' / f'trial_{k:04d}')
+        efforts = [m.effort[0] for m in _decoded(mcap, '/slider/state')]
+        assert max(abs(f) for f in efforts) < 100.0, k   # force km·i [N]
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)

@@ -91,3 +91,25 @@ def test_bad_arguments(tmp_path):
         store.save(0, {'next_delta_u': np.zeros(2)}, np.zeros(2))
     with pytest.raises(ValueError, match='trial index'):
         store.save(-1, _trial(), np.zeros(8))
+
+
+def test_unfreeze_requests_are_recorded_atomically_and_cleared(tmp_path):
+    store = TrialStore(tmp_path)
+    assert store.unfreeze_requests() == []
+    store.record_unfreeze_request(5)
+    store.record_unfreeze_request(9)
+    assert TrialStore(tmp_path).unfreeze_requests() == [5, 9]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['unfreeze_requests.json']
+    assert store.indices() == []                 # not taken for a trial file
+    store.clear_unfreeze_requests()
+    assert store.unfreeze_requests() == []
+    store.clear_unfreeze_requests()              # nothing to clear: no error
+
+
+@pytest.mark.parametrize('text', ['{"before_trial": [1, -2]}', '[1, 2]', '{not json',
+                                  '{"before_trial": [true]}'])
+def test_malformed_unfreeze_requests_are_a_clear_error(tmp_path, text):
+    store = TrialStore(tmp_path)
+    store.unfreeze_requests_path.write_text(text)
+    with pytest.raises(ValueError, match='unfreeze_requests.json'):
+        store.unfreeze_requests()

@@ -15,3 +15,7 @@
     divergence_bound_m: 0.0      # absolute bound on max|e| [m] (0 = factor × trial-0 max|e|)
     divergence_bound_factor: 10.0  # relative bound (0 = none)
     divergence_tolerance: 0.0    # growth counts when max|e_k| > (1 + tol)·max|e_k-1|
+    # way out of a frozen guard (also: the ~/unfreeze service, std_srvs/Trigger)
+    divergence_unfreeze_after_trials: 3  # unfreeze after this many good trials at the best Δu (0 = only on request)
+    divergence_unfreeze_margin: 0.5      # good: max|e| <= (1 + margin)·best max|e|, within the bound
+    divergence_max_unfreezes: 3          # automatic unfreezes allowed in a run

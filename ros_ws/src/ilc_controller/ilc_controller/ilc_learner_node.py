@@ -30,6 +30,9 @@ Faults (see docs/ERRORS.md):
   and the best Δu so far (the feed-forward applied in the trial with the smallest
   max|e|, an LFFC trial's u_lffc included) is published
   for every further trial, its label saying ``learning=frozen;best_trial=<j>``.
+  It unfreezes after ``divergence_unfreeze_after_trials`` good trials at the best Δu
+  (at most ``divergence_max_unfreezes`` times), or on a call of the
+  ``~/unfreeze`` service (std_srvs/Trigger); requests are recorded in the store.
 - pub ``ilc/learner_status`` (latched std_msgs/String): ``state=learning|frozen|
   disabled;next_trial=<k>;best_trial=<j>;...;event=<what happened last>``.
 """
@@ -41,6 +44,7 @@ import numpy as np
 import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
@@ -78,10 +82,19 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'the first trial (0 = none; used when divergence_bound_m is 0)', 0.0, 1e9),
     ParamSpec('divergence_tolerance', 0.0, 'relative growth of max|e| that counts for '
               'divergence_patience: max|e_k| > (1 + tolerance)·max|e_k−1|', 0.0, 1e9),
+    ParamSpec('divergence_unfreeze_after_trials', 3, 'unfreeze learning after this many '
+              'consecutive good trials at the best Δu (0 = only on a ~/unfreeze request)',
+              0, 1_000_000),
+    ParamSpec('divergence_unfreeze_margin', 0.5, 'a good trial while frozen has max|e| <= '
+              '(1 + margin)·best max|e| (and within the bound)', 0.0, 1e9),
+    ParamSpec('divergence_max_unfreezes', 3, 'automatic unfreezes allowed in a run (then '
+              'only a ~/unfreeze request unfreezes)', 0, 1_000_000),
 )
 
 #: Latched status topic of the learner (std_msgs/String, key=value;... fields).
 LEARNER_STATUS = topics.LEARNER_STATUS
+#: Service (std_srvs/Trigger) that unfreezes a frozen divergence guard.
+UNFREEZE_SERVICE = '~/unfreeze'
 
 
 
@@ -106,7 +119,9 @@ class ILCLearnerNode(Node):
         try:
             self._guard_settings = DivergenceSettings(
                 p['divergence_patience'], p['divergence_bound_m'],
-                p['divergence_bound_factor'], p['divergence_tolerance'])
+                p['divergence_bound_factor'], p['divergence_tolerance'],
+                p['divergence_unfreeze_after_trials'], p['divergence_unfreeze_margin'],
+                p['divergence_max_unfreezes'])
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._guard = DivergenceGuard(self._guard_settings)
@@ -122,6 +137,7 @@ class ILCLearnerNode(Node):
                                  qos.LATCHED)
         self.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial_data,
                                  qos.LATCHED)
+        self.create_service(Trigger, UNFREEZE_SERVICE, self._on_unfreeze)
         self.get_logger().info(
             f"ready: {'learning' if self._enabled else 'disabled (Δu = 0)'}, {self._settings}, "
             f"storage {p['storage_dir'] or 'none'}")
@@ -150,6 +166,7 @@ class ILCLearnerNode(Node):
         if latest is not None and not self._resume:
             self.get_logger().warn(f'{self._store.directory} holds trials up to {latest[0]}, '
                                    'resume is false: starting at trial 0 (they are overwritten)')
+            self._store.clear_unfreeze_requests()
         elif latest is not None:
             j, stored = latest
             if stored.shape != (ref.n,):
@@ -165,21 +182,30 @@ class ILCLearnerNode(Node):
         self._publish(k, delta_u if self._enabled else np.zeros(ref.n))
 
     def _replay_guard(self, last: int) -> None:
-        """Rebuild the divergence guard from the stored trials 0..last."""
+        """Rebuild the divergence guard from the stored trials 0..last and the recorded
+        unfreeze requests."""
+        try:
+            requests = self._store.unfreeze_requests()
+        except ValueError as exc:
+            self.get_logger().error(f'unfreeze requests not replayed: {exc}')
+            requests = []
+        observations = []
         delta_u = np.zeros(self._n)
         for j in range(last + 1):
             try:
                 data = self._store.load(j)
             except (ValueError, FileNotFoundError) as exc:
                 self.get_logger().warn(f'divergence guard not rebuilt past trial {j}: {exc}')
-                return
+                requests = [r for r in requests if r < j]
+                break
             e = np.asarray(data.get('e', np.empty(0)), dtype=float)
             applied = np.asarray(data['u_ff'], dtype=float) if 'u_ff' in data else delta_u
             if applied.shape != (self._n,):
                 applied = delta_u
             if e.size == self._n:
-                self._guard.observe(j, float(np.max(np.abs(e))), applied)
+                observations.append((j, float(np.max(np.abs(e))), applied))
             delta_u = np.asarray(data['next_delta_u'], dtype=float)
+        self._guard = DivergenceGuard.replay(self._guard_settings, observations, requests)
         if self._guard.frozen:
             self.get_logger().warn(
                 f'learning FROZEN (from the stored trials): {self._guard.reason}; the best '
@@ -244,14 +270,13 @@ class ILCLearnerNode(Node):
         if self._enabled:
             guard = self._guard
             was_frozen = guard.frozen
-            candidate = None
-            if not was_frozen:
-                # Update first: a trial the law rejects must not enter the guard's history.
-                try:
-                    candidate = self._ilc.update(base, trial)
-                except ValueError as exc:
-                    self.get_logger().error(f'trial data {k} rejected: {exc}')
-                    return
+            # Update first (also while frozen: the guard may unfreeze on this trial):
+            # a trial the law rejects must not enter the guard's history.
+            try:
+                candidate = self._ilc.update(base, trial)
+            except ValueError as exc:
+                self.get_logger().error(f'trial data {k} rejected: {exc}')
+                return
             decision = None
             if peak is not None:
                 decision = guard.observe(k, peak, base)
@@ -263,15 +288,23 @@ class ILCLearnerNode(Node):
                         f'DIVERGENCE: {decision.reason}. Learning STOPPED: publishing the '
                         f'best Δu so far (from trial {decision.best_trial}, max|e| '
                         f'{decision.best_max_abs_error_m:.3e} m) tagged {k + 1} and for '
-                        'every further trial; restart the learner (new storage_dir) after '
-                        'fixing the learning gains / lead / Q-filter')
+                        f'every further trial; {self._way_out()}')
                 elif was_frozen:
                     self.get_logger().warn(
                         f'trial {k}: learning frozen ({guard.reason}); Δu_{k + 1} = the '
-                        f'best Δu (trial {decision.best_trial})', throttle_duration_sec=10.0)
+                        f'best Δu (trial {decision.best_trial}); {self._way_out()}',
+                        throttle_duration_sec=10.0)
             else:
                 next_du = candidate
                 self._last_event = f'learned_trial_{k}'
+                if decision is not None and decision.unfrozen_now:
+                    self._last_event = f'unfrozen_after_trial_{k}'
+                    self.get_logger().warn(
+                        f'learning UNFROZEN after trial {k}: {decision.good_run} good trials '
+                        f'at the best Δu (trial {decision.best_trial}, max|e| '
+                        f'{decision.best_max_abs_error_m:.3e} m); learning goes on from it '
+                        f'(automatic unfreeze {guard.auto_unfreezes} of '
+                        f'{guard.settings.max_unfreezes})')
         else:
             next_du = np.zeros(self._n)
             self._last_event = f'stored_trial_{k}'
@@ -281,6 +314,43 @@ class ILCLearnerNode(Node):
             self.get_logger().info(f'learned trial {k}: max |e| {peak:.3e} m'
                                    + (' (learning frozen)' if self._guard.frozen else ''))
         self._publish(k + 1, next_du)
+
+    def _way_out(self) -> str:
+        """How a frozen guard gets unfrozen, for the log."""
+        g = self._guard
+        auto = (f'it unfreezes after {g.settings.unfreeze_after_trials} good trials at it '
+                f'({g.good_run} so far)' if g.auto_unfreeze_left
+                else 'no automatic unfreeze left')
+        return (f'{auto}, or call {self.resolve_service_name(UNFREEZE_SERVICE)}; fix the '
+                'learning gains / lead / Q-filter if it diverges again')
+
+    def _on_unfreeze(self, request: Trigger.Request,
+                     response: Trigger.Response) -> Trigger.Response:
+        """``~/unfreeze``: unfreeze before the expected trial, recorded in the store."""
+        k = self._expected
+        if not self._enabled or k is None or not self._guard.frozen:
+            response.success = False
+            response.message = ('learning is disabled (enabled: false)' if not self._enabled
+                                else f'not frozen: learning goes on (next trial {k})')
+            self.get_logger().warn(f'unfreeze request refused: {response.message}')
+            return response
+        reason, best = self._guard.reason, self._guard.best_trial
+        if self._store is not None:
+            try:
+                self._store.record_unfreeze_request(k)
+            except (OSError, ValueError) as exc:
+                response.success = False
+                response.message = f'not unfrozen: could not record the request: {exc}'
+                self.get_logger().error(f'unfreeze request refused: {response.message}')
+                return response
+        self._guard.unfreeze(k)
+        self._last_event = 'unfrozen_by_request'
+        response.success = True
+        response.message = (f'unfrozen before trial {k} (was frozen: {reason}); trial {k} '
+                            f'runs with the best Δu (trial {best}) and is learned from')
+        self.get_logger().warn(f'learning UNFROZEN by request: {response.message}')
+        self._publish_status()
+        return response
 
     def _learning_state(self) -> str:
         if not self._enabled:

@@ -5,16 +5,21 @@ One file per trial, ``<directory>/trial_0007.npz``, holding the trial's signals
 ``trial`` (k). Files are written to a temporary file in the same directory, flushed
 and fsync'ed, then renamed with ``os.replace`` (atomic on POSIX), so a reader never
 sees a half-written trial; leftover temporary files are ignored.
+
+``<directory>/unfreeze_requests.json`` (``{"before_trial": [5, 9]}``, written the same
+way) lists the trial index each granted request to unfreeze the divergence guard
+came before, so a resumed learner replays them (:mod:`ilc_controller.divergence`).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import tempfile
 import warnings
 from pathlib import Path
-from typing import Mapping
+from typing import BinaryIO, Callable, Mapping
 
 import numpy as np
 
@@ -22,6 +27,8 @@ __all__ = ['TrialStore']
 
 _NAME = re.compile(r'^trial_(\d{4,})\.npz$')
 _RESERVED = ('next_delta_u', 'trial')
+#: File name of the recorded unfreeze requests in the store directory.
+UNFREEZE_REQUESTS = 'unfreeze_requests.json'
 
 
 class TrialStore:
@@ -51,11 +58,14 @@ class TrialStore:
             arrays[str(key)] = np.asarray(value)
         arrays['next_delta_u'] = np.asarray(next_delta_u, dtype=float)
         arrays['trial'] = np.asarray(k, dtype=np.int64)
-        final = self.path(k)
+        return self._write_atomic(self.path(k), lambda fh: np.savez(fh, **arrays))
+
+    def _write_atomic(self, final: Path, write: Callable[[BinaryIO], object]) -> Path:
+        """``write(file)`` to a temporary file beside ``final``, fsync, rename onto it."""
         fd, tmp = tempfile.mkstemp(prefix=f'.{final.stem}.', suffix='.tmp', dir=self.directory)
         try:
             with os.fdopen(fd, 'wb') as fh:
-                np.savez(fh, **arrays)
+                write(fh)
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, final)
@@ -123,3 +133,36 @@ class TrialStore:
                 continue
             return k, np.asarray(data['next_delta_u'], dtype=float)
         return None
+
+    @property
+    def unfreeze_requests_path(self) -> Path:
+        """File of the recorded unfreeze requests."""
+        return self.directory / UNFREEZE_REQUESTS
+
+    def unfreeze_requests(self) -> list[int]:
+        """Trial indices the recorded unfreeze requests came before ([] if none).
+
+        Raises ValueError if the file is unreadable or malformed."""
+        path = self.unfreeze_requests_path
+        try:
+            doc = json.loads(path.read_text())
+        except FileNotFoundError:
+            return []
+        except (OSError, ValueError) as exc:
+            raise ValueError(f'{path}: unreadable: {exc}') from exc
+        before = doc.get('before_trial') if isinstance(doc, dict) else None
+        if not isinstance(before, list) or not all(
+                isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in before):
+            raise ValueError(f'{path}: expected {{"before_trial": [<trial index>, ...]}}')
+        return before
+
+    def record_unfreeze_request(self, before_trial: int) -> Path:
+        """Append a request made before trial ``before_trial`` (atomic rewrite)."""
+        before = self.unfreeze_requests() + [self._index(before_trial)]
+        data = json.dumps({'before_trial': before}).encode()
+        return self._write_atomic(self.unfreeze_requests_path, lambda fh: fh.write(data))
+
+    def clear_unfreeze_requests(self) -> None:
+        """Forget the recorded requests (a run that starts again at trial 0)."""
+        self.unfreeze_requests_path.unlink(missing_ok=True)
+        self._fsync_dir()

@@ -37,7 +37,9 @@ recorded requests in order (:meth:`DivergenceGuard.observe` and
 With measurement noise the peak error at the convergence floor fluctuates; three
 growths in a row then happen by chance (≈ 1/8 of the windows for independent
 fluctuations) and freeze learning at the best Δu found so far, which is harmless
-at the floor. Raise ``tolerance`` (e.g. 0.2) or ``patience`` to avoid it.
+at the floor; trials at the best Δu within ``unfreeze_margin`` of it then unfreeze
+it again (using up one of ``max_unfreezes``). Raise ``tolerance`` (e.g. 0.2) or
+``patience`` to avoid it.
 """
 from __future__ import annotations
 

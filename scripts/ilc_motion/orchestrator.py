@@ -867,7 +867,7 @@ class Orchestrator:
         try:
             if recorder is not None:
                 with self._uninterruptible():
-                    recorder.start_bag(bag_path)
+                    recorder.start_bag(bag_path, trial=k)
                     ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
             t0 = time.monotonic()
             control.publish_start(k, n)
@@ -955,8 +955,10 @@ class Orchestrator:
             dups = extra[topic] - off_grid[topic]
             if dups or off_grid[topic]:
                 self.console.print(
-                    f'[yellow]trial {k}: {topic}: {dups} duplicate(s) of recorded samples '
-                    f'(resends after a stall or a restart){"" if not off_grid[topic] else f", {off_grid[topic]} message(s) with a stamp not of this trial"}[/]')
+                    f'[yellow]trial {k}: {topic}: {dups} repeated sample(s) (resent: the '
+                    'start-up handshake, a stall or a restart; not extra samples)'
+                    + (f', {off_grid[topic]} message(s) stamped outside this trial'
+                       if off_grid[topic] else '') + '[/]')
         return not problems, states
 
     def _stalled(self, k: int, timeout: float) -> None:

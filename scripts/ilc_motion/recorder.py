@@ -15,6 +15,11 @@ and ``mcap`` + ``mcap-ros2-support`` read the bags.
 - Per bag, the recorder counts messages per topic and, for stamped topics
   (state, command), the distinct header stamps, so the orchestrator can check
   that a bag holds exactly N + 1 states and N commands.
+- The state and command readers are TRANSIENT_LOCAL (``qos.SAMPLE_WRITER``): after
+  DDS re-matches a writer mid-trial (a process paused longer than the participant
+  lease), its last 2000 samples come again, so none is lost. A bag opened for trial
+  k (:meth:`BagRecorder.start_bag`) keeps out a sample whose ``header.frame_id``
+  names another trial (counted in ``BagSummary.other_trial``).
 - The stream subscriptions use a deep reader history (``stream_depth``): the DDS
   receive thread queues messages while the executor thread catches up, so a
   busy machine delays the recording but loses nothing.
@@ -82,6 +87,18 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
 )
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header
+_LENGTH = struct.Struct('<I')  # CDR string length (frame_id, after the stamp)
+
+
+def _frame_trial(data: bytes) -> int | None:
+    """The trial index in a stamped message's ``header.frame_id`` ("<k>" or
+    "<k>:<tag>") read straight from the CDR bytes (4-byte encapsulation, stamp, then
+    the string's uint32 length incl. NUL and its characters); None when absent."""
+    if len(data) < 16:
+        return None
+    (length,) = _LENGTH.unpack_from(data, 12)
+    text = bytes(data[16:16 + max(0, min(length - 1, 24))]).split(b':', 1)[0]
+    return int(text) if text.isdigit() else None
 
 
 def count_on_grid(stamps: Iterable[tuple[int, int]], dt_ns: int, count: int) -> int:
@@ -134,6 +151,8 @@ class BagSummary:
             :func:`count_on_grid`).
         duplicate_stamps: messages per stamped topic whose stamp was already written
             (e.g. a state 0 the plant resent).
+        other_trial: samples per stamped topic not written because their
+            ``header.frame_id`` names another trial than the bag's.
         start_ns, end_ns: receive time of the first and last message [ns].
         errors: write errors (the recorder keeps going and reports them here).
     """
@@ -143,6 +162,7 @@ class BagSummary:
     distinct_stamps: dict[str, int] = field(default_factory=dict)
     stamp_sets: dict[str, set[tuple[int, int]]] = field(default_factory=dict)
     duplicate_stamps: dict[str, int] = field(default_factory=dict)
+    other_trial: dict[str, int] = field(default_factory=dict)
     start_ns: int = 0
     end_ns: int = 0
     errors: list[str] = field(default_factory=list)
@@ -155,11 +175,13 @@ class BagSummary:
 class _OpenBag:
     """The writer and the bookkeeping of the bag being written."""
 
-    def __init__(self, path: Path, specs: Sequence[tuple[TopicSpec, str]]) -> None:
+    def __init__(self, path: Path, specs: Sequence[tuple[TopicSpec, str]],
+                 trial: int | None = None) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
         typestore = get_typestore(Stores.ROS2_JAZZY)
         self.path = path
+        self.trial = trial
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.connections: dict[str, Any] = {}
@@ -173,15 +195,21 @@ class _OpenBag:
             if spec.stamped:
                 self.stamps[resolved] = set()
                 self.summary.duplicate_stamps[resolved] = 0
+                self.summary.other_trial[resolved] = 0
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        seen = self.stamps.get(topic)
+        if seen is not None and self.trial is not None:
+            trial = _frame_trial(data)
+            if trial is not None and trial != self.trial:
+                self.summary.other_trial[topic] += 1
+                return
         self.writer.write(self.connections[topic], stamp_ns, data)
         summary = self.summary
         summary.counts[topic] += 1
         if not summary.start_ns:
             summary.start_ns = stamp_ns
         summary.end_ns = max(summary.end_ns, stamp_ns)
-        seen = self.stamps.get(topic)
         if seen is not None and len(data) >= 12:
             stamp = _STAMP.unpack_from(data, 4)
             if stamp in seen:
@@ -218,7 +246,8 @@ class BagRecorder(Node):
         self._received: dict[str, int] = {}
         for spec in topics:
             profile = spec.qos
-            if profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+            if spec.stamped or profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+                # per-sample topics: a deep reader history (the executor may lag)
                 profile = QoSProfile(history=HistoryPolicy.KEEP_LAST,
                                      depth=max(int(profile.depth), stream_depth),
                                      reliability=profile.reliability,
@@ -257,9 +286,10 @@ class BagRecorder(Node):
         """Resolved names of the recorded topics."""
         return [name for _, name in self._specs]
 
-    def start_bag(self, path: Path | str) -> None:
+    def start_bag(self, path: Path | str, trial: int | None = None) -> None:
         """Open a new bag at ``path`` (must not exist) and write the last latched
-        messages received before (reference, feed-forward) into it.
+        messages received before (reference, feed-forward) into it. With ``trial``,
+        states and commands whose ``header.frame_id`` names another trial are kept out.
 
         Raises:
             RuntimeError: a bag is already open.
@@ -270,7 +300,7 @@ class BagRecorder(Node):
         with self._lock:
             if self._bag is not None:
                 raise RuntimeError(f'a bag is already open: {self._bag.path}')
-            bag = _OpenBag(path, self._specs)
+            bag = _OpenBag(path, self._specs, trial)
             now = time.time_ns()
             for topic, data in self._latched.items():
                 bag.write(topic, now, data)

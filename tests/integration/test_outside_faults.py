@@ -46,9 +46,12 @@ def _half_of_trial(orch: Orchestrator, k: int) -> None:
 
 def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
                                                         tmp_path: Path) -> None:
-    """SIGSTOP slider_sim for 25 s in the middle of trial 2, then SIGCONT: the plant
-    resends the stalled state and the trial finishes (today's main stayed stuck with
-    equal state and command counts and failed after the trial deadline)."""
+    """SIGSTOP slider_sim for 25 s in the middle of trial 2, then SIGCONT: the trial
+    finishes with the uninterrupted run's figures and complete bags. When DDS drops a
+    message while it re-matches the endpoints after the lease, the plant's stall resend
+    ends the wait (today's main stayed stuck with equal state and command counts and
+    failed at the trial deadline); whether a message is dropped depends on timing
+    (seen in 2 of 3 runs here)."""
     paused: dict[str, float] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
@@ -66,8 +69,6 @@ def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
     assert not orch.restarts and not orch.aborted_bags and not orch.incomplete_bags
     assert [e['event'] for e in orch.events] == []
     assert summary(run)['trials'][2]['trial_wall_s'] >= PAUSE_S
-    log = (run / 'logs' / 'slider_sim.log').read_text(errors='replace')
-    assert 'resending it' in log
     assert_same_learning_as_baseline(run, baseline, exact_bags=False)
 
 
@@ -146,10 +147,11 @@ class Intruder:
 
     def matched(self) -> bool:
         """Matched with the controller, the orchestrator and the recorder (feed-forward),
-        the plant, the controller and the recorder (start), the plant and the recorder
-        (command)."""
+        the plant, the controller and the recorder (start), the plant (command: the
+        recorder asks for transient_local samples, which this volatile writer does not
+        offer)."""
         return (self.ff.get_subscription_count() >= 3 and self.start.get_subscription_count()
-                >= 3 and self.command.get_subscription_count() >= 2)
+                >= 3 and self.command.get_subscription_count() >= 1)
 
     def close(self) -> None:
         import rclpy

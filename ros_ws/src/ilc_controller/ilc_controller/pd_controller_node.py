@@ -64,6 +64,7 @@ from ilc_controller.pd import PDController
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import CodecError, decode_feedforward, encode_trial
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
 from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, checked_multiarray,
                                            load_node_key, read_trial_start, sign_multiarray)
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
@@ -171,7 +172,8 @@ class PDControllerNode(Node):
 
         self._cmd = JointState()
         self._cmd.name = [topics.MOTOR_JOINT]
-        self._cmd_pub = self.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
+        self._cmd_pub = self.create_publisher(JointState, topics.SLIDER_COMMAND,
+                                              qos.SAMPLE_WRITER)
         self._data_pub = self.create_publisher(Float64MultiArray, topics.TRIAL_DATA,
                                                qos.LATCHED)
         self._lffc_pub = None
@@ -441,14 +443,15 @@ class PDControllerNode(Node):
         cmd = self._cmd
         cmd.header.stamp = stamp
         cmd.effort = [u]
-        if self._key is not None:
-            cmd.header.frame_id = self._key.command_tag(self._trial, stamp_ns, u)
+        key = self._key
+        cmd.header.frame_id = sample_frame_id(
+            self._trial, None if key is None else key.command_tag(self._trial, stamp_ns, u))
         self._cmd_pub.publish(cmd)
 
     def _authentic(self, msg: JointState, stamp_ns: int) -> bool:
         """The state carries the graph key's tag for this trial (else refused, logged)."""
         try:
-            ok = self._key.state_ok(msg.header.frame_id, self._trial, stamp_ns,
+            ok = self._key.state_ok(sample_tag(msg.header.frame_id), self._trial, stamp_ns,
                                     msg.position[0], msg.velocity[0], msg.effort[0])
         except (IndexError, TypeError, struct.error):
             ok = False

@@ -13,9 +13,10 @@ message whose tag is missing or wrong. The key never travels over DDS.
 
 Where the tag is (every topic keeps its standard type):
 
-- ``slider/state``, ``slider/command`` (JointState) and ``reference``
-  (JointTrajectory): ``header.frame_id``. State and command tags cover the trial
-  index, the stamp and the values, so a replayed message of another trial is refused.
+- ``slider/state``, ``slider/command`` (JointState): ``header.frame_id =
+  "<k>:<tag>"`` (``"<k>"`` without a key), k the trial index; the tag covers the
+  trial index, the stamp and the values, so a replayed message of another trial is
+  refused. ``reference`` (JointTrajectory): ``header.frame_id = "<tag>"``.
 - ``ilc/feedforward``, ``ilc/trial_data`` (Float64MultiArray): ``;auth=<tag>`` ends
   ``layout.dim[0].label``; the tag covers the rest of the label and the data.
 - ``trial/start`` (UInt32MultiArray ``data = [k, seq]``): ``layout.dim[0].label =
@@ -148,6 +149,22 @@ class GraphKey:
         if not sep or ';' in tag:
             return None
         return body if self.same(tag, self._tag(ARRAY, body.encode(), data)) else None
+
+
+def sample_frame_id(trial: int, tag: str | None) -> str:
+    """``header.frame_id`` of a state or command: ``"<k>:<tag>"``, or ``"<k>"``."""
+    return f'{trial}:{tag}' if tag is not None else str(trial)
+
+
+def sample_tag(frame_id: str) -> str:
+    """The tag part of a state's or command's ``header.frame_id`` ('' when none)."""
+    return frame_id.partition(':')[2]
+
+
+def sample_trial(frame_id: str) -> int | None:
+    """The trial index of a state's or command's ``header.frame_id`` (None when none)."""
+    head = frame_id.partition(':')[0]
+    return int(head) if head.isdigit() else None
 
 
 def strip_label_tag(label: str) -> str:

@@ -45,22 +45,32 @@ class RefusalLog:
         self._producer = producer
         self.count = 0
 
-    def suspects(self) -> list[str]:
-        """``name (gid …)`` of every publisher of the topic not named ``producer``."""
+    def suspects(self) -> str:
+        """Who may have sent it: every publisher of the topic not named ``producer``,
+        and all those named ``producer`` when there is more than one (a node can take
+        any name)."""
         infos = self._node.get_publishers_info_by_topic(
             self._node.resolve_topic_name(self._topic))
-        return [f'{(i.node_namespace.rstrip("/") + "/" + i.node_name).lstrip("/")} '
-                f'(gid {bytes(i.endpoint_gid).hex()})'
-                for i in infos if i.node_name != self._producer]
+
+        def who(i) -> str:
+            name = (i.node_namespace.rstrip('/') + '/' + i.node_name).lstrip('/')
+            return f'{name} (gid {bytes(i.endpoint_gid).hex()})'
+        others = [who(i) for i in infos if i.node_name != self._producer]
+        named = [who(i) for i in infos if i.node_name == self._producer]
+        parts = []
+        if others:
+            parts.append(f'publishers of {self._topic} other than {self._producer}: '
+                         + ', '.join(others))
+        if len(named) > 1:
+            parts.append(f'{len(named)} publishers named {self._producer} (all but one '
+                         'impostors): ' + ', '.join(named))
+        return '; '.join(parts) or (f'no publisher of {self._topic} but {self._producer} is '
+                                    'in the graph (the sender left already)')
 
     def refuse(self, what: str) -> None:
         self.count += 1
-        suspects = self.suspects()
-        sender = (f'; publishers of {self._topic} other than {self._producer}: '
-                  + ', '.join(suspects)) if suspects else \
-            f'; no publisher other than {self._producer} is in the graph (gone already?)'
         text = (f'REFUSED {self._topic} ({what}): not authenticated by the graph key '
-                f'({self.count} refused){sender}')
+                f'({self.count} refused); {self.suspects()}')
         if self.count <= 3:
             self._node.get_logger().error(text)
         else:

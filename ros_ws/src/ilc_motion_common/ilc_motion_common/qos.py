@@ -13,6 +13,18 @@ STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
 
+#: The writers of the per-sample topics (slider_sim's state, pd_controller's
+#: command) and the recorder's readers: as STREAM, but TRANSIENT_LOCAL, so a reader
+#: that DDS re-matches mid-trial (after a pause longer than the 20 s participant lease,
+#: a volatile reader gets nothing published before the match) receives the writer's
+#: last 2000 samples again and the bag loses none. The nodes' own readers stay
+#: volatile (STREAM, compatible): the lockstep pair never sees old samples. Every
+#: sample names its trial in ``header.frame_id`` (``"<k>"`` or ``"<k>:<tag>"``), so
+#: the recorder keeps a re-sent sample of another trial out of this trial's bag.
+SAMPLE_WRITER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: Once-per-trial data (reference, trial data, feed-forward): reliable and latched,
 #: so a late joiner (a restarted node, the recorder) still gets the last message.
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -29,8 +41,8 @@ LFFC_PARAMETERS = LATCHED
 BY_TOPIC = {
     topics.TRIAL_START: STREAM,
     topics.REFERENCE: LATCHED,
-    topics.SLIDER_STATE: STREAM,
-    topics.SLIDER_COMMAND: STREAM,
+    topics.SLIDER_STATE: SAMPLE_WRITER,
+    topics.SLIDER_COMMAND: SAMPLE_WRITER,
     topics.TRIAL_DATA: LATCHED,
     topics.FEEDFORWARD: LATCHED,
 }

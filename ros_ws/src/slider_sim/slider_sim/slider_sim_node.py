@@ -35,6 +35,7 @@ from std_msgs.msg import UInt32MultiArray
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
 from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
                                            read_trial_start)
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
@@ -141,7 +142,8 @@ class SliderSimNode(Node):
         self._state.name = [topics.SLIDER_JOINT]
         self._clock_msg = ClockMsg()
 
-        self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE, qos.STREAM)
+        self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE,
+                                                qos.SAMPLE_WRITER)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
         self.create_subscription(UInt32MultiArray, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
@@ -248,7 +250,7 @@ class SliderSimNode(Node):
             return
         key = self._key
         if key is not None and not key.command_ok(
-                msg.header.frame_id, self._trial, self._n * self._dt_ns, current):
+                sample_tag(msg.header.frame_id), self._trial, self._n * self._dt_ns, current):
             self._refused_commands.refuse(f'trial {self._trial} sample {self._n}: '
                                           f'{current!r} A')
             return
@@ -275,9 +277,10 @@ class SliderSimNode(Node):
         state.position = [y]
         state.velocity = [v]
         state.effort = [force]
-        if self._key is not None:
-            state.header.frame_id = self._key.state_tag(self._trial, self._n * self._dt_ns,
-                                                        y, v, force)
+        key = self._key
+        state.header.frame_id = sample_frame_id(self._trial, None if key is None else
+                                                key.state_tag(self._trial, self._n * self._dt_ns,
+                                                              y, v, force))
         self._state_pub.publish(state)
         if self._clock_subscribed:
             self._clock_msg.clock = stamp

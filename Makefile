@@ -6,6 +6,8 @@ STAMP := $(VENV)/.installed
 ROS_ENV := scripts/ros_env.sh
 SRC := $(shell find ros_ws/src -type f -not -path '*/__pycache__/*')
 BUILD_STAMP := ros_ws/install/.built
+BUILD_LOG := ros_ws/log/make_build.log
+BUILD_LOG_TAIL := 40
 
 # Arguments passed through to the experiment, e.g. make run ARGS="--iterations 10"
 ARGS ?=
@@ -29,9 +31,20 @@ $(STAMP): requirements.txt requirements-tools.txt constraints.txt
 
 venv: $(STAMP)
 
+# colcon's output goes to $(BUILD_LOG): on success only its last lines are shown, on
+# failure its last $(BUILD_LOG_TAIL) lines (the failing package's own error) and make
+# stops with colcon's exit code, so a failed build is never stamped as done.
 $(BUILD_STAMP): $(STAMP) $(SRC)
-	cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary- \
-	  2>&1 | tail -n 5
+	@echo "colcon build (ros_ws) ..."
+	@mkdir -p ros_ws/log; \
+	if (cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary-) \
+	    > $(BUILD_LOG) 2>&1; then \
+	  tail -n 3 $(BUILD_LOG); \
+	else \
+	  status=$$?; tail -n $(BUILD_LOG_TAIL) $(BUILD_LOG); \
+	  echo "colcon build failed (exit $$status); full output: $(BUILD_LOG)" >&2; \
+	  exit $$status; \
+	fi
 	@touch $@
 
 build: $(BUILD_STAMP)

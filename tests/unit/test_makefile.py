@@ -1,0 +1,80 @@
+"""The Makefile's build step: a failed colcon build stops make with its own error.
+
+Runs the real Makefile in a temporary copy of the tree's set-up files, with the
+ROS environment wrapper (``ROS_ENV``) replaced by a small script standing in for
+colcon, so the test needs neither a venv nor a build (about 0.1 s).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+FAKE_ENV = """#!/usr/bin/env bash
+# stands in for scripts/ros_env.sh: "colcon build" prints a lot, then fails or not
+for i in $(seq 1 200); do echo "build line $i"; done
+if [ -n "${FAKE_COLCON_FAIL:-}" ]; then
+  echo "CMake Error: the failing package's own message" >&2
+  exit 7
+fi
+echo "Summary: 1 package finished"
+"""
+
+
+@pytest.fixture
+def tree(tmp_path: Path) -> Path:
+    """A copy of the Makefile with an up-to-date venv stamp and one source file."""
+    if shutil.which('make') is None:
+        pytest.skip('make is not installed')
+    shutil.copy(ROOT / 'Makefile', tmp_path / 'Makefile')
+    for name in ('requirements.txt', 'requirements-tools.txt', 'constraints.txt'):
+        (tmp_path / name).write_text('')
+    (tmp_path / 'ros_ws' / 'src' / 'pkg').mkdir(parents=True)
+    (tmp_path / 'ros_ws' / 'src' / 'pkg' / 'package.xml').write_text('<package/>')
+    (tmp_path / 'ros_ws' / 'install').mkdir()
+    fake = tmp_path / 'fake_env.sh'
+    fake.write_text(FAKE_ENV)
+    fake.chmod(0o755)
+    stamp = tmp_path / '.venv' / '.installed'
+    stamp.parent.mkdir()
+    stamp.touch()
+    later = time.time() + 5.0  # newer than every prerequisite: no venv set-up runs
+    os.utime(stamp, (later, later))
+    return tmp_path
+
+
+def _make_build(tree: Path, fail: bool) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env.pop('FAKE_COLCON_FAIL', None)
+    env.pop('MAKEFLAGS', None)
+    if fail:
+        env['FAKE_COLCON_FAIL'] = '1'
+    return subprocess.run(
+        ['make', '--no-print-directory', 'build', 'ROS_ENV=fake_env.sh'],
+        cwd=tree, env=env, capture_output=True, text=True, timeout=60)
+
+
+def test_failed_build_stops_make_with_its_error(tree: Path) -> None:
+    result = _make_build(tree, fail=True)
+    output = result.stdout + result.stderr
+    assert result.returncode != 0, output
+    assert "the failing package's own message" in output
+    assert 'colcon build failed (exit 7)' in output
+    assert not (tree / 'ros_ws' / 'install' / '.built').exists(), 'failed build stamped as done'
+    # the next make tries again instead of taking the build as done
+    assert _make_build(tree, fail=True).returncode != 0
+
+
+def test_good_build_is_short_and_stamped(tree: Path) -> None:
+    result = _make_build(tree, fail=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'Summary: 1 package finished' in result.stdout
+    assert len(result.stdout.splitlines()) <= 5, result.stdout
+    assert (tree / 'ros_ws' / 'install' / '.built').exists()
+    assert (tree / 'ros_ws' / 'log' / 'make_build.log').read_text().count('build line') == 200

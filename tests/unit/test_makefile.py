@@ -33,8 +33,10 @@ def tree(tmp_path: Path) -> Path:
     if shutil.which('make') is None:
         pytest.skip('make is not installed')
     shutil.copy(ROOT / 'Makefile', tmp_path / 'Makefile')
-    for name in ('requirements.txt', 'requirements-tools.txt', 'constraints.txt'):
-        (tmp_path / name).write_text('')
+    (tmp_path / 'scripts').mkdir()
+    for name in ('requirements.txt', 'requirements-tools.txt', 'constraints.txt',
+                 'scripts/setup_venv.sh'):
+        (tmp_path / name).write_text('')  # the venv's prerequisites, older than its stamp
     (tmp_path / 'ros_ws' / 'src' / 'pkg').mkdir(parents=True)
     (tmp_path / 'ros_ws' / 'src' / 'pkg' / 'package.xml').write_text('<package/>')
     (tmp_path / 'ros_ws' / 'install').mkdir()
@@ -52,7 +54,8 @@ def tree(tmp_path: Path) -> Path:
 def _make_build(tree: Path, fail: bool) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     env.pop('FAKE_COLCON_FAIL', None)
-    env.pop('MAKEFLAGS', None)
+    for name in ('MAKEFLAGS', 'PYTHON', 'ROS_DISTRO'):
+        env.pop(name, None)
     if fail:
         env['FAKE_COLCON_FAIL'] = '1'
     return subprocess.run(

@@ -20,7 +20,7 @@ all: build
 # PYTHON may be a path or a name (make test PYTHON=python3.12; pyenv versions are found
 # too); a venv made with another Python is refused with a message, never mixed.
 $(STAMP): requirements.txt requirements-tools.txt constraints.txt \
-    scripts/setup_venv.sh | check-python
+    scripts/setup_venv.sh scripts/fix_wheel_cmake_paths.py | check-python
 	@scripts/setup_venv.sh '$(PYTHON)' $(VENV)
 	@touch $@
 
@@ -32,7 +32,7 @@ endif
 
 venv: $(STAMP)
 
-# colcon's output goes to $(BUILD_LOG): on success only its last lines are shown, on
+# colcon's output goes to $(BUILD_LOG): on success only its 'Finished' lines are shown, on
 # failure its last $(BUILD_LOG_TAIL) lines (the failing package's own error) and make
 # stops with colcon's exit code, so a failed build is never stamped as done.
 $(BUILD_STAMP): $(STAMP) $(SRC)
@@ -40,7 +40,7 @@ $(BUILD_STAMP): $(STAMP) $(SRC)
 	@mkdir -p ros_ws/log; \
 	if (cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary-) \
 	    > $(BUILD_LOG) 2>&1; then \
-	  tail -n 3 $(BUILD_LOG); \
+	  grep -E '^Finished <<<' $(BUILD_LOG) || tail -n 3 $(BUILD_LOG); \
 	else \
 	  status=$$?; tail -n $(BUILD_LOG_TAIL) $(BUILD_LOG); \
 	  echo "colcon build failed (exit $$status); full output: $(BUILD_LOG)" >&2; \

@@ -23,7 +23,7 @@ if [ -n "${FAKE_COLCON_FAIL:-}" ]; then
   echo "CMake Error: the failing package's own message" >&2
   exit 7
 fi
-echo "Summary: 1 package finished"
+echo "Finished <<< pkg [0.01s]"
 """
 
 
@@ -35,7 +35,7 @@ def tree(tmp_path: Path) -> Path:
     shutil.copy(ROOT / 'Makefile', tmp_path / 'Makefile')
     (tmp_path / 'scripts').mkdir()
     for name in ('requirements.txt', 'requirements-tools.txt', 'constraints.txt',
-                 'scripts/setup_venv.sh'):
+                 'scripts/setup_venv.sh', 'scripts/fix_wheel_cmake_paths.py'):
         (tmp_path / name).write_text('')  # the venv's prerequisites, older than its stamp
     (tmp_path / 'ros_ws' / 'src' / 'pkg').mkdir(parents=True)
     (tmp_path / 'ros_ws' / 'src' / 'pkg' / 'package.xml').write_text('<package/>')
@@ -77,7 +77,7 @@ def test_failed_build_stops_make_with_its_error(tree: Path) -> None:
 def test_good_build_is_short_and_stamped(tree: Path) -> None:
     result = _make_build(tree, fail=False)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert 'Summary: 1 package finished' in result.stdout
+    assert 'Finished <<< pkg [0.01s]' in result.stdout
     assert len(result.stdout.splitlines()) <= 5, result.stdout
     assert (tree / 'ros_ws' / 'install' / '.built').exists()
     assert (tree / 'ros_ws' / 'log' / 'make_build.log').read_text().count('build line') == 200

@@ -1,0 +1,11 @@
+# State of the ILC learner, published after every trial it has learned from.
+
+std_msgs/Header header
+uint8 learning_state          # Feedforward.LEARNING / FROZEN / DISABLED (same values: 0 / 1 / 2)
+uint32 next_trial             # trial the learner prepares du for
+int32 best_trial              # trial with the smallest max|e|; -1 = none yet
+float64 best_max_abs_error_m  # max|e| of best_trial [m], e = r - y
+float64 last_max_abs_error_m  # max|e| of the last trial learned from [m]
+int32 frozen_at_trial         # trial at which learning froze; -1 = not frozen
+string law                    # learning law, e.g. "pd_type"
+string event                  # what happened last, e.g. "frozen: max|e| grew", '' = nothing

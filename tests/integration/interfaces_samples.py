@@ -1,0 +1,82 @@
+"""Sample ilc_interfaces messages with known values, and a field-by-field comparison.
+
+Shared by test_interfaces.py and its publisher process (interfaces_publisher.py).
+Values are exact in binary (or NaN), so every transport and decoder must give
+them back bit for bit.
+"""
+from __future__ import annotations
+
+import array
+import math
+from typing import Any
+
+import numpy as np
+
+#: message type names, in the order they are published and written
+NAMES = ('Signal', 'LockstepHealth', 'TrialData', 'Feedforward', 'LearnerStatus',
+         'LffcParameters')
+
+
+def topic(name: str) -> str:
+    """Test topic of message ``name``."""
+    return f'test_interfaces/{name.lower()}'
+
+
+def samples() -> dict[str, Any]:
+    """One rclpy message of each ilc_interfaces type, by type name."""
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+
+    from ilc_interfaces.msg import (Feedforward, LearnerStatus, LffcParameters,
+                                    LockstepHealth, Signal, TrialData)
+
+    def header(sec: int) -> Header:
+        return Header(stamp=Time(sec=sec, nanosec=250_000_000), frame_id='')
+
+    n = 5
+    t = np.arange(n) * 1e-3
+    signals = [Signal(name='t', joint='', unit='s', values=array.array('d', t)),
+               Signal(name='e', joint='slider', unit='m',
+                      values=array.array('d', [0.5, -0.25, 1e-6, 0.0, -3.0]))]
+    health = LockstepHealth(valid=False, lost=1, duplicates=2, stale=3, bad=4,
+                            commands_on_time=9990, commands_late=9, commands_missing=1,
+                            latency_p50_s=7e-4, latency_p99_s=4.25e-3,
+                            latency_max_s=math.nan)
+    return {
+        'Signal': signals[1],
+        'LockstepHealth': health,
+        'TrialData': TrialData(header=header(10), trial=3, phase=TrialData.PHASE_ILC,
+                               dt_s=1e-3, samples=n, joint_names=['slider'],
+                               signals=signals, health=health),
+        'Feedforward': Feedforward(header=header(11), trial=4, joint_names=['a', 'b'],
+                                   unit='A', samples=2,
+                                   values=array.array('d', [0.125, -0.5, 2.0, 3.0]),
+                                   learning_state=Feedforward.FROZEN, best_trial=2,
+                                   law='pd_type'),
+        'LearnerStatus': LearnerStatus(header=header(12),
+                                       learning_state=Feedforward.LEARNING, next_trial=4,
+                                       best_trial=-1, best_max_abs_error_m=1.5e-6,
+                                       last_max_abs_error_m=2.5e-3, frozen_at_trial=-1,
+                                       law='pd_type', event='learned trial 3'),
+        'LffcParameters': LffcParameters(header=header(13), trial=1, sample=9999,
+                                         a_m=0.0539, b_m=0.485, c_m=0.101, d_m=-0.339),
+    }
+
+
+def assert_same(expected: Any, got: Any, where: str = 'msg') -> None:
+    """``got`` (any decoder's object: rclpy, rosbags, mcap-ros2) holds ``expected``'s
+    values, field by field (NaN equals NaN, floats exactly)."""
+    if hasattr(expected, 'get_fields_and_field_types'):
+        for name in expected.get_fields_and_field_types():
+            assert hasattr(got, name), f'{where}: no field {name!r}'
+            assert_same(getattr(expected, name), getattr(got, name), f'{where}.{name}')
+    elif isinstance(expected, (list, tuple, array.array, np.ndarray)):
+        got_list = list(got)
+        assert len(got_list) == len(expected), f'{where}: length {len(got_list)} != {len(expected)}'
+        for i, (e, g) in enumerate(zip(expected, got_list)):
+            assert_same(e, g, f'{where}[{i}]')
+    elif isinstance(expected, float):
+        assert (math.isnan(expected) and math.isnan(got)) or float(got) == expected, \
+            f'{where}: {got!r} != {expected!r}'
+    else:
+        assert got == expected, f'{where}: {got!r} != {expected!r}'

@@ -46,14 +46,14 @@ resolve_python() {
 
 version_of() { "$1" -c 'import sys; print("%d.%d" % sys.version_info[:2])'; }
 
-# pip with one progress line per 25 packages; the whole output in $venv/pip.log.
+# pip with one progress line per 25 packages collected; the whole output in $venv/pip.log.
 pip_quietly() {
   local log="$venv/pip.log" status=0
   echo "--- pip $*" >>"$log"
   "$venv/bin/python" -m pip "$1" --disable-pip-version-check --progress-bar off "${@:2}" 2>&1 \
     | tee -a "$log" | awk '
-      /^Collecting / { n++; if (n % 25 == 0) printf "  pip: %d packages resolved ...\n", n; fflush() }
-      /^Installing collected packages/ { printf "  pip: resolved %d packages, installing ...\n", n; fflush() }
+      /^Collecting / { n++; if (n % 25 == 0) printf "  pip: %d packages collected ...\n", n; fflush() }
+      /^Installing collected packages/ { print "  pip: installing ..."; fflush() }
       /^Successfully installed/ { printf "  pip: installed %d packages\n", NF - 2; fflush() }
       /^ERROR/ { print; fflush() }' || status=$?
   if [ "$status" -ne 0 ]; then

@@ -20,7 +20,8 @@ from typing import Any
 import pytest
 
 pytest.importorskip('rclpy')
-pytest.importorskip('ilc_interfaces.msg', reason='ilc_interfaces is not built (make build)')
+# no skip without the package: make test builds it, so a missing one is a failure
+import ilc_interfaces.msg  # noqa: E402,F401
 
 from interfaces_samples import NAMES, assert_same, samples, topic  # noqa: E402
 

@@ -72,7 +72,8 @@ def assert_same(expected: Any, got: Any, where: str = 'msg') -> None:
             assert_same(getattr(expected, name), getattr(got, name), f'{where}.{name}')
     elif isinstance(expected, (list, tuple, array.array, np.ndarray)):
         got_list = list(got)
-        assert len(got_list) == len(expected), f'{where}: length {len(got_list)} != {len(expected)}'
+        assert len(got_list) == len(expected), \
+            f'{where}: length {len(got_list)} != {len(expected)}'
         for i, (e, g) in enumerate(zip(expected, got_list)):
             assert_same(e, g, f'{where}[{i}]')
     elif isinstance(expected, float):

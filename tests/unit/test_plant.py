@@ -10,7 +10,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams,
-                              SliderSimulation, simulate_closed_loop)
+                              SliderSimulation, VaryingDisturbance, simulate_closed_loop)
+from slider_sim.plant import _BandForce  # chunk size, for the chunking test
 
 M, KM, D = 0.3, 5.7, 3.0
 LINEAR = RigidParams(coulomb_friction_n=0.0)
@@ -299,5 +300,157 @@ def test_step_is_cheap():
     are loose so that a loaded CI machine does not fail the suite."""
     rigid = SliderSimulation(LinearFrictionPlant.rigid(), 1e-3, disturbance=Disturbance())
     flex = SliderSimulation(LinearFrictionPlant.flexible(), 1e-3, disturbance=Disturbance())
+    assert _per_step_us(rigid) < 60.0
+    assert _per_step_us(flex) < 150.0
+
+
+# ------------------------------------------------- non-repeating disturbances
+def _closed_loop_y(sim: SliderSimulation, trials=(0, 1)) -> list[np.ndarray]:
+    from ilc_controller.pd import PDController
+    from trajectory_server.profiles import printer_profile
+    ref = printer_profile(dt=1e-3, duration_s=2.0)
+    pd = PDController(207.8, 4.10)
+    return [simulate_closed_loop(sim, ref, pd, trial=k)['y'] for k in trials]
+
+
+@pytest.mark.parametrize('model', ['rigid', 'flexible'])
+def test_varying_disturbance_off_is_bit_identical(model):
+    plant = getattr(LinearFrictionPlant, model)()
+    base = SliderSimulation(plant, 1e-3, disturbance=Disturbance(2.0, 1.0))
+    off = SliderSimulation(plant, 1e-3, disturbance=Disturbance(2.0, 1.0),
+                           varying=VaryingDisturbance())
+    for a, b in zip(_closed_loop_y(base), _closed_loop_y(off)):
+        np.testing.assert_array_equal(a, b)
+    assert off.trial_disturbance() is off.disturbance  # no draw when nothing varies
+
+
+def test_random_step_reproducible_per_trial_and_within_its_ranges():
+    spec = VaryingDisturbance(force_spread_n=1.0, start_spread_s=0.5, seed=3)
+    nominal = Disturbance(2.0, 8.0)
+    steps = [spec.step_for_trial(nominal, k) for k in range(200)]
+    assert steps[5] == spec.step_for_trial(nominal, 5)  # same (seed, trial), same step
+    assert steps[5] != VaryingDisturbance(1.0, 0.5, seed=4).step_for_trial(nominal, 5)
+    forces = np.array([s.force_n for s in steps])
+    starts = np.array([s.start_s for s in steps])
+    assert np.all((forces >= 1.0) & (forces <= 3.0)) and np.all((starts >= 7.5) & (starts <= 8.5))
+    assert len(set(forces.tolist())) == 200 and len(set(starts.tolist())) == 200
+    # uniform draws: the 200 values cover the range
+    assert forces.min() < 1.1 and forces.max() > 2.9 and starts.min() < 7.55 and starts.max() > 8.45
+    # only the size varies: the start stays the nominal one exactly
+    size_only = VaryingDisturbance(force_spread_n=1.0).step_for_trial(nominal, 1)
+    assert size_only.start_s == 8.0 and size_only.force_n != 2.0
+    # instead of a nominal step: random size and sign around 0
+    instead = [VaryingDisturbance(force_spread_n=2.0).step_for_trial(None, k).force_n
+               for k in range(50)]
+    assert min(instead) < 0.0 < max(instead)
+
+
+def test_random_step_is_applied_by_the_simulation():
+    plant = LinearFrictionPlant.rigid(LINEAR)
+    spec = VaryingDisturbance(force_spread_n=1.0, start_spread_s=0.05, seed=1)
+    sim = SliderSimulation(plant, 1e-3, disturbance=Disturbance(2.0, 0.1), varying=spec)
+    for k in (0, 1):
+        sim.reset(k)
+        step = sim.trial_disturbance()
+        assert step == spec.step_for_trial(Disturbance(2.0, 0.1), k)
+        ref = SliderSimulation(plant, 1e-3, disturbance=step)
+        ref.reset(k)
+        for _ in range(300):
+            sim.step(0.0)
+            ref.step(0.0)
+        assert sim.true_output() == ref.true_output()  # the same step, bit for bit
+    a, b = _closed_loop_y(sim)
+    assert not np.allclose(a, b)  # different trials differ
+
+
+def _band(spec: VaryingDisturbance, trial: int, n: int, dt: float = 1e-3) -> np.ndarray:
+    sim = SliderSimulation(LinearFrictionPlant.rigid(), dt, varying=spec)
+    sim.reset(trial)
+    return sim.band_force_n(n)
+
+
+def test_band_limited_force_reproducible_and_different_per_trial():
+    spec = VaryingDisturbance(noise_std_n=0.5, noise_bandwidth_hz=20.0, seed=9)
+    a, b, c = _band(spec, 1, 20000), _band(spec, 1, 20000), _band(spec, 2, 20000)
+    np.testing.assert_array_equal(a, b)
+    assert abs(np.corrcoef(a, c)[0, 1]) < 0.1
+    # chunked generation (trials longer than one chunk) = one long realisation
+
+
+
+def test_band_limited_force_does_not_depend_on_the_chunking(monkeypatch):
+    spec = VaryingDisturbance(noise_std_n=0.5, noise_bandwidth_hz=20.0, seed=9)
+    a = _band(spec, 1, 20000)  # more than one chunk
+    assert a.size > _BandForce.CHUNK
+    monkeypatch.setattr(_BandForce, 'CHUNK', 1000)
+    np.testing.assert_allclose(_band(spec, 1, 20000), a, rtol=0, atol=1e-15)
+
+
+def test_band_limited_force_std_and_bandwidth():
+    import scipy.signal
+    dt, std, bw = 1e-3, 0.5, 10.0
+    spec = VaryingDisturbance(noise_std_n=std, noise_bandwidth_hz=bw)
+    f = np.concatenate([_band(spec, k, 50000) for k in range(4)])  # 200 s
+    assert np.std(f) == pytest.approx(std, rel=0.05)
+    assert abs(np.mean(f)) < 0.05 * std
+    # stationary from t = 0 (warm-up): the first 0.5 s has the same spread
+    starts = np.concatenate([_band(spec, k, 500) for k in range(40)])
+    assert np.std(starts) == pytest.approx(std, rel=0.15)
+    freq, psd = scipy.signal.welch(f, fs=1.0 / dt, nperseg=8192)
+    low = np.mean(psd[(freq > 0.5) & (freq < 2.0)])
+    at_bw = np.mean(psd[(freq > 0.9 * bw) & (freq < 1.1 * bw)])
+    assert at_bw / low == pytest.approx(0.5, rel=0.25)  # -3 dB at the cutoff
+    assert np.mean(psd[(freq > 9 * bw) & (freq < 11 * bw)]) / low < 1e-3  # 2nd order: -40 dB
+
+
+def test_band_limited_force_acts_on_the_slider():
+    plant = LinearFrictionPlant.rigid(LINEAR)
+    spec = VaryingDisturbance(noise_std_n=1.0, noise_bandwidth_hz=5.0, seed=2)
+    sim = SliderSimulation(plant, 1e-3, varying=spec)
+    sim.reset(0)
+    force = sim.band_force_n(200)
+    disc = sim.disc
+    x = sim.state
+    for n in range(200):
+        for _ in range(disc.substeps):
+            x = disc.phi @ x + disc.gamma_f[:, 1] * force[n]
+        sim.step(0.0)
+    np.testing.assert_allclose(sim.state, x, rtol=1e-9, atol=1e-15)
+    flex = SliderSimulation(LinearFrictionPlant.flexible(), 1e-3, varying=spec)
+    y0, y1 = _closed_loop_y(flex)
+    assert not np.allclose(y0, y1)
+
+
+@pytest.mark.parametrize('kwargs, field', [
+    ({'force_spread_n': -1.0}, 'force_spread_n'),
+    ({'start_spread_s': math.nan}, 'start_spread_s'),
+    ({'noise_std_n': math.inf}, 'noise_std_n'),
+    ({'noise_bandwidth_hz': 0.0}, 'noise_bandwidth_hz'),
+    ({'noise_order': 9}, 'noise_order'),
+    ({'seed': -1}, 'seed'),
+])
+def test_bad_varying_disturbance_names_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        VaryingDisturbance(**kwargs)
+
+
+def test_varying_disturbance_must_fit_the_simulation():
+    plant = LinearFrictionPlant.rigid()
+    with pytest.raises(ValueError, match='noise_bandwidth_hz.*Nyquist'):
+        SliderSimulation(plant, 1e-3, varying=VaryingDisturbance(noise_std_n=1.0,
+                                                                 noise_bandwidth_hz=500.0))
+    with pytest.raises(ValueError, match='start_spread_s.*before the trial'):
+        SliderSimulation(plant, 1e-3, disturbance=Disturbance(2.0, 0.5),
+                         varying=VaryingDisturbance(start_spread_s=1.0))
+
+
+def test_step_with_varying_disturbance_is_cheap():
+    """The band-limited force is precomputed at reset: a step costs about as much as
+    with the repeating step alone (loose bounds, see test_step_is_cheap)."""
+    spec = VaryingDisturbance(force_spread_n=1.0, start_spread_s=1.0, noise_std_n=0.5)
+    rigid = SliderSimulation(LinearFrictionPlant.rigid(), 1e-3, disturbance=Disturbance(),
+                             varying=spec)
+    flex = SliderSimulation(LinearFrictionPlant.flexible(), 1e-3, disturbance=Disturbance(),
+                            varying=spec)
     assert _per_step_us(rigid) < 60.0
     assert _per_step_us(flex) < 150.0

@@ -21,6 +21,13 @@
     # repeating disturbance: step force on the slider from disturbance_start_s
     disturbance_force_n: 2.0           # [N] (0 = none)
     disturbance_start_s: 8.0           # [s]
+    # non-repeating disturbances, new in every trial k, seeded with (disturbance_seed, k)
+    disturbance_force_spread_n: 0.0    # step size force_n + U(-spread, spread) [N] (0 = fixed)
+    disturbance_start_spread_s: 0.0    # step start start_s + U(-spread, spread) [s] (0 = fixed)
+    disturbance_noise_std_n: 0.0       # band-limited random force, std [N] (0 = none)
+    disturbance_noise_bandwidth_hz: 10.0  # its Butterworth -3 dB cutoff [Hz] (< 0.5/dt_s)
+    disturbance_noise_order: 2         # its Butterworth order
+    disturbance_seed: 0
     noise_std_m: 0.0                   # position noise std [m]
     noise_seed: 0
     current_limit_a: 0.0               # |i| limit [A] (0 = none)

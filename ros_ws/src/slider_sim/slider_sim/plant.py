@@ -42,6 +42,7 @@ __all__ = [
     'RigidParams',
     'FlexibleParams',
     'Disturbance',
+    'VaryingDisturbance',
     'LinearFrictionPlant',
     'DiscretePlant',
     'SliderSimulation',
@@ -139,6 +140,139 @@ class Disturbance:
     def force_at(self, t: float) -> float:
         """Disturbance force [N] at time ``t`` [s] from the trial's start."""
         return float(self.force_n) if t >= self.start_s else 0.0
+
+
+@dataclass(frozen=True)
+class VaryingDisturbance:
+    """Disturbances that change from trial to trial (all off by default).
+
+    Trial k draws its own realisation from RNGs seeded with (seed, k, stream), so a
+    run is reproducible and the parts are independent of each other:
+
+    * random step (stream 1): the nominal :class:`Disturbance` of trial k becomes a
+      step of ``force_n + U(-force_spread_n, +force_spread_n)`` [N] starting at
+      ``start_s + U(-start_spread_s, +start_spread_s)`` [s] (uniform draws; with a
+      spread of 0 the nominal value is kept exactly, without a draw). A nominal
+      force of 0 with a spread gives a step of random size and sign "instead of"
+      the nominal one.
+    * band-limited force (stream 2): white Gaussian noise through a digital
+      Butterworth low-pass of order ``noise_order`` and -3 dB cutoff
+      ``noise_bandwidth_hz`` [Hz], scaled so that its stationary standard deviation is
+      ``noise_std_n`` [N]; one value per sample, held over the sample's substeps. The
+      filter runs through a warm-up of 10 time constants first, so the force is
+      stationary from t = 0.
+
+    Attributes
+    ----------
+    force_spread_n : half-width of the step size's uniform spread [N], >= 0.
+    start_spread_s : half-width of the step start's uniform spread [s], >= 0 (the
+        simulator requires start_spread_s <= the nominal start_s).
+    noise_std_n : standard deviation of the band-limited force [N], >= 0 (0 = off).
+    noise_bandwidth_hz : its -3 dB cutoff [Hz], > 0 (below the Nyquist rate 0.5/dt).
+    noise_order : Butterworth order, 1 .. 8.
+    seed : RNG seed; trial k uses (seed, k, 1) for the step, (seed, k, 2) for the force.
+    """
+
+    force_spread_n: float = 0.0
+    start_spread_s: float = 0.0
+    noise_std_n: float = 0.0
+    noise_bandwidth_hz: float = 10.0
+    noise_order: int = 2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ('force_spread_n', 'start_spread_s', 'noise_std_n', 'noise_bandwidth_hz'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
+                raise ValueError(f'VaryingDisturbance.{name} must be a finite number, got {value!r}')
+            if value < 0.0:
+                raise ValueError(f'VaryingDisturbance.{name} must be >= 0, got {value!r}')
+        if self.noise_bandwidth_hz <= 0.0:
+            raise ValueError(f'VaryingDisturbance.noise_bandwidth_hz must be > 0, '
+                             f'got {self.noise_bandwidth_hz!r}')
+        if int(self.noise_order) != self.noise_order or not 1 <= self.noise_order <= 8:
+            raise ValueError(f'VaryingDisturbance.noise_order must be an integer 1 .. 8, '
+                             f'got {self.noise_order!r}')
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise ValueError(f'VaryingDisturbance.seed must be an integer >= 0, got {self.seed!r}')
+
+    @property
+    def random_step(self) -> bool:
+        """True if the step's size or start varies per trial."""
+        return self.force_spread_n > 0.0 or self.start_spread_s > 0.0
+
+    @property
+    def band_limited(self) -> bool:
+        """True if the band-limited random force is on."""
+        return self.noise_std_n > 0.0
+
+    def check(self, dt: float, nominal: Disturbance | None) -> None:
+        """Raise ValueError if the knobs do not fit sample time ``dt`` [s] and the
+        nominal step (cutoff below Nyquist; the step cannot start before t = 0)."""
+        if self.band_limited and not self.noise_bandwidth_hz < 0.5 / dt:
+            raise ValueError(f'VaryingDisturbance.noise_bandwidth_hz = {self.noise_bandwidth_hz!r} '
+                             f'Hz must be below the Nyquist rate 0.5/dt = {0.5 / dt!r} Hz')
+        start = nominal.start_s if nominal is not None else 0.0
+        if self.start_spread_s > start:
+            raise ValueError(f'VaryingDisturbance.start_spread_s = {self.start_spread_s!r} s must '
+                             f'be <= the nominal step start {start!r} s (a step cannot start '
+                             'before the trial)')
+
+    def step_for_trial(self, nominal: Disturbance | None, trial: int) -> Disturbance | None:
+        """The step of trial ``trial`` (the nominal one if the step does not vary)."""
+        if not self.random_step:
+            return nominal
+        base = nominal if nominal is not None else Disturbance(0.0, 0.0)
+        rng = np.random.default_rng([int(self.seed), int(trial), 1])
+        a, b = rng.uniform(-1.0, 1.0, 2).tolist()
+        force = base.force_n + a * self.force_spread_n if self.force_spread_n > 0 else base.force_n
+        start = base.start_s + b * self.start_spread_s if self.start_spread_s > 0 else base.start_s
+        return Disturbance(float(force), max(0.0, float(start)))
+
+    def band_force(self, trial: int, dt: float) -> '_BandForce':
+        """Generator of the band-limited force of trial ``trial`` at sample time ``dt`` [s]."""
+        return _BandForce(self, int(trial), float(dt))
+
+
+class _BandForce:
+    """Band-limited force samples of one trial (see :class:`VaryingDisturbance`),
+    produced in chunks of ``CHUNK`` samples; the first chunk is made at creation
+    (trial reset), later ones only for trials longer than CHUNK*dt. The filter
+    state carries over between chunks, so the values do not depend on the chunking."""
+
+    CHUNK = 16384
+
+    def __init__(self, spec: VaryingDisturbance, trial: int, dt: float) -> None:
+        import scipy.signal
+        z, p, k = scipy.signal.butter(int(spec.noise_order), spec.noise_bandwidth_hz,
+                                      fs=1.0 / dt, output='zpk')
+        self._sos = scipy.signal.zpk2sos(z, p, k)
+        a, b, c, d = scipy.signal.zpk2ss(z, p, k)
+        # stationary output variance for unit white input: C P C' + D², P = A P A' + B B'
+        var = float((c @ scipy.linalg.solve_discrete_lyapunov(a, b @ b.T) @ c.T)[0, 0]
+                    + d[0, 0] ** 2)
+        self._scale = spec.noise_std_n / math.sqrt(var)
+        self._rng = np.random.default_rng([int(spec.seed), trial, 2])
+        self._zi = np.zeros((self._sos.shape[0], 2))
+        warmup = int(math.ceil(10.0 / (2.0 * math.pi * spec.noise_bandwidth_hz * dt)))
+        self._filter(warmup)
+        self.values: list[float] = []
+        self.extend()
+
+    def _filter(self, n: int) -> np.ndarray:
+        import scipy.signal
+        y, self._zi = scipy.signal.sosfilt(self._sos, self._rng.standard_normal(n), zi=self._zi)
+        return y * self._scale
+
+    def extend(self) -> None:
+        """Append the next CHUNK samples [N]."""
+        self.values.extend(self._filter(self.CHUNK).tolist())
+
+    def at(self, n: int) -> float:
+        """Force [N] of sample n."""
+        while n >= len(self.values):
+            self.extend()
+        return self.values[n]
 
 
 class _ForceSource(Protocol):  # anything with force_at(t) can be a disturbance
@@ -315,6 +449,9 @@ class SliderSimulation:
     noise_seed : the noise RNG of trial k is seeded with (noise_seed, k).
     current_limit_a : saturation |i| <= limit [A] (inf = none).
     initial_position_m : position at rest at every reset [m].
+    varying : disturbances that change from trial to trial (:class:`VaryingDisturbance`:
+        random step size and start, band-limited random force), realised at every
+        ``reset(trial)``; None = only the repeating ``disturbance``.
 
     Attributes
     ----------
@@ -328,7 +465,8 @@ class SliderSimulation:
     def __init__(self, plant: LinearFrictionPlant, dt: float, substeps: int = 10,
                  disturbance: _ForceSource | None = None, noise_std_m: float = 0.0,
                  noise_seed: int = 0, current_limit_a: float = math.inf,
-                 initial_position_m: float = 0.0) -> None:
+                 initial_position_m: float = 0.0,
+                 varying: VaryingDisturbance | None = None) -> None:
         if not (math.isfinite(noise_std_m) and noise_std_m >= 0.0):
             raise ValueError(f'noise_std_m must be finite and >= 0, got {noise_std_m!r}')
         if math.isnan(current_limit_a) or current_limit_a <= 0.0:
@@ -340,6 +478,12 @@ class SliderSimulation:
         self.dt = float(dt)
         self.substeps = int(substeps)
         self.disturbance = disturbance
+        if varying is not None:
+            if not isinstance(disturbance, (Disturbance, type(None))) and varying.random_step:
+                raise ValueError('a random step needs a Disturbance (step) as the nominal '
+                                 f'disturbance, got {type(disturbance).__name__}')
+            varying.check(self.dt, disturbance)
+        self.varying = varying
         self.noise_std_m = float(noise_std_m)
         self.noise_seed = int(noise_seed)
         self.current_limit_a = float(current_limit_a)
@@ -364,8 +508,16 @@ class SliderSimulation:
     # ------------------------------------------------------------------ API
     def reset(self, trial: int = 0) -> None:
         """Back to rest at the initial position, n = 0; reseed the noise with
-        (noise_seed, trial)."""
+        (noise_seed, trial); realise the varying disturbance of this trial."""
         self.trial = int(trial)
+        varying = self.varying
+        if varying is None:
+            self._dist_k = self.disturbance
+            self._band = None
+        else:
+            self._dist_k = varying.step_for_trial(self.disturbance, self.trial)
+            self._band = (varying.band_force(self.trial, self.dt)
+                          if varying.band_limited else None)
         self.n = 0
         self.last_force_n = 0.0
         self.last_current_a = 0.0
@@ -379,6 +531,17 @@ class SliderSimulation:
         self._noise_buf: list[float] = []
         self._noise_idx = 0
         self._noise_now = self._next_noise()
+
+    def trial_disturbance(self) -> _ForceSource | None:
+        """The step disturbance of the current trial (after ``reset``)."""
+        return self._dist_k
+
+    def band_force_n(self, n_samples: int) -> np.ndarray:
+        """Band-limited force [N] of samples 0 .. n_samples-1 of the current trial
+        (zeros if it is off)."""
+        if self._band is None:
+            return np.zeros(int(n_samples))
+        return np.array([self._band.at(n) for n in range(int(n_samples))])
 
     @property
     def time_s(self) -> float:
@@ -415,7 +578,8 @@ class SliderSimulation:
             i = lim
         elif i < -lim:
             i = -lim
-        dist = self.disturbance
+        dist = self._dist_k
+        band = self._band
         t0 = self.n * self.dt
         h = self._h
         dc, slope = self._dc, self._slope
@@ -425,7 +589,14 @@ class SliderSimulation:
             p00, p01, p10, p11 = self._p00, self._p01, self._p10, self._p11
             gc0, gc1, gd0, gd1 = self._gc0, self._gc1, self._gd0, self._gd1
             ui0, ui1 = self._gi0 * i, self._gi1 * i
-            if dist is None:
+            if band is not None:  # band-limited force, held over the sample
+                fb = band.at(self.n)
+                for j in range(self.substeps):
+                    fc = -dc * tanh(slope * v)
+                    fd = fb if dist is None else dist.force_at(t0 + j * h) + fb
+                    v, x = (p00 * v + p01 * x + ui0 + gc0 * fc + gd0 * fd,
+                            p10 * v + p11 * x + ui1 + gc1 * fc + gd1 * fd)
+            elif dist is None:
                 for _ in range(self.substeps):
                     fc = -dc * tanh(slope * v)
                     v, x = (p00 * v + p01 * x + ui0 + gc0 * fc,
@@ -450,9 +621,12 @@ class SliderSimulation:
             fc = [0.0] * nsub
             fd = [0.0] * nsub
             any_fd = False
-            if dist is not None:
+            if dist is not None or band is not None:
+                fb = 0.0 if band is None else band.at(self.n)
                 for j in range(nsub):
-                    f = dist.force_at(t0 + j * h)
+                    f = fb if dist is None else dist.force_at(t0 + j * h)
+                    if band is not None and dist is not None:
+                        f += fb
                     if f:
                         fd[j] = f
                         any_fd = True

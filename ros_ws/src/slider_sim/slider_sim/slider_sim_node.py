@@ -27,7 +27,7 @@ from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
-                              RigidParams, SliderSimulation)
+                              RigidParams, SliderSimulation, VaryingDisturbance)
 
 _BIG = 1e9  # generous upper bound of physical parameters
 
@@ -55,6 +55,20 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('disturbance_force_n', 2.0, 'repeating step force on the slider [N] '
               '(0 = none)', -_BIG, _BIG),
     ParamSpec('disturbance_start_s', 8.0, 'trial time the step force starts [s]', 0.0, _BIG),
+    ParamSpec('disturbance_force_spread_n', 0.0, 'non-repeating step: trial k draws the '
+              'step size disturbance_force_n + U(-spread, +spread) [N] (0 = repeating)',
+              0.0, _BIG),
+    ParamSpec('disturbance_start_spread_s', 0.0, 'non-repeating step: trial k draws the '
+              'start disturbance_start_s + U(-spread, +spread) [s], spread <= '
+              'disturbance_start_s (0 = repeating)', 0.0, _BIG),
+    ParamSpec('disturbance_noise_std_n', 0.0, 'band-limited random force on the slider, '
+              'standard deviation [N], new per trial (0 = none)', 0.0, _BIG),
+    ParamSpec('disturbance_noise_bandwidth_hz', 10.0, 'band-limited random force: '
+              'Butterworth low-pass -3 dB cutoff [Hz], below 0.5/dt_s', 1e-6, 1e9),
+    ParamSpec('disturbance_noise_order', 2, 'band-limited random force: Butterworth order',
+              1, 8),
+    ParamSpec('disturbance_seed', 0, 'seed of the non-repeating disturbances; trial k uses '
+              '(disturbance_seed, k)', 0, 2**31 - 1),
     ParamSpec('noise_std_m', 0.0, 'position measurement noise, standard deviation [m]',
               0.0, 1.0),
     ParamSpec('noise_seed', 0, 'noise RNG seed; trial k uses (noise_seed, k)', 0, 2**31 - 1),
@@ -84,11 +98,21 @@ def build_simulation(p: dict) -> SliderSimulation:
         plant = LinearFrictionPlant.flexible(rigid, flex)
     else:
         plant = LinearFrictionPlant.rigid(rigid)
-    disturbance = (Disturbance(p['disturbance_force_n'], p['disturbance_start_s'])
-                   if p['disturbance_force_n'] != 0.0 else None)
     limit = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
-    return SliderSimulation(plant, p['dt_s'], p['substeps'], disturbance, p['noise_std_m'],
-                            p['noise_seed'], limit, p['initial_position_m'])
+    try:
+        varying = VaryingDisturbance(
+            p['disturbance_force_spread_n'], p['disturbance_start_spread_s'],
+            p['disturbance_noise_std_n'], p['disturbance_noise_bandwidth_hz'],
+            p['disturbance_noise_order'], p['disturbance_seed'])
+        disturbance = (Disturbance(p['disturbance_force_n'], p['disturbance_start_s'])
+                       if p['disturbance_force_n'] != 0.0 or varying.random_step else None)
+        return SliderSimulation(plant, p['dt_s'], p['substeps'], disturbance,
+                                p['noise_std_m'], p['noise_seed'], limit,
+                                p['initial_position_m'],
+                                varying if varying.random_step or varying.band_limited
+                                else None)
+    except ValueError as exc:  # name the node's parameters, not the dataclass fields
+        raise ValueError(str(exc).replace('VaryingDisturbance.', 'disturbance_')) from None
 
 
 class SliderSimNode(Node):

@@ -59,6 +59,7 @@ import numpy as np
 import yaml
 from rich.markup import escape
 
+from .reference_start import check_reference_start, start_error_row
 from .launcher import (DomainLease, LaunchError, NodeProcess, NodeSpec, package_prefix,
                        wait_until)
 
@@ -458,6 +459,8 @@ class Orchestrator:
         self.events: list[dict[str, Any]] = []   # faults and what was done about them
         self.restarts: dict[str, int] = {}       # restarts per node
         self.aborted_bags: list[str] = []        # bags set aside (trial run again)
+        self.reference_start: dict[str, Any] | None = None  # r(0) vs the plant's start
+        self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
         self.current_trial: int | None = None
         self.pending_interrupt: int | None = None  # a signal deferred by a critical section
         self._critical = 0
@@ -837,6 +840,7 @@ class Orchestrator:
         if r.size != n:
             raise ExperimentError(f'trial {k}: trial data has {r.size} samples, reference {n}')
         figures = _metrics(r, y)
+        self.start_errors[k] = start_error_row(k, r, y, control.reference.dt)
         states = commands = None
         if summary is not None:
             states = summary.count(topics.SLIDER_STATE)
@@ -917,7 +921,9 @@ class Orchestrator:
             writer.writerows(rows)
         doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
                'trials': rows, 'events': self.events, 'restarts': self.restarts,
-               'aborted_bags': self.aborted_bags}
+               'aborted_bags': self.aborted_bags,
+               'reference_start': self.reference_start, 'start_error': [self.start_errors[res.k] for res in self.results
+                               if res.k in self.start_errors]}
         with open(self.run_dir / 'summary.json', 'w') as handle:
             json.dump(doc, handle, indent=2)
 
@@ -956,6 +962,8 @@ class Orchestrator:
             first = self._wait_ready()
             ref = self._control.reference
             self.n_samples, self.dt_s = ref.n, ref.dt
+            self.reference_start = check_reference_start(
+                ref, self.effective_params.get('slider_sim', {}), self.console)
             self.console.print(
                 f'graph ready in {time.monotonic() - t_setup:.1f} s: N = {ref.n} samples, '
                 f'dt = {ref.dt * 1e3:g} ms, first trial {first}'

@@ -580,6 +580,26 @@ def _learning_curve(plt: Any, run: RunData, out: Path) -> None:
 
 # -- markdown -----------------------------------------------------------------------------
 
+def _start_note(run: RunData, trial: TrialResult) -> str:
+    """A sentence on the unlearnable start error of ``trial`` when the reference does
+    not start at the plant's initial state (summary.json ``reference_start``) or the
+    largest error is at the start; '' otherwise."""
+    from ilc_controller.metrics import start_split
+    if trial.t.size < 2:
+        return ''
+    s = start_split(np.zeros_like(trial.e), -trial.e, float(trial.t[1] - trial.t[0]))
+    start = run.summary.get('reference_start') if isinstance(run.summary, dict) else None
+    away = isinstance(start, dict) and start.get('at_rest') is False
+    if not (away or s.max_abs_error_start_m > s.max_abs_error_rest_m):
+        return ''
+    why = ('the reference does not start at the plant\'s initial state ('
+           + '; '.join(start.get('problems', [])) + ')' if away
+           else 'the largest error is at the start of the trial')
+    return (f' Start of the trial: {why}; max|e| over the first {s.window_s:g} s = '
+            f'{_fmt(s.max_abs_error_start_m)} m, which learning cannot remove (the plant '
+            f'starts every trial at rest), and {_fmt(s.max_abs_error_rest_m)} m over the rest.')
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     out = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
     out += ['| ' + ' | '.join(str(c).replace('|', '\\|') for c in row) + ' |' for row in rows]
@@ -673,7 +693,8 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
                      f' m, from t = {run.disturbance_start_s:g} s on '
                      f'{_fmt(float(np.max(np.abs(last.e[after]))))} m.')
         md += [f'Last ILC iteration k = {last.k}: max|e| = {_fmt(last.max_abs_error_m)} m, '
-               f'ε = {last.sum_abs_error_m:.4g} m (paper: < 2e-4 m).' + split, '',
+               f'ε = {last.sum_abs_error_m:.4g} m (paper: < 2e-4 m).' + split
+               + _start_note(run, last), '',
                '![ILC](fig8_ilc.png)', '', '![last iteration error](fig9_last_iteration_error.png)',
                '']
     else:

@@ -105,7 +105,7 @@ def test_lifted_iteration_equals_the_on_line_update(signal, kp, kd):
     """Δu_{k+1} = M Δu_k + Q L d with d the learning signal at Δu = 0 is exactly what
     pd_type_update does on the (linear) closed loop."""
     plant = LinearFrictionPlant.rigid()
-    ref = sinusoid_profile(DT, 0.15, 0.01, 5.0)
+    ref = sinusoid_profile(DT, 0.15, 0.01, 5.0, fade_in_s=0.0)
     st = ILCSettings(kp=kp, kd_s=kd, lead_samples=1, learning_signal=signal, q_cutoff_hz=100.0)
     key = 'u_fb' if signal == 'feedback' else 'e'
     n = ref.n
@@ -278,7 +278,7 @@ def test_asymptotic_only_with_transient_growth_is_flagged():
 
 
 def test_lifted_fixed_point_equals_the_iterated_limit_on_a_short_trial():
-    ref = sinusoid_profile(DT, 0.2, 0.01, 5.0)
+    ref = sinusoid_profile(DT, 0.2, 0.01, 5.0, fade_in_s=0.0)
     st = ILCSettings(q_cutoff_hz=100.0)
     plant = LinearFrictionPlant.rigid()
     r = analyze_convergence(plant, DT, KP, KD, st, n_lift=ref.n, reference=ref)

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from trajectory_server.profiles import (Reference, csv_profile, make_reference, printer_profile,
-                                        sinusoid_profile)
+from trajectory_server.profiles import (Reference, csv_profile, fade_in, make_reference,
+                                        printer_profile, sinusoid_profile,
+                                        start_from_rest_problems)
 
 
 def test_printer_default_layout():
@@ -64,7 +65,7 @@ def test_printer_options_and_errors():
 
 
 def test_sinusoid_is_exact():
-    ref = sinusoid_profile(1e-3, 2.0, 0.01, 2.0, offset_m=0.05)
+    ref = sinusoid_profile(1e-3, 2.0, 0.01, 2.0, offset_m=0.05, fade_in_s=0.0)
     w = 2 * math.pi * 2.0
     np.testing.assert_allclose(ref.position, 0.05 + 0.01 * np.sin(w * ref.t), rtol=1e-14)
     np.testing.assert_allclose(ref.velocity, 0.01 * w * np.cos(w * ref.t), rtol=1e-14)
@@ -157,3 +158,91 @@ def test_make_reference(tmp_path):
         make_reference('zigzag')
     with pytest.raises(ValueError, match='printer'):
         make_reference('printer', bogus=1)
+
+
+# ------------------------------------------------------------ start from rest
+def _fd(x: np.ndarray, dt: float) -> np.ndarray:
+    return np.gradient(x, dt, edge_order=2)
+
+
+@pytest.mark.parametrize('fade', [0.25, 0.5, 0.3337])
+def test_sinusoid_fade_in_starts_at_rest_and_joins_smoothly(fade):
+    dt = 1e-3
+    raw = sinusoid_profile(dt, 2.0, 0.05, 2.0, offset_m=0.02, fade_in_s=0.0)
+    ref = sinusoid_profile(dt, 2.0, 0.05, 2.0, offset_m=0.02, fade_in_s=fade)
+    assert raw.velocity[0] == pytest.approx(2 * math.pi * 2.0 * 0.05)  # 0.63 m/s
+    # boundary values: at rest at the start position
+    assert ref.position[0] == 0.02 and ref.velocity[0] == 0.0 and ref.acceleration[0] == 0.0
+    assert start_from_rest_problems(ref.position[0], ref.velocity[0], ref.acceleration[0],
+                                    0.02) == []
+    # after the window: the sinusoid itself, bit for bit
+    after = ref.t >= fade
+    np.testing.assert_array_equal(ref.position[after], raw.position[after])
+    np.testing.assert_array_equal(ref.velocity[after], raw.velocity[after])
+    np.testing.assert_array_equal(ref.acceleration[after], raw.acceleration[after])
+    # derivatives are the exact ones (against finite differences) and continuous (C2):
+    # no jump at the join, sample-to-sample changes of the order of the smooth ones
+    np.testing.assert_allclose(ref.velocity[1:-1], _fd(ref.position, dt)[1:-1], atol=2e-4)
+    np.testing.assert_allclose(ref.acceleration[1:-1], _fd(ref.velocity, dt)[1:-1], atol=2e-2)
+    # no jump anywhere (mean-value bound with the exact derivative) and at the join
+    assert np.abs(np.diff(ref.position)).max() <= np.abs(ref.velocity).max() * dt * 1.01
+    assert np.abs(np.diff(ref.velocity)).max() <= np.abs(ref.acceleration).max() * dt * 1.01
+    m = int(np.count_nonzero(~after))
+    jerk_raw = 0.05 * (2 * math.pi * 2.0) ** 3  # A ω³
+    assert abs(ref.acceleration[m] - ref.acceleration[m - 1]) <= 2 * jerk_raw * dt
+    # the window is monotone 0 -> 1: the faded position stays between r(0) and r
+    inside = ~after
+    d_raw = raw.position[inside] - 0.02
+    d_ref = ref.position[inside] - 0.02
+    assert np.all(np.abs(d_ref) <= np.abs(d_raw) + 1e-15)
+
+
+def test_fade_in_of_a_reference_at_rest_is_the_identity_and_zero_is_off():
+    ref = printer_profile()  # at rest for its first 0.5 s dwell
+    faded = fade_in(ref, 0.5)
+    for name in ('position', 'velocity', 'acceleration'):
+        np.testing.assert_array_equal(getattr(faded, name), getattr(ref, name))
+    assert fade_in(ref, 0.0) is ref
+
+
+def test_printer_profile_is_unchanged():
+    """The default reference (it starts at rest by itself): figures of today's profile."""
+    ref = printer_profile()
+    assert ref.n == 10000
+    assert ref.position[0] == 0.0 and ref.velocity[0] == 0.0 and ref.acceleration[0] == 0.0
+    assert float(ref.position.sum()) == 490.0  # 4900 samples at 0.1 m (and 14 moves)
+    assert float(np.abs(ref.acceleration).sum()) == pytest.approx(26247.375, rel=1e-12)
+    assert start_from_rest_problems(ref.position[0], ref.velocity[0], ref.acceleration[0],
+                                    0.0) == []
+
+
+def test_bad_fade_in_is_refused():
+    with pytest.raises(ValueError, match='fade_in_s must be >= 0'):
+        sinusoid_profile(1e-3, 1.0, 0.01, 1.0, fade_in_s=-0.1)
+    with pytest.raises(ValueError, match='fade_in_s .* longer than the reference'):
+        sinusoid_profile(1e-3, 0.2, 0.01, 1.0, fade_in_s=0.5)
+    with pytest.raises(ValueError, match='fade_in_s must be finite'):
+        sinusoid_profile(1e-3, 1.0, 0.01, 1.0, fade_in_s=math.nan)
+
+
+def test_start_away_from_rest_is_reported():
+    raw = sinusoid_profile(1e-3, 1.0, 0.05, 2.0, fade_in_s=0.0)
+    problems = start_from_rest_problems(raw.position[0], raw.velocity[0], raw.acceleration[0],
+                                        0.0)
+    assert len(problems) == 1 and 'ṙ(0) = 0.628319 m/s' in problems[0]
+    problems = start_from_rest_problems(0.1, 0.0, 2.0, 0.0)
+    assert len(problems) == 2
+    assert "r(0) = 0.1 m differs from the plant's initial position 0 m" in problems[0]
+    assert 'r̈(0) = 2 m/s²' in problems[1]
+    assert start_from_rest_problems(0.1, 0.0, 0.0, None) == []  # position not checked
+    assert start_from_rest_problems(5e-7, 5e-7, 5e-4, 0.0) == []  # within the tolerances
+
+
+def test_csv_reference_away_from_rest_is_reported(tmp_path):
+    path = tmp_path / 'ramp.csv'
+    t = np.arange(100) * 1e-3
+    path.write_text('t,position\n' + ''.join(f'{a!r},{0.01 + 0.1 * a!r}\n' for a in t.tolist()))
+    ref = csv_profile(path, 1e-3)
+    problems = start_from_rest_problems(ref.position[0], ref.velocity[0], ref.acceleration[0],
+                                        0.0)
+    assert len(problems) == 2 and 'r(0) = 0.01 m' in problems[0] and 'ṙ(0) = 0.1 m/s' in problems[1]

@@ -198,3 +198,24 @@ def test_cli_errors_exit_1_without_traceback(tmp_path: Path, case: str) -> None:
                 'all_bad': 'trial_0000'}[case]
     assert expected in proc.stderr
     assert 'error: ' in proc.stderr
+
+
+def test_unlearnable_start_error_is_named(tmp_path: Path) -> None:
+    """A reference that does not start at rest: the last ILC trial's error at the start
+    (first 0.2 s) is reported apart from the rest of the trial."""
+    run = tmp_path / 'run'
+    e_start = np.where(T < 0.2, 3.0e-3 * np.exp(-T / 0.05), 0.0) + 2.0e-6 * np.sin(2 * np.pi * T)
+    write_trial_bag(_bag(run, 0), 0, R, R - E_PD, DT)
+    write_trial_bag(_bag(run, 1), 1, R, R - e_start, DT, delta_u=np.full(N, 0.1))
+    (run / 'summary.json').write_text(json.dumps(
+        {'name': 'start', 'reference_start': {
+            'at_rest': False, 'problems': ['ṙ(0) = 0.628319 m/s is not 0']}}))
+    md = report.build_report(run).read_text()
+    rest = float(np.max(np.abs(e_start[T >= 0.2])))
+    assert ("the reference does not start at the plant's initial state (ṙ(0) = 0.628319 m/s "
+            'is not 0); max|e| over the first 0.2 s = 3.000e-03 m') in md
+    assert f'{rest:.3e} m over the rest' in md
+    # a reference at rest with its largest error later: no such sentence
+    plain = tmp_path / 'plain'
+    _make_run(plain)
+    assert 'Start of the trial' not in report.build_report(plain).read_text()

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ['TrialMetrics', 'trial_metrics']
+__all__ = ['TrialMetrics', 'trial_metrics', 'StartSplit', 'start_split', 'START_WINDOW_S']
+
+#: Length of the trial's start window of :func:`start_split` [s]. The plant starts
+#: every trial at rest; when the reference does not, the error it leaves is an initial-
+#: condition transient of the PD loop, which decays as exp(−ζ·ω_n·t): for the default
+#: 10 Hz, ζ = 0.7 loop (ζ·ω_n = 44 /s) 0.2 s is 8.8 time constants, enough for a
+#: 3.7e-3 m start error (sinusoid 0.05 m, 2 Hz, no fade-in) to fall below 1e-6 m.
+START_WINDOW_S = 0.2
 
 
 class TrialMetrics(NamedTuple):
@@ -35,3 +43,45 @@ def trial_metrics(r: np.ndarray, y: np.ndarray) -> TrialMetrics:
     e = r - y
     a = np.abs(e)
     return TrialMetrics(float(a.max()), float(np.sqrt(np.mean(e * e))), float(a.sum()))
+
+
+class StartSplit(NamedTuple):
+    """The tracking error e = r − y split at ``window_s`` into the start of the trial
+    and the rest.
+
+    A reference that does not start at rest (ṙ(0) ≠ 0, or r(0) away from the plant's
+    initial position) leaves an error at the start of every trial that ILC cannot
+    remove (e_0 cannot change at all, the next samples only with very large currents);
+    the convergence analysis predicts it stays. ``max_abs_error_start_m`` is that part,
+    the ``rest`` figures are what learning can act on.
+
+    Attributes
+    ----------
+    window_s : the start window [s]: samples t_n = n·dt < window_s.
+    max_abs_error_start_m : max|e| over the start window [m].
+    max_abs_error_rest_m : max|e| over t_n >= window_s [m] (nan if the trial is shorter).
+    rms_error_rest_m : RMS of e over t_n >= window_s [m] (nan if the trial is shorter).
+    """
+
+    window_s: float
+    max_abs_error_start_m: float
+    max_abs_error_rest_m: float
+    rms_error_rest_m: float
+
+
+def start_split(r: np.ndarray, y: np.ndarray, dt: float,
+                window_s: float = START_WINDOW_S) -> StartSplit:
+    """Split the error of reference r [m] and output y [m] sampled at ``dt`` [s] at
+    ``window_s`` [s] (> 0) into the trial's start and the rest (see :class:`StartSplit`)."""
+    trial_metrics(r, y)  # same checks on r and y
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise ValueError(f'dt must be finite and > 0, got {dt!r}')
+    if not (np.isfinite(window_s) and window_s > 0.0):
+        raise ValueError(f'window_s must be finite and > 0, got {window_s!r}')
+    e = np.asarray(r, dtype=float) - np.asarray(y, dtype=float)
+    m = int(np.count_nonzero(np.arange(e.size) * dt < window_s))
+    start, rest = e[:m], e[m:]
+    if rest.size == 0:
+        return StartSplit(float(window_s), float(np.abs(start).max()), math.nan, math.nan)
+    return StartSplit(float(window_s), float(np.abs(start).max()), float(np.abs(rest).max()),
+                      float(np.sqrt(np.mean(rest * rest))))

@@ -13,5 +13,6 @@
     amplitude_m: 0.05        # [m]
     frequency_hz: 1.0        # [Hz]
     offset_m: 0.0            # [m]
+    fade_in_s: 0.5           # fade-in from rest over the first 0.5 s [s] (0 = none)
     # csv: columns t,position[,velocity[,acceleration]] with a header row
     csv_path: ''

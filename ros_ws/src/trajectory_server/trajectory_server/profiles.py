@@ -16,7 +16,15 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ['Reference', 'printer_profile', 'sinusoid_profile', 'csv_profile', 'make_reference',
-           'PROFILES']
+           'PROFILES', 'fade_in', 'start_from_rest_problems', 'START_TOLERANCES',
+           'DEFAULT_FADE_IN_S']
+
+#: Default fade-in of the profiles that do not start at rest by themselves [s].
+DEFAULT_FADE_IN_S = 0.5
+
+#: Tolerances of :func:`start_from_rest_problems`: position [m], velocity [m/s],
+#: acceleration [m/s²] at t = 0.
+START_TOLERANCES = (1e-6, 1e-6, 1e-3)
 
 
 def _positive(name: str, value: float) -> float:
@@ -116,6 +124,69 @@ def _quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
+def fade_in(ref: Reference, fade_s: float) -> Reference:
+    """The reference started smoothly from rest at its own start position r(0).
+
+    r_f(t) = r(0) + w(t)·(r(t) − r(0)) with the minimum-jerk window
+    w(t) = s(t/T), s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ for t < T = ``fade_s`` and w = 1 after;
+    exact derivatives ṙ_f = w'·(r − r(0)) + w·ṙ, r̈_f = w''·(r − r(0)) + 2w'·ṙ + w·r̈.
+    Since w(0) = w'(0) = w''(0) = 0 and w(T) = 1, w'(T) = w''(T) = 0, the result
+    starts at r(0) with ṙ_f(0) = r̈_f(0) = 0 and joins r with continuous position,
+    velocity and acceleration (C2) at T; from T on it equals r bit for bit.
+    ``fade_s`` = 0 returns ``ref`` unchanged.
+
+    Parameters
+    ----------
+    ref : the reference.
+    fade_s : fade-in length T [s], 0 <= T <= the reference's duration.
+    """
+    fade_s = _finite('fade_in_s', fade_s)
+    if fade_s < 0.0:
+        raise ValueError(f'fade_in_s must be >= 0, got {fade_s!r}')
+    if fade_s > ref.duration_s:
+        raise ValueError(f'fade_in_s = {fade_s!r} s is longer than the reference '
+                         f'({ref.duration_s!r} s)')
+    if fade_s == 0.0:
+        return ref
+    t = ref.t
+    m = int(np.count_nonzero(t < fade_s))  # samples inside the window
+    w, dw, ddw = _quintic(t[:m] / fade_s)
+    dw = dw / fade_s
+    ddw = ddw / fade_s ** 2
+    r0 = ref.position[0]
+    d = ref.position[:m] - r0
+    pos = ref.position.copy()
+    vel = ref.velocity.copy()
+    acc = ref.acceleration.copy()
+    pos[:m] = r0 + w * d
+    vel[:m] = dw * d + w * ref.velocity[:m]
+    acc[:m] = ddw * d + 2.0 * dw * ref.velocity[:m] + w * ref.acceleration[:m]
+    return Reference(ref.dt, pos, vel, acc)
+
+
+def start_from_rest_problems(position_m: float, velocity_mps: float, acceleration_mps2: float,
+                             initial_position_m: float | None = None,
+                             tolerances: tuple[float, float, float] = START_TOLERANCES
+                             ) -> list[str]:
+    """Why a reference starting at (r(0) [m], ṙ(0) [m/s], r̈(0) [m/s²]) cannot be
+    tracked from the plant's initial state (at rest at ``initial_position_m`` [m];
+    None = position not checked): one sentence per value beyond its tolerance, []
+    if it starts at rest there. The plant starts every trial at rest, so such a
+    start error is not learnable by ILC (the first sample's error cannot be changed
+    at all, the next ones only with very large currents)."""
+    tol_p, tol_v, tol_a = tolerances
+    problems = []
+    if initial_position_m is not None and abs(position_m - initial_position_m) > tol_p:
+        problems.append(f'r(0) = {position_m:.6g} m differs from the plant\'s initial position '
+                        f'{initial_position_m:.6g} m')
+    if abs(velocity_mps) > tol_v:
+        problems.append(f'ṙ(0) = {velocity_mps:.6g} m/s is not 0 (the plant starts at rest)')
+    if abs(acceleration_mps2) > tol_a:
+        problems.append(f'r̈(0) = {acceleration_mps2:.6g} m/s² is not 0 (the plant starts '
+                        'at rest)')
+    return problems
+
+
 def printer_profile(dt: float = 1e-3, duration_s: float = 10.0, stroke_m: float = 0.1,
                     move_time_s: float = 0.2, dwell_s: float = 0.5,
                     start_m: float = 0.0) -> Reference:
@@ -125,7 +196,7 @@ def printer_profile(dt: float = 1e-3, duration_s: float = 10.0, stroke_m: float 
     a quintic (minimum-jerk) blend over ``move_time_s`` from one end to the other
     (``start_m`` ↔ ``start_m + stroke_m``), followed by a dwell of ``dwell_s``. Moves
     that would not end by ``duration_s`` are not started: the profile ends at rest.
-    The peak speed is 1.875·|stroke|/move_time, the peak acceleration
+    It starts at rest by construction, so it needs no :func:`fade_in`. The peak speed is 1.875·|stroke|/move_time, the peak acceleration
     5.7735·|stroke|/move_time².
 
     Parameters
@@ -171,11 +242,12 @@ def printer_profile(dt: float = 1e-3, duration_s: float = 10.0, stroke_m: float 
 
 
 def sinusoid_profile(dt: float, duration_s: float, amplitude_m: float, frequency_hz: float,
-                     offset_m: float = 0.0) -> Reference:
-    """r(t) = offset + A·sin(2π f t) [m] with its exact derivatives.
+                     offset_m: float = 0.0, fade_in_s: float = DEFAULT_FADE_IN_S) -> Reference:
+    """r(t) = offset + A·sin(2π f t) [m] with its exact derivatives, faded in from
+    rest at ``offset_m`` over the first ``fade_in_s`` [s] (:func:`fade_in`).
 
-    Note that the velocity at t = 0 is 2π f A, so a plant at rest has an initial
-    velocity error.
+    Without the fade-in (``fade_in_s`` = 0) the velocity at t = 0 is 2π f A while the
+    plant starts at rest: an initial error that no learning removes.
     """
     dt = _positive('dt', dt)
     duration_s = _positive('duration_s', duration_s)
@@ -187,9 +259,9 @@ def sinusoid_profile(dt: float, duration_s: float, amplitude_m: float, frequency
     n = _samples('duration_s', duration_s, dt)
     t = np.arange(n) * dt
     w = 2.0 * math.pi * frequency_hz
-    return Reference(dt, offset_m + amplitude_m * np.sin(w * t),
-                     amplitude_m * w * np.cos(w * t),
-                     -amplitude_m * w * w * np.sin(w * t))
+    return fade_in(Reference(dt, offset_m + amplitude_m * np.sin(w * t),
+                             amplitude_m * w * np.cos(w * t),
+                             -amplitude_m * w * w * np.sin(w * t)), fade_in_s)
 
 
 def csv_profile(path: str | os.PathLike[str], dt: float | None = None) -> Reference:

@@ -18,8 +18,9 @@ from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_to_msg
-from trajectory_server.profiles import (Reference, csv_profile, printer_profile,
-                                        sinusoid_profile)
+from trajectory_server.profiles import (DEFAULT_FADE_IN_S, Reference, csv_profile,
+                                        printer_profile, sinusoid_profile,
+                                        start_from_rest_problems)
 
 #: Parameters of trajectory_server; config/trajectory_server.yaml holds the defaults.
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -36,6 +37,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('amplitude_m', 0.05, "'sinusoid': amplitude A [m]", -10.0, 10.0),
     ParamSpec('frequency_hz', 1.0, "'sinusoid': frequency f [Hz]", 0.0, 1e6),
     ParamSpec('offset_m', 0.0, "'sinusoid': offset [m]", -10.0, 10.0),
+    ParamSpec('fade_in_s', DEFAULT_FADE_IN_S, "'sinusoid': fade-in from rest at offset_m over "
+              "the first fade_in_s [s] (minimum-jerk window; 0 = none: the sinusoid starts "
+              "at full velocity and the start error is unlearnable)", 0.0, 1e6),
     ParamSpec('csv_path', '', "'csv': file with a header row and columns "
               't,position[,velocity[,acceleration]] (s, m, m/s, m/s²); its time step '
               'must equal dt_s'),
@@ -50,10 +54,23 @@ def build_reference(p: dict) -> Reference:
                                p['dwell_s'], p['start_m'])
     if profile == 'sinusoid':
         return sinusoid_profile(p['dt_s'], p['duration_s'], p['amplitude_m'],
-                                p['frequency_hz'], p['offset_m'])
+                                p['frequency_hz'], p['offset_m'], p['fade_in_s'])
     if not p['csv_path']:
         raise ValueError("profile 'csv' needs the parameter csv_path")
     return csv_profile(p['csv_path'], p['dt_s'])
+
+
+def start_warnings(profile: str, ref: Reference) -> list[str]:
+    """Warnings for a reference that does not start at rest (ṙ(0), r̈(0) ≠ 0). The
+    plant starts every trial at rest; its start position is slider_sim's
+    initial_position_m, which this node does not know: the orchestrator compares it
+    with r(0)."""
+    hint = ' (set fade_in_s > 0)' if profile == 'sinusoid' else ''
+    return [f"reference '{profile}' does not start at rest: {problem}; the error at the "
+            f'start cannot be learned{hint}'
+            for problem in start_from_rest_problems(float(ref.position[0]),
+                                                    float(ref.velocity[0]),
+                                                    float(ref.acceleration[0]))]
 
 
 class TrajectoryServerNode(Node):
@@ -72,6 +89,8 @@ class TrajectoryServerNode(Node):
                                  self.get_fully_qualified_name()) from None
         self._pub = self.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
         self._pub.publish(self._msg)
+        for warning in start_warnings(p['profile'], ref):
+            self.get_logger().warn(warning)
         self.get_logger().info(
             f"published reference '{p['profile']}': {ref.n} samples, dt {ref.dt} s, "
             f'position {float(ref.position.min()):.4g} .. {float(ref.position.max()):.4g} m')

@@ -1,0 +1,47 @@
+"""Does the reference start where the plant starts? (the orchestrator's start-up check
+and the summary's start-error split; the rules live in
+:func:`trajectory_server.profiles.start_from_rest_problems` and
+:func:`ilc_controller.metrics.start_split`).
+
+The plant starts every trial at rest at slider_sim's ``initial_position_m``. A
+reference that starts elsewhere or moving leaves an error at the start of every trial
+that no learning removes; summary.json says how large it is, per trial
+(``start_error``), next to the error over the rest of the trial.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = ['check_reference_start', 'start_error_row']
+
+
+def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
+                          console: Any = None) -> dict[str, Any]:
+    """Compare r(0), ṙ(0), r̈(0) of ``ref`` (dt, position, velocity, acceleration
+    arrays) with the plant's initial state (at rest at
+    ``slider_params['initial_position_m']``, default 0 m); print a warning on
+    ``console`` if they differ. Returns summary.json's ``reference_start``."""
+    from trajectory_server.profiles import start_from_rest_problems
+    x0 = float(slider_params.get('initial_position_m', 0.0))
+    r0, v0, a0 = (float(ref.position[0]), float(ref.velocity[0]),
+                  float(ref.acceleration[0]))
+    problems = start_from_rest_problems(r0, v0, a0, x0)
+    if problems and console is not None:
+        from rich.markup import escape
+        console.print('[yellow]warning: the reference does not start at the plant\'s initial '
+                      'state (at rest at initial_position_m): '
+                      + escape('; '.join(problems))
+                      + '. The error at the start of every trial cannot be learned; '
+                      'summary.json "start_error" says how large it is.[/]')
+    return {'position_m': r0, 'velocity_mps': v0, 'acceleration_mps2': a0,
+            'plant_initial_position_m': x0, 'at_rest': not problems, 'problems': problems}
+
+
+def start_error_row(k: int, r: np.ndarray, y: np.ndarray, dt: float) -> dict[str, Any]:
+    """summary.json ``start_error`` row of trial k: max|e| over the first
+    ``START_WINDOW_S`` of the trial and max|e|, RMS over the rest [m]."""
+    from ilc_controller.metrics import start_split
+    s = start_split(r, y, dt)
+    return {'k': int(k), **s._asdict()}

@@ -51,7 +51,7 @@ import numpy as np  # noqa: E402
 from ilc_controller.convergence import ConvergenceReport, analyze_convergence  # noqa: E402
 from ilc_controller.ilc import ILCSettings  # noqa: E402
 from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams  # noqa: E402
-from trajectory_server.profiles import make_reference  # noqa: E402
+from trajectory_server.profiles import DEFAULT_FADE_IN_S, make_reference  # noqa: E402
 
 EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
 
@@ -70,11 +70,11 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     'trajectory_server': {'profile': 'printer', 'duration_s': 10.0, 'stroke_m': 0.1,
                           'move_time_s': 0.2, 'dwell_s': 0.5, 'start_m': 0.0,
                           'amplitude_m': 0.05, 'frequency_hz': 1.0, 'offset_m': 0.0,
-                          'csv_path': ''},
+                          'fade_in_s': DEFAULT_FADE_IN_S, 'csv_path': ''},
 }
 _PROFILE_ARGS = {
     'printer': ('duration_s', 'stroke_m', 'move_time_s', 'dwell_s', 'start_m'),
-    'sinusoid': ('duration_s', 'amplitude_m', 'frequency_hz', 'offset_m'),
+    'sinusoid': ('duration_s', 'amplitude_m', 'frequency_hz', 'offset_m', 'fade_in_s'),
     'csv': ('csv_path',),
 }
 

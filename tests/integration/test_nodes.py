@@ -325,3 +325,58 @@ def test_malformed_csv_reference_exits_with_code_1(launch_node, tmp_path: Path) 
     csv.write_text('t,position\n0.0,0.0\n0.001,0.1\n0.002,oops\n0.003,0.2\n')
     proc = launch_node(spec(TRAJ, profile='csv', csv_path=str(csv)))
     exits_with_error(proc, 'row 4')
+
+
+# ------------------------------------- non-repeating disturbances, start from rest
+def test_plant_applies_the_varying_disturbance_of_each_trial(launch_node, probe: Probe) -> None:
+    """Random step and band-limited force over the lockstep: the states of trials 1 and
+    2 under a constant current are those of the pure-numpy simulator and differ from
+    each other."""
+    params = dict(disturbance_start_s=0.1, disturbance_force_spread_n=1.0,
+                  disturbance_start_spread_s=0.05, disturbance_noise_std_n=0.5,
+                  disturbance_noise_bandwidth_hz=20.0, disturbance_seed=3)
+    start, cmd, _ = plant_under_probe(launch_node, probe, **params)
+    n = 300
+    got = {}
+    for k in (1, 2):
+        probe.msgs[topics.SLIDER_STATE].clear()
+        start.publish(UInt32(data=k))
+        for i in range(n):
+            probe.wait_for(lambda i=i: probe.states(i), 10.0, f'state {i} of trial {k}')
+            cmd.publish(command(i, 0.1))
+        probe.wait_for(lambda: probe.states(n), 10.0, f'state {n} of trial {k}')
+        got[k] = np.array([probe.states(i)[0].position[0] for i in range(n + 1)])
+        sim = default_simulation(**params)
+        sim.reset(k)
+        expected = [sim.measurement()[0]]
+        for _ in range(n):
+            sim.step(0.1)
+            expected.append(sim.measurement()[0])
+        np.testing.assert_allclose(got[k], expected, rtol=0, atol=1e-15)
+    assert not np.allclose(got[1], got[2])
+
+
+@pytest.mark.parametrize('parameters, message', [
+    ({'disturbance_start_spread_s': 9.0},
+     'disturbance_start_spread_s = 9.0 s must be <= the nominal step start 8.0 s'),
+    ({'disturbance_noise_std_n': 0.1, 'disturbance_noise_bandwidth_hz': 600.0},
+     'disturbance_noise_bandwidth_hz = 600.0 Hz must be below the Nyquist rate'),
+], ids=['spread-before-start', 'bandwidth-above-nyquist'])
+def test_bad_varying_disturbance_exits_with_code_1(launch_node, parameters, message) -> None:
+    exits_with_error(launch_node(spec(SIM, **parameters)), message)
+
+
+def test_reference_away_from_rest_is_warned_about(launch_node) -> None:
+    faded = launch_node(spec(TRAJ, profile='sinusoid', frequency_hz=2.0, duration_s=1.0))
+    wait_until(lambda: 'published reference' in faded.log_text(), STARTUP_S,
+               what='the faded-in reference to be published')
+    assert 'does not start at rest' not in faded.log_text()
+    faded.stop()  # the next one logs to the same file (same node name)
+    bare = launch_node(spec(TRAJ, profile='sinusoid', frequency_hz=2.0, duration_s=1.0,
+                            fade_in_s=0.0))
+    wait_until(lambda: ("reference 'sinusoid' does not start at rest: ṙ(0) = 0.628319 m/s "
+                        'is not 0') in bare.log_text(), STARTUP_S,
+               what='the warning about the bare sinusoid')
+    bare.stop()
+    short = launch_node(spec(TRAJ, profile='sinusoid', duration_s=0.2))
+    exits_with_error(short, 'fade_in_s = 0.5 s is longer than the reference (0.2 s)')

@@ -162,3 +162,19 @@ def test_flagged_ilc_design_is_refused_before_any_node_starts(tmp_path: Path) ->
     assert (run / 'convergence.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert not (run / 'bags').exists() or not any((run / 'bags').iterdir())
     assert not (run / 'summary.json').exists()
+
+
+def test_summary_splits_the_start_error(run_dir: Path) -> None:
+    """The printer reference starts at rest at the plant's initial position: no
+    warning, and the start window holds only a small part of the error."""
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    start = summary['reference_start']
+    assert start['at_rest'] is True and start['problems'] == []
+    assert start['plant_initial_position_m'] == 0.0 and start['velocity_mps'] == 0.0
+    rows = summary['start_error']
+    assert [r['k'] for r in rows] == [t['k'] for t in summary['trials']]
+    for row, trial in zip(rows, summary['trials']):
+        assert row['window_s'] == 0.2
+        assert max(row['max_abs_error_start_m'], row['max_abs_error_rest_m']) == \
+            pytest.approx(trial['max_abs_error_m'], rel=1e-12)
+    assert rows[0]['max_abs_error_start_m'] < 0.01 * rows[0]['max_abs_error_rest_m']

@@ -59,7 +59,7 @@ import numpy as np
 import yaml
 from rich.markup import escape
 
-from .reference_start import check_reference_start, start_error_row
+from .reference_start import check_reference_start, start_error_row, start_summary
 from .launcher import (DomainLease, LaunchError, NodeProcess, NodeSpec, package_prefix,
                        wait_until)
 
@@ -459,8 +459,6 @@ class Orchestrator:
         self.events: list[dict[str, Any]] = []   # faults and what was done about them
         self.restarts: dict[str, int] = {}       # restarts per node
         self.aborted_bags: list[str] = []        # bags set aside (trial run again)
-        self.reference_start: dict[str, Any] | None = None  # r(0) vs the plant's start
-        self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
         self.current_trial: int | None = None
         self.pending_interrupt: int | None = None  # a signal deferred by a critical section
         self._critical = 0
@@ -470,6 +468,8 @@ class Orchestrator:
         self._recorder: Any = None
         self._control: _Control | None = None
         self._lease: DomainLease | None = None
+        self.reference_start: dict[str, Any] | None = None  # r(0) vs the plant's start
+        self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
 
     # -- interrupts (SIGINT / SIGTERM) ------------------------------------------------------
     def interrupt(self, signum: int) -> None:
@@ -921,10 +921,9 @@ class Orchestrator:
             writer.writerows(rows)
         doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
                'trials': rows, 'events': self.events, 'restarts': self.restarts,
-               'aborted_bags': self.aborted_bags,
-               'reference_start': self.reference_start, 'start_error': [self.start_errors[res.k] for res in self.results
-                               if res.k in self.start_errors]}
+               'aborted_bags': self.aborted_bags}
         with open(self.run_dir / 'summary.json', 'w') as handle:
+            doc.update(start_summary(self.reference_start, self.start_errors, self.results))
             json.dump(doc, handle, indent=2)
 
     def _progress(self, res: TrialResult, first: bool) -> None:

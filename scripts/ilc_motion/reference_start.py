@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ['check_reference_start', 'start_error_row']
+__all__ = ['check_reference_start', 'start_error_row', 'start_summary']
 
 
 def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
@@ -45,3 +45,11 @@ def start_error_row(k: int, r: np.ndarray, y: np.ndarray, dt: float) -> dict[str
     from ilc_controller.metrics import start_split
     s = start_split(r, y, dt)
     return {'k': int(k), **s._asdict()}
+
+
+def start_summary(reference_start: dict[str, Any] | None, start_errors: Mapping[int, Any],
+                  results: Any) -> dict[str, Any]:
+    """summary.json's ``reference_start`` and ``start_error`` (the rows of the trials in
+    ``results``, objects with ``k``, in their order)."""
+    return {'reference_start': reference_start,
+            'start_error': [start_errors[res.k] for res in results if res.k in start_errors]}

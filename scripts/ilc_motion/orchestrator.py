@@ -71,6 +71,7 @@ import numpy as np
 import yaml
 from rich.markup import escape
 
+from .reference_start import check_reference_start, start_error_row, start_summary
 from .launcher import (DomainLease, LaunchError, NodeProcess, NodeSpec, package_prefix,
                        wait_until)
 
@@ -528,6 +529,8 @@ class Orchestrator:
         self._recorder: Any = None
         self._control: _Control | None = None
         self._lease: DomainLease | None = None
+        self.reference_start: dict[str, Any] | None = None  # r(0) vs the plant's start
+        self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
 
     # -- interrupts (SIGINT / SIGTERM) ------------------------------------------------------
     def interrupt(self, signum: int) -> None:
@@ -908,6 +911,7 @@ class Orchestrator:
         if r.size != n:
             raise ExperimentError(f'trial {k}: trial data has {r.size} samples, reference {n}')
         figures = _metrics(r, y)
+        self.start_errors[k] = start_error_row(k, r, y, control.reference.dt)
         states = commands = None
         complete = None
         distinct = None
@@ -1052,6 +1056,7 @@ class Orchestrator:
                'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
                'foreign_feedforward_trials': self.foreign_feedforward_trials}
         with open(self.run_dir / 'summary.json', 'w') as handle:
+            doc.update(start_summary(self.reference_start, self.start_errors, self.results))
             json.dump(doc, handle, indent=2)
 
     def _progress(self, res: TrialResult, first: bool) -> None:
@@ -1092,6 +1097,8 @@ class Orchestrator:
             first = self._wait_ready()
             ref = self._control.reference
             self.n_samples, self.dt_s = ref.n, ref.dt
+            self.reference_start = check_reference_start(
+                ref, self.effective_params.get('slider_sim', {}), self.console)
             self.console.print(
                 f'graph ready in {time.monotonic() - t_setup:.1f} s: N = {ref.n} samples, '
                 f'dt = {ref.dt * 1e3:g} ms, first trial {first}'

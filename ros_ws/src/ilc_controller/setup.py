@@ -23,6 +23,7 @@ setup(
         'console_scripts': [
             'pd_controller = ilc_controller.pd_controller_node:main',
             'ilc_learner = ilc_controller.ilc_learner_node:main',
+            'jtc_learner = ilc_controller.jtc_learner_node:main',
         ],
     },
 )

@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'slider_sim = slider_sim.slider_sim_node:main',
+            'jtc_sim = slider_sim.jtc_sim_node:main',
         ],
     },
 )

@@ -1,0 +1,301 @@
+"""jtc_learner: ILC through a JointTrajectoryController, learning from /joint_states.
+
+Thin adapter over :mod:`ilc_controller.jtc_trial` (trajectory with the learned
+effort, the PD-type law), :mod:`ilc_controller.resample` (time-stamped samples
+onto the reference grid) and :class:`ilc_controller.trial_store.TrialStore`.
+
+Works the same against ``jtc_sim`` (slider_sim) and a real ros2_control JTC with
+an ``effort`` command interface.
+
+Topics (relative names):
+- sub ``reference`` (latched JointTrajectory, trajectory_server): r, ṙ, r̈, dt.
+- sub ``joint_states`` (sensor_msgs/JointState): recorded during each trial.
+- pub ``<controller_name>/joint_trajectory`` (JointTrajectory): trial k, points
+  n = 0..N-1 at n·dt with the reference's positions, velocities, accelerations
+  and the learned feed-forward in ``effort`` [N] (shifted by the JTC's one-sample
+  look-ahead), plus the release point; ``header.stamp`` = the trial's start
+  (now + ``start_delay_s``), so the learner knows which samples belong to it.
+- pub ``ilc/jtc_learner_status`` (latched std_msgs/String):
+  ``state=waiting|running|done|failed;trial=<k>;iterations=<n>;last_max_abs_e_m=..;
+  event=<what happened last>``; the per-trial figures go to the log.
+
+Per trial: record /joint_states stamped in [start − 10·dt, start + T + margin_s],
+resample onto start + n·dt, learn Δu_{k+1} (PD-type law), store trial k, send
+trial k+1 once the machine had ``settle_s`` after the release point. Trial 0 has
+Δu = 0 (PD alone); ``iterations`` ILC trials follow it. Bad samples (joint names
+that do not match, a gap or missing tail longer than ``max_gap_s``, stamps that go
+back) refuse the trial: logged, nothing learned or stored, the same trial is sent
+again (at most ``max_refusals`` times in a row, then state=failed; node alive).
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ilc_controller.ilc import ILCSettings
+from ilc_controller.jtc_trial import JTCLearning, trial_command, trial_signals
+from ilc_controller.resample import (METHODS, ResampleError, ResampleSettings,
+                                     resample_joint_states)
+from ilc_controller.trial_store import TrialStore
+from ilc_motion_common import jtc_topics, qos, topics
+from ilc_motion_common.executors import run_node
+from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+
+#: Status topic of jtc_learner.
+JTC_LEARNER_STATUS = 'ilc/jtc_learner_status'
+
+#: Parameters of jtc_learner; config/jtc_learner.yaml holds the same defaults.
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('controller_name', jtc_topics.DEFAULT_CONTROLLER, 'the JTC: trials go to '
+              '<controller_name>/joint_trajectory'),
+    ParamSpec('iterations', 5, 'ILC iterations after the PD-only trial 0', 0, 1_000_000),
+    ParamSpec('learning_signal', 'feedback', "'feedback': s = p·e + d·ė, the JTC's PD "
+              "output rebuilt with jtc_p, jtc_d (paper eq. 16); 'error': s = e",
+              choices=('feedback', 'error')),
+    ParamSpec('kp', 1.0, 'proportional learning gain (1 for feedback; N/m for error)',
+              -1e9, 1e9),
+    ParamSpec('kd_s', 0.0128, 'derivative learning gain [s] for feedback (N·s/m for '
+              'error); paper: m/(km·Kd)', -1e9, 1e9),
+    ParamSpec('lead_samples', 1, 'phase lead λ of the learning operator [samples]', 0, 100000),
+    ParamSpec('q_cutoff_hz', 0.0, 'zero-phase Butterworth Q-filter cut-off [Hz] (0 = none)',
+              0.0, 1e9),
+    ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10),
+    ParamSpec('jtc_p', jtc_topics.DEFAULT_GAIN_P_N_PER_M, "the JTC's gains.<joint>.p "
+              '[N/m] (to rebuild its PD output)', 0.0, 1e9),
+    ParamSpec('jtc_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, "the JTC's gains.<joint>.d "
+              '[N·s/m]', 0.0, 1e9),
+    ParamSpec('start_delay_s', 0.5, 'a trial starts this long after it is sent [s]',
+              0.01, 60.0),
+    ParamSpec('release_s', 0.2, 'the release point (effort ramps to 0) comes this long '
+              'after the reference\'s last point [s] (0 = none)', 0.0, 60.0),
+    ParamSpec('settle_s', 1.0, 'the next trial starts at least this long after the '
+              'release point [s]', 0.0, 600.0),
+    ParamSpec('margin_s', 0.05, 'record /joint_states this long past the reference\'s '
+              'end [s]', 0.0, 60.0),
+    ParamSpec('wait_s', 2.0, 'wait this long past the recording window for late samples, '
+              'then learn from what arrived [s]', 0.0, 600.0),
+    ParamSpec('max_gap_s', 0.02, 'longest allowed gap in the samples and missing head '
+              'or tail [s]', 1e-6, 60.0),
+    ParamSpec('resample_method', 'linear', 'position interpolation onto the reference '
+              "grid: 'linear' or 'hermite'", choices=METHODS),
+    ParamSpec('max_refusals', 3, 'trials refused in a row before giving up', 1, 1000),
+    ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
+)
+
+
+class JTCLearnerNode(Node):
+    """Sends trial k to the JTC, records /joint_states, learns, sends k+1."""
+
+    def __init__(self) -> None:
+        super().__init__('jtc_learner')
+        p = declare_parameters(self, PARAMETERS)
+        self._p = p
+        try:
+            self._settings = ILCSettings(p['kp'], p['kd_s'], p['lead_samples'],
+                                         p['learning_signal'], p['q_cutoff_hz'], p['q_order'])
+            self._resample = ResampleSettings(p['max_gap_s'], p['resample_method'])
+            self._store = TrialStore(p['storage_dir']) if p['storage_dir'] else None
+        except (ValueError, OSError) as exc:
+            raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._ref = None
+        self._learning: JTCLearning | None = None
+        self._names: tuple[str, ...] = (topics.SLIDER_JOINT,)
+        self._k = 0
+        self._delta_u = np.empty(0)
+        self._state = 'waiting'
+        self._event = 'started'
+        self._last_peak: float | None = None
+        self._refusals = 0
+        self._start_ns = 0          # start of the running trial [ns, node clock]
+        self._record_from_ns = 0
+        self._record_to_ns = 0
+        self._next_start_ns = 0     # earliest start of the next trial
+        self._recording = False
+        self._samples: list[tuple[int, list[float], list[float]]] = []
+        self._bad_names: list[str] | None = None
+        self._traj_pub = self.create_publisher(
+            JointTrajectory, jtc_topics.trajectory_topic(p['controller_name']),
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE))
+        self._status_pub = self.create_publisher(String, JTC_LEARNER_STATUS, qos.LATCHED)
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
+                                 qos.LATCHED)
+        self.create_subscription(JointState, jtc_topics.JOINT_STATES, self._on_joint_state,
+                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                                            reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.VOLATILE))
+        self._timer = self.create_timer(0.02, self._on_timer)
+        self._publish_status()
+        self.get_logger().info(
+            f"ready: {p['iterations']} iterations via "
+            f"{self.resolve_topic_name(jtc_topics.trajectory_topic(p['controller_name']))}, "
+            f"{self._settings}, resampling {self._resample}")
+
+    # ------------------------------------------------------------ inputs
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            ref = reference_from_msg(msg)
+        except ReferenceMessageError as exc:
+            self.get_logger().error(f'reference rejected: {exc}')
+            return
+        if self._ref is not None:
+            if ref.n != self._ref.n or ref.dt != self._ref.dt:
+                self.get_logger().error('reference changed while learning: ignored')
+            return
+        try:
+            self._learning = JTCLearning(self._settings, ref.dt, self._p['jtc_p'],
+                                         self._p['jtc_d'])
+        except ValueError as exc:
+            self.get_logger().error(f'cannot learn with this reference: {exc}')
+            self._state, self._event = 'failed', 'bad_settings'
+            self._publish_status()
+            return
+        self._ref = ref
+        self._names = tuple(msg.joint_names)
+        self._delta_u = np.zeros(ref.n)
+        self._state = 'running'
+        self._next_start_ns = self.get_clock().now().nanoseconds
+        self._send_trial()
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        if not self._recording:
+            return
+        t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if not self._record_from_ns <= t <= self._record_to_ns:
+            return
+        names = tuple(msg.name)
+        if names != self._names:
+            if self._bad_names is None:
+                self._bad_names = list(names)
+            return
+        self._samples.append((t, list(msg.position), list(msg.velocity)))
+
+    # ------------------------------------------------------------ trials
+    def _send_trial(self) -> None:
+        ref, dt = self._ref, self._ref.dt
+        cmd = trial_command(self._names, dt, ref.position, ref.velocity, ref.acceleration,
+                            self._delta_u, release_s=self._p['release_s'])
+        now = self.get_clock().now().nanoseconds
+        start = max(now + int(self._p['start_delay_s'] * 1e9), self._next_start_ns)
+        msg = JointTrajectory(joint_names=list(self._names))
+        msg.header.stamp = Time(sec=start // 1_000_000_000, nanosec=start % 1_000_000_000)
+        points = []
+        tfs_ns = np.round(cmd.time_s * 1e9).astype(np.int64).tolist()
+        for i, (ns, q, v, a, e) in enumerate(zip(tfs_ns, cmd.positions.tolist(),
+                                                 cmd.velocities.tolist(),
+                                                 cmd.accelerations.tolist(),
+                                                 cmd.effort.tolist())):
+            points.append(JointTrajectoryPoint(
+                positions=q, velocities=v, accelerations=a, effort=e,
+                time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+        msg.points = points
+        dt_ns = ref.dt_ns
+        self._start_ns = start
+        self._record_from_ns = start - 10 * dt_ns
+        self._record_to_ns = start + (ref.n - 1) * dt_ns + int(self._p['margin_s'] * 1e9)
+        self._next_start_ns = start + tfs_ns[-1] + int(self._p['settle_s'] * 1e9)
+        self._samples = []
+        self._bad_names = None
+        self._recording = True
+        self._traj_pub.publish(msg)
+        self._event = f'sent_trial_{self._k}'
+        self._publish_status()
+        self.get_logger().info(f'trial {self._k} sent: starts at {start / 1e9:.3f} s, '
+                               f'max |effort| {float(np.max(np.abs(self._delta_u))):.3f} N')
+
+    def _on_timer(self) -> None:
+        if self._state != 'running' or not self._recording:
+            return
+        now = self.get_clock().now().nanoseconds
+        last = self._samples[-1][0] if self._samples else 0
+        if last + self._ref.dt_ns <= self._record_to_ns and (
+                now < self._record_to_ns + int(self._p['wait_s'] * 1e9)):
+            return
+        self._recording = False
+        self._finish_trial()
+
+    def _finish_trial(self) -> None:
+        k, ref = self._k, self._ref
+        try:
+            if self._bad_names is not None:
+                raise ResampleError(f'joint_states names {self._bad_names} do not match the '
+                                    f'reference {list(self._names)}')
+            if len(self._samples) < 2:
+                raise ResampleError(f'{len(self._samples)} joint_states samples in the '
+                                    'trial window (is the controller running?)')
+            stamps = np.array([s[0] for s in self._samples], dtype=np.int64)
+            pos = np.array([s[1] for s in self._samples], dtype=float)
+            vel = np.array([s[2] for s in self._samples], dtype=float)
+            # Relative to the start (ns -> s keeps the sub-microsecond digits).
+            grid = np.arange(ref.n) * ref.dt
+            res = resample_joint_states((stamps - self._start_ns) * 1e-9, self._names, pos,
+                                        vel, grid, self._names, self._resample)
+        except (ResampleError, ValueError) as exc:
+            self._refuse(k, str(exc))
+            return
+        signals = trial_signals(ref.position, ref.velocity, res, self._delta_u, ref.dt)
+        try:
+            next_du, metrics = self._learning.update(self._delta_u, signals)
+        except ValueError as exc:
+            self._refuse(k, str(exc))
+            return
+        self._refusals = 0
+        if self._store is not None:
+            self._store.save(k, signals, next_du)
+        self._last_peak = metrics.max_abs_error_m
+        self.get_logger().info(
+            f'trial {k}: max|e| {metrics.max_abs_error_m:.3e} m, rms '
+            f'{metrics.rms_error_m:.3e} m; joint_states: {res.report.describe()}')
+        self._event = f'learned_trial_{k}'
+        if k >= self._p['iterations']:
+            self._state = 'done'
+            self._publish_status(res.report)
+            return
+        self._k, self._delta_u = k + 1, next_du
+        self._publish_status(res.report)
+        self._send_trial()
+
+    def _refuse(self, k: int, reason: str) -> None:
+        self._refusals += 1
+        self.get_logger().error(f'trial {k} refused, nothing learned: {reason}')
+        self._event = f'refused_trial_{k}'
+        if self._refusals >= self._p['max_refusals']:
+            self._state = 'failed'
+            self.get_logger().error(f'{self._refusals} trials refused in a row: giving up')
+            self._publish_status(reason=reason)
+            return
+        self._publish_status(reason=reason)
+        self._send_trial()
+
+    def _publish_status(self, report=None, reason: str | None = None) -> None:
+        fields = [f'state={self._state}', f'trial={self._k}',
+                  f'iterations={self._p["iterations"]}']
+        if self._last_peak is not None:
+            fields.append(f'last_max_abs_e_m={self._last_peak:.6e}')
+        if report is not None:
+            fields += [f'samples={report.samples}', f'duplicates={report.duplicates}',
+                       f'late_spacings={report.late_spacings}',
+                       f'spacing_p99_ms={report.period_p99_s * 1e3:.3f}',
+                       f'spacing_max_ms={report.period_max_s * 1e3:.3f}']
+        fields.append(f'event={self._event}')
+        if reason:
+            fields.append('reason=' + reason.replace(';', ','))
+        self._status_pub.publish(String(data=';'.join(fields)))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run jtc_learner; exit code 1 on a bad configuration."""
+    return run_node(JTCLearnerNode, 'jtc_learner', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,248 @@
+"""Resample a trial given as time-stamped joint samples onto the reference's grid.
+
+Pure numpy (no rclpy). Input: what ``/joint_states`` carries on any ROS robot, i.e.
+per message a stamp [s], joint names, positions [m or rad], velocities [m/s or
+rad/s]; plus the reference's time grid t_n = t_start + n·dt (n = 0..N-1) and its
+joint names. Output: positions and velocities at t_n, one column per reference
+joint, and a :class:`ResampleReport` of what was found on the way.
+
+Method: linear interpolation between the two samples around t_n (``'linear'``,
+the default; error ≤ max|ÿ|·Δt²/8, 1.3e-6 m for 10 m/s² at 1 kHz), or cubic
+Hermite interpolation through positions and velocities (``'hermite'``, exact for
+cubics; use it only when the velocities are clean). Velocities are always
+interpolated linearly.
+
+Rules (each a :class:`ResampleError` naming what is wrong, or a reported count):
+
+- joint names: the message's names must be the reference's, in any order (the
+  columns are reordered); a missing or extra name is an error.
+- stamps that go back (t[i] < t[i-1]): error (the first offending index). A bag
+  read in receive order or a driver whose clock jumped must not be learned from.
+- duplicate stamps (t[i] == t[i-1]): the first sample is kept; counted.
+- gaps: a spacing of consecutive stamps above ``max_gap_s`` inside the grid's
+  span refuses the trial (error listing the longest gaps); shorter irregular
+  spacing (jitter, a missed sample or two) is interpolated and reported as
+  jitter statistics and a count of spacings above 1.5·dt.
+- a missing head or tail (the samples start after t_0 or end before t_{N-1}): up
+  to ``max_gap_s`` the last (first) sample is extrapolated with its velocity (and
+  the velocity held) and the length is reported; longer is an error.
+- non-finite values, shape mismatches, fewer than 2 samples: error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ['ResampleError', 'ResampleSettings', 'ResampleReport', 'ResampledTrial',
+           'resample_joint_states', 'METHODS']
+
+METHODS = ('linear', 'hermite')
+
+
+class ResampleError(ValueError):
+    """The samples cannot be put on the reference grid (message says why)."""
+
+
+@dataclass(frozen=True)
+class ResampleSettings:
+    """How strict resampling is.
+
+    Attributes:
+        max_gap_s: longest allowed spacing of consecutive stamps, and longest
+            missing head or tail [s] (default 5 ms = 5 samples at 1 kHz).
+        method: 'linear' or 'hermite' (see the module docstring).
+    """
+
+    max_gap_s: float = 0.005
+    method: str = 'linear'
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.max_gap_s, (int, float)) and math.isfinite(self.max_gap_s)
+                and self.max_gap_s > 0.0):
+            raise ValueError(f'max_gap_s must be a finite number > 0, got {self.max_gap_s!r}')
+        if self.method not in METHODS:
+            raise ValueError(f'method must be one of {METHODS}, got {self.method!r}')
+
+
+@dataclass
+class ResampleReport:
+    """What the samples looked like [s unless said].
+
+    Attributes:
+        samples: samples given; ``duplicates``: dropped for a repeated stamp.
+        period_mean_s, period_std_s, period_p50_s, period_p99_s, period_max_s:
+            statistics of the stamp spacing inside the grid's span.
+        late_spacings: spacings above 1.5·dt (a missed sample or more).
+        longest_gap_s: the longest spacing inside the grid's span.
+        missing_head_s / missing_tail_s: grid time before the first / after the
+            last sample (0 when covered).
+    """
+
+    samples: int = 0
+    duplicates: int = 0
+    period_mean_s: float = 0.0
+    period_std_s: float = 0.0
+    period_p50_s: float = 0.0
+    period_p99_s: float = 0.0
+    period_max_s: float = 0.0
+    late_spacings: int = 0
+    longest_gap_s: float = 0.0
+    missing_head_s: float = 0.0
+    missing_tail_s: float = 0.0
+    notes: list[str] = field(default_factory=list)
+
+    def describe(self) -> str:
+        """One line for logs and status messages."""
+        return (f'{self.samples} samples, {self.duplicates} duplicate stamps, spacing mean '
+                f'{self.period_mean_s * 1e3:.3f} ms std {self.period_std_s * 1e3:.3f} ms p99 '
+                f'{self.period_p99_s * 1e3:.3f} ms max {self.period_max_s * 1e3:.3f} ms, '
+                f'{self.late_spacings} spacings > 1.5 dt, missing head '
+                f'{self.missing_head_s * 1e3:.3f} ms tail {self.missing_tail_s * 1e3:.3f} ms')
+
+
+@dataclass(frozen=True)
+class ResampledTrial:
+    """Samples on the grid: t [s] (N), position and velocity (N, J) in reference
+    joint order ``names``; ``report`` says how they were found."""
+
+    t: np.ndarray
+    names: tuple[str, ...]
+    position: np.ndarray
+    velocity: np.ndarray
+    report: ResampleReport
+
+
+def _column_order(sample_names: Sequence[str], ref_names: Sequence[str]) -> list[int]:
+    sample_names, ref_names = list(sample_names), list(ref_names)
+    if len(set(sample_names)) != len(sample_names):
+        raise ResampleError(f'joint names repeat in the samples: {sample_names}')
+    missing = [n for n in ref_names if n not in sample_names]
+    extra = [n for n in sample_names if n not in ref_names]
+    if missing or extra:
+        raise ResampleError(
+            f'joint names {sample_names} do not match the reference {ref_names}'
+            + (f': missing {missing}' if missing else '') + (f', unexpected {extra}' if extra else ''))
+    return [sample_names.index(n) for n in ref_names]
+
+
+def _as_2d(name: str, values: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    a = np.asarray(values, dtype=float)
+    if a.ndim == 1 and cols == 1:
+        a = a.reshape(-1, 1)
+    if a.shape != (rows, cols):
+        raise ResampleError(f'{name} must have shape ({rows}, {cols}) (samples × joints), '
+                            f'got {a.shape}')
+    bad = np.argwhere(~np.isfinite(a))
+    if bad.size:
+        i, j = (int(x) for x in bad[0])
+        raise ResampleError(f'{name} of sample {i}, joint {j} is {a[i, j]!r} (not finite)')
+    return a
+
+
+def resample_joint_states(stamps_s: np.ndarray, names: Sequence[str], position: np.ndarray,
+                          velocity: np.ndarray, grid_t_s: np.ndarray,
+                          reference_names: Sequence[str],
+                          settings: ResampleSettings = ResampleSettings()) -> ResampledTrial:
+    """Put time-stamped joint samples on the reference grid.
+
+    Args:
+        stamps_s: sample stamps [s] (M), in the order received; any epoch, the
+            same as ``grid_t_s``'s.
+        names: joint names of the samples' columns (J).
+        position, velocity: (M, J) arrays (or (M,) for one joint) [m, m/s or rad, rad/s].
+        grid_t_s: the reference's sample times [s] (N, increasing, uniform).
+        reference_names: the reference's joint names (J), the output's column order.
+        settings: maximum gap and method.
+
+    Raises:
+        ResampleError: see the module docstring.
+    """
+    t = np.asarray(stamps_s, dtype=float).ravel()
+    grid = np.asarray(grid_t_s, dtype=float).ravel()
+    order = _column_order(names, reference_names)
+    m, j = t.size, len(order)
+    pos = _as_2d('position', position, m, j)[:, order]
+    vel = _as_2d('velocity', velocity, m, j)[:, order]
+    if grid.size < 2:
+        raise ResampleError(f'the reference grid needs >= 2 times, got {grid.size}')
+    if not np.all(np.isfinite(t)):
+        raise ResampleError(f'stamp {int(np.flatnonzero(~np.isfinite(t))[0])} is not finite')
+    if m < 2:
+        raise ResampleError(f'{m} samples: at least 2 are needed to resample')
+    dt = float(grid[1] - grid[0])
+    back = np.flatnonzero(np.diff(t) < 0.0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise ResampleError(
+            f'stamps are not monotonic: sample {i} at {t[i]:.9f} s is {t[i - 1] - t[i]:.6f} s '
+            f'before sample {i - 1} ({back.size} such step(s) back); nothing learned')
+    keep = np.ones(m, dtype=bool)
+    keep[1:] = np.diff(t) > 0.0
+    report = ResampleReport(samples=m, duplicates=int(m - keep.sum()))
+    t, pos, vel = t[keep], pos[keep], vel[keep]
+    if t.size < 2:
+        raise ResampleError('fewer than 2 distinct stamps: cannot resample')
+    report.missing_head_s = max(0.0, float(t[0] - grid[0]))
+    report.missing_tail_s = max(0.0, float(grid[-1] - t[-1]))
+    for what, length in (('head', report.missing_head_s), ('tail', report.missing_tail_s)):
+        if length > settings.max_gap_s:
+            raise ResampleError(
+                f'missing {what}: the samples {"start" if what == "head" else "end"} '
+                f'{length:.6f} s {"after the first" if what == "head" else "before the last"} '
+                f'reference time (max {settings.max_gap_s} s); {t.size} samples cover '
+                f'{t[0] - grid[0]:+.6f} .. {t[-1] - grid[0]:+.6f} s of a '
+                f'{grid[-1] - grid[0]:.6f} s reference')
+    # Spacings that matter: those of the samples bracketing the grid.
+    lo = max(0, int(np.searchsorted(t, grid[0], side='right')) - 1)
+    hi = min(t.size - 1, int(np.searchsorted(t, grid[-1], side='left')))
+    spacing = np.diff(t[lo:hi + 1])
+    if spacing.size:
+        report.period_mean_s = float(spacing.mean())
+        report.period_std_s = float(spacing.std())
+        report.period_p50_s = float(np.percentile(spacing, 50))
+        report.period_p99_s = float(np.percentile(spacing, 99))
+        report.period_max_s = report.longest_gap_s = float(spacing.max())
+        report.late_spacings = int(np.count_nonzero(spacing > 1.5 * dt))
+        big = np.flatnonzero(spacing > settings.max_gap_s)
+        if big.size:
+            worst = big[np.argsort(spacing[big])[::-1][:3]]
+            listing = ', '.join(f'{spacing[i]:.6f} s at {t[lo + i] - grid[0]:+.6f} s'
+                                for i in worst.tolist())
+            raise ResampleError(f'{big.size} gap(s) longer than max_gap_s = '
+                                f'{settings.max_gap_s} s in the samples: {listing}; '
+                                'trial refused')
+    out_pos = np.empty((grid.size, j))
+    out_vel = np.empty((grid.size, j))
+    for c in range(j):
+        out_vel[:, c] = np.interp(grid, t, vel[:, c])
+        if settings.method == 'linear':
+            out_pos[:, c] = np.interp(grid, t, pos[:, c])
+        else:
+            out_pos[:, c] = _hermite(grid, t, pos[:, c], vel[:, c])
+    # Short missing head / tail: extrapolate with the edge sample's velocity.
+    head = grid < t[0]
+    tail = grid > t[-1]
+    if head.any():
+        out_pos[head] = pos[0] + np.outer(grid[head] - t[0], vel[0])
+        report.notes.append(f'head extrapolated over {report.missing_head_s:.6f} s')
+    if tail.any():
+        out_pos[tail] = pos[-1] + np.outer(grid[tail] - t[-1], vel[-1])
+        report.notes.append(f'tail extrapolated over {report.missing_tail_s:.6f} s')
+    return ResampledTrial(grid.copy(), tuple(reference_names), out_pos, out_vel, report)
+
+
+def _hermite(x: np.ndarray, t: np.ndarray, y: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cubic Hermite through (t, y, dy/dt = v), evaluated at x (held outside)."""
+    i = np.clip(np.searchsorted(t, x, side='right') - 1, 0, t.size - 2)
+    h = t[i + 1] - t[i]
+    s = np.clip((x - t[i]) / h, 0.0, 1.0)
+    s2, s3 = s * s, s * s * s
+    h00 = 2 * s3 - 3 * s2 + 1
+    h10 = s3 - 2 * s2 + s
+    h01 = -2 * s3 + 3 * s2
+    h11 = s3 - s2
+    return h00 * y[i] + h10 * h * v[i] + h01 * y[i + 1] + h11 * h * v[i + 1]

@@ -1,0 +1,310 @@
+"""A stand-in for ros2_control's joint_trajectory_controller (JTC) with an effort
+command interface, driving the simulated slider. Pure numpy / Python (no rclpy).
+
+What it mirrors of ros2_controllers' JTC (read from its source, jazzy branch,
+``joint_trajectory_controller.cpp`` ``update()`` and ``trajectory.cpp``):
+
+- Sampling: ``interpolation_method: splines`` picks per segment linear
+  (positions only), cubic (positions + velocities) or quintic (positions,
+  velocities, accelerations) interpolation; effort is interpolated linearly;
+  ``none`` forwards the segment's next point. Before the first point it
+  interpolates from the state at the first update ("point before the
+  trajectory"); past the last point it holds the last point, effort included.
+- Start time: ``header.stamp`` 0 means "at the first update after receipt";
+  otherwise the trajectory starts at that time (earlier updates interpolate
+  from the state before it). A new trajectory replaces the current one at the
+  next update.
+- Update at time t (trajectory time traj_t = t): desired = sample(traj_t),
+  next = sample(traj_t + period);
+  ``effort = ff_velocity_scale·next.velocity + next.effort + p·e + d·ė`` with
+  e = desired.position − y, ė = desired.velocity − v (``gains.<joint>.p/d``; the
+  integral gain is 0 here, so ``i``, ``i_clamp`` are not modelled).
+- Hold: before any trajectory, the position at start-up (velocity 0) is held.
+
+The plant is driven in real (wall-clock) time on a grid of samples n·dt: an
+update at sample n first integrates the plant from the previous update's sample
+to n with the effort held (zero-order hold, as a drive holds its last command),
+so a late update leaves the plant running on the old command, as on hardware.
+The effort [N] becomes the motor current i = F/km (the drive's torque constant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ['JTCGains', 'Point', 'SampledTrajectory', 'jtc_effort', 'JTCStandIn',
+           'INTERPOLATION_METHODS', 'TrialDisturbance']
+
+INTERPOLATION_METHODS = ('splines', 'none')
+
+
+@dataclass(frozen=True)
+class JTCGains:
+    """Per-joint gains as the JTC's ``gains.<joint>``: p [N/m], d [N·s/m],
+    ff_velocity_scale [N·s/m] (JTC default 0)."""
+
+    p: float
+    d: float
+    ff_velocity_scale: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ('p', 'd', 'ff_velocity_scale'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f'gains.{name} must be a finite number, got {value!r}')
+
+
+def jtc_effort(gains: JTCGains, e_position: float, e_velocity: float,
+               next_velocity: float, next_effort: float) -> float:
+    """The JTC's effort command [N]: ff_velocity_scale·ṙ_next + effort_next + p·e + d·ė."""
+    return (gains.ff_velocity_scale * next_velocity + next_effort
+            + gains.p * e_position + gains.d * e_velocity)
+
+
+@dataclass(frozen=True)
+class Point:
+    """A sampled state per joint: position, velocity, acceleration, effort (tuples)."""
+
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
+    accelerations: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+class SampledTrajectory:
+    """A JointTrajectory's points, sampled as the JTC samples them.
+
+    Args:
+        time_from_start_ns: per point [ns], strictly increasing (M).
+        positions: (M, J); velocities / accelerations / effort: (M, J) or None
+            when the points carry none.
+        start_ns: ``header.stamp`` [ns]; 0 = start at the first update.
+    """
+
+    def __init__(self, time_from_start_ns: Sequence[int], positions: np.ndarray,
+                 velocities: np.ndarray | None = None, accelerations: np.ndarray | None = None,
+                 effort: np.ndarray | None = None, start_ns: int = 0) -> None:
+        self.tfs_ns = np.asarray(time_from_start_ns, dtype=np.int64)
+        m = self.tfs_ns.size
+        if m == 0:
+            raise ValueError('a trajectory needs at least one point')
+        if np.any(np.diff(self.tfs_ns) <= 0):
+            i = int(np.flatnonzero(np.diff(self.tfs_ns) <= 0)[0]) + 1
+            raise ValueError(f'time_from_start is not increasing at point {i}')
+        self.pos = np.asarray(positions, dtype=float).reshape(m, -1)
+        j = self.pos.shape[1]
+
+        def opt(a: np.ndarray | None, name: str) -> np.ndarray | None:
+            if a is None:
+                return None
+            a = np.asarray(a, dtype=float)
+            if a.size == 0:
+                return None
+            if a.ndim == 1 and j == 1:
+                a = a.reshape(m, 1)
+            if a.shape != (m, j):
+                raise ValueError(f'{name} must be ({m}, {j}), got {a.shape}')
+            return a
+
+        self.vel = opt(velocities, 'velocities')
+        self.acc = opt(accelerations, 'accelerations')
+        self.eff = opt(effort, 'effort')
+        for name, a in (('positions', self.pos), ('velocities', self.vel),
+                        ('accelerations', self.acc), ('effort', self.eff)):
+            if a is not None and not np.all(np.isfinite(a)):
+                raise ValueError(f'{name} hold non-finite values')
+        self.start_ns = int(start_ns)
+        self.joints = j
+        self._pos_l = self.pos.tolist()
+        self._vel_l = None if self.vel is None else self.vel.tolist()
+        self._acc_l = None if self.acc is None else self.acc.tolist()
+        self._eff_l = None if self.eff is None else self.eff.tolist()
+        self._t_s = (self.tfs_ns * 1e-9).tolist()
+        self._idx = 0
+        self.before: Point | None = None   # state at the first update
+        self.before_s = 0.0                # its time from start (<= 0 when early)
+
+    @property
+    def duration_s(self) -> float:
+        """time_from_start of the last point [s]."""
+        return self._t_s[-1]
+
+    def point(self, i: int) -> Point:
+        zero = (0.0,) * self.joints
+        return Point(tuple(self._pos_l[i]),
+                     zero if self._vel_l is None else tuple(self._vel_l[i]),
+                     zero if self._acc_l is None else tuple(self._acc_l[i]),
+                     zero if self._eff_l is None else tuple(self._eff_l[i]))
+
+    def sample(self, t_s: float, method: str = 'splines', advance: bool = True) -> Point:
+        """The state at ``t_s`` [s] from the trajectory's start (see the module doc).
+        ``advance``: remember the segment (monotonic sampling, as the JTC's)."""
+        t = self._t_s
+        if t_s < t[0]:
+            if method == 'none' or self.before is None:
+                return self.before if self.before is not None else self.point(0)
+            return _interpolate(self.before_s, self.before, t[0], self.point(0), t_s,
+                                self._vel_l is not None, False, self._eff_l is not None)
+        last = len(t) - 1
+        i = self._idx
+        while i < last and t_s >= t[i + 1]:
+            i += 1
+        if advance:
+            self._idx = i
+        if i >= last:
+            return self.point(last)
+        if method == 'none':
+            return self.point(i + 1)
+        return _interpolate(t[i], self.point(i), t[i + 1], self.point(i + 1), t_s,
+                            self._vel_l is not None, self._acc_l is not None,
+                            self._eff_l is not None)
+
+
+def _interpolate(ta: float, a: Point, tb: float, b: Point, ts: float, has_vel: bool,
+                 has_acc: bool, has_eff: bool) -> Point:
+    """JTC's ``interpolate_between_points``: linear / cubic / quintic in position,
+    linear in effort."""
+    T = tb - ta
+    s = ts - ta
+    if s < 0.0:
+        s, has_vel, has_acc = 0.0, False, False
+    if s > T:
+        s, has_vel, has_acc = T, False, False
+    pos, vel, acc, eff = [], [], [], []
+    for k in range(len(a.positions)):
+        p0, p1 = a.positions[k], b.positions[k]
+        if has_eff:
+            e0, e1 = a.effort[k], b.effort[k]
+            eff.append(e0 + (e1 - e0) / T * s if T else e0)
+        else:
+            eff.append(0.0)
+        if not has_vel and not has_acc:
+            c1 = (p1 - p0) / T if T else 0.0
+            pos.append(p0 + c1 * s)
+            vel.append(c1)
+            acc.append(0.0)
+        elif has_vel and not has_acc:
+            v0, v1 = a.velocities[k], b.velocities[k]
+            c2 = (-3 * p0 + 3 * p1 - 2 * v0 * T - v1 * T) / T ** 2
+            c3 = (2 * p0 - 2 * p1 + v0 * T + v1 * T) / T ** 3
+            pos.append(p0 + v0 * s + c2 * s * s + c3 * s ** 3)
+            vel.append(v0 + 2 * c2 * s + 3 * c3 * s * s)
+            acc.append(2 * c2 + 6 * c3 * s)
+        else:
+            v0, v1 = a.velocities[k], b.velocities[k]
+            a0, a1 = a.accelerations[k], b.accelerations[k]
+            T2, T3, T4, T5 = T * T, T ** 3, T ** 4, T ** 5
+            c2 = 0.5 * a0
+            c3 = (-20 * p0 + 20 * p1 - 3 * a0 * T2 + a1 * T2 - 12 * v0 * T - 8 * v1 * T) / (2 * T3)
+            c4 = (30 * p0 - 30 * p1 + 3 * a0 * T2 - 2 * a1 * T2 + 16 * v0 * T + 14 * v1 * T) / (2 * T4)
+            c5 = (-12 * p0 + 12 * p1 - a0 * T2 + a1 * T2 - 6 * v0 * T - 6 * v1 * T) / (2 * T5)
+            s2, s3, s4, s5 = s * s, s ** 3, s ** 4, s ** 5
+            pos.append(p0 + v0 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5)
+            vel.append(v0 + 2 * c2 * s + 3 * c3 * s2 + 4 * c4 * s3 + 5 * c5 * s4)
+            acc.append(2 * c2 + 6 * c3 * s + 12 * c4 * s2 + 20 * c5 * s3)
+    return Point(tuple(pos), tuple(vel), tuple(acc), tuple(eff))
+
+
+class TrialDisturbance:
+    """The repeating step force of slider_sim (``force_n`` [N] from ``start_s`` [s]),
+    timed from the start of each trajectory (a process force that recurs with the
+    task) and applied until the trajectory's last point; plant time [s] in."""
+
+    def __init__(self, force_n: float, start_s: float) -> None:
+        self.force_n = float(force_n)
+        self.start_s = float(start_s)
+        self.window: tuple[float, float] | None = None  # plant time of [start, end]
+
+    def force_at(self, t: float) -> float:
+        w = self.window
+        if w is None or not (w[0] + self.start_s <= t < w[1]):
+            return 0.0
+        return self.force_n
+
+
+class JTCStandIn:
+    """Update loop of the stand-in (one call per controller update).
+
+    Args:
+        sim: a ``slider_sim.plant.SliderSimulation`` (one joint; never reset here:
+            the plant runs on between trajectories, as a machine does).
+        joint_names: the controlled joints (one).
+        gains: per joint.
+        motor_constant_n_per_a: km [N/A]: current i = effort / km.
+        interpolation_method: 'splines' or 'none'.
+        disturbance: a :class:`TrialDisturbance` the sim was built with, or None.
+    """
+
+    def __init__(self, sim, joint_names: Sequence[str], gains: Sequence[JTCGains],
+                 motor_constant_n_per_a: float, interpolation_method: str = 'splines',
+                 disturbance: TrialDisturbance | None = None) -> None:
+        if len(joint_names) != 1 or len(gains) != 1:
+            raise ValueError('the slider stand-in drives exactly one joint')
+        if interpolation_method not in INTERPOLATION_METHODS:
+            raise ValueError(f'interpolation_method must be one of {INTERPOLATION_METHODS}, '
+                             f'got {interpolation_method!r}')
+        self.sim = sim
+        self.names = tuple(joint_names)
+        self.gains = tuple(gains)
+        self.km = float(motor_constant_n_per_a)
+        self.method = interpolation_method
+        self.dt = float(sim.dt)
+        self.dt_ns = int(round(self.dt * 1e9))
+        self.disturbance = disturbance
+        self.effort = 0.0              # held command [N]
+        self.n = 0                     # sample of the last update
+        self.missed_samples = 0        # samples integrated without an update of their own
+        self.updates = 0
+        y, _ = sim.measurement()
+        self.hold = Point((y,), (0.0,), (0.0,), (0.0,))
+        self.active: SampledTrajectory | None = None
+        self._pending: SampledTrajectory | None = None
+        self.active_start_ns = 0
+
+    @property
+    def has_pending(self) -> bool:
+        """A trajectory waits for the next update."""
+        return self._pending is not None
+
+    def set_trajectory(self, traj: SampledTrajectory) -> None:
+        """Replace the trajectory at the next update (the JTC's realtime buffer)."""
+        self._pending = traj
+
+    def update(self, n: int, time_ns: int) -> tuple[float, float, float]:
+        """Controller update at driver sample ``n`` (>= the last one), clock time
+        ``time_ns`` [ns] of that sample. Returns (position, velocity, effort) of the
+        joint: the state read at sample n and the effort [N] commanded from it."""
+        if n < self.n:
+            raise ValueError(f'update for sample {n} after sample {self.n}')
+        step = self.sim.step
+        current = self.effort / self.km
+        for _ in range(n - self.n):
+            step(current)
+        if n - self.n > 1:
+            self.missed_samples += n - self.n - 1
+        self.n = n
+        self.updates += 1
+        y, v = self.sim.measurement()
+        if self._pending is not None:
+            traj, self._pending = self._pending, None
+            traj.before = Point((y,), (v,), (0.0,), (self.effort,))
+            start = traj.start_ns if traj.start_ns else time_ns
+            traj.before_s = (time_ns - start) * 1e-9
+            self.active, self.active_start_ns = traj, start
+            if self.disturbance is not None:
+                t0 = n * self.dt + (start - time_ns) * 1e-9
+                self.disturbance.window = (t0, t0 + traj.duration_s)
+        g = self.gains[0]
+        if self.active is None:
+            desired = nxt = self.hold
+        else:
+            t_s = (time_ns - self.active_start_ns) * 1e-9
+            desired = self.active.sample(t_s, self.method)
+            nxt = self.active.sample(t_s + self.dt, self.method, advance=False)
+        self.effort = jtc_effort(g, desired.positions[0] - y, desired.velocities[0] - v,
+                                 nxt.velocities[0], nxt.effort[0])
+        return y, v, self.effort

@@ -1,0 +1,106 @@
+"""JTC mode on live topics: trajectory_server, jtc_sim (the JTC stand-in, wall
+clock) and jtc_learner in the test's own ROS domain; the learner learns from
+/joint_states alone. Short trials (2 s reference), 3 ILC iterations; every wait
+is on an event with a deadline, never a fixed sleep.
+"""
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from ilc_controller.trial_store import TrialStore  # noqa: E402
+from ilc_motion.launcher import wait_until  # noqa: E402
+from ilc_motion_common import jtc_topics, qos, topics  # noqa: E402
+
+from test_nodes import STARTUP_S, TRAJ, spec  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
+
+JTC_SIM = ('slider_sim', 'jtc_sim')
+JTC_LEARNER = ('ilc_controller', 'jtc_learner')
+STATUS = 'ilc/jtc_learner_status'
+READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Statuses:
+    def __init__(self, node) -> None:
+        self.lock = threading.Lock()
+        self.msgs: list[str] = []
+        node.create_subscription(String, STATUS, self._on, READER)
+
+    def _on(self, msg: String) -> None:
+        with self.lock:
+            self.msgs.append(msg.data)
+
+    def fields(self) -> dict[str, str]:
+        with self.lock:
+            last = self.msgs[-1] if self.msgs else ''
+        return dict(part.split('=', 1) for part in last.split(';') if '=' in part)
+
+
+def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Path) -> None:
+    statuses = Statuses(ros_node)
+    store_dir = tmp_path / 'store'
+    launch_node(spec(TRAJ, duration_s=2.0))
+    sim = launch_node(spec(JTC_SIM, disturbance_start_s=1.0))
+    learner = launch_node(spec(JTC_LEARNER, iterations=3, storage_dir=str(store_dir),
+                               settle_s=0.5))
+    deadline = STARTUP_S + 4 * 6.0 + 60.0   # 4 trials of ~3.2 s, generous on a loaded machine
+    wait_until(lambda: statuses.fields().get('state') in ('done', 'failed'), deadline,
+               poll_s=0.05, what='jtc_learner state done')
+    assert statuses.fields()['state'] == 'done', statuses.msgs[-3:]
+    assert sim.is_running() and learner.is_running()
+    store = TrialStore(store_dir)
+    assert store.indices() == [0, 1, 2, 3]
+    peaks = [float(np.max(np.abs(store.load(k)['e']))) for k in range(4)]
+    # PD alone on the 2 s reference with the 2 N step at 1 s: a few mm.
+    assert 1e-3 < peaks[0] < 1e-2, peaks
+    assert peaks[1] < 0.5 * peaks[0] and peaks[3] < peaks[1] and peaks[3] < 0.2 * peaks[0], peaks
+    # The stored feed-forward is what the next trial carried (N, one value per sample).
+    assert store.load(0)['u_ff'].tolist() == [0.0] * 2000
+    np.testing.assert_array_equal(store.load(1)['u_ff'], store.load(0)['next_delta_u'])
+
+
+def test_jtc_learner_refuses_joint_states_with_other_names(launch_node, ros_node,
+                                                           tmp_path: Path) -> None:
+    """A driver publishing another joint's states: the trial is refused with the
+    names in the reason, nothing is stored, the learner stays alive and sends the
+    trial again."""
+    statuses = Statuses(ros_node)
+    store_dir = tmp_path / 'store'
+    trajectories: list[JointTrajectory] = []
+    js_pub = ros_node.create_publisher(JointState, jtc_topics.JOINT_STATES, qos.STREAM)
+    ros_node.create_subscription(JointTrajectory,
+                                 jtc_topics.trajectory_topic(), trajectories.append, 10)
+    launch_node(spec(TRAJ, duration_s=0.5))
+    learner = launch_node(spec(JTC_LEARNER, iterations=1, storage_dir=str(store_dir),
+                               start_delay_s=0.3, settle_s=0.1, wait_s=0.5, max_refusals=3))
+    wait_until(lambda: js_pub.get_subscription_count() >= 1 and trajectories,
+               STARTUP_S + 10.0, what='the learner subscribed and trial 0 sent')
+    traj = trajectories[0]
+    start = traj.header.stamp.sec * 1_000_000_000 + traj.header.stamp.nanosec
+    for n in range(-5, 560):   # every sample of the window, wrongly named
+        t = start + n * 1_000_000
+        msg = JointState(name=['elbow'], position=[0.0], velocity=[0.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+        js_pub.publish(msg)
+    wait_until(lambda: 'elbow' in statuses.fields().get('reason', ''), 30.0,
+               poll_s=0.05, what='trial 0 refused for its joint names')
+    assert statuses.fields()['event'] == 'refused_trial_0'
+    reason = statuses.fields()['reason']
+    assert "['elbow']" in reason and "['slider']" in reason, reason
+    wait_until(lambda: len(trajectories) >= 2, 10.0, what='trial 0 sent again')
+    assert learner.is_running()
+    assert TrialStore(store_dir).indices() == []

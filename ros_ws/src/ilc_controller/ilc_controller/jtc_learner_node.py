@@ -72,7 +72,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               '[N/m] (to rebuild its PD output)', 0.0, 1e9),
     ParamSpec('jtc_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, "the JTC's gains.<joint>.d "
               '[N·s/m]', 0.0, 1e9),
-    ParamSpec('start_delay_s', 0.5, 'a trial starts this long after it is sent [s]',
+    ParamSpec('start_delay_s', 1.0, 'a trial starts this long after it is sent [s]',
               0.01, 60.0),
     ParamSpec('release_s', 0.2, 'the release point (effort ramps to 0) comes this long '
               'after the reference\'s last point [s] (0 = none)', 0.0, 60.0),
@@ -184,10 +184,7 @@ class JTCLearnerNode(Node):
         ref, dt = self._ref, self._ref.dt
         cmd = trial_command(self._names, dt, ref.position, ref.velocity, ref.acceleration,
                             self._delta_u, release_s=self._p['release_s'])
-        now = self.get_clock().now().nanoseconds
-        start = max(now + int(self._p['start_delay_s'] * 1e9), self._next_start_ns)
         msg = JointTrajectory(joint_names=list(self._names))
-        msg.header.stamp = Time(sec=start // 1_000_000_000, nanosec=start % 1_000_000_000)
         points = []
         tfs_ns = np.round(cmd.time_s * 1e9).astype(np.int64).tolist()
         for i, (ns, q, v, a, e) in enumerate(zip(tfs_ns, cmd.positions.tolist(),
@@ -198,6 +195,10 @@ class JTCLearnerNode(Node):
                 positions=q, velocities=v, accelerations=a, effort=e,
                 time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
         msg.points = points
+        # Stamped once built (building 10^4 points takes a while in Python).
+        now = self.get_clock().now().nanoseconds
+        start = max(now + int(self._p['start_delay_s'] * 1e9), self._next_start_ns)
+        msg.header.stamp = Time(sec=start // 1_000_000_000, nanosec=start % 1_000_000_000)
         dt_ns = ref.dt_ns
         self._start_ns = start
         self._record_from_ns = start - 10 * dt_ns

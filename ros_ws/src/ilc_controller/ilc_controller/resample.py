@@ -139,7 +139,7 @@ def _as_2d(name: str, values: np.ndarray, rows: int, cols: int) -> np.ndarray:
     bad = np.argwhere(~np.isfinite(a))
     if bad.size:
         i, j = (int(x) for x in bad[0])
-        raise ResampleError(f'{name} of sample {i}, joint {j} is {a[i, j]!r} (not finite)')
+        raise ResampleError(f'{name} of sample {i}, joint {j} is {float(a[i, j])!r} (not finite)')
     return a
 
 

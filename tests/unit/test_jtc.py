@@ -1,0 +1,159 @@
+"""The JTC stand-in (slider_sim.jtc) against hand computations, and the JTC trial
+encoding of the learner (ilc_controller.jtc_trial)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ilc_controller.ilc import ILCSettings
+from ilc_controller.jtc_trial import (EFFORT_LOOKAHEAD_SAMPLES, JTCLearning, delta_u_from_effort,
+                                      effort_gain, trial_command)
+from slider_sim.jtc import JTCGains, JTCStandIn, SampledTrajectory, TrialDisturbance, jtc_effort
+from slider_sim.plant import LinearFrictionPlant, SliderSimulation
+
+KM = 5.7
+MS = 1_000_000
+
+
+def test_effort_law_by_hand() -> None:
+    g = JTCGains(p=1000.0, d=20.0, ff_velocity_scale=0.5)
+    # 0.5·0.3 + 2.0 + 1000·0.002 + 20·(−0.1) = 0.15 + 2 + 2 − 2
+    assert jtc_effort(g, 0.002, -0.1, 0.3, 2.0) == pytest.approx(2.15, abs=1e-12)
+
+
+def test_quintic_sampling_reproduces_a_quintic_and_effort_is_linear() -> None:
+    def poly(t):
+        return t ** 5 - t ** 3, 5 * t ** 4 - 3 * t ** 2, 20 * t ** 3 - 6 * t
+    t = np.array([0.0, 0.1, 0.2])
+    y, v, a = poly(t)
+    traj = SampledTrajectory((t * 1e9).astype(np.int64), y, v, a, effort=[1.0, 3.0, -1.0])
+    for ts, eff in ((0.05, 2.0), (0.13, 3.0 - 4.0 * 0.3)):
+        p = traj.sample(ts)
+        yy, vv, aa = poly(ts)
+        assert p.positions[0] == pytest.approx(yy, abs=1e-13)
+        assert p.velocities[0] == pytest.approx(vv, abs=1e-12)
+        assert p.accelerations[0] == pytest.approx(aa, abs=1e-10)
+        assert p.effort[0] == pytest.approx(eff, abs=1e-12)
+    last = traj.sample(5.0)    # past the end: the last point, effort included
+    assert last.positions[0] == y[-1] and last.effort[0] == -1.0
+    # 'none' forwards the segment's next point (a fresh trajectory: sampling is
+    # monotonic, as the JTC's)
+    fresh = SampledTrajectory((t * 1e9).astype(np.int64), y, v, a)
+    assert fresh.sample(0.01, 'none').positions[0] == y[1]
+
+
+def _sim() -> SliderSimulation:
+    return SliderSimulation(LinearFrictionPlant.rigid(), 0.001, 10)
+
+
+def test_stand_in_update_by_hand() -> None:
+    g = JTCGains(p=1000.0, d=20.0, ff_velocity_scale=0.5)
+    jtc = JTCStandIn(_sim(), ['slider'], [g], KM)
+    traj = SampledTrajectory([0, MS, 2 * MS], [0.0, 0.001, 0.003], [0.0, 1.0, 0.0],
+                             effort=[0.0, 4.0, 8.0])
+    jtc.set_trajectory(traj)          # header.stamp 0: starts at the next update
+    y0, v0, f0 = jtc.update(0, 5 * MS)
+    # desired = point 0 (0, 0); next = point 1 (velocity 1, effort 4)
+    assert (y0, v0) == (0.0, 0.0)
+    assert f0 == pytest.approx(0.5 * 1.0 + 4.0, abs=1e-12)
+    ref = _sim()
+    ref.step(f0 / KM)                 # effort [N] -> current [A] = F / km
+    y1, v1, f1 = jtc.update(1, 6 * MS)
+    assert (y1, v1) == ref.measurement()
+    # desired = point 1; next = point 2 (velocity 0, effort 8)
+    assert f1 == pytest.approx(0.0 + 8.0 + 1000.0 * (0.001 - y1) + 20.0 * (1.0 - v1), abs=1e-9)
+    # a late update: the plant ran 3 samples on the held effort f1
+    for _ in range(3):
+        ref.step(f1 / KM)
+    y4, v4, _ = jtc.update(4, 9 * MS)
+    assert (y4, v4) == ref.measurement()
+    assert jtc.missed_samples == 2 and jtc.updates == 3
+
+
+def test_stand_in_holds_the_start_position_without_a_trajectory() -> None:
+    jtc = JTCStandIn(_sim(), ['slider'], [JTCGains(1000.0, 20.0)], KM)
+    assert jtc.update(0, 0) == (0.0, 0.0, 0.0)
+
+
+def test_future_start_and_trajectory_timed_disturbance() -> None:
+    dist = TrialDisturbance(2.0, 0.001)
+    sim = SliderSimulation(LinearFrictionPlant.rigid(), 0.001, 10, dist)
+    jtc = JTCStandIn(sim, ['slider'], [JTCGains(0.0, 0.0)], KM, disturbance=dist)
+    jtc.set_trajectory(SampledTrajectory([0, 10 * MS], [0.0, 0.0], start_ns=103 * MS))
+    jtc.update(0, 100 * MS)           # start 3 samples ahead
+    assert dist.window == pytest.approx((0.003, 0.013))
+    assert dist.force_at(0.0039) == 0.0 and dist.force_at(0.0041) == 2.0
+    assert dist.force_at(0.0131) == 0.0
+
+
+def test_trial_command_shifts_the_effort_by_the_lookahead_and_adds_the_release_point() -> None:
+    du = np.array([1.0, 2.0, 3.0, 4.0])
+    r = np.array([0.0, 0.1, 0.2, 0.2])
+    cmd = trial_command(['slider'], 0.001, r, np.ones(4), np.zeros(4), du, release_s=0.2)
+    assert EFFORT_LOOKAHEAD_SAMPLES == 1
+    assert cmd.effort[:, 0].tolist() == [1.0, 1.0, 2.0, 3.0, 0.0]
+    assert cmd.time_s.tolist() == pytest.approx([0.0, 0.001, 0.002, 0.003, 0.203])
+    assert cmd.positions[-1, 0] == 0.2 and cmd.velocities[-1, 0] == 0.0
+    np.testing.assert_array_equal(delta_u_from_effort(cmd.effort[:4, 0]), [1.0, 2.0, 3.0, 3.0])
+
+
+def test_stand_in_applies_delta_u_n_during_sample_n() -> None:
+    """Through the stand-in (zero gains) the learner's Δu[n] acts over sample n."""
+    n = 6
+    du = np.array([0.0, 3.0, -1.0, 2.0, 0.5, 0.0])
+    cmd = trial_command(['slider'], 0.001, np.zeros(n), np.zeros(n), np.zeros(n), du)
+    jtc = JTCStandIn(_sim(), ['slider'], [JTCGains(0.0, 0.0)], KM)
+    jtc.set_trajectory(SampledTrajectory(np.arange(n) * MS, cmd.positions, cmd.velocities,
+                                         cmd.accelerations, cmd.effort))
+    applied = [jtc.update(k, k * MS)[2] for k in range(n - 1)]
+    assert applied == du[:n - 1].tolist()
+
+
+def test_learning_rebuilds_the_pd_output_from_the_error() -> None:
+    learn = JTCLearning(ILCSettings(1.0, 0.0, 0, 'feedback'), 0.001, pd_p=100.0, pd_d=2.0)
+    sig = {'r': np.zeros(3), 'y': np.array([0.0, -0.01, 0.0]), 'e': np.array([0.0, 0.01, 0.0]),
+           'e_dot': np.array([0.0, 0.5, 0.0])}
+    nxt, m = learn.update(np.zeros(3), sig)
+    np.testing.assert_allclose(nxt, [0.0, 100 * 0.01 + 2 * 0.5, 0.0])
+    assert m.max_abs_error_m == 0.01
+    with pytest.raises(ValueError, match="needs the JTC's gains"):
+        JTCLearning(ILCSettings(learning_signal='feedback'), 0.001)
+
+
+def test_default_jtc_gains_are_the_lockstep_gains_times_km() -> None:
+    pytest.importorskip('rclpy')
+    from ilc_controller.pd_controller_node import PARAMETERS as PD
+    from ilc_motion_common import jtc_topics
+    from slider_sim.slider_sim_node import PARAMETERS as SIM
+    d = {s.name: s.default for s in PD + SIM}
+    km = d['motor_constant_n_per_a']
+    assert jtc_topics.DEFAULT_GAIN_P_N_PER_M == pytest.approx(effort_gain(d['kp_a_per_m'], km),
+                                                              rel=1e-12)
+    assert jtc_topics.DEFAULT_GAIN_D_NS_PER_M == pytest.approx(effort_gain(d['kd_as_per_m'], km),
+                                                               rel=1e-12)
+
+
+@pytest.mark.parametrize('package, module, node', [
+    ('slider_sim', 'slider_sim.jtc_sim_node', 'jtc_sim'),
+    ('ilc_controller', 'ilc_controller.jtc_learner_node', 'jtc_learner')])
+def test_yaml_equals_declared_defaults(package: str, module: str, node: str) -> None:
+    pytest.importorskip('rclpy')
+    import importlib
+    from pathlib import Path
+
+    import yaml
+    from ilc_motion_common.params import check_spec_against_yaml
+    spec = importlib.import_module(module).PARAMETERS
+    src = Path(__file__).resolve().parents[2] / 'ros_ws' / 'src'
+    doc = yaml.safe_load((src / package / 'config' / f'{node}.yaml').read_text())
+    assert check_spec_against_yaml(spec, doc['/**']['ros__parameters']) == []
+    assert len({s.name for s in spec}) == len(spec)
+
+
+def test_jtc_sim_takes_slider_sims_physics_specs() -> None:
+    pytest.importorskip('rclpy')
+    from slider_sim import jtc_sim_node, slider_sim_node
+    ours = {s.name: s for s in jtc_sim_node.PARAMETERS}
+    for s in slider_sim_node.PARAMETERS:
+        if s.name in jtc_sim_node.PHYSICS_NAMES:
+            assert ours[s.name] is s

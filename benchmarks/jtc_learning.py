@@ -26,6 +26,8 @@ def main() -> int:
     ap.add_argument('--iterations', type=int, default=8)
     ap.add_argument('--dt', type=float, default=0.001, help='sample time [s]')
     ap.add_argument('--duration', type=float, default=10.0, help='reference duration [s]')
+    ap.add_argument('--thread-priority', type=int, default=0,
+                    help="jtc_sim's thread_priority (SCHED_FIFO, as controller_manager's)")
     ap.add_argument('--max-gap', type=float, default=0.02, help="jtc_learner's max_gap_s [s]")
     args = ap.parse_args()
     from ilc_controller.trial_store import TrialStore
@@ -37,7 +39,8 @@ def main() -> int:
                  for pkg, exe, params in (
                      ('trajectory_server', 'trajectory_server',
                       {'dt_s': args.dt, 'duration_s': args.duration}),
-                     ('slider_sim', 'jtc_sim', {'dt_s': args.dt}),
+                     ('slider_sim', 'jtc_sim', {'dt_s': args.dt,
+                                                'thread_priority': args.thread_priority}),
                      ('ilc_controller', 'jtc_learner',
                       {'iterations': args.iterations, 'storage_dir': str(store_dir),
                        'max_gap_s': args.max_gap, 'wait_s': 5.0}))]
@@ -61,8 +64,9 @@ def main() -> int:
     for line in procs[2].log_text().splitlines():
         if 'joint_states:' in line or 'refused' in line:
             print(line.split('[jtc_learner]: ')[-1])
-    for line in procs[1].log_text().splitlines()[-3:]:
-        print(line)
+    for line in procs[1].log_text().splitlines():
+        if 'trajectory done' in line:
+            print(line.split('[jtc_sim]: ')[-1])
     return 0
 
 

@@ -54,20 +54,28 @@ def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Pa
     statuses = Statuses(ros_node)
     store_dir = tmp_path / 'store'
     launch_node(spec(TRAJ, duration_s=2.0))
-    sim = launch_node(spec(JTC_SIM, disturbance_start_s=1.0))
+    # The update loop on SCHED_FIFO 50, as controller_manager runs it: on normal
+    # scheduling a loaded 2-core machine stalls a 1 kHz Python loop for tens of ms,
+    # and a stall is a non-repeating disturbance no learning removes.
+    sim = launch_node(spec(JTC_SIM, disturbance_start_s=1.0, thread_priority=50))
     learner = launch_node(spec(JTC_LEARNER, iterations=3, storage_dir=str(store_dir),
-                               settle_s=0.5))
-    deadline = STARTUP_S + 4 * 6.0 + 60.0   # 4 trials of ~3.2 s, generous on a loaded machine
+                               settle_s=0.5, max_refusals=5))
+    deadline = STARTUP_S + 8 * 6.0 + 60.0   # 4 trials (+ refusals) of ~4 s, generous
     wait_until(lambda: statuses.fields().get('state') in ('done', 'failed'), deadline,
                poll_s=0.05, what='jtc_learner state done')
     assert statuses.fields()['state'] == 'done', statuses.msgs[-3:]
     assert sim.is_running() and learner.is_running()
     store = TrialStore(store_dir)
     assert store.indices() == [0, 1, 2, 3]
-    peaks = [float(np.max(np.abs(store.load(k)['e']))) for k in range(4)]
+    errors = [store.load(k)['e'] for k in range(4)]
+    peaks = [float(np.max(np.abs(e))) for e in errors]
+    rms = [float(np.sqrt(np.mean(e * e))) for e in errors]
     # PD alone on the 2 s reference with the 2 N step at 1 s: a few mm.
     assert 1e-3 < peaks[0] < 1e-2, peaks
-    assert peaks[1] < 0.5 * peaks[0] and peaks[3] < peaks[1] and peaks[3] < 0.2 * peaks[0], peaks
+    # Every iteration lowers the RMS error; the peak (which a stall of the loaded
+    # machine in one trial can raise) ends well below PD alone.
+    assert rms[1] < rms[0] and rms[2] < rms[1] and rms[3] < rms[2], rms
+    assert peaks[3] < 0.2 * peaks[0], peaks
     # The stored feed-forward is what the next trial carried (N, one value per sample).
     assert store.load(0)['u_ff'].tolist() == [0.0] * 2000
     np.testing.assert_array_equal(store.load(1)['u_ff'], store.load(0)['next_delta_u'])

@@ -15,7 +15,7 @@
     release_s: 0.2    # the release point (effort ramps to 0) comes this long after the reference's last point [s] (0 = none)
     settle_s: 1.0    # the next trial starts at least this long after the release point [s]
     margin_s: 0.05    # record /joint_states this long past the reference's end [s]
-    wait_s: 2.0    # wait this long past the recording window for late samples, then learn from what arrived [s]
+    wait_s: 10.0    # learn from what arrived this long past the recording window at the latest (normally a joint_states stamped past it ends the recording) [s]
     max_gap_s: 0.02    # longest allowed gap in the samples and missing head or tail [s]
     resample_method: linear    # position interpolation onto the reference grid: 'linear' or 'hermite'
     max_refusals: 3    # trials refused in a row before giving up

@@ -19,7 +19,10 @@ Topics (relative names):
   ``state=waiting|running|done|failed;trial=<k>;iterations=<n>;last_max_abs_e_m=..;
   event=<what happened last>``; the per-trial figures go to the log.
 
-Per trial: record /joint_states stamped in [start − 10·dt, start + T + margin_s],
+The joint_states reader queue holds 20 s at 1 kHz, so a starved learner falls
+behind without losing samples, and the callback is cheap: the subscription is raw,
+the stamp is read from the CDR bytes and only messages inside the trial's window
+are kept (as bytes); they are deserialized once the window is complete. Per trial: record /joint_states stamped in [start − 10·dt, start + T + margin_s],
 resample onto start + n·dt, learn Δu_{k+1} (PD-type law), store trial k, send
 trial k+1 once the machine had ``settle_s`` after the release point. Trial 0 has
 Δu = 0 (PD alone); ``iterations`` ILC trials follow it. Bad samples (joint names
@@ -29,9 +32,11 @@ again (at most ``max_refusals`` times in a row, then state=failed; node alive).
 """
 from __future__ import annotations
 
+import struct
 import sys
 
 import numpy as np
+from rclpy.serialization import deserialize_message
 from builtin_interfaces.msg import Duration, Time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -48,6 +53,10 @@ from ilc_motion_common import jtc_topics, qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+
+#: builtin_interfaces/Time (sec int32, nanosec uint32) right after the 4-byte CDR
+#: encapsulation header: the first field of a JointState.
+_STAMP = struct.Struct('<iI')
 
 #: Status topic of jtc_learner.
 JTC_LEARNER_STATUS = 'ilc/jtc_learner_status'
@@ -80,8 +89,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'release point [s]', 0.0, 600.0),
     ParamSpec('margin_s', 0.05, 'record /joint_states this long past the reference\'s '
               'end [s]', 0.0, 60.0),
-    ParamSpec('wait_s', 2.0, 'wait this long past the recording window for late samples, '
-              'then learn from what arrived [s]', 0.0, 600.0),
+    ParamSpec('wait_s', 10.0, 'learn from what arrived this long past the recording '
+              'window at the latest (normally a joint_states stamped past it ends the '
+              'recording) [s]', 0.0, 600.0),
     ParamSpec('max_gap_s', 0.02, 'longest allowed gap in the samples and missing head '
               'or tail [s]', 1e-6, 60.0),
     ParamSpec('resample_method', 'linear', 'position interpolation onto the reference '
@@ -119,8 +129,9 @@ class JTCLearnerNode(Node):
         self._record_to_ns = 0
         self._next_start_ns = 0     # earliest start of the next trial
         self._recording = False
-        self._samples: list[tuple[int, list[float], list[float]]] = []
-        self._bad_names: list[str] | None = None
+        self._send_pending = False  # a trial waits for a subscriber of the trajectory topic
+        self._latest_ns = 0         # latest joint_states stamp seen [ns]
+        self._samples: list[tuple[int, bytes]] = []
         self._traj_pub = self.create_publisher(
             JointTrajectory, jtc_topics.trajectory_topic(p['controller_name']),
             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -130,9 +141,10 @@ class JTCLearnerNode(Node):
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                  qos.LATCHED)
         self.create_subscription(JointState, jtc_topics.JOINT_STATES, self._on_joint_state,
-                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                                             reliability=ReliabilityPolicy.RELIABLE,
-                                            durability=DurabilityPolicy.VOLATILE))
+                                            durability=DurabilityPolicy.VOLATILE),
+                                 raw=True)
         self._timer = self.create_timer(0.02, self._on_timer)
         self._publish_status()
         self.get_logger().info(
@@ -166,21 +178,46 @@ class JTCLearnerNode(Node):
         self._next_start_ns = self.get_clock().now().nanoseconds
         self._send_trial()
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, data: bytes) -> None:
         if not self._recording:
             return
-        t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if not self._record_from_ns <= t <= self._record_to_ns:
+        if len(data) < 12:
             return
-        names = tuple(msg.name)
-        if names != self._names:
-            if self._bad_names is None:
-                self._bad_names = list(names)
-            return
-        self._samples.append((t, list(msg.position), list(msg.velocity)))
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        t = sec * 1_000_000_000 + nsec
+        self._latest_ns = max(self._latest_ns, t)
+        if self._record_from_ns <= t <= self._record_to_ns:
+            self._samples.append((t, bytes(data)))
+
+    def _decode_samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stamps [ns], positions and velocities (M, J) of the recorded messages, in
+        arrival order (ResampleError for other joint names or missing values)."""
+        stamps, pos, vel = [], [], []
+        for t, data in self._samples:
+            msg = deserialize_message(data, JointState)
+            if tuple(msg.name) != self._names:
+                raise ResampleError(f'joint_states names {list(msg.name)} do not match the '
+                                    f'reference {list(self._names)}')
+            if len(msg.position) != len(self._names) or len(msg.velocity) != len(self._names):
+                raise ResampleError(f'a joint_states message has {len(msg.position)} positions '
+                                    f'and {len(msg.velocity)} velocities for '
+                                    f'{len(self._names)} joints')
+            stamps.append(t)
+            pos.append(list(msg.position))
+            vel.append(list(msg.velocity))
+        return np.array(stamps, dtype=np.int64), np.array(pos), np.array(vel)
 
     # ------------------------------------------------------------ trials
     def _send_trial(self) -> None:
+        if self._traj_pub.get_subscription_count() == 0:
+            # Nobody (no JTC) listens yet: a volatile message would be lost.
+            if not self._send_pending:
+                self.get_logger().warn(f'trial {self._k}: waiting for a subscriber on '
+                                       f'{self._traj_pub.topic_name} (is the controller '
+                                       'active?)')
+            self._send_pending = True
+            return
+        self._send_pending = False
         ref, dt = self._ref, self._ref.dt
         cmd = trial_command(self._names, dt, ref.position, ref.velocity, ref.acceleration,
                             self._delta_u, release_s=self._p['release_s'])
@@ -205,7 +242,7 @@ class JTCLearnerNode(Node):
         self._record_to_ns = start + (ref.n - 1) * dt_ns + int(self._p['margin_s'] * 1e9)
         self._next_start_ns = start + tfs_ns[-1] + int(self._p['settle_s'] * 1e9)
         self._samples = []
-        self._bad_names = None
+        self._latest_ns = 0
         self._recording = True
         self._traj_pub.publish(msg)
         self._event = f'sent_trial_{self._k}'
@@ -214,12 +251,14 @@ class JTCLearnerNode(Node):
                                f'max |effort| {float(np.max(np.abs(self._delta_u))):.3f} N')
 
     def _on_timer(self) -> None:
+        if self._state == 'running' and self._send_pending:
+            self._send_trial()
         if self._state != 'running' or not self._recording:
             return
         now = self.get_clock().now().nanoseconds
-        last = self._samples[-1][0] if self._samples else 0
-        if last + self._ref.dt_ns <= self._record_to_ns and (
-                now < self._record_to_ns + int(self._p['wait_s'] * 1e9)):
+        complete = self._latest_ns >= self._record_to_ns
+        late = now > self._record_to_ns + int(self._p['wait_s'] * 1e9)
+        if not (complete or late):
             return
         self._recording = False
         self._finish_trial()
@@ -227,15 +266,10 @@ class JTCLearnerNode(Node):
     def _finish_trial(self) -> None:
         k, ref = self._k, self._ref
         try:
-            if self._bad_names is not None:
-                raise ResampleError(f'joint_states names {self._bad_names} do not match the '
-                                    f'reference {list(self._names)}')
             if len(self._samples) < 2:
                 raise ResampleError(f'{len(self._samples)} joint_states samples in the '
                                     'trial window (is the controller running?)')
-            stamps = np.array([s[0] for s in self._samples], dtype=np.int64)
-            pos = np.array([s[1] for s in self._samples], dtype=float)
-            vel = np.array([s[2] for s in self._samples], dtype=float)
+            stamps, pos, vel = self._decode_samples()
             # Relative to the start (ns -> s keeps the sub-microsecond digits).
             grid = np.arange(ref.n) * ref.dt
             res = resample_joint_states((stamps - self._start_ns) * 1e-9, self._names, pos,
@@ -295,7 +329,8 @@ class JTCLearnerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run jtc_learner; exit code 1 on a bad configuration."""
-    return run_node(JTCLearnerNode, 'jtc_learner', args)
+    # The events executor: ~1.5x cheaper per callback, joint_states come at 1 kHz.
+    return run_node(JTCLearnerNode, 'jtc_learner', args, lockstep=True)
 
 
 if __name__ == '__main__':

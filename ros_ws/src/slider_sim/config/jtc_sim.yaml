@@ -29,3 +29,4 @@
     ff_velocity_scale: 0.0    # JTC gains.<joint>.ff_velocity_scale [N·s/m]
     interpolation_method: splines    # JTC interpolation_method
     allow_nonzero_velocity_at_trajectory_end: false    # JTC parameter of that name
+    thread_priority: 0    # SCHED_FIFO priority of the update thread, as controller_manager's thread_priority (0 = normal scheduling; needs CAP_SYS_NICE, else a warning and normal scheduling)

@@ -22,6 +22,7 @@ it missed with the held effort (see :mod:`slider_sim.jtc`).
 """
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -69,6 +70,9 @@ PARAMETERS: tuple[ParamSpec, ...] = physics_specs() + (
     ParamSpec('interpolation_method', 'splines', "JTC interpolation_method",
               choices=INTERPOLATION_METHODS),
     ParamSpec('allow_nonzero_velocity_at_trajectory_end', False, 'JTC parameter of that name'),
+    ParamSpec('thread_priority', 0, 'SCHED_FIFO priority of the update thread, as '
+              "controller_manager's thread_priority (0 = normal scheduling; needs "
+              'CAP_SYS_NICE, else a warning and normal scheduling)', 0, 99),
 )
 
 _NS = 1_000_000_000
@@ -94,6 +98,7 @@ class JTCSimNode(Node):
         self._jtc = JTCStandIn(sim, [p['joint']], [gains], p['motor_constant_n_per_a'],
                                p['interpolation_method'], dist)
         self._joint = p['joint']
+        self._priority = p['thread_priority']
         self._allow_nonzero_end = p['allow_nonzero_velocity_at_trajectory_end']
         self._dt_ns = int(round(p['dt_s'] * 1e9))
         self._lock = threading.Lock()
@@ -104,7 +109,13 @@ class JTCSimNode(Node):
         self._updates_at_start = 0
         self._state = JointState()
         self._state.name = [self._joint]
-        self._js_pub = self.create_publisher(JointState, jtc_topics.JOINT_STATES, qos.STREAM)
+        # Reliable, KEEP_LAST 20000 (20 s at 1 kHz): a reader that falls behind loses
+        # nothing the writer could still resend.
+        self._js_pub = self.create_publisher(
+            JointState, jtc_topics.JOINT_STATES,
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE))
         self._status_pub = self.create_publisher(String, '~/status', qos.LATCHED)
         topic = jtc_topics.trajectory_topic(p['controller_name'])
         self.create_subscription(JointTrajectory, topic, self._on_trajectory,
@@ -170,7 +181,19 @@ class JTCSimNode(Node):
         return SampledTrajectory(tfs, pos, vel, acc, eff, start_ns=start)
 
     # ---------------------------------------------------------- update loop
+    def _set_priority(self) -> None:
+        if not self._priority:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+        except (OSError, AttributeError) as exc:
+            self.get_logger().warn(f'update thread stays on normal scheduling: SCHED_FIFO '
+                                   f'{self._priority} refused ({exc})')
+        else:
+            self.get_logger().info(f'update thread on SCHED_FIFO priority {self._priority}')
+
     def _loop(self) -> None:
+        self._set_priority()
         dt = self._dt_ns
         jtc = self._jtc
         t0_mono = time.monotonic_ns()
@@ -226,6 +249,7 @@ class JTCSimNode(Node):
                   f'late_max_us={late.max():.0f}']
         self._active_end_ns = None
         self._status_pub.publish(String(data=';'.join(fields)))
+        self.get_logger().info('trajectory done: ' + ';'.join(fields))
 
     def destroy_node(self) -> None:
         self._stop.set()

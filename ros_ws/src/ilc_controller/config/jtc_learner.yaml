@@ -11,7 +11,7 @@
     q_order: 2    # Butterworth order of one Q-filter pass
     jtc_p: 1184.46    # the JTC's gains.<joint>.p [N/m] (to rebuild its PD output)
     jtc_d: 23.37    # the JTC's gains.<joint>.d [N·s/m]
-    start_delay_s: 1.0    # a trial starts this long after it is sent [s]
+    start_delay_s: 2.0    # a trial starts this long after it is sent [s]
     release_s: 0.2    # the release point (effort ramps to 0) comes this long after the reference's last point [s] (0 = none)
     settle_s: 1.0    # the next trial starts at least this long after the release point [s]
     margin_s: 0.05    # record /joint_states this long past the reference's end [s]

@@ -81,7 +81,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               '[N/m] (to rebuild its PD output)', 0.0, 1e9),
     ParamSpec('jtc_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, "the JTC's gains.<joint>.d "
               '[N·s/m]', 0.0, 1e9),
-    ParamSpec('start_delay_s', 1.0, 'a trial starts this long after it is sent [s]',
+    ParamSpec('start_delay_s', 2.0, 'a trial starts this long after it is sent [s]',
               0.01, 60.0),
     ParamSpec('release_s', 0.2, 'the release point (effort ramps to 0) comes this long '
               'after the reference\'s last point [s] (0 = none)', 0.0, 60.0),

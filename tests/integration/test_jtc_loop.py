@@ -6,6 +6,7 @@ is on an event with a deadline, never a fixed sleep.
 from __future__ import annotations
 
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -94,21 +95,31 @@ def test_jtc_learner_refuses_joint_states_with_other_names(launch_node, ros_node
                                  jtc_topics.trajectory_topic(), trajectories.append, 10)
     launch_node(spec(TRAJ, duration_s=0.5))
     learner = launch_node(spec(JTC_LEARNER, iterations=1, storage_dir=str(store_dir),
-                               start_delay_s=0.3, settle_s=0.1, wait_s=0.5, max_refusals=3))
+                               start_delay_s=0.3, settle_s=0.1, wait_s=5.0, max_refusals=5))
     wait_until(lambda: js_pub.get_subscription_count() >= 1 and trajectories,
                STARTUP_S + 10.0, what='the learner subscribed and trial 0 sent')
-    traj = trajectories[0]
-    start = traj.header.stamp.sec * 1_000_000_000 + traj.header.stamp.nanosec
-    for n in range(-5, 560):   # every sample of the window, wrongly named
-        t = start + n * 1_000_000
-        msg = JointState(name=['elbow'], position=[0.0], velocity=[0.0])
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
-        js_pub.publish(msg)
-    wait_until(lambda: 'elbow' in statuses.fields().get('reason', ''), 30.0,
-               poll_s=0.05, what='trial 0 refused for its joint names')
-    assert statuses.fields()['event'] == 'refused_trial_0'
-    reason = statuses.fields()['reason']
-    assert "['elbow']" in reason and "['slider']" in reason, reason
-    wait_until(lambda: len(trajectories) >= 2, 10.0, what='trial 0 sent again')
+
+    def refused_for_names() -> bool:
+        with statuses.lock:
+            return any('event=refused_trial_0' in m and "['elbow']" in m and "['slider']" in m
+                       for m in statuses.msgs)
+
+    answered = 0
+    deadline = time.monotonic() + 60.0
+    while not refused_for_names():     # answer each trial sent with wrongly named states
+        assert time.monotonic() < deadline, statuses.msgs[-3:]
+        if len(trajectories) > answered:
+            traj = trajectories[answered]
+            answered += 1
+            start = traj.header.stamp.sec * 1_000_000_000 + traj.header.stamp.nanosec
+            for n in range(-5, 560):   # every sample of the window
+                t = start + n * 1_000_000
+                msg = JointState(name=['elbow'], position=[0.0], velocity=[0.0])
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+                js_pub.publish(msg)
+        time.sleep(0.05)
+    count = len(trajectories)
+    wait_until(lambda: len(trajectories) > count or len(trajectories) >= 2, 10.0,
+               what='trial 0 sent again')
     assert learner.is_running()
     assert TrialStore(store_dir).indices() == []

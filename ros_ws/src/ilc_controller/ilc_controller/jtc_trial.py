@@ -5,10 +5,12 @@ Pure numpy (no rclpy); used by the ``jtc_learner`` node and ``scripts/learn_from
 Units: the feed-forward Δu lives in the joint's effort unit, N for a prismatic
 joint (N·m for a revolute one), because that is what a JTC with an ``effort``
 command interface adds to its PID output. The PD-type law
-(:class:`ilc_controller.ilc.PDTypeILC`, linear in its signal) learns from the
-error e = r − y with gains in N/m and N·s/m. For the slider, where the lockstep
-graph works in motor current i [A], F = km·i with km the motor constant [N/A]:
-a gain of K [A/m] there is km·K [N/m] here (:func:`effort_gain`).
+(:class:`ilc_controller.ilc.PDTypeILC`, linear in its signal, unchanged) learns from
+the JTC's PD output rebuilt from the samples, s = p·e + d·ė [N] (kp = 1, kd_s in s,
+as the lockstep graph learns from u_fb), or from the error e = r − y with gains in
+N/m and N·s/m (:class:`JTCLearning`). For the slider, where the lockstep graph
+works in motor current i [A], F = km·i with km the motor constant [N/A]: a gain of
+K [A/m] there is km·K [N/m] here (:func:`effort_gain`).
 
 The JTC's look-ahead: in its update at trajectory time t the JTC adds the effort
 sampled at ``t + update_period`` (its ``command_next_``, ros2_controllers PR #1200)

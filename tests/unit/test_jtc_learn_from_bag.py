@@ -128,6 +128,16 @@ def test_next_feedforward_equals_the_learning_law(tmp_path: Path, capsys) -> Non
     np.testing.assert_allclose(nxt.positions[:ref.n, 0], ref.position, atol=0)
     [in_bag] = read_trajectories(out, TOPIC)           # the one-message bag
     np.testing.assert_array_equal(in_bag.effort, nxt.effort)
+    # The same with the reference from an ilc-motion bag's /reference topic.
+    from ilc_motion.jtc_bags import write_trajectory_bag
+    ref_traj = Trajectory(0, 0, ('slider',), traj.tfs_ns[:ref.n], traj.positions[:ref.n],
+                          traj.velocities[:ref.n], traj.accelerations[:ref.n], None)
+    ref_bag = write_trajectory_bag(tmp_path / 'refbag', '/reference', ref_traj)
+    assert learn_from_bag.main([str(bag), '--reference', str(ref_bag),
+                                '--out', str(tmp_path / 'next_ref')]) == 0
+    np.testing.assert_array_equal(trajectory_from_yaml(tmp_path / 'next_ref.yaml').effort,
+                                  nxt.effort)
+    capsys.readouterr()
     # Learning again from a trial run with that feed-forward lowers the error.
     ref, traj2, states2 = run_trial(expected)
     (tmp_path / 'second').mkdir()

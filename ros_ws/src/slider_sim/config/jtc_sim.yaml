@@ -20,7 +20,7 @@
     disturbance_start_s: 8.0    # trial time the step force starts [s]
     noise_std_m: 0.0    # position measurement noise, standard deviation [m]
     noise_seed: 0    # noise RNG seed; trial k uses (noise_seed, k)
-    current_limit_a: 0.0    # motor current saturation |i| <= limit [A] (0 = none)
+    current_limit_a: 10.0    # motor current saturation |i| <= limit [A] (0 = none; a real drive always has one)
     initial_position_m: 0.0    # slider position at rest at each trial start [m]
     controller_name: joint_trajectory_controller    # controller name: the trajectory topic is <controller_name>/joint_trajectory
     joint: slider    # name of the (prismatic) joint

@@ -36,7 +36,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ilc_motion_common import jtc_topics, qos, topics
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
+                                      spec_defaults)
 from slider_sim import slider_sim_node
 from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
                             TrialDisturbance)
@@ -84,7 +85,9 @@ class JTCSimNode(Node):
     def __init__(self) -> None:
         super().__init__('jtc_sim')
         p = declare_parameters(self, PARAMETERS)
-        physics = dict(p)
+        # slider_sim's defaults for what jtc_sim does not declare (e.g. the varying
+        # disturbances: off), then this node's values
+        physics = {**spec_defaults(slider_sim_node.PARAMETERS), **p}
         physics['disturbance_force_n'] = 0.0  # timed per trajectory instead (below)
         try:
             sim = slider_sim_node.build_simulation(physics)

@@ -1,0 +1,94 @@
+"""Learning laws of the ILC learner (pure numpy / scipy, no rclpy).
+
+One interface (``base.LearningLaw``): ``update(delta_u, trial) -> Δu_{k+1}`` [A],
+projected onto |Δu| <= current_limit_a, with ``limit_active``. Laws:
+
+- ``pd_type``: the paper's PD-type law (``ilc.PDTypeILC``, unchanged);
+- ``norm_optimal``: Amann-Owens-Rogers norm-optimal ILC, O(N) Riccati two-pass;
+- ``gradient``: adjoint ILC, β from the model's norm;
+- ``inverse``: stable (ZPETC) model inverse with a zero-phase Q-filter;
+- ``model_free``: time-reversal gradient estimate from an extra excitation trial.
+
+``make_law(name, settings, model, dt, current_limit_a)`` builds one; ``settings``
+is the law's settings dataclass (``LAW_SETTINGS[name]``), ``model`` a
+``DesignModel``, a ``ModelSource`` (e.g. ``FrictionLinearisation``: the LTV model
+rebuilt along every trial) or None for the model-free laws.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..ilc import ILCSettings
+from .base import FixedModel, LearningLaw, ModelSource
+from .gradient import GradientILC, GradientSettings
+from .inverse import InverseILC, InverseSettings
+from .model import DesignModel, FrictionLinearisation, closed_loop_lti, closed_loop_ltv
+from .model_free import ModelFreeILC, ModelFreeSettings
+from .norm_optimal import NormOptimalILC, NormOptimalSettings
+from .pd_type import PDTypeLaw
+
+__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'make_law', 'default_model', 'settings_from_params',
+           'LearningLaw', 'DesignModel', 'FrictionLinearisation', 'FixedModel', 'ModelSource',
+           'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
+           'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
+           'ModelFreeSettings', 'closed_loop_lti', 'closed_loop_ltv']
+
+LAW_SETTINGS: dict[str, type] = {
+    'pd_type': ILCSettings,
+    'norm_optimal': NormOptimalSettings,
+    'gradient': GradientSettings,
+    'inverse': InverseSettings,
+    'model_free': ModelFreeSettings,
+}
+LAWS = tuple(LAW_SETTINGS)
+#: laws that need a design model
+MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse')
+
+
+def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) -> Any:
+    """The design model of law ``name`` from a ``LinearFrictionPlant`` and the PD gains:
+    norm_optimal: friction linearised along every trial (LTV, ``FrictionLinearisation``);
+    gradient, inverse: the LTI closed loop (Coulomb friction left out); others: None."""
+    if name == 'norm_optimal':
+        return FrictionLinearisation(plant, dt, pd_kp, pd_kd)
+    if name in MODEL_LAWS:
+        return closed_loop_lti(plant, dt, pd_kp, pd_kd)
+    return None
+
+
+def make_law(name: str, settings: Any, model: Any, dt: float,
+             current_limit_a: float = math.inf) -> LearningLaw:
+    """The learning law ``name`` (one of ``LAWS``) with its settings dataclass."""
+    if name not in LAW_SETTINGS:
+        raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
+    want = LAW_SETTINGS[name]
+    if not isinstance(settings, want):
+        raise ValueError(f'law {name!r} needs {want.__name__} settings, got '
+                         f'{type(settings).__name__}')
+    if name in MODEL_LAWS and model is None:
+        raise ValueError(f'law {name!r} needs a design model')
+    if name == 'pd_type':
+        return PDTypeLaw(settings, dt, current_limit_a)
+    if name == 'norm_optimal':
+        return NormOptimalILC(settings, model, dt, current_limit_a)
+    if name == 'gradient':
+        return GradientILC(settings, model, dt, current_limit_a)
+    if name == 'inverse':
+        return InverseILC(settings, model, dt, current_limit_a)
+    return ModelFreeILC(settings, dt, current_limit_a)
+
+
+def settings_from_params(name: str, params: dict[str, Any]) -> Any:
+    """Settings of law ``name`` from the learner's parameters: ``pd_type`` from kp, kd_s,
+    lead_samples, learning_signal, q_cutoff_hz, q_order; another law's field ``f``
+    from ``<name>_<f>``. Raises ValueError naming the field."""
+    if name not in LAW_SETTINGS:
+        raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
+    if name == 'pd_type':
+        return ILCSettings(params['kp'], params['kd_s'], params['lead_samples'],
+                           params['learning_signal'], params['q_cutoff_hz'], params['q_order'])
+    cls = LAW_SETTINGS[name]
+    import dataclasses
+    return cls(**{f.name: params[f'{name}_{f.name}'] for f in dataclasses.fields(cls)})

@@ -1,0 +1,74 @@
+"""Norm-optimal ILC (Amann, Owens and Rogers), O(N) by the Riccati two-pass form.
+
+Δu_{k+1} = Δu_k + δ*, δ* = argmin ‖e_{k+1}‖²_Q + ‖δ‖²_S + ‖Δu_k + δ‖²_R with the
+predicted error e_{k+1} = e_k − P δ of the design model P (closed loop: plant + PD,
+Δu [A] → y [m]); scalar weights per sample. Solved by ``riccati.norm_optimal_step``
+(never an N × N matrix). For the exact model (and R = 0) the error norm falls at
+every iteration: ‖e_{k+1}‖ <= ‖e_k‖, since δ = 0 is admissible and the cost is
+strictly convex.
+
+The model comes from a ``ModelSource``: a fixed LTI/LTV model, or the plant's
+friction linearised along the last trial's measured velocity (rebuilt every trial).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from .base import ModelBasedLaw, check_number, trial_signal
+from .riccati import StationaryRiccati, norm_optimal_step
+
+__all__ = ['NormOptimalSettings', 'NormOptimalILC']
+
+
+@dataclass(frozen=True)
+class NormOptimalSettings:
+    """Weights of the norm-optimal cost (per sample).
+
+    Attributes
+    ----------
+    error_weight : Q [1/m²], > 0, on the predicted error e_{k+1}.
+    change_weight : S [1/A²], > 0, on the change Δu_{k+1} − Δu_k (the larger S/Q,
+        the slower and more robust the learning).
+    input_weight : R [1/A²], >= 0, on Δu_{k+1} itself (R > 0 leaves a floor).
+    """
+
+    error_weight: float = 1e10
+    change_weight: float = 1.0
+    input_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        check_number(owner, 'error_weight', self.error_weight, 0.0, low_inclusive=False)
+        check_number(owner, 'change_weight', self.change_weight, 0.0, low_inclusive=False)
+        check_number(owner, 'input_weight', self.input_weight, 0.0)
+
+
+class NormOptimalILC(ModelBasedLaw):
+    """Norm-optimal learner on the error e = r − y; ``update(delta_u, trial)``."""
+
+    name = 'norm_optimal'
+
+    def __init__(self, settings: NormOptimalSettings, model: Any, dt: float,
+                 current_limit_a: float = math.inf) -> None:
+        super().__init__(settings, model, dt, current_limit_a)
+        self._stationary: StationaryRiccati | None = None
+
+    def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
+        du = self._check_delta_u(delta_u)
+        e = trial_signal(trial, 'e', du.size, self.name)
+        model = self.source.model_for(trial, du.size)
+        s = self.settings
+        stationary = None
+        if not model.ltv:
+            if self._stationary is None:
+                self._stationary = StationaryRiccati(model, s.error_weight, s.change_weight,
+                                                     s.input_weight)
+            stationary = self._stationary
+        delta = norm_optimal_step(model, e, du, s.error_weight, s.change_weight,
+                                  s.input_weight, stationary)
+        return self._project(du + delta)

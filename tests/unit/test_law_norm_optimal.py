@@ -1,0 +1,111 @@
+"""Norm-optimal ILC: the O(N) Riccati two-pass solution against the dense lifted one,
+monotonic error decrease for the exact model, and the LTV model along a trial."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ilc_controller.laws import (DesignModel, FrictionLinearisation, NormOptimalILC,
+                                 NormOptimalSettings, closed_loop_lti, closed_loop_ltv, make_law)
+from ilc_controller.laws.riccati import StationaryRiccati, norm_optimal_step
+from law_helpers import exact_model_norms
+from slider_sim.plant import LinearFrictionPlant
+
+DT = 1e-3
+KP, KD = 207.8, 4.10
+
+
+def _dense(model: DesignModel, e, u, q, s, r):
+    p = model.lifted(e.size)
+    return np.linalg.solve(q * p.T @ p + (s + r) * np.eye(e.size), q * p.T @ e - r * u)
+
+
+def _data(n: int, seed: int = 1):
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal(n) * 1e-4, rng.standard_normal(n) * 0.1
+
+
+def _velocity(n: int, seed: int = 2) -> np.ndarray:
+    """Moves and dwells (at rest v = 0: the friction's full slope 500 N·s/m)."""
+    rng = np.random.default_rng(seed)
+    v = 0.05 * np.sin(np.arange(n) * 0.03)
+    v[rng.random(n) < 0.3] = 0.0
+    v[n // 3: n // 2] = 1e-3 * np.linspace(-1, 1, n // 2 - n // 3)   # partial slopes
+    return v
+
+
+@pytest.mark.parametrize('weights', [(1e10, 1.0, 0.0), (1e8, 1.0, 0.1), (1e6, 3.0, 0.0)])
+@pytest.mark.parametrize('plant', ['rigid', 'flexible'])
+def test_lti_equals_dense_at_n200(weights, plant):
+    model = closed_loop_lti(getattr(LinearFrictionPlant, plant)(), DT, KP, KD)
+    e, u = _data(200)
+    ref = _dense(model, e, u, *weights)
+    got = norm_optimal_step(model, e, u, *weights)
+    assert np.max(np.abs(got - ref)) <= 1e-9 * np.max(np.abs(ref))
+
+
+def test_lti_stationary_head_equals_dense():
+    """N much longer than the Riccati transient: the head runs as LTI filters."""
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, KP, KD)
+    st = StationaryRiccati(model, 1e10, 1.0, 0.0)
+    assert st.stationary and st.tail_k.shape[0] < 300
+    e, u = _data(1500)
+    ref = _dense(model, e, u, 1e10, 1.0, 0.0)
+    got = norm_optimal_step(model, e, u, 1e10, 1.0, 0.0, st)
+    assert np.max(np.abs(got - ref)) <= 1e-9 * np.max(np.abs(ref))
+
+
+@pytest.mark.parametrize('plant', ['rigid', 'flexible'])
+def test_ltv_equals_dense_at_n200(plant):
+    model = closed_loop_ltv(getattr(LinearFrictionPlant, plant)(), DT, KP, KD, _velocity(200))
+    assert model.ltv and len({m.tobytes() for m in model.a}) > 10
+    e, u = _data(200)
+    for weights in ((1e10, 1.0, 0.0), (1e8, 1.0, 0.1)):
+        ref = _dense(model, e, u, *weights)
+        got = norm_optimal_step(model, e, u, *weights)
+        assert np.max(np.abs(got - ref)) <= 1e-9 * np.max(np.abs(ref))
+
+
+def test_ltv_damping_follows_the_friction_slope():
+    plant = LinearFrictionPlant.rigid()
+    at_rest = closed_loop_ltv(plant, DT, KP, KD, np.zeros(3))
+    moving = closed_loop_ltv(plant, DT, KP, KD, np.full(3, 0.1))
+    lti = closed_loop_lti(plant, DT, KP, KD)
+    np.testing.assert_allclose(moving.a[0], lti.a, rtol=0, atol=1e-14)   # sech²(100) = 0
+    assert not np.allclose(at_rest.a[0], lti.a, atol=1e-3)               # 500 N·s/m extra
+
+
+@pytest.mark.parametrize('kind', ['lti', 'ltv'])
+def test_error_norm_falls_every_iteration_for_the_exact_model(kind):
+    plant = LinearFrictionPlant.rigid()
+    n = 600
+    model = (closed_loop_lti(plant, DT, KP, KD) if kind == 'lti'
+             else closed_loop_ltv(plant, DT, KP, KD, _velocity(n)))
+    law = NormOptimalILC(NormOptimalSettings(1e9, 1.0, 0.0), model, DT)
+    t = np.arange(n) * DT
+    d = 1e-3 * np.sin(2 * np.pi * 2 * t) * (t > 0.05)     # error with Δu = 0 [m]
+    norms, _ = exact_model_norms(law, model, d, 8)
+    assert np.all(np.diff(norms) < 0.0), norms
+    assert norms[-1] < 0.05 * norms[0]
+
+
+def test_ltv_law_rebuilds_the_model_from_each_trial():
+    plant = LinearFrictionPlant.rigid()
+    src = FrictionLinearisation(plant, DT, KP, KD)
+    law = make_law('norm_optimal', NormOptimalSettings(), src, DT)
+    e, _ = _data(300)
+    a = law.update(np.zeros(300), {'e': e, 'v': np.zeros(300)})
+    b = law.update(np.zeros(300), {'e': e, 'v': np.full(300, 0.1)})
+    assert not np.allclose(a, b)
+    lti = make_law('norm_optimal', NormOptimalSettings(), closed_loop_lti(plant, DT, KP, KD), DT)
+    np.testing.assert_allclose(b, lti.update(np.zeros(300), {'e': e}), rtol=1e-6, atol=1e-12)
+    with pytest.raises(ValueError, match="'v'"):
+        law.update(np.zeros(300), {'e': e})
+
+
+@pytest.mark.parametrize('field, value', [('error_weight', 0.0), ('change_weight', -1.0),
+                                          ('input_weight', -1e-3), ('error_weight', np.inf),
+                                          ('change_weight', 'x')])
+def test_bad_weights_name_the_field(field, value):
+    with pytest.raises(ValueError, match=f'NormOptimalSettings.{field}'):
+        NormOptimalSettings(**{field: value})

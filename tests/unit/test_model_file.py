@@ -1,0 +1,90 @@
+"""Design models from a user's YAML file: a discrete second-order plant with and
+without a feedback controller, through python-control, into the laws; bad files."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip('control')
+
+from ilc_controller.laws import NormOptimalSettings, make_law  # noqa: E402
+from ilc_controller.model_file import ModelFileError, load_design_model  # noqa: E402
+from law_helpers import exact_model_norms  # noqa: E402
+
+DT = 1e-3
+# a mass on a damper, ZOH at 1 ms: x = [position, velocity]
+PLANT = {'a': [[1.0, 0.000995], [0.0, 0.990]], 'b': [[9.5e-6], [0.019]],
+         'c': [[1.0, 0.0]], 'd': [[0.0]], 'dt': DT}
+PD = {'num': [2000.0, -1900.0], 'den': [1.0, 0.0], 'dt': DT}     # Kp + Kd (1 − z⁻¹)/dt
+
+
+def _write(tmp_path, doc) -> str:
+    path = tmp_path / 'model.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    return str(path)
+
+
+def test_plant_without_controller_is_the_plant(tmp_path):
+    m = load_design_model(_write(tmp_path, {'plant': {
+        'a': [[0.9, 0.05], [0.0, 0.8]], 'b': [[0.0], [1.0]], 'c': [[1.0, 0.0]],
+        'd': [[0.0]], 'dt': DT}}), DT)
+    u = np.random.default_rng(0).standard_normal(50)
+    x = np.zeros(2)
+    y = []
+    for un in u:                                   # the user's recursion, by hand
+        y.append(x[0])
+        x = np.array([[0.9, 0.05], [0.0, 0.8]]) @ x + np.array([0.0, 1.0]) * un
+    np.testing.assert_allclose(m.forward(u), y, rtol=1e-12, atol=1e-14)
+
+
+def test_plant_with_controller_closes_the_loop(tmp_path):
+    m = load_design_model(_write(tmp_path, {'plant': PLANT, 'controller': PD}), DT)
+    assert m.stable()
+    # closed loop by hand: u_n = C e_n + Δu_n, C = 2000 − 1900 z⁻¹ on e = −y
+    a, b, c = np.array(PLANT['a']), np.array(PLANT['b'])[:, 0], np.array(PLANT['c'])[0]
+    du = np.random.default_rng(1).standard_normal(300)
+    x = np.zeros(2)
+    y_prev = 0.0
+    y = []
+    for dun in du:
+        yn = c @ x
+        u = 2000.0 * (-yn) - 1900.0 * (-y_prev) + dun
+        y.append(yn)
+        y_prev = yn
+        x = a @ x + b * u
+    np.testing.assert_allclose(m.forward(du), y, rtol=1e-9, atol=1e-12 * np.max(np.abs(y)))
+    law = make_law('norm_optimal', NormOptimalSettings(1e10, 1.0), m, DT)
+    d = 1e-3 * np.sin(np.arange(300) * 0.05)
+    norms, _ = exact_model_norms(law, m, d, 6)
+    assert np.all(np.diff(norms) < 0)
+
+
+def test_continuous_transfer_function_is_discretised(tmp_path):
+    # 1/(m s² + c s) with m = 0.3 kg, c = 3 N·s/m, closed by Kp = 200 A/m (km = 1)
+    m = load_design_model(_write(tmp_path, {'plant': {'num': [1.0], 'den': [0.3, 3.0, 0.0]},
+                                            'controller': {'num': [200.0], 'den': [1.0]}}),
+                          DT)
+    assert not m.ltv and m.dt == DT and m.stable()
+    assert m.forward(np.ones(20000))[-1] == pytest.approx(1 / 200.0, rel=1e-6)   # DC: 1/Kp
+
+
+@pytest.mark.parametrize('doc, match', [
+    ({'plant': {**PLANT, 'b': [[1.0, 0.0]]}}, r'b must have shape \(2, 1\)'),
+    ({'plant': {**PLANT, 'a': [[1.0, float('nan')], [0.0, 1.0]]}}, 'non-finite'),
+    ({'plant': {**PLANT, 'dt': 0.002}}, 'differs from the trial sample time'),
+    ({'plant': {**PLANT, 'a': [[1.0, 0.001], [0.0, 1.01]]}}, 'not stable'),
+    ({'plant': PLANT, 'controller': {'num': [-2000.0], 'den': [1.0], 'dt': DT}}, 'not stable'),
+    ({'plant': {**PLANT, 'e': 1}}, 'unknown keys'),
+    ({'plnt': PLANT}, 'unknown keys'),
+    ({'plant': {'num': [1.0, 2.0, 3.0], 'den': [1.0, 0.5]}}, 'improper'),
+    ({'plant': {'a': [[0.5]]}}, 'missing'),
+])
+def test_bad_model_files(tmp_path, doc, match):
+    with pytest.raises(ModelFileError, match=match):
+        load_design_model(_write(tmp_path, doc), DT)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ModelFileError, match='cannot read'):
+        load_design_model(tmp_path / 'nope.yaml', DT)

@@ -247,6 +247,50 @@ def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
     assert learner.is_running()
 
 
+def test_learner_runs_the_norm_optimal_law_with_a_current_limit(
+        launch_node, probe: Probe) -> None:
+    """law:=norm_optimal (LTV model from the Table-1 plant): the published Δu_1 is the
+    in-process law's, projected onto the limit, and the status says so."""
+    from std_msgs.msg import String
+    from ilc_controller.laws import NormOptimalSettings, default_model, make_law
+    from slider_sim.plant import LinearFrictionPlant
+    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
+    probe.listen(topics.LEARNER_STATUS, String, qos.LATCHED)
+    data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
+    launch_node(spec(TRAJ, duration_s=0.5))
+    launch_node(spec(LEARNER, law='norm_optimal', current_limit_a=0.2))
+    probe.wait_for(lambda: probe.feedforward(0), STARTUP_S, 'Δu tagged 0')
+    n = 500
+    t = np.arange(n) * DT
+    r = 0.01 * np.sin(t * 8.0)
+    y = r - 1e-3 * np.sin(t * 20.0)
+    trial = {'t': t, 'r': r, 'y': y, 'v': np.gradient(y, DT), 'e': r - y,
+             'u_fb': np.zeros(n), 'u_ff': np.zeros(n), 'u': np.zeros(n)}
+    wait_matched(data_pub, 1)
+    data_pub.publish(to_multiarray(*encode_trial(0, trial)))
+    du1 = probe.wait_for(lambda: probe.feedforward(1), 20.0, 'Δu tagged 1')
+    law = make_law('norm_optimal', NormOptimalSettings(),
+                   default_model('norm_optimal', LinearFrictionPlant.rigid(), DT, 207.8, 4.10),
+                   DT, current_limit_a=0.2)
+    expected = law.update(np.zeros(n), trial)
+    assert law.limit_active
+    np.testing.assert_allclose(du1, expected, rtol=0, atol=1e-12)
+    assert np.max(np.abs(du1)) <= 0.2
+    probe.wait_for(lambda: any('current_limit_active_samples=' in m.data
+                               for m in probe.msgs[topics.LEARNER_STATUS]), 10.0,
+                   'the limit in the status')
+
+
+def test_learner_refuses_a_bad_model_file(launch_node, tmp_path: Path) -> None:
+    bad = tmp_path / 'model.yaml'
+    bad.write_text('plant: {a: [[1.0, 0.001], [0.0, 1.01]], b: [[0.0], [0.02]], '
+                   'c: [[1.0, 0.0]], d: [[0.0]], dt: 0.001}\n')
+    launch_node(spec(TRAJ, duration_s=0.5))
+    learner = launch_node(spec(LEARNER, law='norm_optimal', model_file=str(bad)))
+    wait_until(lambda: 'not stable' in learner.log_text(), STARTUP_S,
+               what='the unstable design model to be refused')
+
+
 # ---------------------------------------------------------------- lockstep loop
 def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) -> None:
     from ilc_controller.pd import PDController

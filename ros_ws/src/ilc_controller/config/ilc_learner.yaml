@@ -8,6 +8,18 @@
     lead_samples: 1              # phase lead [samples]
     q_cutoff_hz: 0.0             # Q-filter cut-off [Hz] (0 = none)
     q_order: 2                   # Butterworth order per pass
+    law: pd_type                 # pd_type | norm_optimal | gradient | inverse
+    model_file: ''               # design model YAML ('' = Table-1 rigid plant + default PD)
+    current_limit_a: 0.0         # |Δu| <= limit [A] (0 = none)
+    norm_optimal_error_weight: 10000000000.0   # Q [1/m²]
+    norm_optimal_change_weight: 1.0            # S [1/A²]
+    norm_optimal_input_weight: 0.0             # R [1/A²]
+    gradient_step_fraction: 0.5  # β / (2/‖P‖²)
+    gradient_power_iterations: 30
+    inverse_gain: 0.5            # γ
+    inverse_zero_radius: 0.9     # zeros outside: ZPETC
+    inverse_q_cutoff_hz: 100.0   # Q-filter [Hz]
+    inverse_q_order: 2
     storage_dir: ''              # trial store ('' = none); the orchestrator passes runs/<run>/learner
     resume: true                 # resume from the last stored trial
     # divergence guard: stop learning and publish the best Δu so far

@@ -1,6 +1,7 @@
 """ilc_learner: learns Δu_{k+1} from trial k and publishes it (latched).
 
-Thin adapter over :class:`ilc_controller.ilc.PDTypeILC` and
+Thin adapter over a learning law of :mod:`ilc_controller.laws` (parameter ``law``;
+default ``pd_type``, :class:`ilc_controller.ilc.PDTypeILC`) and
 :class:`ilc_controller.trial_store.TrialStore`.
 
 Topics (relative names, see docs/ARCHITECTURE.md):
@@ -35,6 +36,7 @@ Faults (see docs/ERRORS.md):
 """
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
@@ -44,7 +46,9 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
-from ilc_controller.ilc import ILCSettings, PDTypeILC
+from ilc_controller.laws import (GradientSettings, InverseSettings, LearningLaw,
+                                 NormOptimalSettings, default_model, make_law,
+                                 settings_from_params)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (CodecError, decode_trial, encode_feedforward,
@@ -54,6 +58,10 @@ from ilc_motion_common.messages import from_multiarray, to_multiarray
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+
+#: Laws the learner runs (model_free needs an extra excitation trial per update,
+#: which the orchestrator does not run yet).
+WIRED_LAWS = ('pd_type', 'norm_optimal', 'gradient', 'inverse')
 
 #: Parameters of ilc_learner; config/ilc_learner.yaml holds the same defaults.
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -68,6 +76,32 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('q_cutoff_hz', 0.0, 'zero-phase Butterworth Q-filter cut-off [Hz] '
               '(0 = no Q-filter; below Nyquist)', 0.0, 1e9),
     ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10),
+    ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
+              'gradient, inverse (ilc_controller.laws)', choices=WIRED_LAWS),
+    ParamSpec('model_file', '', "design model YAML for norm_optimal / gradient / inverse "
+              "(ilc_controller.model_file; '' = from the Table-1 rigid plant and the default "
+              "PD: norm_optimal linearised along every trial, the others LTI)"),
+    ParamSpec('current_limit_a', 0.0, 'project every Δu onto |Δu| <= limit [A] (0 = none)',
+              0.0, 1e9),
+    ParamSpec('norm_optimal_error_weight', NormOptimalSettings.error_weight,
+              'norm_optimal: weight Q of ‖e_k+1‖² [1/m²]', 1e-300, 1e300),
+    ParamSpec('norm_optimal_change_weight', NormOptimalSettings.change_weight,
+              'norm_optimal: weight S of ‖Δu_k+1 − Δu_k‖² [1/A²]', 1e-300, 1e300),
+    ParamSpec('norm_optimal_input_weight', NormOptimalSettings.input_weight,
+              'norm_optimal: weight R of ‖Δu_k+1‖² [1/A²] (0 = none)', 0.0, 1e300),
+    ParamSpec('gradient_step_fraction', GradientSettings.step_fraction,
+              'gradient: step β as a fraction of the monotonic bound 2/‖P‖², in (0, 1)',
+              0.0, 1.0),
+    ParamSpec('gradient_power_iterations', GradientSettings.power_iterations,
+              'gradient: power iterations for ‖P‖', 1, 10000),
+    ParamSpec('inverse_gain', InverseSettings.gain, 'inverse: learning gain γ in (0, 2)',
+              0.0, 2.0),
+    ParamSpec('inverse_zero_radius', InverseSettings.zero_radius,
+              'inverse: model zeros with |z| >= this are inverted by ZPETC', 0.0, 1.0),
+    ParamSpec('inverse_q_cutoff_hz', InverseSettings.q_cutoff_hz,
+              'inverse: zero-phase Q-filter cut-off [Hz] (0 = none)', 0.0, 1e9),
+    ParamSpec('inverse_q_order', InverseSettings.q_order,
+              'inverse: Butterworth order of one Q pass', 1, 10),
     ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
     ParamSpec('resume', True, 'resume from the last trial in storage_dir'),
     ParamSpec('divergence_patience', 3, 'stop learning (publish the best Δu so far) when '
@@ -91,9 +125,11 @@ class ILCLearnerNode(Node):
     def __init__(self) -> None:
         super().__init__('ilc_learner')
         p = declare_parameters(self, PARAMETERS)
+        self._law_name = p['law']
+        self._model_file = p['model_file']
+        self._current_limit_a = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
         try:
-            self._settings = ILCSettings(p['kp'], p['kd_s'], p['lead_samples'],
-                                         p['learning_signal'], p['q_cutoff_hz'], p['q_order'])
+            self._settings = settings_from_params(self._law_name, p)
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._enabled = p['enabled']
@@ -111,7 +147,7 @@ class ILCLearnerNode(Node):
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._guard = DivergenceGuard(self._guard_settings)
         self._last_event = 'started'
-        self._ilc: PDTypeILC | None = None
+        self._ilc: LearningLaw | None = None
         self._n = 0
         self._dt = 0.0
         self._expected: int | None = None   # next trial to learn
@@ -123,7 +159,8 @@ class ILCLearnerNode(Node):
         self.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial_data,
                                  qos.LATCHED)
         self.get_logger().info(
-            f"ready: {'learning' if self._enabled else 'disabled (Δu = 0)'}, {self._settings}, "
+            f"ready: {'learning' if self._enabled else 'disabled (Δu = 0)'}, law "
+            f"{self._law_name}: {self._settings}, "
             f"storage {p['storage_dir'] or 'none'}")
 
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -140,7 +177,7 @@ class ILCLearnerNode(Node):
                     'storage_dir to learn another reference')
             return
         try:
-            self._ilc = PDTypeILC(self._settings, ref.dt)
+            self._ilc = self._make_law(ref.dt)
         except ValueError as exc:
             raise ParameterError([f'with the reference dt {ref.dt} s: {exc}'],
                                  self.get_fully_qualified_name()) from None
@@ -163,6 +200,20 @@ class ILCLearnerNode(Node):
             if self._enabled:
                 self._replay_guard(j)
         self._publish(k, delta_u if self._enabled else np.zeros(ref.n))
+
+    def _make_law(self, dt: float) -> LearningLaw:
+        """The learning law for trials at ``dt`` [s] (its design model first)."""
+        model = None
+        if self._model_file:
+            from ilc_controller.model_file import load_design_model
+            model = load_design_model(self._model_file, dt)
+        elif self._law_name != 'pd_type':
+            from ilc_controller.pd_controller_node import PARAMETERS as PD
+            from slider_sim.plant import LinearFrictionPlant
+            pd = {spec.name: spec.default for spec in PD}
+            model = default_model(self._law_name, LinearFrictionPlant.rigid(), dt,
+                                  pd['kp_a_per_m'], pd['kd_as_per_m'])
+        return make_law(self._law_name, self._settings, model, dt, self._current_limit_a)
 
     def _replay_guard(self, last: int) -> None:
         """Rebuild the divergence guard from the stored trials 0..last."""
@@ -306,6 +357,8 @@ class ILCLearnerNode(Node):
             fields.append(f'last_max_abs_e_m={g.history[-1][1]:.6e}')
         if g.frozen:
             fields.append(f'frozen_at_trial={g.tripped_at}')
+        if self._ilc is not None and self._ilc.limit_active:
+            fields.append(f'current_limit_active_samples={self._ilc.limited_samples}')
         fields.append(f'event={self._last_event}')
         self._status_pub.publish(String(data=';'.join(fields)))
 

@@ -10,6 +10,9 @@
 4. ILC update time against the trial length N = 10^3 .. 10^6
    (``ilc_controller.ilc.pd_type_update``, without and with a zero-phase Q-filter):
    µs per update and µs per sample (flat = linear growth);
+   and the other learning laws (``ilc_controller.laws``: norm-optimal with the LTI and
+   the LTV model, gradient, inverse) at the same N, then the lines
+   ``norm-optimal update N=10000: X ms`` and ``norm-optimal LTV update N=10000: X ms``;
 5. analysis time: ``scripts/build_report.py``'s ``main`` on a run folder of 50
    synthetic trial bags (``ilc_motion.synthetic.write_trial_bag``, 2 s trials);
 6. last line: ``lockstep/ping-pong ratio: X.XX`` (steps/s over round trips/s).
@@ -257,6 +260,51 @@ def bench_ilc_update(sizes: list[int], dt: float = 1e-3,
     return out
 
 
+# -- 4b. the other learning laws against N --------------------------------------------------
+
+def bench_law_updates(sizes: list[int], dt: float = 1e-3, min_time_s: float = 0.3,
+                      max_repeats: int = 20) -> list[dict[str, float]]:
+    """Best-of time [µs] of one ``update`` per law and N (``ilc_controller.laws``,
+    Table-1 rigid plant with the default PD, default settings): norm-optimal with the
+    LTI model and with the LTV model (its per-trial rebuild from the trial's v
+    included), gradient (β cached after the first update), inverse. One warm-up
+    update per law and size (precomputations, caches), then repeats until
+    ``min_time_s`` (at least 1 run; at most ``max_repeats``)."""
+    import numpy as np
+
+    from ilc_controller.laws import (GradientSettings, InverseSettings, NormOptimalSettings,
+                                     closed_loop_lti, default_model, make_law)
+    from slider_sim.plant import LinearFrictionPlant
+    plant = LinearFrictionPlant.rigid()
+    lti = closed_loop_lti(plant, dt, 207.8, 4.10)
+    ltv = default_model('norm_optimal', plant, dt, 207.8, 4.10)
+    laws = {
+        'norm-optimal': make_law('norm_optimal', NormOptimalSettings(), lti, dt),
+        'norm-optimal LTV': make_law('norm_optimal', NormOptimalSettings(), ltv, dt),
+        'gradient': make_law('gradient', GradientSettings(), lti, dt),
+        'inverse': make_law('inverse', InverseSettings(), lti, dt),
+    }
+    rng = np.random.default_rng(0)
+    out = []
+    for n in sizes:
+        t = np.arange(n) * dt
+        trial = {'e': 1e-4 * rng.standard_normal(n),
+                 'v': 0.05 * np.sin(2 * np.pi * t) * (np.sin(2 * np.pi * 0.5 * t) > 0)}
+        du = 1e-2 * rng.standard_normal(n)
+        row: dict[str, float] = {'n': n}
+        for label, law in laws.items():
+            law.update(du, trial)  # warm-up (stationary Riccati, β, impulse responses)
+            times = []
+            t_end = time.perf_counter() + min_time_s
+            while not times or (time.perf_counter() < t_end and len(times) < max_repeats):
+                t0 = time.perf_counter()
+                law.update(du, trial)
+                times.append(time.perf_counter() - t0)
+            row[label] = min(times) * 1e6
+        out.append(row)
+    return out
+
+
 # -- 5. analysis of a 50-iteration run ---------------------------------------------------------
 
 def bench_analysis(work: Path, trials: int = 50, duration_s: float = 2.0,
@@ -303,6 +351,18 @@ def print_offline(args: argparse.Namespace) -> None:
         n = int(row['n'])
         print(f'  {n:>9,d} {row["no Q"]:>11,.0f} {row["no Q"] / n:>10.4f} '
               f'{row["Q 100 Hz"]:>14,.0f} {row["Q 100 Hz"] / n:>10.4f}')
+    law_rows = bench_law_updates(sizes)
+    labels = [k for k in law_rows[0] if k != 'n']
+    print('learning-law update (best of repeats; µs per update, µs/sample):')
+    print('  ' + f'{"N":>9}' + ''.join(f' {label:>18} {"µs/sample":>9}' for label in labels))
+    for row in law_rows:
+        n = int(row['n'])
+        print('  ' + f'{n:>9,d}' + ''.join(f' {row[label]:>18,.0f} {row[label] / n:>9.3f}'
+                                         for label in labels))
+    at = {int(row['n']): row for row in law_rows}.get(10_000)
+    if at is not None:
+        print(f'norm-optimal update N=10000: {at["norm-optimal"] / 1e3:.1f} ms')
+        print(f'norm-optimal LTV update N=10000: {at["norm-optimal LTV"] / 1e3:.1f} ms')
     with tempfile.TemporaryDirectory(prefix='ilc_bench_analysis_') as tmp:
         a = bench_analysis(Path(tmp), trials=args.analysis_trials,
                            duration_s=args.analysis_duration)

@@ -34,6 +34,7 @@ for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
 
 import argparse  # noqa: E402
+import difflib  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -41,6 +42,9 @@ from typing import Any, Sequence  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / 'scripts' / 'config' / 'default_experiment.yaml'
+#: package of each node (its config/<node>.yaml lists the node's parameters)
+NODE_PACKAGES = {'slider_sim': 'slider_sim', 'pd_controller': 'ilc_controller',
+                 'ilc_learner': 'ilc_controller', 'trajectory_server': 'trajectory_server'}
 for _pkg in ('ilc_motion_common', 'ilc_controller', 'trajectory_server', 'slider_sim'):
     _src = ROOT / 'ros_ws' / 'src' / _pkg
     if _src.is_dir() and str(_src) not in sys.path:
@@ -48,8 +52,11 @@ for _pkg in ('ilc_motion_common', 'ilc_controller', 'trajectory_server', 'slider
 
 import numpy as np  # noqa: E402
 
-from ilc_controller.convergence import ConvergenceReport, analyze_convergence  # noqa: E402
+from ilc_controller.convergence import ConvergenceReport, analyze_convergence, analyze_law  # noqa: E402
 from ilc_controller.ilc import ILCSettings  # noqa: E402
+from ilc_controller.laws import (FrictionLinearisation, closed_loop_lti, default_model,  # noqa: E402
+                                 make_law, settings_from_params)
+from ilc_motion_common.params import BUILTIN_PARAMETERS  # noqa: E402
 from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams  # noqa: E402
 from trajectory_server.profiles import make_reference  # noqa: E402
 
@@ -112,6 +119,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help='cap of the whole-trial iteration for the predicted error (default 300)')
     p.add_argument('--no-predict', action='store_true',
                    help='skip the whole-trial iteration (predicted converged error)')
+    p.add_argument('--law', choices=('pd_type', 'norm_optimal', 'gradient', 'inverse'),
+                   help='learning law (default: ilc_learner.law of the config, else pd_type)')
+    p.add_argument('--model-file', type=Path, default=None,
+                   help='design model YAML of the law (default: ilc_learner.model_file, else the '
+                        'Table-1 rigid plant with the default PD, as the learner)')
+    p.add_argument('--true-model-file', type=Path, default=None,
+                   help='"true" model YAML to predict the convergence for (default: the '
+                        'configured slider_sim plant and PD)')
+    p.add_argument('--law-iterations', type=int, default=10,
+                   help='trials of the numpy closed loop (friction included) the law is run for '
+                        'the predicted error (default 10)')
     p.add_argument('--plot', type=Path, default=None, help='write the learning-circle plot (PNG)')
     return p
 
@@ -119,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
 def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
     """Defaults merged with the per-node overrides of ``path`` (None: the default
     experiment file if it exists)."""
-    merged = {node: dict(values) for node, values in DEFAULTS.items()}
+    merged = {node: {**node_defaults(node), **values} for node, values in DEFAULTS.items()}
     explicit = path is not None
     path = path if explicit else DEFAULT_CONFIG
     if not path.is_file():
@@ -146,10 +164,28 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
             section = section['ros__parameters']
         if not isinstance(section, dict):
             raise ConfigError(f'{path}: {node}: must be a mapping of parameters')
+        known = set(merged[node]) | BUILTIN_PARAMETERS
+        unknown = sorted(set(section) - known)
+        if unknown:
+            hints = []
+            for key in unknown:
+                close = difflib.get_close_matches(key, sorted(known), n=1)
+                hints.append(f'{node}.{key}' + (f' (did you mean {close[0]}?)' if close else ''))
+            raise ConfigError(f'{path}: unknown parameter(s) {", ".join(hints)}: the node does '
+                              'not declare them, so they would be analysed as the default')
         for key, value in section.items():
             if key in merged[node]:
                 merged[node][key] = value
     return merged
+
+
+def node_defaults(node: str) -> dict[str, Any]:
+    """Every parameter of ``node`` with its default: the package's config/<node>.yaml
+    (tests/unit/test_config_defaults.py keeps it equal to the node's declarations)."""
+    import yaml
+    path = ROOT / 'ros_ws' / 'src' / NODE_PACKAGES[node] / 'config' / f'{node}.yaml'
+    doc = yaml.safe_load(path.read_text())
+    return dict(doc['/**']['ros__parameters'])
 
 
 def _num(cfg: dict[str, Any], key: str, node: str) -> float:
@@ -208,9 +244,21 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
         raise ConfigError(str(exc)) from None
     if args.n_lift < 4:
         raise ConfigError(f'--n-lift must be >= 4, got {args.n_lift}')
+    law = args.law or il.get('law', 'pd_type')
+    model_file = args.model_file or (Path(il['model_file']) if il.get('model_file') else None)
+    if law != 'pd_type':
+        try:
+            law_settings = settings_from_params(law, il)
+        except (ValueError, KeyError) as exc:
+            raise ConfigError(f'ilc_learner: {exc}') from None
+    else:
+        law_settings = settings
     return {'plant': plant, 'model': model, 'dt': dt, 'pd_kp': pd_kp, 'pd_kd': pd_kd,
             'settings': settings, 'reference': reference, 'disturbance': disturbance,
-            'initial_position_m': _num(sim, 'initial_position_m', 'slider_sim')}
+            'initial_position_m': _num(sim, 'initial_position_m', 'slider_sim'),
+            'law': law, 'law_settings': law_settings, 'model_file': model_file,
+            'true_model_file': args.true_model_file,
+            'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0)}
 
 
 def plot_learning_circle(report: ConvergenceReport, path: Path, title: str) -> None:
@@ -287,6 +335,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f'analyze_convergence: error: {exc}', file=sys.stderr)
         return EXIT_ERROR
+    if d['law'] != 'pd_type':
+        return main_law(d, args)
     s = d['settings']
     report = analyze_convergence(d['plant'], d['dt'], d['pd_kp'], d['pd_kd'], s, n_lift=args.n_lift,
                                  reference=d['reference'], disturbance=d['disturbance'],
@@ -309,6 +359,85 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'{report.relative_degree} sample(s) and/or a Q-filter', file=sys.stderr)
         return EXIT_FLAGGED
     print(f'design OK ({report.verdict})')
+    return EXIT_OK
+
+
+def main_law(d: dict[str, Any], args: argparse.Namespace) -> int:
+    """Analysis of a model-based law: lifted iteration for the design model and the
+    true one (the configured plant, or --true-model-file), and the law run on the
+    numpy closed loop of the configured plant (friction, disturbance included)."""
+    from ilc_controller.model_file import load_design_model
+    from ilc_controller.pd import PDController
+    from slider_sim.plant import SliderSimulation, simulate_closed_loop
+    dt, name = d['dt'], d['law']
+    pd_default = DEFAULTS['pd_controller']
+    try:
+        if d['model_file'] is not None:
+            design = load_design_model(d['model_file'], dt)
+            design_text = f"model file {d['model_file']}"
+        else:
+            design = default_model(name, LinearFrictionPlant.rigid(), dt, pd_default['kp_a_per_m'],
+                                   pd_default['kd_as_per_m'])
+            design_text = ('Table-1 rigid plant, default PD' + (
+                ', friction linearised along each trial (LTV)' if name == 'norm_optimal' else ''))
+        limit = d['current_limit_a'] if d['current_limit_a'] > 0 else math.inf
+        law = make_law(name, d['law_settings'], design, dt, limit)
+        if d['true_model_file'] is not None:
+            true_model = load_design_model(d['true_model_file'], dt)
+        elif getattr(design, 'ltv', False):
+            true_model = FrictionLinearisation(d['plant'], dt, d['pd_kp'], d['pd_kd'])
+        else:
+            true_model = closed_loop_lti(d['plant'], dt, d['pd_kp'], d['pd_kd'])
+    except ValueError as exc:
+        print(f'analyze_convergence: error: {exc}', file=sys.stderr)
+        return EXIT_ERROR
+    ref = d['reference']
+    n = min(args.n_lift, ref.n)
+    rd = np.asarray(ref.velocity, float)
+    moving = np.flatnonzero(rd != 0.0)
+    i0 = max(0, min((int(moving[0]) if moving.size else 0) - 10, ref.n - n))
+    lti_design = design if not getattr(design, 'ltv', False) else None
+    report = analyze_law(make_law(name, d['law_settings'], design, dt), lti_design or design,
+                         true_model, n, v=rd[i0:i0 + n])
+    print(f"learning law {name} ({d['law_settings']}); design model: {design_text}; true plant: "
+          f"{d['true_model_file'] or d['model'] + ' (configured, PD ' + format(d['pd_kp'], 'g') + '/' + format(d['pd_kd'], 'g') + ')'}; "
+          f"dt = {dt:g} s; window from t = {i0 * dt:g} s")
+    print(report.summary())
+    peaks: list[float] = []
+    if not args.no_predict:
+        sim = SliderSimulation(d['plant'], dt, disturbance=d['disturbance'],
+                               initial_position_m=d['initial_position_m'])
+        pd = PDController(d['pd_kp'], d['pd_kd'])
+        du = np.zeros(ref.n)
+        for k in range(args.law_iterations + 1):
+            trial = simulate_closed_loop(sim, ref, pd, du, trial=k)
+            peaks.append(float(np.max(np.abs(trial['e']))))
+            if k == args.law_iterations or not math.isfinite(peaks[-1]) or peaks[-1] > 1.0:
+                break
+            du = law.update(du, trial)
+        print(f'predicted max|e| on the numpy closed loop ({d["model"]} plant, Coulomb friction '
+              f'and disturbance included), trials 0..{len(peaks) - 1}: '
+              + ', '.join(f'{x:.3e}' for x in peaks) + ' m')
+    if args.plot is not None and peaks:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        ax.semilogy(range(len(peaks)), peaks, 'o-')
+        ax.set_xlabel('trial')
+        ax.set_ylabel('max |e| [m]')
+        ax.set_title(f'{name}: predicted on the numpy closed loop')
+        ax.grid(alpha=0.3, which='both')
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.plot, dpi=110)
+        plt.close(fig)
+        print(f'plot written to {args.plot}')
+    diverged = len(peaks) > 1 and (not math.isfinite(peaks[-1]) or peaks[-1] > peaks[0])
+    if report.flagged or diverged:
+        why = 'the lifted iteration diverges' if report.flagged else 'the predicted error grows'
+        print(f'FLAGGED design ({why}): do not run it as is', file=sys.stderr)
+        return EXIT_FLAGGED
+    print(f'design OK ({(report.true or report.design).verdict})')
     return EXIT_OK
 
 

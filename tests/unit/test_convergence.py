@@ -360,7 +360,7 @@ def test_command_flags_no_lead_with_exit_2(command, tmp_path, empty_config, caps
 
 def test_command_reads_config_overrides(command, tmp_path, capsys):
     cfg = tmp_path / 'exp.yaml'
-    cfg.write_text('slider_sim:\n  model: flexible\n  unrelated_key: 3\n'
+    cfg.write_text('slider_sim:\n  model: flexible\n  noise_std_m: 0.0\n'
                    'ilc_learner:\n  ros__parameters:\n    lead_samples: 0\n    storage_dir: /x\n'
                    'pd_controller:\n  kp_a_per_m: 207.8\n')
     assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict']) == 2
@@ -380,3 +380,53 @@ def test_command_errors_exit_1(command, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         command.main(['--signal', 'nonsense'])
     assert exc.value.code == 1
+
+
+def test_command_refuses_a_misspelt_parameter(command, tmp_path, capsys):
+    """A typo would otherwise be analysed silently as the default (issue 7)."""
+    cfg = tmp_path / 'typo.yaml'
+    cfg.write_text('ilc_learner:\n  lead_sample: 0\n')
+    assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict']) == 1
+    err = capsys.readouterr().err
+    assert 'ilc_learner.lead_sample' in err and 'did you mean lead_samples' in err
+    cfg.write_text('nodes:\n  slider_sim:\n    mass_kgg: 0.4\n')     # a run's params.yaml
+    assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict']) == 1
+    assert 'slider_sim.mass_kgg' in capsys.readouterr().err
+    cfg.write_text('ilc_learner:\n  use_sim_time: false\n  storage_dir: /x\n  law: pd_type\n')
+    assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict']) == 0
+
+
+@pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse'])
+def test_command_analyses_the_other_laws(command, tmp_path, capsys, law):
+    """The orchestrator's design check must not refuse the new laws: exit 0 and
+    'design OK' for the defaults, with the prediction on the numpy closed loop."""
+    cfg = tmp_path / 'law.yaml'
+    cfg.write_text(f'ilc_learner:\n  law: {law}\n')
+    png = tmp_path / 'law.png'
+    rc = command.main(['--config', str(cfg), '--n-lift', '60', '--law-iterations', '2',
+                       '--plot', str(png)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert f'learning law {law}' in out and 'true model' in out and 'design OK' in out
+    assert 'predicted max|e| on the numpy closed loop' in out and png.is_file()
+
+
+def test_command_law_with_a_true_model_file_that_breaks_it(command, tmp_path, capsys):
+    """Design: the Table-1 loop; "true": a loop with 20x the gain. The gradient step
+    chosen for the design is then far too large: flagged with exit 2."""
+    from ilc_controller.laws import closed_loop_lti
+    from slider_sim.plant import LinearFrictionPlant
+    import yaml
+    m = closed_loop_lti(LinearFrictionPlant.rigid(), 1e-3, 207.8, 4.10)
+    true = {'plant': {'a': m.a.tolist(), 'b': (20 * m.b[:, None]).tolist(),
+                      'c': [m.c.tolist()], 'd': [[0.0]], 'dt': 1e-3}}
+    path = tmp_path / 'true.yaml'
+    path.write_text(yaml.safe_dump(true))
+    empty = tmp_path / 'empty.yaml'
+    empty.write_text('{}\n')
+    rc = command.main(['--config', str(empty), '--law', 'gradient', '--true-model-file', str(path),
+                       '--n-lift', '80', '--no-predict'])
+    captured = capsys.readouterr()
+    assert rc == 2, captured.out
+    assert 'true model (model file' in captured.out and 'divergent' in captured.out
+    assert 'FLAGGED' in captured.err

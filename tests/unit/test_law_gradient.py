@@ -50,3 +50,17 @@ def test_monotonic_for_the_exact_model_and_beta_below_the_bound():
 def test_bad_settings(kwargs, field):
     with pytest.raises(ValueError, match=f'GradientSettings.{field}'):
         GradientSettings(**kwargs)
+
+
+def test_analysis_of_the_gradient_law_is_i_minus_beta_ptp():
+    from ilc_controller.convergence import analyze_law, lifted_law_matrix
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.1)
+    n = 100
+    law = GradientILC(GradientSettings(step_fraction=0.9), model, DT)
+    p = model.lifted(n)
+    law.update(np.zeros(n), {'e': np.zeros(n)})
+    m = lifted_law_matrix(law, p)
+    np.testing.assert_allclose(m, np.eye(n) - law.beta * p.T @ p, atol=1e-12)
+    rep = analyze_law(law, model, None, n)
+    assert rep.dead == 1 and rep.design.verdict in ('monotonic', 'non-expansive (slow)')
+    assert rep.design.sigma <= 1.0 + 1e-9

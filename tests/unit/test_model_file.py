@@ -88,3 +88,24 @@ def test_bad_model_files(tmp_path, doc, match):
 def test_missing_file(tmp_path):
     with pytest.raises(ModelFileError, match='cannot read'):
         load_design_model(tmp_path / 'nope.yaml', DT)
+
+
+@pytest.mark.parametrize('with_controller', [False, True], ids=['plant only', 'plant + PD'])
+@pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse'])
+def test_user_second_order_model_through_the_analysis_and_each_law(tmp_path, law,
+                                                                   with_controller):
+    from ilc_controller.convergence import analyze_law
+    from ilc_controller.laws import LAW_SETTINGS
+    # plant only: a stable second-order plant (damped mass on a spring), no feedback
+    stable_plant = {'a': [[0.999, 0.000995], [-1.0, 0.990]], 'b': [[9.5e-6], [0.019]],
+                    'c': [[1.0, 0.0]], 'd': [[0.0]], 'dt': DT}
+    doc = {'plant': PLANT, 'controller': PD} if with_controller else {'plant': stable_plant}
+    model = load_design_model(_write(tmp_path, doc), DT)
+    lw = make_law(law, LAW_SETTINGS[law](), model, DT)
+    rep = analyze_law(lw, model, model, 120)
+    assert rep.design.verdict != 'divergent' and rep.true.rho == pytest.approx(rep.design.rho)
+    d = 1e-3 * np.sin(np.arange(400) * 0.02) ** 2
+    norms, _ = exact_model_norms(lw, model, d, 5)
+    assert norms[-1] < norms[0]
+    if law != 'inverse':                    # no Q-filter: the error norm falls every trial
+        assert np.all(np.diff(norms) < 0)

@@ -38,6 +38,12 @@ Three views of the same iteration:
    ZOH linear model (closed loop as FFT convolution with the Markov parameters,
    O(N log N) per trial).
 
+4. The other learning laws (``ilc_controller.laws``): ``analyze_law`` builds the
+   lifted Δu iteration of a law by applying its own ``update`` to unit vectors, for
+   its design model and for a second "true" model (the learning-circle view is for
+   the PD-type law only). LTV models (friction linearised) are taken along a given
+   velocity, the true plant's as well as the design's.
+
 Caveat: a lifted M for these systems is nearly lower triangular, so ρ(M) is set by
 its diagonal (1 − (kp + kd/dt)·h_1 for λ = 1) and says nothing of the transients. On
 a long trial (10⁴ samples) the iteration behaves like the frequency response: if
@@ -64,7 +70,8 @@ __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_
            'continuous_learning_map', 'sampled_learning_map', 'q_filter_gain', 'learning_circle',
            'markov_parameters', 'lifted_toeplitz', 'lifted_learning_operator', 'lifted_q_filter',
            'lifted_iteration_matrix', 'linear_trial', 'predict_converged_error',
-           'analyze_convergence', 'VERDICTS']
+           'analyze_convergence', 'VERDICTS', 'LawPrediction', 'LawReport', 'lifted_law_matrix',
+           'analyze_law']
 
 VERDICTS = ('monotonic', 'asymptotic only', 'divergent')
 _RHO_TOL = 1e-9
@@ -646,3 +653,145 @@ def analyze_convergence(plant: Any, dt: float, pd_kp: float, pd_kd: float,
         lifted_max_abs_error_m=lifted_err, lifted_start_s=lifted_start_s, predicted=predicted, messages=tuple(messages),
         runtime_s=time.perf_counter() - t0, freqs_continuous_hz=fc, continuous_map=cmap,
         continuous_curve=c_curve, freqs_sampled_hz=fs, sampled_map=smap, sampled_curve=s_curve)
+
+
+# ------------------------------------------------------ the other learning laws
+@dataclass(frozen=True)
+class LawPrediction:
+    """Lifted convergence figures of a law (``ilc_controller.laws``) on one "true" model.
+
+    Attributes
+    ----------
+    model : name of the model the iteration runs on.
+    rho, sigma : spectral radius and largest singular value of the lifted Δu iteration
+        M (Δu_k+1 = M Δu_k + const on n_lift samples; the last ``dead`` inputs, which
+        act on no sample of the error within the window, left out).
+    verdict : 'monotonic' (σ < 1), 'asymptotic only' (ρ < 1 <= σ), 'non-expansive
+        (slow)' (σ = ρ = 1 to 1e-9: no growth, some components learned arbitrarily
+        slowly), 'divergent' (ρ > 1, or ρ = 1 < σ).
+    error_sigma : ‖E‖₂ of the error iteration e_k+1 = E e_k (laws without a Q-filter:
+        E = P M P⁺ on the observed samples); < 1 = the error norm falls every trial.
+    """
+
+    model: str
+    rho: float
+    sigma: float
+    verdict: str
+    error_sigma: float
+
+
+@dataclass(frozen=True)
+class LawReport:
+    """Convergence of a learning law for its design model and, when given, a "true"
+    model (as IterativeLearningControl2.jl's ``ilc_theorem`` does with an actual plant)."""
+
+    law: str
+    n_lift: int
+    dead: int
+    design: LawPrediction
+    true: LawPrediction | None
+    messages: tuple[str, ...]
+    runtime_s: float
+
+    @property
+    def flagged(self) -> bool:
+        """The iteration diverges on the true model (the design model without one)."""
+        return (self.true or self.design).verdict == 'divergent'
+
+    def summary(self) -> str:
+        lines = [f'learning law {self.law}: lifted Δu iteration on N_lift = {self.n_lift} samples '
+                 f'({self.dead} dead trailing input(s) left out)']
+        for label, p in (('design model', self.design), ('true model', self.true)):
+            if p is None:
+                continue
+            lines.append(f'{label} ({p.model}): rho = {p.rho:.6f}, sigma_max = {p.sigma:.6f}, '
+                         f'error-iteration norm = {p.error_sigma:.4f}: verdict {p.verdict}')
+        lines.extend(f'note: {m}' for m in self.messages)
+        lines.append(f'analysis time {self.runtime_s:.2f} s')
+        return '\n'.join(lines)
+
+
+def lifted_law_matrix(law: Any, p_true: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
+    """M with Δu_k+1 = M Δu_k + c for e_k = d − P_true Δu_k: column j is
+    ``law.update(e_j, {'e': −P_true e_j, 'v': v})`` (the law is affine in (Δu, e);
+    the current limit must not be active)."""
+    n = p_true.shape[0]
+    eye = np.eye(n)
+    vel = np.zeros(n) if v is None else np.asarray(v, float)
+    zero = law.update(np.zeros(n), {'e': np.zeros(n), 'v': vel})
+    m = np.empty((n, n))
+    for j in range(n):
+        m[:, j] = law.update(eye[:, j], {'e': -p_true[:, j], 'v': vel}) - zero
+    return m
+
+
+def _law_prediction(name: str, m: np.ndarray, p: np.ndarray, dead: int) -> LawPrediction:
+    k = m.shape[0] - dead
+    mo = m[:k, :k]
+    rho = float(np.max(np.abs(np.linalg.eigvals(mo))))
+    sigma = float(np.linalg.norm(mo, 2))
+    if rho > 1.0 + _RHO_TOL or (rho >= 1.0 - _RHO_TOL and sigma > 1.0 + _RHO_TOL):
+        verdict = 'divergent'
+    elif sigma < 1.0 - _RHO_TOL:
+        verdict = 'monotonic'
+    elif rho >= 1.0 - _RHO_TOL:
+        # e.g. gradient ILC: M = I − βPᵀP, σ = ρ = 1 − βσ_min(P)² (no growth anywhere, but
+        # components where P has almost no gain are learned arbitrarily slowly)
+        verdict = 'non-expansive (slow)'
+    else:
+        verdict = 'asymptotic only'
+    # error iteration on the samples the inputs reach: e ↦ (I − P L) e with P's
+    # observed block (rows dead.., columns ..k) square and invertible
+    po = p[dead:, :k]
+    try:
+        err = po @ mo @ np.linalg.inv(po)
+        error_sigma = float(np.linalg.norm(err, 2))
+    except np.linalg.LinAlgError:
+        error_sigma = math.nan
+    return LawPrediction(name, rho, sigma, verdict, error_sigma)
+
+
+def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int = 200,
+                v: np.ndarray | None = None) -> LawReport:
+    """Lifted convergence of ``law`` (built with ``design_model``) for the design model
+    and, with ``true_model`` (a ``laws.DesignModel``, or a source with ``model(v)``
+    such as ``laws.FrictionLinearisation``), for that one: the law's own ``update``
+    applied to unit vectors (so what is analysed is exactly what runs). LTV models
+    are linearised along ``v`` [m/s] (default: at rest)."""
+    t0 = time.perf_counter()
+    n = int(n_lift)
+    if n < 4:
+        raise ValueError(f'n_lift must be >= 4, got {n_lift!r}')
+    messages: list[str] = []
+    vel = np.zeros(n) if v is None else np.asarray(v, float)[:n]
+    src = getattr(law, 'source', None)
+    design = design_model
+    if src is not None and getattr(src, 'ltv', False) and hasattr(src, 'model'):
+        design = src.model(vel)
+        messages.append('LTV design model linearised along the window\'s velocity '
+                        f'(max |v| = {float(np.max(np.abs(vel))):.3g} m/s)')
+    if getattr(law, 'needs_excitation', False):
+        raise ValueError(f'{law.name}: a model-free law has no design model to analyse')
+    p_d = design.lifted(n)
+    h = p_d[:, 0]
+    nz = np.flatnonzero(np.abs(p_d).sum(axis=0) > 0)
+    dead = n - 1 - int(nz[-1]) if nz.size else n
+    col = np.abs(h) > 1e-12 * max(float(np.max(np.abs(h))), 1e-300)
+    lag = int(np.flatnonzero(col)[0]) if np.any(col) else n
+    dead = max(dead, lag)
+    pred_d = _law_prediction(design.name, lifted_law_matrix(law, p_d, vel), p_d, dead)
+    pred_t = None
+    if true_model is not None:
+        if hasattr(true_model, 'model') and not hasattr(true_model, 'lifted'):
+            true_model = true_model.model(vel)
+        true_model.check_dt(design.dt)
+        p_t = true_model.lifted(n)
+        pred_t = _law_prediction(true_model.name, lifted_law_matrix(law, p_t, vel), p_t, dead)
+        if pred_t.verdict == 'divergent' and pred_d.verdict != 'divergent':
+            messages.append('converges for the design model but NOT for the true model: the '
+                            'model error breaks the law; raise its robustness (norm_optimal: '
+                            'larger change_weight; gradient: smaller step_fraction; inverse: '
+                            'lower gain or Q cut-off)')
+    return LawReport(law=getattr(law, 'name', type(law).__name__), n_lift=n, dead=dead,
+                     design=pred_d, true=pred_t, messages=tuple(messages),
+                     runtime_s=time.perf_counter() - t0)

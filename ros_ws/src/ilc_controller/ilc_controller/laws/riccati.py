@@ -15,7 +15,8 @@ With H_n = q D² + s + r + BᵀP_n+1 B, G_n = q Cᵀ D + Aᵀ P_n+1 B:
                P_n = q CᵀC + Aᵀ P_n+1 A − G_n G_nᵀ / H_n;
     forward:   δ_n = −K_n ξ_n − k_n,  ξ_n+1 = A ξ_n + B δ_n.
 
-LTV models run both passes as loops over n (O(N n³)). For an LTI model P_n reaches
+LTV models run both passes as loops over n (O(N n³); unrolled on scalars for two
+states). For an LTI model P_n reaches
 the stationary (DARE) solution a few closed-loop time constants before the end; the
 gains are exact up to rounding there, so the head (all samples before the last M,
 M where P_n stopped changing to 1e-15 relative) runs as LTI filters: convolutions
@@ -176,6 +177,61 @@ def _solve_ltv(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float, s: fl
     return np.array(delta)
 
 
+def _solve_ltv2(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float, s: float,
+                r: float) -> np.ndarray:
+    """``_solve_ltv`` unrolled for two states (the rigid loop): the same formulas on
+    scalars, P = [[p00, p01], [p01, p11]] kept symmetric."""
+    n_samples = e.size
+    a_l = model.a.reshape(n_samples, 4).tolist()
+    b_l = model.b.tolist()
+    c_l = model.c.tolist()
+    d_l = model.d.tolist()
+    e_l = e.tolist()
+    u_l = u.tolist()
+    p00 = p01 = p11 = 0.0
+    l0 = l1 = 0.0
+    k0s = [0.0] * n_samples
+    k1s = [0.0] * n_samples
+    kff = [0.0] * n_samples
+    base = s + r
+    for nn in range(n_samples - 1, -1, -1):
+        a00, a01, a10, a11 = a_l[nn]
+        b0, b1 = b_l[nn]
+        c0, c1 = c_l[nn]
+        dn = d_l[nn]
+        en = e_l[nn]
+        pb0 = p00 * b0 + p01 * b1
+        pb1 = p01 * b0 + p11 * b1
+        h = q * dn * dn + base + b0 * pb0 + b1 * pb1
+        qd = q * dn
+        g0 = qd * c0 + a00 * pb0 + a10 * pb1
+        g1 = qd * c1 + a01 * pb0 + a11 * pb1
+        k = (r * u_l[nn] - qd * en + b0 * l0 + b1 * l1) / h
+        k0s[nn] = g0 / h
+        k1s[nn] = g1 / h
+        kff[nn] = k
+        qe = q * en
+        l0, l1 = (-qe * c0 + a00 * l0 + a10 * l1 - g0 * k,
+                  -qe * c1 + a01 * l0 + a11 * l1 - g1 * k)
+        # P A
+        pa00 = p00 * a00 + p01 * a10
+        pa01 = p00 * a01 + p01 * a11
+        pa10 = p01 * a00 + p11 * a10
+        pa11 = p01 * a01 + p11 * a11
+        p00, p01, p11 = (q * c0 * c0 + a00 * pa00 + a10 * pa10 - g0 * g0 / h,
+                         q * c0 * c1 + a00 * pa01 + a10 * pa11 - g0 * g1 / h,
+                         q * c1 * c1 + a01 * pa01 + a11 * pa11 - g1 * g1 / h)
+    delta = [0.0] * n_samples
+    x0 = x1 = 0.0
+    for nn in range(n_samples):
+        dl = -(k0s[nn] * x0 + k1s[nn] * x1) - kff[nn]
+        delta[nn] = dl
+        a00, a01, a10, a11 = a_l[nn]
+        b0, b1 = b_l[nn]
+        x0, x1 = a00 * x0 + a01 * x1 + b0 * dl, a10 * x0 + a11 * x1 + b1 * dl
+    return np.array(delta)
+
+
 def norm_optimal_step(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float, s: float,
                       r: float = 0.0, stationary: StationaryRiccati | None = None) -> np.ndarray:
     """δ* = argmin Σ q (e − Pδ)² + s δ² + r (u + δ)² in O(N) (module docstring).
@@ -188,6 +244,7 @@ def norm_optimal_step(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float
     u = np.asarray(u, dtype=float)
     model.check_samples(e.size)
     if model.ltv:
-        return _solve_ltv(model, e, u, q, s, r)
+        solve = _solve_ltv2 if model.n_states == 2 else _solve_ltv
+        return solve(model, e, u, q, s, r)
     st = stationary if stationary is not None else StationaryRiccati(model, q, s, r)
     return st.solve(e, u)

@@ -146,19 +146,35 @@ def test_rosbag2_metadata_names_mcap_and_ros2msg_schemas(run_dir: Path) -> None:
     assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}
 
 
-def test_flagged_ilc_design_is_refused_before_any_node_starts(tmp_path: Path) -> None:
-    """The paper's law without lead fails the sampled learning circle (2.08 at
-    Nyquist): the orchestrator refuses it with exit code 2 and leaves the analysis
-    (text + Nyquist plot) in the run folder; no trial runs."""
+def _run_one_trial(tmp_path: Path, setting: str) -> tuple[Path, subprocess.CompletedProcess]:
+    """run_experiment.py --iterations 1 with one --set (for runs refused up front)."""
     run = tmp_path / 'run'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.run(
         [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), '--run-dir', str(run),
-         '--set', 'ilc_learner.lead_samples=0', '--iterations', '1'],
+         '--set', setting, '--iterations', '1'],
         env=env, capture_output=True, text=True, timeout=60)
+    return run, proc
+
+
+def test_flagged_ilc_design_is_refused_before_any_node_starts(tmp_path: Path) -> None:
+    """The paper's law without lead fails the sampled learning circle (2.08 at
+    Nyquist): the orchestrator refuses it with exit code 2 and leaves the analysis
+    (text + Nyquist plot) in the run folder; no trial runs."""
+    run, proc = _run_one_trial(tmp_path, 'ilc_learner.lead_samples=0')
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert 'refused' in proc.stdout and '--allow-unsafe-design' in proc.stdout
     assert 'FLAGGED' in (run / 'convergence.txt').read_text()
     assert (run / 'convergence.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert not (run / 'bags').exists() or not any((run / 'bags').iterdir())
+    assert not (run / 'summary.json').exists()
+
+
+def test_misspelt_parameter_is_refused_by_the_design_check(tmp_path: Path) -> None:
+    """--set with a typo (lead_sample) would be analysed as the default: the design
+    check refuses it (exit 1), naming the key and the near match; no trial runs."""
+    run, proc = _run_one_trial(tmp_path, 'ilc_learner.lead_sample=0')
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    text = (run / 'convergence.txt').read_text()
+    assert 'ilc_learner.lead_sample' in text and 'did you mean lead_samples' in text
     assert not (run / 'summary.json').exists()

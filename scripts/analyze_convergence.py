@@ -52,7 +52,8 @@ for _pkg in ('ilc_motion_common', 'ilc_controller', 'trajectory_server', 'slider
 
 import numpy as np  # noqa: E402
 
-from ilc_controller.convergence import ConvergenceReport, analyze_convergence, analyze_law  # noqa: E402
+from ilc_controller.convergence import (ConvergenceReport, analyze_convergence, analyze_law,  # noqa: E402
+                                        default_frequency_grid, law_frequency_gain)
 from ilc_controller.ilc import ILCSettings  # noqa: E402
 from ilc_controller.laws import (FrictionLinearisation, closed_loop_lti, default_model,  # noqa: E402
                                  make_law, settings_from_params)
@@ -403,6 +404,17 @@ def main_law(d: dict[str, Any], args: argparse.Namespace) -> int:
           f"{d['true_model_file'] or d['model'] + ' (configured, PD ' + format(d['pd_kp'], 'g') + '/' + format(d['pd_kd'], 'g') + ')'}; "
           f"dt = {dt:g} s; window from t = {i0 * dt:g} s")
     print(report.summary())
+    freq = None
+    if not getattr(design, 'ltv', False) and not isinstance(true_model, FrictionLinearisation):
+        f = default_frequency_grid(dt)
+        freq = (f, law_frequency_gain(law, design, f), law_frequency_gain(law, true_model, f))
+        for label, lam in (('design', freq[1]), ('true', freq[2])):
+            i = int(np.argmax(np.abs(lam)))
+            print(f'learning circle (stationary, long trial), {label} model: max |lambda| = '
+                  f'{float(np.abs(lam[i])):.6f} at {f[i]:.4g} Hz')
+    else:
+        print('learning circle: not drawn for an LTV design model (friction linearised along '
+              'each trial); see the lifted figures and the prediction')
     peaks: list[float] = []
     if not args.no_predict:
         sim = SliderSimulation(d['plant'], dt, disturbance=d['disturbance'],
@@ -418,23 +430,43 @@ def main_law(d: dict[str, Any], args: argparse.Namespace) -> int:
         print(f'predicted max|e| on the numpy closed loop ({d["model"]} plant, Coulomb friction '
               f'and disturbance included), trials 0..{len(peaks) - 1}: '
               + ', '.join(f'{x:.3e}' for x in peaks) + ' m')
-    if args.plot is not None and peaks:
+    if args.plot is not None and (peaks or freq is not None):
         import matplotlib
         matplotlib.use('Agg')
         import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(figsize=(7, 4.5))
-        ax.semilogy(range(len(peaks)), peaks, 'o-')
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5))
+        ax = axes[0]
+        if freq is not None:
+            f, lam_d, lam_t = freq
+            th = np.linspace(0, 2 * np.pi, 400)
+            ax.plot(1 + np.cos(th), np.sin(th), color='tab:green', label='|1 − X| = 1')
+            ax.plot((1 - lam_d).real, (1 - lam_d).imag, color='tab:blue', label='X = 1 − λ, design')
+            ax.plot((1 - lam_t).real, (1 - lam_t).imag, color='tab:red', label='X = 1 − λ, true')
+            ax.set_aspect('equal', adjustable='datalim')
+            ax.set_title('learning circle (stationary): inside = converging')
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0.5, 0.5, 'LTV design model:\nno stationary learning circle', ha='center',
+                    va='center', transform=ax.transAxes)
+        ax.grid(alpha=0.3)
+        ax = axes[1]
+        if peaks:
+            ax.semilogy(range(len(peaks)), peaks, 'o-')
         ax.set_xlabel('trial')
         ax.set_ylabel('max |e| [m]')
         ax.set_title(f'{name}: predicted on the numpy closed loop')
         ax.grid(alpha=0.3, which='both')
+        fig.tight_layout()
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(args.plot, dpi=110)
         plt.close(fig)
         print(f'plot written to {args.plot}')
     diverged = len(peaks) > 1 and (not math.isfinite(peaks[-1]) or peaks[-1] > peaks[0])
-    if report.flagged or diverged:
-        why = 'the lifted iteration diverges' if report.flagged else 'the predicted error grows'
+    circle = freq is not None and float(np.max(np.abs(freq[2]))) > 1.0 + 1e-9
+    if report.flagged or diverged or circle:
+        why = ('the lifted iteration diverges' if report.flagged else
+               'the predicted error grows' if diverged else
+               'learning circle > 1 for the true model: growth on long trials')
         print(f'FLAGGED design ({why}): do not run it as is', file=sys.stderr)
         return EXIT_FLAGGED
     print(f'design OK ({(report.true or report.design).verdict})')

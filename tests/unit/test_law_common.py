@@ -81,3 +81,21 @@ def test_settings_from_params():
     params['norm_optimal_change_weight'] = 0.0
     with pytest.raises(ValueError, match='change_weight'):
         settings_from_params('norm_optimal', params)
+
+
+@pytest.mark.parametrize('name', ['norm_optimal', 'gradient', 'inverse'])
+def test_frequency_view_matches_the_lifted_iteration_mid_trial(name):
+    """λ(ω) of convergence.law_frequency_gain against the law itself: a windowed
+    37 Hz cosine through one update (e = −P Δu), gain read in the middle."""
+    from ilc_controller.convergence import law_frequency_gain
+    from ilc_controller.laws import closed_loop_lti
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.10)
+    settings = LAW_SETTINGS[name](**({'error_weight': 1e8} if name == 'norm_optimal' else {}))
+    law = make_law(name, settings, model, DT)
+    n = 3000
+    p = model.lifted(n)
+    x = np.cos(2 * np.pi * 37.0 * np.arange(n) * DT) * np.hanning(n)
+    y = law.update(x, {'e': -p @ x})
+    lam = law_frequency_gain(law, model, [37.0])[0]
+    mid = slice(1000, 2000)
+    assert np.linalg.norm(y[mid]) / np.linalg.norm(x[mid]) == pytest.approx(abs(lam), rel=2e-3)

@@ -71,7 +71,7 @@ __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_
            'markov_parameters', 'lifted_toeplitz', 'lifted_learning_operator', 'lifted_q_filter',
            'lifted_iteration_matrix', 'linear_trial', 'predict_converged_error',
            'analyze_convergence', 'VERDICTS', 'LawPrediction', 'LawReport', 'lifted_law_matrix',
-           'analyze_law']
+           'analyze_law', 'law_frequency_gain']
 
 VERDICTS = ('monotonic', 'asymptotic only', 'divergent')
 _RHO_TOL = 1e-9
@@ -795,3 +795,47 @@ def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int
     return LawReport(law=getattr(law, 'name', type(law).__name__), n_lift=n, dead=dead,
                      design=pred_d, true=pred_t, messages=tuple(messages),
                      runtime_s=time.perf_counter() - t0)
+
+
+def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.ndarray:
+    """Per-frequency iteration factor λ(ω) of a law with a fixed LTI design model P_d
+    on the LTI model P_t (long-trial, stationary view: Δu_k+1 ≈ λ Δu_k per frequency;
+    |λ| < 1 everywhere: the learning circle |1 − X| < 1 with X = 1 − λ):
+
+    - norm_optimal: λ = 1 − (q P̄_d P_t + r) / (q |P_d|² + s + r) (the stationary Riccati
+      solution is this Wiener filter);
+    - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm);
+    - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the ZPETC inverse with its advance.
+    """
+    f = _freqs(freqs_hz)
+    name = getattr(law, 'name', '')
+    if name == 'inverse':
+        p_d = law.model
+    else:
+        p_d = getattr(getattr(law, 'source', None), 'model', None)
+    if p_d is None or getattr(p_d, 'ltv', True):
+        raise ValueError(f'{name}: the frequency view needs a fixed LTI design model')
+    gd = p_d.frequency_response(f)
+    gt = true_model.frequency_response(f)
+    if name == 'norm_optimal':
+        s = law.settings
+        q, sw, r = s.error_weight, s.change_weight, s.input_weight
+        return 1.0 - (q * np.conj(gd) * gt + r) / (q * np.abs(gd) ** 2 + sw + r)
+    if name == 'gradient':
+        beta = law.beta
+        if not math.isfinite(beta):
+            beta = law.settings.step_fraction * 2.0 / (1.001 * p_d.hinf_norm()) ** 2
+        return 1.0 - beta * np.conj(gd) * gt
+    if name == 'inverse':
+        inv = law.inverse
+        z = np.exp(2j * np.pi * f * p_d.dt)
+        zi = 1.0 / z
+        h_inv = (np.polyval(inv.b[::-1], zi) / np.polyval(inv.a[::-1], zi)) * z ** inv.advance
+        s = law.settings
+        qg = np.ones_like(f)
+        if s.q_cutoff_hz > 0.0:
+            sos = scipy.signal.butter(s.q_order, s.q_cutoff_hz, btype='low', fs=1.0 / p_d.dt,
+                                      output='sos')
+            qg = np.abs(_sos_response(sos, z)) ** 2
+        return qg * (1.0 - s.gain * h_inv * gt)
+    raise ValueError(f'no frequency view for the law {name!r}')

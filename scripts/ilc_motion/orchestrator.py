@@ -140,7 +140,7 @@ _NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
 #: values are refused before anything starts.
 SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
     'dt_s': ('trajectory_server', 'slider_sim'),
-    'current_limit_a': ('slider_sim', 'pd_controller'),
+    'current_limit_a': ('slider_sim', 'pd_controller', 'ilc_learner'),
 }
 #: Tolerance when comparing the applied feed-forward with the learner's Δu_k [A].
 _FEEDFORWARD_ATOL_A = 1e-12

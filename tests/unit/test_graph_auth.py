@@ -113,7 +113,8 @@ def test_shared_parameters_are_set_once_and_conflicts_refused() -> None:
     from ilc_motion.orchestrator import ExperimentError, resolve_shared
     defaults = {'trajectory_server': {'dt_s': 0.001}, 'slider_sim': {'dt_s': 0.001,
                                                                       'current_limit_a': 10.0},
-                'pd_controller': {'current_limit_a': 10.0}}
+                'pd_controller': {'current_limit_a': 10.0},
+                'ilc_learner': {'current_limit_a': 10.0}}
     assert resolve_shared({}, defaults) == {'dt_s': 0.001, 'current_limit_a': 10.0}
     # one node given: every node gets it
     assert resolve_shared({'slider_sim': {'dt_s': 0.002}}, defaults)['dt_s'] == 0.002

@@ -195,3 +195,26 @@ def test_misspelt_parameter_is_refused_by_the_design_check(tmp_path: Path) -> No
     text = (run / 'convergence.txt').read_text()
     assert 'ilc_learner.lead_sample' in text and 'did you mean lead_samples' in text
     assert not (run / 'summary.json').exists()
+
+
+@pytest.mark.parametrize('settings, message', [
+    (['trajectory_server.dt_s=0.002', 'slider_sim.dt_s=0.001'],
+     'dt_s must be the same for trajectory_server, slider_sim'),
+    (['pd_controller.current_limit_a=5.0', 'slider_sim.current_limit_a=20.0'],
+     'current_limit_a must be the same for slider_sim, pd_controller, ilc_learner'),
+], ids=['dt_s', 'current_limit_a'])
+def test_shared_quantities_that_disagree_are_refused_at_start(
+        tmp_path: Path, settings: list[str], message: str) -> None:
+    """dt_s is declared by two nodes, current_limit_a by three: two different values
+    would stall a trial until its deadline (dt) or let the controller refuse what the
+    learner sends (limit). Refused with one line and exit 2; no node starts."""
+    run = tmp_path / 'run'
+    args = [a for s in settings for a in ('--set', s)]
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), '--run-dir', str(run),
+         '--iterations', '1', *args],
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'),
+        capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert message in ' '.join(proc.stdout.split())
+    assert not run.exists()

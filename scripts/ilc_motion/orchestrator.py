@@ -176,6 +176,9 @@ class ExperimentConfig:
             again [s].
         max_trial_reruns: how often one trial may run again after it stalled (no trial
             data within trial_timeout_s while every node was alive).
+        start_resend_s: with recording on, ``trial/start`` k is sent again (new seq)
+            when the recorder has seen no state of trial k this long after the start
+            [s] (a start lost while DDS re-matched a paused plant).
         design_check: convergence analysis of the ILC design before any trial
             (scripts/analyze_convergence.py): 'refuse' a design it flags (not
             monotonically convergent, or a sampled learning circle above 1),
@@ -196,6 +199,7 @@ class ExperimentConfig:
     restart_timeout_s: float = 30.0
     learner_resume_grace_s: float = 3.0
     max_trial_reruns: int = 2
+    start_resend_s: float = 2.0
     design_check: str = 'refuse'
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -227,7 +231,7 @@ class ExperimentConfig:
             raise ExperimentError(f'design_check must be one of {list(DESIGN_CHECKS)}, '
                                   f'got {self.design_check!r}')
         for name in ('ready_timeout_s', 'trial_timeout_s', 'bag_drain_timeout_s',
-                     'restart_timeout_s', 'learner_resume_grace_s'):
+                     'restart_timeout_s', 'learner_resume_grace_s', 'start_resend_s'):
             if not getattr(self, name) > 0:
                 raise ExperimentError(f'{name} must be > 0')
         if self.max_restarts < 0:
@@ -878,8 +882,7 @@ class Orchestrator:
             timeout = self.config.trial_timeout_s
             # The plant and the controller run the trial; the learner and the reference
             # server are not in the loop: if they die now, they are restarted after it.
-            if not control.wait_for(lambda: k in control.trial_data, timeout,
-                                    check=lambda: self._check_nodes(tolerate=_NOT_IN_LOOP)):
+            if not self._await_trial_data(k, n, timeout):
                 self._stalled(k, timeout)
             wall = control.trial_data_time[k] - t0
             self._hook('trial_data', k)
@@ -964,6 +967,30 @@ class Orchestrator:
                     + (f', {off_grid[topic]} message(s) stamped outside this trial'
                        if off_grid[topic] else '') + '[/]')
         return not problems, states
+
+    def _await_trial_data(self, k: int, n: int, timeout: float) -> bool:
+        """Wait up to ``timeout`` for trial k's data; the plant and the controller must
+        stay alive (NodeDied otherwise). While the recorder has seen no state of the
+        trial, ``trial/start`` k is sent again every ``start_resend_s``. Returns False
+        on timeout."""
+        control, recorder = self._control, self._recorder
+        assert control is not None
+        from ilc_motion_common import topics
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            step = remaining if recorder is None else min(remaining,
+                                                          self.config.start_resend_s)
+            if control.wait_for(lambda: k in control.trial_data, step,
+                                check=lambda: self._check_nodes(tolerate=_NOT_IN_LOOP)):
+                return True
+            if recorder is not None and recorder.bag_count(topics.SLIDER_STATE) == 0 \
+                    and time.monotonic() < deadline:
+                self._note('trial_start_resent', None, f'no state of trial {k} '
+                           f'{self.config.start_resend_s:g} s after its start')
+                control.publish_start(k, n)
 
     def _stalled(self, k: int, timeout: float) -> None:
         """Trial k gave no data within ``timeout`` with every node alive: raise

@@ -215,7 +215,9 @@ def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
     data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
     store_dir = tmp_path / 'learner'
     launch_node(spec(TRAJ, duration_s=0.5))
-    learner = launch_node(spec(LEARNER, storage_dir=str(store_dir)))
+    # random signals give a Δu of tens of A: no drive limit here (the law's output is
+    # what is compared)
+    learner = launch_node(spec(LEARNER, storage_dir=str(store_dir), current_limit_a=0.0))
     du0 = probe.wait_for(lambda: probe.feedforward(0), STARTUP_S, 'Δu tagged 0')
     np.testing.assert_array_equal(du0, np.zeros(500))
 
@@ -385,7 +387,7 @@ def test_plant_applies_the_varying_disturbance_of_each_trial(launch_node, probe:
     got = {}
     for k in (1, 2):
         probe.msgs[topics.SLIDER_STATE].clear()
-        start.publish(UInt32(data=k))
+        start.publish(trial_start_msg(k, 0))
         for i in range(n):
             probe.wait_for(lambda i=i: probe.states(i), 10.0, f'state {i} of trial {k}')
             cmd.publish(command(i, 0.1))

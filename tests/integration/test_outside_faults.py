@@ -26,7 +26,7 @@ from ilc_motion.launcher import wait_until  # noqa: E402
 from ilc_motion.orchestrator import Orchestrator  # noqa: E402
 from test_experiment import _decoded, _mcap_file  # noqa: E402
 from test_orchestrator_faults import (N, assert_same_learning_as_baseline,  # noqa: E402
-                                      run_in_process, summary)
+                                      run_in_process)
 
 PAUSE_S = 25.0  # longer than Fast DDS's 20 s participant lease
 
@@ -67,8 +67,10 @@ def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
     orch = run_in_process(run, on_event, trial_timeout_s=PAUSE_S + 30.0)
     assert paused
     assert not orch.restarts and not orch.aborted_bags and not orch.incomplete_bags
-    assert [e['event'] for e in orch.events] == []
-    assert summary(run)['trials'][2]['trial_wall_s'] >= PAUSE_S
+    # The pause may end trial 2 early or fall between trials 2 and 3 (the recorder, which
+    # the hook watches, lags the plant): then trial/start 3, sent while DDS re-matched the
+    # plant, is lost and sent again.
+    assert {e['event'] for e in orch.events} <= {'trial_start_resent'}
     assert_same_learning_as_baseline(run, baseline, exact_bags=False)
 
 

@@ -5,6 +5,11 @@ Jazzy typestore as a fallback), so analysis needs no running graph, no rclpy and
 no project code beyond this module: everything is computed from the standard
 messages in the bag.
 
+Each function takes a bag directory or a :class:`Bag` (:func:`open_bag`: the bag
+read once, in one pass). ``sensor_msgs/JointState`` topics are decoded in bulk with
+numpy (messages of one layout at once; any other through the bag's deserializer),
+and a reference whose bytes were decoded before is taken from a small cache.
+
 - :func:`read_reference` -> r, ṙ, r̈ of the ``reference`` topic.
 - :func:`read_states` -> t, y, v, F of ``slider/state`` (sorted by stamp, resent
   duplicates dropped).
@@ -19,11 +24,11 @@ import re
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Collection, Iterator, Union
 
 import numpy as np
 
-__all__ = ['ReferenceData', 'StateData', 'CommandData', 'BagError', 'ErrorData',
+__all__ = ['Bag', 'open_bag', 'ReferenceData', 'StateData', 'CommandData', 'BagError', 'ErrorData',
            'topic_counts', 'read_reference', 'read_states', 'read_commands',
            'read_trial_data', 'read_feedforward', 'error_from_bag', 'trial_bags']
 
@@ -95,87 +100,250 @@ def _typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def _messages(path: Path | str, topic: str) -> Iterator[tuple[int, Any]]:
-    """(receive time [ns], deserialized message) of ``topic``, in bag order."""
-    from rosbags.highlevel import AnyReader
-    with AnyReader([Path(path)], default_typestore=_typestore()) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
-        for connection, timestamp, raw in reader.messages(connections=connections):
-            yield timestamp, reader.deserialize(raw, connection.msgtype)
+class Bag:
+    """A trial bag read in one pass: the raw CDR messages of its topics, in bag order.
+
+    Every ``read_*`` function takes a path or a :class:`Bag`; with a path it opens
+    the bag itself. Opening a bag once with :func:`open_bag` and passing the
+    :class:`Bag` around saves re-reading the file (``metadata.yaml`` and the MCAP
+    index are parsed once, every chunk is read once).
+
+    Attributes:
+        path: the bag directory.
+        counts: messages per topic, from the bag's index.
+        msgtypes: ROS type name per topic, e.g. ``'sensor_msgs/msg/JointState'``.
+    """
+
+    def __init__(self, path: Path, counts: dict[str, int], msgtypes: dict[str, str],
+                 raw: dict[str, list[tuple[int, bytes]]],
+                 deserialize: Callable[[bytes, str], Any]) -> None:
+        self.path = path
+        self.counts = counts
+        self.msgtypes = msgtypes
+        self._raw = raw
+        self._deserialize = deserialize
+
+    def raw(self, topic: str) -> list[tuple[int, bytes]]:
+        """(receive time [ns], serialized CDR bytes) of ``topic``, in bag order."""
+        return self._raw.get(topic, [])
+
+    def deserialize(self, data: bytes, topic: str) -> Any:
+        """One message of ``topic`` deserialized (the bag's embedded schema)."""
+        return self._deserialize(data, self.msgtypes[topic])
+
+    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(receive time [ns], deserialized message) of ``topic``, in bag order."""
+        for timestamp, data in self.raw(topic):
+            yield timestamp, self.deserialize(data, topic)
 
 
-def topic_counts(path: Path | str) -> dict[str, int]:
-    """Messages per topic, from the bag's index."""
-    from rosbags.highlevel import AnyReader
-    with AnyReader([Path(path)], default_typestore=_typestore()) as reader:
+BagSource = Union[Path, str, Bag]
+
+
+def open_bag(path: Path | str, topics: Collection[str] | None = None) -> Bag:
+    """Read the messages of ``topics`` (default: every topic) of a bag in one pass."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.serde import SerdeError
+    path = Path(path)
+    with AnyReader([path], default_typestore=_typestore()) as reader:
+        typestore = reader.typestore  # the bag's schemas (the reader drops it on close)
+
+        def deserialize(data: bytes, msgtype: str) -> Any:
+            try:  # as AnyReader.deserialize does for rosbag2
+                return typestore.deserialize_cdr(data, msgtype)
+            except SerdeError as err:
+                raise AnyReaderError(*err.args) from None
+
         counts: dict[str, int] = {}
+        msgtypes: dict[str, str] = {}
         for c in reader.connections:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
-        return counts
+            msgtypes[c.topic] = c.msgtype
+        wanted = [c for c in reader.connections if topics is None or c.topic in topics]
+        raw: dict[str, list[tuple[int, bytes]]] = {}
+        if wanted:
+            for connection, timestamp, data in reader.messages(connections=wanted):
+                raw.setdefault(connection.topic, []).append((timestamp, data))
+        return Bag(path, counts, msgtypes, raw, deserialize)
 
 
-def read_reference(path: Path | str) -> ReferenceData:
+def _bag(source: BagSource, *topics: str) -> Bag:
+    """``source`` itself, or the bag at that path with ``topics`` read."""
+    return source if isinstance(source, Bag) else open_bag(source, topics)
+
+
+def _messages(source: BagSource, topic: str) -> Iterator[tuple[int, Any]]:
+    """(receive time [ns], deserialized message) of ``topic``, in bag order."""
+    yield from _bag(source, topic).messages(topic)
+
+
+def topic_counts(source: BagSource) -> dict[str, int]:
+    """Messages per topic, from the bag's index."""
+    return dict((source if isinstance(source, Bag) else open_bag(source, ())).counts)
+
+
+#: Decoded reference arrays by (type, serialized bytes): the recorder re-writes the same
+#: latched reference into every trial bag, so a run's reference is decoded once.
+_REFERENCE_CACHE: dict[tuple[str, bytes], tuple[np.ndarray, ...]] = {}
+_REFERENCE_CACHE_SIZE = 4
+
+
+def _reference_arrays(bag: Bag, data: bytes) -> tuple[np.ndarray, ...]:
+    """r, ṙ, r̈ [m, m/s, m/s²] and time_from_start [ns] of a serialized reference."""
+    key = (bag.msgtypes[REFERENCE], data)
+    cached = _REFERENCE_CACHE.get(key)
+    if cached is None:
+        pts = bag.deserialize(data, REFERENCE).points
+        cached = (
+            np.array([p.positions[0] for p in pts], dtype=np.float64),
+            np.array([p.velocities[0] if len(p.velocities) else np.nan for p in pts]),
+            np.array([p.accelerations[0] if len(p.accelerations) else np.nan for p in pts]),
+            np.array([p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                      for p in pts], dtype=np.int64))
+        if len(_REFERENCE_CACHE) >= _REFERENCE_CACHE_SIZE:
+            _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
+        _REFERENCE_CACHE[key] = cached
+    return tuple(a.copy() for a in cached)
+
+
+def read_reference(source: BagSource) -> ReferenceData:
     """The last ``reference`` message of the bag.
 
     Raises:
         BagError: no reference, or a non-uniform ``time_from_start``.
     """
-    last = None
-    for _, msg in _messages(path, REFERENCE):
-        last = msg
-    if last is None:
+    bag = _bag(source, REFERENCE)
+    path = _bag_path(source)
+    raws = bag.raw(REFERENCE)
+    if not raws:
         raise BagError(f'{path}: no {REFERENCE} message')
-    pts = last.points
-    if len(pts) < 2:
-        raise BagError(f'{path}: reference has {len(pts)} points (needs >= 2)')
-    r = np.array([p.positions[0] for p in pts], dtype=np.float64)
-    rd = np.array([p.velocities[0] if len(p.velocities) else np.nan for p in pts])
-    rdd = np.array([p.accelerations[0] if len(p.accelerations) else np.nan for p in pts])
-    tfs = np.array([p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
-                    for p in pts], dtype=np.int64)
+    r, rd, rdd, tfs = _reference_arrays(bag, raws[-1][1])
+    if r.size < 2:
+        raise BagError(f'{path}: reference has {r.size} points (needs >= 2)')
     dt_ns = int(tfs[1] - tfs[0])
     if dt_ns <= 0 or not np.array_equal(tfs, tfs[0] + dt_ns * np.arange(tfs.size)):
         raise BagError(f'{path}: reference time_from_start is not uniform')
     return ReferenceData(dt_ns * 1e-9, tfs * 1e-9, r, rd, rdd)
 
 
-def _stamped(path: Path | str, topic: str) -> tuple[np.ndarray, np.ndarray, list[Any], int]:
-    """Messages of a stamped topic sorted by stamp, the first of each stamp kept."""
-    seen: dict[int, tuple[int, Any]] = {}
-    duplicates = 0
-    for recv, msg in _messages(path, topic):
-        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        if stamp in seen:
-            duplicates += 1
+# -- sensor_msgs/JointState, decoded in bulk ------------------------------------------------
+
+_CDR_LE = b'\x00\x01'  # encapsulation header of little-endian CDR (byte 2-3: options)
+
+
+def _joint_state_layout(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
+    """Where a little-endian CDR JointState keeps its values.
+
+    Returns:
+        the byte offsets that fix the layout (encapsulation header, every string length
+        and sequence count), and (count, byte offset of the first float64) of position,
+        velocity and effort. Offsets count from the start of ``data``.
+    Raises:
+        ValueError: not little-endian CDR, or shorter than its counts say.
+    """
+    if data[:2] != _CDR_LE:
+        raise ValueError('not little-endian CDR')
+    size = len(data) - 4
+    fixed = [0, 1]
+    o = 8  # after header.stamp (int32 sec, uint32 nanosec), relative to byte 4
+
+    def u32() -> int:
+        nonlocal o
+        o += -o % 4
+        if o + 4 > size:
+            raise ValueError('truncated')
+        fixed.extend(range(4 + o, 8 + o))
+        value = int.from_bytes(data[4 + o:8 + o], 'little')
+        o += 4
+        return value
+
+    skip = u32()  # header.frame_id (its length includes the NUL)
+    o += skip
+    for _ in range(u32()):  # name[]
+        skip = u32()
+        o += skip
+    arrays = []
+    for _ in range(3):  # position[], velocity[], effort[]
+        count = u32()
+        if count:
+            o += -o % 8
+        arrays.append((count, 4 + o))
+        o += 8 * count
+    if o > size:
+        raise ValueError('truncated')
+    return fixed, arrays
+
+
+def _decode_joint_states(bag: Bag, topic: str,
+                         raws: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps [ns] and (position[0], velocity[0], effort[0]) rows of the messages
+    (NaN for an empty array). Messages of one length and layout are decoded together
+    with numpy; any other message with the bag's deserializer."""
+    out = np.empty((len(raws), 3))
+    stamps = np.empty(len(raws), dtype=np.int64)
+    by_length: dict[int, list[int]] = {}
+    for i, data in enumerate(raws):
+        by_length.setdefault(len(data), []).append(i)
+    slow: list[int] = []
+    for length, rows in by_length.items():
+        try:
+            fixed, arrays = _joint_state_layout(raws[rows[0]])
+        except ValueError:
+            slow += rows
             continue
-        seen[stamp] = (recv, msg)
-    stamps = np.array(sorted(seen), dtype=np.int64)
-    recv = np.array([seen[s][0] for s in stamps.tolist()], dtype=np.int64)
-    return stamps, recv, [seen[s][1] for s in stamps.tolist()], duplicates
+        block = np.frombuffer(b''.join(raws[i] for i in rows), dtype=np.uint8).reshape(
+            len(rows), length)
+        same = np.all(block[:, fixed] == block[0, fixed], axis=1)
+        idx = np.asarray(rows)[same]
+        good = block[same]
+        stamps[idx] = (good[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64) * 1_000_000_000
+                       + good[:, 8:12].copy().view('<u4')[:, 0])
+        for col, (count, offset) in enumerate(arrays):
+            out[idx, col] = (good[:, offset:offset + 8].copy().view('<f8')[:, 0] if count
+                             else np.nan)
+        slow += np.asarray(rows)[~same].tolist()
+    for i in slow:
+        msg = bag.deserialize(raws[i], topic)
+        stamps[i] = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        out[i] = [_first(msg.position), _first(msg.velocity), _first(msg.effort)]
+    return stamps, out
+
+
+def _stamped(source: BagSource, topic: str
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """JointStates of a topic sorted by stamp, the first of each stamp kept: stamps [ns],
+    receive times [ns], (position[0], velocity[0], effort[0]) rows, duplicates dropped."""
+    bag = _bag(source, topic)
+    raws = bag.raw(topic)
+    stamps, values = _decode_joint_states(bag, topic, [data for _, data in raws])
+    recv = np.array([ts for ts, _ in raws], dtype=np.int64)
+    unique, first = np.unique(stamps, return_index=True)  # first occurrence of each stamp
+    return unique, recv[first], values[first], len(raws) - unique.size
 
 
 def _first(values: Any) -> float:
     return float(values[0]) if len(values) else float('nan')
 
 
-def read_states(path: Path | str) -> StateData:
+def read_states(source: BagSource) -> StateData:
     """``slider/state`` by stamp (y = position[0], v = velocity[0], F = effort[0])."""
-    stamps, recv, msgs, dup = _stamped(path, SLIDER_STATE)
-    if not msgs:
-        raise BagError(f'{path}: no {SLIDER_STATE} message')
-    return StateData(stamps, stamps * 1e-9,
-                     np.array([_first(m.position) for m in msgs]),
-                     np.array([_first(m.velocity) for m in msgs]),
-                     np.array([_first(m.effort) for m in msgs]), recv, dup)
+    stamps, recv, values, dup = _stamped(source, SLIDER_STATE)
+    if not stamps.size:
+        raise BagError(f'{_bag_path(source)}: no {SLIDER_STATE} message')
+    return StateData(stamps, stamps * 1e-9, values[:, 0].copy(), values[:, 1].copy(),
+                     values[:, 2].copy(), recv, dup)
 
 
-def read_commands(path: Path | str) -> CommandData:
+def read_commands(source: BagSource) -> CommandData:
     """``slider/command`` by stamp (i = effort[0] [A])."""
-    stamps, recv, msgs, dup = _stamped(path, SLIDER_COMMAND)
-    if not msgs:
-        raise BagError(f'{path}: no {SLIDER_COMMAND} message')
-    return CommandData(stamps, stamps * 1e-9,
-                       np.array([_first(m.effort) for m in msgs]), recv, dup)
+    stamps, recv, values, dup = _stamped(source, SLIDER_COMMAND)
+    if not stamps.size:
+        raise BagError(f'{_bag_path(source)}: no {SLIDER_COMMAND} message')
+    return CommandData(stamps, stamps * 1e-9, values[:, 2].copy(), recv, dup)
+
+
+def _bag_path(source: BagSource) -> Path | str:
+    return source.path if isinstance(source, Bag) else source
 
 
 def _label_fields(label: str) -> dict[str, str]:
@@ -186,7 +354,7 @@ def _label_fields(label: str) -> dict[str, str]:
     return out
 
 
-def read_trial_data(path: Path | str, k: int | None = None) -> tuple[int, dict[str, np.ndarray]]:
+def read_trial_data(source: BagSource, k: int | None = None) -> tuple[int, dict[str, np.ndarray]]:
     """Signals of ``ilc/trial_data`` (t, r, y, v, e, u_fb, u_ff, u; N values each).
 
     Args:
@@ -195,8 +363,9 @@ def read_trial_data(path: Path | str, k: int | None = None) -> tuple[int, dict[s
     Raises:
         BagError: no (matching) trial data, or a malformed layout.
     """
+    path = _bag_path(source)
     found = None
-    for _, msg in _messages(path, TRIAL_DATA):
+    for _, msg in _messages(source, TRIAL_DATA):
         dims = msg.layout.dim
         if len(dims) != 2:
             raise BagError(f'{path}: trial data with {len(dims)} dimensions')
@@ -214,21 +383,21 @@ def read_trial_data(path: Path | str, k: int | None = None) -> tuple[int, dict[s
     return trial, {name: block[i].copy() for i, name in enumerate(names)}
 
 
-def read_feedforward(path: Path | str) -> dict[int, np.ndarray]:
+def read_feedforward(source: BagSource) -> dict[int, np.ndarray]:
     """Every Δu_k [A] in the bag, by trial tag k (the last one per tag)."""
     out: dict[int, np.ndarray] = {}
-    for _, msg in _messages(path, FEEDFORWARD):
+    for _, msg in _messages(source, FEEDFORWARD):
         k = int(_label_fields(msg.layout.dim[0].label)['trial'])
         out[k] = np.asarray(msg.data, dtype=np.float64).copy()
     return out
 
 
-def read_trial_start(path: Path | str) -> list[int]:
+def read_trial_start(source: BagSource) -> list[int]:
     """Trial indices published on ``trial/start`` during the bag."""
-    return [int(msg.data) for _, msg in _messages(path, TRIAL_START)]
+    return [int(msg.data) for _, msg in _messages(source, TRIAL_START)]
 
 
-def error_from_bag(path: Path | str) -> ErrorData:
+def error_from_bag(source: BagSource) -> ErrorData:
     """e = r − y from the standard messages of a trial bag: state stamps n·dt
     are matched to reference sample n (n = 0 .. N−1; the end state N, which has no
     reference sample, is left out).
@@ -236,8 +405,10 @@ def error_from_bag(path: Path | str) -> ErrorData:
     Raises:
         BagError: a sample n < N has no state, or a stamp is not a multiple of dt.
     """
-    ref = read_reference(path)
-    states = read_states(path)
+    bag = _bag(source, REFERENCE, SLIDER_STATE)
+    path = _bag_path(source)
+    ref = read_reference(bag)
+    states = read_states(bag)
     dt_ns = int(round(ref.dt * 1e9))
     n = (states.stamp_ns + dt_ns // 2) // dt_ns
     if np.any(n * dt_ns != states.stamp_ns):

@@ -41,6 +41,9 @@ __all__ = ['PAPER', 'LFFC_PARAMETERS', 'ReportError', 'BadBag', 'LffcParameters'
            'paper_comparison', 'build_report', 'main']
 
 LFFC_PARAMETERS = '/lffc/parameters'
+#: What the report reads of a bag (slider/command only by its count in the index).
+_REPORT_TOPICS = (bags.TRIAL_START, bags.REFERENCE, bags.SLIDER_STATE, bags.TRIAL_DATA,
+                  bags.FEEDFORWARD, LFFC_PARAMETERS)
 
 #: The paper's figures (section 5) [m].
 PAPER = {'pd_peak_m': 7e-3, 'lffc_peak_m': 3e-3, 'ilc_peak_m': 2e-4}
@@ -122,7 +125,7 @@ class RunData:
 
 # -- reading ------------------------------------------------------------------------------
 
-def read_lffc_parameters(path: Path | str, state_receive_ns: np.ndarray | None = None,
+def read_lffc_parameters(path: bags.BagSource, state_receive_ns: np.ndarray | None = None,
                          state_t: np.ndarray | None = None) -> LffcParameters | None:
     """The ``lffc/parameters`` messages of a bag, or None if it has none.
 
@@ -179,22 +182,23 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
     """
     path = Path(path)
     _check_bag_files(path)
-    counts = bags.topic_counts(path)
+    bag = bags.open_bag(path, _REPORT_TOPICS)  # one pass; every reader below uses it
+    counts = bags.topic_counts(bag)
     notes: list[str] = []
     signals = None
     k: int | None = None
     if counts.get(bags.TRIAL_DATA, 0):
-        k, signals = bags.read_trial_data(path)
+        k, signals = bags.read_trial_data(bag)
     source = 'states'
     try:
-        err = bags.error_from_bag(path)
+        err = bags.error_from_bag(bag)
     except bags.BagError as exc:
         if signals is None or 'r' not in signals or 'y' not in signals:
             raise
         # the recorder lost states, but the controller's trial data is complete
         r, y = signals['r'], signals['y']
         n = np.arange(r.size)
-        t = signals['t'] if 't' in signals else n * bags.read_reference(path).dt
+        t = signals['t'] if 't' in signals else n * bags.read_reference(bag).dt
         err = bags.ErrorData(n, t, r, y, r - y)
         source = 'trial data'
         notes.append(f'{str(exc).replace(f"{path}: ", "")}: error taken from ilc/trial_data')
@@ -204,7 +208,7 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
         if diff > 1e-9:
             notes.append(f'trial data e differs from the bag states by {diff:.2e} m')
     if k is None and counts.get(bags.TRIAL_START, 0):
-        starts = bags.read_trial_start(path)
+        starts = bags.read_trial_start(bag)
         k = starts[-1] if starts else None
     if k is None:
         k = _bag_index(path)
@@ -214,9 +218,9 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
 
     lffc = None
     if counts.get(LFFC_PARAMETERS, 0):
-        states = bags.read_states(path)
-        lffc = read_lffc_parameters(path, states.receive_ns, states.t)
-    ff = bags.read_feedforward(path) if counts.get(bags.FEEDFORWARD, 0) else {}
+        states = bags.read_states(bag)
+        lffc = read_lffc_parameters(bag, states.receive_ns, states.t)
+    ff = bags.read_feedforward(bag) if counts.get(bags.FEEDFORWARD, 0) else {}
     du = ff.get(k)
     if du is None and signals is not None:
         du = signals.get('u_ff')

@@ -16,6 +16,10 @@ max_restarts times per node, experiment file; the learner resumes from its trial
 store) and the trial it broke runs again; its bag is kept as
 bags/trial_<k>_aborted. Faults are listed under "events" in summary.json.
 
+With --composed (experiment file: composed: true) slider_sim and pd_controller run
+as two nodes in one process (ilc_composition's lockstep_host, one executor), on the
+same topics: the lockstep round trip skips the inter-process hop.
+
 Exit codes: 0 done, 1 failed (a node died too often or stalled), 2 bad
 configuration or a refused design, 3 done but a bag lost samples, 130 interrupted
 (SIGINT or SIGTERM: every node is stopped and every bag written so far is closed).
@@ -24,6 +28,7 @@ Examples:
   scripts/ros_env.sh python scripts/run_experiment.py                # the paper's experiment
   make run ARGS="--iterations 10 --tolerance 1e-5"
   make run ARGS="--pd-only --name baseline"
+  make run ARGS=--composed
   make run ARGS="--set slider_sim.noise_std_m=1e-6 --set ilc_learner.q_cutoff_hz=100.0"
 """
 from __future__ import annotations
@@ -77,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--domain-id', type=int, default=None, metavar='ID',
                         help='ROS_DOMAIN_ID to use, 1..101 (default: any free one)')
     parser.add_argument('--no-record', action='store_true', help='do not write bags')
+    parser.add_argument('--composed', action='store_true',
+                        help='run slider_sim and pd_controller as two nodes in one process '
+                             '(ilc_composition lockstep_host; default: config, one process '
+                             'per node)')
     parser.add_argument('--strict-bags', action='store_true',
                         help='abort at the first bag that lacks samples (default: warn, '
                              'finish the experiment, exit code 3)')
@@ -104,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             config, iterations=iterations, tolerance_m=args.tolerance, name=args.name,
             trial_timeout_s=args.trial_timeout, pd_only=True if args.pd_only else None,
             record=False if args.no_record else None,
+            composed=True if args.composed else None,
             strict_bags=True if args.strict_bags else None,
             design_check='warn' if args.allow_unsafe_design else None)
         config = merge_node_overrides(config, _parse_set(args.set))

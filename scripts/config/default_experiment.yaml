@@ -10,6 +10,7 @@ iterations: 31
 tolerance_m: 0.0          # stop when max|e| <= tolerance [m] (0 = run every iteration)
 trial_timeout_s: 60.0     # deadline for one trial [s]
 ready_timeout_s: 60.0     # deadline for the graph to come up [s]
+composed: false           # true: slider_sim + pd_controller in one process (--composed)
 nodes:                    # per-node parameter overrides (on top of config/<node>.yaml)
   trajectory_server:
     profile: printer

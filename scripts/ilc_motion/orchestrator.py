@@ -156,6 +156,9 @@ class ExperimentConfig:
             monotonically convergent, or a sampled learning circle above 1),
             'warn' and run it anyway, or 'off'.
         nodes: per-node parameter overrides, ``{node name: {param: value}}``.
+        composed: run slider_sim and pd_controller as two nodes in one process
+            (``ilc_composition lockstep_host``, :mod:`ilc_motion.composed`) instead
+            of one process each.
     """
 
     name: str = 'experiment'
@@ -172,6 +175,7 @@ class ExperimentConfig:
     learner_resume_grace_s: float = 3.0
     design_check: str = 'refuse'
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    composed: bool = False
 
     @classmethod
     def from_yaml(cls, path: Path | str) -> 'ExperimentConfig':
@@ -510,6 +514,9 @@ class Orchestrator:
             self.effective_params[name] = effective
             specs.append(NodeSpec(package, executable, name, params_files=params_files,
                                   parameters=overrides))
+        if self.config.composed:  # slider_sim + pd_controller in one process
+            from .composed import compose_specs
+            specs = compose_specs(specs, self.effective_params)
         return specs
 
     def _write_params(self) -> None:
@@ -634,8 +641,9 @@ class Orchestrator:
         self.restarts[name] = count
         self._note('node_died', name, f'exit code {died.code}; restart {count} of '
                    f'{self.config.max_restarts}')
-        old = {(topic, kind): control.endpoint_gids(topic, kind, name)
-               for topic, kind in NODE_ENDPOINTS.get(name, ())}
+        from .composed import process_nodes
+        old = {(node, topic, kind): control.endpoint_gids(topic, kind, node)
+               for node in process_nodes(name) for topic, kind in NODE_ENDPOINTS.get(node, ())}
         mark = control.feedforward_mark()
         ref_mark = control.reference_count
         spec = self.specs[name]
@@ -650,8 +658,8 @@ class Orchestrator:
             self._write_processes()
 
         def up() -> bool:
-            return all(control.endpoint_gids(topic, kind, name) - gids
-                       for (topic, kind), gids in old.items())
+            return all(control.endpoint_gids(topic, kind, node) - gids
+                       for (node, topic, kind), gids in old.items())
 
         def check() -> None:
             self._check_nodes(tolerate=frozenset(self.processes) - {name})

@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 
 _ROOT = Path(__file__).resolve().parents[2]
-for _pkg in ('slider_sim', 'trajectory_server', 'ilc_controller', 'ilc_motion_common'):
+for _pkg in ('slider_sim', 'trajectory_server', 'ilc_controller', 'ilc_motion_common',
+             'ilc_composition'):
     _path = str(_ROOT / 'ros_ws' / 'src' / _pkg)
     if Path(_path).is_dir() and _path not in sys.path:
         sys.path.insert(0, _path)

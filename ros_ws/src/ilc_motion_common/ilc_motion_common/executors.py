@@ -52,28 +52,43 @@ def run_node(node_factory: Callable[[], Node], name: str,
     Returns:
         The process exit code: 0, or 1 for a bad configuration.
     """
+    return run_nodes((node_factory,), name, args, lockstep)
+
+
+def run_nodes(node_factories: Sequence[Callable[[], Node]], name: str,
+              args: Optional[Sequence[str]] = None, lockstep: bool = False) -> int:
+    """:func:`run_node` for several nodes in one process, on one executor (manual
+    composition): each node keeps its own name and its node-name-scoped parameters
+    (``<node>: {ros__parameters: ...}`` sections of the ``--params-file`` files;
+    ``/**`` sections apply to every node). A node that cannot be built exits 1
+    after the nodes built before it are destroyed.
+
+    Args:
+        node_factories: build the nodes, in this order (each may raise ParameterError).
+        name: the process's name for messages before the nodes exist.
+    """
     from rclpy.executors import ExternalShutdownException
 
     from .params import ParameterError, exit_on_parameter_error, init_or_exit
     if init_or_exit(args, name):
         return 1
-    node = None
+    nodes: list[Node] = []
     try:
-        node = node_factory()
-        if lockstep:
-            executor = fast_executor()
+        for factory in node_factories:
+            nodes.append(factory())
+        executor = fast_executor() if lockstep else SingleThreadedExecutor()
+        for node in nodes:
             executor.add_node(node)
+        if lockstep:
             spin_until_shutdown(executor)
         else:
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
             executor.spin()
     except ParameterError as exc:
         return exit_on_parameter_error(exc, name)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -1,0 +1,44 @@
+"""lockstep_host: slider_sim and pd_controller in ONE process, on one executor.
+
+The lockstep pair composed the way ROS 2 composes C++ components in a container:
+two separate nodes (:class:`slider_sim.slider_sim_node.SliderSimNode` and
+:class:`ilc_controller.pd_controller_node.PDControllerNode`, unchanged) added to one
+``EventsExecutor`` (spun with ``spin_once``, see
+:func:`ilc_motion_common.executors.spin_until_shutdown`). They still talk over the
+same topics (``slider/state``, ``slider/command``, ...), so the recorder, the learner
+and any tool see the same messages as with one process per node; only the round
+trip is shorter (no inter-process hop between plant and controller).
+
+Each node keeps its name and its own parameters: give them as node-name-scoped
+sections of ``--params-file`` files (``slider_sim: {ros__parameters: {...}}``,
+``pd_controller: {ros__parameters: {...}}``); a ``/**`` section applies to both
+nodes, so a parameter only one node knows is refused by the other. Remap one node
+with a node-scoped rule, e.g. ``-r slider_sim:__node:=plant``.
+
+    ros2 run ilc_composition lockstep_host --ros-args \\
+        --params-file slider_sim_scoped.yaml --params-file pd_controller_scoped.yaml
+
+``slider_sim`` and ``pd_controller`` remain their own executables; this is one more.
+Exit code 1 on a bad configuration of either node.
+"""
+from __future__ import annotations
+
+import sys
+
+from ilc_composition import LOCKSTEP_HOST
+from ilc_controller.pd_controller_node import PDControllerNode
+from ilc_motion_common.executors import run_nodes
+from slider_sim.slider_sim_node import SliderSimNode
+
+#: The node classes, in the order and with the names of :data:`LOCKSTEP_HOST`.
+NODE_CLASSES = (SliderSimNode, PDControllerNode)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run slider_sim and pd_controller in this process; exit code 1 on a bad
+    configuration of either."""
+    return run_nodes(NODE_CLASSES, 'lockstep_host', args, lockstep=True)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

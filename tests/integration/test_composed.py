@@ -1,0 +1,157 @@
+"""The composed lockstep host (slider_sim + pd_controller in one process) against the
+two separate processes: the same trial data to the digit, each node with its own
+name and parameters; and ``run_experiment.py --composed`` end to end.
+
+Every wait is on an event with a deadline, never a fixed sleep.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy')
+
+from ilc_motion import bags  # noqa: E402
+from ilc_motion.composed import ComposedSpec, compose_specs  # noqa: E402
+from ilc_motion.launcher import wait_until  # noqa: E402
+from std_msgs.msg import Float64MultiArray, UInt32  # noqa: E402
+from test_nodes import (DT, PD, SIM, STARTUP_S, TRAJ, Probe, default_simulation,  # noqa: E402
+                        exits_with_error, spec, wait_matched)
+
+from ilc_motion_common import qos, topics  # noqa: E402
+from ilc_motion_common.array_codec import encode_feedforward  # noqa: E402
+from ilc_motion_common.messages import to_multiarray  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+N = 1000
+SIM_PARAMS = dict(disturbance_start_s=0.5, noise_std_m=1e-6, noise_seed=7)
+PD_PARAMS = dict(kp_a_per_m=250.0)  # not the default: shows it reached pd_controller
+
+
+@pytest.fixture
+def probe(ros_node) -> Probe:
+    return Probe(ros_node)
+
+
+def _trial(probe: Probe, start, log_text, k: int = 0) -> dict[str, np.ndarray]:
+    """Run trial k once the controller holds the reference and Δu_k (its log says so)."""
+    wait_until(lambda: 'reference: 1000 samples' in log_text()
+               and f'feed-forward tagged {k}: 1000 values' in log_text(), STARTUP_S,
+               what='the controller to get the reference and the feed-forward')
+    with probe.cond:
+        probe.msgs[topics.TRIAL_DATA].clear()
+    start.publish(UInt32(data=k))
+    return probe.wait_for(lambda: probe.trial(k), 30.0, f'trial data {k}')
+
+
+def test_composed_trial_equals_separate_processes(launch_node, probe: Probe) -> None:
+    from ilc_controller.pd import PDController
+    from slider_sim.plant import simulate_closed_loop
+    from trajectory_server.profiles import printer_profile
+    probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
+    ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
+    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    delta_u = 0.05 * np.sin(np.arange(N) * DT * 2 * math.pi * 3.0)
+    ff_pub.publish(to_multiarray(*encode_feedforward(0, delta_u)))
+    launch_node(spec(TRAJ, duration_s=1.0))
+
+    # 1. one process per node
+    sim = launch_node(spec(SIM, **SIM_PARAMS))
+    pd = launch_node(spec(PD, **PD_PARAMS))
+    wait_matched(start, 2)
+    separate = _trial(probe, start, pd.log_text)
+    for proc in (pd, sim):
+        assert proc.stop() == 0, proc.log_text()
+    wait_until(lambda: start.get_subscription_count() == 0, STARTUP_S,
+               what='the separate nodes to leave the graph')
+
+    # 2. the same two nodes in one process
+    host_spec = compose_specs([spec(SIM, **SIM_PARAMS), spec(PD, **PD_PARAMS)],
+                              {'slider_sim': SIM_PARAMS, 'pd_controller': PD_PARAMS})
+    assert [s.name for s in host_spec] == ['lockstep_host']
+    host = launch_node(host_spec[0])
+    wait_matched(start, 2)
+    wait_until(lambda: {'slider_sim', 'pd_controller'} <= set(probe.node.get_node_names()),
+               STARTUP_S, what='both nodes of the host in the graph')
+    assert 'lockstep_host' not in probe.node.get_node_names()
+    composed = _trial(probe, start, host.log_text)
+
+    assert sorted(composed) == sorted(separate)
+    for name, values in separate.items():
+        np.testing.assert_array_equal(composed[name], values, err_msg=name)
+    expected = simulate_closed_loop(default_simulation(**SIM_PARAMS),
+                                    printer_profile(dt=DT, duration_s=1.0),
+                                    PDController(250.0, 4.10), delta_u, trial=0)
+    for name in ('t', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u'):
+        np.testing.assert_allclose(composed[name], expected[name], rtol=0, atol=1e-9,
+                                   err_msg=name)
+    assert host.stop() == 0, host.log_text()
+
+
+def test_a_parameter_for_both_nodes_that_one_lacks_exits_1(launch_node) -> None:
+    """Host-level parameters reach both nodes: one only the plant knows is refused by
+    the controller, with a clear message naming it."""
+    host = ComposedSpec('ilc_composition', 'lockstep_host', 'lockstep_host',
+                        parameters={'mass_kg': 0.4})
+    exits_with_error(launch_node(host), 'unknown parameter(s): mass_kg')
+
+
+# -- the orchestrator -------------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def run_pair(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The same 1 s, 2-iteration experiment (LFFC trial 1 included), separate and composed."""
+    base = tmp_path_factory.mktemp('composed')
+    config = {'name': 'pair', 'iterations': 2, 'trial_timeout_s': 30.0,
+              'ready_timeout_s': 30.0,
+              'nodes': {'trajectory_server': {'profile': 'printer', 'duration_s': 1.0},
+                        'slider_sim': {'disturbance_start_s': 0.5, 'noise_std_m': 1e-7},
+                        'pd_controller': {'lffc_trials': 1}}}
+    path = base / 'experiment.yaml'
+    path.write_text(yaml.safe_dump(config))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env.pop('ROS_STATIC_PEERS', None)
+    runs = {}
+    for mode, extra in (('separate', []), ('composed', ['--composed'])):
+        runs[mode] = base / mode
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), '--config', str(path),
+             '--run-dir', str(runs[mode]), *extra],
+            env=env, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, f'{mode} run failed:\n{proc.stdout}\n{proc.stderr}'
+    return runs
+
+
+def test_run_experiment_composed_gives_the_same_trials_and_bags(run_pair) -> None:
+    sep, comp = run_pair['separate'], run_pair['composed']
+    pids = json.loads((comp / 'processes.json').read_text())['nodes']
+    assert sorted(pids) == ['ilc_learner', 'lockstep_host', 'trajectory_server']
+    log = (comp / 'logs' / 'lockstep_host.log').read_text()
+    assert '[slider_sim]: ready' in log and '[pd_controller]: ready' in log
+    assert yaml.safe_load((comp / 'params.yaml').read_text())['experiment']['composed']
+    rows = {m: json.loads((run_pair[m] / 'summary.json').read_text())['trials']
+            for m in run_pair}
+    figures = ('k', 'max_abs_error_m', 'rms_error_m', 'sum_abs_error_m', 'states_distinct',
+               'commands_recorded', 'bag_complete')
+    assert [[r[f] for f in figures] for r in rows['composed']] == \
+        [[r[f] for f in figures] for r in rows['separate']]
+    for k in range(3):
+        a, b = (bags.open_bag(run / 'bags' / f'trial_{k:04d}') for run in (sep, comp))
+        for read in (bags.read_states, bags.read_commands):
+            x, y = read(a), read(b)
+            np.testing.assert_array_equal(x.stamp_ns, y.stamp_ns)
+            for field in ('y', 'v', 'effort') if read is bags.read_states else ('current',):
+                np.testing.assert_array_equal(getattr(x, field), getattr(y, field))
+        ka, da = bags.read_trial_data(a)
+        kb, db = bags.read_trial_data(b)
+        assert ka == kb == k and sorted(da) == sorted(db)
+        for name in da:
+            np.testing.assert_array_equal(da[name], db[name], err_msg=f'{k} {name}')

@@ -1,14 +1,18 @@
 """Record the ilc-motion topics to rosbag2 MCAP bags, one bag per trial.
 
 :class:`BagRecorder` is an rclpy node that lives in the orchestrator's process
-(spun by an executor thread, see :class:`ExecutorThread`). It subscribes with
-``raw=True`` to every topic of the graph and writes the serialized CDR bytes
-unchanged with ``rosbags.rosbag2.Writer(version=9, storage_plugin=MCAP)``; the
-message definitions are embedded as ``ros2msg`` schemas (rosbags typestore
+(added to its executor, see :class:`ExecutorThread`, for the node's services only).
+It subscribes with ``raw=True`` to every topic of the graph and writes the
+serialized CDR bytes unchanged with ``rosbags.rosbag2.Writer(version=9,
+storage_plugin=MCAP)``; the message definitions are embedded as ``ros2msg`` schemas (rosbags typestore
 ``ROS2_JAZZY``), so Foxglove, PlotJuggler, ``ros2 bag info``, rosbags' AnyReader
 and ``mcap`` + ``mcap-ros2-support`` read the bags.
 
-- Timestamps are receive times [ns since the epoch] taken in the callback.
+- The recorder's own thread takes the serialized messages in batches every few ms
+  (rcl take, no executor callback per message: half the recorder's CPU time per
+  trial, see benchmarks/README.md); a batch is written in receive order.
+- Timestamps are receive times [ns since the epoch]: the DDS reception time of each
+  message (rmw ``received_timestamp``; the take time where the rmw gives none).
 - Latched topics that are re-sent by nobody during a trial (reference,
   feed-forward) are re-written at each :meth:`BagRecorder.start_bag` with the
   last message received earlier, so every trial's bag holds them.
@@ -16,7 +20,7 @@ and ``mcap`` + ``mcap-ros2-support`` read the bags.
   (state, command), the distinct header stamps, so the orchestrator can check
   that a bag holds exactly N + 1 states and N commands.
 - The stream subscriptions use a deep reader history (``stream_depth``): the DDS
-  receive thread queues messages while the executor thread catches up, so a
+  receive thread queues messages while the recorder's thread catches up, so a
   busy machine delays the recording but loses nothing.
 """
 from __future__ import annotations
@@ -26,7 +30,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -81,6 +85,10 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
 )
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header
+
+
+def _unused(_data: bytes) -> None:
+    """Callback of the recorded subscriptions: never called (the recorder takes them)."""
 
 
 def _ros_type(msgtype: str) -> Any:
@@ -181,23 +189,37 @@ class _OpenBag:
 class BagRecorder(Node):
     """rclpy node that records the graph's topics, one bag per trial.
 
+    The recorded subscriptions are not served by an executor: the recorder's own
+    thread takes their serialized messages every ``drain_period_s`` in batches
+    (rcl take, no Python callback per message) and writes each batch in receive
+    order; the node's :attr:`subscriptions` leave them out, so an executor the node
+    is added to serves only its services. The receive time written is the DDS
+    reception time of each message (``received_timestamp``). :meth:`start_bag` and
+    :meth:`close_bag` first take what has arrived, so a bag holds exactly the
+    messages received while it was open.
+
     Args:
         topics: what to record (default: :data:`DEFAULT_TOPICS`).
         node_name: name of the recorder node.
         stream_depth: reader history depth of volatile stream topics; make it at
-            least N + 1 so a slow executor never overflows it (default 20,000).
+            least N + 1 so a slow recorder never overflows it (default 20,000).
+        drain_period_s: how often the recorder's thread takes the arrived messages [s]
+            (the reader history holds them meanwhile).
         **node_kwargs: passed to ``rclpy.node.Node`` (e.g. ``context``, ``namespace``).
     """
 
     def __init__(self, topics: Iterable[TopicSpec] = DEFAULT_TOPICS,
                  node_name: str = 'ilc_recorder', stream_depth: int = 20_000,
-                 **node_kwargs: Any) -> None:
+                 drain_period_s: float = 0.005, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()        # bag, counts, latched messages
+        self._take_lock = threading.Lock()   # one thread takes at a time
         self._bag: _OpenBag | None = None
         self._specs: list[tuple[TopicSpec, str]] = []
+        self._recorded: list[tuple[Any, TopicSpec, str]] = []  # (subscription, spec, topic)
         self._latched: dict[str, bytes] = {}
         self._received: dict[str, int] = {}
+        self.take_errors: list[str] = []
         for spec in topics:
             profile = spec.qos
             if profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
@@ -205,33 +227,61 @@ class BagRecorder(Node):
                                      depth=max(int(profile.depth), stream_depth),
                                      reliability=profile.reliability,
                                      durability=profile.durability)
-            sub = self.create_subscription(_ros_type(spec.msgtype), spec.name,
-                                           self._callback_for(spec), profile, raw=True)
+            sub = self.create_subscription(_ros_type(spec.msgtype), spec.name, _unused,
+                                           profile, raw=True)
             self._specs.append((spec, sub.topic_name))
+            self._recorded.append((sub, spec, sub.topic_name))
             self._received[sub.topic_name] = 0
+        self._hidden = {id(sub) for sub, _, _ in self._recorded}
+        self._period_s = drain_period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drain_loop, name='ilc-recorder',
+                                        daemon=True)
+        self._thread.start()
 
-    # -- callbacks (executor thread) -------------------------------------------------
-    def _callback_for(self, spec: TopicSpec) -> Callable[[bytes], None]:
-        # The resolved name is only known once the subscription exists: look it up lazily.
-        holder: dict[str, str] = {}
+    @property
+    def subscriptions(self) -> Iterator[Any]:
+        """The node's subscriptions an executor may serve: not the recorded ones
+        (the recorder's thread takes those itself)."""
+        return (s for s in super().subscriptions if id(s) not in self._hidden)
 
-        def callback(data: bytes) -> None:
-            now = time.time_ns()
-            topic = holder.get('topic')
-            if topic is None:
-                topic = holder['topic'] = next(
-                    name for s, name in self._specs if s is spec)
+    # -- taking messages (the recorder's thread, or start/close_bag) ---------------------
+    def _drain_loop(self) -> None:
+        while not self._stop.wait(self._period_s):
+            try:
+                self._drain()
+            except Exception as exc:  # a destroyed context ends recording; reported
+                if not self._stop.is_set():  # in the open bag's summary
+                    self.take_errors.append(f'recorder thread stopped: {exc!r}')
+                return
+
+    def _drain(self) -> None:
+        """Take every message that has arrived and file it (bag, counts, latched)."""
+        with self._take_lock:
+            batch: list[tuple[int, int, TopicSpec, str, bytes]] = []
+            for sub, spec, topic in self._recorded:
+                with sub.handle:
+                    while True:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                        if taken is None:
+                            break
+                        data, info = taken
+                        stamp = int(info.get('received_timestamp') or 0) or time.time_ns()
+                        batch.append((stamp, len(batch), spec, topic, data))
+            if not batch:
+                return
+            batch.sort(key=lambda m: (m[0], m[1]))  # receive order across topics
             with self._lock:
-                self._received[topic] += 1
-                if spec.replay_at_bag_start:
-                    self._latched[topic] = bytes(data)
                 bag = self._bag
-                if bag is not None:
-                    try:
-                        bag.write(topic, now, data)
-                    except Exception as exc:  # keep recording; report at close
-                        bag.summary.errors.append(f'{topic}: {exc!r}')
-        return callback
+                for stamp, _, spec, topic, data in batch:
+                    self._received[topic] += 1
+                    if spec.replay_at_bag_start:
+                        self._latched[topic] = data
+                    if bag is not None:
+                        try:
+                            bag.write(topic, stamp, data)
+                        except Exception as exc:  # keep recording; report at close
+                            bag.summary.errors.append(f'{topic}: {exc!r}')
 
     # -- bag control (any thread) ------------------------------------------------------
     @property
@@ -249,6 +299,7 @@ class BagRecorder(Node):
         """
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        self._drain()  # what arrived before belongs to no bag (latched: to the replay)
         with self._lock:
             if self._bag is not None:
                 raise RuntimeError(f'a bag is already open: {self._bag.path}')
@@ -264,9 +315,18 @@ class BagRecorder(Node):
         Returns:
             the bag's summary, or None when no bag was open.
         """
+        problem = None
+        if self._bag is not None and not self._stop.is_set():
+            try:
+                self._drain()  # what has arrived belongs to this bag
+            except Exception as exc:  # e.g. the context is shut down: close what we have
+                problem = f'taking the last messages failed: {exc!r}'
         with self._lock:
             bag, self._bag = self._bag, None
-        return None if bag is None else bag.close()
+        if bag is None:
+            return None
+        bag.summary.errors += self.take_errors + ([problem] if problem else [])
+        return bag.close()
 
     @property
     def is_recording(self) -> bool:
@@ -299,7 +359,9 @@ class BagRecorder(Node):
             return self._received.get(name, 0)
 
     def destroy_node(self) -> None:
-        """Close any open bag, then destroy the node."""
+        """Stop taking messages, close any open bag, then destroy the node."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
         self.close_bag()
         super().destroy_node()
 

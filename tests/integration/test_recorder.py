@@ -60,6 +60,12 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
 
     for trial in (0, 1):
         bag = tmp_path / f'trial_{trial:04d}'
+        if trial:  # a state received while no bag is open belongs to no bag
+            before = recorder.received(topics.SLIDER_STATE)
+            stray = JointState(name=['slider'], position=[9.0], velocity=[0.0], effort=[0.0])
+            stray.header.stamp.sec = 99
+            pubs[topics.SLIDER_STATE].publish(stray)
+            wait_until(lambda: recorder.received(topics.SLIDER_STATE) > before, 5.0)
         recorder.start_bag(bag)
         pubs[topics.TRIAL_START].publish(UInt32(data=trial))
         y = r - 0.01 * (trial + 1) * np.cos(np.arange(n_samples + 1))[:n_samples]
@@ -103,6 +109,12 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
         ref = bags.read_reference(bag)
         assert ref.n == n_samples and ref.dt == pytest.approx(dt)
         assert bags.read_commands(bag).current[-1] == pytest.approx(0.1 * (n_samples - 1))
+        # receive times: DDS reception times, in order within the bag
+        opened = bags.open_bag(bag)
+        times = [ts for topic in opened.msgtypes for ts, _ in opened.raw(topic)]
+        assert all(t > 1.5e18 for t in times)  # ns since the epoch
+        state_times = [ts for ts, _ in opened.raw(bags.SLIDER_STATE)]
+        assert state_times == sorted(state_times)
 
 
 def _latched_type(name: str):

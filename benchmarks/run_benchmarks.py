@@ -3,10 +3,16 @@
 
 1. bare rclpy ping-pong between two processes (EventsExecutor, sensor_msgs/JointState,
    10,000 round trips): round trips/s — the ceiling for a lockstep step;
+1b. the same ping-pong between two nodes in one process on one EventsExecutor (best
+   of ``--repeats``): the ceiling for the composed lockstep host;
 2. the lockstep closed loop: slider_sim + pd_controller (started by the launcher) run
    one 10 s trial at 1 kHz: wall time and steps/s (this process serves the reference
    and a zero Δu, as trajectory_server and ilc_learner would);
 3. recording overhead: the same trial with the BagRecorder in this process;
+2c./3c. the same two with slider_sim + pd_controller composed in one process
+   (ilc_composition lockstep_host), then the lines
+   ``composed lockstep/in-process ping-pong ratio: X.XX`` (composed steps/s over
+   in-process round trips/s) and ``composed/separate lockstep speed-up: X.XX``;
 4. ILC update time against the trial length N = 10^3 .. 10^6
    (``ilc_controller.ilc.pd_type_update``, without and with a zero-phase Q-filter):
    µs per update and µs per sample (flat = linear growth);
@@ -39,16 +45,22 @@ from ilc_motion.launcher import (DomainLease, NodeProcess, NodeSpec,  # noqa: E4
 
 def _pingpong_role(role: str, round_trips: int) -> None:
     """Child process: ``pong`` echoes ``ping`` -> ``pong``; ``ping`` times the round trips
-    and prints ``round_trips_per_s <value>``."""
+    and prints ``round_trips_per_s <value>``; ``inproc`` is ``ping`` with the pong side
+    as a second node of this process, on the same executor."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     rclpy.init()
-    node = rclpy.create_node(f'bench_{role}')
+    node = rclpy.create_node('bench_ping' if role == 'inproc' else f'bench_{role}')
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     executor = EventsExecutor()
     executor.add_node(node)
+    if role == 'inproc':
+        pong = rclpy.create_node('bench_pong')
+        echo = pong.create_publisher(JointState, 'pong', qos)
+        pong.create_subscription(JointState, 'ping', echo.publish, qos)
+        executor.add_node(pong)
     if role == 'pong':
         pub = node.create_publisher(JointState, 'pong', qos)
         node.create_subscription(JointState, 'ping', pub.publish, qos)
@@ -80,7 +92,8 @@ def _pingpong_role(role: str, round_trips: int) -> None:
     while (pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1) and \
             time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
-    time.sleep(0.5)  # let the pong side's own discovery settle too
+    if role == 'ping':
+        time.sleep(0.5)  # let the pong side's own discovery settle too
     t0 = time.perf_counter()
     pub.publish(msg)
     while not done.is_set() and time.monotonic() < deadline + 60.0:
@@ -109,6 +122,21 @@ def bench_pingpong(domain_id: int, round_trips: int) -> float:
         if line.startswith('round_trips_per_s'):
             return float(line.split()[1])
     raise RuntimeError(f'ping-pong failed:\n{out.stdout}\n{out.stderr}')
+
+
+# -- 1b. in-process ping-pong ----------------------------------------------------------------
+
+def bench_inprocess_pingpong(domain_id: int, round_trips: int) -> float:
+    """Round trips/s between two nodes in one process, on one EventsExecutor (the
+    same messages, QoS and loop as :func:`bench_pingpong`)."""
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), '--role', 'inproc',
+                          '--round-trips', str(round_trips)],
+                         env=ros_environment(domain_id), capture_output=True, text=True,
+                         timeout=120)
+    for line in out.stdout.splitlines():
+        if line.startswith('round_trips_per_s') and float(line.split()[1]) > 0:
+            return float(line.split()[1])
+    raise RuntimeError(f'in-process ping-pong failed:\n{out.stdout}\n{out.stderr}')
 
 
 # -- 2./3. lockstep trial ---------------------------------------------------------------------
@@ -193,14 +221,17 @@ class _Bench:
 
 
 def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
-                   repeats: int) -> dict[str, list[float]]:
-    """Wall times [s] of lockstep trials without and with the recorder."""
+                   repeats: int, composed: bool = False) -> dict[str, list[float]]:
+    """Wall times [s] of lockstep trials without and with the recorder; ``composed``:
+    slider_sim and pd_controller in one process (ilc_composition lockstep_host)."""
     specs = [NodeSpec('slider_sim', 'slider_sim', 'slider_sim', params_files=[
                  package_prefix('slider_sim') / 'share/slider_sim/config/slider_sim.yaml'],
                  parameters={'dt_s': dt}),
              NodeSpec('ilc_controller', 'pd_controller', 'pd_controller', params_files=[
                  package_prefix('ilc_controller') / 'share/ilc_controller/config/'
                  'pd_controller.yaml'])]
+    if composed:
+        specs = _composed_specs(specs, dt)
     procs = [NodeProcess(spec, domain_id, work / 'logs').start() for spec in specs]
     bench = None
     try:
@@ -224,6 +255,40 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
             bench.close()
         for proc in procs:
             proc.stop()
+
+
+def _composed_specs(specs: list[NodeSpec], dt: float) -> list[NodeSpec]:
+    """The lockstep pair as one lockstep_host process, each node with the effective
+    parameters of its separate spec (package defaults + overrides)."""
+    from ilc_motion.composed import compose_specs
+    from ilc_motion.orchestrator import load_node_defaults
+    effective = {'slider_sim': {**load_node_defaults('slider_sim', 'slider_sim'), 'dt_s': dt},
+                 'pd_controller': load_node_defaults('pd_controller', 'ilc_controller')}
+    return compose_specs(specs, effective)
+
+
+def print_lockstep(prefix: str, title: str, walls: dict[str, list[float]], n: int) -> None:
+    """The lockstep trial's two lines: plain and with the recorder (best of repeats)."""
+    plain, rec = min(walls['plain']), min(walls['recorded'])
+    print(f'{prefix}lockstep trial ({title}): wall '
+          + ', '.join(f'{w:.2f}' for w in walls['plain'])
+          + f' s -> best {plain:.2f} s, {n / plain:,.0f} steps/s')
+    print(f'{prefix}with recorder: wall ' + ', '.join(f'{w:.2f}' for w in walls['recorded'])
+          + f' s -> best {rec:.2f} s, {n / rec:,.0f} steps/s, '
+          f'overhead {100 * (rec / plain - 1):+.0f} %')
+
+
+def print_composed(rate: float, inproc: float, walls: dict[str, list[float]],
+                   composed: dict[str, list[float]], n: int, duration_s: float) -> None:
+    """The composed-mode lines (the in-process ping-pong and the composed lockstep
+    trial, plain and recorded) and their two ratios."""
+    plain, cplain = min(walls['plain']), min(composed['plain'])
+    print(f'in-process ping-pong (two nodes, one EventsExecutor, one process; best of '
+          f'{len(walls["plain"])}): {inproc:,.0f} round trips/s ({1e6 / inproc:.0f} µs each; '
+          f'{inproc / rate:.2f} × the two-process ping-pong)')
+    print_lockstep('composed ', f'lockstep_host, {duration_s:g} s at 1 kHz, N = {n}', composed, n)
+    print(f'composed lockstep/in-process ping-pong ratio: {n / cplain / inproc:.2f}')
+    print(f'composed/separate lockstep speed-up: {plain / cplain:.2f}')
 
 
 # -- 4. ILC update against N ------------------------------------------------------------------
@@ -314,7 +379,7 @@ def print_offline(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--role', choices=['ping', 'pong'], help=argparse.SUPPRESS)
+    parser.add_argument('--role', choices=['ping', 'pong', 'inproc'], help=argparse.SUPPRESS)
     parser.add_argument('--round-trips', type=int, default=10_000,
                         help='ping-pong round trips (default %(default)s)')
     parser.add_argument('--duration', type=float, default=10.0,
@@ -347,16 +412,16 @@ def main(argv: list[str] | None = None) -> int:
         rate = bench_pingpong(lease.domain_id, args.round_trips)
         print(f'ping-pong (EventsExecutor, JointState, {args.round_trips} round trips): '
               f'{rate:,.0f} round trips/s ({1e6 / rate:.0f} µs each)')
+        inproc = max(bench_inprocess_pingpong(lease.domain_id, args.round_trips)
+                     for _ in range(args.repeats))
         with tempfile.TemporaryDirectory(prefix='ilc_bench_') as tmp:
             walls = bench_lockstep(lease.domain_id, Path(tmp), args.duration, dt, args.repeats)
-    plain, rec = min(walls['plain']), min(walls['recorded'])
-    steps = n / plain
-    print(f'lockstep trial ({args.duration:g} s at 1 kHz, N = {n}): wall '
-          + ', '.join(f'{w:.2f}' for w in walls['plain'])
-          + f' s -> best {plain:.2f} s, {steps:,.0f} steps/s')
-    print(f'with recorder: wall ' + ', '.join(f'{w:.2f}' for w in walls['recorded'])
-          + f' s -> best {rec:.2f} s, {n / rec:,.0f} steps/s, '
-          f'overhead {100 * (rec / plain - 1):+.0f} %')
+        with tempfile.TemporaryDirectory(prefix='ilc_bench_composed_') as tmp:
+            composed = bench_lockstep(lease.domain_id, Path(tmp), args.duration, dt,
+                                      args.repeats, composed=True)
+    steps = n / min(walls['plain'])
+    print_lockstep('', f'{args.duration:g} s at 1 kHz, N = {n}', walls, n)
+    print_composed(rate, inproc, walls, composed, n, args.duration)
     print(f'lockstep/ping-pong ratio: {steps / rate:.2f}')
     return 0
 

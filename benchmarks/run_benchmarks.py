@@ -191,7 +191,9 @@ class _Bench:
         self.executor.add_node(self.node)
         self.executor.add_node(self.recorder)
         self.spinner = ExecutorThread(self.executor).start()
-        wait_until(lambda: self.start_pub.get_subscription_count() >= 3, 30.0,
+        wait_until(lambda: self.start_pub.get_subscription_count() >= 3
+                   and self.recorder.matched_publishers('slider/state') >= 1
+                   and self.recorder.matched_publishers('slider/command') >= 1, 30.0,
                    what='recorder matched')
 
     def trial(self, k: int, bag: Path | None = None) -> float:
@@ -205,11 +207,17 @@ class _Bench:
         wait_until(lambda: k in self.done, 120.0, poll_s=0.001, what=f'trial data {k}')
         wall = self.done[k] - t0
         if self.recorder is not None and bag is not None:
-            wait_until(lambda: self.recorder.bag_count('slider/command') >= self.n, 30.0,
-                       what='recorder drained')
+            try:
+                wait_until(lambda: self.recorder.bag_count('slider/command') >= self.n, 30.0,
+                           what='recorder drained')
+            except TimeoutError:
+                pass  # printed below: the samples the bag lacks
             summary = self.recorder.close_bag()
             print(f'  recorded: {summary.count("slider/state")} states, '
-                  f'{summary.count("slider/command")} commands')
+                  f'{summary.count("slider/command")} commands'
+                  + (f' (LOST {self.n - summary.count("slider/command")} commands)'
+                     if summary.count('slider/command') < self.n else '')
+                  + (f'; errors {summary.errors}' if summary.errors else ''))
         return wall
 
     def close(self) -> None:

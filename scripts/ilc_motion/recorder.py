@@ -352,6 +352,12 @@ class BagRecorder(Node):
             bag = self._bag
             return 0 if bag is None else len(bag.stamps.get(name, ()))
 
+    def matched_publishers(self, topic: str) -> int:
+        """Publishers matched with the recorder's subscription to ``topic`` (0 when it
+        does not record ``topic``): wait for them before a bag that must be complete."""
+        name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
+        return sum(sub.get_publisher_count() for sub, _, t in self._recorded if t == name)
+
     def received(self, topic: str) -> int:
         """Messages of ``topic`` received since the recorder started (in or out of bags)."""
         name = topic if topic.startswith('/') else self.resolve_topic_name(topic)

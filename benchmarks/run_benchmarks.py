@@ -254,6 +254,8 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
             k += 1
             out['plain'].append(bench.trial(k))
         bench.add_recorder()
+        k += 1
+        bench.trial(k, bag=work / 'bag_warmup')  # the writers have matched the new readers
         for _ in range(repeats):
             k += 1
             out['recorded'].append(bench.trial(k, bag=work / f'bag_{k:04d}'))

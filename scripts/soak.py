@@ -123,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='run folder (default: runs/<YYYYmmdd-HHMMSS>_soak)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='override one node parameter (repeatable)')
+    parser.add_argument('--composed', action='store_true',
+                        help='slider_sim + pd_controller in one process (lockstep_host)')
     args = parser.parse_args(argv)
     if args.iterations < 1:
         parser.error('--iterations must be >= 1')
@@ -132,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     console = Console(highlight=False, width=120)
     config = ExperimentConfig.from_yaml(args.config)
     config.name, config.iterations, config.tolerance_m = 'soak', args.iterations - 1, 0.0
+    config.composed = config.composed or args.composed
     config = merge_node_overrides(config, _parse_set(args.set))
     probe = SoakProbe(args.iterations, args.sample_every)
     orch = Orchestrator(config, run_dir=args.run_dir, console=console, on_event=probe)

@@ -8,8 +8,9 @@ from . import topics
 #: The depth is the publisher's resend window: the lockstep pair never has more
 #: than one sample in flight, but the recorder (another process, which can be
 #: starved of CPU for 100+ ms on a loaded machine) must still get every sample,
-#: so a reliable writer keeps 2000 samples (2 s at 1 kHz) for it.
-STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+#: so a reliable writer keeps 20,000 samples for it: two default trials, ~3 s at the
+#: composed rate (2000, 0.3 s there, lost samples under load; README, "Topics").
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20_000,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
 

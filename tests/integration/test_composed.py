@@ -11,6 +11,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -155,3 +156,36 @@ def test_run_experiment_composed_gives_the_same_trials_and_bags(run_pair) -> Non
         assert ka == kb == k and sorted(da) == sorted(db)
         for name in da:
             np.testing.assert_array_equal(da[name], db[name], err_msg=f'{k} {name}')
+
+
+# -- a composed host that dies mid-trial --------------------------------------------------
+
+def test_composed_host_killed_mid_trial_is_restarted_and_the_trial_rerun(tmp_path: Path) -> None:
+    """SIGKILL lockstep_host half-way through trial 2: the orchestrator restarts it
+    (waiting for both hosted nodes' new endpoints), sets the bag aside, runs trial 2
+    again, and the run learns what the uninterrupted separate-process run learns."""
+    from rich.console import Console
+    from test_orchestrator_faults import (N as FAULT_N, assert_same_learning_as_baseline,
+                                          died_event, experiment, run_in_process)
+    from ilc_motion.orchestrator import ExperimentConfig, Orchestrator
+    baseline = tmp_path / 'baseline'
+    run_in_process(baseline)
+    killed: dict[str, float] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_started' and k == 2 and not killed:
+            wait_until(lambda: orch.recorder.bag_count('slider/state') >= FAULT_N // 2, 15.0,
+                       poll_s=0.002, what='half of trial 2')
+            orch.processes['lockstep_host'].kill()
+            killed['t'] = time.monotonic()
+
+    raw = experiment()
+    nodes = raw.pop('nodes')
+    run = tmp_path / 'run'
+    orch = Orchestrator(ExperimentConfig(**raw, nodes=nodes, composed=True), run_dir=run,
+                        console=Console(width=120, highlight=False), on_event=on_event)
+    orch.run()
+    assert died_event(orch, 'lockstep_host')['trial'] == 2
+    assert orch.restarts == {'lockstep_host': 1}
+    assert orch.aborted_bags == ['bags/trial_0002_aborted']
+    assert_same_learning_as_baseline(run, baseline)

@@ -123,7 +123,8 @@ def test_truncated_joint_state_is_an_error(tmp_path: Path) -> None:
         bags._joint_state_layout(data[:-8])
     fake = bags.Bag(tmp_path, {}, {STATE: 'sensor_msgs/msg/JointState'}, {},
                     lambda raw, typ: ts.deserialize_cdr(raw, typ))
-    with pytest.raises(Exception):
+    from rosbags.serde import SerdeError
+    with pytest.raises(SerdeError):
         bags._decode_joint_states(fake, STATE, raws)
     stamps, rows = bags._decode_joint_states(fake, STATE, raws[:1])
     assert stamps.tolist() == [1_000_000_002] and rows.tolist() == [[1.5, 2.5, 3.5]]

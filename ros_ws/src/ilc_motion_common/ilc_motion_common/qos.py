@@ -8,8 +8,9 @@ from . import topics
 #: The depth is the publisher's resend window: the lockstep pair never has more
 #: than one sample in flight, but the recorder (another process, which can be
 #: starved of CPU for 100+ ms on a loaded machine) must still get every sample,
-#: so a reliable writer keeps 2000 samples (2 s at 1 kHz) for it.
-STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+#: so a reliable writer keeps 20,000 samples for it: two default trials, ~3 s at the
+#: composed rate (2000, 0.3 s there, lost samples under load; README, "Topics").
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20_000,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
 
@@ -17,11 +18,11 @@ STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
 #: command) and the recorder's readers: as STREAM, but TRANSIENT_LOCAL, so a reader
 #: that DDS re-matches mid-trial (after a pause longer than the 20 s participant lease,
 #: a volatile reader gets nothing published before the match) receives the writer's
-#: last 2000 samples again and the bag loses none. The nodes' own readers stay
+#: last STREAM.depth samples again and the bag loses none. The nodes' own readers stay
 #: volatile (STREAM, compatible): the lockstep pair never sees old samples. Every
 #: sample names its trial in ``header.frame_id`` (``"<k>"`` or ``"<k>:<tag>"``), so
 #: the recorder keeps a re-sent sample of another trial out of this trial's bag.
-SAMPLE_WRITER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+SAMPLE_WRITER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM.depth,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

@@ -23,12 +23,13 @@ rclpy = pytest.importorskip('rclpy')
 from ilc_motion import bags  # noqa: E402
 from ilc_motion.composed import ComposedSpec, compose_specs  # noqa: E402
 from ilc_motion.launcher import wait_until  # noqa: E402
-from std_msgs.msg import Float64MultiArray, UInt32  # noqa: E402
+from std_msgs.msg import Float64MultiArray, UInt32MultiArray  # noqa: E402
 from test_nodes import (DT, PD, SIM, STARTUP_S, TRAJ, Probe, default_simulation,  # noqa: E402
                         exits_with_error, spec, wait_matched)
 
 from ilc_motion_common import qos, topics  # noqa: E402
 from ilc_motion_common.array_codec import encode_feedforward  # noqa: E402
+from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 from ilc_motion_common.messages import to_multiarray  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -49,7 +50,7 @@ def _trial(probe: Probe, start, log_text, k: int = 0) -> dict[str, np.ndarray]:
                what='the controller to get the reference and the feed-forward')
     with probe.cond:
         probe.msgs[topics.TRIAL_DATA].clear()
-    start.publish(UInt32(data=k))
+    start.publish(trial_start_msg(k, 0))
     return probe.wait_for(lambda: probe.trial(k), 30.0, f'trial data {k}')
 
 
@@ -59,7 +60,7 @@ def test_composed_trial_equals_separate_processes(launch_node, probe: Probe) -> 
     from trajectory_server.profiles import printer_profile
     probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
     ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-    start = probe.node.create_publisher(UInt32, topics.TRIAL_START, qos.STREAM)
+    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     delta_u = 0.05 * np.sin(np.arange(N) * DT * 2 * math.pi * 3.0)
     ff_pub.publish(to_multiarray(*encode_feedforward(0, delta_u)))
     launch_node(spec(TRAJ, duration_s=1.0))

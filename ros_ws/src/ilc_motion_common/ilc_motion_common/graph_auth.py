@@ -7,9 +7,10 @@ otherwise publish a feed-forward of 1e6 A, a command, or a ``trial/start``.
 
 How: the orchestrator makes a random 256-bit key per run, writes it to a file only
 its user can read (:func:`create_key_file`) and gives every node its path in the
-parameter ``graph_key_file``. Each steering message then carries a tag: the first
-8 bytes of HMAC-SHA256(key, kind | content), hex. A receiver with the key refuses a
-message whose tag is missing or wrong. The key never travels over DDS.
+parameter ``graph_key_file``. Each steering message then carries a tag: keyed
+BLAKE2b(kind | content) with an 8-byte digest, hex (BLAKE2's keyed mode is a MAC;
+0.6 µs a sample here, against 2.4 µs for HMAC-SHA256). A receiver with the key
+refuses a message whose tag is missing or wrong. The key never travels over DDS.
 
 Where the tag is (every topic keeps its standard type):
 
@@ -28,6 +29,7 @@ checks, as any ROS node, and says so at start.
 """
 from __future__ import annotations
 
+import hashlib
 import hmac
 import os
 import secrets
@@ -39,7 +41,8 @@ from typing import Iterable
 KEY_PARAMETER = 'graph_key_file'
 #: Label field of a Float64MultiArray that holds the tag (always the last field).
 LABEL_FIELD = 'auth'
-TAG_HEX_CHARS = 16  # 8 bytes of HMAC-SHA256
+_DIGEST_BYTES = 8
+TAG_HEX_CHARS = 2 * _DIGEST_BYTES
 
 # One byte per message kind, so a tag of one kind is never valid for another.
 STATE = b'S'
@@ -84,9 +87,9 @@ def load_key(path: str) -> 'GraphKey | None':
         raw = bytes.fromhex(text)
     except ValueError:
         raw = b''
-    if len(raw) < 16:
-        raise KeyFileError(f'{KEY_PARAMETER} {path!r} does not hold a hex key of at least '
-                           '16 bytes')
+    if not 16 <= len(raw) <= 64:
+        raise KeyFileError(f'{KEY_PARAMETER} {path!r} does not hold a hex key of 16 to 64 '
+                           'bytes')
     return GraphKey(raw)
 
 
@@ -94,31 +97,31 @@ class GraphKey:
     """Signs and checks the tags of one graph's messages (see the module docstring)."""
 
     def __init__(self, raw: bytes) -> None:
+        if not 16 <= len(raw) <= 64:
+            raise KeyFileError(f'a graph key has 16 to 64 bytes, got {len(raw)}')
         self._key = bytes(raw)
 
     def _tag(self, kind: bytes, *parts: bytes | memoryview) -> str:
-        if len(parts) == 1:
-            return hmac.digest(self._key, kind + bytes(parts[0]), 'sha256')[:8].hex()
-        mac = hmac.new(self._key, kind, 'sha256')
+        mac = hashlib.blake2b(kind, key=self._key, digest_size=_DIGEST_BYTES)
         for part in parts:
             mac.update(part)
-        return mac.digest()[:8].hex()
+        return mac.hexdigest()
 
     @staticmethod
     def same(tag: str, expected: str) -> bool:
         """Constant-time comparison of two tags."""
         return hmac.compare_digest(tag, expected)
 
-    # -- per sample (hot path: one struct.pack and one HMAC, ~2 µs) ----------------------
+    # -- per sample (hot path: one struct.pack and one BLAKE2b, ~1 µs) -------------------
     def state_tag(self, trial: int, stamp_ns: int, position_m: float, velocity_mps: float,
                   effort_n: float) -> str:
-        return hmac.digest(self._key, STATE + _STATE.pack(trial, stamp_ns, position_m,
-                                                          velocity_mps, effort_n),
-                           'sha256')[:8].hex()
+        return hashlib.blake2b(STATE + _STATE.pack(trial, stamp_ns, position_m, velocity_mps,
+                                                   effort_n),
+                               key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
 
     def command_tag(self, trial: int, stamp_ns: int, current_a: float) -> str:
-        return hmac.digest(self._key, COMMAND + _COMMAND.pack(trial, stamp_ns, current_a),
-                           'sha256')[:8].hex()
+        return hashlib.blake2b(COMMAND + _COMMAND.pack(trial, stamp_ns, current_a),
+                               key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
 
     def state_ok(self, tag: str, trial: int, stamp_ns: int, position_m: float,
                  velocity_mps: float, effort_n: float) -> bool:

@@ -74,11 +74,13 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], name: str,
         return 1
     nodes: list[Node] = []
     try:
+        # The executor first: a node logs "ready" from its constructor, and a SIGINT
+        # that follows at once (a test stopping it) must not land inside the executor's
+        # construction (rclpy then prints a traceback from Executor.__del__).
+        executor = fast_executor() if lockstep else SingleThreadedExecutor()
         for factory in node_factories:
             nodes.append(factory())
-        executor = fast_executor() if lockstep else SingleThreadedExecutor()
-        for node in nodes:
-            executor.add_node(node)
+            executor.add_node(nodes[-1])
         if lockstep:
             spin_until_shutdown(executor)
         else:

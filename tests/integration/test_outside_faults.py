@@ -25,18 +25,11 @@ pytest.importorskip('rclpy')
 from ilc_motion.launcher import wait_until  # noqa: E402
 from ilc_motion.orchestrator import Orchestrator  # noqa: E402
 from test_experiment import _decoded, _mcap_file  # noqa: E402
-from test_orchestrator_faults import (N, assert_same_learning_as_baseline,  # noqa: E402
-                                      run_in_process)
+# baseline: the uninterrupted run, a fixture shared with test_orchestrator_faults
+from test_orchestrator_faults import (N, assert_same_learning_as_baseline,  # noqa: E402,F401
+                                      baseline, run_in_process)
 
 PAUSE_S = 25.0  # longer than Fast DDS's 20 s participant lease
-
-
-@pytest.fixture(scope='module')
-def baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    run = tmp_path_factory.mktemp('baseline') / 'run'
-    orch = run_in_process(run)
-    assert not orch.events and not orch.incomplete_bags
-    return run
 
 
 def _half_of_trial(orch: Orchestrator, k: int) -> None:

@@ -107,9 +107,12 @@ def test_bags_hold_every_sample_and_match_the_summary(run_dir: Path) -> None:
         commands = _decoded(mcap_path, '/slider/command')
         stamps = {s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states}
         assert len(stamps) == N + 1, 'every state n = 0..N, none lost'
-        # the plant may resend state 0 (discovery race): that copy is recorded too
+        # the plant resends state 0 every 0.2 s until the controller has armed (it may get
+        # Δu_k after the orchestrator did): those copies are recorded too, nothing else repeats
         assert len(states) == row['states_recorded']
-        assert len(states) in (N + 1, N + 2)
+        zero_copies = sum(1 for s in states if s.header.stamp.sec == 0
+                          and s.header.stamp.nanosec == 0)
+        assert len(states) - (N + 1) == zero_copies - 1, (len(states), zero_copies)
         assert len(commands) == N == row['commands_recorded']
         assert [m.data[0] for m in _decoded(mcap_path, '/trial/start')] == [row['k']]
         ff_tags = {m.layout.dim[0].label.split(';auth=')[0]

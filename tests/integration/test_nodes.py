@@ -134,8 +134,10 @@ def exits_with_error(proc: NodeProcess, text: str) -> None:
 # --------------------------------------------------------------------------- plant
 def plant_under_probe(launch_node, probe: Probe, **params):
     """slider_sim with ``params``, the probe listening to its state and holding the
-    trial/start and command publishers, all matched: (start, cmd, sim process)."""
-    probe.listen(topics.SLIDER_STATE, JointState, qos.STREAM)
+    trial/start and command publishers, all matched: (start, cmd, sim process). The
+    probe reads the state as the recorder does (transient_local): a state published
+    just before its subscription matched still arrives."""
+    probe.listen(topics.SLIDER_STATE, JointState, qos.SAMPLE_WRITER)
     start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
     sim_proc = launch_node(spec(SIM, **params))

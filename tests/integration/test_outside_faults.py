@@ -179,6 +179,11 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
         if event == 'trial_done' and k == 1:      # Δu_2 is out, trial/start 2 is not
             intruder = state['intruder'] = Intruder(orch._lease.domain_id)
             wait_until(intruder.matched, 15.0, what='the intruder matched')
+            # rmw_fastrtps names an endpoint's node from ros_discovery_info, which can lag
+            # the endpoint itself: wait until the graph names the intruder
+            wait_until(lambda: 'intruder' in orch._control.node_names_on('ilc/feedforward',
+                                                                          'pub'),
+                       15.0, what="the intruder's name in the graph")
             wait_until(lambda: any(trial_index(strip_label_tag(m.layout.dim[0].label)) == 2
                                    for m in intruder.genuine), 10.0, what="the learner's Δu_2")
             copy = next(m for m in intruder.genuine

@@ -53,7 +53,10 @@ class RefusalLog:
             self._node.resolve_topic_name(self._topic))
 
         def who(i) -> str:
-            name = (i.node_namespace.rstrip('/') + '/' + i.node_name).lstrip('/')
+            # rmw_fastrtps learns an endpoint's node from ros_discovery_info, which can
+            # lag the endpoint: such a publisher has no node name yet
+            name = (i.node_namespace.rstrip('/') + '/' + i.node_name).lstrip('/') \
+                or '(node not named yet)'
             return f'{name} (gid {bytes(i.endpoint_gid).hex()})'
         others = [who(i) for i in infos if i.node_name != self._producer]
         named = [who(i) for i in infos if i.node_name == self._producer]

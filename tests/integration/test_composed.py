@@ -189,4 +189,6 @@ def test_composed_host_killed_mid_trial_is_restarted_and_the_trial_rerun(tmp_pat
     assert died_event(orch, 'lockstep_host')['trial'] == 2
     assert orch.restarts == {'lockstep_host': 1}
     assert orch.aborted_bags == ['bags/trial_0002_aborted']
-    assert_same_learning_as_baseline(run, baseline)
+    # the restarted controller may answer a resent state 0 twice: a duplicate command,
+    # not a lost or extra sample (issue 7, fault 5)
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)

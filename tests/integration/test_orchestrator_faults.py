@@ -225,7 +225,8 @@ def test_plant_killed_mid_trial_aborts_the_bag_and_reruns_the_trial(
     pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
     assert pd_log.count('trial 2 done') == 1
     assert 'abandoned' in pd_log  # the controller dropped the partial trial 2
-    assert_same_learning_as_baseline(run, baseline)
+    # the restarted plant may resend state 0 and get command 0 twice: a duplicate
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)
 
 
 # -- 3. SIGINT / SIGTERM to the orchestrator ------------------------------------------------

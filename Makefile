@@ -19,7 +19,7 @@ all: build
 # The venv: scripts/setup_venv.sh (one line per phase; pip's output in .venv/pip.log).
 # PYTHON may be a path or a name (make test PYTHON=python3.12; pyenv versions are found
 # too); a venv made with another Python is refused with a message, never mixed.
-$(STAMP): requirements.txt requirements-tools.txt constraints.txt \
+$(STAMP): requirements.txt requirements-tools.txt constraints.txt pyproject.toml \
     scripts/setup_venv.sh scripts/fix_wheel_cmake_paths.py | check-python
 	@scripts/setup_venv.sh '$(PYTHON)' $(VENV)
 	@touch $@

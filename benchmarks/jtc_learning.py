@@ -15,10 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'scripts'))
-
-from ilc_motion.launcher import DomainLease, NodeProcess, NodeSpec  # noqa: E402
+from ilc_motion.launcher import DomainLease, NodeProcess, NodeSpec
 
 
 def main() -> int:

@@ -37,11 +37,10 @@ import threading
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'scripts'))
-
-from ilc_motion.launcher import (DomainLease, NodeProcess, NodeSpec,  # noqa: E402
+from ilc_motion.launcher import (DomainLease, NodeProcess, NodeSpec,
                                  package_prefix, ros_environment, wait_until)
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 # -- 1. ping-pong ------------------------------------------------------------------------
@@ -152,8 +151,6 @@ class _Bench:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import Float64MultiArray, UInt32MultiArray
-
-from ilc_motion_common.graph_guard import trial_start_msg
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion.recorder import ExecutorThread, make_executor
@@ -408,7 +405,6 @@ def bench_analysis(work: Path, trials: int = 50, duration_s: float = 2.0,
                         start_ns=1_700_000_000_000_000_000 + k * 10**10)
         du = next_du
     t_write = time.perf_counter() - t0
-    sys.path.insert(0, str(ROOT / 'scripts'))
     from ilc_motion.report import main as report_main
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):

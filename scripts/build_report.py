@@ -11,9 +11,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ilc_motion.report import main  # noqa: E402
+from ilc_motion.report import main
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -31,9 +31,8 @@ from typing import Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ilc_motion.bags import BagError  # noqa: E402
+from ilc_motion.bags import BagError
 
 
 def _defaults() -> dict:

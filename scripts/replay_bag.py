@@ -40,7 +40,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 #: Pause after the subscribers were discovered [s]: DDS matches the two sides of a

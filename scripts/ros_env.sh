@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Run a command inside the project's ROS 2 environment:
 #   scripts/ros_env.sh <command> [args...]
-# - activates the project venv (.venv); without a sourced system ROS its prefix
-#   (the PyPI ROS wheels) is the ament underlay,
+# - activates the project venv (.venv, with ilc_motion installed editable); without a
+#   sourced system ROS its prefix (the PyPI ROS wheels) is the ament underlay,
 # - sources the colcon workspace overlay (ros_ws/install/setup.bash) if built,
 # - keeps DDS discovery on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
 #   unless the caller already chose a range.
@@ -24,5 +24,4 @@ if [ -f "$root/ros_ws/install/setup.bash" ]; then
   source "$root/ros_ws/install/setup.bash"
 fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-export PYTHONPATH="$root/scripts${PYTHONPATH:+:$PYTHONPATH}"
 exec "$@"

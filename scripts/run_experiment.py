@@ -41,9 +41,8 @@ from pathlib import Path
 
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,  # noqa: E402
+from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,
                                      ExperimentError, Orchestrator, check_shared_parameters,
                                      config_with_overrides, merge_node_overrides)
 

@@ -7,6 +7,7 @@
 # Without a sourced ROS: everything from PyPI (ROS 2 Jazzy wheels included), then the
 # wheels' CMake paths fixed (scripts/fix_wheel_cmake_paths.py says why).
 # With a system Jazzy sourced: a venv that sees the system packages, plus the tools.
+# Both end with the repository's package ilc_motion installed editable (pyproject.toml).
 # Prints one line per phase; pip's full output goes to VENV/pip.log.
 set -euo pipefail
 
@@ -63,12 +64,21 @@ pip_quietly() {
   fi
 }
 
+# The repository's package ilc_motion (scripts/ilc_motion, pyproject.toml), editable: the
+# scripts, tests and benchmarks import it from the venv. No build isolation, so the pinned
+# setuptools builds it and pip fetches nothing unpinned; no dependencies (pinned above).
+install_ilc_motion() {
+  echo "venv: installing ilc_motion (scripts/ilc_motion, editable)"
+  pip_quietly install --no-deps --no-build-isolation -e "$root"
+}
+
 if [ -n "${ROS_DISTRO:-}" ]; then
   # System Jazzy: its own python3 (the one its packages are built for).
   [ "$check_only" = 1 ] && exit 0
   echo "venv: system ROS 2 $ROS_DISTRO sourced: $venv with system site packages + tools"
   test -x "$venv/bin/python" || python3 -m venv --system-site-packages "$venv"
   "$venv/bin/python" -m pip install --quiet -r "$root/requirements-tools.txt"
+  install_ilc_motion
   exit 0
 fi
 
@@ -95,4 +105,5 @@ echo "venv: installing the pinned packages (requirements.txt + constraints.txt; 
 pip_quietly install -r "$root/requirements.txt" -c "$root/constraints.txt"
 echo "venv: pointing the ROS wheels' CMake files at this Python"
 "$venv/bin/python" "$root/scripts/fix_wheel_cmake_paths.py" "$venv"
+install_ilc_motion
 echo "venv: ready in $((SECONDS - start)) s ($("$venv/bin/python" --version 2>&1))"

@@ -33,11 +33,10 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ilc_motion.orchestrator import (ExperimentConfig, Orchestrator,  # noqa: E402
+from ilc_motion.orchestrator import (ExperimentConfig, Orchestrator,
                                      merge_node_overrides)
-from run_experiment import DEFAULT_CONFIG, _parse_set  # noqa: E402
+from run_experiment import DEFAULT_CONFIG, _parse_set
 
 
 def vm_rss_kib(pid: int) -> int | None:

@@ -1,19 +1,34 @@
 """Shared fixtures: a private ROS domain per test, node processes, a test node."""
 from __future__ import annotations
 
+import importlib.util
 import os
-import sys
 import threading
 from pathlib import Path
+from types import ModuleType
 from typing import Callable, Iterator
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
 # Discovery stays on this machine, whatever the caller's shell says.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
-sys.path.insert(0, str(ROOT / 'scripts'))
+SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
+
+
+def _load_script(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f'{name}.py')
+    assert spec is not None and spec.loader is not None, f'no script {name}.py in {SCRIPTS}'
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope='session')
+def load_script() -> Callable[[str], ModuleType]:
+    """``load_script('learn_from_bag')``: scripts/<name>.py as a module. The scripts are
+    commands, not part of the installed package ilc_motion, so tests load them by path."""
+    return _load_script
 
 
 @pytest.fixture

@@ -11,10 +11,9 @@ from pathlib import Path
 
 import rclpy
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from interfaces_samples import NAMES, samples, topic  # noqa: E402
+from interfaces_samples import NAMES, samples, topic
 
-from ilc_motion_common import qos  # noqa: E402
+from ilc_motion_common import qos
 
 
 def main() -> int:

@@ -8,6 +8,8 @@ import threading
 import time
 from collections import defaultdict
 from pathlib import Path
+from types import ModuleType
+from typing import Any, Callable
 
 import numpy as np
 import pytest
@@ -20,6 +22,12 @@ from ilc_motion.synthetic import TOPIC_TYPES, write_trial_bag  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 N, DT = 200, 1e-3
 WALL_S = 1.5          # receive-time span of the bag's states [s]
+
+
+@pytest.fixture(scope='module')
+def replay_bag(load_script) -> ModuleType:
+    """scripts/replay_bag.py, the command under test (its message_class too)."""
+    return load_script('replay_bag')
 
 
 @pytest.fixture
@@ -48,10 +56,9 @@ def _bag_messages(bag: Path) -> tuple[dict[str, list[bytes]], int]:
 class Probe:
     """Raw subscriptions (reliable, volatile, deep) on every bag topic."""
 
-    def __init__(self, node, topics: list[str]) -> None:
+    def __init__(self, node, topics: list[str], message_class: Callable[[str], Any]) -> None:
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from replay_bag import message_class
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
@@ -94,9 +101,9 @@ def _finish(proc: subprocess.Popen, timeout_s: float = 60.0) -> str:
 
 
 def test_fast_replay_delivers_every_message_unchanged(small_bag: Path, domain_id: int,
-                                                      ros_node) -> None:
+                                                      ros_node, replay_bag: ModuleType) -> None:
     expected, _ = _bag_messages(small_bag)
-    probe = Probe(ros_node, sorted(expected))
+    probe = Probe(ros_node, sorted(expected), replay_bag.message_class)
     total = sum(len(v) for v in expected.values())
     assert total == 2 * N + 1 + 7   # N+1 states, N commands; start, ref, 2 ff, 2 lffc, data
     proc = _replay(small_bag, domain_id, '--rate', '0')
@@ -109,9 +116,11 @@ def test_fast_replay_delivers_every_message_unchanged(small_bag: Path, domain_id
             assert probe.got[topic] == msgs, topic   # identical CDR, in order
 
 
-def test_topic_filter(small_bag: Path, domain_id: int, ros_node) -> None:
+def test_topic_filter(small_bag: Path, domain_id: int, ros_node,
+                      replay_bag: ModuleType) -> None:
     expected, _ = _bag_messages(small_bag)
-    probe = Probe(ros_node, ['/reference', '/slider/state', '/slider/command'])
+    probe = Probe(ros_node, ['/reference', '/slider/state', '/slider/command'],
+                  replay_bag.message_class)
     proc = _replay(small_bag, domain_id, '--rate', '0', '--topics', 'reference', '/slider/state',
                    '--wait-subscribers', '5')
     _finish(proc)
@@ -124,11 +133,11 @@ def test_topic_filter(small_bag: Path, domain_id: int, ros_node) -> None:
 
 
 def test_original_timing_takes_about_the_bag_duration(small_bag: Path, domain_id: int,
-                                                      ros_node) -> None:
+                                                      ros_node, replay_bag: ModuleType) -> None:
     expected, span_ns = _bag_messages(small_bag)
     span_s = span_ns * 1e-9
     assert span_s > 1.0
-    probe = Probe(ros_node, ['/slider/state'])
+    probe = Probe(ros_node, ['/slider/state'], replay_bag.message_class)
     proc = _replay(small_bag, domain_id, '--rate', '1.0', '--topics', 'slider/state')
     _finish(proc, timeout_s=60.0 + span_s)
     wait_until(lambda: probe.count() >= N + 1, 20.0, what='states')
@@ -146,7 +155,8 @@ def test_bad_path_exits_1(tmp_path: Path, domain_id: int) -> None:
     assert proc.returncode == 1 and 'does not exist' in err and 'Traceback' not in err
 
 
-def test_run_folder_skips_a_truncated_bag(small_bag: Path, domain_id: int, ros_node) -> None:
+def test_run_folder_skips_a_truncated_bag(small_bag: Path, domain_id: int, ros_node,
+                                          replay_bag: ModuleType) -> None:
     """A run folder: trials in order, an unreadable bag named and skipped."""
     run = small_bag.parents[1]
     bad = run / 'bags' / 'trial_0004'
@@ -154,7 +164,7 @@ def test_run_folder_skips_a_truncated_bag(small_bag: Path, domain_id: int, ros_n
     mcap = next(bad.glob('*.mcap'))
     mcap.write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 2])
     expected, _ = _bag_messages(small_bag)
-    probe = Probe(ros_node, ['/slider/state'])
+    probe = Probe(ros_node, ['/slider/state'], replay_bag.message_class)
     proc = _replay(run, domain_id, '--rate', '0', '--topics', 'slider/state')
     err = _finish(proc)
     assert 'trial_0004' in err and 'skipping unreadable bag' in err
@@ -163,9 +173,10 @@ def test_run_folder_skips_a_truncated_bag(small_bag: Path, domain_id: int, ros_n
         assert probe.got['/slider/state'] == expected['/slider/state']
 
 
-def test_ctrl_c_stops_cleanly(small_bag: Path, domain_id: int, ros_node) -> None:
+def test_ctrl_c_stops_cleanly(small_bag: Path, domain_id: int, ros_node,
+                              replay_bag: ModuleType) -> None:
     import signal
-    probe = Probe(ros_node, ['/slider/state'])
+    probe = Probe(ros_node, ['/slider/state'], replay_bag.message_class)
     proc = _replay(small_bag, domain_id, '--rate', '0.02', '--topics', 'slider/state')
     # Interrupt once it is publishing (the bag lasts 75 s at this rate).
     wait_until(lambda: probe.count() >= 2 or proc.poll() is not None, 30.0,

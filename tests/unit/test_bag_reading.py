@@ -157,8 +157,7 @@ def test_reference_and_trial_bag_readers_match_the_deserializer(tmp_path: Path) 
 
 
 def _golden_run(tmp_path: Path) -> tuple[str, dict[str, str]]:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from test_report import _make_run
+    from test_report import _make_run   # tests/unit is on sys.path (pytest's rootdir-less import)
     run = tmp_path / 'run'
     _make_run(run)
     out = tmp_path / 'out'

@@ -318,17 +318,9 @@ def test_predict_stops_on_divergence_quickly():
 
 
 # ------------------------------------------------------------ the command
-def _load_command():
-    spec = importlib.util.spec_from_file_location('analyze_convergence',
-                                                  ROOT / 'scripts' / 'analyze_convergence.py')
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.fixture(scope='module')
-def command():
-    return _load_command()
+def command(load_script):
+    return load_script('analyze_convergence')
 
 
 @pytest.fixture

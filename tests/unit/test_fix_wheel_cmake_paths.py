@@ -3,14 +3,21 @@ rewritten in share/*/cmake/*.cmake only, and a second run changes nothing."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
-from fix_wheel_cmake_paths import fix_venv
+import pytest
 
 EXPORT = ('  INTERFACE_INCLUDE_DIRECTORIES "/opt/python/cp311-cp311/include/python3.11;'
           '/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include"\n')
 
 
-def test_rewrites_the_two_paths_once(tmp_path: Path) -> None:
+@pytest.fixture(scope='module')
+def fix_venv(load_script) -> Callable[..., list[Path]]:
+    """fix_venv of scripts/fix_wheel_cmake_paths.py, the function under test."""
+    return load_script('fix_wheel_cmake_paths').fix_venv
+
+
+def test_rewrites_the_two_paths_once(fix_venv, tmp_path: Path) -> None:
     cmake = tmp_path / 'share' / 'std_msgs' / 'cmake' / 'export_pyExport.cmake'
     cmake.parent.mkdir(parents=True)
     cmake.write_text('set_target_properties(x PROPERTIES\n' + EXPORT + ')\n')

@@ -4,8 +4,8 @@ JointTrajectory; the next feed-forward must equal the learning law's, and bad
 bags are refused with a clear message."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -13,10 +13,7 @@ import pytest
 pytest.importorskip('rclpy')   # the bag writer (ilc_motion.recorder) imports rclpy
 pytest.importorskip('rosbags')
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / 'scripts'))
-
-import learn_from_bag  # noqa: E402
+# imports after the skips: their modules need rclpy / rosbags
 from ilc_controller.ilc import ILCSettings  # noqa: E402
 from ilc_controller.jtc_trial import JTCLearning, trial_command, trial_signals  # noqa: E402
 from ilc_controller.resample import resample_joint_states  # noqa: E402
@@ -102,7 +99,14 @@ def trial_bag(tmp_path: Path, traj, states, names=('slider',)) -> Path:
     return out
 
 
-def test_next_feedforward_equals_the_learning_law(tmp_path: Path, capsys) -> None:
+@pytest.fixture(scope='module')
+def learn_from_bag(load_script) -> ModuleType:
+    """scripts/learn_from_bag.py, the command under test."""
+    return load_script('learn_from_bag')
+
+
+def test_next_feedforward_equals_the_learning_law(learn_from_bag: ModuleType, tmp_path: Path,
+                                                  capsys) -> None:
     ref, traj, states = run_trial()
     bag = trial_bag(tmp_path, traj, states)
     out = tmp_path / 'next'
@@ -147,7 +151,7 @@ def test_next_feedforward_equals_the_learning_law(tmp_path: Path, capsys) -> Non
         0.5 * metrics.max_abs_error_m
 
 
-def test_bad_bags_are_refused(tmp_path: Path, capsys) -> None:
+def test_bad_bags_are_refused(learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
     ref, traj, states = run_trial()
     # no /joint_states
     only_traj = write_bag(tmp_path / 'only_traj', traj, None)

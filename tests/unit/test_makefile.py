@@ -34,7 +34,7 @@ def tree(tmp_path: Path) -> Path:
         pytest.skip('make is not installed')
     shutil.copy(ROOT / 'Makefile', tmp_path / 'Makefile')
     (tmp_path / 'scripts').mkdir()
-    for name in ('requirements.txt', 'requirements-tools.txt', 'constraints.txt',
+    for name in ('requirements.txt', 'requirements-tools.txt', 'constraints.txt', 'pyproject.toml',
                  'scripts/setup_venv.sh', 'scripts/fix_wheel_cmake_paths.py'):
         (tmp_path / name).write_text('')  # the venv's prerequisites, older than its stamp
     (tmp_path / 'ros_ws' / 'src' / 'pkg').mkdir(parents=True)

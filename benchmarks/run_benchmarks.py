@@ -48,7 +48,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def _pingpong_role(role: str, round_trips: int) -> None:
     """Child process: ``pong`` echoes ``ping`` -> ``pong``; ``ping`` times the round trips
     and prints ``round_trips_per_s <value>``; ``inproc`` is ``ping`` with the pong side
-    as a second node of this process, on the same executor."""
+    as a second node of this process, on the same executor.
+    """
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -130,7 +131,8 @@ def bench_pingpong(domain_id: int, round_trips: int) -> float:
 
 def bench_inprocess_pingpong(domain_id: int, round_trips: int) -> float:
     """Round trips/s between two nodes in one process, on one EventsExecutor (the
-    same messages, QoS and loop as :func:`bench_pingpong`)."""
+    same messages, QoS and loop as :func:`bench_pingpong`).
+    """
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), '--role', 'inproc',
                           '--round-trips', str(round_trips)],
                          env=ros_environment(domain_id), capture_output=True, text=True,
@@ -173,7 +175,8 @@ class _Bench:
         self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration))
         self.ff_pub = self.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD,
                                                  qos.LATCHED)
-        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START,
+                                                    qos.STREAM)
         self.done: dict[int, float] = {}
 
         def on_trial(msg: Float64MultiArray) -> None:
@@ -234,7 +237,8 @@ class _Bench:
 def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
                    repeats: int, composed: bool = False) -> dict[str, list[float]]:
     """Wall times [s] of lockstep trials without and with the recorder; ``composed``:
-    slider_sim and pd_controller in one process (ilc_composition lockstep_host)."""
+    slider_sim and pd_controller in one process (ilc_composition lockstep_host).
+    """
     specs = [NodeSpec('slider_sim', 'slider_sim', 'slider_sim', params_files=[
                  package_prefix('slider_sim') / 'share/slider_sim/config/slider_sim.yaml'],
                  parameters={'dt_s': dt}),
@@ -272,7 +276,8 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
 
 def _composed_specs(specs: list[NodeSpec], dt: float) -> list[NodeSpec]:
     """The lockstep pair as one lockstep_host process, each node with the effective
-    parameters of its separate spec (package defaults + overrides)."""
+    parameters of its separate spec (package defaults + overrides).
+    """
     from ilc_motion.composed import compose_specs
     from ilc_motion.orchestrator import load_node_defaults
     effective = {'slider_sim': {**load_node_defaults('slider_sim', 'slider_sim'), 'dt_s': dt},
@@ -294,7 +299,8 @@ def print_lockstep(prefix: str, title: str, walls: dict[str, list[float]], n: in
 def print_composed(rate: float, inproc: float, walls: dict[str, list[float]],
                    composed: dict[str, list[float]], n: int, duration_s: float) -> None:
     """The composed-mode lines (the in-process ping-pong and the composed lockstep
-    trial, plain and recorded) and their two ratios."""
+    trial, plain and recorded) and their two ratios.
+    """
     plain, cplain = min(walls['plain']), min(composed['plain'])
     print(f'in-process ping-pong (two nodes, one EventsExecutor, one process; best of '
           f'{len(walls["plain"])}): {inproc:,.0f} round trips/s ({1e6 / inproc:.0f} µs each; '
@@ -309,7 +315,8 @@ def print_composed(rate: float, inproc: float, walls: dict[str, list[float]],
 def bench_ilc_update(sizes: list[int], dt: float = 1e-3,
                      min_time_s: float = 0.3) -> list[dict[str, float]]:
     """Best-of time [µs] of one ``pd_type_update`` per N, without / with a 100 Hz
-    Q-filter (order 2). Each size repeats until ``min_time_s`` (at least 3 runs)."""
+    Q-filter (order 2). Each size repeats until ``min_time_s`` (at least 3 runs).
+    """
     import numpy as np
 
     from ilc_controller.ilc import ILCSettings, pd_type_update
@@ -344,7 +351,8 @@ def bench_law_updates(sizes: list[int], dt: float = 1e-3, min_time_s: float = 0.
     LTI model and with the LTV model (its per-trial rebuild from the trial's v
     included), gradient (β cached after the first update), inverse. One warm-up
     update per law and size (precomputations, caches), then repeats until
-    ``min_time_s`` (at least 1 run; at most ``max_repeats``)."""
+    ``min_time_s`` (at least 1 run; at most ``max_repeats``).
+    """
     import numpy as np
 
     from ilc_controller.laws import (GradientSettings, InverseSettings, NormOptimalSettings,
@@ -472,7 +480,7 @@ def main(argv: list[str] | None = None) -> int:
     n = int(round(args.duration / dt))
     print(f'machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, '
           f'Python {platform.python_version()}, {platform.platform()}')
-    print(f'load average (1/5/15 min): ' + ', '.join(f'{x:.2f}' for x in os.getloadavg()))
+    print('load average (1/5/15 min): ' + ', '.join(f'{x:.2f}' for x in os.getloadavg()))
     print_offline(args)
     if args.only_offline:
         return 0

@@ -9,7 +9,6 @@ See scripts/ilc_motion/report.py.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 
 from ilc_motion.report import main

@@ -122,7 +122,7 @@ def learn(args: argparse.Namespace) -> str:
                        f'{list(names)}')
     if cmd_dt != dt_ns or cmd_n < n:
         raise BagError(f'the commanded trajectory has {cmd_n} points at {cmd_dt / 1e9} s, '
-                       f'fewer than the reference\'s {n} at {dt_ns / 1e9} s')
+                       f"fewer than the reference's {n} at {dt_ns / 1e9} s")
     dt = dt_ns / 1e9
     delta_u = (delta_u_from_effort(cmd.effort[:n, 0]) if cmd.effort is not None
                else np.zeros(n))

@@ -41,7 +41,6 @@ from pathlib import Path
 from typing import Any, Sequence
 
 
-
 #: Pause after the subscribers were discovered [s]: DDS matches the two sides of a
 #: reliable connection separately, a volatile reader may miss the first samples.
 SETTLE_S = 0.3
@@ -154,13 +153,13 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
                    help='replay only these topics (e.g. reference slider/state)')
     p.add_argument('--domain-id', type=int, default=None,
-                   help='ROS_DOMAIN_ID (default: the environment\'s, else 0)')
+                   help="ROS_DOMAIN_ID (default: the environment's, else 0)")
     p.add_argument('--wait-subscribers', type=float, default=1.0, metavar='S',
                    help='wait up to S s for a subscriber on every topic first (default 1)')
     p.add_argument('--linger', type=float, default=0.5, metavar='S',
                    help='keep the publishers up S s after the last message (default 0.5)')
     p.add_argument('--depth', type=int, default=20000,
-                   help='cap of the stream topics\' writer history depth (default 20000)')
+                   help="cap of the stream topics' writer history depth (default 20000)")
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     args = p.parse_args(argv)
     if not args.rate >= 0.0:
@@ -258,7 +257,8 @@ def _replay_bag(bag: Path, pubs: dict[str, Any], rate: float, progress: Any, tas
                 reader_cls: Any, total: list[int]) -> int:
     """Publish one bag's messages (raw CDR) with the given timing (``rate`` × original
     speed by receive time, 0 = as fast as possible); adds to ``total[0]`` as it goes and
-    returns the bag's count."""
+    returns the bag's count.
+    """
     sent = 0
     with reader_cls([bag]) as reader:
         conns = [c for c in reader.connections if c.topic in pubs]
@@ -282,7 +282,8 @@ def _replay_bag(bag: Path, pubs: dict[str, Any], rate: float, progress: Any, tas
 
 def _stop_on_signals() -> None:
     """Ctrl-C (SIGINT, even if the parent shell ignored it) and SIGTERM raise
-    KeyboardInterrupt, so the replay stops cleanly."""
+    KeyboardInterrupt, so the replay stops cleanly.
+    """
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 

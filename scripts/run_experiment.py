@@ -70,8 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='experiment file: per-node parameter overrides under "nodes:", '
                              'and iterations / tolerance_m / timeouts (default: %(default)s)')
     parser.add_argument('--iterations', type=int, default=None, metavar='K',
-                        help='trials after trial 0 (default: from the config: 31, i.e. 1 LFFC + 30 ILC; '
-                             '0 with --pd-only)')
+                        help='trials after trial 0 (default: from the config: 31, '
+                             'i.e. 1 LFFC + 30 ILC; 0 with --pd-only)')
     parser.add_argument('--tolerance', type=float, default=None, metavar='M',
                         help='stop when max|e| <= M metres (default: config, 0 = run all)')
     parser.add_argument('--pd-only', action='store_true',
@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                       f'{orchestrator.aborted_bags or "none"}[/]')
     if orchestrator.foreign_feedforward_trials:
         console.print(f'[red]trial(s) {orchestrator.foreign_feedforward_trials} applied a '
-                      'feed-forward that was not the learner\'s[/] (summary.json events)')
+                      "feed-forward that was not the learner's[/] (summary.json events)")
         return 4
     if orchestrator.incomplete_bags:
         console.print(f'[red]{len(orchestrator.incomplete_bags)} bag(s) lost samples:[/]\n'

@@ -27,7 +27,8 @@ def _load_script(name: str) -> ModuleType:
 @pytest.fixture(scope='session')
 def load_script() -> Callable[[str], ModuleType]:
     """``load_script('learn_from_bag')``: scripts/<name>.py as a module. The scripts are
-    commands, not part of the installed package ilc_motion, so tests load them by path."""
+    commands, not part of the installed package ilc_motion, so tests load them by path.
+    """
     return _load_script
 
 
@@ -42,7 +43,8 @@ def domain_id() -> Iterator[int]:
 @pytest.fixture
 def launch_node(domain_id: int, tmp_path: Path) -> Iterator[Callable]:
     """``launch_node(NodeSpec) -> NodeProcess``: start a node in the test's domain;
-    every node started is stopped (SIGINT, then harder) at the end of the test."""
+    every node started is stopped (SIGINT, then harder) at the end of the test.
+    """
     from ilc_motion.launcher import NodeProcess
     started: list[NodeProcess] = []
 

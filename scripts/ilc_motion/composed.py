@@ -45,7 +45,8 @@ def hosted_nodes() -> tuple[str, ...]:
 class ComposedSpec(NodeSpec):
     """One process running several nodes: ``members`` are their specs (name,
     remappings, namespace), ``parameters_by_node`` their effective parameters. The
-    host's own ``params_files`` and ``parameters`` reach every hosted node."""
+    host's own ``params_files`` and ``parameters`` reach every hosted node.
+    """
 
     members: list[NodeSpec] = field(default_factory=list)
     parameters_by_node: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -53,7 +54,8 @@ class ComposedSpec(NodeSpec):
     def ros_args(self, work_dir: Path) -> list[str]:
         """Node-scoped arguments only: a parameter file per member under its name,
         and its remappings / namespace as ``<node>:from:=to`` rules (a plain
-        ``__node:=`` would rename every node of the process)."""
+        ``__node:=`` would rename every node of the process).
+        """
         args = [a for f in self.params_files for a in ('--params-file', str(f))]
         if self.parameters:
             path = write_params_file(work_dir / f'{self.name}.overrides.yaml', '/**',

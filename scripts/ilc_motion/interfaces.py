@@ -31,7 +31,7 @@ def msg_dir() -> Path:
 
 
 def interface_types(folder: Path | None = None) -> dict[str, Any]:
-    """rosbags type definitions of every ``ilc_interfaces/msg/*`` (``'pkg/msg/Name'`` keys)."""
+    """Rosbags type definitions of every ``ilc_interfaces/msg/*`` (``'pkg/msg/Name'`` keys)."""
     from rosbags.typesys import get_types_from_msg
     folder = msg_dir() if folder is None else folder
     types: dict[str, Any] = {}
@@ -44,7 +44,7 @@ def interface_types(folder: Path | None = None) -> dict[str, Any]:
 
 
 def typestore(folder: Path | None = None) -> Any:
-    """rosbags ``ROS2_JAZZY`` typestore with the ilc_interfaces messages registered."""
+    """Rosbags ``ROS2_JAZZY`` typestore with the ilc_interfaces messages registered."""
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(interface_types(folder))

@@ -27,7 +27,8 @@ _NS = 1_000_000_000
 @dataclass(frozen=True)
 class JointStateSamples:
     """/joint_states in bag order: stamps [ns] (M), names (J), position and
-    velocity (M, J)."""
+    velocity (M, J).
+    """
 
     stamp_ns: np.ndarray
     names: tuple[str, ...]
@@ -39,7 +40,8 @@ class JointStateSamples:
 class Trajectory:
     """A JointTrajectory as arrays: start stamp [ns] (0 = "now"), receive time [ns],
     names (J), time_from_start [ns] (M), positions (M, J), velocities,
-    accelerations, effort ((M, J) or None when the points carry none)."""
+    accelerations, effort ((M, J) or None when the points carry none).
+    """
 
     start_ns: int
     receive_ns: int
@@ -153,7 +155,8 @@ def trajectory_from_yaml(path: Path | str) -> Trajectory:
 def write_trajectory_bag(path: Path | str, topic: str, traj: Trajectory,
                          stamp_ns: int = 0) -> Path:
     """A one-message rosbag2 (MCAP) bag holding ``traj`` on ``topic``, written with the
-    recorder's writer (replay it with scripts/replay_bag.py)."""
+    recorder's writer (replay it with scripts/replay_bag.py).
+    """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosbags.typesys import Stores, get_typestore
 

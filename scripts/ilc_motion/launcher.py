@@ -84,7 +84,8 @@ def run_command(package: str, executable: str, ros_args: Sequence[str] = (),
 class DomainLease:
     """Reserve a ROS_DOMAIN_ID on this machine with a lock file, so concurrent runs
     (tests, experiments) never share a domain. Release with :meth:`release` or as a
-    context manager."""
+    context manager.
+    """
 
     def __init__(self, domain_id: int | None = None) -> None:
         _LOCK_DIR.mkdir(parents=True, exist_ok=True)
@@ -124,7 +125,8 @@ class DomainLease:
 
 def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
     """Environment for a node process: the caller's, with this domain and
-    localhost-only discovery (discovery traffic never leaves the machine)."""
+    localhost-only discovery (discovery traffic never leaves the machine).
+    """
     env = dict(os.environ if base is None else base)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -218,7 +220,8 @@ class NodeProcess:
 
     def stop(self, timeout_s: float = 5.0) -> int | None:
         """Stop cleanly: SIGINT (what Ctrl-C sends), then SIGTERM, then SIGKILL,
-        each with ``timeout_s``. Returns the exit code."""
+        each with ``timeout_s``. Returns the exit code.
+        """
         if self.process is None:
             return None
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):

@@ -22,7 +22,8 @@ def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
     """Compare r(0), ṙ(0), r̈(0) of ``ref`` (dt, position, velocity, acceleration
     arrays) with the plant's initial state (at rest at
     ``slider_params['initial_position_m']``, default 0 m); print a warning on
-    ``console`` if they differ. Returns summary.json's ``reference_start``."""
+    ``console`` if they differ. Returns summary.json's ``reference_start``.
+    """
     from trajectory_server.profiles import start_from_rest_problems
     x0 = float(slider_params.get('initial_position_m', 0.0))
     r0, v0, a0 = (float(ref.position[0]), float(ref.velocity[0]),
@@ -30,7 +31,7 @@ def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
     problems = start_from_rest_problems(r0, v0, a0, x0)
     if problems and console is not None:
         from rich.markup import escape
-        console.print('[yellow]warning: the reference does not start at the plant\'s initial '
+        console.print("[yellow]warning: the reference does not start at the plant's initial "
                       'state (at rest at initial_position_m): '
                       + escape('; '.join(problems))
                       + '. The error at the start of every trial cannot be learned; '
@@ -41,7 +42,8 @@ def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
 
 def start_error_row(k: int, r: np.ndarray, y: np.ndarray, dt: float) -> dict[str, Any]:
     """summary.json ``start_error`` row of trial k: max|e| over the first
-    ``START_WINDOW_S`` of the trial and max|e|, RMS over the rest [m]."""
+    ``START_WINDOW_S`` of the trial and max|e|, RMS over the rest [m].
+    """
     from ilc_controller.metrics import start_split
     s = start_split(r, y, dt)
     return {'k': int(k), **s._asdict()}
@@ -50,6 +52,7 @@ def start_error_row(k: int, r: np.ndarray, y: np.ndarray, dt: float) -> dict[str
 def start_summary(reference_start: dict[str, Any] | None, start_errors: Mapping[int, Any],
                   results: Any) -> dict[str, Any]:
     """summary.json's ``reference_start`` and ``start_error`` (the rows of the trials in
-    ``results``, objects with ``k``, in their order)."""
+    ``results``, objects with ``k``, in their order).
+    """
     return {'reference_start': reference_start,
             'start_error': [start_errors[res.k] for res in results if res.k in start_errors]}

@@ -7,7 +7,6 @@ interfaces_samples.topic(name), in the ROS domain of its environment, prints
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import rclpy
 

@@ -65,7 +65,8 @@ def samples() -> dict[str, Any]:
 
 def assert_same(expected: Any, got: Any, where: str = 'msg') -> None:
     """``got`` (any decoder's object: rclpy, rosbags, mcap-ros2) holds ``expected``'s
-    values, field by field (NaN equals NaN, floats exactly)."""
+    values, field by field (NaN equals NaN, floats exactly).
+    """
     if hasattr(expected, 'get_fields_and_field_types'):
         for name in expected.get_fields_and_field_types():
             assert hasattr(got, name), f'{where}: no field {name!r}'

@@ -100,7 +100,8 @@ def test_composed_trial_equals_separate_processes(launch_node, probe: Probe) -> 
 
 def test_a_parameter_for_both_nodes_that_one_lacks_exits_1(launch_node) -> None:
     """Host-level parameters reach both nodes: one only the plant knows is refused by
-    the controller, with a clear message naming it."""
+    the controller, with a clear message naming it.
+    """
     host = ComposedSpec('ilc_composition', 'lockstep_host', 'lockstep_host',
                         parameters={'mass_kg': 0.4})
     exits_with_error(launch_node(host), 'unknown parameter(s): mass_kg')
@@ -164,7 +165,8 @@ def test_run_experiment_composed_gives_the_same_trials_and_bags(run_pair) -> Non
 def test_composed_host_killed_mid_trial_is_restarted_and_the_trial_rerun(tmp_path: Path) -> None:
     """SIGKILL lockstep_host half-way through trial 2: the orchestrator restarts it
     (waiting for both hosted nodes' new endpoints), sets the bag aside, runs trial 2
-    again, and the run learns what the uninterrupted separate-process run learns."""
+    again, and the run learns what the uninterrupted separate-process run learns.
+    """
     from rich.console import Console
     from test_orchestrator_faults import (N as FAULT_N, assert_same_learning_as_baseline,
                                           died_event, experiment, run_in_process)

@@ -65,7 +65,7 @@ def _mcap_file(bag: Path) -> Path:
 
 
 def _error_from_mcap(mcap_path: Path) -> np.ndarray:
-    """e = r − y over the N samples, from the standard messages alone."""
+    """E = r − y over the N samples, from the standard messages alone."""
     refs = _decoded(mcap_path, '/reference')
     assert refs, 'no reference in the bag'
     points = refs[-1].points
@@ -164,7 +164,8 @@ def _run_one_trial(tmp_path: Path, setting: str) -> tuple[Path, subprocess.Compl
 def test_flagged_ilc_design_is_refused_before_any_node_starts(tmp_path: Path) -> None:
     """The paper's law without lead fails the sampled learning circle (2.08 at
     Nyquist): the orchestrator refuses it with exit code 2 and leaves the analysis
-    (text + Nyquist plot) in the run folder; no trial runs."""
+    (text + Nyquist plot) in the run folder; no trial runs.
+    """
     run, proc = _run_one_trial(tmp_path, 'ilc_learner.lead_samples=0')
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert 'refused' in proc.stdout and '--allow-unsafe-design' in proc.stdout
@@ -176,7 +177,8 @@ def test_flagged_ilc_design_is_refused_before_any_node_starts(tmp_path: Path) ->
 
 def test_summary_splits_the_start_error(run_dir: Path) -> None:
     """The printer reference starts at rest at the plant's initial position: no
-    warning, and the start window holds only a small part of the error."""
+    warning, and the start window holds only a small part of the error.
+    """
     summary = json.loads((run_dir / 'summary.json').read_text())
     start = summary['reference_start']
     assert start['at_rest'] is True and start['problems'] == []
@@ -192,7 +194,8 @@ def test_summary_splits_the_start_error(run_dir: Path) -> None:
 
 def test_misspelt_parameter_is_refused_by_the_design_check(tmp_path: Path) -> None:
     """--set with a typo (lead_sample) would be analysed as the default: the design
-    check refuses it (exit 1), naming the key and the near match; no trial runs."""
+    check refuses it (exit 1), naming the key and the near match; no trial runs.
+    """
     run, proc = _run_one_trial(tmp_path, 'ilc_learner.lead_sample=0')
     assert proc.returncode == 1, proc.stdout + proc.stderr
     text = (run / 'convergence.txt').read_text()
@@ -210,7 +213,8 @@ def test_shared_quantities_that_disagree_are_refused_at_start(
         tmp_path: Path, settings: list[str], message: str) -> None:
     """dt_s is declared by two nodes, current_limit_a by three: two different values
     would stall a trial until its deadline (dt) or let the controller refuse what the
-    learner sends (limit). Refused with one line and exit 2; no node starts."""
+    learner sends (limit). Refused with one line and exit 2; no node starts.
+    """
     run = tmp_path / 'run'
     args = [a for s in settings for a in ('--set', s)]
     proc = subprocess.run(

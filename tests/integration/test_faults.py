@@ -73,7 +73,8 @@ class FakePlant:
 
     def first_state(self) -> list[JointState]:
         """State 0, resent (as slider_sim does) until command 0 arrives: the controller
-        may get state 0 before trial/start."""
+        may get state 0 before trial/start.
+        """
         def answered():
             cmds = self.commands(0)
             if not cmds:
@@ -174,7 +175,8 @@ def test_a_clean_trial_then_one_with_duplicates_keeps_the_controller_up(
         launch_node, probe: Probe) -> None:
     """Regression: the end-of-trial log line is info for a clean trial and a warning
     otherwise; rclpy refuses two severities at one call site, which killed the
-    controller on the first unclean trial after a clean one."""
+    controller on the first unclean trial after a clean one.
+    """
     n = 40
     plant, ff, pd = ready_controller(launch_node, probe, n)
     for k, duplicate in ((0, False), (1, True)):
@@ -248,7 +250,8 @@ def test_feedforward_for_the_wrong_trial_is_ignored_until_the_right_tag(
 def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
         launch_node, probe: Probe) -> None:
     """Issue 7, fault 3: Δu_0 is held, a Δu tagged 1 (a future trial) arrives before
-    trial/start 0; trial 0 must still run with Δu_0 (today's main replaced it)."""
+    trial/start 0; trial 0 must still run with Δu_0 (today's main replaced it).
+    """
     n = 20
     plant, ff, pd = ready_controller(launch_node, probe, n)   # Δu_0 = 0 is held
     ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 5.0))))
@@ -269,7 +272,8 @@ def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
 
 def test_feedforward_above_the_current_limit_is_refused(launch_node, probe: Probe) -> None:
     """A feed-forward the drive cannot apply (|Δu| > current_limit_a) is refused; the
-    held one stays."""
+    held one stays.
+    """
     n = 20
     plant, ff, pd = ready_controller(launch_node, probe, n)
     ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 1e6))))
@@ -390,7 +394,7 @@ def test_malformed_yaml_params_file_exits_1_with_a_clear_message(
 
 
 @pytest.mark.parametrize('text, message', [
-    (NO_SECTION, "holds a value but no ros__parameters section"),
+    (NO_SECTION, 'holds a value but no ros__parameters section'),
     ('pd_controller:\n  ros__parameters:\n    kp_a_per_m: 1.0\n    kp_a_per_mm: 2.0\n',
      'unknown parameter(s): kp_a_per_mm; known: current_limit_a, graph_key_file, '
      'kd_as_per_m, kp_a_per_m'),

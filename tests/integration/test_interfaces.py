@@ -64,7 +64,8 @@ def test_each_message_crosses_between_two_processes(domain_id: int, ros_node: An
 
 def _write_bag(path: Path, messages: dict[str, Any]) -> None:
     """One connection per message type, written as the recorder writes: rclpy's CDR
-    bytes, rosbags Writer (rosbag2 version 9, MCAP), the topic's QoS in metadata."""
+    bytes, rosbags Writer (rosbag2 version 9, MCAP), the topic's QoS in metadata.
+    """
     from rclpy.serialization import serialize_message
     from rosbags.rosbag2 import StoragePlugin, Writer
 

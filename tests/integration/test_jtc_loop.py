@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ilc_controller.trial_store import TrialStore  # noqa: E402
 from ilc_motion.launcher import wait_until  # noqa: E402
-from ilc_motion_common import jtc_topics, qos, topics  # noqa: E402
+from ilc_motion_common import jtc_topics, qos  # noqa: E402
 
 from test_nodes import STARTUP_S, TRAJ, spec  # noqa: E402
 
@@ -86,7 +86,8 @@ def test_jtc_learner_refuses_joint_states_with_other_names(launch_node, ros_node
                                                            tmp_path: Path) -> None:
     """A driver publishing another joint's states: the trial is refused with the
     names in the reason, nothing is stored, the learner stays alive and sends the
-    trial again."""
+    trial again.
+    """
     statuses = Statuses(ros_node)
     store_dir = tmp_path / 'store'
     trajectories: list[JointTrajectory] = []

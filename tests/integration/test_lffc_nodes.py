@@ -158,7 +158,8 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
 
 def test_learner_learns_from_the_applied_feedforward(launch_node, probe: Probe) -> None:
     """Base of the update = the trial's u_ff; a difference from the published Δu_k is
-    warned in an ILC trial and expected (info) in an LFFC trial (label lffc=1)."""
+    warned in an ILC trial and expected (info) in an LFFC trial (label lffc=1).
+    """
     from ilc_controller.ilc import ILCSettings, pd_type_update
     from ilc_motion_common.array_codec import encode_trial
     from ilc_motion_common.messages import to_multiarray

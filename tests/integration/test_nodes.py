@@ -60,7 +60,8 @@ class Probe:
 
     def wait_for(self, predicate: Callable[[], Any], timeout_s: float, what: str) -> Any:
         """Wait until ``predicate()`` (called under the lock) is ready and return it:
-        ready = not None, not False and not an empty list (arrays count as ready)."""
+        ready = not None, not False and not an empty list (arrays count as ready).
+        """
         deadline = time.monotonic() + timeout_s
         with self.cond:
             while True:
@@ -136,7 +137,8 @@ def plant_under_probe(launch_node, probe: Probe, **params):
     """slider_sim with ``params``, the probe listening to its state and holding the
     trial/start and command publishers, all matched: (start, cmd, sim process). The
     probe reads the state as the recorder does (transient_local): a state published
-    just before its subscription matched still arrives."""
+    just before its subscription matched still arrives.
+    """
     probe.listen(topics.SLIDER_STATE, JointState, qos.SAMPLE_WRITER)
     start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
     cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
@@ -255,7 +257,8 @@ def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
 def test_learner_runs_the_norm_optimal_law_with_a_current_limit(
         launch_node, probe: Probe) -> None:
     """law:=norm_optimal (LTV model from the Table-1 plant): the published Δu_1 is the
-    in-process law's, projected onto the limit, and the status says so."""
+    in-process law's, projected onto the limit, and the status says so.
+    """
     from std_msgs.msg import String
     from ilc_controller.laws import NormOptimalSettings, default_model, make_law
     from slider_sim.plant import LinearFrictionPlant
@@ -380,7 +383,8 @@ def test_malformed_csv_reference_exits_with_code_1(launch_node, tmp_path: Path) 
 def test_plant_applies_the_varying_disturbance_of_each_trial(launch_node, probe: Probe) -> None:
     """Random step and band-limited force over the lockstep: the states of trials 1 and
     2 under a constant current are those of the pure-numpy simulator and differ from
-    each other."""
+    each other.
+    """
     params = dict(disturbance_start_s=0.1, disturbance_force_spread_n=1.0,
                   disturbance_start_spread_s=0.05, disturbance_noise_std_n=0.5,
                   disturbance_noise_bandwidth_hz=20.0, disturbance_seed=3)

@@ -42,7 +42,8 @@ NOTICE_S = 2.0  # deadline for the orchestrator to notice a dead node [s]
 def experiment(stroke_m: float = 0.1, iterations: int = ITERATIONS,
                name: str = 'faults', **settings: Any) -> dict[str, Any]:
     """A short experiment: 1 s printer reference, 2 N disturbance from 0.7 s;
-    ``settings`` override experiment keys (e.g. ``trial_timeout_s``)."""
+    ``settings`` override experiment keys (e.g. ``trial_timeout_s``).
+    """
     return {**{
         'name': name, 'iterations': iterations, 'tolerance_m': 0.0,
         'trial_timeout_s': 20.0, 'ready_timeout_s': 30.0, 'design_check': 'off',
@@ -94,7 +95,8 @@ def _stamps(messages: list) -> set[int]:
 
 def assert_bag_complete(bag: Path, k: int, exact: bool = True) -> None:
     """States 0..N and commands 0..N−1 all in the bag; ``exact``: nothing more (no
-    resend answered twice, no foreign command)."""
+    resend answered twice, no foreign command).
+    """
     mcap = _mcap_file(bag)
     states = _stamps(_decoded(mcap, '/slider/state'))
     assert {n * 1_000_000 for n in range(N + 1)} <= states, f'{bag}: states missing'
@@ -109,10 +111,11 @@ def assert_bag_complete(bag: Path, k: int, exact: bool = True) -> None:
 def assert_same_learning_as_baseline(run_dir: Path, baseline: Path,
                                      exact_bags: bool = True) -> None:
     """Each trial stored once, learned once, and the final Δu of the uninterrupted run;
-    every bag complete (``exact_bags``: and nothing more, see assert_bag_complete)."""
+    every bag complete (``exact_bags``: and nothing more, see assert_bag_complete).
+    """
     assert sorted(p.name for p in (run_dir / 'learner').glob('trial_*.npz')) == \
         [f'trial_{k:04d}.npz' for k in range(ITERATIONS + 1)]
-    assert learned_counts(run_dir) == {k: 1 for k in range(ITERATIONS + 1)}
+    assert learned_counts(run_dir) == dict.fromkeys(range(ITERATIONS + 1), 1)
     k, du = final_delta_u(run_dir)
     k0, du0 = final_delta_u(baseline)
     assert k == k0 == ITERATIONS
@@ -147,7 +150,8 @@ def died_event(orch: Orchestrator, node: str) -> dict[str, Any]:
 def test_learner_killed_while_idle_resumes_without_losing_a_trial(
         baseline: Path, tmp_path: Path) -> None:
     """SIGKILL the learner between trials (after trial 1, Δu_2 published): restarted
-    with the same storage_dir, it republishes Δu_2 from its store; trial 2 goes on."""
+    with the same storage_dir, it republishes Δu_2 from its store; trial 2 goes on.
+    """
     killed: dict[str, float] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
@@ -173,7 +177,8 @@ def test_learner_killed_with_trial_data_unlearned(baseline: Path, tmp_path: Path
     """The learner is frozen (SIGSTOP) when trial 2 starts and SIGKILLed once trial 2's
     data is published: that trial was never stored. The restarted learner resumes at
     trial 2 and either learns the latched trial data or trial 2 runs again; in both
-    cases trial 2 is learned exactly once and the result equals the baseline."""
+    cases trial 2 is learned exactly once and the result equals the baseline.
+    """
     killed: dict[str, float] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:

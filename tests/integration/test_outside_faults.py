@@ -44,7 +44,8 @@ def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
     message while it re-matches the endpoints after the lease, the plant's stall resend
     ends the wait (today's main stayed stuck with equal state and command counts and
     failed at the trial deadline); whether a message is dropped depends on timing
-    (seen in 2 of 3 runs here)."""
+    (seen in 2 of 3 runs here).
+    """
     paused: dict[str, float] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
@@ -70,7 +71,8 @@ def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
 def test_controller_paused_past_the_trial_deadline_reruns_the_trial(
         baseline: Path, tmp_path: Path) -> None:
     """pd_controller stopped for longer than trial_timeout_s: the trial stalls, its bag
-    is set aside and the trial runs again (today's main failed the run with exit 1)."""
+    is set aside and the trial runs again (today's main failed the run with exit 1).
+    """
     paused: dict[str, Any] = {}
     timeout_s = 8.0
 
@@ -100,7 +102,8 @@ def test_restarted_controller_gives_no_false_lost_samples_alarm(
         baseline: Path, tmp_path: Path) -> None:
     """Kill pd_controller mid-trial: it is restarted and the trial reruns. A resent state
     0 answered twice is a duplicate, not a lost sample: no incomplete bag (today's main
-    reported 'incomplete: 10001 commands' and exited 3)."""
+    reported 'incomplete: 10001 commands' and exited 3).
+    """
     killed: dict[str, bool] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
@@ -149,7 +152,8 @@ class Intruder:
         """Matched with the controller, the orchestrator and the recorder (feed-forward),
         the plant, the controller and the recorder (start), the plant (command: the
         recorder asks for transient_local samples, which this volatile writer does not
-        offer)."""
+        offer).
+        """
         return (self.ff.get_subscription_count() >= 3 and self.start.get_subscription_count()
                 >= 3 and self.command.get_subscription_count() >= 1)
 
@@ -165,7 +169,8 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
     feed-forward tagged 2; the learner's own Δu_2 message copied with 1e6 A in it; a
     feed-forward tagged 3; trial/start 4294967295; and, during trial 2, commands of
     1e3 A with the current stamps. Each is refused and logged with the sender; the run
-    ends as the uninterrupted one (today's main applied the 1e6 A: max|e| 5e3 m)."""
+    ends as the uninterrupted one (today's main applied the 1e6 A: max|e| 5e3 m).
+    """
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 

@@ -73,7 +73,8 @@ class Netns:
 def two_hosts() -> Iterator[tuple[Netns, Netns]]:
     """Create the two namespaces and the veth pair; remove them on exit, whatever
     happened. A refused ``ip netns add`` skips the test with the reason (see the
-    module docstring)."""
+    module docstring).
+    """
     pid = os.getpid()
     a = Netns(f'ilc_a_{pid}', f'ilca{pid % 10**7}', f'10.213.{pid % 64}.1')
     b = Netns(f'ilc_b_{pid}', f'ilcb{pid % 10**7}', f'10.213.{pid % 64}.2')
@@ -139,7 +140,8 @@ def discovery_env(domain_id: int, peer: str | None) -> dict[str, str]:
 def run_trial(domain_id: int, work: Path, sim_ns: Netns | None, ctl_ns: Netns | None
               ) -> dict:
     """Start the four nodes (slider_sim in ``sim_ns``, the others and the probe in
-    ``ctl_ns``; None = root namespace) and return the probe's JSON."""
+    ``ctl_ns``; None = root namespace) and return the probe's JSON.
+    """
     work.mkdir(parents=True, exist_ok=True)
     procs: list[NodeProcess] = []
     sim_peer = ctl_ns.address if ctl_ns is not None else None

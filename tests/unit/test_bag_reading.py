@@ -29,7 +29,8 @@ STATE = bags.SLIDER_STATE
 
 def _plain_states(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Oracle: every state deserialized alone (rosbags), first of each stamp kept,
-    sorted by stamp: stamps [ns], receive times [ns], rows (y, v, F), duplicates."""
+    sorted by stamp: stamps [ns], receive times [ns], rows (y, v, F), duplicates.
+    """
     from rosbags.highlevel import AnyReader
     seen: dict[int, tuple[int, list[float]]] = {}
     dup = 0
@@ -51,7 +52,8 @@ def _plain_states(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
 def _odd_state_bag(path: Path) -> None:
     """JointStates of many layouts: frame ids and names of other lengths, empty and
     longer arrays, negative and large stamps, repeated and unsorted stamps, plus one
-    big-endian message (decoded by the deserializer)."""
+    big-endian message (decoded by the deserializer).
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     ts = bags._typestore()
     T = ts.types
@@ -110,7 +112,8 @@ def test_bulk_joint_state_decoding_matches_the_deserializer(tmp_path: Path) -> N
 
 def test_truncated_joint_state_is_an_error(tmp_path: Path) -> None:
     """A message shorter than its counts say is not decoded from garbage: the
-    deserializer sees it and raises."""
+    deserializer sees it and raises.
+    """
     ts = bags._typestore()
     msg = ts.types['sensor_msgs/msg/JointState'](
         header=ts.types['std_msgs/msg/Header'](

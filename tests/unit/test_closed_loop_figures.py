@@ -16,7 +16,8 @@ import pytest
 from ilc_controller.ilc import ILCSettings, PDTypeILC
 from ilc_controller.metrics import trial_metrics
 from ilc_controller.pd import PDController
-from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation, simulate_closed_loop
+from slider_sim.plant import (Disturbance, LinearFrictionPlant, SliderSimulation,
+                              simulate_closed_loop)
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3
@@ -82,7 +83,8 @@ def test_ilc_default_on_the_flexible_plant_30_iterations():
 @pytest.mark.slow
 def test_without_lead_the_learning_diverges():
     """λ = 0 fails the sampled learning circle at the Nyquist frequency
-    (max |1 - Gc L| = 2.08): converges for a few trials, then blows up."""
+    (max |1 - Gc L| = 2.08): converges for a few trials, then blows up.
+    """
     peaks, _ = _iterate(LinearFrictionPlant.rigid(), 30, ILCSettings(lead_samples=0))
     assert peaks[:10].min() < 3e-5
     assert peaks[-1] > 100 * peaks[:10].min()

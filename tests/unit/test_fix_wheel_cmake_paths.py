@@ -1,5 +1,6 @@
 """scripts/fix_wheel_cmake_paths.py: the wheel builder's include folders are
-rewritten in share/*/cmake/*.cmake only, and a second run changes nothing."""
+rewritten in share/*/cmake/*.cmake only, and a second run changes nothing.
+"""
 from __future__ import annotations
 
 from pathlib import Path

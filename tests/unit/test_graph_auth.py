@@ -1,6 +1,7 @@
 """Graph-key tags (ilc_motion_common.graph_auth) and the orchestrator's pure checks
 that go with them: shared parameters, samples on the trial grid, the applied
-feed-forward."""
+feed-forward.
+"""
 from __future__ import annotations
 
 import os

@@ -71,7 +71,8 @@ def test_q_filter_lifted_norm_at_most_one_and_zero_phase(cutoff, order):
 
 def test_filtfilt_padding_would_break_the_norm_bound():
     """Why the Q-filter does not call scipy's filtfilt: its edge handling has a lifted
-    norm above 1 (default padding, padlen=0 and Gustafsson's method)."""
+    norm above 1 (default padding, padlen=0 and Gustafsson's method).
+    """
     b, a = scipy.signal.butter(2, 100.0, fs=1.0 / DT)
     for kwargs in ({}, {'padlen': 0}, {'method': 'gust'}):
         q = _lifted(lambda x: scipy.signal.filtfilt(b, a, x, **kwargs), 300)

@@ -1,5 +1,6 @@
 """The JTC stand-in (slider_sim.jtc) against hand computations, and the JTC trial
-encoding of the learner (ilc_controller.jtc_trial)."""
+encoding of the learner (ilc_controller.jtc_trial).
+"""
 from __future__ import annotations
 
 import numpy as np

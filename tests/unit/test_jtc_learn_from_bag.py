@@ -1,7 +1,8 @@
 """scripts/learn_from_bag.py on bags written here: /joint_states from the JTC
 stand-in (slider_sim.jtc, pure simulation, 0.6 s trial) plus the commanded
 JointTrajectory; the next feed-forward must equal the learning law's, and bad
-bags are refused with a clear message."""
+bags are refused with a clear message.
+"""
 from __future__ import annotations
 
 from pathlib import Path

@@ -67,7 +67,8 @@ def test_factory_errors():
         make_law('pd_type', ILCSettings(), None, DT, current_limit_a=0.0)
     plant = LinearFrictionPlant.rigid()
     with pytest.raises(ValueError, match='sample time'):
-        make_law('gradient', LAW_SETTINGS['gradient'](), default_model('gradient', plant, 2e-3, 207.8, 4.1), DT)
+        make_law('gradient', LAW_SETTINGS['gradient'](),
+                 default_model('gradient', plant, 2e-3, 207.8, 4.1), DT)
     assert math.isinf(make_law('pd_type', ILCSettings(), None, DT).current_limit_a)
 
 
@@ -86,7 +87,8 @@ def test_settings_from_params():
 @pytest.mark.parametrize('name', ['norm_optimal', 'gradient', 'inverse'])
 def test_frequency_view_matches_the_lifted_iteration_mid_trial(name):
     """λ(ω) of convergence.law_frequency_gain against the law itself: a windowed
-    37 Hz cosine through one update (e = −P Δu), gain read in the middle."""
+    37 Hz cosine through one update (e = −P Δu), gain read in the middle.
+    """
     from ilc_controller.convergence import law_frequency_gain
     from ilc_controller.laws import closed_loop_lti
     model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.10)

@@ -1,5 +1,6 @@
 """Gradient (adjoint) ILC: Pᵀ as the model run backwards against the dense Pᵀ, and a
-step β from the model's norm that makes the error fall monotonically."""
+step β from the model's norm that makes the error fall monotonically.
+"""
 from __future__ import annotations
 
 import numpy as np

@@ -1,5 +1,6 @@
 """Inverse-model ILC: the stable (ZPETC) inverse against the model, and learning on
-the exact model with the zero-phase Q-filter."""
+the exact model with the zero-phase Q-filter.
+"""
 from __future__ import annotations
 
 import numpy as np

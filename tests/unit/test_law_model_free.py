@@ -1,5 +1,6 @@
 """Model-free ILC: the time-reversal estimate of Pᵀe from an excitation trial equals
-the model's adjoint on a linear plant, and the protocol refuses misuse."""
+the model's adjoint on a linear plant, and the protocol refuses misuse.
+"""
 from __future__ import annotations
 
 import numpy as np

@@ -1,5 +1,6 @@
 """Norm-optimal ILC: the O(N) Riccati two-pass solution against the dense lifted one,
-monotonic error decrease for the exact model, and the LTV model along a trial."""
+monotonic error decrease for the exact model, and the LTV model along a trial.
+"""
 from __future__ import annotations
 
 import numpy as np

@@ -1,5 +1,6 @@
 """MRAS-based LFFC: per-sample law by hand, settings, closed loop with the plant,
-convergence of the parameters to the inverse model, the ILC's initial Δu."""
+convergence of the parameters to the inverse model, the ILC's initial Δu.
+"""
 
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ def test_ideal_parameters_are_the_inverse_model():
     assert b == pytest.approx(0.526, abs=1e-3)
     assert c == pytest.approx(0.0877, abs=1e-4)
     assert d == 0.0
-    assert ideal_parameters(0.3, 5.7, 3.0, 0.5, constant_force_n=2.0)[3] == pytest.approx(-2.0 / 5.7)
+    d_bias = ideal_parameters(0.3, 5.7, 3.0, 0.5, constant_force_n=2.0)[3]
+    assert d_bias == pytest.approx(-2.0 / 5.7)
 
 
 @pytest.mark.parametrize('field, value', [
@@ -55,7 +57,8 @@ def test_zero_gains_are_allowed_and_freeze():
 
 def test_feedforward_and_adapt_by_hand():
     st = LFFCSettings(gain_acceleration=2.0, gain_velocity=3.0, gain_coulomb=4.0, gain_bias=5.0,
-                      acceleration_scale_mps2=10.0, velocity_scale_mps=0.5, coulomb_slope_s_per_m=1000.0,
+                      acceleration_scale_mps2=10.0, velocity_scale_mps=0.5,
+                      coulomb_slope_s_per_m=1000.0,
                       initial_a_m=0.05, initial_b_m=0.4, initial_c_m=0.1, initial_d_m=-0.02)
     lf = MRASFeedforward(st)
     rd, rdd = 0.25, -4.0
@@ -143,7 +146,7 @@ def _learn(plant: LinearFrictionPlant, settings: LFFCSettings, trials: int, dura
 
 
 def test_linear_plant_parameters_converge_to_the_linear_ideal_values():
-    """dc = 0, no disturbance: (a, b, c, d) -> (m/km, d/km, 0, 0)."""
+    """Dc = 0, no disturbance: (a, b, c, d) -> (m/km, d/km, 0, 0)."""
     plant = LinearFrictionPlant.rigid(RigidParams(coulomb_friction_n=0.0))
     lf, peaks, _ = _learn(plant, LFFCSettings(30.0, 30.0, 30.0, 30.0), trials=8, duration_s=3.0)
     a, b, c, d = lf.parameters
@@ -175,9 +178,10 @@ def test_sampled_regressors_bias_the_parameters():
 
 def test_default_experiment_reaches_the_papers_3mm_in_one_trial():
     """Rigid plant, 1 kHz, 10 s printer profile, 2 N from 8 s, PD 207.8/4.10, default
-    gains, parameters carried over: 2.5e-3 m in trial 0, 1.0e-3 m in trial 1."""
-    lf, peaks, trial = _learn(LinearFrictionPlant.rigid(), LFFCSettings(), trials=2, duration_s=10.0,
-                              disturbance=Disturbance(2.0, 8.0))
+    gains, parameters carried over: 2.5e-3 m in trial 0, 1.0e-3 m in trial 1.
+    """
+    lf, peaks, trial = _learn(LinearFrictionPlant.rigid(), LFFCSettings(), trials=2,
+                              duration_s=10.0, disturbance=Disturbance(2.0, 8.0))
     assert peaks[0] < 3e-3 and peaks[1] < 1.5e-3
     a, b, c, d = lf.parameters
     assert a == pytest.approx(IDEAL[0], rel=0.02)

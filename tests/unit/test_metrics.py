@@ -37,7 +37,8 @@ def test_start_split_by_hand():
     assert s.max_abs_error_rest_m == pytest.approx(0.2)
     assert s.rms_error_rest_m == pytest.approx(math.sqrt((0.04 + 0.0025) / 3))
     whole = start_split(r, y, dt=0.1, window_s=1.0)
-    assert whole.max_abs_error_start_m == pytest.approx(0.3) and math.isnan(whole.max_abs_error_rest_m)
+    assert whole.max_abs_error_start_m == pytest.approx(0.3)
+    assert math.isnan(whole.max_abs_error_rest_m)
     assert START_WINDOW_S == 0.2
     with pytest.raises(ValueError, match='window_s'):
         start_split(r, y, dt=0.1, window_s=0.0)
@@ -47,7 +48,8 @@ def test_start_split_by_hand():
 
 def test_start_split_separates_the_unlearnable_start_of_a_sinusoid():
     """Sinusoid 0.05 m, 2 Hz without fade-in: after 10 ILC iterations the whole max|e|
-    is in the first 0.2 s and the rest is learned; faded in, nothing is left at the start."""
+    is in the first 0.2 s and the rest is learned; faded in, nothing is left at the start.
+    """
     from ilc_controller.ilc import ILCSettings, PDTypeILC
     from ilc_controller.metrics import start_split
     from ilc_controller.pd import PDController

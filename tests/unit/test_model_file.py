@@ -1,5 +1,6 @@
 """Design models from a user's YAML file: a discrete second-order plant with and
-without a feedback controller, through python-control, into the laws; bad files."""
+without a feedback controller, through python-control, into the laws; bad files.
+"""
 from __future__ import annotations
 
 import numpy as np

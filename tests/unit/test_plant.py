@@ -70,7 +70,8 @@ def test_disturbance_force_at():
 def test_coulomb_friction_against_a_stiff_ode_solver():
     """The held-per-substep Coulomb term is first order in the substep: compared with
     an implicit solver at tight tolerance, the error is below 0.5 % of the motion at
-    10 substeps and shrinks about in proportion to the substep."""
+    10 substeps and shrinks about in proportion to the substep.
+    """
     p = RigidParams()
     dt, n = 1e-3, 300
 
@@ -105,7 +106,8 @@ def test_coulomb_friction_against_a_stiff_ode_solver():
 def test_flexible_static_deflection_of_the_frame_spring():
     """Constant current with an equal and opposite external force on the slider: the
     motor's reaction on the frame, F = km i, deflects the frame spring by F/k_frame and
-    the belt by F/k_belt."""
+    the belt by F/k_belt.
+    """
     i = 0.5
     force = KM * i
     flex = FlexibleParams()
@@ -297,7 +299,8 @@ def _per_step_us(sim: SliderSimulation, n: int = 5000) -> float:
 
 def test_step_is_cheap():
     """Target < 20 µs/step for the rigid model (measured ~4-6 µs); the bounds here
-    are loose so that a loaded CI machine does not fail the suite."""
+    are loose so that a loaded CI machine does not fail the suite.
+    """
     rigid = SliderSimulation(LinearFrictionPlant.rigid(), 1e-3, disturbance=Disturbance())
     flex = SliderSimulation(LinearFrictionPlant.flexible(), 1e-3, disturbance=Disturbance())
     assert _per_step_us(rigid) < 60.0
@@ -377,7 +380,6 @@ def test_band_limited_force_reproducible_and_different_per_trial():
     # chunked generation (trials longer than one chunk) = one long realisation
 
 
-
 def test_band_limited_force_does_not_depend_on_the_chunking(monkeypatch):
     spec = VaryingDisturbance(noise_std_n=0.5, noise_bandwidth_hz=20.0, seed=9)
     a = _band(spec, 1, 20000)  # more than one chunk
@@ -446,7 +448,8 @@ def test_varying_disturbance_must_fit_the_simulation():
 
 def test_step_with_varying_disturbance_is_cheap():
     """The band-limited force is precomputed at reset: a step costs about as much as
-    with the repeating step alone (loose bounds, see test_step_is_cheap)."""
+    with the repeating step alone (loose bounds, see test_step_is_cheap).
+    """
     spec = VaryingDisturbance(force_spread_n=1.0, start_spread_s=1.0, noise_std_n=0.5)
     rigid = SliderSimulation(LinearFrictionPlant.rigid(), 1e-3, disturbance=Disturbance(),
                              varying=spec)

@@ -48,7 +48,8 @@ def test_printer_peak_velocity_and_acceleration():
 def test_printer_derivatives_are_consistent():
     ref = printer_profile(duration_s=2.0)
     np.testing.assert_allclose(np.gradient(ref.position, ref.dt), ref.velocity, atol=2e-4)
-    np.testing.assert_allclose(np.gradient(ref.velocity, ref.dt), ref.acceleration, atol=0.3)  # 2 % of the peak
+    # atol: 2 % of the peak
+    np.testing.assert_allclose(np.gradient(ref.velocity, ref.dt), ref.acceleration, atol=0.3)
 
 
 def test_printer_options_and_errors():

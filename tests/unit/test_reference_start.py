@@ -1,5 +1,6 @@
 """trajectory_server warns about a reference that does not start at rest (the
-plant starts every trial at rest, so that start error is not learnable)."""
+plant starts every trial at rest, so that start error is not learnable).
+"""
 from __future__ import annotations
 
 import pytest

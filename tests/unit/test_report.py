@@ -165,7 +165,8 @@ def test_broken_bags_are_named_and_skipped(tmp_path: Path, capsys) -> None:
 
 def test_bag_with_missing_states(tmp_path: Path) -> None:
     """States lost by the recorder: the trial data stands in when the bag has it
-    (flagged), else the bag is named unreadable and skipped."""
+    (flagged), else the bag is named unreadable and skipped.
+    """
     run = tmp_path / 'run'
     write_trial_bag(_bag(run, 0), 0, R, R - E_PD, DT)
     write_trial_bag(_bag(run, 1), 1, R, R - E_ILC1, DT, delta_u=np.ones(N), n_states=100)
@@ -202,7 +203,8 @@ def test_cli_errors_exit_1_without_traceback(tmp_path: Path, case: str) -> None:
 
 def test_unlearnable_start_error_is_named(tmp_path: Path) -> None:
     """A reference that does not start at rest: the last ILC trial's error at the start
-    (first 0.2 s) is reported apart from the rest of the trial."""
+    (first 0.2 s) is reported apart from the rest of the trial.
+    """
     run = tmp_path / 'run'
     e_start = np.where(T < 0.2, 3.0e-3 * np.exp(-T / 0.05), 0.0) + 2.0e-6 * np.sin(2 * np.pi * T)
     write_trial_bag(_bag(run, 0), 0, R, R - E_PD, DT)

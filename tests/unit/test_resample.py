@@ -1,5 +1,6 @@
 """Resampling time-stamped joint samples onto the reference grid, against an
-analytic signal y = A sin(ωt), v = Aω cos(ωt) (ilc_controller.resample)."""
+analytic signal y = A sin(ωt), v = Aω cos(ωt) (ilc_controller.resample).
+"""
 from __future__ import annotations
 
 import numpy as np

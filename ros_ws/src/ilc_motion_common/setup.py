@@ -14,6 +14,7 @@ setup(
     zip_safe=True,
     maintainer='ilc-motion developers',
     maintainer_email='dev@ilc-motion.invalid',
-    description='Shared topic names, QoS profiles, parameter validation and message codecs of ilc-motion.',
+    description=('Shared topic names, QoS profiles, parameter validation and message codecs '
+                 'of ilc-motion.'),
     license='Apache-2.0',
 )

@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='ilc-motion developers',
     maintainer_email='dev@ilc-motion.invalid',
-    description='Serves the repeating reference trajectory, latched, as trajectory_msgs/JointTrajectory.',
+    description=('Serves the repeating reference trajectory, latched, as '
+                 'trajectory_msgs/JointTrajectory.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -1,4 +1,4 @@
-"""lockstep_host: slider_sim and pd_controller in ONE process, on one executor.
+r"""lockstep_host: slider_sim and pd_controller in ONE process, on one executor.
 
 The lockstep pair composed the way ROS 2 composes C++ components in a container:
 two separate nodes (:class:`slider_sim.slider_sim_node.SliderSimNode` and
@@ -15,7 +15,7 @@ sections of ``--params-file`` files (``slider_sim: {ros__parameters: {...}}``,
 nodes, so a parameter only one node knows is refused by the other. Remap one node
 with a node-scoped rule, e.g. ``-r slider_sim:__node:=plant``.
 
-    ros2 run ilc_composition lockstep_host --ros-args \\
+    ros2 run ilc_composition lockstep_host --ros-args \
         --params-file slider_sim_scoped.yaml --params-file pd_controller_scoped.yaml
 
 ``slider_sim`` and ``pd_controller`` remain their own executables; this is one more.
@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import sys
 
-from ilc_composition import LOCKSTEP_HOST
 from ilc_controller.pd_controller_node import PDControllerNode
 from ilc_motion_common.executors import run_nodes
 from slider_sim.slider_sim_node import SliderSimNode
@@ -36,7 +35,8 @@ NODE_CLASSES = (SliderSimNode, PDControllerNode)
 
 def main(args: list[str] | None = None) -> int:
     """Run slider_sim and pd_controller in this process; exit code 1 on a bad
-    configuration of either."""
+    configuration of either.
+    """
     return run_nodes(NODE_CLASSES, 'lockstep_host', args, lockstep=True)
 
 

@@ -100,7 +100,8 @@ class SampledClosedLoop:
 
 def sampled_closed_loop(plant: Any, dt: float, pd_kp: float, pd_kd: float) -> SampledClosedLoop:
     """ZOH-discretise the linear part of ``plant`` (a ``LinearFrictionPlant``) and close
-    the PD loop Kp [A/m], Kd [A·s/m] in the nodes' sample order."""
+    the PD loop Kp [A/m], Kd [A·s/m] in the nodes' sample order.
+    """
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f'dt must be finite and > 0, got {dt!r}')
     for name, g in (('pd_kp', pd_kp), ('pd_kd', pd_kd)):
@@ -139,7 +140,7 @@ def _freqs(freqs_hz: np.ndarray) -> np.ndarray:
 
 
 def _resolvent(a: np.ndarray, b: np.ndarray, c: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """c (p I − a)⁻¹ b for every complex point p (batched solves, no FFT)."""
+    """C (p I − a)⁻¹ b for every complex point p (batched solves, no FFT)."""
     n = a.shape[0]
     mats = points[:, None, None] * np.eye(n)[None, :, :] - a[None, :, :]
     rhs = np.broadcast_to(b.astype(complex), (points.size, n))[..., None]
@@ -168,7 +169,8 @@ def sampled_learning_map(plant: Any, dt: float, pd_kp: float, pd_kd: float,
                          settings: ILCSettings, freqs_hz: np.ndarray,
                          loop: SampledClosedLoop | None = None) -> np.ndarray:
     """L(z)·P(z) at z = exp(j 2π f dt): L(z) = z^λ (kp + kd (1 − z⁻¹)/dt), P(z) =
-    c (zI − A_cl)⁻¹ Γ; the sampled learning circle is |1 − L P| < 1."""
+    c (zI − A_cl)⁻¹ Γ; the sampled learning circle is |1 − L P| < 1.
+    """
     f = _freqs(freqs_hz)
     loop = loop or sampled_closed_loop(plant, dt, pd_kp, pd_kd)
     z = np.exp(2j * np.pi * f * dt)
@@ -186,10 +188,12 @@ def _sos_response(sos: np.ndarray, z: np.ndarray) -> np.ndarray:
     return h
 
 
-def q_filter_gain(settings: ILCSettings, freqs_hz: np.ndarray, dt: float | None = None) -> np.ndarray:
+def q_filter_gain(settings: ILCSettings, freqs_hz: np.ndarray,
+                  dt: float | None = None) -> np.ndarray:
     """Magnitude of the zero-phase Q-filter at ``freqs_hz``: |H_Q(e^jω)|² of the
     forward-backward Butterworth (sampled, with ``dt``) or the analog Butterworth
-    1/(1 + (f/fc)^(2·order)) (continuous, ``dt`` None); ones without a Q-filter."""
+    1/(1 + (f/fc)^(2·order)) (continuous, ``dt`` None); ones without a Q-filter.
+    """
     f = _freqs(freqs_hz)
     fc = float(settings.q_cutoff_hz)
     if fc == 0.0:
@@ -202,11 +206,12 @@ def q_filter_gain(settings: ILCSettings, freqs_hz: np.ndarray, dt: float | None 
 
 def default_frequency_grid(dt: float, continuous: bool = False, points: int = 3000) -> np.ndarray:
     """Frequency grid [Hz]: log-spaced from 1 mHz to Nyquist (sampled) or to 100 kHz
-    (continuous, past the belt mode), plus a linear grid to Nyquist, Nyquist included."""
+    (continuous, past the belt mode), plus a linear grid to Nyquist, Nyquist included.
+    """
     f_nyq = 0.5 / dt
     top = max(1e5, 10.0 * f_nyq) if continuous else f_nyq
-    grid = [np.logspace(-3.0, math.log10(top), points), np.linspace(0.0, f_nyq, points // 3 + 1)[1:],
-            [f_nyq]]
+    grid = [np.logspace(-3.0, math.log10(top), points),
+            np.linspace(0.0, f_nyq, points // 3 + 1)[1:], np.array([f_nyq])]
     return np.unique(np.concatenate(grid))
 
 
@@ -240,7 +245,8 @@ def lifted_toeplitz(h: np.ndarray) -> np.ndarray:
 
 def lifted_learning_operator(n: int, dt: float, settings: ILCSettings) -> np.ndarray:
     """L (n × n) of ``lead_learning_operator``, end-of-trial hold included: the
-    operator applied to the identity (it indexes along axis 0, so column j is L e_j)."""
+    operator applied to the identity (it indexes along axis 0, so column j is L e_j).
+    """
     return lead_learning_operator(np.eye(int(n)), dt, settings.kp, settings.kd_s,
                                   settings.lead_samples)
 
@@ -259,10 +265,10 @@ def lifted_q_filter(n: int, dt: float, settings: ILCSettings) -> np.ndarray:
     return q
 
 
-def lifted_iteration_matrix(p: np.ndarray, l: np.ndarray, q: np.ndarray) -> np.ndarray:
+def lifted_iteration_matrix(p: np.ndarray, l_op: np.ndarray, q: np.ndarray) -> np.ndarray:
     """M = Q(I − L P): Δu_k+1 = M Δu_k + Q L d."""
     n = p.shape[0]
-    return q @ (np.eye(n) - l @ p)
+    return q @ (np.eye(n) - l_op @ p)
 
 
 def _relative_degree(h: np.ndarray) -> int:
@@ -370,7 +376,8 @@ class PredictedError:
 def predict_converged_error(plant: Any, reference: Any, pd_kp: float, pd_kd: float,
                             settings: ILCSettings, disturbance: Any = None,
                             initial_position_m: float = 0.0, max_iterations: int = 300,
-                            tol: float = 1e-9, delta_u0: np.ndarray | None = None) -> PredictedError:
+                            tol: float = 1e-9,
+                            delta_u0: np.ndarray | None = None) -> PredictedError:
     """Iterate Δu_k+1 = ``pd_type_update``(Δu_k, s_k) on the linear model to convergence.
 
     Stops when ‖Δu_k+1 − Δu_k‖∞ <= tol·max(‖Δu_k+1‖∞, 1e-12 A) (converged), when
@@ -425,7 +432,8 @@ class _Shifted:
 def _first_active_sample(reference: Any, disturbance: Any, dt: float,
                          initial_position_m: float) -> int:
     """First sample where the reference leaves rest at the initial position or the
-    disturbance is non-zero (N if never)."""
+    disturbance is non-zero (N if never).
+    """
     r = np.asarray(reference.position, float)
     rd = np.asarray(reference.velocity, float)
     active = (r != initial_position_m) | (rd != 0.0)
@@ -498,16 +506,19 @@ class ConvergenceReport:
         """Multi-line text of the figures."""
         lines = [
             f'ILC design: learning from {self.learning_signal!r}, lead {self.lead_samples} '
-            f'sample(s), Q-filter {"none" if self.q_cutoff_hz == 0 else f"{self.q_cutoff_hz:g} Hz"}',
-            f'learning circle, continuous (eq. 23): max |Q||1 - Gc H| = {self.circle_continuous:.4f} '
-            f'at {self.circle_continuous_hz:.4g} Hz',
+            f'sample(s), Q-filter '
+            f'{"none" if self.q_cutoff_hz == 0 else f"{self.q_cutoff_hz:g} Hz"}',
+            f'learning circle, continuous (eq. 23): max |Q||1 - Gc H| = '
+            f'{self.circle_continuous:.4f} at {self.circle_continuous_hz:.4g} Hz',
             f'learning circle, sampled (ZOH, z^lambda L): max |Q|^2 |1 - L P| = '
             f'{self.circle_sampled:.4f} at {self.circle_sampled_hz:.4g} Hz '
             f'(Nyquist: {self.circle_sampled_nyquist:.4f})',
-            f'lifted M = Q(I - L P), N_lift = {self.n_lift} (relative degree {self.relative_degree}): '
-            f'rho = {self.rho:.4f}, sigma_max = {self.sigma_max:.4f} '
+            f'lifted M = Q(I - L P), N_lift = {self.n_lift} '
+            f'(relative degree {self.relative_degree}): rho = {self.rho:.4f}, '
+            f'sigma_max = {self.sigma_max:.4f} '
             f'(whole matrix: rho = {self.rho_full:.4f}, sigma = {self.sigma_full:.4f})',
-            f'verdict: {self.verdict}' + (' + TRANSIENT GROWTH on long trials' if self.transient_growth else ''),
+            f'verdict: {self.verdict}'
+            + (' + TRANSIENT GROWTH on long trials' if self.transient_growth else ''),
         ]
         if math.isfinite(self.lifted_max_abs_error_m):
             lines.append(f'lifted fixed point on {self.n_lift} samples from t = '
@@ -554,14 +565,16 @@ def analyze_convergence(plant: Any, dt: float, pd_kp: float, pd_kd: float,
     messages: list[str] = []
 
     # 1. learning circles
-    fc = default_frequency_grid(dt, continuous=True) if freqs_continuous_hz is None else _freqs(freqs_continuous_hz)
+    fc = (default_frequency_grid(dt, continuous=True) if freqs_continuous_hz is None
+          else _freqs(freqs_continuous_hz))
     fs = default_frequency_grid(dt) if freqs_sampled_hz is None else _freqs(freqs_sampled_hz)
     cmap = continuous_learning_map(plant, pd_kp, pd_kd, settings, fc)
     c_val, c_hz, c_curve = learning_circle(cmap, q_filter_gain(settings, fc), fc)
     smap = sampled_learning_map(plant, dt, pd_kp, pd_kd, settings, fs, loop=loop)
     s_val, s_hz, s_curve = learning_circle(smap, q_filter_gain(settings, fs, dt), fs)
-    nyq = learning_circle(sampled_learning_map(plant, dt, pd_kp, pd_kd, settings, [0.5 / dt], loop=loop),
-                          q_filter_gain(settings, [0.5 / dt], dt), [0.5 / dt])[0]
+    f_nyq = np.array([0.5 / dt])
+    nyq = learning_circle(sampled_learning_map(plant, dt, pd_kp, pd_kd, settings, f_nyq, loop=loop),
+                          q_filter_gain(settings, f_nyq, dt), f_nyq)[0]
 
     # 2. lifted matrices
     row = _signal_row(loop, plant, pd_kp, pd_kd, settings.learning_signal)
@@ -595,10 +608,11 @@ def analyze_convergence(plant: Any, dt: float, pd_kp: float, pd_kd: float,
         verdict = 'asymptotic only'
     transient = s_val > 1.0
     if transient:
-        messages.append(f'sampled learning circle {s_val:.3f} > 1 at {s_hz:.4g} Hz: on a long trial '
-                        f'that frequency grows by up to {s_val:.3f}x per iteration (converges, then '
-                        f'diverges)' + ('; the finite-horizon rho < 1 hides it (rho of a nearly '
-                                        'lower-triangular M is set by its diagonal)' if rho < 1.0 else ''))
+        hidden = ('; the finite-horizon rho < 1 hides it (rho of a nearly lower-triangular M '
+                  'is set by its diagonal)' if rho < 1.0 else '')
+        messages.append(f'sampled learning circle {s_val:.3f} > 1 at {s_hz:.4g} Hz: on a long '
+                        f'trial that frequency grows by up to {s_val:.3f}x per iteration '
+                        f'(converges, then diverges)' + hidden)
     if c_val < 1.0 <= s_val:
         messages.append('the continuous-time circle (paper eq. 23) is met but the sampled one is '
                         'not: sampling and the one-sample delay break it')
@@ -616,8 +630,9 @@ def analyze_convergence(plant: Any, dt: float, pd_kp: float, pd_kd: float,
             i0 = _first_active_sample(reference, disturbance, dt, initial_position_m)
             i0 = max(0, min(i0 - _WINDOW_MARGIN, nr - nh))
             lifted_start_s = i0 * dt
-            short = SimpleNamespace(dt=dt, position=np.asarray(reference.position, float)[i0:i0 + nh],
-                                    velocity=np.asarray(reference.velocity, float)[i0:i0 + nh])
+            short = SimpleNamespace(
+                dt=dt, position=np.asarray(reference.position, float)[i0:i0 + nh],
+                velocity=np.asarray(reference.velocity, float)[i0:i0 + nh])
             shifted = None if disturbance is None else _Shifted(disturbance, lifted_start_s)
             model = _trial_model(loop, nh)
             free = _free_trial(model, short, shifted, initial_position_m)
@@ -650,7 +665,8 @@ def analyze_convergence(plant: Any, dt: float, pd_kp: float, pd_kd: float,
         circle_sampled=s_val, circle_sampled_hz=s_hz, circle_sampled_nyquist=float(nyq),
         n_lift=n_lift, relative_degree=mu, rho=rho, sigma_max=sigma, rho_full=rho_full,
         sigma_full=sigma_full, verdict=verdict, transient_growth=transient, flagged=flagged,
-        lifted_max_abs_error_m=lifted_err, lifted_start_s=lifted_start_s, predicted=predicted, messages=tuple(messages),
+        lifted_max_abs_error_m=lifted_err, lifted_start_s=lifted_start_s, predicted=predicted,
+        messages=tuple(messages),
         runtime_s=time.perf_counter() - t0, freqs_continuous_hz=fc, continuous_map=cmap,
         continuous_curve=c_curve, freqs_sampled_hz=fs, sampled_map=smap, sampled_curve=s_curve)
 
@@ -683,7 +699,8 @@ class LawPrediction:
 @dataclass(frozen=True)
 class LawReport:
     """Convergence of a learning law for its design model and, when given, a "true"
-    model (as IterativeLearningControl2.jl's ``ilc_theorem`` does with an actual plant)."""
+    model (as IterativeLearningControl2.jl's ``ilc_theorem`` does with an actual plant).
+    """
 
     law: str
     n_lift: int
@@ -714,7 +731,8 @@ class LawReport:
 def lifted_law_matrix(law: Any, p_true: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
     """M with Δu_k+1 = M Δu_k + c for e_k = d − P_true Δu_k: column j is
     ``law.update(e_j, {'e': −P_true e_j, 'v': v})`` (the law is affine in (Δu, e);
-    the current limit must not be active)."""
+    the current limit must not be active).
+    """
     n = p_true.shape[0]
     eye = np.eye(n)
     vel = np.zeros(n) if v is None else np.asarray(v, float)
@@ -757,7 +775,8 @@ def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int
     and, with ``true_model`` (a ``laws.DesignModel``, or a source with ``model(v)``
     such as ``laws.FrictionLinearisation``), for that one: the law's own ``update``
     applied to unit vectors (so what is analysed is exactly what runs). LTV models
-    are linearised along ``v`` [m/s] (default: at rest)."""
+    are linearised along ``v`` [m/s] (default: at rest).
+    """
     t0 = time.perf_counter()
     n = int(n_lift)
     if n < 4:
@@ -768,7 +787,7 @@ def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int
     design = design_model
     if src is not None and getattr(src, 'ltv', False) and hasattr(src, 'model'):
         design = src.model(vel)
-        messages.append('LTV design model linearised along the window\'s velocity '
+        messages.append("LTV design model linearised along the window's velocity "
                         f'(max |v| = {float(np.max(np.abs(vel))):.3g} m/s)')
     if getattr(law, 'needs_excitation', False):
         raise ValueError(f'{law.name}: a model-free law has no design model to analyse')
@@ -800,7 +819,7 @@ def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int
 def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.ndarray:
     """Per-frequency iteration factor λ(ω) of a law with a fixed LTI design model P_d
     on the LTI model P_t (long-trial, stationary view: Δu_k+1 ≈ λ Δu_k per frequency;
-    |λ| < 1 everywhere: the learning circle |1 − X| < 1 with X = 1 − λ):
+    |λ| < 1 everywhere: the learning circle |1 − X| < 1 with X = 1 − λ).
 
     - norm_optimal: λ = 1 − (q P̄_d P_t + r) / (q |P_d|² + s + r) (the stationary Riccati
       solution is this Wiener filter);

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -127,7 +128,8 @@ class GuardDecision:
 @dataclass
 class DivergenceGuard:
     """Tracks max|e| per trial and the best Δu; trips on divergence, unfreezes after
-    K good trials at the best Δu or on request."""
+    K good trials at the best Δu or on request.
+    """
 
     settings: DivergenceSettings = field(default_factory=DivergenceSettings)
     history: list[tuple[int, float]] = field(default_factory=list)
@@ -148,10 +150,11 @@ class DivergenceGuard:
     @classmethod
     def replay(cls, settings: DivergenceSettings,
                observations: list[tuple[int, float, np.ndarray]],
-               requests: list[int] = ()) -> 'DivergenceGuard':
+               requests: Sequence[int] = ()) -> 'DivergenceGuard':
         """The guard after ``observations`` (k, max|e| [m], Δu_k [A]) in order, with
         each request in ``requests`` applied before the first observation whose trial
-        index is ≥ it (or after the last one)."""
+        index is ≥ it (or after the last one).
+        """
         guard = cls(settings)
         pending = sorted(int(r) for r in requests)
         for k, e, delta_u in observations:
@@ -180,7 +183,8 @@ class DivergenceGuard:
 
     def unfreeze(self, before_trial: int) -> bool:
         """Unfreeze on request, before trial ``before_trial`` is observed; returns False
-        (and records nothing) if the guard is not frozen. Keeps the best trial."""
+        (and records nothing) if the guard is not frozen. Keeps the best trial.
+        """
         if not self.frozen:
             return False
         self.requests.append(int(before_trial))

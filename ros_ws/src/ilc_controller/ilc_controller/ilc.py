@@ -72,10 +72,12 @@ class ILCSettings:
 
     def validate(self, dt: float | None = None) -> 'ILCSettings':
         """Raise ValueError naming the field for an invalid value (with ``dt`` [s],
-        also check the cut-off against the Nyquist frequency)."""
+        also check the cut-off against the Nyquist frequency).
+        """
         for name in ('kp', 'kd_s', 'q_cutoff_hz'):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer,
+                                                                 np.floating)):
                 raise ValueError(f'ILCSettings.{name} must be a number, got {value!r}')
             if not math.isfinite(value):
                 raise ValueError(f'ILCSettings.{name} must be finite, got {value!r}')
@@ -108,7 +110,8 @@ def lead_learning_operator(signal: np.ndarray, dt: float, kp: float, kd_s: float
                            lead_samples: int) -> np.ndarray:
     """(L s)[n] = kp·s[n+λ] + kd·(s[n+λ] − s[n+λ−1])/dt; indices past the end are
     held at the last sample, before the start at the first (the derivative is 0
-    there)."""
+    there).
+    """
     s = np.asarray(signal, dtype=float)
     n = s.shape[0]
     idx = np.arange(n) + int(lead_samples)
@@ -119,7 +122,8 @@ def lead_learning_operator(signal: np.ndarray, dt: float, kp: float, kd_s: float
 
 def q_filter(x: np.ndarray, dt: float, cutoff_hz: float, order: int = 2) -> np.ndarray:
     """Zero-phase Butterworth low-pass with zero initial conditions (forward pass,
-    then backward pass); returns a copy of ``x`` when ``cutoff_hz`` is 0."""
+    then backward pass); returns a copy of ``x`` when ``cutoff_hz`` is 0.
+    """
     x = np.asarray(x, dtype=float)
     if cutoff_hz == 0.0:
         return x.copy()
@@ -158,7 +162,8 @@ def pd_type_update(delta_u: np.ndarray, signal: np.ndarray, dt: float,
     du = _as_signal('delta_u', delta_u)
     s = _as_signal('signal', signal)
     if du.shape != s.shape:
-        raise ValueError(f'delta_u ({du.size} samples) and signal ({s.size} samples) differ in length')
+        raise ValueError(f'delta_u ({du.size} samples) and signal ({s.size} samples) differ '
+                         'in length')
     out = du + lead_learning_operator(s, dt, settings.kp, settings.kd_s, settings.lead_samples)
     return q_filter(out, dt, settings.q_cutoff_hz, settings.q_order)
 

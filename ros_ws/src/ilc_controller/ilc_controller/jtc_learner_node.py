@@ -22,7 +22,8 @@ Topics (relative names):
 The joint_states reader queue holds 20 s at 1 kHz, so a starved learner falls
 behind without losing samples, and the callback is cheap: the subscription is raw,
 the stamp is read from the CDR bytes and only messages inside the trial's window
-are kept (as bytes); they are deserialized once the window is complete. Per trial: record /joint_states stamped in [start − 10·dt, start + T + margin_s],
+are kept (as bytes); they are deserialized once the window is complete. Per trial:
+record /joint_states stamped in [start − 10·dt, start + T + margin_s],
 resample onto start + n·dt, learn Δu_{k+1} (PD-type law), store trial k, send
 trial k+1 once the machine had ``settle_s`` after the release point. Trial 0 has
 Δu = 0 (PD alone); ``iterations`` ILC trials follow it. Bad samples (joint names
@@ -84,10 +85,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('start_delay_s', 2.0, 'a trial starts this long after it is sent [s]',
               0.01, 60.0),
     ParamSpec('release_s', 0.2, 'the release point (effort ramps to 0) comes this long '
-              'after the reference\'s last point [s] (0 = none)', 0.0, 60.0),
+              "after the reference's last point [s] (0 = none)", 0.0, 60.0),
     ParamSpec('settle_s', 1.0, 'the next trial starts at least this long after the '
               'release point [s]', 0.0, 600.0),
-    ParamSpec('margin_s', 0.05, 'record /joint_states this long past the reference\'s '
+    ParamSpec('margin_s', 0.05, "record /joint_states this long past the reference's "
               'end [s]', 0.0, 60.0),
     ParamSpec('wait_s', 10.0, 'learn from what arrived this long past the recording '
               'window at the latest (normally a joint_states stamped past it ends the '
@@ -191,7 +192,8 @@ class JTCLearnerNode(Node):
 
     def _decode_samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stamps [ns], positions and velocities (M, J) of the recorded messages, in
-        arrival order (ResampleError for other joint names or missing values)."""
+        arrival order (ResampleError for other joint names or missing values).
+        """
         stamps, pos, vel = [], [], []
         for t, data in self._samples:
             msg = deserialize_message(data, JointState)

@@ -53,7 +53,8 @@ def effort_gain(gain_per_ampere: float, motor_constant_n_per_a: float) -> float:
 class TrialCommand:
     """The trajectory of one trial: point times [s] from its start (N), and per
     point and joint (N, J) positions [m], velocities [m/s], accelerations [m/s²]
-    and the feed-forward effort [N]."""
+    and the feed-forward effort [N].
+    """
 
     names: tuple[str, ...]
     time_s: np.ndarray
@@ -80,7 +81,8 @@ def trial_command(names: Sequence[str], dt: float, position: np.ndarray, velocit
                   release_s: float = 0.0) -> TrialCommand:
     """The trajectory for a trial with feed-forward Δu [N] (N, or (N, J)): the
     reference's points with point n's effort = Δu[n − lookahead] (held at Δu[0]),
-    plus, when ``release_s`` > 0 [s], the release point (module docstring)."""
+    plus, when ``release_s`` > 0 [s], the release point (module docstring).
+    """
     r = _column(position, np.asarray(position).shape[0], 'position')
     n = r.shape[0]
     du = _column(delta_u, n, 'delta_u')
@@ -99,7 +101,8 @@ def trial_command(names: Sequence[str], dt: float, position: np.ndarray, velocit
 def delta_u_from_effort(effort: np.ndarray, lookahead: int = EFFORT_LOOKAHEAD_SAMPLES
                         ) -> np.ndarray:
     """Inverse of :func:`trial_command`'s shift: Δu[n] = effort[n + lookahead]
-    (the last ``lookahead`` values held at the last point's effort)."""
+    (the last ``lookahead`` values held at the last point's effort).
+    """
     e = np.asarray(effort, dtype=float)
     n = e.shape[0]
     idx = np.clip(np.arange(n) + int(lookahead), 0, n - 1)
@@ -110,7 +113,8 @@ def trial_signals(reference_position: np.ndarray, reference_velocity: np.ndarray
                   resampled: ResampledTrial, delta_u: np.ndarray, dt: float,
                   joint: int = 0) -> dict[str, np.ndarray]:
     """Trial data of one joint (the keys of the lockstep trial data the law and the
-    store use): t [s], r [m], y [m], v [m/s], e = r − y [m], u_ff = Δu [N]."""
+    store use): t [s], r [m], y [m], v [m/s], e = r − y [m], u_ff = Δu [N].
+    """
     r = np.asarray(reference_position, dtype=float).reshape(resampled.t.size, -1)[:, joint]
     rd = np.asarray(reference_velocity, dtype=float).reshape(resampled.t.size, -1)[:, joint]
     y = resampled.position[:, joint].copy()
@@ -147,7 +151,8 @@ class JTCLearning:
     def update(self, delta_u: np.ndarray, signals: dict[str, np.ndarray]
                ) -> tuple[np.ndarray, TrialMetrics]:
         """Δu_{k+1} [N] and the figures of trial k (one joint's signals; adds the
-        rebuilt ``u_fb`` [N] to ``signals``)."""
+        rebuilt ``u_fb`` [N] to ``signals``).
+        """
         signals['u_fb'] = self.pd_p * signals['e'] + self.pd_d * signals['e_dot']
         return (self.ilc.update(delta_u, signals),
                 trial_metrics(signals['r'], signals['y']))

@@ -98,14 +98,16 @@ class LFFCSettings:
 
     def validate(self) -> 'LFFCSettings':
         """Raise ValueError naming the field for a non-finite value, a negative gain or
-        a non-positive scale / slope."""
+        a non-positive scale / slope.
+        """
         if not isinstance(self.zoh_average, (bool, np.bool_)):
             raise ValueError(f'LFFCSettings.zoh_average must be a bool, got {self.zoh_average!r}')
         for f in fields(self):
             if f.name == 'zoh_average':
                 continue
             value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer,
+                                                                 np.floating)):
                 raise ValueError(f'LFFCSettings.{f.name} must be a number, got {value!r}')
             if not math.isfinite(value):
                 raise ValueError(f'LFFCSettings.{f.name} must be finite, got {value!r}')
@@ -132,10 +134,12 @@ def ideal_parameters(mass_kg: float, motor_constant_n_per_a: float,
                      viscous_friction_ns_per_m: float, coulomb_friction_n: float,
                      constant_force_n: float = 0.0) -> tuple[float, float, float, float]:
     """Ideal (a_m, b_m, c_m, d_m) = (m/km, d/km, dc/km, −F/km) of the 2nd-order model
-    (eq. 4) for a constant external force F [N] on the slider (positive along +x)."""
+    (eq. 4) for a constant external force F [N] on the slider (positive along +x).
+    """
     km = float(motor_constant_n_per_a)
     if not (math.isfinite(km) and km > 0.0):
-        raise ValueError(f'motor_constant_n_per_a must be finite and > 0, got {motor_constant_n_per_a!r}')
+        raise ValueError('motor_constant_n_per_a must be finite and > 0, '
+                         f'got {motor_constant_n_per_a!r}')
     return (float(mass_kg) / km, float(viscous_friction_ns_per_m) / km,
             float(coulomb_friction_n) / km, -float(constant_force_n) / km)
 
@@ -173,7 +177,8 @@ class MRASFeedforward:
     # ------------------------------------------------------------------ hot path
     def feedforward(self, r_dot_mps: float, r_ddot_mps2: float) -> float:
         """u_ff [A] for the reference velocity ṙ [m/s] and acceleration r̈ [m/s²] of
-        the current sample; stores the regressor for the next ``adapt``."""
+        the current sample; stores the regressor for the next ``adapt``.
+        """
         f0 = r_ddot_mps2 * self._inv_as
         f1 = r_dot_mps * self._inv_vs
         f2 = math.tanh(self._slope * r_dot_mps)
@@ -182,7 +187,8 @@ class MRASFeedforward:
 
     def adapt(self, u_fb_a: float, dt: float) -> None:
         """θ += dt·γ·φ·u_fb with the regressor of the last ``feedforward`` call;
-        ``u_fb_a`` is the PD output [A] of that sample, ``dt`` [s] the sample time."""
+        ``u_fb_a`` is the PD output [A] of that sample, ``dt`` [s] the sample time.
+        """
         k = dt * u_fb_a
         self._t0 += self._g0 * self._f0 * k
         self._t1 += self._g1 * self._f1 * k
@@ -241,7 +247,8 @@ class MRASFeedforward:
 
     def feedforward_array(self, r_dot_mps: np.ndarray, r_ddot_mps2: np.ndarray) -> np.ndarray:
         """u_ff [A] for arrays of (ṙ, r̈) (e.g. from ``reference_inputs``) with the
-        current (frozen) parameters."""
+        current (frozen) parameters.
+        """
         rd = np.asarray(r_dot_mps, dtype=float)
         rdd = np.asarray(r_ddot_mps2, dtype=float)
         a, b, c, d = self.parameters
@@ -252,7 +259,8 @@ class MRASFeedforward:
         return f'MRASFeedforward(a_m={a:.6g}, b_m={b:.6g}, c_m={c:.6g}, d_m={d:.6g})'
 
 
-def initial_delta_u_from_lffc(trial: Mapping[str, np.ndarray], settings: 'ILCSettings | None' = None,
+def initial_delta_u_from_lffc(trial: Mapping[str, np.ndarray],
+                              settings: 'ILCSettings | None' = None,
                               dt: float | None = None) -> np.ndarray:
     """The ILC's initial feed-forward Δu from an LFFC trial (paper section 5) [A].
 

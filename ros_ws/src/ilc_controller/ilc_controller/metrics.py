@@ -34,7 +34,8 @@ class TrialMetrics(NamedTuple):
 
 def trial_metrics(r: np.ndarray, y: np.ndarray) -> TrialMetrics:
     """Figures of e = r − y for reference r [m] and measured output y [m]
-    (1-D arrays of equal, non-zero length)."""
+    (1-D arrays of equal, non-zero length).
+    """
     r = np.asarray(r, dtype=float)
     y = np.asarray(y, dtype=float)
     if r.ndim != 1 or r.shape != y.shape or r.size == 0:
@@ -72,7 +73,8 @@ class StartSplit(NamedTuple):
 def start_split(r: np.ndarray, y: np.ndarray, dt: float,
                 window_s: float = START_WINDOW_S) -> StartSplit:
     """Split the error of reference r [m] and output y [m] sampled at ``dt`` [s] at
-    ``window_s`` [s] (> 0) into the trial's start and the rest (see :class:`StartSplit`)."""
+    ``window_s`` [s] (> 0) into the trial's start and the rest (see :class:`StartSplit`).
+    """
     trial_metrics(r, y)  # same checks on r and y
     if not (np.isfinite(dt) and dt > 0.0):
         raise ValueError(f'dt must be finite and > 0, got {dt!r}')

@@ -107,7 +107,8 @@ class ResampleReport:
 @dataclass(frozen=True)
 class ResampledTrial:
     """Samples on the grid: t [s] (N), position and velocity (N, J) in reference
-    joint order ``names``; ``report`` says how they were found."""
+    joint order ``names``; ``report`` says how they were found.
+    """
 
     t: np.ndarray
     names: tuple[str, ...]
@@ -125,7 +126,8 @@ def _column_order(sample_names: Sequence[str], ref_names: Sequence[str]) -> list
     if missing or extra:
         raise ResampleError(
             f'joint names {sample_names} do not match the reference {ref_names}'
-            + (f': missing {missing}' if missing else '') + (f', unexpected {extra}' if extra else ''))
+            + (f': missing {missing}' if missing else '')
+            + (f', unexpected {extra}' if extra else ''))
     return [sample_names.index(n) for n in ref_names]
 
 

@@ -19,7 +19,7 @@ import re
 import tempfile
 import warnings
 from pathlib import Path
-from typing import BinaryIO, Callable, Mapping
+from typing import Any, BinaryIO, Callable, Mapping
 
 import numpy as np
 
@@ -51,7 +51,7 @@ class TrialStore:
     def save(self, k: int, trial: Mapping[str, np.ndarray], next_delta_u: np.ndarray) -> Path:
         """Store trial k and Δu_{k+1} [A] atomically; returns the file path."""
         k = self._index(k)
-        arrays: dict[str, np.ndarray] = {}
+        arrays: dict[str, Any] = {}   # Any: numpy's savez stub types **kwds like allow_pickle
         for key, value in trial.items():
             if key in _RESERVED:
                 raise ValueError(f'trial signal name {key!r} is reserved by the store')
@@ -124,7 +124,8 @@ class TrialStore:
 
     def latest(self) -> tuple[int, np.ndarray] | None:
         """(k, Δu_{k+1}) of the highest stored trial, or None if none is stored.
-        An unreadable file is skipped (with a warning) in favour of the one before."""
+        An unreadable file is skipped (with a warning) in favour of the one before.
+        """
         for k in reversed(self.indices()):
             try:
                 data = self.load(k)
@@ -142,7 +143,8 @@ class TrialStore:
     def unfreeze_requests(self) -> list[int]:
         """Trial indices the recorded unfreeze requests came before ([] if none).
 
-        Raises ValueError if the file is unreadable or malformed."""
+        Raises ValueError if the file is unreadable or malformed.
+        """
         path = self.unfreeze_requests_path
         try:
             doc = json.loads(path.read_text())

@@ -50,7 +50,8 @@ class ParameterError(ValueError):
 class ParamSpec:
     """One parameter: name, default value (its type is the parameter's type),
     description with units, optional inclusive range [min_value, max_value],
-    allowed strings, and whether it may change at run time."""
+    allowed strings, and whether it may change at run time.
+    """
 
     name: str
     default: ParamValue
@@ -150,7 +151,8 @@ def spec_defaults(specs: Iterable[ParamSpec]) -> dict[str, ParamValue]:
 def check_spec_against_yaml(specs: Iterable[ParamSpec],
                             yaml_params: Mapping[str, Any]) -> list[str]:
     """Differences between a spec and a ``ros__parameters`` mapping (empty = equal):
-    missing or extra keys, different values or types."""
+    missing or extra keys, different values or types.
+    """
     defaults = spec_defaults(specs)
     diffs = [f'missing in YAML: {name}' for name in sorted(set(defaults) - set(yaml_params))]
     diffs += [f'not declared by the node: {name}'
@@ -175,7 +177,8 @@ def params_file_problems(argv: Sequence[str]) -> list[str]:
     """Readable problems with the ``--params-file`` files named in ``argv``: missing
     or unreadable files, YAML syntax errors (with line and column), and a structure
     rcl refuses (the file must map node names, optionally nested in namespaces, to
-    ``{ros__parameters: {name: value}}``). Empty when every file looks fine."""
+    ``{ros__parameters: {name: value}}``). Empty when every file looks fine.
+    """
     import yaml
     problems: list[str] = []
     paths = [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == '--params-file']
@@ -203,7 +206,7 @@ def _structure_problems(doc: Any, where: str = '') -> list[str]:
         return ['the file is empty']
     if not isinstance(doc, dict):
         return [f'{where or "the top level"} must be a mapping of node names to '
-                "{ros__parameters: {...}}, got " + type(doc).__name__]
+                '{ros__parameters: {...}}, got ' + type(doc).__name__]
     if 'ros__parameters' in doc:
         params = doc['ros__parameters']
         out = [] if isinstance(params, dict) else [
@@ -227,7 +230,8 @@ def _structure_problems(doc: Any, where: str = '') -> list[str]:
 def init_or_exit(args: Sequence[str] | None, node_name: str) -> bool:
     """``rclpy.init(args=args)``; when rcl refuses the command line (typically a
     malformed ``--params-file``) write one clear error line per problem to stderr and
-    return True: the caller exits with code 1 (no traceback)."""
+    return True: the caller exits with code 1 (no traceback).
+    """
     import sys
 
     import rclpy

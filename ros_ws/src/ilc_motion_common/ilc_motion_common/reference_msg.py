@@ -51,7 +51,8 @@ def _tag(key: GraphKey, dt_ns: int, r: np.ndarray, rd: np.ndarray, rdd: np.ndarr
 def reference_to_msg(dt: float, position, velocity, acceleration,
                      key: GraphKey | None = None) -> JointTrajectory:
     """Build the reference message from dt [s] and N-value arrays (m, m/s, m/s²),
-    tagged with ``key`` when given."""
+    tagged with ``key`` when given.
+    """
     dt_ns = int(round(float(dt) * 1e9))
     if dt_ns <= 0:
         raise ReferenceMessageError(f'dt must be > 0, got {dt!r}')

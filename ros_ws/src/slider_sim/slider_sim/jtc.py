@@ -45,7 +45,8 @@ INTERPOLATION_METHODS = ('splines', 'none')
 @dataclass(frozen=True)
 class JTCGains:
     """Per-joint gains as the JTC's ``gains.<joint>``: p [N/m], d [N·s/m],
-    ff_velocity_scale [N·s/m] (JTC default 0)."""
+    ff_velocity_scale [N·s/m] (JTC default 0).
+    """
 
     p: float
     d: float
@@ -142,7 +143,8 @@ class SampledTrajectory:
 
     def sample(self, t_s: float, method: str = 'splines', advance: bool = True) -> Point:
         """The state at ``t_s`` [s] from the trajectory's start (see the module doc).
-        ``advance``: remember the segment (monotonic sampling, as the JTC's)."""
+        ``advance``: remember the segment (monotonic sampling, as the JTC's).
+        """
         t = self._t_s
         if t_s < t[0]:
             if method == 'none' or self.before is None:
@@ -167,7 +169,8 @@ class SampledTrajectory:
 def _interpolate(ta: float, a: Point, tb: float, b: Point, ts: float, has_vel: bool,
                  has_acc: bool, has_eff: bool) -> Point:
     """JTC's ``interpolate_between_points``: linear / cubic / quintic in position,
-    linear in effort."""
+    linear in effort.
+    """
     T = tb - ta
     s = ts - ta
     if s < 0.0:
@@ -200,7 +203,8 @@ def _interpolate(ta: float, a: Point, tb: float, b: Point, ts: float, has_vel: b
             T2, T3, T4, T5 = T * T, T ** 3, T ** 4, T ** 5
             c2 = 0.5 * a0
             c3 = (-20 * p0 + 20 * p1 - 3 * a0 * T2 + a1 * T2 - 12 * v0 * T - 8 * v1 * T) / (2 * T3)
-            c4 = (30 * p0 - 30 * p1 + 3 * a0 * T2 - 2 * a1 * T2 + 16 * v0 * T + 14 * v1 * T) / (2 * T4)
+            c4 = ((30 * p0 - 30 * p1 + 3 * a0 * T2 - 2 * a1 * T2 + 16 * v0 * T + 14 * v1 * T)
+                  / (2 * T4))
             c5 = (-12 * p0 + 12 * p1 - a0 * T2 + a1 * T2 - 6 * v0 * T - 6 * v1 * T) / (2 * T5)
             s2, s3, s4, s5 = s * s, s ** 3, s ** 4, s ** 5
             pos.append(p0 + v0 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5)
@@ -212,7 +216,8 @@ def _interpolate(ta: float, a: Point, tb: float, b: Point, ts: float, has_vel: b
 class TrialDisturbance:
     """The repeating step force of slider_sim (``force_n`` [N] from ``start_s`` [s]),
     timed from the start of each trajectory (a process force that recurs with the
-    task) and applied until the trajectory's last point; plant time [s] in."""
+    task) and applied until the trajectory's last point; plant time [s] in.
+    """
 
     def __init__(self, force_n: float, start_s: float) -> None:
         self.force_n = float(force_n)
@@ -277,7 +282,8 @@ class JTCStandIn:
     def update(self, n: int, time_ns: int) -> tuple[float, float, float]:
         """Controller update at driver sample ``n`` (>= the last one), clock time
         ``time_ns`` [ns] of that sample. Returns (position, velocity, effort) of the
-        joint: the state read at sample n and the effort [N] commanded from it."""
+        joint: the state read at sample n and the effort [N] commanded from it.
+        """
         if n < self.n:
             raise ValueError(f'update for sample {n} after sample {self.n}')
         step = self.sim.step

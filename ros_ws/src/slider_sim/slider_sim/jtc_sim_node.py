@@ -62,13 +62,13 @@ PARAMETERS: tuple[ParamSpec, ...] = physics_specs() + (
     ParamSpec('controller_name', jtc_topics.DEFAULT_CONTROLLER, 'controller name: the '
               'trajectory topic is <controller_name>/joint_trajectory'),
     ParamSpec('joint', topics.SLIDER_JOINT, 'name of the (prismatic) joint'),
-    ParamSpec('gains_p', jtc_topics.DEFAULT_GAIN_P_N_PER_M, "JTC gains.<joint>.p [N/m]",
+    ParamSpec('gains_p', jtc_topics.DEFAULT_GAIN_P_N_PER_M, 'JTC gains.<joint>.p [N/m]',
               0.0, 1e9),
-    ParamSpec('gains_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, "JTC gains.<joint>.d [N·s/m]",
+    ParamSpec('gains_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, 'JTC gains.<joint>.d [N·s/m]',
               0.0, 1e9),
     ParamSpec('ff_velocity_scale', 0.0, 'JTC gains.<joint>.ff_velocity_scale [N·s/m]',
               -1e9, 1e9),
-    ParamSpec('interpolation_method', 'splines', "JTC interpolation_method",
+    ParamSpec('interpolation_method', 'splines', 'JTC interpolation_method',
               choices=INTERPOLATION_METHODS),
     ParamSpec('allow_nonzero_velocity_at_trajectory_end', False, 'JTC parameter of that name'),
     ParamSpec('thread_priority', 0, 'SCHED_FIFO priority of the update thread, as '
@@ -149,10 +149,11 @@ class JTCSimNode(Node):
 
     def _trajectory_from_msg(self, msg: JointTrajectory) -> SampledTrajectory:
         """Check a message as the JTC's validate_trajectory_msg does (the subset that
-        applies to one joint), then build the sampled trajectory."""
+        applies to one joint), then build the sampled trajectory.
+        """
         names = list(msg.joint_names)
         if names != [self._joint]:
-            raise ValueError(f'joint_names {names} do not match the controller\'s '
+            raise ValueError(f"joint_names {names} do not match the controller's "
                              f'[{self._joint!r}]')
         pts = msg.points
         if not pts:

@@ -37,6 +37,7 @@ from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 __all__ = [
     'RigidParams',
@@ -60,7 +61,8 @@ def _check_fields(obj: Any, nonnegative: frozenset[str] = frozenset()) -> None:
         try:
             value = float(value)
         except (TypeError, ValueError):
-            raise ValueError(f'{type(obj).__name__}.{f.name} must be a number, got {value!r}') from None
+            raise ValueError(f'{type(obj).__name__}.{f.name} must be a number, '
+                             f'got {value!r}') from None
         if not math.isfinite(value):
             raise ValueError(f'{type(obj).__name__}.{f.name} must be finite, got {value!r}')
         if f.name in nonnegative:
@@ -124,7 +126,8 @@ class FlexibleParams:
 @dataclass(frozen=True)
 class Disturbance:
     """Repeating step force on the slider [N], positive along +x, from ``start_s``
-    (time from the trial's start) to the end of the trial."""
+    (time from the trial's start) to the end of the trial.
+    """
 
     force_n: float = 2.0
     start_s: float = 8.0
@@ -132,7 +135,8 @@ class Disturbance:
     def __post_init__(self) -> None:
         for name in ('force_n', 'start_s'):
             value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
+            if (not isinstance(value, (int, float, np.floating, np.integer))
+                    or not math.isfinite(value)):
                 raise ValueError(f'Disturbance.{name} must be a finite number, got {value!r}')
         if self.start_s < 0.0:
             raise ValueError(f'Disturbance.start_s must be >= 0, got {self.start_s!r}')
@@ -183,8 +187,10 @@ class VaryingDisturbance:
     def __post_init__(self) -> None:
         for name in ('force_spread_n', 'start_spread_s', 'noise_std_n', 'noise_bandwidth_hz'):
             value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
-                raise ValueError(f'VaryingDisturbance.{name} must be a finite number, got {value!r}')
+            if (not isinstance(value, (int, float, np.floating, np.integer))
+                    or not math.isfinite(value)):
+                raise ValueError(f'VaryingDisturbance.{name} must be a finite number, '
+                                 f'got {value!r}')
             if value < 0.0:
                 raise ValueError(f'VaryingDisturbance.{name} must be >= 0, got {value!r}')
         if self.noise_bandwidth_hz <= 0.0:
@@ -206,23 +212,24 @@ class VaryingDisturbance:
         """True if the band-limited random force is on."""
         return self.noise_std_n > 0.0
 
-    def check(self, dt: float, nominal: Disturbance | None) -> None:
+    def check(self, dt: float, nominal: _ForceSource | None) -> None:
         """Raise ValueError if the knobs do not fit sample time ``dt`` [s] and the
-        nominal step (cutoff below Nyquist; the step cannot start before t = 0)."""
+        nominal step (cutoff below Nyquist; the step cannot start before t = 0).
+        """
         if self.band_limited and not self.noise_bandwidth_hz < 0.5 / dt:
             raise ValueError(f'VaryingDisturbance.noise_bandwidth_hz = {self.noise_bandwidth_hz!r} '
                              f'Hz must be below the Nyquist rate 0.5/dt = {0.5 / dt!r} Hz')
-        start = nominal.start_s if nominal is not None else 0.0
+        start = nominal.start_s if isinstance(nominal, Disturbance) else 0.0
         if self.start_spread_s > start:
             raise ValueError(f'VaryingDisturbance.start_spread_s = {self.start_spread_s!r} s must '
                              f'be <= the nominal step start {start!r} s (a step cannot start '
                              'before the trial)')
 
-    def step_for_trial(self, nominal: Disturbance | None, trial: int) -> Disturbance | None:
+    def step_for_trial(self, nominal: _ForceSource | None, trial: int) -> _ForceSource | None:
         """The step of trial ``trial`` (the nominal one if the step does not vary)."""
         if not self.random_step:
             return nominal
-        base = nominal if nominal is not None else Disturbance(0.0, 0.0)
+        base = nominal if isinstance(nominal, Disturbance) else Disturbance(0.0, 0.0)
         rng = np.random.default_rng([int(self.seed), int(trial), 1])
         a, b = rng.uniform(-1.0, 1.0, 2).tolist()
         force = base.force_n + a * self.force_spread_n if self.force_spread_n > 0 else base.force_n
@@ -238,7 +245,8 @@ class _BandForce:
     """Band-limited force samples of one trial (see :class:`VaryingDisturbance`),
     produced in chunks of ``CHUNK`` samples; the first chunk is made at creation
     (trial reset), later ones only for trials longer than CHUNK*dt. The filter
-    state carries over between chunks, so the values do not depend on the chunking."""
+    state carries over between chunks, so the values do not depend on the chunking.
+    """
 
     CHUNK = 16384
 
@@ -313,10 +321,10 @@ class LinearFrictionPlant:
     :meth:`flexible`.
     """
 
-    def __init__(self, a: np.ndarray, b_i: np.ndarray, b_f: np.ndarray, c_v: np.ndarray,
-                 c_y: np.ndarray, coulomb_friction_n: float, coulomb_slope_s_per_m: float,
-                 motor_constant_n_per_a: float, b_dist: np.ndarray | None = None,
-                 rest_direction: np.ndarray | None = None, name: str = 'custom') -> None:
+    def __init__(self, a: ArrayLike, b_i: ArrayLike, b_f: ArrayLike, c_v: ArrayLike,
+                 c_y: ArrayLike, coulomb_friction_n: float, coulomb_slope_s_per_m: float,
+                 motor_constant_n_per_a: float, b_dist: ArrayLike | None = None,
+                 rest_direction: ArrayLike | None = None, name: str = 'custom') -> None:
         self.a = np.array(a, dtype=float)
         n = self.a.shape[0]
         if self.a.shape != (n, n):
@@ -325,7 +333,8 @@ class LinearFrictionPlant:
         self.b_f = np.array(b_f, dtype=float).reshape(n)
         self.c_v = np.array(c_v, dtype=float).reshape(n)
         self.c_y = np.array(c_y, dtype=float).reshape(n)
-        self.b_dist = self.b_f.copy() if b_dist is None else np.array(b_dist, dtype=float).reshape(n)
+        self.b_dist = (self.b_f.copy() if b_dist is None
+                       else np.array(b_dist, dtype=float).reshape(n))
         if rest_direction is None:
             rest_direction = self.c_y / float(self.c_y @ self.c_y)
         self.rest_direction = np.array(rest_direction, dtype=float).reshape(n)
@@ -364,7 +373,8 @@ class LinearFrictionPlant:
     def flexible(cls, params: RigidParams | None = None,
                  flex: FlexibleParams | None = None) -> 'LinearFrictionPlant':
         """Motor, belt, slider and flexible frame; states
-        [v_m, x_m, v_s, x_s, v_f, x_f] (m/s, m; absolute), y = x_s - x_f."""
+        [v_m, x_m, v_s, x_s, v_f, x_f] (m/s, m; absolute), y = x_s - x_f.
+        """
         p = (params or RigidParams()).validate()
         f = (flex or FlexibleParams()).validate()
         m, d, km = p.mass_kg, p.viscous_friction_ns_per_m, p.motor_constant_n_per_a
@@ -431,7 +441,8 @@ class LinearFrictionPlant:
 
     def initial_state(self, position_m: float = 0.0) -> np.ndarray:
         """State at rest with the slider at ``position_m`` on the rail (frame at rest
-        at 0, belt unstretched): ``position_m * rest_direction``."""
+        at 0, belt unstretched): ``position_m * rest_direction``.
+        """
         return float(position_m) * self.rest_direction
 
 
@@ -508,7 +519,8 @@ class SliderSimulation:
     # ------------------------------------------------------------------ API
     def reset(self, trial: int = 0) -> None:
         """Back to rest at the initial position, n = 0; reseed the noise with
-        (noise_seed, trial); realise the varying disturbance of this trial."""
+        (noise_seed, trial); realise the varying disturbance of this trial.
+        """
         self.trial = int(trial)
         varying = self.varying
         if varying is None:
@@ -527,7 +539,8 @@ class SliderSimulation:
         else:
             self._state = x
             self._y, self._vr = (self._out @ x).tolist()
-        self._rng = np.random.default_rng([self.noise_seed, self.trial]) if self.noise_std_m > 0 else None
+        self._rng = (np.random.default_rng([self.noise_seed, self.trial])
+                     if self.noise_std_m > 0 else None)
         self._noise_buf: list[float] = []
         self._noise_idx = 0
         self._noise_now = self._next_noise()
@@ -538,7 +551,8 @@ class SliderSimulation:
 
     def band_force_n(self, n_samples: int) -> np.ndarray:
         """Band-limited force [N] of samples 0 .. n_samples-1 of the current trial
-        (zeros if it is off)."""
+        (zeros if it is off).
+        """
         if self._band is None:
             return np.zeros(int(n_samples))
         return np.array([self._band.at(n) for n in range(int(n_samples))])
@@ -563,13 +577,15 @@ class SliderSimulation:
 
     def measurement(self) -> tuple[float, float]:
         """Measured (position [m], velocity [m/s]) at the current sample n; position
-        includes the measurement noise. Repeated calls give the same values."""
+        includes the measurement noise. Repeated calls give the same values.
+        """
         y, v = self.true_output()
         return y + self._noise_now, v
 
     def step(self, current_a: float) -> None:
         """Apply motor current ``current_a`` [A] (saturated at ±current_limit_a) over
-        one sample, n += 1. Raises ValueError for a non-finite current."""
+        one sample, n += 1. Raises ValueError for a non-finite current.
+        """
         i = float(current_a)
         if not math.isfinite(i):
             raise ValueError(f'motor current must be finite, got {current_a!r}')
@@ -618,8 +634,8 @@ class SliderSimulation:
             nsub = self.substeps
             vrel = (self._mv @ x0 + self._wi * i).tolist()
             hc, hd = self._hc, self._hd
-            fc = [0.0] * nsub
-            fd = [0.0] * nsub
+            fcs = [0.0] * nsub
+            fds = [0.0] * nsub
             any_fd = False
             if dist is not None or band is not None:
                 fb = 0.0 if band is None else band.at(self.n)
@@ -628,25 +644,25 @@ class SliderSimulation:
                     if band is not None and dist is not None:
                         f += fb
                     if f:
-                        fd[j] = f
+                        fds[j] = f
                         any_fd = True
                 if any_fd:
-                    for l in range(nsub):
-                        f = fd[l]
+                    for m in range(nsub):
+                        f = fds[m]
                         if f:
-                            for j in range(l + 1, nsub):
-                                vrel[j] += hd[j - 1 - l] * f
+                            for j in range(m + 1, nsub):
+                                vrel[j] += hd[j - 1 - m] * f
             if dc:
-                for l in range(nsub):
-                    f = -dc * tanh(slope * vrel[l])
-                    fc[l] = f
-                    for j in range(l + 1, nsub):
-                        vrel[j] += hc[j - 1 - l] * f
+                for m in range(nsub):
+                    f = -dc * tanh(slope * vrel[m])
+                    fcs[m] = f
+                    for j in range(m + 1, nsub):
+                        vrel[j] += hc[j - 1 - m] * f
             s = self._phi_s @ x0 + self._gi_s * i
             if dc:
-                s += self._cc @ fc
+                s += self._cc @ fcs
             if any_fd:
-                s += self._cd @ fd
+                s += self._cd @ fds
             self._state = s
             self._y, self._vr = (self._out @ s).tolist()
         self.last_current_a = i
@@ -675,15 +691,16 @@ class SliderSimulation:
         # state at the end of the sample
         self._phi_s = powers[nsub]
         self._gi_s = acc
-        self._cc = np.column_stack([powers[nsub - 1 - l] @ gc for l in range(nsub)])
-        self._cd = np.column_stack([powers[nsub - 1 - l] @ gd for l in range(nsub)])
+        self._cc = np.column_stack([powers[nsub - 1 - m] @ gc for m in range(nsub)])
+        self._cd = np.column_stack([powers[nsub - 1 - m] @ gd for m in range(nsub)])
         self._out = np.vstack([d.c_y, d.c_v])
 
     def _next_noise(self) -> float:
         if self._rng is None:
             return 0.0
         if self._noise_idx >= len(self._noise_buf):
-            self._noise_buf = (self._rng.standard_normal(self._NOISE_CHUNK) * self.noise_std_m).tolist()
+            noise = self._rng.standard_normal(self._NOISE_CHUNK) * self.noise_std_m
+            self._noise_buf = noise.tolist()
             self._noise_idx = 0
         value = self._noise_buf[self._noise_idx]
         self._noise_idx += 1

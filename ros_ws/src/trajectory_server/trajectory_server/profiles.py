@@ -51,7 +51,8 @@ def _samples(name: str, duration: float, dt: float) -> int:
     """duration/dt as an integer, ValueError if it is not (nearly) one."""
     k = round(duration / dt)
     if abs(k * dt - duration) > 1e-9 * max(duration, dt):
-        raise ValueError(f'{name} = {duration!r} s is not a whole number of samples of dt = {dt!r} s')
+        raise ValueError(f'{name} = {duration!r} s is not a whole number of samples '
+                         f'of dt = {dt!r} s')
     return int(k)
 
 
@@ -96,7 +97,8 @@ class Reference:
 
     def validate(self) -> 'Reference':
         """Raise ValueError unless dt > 0 and the three arrays are 1-D, finite, of
-        equal length N >= 1."""
+        equal length N >= 1.
+        """
         _positive('Reference.dt', self.dt)
         n = None
         for name in ('position', 'velocity', 'acceleration'):
@@ -117,7 +119,8 @@ class Reference:
 
 def _quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-jerk blend s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its first two derivatives
-    with respect to τ (exact 0 / 1 at τ = 0, 1)."""
+    with respect to τ (exact 0 / 1 at τ = 0, 1).
+    """
     s = tau ** 3 * (10.0 + tau * (-15.0 + 6.0 * tau))
     ds = tau ** 2 * (30.0 + tau * (-60.0 + 30.0 * tau))
     dds = tau * (60.0 + tau * (-180.0 + 120.0 * tau))
@@ -173,11 +176,12 @@ def start_from_rest_problems(position_m: float, velocity_mps: float, acceleratio
     None = position not checked): one sentence per value beyond its tolerance, []
     if it starts at rest there. The plant starts every trial at rest, so such a
     start error is not learnable by ILC (the first sample's error cannot be changed
-    at all, the next ones only with very large currents)."""
+    at all, the next ones only with very large currents).
+    """
     tol_p, tol_v, tol_a = tolerances
     problems = []
     if initial_position_m is not None and abs(position_m - initial_position_m) > tol_p:
-        problems.append(f'r(0) = {position_m:.6g} m differs from the plant\'s initial position '
+        problems.append(f"r(0) = {position_m:.6g} m differs from the plant's initial position "
                         f'{initial_position_m:.6g} m')
     if abs(velocity_mps) > tol_v:
         problems.append(f'ṙ(0) = {velocity_mps:.6g} m/s is not 0 (the plant starts at rest)')
@@ -196,7 +200,8 @@ def printer_profile(dt: float = 1e-3, duration_s: float = 10.0, stroke_m: float 
     a quintic (minimum-jerk) blend over ``move_time_s`` from one end to the other
     (``start_m`` ↔ ``start_m + stroke_m``), followed by a dwell of ``dwell_s``. Moves
     that would not end by ``duration_s`` are not started: the profile ends at rest.
-    It starts at rest by construction, so it needs no :func:`fade_in`. The peak speed is 1.875·|stroke|/move_time, the peak acceleration
+    It starts at rest by construction, so it needs no :func:`fade_in`. The peak speed is
+    1.875·|stroke|/move_time, the peak acceleration
     5.7735·|stroke|/move_time².
 
     Parameters
@@ -358,7 +363,8 @@ PROFILES: dict[str, Callable[..., Reference]] = {
 
 def make_reference(profile: str, **kwargs: Any) -> Reference:
     """Build a reference by name: 'printer', 'sinusoid' or 'csv' (kwargs go to
-    the profile function)."""
+    the profile function).
+    """
     try:
         fn = PROFILES[profile]
     except KeyError:

@@ -29,7 +29,8 @@ from .model_free import ModelFreeILC, ModelFreeSettings
 from .norm_optimal import NormOptimalILC, NormOptimalSettings
 from .pd_type import PDTypeLaw
 
-__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'make_law', 'default_model', 'settings_from_params',
+__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'make_law', 'default_model',
+           'settings_from_params',
            'LearningLaw', 'DesignModel', 'FrictionLinearisation', 'FixedModel', 'ModelSource',
            'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
@@ -50,7 +51,8 @@ MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse')
 def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) -> Any:
     """The design model of law ``name`` from a ``LinearFrictionPlant`` and the PD gains:
     norm_optimal: friction linearised along every trial (LTV, ``FrictionLinearisation``);
-    gradient, inverse: the LTI closed loop (Coulomb friction left out); others: None."""
+    gradient, inverse: the LTI closed loop (Coulomb friction left out); others: None.
+    """
     if name == 'norm_optimal':
         return FrictionLinearisation(plant, dt, pd_kp, pd_kd)
     if name in MODEL_LAWS:
@@ -63,7 +65,7 @@ def make_law(name: str, settings: Any, model: Any, dt: float,
     """The learning law ``name`` (one of ``LAWS``) with its settings dataclass."""
     if name not in LAW_SETTINGS:
         raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
-    want = LAW_SETTINGS[name]
+    want: Any = LAW_SETTINGS[name]   # Any: isinstance(settings, type) would narrow to object
     if not isinstance(settings, want):
         raise ValueError(f'law {name!r} needs {want.__name__} settings, got '
                          f'{type(settings).__name__}')
@@ -83,7 +85,8 @@ def make_law(name: str, settings: Any, model: Any, dt: float,
 def settings_from_params(name: str, params: dict[str, Any]) -> Any:
     """Settings of law ``name`` from the learner's parameters: ``pd_type`` from kp, kd_s,
     lead_samples, learning_signal, q_cutoff_hz, q_order; another law's field ``f``
-    from ``<name>_<f>``. Raises ValueError naming the field."""
+    from ``<name>_<f>``. Raises ValueError naming the field.
+    """
     if name not in LAW_SETTINGS:
         raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
     if name == 'pd_type':

@@ -15,15 +15,16 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ['LearningLaw', 'ModelBasedLaw', 'check_number', 'check_dt', 'trial_signal', 'ModelSource',
-           'FixedModel']
+__all__ = ['LearningLaw', 'ModelBasedLaw', 'check_number', 'check_dt', 'trial_signal',
+           'ModelSource', 'FixedModel']
 
 
 def check_number(owner: str, name: str, value: Any, low: float | None = None,
                  low_inclusive: bool = True, high: float | None = None,
                  high_inclusive: bool = True) -> float:
     """``value`` as a float, or ValueError naming ``owner.name`` (not a number, not
-    finite, or outside [low, high] / (low, high) as the flags say)."""
+    finite, or outside [low, high] / (low, high) as the flags say).
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f'{owner}.{name} must be a number, got {value!r}')
     v = float(value)
@@ -130,7 +131,8 @@ class LearningLaw:
 
 class ModelBasedLaw(LearningLaw):
     """A law with a design model: ``self.source`` (a ``ModelSource``; a bare model is
-    wrapped in ``FixedModel``), whose sample time must equal ``dt``."""
+    wrapped in ``FixedModel``), whose sample time must equal ``dt``.
+    """
 
     def __init__(self, settings: Any, model: Any, dt: float,
                  current_limit_a: float = math.inf) -> None:

@@ -36,8 +36,8 @@ from .base import ModelSource
 
 _LEVELS = 1025        # damping levels of the LTV discretisation grid
 
-__all__ = ['DesignModel', 'powers_times', 'causal_filter', 'closed_loop_lti', 'closed_loop_ltv', 'FrictionLinearisation',
-           'friction_damping']
+__all__ = ['DesignModel', 'powers_times', 'causal_filter', 'closed_loop_lti', 'closed_loop_ltv',
+           'FrictionLinearisation', 'friction_damping']
 
 
 def powers_times(a: np.ndarray, x: np.ndarray, tol: float = 1e-20,
@@ -45,7 +45,8 @@ def powers_times(a: np.ndarray, x: np.ndarray, tol: float = 1e-20,
     """Rows aᵐ x for m = 0, 1, … until they have decayed below ``tol`` × their peak
     for 50 consecutive m (the truncation of an impulse response; exact up to that
     tolerance for a stable a). Raises ValueError when they do not decay within
-    ``max_len`` (a not stable, or too slow)."""
+    ``max_len`` (a not stable, or too slow).
+    """
     a = np.asarray(a, dtype=float)
     x = np.asarray(x, dtype=float).copy()
     rows = [x]
@@ -69,7 +70,8 @@ def powers_times(a: np.ndarray, x: np.ndarray, tol: float = 1e-20,
 
 def causal_filter(h: np.ndarray, x: np.ndarray) -> np.ndarray:
     """y[n] = Σ_j h[n − j] x[j], first len(x) samples (overlap-add FFT convolution:
-    O(N log len(h)), linear in N for a fixed response)."""
+    O(N log len(h)), linear in N for a fixed response).
+    """
     x = np.asarray(x, dtype=float)
     if x.size == 0 or not np.any(x):
         return np.zeros_like(x)
@@ -149,7 +151,8 @@ class DesignModel:
 
     def impulse_response(self) -> np.ndarray:
         """LTI Markov parameters h_0 = D, h_i = C A^(i−1) B, truncated where they have
-        decayed to 1e-20 of their peak (``powers_times``; cached)."""
+        decayed to 1e-20 of their peak (``powers_times``; cached).
+        """
         if self.ltv:
             raise ValueError('an impulse response needs an LTI model')
         cached = self.__dict__.get('_h')
@@ -181,19 +184,21 @@ class DesignModel:
         z = np.exp(2j * np.pi * np.asarray(freqs_hz, float) * self.dt)
         n = self.n_states
         mats = z[:, None, None] * np.eye(n)[None] - self.a[None]
-        x = np.linalg.solve(mats, np.broadcast_to(self.b.astype(complex), (z.size, n))[..., None])[..., 0]
+        b = np.broadcast_to(self.b.astype(complex), (z.size, n))
+        x = np.linalg.solve(mats, b[..., None])[..., 0]
         return x @ self.c + self.d
 
     def hinf_norm(self, points: int = 4000) -> float:
         """max_ω |P(e^{jω dt})| on a dense grid to Nyquist (LTI) [m/A]; an upper bound
-        of ‖P‖₂ on any horizon (up to the grid)."""
+        of ‖P‖₂ on any horizon (up to the grid).
+        """
         f = np.unique(np.concatenate([np.linspace(0.0, 0.5 / self.dt, points),
                                       np.logspace(-3, math.log10(0.5 / self.dt), points)]))
         return float(np.max(np.abs(self.frequency_response(f))))
 
     # ---------------------------------------------------------------- O(N) maps
     def forward(self, u: np.ndarray) -> np.ndarray:
-        """y = P u [m] for the input u [A] (zero initial state)."""
+        """Y = P u [m] for the input u [A] (zero initial state)."""
         u = np.asarray(u, dtype=float)
         self.check_samples(u.size)
         if not self.ltv:
@@ -208,7 +213,8 @@ class DesignModel:
 
     def adjoint(self, e: np.ndarray) -> np.ndarray:
         """Pᵀ e: the model run backwards in time, λ_n = A_nᵀ λ_n+1 + C_nᵀ e_n (λ_N = 0),
-        (Pᵀe)_n = D_n e_n + B_nᵀ λ_n+1."""
+        (Pᵀe)_n = D_n e_n + B_nᵀ λ_n+1.
+        """
         e = np.asarray(e, dtype=float)
         self.check_samples(e.size)
         if not self.ltv:
@@ -223,7 +229,8 @@ class DesignModel:
 
     def operator_norm(self, n: int, iterations: int = 60, seed: int = 0) -> float:
         """Largest singular value of P on n samples, by power iteration on PᵀP
-        (``forward``/``adjoint``, O(N) each) [m/A]; an estimate from below."""
+        (``forward``/``adjoint``, O(N) each) [m/A]; an estimate from below.
+        """
         rng = np.random.default_rng(seed)
         x = rng.standard_normal(int(n))
         x /= np.linalg.norm(x)
@@ -266,7 +273,8 @@ def _pd_row(plant: Any, pd_kp: float, pd_kd: float) -> np.ndarray:
 
 def closed_loop_lti(plant: Any, dt: float, pd_kp: float, pd_kd: float) -> DesignModel:
     """LTI model Δu → y of a ``LinearFrictionPlant``'s linear part with the PD
-    u_fb = Kp (r − y) + Kd (ṙ − v) closed in the nodes' sample order."""
+    u_fb = Kp (r − y) + Kd (ṙ − v) closed in the nodes' sample order.
+    """
     from ..convergence import sampled_closed_loop
     loop = sampled_closed_loop(plant, dt, pd_kp, pd_kd)
     return DesignModel(loop.a_cl, loop.gamma_i, loop.c_y, 0.0, dt,
@@ -282,12 +290,13 @@ def friction_damping(plant: Any, v: np.ndarray) -> np.ndarray:
 
 
 class FrictionLinearisation(ModelSource):
-    """A ``base.ModelSource``: Builds the LTV closed-loop model of a ``LinearFrictionPlant`` along a trial's
-    velocities (see ``closed_loop_ltv``). The ZOH of the linearised A is computed
+    """A ``base.ModelSource``: Builds the LTV closed-loop model of a ``LinearFrictionPlant``
+    along a trial's velocities (see ``closed_loop_ltv``). The ZOH of the linearised A is computed
     once, at construction, on a uniform grid of 1025 damping levels from 0 to
     dc·slope (the two ends: moving fast and at rest, exact); per trial each sample's
     Φ, Γ are interpolated linearly between the two neighbouring levels (Table-1
-    rigid and flexible plants: relative error of Φ, Γ < 4e-7), O(N)."""
+    rigid and flexible plants: relative error of Φ, Γ < 4e-7), O(N).
+    """
 
     def __init__(self, plant: Any, dt: float, pd_kp: float, pd_kd: float) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
@@ -348,5 +357,6 @@ def closed_loop_ltv(plant: Any, dt: float, pd_kp: float, pd_kd: float,
     """LTV model Δu → y linearised along the measured velocities v_n [m/s] of a trial:
     per sample the continuous A − friction_damping(v_n)·b_f c_v, ZOH over dt, and the
     PD closed as in ``closed_loop_lti`` (one-off; ``FrictionLinearisation`` reuses
-    the discretisation grid over trials)."""
+    the discretisation grid over trials).
+    """
     return FrictionLinearisation(plant, dt, pd_kp, pd_kd).model(v)

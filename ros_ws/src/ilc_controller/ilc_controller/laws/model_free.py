@@ -62,7 +62,8 @@ class ModelFreeILC(LearningLaw):
 
     def excitation_input(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
         """Feed-forward [A] of the excitation trial after trial k (not projected: the
-        plant's own current limit applies)."""
+        plant's own current limit applies).
+        """
         du = self._check_delta_u(delta_u)
         e = trial_signal(trial, 'e', du.size, self.name)
         peak = float(np.max(np.abs(e)))

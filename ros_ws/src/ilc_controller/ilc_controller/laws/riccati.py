@@ -42,7 +42,8 @@ _CONFIRM = 20        # ... for this many consecutive steps
 
 class StationaryRiccati:
     """The data-independent part of the LTI solution: the exact tail gains and the
-    stationary gains and filters (computed once per model and weights)."""
+    stationary gains and filters (computed once per model and weights).
+    """
 
     def __init__(self, model: DesignModel, q: float, s: float, r: float,
                  max_tail: int = 1_000_000) -> None:
@@ -55,7 +56,9 @@ class StationaryRiccati:
         nx = q * c * d
         r0 = q * d * d + s + r
         p = np.zeros((n, n))
-        ks, hs, gs = [], [], []
+        ks: list[np.ndarray] = []
+        hs: list[float] = []
+        gs: list[np.ndarray] = []
         calm = 0
         while len(ks) < max_tail:
             pb = p @ b
@@ -138,7 +141,8 @@ def _solve_ltv(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float, s: fl
                r: float) -> np.ndarray:
     """Both passes as plain-Python loops over the samples on lists of floats: for the
     few states of these models that is several times faster than numpy calls on
-    n-vectors (same arithmetic, same rounding order per entry)."""
+    n-vectors (same arithmetic, same rounding order per entry).
+    """
     n_samples = e.size
     n = model.n_states
     rn = range(n)
@@ -163,8 +167,8 @@ def _solve_ltv(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float, s: fl
         kgain[nn] = [gi / h for gi in g]
         kff[nn] = k
         p = [-q * cn[i] * en + sum(an[j][i] * p[j] for j in rn) - g[i] * k for i in rn]
-        pa = [[sum(pm[i][l] * an[l][j] for l in rn) for j in rn] for i in rn]
-        pm = [[q * cn[i] * cn[j] + sum(an[l][i] * pa[l][j] for l in rn) - g[i] * g[j] / h
+        pa = [[sum(pm[i][m] * an[m][j] for m in rn) for j in rn] for i in rn]
+        pm = [[q * cn[i] * cn[j] + sum(an[m][i] * pa[m][j] for m in rn) - g[i] * g[j] / h
                for j in rn] for i in rn]
     delta = [0.0] * n_samples
     xi = [0.0] * n
@@ -180,7 +184,8 @@ def _solve_ltv(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float, s: fl
 def _solve_ltv2(model: DesignModel, e: np.ndarray, u: np.ndarray, q: float, s: float,
                 r: float) -> np.ndarray:
     """``_solve_ltv`` unrolled for two states (the rigid loop): the same formulas on
-    scalars, P = [[p00, p01], [p01, p11]] kept symmetric."""
+    scalars, P = [[p00, p01], [p01, p11]] kept symmetric.
+    """
     n_samples = e.size
     a_l = model.a.reshape(n_samples, 4).tolist()
     b_l = model.b.tolist()

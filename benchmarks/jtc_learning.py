@@ -13,8 +13,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ilc_motion.launcher import DomainLease, NodeProcess, NodeSpec
 
 
@@ -27,6 +25,7 @@ def main() -> int:
                     help="jtc_sim's thread_priority (SCHED_FIFO, as controller_manager's)")
     ap.add_argument('--max-gap', type=float, default=0.02, help="jtc_learner's max_gap_s [s]")
     args = ap.parse_args()
+    from ilc_controller.metrics import trial_metrics
     from ilc_controller.trial_store import TrialStore
     work = Path(tempfile.mkdtemp(prefix='jtc_bench_'))
     store_dir = work / 'store'
@@ -56,8 +55,9 @@ def main() -> int:
     print(f'dt {args.dt} s, reference {args.duration} s, logs in {work / "logs"}')
     print('trial | max|e| [m] | rms [m]')
     for k in store.indices():
-        e = store.load(k)['e']
-        print(f'{k:5d} | {np.max(np.abs(e)):.3e} | {np.sqrt(np.mean(e * e)):.3e}')
+        trial = store.load(k)
+        m = trial_metrics(trial['r'], trial['y'])
+        print(f'{k:5d} | {m.max_abs_error_m:.3e} | {m.rms_error_m:.3e}')
     for line in procs[2].log_text().splitlines():
         if 'joint_states:' in line or 'refused' in line:
             print(line.split('[jtc_learner]: ')[-1])

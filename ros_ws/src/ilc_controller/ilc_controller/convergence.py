@@ -70,10 +70,9 @@ __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_
            'continuous_learning_map', 'sampled_learning_map', 'q_filter_gain', 'learning_circle',
            'markov_parameters', 'lifted_toeplitz', 'lifted_learning_operator', 'lifted_q_filter',
            'lifted_iteration_matrix', 'linear_trial', 'predict_converged_error',
-           'analyze_convergence', 'VERDICTS', 'LawPrediction', 'LawReport', 'lifted_law_matrix',
+           'analyze_convergence', 'LawPrediction', 'LawReport', 'lifted_law_matrix',
            'analyze_law', 'law_frequency_gain']
 
-VERDICTS = ('monotonic', 'asymptotic only', 'divergent')
 _RHO_TOL = 1e-9
 
 

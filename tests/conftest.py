@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 import threading
 from pathlib import Path
 from types import ModuleType
@@ -20,6 +21,7 @@ def _load_script(name: str) -> ModuleType:
     spec = importlib.util.spec_from_file_location(name, SCRIPTS / f'{name}.py')
     assert spec is not None and spec.loader is not None, f'no script {name}.py in {SCRIPTS}'
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module   # dataclasses in the script look their module up there
     spec.loader.exec_module(module)
     return module
 

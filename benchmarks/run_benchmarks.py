@@ -152,8 +152,6 @@ class _Bench:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import Float64MultiArray, UInt32MultiArray
-
-from ilc_motion_common.graph_guard import trial_start_msg
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion.recorder import ExecutorThread, make_executor

@@ -369,7 +369,8 @@ def main_law(d: dict[str, Any], args: argparse.Namespace) -> int:
     numpy closed loop of the configured plant (friction, disturbance included)."""
     from ilc_controller.model_file import load_design_model
     from ilc_controller.pd import PDController
-    from slider_sim.plant import SliderSimulation, simulate_closed_loop
+    from ilc_controller.closed_loop import simulate_closed_loop
+    from slider_sim.plant import SliderSimulation
     dt, name = d['dt'], d['law']
     pd_default = DEFAULTS['pd_controller']
     try:

@@ -56,7 +56,7 @@ def _trial(probe: Probe, start, log_text, k: int = 0) -> dict[str, np.ndarray]:
 
 def test_composed_trial_equals_separate_processes(launch_node, probe: Probe) -> None:
     from ilc_controller.pd import PDController
-    from slider_sim.plant import simulate_closed_loop
+    from ilc_controller.closed_loop import simulate_closed_loop
     from trajectory_server.profiles import printer_profile
     probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
     ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)

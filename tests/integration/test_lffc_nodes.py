@@ -4,7 +4,8 @@ slider_sim, trajectory_server, pd_controller (``lffc_trials: 1``) and ilc_learne
 the test's own ROS domain; the test node only starts the trials. Trial 0 is PD only,
 trial 1 LFFC + PD (the learner's Δu_1 arrives and is ignored), trial 2 PD + Δu_2 with
 Δu_2 = Q(u_lffc,1 + L·u_fb,1). Expected values come from the pure maths modules
-(``simulate_closed_loop(..., lffc=MRASFeedforward(...))``, ``pd_type_update``).
+(``ilc_controller.closed_loop.simulate_closed_loop``, the same TrialController as the
+node, ``pd_type_update``).
 Every wait is on an event with a deadline, never a fixed sleep.
 """
 from __future__ import annotations
@@ -24,11 +25,11 @@ from ilc_motion_common import qos, topics  # noqa: E402
 from ilc_motion_common.array_codec import (TRIAL_SIGNALS, decode_trial,  # noqa: E402
                                            label_fields, parse_label)
 from ilc_motion_common.messages import from_multiarray  # noqa: E402
+from ilc_controller.trial_controller import LFFC_SIGNALS  # noqa: E402
 
 from test_nodes import (DT, LEARNER, PD, SIM, STARTUP_S, TRAJ, Probe,  # noqa: E402
                         default_simulation, spec, wait_matched)
 
-LFFC_SIGNALS = ('u_lffc', 'lffc_a_m', 'lffc_b_m', 'lffc_c_m', 'lffc_d_m')
 # A deeper reader queue than the publisher's depth 1: no message may be overwritten
 # in the probe before its callback runs (compatible with a depth-1 latched writer).
 LFFC_READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -62,7 +63,7 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
     from ilc_controller.ilc import ILCSettings, pd_type_update
     from ilc_controller.lffc import LFFCSettings, MRASFeedforward
     from ilc_controller.pd import PDController
-    from slider_sim.plant import simulate_closed_loop
+    from ilc_controller.closed_loop import simulate_closed_loop
     from trajectory_server.profiles import printer_profile
 
     n, every = 1000, 100
@@ -92,8 +93,10 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
     pd_law = PDController(207.8, 4.10)
     sim = default_simulation(**sim_params)
     lffc = MRASFeedforward(LFFCSettings(**gains))
+    # Trial 1 gets the Δu_1 the node was sent: both the node and the numpy loop run
+    # the TrialController, which does not apply it in an LFFC trial (u = u_fb + u_lffc).
     expected = [simulate_closed_loop(sim, ref, pd_law, np.zeros(n), trial=0),
-                simulate_closed_loop(sim, ref, pd_law, None, trial=1, lffc=lffc),
+                simulate_closed_loop(sim, ref, pd_law, du[1], trial=1, lffc=lffc),
                 None]
     final_parameters = lffc.parameters
     ilc = ILCSettings()

@@ -299,7 +299,7 @@ def test_learner_refuses_a_bad_model_file(launch_node, tmp_path: Path) -> None:
 # ---------------------------------------------------------------- lockstep loop
 def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) -> None:
     from ilc_controller.pd import PDController
-    from slider_sim.plant import simulate_closed_loop
+    from ilc_controller.closed_loop import simulate_closed_loop
     from trajectory_server.profiles import printer_profile
     probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
     ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)

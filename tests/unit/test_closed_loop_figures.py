@@ -13,10 +13,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.ilc import ILCSettings, PDTypeILC
 from ilc_controller.metrics import trial_metrics
 from ilc_controller.pd import PDController
-from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation, simulate_closed_loop
+from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3

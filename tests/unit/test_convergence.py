@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.convergence import (analyze_convergence, continuous_learning_map,
                                         lifted_iteration_matrix, lifted_learning_operator,
                                         lifted_q_filter, lifted_toeplitz, linear_trial,
@@ -19,8 +20,7 @@ from ilc_controller.convergence import (analyze_convergence, continuous_learning
                                         sampled_closed_loop, sampled_learning_map)
 from ilc_controller.ilc import ILCSettings, pd_type_update, q_filter
 from ilc_controller.pd import PDController
-from slider_sim.plant import (Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation,
-                              simulate_closed_loop)
+from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
 from trajectory_server.profiles import Reference, printer_profile, sinusoid_profile
 
 DT = 1e-3

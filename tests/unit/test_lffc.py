@@ -9,13 +9,13 @@ import time
 import numpy as np
 import pytest
 
+from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.ilc import ILCSettings, PDTypeILC, pd_type_update
 from ilc_controller.lffc import (LFFCSettings, MRASFeedforward, ideal_parameters,
                                  initial_delta_u_from_lffc)
 from ilc_controller.metrics import trial_metrics
 from ilc_controller.pd import PDController
-from slider_sim.plant import (Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation,
-                              simulate_closed_loop)
+from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3
@@ -115,7 +115,8 @@ def test_closed_loop_signals_with_lffc():
     tr = simulate_closed_loop(sim, ref, PD, du, lffc=lf)
     for key in ('u_lffc', 'lffc_a_m', 'lffc_b_m', 'lffc_c_m', 'lffc_d_m'):
         assert tr[key].shape == (ref.n,)
-    np.testing.assert_allclose(tr['u_ff'], du + tr['u_lffc'], rtol=0, atol=1e-15)
+    # pd_controller's LFFC trial: u = u_fb + u_lffc, the Δu of the trial is not applied
+    np.testing.assert_array_equal(tr['u_ff'], tr['u_lffc'])
     np.testing.assert_allclose(tr['u'], tr['u_fb'] + tr['u_ff'], rtol=0, atol=1e-15)
     assert tr['lffc_a_m'][0] == 0.0                       # parameters used at sample 0
     assert tr['lffc_a_m'][-1] != 0.0 and lf.parameters[0] != 0.0
@@ -128,6 +129,21 @@ def test_closed_loop_signals_with_lffc():
     plain = simulate_closed_loop(sim, ref, PD, du)
     assert set(plain) == {'t', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u'}
     np.testing.assert_array_equal(plain['u_ff'], du)
+
+
+def test_lffc_trial_ignores_the_delta_u_as_the_node_does():
+    """The drift of the old numpy twin (u = u_fb + u_lffc + Δu in an LFFC trial, while
+    pd_controller applies u_fb + u_lffc): a trial with a real Δu must be the very
+    trial with none, sample for sample (fresh LFFC each, the same noise seed)."""
+    ref = printer_profile(dt=DT, duration_s=1.5)
+    sim = SliderSimulation(LinearFrictionPlant.rigid(), DT, noise_std_m=1e-6, noise_seed=4)
+    with_du = simulate_closed_loop(sim, ref, PD, np.full(ref.n, 0.05), trial=1,
+                                   lffc=MRASFeedforward())
+    without = simulate_closed_loop(sim, ref, PD, None, trial=1, lffc=MRASFeedforward())
+    assert list(with_du) == list(without)
+    for name, values in without.items():
+        np.testing.assert_array_equal(with_du[name], values, err_msg=name)
+    assert np.max(np.abs(without['u_lffc'])) > 0.05   # a real LFFC trial
 
 
 def _learn(plant: LinearFrictionPlant, settings: LFFCSettings, trials: int, duration_s: float,

@@ -51,7 +51,8 @@ def test_start_split_separates_the_unlearnable_start_of_a_sinusoid():
     from ilc_controller.ilc import ILCSettings, PDTypeILC
     from ilc_controller.metrics import start_split
     from ilc_controller.pd import PDController
-    from slider_sim.plant import LinearFrictionPlant, SliderSimulation, simulate_closed_loop
+    from ilc_controller.closed_loop import simulate_closed_loop
+    from slider_sim.plant import LinearFrictionPlant, SliderSimulation
     from trajectory_server.profiles import sinusoid_profile
     dt = 1e-3
     out = {}

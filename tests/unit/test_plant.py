@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from ilc_controller.closed_loop import simulate_closed_loop
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams,
-                              SliderSimulation, VaryingDisturbance, simulate_closed_loop)
+                              SliderSimulation, VaryingDisturbance)
 from slider_sim.plant import _BandForce  # chunk size, for the chunking test
 
 M, KM, D = 0.3, 5.7, 3.0

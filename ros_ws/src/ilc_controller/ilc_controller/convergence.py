@@ -324,7 +324,7 @@ def linear_trial(plant: Any, reference: Any, pd_kp: float, pd_kd: float,
     """One trial of the linear design model (exact ZOH, Coulomb left out), O(N log N).
 
     Same sample order and keys (r, y, e, u_fb, u_ff, u) as
-    ``slider_sim.plant.simulate_closed_loop`` without noise or saturation;
+    ``ilc_controller.closed_loop.simulate_closed_loop`` without noise or saturation;
     ``disturbance.force_at(t_n)`` is held over each sample.
     """
     loop = sampled_closed_loop(plant, float(reference.dt), pd_kp, pd_kd)

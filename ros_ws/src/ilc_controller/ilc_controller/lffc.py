@@ -19,16 +19,17 @@ gains γ_i [1/s] are of one order. Sign convention: u_fb = Kp·e + Kd·ė > 0 wh
 slider lags a move along +x, i.e. when the feed-forward is too small, so a positive
 correlation of φ_i with u_fb raises θ_i.
 
-Per-sample use (the node's hot path; plain Python floats, a few µs a sample)::
+Per-sample use (``ilc_controller.trial_controller.TrialController`` in an LFFC trial,
+which pd_controller and the numpy closed loop ``ilc_controller.closed_loop`` both
+run; plain Python floats, a few µs a sample)::
 
     rd_ff, rdd_ff = lffc.reference_inputs(r, r_dot, r_ddot, dt)   # once per trial
     u_ff = lffc.feedforward(rd_ff[n], rdd_ff[n])   # also stores φ(n)
-    u    = u_fb + u_ff + Δu[n]
+    u    = u_fb + u_ff                             # the trial's Δu is not applied
     lffc.adapt(u_fb, dt)                           # θ += dt·γ·φ(n)·u_fb
 
-``simulate_closed_loop(..., lffc=...)`` in ``slider_sim.plant`` runs the same
-sequence in pure numpy. The LFFC trial's recorded feed-forward initialises the ILC
-(paper section 5): :func:`initial_delta_u_from_lffc`.
+The LFFC trial's recorded feed-forward initialises the ILC (paper section 5):
+:func:`initial_delta_u_from_lffc`.
 """
 
 from __future__ import annotations
@@ -258,9 +259,9 @@ def initial_delta_u_from_lffc(trial: Mapping[str, np.ndarray], settings: 'ILCSet
 
     Parameters
     ----------
-    trial : the LFFC trial's signals (``simulate_closed_loop(..., lffc=...)`` or
-        trial_data): ``u_ff`` is the total feed-forward applied (LFFC output plus
-        that trial's Δu), recorded per sample.
+    trial : the LFFC trial's signals (``ilc_controller.closed_loop.simulate_closed_loop(...,
+        lffc=...)`` or trial_data): ``u_ff`` is the feed-forward applied (the LFFC
+        output u_lffc), recorded per sample.
     settings : None: return the recorded feed-forward itself, Δu_1 = u_ff (the
         next trial, without LFFC, starts where the LFFC ended). An
         ``ilc.ILCSettings``: also apply one learning step, taking the LFFC trial as

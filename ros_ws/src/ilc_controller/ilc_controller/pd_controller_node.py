@@ -1,7 +1,9 @@
 """pd_controller: PD feedback plus learned feed-forward, in lockstep with slider_sim.
 
-u_n = Kp·e_n + Kd·ė_n + u_ff[n] [A], e = r − y, ė = ṙ − v (thin adapter over
-:class:`ilc_controller.pd.PDController`), where the feed-forward u_ff is
+u_n = Kp·e_n + Kd·ė_n + u_ff[n] [A], e = r − y, ė = ṙ − v: a thin ROS adapter over
+:class:`ilc_controller.trial_controller.TrialController` (the per-sample trial logic,
+also driven by the numpy closed loop :mod:`ilc_controller.closed_loop`), where the
+feed-forward u_ff is
 
 - Δu_k[n], the learner's feed-forward tagged k, in trial 0 (PD only, Δu_0 = 0) and
   in every trial k > ``lffc_trials`` (ILC + PD);
@@ -31,7 +33,7 @@ Topics (relative names, see docs/ARCHITECTURE.md):
   samples and at the end of the trial (m = N: the parameters the next LFFC trial
   starts with).
 
-Faults are detected on the cold path only (the expected state costs one stamp
+Faults (rules in :mod:`ilc_controller.trial_controller`) are detected on the cold path only (the expected state costs one stamp
 compare and one finiteness test): a state with a gap in its stamp (lost states),
 a duplicate, a stale state or a bad state (non-finite, missing values, stamp off
 the n·dt grid) is counted, logged, and never integrated silently; a trial with
@@ -61,6 +63,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ilc_controller.lffc import PARAMETER_NAMES, LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
+from ilc_controller.trial_controller import Phase, StateFault, TrialController, phase_of_trial
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import CodecError, decode_feedforward, encode_trial
 from ilc_motion_common.executors import run_node
@@ -68,7 +71,6 @@ from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
 from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, checked_multiarray,
                                            load_node_key, read_trial_start, sign_multiarray)
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
-from ilc_motion_common.lockstep import LockstepCounters
 from ilc_motion_common.messages import to_multiarray
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceAuthError,
@@ -125,7 +127,6 @@ class PDControllerNode(Node):
             (topics.REFERENCE, 'trajectory_server'), (topics.FEEDFORWARD, 'ilc_learner'),
             (topics.TRIAL_START, 'ilc_orchestrator'), (topics.SLIDER_STATE, 'slider_sim'))}
         self._start_seq = 0                       # seq of the last trial/start accepted
-        self._pd = PDController(p['kp_a_per_m'], p['kd_as_per_m'])
         # LFFC mode (trials 1..lffc_trials): one MRASFeedforward for the node's life,
         # so its parameters carry over from one LFFC trial to the next.
         self._lffc_trials = p['lffc_trials']
@@ -143,32 +144,14 @@ class PDControllerNode(Node):
             except ValueError as exc:
                 raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._lffc_every = p['lffc_publish_every']
-        self._lffc_on = False                     # the active trial is an LFFC trial
-        self._lffc_rd: list[float] = []           # reference inputs of the LFFC trial
-        self._lffc_rdd: list[float] = []
-        self._u_lffc = np.empty(0)
-        self._lffc_theta: list[tuple[float, ...]] = []  # normalised θ used at sample n
+        # The trial logic (PD, feed-forward, fault rules, trial signals): pure numpy.
+        self._tc = TrialController(PDController(p['kp_a_per_m'], p['kd_as_per_m']),
+                                   self._lffc, self._current_limit)
         self._ref: ReferenceArrays | None = None  # latest reference
-        # The active trial's reference (python lists: cheapest per-sample indexing).
-        self._n_samples = 0
-        self._dt = 0.0
-        self._dt_ns = 0
-        self._r = np.empty(0)
-        self._r_list: list[float] = []
-        self._rd_list: list[float] = []
         # Feed-forwards Δu_k by tag k (the newest _FEEDFORWARDS_HELD tags).
         self._ff: dict[int, np.ndarray] = {}
-        self._trial_ff = np.empty(0)
-        self._ff_list: list[float] = []
-        # Trial state.
         self._pending_trial: int | None = None   # trial/start seen, not yet armed
-        self._trial = -1
-        self._active = False
-        self._next = 0                            # next sample to answer
-        self._y = self._v = self._u_fb = self._u = np.empty(0)
-        self.ignored_states = 0
-        self.counters = LockstepCounters()        # this trial's unexpected states
-        self._faults_logged: set[str] = set()
+        self.ignored_states = 0                   # states while no trial was armed
 
         self._cmd = JointState()
         self._cmd.name = [topics.MOTOR_JOINT]
@@ -225,20 +208,10 @@ class PDControllerNode(Node):
         except CodecError as exc:
             self.get_logger().error(f'feed-forward rejected (malformed: {exc}); {held}')
             return
-        if self._ref is not None and values.size != self._ref.n:
-            self.get_logger().error(
-                f'feed-forward tagged {k} rejected: {values.size} values, the reference has '
-                f'{self._ref.n}; {held}')
-            return
-        if not np.all(np.isfinite(values)):
-            self.get_logger().error(f'feed-forward tagged {k} rejected: non-finite values; '
-                                    f'{held}')
-            return
-        peak = float(np.max(np.abs(values), initial=0.0))
-        if peak > self._current_limit:
-            self.get_logger().error(
-                f'feed-forward tagged {k} rejected: max |Δu| {peak:.3e} A exceeds the current '
-                f'limit {self._current_limit:g} A (current_limit_a); {held}')
+        try:
+            peak = self._tc.check_feedforward(values, None if self._ref is None else self._ref.n)
+        except ValueError as exc:
+            self.get_logger().error(f'feed-forward tagged {k} rejected: {exc}; {held}')
             return
         self._ff[k] = values.copy()
         for old in sorted(self._ff)[:-_FEEDFORWARDS_HELD]:
@@ -262,17 +235,18 @@ class PDControllerNode(Node):
                                                      '(a replay)')
             return
         self._start_seq = seq
-        if self._active:
-            self.get_logger().warn(f'trial {k} starts while trial {self._trial} was at sample '
-                                   f'{self._next}: abandoned')
-            self._active = False
+        tc = self._tc
+        if tc.active:
+            self.get_logger().warn(f'trial {k} starts while trial {tc.trial} was at sample '
+                                   f'{tc.next_sample}: abandoned')
+            tc.abandon()
         self._pending_trial = k
         self._try_arm()
 
     def _try_arm(self) -> None:
         """Start the pending trial once the reference and Δu tagged k are here."""
         k = self._pending_trial
-        if k is None or self._active:
+        if k is None or self._tc.active:
             return
         ref = self._ref
         if ref is None:
@@ -288,29 +262,16 @@ class PDControllerNode(Node):
                                    'arrives')
             return
         self._pending_trial = None
-        self._trial = k
-        self._next = 0
-        # Capture this trial's data: later reference / Δu messages apply to the next trial.
-        n = ref.n
-        self._n_samples, self._dt, self._dt_ns = n, ref.dt, ref.dt_ns
-        self._r = ref.position
-        self._r_list = ref.position.tolist()
-        self._rd_list = ref.velocity.tolist()
         for old in [j for j in self._ff if j < k]:
             del self._ff[old]
-        self._trial_ff = ff
-        self._ff_list = ff.tolist()
-        if self._y.size != n:
-            self._y, self._v, self._u_fb, self._u = (np.empty(n) for _ in range(4))
-        for buf in (self._y, self._v, self._u_fb, self._u):
-            buf.fill(0.0)
-        self._lffc_on = self._lffc is not None and 1 <= k <= self._lffc_trials
-        if self._lffc_on:
-            rd_ff, rdd_ff = self._lffc.reference_inputs(ref.position, ref.velocity,
-                                                        ref.acceleration, ref.dt)
-            self._lffc_rd, self._lffc_rdd = rd_ff.tolist(), rdd_ff.tolist()
-            self._u_lffc = np.zeros(n)
-            self._lffc_theta = [(0.0, 0.0, 0.0, 0.0)] * n
+        # The trial captures its data: later reference / Δu messages apply to the next trial.
+        phase = phase_of_trial(k, self._lffc_trials)
+        try:
+            self._tc.arm(k, ref, ff, phase)
+        except ValueError as exc:
+            self.get_logger().error(f'trial {k} not armed: {exc}')
+            return
+        if phase is Phase.LFFC:
             a, b, c, d = self._lffc.parameters
             self.get_logger().info(
                 f'trial {k}: LFFC + PD (LFFC trials 1..{self._lffc_trials}): the LFFC '
@@ -318,125 +279,61 @@ class PDControllerNode(Node):
                 f'start parameters a_m {a:.6g} A·s²/m, b_m {b:.6g} A·s/m, c_m {c:.6g} A, '
                 f'd_m {d:.6g} A')
         self.ignored_states = 0
-        self.counters.reset()
-        self._faults_logged.clear()
-        self._active = True
-        self.get_logger().info(f'trial {k} armed: {n} samples, feed-forward tagged {k}')
+        self.get_logger().info(f'trial {k} armed: {ref.n} samples, feed-forward tagged {k}')
 
     def _publish_trial_data(self) -> None:
-        n = self._n_samples
-        signals = {
-            't': np.arange(n) * self._dt,
-            'r': self._r,
-            'y': self._y,
-            'v': self._v,
-            'e': self._r - self._y,
-            'u_fb': self._u_fb,
-            'u_ff': self._trial_ff,
-            'u': self._u,
-        }
-        c = self.counters
+        rec = self._tc.record()
+        signals = rec.signals
+        c = rec.health
         fields: dict[str, int] = c.label_fields()
-        if self._lffc_on:
-            signals['u_ff'] = self._u_lffc
-            signals['u_lffc'] = self._u_lffc
-            # θ (normalised) -> physical units exactly as MRASFeedforward.parameters does.
-            s = self._lffc.settings
-            theta = np.array(self._lffc_theta, dtype=np.float64).reshape(n, 4)
-            signals['lffc_a_m'] = theta[:, 0] * (1.0 / float(s.acceleration_scale_mps2))
-            signals['lffc_b_m'] = theta[:, 1] * (1.0 / float(s.velocity_scale_mps))
-            signals['lffc_c_m'] = theta[:, 2].copy()
-            signals['lffc_d_m'] = theta[:, 3].copy()
+        if rec.phase is Phase.LFFC:
             fields['lffc'] = 1
         self._data_pub.publish(sign_multiarray(
-            to_multiarray(*encode_trial(self._trial, signals, fields)), self._key))
+            to_multiarray(*encode_trial(rec.trial, signals, fields)), self._key))
         e = signals['e']
         peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else math.nan
-        if self._lffc_on:
+        if rec.phase is Phase.LFFC:
             a, b, c_m, d = self._lffc.parameters
             self.get_logger().info(
-                f'trial {self._trial}: LFFC parameters at the end: a_m {a:.6g} A·s²/m, '
+                f'trial {rec.trial}: LFFC parameters at the end: a_m {a:.6g} A·s²/m, '
                 f'b_m {b:.6g} A·s/m, c_m {c_m:.6g} A, d_m {d:.6g} A')
         if c.valid:
             # One call site per severity: rclpy refuses a second severity at one site.
-            text = f'trial {self._trial} done: max |e| {peak:.3e} m; lockstep: {c.summary()}'
+            text = f'trial {rec.trial} done: max |e| {peak:.3e} m; lockstep: {c.summary()}'
             if c.clean:
                 self.get_logger().info(text)
             else:
                 self.get_logger().warn(text)
         else:
             self.get_logger().error(
-                f'trial {self._trial} INVALID (published with valid=0, lost samples are NaN; '
+                f'trial {rec.trial} INVALID (published with valid=0, lost samples are NaN; '
                 f'the learner will not learn from it): max |e| {peak:.3e} m over the '
                 f'received samples; lockstep: {c.summary()}')
 
     # ------------------------------------------------------------ hot path
     def _on_state(self, msg: JointState) -> None:
         stamp = msg.header.stamp
-        if not self._active:
+        tc = self._tc
+        if not tc.active:
             self.ignored_states += 1
             return
-        n = self._next
         stamp_ns = stamp.sec * _NS_PER_S + stamp.nanosec
         if self._key is not None and not self._authentic(msg, stamp_ns):
             return
-        if stamp_ns != n * self._dt_ns:
-            self._unexpected_state(msg, stamp_ns)
-            return
-        try:
-            y = msg.position[0]
-            v = msg.velocity[0]
-        except IndexError:
-            self._bad_state(n, f'{len(msg.position)} position / {len(msg.velocity)} velocity '
-                               'values, expected 1 each')
-            return
-        if self._lffc_on:
-            self._on_state_lffc(stamp, stamp_ns, n, y, v)
-            return
-        u_fb = self._pd.command(self._r_list[n] - y, self._rd_list[n] - v)
-        u = u_fb + self._ff_list[n]
-        if u - u != 0.0:  # NaN or ±inf: y or v not finite (Δu was checked finite)
-            self._bad_state(n, f'non-finite position {y!r} m / velocity {v!r} m/s')
+        n = tc.next_sample
+        u = tc.receive(stamp_ns, msg.position, msg.velocity)
+        if tc.faults:
+            self._log_faults(tc.faults)
+        if u is None:
             return
         self._send(stamp, stamp_ns, u)
-        self._y[n] = y
-        self._v[n] = v
-        self._u_fb[n] = u_fb
-        self._u[n] = u
-        self._next = n + 1
-        if n + 1 == self._n_samples:
-            self._active = False
-            self._publish_trial_data()
-
-    def _on_state_lffc(self, stamp, stamp_ns: int, n: int, y: float, v: float) -> None:
-        """The hot path of an LFFC trial (state n checked by ``_on_state``):
-        u = u_fb + u_lffc, then θ adapts with u_fb (the same order as
-        ``slider_sim.plant.simulate_closed_loop(..., lffc=...)``). Kept separate so
-        the ILC / PD path pays one bool test for the LFFC mode."""
-        u_fb = self._pd.command(self._r_list[n] - y, self._rd_list[n] - v)
-        lffc = self._lffc
-        u_ff = lffc.feedforward(self._lffc_rd[n], self._lffc_rdd[n])
-        u = u_fb + u_ff
-        if u - u != 0.0:  # NaN or ±inf: y or v not finite, or the LFFC blew up
-            self._bad_state(n, f'non-finite position {y!r} m / velocity {v!r} m/s or LFFC '
-                               f'feed-forward {u_ff!r} A')
-            return
-        self._send(stamp, stamp_ns, u)
-        self._y[n] = y
-        self._v[n] = v
-        self._u_fb[n] = u_fb
-        self._u[n] = u
-        self._u_lffc[n] = u_ff
-        self._lffc_theta[n] = lffc.normalized_parameters   # the θ u_ff used
-        lffc.adapt(u_fb, self._dt)
-        m = n + 1
-        self._next = m
-        if m == self._n_samples:
-            self._active = False
+        m = tc.next_sample
+        if m == n:
+            return                    # a duplicate, answered again
+        if tc.lffc_on and (m == tc.n_samples or m % self._lffc_every == 0):
             self._publish_lffc_parameters(m)
+        if not tc.active:
             self._publish_trial_data()
-        elif m % self._lffc_every == 0:
-            self._publish_lffc_parameters(m)
 
     def _send(self, stamp, stamp_ns: int, u: float) -> None:
         """Publish command u [A] for the state stamped ``stamp`` (tagged with the key)."""
@@ -444,93 +341,46 @@ class PDControllerNode(Node):
         cmd.header.stamp = stamp
         cmd.effort = [u]
         key = self._key
+        k = self._tc.trial
         cmd.header.frame_id = sample_frame_id(
-            self._trial, None if key is None else key.command_tag(self._trial, stamp_ns, u))
+            k, None if key is None else key.command_tag(k, stamp_ns, u))
         self._cmd_pub.publish(cmd)
 
     def _authentic(self, msg: JointState, stamp_ns: int) -> bool:
         """The state carries the graph key's tag for this trial (else refused, logged)."""
         try:
-            ok = self._key.state_ok(sample_tag(msg.header.frame_id), self._trial, stamp_ns,
+            ok = self._key.state_ok(sample_tag(msg.header.frame_id), self._tc.trial, stamp_ns,
                                     msg.position[0], msg.velocity[0], msg.effort[0])
         except (IndexError, TypeError, struct.error):
             ok = False
         if not ok:
             self._refused[topics.SLIDER_STATE].refuse(
-                f'trial {self._trial}, stamp {stamp_ns / 1e9:.6f} s')
+                f'trial {self._tc.trial}, stamp {stamp_ns / 1e9:.6f} s')
         return ok
 
     def _publish_lffc_parameters(self, m: int) -> None:
         """(a_m, b_m, c_m, d_m) after m samples of this trial's adaptation."""
         msg = self._lffc_msg
-        msg.layout.dim[0].label = (f'trial={self._trial};sample={m};names='
+        msg.layout.dim[0].label = (f'trial={self._tc.trial};sample={m};names='
                                    + ','.join(PARAMETER_NAMES))
         msg.data = array.array('d', self._lffc.parameters)
         self._lffc_pub.publish(msg)
 
     # ------------------------------------------------ cold path: faults
-    def _bad_state(self, n: int, what: str) -> None:
-        c = self.counters
-        c.bad += 1
-        text = (f'trial {self._trial} sample {n}: bad state ({what}): not answered, not '
-                f'stored ({c.bad} bad states this trial); waiting for a good state {n}')
-        # Each different fault is logged at once (the first few per trial), repeats of a
-        # flood are throttled; the count in the trial data label is always exact.
-        if what not in self._faults_logged and len(self._faults_logged) < 10:
-            self._faults_logged.add(what)
-            self.get_logger().error(text)
-        else:
-            self.get_logger().error(text, throttle_duration_sec=1.0)
-
-    def _unexpected_state(self, msg: JointState, stamp_ns: int) -> None:
-        n = self._next
-        dt_ns = self._dt_ns
-        c = self.counters
-        m, off_grid = divmod(stamp_ns, dt_ns)
-        if off_grid:
-            self._bad_state(n, f'stamp {stamp_ns / 1e9:.9f} s is not a multiple of dt')
-            return
-        if n > 0 and m == n - 1:
-            # A repeat of the state we answered (the plant resends state 0 while our
-            # command may have been lost in discovery): answer it again, identically.
-            same = (len(msg.position) == 1 and len(msg.velocity) == 1
-                    and msg.position[0] == self._y[n - 1] and msg.velocity[0] == self._v[n - 1])
-            if not same:
-                c.bad += 1
-                c.conflicts += 1
-                self.get_logger().error(
-                    f'trial {self._trial}: a second state {n - 1} with different values '
-                    f'(position {list(msg.position)} vs {self._y[n - 1]!r} m): is a second '
-                    'plant publishing? Not answered; the trial is marked invalid')
-                return
-            c.dup += 1
-            self._send(msg.header.stamp, stamp_ns, float(self._u[n - 1]))
-            if n > 1:  # a resend of state 0 is part of the start-up handshake
-                self.get_logger().warn(
-                    f'trial {self._trial}: duplicate state {n - 1} answered again with the '
-                    f'same command ({c.dup} duplicates this trial)', throttle_duration_sec=1.0)
-            return
-        if m < n or m >= self._n_samples:
-            c.stale += 1
-            self.get_logger().warn(
-                f'trial {self._trial}: stale state {m} ({stamp_ns / 1e9:.6f} s) ignored, '
-                f'expected state {n}; {c.stale} stale this trial', throttle_duration_sec=1.0)
-            return
-        # m > n: states n .. m−1 never arrived. Never integrate over the gap: mark the
-        # lost samples NaN, the trial invalid, and answer state m so the loop goes on.
-        lost = m - n
-        c.lost += lost
-        for buf in (self._y, self._v, self._u_fb, self._u):
-            buf[n:m] = np.nan
-        if self._lffc_on:
-            self._u_lffc[n:m] = np.nan
-            self._lffc_theta[n:m] = [(math.nan,) * 4] * lost
-        self.get_logger().error(
-            f'trial {self._trial}: state {m} arrived while expecting {n}: {lost} state(s) '
-            f'lost ({c.lost} this trial); samples {n}..{m - 1} are NaN and the trial will be '
-            'published with valid=0 (not learned)')
-        self._next = m
-        self._on_state(msg)
+    def _log_faults(self, faults: list[StateFault]) -> None:
+        """Log the states the trial controller did not expect (one call site per kind:
+        rclpy throttles per call site and refuses a second severity at one)."""
+        log = self.get_logger()
+        for f in faults:
+            if f.kind == 'duplicate':
+                log.warn(f.text, throttle_duration_sec=1.0)
+            elif f.kind == 'stale':
+                log.warn(f.text, throttle_duration_sec=1.0)
+            elif f.throttle:
+                log.error(f.text, throttle_duration_sec=1.0)
+            else:
+                log.error(f.text)
+        faults.clear()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -27,6 +27,10 @@ augmented matrix); the Coulomb and disturbance forces are held over a substep.
 The exact ZOH keeps the stiff flexible model (motor/belt mode near 14 kHz) stable
 at any substep; the held Coulomb term needs substeps well below m/(dc*slope)
 (0.6 ms for the rigid model; the default 10 substeps of 0.1 ms are fine).
+
+``SliderSimulation`` is the plant of slider_sim's node and of the numpy closed loop
+(``ilc_controller.closed_loop``, the controller side being pd_controller's own
+``TrialController``); this package does not depend on ilc_controller.
 """
 
 from __future__ import annotations
@@ -46,7 +50,6 @@ __all__ = [
     'LinearFrictionPlant',
     'DiscretePlant',
     'SliderSimulation',
-    'simulate_closed_loop',
 ]
 
 
@@ -688,110 +691,3 @@ class SliderSimulation:
         value = self._noise_buf[self._noise_idx]
         self._noise_idx += 1
         return value
-
-
-class _HasCommand(Protocol):
-    def command(self, e_m: float, e_dot_mps: float) -> float: ...
-
-
-def simulate_closed_loop(sim: SliderSimulation, reference: Any, pd: _HasCommand,
-                         delta_u: np.ndarray | None = None, trial: int = 0,
-                         lffc: Any = None) -> dict[str, np.ndarray]:
-    """Run one trial in pure numpy, in the nodes' sample order.
-
-    For n = 0 .. N-1: measure (y_n, v_n); u_fb = pd.command(r_n - y_n, r_dot_n - v_n);
-    u_n = u_fb + delta_u[n]; sim.step(u_n). The simulator is reset (trial ``trial``)
-    first.
-
-    With ``lffc`` (an MRAS learning feed-forward, ``ilc_controller.lffc``), per sample
-    also u_lffc = lffc.feedforward(rd_ff[n], rdd_ff[n]) before the step, u_n = u_fb +
-    u_lffc + delta_u[n], and lffc.adapt(u_fb, dt) after it, where (rd_ff, rdd_ff) =
-    lffc.reference_inputs(r, r_dot, r_ddot, dt) if it has that method, else the
-    reference's velocity and acceleration. The LFFC object is not reset: its
-    parameters carry over from trial to trial.
-
-    Parameters
-    ----------
-    sim : the simulator (its dt must equal reference.dt).
-    reference : a ``Reference`` (dt, position [m], velocity [m/s], acceleration
-        [m/s², used by ``lffc`` only]).
-    pd : anything with ``command(e_m, e_dot_mps) -> A``.
-    delta_u : learned feed-forward [A], N values (None = zeros).
-    lffc : None (no LFFC) or anything with ``feedforward``, ``adapt`` and
-        ``parameters``.
-
-    Returns
-    -------
-    dict with the trial_data signals t [s], r [m], y [m], v [m/s], e [m],
-    u_fb [A], u_ff [A], u [A] (u before saturation), each of N values; u_ff is the
-    whole feed-forward (delta_u, plus u_lffc with ``lffc``), so u = u_fb + u_ff.
-    With ``lffc`` also u_lffc [A] and, per parameter name p of ``lffc.parameters``
-    (a_m, b_m, c_m, d_m), ``lffc_<p>``: the parameter used at sample n (N values).
-    """
-    r = np.asarray(reference.position, dtype=float)
-    rd = np.asarray(reference.velocity, dtype=float)
-    n_samples = r.shape[0]
-    if abs(float(reference.dt) - sim.dt) > 1e-12 * sim.dt:
-        raise ValueError(f'reference dt {reference.dt} differs from the simulator dt {sim.dt}')
-    if delta_u is None:
-        du = np.zeros(n_samples)
-    else:
-        du = np.asarray(delta_u, dtype=float)
-        if du.shape != (n_samples,):
-            raise ValueError(f'delta_u must have {n_samples} values, got shape {du.shape}')
-    sim.reset(trial)
-    y = np.empty(n_samples)
-    v = np.empty(n_samples)
-    u_fb = np.empty(n_samples)
-    r_l, rd_l, du_l = r.tolist(), rd.tolist(), du.tolist()
-    y_l, v_l, ufb_l = [0.0] * n_samples, [0.0] * n_samples, [0.0] * n_samples
-    command, measure, step = pd.command, sim.measurement, sim.step
-    extra: dict[str, np.ndarray] = {}
-    if lffc is None:
-        for n in range(n_samples):
-            yn, vn = measure()
-            fb = command(r_l[n] - yn, rd_l[n] - vn)
-            y_l[n], v_l[n], ufb_l[n] = yn, vn, fb
-            step(fb + du_l[n])
-    else:
-        rdd = np.asarray(reference.acceleration, dtype=float)
-        inputs = getattr(lffc, 'reference_inputs', None)
-        if inputs is not None:  # e.g. hold-interval averages (ilc_controller.lffc)
-            rd_ff, rdd = inputs(r, rd, rdd, sim.dt)
-        else:
-            rd_ff = rd
-        rdf_l, rdd_l = np.asarray(rd_ff, dtype=float).tolist(), np.asarray(rdd, dtype=float).tolist()
-        ff_l = [0.0] * n_samples
-        par_l: list[tuple[float, ...]] = [()] * n_samples
-        feedforward, adapt, dt = lffc.feedforward, lffc.adapt, sim.dt
-        for n in range(n_samples):
-            yn, vn = measure()
-            fb = command(r_l[n] - yn, rd_l[n] - vn)
-            par_l[n] = lffc.parameters
-            ff = feedforward(rdf_l[n], rdd_l[n])
-            y_l[n], v_l[n], ufb_l[n], ff_l[n] = yn, vn, fb, ff
-            step(fb + ff + du_l[n])
-            adapt(fb, dt)
-        u_lffc = np.array(ff_l)
-        extra['u_lffc'] = u_lffc
-        params = np.array(par_l, dtype=float).reshape(n_samples, -1)
-        names = ('a_m', 'b_m', 'c_m', 'd_m') if params.shape[1] == 4 else tuple(
-            f'p{i}' for i in range(params.shape[1]))
-        for i, name in enumerate(names):
-            extra[f'lffc_{name}'] = params[:, i].copy()
-        du = du + u_lffc
-    y[:] = y_l
-    v[:] = v_l
-    u_fb[:] = ufb_l
-    out = {
-        't': np.arange(n_samples) * float(reference.dt),
-        'r': r.copy(),
-        'y': y,
-        'v': v,
-        'e': r - y,
-        'u_fb': u_fb,
-        'u_ff': du.copy(),
-        'u': u_fb + du,
-    }
-    out.update(extra)
-    return out

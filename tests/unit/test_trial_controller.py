@@ -1,0 +1,160 @@
+"""TrialController: the per-sample trial logic pd_controller and the numpy loop share."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ilc_controller.closed_loop import run_trial, simulate_closed_loop
+from ilc_controller.lffc import LFFCSettings, MRASFeedforward
+from ilc_controller.pd import PDController
+from ilc_controller.trial_controller import (LFFC_SIGNALS, Phase, TrialController,
+                                             phase_of_trial)
+from ilc_motion_common.array_codec import TRIAL_SIGNALS
+from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
+from trajectory_server.profiles import printer_profile
+
+DT = 1e-3
+DT_NS = 1_000_000
+PD = PDController(207.8, 4.10)
+
+
+def _ref(n: int = 6):
+    return printer_profile(dt=DT, duration_s=n * DT)
+
+
+def _armed(n: int = 6, du=None, phase=Phase.ILC, lffc=None) -> TrialController:
+    tc = TrialController(PD, lffc, current_limit_a=10.0)
+    tc.arm(3, _ref(n), np.full(n, 0.01) if du is None else du, phase)
+    return tc
+
+
+def test_phase_of_trial():
+    assert [phase_of_trial(k, 2) for k in range(4)] == [Phase.PD, Phase.LFFC, Phase.LFFC,
+                                                        Phase.ILC]
+    assert [phase_of_trial(k, 0) for k in range(3)] == [Phase.PD, Phase.ILC, Phase.ILC]
+
+
+def test_answer_is_pd_plus_delta_u_and_the_record_holds_the_trial():
+    n = 4
+    ref = _ref(n)
+    du = np.array([0.1, -0.2, 0.3, 0.0])
+    tc = _armed(n, du)
+    ys = [0.0, 1e-4, -2e-4, 3e-4]
+    for k, y in enumerate(ys):
+        u = tc.receive(k * DT_NS, [y], [0.01 * k])
+        assert u == PD.command(ref.position[k] - y, ref.velocity[k] - 0.01 * k) + du[k]
+    assert not tc.active and tc.next_sample == n and tc.faults == []
+    rec = tc.record()
+    assert rec.trial == 3 and rec.phase is Phase.ILC and rec.valid and rec.health.clean
+    assert tuple(rec.signals) == TRIAL_SIGNALS
+    np.testing.assert_array_equal(rec.signals['y'], ys)
+    np.testing.assert_array_equal(rec.signals['u_ff'], du)
+    np.testing.assert_array_equal(rec.signals['u'], rec.signals['u_fb'] + du)
+    np.testing.assert_array_equal(rec.signals['e'], ref.position - np.array(ys))
+
+
+def test_duplicate_conflict_stale_lost_and_bad_follow_the_lockstep_rules():
+    tc = _armed(8)
+    u0 = tc.receive(0, [0.0], [0.0])
+    assert tc.receive(0, [0.0], [0.0]) == u0        # state 0 resent: same command
+    assert tc.counters.dup == 1 and tc.faults == []  # the start-up handshake: not logged
+    u1 = tc.receive(DT_NS, [1e-5], [0.0])
+    assert tc.receive(DT_NS, [1e-5], [0.0]) == u1
+    assert [f.kind for f in tc.faults] == ['duplicate']
+    tc.faults.clear()
+    assert tc.receive(DT_NS, [2e-5], [0.0]) is None   # a different state 1: a conflict
+    assert tc.counters.bad == 1 and tc.counters.conflicts == 1 and not tc.counters.valid
+    assert tc.receive(0, [0.0], [0.0]) is None        # older than the last one: stale
+    assert tc.receive(99 * DT_NS, [0.0], [0.0]) is None   # past the end: stale
+    assert tc.counters.stale == 2
+    assert tc.receive(2 * DT_NS + 1, [0.0], [0.0]) is None  # off the n·dt grid
+    assert tc.receive(2 * DT_NS, [], [0.0]) is None          # no position
+    assert tc.receive(2 * DT_NS, [math.nan], [0.0]) is None  # non-finite
+    assert tc.counters.bad == 4 and tc.next_sample == 2
+    assert [f.kind for f in tc.faults] == ['conflict', 'stale', 'stale', 'bad', 'bad', 'bad']
+    tc.faults.clear()
+    assert tc.receive(5 * DT_NS, [1e-5], [0.0]) is not None   # states 2..4 lost
+    assert tc.counters.lost == 3 and tc.next_sample == 6
+    assert [f.kind for f in tc.faults] == ['lost']
+    rec = tc.record()
+    assert np.all(np.isnan(rec.signals['y'][2:5])) and rec.signals['y'][5] == 1e-5
+    assert not rec.valid and rec.health.label_fields() == {
+        'valid': 0, 'lost': 3, 'dup': 2, 'stale': 2, 'bad': 4}
+
+
+def test_a_flood_of_one_bad_state_is_throttled():
+    tc = _armed(4)
+    for _ in range(3):
+        tc.receive(DT_NS + 5, [0.0], [0.0])
+    assert [f.throttle for f in tc.faults] == [False, True, True]
+
+
+def test_feedforward_is_checked_not_clipped():
+    tc = TrialController(PD, current_limit_a=1.0)
+    assert tc.check_feedforward(np.array([0.5, -0.9]), 2) == 0.9
+    for values, n, message in ((np.ones(3), 2, '3 values, the reference has 2'),
+                               (np.array([0.0, math.inf]), 2, 'non-finite'),
+                               (np.array([0.0, -1.5]), None, 'exceeds the current limit 1 A')):
+        with pytest.raises(ValueError, match=message):
+            tc.check_feedforward(values, n)
+    with pytest.raises(ValueError, match='current limit'):
+        tc.arm(1, _ref(2), np.array([0.0, 2.0]), Phase.ILC)
+    with pytest.raises(ValueError, match='delta_u must have 2 values'):
+        tc.arm(1, _ref(2), np.zeros(3), Phase.ILC)
+    with pytest.raises(ValueError, match='no LFFC'):
+        tc.arm(1, _ref(2), None, Phase.LFFC)
+    with pytest.raises(ValueError, match='current_limit_a'):
+        TrialController(PD, current_limit_a=0.0)
+
+
+def test_lffc_trial_records_the_parameters_and_carries_them_over():
+    ref = printer_profile(dt=DT, duration_s=1.0)
+    sim = SliderSimulation(LinearFrictionPlant.rigid(), DT, disturbance=Disturbance(2.0, 0.5))
+    lffc = MRASFeedforward(LFFCSettings(30.0, 30.0, 30.0, 30.0))
+    tc = TrialController(PD, lffc)
+    first = run_trial(sim, tc, ref, np.full(ref.n, 0.2), trial=1, phase=Phase.LFFC)
+    assert tuple(first.signals) == TRIAL_SIGNALS + LFFC_SIGNALS and first.phase is Phase.LFFC
+    s = first.signals
+    np.testing.assert_array_equal(s['u_ff'], s['u_lffc'])
+    np.testing.assert_array_equal(s['u'], s['u_fb'] + s['u_lffc'])
+    assert s['lffc_a_m'][0] == 0.0
+    after_first = lffc.parameters
+    second = run_trial(sim, tc, ref, None, trial=2, phase=Phase.LFFC)
+    assert [second.signals[f'lffc_{p}'][0] for p in ('a_m', 'b_m', 'c_m', 'd_m')] == \
+        pytest.approx(after_first, rel=1e-15, abs=0.0)
+    # an ILC trial after it applies Δu and leaves the LFFC parameters alone
+    after_second = lffc.parameters
+    assert after_second != after_first
+    du = s['u_lffc']
+    ilc = run_trial(sim, tc, ref, du, trial=3, phase=Phase.ILC)
+    assert tuple(ilc.signals) == TRIAL_SIGNALS
+    np.testing.assert_array_equal(ilc.signals['u_ff'], du)
+    assert lffc.parameters == after_second
+
+
+def test_records_of_successive_trials_do_not_share_buffers():
+    ref = printer_profile(dt=DT, duration_s=0.5)
+    sim = SliderSimulation(LinearFrictionPlant.rigid(), DT)
+    a = simulate_closed_loop(sim, ref, PD, None, trial=0)
+    y0 = a['y'].copy()
+    simulate_closed_loop(sim, ref, PD, np.full(ref.n, 0.3), trial=1)
+    np.testing.assert_array_equal(a['y'], y0)
+
+
+def test_closed_loop_stops_on_a_state_it_cannot_answer():
+    class Broken:
+        dt = DT
+
+        def reset(self, trial):
+            pass
+
+        def measurement(self):
+            return math.nan, 0.0
+
+        def step(self, u):
+            raise AssertionError('never stepped')
+
+    with pytest.raises(ValueError, match='bad state .*non-finite position nan'):
+        simulate_closed_loop(Broken(), _ref(3), PD)

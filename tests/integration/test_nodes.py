@@ -321,13 +321,23 @@ def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) 
     trial = probe.wait_for(lambda: probe.trial(0), 20.0, 'trial data 0')
     wall = time.monotonic() - t0
 
+    # An ILC trial (k = 1) with another Δu: the same TrialController path, trial 1's noise.
+    delta_u1 = delta_u + 0.02 * np.cos(np.arange(n) * DT * 2 * math.pi * 5.0)
+    ff_pub.publish(to_multiarray(*encode_feedforward(1, delta_u1)))
+    wait_until(lambda: 'feed-forward tagged 1: 1000 values' in pd.log_text(), 10.0,
+               what='the controller to get Δu_1')
+    start.publish(trial_start_msg(1, 1))
+    trial1 = probe.wait_for(lambda: probe.trial(1), 20.0, 'trial data 1')
+
     sim = default_simulation(**sim_params)
-    expected = simulate_closed_loop(sim, printer_profile(dt=DT, duration_s=1.0),
-                                    PDController(207.8, 4.10), delta_u, trial=0)
-    for name in ('t', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u'):
-        np.testing.assert_allclose(trial[name], expected[name], rtol=0, atol=1e-9,
-                                   err_msg=name)
-    assert np.max(np.abs(trial['e'])) > 1e-4  # a real trial, not zeros
+    ref = printer_profile(dt=DT, duration_s=1.0)
+    for k, got, du in ((0, trial, delta_u), (1, trial1, delta_u1)):
+        expected = simulate_closed_loop(sim, ref, PDController(207.8, 4.10), du, trial=k)
+        assert list(got) == list(expected)
+        for name in expected:
+            np.testing.assert_allclose(got[name], expected[name], rtol=0, atol=1e-9,
+                                       err_msg=f'trial {k} {name}')
+        assert np.max(np.abs(got['e'])) > 1e-4  # a real trial, not zeros
     print(f'lockstep: {n} samples in {wall:.2f} s ({n / wall:.0f} round trips/s)')
 
 

@@ -298,10 +298,10 @@ def test_interrupted_orchestrator_stops_every_node_and_closes_every_bag(
 
 def _closed_loop_figures(stroke_m: float, iterations: int) -> list[float]:
     """max|e| per trial of the same experiment in pure numpy."""
+    from ilc_controller.closed_loop import simulate_closed_loop
     from ilc_controller.ilc import ILCSettings, PDTypeILC
     from ilc_controller.metrics import trial_metrics
     from ilc_controller.pd import PDController
-    from ilc_controller.closed_loop import simulate_closed_loop
     from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
     from trajectory_server.profiles import printer_profile
     ref = printer_profile(dt=DT_S, duration_s=DURATION_S, stroke_m=stroke_m)

@@ -84,6 +84,15 @@ def test_duplicate_conflict_stale_lost_and_bad_follow_the_lockstep_rules():
         'valid': 0, 'lost': 3, 'dup': 2, 'stale': 2, 'bad': 4}
 
 
+def test_answer_without_a_stamp_is_receive_of_state_n():
+    a, b = _armed(3), _armed(3)
+    for n, y in enumerate((0.0, 2e-5, -1e-5)):
+        assert a.answer(n, y, 0.1) == b.receive(n * DT_NS, (y,), (0.1,))
+    with pytest.raises(ValueError, match='not the expected one'):
+        a.answer(0, 0.0, 0.0)
+    assert not a.active
+
+
 def test_a_flood_of_one_bad_state_is_throttled():
     tc = _armed(4)
     for _ in range(3):

@@ -33,8 +33,9 @@ Topics (relative names, see docs/ARCHITECTURE.md):
   samples and at the end of the trial (m = N: the parameters the next LFFC trial
   starts with).
 
-Faults (rules in :mod:`ilc_controller.trial_controller`) are detected on the cold path only (the expected state costs one stamp
-compare and one finiteness test): a state with a gap in its stamp (lost states),
+Faults (rules in :mod:`ilc_controller.trial_controller`) are detected on the cold
+path only (the expected state costs one stamp compare and one finiteness test): a
+state with a gap in its stamp (lost states),
 a duplicate, a stale state or a bad state (non-finite, missing values, stamp off
 the n·dt grid) is counted, logged, and never integrated silently; a trial with
 lost samples (NaN in its data) is marked ``valid=0``. A feed-forward tagged for

@@ -95,10 +95,11 @@ class StateFault:
 class TrialRecord:
     """One finished (or abandoned) trial.
 
-    ``signals``: ``ilc_motion_common.array_codec.TRIAL_SIGNALS`` t [s], r [m], y [m], v [m/s], e = r − y [m], u_fb [A],
-    u_ff [A] (the feed-forward applied: Δu_k, or u_lffc in an LFFC trial), u [A] (the
-    command sent, before the drive's saturation), then LFFC_SIGNALS in an LFFC trial;
-    N values each, NaN at lost samples. ``health``: the lockstep counters.
+    ``signals``: ``ilc_motion_common.array_codec.TRIAL_SIGNALS`` t [s], r [m], y [m],
+    v [m/s], e = r − y [m], u_fb [A], u_ff [A] (the feed-forward applied: Δu_k, or
+    u_lffc in an LFFC trial), u [A] (the command sent, before the drive's saturation),
+    then LFFC_SIGNALS in an LFFC trial; N values each, NaN at lost samples.
+    ``health``: the lockstep counters.
     """
 
     trial: int
@@ -323,9 +324,10 @@ class TrialController:
                 f'stored ({c.bad} bad states this trial); waiting for a good state {n}')
         # Each different fault is logged at once (the first few per trial), repeats of a
         # flood are throttled; the count in the trial data label is always exact.
-        first = what not in self._faults_logged and len(self._faults_logged) < _FAULTS_LOGGED_AT_ONCE
+        logged = self._faults_logged
+        first = what not in logged and len(logged) < _FAULTS_LOGGED_AT_ONCE
         if first:
-            self._faults_logged.add(what)
+            logged.add(what)
         self.faults.append(StateFault('bad', text, throttle=not first))
         return None
 

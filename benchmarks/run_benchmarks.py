@@ -8,6 +8,9 @@
 2. the lockstep closed loop: slider_sim + pd_controller (started by the launcher) run
    one 10 s trial at 1 kHz: wall time and steps/s (this process serves the reference
    and a zero Δu, as trajectory_server and ilc_learner would);
+2b. pd_controller's state callback alone, in one process without transport (the node
+   object fed 10,000 JointState messages directly; the command publish included, no
+   subscriber): best µs per sample over 4 PD / ILC trials, and one LFFC trial;
 3. recording overhead: the same trial with the BagRecorder in this process;
 2c./3c. the same two with slider_sim + pd_controller composed in one process
    (ilc_composition lockstep_host), then the lines
@@ -140,6 +143,60 @@ def bench_inprocess_pingpong(domain_id: int, round_trips: int) -> float:
         if line.startswith('round_trips_per_s') and float(line.split()[1]) > 0:
             return float(line.split()[1])
     raise RuntimeError(f'in-process ping-pong failed:\n{out.stdout}\n{out.stderr}')
+
+
+# -- 2b. pd_controller's state callback ------------------------------------------------------
+
+def _callback_role(duration_s: float) -> None:
+    """Child process: time ``PDControllerNode._on_state`` on prepared messages; prints
+    ``callback_us <PD/ILC best> <LFFC>`` [µs per sample]."""
+    import numpy as np
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from ilc_controller.pd_controller_node import PDControllerNode
+    from ilc_motion_common.array_codec import encode_feedforward
+    from ilc_motion_common.graph_guard import trial_start_msg
+    from ilc_motion_common.messages import to_multiarray
+    from ilc_motion_common.reference_msg import reference_to_msg
+    from trajectory_server.profiles import printer_profile
+    rclpy.init(args=['--ros-args', '-p', 'lffc_trials:=1'])
+    node = PDControllerNode()
+    ref = printer_profile(dt=1e-3, duration_s=duration_s)
+    node._on_reference(reference_to_msg(ref.dt, ref.position, ref.velocity, ref.acceleration))
+    noise = 1e-4 * np.random.default_rng(0).standard_normal(ref.n)
+    msgs = []
+    for n in range(ref.n):
+        msg = JointState(position=[float(ref.position[n] + noise[n])],
+                         velocity=[float(ref.velocity[n])], effort=[0.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(n * 1_000_000, 1_000_000_000)
+        msgs.append(msg)
+    per_sample = []
+    for k in range(6):  # trial 0 PD, 1 LFFC, 2.. ILC
+        node._on_feedforward(to_multiarray(*encode_feedforward(k, np.full(ref.n, 0.01))))
+        node._on_trial_start(trial_start_msg(k, k + 1))
+        callback = node._on_state
+        t0 = time.perf_counter()
+        for msg in msgs:
+            callback(msg)
+        per_sample.append((time.perf_counter() - t0) / ref.n * 1e6)
+    pd_ilc = min(per_sample[:1] + per_sample[2:])
+    print(f'callback_us {pd_ilc:.3f} {per_sample[1]:.3f}', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def bench_state_callback(domain_id: int, duration_s: float) -> tuple[float, float]:
+    """(PD / ILC, LFFC) µs per sample of pd_controller's state callback."""
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), '--role', 'callback',
+                          '--duration', str(duration_s)],
+                         env=ros_environment(domain_id), capture_output=True, text=True,
+                         timeout=300)
+    for line in out.stdout.splitlines():
+        if line.startswith('callback_us'):
+            _, pd_ilc, lffc = line.split()
+            return float(pd_ilc), float(lffc)
+    raise RuntimeError(f'state callback benchmark failed:\n{out.stdout}\n{out.stderr}')
 
 
 # -- 2./3. lockstep trial ---------------------------------------------------------------------
@@ -450,7 +507,8 @@ def print_offline(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--role', choices=['ping', 'pong', 'inproc'], help=argparse.SUPPRESS)
+    parser.add_argument('--role', choices=['ping', 'pong', 'inproc', 'callback'],
+                        help=argparse.SUPPRESS)
     parser.add_argument('--round-trips', type=int, default=10_000,
                         help='ping-pong round trips (default %(default)s)')
     parser.add_argument('--duration', type=float, default=10.0,
@@ -467,6 +525,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--only-offline', action='store_true',
                         help='only the benchmarks without ROS (ILC update, analysis)')
     args = parser.parse_args(argv)
+    if args.role == 'callback':
+        _callback_role(args.duration)
+        return 0
     if args.role:
         _pingpong_role(args.role, args.round_trips)
         return 0
@@ -485,6 +546,10 @@ def main(argv: list[str] | None = None) -> int:
               f'{rate:,.0f} round trips/s ({1e6 / rate:.0f} µs each)')
         inproc = max(bench_inprocess_pingpong(lease.domain_id, args.round_trips)
                      for _ in range(args.repeats))
+        cb_pd, cb_lffc = bench_state_callback(lease.domain_id, args.duration)
+        print(f'pd_controller state callback (in-process, no transport; command publish '
+              f'included): {cb_pd:.2f} µs/sample PD/ILC (best of 5 trials), {cb_lffc:.2f} '
+              'µs/sample LFFC (1 trial)')
         with tempfile.TemporaryDirectory(prefix='ilc_bench_') as tmp:
             walls = bench_lockstep(lease.domain_id, Path(tmp), args.duration, dt, args.repeats)
         with tempfile.TemporaryDirectory(prefix='ilc_bench_composed_') as tmp:

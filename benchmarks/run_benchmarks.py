@@ -149,7 +149,8 @@ def bench_inprocess_pingpong(domain_id: int, round_trips: int) -> float:
 
 def _callback_role(duration_s: float) -> None:
     """Child process: time ``PDControllerNode._on_state`` on prepared messages; prints
-    ``callback_us <PD/ILC best> <LFFC>`` [µs per sample]."""
+    ``callback_us <PD/ILC best> <LFFC>`` [µs per sample].
+    """
     import numpy as np
     import rclpy
     from sensor_msgs.msg import JointState
@@ -187,7 +188,7 @@ def _callback_role(duration_s: float) -> None:
 
 
 def bench_state_callback(domain_id: int, duration_s: float) -> tuple[float, float]:
-    """(PD / ILC, LFFC) µs per sample of pd_controller's state callback."""
+    """Return (PD / ILC, LFFC) µs per sample of pd_controller's state callback."""
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), '--role', 'callback',
                           '--duration', str(duration_s)],
                          env=ros_environment(domain_id), capture_output=True, text=True,

@@ -134,7 +134,8 @@ def test_closed_loop_signals_with_lffc():
 def test_lffc_trial_ignores_the_delta_u_as_the_node_does():
     """The drift of the old numpy twin (u = u_fb + u_lffc + Δu in an LFFC trial, while
     pd_controller applies u_fb + u_lffc): a trial with a real Δu must be the very
-    trial with none, sample for sample (fresh LFFC each, the same noise seed)."""
+    trial with none, sample for sample (fresh LFFC each, the same noise seed).
+    """
     ref = printer_profile(dt=DT, duration_s=1.5)
     sim = SliderSimulation(LinearFrictionPlant.rigid(), DT, noise_std_m=1e-6, noise_seed=4)
     with_du = simulate_closed_loop(sim, ref, PD, np.full(ref.n, 0.05), trial=1,

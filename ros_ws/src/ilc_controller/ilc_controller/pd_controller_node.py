@@ -370,7 +370,8 @@ class PDControllerNode(Node):
     # ------------------------------------------------ cold path: faults
     def _log_faults(self, faults: list[StateFault]) -> None:
         """Log the states the trial controller did not expect (one call site per kind:
-        rclpy throttles per call site and refuses a second severity at one)."""
+        rclpy throttles per call site and refuses a second severity at one).
+        """
         log = self.get_logger()
         for f in faults:
             if f.kind == 'duplicate':

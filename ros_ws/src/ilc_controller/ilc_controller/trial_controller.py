@@ -57,7 +57,8 @@ _FAULTS_LOGGED_AT_ONCE = 10
 
 class Phase(str, Enum):
     """What a trial applies besides the PD: PD (Δu_0, zero), LFFC (u_lffc, not Δu_k)
-    or ILC (the learned Δu_k)."""
+    or ILC (the learned Δu_k).
+    """
 
     PD = 'PD'
     LFFC = 'LFFC'
@@ -162,8 +163,11 @@ class TrialController:
 
     # ------------------------------------------------------ once per trial
     def check_feedforward(self, values: np.ndarray, n_samples: int | None = None) -> float:
-        """max |Δu| [A] of a feed-forward the controller can apply; ValueError naming
-        what is wrong otherwise (length, non-finite values, above the current limit)."""
+        """Return max |Δu| [A] of a feed-forward the controller can apply.
+
+        ValueError naming what is wrong otherwise (length, non-finite values, above
+        the current limit).
+        """
         if n_samples is not None and values.size != n_samples:
             raise ValueError(f'{values.size} values, the reference has {n_samples}')
         if not np.all(np.isfinite(values)):
@@ -227,6 +231,8 @@ class TrialController:
 
     def record(self) -> TrialRecord:
         """The armed trial's signals (see :class:`TrialRecord`) and a copy of its counters."""
+        if self.phase is None:
+            raise ValueError('no trial was armed')
         n = self.n_samples
         signals = {
             't': np.arange(n) * self.dt,
@@ -238,7 +244,7 @@ class TrialController:
             'u_ff': self._ff,
             'u': self._u,
         }
-        if self.lffc_on:
+        if self.lffc_on and self.lffc is not None:
             signals['u_ff'] = self._u_lffc
             signals['u_lffc'] = self._u_lffc
             # θ (normalised) -> physical units exactly as MRASFeedforward.parameters does.
@@ -267,14 +273,16 @@ class TrialController:
             y = position[0]
             v = velocity[0]
         except IndexError:
-            return self._bad(n, f'{len(position)} position / {len(velocity)} velocity '
-                                'values, expected 1 each')
+            self._bad(n, f'{len(position)} position / {len(velocity)} velocity values, '
+                         'expected 1 each')
+            return None
         if self.lffc_on:
             return self._answer_lffc(n, y, v)
         u_fb = self._command(self._r_l[n] - y, self._rd_l[n] - v)
         u = u_fb + self._ff_l[n]
         if u - u != 0.0:  # NaN or ±inf: y or v not finite (Δu was checked finite)
-            return self._bad(n, f'non-finite position {y!r} m / velocity {v!r} m/s')
+            self._bad(n, f'non-finite position {y!r} m / velocity {v!r} m/s')
+            return None
         self._y[n] = y
         self._v[n] = v
         self._u_fb[n] = u_fb
@@ -287,7 +295,8 @@ class TrialController:
 
     def answer(self, n: int, y: float, v: float) -> float | None:
         """The command u [A] for state n = ``next_sample`` with position y [m] and
-        velocity v [m/s] (None: not finite, a bad state); ``receive`` without the stamp."""
+        velocity v [m/s] (None: not finite, a bad state); ``receive`` without the stamp.
+        """
         if n != self.next_sample or not self.active:
             raise ValueError(f'sample {n} is not the expected one ({self.next_sample}, '
                              f'active {self.active})')
@@ -295,14 +304,17 @@ class TrialController:
 
     def _answer_lffc(self, n: int, y: float, v: float) -> float | None:
         """An LFFC trial's state n: u = u_fb + u_lffc, then θ adapts with u_fb. Kept
-        separate so the PD / ILC path pays one bool test for the LFFC mode."""
+        separate so the PD / ILC path pays one bool test for the LFFC mode.
+        """
         u_fb = self._command(self._r_l[n] - y, self._rd_l[n] - v)
         lffc = self.lffc
+        assert lffc is not None  # arm() refuses an LFFC trial without one
         u_ff = lffc.feedforward(self._lffc_rd[n], self._lffc_rdd[n])
         u = u_fb + u_ff
         if u - u != 0.0:  # NaN or ±inf: y or v not finite, or the LFFC blew up
-            return self._bad(n, f'non-finite position {y!r} m / velocity {v!r} m/s or LFFC '
-                                f'feed-forward {u_ff!r} A')
+            self._bad(n, f'non-finite position {y!r} m / velocity {v!r} m/s or LFFC '
+                         f'feed-forward {u_ff!r} A')
+            return None
         self._y[n] = y
         self._v[n] = v
         self._u_fb[n] = u_fb
@@ -337,7 +349,8 @@ class TrialController:
         c = self.counters
         m, off_grid = divmod(stamp_ns, self.dt_ns)
         if off_grid:
-            return self._bad(n, f'stamp {stamp_ns / 1e9:.9f} s is not a multiple of dt')
+            self._bad(n, f'stamp {stamp_ns / 1e9:.9f} s is not a multiple of dt')
+            return None
         if n > 0 and m == n - 1:
             # A repeat of the state we answered (the plant resends state 0 while our
             # command may have been lost in discovery): answer it again, identically.

@@ -7,6 +7,7 @@
 # LFFC's (section 5). `iterations` counts the trials after trial 0.
 name: paper
 iterations: 31
+lffc_trials: 1            # the plan: trial 0 PD, trial 1 LFFC + PD (paper section 5), then ILC
 tolerance_m: 0.0          # stop when max|e| <= tolerance [m] (0 = run every iteration)
 trial_timeout_s: 60.0     # deadline for one trial [s]
 ready_timeout_s: 60.0     # deadline for the graph to come up [s]
@@ -28,7 +29,6 @@ nodes:                    # per-node parameter overrides (on top of config/<node
   pd_controller:
     kp_a_per_m: 207.8
     kd_as_per_m: 4.1
-    lffc_trials: 1        # trial 1 is LFFC + PD (paper section 5); ILC starts from its u_ff
   ilc_learner:
     learning_signal: feedback
     kp: 1.0

@@ -1,9 +1,10 @@
 """Read an ilc-motion trial bag (rosbag2 directory, MCAP storage) without ROS.
 
 Uses ``rosbags.highlevel.AnyReader`` with the schemas embedded in the bag (the
-Jazzy typestore as a fallback), so analysis needs no running graph, no rclpy and
-no project code beyond this module: everything is computed from the standard
-messages in the bag.
+Jazzy typestore as a fallback), so analysis needs no running graph and no rclpy:
+everything is computed from the standard and ``ilc_interfaces`` messages in the bag
+(the typed ones decoded by the pure :mod:`ilc_motion_common.array_codec`, topic names
+from :mod:`ilc_motion_common.topics`, absolute as a bag stores them).
 
 Each function takes a bag directory or a :class:`Bag` (:func:`open_bag`: the bag
 read once, in one pass). ``sensor_msgs/JointState`` topics are decoded in bulk with
@@ -14,7 +15,8 @@ and a reference whose bytes were decoded before is taken from a small cache.
 - :func:`read_states` -> t, y, v, F of ``slider/state`` (sorted by stamp, resent
   duplicates dropped).
 - :func:`read_commands` -> t, i of ``slider/command``.
-- :func:`read_trial_data` -> the ``ilc/trial_data`` signals of trial k.
+- :func:`read_trial_data` -> the ``ilc/trial_data`` signals of trial k;
+  :func:`read_trial` the whole trial (phase, dt, units, health).
 - :func:`read_feedforward` -> {k: Δu_k} of ``ilc/feedforward``.
 - :func:`error_from_bag` -> e = r − y, matching state stamps n·dt to reference samples.
 """
@@ -28,16 +30,31 @@ from typing import Any, Callable, Collection, Iterator, Union
 
 import numpy as np
 
+from ilc_motion_common import topics as _topics
+from ilc_motion_common.array_codec import CodecError, Trial
+from ilc_motion_common.array_codec import read_feedforward as _read_ff
+from ilc_motion_common.array_codec import read_trial_data as _read_trial
+from ilc_motion_common.array_codec import read_trial_start as _read_start
+
 __all__ = ['Bag', 'open_bag', 'ReferenceData', 'StateData', 'CommandData', 'BagError', 'ErrorData',
            'topic_counts', 'read_reference', 'read_states', 'read_commands',
-           'read_trial_data', 'read_feedforward', 'error_from_bag', 'trial_bags']
+           'read_trial_data', 'read_trial', 'read_feedforward', 'error_from_bag',
+           'trial_bags']
 
-TRIAL_START = '/trial/start'
-REFERENCE = '/reference'
-SLIDER_STATE = '/slider/state'
-SLIDER_COMMAND = '/slider/command'
-TRIAL_DATA = '/ilc/trial_data'
-FEEDFORWARD = '/ilc/feedforward'
+
+def bag_topic(name: str) -> str:
+    """The topic as a bag of the default namespace stores it: ``'/' + name``."""
+    return '/' + name.lstrip('/')
+
+
+TRIAL_START = bag_topic(_topics.TRIAL_START)
+REFERENCE = bag_topic(_topics.REFERENCE)
+SLIDER_STATE = bag_topic(_topics.SLIDER_STATE)
+SLIDER_COMMAND = bag_topic(_topics.SLIDER_COMMAND)
+TRIAL_DATA = bag_topic(_topics.TRIAL_DATA)
+FEEDFORWARD = bag_topic(_topics.FEEDFORWARD)
+LFFC_PARAMETERS = bag_topic(_topics.LFFC_PARAMETERS)
+LEARNER_STATUS = bag_topic(_topics.LEARNER_STATUS)
 
 
 class BagError(ValueError):
@@ -346,55 +363,49 @@ def _bag_path(source: BagSource) -> Path | str:
     return source.path if isinstance(source, Bag) else source
 
 
-def _label_fields(label: str) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for part in filter(None, label.split(';')):
-        key, _, value = part.partition('=')
-        out[key.strip()] = value.strip()
-    return out
-
-
-def read_trial_data(source: BagSource, k: int | None = None) -> tuple[int, dict[str, np.ndarray]]:
-    """Signals of ``ilc/trial_data`` (t, r, y, v, e, u_fb, u_ff, u; N values each).
-
-    Args:
-        k: the trial wanted; None = the last trial data in the bag.
+def read_trial(source: BagSource, k: int | None = None) -> Trial:
+    """The ``ilc/trial_data`` of trial k (None = the last in the bag): phase, dt [s],
+    signals by name (t, r, y, v, e, u_fb, u_ff, u, ...; N values each), units, health.
 
     Raises:
-        BagError: no (matching) trial data, or a malformed layout.
+        BagError: no (matching) trial data, or a malformed message.
     """
     path = _bag_path(source)
     found = None
     for _, msg in _messages(source, TRIAL_DATA):
-        dims = msg.layout.dim
-        if len(dims) != 2:
-            raise BagError(f'{path}: trial data with {len(dims)} dimensions')
-        fields = _label_fields(dims[0].label)
-        trial = int(fields['trial'])
-        if k is None or trial == k:
-            found = (trial, fields['signals'].split(','), int(dims[1].size),
-                     np.asarray(msg.data, dtype=np.float64))
+        if k is None or int(msg.trial) == k:
+            found = msg
     if found is None:
         raise BagError(f'{path}: no {TRIAL_DATA} message' + (f' for trial {k}' if k else ''))
-    trial, names, n, data = found
-    if data.size != len(names) * n:
-        raise BagError(f'{path}: trial data has {data.size} values, layout {len(names)}×{n}')
-    block = data.reshape(len(names), n)
-    return trial, {name: block[i].copy() for i, name in enumerate(names)}
+    try:
+        trial = _read_trial(found)
+    except CodecError as exc:
+        raise BagError(f'{path}: trial data: {exc}') from None
+    trial.signals = {name: values.copy() for name, values in trial.signals.items()}
+    return trial
+
+
+def read_trial_data(source: BagSource, k: int | None = None) -> tuple[int, dict[str, np.ndarray]]:
+    """(k, signals) of ``ilc/trial_data`` (see :func:`read_trial`)."""
+    trial = read_trial(source, k)
+    return trial.trial, trial.signals
 
 
 def read_feedforward(source: BagSource) -> dict[int, np.ndarray]:
-    """Every Δu_k [A] in the bag, by trial tag k (the last one per tag)."""
+    """Every Δu_k [A] in the bag, by trial k (the last one per trial)."""
     out: dict[int, np.ndarray] = {}
     for _, msg in _messages(source, FEEDFORWARD):
-        k = int(_label_fields(msg.layout.dim[0].label)['trial'])
-        out[k] = np.asarray(msg.data, dtype=np.float64).copy()
+        try:
+            ff = _read_ff(msg)
+        except CodecError as exc:
+            raise BagError(f'{_bag_path(source)}: feed-forward: {exc}') from None
+        out[ff.trial] = np.array(ff.values, dtype=np.float64)
     return out
 
 
 def read_trial_start(source: BagSource) -> list[int]:
     """Trial indices published on ``trial/start`` during the bag."""
-    return [int(msg.data[0]) for _, msg in _messages(source, TRIAL_START)]
+    return [_read_start(msg, None).trial for _, msg in _messages(source, TRIAL_START)]
 
 
 def error_from_bag(source: BagSource) -> ErrorData:

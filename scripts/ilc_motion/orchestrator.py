@@ -162,6 +162,9 @@ class ExperimentConfig:
         iterations: ILC iterations after trial 0 (trials 0 .. iterations).
         tolerance_m: stop when max|e| <= tolerance [m] (0 = run every iteration).
         pd_only: learner disabled (Δu = 0); only trial 0 unless iterations is given.
+            Every trial runs PD (no LFFC either).
+        lffc_trials: trials 1 .. lffc_trials run LFFC + PD (the plan's phase in
+            ``trial/start``, :func:`trial_phase`); trial 0 is PD, later trials ILC.
         record: write one bag per trial.
         ready_timeout_s: deadline for the graph to become ready [s].
         trial_timeout_s: deadline for one trial's data and next feed-forward [s].
@@ -193,6 +196,7 @@ class ExperimentConfig:
     iterations: int = 30
     tolerance_m: float = 0.0
     pd_only: bool = False
+    lffc_trials: int = 0
     record: bool = True
     ready_timeout_s: float = 60.0
     trial_timeout_s: float = 60.0
@@ -238,6 +242,8 @@ class ExperimentConfig:
                      'restart_timeout_s', 'learner_resume_grace_s', 'start_resend_s'):
             if not getattr(self, name) > 0:
                 raise ExperimentError(f'{name} must be > 0')
+        if self.lffc_trials < 0:
+            raise ExperimentError(f'lffc_trials must be >= 0, got {self.lffc_trials}')
         if self.max_restarts < 0:
             raise ExperimentError(f'max_restarts must be >= 0, got {self.max_restarts}')
         if self.max_trial_reruns < 0:
@@ -262,37 +268,49 @@ def package_defaults_path(node: str, package: str) -> Path:
     return package_prefix(package) / 'share' / package / 'config' / f'{node}.yaml'
 
 
+def trial_phase(k: int, lffc_trials: int, pd_only: bool = False) -> int:
+    """The plan's phase of trial k (``ilc_motion_common.array_codec.PHASE_*``): PD for
+    trial 0 (and every trial of a PD-only run), LFFC for 1 .. lffc_trials, ILC after."""
+    from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC, PHASE_PD
+    if k == 0 or pd_only:
+        return PHASE_PD
+    return PHASE_LFFC if k <= lffc_trials else PHASE_ILC
+
+
 # -- ROS side: a control node in the orchestrator's process --------------------------------
 
 class _Control:
-    """Publishes ``trial/start``; follows reference, trial data and feed-forward."""
+    """Publishes ``trial/start`` (with the plan's phase, ``phase_of(k)``); follows
+    reference, trial data and feed-forward."""
 
-    def __init__(self, context: Any, key: Any = None) -> None:
+    def __init__(self, context: Any, key: Any = None,
+                 phase_of: Callable[[int], int] | None = None) -> None:
         import rclpy
-        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+        from ilc_interfaces.msg import Feedforward, TrialData, TrialStart
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion_common import qos, topics
         self._key = key                     # GraphKey: only tagged messages count
         self._start_seq = 0
+        self._phase_of = phase_of or (lambda k: trial_phase(k, 0))
         self.node = rclpy.create_node('ilc_orchestrator', context=context)
         self._cond = threading.Condition()
         self.reference: Any = None          # ReferenceArrays
         self.reference_count = 0            # references received (a restart re-sends it)
         self.reference_error: str | None = None
         self.trial_data: dict[int, dict[str, np.ndarray]] = {}
-        self.trial_fields: dict[int, dict[str, str]] = {}   # label fields of trial data k
+        self.trial_phase: dict[int, int] = {}   # phase trial data k echoed (PHASE_*)
         self.trial_data_time: dict[int, float] = {}
         self.feedforward_tags: list[int] = []
         self.feedforwards: dict[int, np.ndarray] = {}      # the learner's Δu_k by tag
         self.refused: dict[str, int] = {}                  # untagged messages per topic
-        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START,
+        self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                     qos.BY_TOPIC[topics.TRIAL_START])
         self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                       qos.BY_TOPIC[topics.REFERENCE])
-        self.node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial,
+        self.node.create_subscription(TrialData, topics.TRIAL_DATA, self._on_trial,
                                       qos.BY_TOPIC[topics.TRIAL_DATA])
-        self.node.create_subscription(Float64MultiArray, topics.FEEDFORWARD, self._on_ff,
+        self.node.create_subscription(Feedforward, topics.FEEDFORWARD, self._on_ff,
                                       qos.BY_TOPIC[topics.FEEDFORWARD])
 
     def _on_reference(self, msg: Any) -> None:
@@ -319,35 +337,33 @@ class _Control:
                                      throttle_duration_sec=1.0)
 
     def _on_trial(self, msg: Any) -> None:
-        from ilc_motion_common.array_codec import CodecError, decode_trial, label_fields
-        from ilc_motion_common.graph_guard import checked_multiarray
-        checked = checked_multiarray(msg, self._key)
-        if checked is None:
+        from ilc_motion_common.array_codec import (CodecError, read_trial_data,
+                                                   trial_data_authentic)
+        if not trial_data_authentic(msg, self._key):
             self._refuse('ilc/trial_data', 'bad tag')
             return
         try:
-            dims, data = checked
-            k, signals = decode_trial(dims, np.array(data, copy=True))
-            fields = label_fields(dims)
+            trial = read_trial_data(msg)
         except CodecError as exc:
             self.node.get_logger().error(f'malformed trial data: {exc}')
             return
+        k = trial.trial
         with self._cond:
-            self.trial_data[k] = signals
-            self.trial_fields[k] = fields
+            self.trial_data[k] = trial.signals
+            self.trial_phase[k] = trial.phase
             self.trial_data_time[k] = time.monotonic()
             self._cond.notify_all()
 
     def _on_ff(self, msg: Any) -> None:
-        from ilc_motion_common.array_codec import CodecError, decode_feedforward
-        from ilc_motion_common.graph_guard import checked_multiarray
-        checked = checked_multiarray(msg, self._key)
-        if checked is None:
+        from ilc_motion_common.array_codec import (CodecError, feedforward_authentic,
+                                                   read_feedforward)
+        if not feedforward_authentic(msg, self._key):
             self._refuse('ilc/feedforward', 'bad tag')
             return
         try:
-            k, values = decode_feedforward(*checked)
-        except (CodecError, IndexError) as exc:
+            ff = read_feedforward(msg)
+            k, values = ff.trial, ff.values
+        except CodecError as exc:
             self.node.get_logger().error(f'malformed feed-forward: {exc}')
             return
         with self._cond:
@@ -376,6 +392,7 @@ class _Control:
         with self._cond:
             self.trial_data.pop(k, None)
             self.trial_data_time.pop(k, None)
+            self.trial_phase.pop(k, None)
 
     def forget_trials_before(self, k: int) -> None:
         """Drop the data of trials < k (8·N doubles each: a long run must not grow)."""
@@ -383,6 +400,7 @@ class _Control:
             for old in [j for j in self.trial_data if j < k]:
                 del self.trial_data[old]
                 self.trial_data_time.pop(old, None)
+                self.trial_phase.pop(old, None)
 
     def endpoint_gids(self, topic: str, kind: str, node_name: str) -> set[tuple[int, ...]]:
         """GIDs of ``node_name``'s publishers (``kind='pub'``) or subscriptions on
@@ -420,10 +438,11 @@ class _Control:
         return {info.node_name for info in infos}
 
     def publish_start(self, k: int, n_samples: int) -> None:
-        """``trial/start`` k of N samples, with the next seq, tagged."""
+        """``trial/start`` k of N samples in the plan's phase, with the next seq, tagged."""
         from ilc_motion_common.graph_guard import trial_start_msg
         self._start_seq += 1
-        self.start_pub.publish(trial_start_msg(k, self._start_seq, n_samples, self._key))
+        self.start_pub.publish(trial_start_msg(k, self._start_seq, n_samples, self._key,
+                                               self._phase_of(k)))
 
 
 # -- results ------------------------------------------------------------------------------
@@ -442,6 +461,7 @@ class TrialResult:
     commands_recorded: int | None
     bag_complete: bool | None = None
     states_distinct: int | None = None
+    phase: str = ''             # 'pd' / 'lffc' / 'ilc': the trial data's (the plan's) phase
 
     def row(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -652,7 +672,9 @@ class Orchestrator:
         self._context = rclpy.Context()
         rclpy.init(context=self._context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self._control = _Control(self._context, self._key)
+        config = self.config
+        self._control = _Control(self._context, self._key,
+                                 lambda k: trial_phase(k, config.lffc_trials, config.pd_only))
         executor = make_executor(self._context, self.executor_kind)
         executor.add_node(self._control.node)
         if self.config.record:
@@ -916,7 +938,9 @@ class Orchestrator:
                     summary = recorder.close_bag()
                     if aborted:
                         self._set_aside(bag_path)
+        from ilc_motion_common.array_codec import PHASE_NAMES
         signals = control.trial_data[k]
+        phase = PHASE_NAMES.get(control.trial_phase.get(k, -1), '?')
         control.forget_trials_before(k)
         r, y = signals['r'], signals['y']
         if r.size != n:
@@ -932,7 +956,8 @@ class Orchestrator:
             complete, distinct = self._check_bag(k, bag_path, summary, n)
         return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
                            commands_recorded=commands, bag_complete=complete,
-                           states_distinct=None if summary is None else distinct)
+                           states_distinct=None if summary is None else distinct,
+                           phase=phase)
 
     def _check_bag(self, k: int, bag_path: Path, summary: Any, n: int) -> tuple[bool, int]:
         """Does the closed bag of trial k hold every sample: states 0..N, commands
@@ -1019,7 +1044,8 @@ class Orchestrator:
         its own u_lffc). Anything else is an event, and the run ends non-zero."""
         control = self._control
         assert control is not None
-        if control.trial_fields.get(k, {}).get('lffc') == '1':
+        from ilc_motion_common.array_codec import PHASE_LFFC
+        if control.trial_phase.get(k) == PHASE_LFFC:
             return
         applied = control.trial_data[k].get('u_ff')
         learned = control.feedforwards.get(k)
@@ -1096,12 +1122,13 @@ class Orchestrator:
 
     def _progress(self, res: TrialResult, first: bool) -> None:
         if first:
-            self.console.print(escape(f'{"k":>3} {"max|e| [m]":>11} {"RMS [m]":>11} '
+            self.console.print(escape(f'{"k":>3} {"phase":>5} {"max|e| [m]":>11} {"RMS [m]":>11} '
                                       f'{"eps=sum|e| [m]":>14} {"wall [s]":>8} '
                                       f'{"states":>7} {"cmds":>6}'), style='bold')
         rec = '' if res.states_recorded is None else \
             f' {res.states_recorded:>7d} {res.commands_recorded:>6d}'
-        self.console.print(f'{res.k:>3d} {res.max_abs_error_m:>11.3e} {res.rms_error_m:>11.3e} '
+        self.console.print(f'{res.k:>3d} {res.phase.upper():>5} {res.max_abs_error_m:>11.3e} '
+                           f'{res.rms_error_m:>11.3e} '
                            f'{res.sum_abs_error_m:>14.4e} {res.trial_wall_s:>8.2f}{rec}')
 
     # -- main entry -----------------------------------------------------------------------

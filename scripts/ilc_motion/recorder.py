@@ -5,7 +5,7 @@
 It subscribes with ``raw=True`` to every topic of the graph and writes the
 serialized CDR bytes unchanged with ``rosbags.rosbag2.Writer(version=9,
 storage_plugin=MCAP)``; the message definitions are embedded as ``ros2msg`` schemas (rosbags typestore
-``ROS2_JAZZY``), so Foxglove, PlotJuggler, ``ros2 bag info``, rosbags' AnyReader
+``ROS2_JAZZY`` plus the ``ilc_interfaces`` messages, :mod:`ilc_motion.interfaces`), so Foxglove, PlotJuggler, ``ros2 bag info``, rosbags' AnyReader
 and ``mcap`` + ``mcap-ros2-support`` read the bags.
 
 - The recorder's own thread takes the serialized messages in batches every few ms
@@ -42,6 +42,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ilc_motion_common import qos as ilc_qos
 from ilc_motion_common import topics
+from ilc_motion_common.array_codec import (FEEDFORWARD_TYPE, LEARNER_STATUS_TYPE,
+                                           LFFC_PARAMETERS_TYPE, TRIAL_DATA_TYPE,
+                                           TRIAL_START_TYPE)
 
 __all__ = ['TopicSpec', 'DEFAULT_TOPICS', 'BagSummary', 'BagRecorder', 'ExecutorThread',
            'make_executor']
@@ -70,7 +73,7 @@ class TopicSpec:
 #: The graph's topics (docs/ARCHITECTURE.md, "Topics"). ``clock`` is left out: it
 #: repeats the state stamps at 1 kHz; add ``TopicSpec(topics.CLOCK, ...)`` to record it.
 DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
-    TopicSpec(topics.TRIAL_START, 'std_msgs/msg/UInt32MultiArray',
+    TopicSpec(topics.TRIAL_START, TRIAL_START_TYPE,
               ilc_qos.BY_TOPIC[topics.TRIAL_START]),
     TopicSpec(topics.REFERENCE, 'trajectory_msgs/msg/JointTrajectory',
               ilc_qos.BY_TOPIC[topics.REFERENCE], replay_at_bag_start=True),
@@ -78,15 +81,15 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
               ilc_qos.BY_TOPIC[topics.SLIDER_STATE], stamped=True),
     TopicSpec(topics.SLIDER_COMMAND, 'sensor_msgs/msg/JointState',
               ilc_qos.BY_TOPIC[topics.SLIDER_COMMAND], stamped=True),
-    TopicSpec(topics.TRIAL_DATA, 'std_msgs/msg/Float64MultiArray',
+    TopicSpec(topics.TRIAL_DATA, TRIAL_DATA_TYPE,
               ilc_qos.BY_TOPIC[topics.TRIAL_DATA]),
-    TopicSpec(topics.FEEDFORWARD, 'std_msgs/msg/Float64MultiArray',
+    TopicSpec(topics.FEEDFORWARD, FEEDFORWARD_TYPE,
               ilc_qos.BY_TOPIC[topics.FEEDFORWARD], replay_at_bag_start=True),
     # Not replayed at bag start: a bag holds lffc/parameters only if its trial ran LFFC
     # (the report tells LFFC trials by it).
-    TopicSpec(topics.LFFC_PARAMETERS, 'std_msgs/msg/Float64MultiArray',
+    TopicSpec(topics.LFFC_PARAMETERS, LFFC_PARAMETERS_TYPE,
               ilc_qos.LFFC_PARAMETERS),
-    TopicSpec(topics.LEARNER_STATUS, 'std_msgs/msg/String', ilc_qos.LATCHED,
+    TopicSpec(topics.LEARNER_STATUS, LEARNER_STATUS_TYPE, ilc_qos.LATCHED,
               replay_at_bag_start=True),
 )
 
@@ -186,8 +189,9 @@ class _OpenBag:
     def __init__(self, path: Path, specs: Sequence[tuple[TopicSpec, str]],
                  trial: int | None = None) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import Stores, get_typestore
-        typestore = get_typestore(Stores.ROS2_JAZZY)
+
+        from .interfaces import typestore as interfaces_typestore
+        typestore = interfaces_typestore()   # Jazzy + ilc_interfaces: schemas embedded
         self.path = path
         self.trial = trial
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)

@@ -13,12 +13,14 @@ counterparts of the paper's Figs 6-9:
 - ``learning_curve.png``: max|e| and RMS per iteration (log scale);
 
 plus the paper-vs-measured table (pass/fail) and the per-trial table.
-``params.yaml`` and ``summary.json`` are optional: labels, phase overrides, the
+``params.yaml`` and ``summary.json`` are optional: labels, phases of bags without
+trial data, the
 disturbance start and the ideal LFFC parameters come from them when present.
 
-Phase of a trial: ``lffc`` if its bag has ``lffc/parameters`` (or its trial data
-a ``u_lffc`` signal), ``pd`` if its feed-forward Δu_k is all zero, ``ilc``
-otherwise; a ``phase`` in summary.json's trial rows overrides.
+Phase of a trial: the ``phase`` of its bag's ``ilc/trial_data`` (the experiment
+plan's, sent in ``trial/start`` and echoed by the controller); a bag without trial
+data takes the ``phase`` of its summary.json row, else ``lffc`` if it has
+``lffc/parameters``, else ``pd`` for trial 0 and ``ilc`` after (noted as a guess).
 
 Added here because :mod:`ilc_motion.bags` lacks it: :func:`read_lffc_parameters`.
 """
@@ -34,13 +36,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ilc_motion_common.array_codec import PHASE_NAMES, lffc_parameter_values
+
 from . import bags
 
 __all__ = ['PAPER', 'LFFC_PARAMETERS', 'ReportError', 'BadBag', 'LffcParameters',
            'TrialResult', 'RunData', 'read_lffc_parameters', 'analyse_bag', 'load_run',
            'paper_comparison', 'build_report', 'main']
 
-LFFC_PARAMETERS = '/lffc/parameters'
+LFFC_PARAMETERS = bags.LFFC_PARAMETERS
 #: What the report reads of a bag (slider/command only by its count in the index).
 _REPORT_TOPICS = (bags.TRIAL_START, bags.REFERENCE, bags.SLIDER_STATE, bags.TRIAL_DATA,
                   bags.FEEDFORWARD, LFFC_PARAMETERS)
@@ -137,18 +141,11 @@ def read_lffc_parameters(path: bags.BagSource, state_receive_ns: np.ndarray | No
     rows: list[np.ndarray] = []
     names: tuple[str, ...] = ('a_m', 'b_m', 'c_m', 'd_m')
     for ts, msg in bags._messages(path, LFFC_PARAMETERS):
-        label = msg.layout.dim[0].label if len(msg.layout.dim) else ''
-        fields = bags._label_fields(label)
-        if fields.get('names'):
-            names = tuple(s.strip() for s in fields['names'].split(','))
         recv.append(int(ts))
-        rows.append(np.asarray(msg.data, dtype=np.float64))
+        rows.append(np.asarray(lffc_parameter_values(msg), dtype=np.float64))
     if not rows:
         return None
-    width = len(names)
-    values = np.full((len(rows), width), np.nan)
-    for i, row in enumerate(rows):
-        values[i, :min(width, row.size)] = row[:width]
+    values = np.vstack(rows)
     recv_a = np.asarray(recv, dtype=np.float64)
     if state_receive_ns is not None and state_t is not None and state_t.size >= 2:
         t = np.interp(recv_a, state_receive_ns.astype(np.float64), state_t)
@@ -187,8 +184,10 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
     notes: list[str] = []
     signals = None
     k: int | None = None
+    data_phase: str | None = None
     if counts.get(bags.TRIAL_DATA, 0):
-        k, signals = bags.read_trial_data(bag)
+        trial = bags.read_trial(bag)
+        k, signals, data_phase = trial.trial, trial.signals, PHASE_NAMES[trial.phase]
     source = 'states'
     try:
         err = bags.error_from_bag(bag)
@@ -220,19 +219,17 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
     if counts.get(LFFC_PARAMETERS, 0):
         states = bags.read_states(bag)
         lffc = read_lffc_parameters(bag, states.receive_ns, states.t)
-    ff = bags.read_feedforward(bag) if counts.get(bags.FEEDFORWARD, 0) else {}
-    du = ff.get(k)
-    if du is None and signals is not None:
-        du = signals.get('u_ff')
-    if lffc is not None or (signals is not None and 'u_lffc' in signals):
+    # The phase: the trial data's (the experiment plan's, echoed by the controller);
+    # without trial data the summary row's, else a guess from k (noted).
+    if data_phase is not None:
+        phase = data_phase
+    elif phase_override and k in phase_override:
+        phase = phase_override[k]
+    elif lffc is not None:
         phase = 'lffc'
-    elif du is not None:
-        phase = 'pd' if not np.any(du) else 'ilc'
     else:
         phase = 'pd' if k == 0 else 'ilc'
-        notes.append(f'no feed-forward Δu_{k} in the bag: phase guessed from k')
-    if phase_override and k in phase_override:
-        phase = phase_override[k]
+        notes.append('no trial data in the bag: phase guessed from k')
 
     e = err.e
     return TrialResult(

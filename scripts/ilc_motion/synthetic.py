@@ -2,7 +2,10 @@
 
 The bags follow docs/ARCHITECTURE.md exactly as the recorder writes them:
 rosbag2 version 9, MCAP storage, CDR data serialized with the rosbags
-``ROS2_JAZZY`` typestore, absolute topic names (``/reference`` ...), receive
+``ROS2_JAZZY`` typestore plus the ``ilc_interfaces`` messages
+(:mod:`ilc_motion.interfaces`; their ``ros2msg`` schemas embedded), the typed
+messages built by the same :mod:`ilc_motion_common.array_codec` functions as the
+nodes use, absolute topic names (:mod:`ilc_motion_common.topics`), receive
 timestamps in ns. :func:`write_trial_bag` writes one trial: trial start,
 reference, Δu_k, the N + 1 states and N commands interleaved, optional LFFC
 parameters, the trial data and Δu_{k+1}.
@@ -14,27 +17,58 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ilc_motion_common import array_codec as codec
+
+from .bags import (FEEDFORWARD, LFFC_PARAMETERS, REFERENCE, SLIDER_COMMAND, SLIDER_STATE,
+                   TRIAL_DATA, TRIAL_START)
+
 __all__ = ['write_trial_bag', 'TOPIC_TYPES']
 
 #: Topic -> ROS 2 type of every topic a trial bag may hold.
 TOPIC_TYPES: dict[str, str] = {
-    '/trial/start': 'std_msgs/msg/UInt32MultiArray',
-    '/reference': 'trajectory_msgs/msg/JointTrajectory',
-    '/ilc/feedforward': 'std_msgs/msg/Float64MultiArray',
-    '/slider/state': 'sensor_msgs/msg/JointState',
-    '/slider/command': 'sensor_msgs/msg/JointState',
-    '/lffc/parameters': 'std_msgs/msg/Float64MultiArray',
-    '/ilc/trial_data': 'std_msgs/msg/Float64MultiArray',
+    TRIAL_START: codec.TRIAL_START_TYPE,
+    REFERENCE: 'trajectory_msgs/msg/JointTrajectory',
+    FEEDFORWARD: codec.FEEDFORWARD_TYPE,
+    SLIDER_STATE: 'sensor_msgs/msg/JointState',
+    SLIDER_COMMAND: 'sensor_msgs/msg/JointState',
+    LFFC_PARAMETERS: codec.LFFC_PARAMETERS_TYPE,
+    TRIAL_DATA: codec.TRIAL_DATA_TYPE,
 }
 
 
 class _Msgs:
-    """Message builders on the rosbags Jazzy typestore."""
+    """Message builders on the rosbags Jazzy + ilc_interfaces typestore (also the
+    :class:`~ilc_motion_common.array_codec.MessageFactory` of the typed ones)."""
 
     def __init__(self) -> None:
-        from rosbags.typesys import Stores, get_typestore
-        self.ts = get_typestore(Stores.ROS2_JAZZY)
+        from .interfaces import typestore
+        self.ts = typestore()
         self.T = self.ts.types
+
+    def new(self, msgtype: str, **fields: Any) -> Any:
+        """A message with ``fields``; the others zero / empty (rosbags needs them all)."""
+        cls = self.T[msgtype]
+        for name, _ in self.ts.fielddefs[msgtype][1]:
+            if name not in fields:
+                fields[name] = self._default(cls, name)
+        return cls(**fields)
+
+    def _default(self, cls: Any, name: str) -> Any:
+        """Zero value of a field (rosbags fielddefs: BASE 1, NAME 2, arrays 3 / 4)."""
+        kind, detail = dict(self.ts.fielddefs[cls.__msgtype__][1])[name]
+        if kind == 1:
+            base = detail[0]
+            return '' if base == 'string' else False if base == 'bool' else \
+                np.dtype(base).type(0).item()
+        if kind == 2:
+            return self.new(detail)
+        (sub_kind, sub), _count = detail
+        if sub_kind == 1 and sub[0] not in ('string', 'bool'):
+            return np.array([], dtype=np.dtype(sub[0]))
+        return []
+
+    def floats(self, values: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(values, dtype=np.float64)
 
     def cdr(self, msg: Any) -> bytes:
         return bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
@@ -53,21 +87,12 @@ class _Msgs:
             header=self.header(stamp_ns), name=[name], position=np.array(position, f),
             velocity=np.array(velocity, f), effort=np.array(effort, f))
 
-    def multiarray(self, dims: Sequence[tuple[str, int, int]], data: np.ndarray) -> Any:
-        dim_t = self.T['std_msgs/msg/MultiArrayDimension']
-        layout = self.T['std_msgs/msg/MultiArrayLayout'](
-            dim=[dim_t(label=lbl, size=int(s), stride=int(st)) for lbl, s, st in dims],
-            data_offset=0)
-        return self.T['std_msgs/msg/Float64MultiArray'](
-            layout=layout, data=np.asarray(data, dtype=np.float64).ravel())
+    def trial_start(self, k: int, n_samples: int, phase: int) -> Any:
+        """``trial/start`` k, seq = k + 1, N, phase (no tag)."""
+        return codec.trial_start_msg(self, codec.TrialStart(k, k + 1, n_samples, phase))
 
-    def trial_start(self, k: int, n_samples: int) -> Any:
-        """``trial/start`` [k, seq, N] (seq = k + 1, no tag)."""
-        dim_t = self.T['std_msgs/msg/MultiArrayDimension']
-        layout = self.T['std_msgs/msg/MultiArrayLayout'](
-            dim=[dim_t(label='', size=3, stride=3)], data_offset=0)
-        return self.T['std_msgs/msg/UInt32MultiArray'](
-            layout=layout, data=np.array([k, k + 1, n_samples], dtype=np.uint32))
+    def feedforward(self, k: int, values: np.ndarray) -> Any:
+        return codec.feedforward_msg(self, codec.Feedforward(k, values))
 
     def reference(self, dt: float, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> Any:
         point_t = self.T['trajectory_msgs/msg/JointTrajectoryPoint']
@@ -88,7 +113,8 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
                     u_fb: np.ndarray | None = None, u_lffc: np.ndarray | None = None,
                     lffc_parameters: Sequence[tuple[float, Sequence[float]]] | None = None,
                     start_ns: int = 1_700_000_000_000_000_000, wall_duration_s: float = 0.5,
-                    trial_data: bool = True, n_states: int | None = None) -> Path:
+                    trial_data: bool = True, n_states: int | None = None,
+                    phase: int | None = None) -> Path:
     """Write one trial bag (directory ``path``, must not exist).
 
     Args:
@@ -105,6 +131,9 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
         trial_data: write ``ilc/trial_data`` at the end.
         n_states: write only the first n_states states and commands (a trial that
             broke off; default all N + 1 states).
+        phase: the trial's phase (``array_codec.PHASE_*``) in its start and trial data;
+            default LFFC with ``u_lffc``, else PD for k = 0 and ILC after (the
+            experiment plan's rule).
 
     Returns:
         The bag directory.
@@ -122,6 +151,9 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
     dt_ns = int(round(dt * 1e9))
     step_ns = int(wall_duration_s * 1e9 / max(n_samples, 1))
     params = sorted(lffc_parameters or [], key=lambda p: p[0])
+    if phase is None:
+        phase = (codec.PHASE_LFFC if u_lffc is not None
+                 else codec.PHASE_PD if k == 0 else codec.PHASE_ILC)
 
     path = Path(path)
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -129,30 +161,28 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
     try:
         topics = list(TOPIC_TYPES)
         if not params:
-            topics.remove('/lffc/parameters')
+            topics.remove(LFFC_PARAMETERS)
         conns = {t: writer.add_connection(t, TOPIC_TYPES[t], typestore=m.ts) for t in topics}
 
         def put(topic: str, ns: int, msg: Any) -> None:
             writer.write(conns[topic], ns, m.cdr(msg))
 
-        put('/trial/start', start_ns, m.trial_start(k, n_samples))
-        put('/reference', start_ns + 1, m.reference(dt, r, rd, rdd))
-        put('/ilc/feedforward', start_ns + 2,
-            m.multiarray([(f'trial={k}', n_samples, n_samples)], du))
+        put(TRIAL_START, start_ns, m.trial_start(k, n_samples, phase))
+        put(REFERENCE, start_ns + 1, m.reference(dt, r, rd, rdd))
+        put(FEEDFORWARD, start_ns + 2, m.feedforward(k, du))
         t0 = start_ns + 1000
         p_i = 0
         for n in range(n_samples + 1 if n_states is None else n_states):
             recv = t0 + n * step_ns
-            put('/slider/state', recv, m.joint_state(n * dt_ns, 'slider', [y_states[n]],
+            put(SLIDER_STATE, recv, m.joint_state(n * dt_ns, 'slider', [y_states[n]],
                                                      [0.0], [0.0]))
             while p_i < len(params) and params[p_i][0] <= n * dt + 1e-12:
-                label = f'trial={k};names=a_m,b_m,c_m,d_m'
-                put('/lffc/parameters', recv + 1,
-                    m.multiarray([(label, 4, 4)], np.asarray(params[p_i][1], dtype=float)))
+                put(LFFC_PARAMETERS, recv + 1,
+                    codec.lffc_parameters_msg(m, k, n, params[p_i][1]))
                 p_i += 1
             if n < n_samples:
                 u = float(ufb[n] + du[n] + (0.0 if u_lffc is None else u_lffc[n]))
-                put('/slider/command', recv + 2, m.joint_state(n * dt_ns, 'slider_motor',
+                put(SLIDER_COMMAND, recv + 2, m.joint_state(n * dt_ns, 'slider_motor',
                                                                 effort=[u]))
         end = t0 + (n_samples + 1) * step_ns
         if trial_data:
@@ -162,13 +192,9 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
             if u_lffc is not None:
                 sig['u_lffc'] = np.asarray(u_lffc, dtype=np.float64)
             sig['u'] = ufb + du + (0.0 if u_lffc is None else sig['u_lffc'])
-            names = list(sig)
-            dims = [(f'trial={k};signals={",".join(names)}', len(names), len(names) * n_samples),
-                    ('sample', n_samples, n_samples)]
-            put('/ilc/trial_data', end, m.multiarray(dims, np.vstack([sig[s] for s in names])))
+            put(TRIAL_DATA, end, codec.trial_data_msg(m, k, phase, dt, sig, codec.Health()))
         if next_delta_u is not None:
-            put('/ilc/feedforward', end + 1,
-                m.multiarray([(f'trial={k + 1}', n_samples, n_samples)], next_delta_u))
+            put(FEEDFORWARD, end + 1, m.feedforward(k + 1, next_delta_u))
     finally:
         writer.close()
     return path

@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ilc_motion_common.graph_auth import (GraphKey, KeyFileError, create_key_file,
-                                          load_key, strip_label_tag)
+from ilc_motion_common.graph_auth import GraphKey, KeyFileError, create_key_file, load_key
 
 KEY = GraphKey(bytes(range(32)))
 OTHER = GraphKey(bytes(range(1, 33)))
@@ -55,51 +54,60 @@ def test_stream_tags_bind_trial_stamp_and_values() -> None:
     cmd = KEY.command_tag(2, 5_000_000, 1e6)
     assert KEY.command_ok(cmd, 2, 5_000_000, 1e6)
     assert not KEY.command_ok(cmd, 2, 5_000_000, 1e6 + 1)
-    assert cmd != KEY.start_tag(2, 5)  # kinds never share a tag
+    assert cmd != KEY.tag(b'T', b'\x02')  # kinds never share a tag
 
 
-def test_trial_start_tags_bind_the_sequence_number() -> None:
-    tag = KEY.start_tag(4, 7)
-    assert KEY.start_ok(tag, 4, 7)
-    assert not KEY.start_ok(tag, 4, 8) and not KEY.start_ok(tag, 4294967295, 7)
-
-
-def test_label_tags_cover_label_and_data() -> None:
-    data = np.arange(5, dtype=np.float64)
-    signed = KEY.sign_label('trial=3', data.tobytes())
-    assert signed.startswith('trial=3;auth=')
-    assert KEY.check_label(signed, data.tobytes()) == 'trial=3'
-    assert strip_label_tag(signed) == 'trial=3' and strip_label_tag('trial=3') == 'trial=3'
-    tampered = data.copy()
-    tampered[2] = 1e6
-    assert KEY.check_label(signed, tampered.tobytes()) is None
-    assert KEY.check_label(signed.replace('trial=3', 'trial=4'), data.tobytes()) is None
-    assert KEY.check_label('trial=3', data.tobytes()) is None          # no tag
-    assert OTHER.check_label(signed, data.tobytes()) is None
-
-
-def test_messages_round_trip_through_the_node_helpers() -> None:
+def test_typed_messages_carry_their_tag_in_the_frame_id() -> None:
+    """Trial start, trial data and feed-forward (ilc_interfaces, rclpy): the tag in
+    header.frame_id "<k>:<tag>" covers the fields that steer; a change to any refuses."""
     pytest.importorskip('rclpy')
-    from ilc_motion_common.graph_guard import (checked_multiarray, read_trial_start,
-                                               sign_multiarray, trial_start_msg)
-    from ilc_motion_common.messages import to_multiarray
+    from ilc_motion_common.array_codec import (PHASE_ILC, PHASE_LFFC, PHASE_PD, TRIAL_SIGNALS,
+                                               Feedforward, Health, feedforward_authentic,
+                                               feedforward_msg, read_feedforward,
+                                               read_trial_data, read_trial_start,
+                                               trial_data_authentic, trial_data_msg)
+    from ilc_motion_common.graph_guard import trial_start_msg
+    from ilc_motion_common.messages import RCLPY
     from ilc_motion_common.reference_msg import (ReferenceAuthError, reference_from_msg,
                                                  reference_to_msg)
-    msg = trial_start_msg(3, 9, 1000, KEY)
-    assert read_trial_start(msg, KEY) == (3, 9, 1000)
+    msg = trial_start_msg(3, 9, 1000, KEY, PHASE_LFFC)
+    assert msg.header.frame_id.startswith('3:')
+    start = read_trial_start(msg, KEY)
+    assert (start.trial, start.seq, start.samples, start.phase) == (3, 9, 1000, PHASE_LFFC)
     with pytest.raises(ValueError, match='tag'):
         read_trial_start(msg, OTHER)
-    msg.data[0] = 4294967295
-    with pytest.raises(ValueError, match='tag'):
-        read_trial_start(msg, KEY)
-    assert read_trial_start(trial_start_msg(3, 0), None) == (3, 0, 0)
+    for field, value in (('seq', 10), ('phase', PHASE_ILC), ('samples', 999),
+                         ('trial', 4294967295)):
+        forged = trial_start_msg(3, 9, 1000, KEY, PHASE_LFFC)
+        setattr(forged, field, value)
+        with pytest.raises(ValueError, match='tag'):
+            read_trial_start(forged, KEY)
+    assert read_trial_start(trial_start_msg(3, 0), None).phase == PHASE_PD
+    assert trial_start_msg(3, 0).header.frame_id == '3'
 
-    ff = sign_multiarray(to_multiarray([('trial=2', 4, 4)], np.ones(4)), KEY)
-    dims, values = checked_multiarray(ff, KEY)
-    assert dims == [('trial=2', 4, 4)] and list(values) == [1.0] * 4
-    ff.data[1] = 1e6
-    assert checked_multiarray(ff, KEY) is None
-    assert checked_multiarray(ff, None) is not None   # no key: nothing is checked
+    ff = feedforward_msg(RCLPY, Feedforward(2, np.ones(4)), KEY)
+    assert feedforward_authentic(ff, KEY) and not feedforward_authentic(ff, OTHER)
+    got = read_feedforward(ff)
+    assert got.trial == 2 and list(got.values) == [1.0] * 4
+    ff.values[1] = 1e6
+    assert not feedforward_authentic(ff, KEY)
+    assert feedforward_authentic(ff, None)   # no key: nothing is checked
+    ff = feedforward_msg(RCLPY, Feedforward(2, np.ones(4)), KEY)
+    ff.trial = 3                             # a Δu replayed for another trial
+    assert not feedforward_authentic(ff, KEY)
+
+    signals = {name: np.arange(5, dtype=float) for name in TRIAL_SIGNALS}
+    data = trial_data_msg(RCLPY, 4, PHASE_ILC, 1e-3, signals, Health(), KEY)
+    assert trial_data_authentic(data, KEY)
+    data.health.valid = False
+    assert not trial_data_authentic(data, KEY)
+    data = trial_data_msg(RCLPY, 4, PHASE_ILC, 1e-3, signals, Health(), KEY)
+    data.phase = PHASE_LFFC
+    assert not trial_data_authentic(data, KEY)
+    data = trial_data_msg(RCLPY, 4, PHASE_ILC, 1e-3, signals, Health(), KEY)
+    data.signals[2].values[0] = 1.0
+    assert not trial_data_authentic(data, KEY)
+    assert read_trial_data(data).signals['y'][0] == 1.0
 
     r = np.linspace(0.0, 0.1, 5)
     ref = reference_to_msg(1e-3, r, np.zeros(5), np.zeros(5), KEY)
@@ -144,11 +152,12 @@ def test_applied_feedforward_that_is_not_the_learners_is_an_event(tmp_path: Path
     from rich.console import Console
 
     from ilc_motion.orchestrator import ExperimentConfig, Orchestrator
+    from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC
     orch = Orchestrator(ExperimentConfig(), run_dir=tmp_path, console=Console(quiet=True))
     learned = np.full(6, 0.25)
     orch._control = SimpleNamespace(
         feedforwards={1: learned, 2: learned, 3: learned},
-        trial_fields={1: {'lffc': '1'}, 2: {}, 3: {}},
+        trial_phase={1: PHASE_LFFC, 2: PHASE_ILC, 3: PHASE_ILC},
         trial_data={1: {'u_ff': np.zeros(6)},          # LFFC: its own u_lffc
                     2: {'u_ff': learned.copy()},       # the learner's: fine
                     3: {'u_ff': np.full(6, 1e6)}})     # foreign

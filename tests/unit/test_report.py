@@ -15,6 +15,7 @@ pytest.importorskip('matplotlib')
 
 from ilc_motion import report  # noqa: E402
 from ilc_motion.synthetic import write_trial_bag  # noqa: E402
+from ilc_motion_common.array_codec import PHASE_LFFC  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 N, DT = 300, 0.01          # 3 s trials
@@ -118,19 +119,21 @@ def test_report_numbers_phases_and_figures(tmp_path: Path) -> None:
 def test_fail_rows_no_lffc_summary_override_and_default_disturbance(tmp_path: Path) -> None:
     run = tmp_path / 'run'
     write_trial_bag(_bag(run, 0), 0, R, R - 9e-3 * np.sin(2 * np.pi * T), DT)
+    # trial 1: the plan's LFFC phase in its trial data, though the bag has no LFFC
+    # parameters; trial 2: ILC in its trial data, which wins over summary.json
     write_trial_bag(_bag(run, 1), 1, R, R - 5e-4 * np.sin(2 * np.pi * T), DT,
-                    delta_u=np.full(N, 0.1))
+                    delta_u=np.full(N, 0.1), phase=PHASE_LFFC)
     write_trial_bag(_bag(run, 2), 2, R, R - 3e-4 * np.sin(2 * np.pi * T), DT,
                     delta_u=np.full(N, 0.1))
     (run / 'summary.json').write_text(json.dumps(
-        {'name': 'override', 'trials': [{'k': 1, 'phase': 'lffc'}]}))
+        {'name': 'override', 'trials': [{'k': 2, 'phase': 'lffc'}]}))
     md = report.build_report(run, tmp_path / 'out').read_text()
     assert md.startswith('# ilc-motion report: override')
     rows = _trial_rows(md)
     assert [rows[k][1] for k in (0, 1, 2)] == ['pd', 'lffc', 'ilc']
     pd_row, lffc_row, ilc_row, iters_row = _paper_rows(md)
     assert '**FAIL**' in pd_row            # 9e-3 > 7e-3
-    assert '**PASS**' in lffc_row          # 5e-4 < 3e-3 (summary says k = 1 is LFFC)
+    assert '**PASS**' in lffc_row          # 5e-4 < 3e-3 (the trial data says k = 1 is LFFC)
     assert '**FAIL**' in ilc_row and '**FAIL**' in iters_row
     assert 'not reached in 1 iterations' in iters_row
     assert 'default (paper' in md and 'outside the trial' in md

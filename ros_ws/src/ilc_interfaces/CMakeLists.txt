@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Feedforward.msg"
   "msg/LearnerStatus.msg"
   "msg/LffcParameters.msg"
+  "msg/TrialStart.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -3,9 +3,9 @@
   ros__parameters:
     kp_a_per_m: 207.8        # Kp [A/m]
     kd_as_per_m: 4.1         # Kd [A s/m]
-    # MRAS-based learning feed-forward (paper section 3): trials 1..lffc_trials run
-    # LFFC + PD (the LFFC output replaces Δu_k); trial 0 is PD only, later trials PD + Δu_k.
-    lffc_trials: 0                        # 0 = no LFFC
+    # MRAS-based learning feed-forward (paper section 3), run in the trials whose
+    # trial/start has phase LFFC (the experiment plan decides: experiment lffc_trials);
+    # the LFFC output replaces Δu_k there.
     lffc_gain_acceleration: 10.0          # γ_a [1/s]
     lffc_gain_velocity: 10.0              # γ_b [1/s]
     lffc_gain_coulomb: 10.0               # γ_c [1/s]

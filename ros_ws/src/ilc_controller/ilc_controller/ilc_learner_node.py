@@ -6,13 +6,13 @@ default ``pd_type``, :class:`ilc_controller.ilc.PDTypeILC`) and
 
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``reference`` (latched JointTrajectory): N and dt.
-- sub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k.
-- pub ``ilc/feedforward`` (latched Float64MultiArray): Δu_k [A] tagged ``trial=<k>``.
+- sub ``ilc/trial_data`` (latched ilc_interfaces/TrialData): the whole trial k.
+- pub ``ilc/feedforward`` (latched ilc_interfaces/Feedforward): Δu_k [A] for trial k.
 
 The base of the update is the feed-forward the controller actually applied in
 trial k, ``u_ff`` of its trial data: Δu_{k+1} = Q(u_ff,k + L·s_k). In an ILC trial
-u_ff is the published Δu_k (a difference is warned); in an LFFC trial (label
-``lffc=1``, pd_controller's ``lffc_trials``) it is the LFFC feed-forward, so the ILC
+u_ff is the published Δu_k (a difference is warned); in an LFFC trial (``phase``
+LFFC in the trial data, set by the experiment plan) it is the LFFC feed-forward, so the ILC
 starts from what the LFFC learned (paper section 5). Trial data without ``u_ff``
 falls back to the published Δu_k.
 
@@ -23,19 +23,20 @@ learned only when k is the next expected trial; each trial is stored (when
 PD-only loop: every Δu is zero.
 
 Faults (see docs/ERRORS.md):
-- trial data the controller marked invalid (``valid=0`` / ``lost>0`` in its label:
+- trial data the controller marked invalid (``health.valid`` false / ``lost > 0``:
   lockstep states were lost) is not learned nor stored: the learner logs an error,
   keeps Δu_k published and still expects trial k.
 - divergence guard (:mod:`ilc_controller.divergence`): when max|e| grows in
   ``divergence_patience`` consecutive trials or exceeds the bound, learning stops
   and the best Δu so far (the feed-forward applied in the trial with the smallest
   max|e|, an LFFC trial's u_lffc included) is published
-  for every further trial, its label saying ``learning=frozen;best_trial=<j>``.
+  for every further trial, with ``learning_state`` FROZEN and ``best_trial`` j.
   It unfreezes after ``divergence_unfreeze_after_trials`` good trials at the best Δu
   (at most ``divergence_max_unfreezes`` times), or on a call of the
   ``~/unfreeze`` service (std_srvs/Trigger); requests are recorded in the store.
-- pub ``ilc/learner_status`` (latched std_msgs/String): ``state=learning|frozen|
-  disabled;next_trial=<k>;best_trial=<j>;...;event=<what happened last>``.
+- pub ``ilc/learner_status`` (latched ilc_interfaces/LearnerStatus): learning state,
+  next trial, best trial and its max|e|, last max|e|, frozen at, current-limited
+  samples, ``event`` (what happened last).
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ import sys
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, String
+from ilc_interfaces.msg import Feedforward, LearnerStatus, TrialData
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -55,14 +56,14 @@ from ilc_controller.laws import (GradientSettings, InverseSettings, LearningLaw,
                                  settings_from_params)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
-from ilc_motion_common.array_codec import (CodecError, decode_trial, encode_feedforward,
-                                           label_fields)
+from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_LFFC,
+                                           CodecError, Feedforward as FeedforwardData,
+                                           feedforward_msg, read_trial_data,
+                                           trial_data_authentic)
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, checked_multiarray,
-                                           load_node_key, sign_multiarray)
+from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
-from ilc_motion_common.lockstep import health_from_label
-from ilc_motion_common.messages import to_multiarray
+from ilc_motion_common.messages import RCLPY
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import (ReferenceAuthError, ReferenceMessageError,
                                                reference_from_msg)
@@ -131,7 +132,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     KEY_PARAM_SPEC,
 )
 
-#: Latched status topic of the learner (std_msgs/String, key=value;... fields).
+#: Latched status topic of the learner (ilc_interfaces/LearnerStatus).
 LEARNER_STATUS = topics.LEARNER_STATUS
 #: Service (std_srvs/Trigger) that unfreezes a frozen divergence guard.
 UNFREEZE_SERVICE = '~/unfreeze'
@@ -178,11 +179,11 @@ class ILCLearnerNode(Node):
         self._dt = 0.0
         self._expected: int | None = None   # next trial to learn
         self._delta_u = np.empty(0)         # Δu_k of the expected trial k
-        self._pub = self.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-        self._status_pub = self.create_publisher(String, LEARNER_STATUS, qos.LATCHED)
+        self._pub = self.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+        self._status_pub = self.create_publisher(LearnerStatus, LEARNER_STATUS, qos.LATCHED)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                  qos.LATCHED)
-        self.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial_data,
+        self.create_subscription(TrialData, topics.TRIAL_DATA, self._on_trial_data,
                                  qos.LATCHED)
         self.create_service(Trigger, UNFREEZE_SERVICE, self._on_unfreeze)
         self.get_logger().info(
@@ -276,16 +277,14 @@ class ILCLearnerNode(Node):
                 f'learning FROZEN (from the stored trials): {self._guard.reason}; the best '
                 f'Δu (trial {self._guard.best_trial}) is published for every trial')
 
-    def _on_trial_data(self, msg: Float64MultiArray) -> None:
-        checked = checked_multiarray(msg, self._key)
-        if checked is None:
+    def _on_trial_data(self, msg: TrialData) -> None:
+        if not trial_data_authentic(msg, self._key):
             self._refused[topics.TRIAL_DATA].refuse(
-                f'label {msg.layout.dim[0].label[:60]!r}' if msg.layout.dim else 'no layout')
+                f'trial {msg.trial}, frame_id {msg.header.frame_id[:40]!r}')
             return
         try:
-            dims, data = checked
-            k, trial = decode_trial(dims, data)
-            health = health_from_label(label_fields(dims))
+            data = read_trial_data(msg)
+            k, trial, health = data.trial, data.signals, data.health
         except (CodecError, ValueError) as exc:
             self.get_logger().error(f'malformed trial data rejected: {exc}')
             return
@@ -320,7 +319,7 @@ class ILCLearnerNode(Node):
             self._publish_status()
             return
         # The base of the update: the feed-forward the controller applied in trial k.
-        lffc_trial = label_fields(dims).get('lffc') == '1'
+        lffc_trial = data.phase == PHASE_LFFC
         if 'u_ff' in trial:
             base = np.array(trial['u_ff'], dtype=np.float64)
             if lffc_trial:
@@ -422,36 +421,34 @@ class ILCLearnerNode(Node):
         self._publish_status()
         return response
 
-    def _learning_state(self) -> str:
+    def _learning_state(self) -> int:
+        """LEARNING / FROZEN / DISABLED (ilc_interfaces/Feedforward)."""
         if not self._enabled:
-            return 'disabled'
-        return 'frozen' if self._guard.frozen else 'learning'
+            return DISABLED
+        return FROZEN if self._guard.frozen else LEARNING
 
     def _publish(self, k: int, delta_u: np.ndarray) -> None:
         self._expected = k
         self._delta_u = np.array(delta_u, dtype=np.float64)
-        extra = None
-        if self._guard.frozen:
-            extra = {'learning': 'frozen', 'best_trial': self._guard.best_trial}
-        self._pub.publish(sign_multiarray(
-            to_multiarray(*encode_feedforward(k, self._delta_u, extra)), self._key))
+        g = self._guard
+        ff = FeedforwardData(k, self._delta_u, self._learning_state(),
+                             -1 if g.best_trial is None else g.best_trial, self._law_name)
+        self._pub.publish(feedforward_msg(RCLPY, ff, self._key))
         self._publish_status()
 
     def _publish_status(self) -> None:
         g = self._guard
-        fields = [f'state={self._learning_state()}', f'next_trial={self._expected}']
-        if g.best_trial is not None:
-            fields += [f'best_trial={g.best_trial}',
-                       f'best_max_abs_e_m={g.best_max_abs_error_m:.6e}']
-        if g.history:
-            fields.append(f'last_max_abs_e_m={g.history[-1][1]:.6e}')
-        if g.frozen:
-            fields.append(f'frozen_at_trial={g.tripped_at}')
-        if self._ilc is not None and self._ilc.limit_active:
-            fields.append(f'current_limit_active_samples={self._ilc.limited_samples}')
-        fields.append(f'event={self._last_event}')
-        self._status_pub.publish(String(data=';'.join(fields)))
-
+        limited = self._ilc.limited_samples if self._ilc is not None and \
+            self._ilc.limit_active else 0
+        self._status_pub.publish(LearnerStatus(
+            learning_state=self._learning_state(),
+            next_trial=0 if self._expected is None else self._expected,
+            best_trial=-1 if g.best_trial is None else g.best_trial,
+            best_max_abs_error_m=(math.nan if g.best_trial is None
+                                  else float(g.best_max_abs_error_m)),
+            last_max_abs_error_m=float(g.history[-1][1]) if g.history else math.nan,
+            frozen_at_trial=g.tripped_at if g.frozen else -1, law=self._law_name,
+            current_limit_active_samples=int(limited), event=self._last_event))
 
 def main(args: list[str] | None = None) -> int:
     """Run ilc_learner; exit code 1 on a bad configuration."""

@@ -1,41 +1,45 @@
 """pd_controller: PD feedback plus learned feed-forward, in lockstep with slider_sim.
 
 u_n = Kp·e_n + Kd·ė_n + u_ff[n] [A], e = r − y, ė = ṙ − v (thin adapter over
-:class:`ilc_controller.pd.PDController`), where the feed-forward u_ff is
+:class:`ilc_controller.pd.PDController`). The phase of each trial is not decided
+here: ``trial/start`` carries it (the experiment plan owns it) and the trial data
+echoes it. The feed-forward u_ff is
 
-- Δu_k[n], the learner's feed-forward tagged k, in trial 0 (PD only, Δu_0 = 0) and
-  in every trial k > ``lffc_trials`` (ILC + PD);
+- Δu_k[n], the learner's feed-forward tagged k, in a PD or ILC phase (the PD trial 0
+  has Δu_0 = 0 from the learner);
 - u_lffc[n], the MRAS-based learning feed-forward (paper section 3,
-  :class:`ilc_controller.lffc.MRASFeedforward`) in the LFFC trials
-  1 ≤ k ≤ ``lffc_trials``: u_lffc = a_m·r̈ + b_m·ṙ + c_m·tanh(slope·ṙ) + d_m with the
+  :class:`ilc_controller.lffc.MRASFeedforward`, gains ``lffc_*``) in an LFFC phase:
+  u_lffc = a_m·r̈ + b_m·ṙ + c_m·tanh(slope·ṙ) + d_m with the
   reference inputs computed once per trial at arming, and the parameters adapted
   each sample with the PD output (θ += dt·γ·φ·u_fb). The parameters persist from
   one LFFC trial to the next (in this process). Δu_k tagged k is still needed to
-  arm the trial (unchanged protocol) but is not applied.
+  arm the trial (unchanged protocol) but is not applied. A start with another
+  phase (EXCITATION) is refused with an error.
 
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``reference`` (latched JointTrajectory): r, ṙ and N, dt.
-- sub ``ilc/feedforward`` (latched Float64MultiArray): Δu_k tagged ``trial=<k>``.
-- sub ``trial/start`` (UInt32MultiArray ``[k, seq, N]``): reset the buffers for trial k.
+- sub ``ilc/feedforward`` (latched ilc_interfaces/Feedforward): Δu_k for trial k.
+- sub ``trial/start`` (ilc_interfaces/TrialStart: k, seq, N, phase): reset the buffers
+  for trial k, run it in that phase.
 - sub ``slider/state`` (JointState): answer state n with command n (same stamp).
 - pub ``slider/command`` (JointState, effort [i] A).
-- pub ``ilc/trial_data`` (latched Float64MultiArray): the whole trial k after sample N−1,
-  its label ending in the lockstep counters ``valid=1;lost=0;dup=0;stale=0;bad=0``
+- pub ``ilc/trial_data`` (latched ilc_interfaces/TrialData): the whole trial k after
+  sample N−1, its phase, the lockstep counters in ``health``
   (:mod:`ilc_motion_common.lockstep`). ``u_ff`` is the feed-forward applied. An LFFC
-  trial adds ``;lffc=1`` to the label and the signals ``u_lffc``, ``lffc_a_m``,
-  ``lffc_b_m``, ``lffc_c_m``, ``lffc_d_m`` (the parameters used at each sample,
-  A·s²/m, A·s/m, A, A) after the standard ones.
-- pub ``lffc/parameters`` (latched Float64MultiArray, LFFC trials only): (a_m, b_m,
-  c_m, d_m) after m samples of adaptation (the ones sample m uses), label
-  ``trial=<k>;sample=<m>;names=a_m,b_m,c_m,d_m``, every ``lffc_publish_every``
-  samples and at the end of the trial (m = N: the parameters the next LFFC trial
-  starts with).
+  trial adds the signals ``u_lffc``, ``lffc_a_m``, ``lffc_b_m``, ``lffc_c_m``,
+  ``lffc_d_m`` (the parameters used at each sample, A·s²/m, A·s/m, A, A).
+- pub ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): one status per trial, level
+  OK / WARN / ERROR from the lockstep counters.
+- pub ``lffc/parameters`` (latched ilc_interfaces/LffcParameters, LFFC trials only):
+  (a_m, b_m, c_m, d_m) after m samples of adaptation (the ones sample m uses), every
+  ``lffc_publish_every`` samples and at the end of the trial (m = N: the parameters
+  the next LFFC trial starts with).
 
 Faults are detected on the cold path only (the expected state costs one stamp
 compare and one finiteness test): a state with a gap in its stamp (lost states),
 a duplicate, a stale state or a bad state (non-finite, missing values, stamp off
 the n·dt grid) is counted, logged, and never integrated silently; a trial with
-lost samples (NaN in its data) is marked ``valid=0``. A feed-forward tagged for
+lost samples (NaN in its data) is marked invalid (``health.valid`` false). A feed-forward tagged for
 another trial than the pending one is held for that trial and never displaces the
 one the pending trial needs (one Δu per tag, the newest few tags). A feed-forward
 whose magnitude exceeds ``current_limit_a`` is refused.
@@ -47,29 +51,33 @@ the topic's other publishers. Commands and trial data are tagged.
 """
 from __future__ import annotations
 
-import array
 import math
 import struct
 import sys
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt32MultiArray
+from diagnostic_msgs.msg import DiagnosticArray
+from ilc_interfaces.msg import Feedforward, LffcParameters, TrialData, TrialStart
 from trajectory_msgs.msg import JointTrajectory
 
-from ilc_controller.lffc import PARAMETER_NAMES, LFFCSettings, MRASFeedforward
+from ilc_controller.lffc import LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
 from ilc_motion_common import qos, topics
-from ilc_motion_common.array_codec import CodecError, decode_feedforward, encode_trial
+from ilc_motion_common.array_codec import (PHASE_ILC, PHASE_LFFC, PHASE_NAMES, PHASE_PD,
+                                           CodecError,
+                                           feedforward_authentic, lffc_parameters_msg,
+                                           phase_name, read_feedforward, read_trial_start,
+                                           trial_data_msg)
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
-from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, checked_multiarray,
-                                           load_node_key, read_trial_start, sign_multiarray)
+from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.lockstep import LockstepCounters
-from ilc_motion_common.messages import to_multiarray
+from ilc_motion_common.messages import RCLPY, lockstep_diagnostics
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceAuthError,
                                                ReferenceMessageError, reference_from_msg)
@@ -80,9 +88,6 @@ _LFFC = LFFCSettings()  # the LFFC defaults (ilc_controller.lffc)
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('kp_a_per_m', 207.8, 'proportional gain Kp [A/m]', 0.0, 1e9),
     ParamSpec('kd_as_per_m', 4.10, 'derivative gain Kd [A·s/m]', 0.0, 1e9),
-    ParamSpec('lffc_trials', 0, 'trials 1..lffc_trials run LFFC + PD (MRAS learning '
-              'feed-forward replaces Δu_k; its parameters carry over); trial 0 is PD only, '
-              'later trials PD + Δu_k (0 = no LFFC)', 0, 1_000_000),
     ParamSpec('lffc_gain_acceleration', _LFFC.gain_acceleration,
               'LFFC adaptation gain γ_a of the normalised acceleration parameter [1/s] '
               '(0 freezes it)', 0.0, 1e9),
@@ -107,6 +112,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     KEY_PARAM_SPEC,
 )
 
+#: Phases a trial/start may ask for (PD and ILC run the same code: u = u_fb + Δu_k).
+_PHASES_RUN = (PHASE_PD, PHASE_LFFC, PHASE_ILC)
+
 #: Feed-forwards held at once, one per trial tag (the newest tags are kept).
 _FEEDFORWARDS_HELD = 4
 
@@ -126,22 +134,19 @@ class PDControllerNode(Node):
             (topics.TRIAL_START, 'ilc_orchestrator'), (topics.SLIDER_STATE, 'slider_sim'))}
         self._start_seq = 0                       # seq of the last trial/start accepted
         self._pd = PDController(p['kp_a_per_m'], p['kd_as_per_m'])
-        # LFFC mode (trials 1..lffc_trials): one MRASFeedforward for the node's life,
-        # so its parameters carry over from one LFFC trial to the next.
-        self._lffc_trials = p['lffc_trials']
-        self._lffc: MRASFeedforward | None = None
-        if self._lffc_trials > 0:
-            try:
-                self._lffc = MRASFeedforward(LFFCSettings(
-                    gain_acceleration=p['lffc_gain_acceleration'],
-                    gain_velocity=p['lffc_gain_velocity'],
-                    gain_coulomb=p['lffc_gain_coulomb'],
-                    gain_bias=p['lffc_gain_bias'],
-                    acceleration_scale_mps2=p['lffc_acceleration_scale_mps2'],
-                    velocity_scale_mps=p['lffc_velocity_scale_mps'],
-                    coulomb_slope_s_per_m=p['lffc_coulomb_slope_s_per_m']))
-            except ValueError as exc:
-                raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        # LFFC phase (trial/start says which trials): one MRASFeedforward for the node's
+        # life, so its parameters carry over from one LFFC trial to the next.
+        try:
+            self._lffc = MRASFeedforward(LFFCSettings(
+                gain_acceleration=p['lffc_gain_acceleration'],
+                gain_velocity=p['lffc_gain_velocity'],
+                gain_coulomb=p['lffc_gain_coulomb'],
+                gain_bias=p['lffc_gain_bias'],
+                acceleration_scale_mps2=p['lffc_acceleration_scale_mps2'],
+                velocity_scale_mps=p['lffc_velocity_scale_mps'],
+                coulomb_slope_s_per_m=p['lffc_coulomb_slope_s_per_m']))
+        except ValueError as exc:
+            raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._lffc_every = p['lffc_publish_every']
         self._lffc_on = False                     # the active trial is an LFFC trial
         self._lffc_rd: list[float] = []           # reference inputs of the LFFC trial
@@ -162,6 +167,8 @@ class PDControllerNode(Node):
         self._ff_list: list[float] = []
         # Trial state.
         self._pending_trial: int | None = None   # trial/start seen, not yet armed
+        self._pending_phase = PHASE_PD            # its phase (TrialStart.phase)
+        self._phase = PHASE_PD                    # phase of the armed trial
         self._trial = -1
         self._active = False
         self._next = 0                            # next sample to answer
@@ -174,25 +181,20 @@ class PDControllerNode(Node):
         self._cmd.name = [topics.MOTOR_JOINT]
         self._cmd_pub = self.create_publisher(JointState, topics.SLIDER_COMMAND,
                                               qos.SAMPLE_WRITER)
-        self._data_pub = self.create_publisher(Float64MultiArray, topics.TRIAL_DATA,
-                                               qos.LATCHED)
-        self._lffc_pub = None
-        self._lffc_msg = Float64MultiArray()
-        if self._lffc is not None:
-            self._lffc_pub = self.create_publisher(Float64MultiArray, topics.LFFC_PARAMETERS,
-                                                   qos.LFFC_PARAMETERS)
-            self._lffc_msg.layout.dim = [MultiArrayDimension(label='', size=4, stride=4)]
+        self._data_pub = self.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self._lffc_pub = self.create_publisher(LffcParameters, topics.LFFC_PARAMETERS,
+                                               qos.LFFC_PARAMETERS)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                  qos.LATCHED)
-        self.create_subscription(Float64MultiArray, topics.FEEDFORWARD, self._on_feedforward,
+        self.create_subscription(Feedforward, topics.FEEDFORWARD, self._on_feedforward,
                                  qos.LATCHED)
-        self.create_subscription(UInt32MultiArray, topics.TRIAL_START, self._on_trial_start,
+        self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
         self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM)
-        lffc = (f'; LFFC + PD in trials 1..{self._lffc_trials} ({self._lffc.settings})'
-                if self._lffc is not None else '; no LFFC')
         self.get_logger().info(f"ready: Kp {p['kp_a_per_m']} A/m, Kd {p['kd_as_per_m']} A·s/m"
-                               + lffc)
+                               f'; LFFC in the trials trial/start marks LFFC '
+                               f'({self._lffc.settings})')
 
     # ------------------------------------------------------ once per trial
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -213,15 +215,15 @@ class PDControllerNode(Node):
         self.get_logger().info(f'reference: {n} samples, dt {ref.dt} s')
         self._try_arm()
 
-    def _on_feedforward(self, msg: Float64MultiArray) -> None:
+    def _on_feedforward(self, msg: Feedforward) -> None:
         held = f'keeping the ones tagged {sorted(self._ff)}'
-        checked = checked_multiarray(msg, self._key)
-        if checked is None:
+        if not feedforward_authentic(msg, self._key):
             self._refused[topics.FEEDFORWARD].refuse(
-                f'label {msg.layout.dim[0].label[:60]!r}' if msg.layout.dim else 'no layout')
+                f'trial {msg.trial}, frame_id {msg.header.frame_id[:40]!r}')
             return
         try:
-            k, values = decode_feedforward(*checked)
+            ff = read_feedforward(msg)
+            k, values = ff.trial, ff.values
         except CodecError as exc:
             self.get_logger().error(f'feed-forward rejected (malformed: {exc}); {held}')
             return
@@ -251,11 +253,18 @@ class PDControllerNode(Node):
                                    f'waits for the feed-forward tagged {pending}')
         self._try_arm()
 
-    def _on_trial_start(self, msg: UInt32MultiArray) -> None:
+    def _on_trial_start(self, msg: TrialStart) -> None:
         try:
-            k, seq, _n = read_trial_start(msg, self._key)
+            start = read_trial_start(msg, self._key)
         except ValueError as exc:
             self._refused[topics.TRIAL_START].refuse(str(exc))
+            return
+        k, seq = start.trial, start.seq
+        if start.phase not in _PHASES_RUN:
+            self.get_logger().error(
+                f'trial/start {k} refused: phase {start.phase} '
+                f'({PHASE_NAMES.get(start.phase, "unknown")}); pd_controller runs '
+                + ', '.join(f'{p} ({PHASE_NAMES[p]})' for p in _PHASES_RUN))
             return
         if self._key is not None and seq <= self._start_seq:
             self._refused[topics.TRIAL_START].refuse(f'trial {k}: seq {seq} already used '
@@ -267,6 +276,7 @@ class PDControllerNode(Node):
                                    f'{self._next}: abandoned')
             self._active = False
         self._pending_trial = k
+        self._pending_phase = start.phase
         self._try_arm()
 
     def _try_arm(self) -> None:
@@ -304,7 +314,8 @@ class PDControllerNode(Node):
             self._y, self._v, self._u_fb, self._u = (np.empty(n) for _ in range(4))
         for buf in (self._y, self._v, self._u_fb, self._u):
             buf.fill(0.0)
-        self._lffc_on = self._lffc is not None and 1 <= k <= self._lffc_trials
+        self._phase = self._pending_phase
+        self._lffc_on = self._phase == PHASE_LFFC
         if self._lffc_on:
             rd_ff, rdd_ff = self._lffc.reference_inputs(ref.position, ref.velocity,
                                                         ref.acceleration, ref.dt)
@@ -313,7 +324,7 @@ class PDControllerNode(Node):
             self._lffc_theta = [(0.0, 0.0, 0.0, 0.0)] * n
             a, b, c, d = self._lffc.parameters
             self.get_logger().info(
-                f'trial {k}: LFFC + PD (LFFC trials 1..{self._lffc_trials}): the LFFC '
+                f'trial {k}: LFFC + PD (phase lffc in trial/start): the LFFC '
                 f'feed-forward replaces Δu_{k} in this trial (Δu_{k} is not applied); '
                 f'start parameters a_m {a:.6g} A·s²/m, b_m {b:.6g} A·s/m, c_m {c:.6g} A, '
                 f'd_m {d:.6g} A')
@@ -321,7 +332,8 @@ class PDControllerNode(Node):
         self.counters.reset()
         self._faults_logged.clear()
         self._active = True
-        self.get_logger().info(f'trial {k} armed: {n} samples, feed-forward tagged {k}')
+        self.get_logger().info(f'trial {k} armed: {n} samples, phase '
+                               f'{phase_name(self._phase)}, feed-forward tagged {k}')
 
     def _publish_trial_data(self) -> None:
         n = self._n_samples
@@ -336,7 +348,6 @@ class PDControllerNode(Node):
             'u': self._u,
         }
         c = self.counters
-        fields: dict[str, int] = c.label_fields()
         if self._lffc_on:
             signals['u_ff'] = self._u_lffc
             signals['u_lffc'] = self._u_lffc
@@ -347,9 +358,7 @@ class PDControllerNode(Node):
             signals['lffc_b_m'] = theta[:, 1] * (1.0 / float(s.velocity_scale_mps))
             signals['lffc_c_m'] = theta[:, 2].copy()
             signals['lffc_d_m'] = theta[:, 3].copy()
-            fields['lffc'] = 1
-        self._data_pub.publish(sign_multiarray(
-            to_multiarray(*encode_trial(self._trial, signals, fields)), self._key))
+        self._publish_trial_msgs(signals)
         e = signals['e']
         peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else math.nan
         if self._lffc_on:
@@ -460,13 +469,23 @@ class PDControllerNode(Node):
                 f'trial {self._trial}, stamp {stamp_ns / 1e9:.6f} s')
         return ok
 
+    def _publish_trial_msgs(self, signals: dict[str, np.ndarray]) -> None:
+        """``ilc/trial_data`` (tagged) and the ``/diagnostics`` status of this trial."""
+        n = self._n_samples
+        stamp_ns = n * self._dt_ns
+        stamp = Time(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
+        health = self.counters.health()
+        self._data_pub.publish(trial_data_msg(RCLPY, self._trial, self._phase, self._dt,
+                                              signals, health, self._key, stamp))
+        e = signals['e']
+        peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else math.nan
+        self._diag_pub.publish(lockstep_diagnostics(self._trial, self._phase, health, peak,
+                                                    self.get_clock().now().to_msg()))
+
     def _publish_lffc_parameters(self, m: int) -> None:
         """(a_m, b_m, c_m, d_m) after m samples of this trial's adaptation."""
-        msg = self._lffc_msg
-        msg.layout.dim[0].label = (f'trial={self._trial};sample={m};names='
-                                   + ','.join(PARAMETER_NAMES))
-        msg.data = array.array('d', self._lffc.parameters)
-        self._lffc_pub.publish(msg)
+        self._lffc_pub.publish(lffc_parameters_msg(RCLPY, self._trial, m,
+                                                   self._lffc.parameters))
 
     # ------------------------------------------------ cold path: faults
     def _bad_state(self, n: int, what: str) -> None:

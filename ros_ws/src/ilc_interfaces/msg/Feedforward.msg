@@ -5,7 +5,7 @@ uint8 LEARNING=0   # du is updated after every trial
 uint8 FROZEN=1     # learning stopped (e.g. by the divergence guard); du is the best trial's
 uint8 DISABLED=2   # learning switched off; du is zero or fixed
 
-std_msgs/Header header
+std_msgs/Header header  # frame_id "<k>:<tag>" with the graph key, "<k>" without
 uint32 trial            # the trial this du is for (k + 1 after trial k)
 string[] joint_names    # joints, in the order of values
 string unit             # unit of values: 'A' (motor current) here

@@ -8,4 +8,5 @@ float64 best_max_abs_error_m  # max|e| of best_trial [m], e = r - y
 float64 last_max_abs_error_m  # max|e| of the last trial learned from [m]
 int32 frozen_at_trial         # trial at which learning froze; -1 = not frozen
 string law                    # learning law, e.g. "pd_type"
-string event                  # what happened last, e.g. "frozen: max|e| grew", '' = nothing
+uint32 current_limit_active_samples  # samples of the last du clipped to the current limit (0 = none)
+string event                  # what happened last, e.g. "learned_trial_3", "diverged_at_trial_7"

@@ -6,9 +6,10 @@ uint8 PHASE_LFFC=1        # PD + the MRAS learning feed-forward (LFFC)
 uint8 PHASE_ILC=2         # PD + the ILC feed-forward du_k
 uint8 PHASE_EXCITATION=3  # an identification / excitation trial
 
-std_msgs/Header header    # stamp: end of the trial (simulated time in lockstep)
+std_msgs/Header header    # stamp: end of the trial (simulated time in lockstep);
+                          # frame_id "<k>:<tag>" with the graph key, "<k>" without
 uint32 trial              # trial index k, from 0
-uint8 phase               # one of PHASE_*
+uint8 phase               # one of PHASE_*: the phase trial/start asked for, echoed
 float64 dt_s              # sample time [s]
 uint32 samples            # samples per signal
 string[] joint_names      # joints of the trial, in order

@@ -12,17 +12,19 @@ BLAKE2b(kind | content) with an 8-byte digest, hex (BLAKE2's keyed mode is a MAC
 0.6 µs a sample here, against 2.4 µs for HMAC-SHA256). A receiver with the key
 refuses a message whose tag is missing or wrong. The key never travels over DDS.
 
-Where the tag is (every topic keeps its standard type):
+Where the tag is: always in ``header.frame_id``:
 
 - ``slider/state``, ``slider/command`` (JointState): ``header.frame_id =
   "<k>:<tag>"`` (``"<k>"`` without a key), k the trial index; the tag covers the
   trial index, the stamp and the values, so a replayed message of another trial is
   refused. ``reference`` (JointTrajectory): ``header.frame_id = "<tag>"``.
-- ``ilc/feedforward``, ``ilc/trial_data`` (Float64MultiArray): ``;auth=<tag>`` ends
-  ``layout.dim[0].label``; the tag covers the rest of the label and the data.
-- ``trial/start`` (UInt32MultiArray ``data = [k, seq]``): ``layout.dim[0].label =
-  "auth=<tag>"``; seq grows with every start the orchestrator sends, and a node
-  refuses a seq it has already seen (a replayed start cannot reset a trial).
+- ``trial/start`` (ilc_interfaces/TrialStart), ``ilc/trial_data`` (TrialData),
+  ``ilc/feedforward`` (Feedforward): ``header.frame_id = "<k>:<tag>"``, the tag over
+  the fields that steer (:mod:`ilc_motion_common.array_codec` packs them: trial, seq,
+  samples and phase of a start; trial, phase, dt, health, every signal's name, unit
+  and values of trial data; trial, values, learning state and best trial of a
+  feed-forward). A start's seq grows with every start the orchestrator sends, and a
+  node refuses a seq it has already seen (a replayed start cannot reset a trial).
 
 A node without ``graph_key_file`` (run by hand with ``ros2 run``) neither signs nor
 checks, as any ROS node, and says so at start.
@@ -39,8 +41,6 @@ from typing import Iterable
 
 #: The node parameter holding the key file's path ('' = no authentication).
 KEY_PARAMETER = 'graph_key_file'
-#: Label field of a Float64MultiArray that holds the tag (always the last field).
-LABEL_FIELD = 'auth'
 _DIGEST_BYTES = 8
 TAG_HEX_CHARS = 2 * _DIGEST_BYTES
 
@@ -49,12 +49,11 @@ STATE = b'S'
 COMMAND = b'C'
 REFERENCE = b'R'
 TRIAL_START = b'T'
-ARRAY = b'A'
+TRIAL_DATA = b'D'
+FEEDFORWARD = b'F'
 
 _STATE = struct.Struct('<IQddd')    # trial, stamp [ns], position [m], velocity [m/s], effort [N]
 _COMMAND = struct.Struct('<IQd')    # trial, stamp [ns], current [A]
-_START = struct.Struct('<II')       # trial, seq
-_LABEL_SUFFIX = f';{LABEL_FIELD}='
 
 
 class KeyFileError(ValueError):
@@ -101,7 +100,8 @@ class GraphKey:
             raise KeyFileError(f'a graph key has 16 to 64 bytes, got {len(raw)}')
         self._key = bytes(raw)
 
-    def _tag(self, kind: bytes, *parts: bytes | memoryview) -> str:
+    def tag(self, kind: bytes, *parts: bytes | memoryview) -> str:
+        """Tag of a message of ``kind`` (one byte) whose content is ``parts``."""
         mac = hashlib.blake2b(kind, key=self._key, digest_size=_DIGEST_BYTES)
         for part in parts:
             mac.update(part)
@@ -132,26 +132,9 @@ class GraphKey:
         return self.same(tag, self.command_tag(trial, stamp_ns, current_a))
 
     # -- once per trial --------------------------------------------------------------------
-    def start_tag(self, trial: int, seq: int) -> str:
-        return self._tag(TRIAL_START, _START.pack(trial, seq))
-
-    def start_ok(self, tag: str, trial: int, seq: int) -> bool:
-        return self.same(tag, self.start_tag(trial, seq))
-
     def reference_tag(self, dt_ns: int, arrays: Iterable[bytes | memoryview]) -> str:
         """Tag of a reference: dt [ns] and the r, ṙ, r̈ arrays as float64 bytes."""
-        return self._tag(REFERENCE, struct.pack('<Q', dt_ns), *arrays)
-
-    def sign_label(self, label: str, data: bytes | memoryview) -> str:
-        """``label`` with ``;auth=<tag>`` appended; the tag covers label and data."""
-        return label + _LABEL_SUFFIX + self._tag(ARRAY, label.encode(), data)
-
-    def check_label(self, label: str, data: bytes | memoryview) -> str | None:
-        """The label without its tag when the tag is right, else None."""
-        body, sep, tag = label.rpartition(_LABEL_SUFFIX)
-        if not sep or ';' in tag:
-            return None
-        return body if self.same(tag, self._tag(ARRAY, body.encode(), data)) else None
+        return self.tag(REFERENCE, struct.pack('<Q', dt_ns), *arrays)
 
 
 def sample_frame_id(trial: int, tag: str | None) -> str:
@@ -168,9 +151,3 @@ def sample_trial(frame_id: str) -> int | None:
     """The trial index of a state's or command's ``header.frame_id`` (None when none)."""
     head = frame_id.partition(':')[0]
     return int(head) if head.isdigit() else None
-
-
-def strip_label_tag(label: str) -> str:
-    """A label without its ``;auth=`` field (for readers that do not check it)."""
-    body, sep, tag = label.rpartition(_LABEL_SUFFIX)
-    return body if sep and ';' not in tag else label

@@ -1,11 +1,13 @@
 """Node side of :mod:`ilc_motion_common.graph_auth`: the key parameter, the
-``trial/start`` message, and refusals logged with the publishers that may have sent
+``trial/start`` message (rclpy), and refusals logged with the publishers that may have sent
 them (rclpy's message info has no publisher GID, so the log lists every publisher
 of the topic that is not the expected producer, from the graph API)."""
 from __future__ import annotations
 
-import array
 from typing import TYPE_CHECKING
+
+from .array_codec import PHASE_PD, TrialStart
+from .array_codec import trial_start_msg as build_start
 
 from .graph_auth import KEY_PARAMETER, GraphKey, KeyFileError, load_key
 from .params import ParameterError, ParamSpec
@@ -80,53 +82,9 @@ class RefusalLog:
             self._node.get_logger().error(text, throttle_duration_sec=1.0)
 
 
-def trial_start_msg(k: int, seq: int, n_samples: int = 0, key: GraphKey | None = None):
-    """``trial/start``: UInt32MultiArray ``data = [k, seq, N]`` (N = 0: unknown),
-    ``layout.dim[0].label = "auth=<tag>"`` (label '' without a key)."""
-    from std_msgs.msg import MultiArrayDimension, UInt32MultiArray
-    msg = UInt32MultiArray()
-    label = '' if key is None else f'auth={key.start_tag(k, seq)}'
-    msg.layout.dim = [MultiArrayDimension(label=label, size=3, stride=3)]
-    msg.data = array.array('I', (int(k), int(seq), int(n_samples)))
-    return msg
-
-
-def read_trial_start(msg, key: GraphKey | None) -> tuple[int, int, int]:
-    """(k, seq, N) of a ``trial/start``; ValueError when malformed or, with a key, when
-    its tag is wrong."""
-    data = list(msg.data)
-    if len(data) != 3:
-        raise ValueError(f'{len(data)} values, expected [trial, seq, samples]')
-    k, seq, n = (int(v) for v in data)
-    if key is not None:
-        label = msg.layout.dim[0].label if msg.layout.dim else ''
-        tag = label[len('auth='):] if label.startswith('auth=') else ''
-        if not key.start_ok(tag, k, seq):
-            raise ValueError(f'trial {k}, seq {seq}: missing or wrong tag')
-    return k, seq, n
-
-
-def sign_multiarray(msg, key: GraphKey | None):
-    """Append the graph key's tag to ``layout.dim[0].label`` (nothing without a key);
-    returns ``msg``."""
-    if key is not None:
-        dim = msg.layout.dim[0]
-        dim.label = key.sign_label(dim.label, memoryview(msg.data))
-    return msg
-
-
-def checked_multiarray(msg, key: GraphKey | None):
-    """(dims, data) of a Float64MultiArray (:func:`messages.from_multiarray`) with the
-    tag removed from dim[0]'s label; None when ``key`` is given and the tag is missing
-    or wrong (without a key a tag is left in the label, as an extra field)."""
-    from .messages import from_multiarray
-    dims, data = from_multiarray(msg)
-    if key is None:
-        return dims, data
-    if not dims:
-        return None
-    body = key.check_label(dims[0][0], memoryview(msg.data))
-    if body is None:
-        return None
-    dims[0] = (body,) + tuple(dims[0][1:])
-    return dims, data
+def trial_start_msg(k: int, seq: int, n_samples: int = 0, key: GraphKey | None = None,
+                    phase: int = PHASE_PD):
+    """``trial/start`` (ilc_interfaces/TrialStart) k, seq, N (0: unknown), phase, tagged
+    with ``key`` in ``header.frame_id``."""
+    from .messages import RCLPY
+    return build_start(RCLPY, TrialStart(int(k), int(seq), int(n_samples), int(phase)), key)

@@ -1,38 +1,62 @@
-"""Conversions between numpy arrays and ROS messages (fast paths for big arrays)."""
+"""rclpy side of :mod:`ilc_motion_common.array_codec`: the message factory over the
+rclpy classes (``float64[]`` fields as ``array.array``: a copy of ~µs, not the ~ms of a
+list check), and the ``/diagnostics`` status of a trial's lockstep health."""
 from __future__ import annotations
 
 import array
-from typing import Sequence
+import importlib
+import math
+from typing import Any
 
 import numpy as np
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .array_codec import Dim
-
-
-def to_multiarray(dims: Sequence[Dim], data: np.ndarray) -> Float64MultiArray:
-    """Float64MultiArray from a layout and data (array.array copy: ~µs, not ~ms)."""
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=label, size=int(size), stride=int(stride))
-                      for label, size, stride in dims]
-    msg.data = array.array('d', np.ascontiguousarray(data, dtype=np.float64).tobytes())
-    return msg
+from .array_codec import Health, phase_name
 
 
-def from_multiarray(msg: Float64MultiArray) -> tuple[list[Dim], np.ndarray]:
-    """Layout and data (a zero-copy view when possible) of a Float64MultiArray."""
-    dims = [(d.label, int(d.size), int(d.stride)) for d in msg.layout.dim]
-    data = msg.data
-    values = np.frombuffer(data, dtype=np.float64) if isinstance(data, array.array) \
-        else np.asarray(data, dtype=np.float64)
-    return dims, values
+class RclpyFactory:
+    """:class:`~ilc_motion_common.array_codec.MessageFactory` of the rclpy classes."""
+
+    _classes: dict[str, Any] = {}
+
+    def new(self, msgtype: str, **fields: Any) -> Any:
+        cls = self._classes.get(msgtype)
+        if cls is None:
+            pkg, _, name = msgtype.split('/')
+            cls = self._classes[msgtype] = getattr(importlib.import_module(f'{pkg}.msg'), name)
+        return cls(**fields)
+
+    def floats(self, values: np.ndarray) -> array.array:
+        return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
 
 
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+#: The factory the nodes use.
+RCLPY = RclpyFactory()
+
+#: ``/diagnostics`` status name of the controller's per-trial lockstep health.
+LOCKSTEP_STATUS_NAME = 'pd_controller: lockstep'
 
 
-def sample_index(stamp, dt_ns: int) -> int:
-    """Sample n of a stamp n·dt (rounded to the nearest sample)."""
-    return (stamp_to_ns(stamp) + dt_ns // 2) // dt_ns
+def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m: float,
+                         stamp: Any = None, hardware_id: str = 'slider') -> Any:
+    """diagnostic_msgs/DiagnosticArray with one status for trial k: level OK (nothing
+    unexpected), WARN (valid, but duplicates / stale / bad states), ERROR (invalid:
+    lost samples or a conflicting duplicate); the counters as key/values."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    if not health.valid:
+        level, text = DiagnosticStatus.ERROR, f'trial {trial} invalid (not learned)'
+    elif not health.clean:
+        level, text = DiagnosticStatus.WARN, f'trial {trial}: unexpected states'
+    else:
+        level, text = DiagnosticStatus.OK, f'trial {trial}: clean lockstep'
+    values = {'trial': trial, 'phase': phase_name(phase), 'valid': int(health.valid),
+              'lost': health.lost, 'duplicates': health.dup, 'stale': health.stale,
+              'bad': health.bad,
+              'max_abs_error_m': f'{max_abs_error_m:.6e}' if math.isfinite(max_abs_error_m)
+              else 'nan'}
+    status = DiagnosticStatus(level=level, name=LOCKSTEP_STATUS_NAME, message=text,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    out = DiagnosticArray(status=[status])
+    if stamp is not None:
+        out.header.stamp = stamp
+    return out

@@ -10,6 +10,8 @@ FEEDFORWARD = 'ilc/feedforward'
 LEARNER_STATUS = 'ilc/learner_status'
 #: LFFC parameters (a_m, b_m, c_m, d_m) during an LFFC trial (pd_controller, latched).
 LFFC_PARAMETERS = 'lffc/parameters'
+#: ROS diagnostics (absolute, the convention): the controller's per-trial lockstep health.
+DIAGNOSTICS = '/diagnostics'
 
 #: Joint name in the reference and the state; the command names the motor.
 SLIDER_JOINT = 'slider'

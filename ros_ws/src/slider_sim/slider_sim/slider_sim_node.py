@@ -1,8 +1,8 @@
 """slider_sim: the plant in lockstep (thin adapter over :mod:`slider_sim.plant`).
 
 Topics (relative names, see docs/ARCHITECTURE.md):
-- sub ``trial/start`` (std_msgs/UInt32MultiArray ``[k, seq, N]``): reset to rest,
-  publish state 0 of trial k.
+- sub ``trial/start`` (ilc_interfaces/TrialStart: k, seq, N, phase): reset to rest,
+  publish state 0 of trial k (the phase is the controller's business).
 - sub ``slider/command`` (sensor_msgs/JointState, effort [i] A): integrate one sample
   when the stamp equals the current sample's stamp n·dt, then publish state n+1.
 - pub ``slider/state`` (sensor_msgs/JointState): stamp n·dt, position [y] m,
@@ -31,13 +31,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt32MultiArray
+from ilc_interfaces.msg import TrialStart
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
-from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
-                                           read_trial_start)
+from ilc_motion_common.array_codec import read_trial_start
+from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
@@ -169,7 +169,7 @@ class SliderSimNode(Node):
         self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE,
                                                 qos.SAMPLE_WRITER)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
-        self.create_subscription(UInt32MultiArray, topics.TRIAL_START, self._on_trial_start,
+        self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
         self.create_subscription(JointState, topics.SLIDER_COMMAND, self._on_command,
                                  qos.STREAM)
@@ -187,12 +187,13 @@ class SliderSimNode(Node):
             f"{p['current_limit_a'] or 'none'} A")
 
     # ----------------------------------------------------------- callbacks
-    def _on_trial_start(self, msg: UInt32MultiArray) -> None:
+    def _on_trial_start(self, msg: TrialStart) -> None:
         try:
-            k, seq, n_samples = read_trial_start(msg, self._key)
+            start = read_trial_start(msg, self._key)
         except ValueError as exc:
             self._refused_starts.refuse(str(exc))
             return
+        k, seq, n_samples = start.trial, start.seq, start.samples
         if self._key is not None and seq <= self._start_seq:
             self._refused_starts.refuse(f'trial {k}: seq {seq} already used (a replay)')
             return

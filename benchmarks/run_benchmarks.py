@@ -151,20 +151,17 @@ class _Bench:
         import numpy as np
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
-
-from ilc_motion_common.graph_guard import trial_start_msg
+        from ilc_interfaces.msg import Feedforward, TrialData, TrialStart
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion.recorder import ExecutorThread, make_executor
         from ilc_motion_common import qos, topics
-        from ilc_motion_common.array_codec import encode_feedforward, trial_index
-        from ilc_motion_common.messages import to_multiarray
+        from ilc_motion_common.graph_guard import trial_start_msg
+        from ilc_motion_common.messages import feedforward_message
         from ilc_motion_common.reference_msg import reference_to_msg
         from trajectory_server.profiles import printer_profile
         self.np, self.rclpy = np, rclpy
-        self._encode_ff, self._to_multiarray = encode_feedforward, to_multiarray
-        from ilc_motion_common.graph_guard import trial_start_msg
+        self._ff_msg = feedforward_message
         self._start_msg = trial_start_msg
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
@@ -174,14 +171,13 @@ from ilc_motion_common.graph_guard import trial_start_msg
         self.n = ref.n
         self.ref_pub = self.node.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
         self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration))
-        self.ff_pub = self.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD,
-                                                 qos.LATCHED)
-        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+        self.ff_pub = self.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+        self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
         self.done: dict[int, float] = {}
 
-        def on_trial(msg: Float64MultiArray) -> None:
-            self.done[trial_index(msg.layout.dim[0].label)] = time.perf_counter()
-        self.node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, on_trial,
+        def on_trial(msg: TrialData) -> None:
+            self.done[msg.trial] = time.perf_counter()
+        self.node.create_subscription(TrialData, topics.TRIAL_DATA, on_trial,
                                       qos.LATCHED)
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
@@ -204,7 +200,7 @@ from ilc_motion_common.graph_guard import trial_start_msg
 
     def trial(self, k: int, bag: Path | None = None) -> float:
         """Run trial k (zero Δu); returns its wall time [s]."""
-        self.ff_pub.publish(self._to_multiarray(*self._encode_ff(k, self.np.zeros(self.n))))
+        self.ff_pub.publish(self._ff_msg(k, self.np.zeros(self.n)))
         time.sleep(0.3)  # Δu_k reaches pd_controller (latched) before the start
         if bag is not None and self.recorder is not None:
             self.recorder.start_bag(bag)

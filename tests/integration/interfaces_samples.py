@@ -14,7 +14,7 @@ import numpy as np
 
 #: message type names, in the order they are published and written
 NAMES = ('Signal', 'LockstepHealth', 'TrialData', 'Feedforward', 'LearnerStatus',
-         'LffcParameters')
+         'LffcParameters', 'TrialStart')
 
 
 def topic(name: str) -> str:
@@ -28,7 +28,7 @@ def samples() -> dict[str, Any]:
     from std_msgs.msg import Header
 
     from ilc_interfaces.msg import (Feedforward, LearnerStatus, LffcParameters,
-                                    LockstepHealth, Signal, TrialData)
+                                    LockstepHealth, Signal, TrialData, TrialStart)
 
     def header(sec: int) -> Header:
         return Header(stamp=Time(sec=sec, nanosec=250_000_000), frame_id='')
@@ -57,9 +57,12 @@ def samples() -> dict[str, Any]:
                                        learning_state=Feedforward.LEARNING, next_trial=4,
                                        best_trial=-1, best_max_abs_error_m=1.5e-6,
                                        last_max_abs_error_m=2.5e-3, frozen_at_trial=-1,
-                                       law='pd_type', event='learned trial 3'),
+                                       law='pd_type', current_limit_active_samples=17,
+                                       event='learned trial 3'),
         'LffcParameters': LffcParameters(header=header(13), trial=1, sample=9999,
                                          a_m=0.0539, b_m=0.485, c_m=0.101, d_m=-0.339),
+        'TrialStart': TrialStart(header=header(14), trial=5, seq=6, samples=10000,
+                                 phase=TrialData.PHASE_LFFC),
     }
 
 

@@ -23,14 +23,13 @@ rclpy = pytest.importorskip('rclpy')
 from ilc_motion import bags  # noqa: E402
 from ilc_motion.composed import ComposedSpec, compose_specs  # noqa: E402
 from ilc_motion.launcher import wait_until  # noqa: E402
-from std_msgs.msg import Float64MultiArray, UInt32MultiArray  # noqa: E402
+from ilc_interfaces.msg import Feedforward, TrialData, TrialStart  # noqa: E402
 from test_nodes import (DT, PD, SIM, STARTUP_S, TRAJ, Probe, default_simulation,  # noqa: E402
                         exits_with_error, spec, wait_matched)
 
 from ilc_motion_common import qos, topics  # noqa: E402
-from ilc_motion_common.array_codec import encode_feedforward  # noqa: E402
 from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
-from ilc_motion_common.messages import to_multiarray  # noqa: E402
+from ilc_motion_common.messages import feedforward_message  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 N = 1000
@@ -58,11 +57,11 @@ def test_composed_trial_equals_separate_processes(launch_node, probe: Probe) -> 
     from ilc_controller.pd import PDController
     from slider_sim.plant import simulate_closed_loop
     from trajectory_server.profiles import printer_profile
-    probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
-    ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+    probe.listen(topics.TRIAL_DATA, TrialData, qos.LATCHED)
+    ff_pub = probe.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+    start = probe.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
     delta_u = 0.05 * np.sin(np.arange(N) * DT * 2 * math.pi * 3.0)
-    ff_pub.publish(to_multiarray(*encode_feedforward(0, delta_u)))
+    ff_pub.publish(feedforward_message(0, delta_u))
     launch_node(spec(TRAJ, duration_s=1.0))
 
     # 1. one process per node
@@ -113,10 +112,9 @@ def run_pair(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The same 1 s, 2-iteration experiment (LFFC trial 1 included), separate and composed."""
     base = tmp_path_factory.mktemp('composed')
     config = {'name': 'pair', 'iterations': 2, 'trial_timeout_s': 30.0,
-              'ready_timeout_s': 30.0,
+              'ready_timeout_s': 30.0, 'lffc_trials': 1,
               'nodes': {'trajectory_server': {'profile': 'printer', 'duration_s': 1.0},
-                        'slider_sim': {'disturbance_start_s': 0.5, 'noise_std_m': 1e-7},
-                        'pd_controller': {'lffc_trials': 1}}}
+                        'slider_sim': {'disturbance_start_s': 0.5, 'noise_std_m': 1e-7}}}
     path = base / 'experiment.yaml'
     path.write_text(yaml.safe_dump(config))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')

@@ -26,10 +26,11 @@ N = int(round(DURATION_S / DT_S))
 
 @pytest.fixture(scope='module')
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Run a 2 s, 3-iteration experiment once for every test of this module."""
+    """Run a 2 s, 3-iteration experiment once for every test of this module (trial 1
+    LFFC + PD, as the paper's plan)."""
     base = tmp_path_factory.mktemp('experiment')
     config = {
-        'name': 'it', 'iterations': ITERATIONS, 'tolerance_m': 0.0,
+        'name': 'it', 'iterations': ITERATIONS, 'tolerance_m': 0.0, 'lffc_trials': 1,
         'trial_timeout_s': 30.0, 'ready_timeout_s': 30.0,
         'nodes': {
             'trajectory_server': {'profile': 'printer', 'dt_s': DT_S, 'duration_s': DURATION_S},
@@ -100,6 +101,7 @@ def test_bags_hold_every_sample_and_match_the_summary(run_dir: Path) -> None:
     summary = json.loads((run_dir / 'summary.json').read_text())
     trials = summary['trials']
     assert [t['k'] for t in trials] == list(range(ITERATIONS + 1))
+    assert [t['phase'] for t in trials] == ['pd', 'lffc'] + ['ilc'] * (ITERATIONS - 1)
     assert summary['n_samples'] == N
     for row in trials:
         mcap_path = _mcap_file(run_dir / 'bags' / f'trial_{row["k"]:04d}')
@@ -114,10 +116,13 @@ def test_bags_hold_every_sample_and_match_the_summary(run_dir: Path) -> None:
                           and s.header.stamp.nanosec == 0)
         assert len(states) - (N + 1) == zero_copies - 1, (len(states), zero_copies)
         assert len(commands) == N == row['commands_recorded']
-        assert [m.data[0] for m in _decoded(mcap_path, '/trial/start')] == [row['k']]
-        ff_tags = {m.layout.dim[0].label.split(';auth=')[0]
-                   for m in _decoded(mcap_path, '/ilc/feedforward')}
-        assert {f'trial={row["k"]}', f'trial={row["k"] + 1}'} <= ff_tags
+        phase = ['pd', 'lffc', 'ilc'].index(row['phase'])   # TrialData.PHASE_*
+        assert [(m.trial, m.phase) for m in _decoded(mcap_path, '/trial/start')] == \
+            [(row['k'], phase)]
+        assert [(m.trial, m.phase) for m in _decoded(mcap_path, '/ilc/trial_data')] == \
+            [(row['k'], phase)]
+        ff_tags = {m.trial for m in _decoded(mcap_path, '/ilc/feedforward')}
+        assert {row['k'], row['k'] + 1} <= ff_tags
         e = _error_from_mcap(mcap_path)
         np.testing.assert_allclose(np.max(np.abs(e)), row['max_abs_error_m'], rtol=1e-9)
         np.testing.assert_allclose(np.sqrt(np.mean(e * e)), row['rms_error_m'], rtol=1e-9)
@@ -144,10 +149,36 @@ def test_rosbag2_metadata_names_mcap_and_ros2msg_schemas(run_dir: Path) -> None:
     assert summary is not None
     schemas = {s.name: s for s in summary.schemas.values()}
     for name in ('sensor_msgs/msg/JointState', 'trajectory_msgs/msg/JointTrajectory',
-                 'std_msgs/msg/Float64MultiArray', 'std_msgs/msg/UInt32MultiArray'):
+                 'ilc_interfaces/msg/TrialData', 'ilc_interfaces/msg/Feedforward',
+                 'ilc_interfaces/msg/TrialStart', 'ilc_interfaces/msg/LearnerStatus'):
         assert schemas[name].encoding == 'ros2msg'
         assert schemas[name].data  # the definition is embedded
+    # the nested definitions travel inside the TrialData schema
+    text = schemas['ilc_interfaces/msg/TrialData'].data.decode()
+    for nested in ('MSG: ilc_interfaces/Signal', 'MSG: ilc_interfaces/LockstepHealth',
+                   'MSG: std_msgs/Header'):
+        assert nested in text, nested
     assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}
+
+
+def test_bags_decode_with_a_typestore_fed_only_from_their_own_schemas(run_dir: Path) -> None:
+    """Every trial bag's trial data decodes with an EMPTY rosbags typestore that is
+    given nothing but the bag's embedded ros2msg schemas; its figures are the run's."""
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    summary = json.loads((run_dir / 'summary.json').read_text())
+    for row in summary['trials']:
+        store = get_typestore(Stores.EMPTY)
+        with open(_mcap_file(run_dir / 'bags' / f'trial_{row["k"]:04d}'), 'rb') as handle:
+            reader = make_reader(handle)
+            for schema in reader.get_summary().schemas.values():
+                store.register(get_types_from_msg(schema.data.decode(), schema.name))
+            (data,) = [store.deserialize_cdr(m.data, s.name) for s, _c, m in
+                       reader.iter_messages(topics=['/ilc/trial_data'])]
+        signals = {s.name: s for s in data.signals}
+        assert signals['e'].unit == 'm' and data.health.valid and data.samples == N
+        assert float(np.max(np.abs(signals['e'].values))) == pytest.approx(
+            row['max_abs_error_m'], rel=1e-12)
 
 
 def _run_one_trial(tmp_path: Path, setting: str) -> tuple[Path, subprocess.CompletedProcess]:

@@ -17,19 +17,19 @@ rclpy = pytest.importorskip('rclpy')
 from builtin_interfaces.msg import Duration  # noqa: E402
 from ilc_motion.launcher import NodeSpec, wait_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String, UInt32MultiArray  # noqa: E402
+from ilc_interfaces.msg import Feedforward, LearnerStatus, TrialData, TrialStart  # noqa: E402
 from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 from test_nodes import (DT, DT_NS, LEARNER, PD, STARTUP_S, TRAJ, Probe,  # noqa: E402
                         exits_with_error, spec, wait_matched)
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ilc_motion_common import qos, topics  # noqa: E402
-from ilc_motion_common.array_codec import (encode_feedforward, encode_trial,  # noqa: E402
-                                           label_fields)
-from ilc_motion_common.messages import from_multiarray, to_multiarray  # noqa: E402
+from ilc_motion_common.array_codec import (FROZEN, LEARNING, Health,  # noqa: E402
+                                           read_feedforward, read_trial_data)
+from ilc_motion_common.messages import feedforward_message, trial_data_message  # noqa: E402
 from ilc_motion_common.reference_msg import reference_to_msg  # noqa: E402
 
-STATUS = 'ilc/learner_status'
+STATUS = topics.LEARNER_STATUS
 
 
 @pytest.fixture
@@ -53,8 +53,8 @@ class FakePlant:
     def __init__(self, probe: Probe) -> None:
         self.probe = probe
         probe.listen(topics.SLIDER_COMMAND, JointState, qos.STREAM)
-        probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
-        self.start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+        probe.listen(topics.TRIAL_DATA, TrialData, qos.LATCHED)
+        self.start = probe.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
         self.states = probe.node.create_publisher(JointState, topics.SLIDER_STATE, qos.STREAM)
 
     def commands(self, n: int) -> list[JointState]:
@@ -86,12 +86,12 @@ class FakePlant:
         for n in samples:
             self.step(n, y)
 
-    def trial_label(self, k: int):
+    def trial_health(self, k: int) -> Health:
+        """The lockstep health in the trial data of trial k."""
         def find():
             for msg in reversed(self.probe.msgs[topics.TRIAL_DATA]):
-                fields = label_fields(from_multiarray(msg)[0])
-                if fields['trial'] == str(k):
-                    return fields
+                if msg.trial == k:
+                    return read_trial_data(msg).health
             return None
         return self.probe.wait_for(find, 10.0, f'trial data {k}')
 
@@ -99,8 +99,8 @@ class FakePlant:
 def ready_controller(launch_node, probe: Probe, n: int, ff_value: float = 0.0):
     """trajectory_server (n samples) + pd_controller, Δu tagged 0 from the probe."""
     plant = FakePlant(probe)
-    ff = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-    ff.publish(to_multiarray(*encode_feedforward(0, np.full(n, ff_value))))
+    ff = probe.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+    ff.publish(feedforward_message(0, np.full(n, ff_value)))
     launch_node(spec(TRAJ, duration_s=n * DT))
     pd = launch_node(spec(PD))
     plant.wait_matched()
@@ -114,8 +114,8 @@ def ready_controller(launch_node, probe: Probe, n: int, ff_value: float = 0.0):
 def test_gap_in_the_states_is_reported_and_the_trial_is_not_learned(
         launch_node, probe: Probe) -> None:
     n = 200
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
-    probe.listen(STATUS, String, qos.LATCHED)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    probe.listen(STATUS, LearnerStatus, qos.LATCHED)
     plant = FakePlant(probe)
     launch_node(spec(TRAJ, duration_s=n * DT))
     learner = launch_node(spec(LEARNER))
@@ -129,8 +129,8 @@ def test_gap_in_the_states_is_reported_and_the_trial_is_not_learned(
     plant.run(range(1, 50))
     plant.step(52)                      # states 50 and 51 "lost"
     plant.run(range(53, n))
-    fields = plant.trial_label(0)
-    assert (fields['valid'], fields['lost']) == ('0', '2'), fields
+    health = plant.trial_health(0)
+    assert (health.valid, health.lost) == (False, 2), health
     wait_until(lambda: 'trial 0 INVALID' in pd.log_text(), 10.0,
                what='the controller to report the invalid trial')
     log = pd.log_text()
@@ -140,10 +140,10 @@ def test_gap_in_the_states_is_reported_and_the_trial_is_not_learned(
     assert np.all(np.isnan(trial['y'][50:52])) and np.all(np.isfinite(trial['y'][52:]))
     wait_until(lambda: 'trial data 0 rejected: the controller marked it invalid'
                in learner.log_text(), 10.0, what='the learner to reject the invalid trial')
-    status = probe.wait_for(lambda: [m.data for m in probe.msgs[STATUS]
-                                     if 'rejected_invalid_trial_0' in m.data], 10.0,
+    status = probe.wait_for(lambda: [m for m in probe.msgs[STATUS]
+                                     if m.event == 'rejected_invalid_trial_0'], 10.0,
                             'learner status naming the rejected trial')
-    assert 'state=learning;next_trial=0' in status[-1]
+    assert (status[-1].learning_state, status[-1].next_trial) == (LEARNING, 0)
     assert probe.feedforward(1) is None, 'an invalid trial must not be learned'
     assert learner.is_running() and pd.is_running()
 
@@ -161,11 +161,10 @@ def test_duplicate_and_stale_states_are_counted_and_not_integrated(
     plant.states.publish(state(3))      # stale: older than the last answered
     wait_until(lambda: 'stale state 3' in pd.log_text(), 10.0, what='the stale state')
     plant.run(range(10, n))
-    fields = plant.trial_label(0)
+    health = plant.trial_health(0)
     # Duplicates: state 9, and any resend of state 0 answered before command 0 came back.
     resent = len(plant.commands(0)) - 1
-    assert (fields['valid'], fields['lost'], fields['dup'], fields['stale'], fields['bad']) \
-        == ('1', '0', str(1 + resent), '1', '0'), fields
+    assert health == Health(True, 0, 1 + resent, 1, 0), health
     assert len(plant.commands(3)) == 1, 'a stale state must not be answered'
     assert pd.is_running()
 
@@ -179,7 +178,7 @@ def test_a_clean_trial_then_one_with_duplicates_keeps_the_controller_up(
     plant, ff, pd = ready_controller(launch_node, probe, n)
     for k, duplicate in ((0, False), (1, True)):
         if k:
-            ff.publish(to_multiarray(*encode_feedforward(k, np.zeros(n))))
+            ff.publish(feedforward_message(k, np.zeros(n)))
         plant.probe.msgs[topics.SLIDER_COMMAND].clear()
         plant.start.publish(trial_start_msg(k, 0))
         # State 0 once, after the controller armed: no resend, so trial 0 is clean.
@@ -189,9 +188,9 @@ def test_a_clean_trial_then_one_with_duplicates_keeps_the_controller_up(
         if duplicate:
             plant.step(9, count=2)
         plant.run(range(10, n))
-        fields = plant.trial_label(k)
-        assert fields['valid'] == '1', fields
-        assert fields['dup'] == ('1' if duplicate else '0'), fields
+        health = plant.trial_health(k)
+        assert health.valid, health
+        assert health.dup == (1 if duplicate else 0), health
     wait_until(lambda: 'trial 1 done' in pd.log_text(), 10.0, what='the end of trial 1')
     assert pd.is_running(), pd.log_text()
     assert 'Traceback' not in pd.log_text()
@@ -215,8 +214,8 @@ def test_non_finite_or_empty_state_is_an_error_not_integrated(launch_node, probe
     assert not plant.commands(5), 'a bad state must not be answered'
     assert pd.is_running()
     plant.run(range(5, n), y=1e-4)
-    fields = plant.trial_label(0)
-    assert (fields['valid'], fields['bad'], fields['lost']) == ('1', '4', '0'), fields
+    health = plant.trial_health(0)
+    assert (health.valid, health.bad, health.lost) == (True, 4, 0), health
     trial = probe.trial(0)
     assert np.all(np.isfinite(trial['y'])) and trial['y'][5] == 1e-4
     assert 'nan' in pd.log_text() and 'inf' in pd.log_text()
@@ -229,12 +228,12 @@ def test_feedforward_for_the_wrong_trial_is_ignored_until_the_right_tag(
     plant.start.publish(trial_start_msg(1, 0))    # only Δu tagged 0 is there
     wait_until(lambda: 'trial 1: waiting for the feed-forward tagged 1 (have [0])'
                in pd.log_text(), 10.0, what='the controller to wait for tag 1')
-    ff.publish(to_multiarray(*encode_feedforward(2, np.full(n, 9.9))))
+    ff.publish(feedforward_message(2, np.full(n, 9.9)))
     wait_until(lambda: 'feed-forward tagged 2 held; trial 1 still waits' in pd.log_text(),
                10.0,
                what='the wrong tag to be ignored')
     plant.states.publish(state(0))          # not armed: ignored
-    ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 0.123))))
+    ff.publish(feedforward_message(1, np.full(n, 0.123)))
     wait_until(lambda: 'feed-forward tagged 1: 20 values' in pd.log_text(), 10.0,
                what='the right tag')
     cmd0 = plant.first_state()
@@ -251,7 +250,7 @@ def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
     trial/start 0; trial 0 must still run with Δu_0 (today's main replaced it)."""
     n = 20
     plant, ff, pd = ready_controller(launch_node, probe, n)   # Δu_0 = 0 is held
-    ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 5.0))))
+    ff.publish(feedforward_message(1, np.full(n, 5.0)))
     wait_until(lambda: 'feed-forward tagged 1: 20 values' in pd.log_text(), 10.0,
                what='the future tag')
     plant.start.publish(trial_start_msg(0, 0))
@@ -272,7 +271,7 @@ def test_feedforward_above_the_current_limit_is_refused(launch_node, probe: Prob
     held one stays."""
     n = 20
     plant, ff, pd = ready_controller(launch_node, probe, n)
-    ff.publish(to_multiarray(*encode_feedforward(1, np.full(n, 1e6))))
+    ff.publish(feedforward_message(1, np.full(n, 1e6)))
     wait_until(lambda: 'feed-forward tagged 1 rejected: max |Δu| 1.000e+06 A exceeds the '
                'current limit 10 A' in pd.log_text(), 10.0, what='the refusal')
     plant.start.publish(trial_start_msg(1, 0))
@@ -298,7 +297,7 @@ def bad_references(n: int):
 def test_bad_reference_is_rejected_by_controller_and_learner_and_the_old_one_kept(
         launch_node, probe: Probe) -> None:
     n = 100
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
     launch_node(spec(TRAJ, duration_s=n * DT))
     learner = launch_node(spec(LEARNER))
     pd = launch_node(spec(PD))
@@ -323,7 +322,7 @@ def test_bad_reference_is_rejected_by_controller_and_learner_and_the_old_one_kep
     plant.start.publish(trial_start_msg(0, 0))
     plant.first_state()
     plant.run(range(1, n))
-    assert plant.trial_label(0)['valid'] == '1'
+    assert plant.trial_health(0).valid
     probe.wait_for(lambda: probe.feedforward(1), 10.0, 'Δu tagged 1 (learned on the old reference)')
 
 
@@ -331,9 +330,9 @@ def test_bad_reference_is_rejected_by_controller_and_learner_and_the_old_one_kep
 def test_learner_stops_on_divergence_and_publishes_the_best_delta_u(
         launch_node, probe: Probe) -> None:
     n = 100
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
-    probe.listen(STATUS, String, qos.LATCHED)
-    data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    probe.listen(STATUS, LearnerStatus, qos.LATCHED)
+    data_pub = probe.node.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
     launch_node(spec(TRAJ, duration_s=n * DT))
     learner = launch_node(spec(LEARNER, divergence_patience=3))
     probe.wait_for(lambda: probe.feedforward(0), STARTUP_S, 'Δu tagged 0')
@@ -350,25 +349,22 @@ def test_learner_stops_on_divergence_and_publishes_the_best_delta_u(
         u_fb = rng.standard_normal(n)
         trial = {'t': np.arange(n) * DT, 'r': np.zeros(n), 'y': -e, 'v': np.zeros(n), 'e': e,
                  'u_fb': u_fb, 'u_ff': du_k, 'u': u_fb + du_k}
-        data_pub.publish(to_multiarray(*encode_trial(
-            k, trial, {'valid': 1, 'lost': 0, 'dup': 0, 'stale': 0, 'bad': 0})))
+        data_pub.publish(trial_data_message(k, trial, health=Health()))
     frozen = probe.wait_for(lambda: probe.feedforward(6), 10.0, 'Δu tagged 6')
     # Trial 5 was the third growth: Δu_6 is Δu_2, the Δu of the best trial (2).
     np.testing.assert_array_equal(frozen, applied[2])
     assert not np.array_equal(applied[5], applied[2])
-    (ff6,) = [m for m in probe.msgs[topics.FEEDFORWARD]
-              if label_fields(from_multiarray(m)[0])['trial'] == '6']
-    fields = label_fields(from_multiarray(ff6)[0])
-    assert (fields['learning'], fields['best_trial']) == ('frozen', '2')
+    (ff6,) = [read_feedforward(m) for m in probe.msgs[topics.FEEDFORWARD] if m.trial == 6]
+    assert (ff6.learning_state, ff6.best_trial) == (FROZEN, 2)
     log = learner.log_text()
     assert 'DIVERGENCE: max|e| grew in 3 consecutive trials' in log, log
     assert 'Learning STOPPED: publishing the best Δu so far (from trial 2' in log, log
-    status = probe.wait_for(lambda: [m.data for m in probe.msgs[STATUS]
-                                     if 'state=frozen' in m.data], 10.0, 'frozen status')
-    assert 'best_trial=2' in status[-1] and 'frozen_at_trial=5' in status[-1]
+    status = probe.wait_for(lambda: [m for m in probe.msgs[STATUS]
+                                     if m.learning_state == FROZEN], 10.0, 'frozen status')
+    assert (status[-1].best_trial, status[-1].frozen_at_trial) == (2, 5)
     # Further trials keep the best Δu.
     trial['u_ff'] = frozen
-    data_pub.publish(to_multiarray(*encode_trial(6, trial)))
+    data_pub.publish(trial_data_message(6, trial))
     np.testing.assert_array_equal(
         probe.wait_for(lambda: probe.feedforward(7), 10.0, 'Δu tagged 7'), applied[2])
     assert learner.is_running()
@@ -424,8 +420,8 @@ def test_bad_csv_reference_exits_1_with_the_row(launch_node, tmp_path: Path,
 def test_a_restarted_learner_stays_frozen_after_divergence(launch_node, probe: Probe,
                                                           tmp_path: Path) -> None:
     n = 50
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
-    data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    data_pub = probe.node.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
     store = tmp_path / 'store'
     launch_node(spec(TRAJ, duration_s=n * DT))
     learner = launch_node(spec(LEARNER, storage_dir=str(store), divergence_patience=0,
@@ -438,7 +434,7 @@ def test_a_restarted_learner_stays_frozen_after_divergence(launch_node, probe: P
         u_fb = np.linspace(-1.0, 1.0, n) * (k + 1)
         trial = {'t': np.arange(n) * DT, 'r': e, 'y': np.zeros(n), 'v': np.zeros(n), 'e': e,
                  'u_fb': u_fb, 'u_ff': applied[k], 'u': u_fb + applied[k]}
-        data_pub.publish(to_multiarray(*encode_trial(k, trial)))
+        data_pub.publish(trial_data_message(k, trial))
     np.testing.assert_array_equal(
         probe.wait_for(lambda: probe.feedforward(3), 10.0, 'Δu 3'), applied[1])
     assert 'exceeds the bound' in learner.log_text()
@@ -451,4 +447,4 @@ def test_a_restarted_learner_stays_frozen_after_divergence(launch_node, probe: P
     wait_until(lambda: 'learning FROZEN (from the stored trials)' in again.log_text(), 10.0,
                what='the resumed learner to report the frozen state')
     (msg,) = probe.msgs[topics.FEEDFORWARD]
-    assert label_fields(from_multiarray(msg)[0])['learning'] == 'frozen'
+    assert msg.learning_state == FROZEN

@@ -1,8 +1,9 @@
 """LFFC mode of pd_controller and the learner started from the LFFC, on live topics.
 
-slider_sim, trajectory_server, pd_controller (``lffc_trials: 1``) and ilc_learner in
-the test's own ROS domain; the test node only starts the trials. Trial 0 is PD only,
-trial 1 LFFC + PD (the learner's Δu_1 arrives and is ignored), trial 2 PD + Δu_2 with
+slider_sim, trajectory_server, pd_controller and ilc_learner in the test's own ROS
+domain; the test node only starts the trials, each with the phase of the experiment
+plan for ``lffc_trials: 1`` (:func:`ilc_motion.orchestrator.trial_phase`). Trial 0 is
+PD only, trial 1 LFFC + PD (the learner's Δu_1 arrives and is ignored), trial 2 PD + Δu_2 with
 Δu_2 = Q(u_lffc,1 + L·u_fb,1). Expected values come from the pure maths modules
 (``simulate_closed_loop(..., lffc=MRASFeedforward(...))``, ``pd_type_update``).
 Every wait is on an event with a deadline, never a fixed sleep.
@@ -16,14 +17,14 @@ rclpy = pytest.importorskip('rclpy')
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,  # noqa: E402
                        ReliabilityPolicy)
-from std_msgs.msg import Float64MultiArray, UInt32MultiArray  # noqa: E402
+from ilc_interfaces.msg import Feedforward, LffcParameters, TrialData, TrialStart  # noqa: E402
 from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 
 from ilc_motion.launcher import wait_until  # noqa: E402
 from ilc_motion_common import qos, topics  # noqa: E402
-from ilc_motion_common.array_codec import (TRIAL_SIGNALS, decode_trial,  # noqa: E402
-                                           label_fields, parse_label)
-from ilc_motion_common.messages import from_multiarray  # noqa: E402
+from ilc_motion.orchestrator import trial_phase  # noqa: E402
+from ilc_motion_common.array_codec import (PHASE_ILC, PHASE_LFFC, PHASE_PD,  # noqa: E402
+                                           TRIAL_SIGNALS, lffc_parameter_values)
 
 from test_nodes import (DT, LEARNER, PD, SIM, STARTUP_S, TRAJ, Probe,  # noqa: E402
                         default_simulation, spec, wait_matched)
@@ -41,21 +42,18 @@ def probe(ros_node) -> Probe:
     return Probe(ros_node)
 
 
-def trial_label(probe: Probe, k: int) -> dict[str, str] | None:
+def trial_msg(probe: Probe, k: int):
+    """The (last) TrialData message of trial k."""
     for msg in reversed(probe.msgs[topics.TRIAL_DATA]):
-        dims, data = from_multiarray(msg)
-        if decode_trial(dims, data)[0] == k:
-            return label_fields(dims)
+        if msg.trial == k:
+            return msg
     return None
 
 
-def lffc_messages(probe: Probe, k: int) -> list[tuple[int, np.ndarray, dict[str, str]]]:
-    out = []
-    for msg in probe.msgs[topics.LFFC_PARAMETERS]:
-        fields = parse_label(msg.layout.dim[0].label)
-        if int(fields['trial']) == k:
-            out.append((int(fields['sample']), np.array(msg.data, dtype=float), fields))
-    return out
+def lffc_messages(probe: Probe, k: int) -> list[tuple[int, np.ndarray]]:
+    """(sample m, (a_m, b_m, c_m, d_m)) of the lffc/parameters of trial k."""
+    return [(msg.sample, np.array(lffc_parameter_values(msg)))
+            for msg in probe.msgs[topics.LFFC_PARAMETERS] if msg.trial == k]
 
 
 def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, probe: Probe) -> None:
@@ -67,21 +65,21 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
 
     n, every = 1000, 100
     gains = dict(gain_acceleration=30.0, gain_velocity=20.0, gain_coulomb=30.0, gain_bias=15.0)
-    probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
-    probe.listen(topics.LFFC_PARAMETERS, Float64MultiArray, LFFC_READER)
-    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+    probe.listen(topics.TRIAL_DATA, TrialData, qos.LATCHED)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    probe.listen(topics.LFFC_PARAMETERS, LffcParameters, LFFC_READER)
+    start = probe.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
     sim_params = dict(disturbance_start_s=0.5, noise_std_m=1e-6, noise_seed=3)
     launch_node(spec(TRAJ, duration_s=n * DT))
     launch_node(spec(SIM, **sim_params))
-    pd = launch_node(spec(PD, lffc_trials=1, lffc_publish_every=every,
+    pd = launch_node(spec(PD, lffc_publish_every=every,
                           **{f'lffc_{key}': value for key, value in gains.items()}))
     learner = launch_node(spec(LEARNER))
     wait_matched(start, 2)
 
     def run(k: int) -> dict[str, np.ndarray]:
         probe.wait_for(lambda: probe.feedforward(k), STARTUP_S, f'Δu tagged {k}')
-        start.publish(trial_start_msg(k, 0))
+        start.publish(trial_start_msg(k, 0, phase=trial_phase(k, lffc_trials=1)))
         return probe.wait_for(lambda: probe.trial(k), 30.0, f'trial data {k}')
 
     trials = [run(k) for k in range(3)]
@@ -98,9 +96,9 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
     final_parameters = lffc.parameters
     ilc = ILCSettings()
 
-    # Trial 0: PD only, standard signals, no lffc label field.
+    # Trial 0: PD only, standard signals, phase PD echoed.
     assert list(trials[0]) == list(TRIAL_SIGNALS)
-    assert 'lffc' not in trial_label(probe, 0)
+    assert trial_msg(probe, 0).phase == PHASE_PD
     np.testing.assert_array_equal(du[0], np.zeros(n))
     for name in TRIAL_SIGNALS:
         np.testing.assert_allclose(trials[0][name], expected[0][name], rtol=0, atol=1e-9,
@@ -112,8 +110,9 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
     # Trial 1: LFFC + PD; Δu_1 ignored; u_ff = u_lffc; the parameter trajectories.
     t1, e1 = trials[1], expected[1]
     assert list(t1) == list(TRIAL_SIGNALS) + list(LFFC_SIGNALS)
-    label = trial_label(probe, 1)
-    assert label['lffc'] == '1' and label['valid'] == '1', label
+    msg1 = trial_msg(probe, 1)
+    assert msg1.phase == PHASE_LFFC and msg1.health.valid, msg1.health
+    assert {s.name: s.unit for s in msg1.signals}['lffc_a_m'] == 'A*s^2/m'
     for name in TRIAL_SIGNALS + LFFC_SIGNALS:
         np.testing.assert_allclose(t1[name], e1[name], rtol=0, atol=1e-9,
                                    err_msg=f'trial 1 {name}')
@@ -126,9 +125,8 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
     msgs = probe.wait_for(lambda: (lambda m: m if m and m[-1][0] == n else None)(
         lffc_messages(probe, 1)), 10.0, 'the final lffc/parameters of trial 1')
     assert [m[0] for m in msgs] == list(range(every, n + 1, every))
-    assert all(f['names'] == 'a_m,b_m,c_m,d_m' and v.size == 4 for _, v, f in msgs)
     np.testing.assert_allclose(msgs[-1][1], final_parameters, rtol=0, atol=1e-12)
-    for m, values, _ in msgs[:-1]:  # the parameters sample m uses
+    for m, values in msgs[:-1]:  # the parameters sample m uses
         np.testing.assert_allclose(values, [e1[f'lffc_{p}'][m] for p in ('a_m', 'b_m', 'c_m',
                                                                          'd_m')],
                                    rtol=0, atol=1e-12, err_msg=f'sample {m}')
@@ -144,7 +142,7 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
     # Trial 2: PD + Δu_2 only (the LFFC parameters stay, but the LFFC is off).
     expected[2] = simulate_closed_loop(sim, ref, pd_law, du[2], trial=2)
     assert list(trials[2]) == list(TRIAL_SIGNALS)
-    assert 'lffc' not in trial_label(probe, 2)
+    assert trial_msg(probe, 2).phase == PHASE_ILC
     for name in TRIAL_SIGNALS:
         np.testing.assert_allclose(trials[2][name], expected[2][name], rtol=0, atol=1e-9,
                                    err_msg=f'trial 2 {name}')
@@ -158,12 +156,11 @@ def test_lffc_trial_matches_simulation_and_initialises_the_ilc(launch_node, prob
 
 def test_learner_learns_from_the_applied_feedforward(launch_node, probe: Probe) -> None:
     """Base of the update = the trial's u_ff; a difference from the published Δu_k is
-    warned in an ILC trial and expected (info) in an LFFC trial (label lffc=1)."""
+    warned in an ILC trial and expected (info) in an LFFC trial (phase LFFC)."""
     from ilc_controller.ilc import ILCSettings, pd_type_update
-    from ilc_motion_common.array_codec import encode_trial
-    from ilc_motion_common.messages import to_multiarray
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
-    data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
+    from ilc_motion_common.messages import trial_data_message
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    data_pub = probe.node.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
     n = 500
     launch_node(spec(TRAJ, duration_s=n * DT))
     # random signals give a Δu above 10 A: no drive limit (the law's output is compared)
@@ -181,7 +178,7 @@ def test_learner_learns_from_the_applied_feedforward(launch_node, probe: Probe) 
 
     # Trial 0 applied something else than the published Δu_0 = 0: warned, learned from it.
     t0 = trial(np.full(n, 0.1))
-    data_pub.publish(to_multiarray(*encode_trial(0, t0, {'valid': 1})))
+    data_pub.publish(trial_data_message(0, t0))
     du1 = probe.wait_for(lambda: probe.feedforward(1), 10.0, 'Δu tagged 1')
     np.testing.assert_allclose(du1, pd_type_update(t0['u_ff'], t0['u_fb'], DT, ILCSettings()),
                                rtol=0, atol=1e-12)
@@ -191,7 +188,7 @@ def test_learner_learns_from_the_applied_feedforward(launch_node, probe: Probe) 
     u_lffc = 0.2 * np.cos(np.arange(n) * DT * 7.0)
     t1 = trial(u_lffc)
     t1['u_lffc'] = u_lffc
-    data_pub.publish(to_multiarray(*encode_trial(1, t1, {'valid': 1, 'lffc': 1})))
+    data_pub.publish(trial_data_message(1, t1, phase=PHASE_LFFC))
     du2 = probe.wait_for(lambda: probe.feedforward(2), 10.0, 'Δu tagged 2')
     np.testing.assert_allclose(du2, pd_type_update(u_lffc, t1['u_fb'], DT, ILCSettings()),
                                rtol=0, atol=1e-12)

@@ -19,14 +19,13 @@ rclpy = pytest.importorskip('rclpy')
 
 from ilc_motion.launcher import NodeProcess, NodeSpec, wait_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, UInt32MultiArray  # noqa: E402
+from ilc_interfaces.msg import Feedforward, LearnerStatus, TrialData, TrialStart  # noqa: E402
 from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ilc_motion_common import qos, topics  # noqa: E402
-from ilc_motion_common.array_codec import (decode_feedforward, decode_trial,  # noqa: E402
-                                           encode_feedforward, encode_trial)
-from ilc_motion_common.messages import from_multiarray, to_multiarray  # noqa: E402
+from ilc_motion_common.array_codec import read_feedforward, read_trial_data  # noqa: E402
+from ilc_motion_common.messages import feedforward_message, trial_data_message  # noqa: E402
 from ilc_motion_common.reference_msg import reference_from_msg  # noqa: E402
 
 DT = 0.001
@@ -80,16 +79,16 @@ class Probe:
 
     def feedforward(self, k: int):
         for msg in reversed(self.msgs[topics.FEEDFORWARD]):
-            tag, values = decode_feedforward(*from_multiarray(msg))
-            if tag == k:
-                return values.copy()
+            ff = read_feedforward(msg)
+            if ff.trial == k:
+                return ff.values.copy()
         return None
 
     def trial(self, k: int):
         for msg in reversed(self.msgs[topics.TRIAL_DATA]):
-            tag, signals = decode_trial(*from_multiarray(msg))
-            if tag == k:
-                return {name: value.copy() for name, value in signals.items()}
+            data = read_trial_data(msg)
+            if data.trial == k:
+                return {name: value.copy() for name, value in data.signals.items()}
         return None
 
 
@@ -138,7 +137,7 @@ def plant_under_probe(launch_node, probe: Probe, **params):
     probe reads the state as the recorder does (transient_local): a state published
     just before its subscription matched still arrives."""
     probe.listen(topics.SLIDER_STATE, JointState, qos.SAMPLE_WRITER)
-    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+    start = probe.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
     cmd = probe.node.create_publisher(JointState, topics.SLIDER_COMMAND, qos.STREAM)
     sim_proc = launch_node(spec(SIM, **params))
     wait_matched(start, 1)
@@ -213,8 +212,8 @@ def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
         launch_node, probe: Probe, tmp_path: Path) -> None:
     from ilc_controller.ilc import ILCSettings, pd_type_update
     from ilc_controller.trial_store import TrialStore
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
-    data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    data_pub = probe.node.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
     store_dir = tmp_path / 'learner'
     launch_node(spec(TRAJ, duration_s=0.5))
     # random signals give a Δu of tens of A: no drive limit here (the law's output is
@@ -231,7 +230,7 @@ def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
     trial = {'t': np.arange(n) * DT, 'r': r, 'y': y, 'v': np.zeros(n), 'e': r - y,
              'u_fb': u_fb, 'u_ff': np.zeros(n), 'u': u_fb}
     wait_matched(data_pub, 1)
-    data_pub.publish(to_multiarray(*encode_trial(0, trial)))
+    data_pub.publish(trial_data_message(0, trial))
     du1 = probe.wait_for(lambda: probe.feedforward(1), 10.0, 'Δu tagged 1')
     expected = pd_type_update(np.zeros(n), u_fb, DT, ILCSettings())
     np.testing.assert_allclose(du1, expected, rtol=0, atol=1e-12)
@@ -240,13 +239,13 @@ def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
     np.testing.assert_allclose(stored['next_delta_u'], expected, rtol=0, atol=1e-12)
 
     # Trial data 0 again: already learned, ignored (no trial learned twice).
-    data_pub.publish(to_multiarray(*encode_trial(0, trial)))
+    data_pub.publish(trial_data_message(0, trial))
     wait_until(lambda: 'trial 0 already learned' in learner.log_text(), 10.0,
                what='the duplicate to be ignored')
     assert probe.feedforward(2) is None
     # Malformed: wrong length for trial 1 -> clear error, learner alive.
     short = {name: value[:100] for name, value in trial.items()}
-    data_pub.publish(to_multiarray(*encode_trial(1, short)))
+    data_pub.publish(trial_data_message(1, short))
     wait_until(lambda: 'trial data 1 rejected' in learner.log_text(), 10.0,
                what='the short trial to be rejected')
     assert learner.is_running()
@@ -256,12 +255,11 @@ def test_learner_runs_the_norm_optimal_law_with_a_current_limit(
         launch_node, probe: Probe) -> None:
     """law:=norm_optimal (LTV model from the Table-1 plant): the published Δu_1 is the
     in-process law's, projected onto the limit, and the status says so."""
-    from std_msgs.msg import String
     from ilc_controller.laws import NormOptimalSettings, default_model, make_law
     from slider_sim.plant import LinearFrictionPlant
-    probe.listen(topics.FEEDFORWARD, Float64MultiArray, qos.LATCHED)
-    probe.listen(topics.LEARNER_STATUS, String, qos.LATCHED)
-    data_pub = probe.node.create_publisher(Float64MultiArray, topics.TRIAL_DATA, qos.LATCHED)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    probe.listen(topics.LEARNER_STATUS, LearnerStatus, qos.LATCHED)
+    data_pub = probe.node.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
     launch_node(spec(TRAJ, duration_s=0.5))
     launch_node(spec(LEARNER, law='norm_optimal', current_limit_a=0.2))
     probe.wait_for(lambda: probe.feedforward(0), STARTUP_S, 'Δu tagged 0')
@@ -272,7 +270,7 @@ def test_learner_runs_the_norm_optimal_law_with_a_current_limit(
     trial = {'t': t, 'r': r, 'y': y, 'v': np.gradient(y, DT), 'e': r - y,
              'u_fb': np.zeros(n), 'u_ff': np.zeros(n), 'u': np.zeros(n)}
     wait_matched(data_pub, 1)
-    data_pub.publish(to_multiarray(*encode_trial(0, trial)))
+    data_pub.publish(trial_data_message(0, trial))
     du1 = probe.wait_for(lambda: probe.feedforward(1), 20.0, 'Δu tagged 1')
     law = make_law('norm_optimal', NormOptimalSettings(),
                    default_model('norm_optimal', LinearFrictionPlant.rigid(), DT, 207.8, 4.10),
@@ -281,7 +279,7 @@ def test_learner_runs_the_norm_optimal_law_with_a_current_limit(
     assert law.limit_active
     np.testing.assert_allclose(du1, expected, rtol=0, atol=1e-12)
     assert np.max(np.abs(du1)) <= 0.2
-    probe.wait_for(lambda: any('current_limit_active_samples=' in m.data
+    probe.wait_for(lambda: any(m.current_limit_active_samples > 0
                                for m in probe.msgs[topics.LEARNER_STATUS]), 10.0,
                    'the limit in the status')
 
@@ -301,12 +299,12 @@ def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) 
     from ilc_controller.pd import PDController
     from slider_sim.plant import simulate_closed_loop
     from trajectory_server.profiles import printer_profile
-    probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
-    ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+    probe.listen(topics.TRIAL_DATA, TrialData, qos.LATCHED)
+    ff_pub = probe.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+    start = probe.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
     n = 1000
     delta_u = 0.05 * np.sin(np.arange(n) * DT * 2 * math.pi * 3.0)
-    ff_pub.publish(to_multiarray(*encode_feedforward(0, delta_u)))
+    ff_pub.publish(feedforward_message(0, delta_u))
     launch_node(spec(TRAJ, duration_s=1.0))
     sim_params = dict(disturbance_start_s=0.5, noise_std_m=1e-6, noise_seed=7)
     launch_node(spec(SIM, **sim_params))
@@ -332,9 +330,9 @@ def test_lockstep_trial_matches_simulate_closed_loop(launch_node, probe: Probe) 
 
 
 def test_controller_rejects_feedforward_of_the_wrong_length(launch_node, probe: Probe) -> None:
-    probe.listen(topics.TRIAL_DATA, Float64MultiArray, qos.LATCHED)
-    ff_pub = probe.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD, qos.LATCHED)
-    start = probe.node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+    probe.listen(topics.TRIAL_DATA, TrialData, qos.LATCHED)
+    ff_pub = probe.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+    start = probe.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
     launch_node(spec(TRAJ, duration_s=0.3))
     launch_node(spec(SIM))
     pd = launch_node(spec(PD))
@@ -342,10 +340,10 @@ def test_controller_rejects_feedforward_of_the_wrong_length(launch_node, probe: 
                what='the controller to get the reference')
     wait_matched(ff_pub, 1)
     good = np.full(300, 0.01)
-    ff_pub.publish(to_multiarray(*encode_feedforward(0, good)))
+    ff_pub.publish(feedforward_message(0, good))
     wait_until(lambda: 'feed-forward tagged 0: 300 values' in pd.log_text(), 10.0,
                what='the good feed-forward to be accepted')
-    ff_pub.publish(to_multiarray(*encode_feedforward(0, np.ones(299))))
+    ff_pub.publish(feedforward_message(0, np.ones(299)))
     wait_until(lambda: 'feed-forward tagged 0 rejected: 299 values' in pd.log_text(), 10.0,
                what='the wrong-length feed-forward to be rejected')
     assert pd.is_running()

@@ -125,20 +125,20 @@ class Intruder:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+        from ilc_interfaces.msg import Feedforward, TrialStart
 
         from ilc_motion_common import qos, topics
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('intruder', context=self.context)
-        self.ff = self.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD,
+        self.ff = self.node.create_publisher(Feedforward, topics.FEEDFORWARD,
                                              qos.LATCHED)
-        self.start = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START,
+        self.start = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                 qos.STREAM)
         self.command = self.node.create_publisher(JointState, topics.SLIDER_COMMAND,
                                                   qos.STREAM)
         self.genuine: list[Any] = []   # the learner's feed-forwards, as received
-        self.node.create_subscription(Float64MultiArray, topics.FEEDFORWARD,
+        self.node.create_subscription(Feedforward, topics.FEEDFORWARD,
                                       self.genuine.append, qos.LATCHED)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -167,12 +167,9 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
     1e3 A with the current stamps. Each is refused and logged with the sender; the run
     ends as the uninterrupted one (today's main applied the 1e6 A: max|e| 5e3 m)."""
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
 
-    from ilc_motion_common.array_codec import encode_feedforward, trial_index
-    from ilc_motion_common.graph_auth import strip_label_tag
     from ilc_motion_common.graph_guard import trial_start_msg
-    from ilc_motion_common.messages import to_multiarray
+    from ilc_motion_common.messages import feedforward_message
     state: dict[str, Any] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
@@ -184,17 +181,14 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
             wait_until(lambda: 'intruder' in orch._control.node_names_on('ilc/feedforward',
                                                                           'pub'),
                        15.0, what="the intruder's name in the graph")
-            wait_until(lambda: any(trial_index(strip_label_tag(m.layout.dim[0].label)) == 2
-                                   for m in intruder.genuine), 10.0, what="the learner's Δu_2")
-            copy = next(m for m in intruder.genuine
-                        if trial_index(strip_label_tag(m.layout.dim[0].label)) == 2)
-            forged = Float64MultiArray(layout=copy.layout)
-            forged.data = array.array('d', np.full(N, 1e6).tobytes())
+            wait_until(lambda: any(m.trial == 2 for m in intruder.genuine), 10.0,
+                       what="the learner's Δu_2")
+            forged = next(m for m in intruder.genuine if m.trial == 2)   # its tag kept
+            forged.values = array.array('d', np.full(N, 1e6).tobytes())
             pd_log = orch.processes['pd_controller'].log_text
             # one at a time: the latched topics keep one message (depth 1)
-            for i, msg in enumerate((to_multiarray(*encode_feedforward(2, np.full(N, 1e6))),
-                                     forged,
-                                     to_multiarray(*encode_feedforward(3, np.full(N, 1e6)))),
+            for i, msg in enumerate((feedforward_message(2, np.full(N, 1e6)), forged,
+                                     feedforward_message(3, np.full(N, 1e6))),
                                     start=1):
                 intruder.ff.publish(msg)
                 wait_until(lambda: pd_log().count('REFUSED ilc/feedforward') >= i, 15.0,

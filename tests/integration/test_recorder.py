@@ -34,32 +34,33 @@ def recorder_graph(domain_id: int):
 
 
 def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path: Path):
+    from ilc_interfaces.msg import TrialStart
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import UInt32MultiArray
 
     from ilc_motion_common.graph_guard import trial_start_msg
 
     from ilc_motion import bags
     from ilc_motion.launcher import wait_until
     from ilc_motion_common import qos, topics
-    from ilc_motion_common.array_codec import encode_feedforward, encode_trial
-    from ilc_motion_common.messages import to_multiarray
+    from ilc_motion_common.array_codec import PHASE_LFFC, PHASE_PD
+    from ilc_motion_common.messages import feedforward_message, trial_data_message
     from ilc_motion_common.reference_msg import reference_to_msg
 
     recorder, node = recorder_graph
     n_samples, dt = 50, 1e-3
     pubs = {name: node.create_publisher(
-        {topics.TRIAL_START: UInt32MultiArray, topics.SLIDER_STATE: JointState,
+        {topics.TRIAL_START: TrialStart, topics.SLIDER_STATE: JointState,
          topics.SLIDER_COMMAND: JointState}.get(name, None) or _latched_type(name), name,
         qos.BY_TOPIC[name]) for name in qos.BY_TOPIC}
     wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 10.0,
                what='recorder subscriptions matched')
     r = np.sin(np.arange(n_samples) * 0.1)
     pubs[topics.REFERENCE].publish(reference_to_msg(dt, r, np.zeros_like(r), np.zeros_like(r)))
-    pubs[topics.FEEDFORWARD].publish(to_multiarray(*encode_feedforward(0, np.zeros(n_samples))))
+    pubs[topics.FEEDFORWARD].publish(feedforward_message(0, np.zeros(n_samples)))
     wait_until(lambda: recorder.received(topics.FEEDFORWARD) == 1
                and recorder.received(topics.REFERENCE) == 1, 10.0, what='latched messages')
 
+    phases = (PHASE_PD, PHASE_LFFC)
     for trial in (0, 1):
         bag = tmp_path / f'trial_{trial:04d}'
         if trial:  # a state received while no bag is open belongs to no bag
@@ -69,7 +70,7 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
             pubs[topics.SLIDER_STATE].publish(stray)
             wait_until(lambda: recorder.received(topics.SLIDER_STATE) > before, 5.0)
         recorder.start_bag(bag)
-        pubs[topics.TRIAL_START].publish(trial_start_msg(trial, 0))
+        pubs[topics.TRIAL_START].publish(trial_start_msg(trial, 0, n_samples, phase=phases[trial]))
         y = r - 0.01 * (trial + 1) * np.cos(np.arange(n_samples + 1))[:n_samples]
         for n in range(n_samples + 1):
             state = JointState(name=['slider'], position=[float(y[min(n, n_samples - 1)])],
@@ -84,9 +85,10 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
                 pubs[topics.SLIDER_COMMAND].publish(cmd)
         signals = {s: np.zeros(n_samples) for s in ('t', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u')}
         signals['r'], signals['y'] = r, y[:n_samples]
-        pubs[topics.TRIAL_DATA].publish(to_multiarray(*encode_trial(trial, signals)))
+        signals['t'] = np.arange(n_samples) * dt
+        pubs[topics.TRIAL_DATA].publish(trial_data_message(trial, signals, phase=phases[trial]))
         pubs[topics.FEEDFORWARD].publish(
-            to_multiarray(*encode_feedforward(trial + 1, np.full(n_samples, trial + 1.0))))
+            feedforward_message(trial + 1, np.full(n_samples, trial + 1.0)))
         wait_until(lambda: recorder.bag_count(topics.FEEDFORWARD) == 2
                    and recorder.bag_count(topics.SLIDER_COMMAND) == n_samples
                    and recorder.bag_count(topics.TRIAL_DATA) == 1, 10.0, what='bag complete')
@@ -106,8 +108,9 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
         err = bags.error_from_bag(bag)
         np.testing.assert_allclose(err.e, r - y[:n_samples], rtol=0, atol=0)
         k, data = bags.read_trial_data(bag)
-        assert k == trial
+        assert k == trial and bags.read_trial(bag).phase == phases[trial]
         np.testing.assert_array_equal(data['y'], y[:n_samples])
+        _decode_with_the_bags_own_schemas(bag, trial, phases[trial], y[:n_samples], n_samples)
         ref = bags.read_reference(bag)
         assert ref.n == n_samples and ref.dt == pytest.approx(dt)
         assert bags.read_commands(bag).current[-1] == pytest.approx(0.1 * (n_samples - 1))
@@ -120,8 +123,55 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
 
 
 def _latched_type(name: str):
-    from std_msgs.msg import Float64MultiArray
+    from ilc_interfaces.msg import Feedforward, LffcParameters, TrialData
     from trajectory_msgs.msg import JointTrajectory
 
     from ilc_motion_common import topics
-    return JointTrajectory if name == topics.REFERENCE else Float64MultiArray
+    return {topics.REFERENCE: JointTrajectory, topics.TRIAL_DATA: TrialData,
+            topics.FEEDFORWARD: Feedforward, topics.LFFC_PARAMETERS: LffcParameters}[name]
+
+
+def _decode_with_the_bags_own_schemas(bag: Path, trial: int, phase: int, y: np.ndarray,
+                                      n: int) -> None:
+    """The recorder's bag opens with readers that know only the bag: a rosbags
+    typestore fed from nothing but each MCAP channel's ros2msg schema
+    (get_types_from_msg on the schema data, nested Signal / LockstepHealth / Header
+    included), and mcap-ros2-support's decoder."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    [mcap_file] = bag.glob('*.mcap')
+    store = get_typestore(Stores.EMPTY)
+    decoded: dict[str, list] = {}
+    with open(mcap_file, 'rb') as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        schemas = {s.id: s for s in summary.schemas.values()}
+        for schema in schemas.values():
+            assert schema.encoding == 'ros2msg' and schema.data, schema.name
+            store.register(get_types_from_msg(schema.data.decode(), schema.name))
+        for schema, channel, message in reader.iter_messages():
+            decoded.setdefault(channel.topic, []).append(
+                store.deserialize_cdr(message.data, schema.name))
+    assert {'ilc_interfaces/msg/TrialData', 'ilc_interfaces/msg/Feedforward',
+            'ilc_interfaces/msg/TrialStart', 'ilc_interfaces/msg/Signal',
+            'ilc_interfaces/msg/LockstepHealth', 'std_msgs/msg/Header'} <= set(store.types)
+    (data,) = decoded['/ilc/trial_data']
+    assert (data.trial, data.phase, data.samples, data.health.valid) == (trial, phase, n, True)
+    signals = {s.name: s for s in data.signals}
+    np.testing.assert_array_equal(signals['y'].values, y)
+    assert signals['y'].unit == 'm' and signals['u'].unit == 'A'
+    assert [m.trial for m in decoded['/ilc/feedforward']] == [trial, trial + 1]
+    assert [(m.trial, m.samples, m.phase) for m in decoded['/trial/start']] == [(trial, n, phase)]
+
+    with open(mcap_file, 'rb') as stream:
+        seen = {}
+        for _, channel, _, msg in make_reader(
+                stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            seen.setdefault(channel.topic, []).append(msg)
+    (data,) = seen['/ilc/trial_data']
+    assert (data.trial, data.phase) == (trial, phase)
+    np.testing.assert_array_equal(
+        next(s.values for s in data.signals if s.name == 'y'), y)
+    assert seen['/trial/start'][0].samples == n

@@ -190,7 +190,8 @@ def check_two_hosts(domain_id: int, tmp_path: Path, sim_host: Netns, ctl_host: N
     # per sample (plus discovery and the once-per-trial messages).
     rx, tx = after[0] - before[0], after[1] - before[1]
     assert rx >= N and tx >= N, f'veth carried only {rx} rx / {tx} tx packets'
-    assert two['label'] == one['label'] and 'valid=1;lost=0' in two['label'], two['label']
+    assert two['health'] == one['health'] and two['health']['valid'] \
+        and two['health']['lost'] == 0, two['health']
     for name, values in one['signals'].items():
         np.testing.assert_allclose(two['signals'][name], values, rtol=0, atol=1e-12,
                                    err_msg=name)

@@ -20,13 +20,12 @@ import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+from ilc_interfaces.msg import Feedforward, TrialData, TrialStart
 
 from ilc_motion_common.graph_guard import trial_start_msg
 
 from ilc_motion_common import qos, topics
-from ilc_motion_common.array_codec import decode_feedforward, decode_trial
-from ilc_motion_common.messages import from_multiarray
+from ilc_motion_common.array_codec import read_feedforward, read_trial_data
 
 
 def main() -> int:
@@ -41,21 +40,23 @@ def main() -> int:
     got: dict = {'ff': {}, 'trial': {}}
 
     def on_ff(msg) -> None:
-        k, values = decode_feedforward(*from_multiarray(msg))
+        ff = read_feedforward(msg)
         with cond:
-            got['ff'][k] = values.tolist()
+            got['ff'][ff.trial] = ff.values.tolist()
             cond.notify_all()
 
     def on_trial(msg) -> None:
-        dims, data = from_multiarray(msg)
-        k, signals = decode_trial(dims, data)
+        data = read_trial_data(msg)
+        h = data.health
+        health = {'phase': data.phase, 'valid': h.valid, 'lost': h.lost, 'dup': h.dup,
+                  'stale': h.stale, 'bad': h.bad}
         with cond:
-            got['trial'][k] = (dims[0][0], {n: v.tolist() for n, v in signals.items()})
+            got['trial'][data.trial] = (health, {n: v.tolist() for n, v in data.signals.items()})
             cond.notify_all()
 
-    node.create_subscription(Float64MultiArray, topics.FEEDFORWARD, on_ff, qos.LATCHED)
-    node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, on_trial, qos.LATCHED)
-    start = node.create_publisher(UInt32MultiArray, topics.TRIAL_START, qos.STREAM)
+    node.create_subscription(Feedforward, topics.FEEDFORWARD, on_ff, qos.LATCHED)
+    node.create_subscription(TrialData, topics.TRIAL_DATA, on_trial, qos.LATCHED)
+    start = node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     stop = threading.Event()
@@ -84,9 +85,9 @@ def main() -> int:
         wait(lambda: 0 in got['trial'], 'trial data 0')
         wall = time.monotonic() - t0
         wait(lambda: 1 in got['ff'], 'Δu tagged 1 from ilc_learner')
-        label, signals = got['trial'][0]
+        health, signals = got['trial'][0]
         with open(args.out, 'w') as fh:
-            json.dump({'label': label, 'signals': signals, 'delta_u_1': got['ff'][1],
+            json.dump({'health': health, 'signals': signals, 'delta_u_1': got['ff'][1],
                        'wall_s': wall}, fh)
     finally:
         stop.set()

@@ -332,8 +332,8 @@ class PDControllerNode(Node):
         self.counters.reset()
         self._faults_logged.clear()
         self._active = True
-        self.get_logger().info(f'trial {k} armed: {n} samples, phase '
-                               f'{phase_name(self._phase)}, feed-forward tagged {k}')
+        self.get_logger().info(f'trial {k} armed: {n} samples, feed-forward tagged {k}, '
+                               f'phase {phase_name(self._phase)}')
 
     def _publish_trial_data(self) -> None:
         n = self._n_samples

@@ -60,3 +60,24 @@ def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m
     if stamp is not None:
         out.header.stamp = stamp
     return out
+
+
+def feedforward_message(k: int, values: np.ndarray, key: Any = None, **fields: Any) -> Any:
+    """ilc_interfaces/Feedforward Δu_k [A] (``fields``: learning_state, best_trial, law),
+    tagged with ``key``."""
+    from .array_codec import Feedforward, feedforward_msg
+    return feedforward_msg(RCLPY, Feedforward(int(k), np.asarray(values), **fields), key)
+
+
+def trial_data_message(k: int, signals: Any, phase: int | None = None,
+                       health: Health | None = None, key: Any = None,
+                       dt_s: float | None = None) -> Any:
+    """ilc_interfaces/TrialData of trial k (phase default: the plan's rule without
+    LFFC, PD for k = 0 else ILC; dt from ``signals['t']`` unless given)."""
+    from .array_codec import PHASE_ILC, PHASE_PD, trial_data_msg
+    if phase is None:
+        phase = PHASE_PD if k == 0 else PHASE_ILC
+    if dt_s is None:
+        t = np.asarray(signals['t'], dtype=np.float64)
+        dt_s = float(t[1] - t[0]) if t.size > 1 else 1e-3
+    return trial_data_msg(RCLPY, int(k), phase, dt_s, signals, health or Health(), key)

@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--strict-bags', action='store_true',
                         help='abort at the first bag that lacks samples (default: warn, '
                              'finish the experiment, exit code 3)')
+    parser.add_argument('--lffc-trials', type=int, default=None, metavar='L',
+                        help='trials 1..L run LFFC + PD, ILC after (default: config; the '
+                             'paper experiment: 1)')
     parser.add_argument('--trial-timeout', type=float, default=None, metavar='S',
                         help='deadline for one trial in seconds (default: config, 60)')
     parser.add_argument('--allow-unsafe-design', action='store_true',
@@ -113,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         config = config_with_overrides(
             config, iterations=iterations, tolerance_m=args.tolerance, name=args.name,
             trial_timeout_s=args.trial_timeout, pd_only=True if args.pd_only else None,
+            lffc_trials=args.lffc_trials,
             record=False if args.no_record else None,
             composed=True if args.composed else None,
             strict_bags=True if args.strict_bags else None,

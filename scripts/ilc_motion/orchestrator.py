@@ -244,6 +244,10 @@ class ExperimentConfig:
                 raise ExperimentError(f'{name} must be > 0')
         if self.lffc_trials < 0:
             raise ExperimentError(f'lffc_trials must be >= 0, got {self.lffc_trials}')
+        if 'lffc_trials' in (self.nodes or {}).get('pd_controller', {}):
+            raise ExperimentError('lffc_trials is a setting of the experiment (top level '
+                                  '`lffc_trials: N`, --lffc-trials N), not a pd_controller '
+                                  'parameter: the plan sends each trial\'s phase')
         if self.max_restarts < 0:
             raise ExperimentError(f'max_restarts must be >= 0, got {self.max_restarts}')
         if self.max_trial_reruns < 0:

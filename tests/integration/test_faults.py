@@ -113,9 +113,11 @@ def ready_controller(launch_node, probe: Probe, n: int, ff_value: float = 0.0):
 # ------------------------------------------------------- lockstep: lost / late states
 def test_gap_in_the_states_is_reported_and_the_trial_is_not_learned(
         launch_node, probe: Probe) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     n = 200
     probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
     probe.listen(STATUS, LearnerStatus, qos.LATCHED)
+    probe.listen(topics.DIAGNOSTICS, DiagnosticArray, 10)
     plant = FakePlant(probe)
     launch_node(spec(TRAJ, duration_s=n * DT))
     learner = launch_node(spec(LEARNER))
@@ -131,6 +133,12 @@ def test_gap_in_the_states_is_reported_and_the_trial_is_not_learned(
     plant.run(range(53, n))
     health = plant.trial_health(0)
     assert (health.valid, health.lost) == (False, 2), health
+    (diag,) = probe.wait_for(lambda: probe.msgs[topics.DIAGNOSTICS], 10.0, '/diagnostics')
+    (status,) = diag.status
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.ERROR and status.name == 'pd_controller: lockstep'
+    assert (values['trial'], values['phase'], values['valid'], values['lost']) == \
+        ('0', 'pd', '0', '2'), values
     wait_until(lambda: 'trial 0 INVALID' in pd.log_text(), 10.0,
                what='the controller to report the invalid trial')
     log = pd.log_text()
@@ -264,6 +272,23 @@ def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
     plant.start.publish(trial_start_msg(1, 0))
     wait_until(lambda: 'trial 1 armed: 20 samples, feed-forward tagged 1' in pd.log_text(),
                10.0, what='trial 1 armed')
+
+
+def test_trial_start_with_a_phase_the_controller_does_not_run_is_refused(
+        launch_node, probe: Probe) -> None:
+    """The plan's phase comes in trial/start; EXCITATION (or an unknown value) is not a
+    phase pd_controller runs: refused with the phases it does run, nothing armed."""
+    from ilc_motion_common.array_codec import PHASE_EXCITATION
+    n = 20
+    plant, _, pd = ready_controller(launch_node, probe, n)
+    plant.start.publish(trial_start_msg(0, 0, phase=PHASE_EXCITATION))
+    wait_until(lambda: 'trial/start 0 refused: phase 3 (excitation); pd_controller runs '
+               '0 (pd), 1 (lffc), 2 (ilc)' in pd.log_text(), 10.0, what='the refusal')
+    assert 'trial 0 armed' not in pd.log_text()
+    plant.start.publish(trial_start_msg(0, 0))
+    wait_until(lambda: 'trial 0 armed: 20 samples, feed-forward tagged 0, phase pd'
+               in pd.log_text(), 10.0, what='trial 0 armed in phase pd')
+    assert pd.is_running()
 
 
 def test_feedforward_above_the_current_limit_is_refused(launch_node, probe: Probe) -> None:

@@ -4,9 +4,10 @@
 (added to its executor, see :class:`ExecutorThread`, for the node's services only).
 It subscribes with ``raw=True`` to every topic of the graph and writes the
 serialized CDR bytes unchanged with ``rosbags.rosbag2.Writer(version=9,
-storage_plugin=MCAP)``; the message definitions are embedded as ``ros2msg`` schemas (rosbags typestore
-``ROS2_JAZZY`` plus the ``ilc_interfaces`` messages, :mod:`ilc_motion.interfaces`), so Foxglove, PlotJuggler, ``ros2 bag info``, rosbags' AnyReader
-and ``mcap`` + ``mcap-ros2-support`` read the bags.
+storage_plugin=MCAP)``; the message definitions are embedded as ``ros2msg`` schemas
+(rosbags typestore ``ROS2_JAZZY`` plus the ``ilc_interfaces`` messages,
+:mod:`ilc_motion.interfaces`), so Foxglove, PlotJuggler, ``ros2 bag info``, rosbags'
+AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
 
 - The recorder's own thread takes the serialized messages in batches every few ms
   (rcl take, no executor callback per message: half the recorder's CPU time per

@@ -71,7 +71,14 @@ class _Msgs:
         return np.ascontiguousarray(values, dtype=np.float64)
 
     def cdr(self, msg: Any) -> bytes:
-        return bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
+        """CDR bytes as DDS delivers them: padded to a multiple of 4 bytes, the padding
+        counted in the encapsulation options (XCDR; a message ending in a uint8, such as
+        TrialStart, is 1-3 bytes longer on the wire than rosbags serializes it)."""
+        data = bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
+        pad = -len(data) % 4
+        if pad:
+            data = data[:3] + bytes([data[3] | pad]) + data[4:] + bytes(pad)
+        return data
 
     def time(self, ns: int) -> Any:
         sec, nsec = divmod(int(ns), 1_000_000_000)

@@ -103,7 +103,7 @@ def assert_bag_complete(bag: Path, k: int, exact: bool = True) -> None:
     assert {n * 1_000_000 for n in range(N)} <= _stamps(commands), f'{bag}: commands missing'
     assert len(commands) == N or not exact, f'{bag}: {len(commands)} commands'
     data = _decoded(mcap, '/ilc/trial_data')
-    assert [m.layout.dim[0].label.startswith(f'trial={k};') for m in data] == [True]
+    assert [m.trial for m in data] == [k]
 
 
 def assert_same_learning_as_baseline(run_dir: Path, baseline: Path,
@@ -120,6 +120,7 @@ def assert_same_learning_as_baseline(run_dir: Path, baseline: Path,
     np.testing.assert_allclose(du, du0, rtol=0.0, atol=1e-12)
     rows, rows0 = summary(run_dir)['trials'], summary(baseline)['trials']
     assert [r['k'] for r in rows] == list(range(ITERATIONS + 1))
+    assert [r['phase'] for r in rows] == [r['phase'] for r in rows0]
     for row, row0 in zip(rows, rows0):
         assert row['max_abs_error_m'] == pytest.approx(row0['max_abs_error_m'], rel=1e-12)
         assert row['bag_complete'] is True
@@ -218,7 +219,7 @@ def test_plant_killed_mid_trial_aborts_the_bag_and_reruns_the_trial(
     states = _decoded(aborted, '/slider/state')
     assert N // 2 <= len(states) < N + 1
     assert _decoded(aborted, '/ilc/trial_data') == []
-    assert [m.data[0] for m in _decoded(aborted, '/trial/start')] == [2]
+    assert [m.trial for m in _decoded(aborted, '/trial/start')] == [2]
     assert (run / 'bags' / 'trial_0002_aborted' / 'metadata.yaml').is_file()
     # The controller published trial data 2 once only (the full rerun), never the
     # partial trial: the learner learned trial 2 exactly once, from the rerun.
@@ -351,7 +352,7 @@ def test_two_experiments_at_once_do_not_see_each_other(baseline: Path,
             for ref in refs:
                 np.testing.assert_allclose([p.positions[0] for p in ref.points], own,
                                            rtol=0, atol=1e-15)
-            assert [m.data[0] for m in _decoded(mcap, '/trial/start')] == [k]
+            assert [m.trial for m in _decoded(mcap, '/trial/start')] == [k]
     # run a (same config as the baseline, run alone) has the baseline's figures exactly
     base = summary(baseline)['trials'][:iterations + 1]
     assert [r['max_abs_error_m'] for r in summary(runs['a'])['trials']] == \

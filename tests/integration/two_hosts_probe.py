@@ -5,7 +5,7 @@ discovery environment it is given; the test process itself never joins the
 namespaces. Waits, with deadlines, until the learner's Δu tagged 0 is here and
 slider_sim + pd_controller subscribe to ``trial/start``, starts trial 0, waits for
 its trial data and the learned Δu tagged 1, and writes
-``{"label": ..., "signals": {name: [...]}, "delta_u_1": [...]}`` (floats round-trip
+``{"health": {...}, "signals": {name: [...]}, "delta_u_1": [...]}`` (floats round-trip
 exactly through JSON).
 
 Usage: two_hosts_probe.py OUT.json [--timeout S]

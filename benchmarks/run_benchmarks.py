@@ -157,12 +157,12 @@ def _callback_role(duration_s: float) -> None:
     from sensor_msgs.msg import JointState
 
     from ilc_controller.pd_controller_node import PDControllerNode
-    from ilc_motion_common.array_codec import encode_feedforward
+    from ilc_motion.orchestrator import trial_phase
     from ilc_motion_common.graph_guard import trial_start_msg
-    from ilc_motion_common.messages import to_multiarray
+    from ilc_motion_common.messages import feedforward_message
     from ilc_motion_common.reference_msg import reference_to_msg
     from trajectory_server.profiles import printer_profile
-    rclpy.init(args=['--ros-args', '-p', 'lffc_trials:=1'])
+    rclpy.init()
     node = PDControllerNode()
     ref = printer_profile(dt=1e-3, duration_s=duration_s)
     node._on_reference(reference_to_msg(ref.dt, ref.position, ref.velocity, ref.acceleration))
@@ -175,8 +175,8 @@ def _callback_role(duration_s: float) -> None:
         msgs.append(msg)
     per_sample = []
     for k in range(6):  # trial 0 PD, 1 LFFC, 2.. ILC
-        node._on_feedforward(to_multiarray(*encode_feedforward(k, np.full(ref.n, 0.01))))
-        node._on_trial_start(trial_start_msg(k, k + 1))
+        node._on_feedforward(feedforward_message(k, np.full(ref.n, 0.01)))
+        node._on_trial_start(trial_start_msg(k, k + 1, phase=trial_phase(k, lffc_trials=1)))
         callback = node._on_state
         t0 = time.perf_counter()
         for msg in msgs:
@@ -210,18 +210,17 @@ class _Bench:
         import numpy as np
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+        from ilc_interfaces.msg import Feedforward, TrialData, TrialStart
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion.recorder import ExecutorThread, make_executor
         from ilc_motion_common import qos, topics
-        from ilc_motion_common.array_codec import encode_feedforward, trial_index
-        from ilc_motion_common.messages import to_multiarray
+        from ilc_motion_common.graph_guard import trial_start_msg
+        from ilc_motion_common.messages import feedforward_message
         from ilc_motion_common.reference_msg import reference_to_msg
         from trajectory_server.profiles import printer_profile
         self.np, self.rclpy = np, rclpy
-        self._encode_ff, self._to_multiarray = encode_feedforward, to_multiarray
-        from ilc_motion_common.graph_guard import trial_start_msg
+        self._ff_msg = feedforward_message
         self._start_msg = trial_start_msg
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
@@ -231,15 +230,13 @@ class _Bench:
         self.n = ref.n
         self.ref_pub = self.node.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
         self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration))
-        self.ff_pub = self.node.create_publisher(Float64MultiArray, topics.FEEDFORWARD,
-                                                 qos.LATCHED)
-        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START,
-                                                    qos.STREAM)
+        self.ff_pub = self.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+        self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
         self.done: dict[int, float] = {}
 
-        def on_trial(msg: Float64MultiArray) -> None:
-            self.done[trial_index(msg.layout.dim[0].label)] = time.perf_counter()
-        self.node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, on_trial,
+        def on_trial(msg: TrialData) -> None:
+            self.done[msg.trial] = time.perf_counter()
+        self.node.create_subscription(TrialData, topics.TRIAL_DATA, on_trial,
                                       qos.LATCHED)
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
@@ -262,7 +259,7 @@ class _Bench:
 
     def trial(self, k: int, bag: Path | None = None) -> float:
         """Run trial k (zero Δu); returns its wall time [s]."""
-        self.ff_pub.publish(self._to_multiarray(*self._encode_ff(k, self.np.zeros(self.n))))
+        self.ff_pub.publish(self._ff_msg(k, self.np.zeros(self.n)))
         time.sleep(0.3)  # Δu_k reaches pd_controller (latched) before the start
         if bag is not None and self.recorder is not None:
             self.recorder.start_bag(bag)

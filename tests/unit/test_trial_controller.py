@@ -9,8 +9,7 @@ import pytest
 from ilc_controller.closed_loop import run_trial, simulate_closed_loop
 from ilc_controller.lffc import LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
-from ilc_controller.trial_controller import (LFFC_SIGNALS, Phase, TrialController,
-                                             phase_of_trial)
+from ilc_controller.trial_controller import LFFC_SIGNALS, Phase, TrialController
 from ilc_motion_common.array_codec import TRIAL_SIGNALS
 from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
 from trajectory_server.profiles import printer_profile
@@ -30,11 +29,11 @@ def _armed(n: int = 6, du=None, phase=Phase.ILC, lffc=None) -> TrialController:
     return tc
 
 
-def test_phase_of_trial():
-    assert [phase_of_trial(k, 2) for k in range(4)] == [Phase.PD, Phase.LFFC, Phase.LFFC,
-                                                        Phase.ILC]
-    assert [phase_of_trial(k, 0) for k in range(3)] == [Phase.PD, Phase.ILC, Phase.ILC]
-
+def test_phase_values_are_the_messages():
+    """The phases are TrialData's PHASE_* values (what trial/start carries)."""
+    from ilc_interfaces.msg import TrialData
+    assert (Phase.PD, Phase.LFFC, Phase.ILC) == (TrialData.PHASE_PD, TrialData.PHASE_LFFC,
+                                                 TrialData.PHASE_ILC)
 
 def test_answer_is_pd_plus_delta_u_and_the_record_holds_the_trial():
     n = 4

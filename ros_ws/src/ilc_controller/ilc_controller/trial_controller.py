@@ -35,16 +35,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from enum import Enum
+from enum import IntEnum
 from typing import Any, Protocol, Sequence
 
 import numpy as np
 
+from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC, PHASE_PD
 from ilc_motion_common.lockstep import LockstepCounters
 
 from .lffc import PARAMETER_NAMES, MRASFeedforward
 
-__all__ = ['Phase', 'phase_of_trial', 'LFFC_SIGNALS', 'CommandLaw', 'StateFault', 'TrialRecord',
+__all__ = ['Phase', 'LFFC_SIGNALS', 'CommandLaw', 'StateFault', 'TrialRecord',
            'TrialController']
 
 #: The extra signals of an LFFC trial, after TRIAL_SIGNALS: u_lffc [A] and the
@@ -55,21 +56,16 @@ LFFC_SIGNALS: tuple[str, ...] = ('u_lffc',) + tuple(f'lffc_{p}' for p in PARAMET
 _FAULTS_LOGGED_AT_ONCE = 10
 
 
-class Phase(str, Enum):
+class Phase(IntEnum):
     """What a trial applies besides the PD: PD (Δu_0, zero), LFFC (u_lffc, not Δu_k)
-    or ILC (the learned Δu_k).
+    or ILC (the learned Δu_k). The values are ``ilc_interfaces/TrialData``'s PHASE_*
+    (:mod:`ilc_motion_common.array_codec`); the experiment plan decides each trial's
+    phase and ``trial/start`` carries it.
     """
 
-    PD = 'PD'
-    LFFC = 'LFFC'
-    ILC = 'ILC'
-
-
-def phase_of_trial(trial: int, lffc_trials: int) -> Phase:
-    """pd_controller's rule: trial 0 PD, trials 1..lffc_trials LFFC, later trials ILC."""
-    if trial == 0:
-        return Phase.PD
-    return Phase.LFFC if 1 <= trial <= lffc_trials else Phase.ILC
+    PD = PHASE_PD
+    LFFC = PHASE_LFFC
+    ILC = PHASE_ILC
 
 
 class CommandLaw(Protocol):

@@ -10,7 +10,7 @@ from ilc_controller.closed_loop import run_trial, simulate_closed_loop
 from ilc_controller.lffc import LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
 from ilc_controller.trial_controller import LFFC_SIGNALS, Phase, TrialController
-from ilc_motion_common.array_codec import TRIAL_SIGNALS
+from ilc_motion_common.array_codec import TRIAL_SIGNALS, Health
 from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
 from trajectory_server.profiles import printer_profile
 
@@ -79,8 +79,8 @@ def test_duplicate_conflict_stale_lost_and_bad_follow_the_lockstep_rules():
     assert [f.kind for f in tc.faults] == ['lost']
     rec = tc.record()
     assert np.all(np.isnan(rec.signals['y'][2:5])) and rec.signals['y'][5] == 1e-5
-    assert not rec.valid and rec.health.label_fields() == {
-        'valid': 0, 'lost': 3, 'dup': 2, 'stale': 2, 'bad': 4}
+    assert not rec.valid
+    assert rec.health.health() == Health(valid=False, lost=3, dup=2, stale=2, bad=4)
 
 
 def test_answer_without_a_stamp_is_receive_of_state_n():

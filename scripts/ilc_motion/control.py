@@ -1,0 +1,171 @@
+"""The orchestrator's control node: publishes ``trial/start``, follows the reference,
+the trial data and the feed-forward (only messages tagged with the run's graph key)."""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+
+class _Control:
+    """Publishes ``trial/start``; follows reference, trial data and feed-forward."""
+
+    def __init__(self, context: Any, key: Any = None) -> None:
+        import rclpy
+        from std_msgs.msg import Float64MultiArray, UInt32MultiArray
+        from trajectory_msgs.msg import JointTrajectory
+
+        from ilc_motion_common import qos, topics
+        self._key = key                     # GraphKey: only tagged messages count
+        self._start_seq = 0
+        self.node = rclpy.create_node('ilc_orchestrator', context=context)
+        self._cond = threading.Condition()
+        self.reference: Any = None          # ReferenceArrays
+        self.reference_count = 0            # references received (a restart re-sends it)
+        self.reference_error: str | None = None
+        self.trial_data: dict[int, dict[str, np.ndarray]] = {}
+        self.trial_fields: dict[int, dict[str, str]] = {}   # label fields of trial data k
+        self.trial_data_time: dict[int, float] = {}
+        self.feedforward_tags: list[int] = []
+        self.feedforwards: dict[int, np.ndarray] = {}      # the learner's Δu_k by tag
+        self.refused: dict[str, int] = {}                  # untagged messages per topic
+        self.start_pub = self.node.create_publisher(UInt32MultiArray, topics.TRIAL_START,
+                                                    qos.BY_TOPIC[topics.TRIAL_START])
+        self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
+                                      qos.BY_TOPIC[topics.REFERENCE])
+        self.node.create_subscription(Float64MultiArray, topics.TRIAL_DATA, self._on_trial,
+                                      qos.BY_TOPIC[topics.TRIAL_DATA])
+        self.node.create_subscription(Float64MultiArray, topics.FEEDFORWARD, self._on_ff,
+                                      qos.BY_TOPIC[topics.FEEDFORWARD])
+
+    def _on_reference(self, msg: Any) -> None:
+        from ilc_motion_common.reference_msg import (ReferenceAuthError,
+                                                     ReferenceMessageError, reference_from_msg)
+        try:
+            ref = reference_from_msg(msg, self._key)
+        except ReferenceAuthError as exc:
+            self._refuse('reference', str(exc))
+            return
+        except ReferenceMessageError as exc:
+            with self._cond:
+                self.reference_error = str(exc)
+            return
+        with self._cond:
+            self.reference = ref
+            self.reference_count += 1
+            self._cond.notify_all()
+
+    def _refuse(self, topic: str, what: str) -> None:
+        with self._cond:
+            self.refused[topic] = self.refused.get(topic, 0) + 1
+        self.node.get_logger().error(f'REFUSED {topic} without the graph key\'s tag: {what}',
+                                     throttle_duration_sec=1.0)
+
+    def _on_trial(self, msg: Any) -> None:
+        from ilc_motion_common.array_codec import CodecError, decode_trial, label_fields
+        from ilc_motion_common.graph_guard import checked_multiarray
+        checked = checked_multiarray(msg, self._key)
+        if checked is None:
+            self._refuse('ilc/trial_data', 'bad tag')
+            return
+        try:
+            dims, data = checked
+            k, signals = decode_trial(dims, np.array(data, copy=True))
+            fields = label_fields(dims)
+        except CodecError as exc:
+            self.node.get_logger().error(f'malformed trial data: {exc}')
+            return
+        with self._cond:
+            self.trial_data[k] = signals
+            self.trial_fields[k] = fields
+            self.trial_data_time[k] = time.monotonic()
+            self._cond.notify_all()
+
+    def _on_ff(self, msg: Any) -> None:
+        from ilc_motion_common.array_codec import CodecError, decode_feedforward
+        from ilc_motion_common.graph_guard import checked_multiarray
+        checked = checked_multiarray(msg, self._key)
+        if checked is None:
+            self._refuse('ilc/feedforward', 'bad tag')
+            return
+        try:
+            k, values = decode_feedforward(*checked)
+        except (CodecError, IndexError) as exc:
+            self.node.get_logger().error(f'malformed feed-forward: {exc}')
+            return
+        with self._cond:
+            self.feedforward_tags.append(k)
+            self.feedforwards[k] = np.array(values, copy=True)
+            for old in sorted(self.feedforwards)[:-4]:
+                del self.feedforwards[old]
+            self._cond.notify_all()
+
+    def has_feedforward(self, k: int) -> bool:
+        with self._cond:
+            return k in self.feedforward_tags
+
+    def feedforward_mark(self) -> int:
+        """Feed-forward messages received so far (for :meth:`tags_since`)."""
+        with self._cond:
+            return len(self.feedforward_tags)
+
+    def tags_since(self, mark: int) -> list[int]:
+        """Tags of the feed-forwards received after :meth:`feedforward_mark` was ``mark``."""
+        with self._cond:
+            return list(self.feedforward_tags[mark:])
+
+    def forget_trial(self, k: int) -> None:
+        """Drop trial k's data (a rerun of trial k waits for fresh data)."""
+        with self._cond:
+            self.trial_data.pop(k, None)
+            self.trial_data_time.pop(k, None)
+
+    def forget_trials_before(self, k: int) -> None:
+        """Drop the data of trials < k (8·N doubles each: a long run must not grow)."""
+        with self._cond:
+            for old in [j for j in self.trial_data if j < k]:
+                del self.trial_data[old]
+                self.trial_data_time.pop(old, None)
+
+    def endpoint_gids(self, topic: str, kind: str, node_name: str) -> set[tuple[int, ...]]:
+        """GIDs of ``node_name``'s publishers (``kind='pub'``) or subscriptions on
+        ``topic``. A killed process's endpoints stay in the graph until its DDS lease
+        ends (~20 s with Fast DDS): a restarted node is recognised by new GIDs."""
+        name = self.node.resolve_topic_name(topic)
+        infos = (self.node.get_publishers_info_by_topic(name) if kind == 'pub'
+                 else self.node.get_subscriptions_info_by_topic(name))
+        return {tuple(info.endpoint_gid) for info in infos if info.node_name == node_name}
+
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float,
+                 check: Callable[[], None] | None = None, poll_s: float = 0.05) -> bool:
+        """Wait until ``predicate()`` (under the lock); call ``check()`` every ``poll_s``
+        (raises to abort, e.g. a node died). Returns False on timeout."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while not predicate():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._cond.wait(min(poll_s, remaining))
+                if check is not None:
+                    self._cond.release()
+                    try:
+                        check()
+                    finally:
+                        self._cond.acquire()
+        return True
+
+    def node_names_on(self, topic: str, kind: str) -> set[str]:
+        """Names of the nodes publishing (``kind='pub'``) or subscribing to ``topic``."""
+        name = self.node.resolve_topic_name(topic)
+        infos = (self.node.get_publishers_info_by_topic(name) if kind == 'pub'
+                 else self.node.get_subscriptions_info_by_topic(name))
+        return {info.node_name for info in infos}
+
+    def publish_start(self, k: int, n_samples: int) -> None:
+        """``trial/start`` k of N samples, with the next seq, tagged."""
+        from ilc_motion_common.graph_guard import trial_start_msg
+        self._start_seq += 1
+        self.start_pub.publish(trial_start_msg(k, self._start_seq, n_samples, self._key))

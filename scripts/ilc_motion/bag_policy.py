@@ -1,0 +1,70 @@
+"""Bag-completeness policy: when a trial's bag counts as whole, and what happens when
+it is not (``strict_bags``: the run fails; default: a warning, the run goes on and
+ends with exit code 3)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from rich.markup import escape
+
+from .errors import ExperimentError
+from .recorder import count_on_grid
+
+
+def bag_holds_trial(recorder: Any, dt_ns: int, n: int, ff_replayed: int) -> bool:
+    """Does the open bag hold the whole trial of N samples: states 0..N and commands
+    0..N−1 on the trial's grid (``dt_ns`` [ns]), the trial data and a feed-forward more
+    than the ``ff_replayed`` latched one(s) written at bag start?"""
+    from ilc_motion_common import topics
+    return (recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) >= n + 1
+            and recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) >= n
+            and recorder.bag_count(topics.TRIAL_DATA) >= 1
+            and recorder.bag_count(topics.FEEDFORWARD) >= ff_replayed + 1)
+
+
+def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
+              resolve_topic_name: Any, strict: bool,
+              console: Any) -> tuple[bool, int, str | None]:
+    """Does the closed bag of trial k hold every sample: states 0..N, commands
+    0..N−1 (distinct stamps on the trial's grid, ``dt_ns`` [ns]: repeats are
+    duplicates, not extra samples; foreign stamps off the grid do not count)? Prints
+    what it holds on top.
+
+    Returns:
+        (complete, distinct states, the message of a bag that lost samples or None).
+    Raises:
+        ExperimentError: the bag lost samples and ``strict`` is set.
+    """
+    from ilc_motion_common import topics
+    sets = {topic: summary.stamp_sets.get(resolve_topic_name(topic), set())
+            for topic in (topics.SLIDER_STATE, topics.SLIDER_COMMAND)}
+    states = count_on_grid(sets[topics.SLIDER_STATE], dt_ns, n + 1)
+    commands = count_on_grid(sets[topics.SLIDER_COMMAND], dt_ns, n)
+    problems = list(summary.errors)
+    if states != n + 1:
+        problems.append(f'{n + 1 - states} of the N + 1 = {n + 1} states are not in it')
+    if commands != n:
+        problems.append(f'{n - commands} of the N = {n} commands are not in it')
+    message = None
+    if problems:
+        message = (f'trial {k}: bag {bag_path} lost samples: ' + '; '.join(problems)
+                   + ' (the recorder did not get them before the writers\' history '
+                   'moved on, e.g. starved of CPU)')
+        if strict:
+            raise ExperimentError(message)
+        console.print(f'[red]{escape(message)}[/] (the trial itself is fine: its '
+                      'figures come from the controller\'s trial data)')
+    extra = {topic: summary.count(topic) - count for topic, count in
+             ((topics.SLIDER_STATE, states), (topics.SLIDER_COMMAND, commands))}
+    off_grid = {topic: len(sets[topic]) - count for topic, count in
+                ((topics.SLIDER_STATE, states), (topics.SLIDER_COMMAND, commands))}
+    for topic in extra:
+        dups = extra[topic] - off_grid[topic]
+        if dups or off_grid[topic]:
+            console.print(
+                f'[yellow]trial {k}: {topic}: {dups} repeated sample(s) (resent: the '
+                'start-up handshake, a stall or a restart; not extra samples)'
+                + (f', {off_grid[topic]} message(s) stamped outside this trial'
+                   if off_grid[topic] else '') + '[/]')
+    return not problems, states, message

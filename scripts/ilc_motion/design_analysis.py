@@ -1,0 +1,530 @@
+#!/usr/bin/env python3
+"""Convergence analysis of the ILC design before any trial runs.
+
+    scripts/ros_env.sh python scripts/analyze_convergence.py \\
+        [--config scripts/config/default_experiment.yaml] [--lead 0] [--q-cutoff 100] \\
+        [--model flexible] [--plot out.png]
+
+Prints the paper's learning circle (continuous, eq. 23, and sampled with the ZOH,
+the lead z^λ and the backward difference) with its worst frequency, the lifted
+spectral radius ρ and largest singular value σ of Q(I − L P) on a short horizon, the
+verdict and the predicted converged max|e| on the default experiment (linear model),
+and optionally draws the learning-circle (Nyquist) plot as a PNG.
+
+Settings: project defaults (rigid Table-1 plant, dt 1 ms, PD 207.8 A/m / 4.10 A·s/m,
+ILC from the PD output with kp 1, kd 0.0128 s, lead 1, no Q-filter; printer profile,
+2 N disturbance from 8 s), then the per-node overrides of ``--config`` (default:
+scripts/config/default_experiment.yaml if it exists; keys ``slider_sim:``,
+``pd_controller:``, ``ilc_learner:``, ``trajectory_server:``, each a mapping of
+parameters, optionally under ``ros__parameters:``; other keys are ignored), then the
+command-line flags.
+
+Exit code: 0 for a monotonic or asymptotically convergent design, 2 for a flagged
+design (divergent, or sampled learning circle > 1: transient growth on long trials),
+1 for bad arguments or configuration.
+"""
+
+from __future__ import annotations
+
+import argparse  # noqa: E402
+import difflib  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from typing import Any, Callable, Sequence  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = ROOT / 'scripts' / 'config' / 'default_experiment.yaml'
+#: package of each node (its config/<node>.yaml lists the node's parameters)
+NODE_PACKAGES = {'slider_sim': 'slider_sim', 'pd_controller': 'ilc_controller',
+                 'ilc_learner': 'ilc_controller', 'trajectory_server': 'trajectory_server'}
+for _pkg in ('ilc_motion_common', 'ilc_controller', 'trajectory_server', 'slider_sim'):
+    _src = ROOT / 'ros_ws' / 'src' / _pkg
+    if _src.is_dir() and str(_src) not in sys.path:
+        sys.path.insert(0, str(_src))
+
+import numpy as np  # noqa: E402
+
+from ilc_controller.convergence import (ConvergenceReport, analyze_convergence, analyze_law,  # noqa: E402
+                                        default_frequency_grid, law_frequency_gain)
+from ilc_controller.ilc import ILCSettings  # noqa: E402
+from ilc_controller.laws import (FrictionLinearisation, closed_loop_lti, default_model,  # noqa: E402
+                                 make_law, settings_from_params)
+from ilc_motion_common.params import BUILTIN_PARAMETERS  # noqa: E402
+from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams  # noqa: E402
+from trajectory_server.profiles import DEFAULT_FADE_IN_S, make_reference  # noqa: E402
+
+EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
+
+DEFAULTS: dict[str, dict[str, Any]] = {
+    'slider_sim': {
+        'model': 'rigid', 'dt_s': 1e-3,
+        'mass_kg': 0.3, 'motor_constant_n_per_a': 5.7, 'viscous_friction_ns_per_m': 3.0,
+        'coulomb_friction_n': 0.5, 'coulomb_slope_s_per_m': 1000.0,
+        'motor_mass_kg': 1e-5, 'belt_stiffness_n_per_m': 80e3, 'belt_damping_ns_per_m': 1.0,
+        'frame_mass_kg': 0.8, 'frame_stiffness_n_per_m': 6e3, 'frame_damping_ns_per_m': 6.0,
+        'disturbance_force_n': 2.0, 'disturbance_start_s': 8.0, 'initial_position_m': 0.0,
+    },
+    'pd_controller': {'kp_a_per_m': 207.8, 'kd_as_per_m': 4.10},
+    'ilc_learner': {'learning_signal': 'feedback', 'kp': 1.0, 'kd_s': 0.0128, 'lead_samples': 1,
+                    'q_cutoff_hz': 0.0, 'q_order': 2},
+    'trajectory_server': {'profile': 'printer', 'duration_s': 10.0, 'stroke_m': 0.1,
+                          'move_time_s': 0.2, 'dwell_s': 0.5, 'start_m': 0.0,
+                          'amplitude_m': 0.05, 'frequency_hz': 1.0, 'offset_m': 0.0,
+                          'fade_in_s': DEFAULT_FADE_IN_S, 'csv_path': ''},
+}
+_PROFILE_ARGS = {
+    'printer': ('duration_s', 'stroke_m', 'move_time_s', 'dwell_s', 'start_m'),
+    'sinusoid': ('duration_s', 'amplitude_m', 'frequency_hz', 'offset_m', 'fade_in_s'),
+    'csv': ('csv_path',),
+}
+
+
+class ConfigError(Exception):
+    """Bad configuration or argument (exit code 1)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # usage errors exit 1: 2 means "flagged design"
+        self.print_usage(sys.stderr)
+        print(f'{self.prog}: error: {message}', file=sys.stderr)
+        raise SystemExit(EXIT_ERROR)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(description=__doc__.split('\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--config', type=Path, default=None,
+                   help=f'experiment YAML with per-node overrides (default: {DEFAULT_CONFIG.relative_to(ROOT)} '
+                        'if it exists)')
+    p.add_argument('--model', choices=('rigid', 'flexible'), help='design plant (default rigid)')
+    p.add_argument('--dt', type=float, help='sample time [s] (default 1e-3)')
+    p.add_argument('--pd-kp', type=float, help='PD Kp [A/m] (default 207.8)')
+    p.add_argument('--pd-kd', type=float, help='PD Kd [A s/m] (default 4.10)')
+    p.add_argument('--signal', choices=('feedback', 'error'), help='learning signal (default feedback)')
+    p.add_argument('--kp', type=float, help='ILC proportional gain (default 1)')
+    p.add_argument('--kd', type=float, help='ILC derivative gain [s] (default 0.0128)')
+    p.add_argument('--lead', type=int, help='ILC phase lead [samples] (default 1)')
+    p.add_argument('--q-cutoff', type=float, help='Q-filter cut-off [Hz], 0 = none (default 0)')
+    p.add_argument('--q-order', type=int, help='Q-filter Butterworth order per pass (default 2)')
+    p.add_argument('--disturbance-force', type=float, help='repeating step force [N] (default 2)')
+    p.add_argument('--disturbance-start', type=float, help='its start [s] (default 8)')
+    p.add_argument('--n-lift', type=int, default=400, help='lifted horizon [samples] (default 400)')
+    p.add_argument('--max-iterations', type=int, default=300,
+                   help='cap of the whole-trial iteration for the predicted error (default 300)')
+    p.add_argument('--no-predict', action='store_true',
+                   help='skip the whole-trial iteration (predicted converged error)')
+    p.add_argument('--law', choices=('pd_type', 'norm_optimal', 'gradient', 'inverse'),
+                   help='learning law (default: ilc_learner.law of the config, else pd_type)')
+    p.add_argument('--model-file', type=Path, default=None,
+                   help='design model YAML of the law (default: ilc_learner.model_file, else the '
+                        'Table-1 rigid plant with the default PD, as the learner)')
+    p.add_argument('--true-model-file', type=Path, default=None,
+                   help='"true" model YAML to predict the convergence for (default: the '
+                        'configured slider_sim plant and PD)')
+    p.add_argument('--law-iterations', type=int, default=10,
+                   help='trials of the numpy closed loop (friction included) the law is run for '
+                        'the predicted error (default 10)')
+    p.add_argument('--plot', type=Path, default=None, help='write the learning-circle plot (PNG)')
+    return p
+
+
+def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
+    """Defaults merged with the per-node overrides of ``path`` (None: the default
+    experiment file if it exists)."""
+    merged = {node: {**node_defaults(node), **values} for node, values in DEFAULTS.items()}
+    explicit = path is not None
+    path = path if explicit else DEFAULT_CONFIG
+    if not path.is_file():
+        if explicit:
+            raise ConfigError(f'config file {path} not found')
+        return merged
+    try:
+        import yaml
+    except ImportError as exc:  # pragma: no cover - PyYAML comes with the ROS wheels
+        raise ConfigError(f'reading {path} needs PyYAML: {exc}') from None
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f'cannot read {path}: {exc}') from None
+    if not isinstance(data, dict):
+        raise ConfigError(f'{path}: top level must be a mapping of node names')
+    if isinstance(data.get('nodes'), dict):  # an experiment file or a run's params.yaml
+        data = data['nodes']
+    for node in DEFAULTS:
+        section = data.get(node)
+        if section is None:
+            continue
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            section = section['ros__parameters']
+        if not isinstance(section, dict):
+            raise ConfigError(f'{path}: {node}: must be a mapping of parameters')
+        known = set(merged[node]) | BUILTIN_PARAMETERS
+        unknown = sorted(set(section) - known)
+        if unknown:
+            hints = []
+            for key in unknown:
+                close = difflib.get_close_matches(key, sorted(known), n=1)
+                hints.append(f'{node}.{key}' + (f' (did you mean {close[0]}?)' if close else ''))
+            raise ConfigError(f'{path}: unknown parameter(s) {", ".join(hints)}: the node does '
+                              'not declare them, so they would be analysed as the default')
+        for key, value in section.items():
+            if key in merged[node]:
+                merged[node][key] = value
+    return merged
+
+
+def node_defaults(node: str) -> dict[str, Any]:
+    """Every parameter of ``node`` with its default: the package's config/<node>.yaml
+    (tests/unit/test_config_defaults.py keeps it equal to the node's declarations)."""
+    import yaml
+    path = ROOT / 'ros_ws' / 'src' / NODE_PACKAGES[node] / 'config' / f'{node}.yaml'
+    doc = yaml.safe_load(path.read_text())
+    return dict(doc['/**']['ros__parameters'])
+
+
+def _num(cfg: dict[str, Any], key: str, node: str) -> float:
+    value = cfg[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f'{node}.{key} must be a finite number, got {value!r}')
+    return float(value)
+
+
+def resolve(args: argparse.Namespace) -> dict[str, Any]:
+    """The design to analyse: plant, dt, PD gains, ILC settings, reference, disturbance."""
+    cfg = load_config(args.config)
+    sim, pd, il, tr = cfg['slider_sim'], cfg['pd_controller'], cfg['ilc_learner'], cfg['trajectory_server']
+    overrides = [(sim, 'model', args.model), (sim, 'dt_s', args.dt), (pd, 'kp_a_per_m', args.pd_kp),
+                 (pd, 'kd_as_per_m', args.pd_kd), (il, 'learning_signal', args.signal),
+                 (il, 'kp', args.kp), (il, 'kd_s', args.kd), (il, 'lead_samples', args.lead),
+                 (il, 'q_cutoff_hz', args.q_cutoff), (il, 'q_order', args.q_order),
+                 (sim, 'disturbance_force_n', args.disturbance_force),
+                 (sim, 'disturbance_start_s', args.disturbance_start)]
+    for section, key, value in overrides:
+        if value is not None:
+            section[key] = value
+    try:
+        dt = _num(sim, 'dt_s', 'slider_sim')
+        rigid = RigidParams(**{k: _num(sim, k, 'slider_sim') for k in (
+            'mass_kg', 'motor_constant_n_per_a', 'viscous_friction_ns_per_m', 'coulomb_friction_n',
+            'coulomb_slope_s_per_m')})
+        model = sim['model']
+        if model == 'rigid':
+            plant = LinearFrictionPlant.rigid(rigid)
+        elif model == 'flexible':
+            flex = FlexibleParams(**{k: _num(sim, k, 'slider_sim') for k in (
+                'motor_mass_kg', 'belt_stiffness_n_per_m', 'belt_damping_ns_per_m', 'frame_mass_kg',
+                'frame_stiffness_n_per_m', 'frame_damping_ns_per_m')})
+            plant = LinearFrictionPlant.flexible(rigid, flex)
+        else:
+            raise ConfigError(f"slider_sim.model must be 'rigid' or 'flexible', got {model!r}")
+        settings = ILCSettings(kp=_num(il, 'kp', 'ilc_learner'), kd_s=_num(il, 'kd_s', 'ilc_learner'),
+                               lead_samples=il['lead_samples'], learning_signal=il['learning_signal'],
+                               q_cutoff_hz=_num(il, 'q_cutoff_hz', 'ilc_learner'),
+                               q_order=il['q_order']).validate(dt)
+        force = _num(sim, 'disturbance_force_n', 'slider_sim')
+        disturbance = Disturbance(force, _num(sim, 'disturbance_start_s', 'slider_sim')) if force else None
+        profile = tr['profile']
+        if profile not in _PROFILE_ARGS:
+            raise ConfigError(f'trajectory_server.profile must be one of {sorted(_PROFILE_ARGS)}, '
+                              f'got {profile!r}')
+        kwargs = {k: tr[k] for k in _PROFILE_ARGS[profile]}
+        if profile == 'csv':
+            kwargs = {'path': tr['csv_path'], 'dt': dt}
+        else:
+            kwargs['dt'] = dt
+        reference = make_reference(profile, **kwargs)
+        pd_kp, pd_kd = _num(pd, 'kp_a_per_m', 'pd_controller'), _num(pd, 'kd_as_per_m', 'pd_controller')
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if args.n_lift < 4:
+        raise ConfigError(f'--n-lift must be >= 4, got {args.n_lift}')
+    law = args.law or il.get('law', 'pd_type')
+    model_file = args.model_file or (Path(il['model_file']) if il.get('model_file') else None)
+    if law != 'pd_type':
+        try:
+            law_settings = settings_from_params(law, il)
+        except (ValueError, KeyError) as exc:
+            raise ConfigError(f'ilc_learner: {exc}') from None
+    else:
+        law_settings = settings
+    return {'plant': plant, 'model': model, 'dt': dt, 'pd_kp': pd_kp, 'pd_kd': pd_kd,
+            'settings': settings, 'reference': reference, 'disturbance': disturbance,
+            'initial_position_m': _num(sim, 'initial_position_m', 'slider_sim'),
+            'law': law, 'law_settings': law_settings, 'model_file': model_file,
+            'true_model_file': args.true_model_file,
+            'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0)}
+
+
+def plot_learning_circle(report: ConvergenceReport, path: Path, title: str) -> None:
+    """Nyquist plot of the (Q-weighted) learning map against the unit circle centred
+    at 1, and |Q||1 − ·| over frequency, as a PNG."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fs, fc = report.freqs_sampled_hz, report.freqs_continuous_hz
+    qs = report.sampled_curve / np.maximum(np.abs(1.0 - report.sampled_map), 1e-300)
+    qc = report.continuous_curve / np.maximum(np.abs(1.0 - report.continuous_map), 1e-300)
+    # zero-phase Q: |1 − X| = |Q||1 − map| with X = 1 − |Q|(1 − map); X = map without Q
+    xs = 1.0 - qs * (1.0 - report.sampled_map)
+    xc = 1.0 - qc * (1.0 - report.continuous_map)
+    q_note = '' if report.q_cutoff_hz == 0 else f' (Q {report.q_cutoff_hz:g} Hz folded in)'
+
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 5.6))
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.fill(1 + np.cos(th), np.sin(th), color='tab:green', alpha=0.08)
+    ax.plot(1 + np.cos(th), np.sin(th), color='tab:green', lw=1.2, label='learning circle |1 − X| = 1')
+    ax.plot(xc.real, xc.imag, color='tab:blue', lw=1.6, label=f'continuous  X = Gc·H{q_note}')
+    ax.plot(xs.real, xs.imag, color='tab:red', lw=1.6,
+            label=f'sampled  X = z^{report.lead_samples}·L·P{q_note}, 0 … Nyquist')
+    i_s = int(np.argmax(report.sampled_curve))
+    i_c = int(np.argmax(report.continuous_curve))
+    ax.plot(xs.real[i_s], xs.imag[i_s], 'o', color='tab:red', ms=7)
+    ax.annotate(f' worst sampled: {report.circle_sampled:.3f}\n at {report.circle_sampled_hz:.4g} Hz',
+                (xs.real[i_s], xs.imag[i_s]), color='tab:red', fontsize=9)
+    ax.plot(xc.real[i_c], xc.imag[i_c], 's', color='tab:blue', ms=6)
+    ax.annotate(f' worst continuous: {report.circle_continuous:.3f}\n at {report.circle_continuous_hz:.4g} Hz',
+                (xc.real[i_c], xc.imag[i_c]), color='tab:blue', fontsize=9,
+                xytext=(0, -28), textcoords='offset points')
+    ax.plot([1], [0], '+', color='tab:green', ms=10)
+    pts = np.concatenate([xs, xc, [0, 2, 1 + 1j, 1 - 1j]])
+    pts = pts[np.abs(pts) < 10]
+    pad = 0.15
+    ax.set_xlim(min(pts.real.min(), 0) - pad, max(pts.real.max(), 2) + pad)
+    ax.set_ylim(min(pts.imag.min(), -1) - pad, max(pts.imag.max(), 1) + pad)
+    ax.set_aspect('equal', adjustable='box')
+    ax.axhline(0, color='0.8', lw=0.8)
+    ax.axvline(0, color='0.8', lw=0.8)
+    ax.set_xlabel('Re X')
+    ax.set_ylabel('Im X')
+    ax.set_title('Nyquist plane: convergence where X stays inside the circle')
+    ax.legend(loc='lower left', fontsize=8)
+    ax.grid(alpha=0.3)
+
+    ax2.semilogx(fc[fc > 0], report.continuous_curve[fc > 0], color='tab:blue', label='continuous |Q||1 − Gc·H|')
+    ax2.semilogx(fs[fs > 0], report.sampled_curve[fs > 0], color='tab:red', label='sampled |Q|²|1 − L·P|')
+    ax2.axhline(1.0, color='k', ls='--', lw=1, label='1 (convergence bound)')
+    ax2.axvline(fs.max(), color='0.5', ls=':', lw=1,
+                label=f'Nyquist {fs.max():g} Hz')
+    ax2.plot(report.circle_sampled_hz, report.circle_sampled, 'o', color='tab:red')
+    ax2.set_xlim(1e-2, fc.max())
+    ax2.set_ylim(0, max(1.2, 1.1 * float(np.max(report.sampled_curve)), 1.1 * float(np.max(report.continuous_curve))))
+    ax2.set_xlabel('frequency [Hz]')
+    ax2.set_ylabel('per-iteration error gain')
+    ax2.set_title(f'verdict: {report.verdict}' + (' + transient growth' if report.transient_growth else '')
+                  + f'\nlifted N = {report.n_lift}: ρ = {report.rho:.3f}, σ_max = {report.sigma_max:.3f}')
+    ax2.legend(loc='upper left', fontsize=8)
+    ax2.grid(alpha=0.3, which='both')
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+@dataclass
+class DesignAnalysis:
+    """The result of the analysis (as python-control returns analysis objects and draws
+    them separately): the report text, the verdict, whether it flags the design, and the
+    report object of :mod:`ilc_controller.convergence` it came from.
+
+    Attributes:
+        lines: the report, one line each (what the command prints on stdout).
+        flagged: the design must not be run as is (divergent, or growth on long trials).
+        verdict: ``design OK (<verdict>)`` or ``FLAGGED design (<why>): ...``.
+        report: the ConvergenceReport (pd_type) or LawReport (other laws).
+    """
+
+    lines: list[str]
+    flagged: bool
+    verdict: str
+    report: Any
+    _plot: Callable[[Path], None] | None = field(default=None, repr=False)
+
+    @property
+    def text(self) -> str:
+        """The report and the verdict, as the command prints them."""
+        return '\n'.join(self.lines + [self.verdict]) + '\n'
+
+    @property
+    def can_plot(self) -> bool:
+        return self._plot is not None
+
+    def plot(self, path: Path) -> None:
+        """Draw the analysis (learning circle, predicted errors) as a PNG at ``path``."""
+        if self._plot is not None:
+            self._plot(Path(path))
+
+
+def analyze(args: argparse.Namespace) -> DesignAnalysis:
+    """Analyse the design ``args`` describes (see :func:`build_parser`).
+
+    Raises:
+        ConfigError: bad configuration or argument.
+    """
+    d = resolve(args)
+    if d['law'] != 'pd_type':
+        return analyze_other_law(d, args)
+    s = d['settings']
+    report = analyze_convergence(d['plant'], d['dt'], d['pd_kp'], d['pd_kd'], s, n_lift=args.n_lift,
+                                 reference=d['reference'], disturbance=d['disturbance'],
+                                 initial_position_m=d['initial_position_m'],
+                                 predict=not args.no_predict, max_iterations=args.max_iterations)
+    lines = [f"design plant: {d['model']} (linear part), dt = {d['dt']:g} s, "
+             f"PD Kp = {d['pd_kp']:g} A/m, Kd = {d['pd_kd']:g} A s/m; "
+             f"ILC kp = {s.kp:g}, kd = {s.kd_s:g}, lead = {s.lead_samples}, "
+             f"signal = {s.learning_signal}, Q = {s.q_cutoff_hz:g} Hz (order {s.q_order})",
+             report.summary()]
+    title = (f"{d['model']} plant, PD {d['pd_kp']:g}/{d['pd_kd']:g}, ILC from {s.learning_signal}: "
+             f"kp {s.kp:g}, kd {s.kd_s:g} s, lead {s.lead_samples}, "
+             f"Q {'none' if s.q_cutoff_hz == 0 else f'{s.q_cutoff_hz:g} Hz'}")
+    if report.flagged:
+        why = 'divergent' if report.verdict == 'divergent' else 'transient growth'
+        verdict = (f'FLAGGED design ({why}): do not run it as is; add a lead of >= '
+                   f'{report.relative_degree} sample(s) and/or a Q-filter')
+    else:
+        verdict = f'design OK ({report.verdict})'
+    return DesignAnalysis(lines, report.flagged, verdict, report,
+                          lambda path: plot_learning_circle(report, path, title))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command: print the analysis, draw it with --plot; exit 0 (OK), 2 (flagged)
+    or 1 (bad configuration)."""
+    args = build_parser().parse_args(argv)
+    try:
+        result = analyze(args)
+    except ConfigError as exc:
+        print(f'analyze_convergence: error: {exc}', file=sys.stderr)
+        return EXIT_ERROR
+    print('\n'.join(result.lines))
+    if args.plot is not None and result.can_plot:
+        result.plot(args.plot)
+        print(f'plot written to {args.plot}')
+    if result.flagged:
+        print(result.verdict, file=sys.stderr)
+        return EXIT_FLAGGED
+    print(result.verdict)
+    return EXIT_OK
+
+
+def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnalysis:
+    """Analysis of a model-based law: lifted iteration for the design model and the
+    true one (the configured plant, or --true-model-file), and the law run on the
+    numpy closed loop of the configured plant (friction, disturbance included)."""
+    from ilc_controller.model_file import load_design_model
+    from ilc_controller.pd import PDController
+    from slider_sim.plant import SliderSimulation, simulate_closed_loop
+    dt, name = d['dt'], d['law']
+    pd_default = node_defaults('pd_controller')
+    try:
+        if d['model_file'] is not None:
+            design = load_design_model(d['model_file'], dt)
+            design_text = f"model file {d['model_file']}"
+        else:
+            design = default_model(name, LinearFrictionPlant.rigid(), dt, pd_default['kp_a_per_m'],
+                                   pd_default['kd_as_per_m'])
+            design_text = ('Table-1 rigid plant, default PD' + (
+                ', friction linearised along each trial (LTV)' if name == 'norm_optimal' else ''))
+        limit = d['current_limit_a'] if d['current_limit_a'] > 0 else math.inf
+        law = make_law(name, d['law_settings'], design, dt, limit)
+        if d['true_model_file'] is not None:
+            true_model = load_design_model(d['true_model_file'], dt)
+        elif getattr(design, 'ltv', False):
+            true_model = FrictionLinearisation(d['plant'], dt, d['pd_kp'], d['pd_kd'])
+        else:
+            true_model = closed_loop_lti(d['plant'], dt, d['pd_kp'], d['pd_kd'])
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    ref = d['reference']
+    n = min(args.n_lift, ref.n)
+    rd = np.asarray(ref.velocity, float)
+    moving = np.flatnonzero(rd != 0.0)
+    i0 = max(0, min((int(moving[0]) if moving.size else 0) - 10, ref.n - n))
+    lti_design = design if not getattr(design, 'ltv', False) else None
+    report = analyze_law(make_law(name, d['law_settings'], design, dt), lti_design or design,
+                         true_model, n, v=rd[i0:i0 + n])
+    lines = [f"learning law {name} ({d['law_settings']}); design model: {design_text}; true plant: "
+             f"{d['true_model_file'] or d['model'] + ' (configured, PD ' + format(d['pd_kp'], 'g') + '/' + format(d['pd_kd'], 'g') + ')'}; "
+             f"dt = {dt:g} s; window from t = {i0 * dt:g} s",
+             report.summary()]
+    freq = None
+    if not getattr(design, 'ltv', False) and not isinstance(true_model, FrictionLinearisation):
+        f = default_frequency_grid(dt)
+        freq = (f, law_frequency_gain(law, design, f), law_frequency_gain(law, true_model, f))
+        for label, lam in (('design', freq[1]), ('true', freq[2])):
+            i = int(np.argmax(np.abs(lam)))
+            lines.append(f'learning circle (stationary, long trial), {label} model: max |lambda| = '
+                         f'{float(np.abs(lam[i])):.6f} at {f[i]:.4g} Hz')
+    else:
+        lines.append('learning circle: not drawn for an LTV design model (friction linearised '
+                     'along each trial); see the lifted figures and the prediction')
+    peaks: list[float] = []
+    if not args.no_predict:
+        sim = SliderSimulation(d['plant'], dt, disturbance=d['disturbance'],
+                               initial_position_m=d['initial_position_m'])
+        pd = PDController(d['pd_kp'], d['pd_kd'])
+        du = np.zeros(ref.n)
+        for k in range(args.law_iterations + 1):
+            trial = simulate_closed_loop(sim, ref, pd, du, trial=k)
+            peaks.append(float(np.max(np.abs(trial['e']))))
+            if k == args.law_iterations or not math.isfinite(peaks[-1]) or peaks[-1] > 1.0:
+                break
+            du = law.update(du, trial)
+        lines.append(f'predicted max|e| on the numpy closed loop ({d["model"]} plant, Coulomb '
+                     f'friction and disturbance included), trials 0..{len(peaks) - 1}: '
+                     + ', '.join(f'{x:.3e}' for x in peaks) + ' m')
+    diverged = len(peaks) > 1 and (not math.isfinite(peaks[-1]) or peaks[-1] > peaks[0])
+    circle = freq is not None and float(np.max(np.abs(freq[2]))) > 1.0 + 1e-9
+    flagged = bool(report.flagged or diverged or circle)
+    if flagged:
+        why = ('the lifted iteration diverges' if report.flagged else
+               'the predicted error grows' if diverged else
+               'learning circle > 1 for the true model: growth on long trials')
+        verdict = f'FLAGGED design ({why}): do not run it as is'
+    else:
+        verdict = f'design OK ({(report.true or report.design).verdict})'
+    plot = None
+    if peaks or freq is not None:
+        def plot(path: Path) -> None:
+            plot_law(name, freq, peaks, path)
+    return DesignAnalysis(lines, flagged, verdict, report, plot)
+
+
+def plot_law(name: str, freq: Any, peaks: list[float], path: Path) -> None:
+    """The stationary learning circle (design and true model, when LTI) and the
+    predicted max|e| per trial of a model-based law, as a PNG."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5))
+    ax = axes[0]
+    if freq is not None:
+        f, lam_d, lam_t = freq
+        th = np.linspace(0, 2 * np.pi, 400)
+        ax.plot(1 + np.cos(th), np.sin(th), color='tab:green', label='|1 − X| = 1')
+        ax.plot((1 - lam_d).real, (1 - lam_d).imag, color='tab:blue', label='X = 1 − λ, design')
+        ax.plot((1 - lam_t).real, (1 - lam_t).imag, color='tab:red', label='X = 1 − λ, true')
+        ax.set_aspect('equal', adjustable='datalim')
+        ax.set_title('learning circle (stationary): inside = converging')
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, 'LTV design model:\nno stationary learning circle', ha='center',
+                va='center', transform=ax.transAxes)
+    ax.grid(alpha=0.3)
+    ax = axes[1]
+    if peaks:
+        ax.semilogy(range(len(peaks)), peaks, 'o-')
+    ax.set_xlabel('trial')
+    ax.set_ylabel('max |e| [m]')
+    ax.set_title(f'{name}: predicted on the numpy closed loop')
+    ax.grid(alpha=0.3, which='both')
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

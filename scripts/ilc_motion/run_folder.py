@@ -1,0 +1,143 @@
+"""The run folder ``runs/<YYYYmmdd-HHMMSS>_<name>/``: ``params.yaml`` (the experiment,
+every node's effective parameters, host, git state, versions), ``processes.json`` (pids),
+``summary.csv`` / ``summary.json`` (one row per trial, events, restarts) and the bags
+set aside as ``bags/trial_<k>_aborted`` when a trial runs again."""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+from dataclasses import dataclass
+from datetime import datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .reference_start import start_summary
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_RUNS_DIR = REPO_ROOT / 'runs'
+
+
+@dataclass
+class TrialResult:
+    """Figures of one trial: errors [m], wall time [s], recorded message counts
+    (``states_distinct``: distinct state stamps in the bag, N + 1 when none was lost)."""
+
+    k: int
+    max_abs_error_m: float
+    rms_error_m: float
+    sum_abs_error_m: float
+    trial_wall_s: float
+    states_recorded: int | None
+    commands_recorded: int | None
+    bag_complete: bool | None = None
+    states_distinct: int | None = None
+
+    def row(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+SUMMARY_FIELDS = [f.name for f in dataclasses.fields(TrialResult)]
+
+
+def versions() -> dict[str, str]:
+    out = {'python': platform.python_version(), 'platform': platform.platform()}
+    for dist in ('ros-jazzy-rclpy', 'rclpy', 'numpy', 'scipy', 'rosbags', 'mcap',
+                 'mcap-ros2-support', 'rich', 'PyYAML'):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    out['rmw_implementation'] = os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)')
+    return out
+
+
+def git_state() -> dict[str, Any]:
+    def git(*args: str) -> str:
+        return subprocess.run(['git', '-C', str(REPO_ROOT), *args], capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+    try:
+        return {'commit': git('rev-parse', 'HEAD') or None,
+                'dirty': bool(git('status', '--porcelain'))}
+    except (OSError, subprocess.SubprocessError):
+        return {'commit': None, 'dirty': None}
+
+
+class RunFolder:
+    """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: what it writes to its
+    run folder."""
+
+    run_dir: Path
+    config: Any
+    effective_params: dict[str, dict[str, Any]]
+    processes: dict[str, Any]
+    restarts: dict[str, int]
+    results: list[TrialResult]
+    events: list[dict[str, Any]]
+    aborted_bags: list[str]
+    trial_reruns: dict[int, int]
+    foreign_feedforward_trials: list[int]
+    n_samples: int | None
+    dt_s: float | None
+    reference_start: dict[str, Any] | None
+    start_errors: dict[int, dict[str, Any]]
+    _lease: Any
+
+    def _write_params(self) -> None:
+        doc = {
+            'experiment': dataclasses.asdict(self.config),
+            'nodes': self.effective_params,
+            'domain_id': self._lease.domain_id if self._lease else None,
+            'run_dir': str(self.run_dir.resolve()),
+            'started': datetime.now().isoformat(timespec='seconds'),
+            'host': platform.node(),
+            'cpus': os.cpu_count(),
+            'git': git_state(),
+            'versions': versions(),
+        }
+        with open(self.run_dir / 'params.yaml', 'w') as handle:
+            yaml.safe_dump(doc, handle, sort_keys=False)
+
+    def _write_processes(self) -> None:
+        """``processes.json``: pids of the orchestrator and of the node processes."""
+        doc = {'orchestrator': os.getpid(),
+               'domain_id': self._lease.domain_id if self._lease else None,
+               'nodes': {name: p.pid for name, p in self.processes.items()
+                         if p.process is not None},
+               'restarts': dict(self.restarts)}
+        tmp = self.run_dir / 'processes.json.tmp'
+        tmp.write_text(json.dumps(doc, indent=2))
+        os.replace(tmp, self.run_dir / 'processes.json')
+
+    def _set_aside(self, bag: Path) -> Path | None:
+        """Rename a closed bag of a trial that runs again to ``<bag>_aborted[_j]``."""
+        if not bag.exists():
+            return None
+        target = bag.with_name(bag.name + '_aborted')
+        j = 2
+        while target.exists():
+            target = bag.with_name(f'{bag.name}_aborted_{j}')
+            j += 1
+        os.replace(bag, target)
+        self.aborted_bags.append(str(target.relative_to(self.run_dir)))
+        return target
+
+    def _write_summary(self) -> None:
+        rows = [r.row() for r in self.results]
+        with open(self.run_dir / 'summary.csv', 'w', newline='') as handle:
+            writer = csv.DictWriter(handle, fieldnames=SUMMARY_FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+        doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
+               'trials': rows, 'events': self.events, 'restarts': self.restarts,
+               'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
+               'foreign_feedforward_trials': self.foreign_feedforward_trials}
+        with open(self.run_dir / 'summary.json', 'w') as handle:
+            doc.update(start_summary(self.reference_start, self.start_errors, self.results))
+            json.dump(doc, handle, indent=2)

@@ -1,0 +1,360 @@
+"""Supervision and recovery of a running experiment: node processes that exit are
+restarted, trials they broke run again, stalled trials are rerun, signals are deferred
+while a bag or a process is half set up.
+
+Faults (docs/ERRORS.md): a node process that exits is noticed within ~50 ms
+(the wait loops poll the processes) and restarted with the same parameters
+(the learner with ``resume: true`` on the same ``storage_dir``), at most
+``max_restarts`` times per node:
+
+- slider_sim or pd_controller dies while trial k runs: the trial's bag is closed
+  and set aside as ``bags/trial_<k>_aborted`` (still a readable bag), the node is
+  restarted and trial k runs again. The controller publishes trial data only after
+  sample N − 1, so the learner never sees the partial trial.
+- ilc_learner dies (idle, or after trial k's data was published): it is restarted,
+  the orchestrator waits for the feed-forward it resumed (Δu_j tagged j, j = the
+  first trial not in its store) and goes on with trial j; if trial k's data was
+  published but never stored (the restarted learner resumed at k), trial k runs
+  again (the lockstep plant is deterministic: the same data), its first bag set
+  aside as ``trial_<k>_aborted``. No trial is lost, none is learned twice (the
+  learner ignores trial data it has stored).
+- trajectory_server dies: restarted; the trial in progress is not affected.
+- a trial stalls (no trial data within ``trial_timeout_s`` although every node is
+  alive, e.g. a process paused longer than the DDS lease): its bag is set aside as
+  ``trial_<k>_aborted`` and the trial runs again, at most ``max_trial_reruns``
+  times. Shorter stalls recover inside the trial: the plant resends a state whose
+  command has not come (``slider_sim`` ``stall_resend_s``).
+
+Every fault is printed and listed under ``events`` in summary.json.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Iterator
+
+from .console import print_fault
+from .errors import ExperimentError, NodeDied, Rerun
+from .experiment import NODE_ENDPOINTS, NOT_IN_LOOP
+from .launcher import NodeProcess, wait_until
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .orchestrator import Orchestrator
+
+#: ``on_event(event, k, orchestrator)`` hook (tests: fault injection). Events:
+#: 'trial_started' (trial/start k published), 'trial_data' (trial data k received),
+#: 'trial_done' (trial k's result recorded), 'node_restarted' (k = current trial).
+EventHook = Callable[[str, int, 'Orchestrator'], None]
+
+
+def tail(text: str, lines: int = 20) -> str:
+    """The last ``lines`` lines of ``text``."""
+    return '\n'.join(text.rstrip().splitlines()[-lines:])
+
+
+class Supervision:
+    """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: its fault handling.
+    Uses the orchestrator's ``config``, ``processes``, ``specs``, ``events``,
+    ``restarts``, ``trial_reruns``, ``results``, ``current_trial`` and its control
+    node, recorder and domain lease."""
+
+    config: Any
+    console: Any
+    processes: dict[str, NodeProcess]
+    specs: dict[str, Any]
+    events: list[dict[str, Any]]
+    restarts: dict[str, int]
+    trial_reruns: dict[int, int]
+    results: list[Any]
+    run_dir: Path
+    current_trial: int | None
+    pending_interrupt: int | None
+    on_event: Any
+    _critical: int
+    _t_start: float
+    _control: Any
+    _recorder: Any
+    _spinner: Any
+    _lease: Any
+
+    def interrupt(self, signum: int) -> None:
+        """Body of a SIGINT/SIGTERM handler (main thread): raise KeyboardInterrupt now,
+        or, inside a critical section (opening or closing a bag, starting a node
+        process, shutting down), when that section ends, so that no bag is left
+        half-written and no started process is left untracked."""
+        if self._critical:
+            self.pending_interrupt = signum
+            return
+        raise KeyboardInterrupt(f'signal {signum}')
+
+    @contextlib.contextmanager
+    def _uninterruptible(self) -> Iterator[None]:
+        self._critical += 1
+        try:
+            yield
+        finally:
+            self._critical -= 1
+        if not self._critical and self.pending_interrupt is not None:
+            raise KeyboardInterrupt(f'signal {self.pending_interrupt}')
+
+    def _check_nodes(self, tolerate: frozenset[str] = frozenset()) -> None:
+        """Raise NodeDied when a node process (not in ``tolerate``) has exited, with its
+        log tail; ExperimentError when the executor thread failed."""
+        for name, proc in self.processes.items():
+            code = proc.poll()
+            if code is not None and name not in tolerate:
+                raise NodeDied(name, code, proc.log_path, tail(proc.log_text()))
+        if self._spinner is not None and self._spinner.error is not None:
+            raise ExperimentError(f'executor thread failed: {self._spinner.error!r}')
+
+    def _note(self, event: str, node: str | None = None, detail: str = '') -> None:
+        """Record a fault event (summary.json ``events``) and print it."""
+        entry = {'t_s': round(time.monotonic() - self._t_start, 3),
+                 'monotonic_s': time.monotonic(), 'event': event, 'node': node,
+                 'trial': self.current_trial, 'detail': detail}
+        self.events.append(entry)
+        print_fault(self.console, entry)
+
+    def _hook(self, event: str, k: int) -> None:
+        if self.on_event is not None:
+            self.on_event(event, k, self)
+
+    def _log_tails(self, lines: int = 8) -> str:
+        parts = []
+        for name, proc in self.processes.items():
+            state = 'running' if proc.is_running() else f'exited {proc.poll()}'
+            parts.append(f'--- {name} ({state}), {proc.log_path}:\n{tail(proc.log_text(), lines)}')
+        return '\n'.join(parts)
+
+    def _wait_ready(self) -> int:
+        """Wait for the graph; returns the first trial index (the first feed-forward tag)."""
+        control = self._control
+        assert control is not None
+        timeout = self.config.ready_timeout_s
+        deadline = time.monotonic() + timeout
+
+        def remaining() -> float:
+            return max(0.1, deadline - time.monotonic())
+
+        def stage(what: str, predicate: Callable[[], bool]) -> None:
+            if not control.wait_for(predicate, remaining(), check=self._check_nodes):
+                raise ExperimentError(
+                    f'graph not ready after {timeout:.0f} s: {what}\n' + self._log_tails())
+
+        stage('no reference received from trajectory_server',
+              lambda: control.reference is not None or control.reference_error is not None)
+        if control.reference_error:
+            raise ExperimentError(f'reference rejected: {control.reference_error}')
+        stage('no feed-forward received from ilc_learner',
+              lambda: bool(control.feedforward_tags))
+        first = min(control.feedforward_tags)
+        from ilc_motion_common import topics
+        needs = [
+            (topics.TRIAL_START, 'sub', {'slider_sim', 'pd_controller'}),
+            (topics.SLIDER_STATE, 'pub', {'slider_sim'}),
+            (topics.SLIDER_STATE, 'sub', {'pd_controller'}),
+            (topics.SLIDER_COMMAND, 'pub', {'pd_controller'}),
+            (topics.SLIDER_COMMAND, 'sub', {'slider_sim'}),
+            (topics.TRIAL_DATA, 'sub', {'ilc_learner'}),
+        ]
+        if self._recorder is not None:
+            needs += [(topics.SLIDER_STATE, 'sub', {self._recorder.get_name()}),
+                      (topics.SLIDER_COMMAND, 'sub', {self._recorder.get_name()})]
+
+        def matched() -> bool:
+            return all(nodes <= control.node_names_on(topic, kind) for topic, kind, nodes in needs)
+
+        def count_matched() -> bool:
+            # Our own publisher is matched with the plant and the controller (+ recorder).
+            want = 2 + (1 if self._recorder is not None else 0)
+            return control.start_pub.get_subscription_count() >= want
+
+        try:
+            wait_until(lambda: (self._check_nodes() or True) and matched() and count_matched(),
+                       remaining(), poll_s=0.02, what='plant and controller topics matched')
+        except TimeoutError as exc:
+            missing = [f'{kind} {topic}: {sorted(nodes - control.node_names_on(topic, kind))}'
+                       for topic, kind, nodes in needs
+                       if not nodes <= control.node_names_on(topic, kind)]
+            raise ExperimentError(f'{exc}; missing {missing}\n' + self._log_tails()) from None
+        return first
+
+    def _restart_node(self, died: NodeDied) -> int:
+        """Start ``died.name`` again with the same parameters (the learner with
+        ``resume: true``) and wait until its endpoints (new GIDs) are in the graph
+        (trajectory_server: until its reference is received again).
+
+        Returns:
+            the feed-forward mark (:meth:`_Control.feedforward_mark`) taken before the
+            start, so the caller can wait for what a restarted learner publishes.
+        Raises:
+            ExperimentError: restarts exhausted, or the node did not come back in time.
+        """
+        control = self._control
+        assert control is not None and self._lease is not None
+        name = died.name
+        count = self.restarts.get(name, 0) + 1
+        if count > self.config.max_restarts:
+            raise ExperimentError(f'{died}\n(node {name} exited {count} times; max_restarts '
+                                  f'is {self.config.max_restarts}: giving up)')
+        self.restarts[name] = count
+        self._note('node_died', name, f'exit code {died.code}; restart {count} of '
+                   f'{self.config.max_restarts}')
+        from .composed import process_nodes
+        old = {(node, topic, kind): control.endpoint_gids(topic, kind, node)
+               for node in process_nodes(name) for topic, kind in NODE_ENDPOINTS.get(node, ())}
+        mark = control.feedforward_mark()
+        ref_mark = control.reference_count
+        spec = self.specs[name]
+        if name == 'ilc_learner':
+            spec = dataclasses.replace(spec, parameters={**spec.parameters, 'resume': True})
+        log_dir = self.run_dir / 'logs'
+        with open(log_dir / f'{name}.log', 'a') as handle:
+            handle.write(f'--- [orchestrator] {name} exited with code {died.code}; '
+                         f'restart {count} ---\n')
+        with self._uninterruptible():
+            self.processes[name] = NodeProcess(spec, self._lease.domain_id, log_dir).start()
+            self._write_processes()
+
+        def up() -> bool:
+            return all(control.endpoint_gids(topic, kind, node) - gids
+                       for (node, topic, kind), gids in old.items())
+
+        def check() -> None:
+            self._check_nodes(tolerate=frozenset(self.processes) - {name})
+
+        timeout = self.config.restart_timeout_s
+        if not control.wait_for(up, timeout, check=check):
+            raise ExperimentError(f'restarted {name} not in the graph after {timeout:.0f} s\n'
+                                  + self._log_tails())
+        if name == 'trajectory_server' and not control.wait_for(
+                lambda: control.reference_count > ref_mark, timeout, check=check):
+            raise ExperimentError(f'restarted trajectory_server sent no reference in '
+                                  f'{timeout:.0f} s\n' + self._log_tails())
+        self._note('node_restarted', name, f'pid {self.processes[name].pid}')
+        self._hook('node_restarted', self.current_trial if self.current_trial is not None
+                   else -1)
+        return mark
+
+    def _await_learner_resumed(self, mark: int, want: int) -> int:
+        """After a learner restart: wait for its first feed-forward, then (up to
+        ``learner_resume_grace_s``) for the one tagged ``want``. Returns ``want`` if it
+        came, else the highest tag the restarted learner published (the trial it
+        resumed at)."""
+        control = self._control
+        assert control is not None
+        timeout = self.config.restart_timeout_s
+        if not control.wait_for(lambda: control.feedforward_mark() > mark, timeout,
+                                check=self._check_nodes):
+            raise ExperimentError(f'restarted ilc_learner published no feed-forward in '
+                                  f'{timeout:.0f} s\n' + self._log_tails())
+        control.wait_for(lambda: want in control.tags_since(mark),
+                         self.config.learner_resume_grace_s, check=self._check_nodes)
+        tags = control.tags_since(mark)
+        resumed = want if want in tags else max(tags)
+        self._note('learner_resumed', 'ilc_learner',
+                   f'feed-forward tags {tags} after the restart; next trial {resumed}')
+        return resumed
+
+    def _recover(self, died: NodeDied, k: int) -> int:
+        """Restart ``died.name``; returns the trial to run next (``k`` unless a
+        restarted learner resumed elsewhere)."""
+        mark = self._restart_node(died)
+        if died.name != 'ilc_learner':
+            return k
+        resumed = self._await_learner_resumed(mark, k)
+        if resumed > k:
+            raise ExperimentError(f'the restarted learner resumed at trial {resumed}, '
+                                  f'but trial {k} was never run')
+        return self._rewind(resumed) if resumed < k else k
+
+    def _rewind(self, k: int) -> int:
+        """Forget the results of trials >= k (their bags are set aside); returns k."""
+        for res in [r for r in self.results if r.k >= k]:
+            self._set_aside(self.run_dir / 'bags' / f'trial_{res.k:04d}')
+        self.results = [r for r in self.results if r.k < k]
+        return k
+
+    def _await_trial_data(self, k: int, n: int, timeout: float) -> bool:
+        """Wait up to ``timeout`` for trial k's data; the plant and the controller must
+        stay alive (NodeDied otherwise). While the recorder has seen no state of the
+        trial, ``trial/start`` k is sent again every ``start_resend_s``. Returns False
+        on timeout."""
+        control, recorder = self._control, self._recorder
+        assert control is not None
+        from ilc_motion_common import topics
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            step = remaining if recorder is None else min(remaining,
+                                                          self.config.start_resend_s)
+            if control.wait_for(lambda: k in control.trial_data, step,
+                                check=lambda: self._check_nodes(tolerate=NOT_IN_LOOP)):
+                return True
+            if recorder is not None and recorder.bag_count(topics.SLIDER_STATE) == 0 \
+                    and time.monotonic() < deadline:
+                self._note('trial_start_resent', None, f'no state of trial {k} '
+                           f'{self.config.start_resend_s:g} s after its start')
+                control.publish_start(k, n)
+
+    def _stalled(self, k: int, timeout: float) -> None:
+        """Trial k gave no data within ``timeout`` with every node alive: raise
+        :class:`Rerun` (the bag is set aside) while reruns are left, else fail."""
+        report = self._stall_report(k)
+        done = self.trial_reruns.get(k, 0)
+        if done >= self.config.max_trial_reruns:
+            raise ExperimentError(f'trial {k}: no trial data after {timeout:.0f} s, '
+                                  f'{done} rerun(s) already; ' + report)
+        self.trial_reruns[k] = done + 1
+        first_line = report.splitlines()[0] if report.strip() else ''
+        self._note('trial_stalled', None, f'no trial data after {timeout:.0f} s ({first_line}); '
+                   f'rerun {done + 1} of {self.config.max_trial_reruns}')
+        raise Rerun(k, f'trial {k} stalled')
+
+    def _await_feedforward(self, want: int, timeout: float) -> None:
+        """Wait for Δu tagged ``want`` (= k + 1 after trial k). A node that died meanwhile
+        is restarted; a restarted learner that did not learn trial ``want − 1`` from
+        the latched trial data raises :class:`Rerun`."""
+        control = self._control
+        assert control is not None
+        while True:
+            try:
+                self._check_nodes()
+                if not control.wait_for(lambda: want in control.feedforward_tags, timeout,
+                                        check=self._check_nodes):
+                    raise ExperimentError(f'trial {want - 1}: ilc_learner published no '
+                                          f'feed-forward {want} within {timeout:.0f} s\n'
+                                          + self._log_tails())
+                return
+            except NodeDied as died:
+                mark = self._restart_node(died)
+                if died.name == 'ilc_learner':
+                    resumed = self._await_learner_resumed(mark, want)
+                    if resumed != want:
+                        raise Rerun(resumed, f'the restarted learner resumed at trial '
+                                     f'{resumed}: trial {want - 1} was not learned') from None
+
+    def _stall_report(self, k: int) -> str:
+        """Which node died or stalled in trial k, with the tails of the logs."""
+        from ilc_motion_common import topics
+        dead = [name for name, p in self.processes.items() if not p.is_running()]
+        lines = []
+        if dead:
+            lines.append(f'dead nodes: {dead}')
+        if self._recorder is not None:
+            s = self._recorder.bag_count(topics.SLIDER_STATE)
+            c = self._recorder.bag_count(topics.SLIDER_COMMAND)
+            n = self._control.reference.n if self._control and self._control.reference else '?'
+            if s == 0:
+                lines.append('slider_sim published no state (stalled before state 0)')
+            elif c < s - 1 or c == 0:
+                lines.append(f'pd_controller stalled: {c} commands for {s} states')
+            elif c < (n if isinstance(n, int) else c + 1):
+                lines.append(f'slider_sim stalled after {s} states / {c} commands of N = {n}')
+            else:
+                lines.append(f'all {c} commands sent; pd_controller did not publish trial data')
+        return '\n'.join(lines) + '\n' + self._log_tails(15)

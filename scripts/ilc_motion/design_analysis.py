@@ -1,4 +1,3 @@
-#!/usr/bin/env python3
 """Convergence analysis of the ILC design before any trial runs.
 
     scripts/ros_env.sh python scripts/analyze_convergence.py \\
@@ -11,13 +10,16 @@ spectral radius ρ and largest singular value σ of Q(I − L P) on a short hori
 verdict and the predicted converged max|e| on the default experiment (linear model),
 and optionally draws the learning-circle (Nyquist) plot as a PNG.
 
-Settings: project defaults (rigid Table-1 plant, dt 1 ms, PD 207.8 A/m / 4.10 A·s/m,
-ILC from the PD output with kp 1, kd 0.0128 s, lead 1, no Q-filter; printer profile,
-2 N disturbance from 8 s), then the per-node overrides of ``--config`` (default:
-scripts/config/default_experiment.yaml if it exists; keys ``slider_sim:``,
-``pd_controller:``, ``ilc_learner:``, ``trajectory_server:``, each a mapping of
-parameters, optionally under ``ros__parameters:``; other keys are ignored), then the
-command-line flags.
+Settings: the nodes' declared defaults (their ParamSpecs, the paper's experiment:
+rigid Table-1 plant, printer profile, PD-type ILC from the PD output), then the
+overrides of ``--config`` (default: scripts/config/default_experiment.yaml if it
+exists): an experiment file (``shared:`` and ``nodes:``), a run's params.yaml, or keys
+``slider_sim:``, ``pd_controller:``, ``ilc_learner:``, ``trajectory_server:``, each a
+mapping of parameters, optionally under ``ros__parameters:``; other keys are ignored),
+then the command-line flags.
+
+:func:`analyze` returns a :class:`DesignAnalysis` (text, verdict, flagged, the report
+object; its plot is drawn separately); :func:`main` is the command.
 
 Exit code: 0 for a monotonic or asymptotically convergent design, 2 for a flagged
 design (divergent, or sampled learning circle > 1: transient growth on long trials),
@@ -36,9 +38,6 @@ from typing import Any, Callable, Sequence  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / 'scripts' / 'config' / 'default_experiment.yaml'
-#: package of each node (its config/<node>.yaml lists the node's parameters)
-NODE_PACKAGES = {'slider_sim': 'slider_sim', 'pd_controller': 'ilc_controller',
-                 'ilc_learner': 'ilc_controller', 'trajectory_server': 'trajectory_server'}
 for _pkg in ('ilc_motion_common', 'ilc_controller', 'trajectory_server', 'slider_sim'):
     _src = ROOT / 'ros_ws' / 'src' / _pkg
     if _src.is_dir() and str(_src) not in sys.path:
@@ -53,27 +52,14 @@ from ilc_controller.laws import (FrictionLinearisation, closed_loop_lti, default
                                  make_law, settings_from_params)
 from ilc_motion_common.params import BUILTIN_PARAMETERS  # noqa: E402
 from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams  # noqa: E402
-from trajectory_server.profiles import DEFAULT_FADE_IN_S, make_reference  # noqa: E402
+from trajectory_server.profiles import make_reference  # noqa: E402
+
+from .experiment import SHARED_PARAMETERS, node_defaults  # noqa: E402
 
 EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
 
-DEFAULTS: dict[str, dict[str, Any]] = {
-    'slider_sim': {
-        'model': 'rigid', 'dt_s': 1e-3,
-        'mass_kg': 0.3, 'motor_constant_n_per_a': 5.7, 'viscous_friction_ns_per_m': 3.0,
-        'coulomb_friction_n': 0.5, 'coulomb_slope_s_per_m': 1000.0,
-        'motor_mass_kg': 1e-5, 'belt_stiffness_n_per_m': 80e3, 'belt_damping_ns_per_m': 1.0,
-        'frame_mass_kg': 0.8, 'frame_stiffness_n_per_m': 6e3, 'frame_damping_ns_per_m': 6.0,
-        'disturbance_force_n': 2.0, 'disturbance_start_s': 8.0, 'initial_position_m': 0.0,
-    },
-    'pd_controller': {'kp_a_per_m': 207.8, 'kd_as_per_m': 4.10},
-    'ilc_learner': {'learning_signal': 'feedback', 'kp': 1.0, 'kd_s': 0.0128, 'lead_samples': 1,
-                    'q_cutoff_hz': 0.0, 'q_order': 2},
-    'trajectory_server': {'profile': 'printer', 'duration_s': 10.0, 'stroke_m': 0.1,
-                          'move_time_s': 0.2, 'dwell_s': 0.5, 'start_m': 0.0,
-                          'amplitude_m': 0.05, 'frequency_hz': 1.0, 'offset_m': 0.0,
-                          'fade_in_s': DEFAULT_FADE_IN_S, 'csv_path': ''},
-}
+#: The nodes whose parameters describe the design (their defaults: the nodes' ParamSpecs).
+DESIGN_NODES = ('slider_sim', 'pd_controller', 'ilc_learner', 'trajectory_server')
 _PROFILE_ARGS = {
     'printer': ('duration_s', 'stroke_m', 'move_time_s', 'dwell_s', 'start_m'),
     'sinusoid': ('duration_s', 'amplitude_m', 'frequency_hz', 'offset_m', 'fade_in_s'),
@@ -97,18 +83,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--config', type=Path, default=None,
                    help=f'experiment YAML with per-node overrides (default: {DEFAULT_CONFIG.relative_to(ROOT)} '
                         'if it exists)')
-    p.add_argument('--model', choices=('rigid', 'flexible'), help='design plant (default rigid)')
-    p.add_argument('--dt', type=float, help='sample time [s] (default 1e-3)')
-    p.add_argument('--pd-kp', type=float, help='PD Kp [A/m] (default 207.8)')
-    p.add_argument('--pd-kd', type=float, help='PD Kd [A s/m] (default 4.10)')
-    p.add_argument('--signal', choices=('feedback', 'error'), help='learning signal (default feedback)')
-    p.add_argument('--kp', type=float, help='ILC proportional gain (default 1)')
-    p.add_argument('--kd', type=float, help='ILC derivative gain [s] (default 0.0128)')
-    p.add_argument('--lead', type=int, help='ILC phase lead [samples] (default 1)')
-    p.add_argument('--q-cutoff', type=float, help='Q-filter cut-off [Hz], 0 = none (default 0)')
-    p.add_argument('--q-order', type=int, help='Q-filter Butterworth order per pass (default 2)')
-    p.add_argument('--disturbance-force', type=float, help='repeating step force [N] (default 2)')
-    p.add_argument('--disturbance-start', type=float, help='its start [s] (default 8)')
+    p.add_argument('--model', choices=('rigid', 'flexible'), help='design plant (default: slider_sim.model)')
+    p.add_argument('--dt', type=float, help='sample time [s] (default: dt_s)')
+    p.add_argument('--pd-kp', type=float, help='PD Kp [A/m] (default: pd_controller.kp_a_per_m)')
+    p.add_argument('--pd-kd', type=float, help='PD Kd [A s/m] (default: pd_controller.kd_as_per_m)')
+    p.add_argument('--signal', choices=('feedback', 'error'), help='learning signal (default: ilc_learner.learning_signal)')
+    p.add_argument('--kp', type=float, help='ILC proportional gain (default: ilc_learner.kp)')
+    p.add_argument('--kd', type=float, help='ILC derivative gain [s] (default: ilc_learner.kd_s)')
+    p.add_argument('--lead', type=int, help='ILC phase lead [samples] (default: ilc_learner.lead_samples)')
+    p.add_argument('--q-cutoff', type=float, help='Q-filter cut-off [Hz], 0 = none (default: ilc_learner.q_cutoff_hz)')
+    p.add_argument('--q-order', type=int, help='Q-filter Butterworth order per pass (default: ilc_learner.q_order)')
+    p.add_argument('--disturbance-force', type=float, help='repeating step force [N] (default: slider_sim.disturbance_force_n)')
+    p.add_argument('--disturbance-start', type=float, help='its start [s] (default: slider_sim.disturbance_start_s)')
     p.add_argument('--n-lift', type=int, default=400, help='lifted horizon [samples] (default 400)')
     p.add_argument('--max-iterations', type=int, default=300,
                    help='cap of the whole-trial iteration for the predicted error (default 300)')
@@ -132,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
 def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
     """Defaults merged with the per-node overrides of ``path`` (None: the default
     experiment file if it exists)."""
-    merged = {node: {**node_defaults(node), **values} for node, values in DEFAULTS.items()}
+    merged = {node: node_defaults(node) for node in DESIGN_NODES}
     explicit = path is not None
     path = path if explicit else DEFAULT_CONFIG
     if not path.is_file():
@@ -149,9 +135,14 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
         raise ConfigError(f'cannot read {path}: {exc}') from None
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: top level must be a mapping of node names')
+    shared = data.get('shared') if isinstance(data.get('shared'), dict) else {}
     if isinstance(data.get('nodes'), dict):  # an experiment file or a run's params.yaml
         data = data['nodes']
-    for node in DEFAULTS:
+    for key, value in shared.items():  # an experiment's shared quantities: every node's
+        for node in SHARED_PARAMETERS.get(key, ()):
+            if node in merged:
+                merged[node][key] = value
+    for node in DESIGN_NODES:
         section = data.get(node)
         if section is None:
             continue
@@ -172,15 +163,6 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
             if key in merged[node]:
                 merged[node][key] = value
     return merged
-
-
-def node_defaults(node: str) -> dict[str, Any]:
-    """Every parameter of ``node`` with its default: the package's config/<node>.yaml
-    (tests/unit/test_config_defaults.py keeps it equal to the node's declarations)."""
-    import yaml
-    path = ROOT / 'ros_ws' / 'src' / NODE_PACKAGES[node] / 'config' / f'{node}.yaml'
-    doc = yaml.safe_load(path.read_text())
-    return dict(doc['/**']['ros__parameters'])
 
 
 def _num(cfg: dict[str, Any], key: str, node: str) -> float:

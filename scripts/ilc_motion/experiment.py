@@ -7,6 +7,7 @@ Nothing here starts a process or touches ROS; :mod:`ilc_motion.orchestrator` run
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Any, Mapping
 import yaml
 
 from .errors import ExperimentError
-from .launcher import NodeSpec, package_prefix
+from .launcher import NodeSpec
 
 #: (node name, package, executable) of the graph, in start order.
 GRAPH: tuple[tuple[str, str, str], ...] = (
@@ -25,6 +26,14 @@ GRAPH: tuple[tuple[str, str, str], ...] = (
     ('ilc_learner', 'ilc_controller', 'ilc_learner'),
 )
 NODE_NAMES = tuple(name for name, _, _ in GRAPH)
+#: The module of each node whose ``PARAMETERS`` (ParamSpecs) declare its parameters:
+#: the one home of every default, range and description.
+NODE_MODULES: dict[str, str] = {
+    'trajectory_server': 'trajectory_server.trajectory_server_node',
+    'slider_sim': 'slider_sim.slider_sim_node',
+    'pd_controller': 'ilc_controller.pd_controller_node',
+    'ilc_learner': 'ilc_controller.ilc_learner_node',
+}
 
 DESIGN_CHECKS = ('refuse', 'warn', 'off')
 
@@ -42,9 +51,9 @@ NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
 #: Nodes a running trial does not need (restarted once the trial's data is in).
 NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
 
-#: Quantities several nodes declare that must agree: parameter -> nodes. Set one
-#: (experiment file or --set) and the orchestrator gives it to all; two different
-#: values are refused before anything starts.
+#: Quantities several nodes declare that must agree: parameter -> nodes. An experiment
+#: sets one once, under ``shared:`` (or ``--set shared.<param>=<value>``), and the
+#: orchestrator gives it to every node listed; a node section setting it is refused.
 SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
     'dt_s': ('trajectory_server', 'slider_sim'),
     'current_limit_a': ('slider_sim', 'pd_controller', 'ilc_learner'),
@@ -81,7 +90,10 @@ class ExperimentConfig:
             (scripts/analyze_convergence.py): 'refuse' a design it flags (not
             monotonically convergent, or a sampled learning circle above 1),
             'warn' and run it anyway, or 'off'.
-        nodes: per-node parameter overrides, ``{node name: {param: value}}``.
+        nodes: per-node parameter overrides, ``{node name: {param: value}}``, checked
+            against the nodes' ParamSpecs before anything starts.
+        shared: the quantities of :data:`SHARED_PARAMETERS` (e.g. ``dt_s``), set once
+            for every node that declares them.
         composed: run slider_sim and pd_controller as two nodes in one process
             (``ilc_composition lockstep_host``, :mod:`ilc_motion.composed`) instead
             of one process each.
@@ -103,6 +115,7 @@ class ExperimentConfig:
     start_resend_s: float = 2.0
     design_check: str = 'refuse'
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    shared: dict[str, Any] = field(default_factory=dict)
     composed: bool = False
 
     @classmethod
@@ -118,10 +131,9 @@ class ExperimentConfig:
             raise ExperimentError(f'{path}: unknown keys {unknown} (known: {sorted(known)})')
         config = cls(**raw)
         config.nodes = {k: dict(v or {}) for k, v in (config.nodes or {}).items()}
-        bad = sorted(set(config.nodes) - set(NODE_NAMES))
-        if bad:
-            raise ExperimentError(f'{path}: unknown nodes {bad} (nodes: {list(NODE_NAMES)})')
+        config.shared = dict(config.shared or {})
         config.validate()
+        check_parameters(config, str(path))
         return config
 
     def validate(self) -> None:
@@ -142,54 +154,92 @@ class ExperimentConfig:
             raise ExperimentError(f'max_trial_reruns must be >= 0, got {self.max_trial_reruns}')
 
 
-def load_node_defaults(node: str, package: str) -> dict[str, Any]:
-    """``ros__parameters`` of ``<prefix>/share/<package>/config/<node>.yaml``
-    (``/**`` and ``<node>`` sections merged), {} when the file does not exist."""
-    path = package_defaults_path(node, package)
-    if not path.is_file():
-        return {}
-    with open(path) as handle:
-        raw = yaml.safe_load(handle) or {}
-    params: dict[str, Any] = {}
-    for key in ('/**', node, f'/{node}'):
-        params.update((raw.get(key) or {}).get('ros__parameters') or {})
-    return params
+def node_parameter_specs(node: str) -> tuple[Any, ...]:
+    """The ParamSpecs ``node`` declares (its module's ``PARAMETERS``)."""
+    return tuple(importlib.import_module(NODE_MODULES[node]).PARAMETERS)
 
 
-def package_defaults_path(node: str, package: str) -> Path:
-    return package_prefix(package) / 'share' / package / 'config' / f'{node}.yaml'
+def node_defaults(node: str) -> dict[str, Any]:
+    """``{parameter: default}`` of ``node``, from its ParamSpecs."""
+    from ilc_motion_common.params import spec_defaults
+    return spec_defaults(node_parameter_specs(node))
 
 
-def resolve_shared(overrides: Mapping[str, Mapping[str, Any]],
+def load_node_defaults(node: str, package: str | None = None) -> dict[str, Any]:
+    """:func:`node_defaults` (``package`` is not needed: kept for callers that give it)."""
+    return node_defaults(node)
+
+
+def parameter_problems(nodes: Mapping[str, Mapping[str, Any]],
+                       shared: Mapping[str, Any]) -> list[str]:
+    """Every problem of per-node overrides and shared quantities against the nodes'
+    ParamSpecs, one line each naming node and key: unknown nodes or parameters, wrong
+    types, out of range, a shared quantity set for one node."""
+    from ilc_motion_common.params import value_problems
+    problems: list[str] = []
+    for node, params in nodes.items():
+        if node not in NODE_MODULES:
+            problems.append(f'nodes.{node}: unknown node (nodes: {", ".join(NODE_NAMES)})')
+            continue
+        for key in params:
+            if key in SHARED_PARAMETERS:
+                problems.append(f'nodes.{node}.{key}: {key} is shared by '
+                                f'{", ".join(SHARED_PARAMETERS[key])}: set it once under '
+                                f'shared: (--set shared.{key}=VALUE)')
+        own = {k: v for k, v in params.items() if k not in SHARED_PARAMETERS}
+        problems += [f'nodes.{node}.{line}'
+                     for line in value_problems(node_parameter_specs(node), own)]
+    for key, value in shared.items():
+        if key not in SHARED_PARAMETERS:
+            problems.append(f'shared.{key}: not a shared quantity (shared: '
+                            f'{", ".join(SHARED_PARAMETERS)}; node parameters go under '
+                            'nodes: <node>:)')
+            continue
+        node = SHARED_PARAMETERS[key][0]
+        problems += [f'shared.{line}'
+                     for line in value_problems(node_parameter_specs(node), {key: value})]
+    return problems
+
+
+def check_parameters(config: 'ExperimentConfig', where: str = 'experiment') -> None:
+    """Raise ExperimentError naming ``where`` (the file, or --set) and every bad node
+    parameter or shared quantity of ``config`` (:func:`parameter_problems`)."""
+    problems = parameter_problems(config.nodes, config.shared)
+    if problems:
+        raise ExperimentError(f'{where}: invalid parameters:\n  - ' + '\n  - '.join(problems))
+
+
+def resolve_shared(shared: Mapping[str, Any],
                    defaults: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """The one value of each :data:`SHARED_PARAMETERS` quantity: the value the
-    experiment sets (for any of its nodes), else the common package default.
+    experiment sets (``shared:``), else the nodes' common default.
 
     Raises:
-        ExperimentError: two nodes are given (or default to) different values.
+        ExperimentError: the nodes' defaults differ (a drifted ParamSpec).
     """
     out: dict[str, Any] = {}
     for param, nodes in SHARED_PARAMETERS.items():
-        given = {node: overrides[node][param] for node in nodes
-                 if param in overrides.get(node, {})}
-        source = given or {node: defaults[node][param] for node in nodes
-                           if param in defaults.get(node, {})}
+        if param in shared:
+            out[param] = shared[param]
+            continue
+        source = {node: defaults[node][param] for node in nodes
+                  if param in defaults.get(node, {})}
         values = set(source.values())
         if len(values) > 1:
             what = ', '.join(f'{node}.{param}={value!r}' for node, value in source.items())
-            raise ExperimentError(f'{param} must be the same for {", ".join(nodes)} '
-                                  f'(set it once, for any of them): {what}')
+            raise ExperimentError(f'{param} must be the same for {", ".join(nodes)}, but '
+                                  f'their defaults differ: {what}')
         if values:
             out[param] = values.pop()
     return out
 
 
 def check_shared_parameters(config: ExperimentConfig) -> dict[str, Any]:
-    """:func:`resolve_shared` for an experiment (package defaults from the ament
-    index): the value of each shared quantity, or ExperimentError before any node starts."""
-    overrides = {name: dict(config.nodes.get(name, {})) for name in NODE_NAMES}
-    defaults = {name: load_node_defaults(name, package) for name, package, _ in GRAPH}
-    return resolve_shared(overrides, defaults)
+    """Check ``config``'s parameters against the nodes' specs (:func:`check_parameters`)
+    and return the value of each shared quantity; ExperimentError before any node
+    starts."""
+    check_parameters(config)
+    return resolve_shared(config.shared, {name: node_defaults(name) for name in NODE_NAMES})
 
 
 def config_with_overrides(base: ExperimentConfig, **changes: Any) -> ExperimentConfig:
@@ -200,23 +250,30 @@ def config_with_overrides(base: ExperimentConfig, **changes: Any) -> ExperimentC
 
 def merge_node_overrides(config: ExperimentConfig,
                          extra: Mapping[str, Mapping[str, Any]]) -> ExperimentConfig:
-    """``config`` with ``extra`` node overrides merged in (extra wins)."""
+    """``config`` with ``extra`` (``--set node.param=value``; ``shared.param=value``
+    for a shared quantity) merged in (extra wins), checked against the specs."""
     nodes = {k: dict(v) for k, v in config.nodes.items()}
+    shared = dict(config.shared)
     for node, params in extra.items():
-        if node not in NODE_NAMES:
-            raise ExperimentError(f'unknown node {node!r} (nodes: {list(NODE_NAMES)})')
-        nodes.setdefault(node, {}).update(params)
-    return dataclasses.replace(config, nodes=nodes)
+        if node == 'shared':
+            shared.update(params)
+        else:
+            nodes.setdefault(node, {}).update(params)
+    extra_nodes = {node: params for node, params in extra.items() if node != 'shared'}
+    problems = parameter_problems(extra_nodes, extra.get('shared', {}))
+    if problems:
+        raise ExperimentError('--set: invalid parameters:\n  - ' + '\n  - '.join(problems))
+    return dataclasses.replace(config, nodes=nodes, shared=shared)
 
 
 def node_specs(config: ExperimentConfig, run_dir: Path, key_file: Path | None = None
                ) -> tuple[list[NodeSpec], dict[str, dict[str, Any]]]:
-    """Every node's launch spec (package defaults + the experiment's overrides, the
+    """Every node's launch spec (the experiment's overrides on the node's own defaults, the
     shared quantities (:data:`SHARED_PARAMETERS`) resolved, the learner's trial store in
     ``run_dir/learner``, the graph key's path) and every node's effective parameters."""
     from ilc_motion_common.graph_auth import KEY_PARAMETER
     overrides = {name: dict(config.nodes.get(name, {})) for name in NODE_NAMES}
-    defaults = {name: load_node_defaults(name, package) for name, package, _ in GRAPH}
+    defaults = {name: node_defaults(name) for name in NODE_NAMES}
     for param, value in check_shared_parameters(config).items():
         for node in SHARED_PARAMETERS[param]:
             overrides[node][param] = value
@@ -230,11 +287,8 @@ def node_specs(config: ExperimentConfig, run_dir: Path, key_file: Path | None = 
                 own['enabled'] = False
         if key_file is not None:
             own[KEY_PARAMETER] = str(key_file.resolve())
-        defaults_file = package_defaults_path(name, package)
-        params_files = [defaults_file] if defaults_file.is_file() else []
         effective[name] = {**defaults[name], **own}
-        specs.append(NodeSpec(package, executable, name, params_files=params_files,
-                              parameters=own))
+        specs.append(NodeSpec(package, executable, name, parameters=own))
     if config.composed:  # slider_sim + pd_controller in one process
         from .composed import compose_specs
         specs = compose_specs(specs, effective)

@@ -31,10 +31,10 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     config = {
         'name': 'it', 'iterations': ITERATIONS, 'tolerance_m': 0.0,
         'trial_timeout_s': 30.0, 'ready_timeout_s': 30.0,
+        'shared': {'dt_s': DT_S},
         'nodes': {
-            'trajectory_server': {'profile': 'printer', 'dt_s': DT_S, 'duration_s': DURATION_S},
-            'slider_sim': {'dt_s': DT_S, 'disturbance_force_n': 2.0,
-                           'disturbance_start_s': 1.5},
+            'trajectory_server': {'profile': 'printer', 'duration_s': DURATION_S},
+            'slider_sim': {'disturbance_force_n': 2.0, 'disturbance_start_s': 1.5},
         },
     }
     config_path = base / 'experiment.yaml'
@@ -190,27 +190,31 @@ def test_summary_splits_the_start_error(run_dir: Path) -> None:
     assert rows[0]['max_abs_error_start_m'] < 0.01 * rows[0]['max_abs_error_rest_m']
 
 
-def test_misspelt_parameter_is_refused_by_the_design_check(tmp_path: Path) -> None:
-    """--set with a typo (lead_sample) would be analysed as the default: the design
-    check refuses it (exit 1), naming the key and the near match; no trial runs."""
+def test_misspelt_parameter_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    """--set with a typo (lead_sample) would be ignored by rclpy: it is checked against
+    the learner's ParamSpecs and refused (exit 2), naming the key and the near match,
+    before a run folder exists."""
     run, proc = _run_one_trial(tmp_path, 'ilc_learner.lead_sample=0')
-    assert proc.returncode == 1, proc.stdout + proc.stderr
-    text = (run / 'convergence.txt').read_text()
-    assert 'ilc_learner.lead_sample' in text and 'did you mean lead_samples' in text
-    assert not (run / 'summary.json').exists()
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    text = ' '.join(proc.stdout.split())
+    assert 'nodes.ilc_learner.lead_sample: unknown parameter (did you mean lead_samples?)' in text
+    assert not run.exists()
 
 
 @pytest.mark.parametrize('settings, message', [
     (['trajectory_server.dt_s=0.002', 'slider_sim.dt_s=0.001'],
-     'dt_s must be the same for trajectory_server, slider_sim'),
-    (['pd_controller.current_limit_a=5.0', 'slider_sim.current_limit_a=20.0'],
-     'current_limit_a must be the same for slider_sim, pd_controller, ilc_learner'),
+     'nodes.trajectory_server.dt_s: dt_s is shared by trajectory_server, slider_sim: '
+     'set it once under shared:'),
+    (['pd_controller.current_limit_a=5.0'],
+     'nodes.pd_controller.current_limit_a: current_limit_a is shared by slider_sim, '
+     'pd_controller, ilc_learner'),
 ], ids=['dt_s', 'current_limit_a'])
-def test_shared_quantities_that_disagree_are_refused_at_start(
+def test_shared_quantities_set_for_one_node_are_refused_at_start(
         tmp_path: Path, settings: list[str], message: str) -> None:
     """dt_s is declared by two nodes, current_limit_a by three: two different values
     would stall a trial until its deadline (dt) or let the controller refuse what the
-    learner sends (limit). Refused with one line and exit 2; no node starts."""
+    learner sends (limit). They are set once (shared:); one node's is refused with exit
+    2; no node starts."""
     run = tmp_path / 'run'
     args = [a for s in settings for a in ('--set', s)]
     proc = subprocess.run(

@@ -47,11 +47,11 @@ def experiment(stroke_m: float = 0.1, iterations: int = ITERATIONS,
         'name': name, 'iterations': iterations, 'tolerance_m': 0.0,
         'trial_timeout_s': 20.0, 'ready_timeout_s': 30.0, 'design_check': 'off',
         'restart_timeout_s': 20.0, 'strict_bags': True,
+        'shared': {'dt_s': DT_S},
         'nodes': {
-            'trajectory_server': {'profile': 'printer', 'dt_s': DT_S,
+            'trajectory_server': {'profile': 'printer',
                                   'duration_s': DURATION_S, 'stroke_m': stroke_m},
-            'slider_sim': {'dt_s': DT_S, 'disturbance_force_n': 2.0,
-                           'disturbance_start_s': 0.7},
+            'slider_sim': {'disturbance_force_n': 2.0, 'disturbance_start_s': 0.7},
         },
     }, **settings}
 

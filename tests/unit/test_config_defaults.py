@@ -1,17 +1,14 @@
-"""Each package's config/<node>.yaml holds exactly the defaults the node declares."""
+"""The nodes' parameter declarations (ParamSpecs): well formed, described, the agreed
+defaults. (That no other file repeats them: test_one_default.py.)"""
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 
 import pytest
-import yaml
 
 pytest.importorskip('rclpy')  # the node modules import rclpy (no ROS graph needed)
 
 from ilc_motion_common.params import ParamSpec, check_spec_against_yaml  # noqa: E402
-
-SRC = Path(__file__).resolve().parents[2] / 'ros_ws' / 'src'
 
 NODES = [
     ('slider_sim', 'slider_sim.slider_sim_node', 'slider_sim'),
@@ -21,19 +18,11 @@ NODES = [
 ]
 
 
-def _yaml_params(package: str, node: str) -> dict:
-    doc = yaml.safe_load((SRC / package / 'config' / f'{node}.yaml').read_text())
-    assert list(doc) == ['/**'], 'parameters must apply whatever the node name'
-    assert list(doc['/**']) == ['ros__parameters']
-    return doc['/**']['ros__parameters']
-
-
 @pytest.mark.parametrize('package, module, node', NODES, ids=[n[2] for n in NODES])
-def test_yaml_equals_declared_defaults(package: str, module: str, node: str) -> None:
+def test_spec_is_well_formed(package: str, module: str, node: str) -> None:
     spec = importlib.import_module(module).PARAMETERS
     assert all(isinstance(s, ParamSpec) for s in spec)
     assert len({s.name for s in spec}) == len(spec), 'duplicate parameter names'
-    assert check_spec_against_yaml(spec, _yaml_params(package, node)) == []
 
 
 @pytest.mark.parametrize('package, module, node', NODES, ids=[n[2] for n in NODES])

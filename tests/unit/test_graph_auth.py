@@ -109,19 +109,15 @@ def test_messages_round_trip_through_the_node_helpers() -> None:
         reference_from_msg(ref, KEY)
 
 
-def test_shared_parameters_are_set_once_and_conflicts_refused() -> None:
+def test_shared_parameters_are_set_once_and_drifted_defaults_refused() -> None:
     from ilc_motion.orchestrator import ExperimentError, resolve_shared
     defaults = {'trajectory_server': {'dt_s': 0.001}, 'slider_sim': {'dt_s': 0.001,
                                                                       'current_limit_a': 10.0},
                 'pd_controller': {'current_limit_a': 10.0},
                 'ilc_learner': {'current_limit_a': 10.0}}
     assert resolve_shared({}, defaults) == {'dt_s': 0.001, 'current_limit_a': 10.0}
-    # one node given: every node gets it
-    assert resolve_shared({'slider_sim': {'dt_s': 0.002}}, defaults)['dt_s'] == 0.002
-    with pytest.raises(ExperimentError, match='dt_s must be the same for trajectory_server, '
-                       'slider_sim'):
-        resolve_shared({'slider_sim': {'dt_s': 0.002}, 'trajectory_server': {'dt_s': 0.001}},
-                       defaults)
+    # set once (experiment shared:): every node gets it
+    assert resolve_shared({'dt_s': 0.002}, defaults)['dt_s'] == 0.002
     drifted = dict(defaults, pd_controller={'current_limit_a': 5.0})
     with pytest.raises(ExperimentError, match='current_limit_a'):
         resolve_shared({}, drifted)

@@ -133,20 +133,12 @@ def test_default_jtc_gains_are_the_lockstep_gains_times_km() -> None:
                                                                rel=1e-12)
 
 
-@pytest.mark.parametrize('package, module, node', [
-    ('slider_sim', 'slider_sim.jtc_sim_node', 'jtc_sim'),
-    ('ilc_controller', 'ilc_controller.jtc_learner_node', 'jtc_learner')])
-def test_yaml_equals_declared_defaults(package: str, module: str, node: str) -> None:
+@pytest.mark.parametrize('module', ['slider_sim.jtc_sim_node', 'ilc_controller.jtc_learner_node'])
+def test_spec_names_are_unique(module: str) -> None:
+    """(Their config/<node>.yaml repeats no default: test_one_default.py.)"""
     pytest.importorskip('rclpy')
     import importlib
-    from pathlib import Path
-
-    import yaml
-    from ilc_motion_common.params import check_spec_against_yaml
     spec = importlib.import_module(module).PARAMETERS
-    src = Path(__file__).resolve().parents[2] / 'ros_ws' / 'src'
-    doc = yaml.safe_load((src / package / 'config' / f'{node}.yaml').read_text())
-    assert check_spec_against_yaml(spec, doc['/**']['ros__parameters']) == []
     assert len({s.name for s in spec}) == len(spec)
 
 

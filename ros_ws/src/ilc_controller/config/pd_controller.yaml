@@ -1,18 +1,15 @@
-# pd_controller parameters (defaults; the node declares the same values in code).
+# pd_controller parameter overrides (a template: it sets nothing).
+#
+# Every parameter, with its default, unit, range and description, is declared once,
+# in code: PARAMETERS of ilc_controller/ilc_controller/pd_controller_node.py. List them with
+#   ros2 param describe /pd_controller $(ros2 param list /pd_controller)   (node running)
+#   ros2 param dump /pd_controller                                    (the values in use)
+# Put here only what you change, e.g.
+#   /**:
+#     ros__parameters:
+#       kp_a_per_m: 250.0
+# and pass it with: ros2 run ilc_controller pd_controller --ros-args --params-file <this file>
+# (an unknown name or a bad value is refused with a message naming it).
+# tests/unit/test_one_default.py fails if a default of the code is repeated here.
 /**:
-  ros__parameters:
-    kp_a_per_m: 207.8        # Kp [A/m]
-    kd_as_per_m: 4.1         # Kd [A s/m]
-    # MRAS-based learning feed-forward (paper section 3): trials 1..lffc_trials run
-    # LFFC + PD (the LFFC output replaces Δu_k); trial 0 is PD only, later trials PD + Δu_k.
-    lffc_trials: 0                        # 0 = no LFFC
-    lffc_gain_acceleration: 10.0          # γ_a [1/s]
-    lffc_gain_velocity: 10.0              # γ_b [1/s]
-    lffc_gain_coulomb: 10.0               # γ_c [1/s]
-    lffc_gain_bias: 10.0                  # γ_d [1/s]
-    lffc_acceleration_scale_mps2: 10.0    # regressor scale r̈_s [m/s²]
-    lffc_velocity_scale_mps: 1.0          # regressor scale ṙ_s [m/s]
-    lffc_coulomb_slope_s_per_m: 1000.0    # tanh(slope·ṙ) slope [s/m]
-    lffc_publish_every: 100               # samples between lffc/parameters messages
-    current_limit_a: 10.0                 # refuse a feed-forward above |i| [A] (0 = none)
-    graph_key_file: ''                    # graph key (set by the orchestrator; '' = none)
+  ros__parameters: {}

@@ -147,6 +147,36 @@ def spec_defaults(specs: Iterable[ParamSpec]) -> dict[str, ParamValue]:
     return {spec.name: spec.default for spec in specs}
 
 
+def value_problems(specs: Iterable[ParamSpec], values: Mapping[str, Any]) -> list[str]:
+    """What :func:`declare_parameters` would refuse in ``values`` (``{name: value}``),
+    checked without a node (an experiment file before anything starts): unknown names
+    (with the closest known one), wrong types, values out of range or not allowed.
+    One line per problem, each starting with the parameter's name; empty = fine."""
+    import difflib
+    by_name = {spec.name: spec for spec in specs}
+    problems: list[str] = []
+    for name, given in values.items():
+        spec = by_name.get(name)
+        if spec is None:
+            if name not in BUILTIN_PARAMETERS:
+                close = difflib.get_close_matches(name, sorted(by_name), n=1)
+                problems.append(f'{name}: unknown parameter'
+                                + (f' (did you mean {close[0]}?)' if close else ''))
+            continue
+        want = spec.default
+        int_for_double = (isinstance(want, float) and isinstance(given, int)
+                          and not isinstance(given, bool))
+        if type(given) is not type(want) and not int_for_double:
+            problems.append(f'{name} = {given!r} has type {_type_name(given)}, expected '
+                            f'{_type_name(want)} (e.g. {want!r})')
+        elif spec.min_value is not None and not spec.min_value <= given <= spec.max_value:
+            problems.append(f'{name} = {given!r} is out of range '
+                            f'[{spec.min_value}, {spec.max_value}]: {spec.description}')
+        elif spec.choices is not None and given not in spec.choices:
+            problems.append(f'{name} = {given!r} is not one of {", ".join(spec.choices)}')
+    return problems
+
+
 def check_spec_against_yaml(specs: Iterable[ParamSpec],
                             yaml_params: Mapping[str, Any]) -> list[str]:
     """Differences between a spec and a ``ros__parameters`` mapping (empty = equal):

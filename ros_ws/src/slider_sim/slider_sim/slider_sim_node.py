@@ -40,6 +40,7 @@ from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node
                                            read_trial_start)
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.sampling import DEFAULT_DT_S
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
                               RigidParams, SliderSimulation, VaryingDisturbance)
 
@@ -49,7 +50,7 @@ _BIG = 1e9  # generous upper bound of physical parameters
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('model', 'rigid', "plant model: 'rigid' (paper eq. 4) or 'flexible' "
               '(motor, belt, slider and frame, Table 1)', choices=('rigid', 'flexible')),
-    ParamSpec('dt_s', 0.001, 'sample time dt [s]', 1e-6, 1.0),
+    ParamSpec('dt_s', DEFAULT_DT_S, 'sample time dt [s]', 1e-6, 1.0),
     ParamSpec('substeps', 10, 'integration substeps per sample (ZOH, Coulomb held)', 1, 1000),
     ParamSpec('mass_kg', 0.3, 'slider mass m [kg]', 1e-9, _BIG),
     ParamSpec('motor_constant_n_per_a', 5.7, 'motor constant km [N/A]', 1e-9, _BIG),

@@ -1,19 +1,15 @@
-# trajectory_server parameters (defaults; the node declares the same values in code).
+# trajectory_server parameter overrides (a template: it sets nothing).
+#
+# Every parameter, with its default, unit, range and description, is declared once,
+# in code: PARAMETERS of trajectory_server/trajectory_server/trajectory_server_node.py. List them with
+#   ros2 param describe /trajectory_server $(ros2 param list /trajectory_server)   (node running)
+#   ros2 param dump /trajectory_server                                    (the values in use)
+# Put here only what you change, e.g.
+#   /**:
+#     ros__parameters:
+#       profile: sinusoid
+# and pass it with: ros2 run trajectory_server trajectory_server --ros-args --params-file <this file>
+# (an unknown name or a bad value is refused with a message naming it).
+# tests/unit/test_one_default.py fails if a default of the code is repeated here.
 /**:
-  ros__parameters:
-    profile: printer         # 'printer', 'sinusoid' or 'csv'
-    dt_s: 0.001              # sample time [s] (equal to the plant's)
-    duration_s: 10.0         # [s]
-    # printer: quintic moves start_m <-> start_m + stroke_m with dwells
-    stroke_m: 0.1            # [m]
-    move_time_s: 0.2         # [s]
-    dwell_s: 0.5             # [s]
-    start_m: 0.0             # [m]
-    # sinusoid: offset + amplitude sin(2 pi f t)
-    amplitude_m: 0.05        # [m]
-    frequency_hz: 1.0        # [Hz]
-    offset_m: 0.0            # [m]
-    fade_in_s: 0.5           # fade-in from rest over the first 0.5 s [s] (0 = none)
-    # csv: columns t,position[,velocity[,acceleration]] with a header row
-    csv_path: ''
-    graph_key_file: ''       # graph key (set by the orchestrator; '' = none)
+  ros__parameters: {}

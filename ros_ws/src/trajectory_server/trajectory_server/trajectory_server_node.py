@@ -18,6 +18,7 @@ from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, load_node_key
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.sampling import DEFAULT_DT_S
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_to_msg
 from trajectory_server.profiles import (DEFAULT_FADE_IN_S, Reference, csv_profile,
                                         printer_profile, sinusoid_profile,
@@ -28,7 +29,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('profile', 'printer', "reference profile: 'printer' (back-and-forth "
               "quintic moves with dwells), 'sinusoid' or 'csv'",
               choices=('printer', 'sinusoid', 'csv')),
-    ParamSpec('dt_s', 0.001, 'sample time dt [s] (must equal the plant\'s)', 1e-6, 1.0),
+    ParamSpec('dt_s', DEFAULT_DT_S, 'sample time dt [s] (must equal the plant\'s)', 1e-6, 1.0),
     ParamSpec('duration_s', 10.0, "trial duration [s] ('printer', 'sinusoid')", 1e-6, 1e6),
     ParamSpec('stroke_m', 0.1, "'printer': move length [m] (negative = towards home)",
               -10.0, 10.0),

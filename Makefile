@@ -50,6 +50,8 @@ $(BUILD_STAMP): $(STAMP) $(SRC)
 
 build: $(BUILD_STAMP)
 
+# The experiment (scripts/config/default_experiment.yaml: the paper's), then its report
+# from the bags: runs/<run>/report/report.md and figures, its path printed last.
 run: build
 	$(ROS_ENV) python scripts/run_experiment.py $(ARGS)
 

@@ -5,7 +5,9 @@ Starts trajectory_server, slider_sim, pd_controller and ilc_learner as separate
 processes in a private ROS domain (localhost discovery only), runs trial 0 (PD
 only) and ILC iterations in lockstep, records one rosbag2/MCAP bag per trial and
 writes runs/<YYYYmmdd-HHMMSS>_<name>/ with bags/, params.yaml, summary.csv,
-summary.json, logs/ and learner/.
+summary.json, logs/ and learner/, and ends with the report built from the bags
+(report/report.md and its figures, scripts/build_report.py; its path is printed last).
+The report judges the figures against the paper's only for the paper's experiment.
 
 Before any trial, the ILC design is checked by the convergence analysis
 (scripts/analyze_convergence.py; report in convergence.txt and convergence.png):
@@ -31,6 +33,7 @@ Examples:
   make run ARGS="--pd-only --name baseline"
   make run ARGS=--composed
   make run ARGS="--set slider_sim.noise_std_m=1e-6 --set ilc_learner.q_cutoff_hz=100.0"
+  make run ARGS="--set shared.dt_s=0.0005"                          # one value for all nodes
 """
 from __future__ import annotations
 
@@ -38,6 +41,7 @@ import argparse
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -95,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--allow-unsafe-design', action='store_true',
                         help='run an ILC design that the convergence analysis flags (default: '
                              'refuse it with exit code 2)')
+    parser.add_argument('--no-report', action='store_true',
+                        help='do not build report.md and its figures at the end (default: '
+                             'build them from the bags; --no-record implies it)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='override one node parameter (repeatable), e.g. '
                              'slider_sim.noise_std_m=1e-6')
@@ -153,6 +160,23 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'logs: {orchestrator.run_dir / "logs"}')
         return 1
     first, last = results[0], results[-1]
+    code = _outcome(console, orchestrator)
+    if code == 0:
+        console.print(f'[bold green]done[/]: {len(results)} trials, max|e| '
+                      f'{first.max_abs_error_m:.3e} m (trial {first.k}) -> '
+                      f'{last.max_abs_error_m:.3e} m (trial {last.k}); {orchestrator.run_dir}')
+    if config.record and not args.no_report:
+        try:
+            _report(console, orchestrator.run_dir)
+        except KeyboardInterrupt:
+            console.print('[yellow]interrupted while building the report; the run is '
+                          f'complete in {orchestrator.run_dir}[/]')
+            return 130
+    return code
+
+
+def _outcome(console: Any, orchestrator: Orchestrator) -> int:
+    """Print what went wrong in a finished run; its exit code (0, 3 or 4)."""
     if orchestrator.restarts:
         console.print(f'[yellow]recovered from {sum(orchestrator.restarts.values())} node '
                       f'exit(s) {orchestrator.restarts}; aborted bags: '
@@ -165,10 +189,19 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'[red]{len(orchestrator.incomplete_bags)} bag(s) lost samples:[/]\n'
                       + '\n'.join(orchestrator.incomplete_bags))
         return 3
-    console.print(f'[bold green]done[/]: {len(results)} trials, max|e| '
-                  f'{first.max_abs_error_m:.3e} m (trial {first.k}) -> '
-                  f'{last.max_abs_error_m:.3e} m (trial {last.k}); {orchestrator.run_dir}')
     return 0
+
+
+def _report(console: Any, run_dir: Path) -> None:
+    """Build report.md and its figures from the run's bags; print its path last."""
+    from ilc_motion.report import ReportError, build_report
+    console.print('building the report (report.md and figures, from the bags) ...')
+    try:
+        path = build_report(run_dir, log=lambda msg: console.print(f'[yellow]{msg}[/]'))
+    except (ReportError, OSError) as exc:
+        console.print(f'[red]no report:[/] {exc}')
+        return
+    console.print(f'report: [bold]{path}[/]')
 
 
 if __name__ == '__main__':

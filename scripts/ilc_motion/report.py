@@ -12,7 +12,11 @@ counterparts of the paper's Figs 6-9:
 - ``fig9_last_iteration_error.png``: last iteration's e vs t, disturbance marked;
 - ``learning_curve.png``: max|e| and RMS per iteration (log scale);
 
-plus the paper-vs-measured table (pass/fail) and the per-trial table.
+plus the paper-vs-measured table (pass/fail) and the per-trial table. The table
+judges the run against the paper only when the run is the paper's experiment
+(params.yaml ``paper_setup.is_paper``, written by the orchestrator: name, iterations
+and every node parameter as in scripts/config/default_experiment.yaml); any other run
+gets its measured figures and the differences, without PASS/FAIL or paper bounds.
 ``params.yaml`` and ``summary.json`` are optional: labels, phase overrides, the
 disturbance start and the ideal LFFC parameters come from them when present.
 
@@ -111,6 +115,21 @@ class RunData:
 
     def of_phase(self, phase: str) -> list[TrialResult]:
         return [t for t in self.trials if t.phase == phase]
+
+    @property
+    def is_paper(self) -> bool:
+        """The run is the paper's experiment (params.yaml ``paper_setup.is_paper``,
+        written by the orchestrator): only then are its figures judged against the
+        paper's. Without that record (no params.yaml, another tool) they are not."""
+        setup = self.params.get('paper_setup') if isinstance(self.params, dict) else None
+        return isinstance(setup, dict) and setup.get('is_paper') is True
+
+    @property
+    def paper_differences(self) -> list[str]:
+        """What makes the run differ from the paper's experiment (params.yaml)."""
+        setup = self.params.get('paper_setup') if isinstance(self.params, dict) else None
+        diffs = setup.get('differences') if isinstance(setup, dict) else None
+        return [str(d) for d in diffs] if isinstance(diffs, list) else []
 
     @property
     def name(self) -> str:
@@ -413,9 +432,12 @@ def _disturbance_line(ax: Any, run: RunData, t: np.ndarray) -> None:
                    label=f'disturbance start t = {ts:g} s')
 
 
-def _bound_lines(ax: Any, bound: float, e: np.ndarray) -> None:
-    """±bound [m] lines; when the error is far below the bound (< 20 %) they would
-    flatten it, so the bound is only named in the legend (off scale)."""
+def _bound_lines(ax: Any, bound: float | None, e: np.ndarray) -> None:
+    """±bound [m] lines (none for ``None``: a run that is not the paper's); when the
+    error is far below the bound (< 20 %) they would flatten it, so the bound is only
+    named in the legend (off scale)."""
+    if bound is None:
+        return
     peak = float(np.max(np.abs(e))) if e.size else 0.0
     if peak >= 0.2 * bound:
         ax.axhline(bound, color='gray', ls=':', lw=1.0, label=f'paper bound ±{_sci(bound)} m')
@@ -424,8 +446,8 @@ def _bound_lines(ax: Any, bound: float, e: np.ndarray) -> None:
         ax.plot([], [], ' ', label=f'paper bound ±{_sci(bound)} m (off scale)')
 
 
-def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str, bound: float,
-                     out: Path) -> None:
+def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str,
+                     bound: float | None, out: Path) -> None:
     """r, y vs t; e vs t with the paper's bound; currents if the trial data has them."""
     sig = trial.signals or {}
     currents = [s for s in ('u_fb', 'u_lffc', 'u_ff') if s in sig
@@ -542,7 +564,7 @@ def _ilc_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
 def _last_error_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
     fig, ax = plt.subplots(figsize=(8.0, 3.6), layout='constrained')
     ax.plot(last.t, last.e, color='tab:blue', lw=0.9, label=f'error e = r − y (k = {last.k})')
-    _bound_lines(ax, PAPER['ilc_peak_m'], last.e)
+    _bound_lines(ax, PAPER['ilc_peak_m'] if run.is_paper else None, last.e)
     _disturbance_line(ax, run, last.t)
     ax.set_xlabel('time t [s]')
     ax.set_ylabel('tracking error [m]')
@@ -570,7 +592,7 @@ def _learning_curve(plt: Any, run: RunData, out: Path) -> None:
             ax.semilogy([t.k for t in ts], [t.rms_error_m for t in ts], 'o', ms=5,
                         color=PHASE_COLORS[phase], zorder=3)
     for name, key, color in (('PD', 'pd_peak_m', 'tab:red'), ('LFFC', 'lffc_peak_m', 'tab:orange'),
-                             ('ILC', 'ilc_peak_m', 'tab:blue')):
+                             ('ILC', 'ilc_peak_m', 'tab:blue')) if run.is_paper else ():
         ax.axhline(PAPER[key], color=color, ls=':', lw=1.0,
                    label=f'paper {name} bound {_sci(PAPER[key])} m')
     ax.set_xlabel('iteration (trial k)')
@@ -643,29 +665,46 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
            + ('' if first_n and run.trials[0].t[0] <= run.disturbance_start_s
               <= run.trials[0].t[-1] else ', outside the trial: not marked') + '.', '']
 
-    md += ['## Paper vs measured', '']
-    md += _table(['figure', 'paper', 'measured', 'trial', 'result'],
-                 [(r.figure, r.paper, r.measured, r.trial, f'**{r.result}**')
-                  for r in paper_comparison(run)]) + ['']
+    judged = run.is_paper
+    if judged:
+        md += ['## Paper vs measured', '']
+        md += _table(['figure', 'paper', 'measured', 'trial', 'result'],
+                     [(r.figure, r.paper, r.measured, r.trial, f'**{r.result}**')
+                      for r in paper_comparison(run)]) + ['']
+    else:
+        diffs = run.paper_differences
+        md += ['## Measured figures', '',
+               'This run is not the paper\'s experiment ('
+               + ('differences: ' + '; '.join(f'`{d}`' for d in diffs[:12])
+                  + (f'; and {len(diffs) - 12} more' if len(diffs) > 12 else '')
+                  if diffs else 'no params.yaml record that it is')
+               + '), so its figures are shown without judging them against the paper\'s.', '']
+        md += _table(['figure', 'measured', 'trial'],
+                     [(r.figure.replace('peak max', 'max'), r.measured, r.trial)
+                      for r in paper_comparison(run)
+                      if not r.figure.startswith('ILC iterations to')]) + ['']
+
+    def paper(text: str) -> str:
+        return f' (paper: {text})' if judged else ''
 
     figures: list[str] = []
     md += ['## Fig. 6 counterpart: PD only', '']
     if pd:
-        _tracking_figure(plt, run, pd[0], 'PD only (paper Fig. 6)', PAPER['pd_peak_m'],
-                         out / 'fig6_pd_only.png')
+        _tracking_figure(plt, run, pd[0], 'PD only (paper Fig. 6)',
+                         PAPER['pd_peak_m'] if judged else None, out / 'fig6_pd_only.png')
         figures.append('fig6_pd_only.png')
-        md += [f'Trial k = {pd[0].k}: max|e| = {_fmt(pd[0].max_abs_error_m)} m '
-               f'(paper: < 7e-3 m).', '', '![PD only](fig6_pd_only.png)', '']
+        md += [f'Trial k = {pd[0].k}: max|e| = {_fmt(pd[0].max_abs_error_m)} m'
+               f'{paper("< 7e-3 m")}.', '', '![PD only](fig6_pd_only.png)', '']
     else:
         md += ['No PD-only trial (all-zero feed-forward) among the readable bags.', '']
 
     md += ['## Fig. 7 counterpart: LFFC + PD', '']
     if lffc:
         t = lffc[0]
-        _tracking_figure(plt, run, t, 'LFFC + PD (paper Fig. 7)', PAPER['lffc_peak_m'],
-                         out / 'fig7_lffc_pd.png')
+        _tracking_figure(plt, run, t, 'LFFC + PD (paper Fig. 7)',
+                         PAPER['lffc_peak_m'] if judged else None, out / 'fig7_lffc_pd.png')
         figures.append('fig7_lffc_pd.png')
-        md += [f'Trial k = {t.k}: max|e| = {_fmt(t.max_abs_error_m)} m (paper: < 3e-3 m).', '',
+        md += [f'Trial k = {t.k}: max|e| = {_fmt(t.max_abs_error_m)} m{paper("< 3e-3 m")}.', '',
                '![LFFC + PD](fig7_lffc_pd.png)', '']
         if t.lffc is not None:
             _lffc_parameter_figure(plt, run, t, out / 'fig7b_lffc_parameters.png')
@@ -697,7 +736,7 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
                      f' m, from t = {run.disturbance_start_s:g} s on '
                      f'{_fmt(float(np.max(np.abs(last.e[after]))))} m.')
         md += [f'Last ILC iteration k = {last.k}: max|e| = {_fmt(last.max_abs_error_m)} m, '
-               f'ε = {last.sum_abs_error_m:.4g} m (paper: < 2e-4 m).' + split
+               f'ε = {last.sum_abs_error_m:.4g} m{paper("< 2e-4 m")}.' + split
                + _start_note(run, last), '',
                '![ILC](fig8_ilc.png)', '', '![last iteration error](fig9_last_iteration_error.png)',
                '']

@@ -1,5 +1,6 @@
 """The run folder ``runs/<YYYYmmdd-HHMMSS>_<name>/``: ``params.yaml`` (the experiment,
-every node's effective parameters, host, git state, versions), ``processes.json`` (pids),
+every node's effective parameters, host, git state, versions, whether the run is the
+paper's experiment: ``paper_setup``), ``processes.json`` (pids),
 ``summary.csv`` / ``summary.json`` (one row per trial, events, restarts) and the bags
 set aside as ``bags/trial_<k>_aborted`` when a trial runs again."""
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any
 
 import yaml
 
+from .experiment import paper_setup
 from .reference_start import start_summary
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -100,6 +102,7 @@ class RunFolder:
             'cpus': os.cpu_count(),
             'git': git_state(),
             'versions': versions(),
+            'paper_setup': paper_setup(self.config, self.effective_params),
         }
         with open(self.run_dir / 'params.yaml', 'w') as handle:
             yaml.safe_dump(doc, handle, sort_keys=False)

@@ -56,6 +56,7 @@ def _make_run(run: Path, lffc: bool = True, params: bool = True) -> dict[int, np
     if params:
         (run / 'params.yaml').write_text(
             'experiment: {name: synthetic}\n'
+            'paper_setup: {is_paper: true, differences: []}\n'
             'nodes:\n  slider_sim: {mass_kg: 0.3, motor_constant_n_per_a: 5.7, '
             'viscous_friction_ns_per_m: 3.0, coulomb_friction_n: 0.5, '
             'disturbance_force_n: 2.0, disturbance_start_s: 2.0}\n')
@@ -124,6 +125,7 @@ def test_fail_rows_no_lffc_summary_override_and_default_disturbance(tmp_path: Pa
                     delta_u=np.full(N, 0.1))
     (run / 'summary.json').write_text(json.dumps(
         {'name': 'override', 'trials': [{'k': 1, 'phase': 'lffc'}]}))
+    (run / 'params.yaml').write_text('paper_setup: {is_paper: true, differences: []}\n')
     md = report.build_report(run, tmp_path / 'out').read_text()
     assert md.startswith('# ilc-motion report: override')
     rows = _trial_rows(md)
@@ -136,6 +138,28 @@ def test_fail_rows_no_lffc_summary_override_and_default_disturbance(tmp_path: Pa
     assert 'default (paper' in md and 'outside the trial' in md
     assert (tmp_path / 'out' / 'fig9_last_iteration_error.png').read_bytes()[:8] == PNG_MAGIC
     assert not (tmp_path / 'out' / 'fig7b_lffc_parameters.png').exists()
+
+
+@pytest.mark.parametrize('params', [
+    'experiment: {name: heavier}\npaper_setup: {is_paper: false, differences: '
+    '["slider_sim.mass_kg = 0.39 (paper: 0.3)"]}\n', None], ids=['other', 'unknown'])
+def test_other_experiments_are_not_judged_against_the_paper(tmp_path: Path,
+                                                            params: str | None) -> None:
+    """A run that is not the paper's experiment (or says nothing about it) gets its
+    figures, the differences, and no PASS/FAIL, no paper bound."""
+    run = tmp_path / 'run'
+    _make_run(run, params=False)
+    if params is not None:
+        (run / 'params.yaml').write_text(params)
+    md = report.build_report(run).read_text()
+    assert '## Paper vs measured' not in md and 'PASS' not in md and 'FAIL' not in md
+    assert '(paper: <' not in md
+    section = md.split('## Measured figures', 1)[1].split('##', 1)[0]
+    assert 'without judging them against the paper' in section
+    assert ('`slider_sim.mass_kg = 0.39 (paper: 0.3)`' in section) == (params is not None)
+    assert f'{_figures(E_PD)[0]:.3e}' in section and f'{_figures(E_ILC2)[0]:.3e}' in section
+    for name in ('fig6_pd_only.png', 'fig8_ilc.png', 'learning_curve.png'):
+        assert (run / 'report' / name).read_bytes()[:8] == PNG_MAGIC
 
 
 def _truncate_mcap(bag: Path) -> None:

@@ -177,3 +177,44 @@ def test_shared_quantities_are_set_once_at_experiment_level(tmp_path: Path) -> N
     merged = merge_node_overrides(config, {'shared': {'dt_s': 0.0005},
                                            'slider_sim': {'mass_kg': 0.4}})
     assert merged.shared == {'dt_s': 0.0005} and merged.nodes['slider_sim'] == {'mass_kg': 0.4}
+
+
+#: Settings dataclasses that hold defaults of node parameters: node -> {parameter name
+#: prefix: dataclass}; ``<prefix><field>`` is the parameter of that field.
+SETTINGS = {
+    'ilc_learner': {'': ('ilc_controller.ilc', 'ILCSettings'),
+                    'divergence_': ('ilc_controller.divergence', 'DivergenceSettings'),
+                    'norm_optimal_': ('ilc_controller.laws', 'NormOptimalSettings'),
+                    'gradient_': ('ilc_controller.laws', 'GradientSettings'),
+                    'inverse_': ('ilc_controller.laws', 'InverseSettings')},
+    'pd_controller': {'lffc_': ('ilc_controller.lffc', 'LFFCSettings')},
+    'slider_sim': {'disturbance_': ('slider_sim.plant', 'VaryingDisturbance')},
+}
+
+
+def spec_literals_of_settings(node: str, source: str) -> list[str]:
+    """ParamSpecs in ``source`` whose default is a literal although a settings dataclass
+    of the node holds that default (it must be taken from the dataclass)."""
+    fields: dict[str, str] = {}
+    for prefix, (module, name) in SETTINGS.get(node, {}).items():
+        cls = getattr(importlib.import_module(module), name)
+        fields.update({prefix + f.name: f'{name}.{f.name}' for f in dataclasses.fields(cls)
+                       if f.default is not dataclasses.MISSING})
+    found = []
+    for call in ast.walk(ast.parse(source)):
+        if (isinstance(call, ast.Call) and getattr(call.func, 'id', None) == 'ParamSpec'
+                and len(call.args) >= 2 and isinstance(call.args[0], ast.Constant)
+                and isinstance(call.args[1], ast.Constant) and call.args[0].value in fields):
+            found.append(f'{call.args[0].value}: {call.args[1].value!r} repeats '
+                         f'{fields[call.args[0].value]}')
+    return found
+
+
+@pytest.mark.parametrize('node', sorted(SETTINGS))
+def test_node_specs_take_defaults_from_the_settings_dataclasses(node: str) -> None:
+    from ilc_motion.experiment import NODE_MODULES
+    module = importlib.import_module(NODE_MODULES[node])
+    assert spec_literals_of_settings(node, Path(module.__file__).read_text()) == []
+    assert spec_literals_of_settings(
+        'ilc_learner', "ParamSpec('kd_s', 0.0128, 'd')\nParamSpec('enabled', True, 'd')") == [
+            'kd_s: 0.0128 repeats ILCSettings.kd_s']

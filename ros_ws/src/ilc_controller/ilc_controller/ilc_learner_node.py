@@ -50,6 +50,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
+from ilc_controller.ilc import ILCSettings
 from ilc_controller.laws import (GradientSettings, InverseSettings, LearningLaw,
                                  NormOptimalSettings, default_model, make_law,
                                  settings_from_params)
@@ -71,19 +72,24 @@ from ilc_motion_common.reference_msg import (ReferenceAuthError, ReferenceMessag
 #: which the orchestrator does not run yet).
 WIRED_LAWS = ('pd_type', 'norm_optimal', 'gradient', 'inverse')
 
-#: Parameters of ilc_learner; config/ilc_learner.yaml holds the same defaults.
+_ILC, _GUARD = ILCSettings(), DivergenceSettings()  # the law's and the guard's defaults
+
+#: Parameters of ilc_learner: the one home of their defaults (config/ilc_learner.yaml
+#: is a template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('enabled', True, 'learn (true) or keep Δu = 0, PD only (false)'),
-    ParamSpec('learning_signal', 'feedback', "learning signal s_k: 'feedback' (PD output "
-              "u_fb, paper eq. 16) or 'error' (e = r − y)", choices=('feedback', 'error')),
-    ParamSpec('kp', 1.0, 'proportional learning gain (1 for feedback; A/m for error)',
-              -1e9, 1e9),
-    ParamSpec('kd_s', 0.0128, 'derivative learning gain [s] for feedback (A·s/m for '
+    ParamSpec('learning_signal', _ILC.learning_signal, "learning signal s_k: "
+              "'feedback' (PD output u_fb, paper eq. 16) or 'error' (e = r − y)",
+              choices=('feedback', 'error')),
+    ParamSpec('kp', _ILC.kp, 'proportional learning gain (1 for feedback; A/m for '
+              'error)', -1e9, 1e9),
+    ParamSpec('kd_s', _ILC.kd_s, 'derivative learning gain [s] for feedback (A·s/m for '
               'error); paper: m/(km·Kd)', -1e9, 1e9),
-    ParamSpec('lead_samples', 1, 'phase lead λ of the learning operator [samples]', 0, 100000),
-    ParamSpec('q_cutoff_hz', 0.0, 'zero-phase Butterworth Q-filter cut-off [Hz] '
+    ParamSpec('lead_samples', _ILC.lead_samples, 'phase lead λ of the learning '
+              'operator [samples]', 0, 100000),
+    ParamSpec('q_cutoff_hz', _ILC.q_cutoff_hz, 'zero-phase Butterworth Q-filter cut-off [Hz] '
               '(0 = no Q-filter; below Nyquist)', 0.0, 1e9),
-    ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10),
+    ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10),
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
               'gradient, inverse (ilc_controller.laws)', choices=WIRED_LAWS),
     ParamSpec('model_file', '', "design model YAML for norm_optimal / gradient / inverse "
@@ -113,20 +119,25 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'inverse: Butterworth order of one Q pass', 1, 10),
     ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
     ParamSpec('resume', True, 'resume from the last trial in storage_dir'),
-    ParamSpec('divergence_patience', 3, 'stop learning (publish the best Δu so far) when '
+    ParamSpec('divergence_patience', _GUARD.patience,
+              'stop learning (publish the best Δu so far) when '
               'max|e| grows in this many consecutive trials (0 = never)', 0, 1_000_000),
-    ParamSpec('divergence_bound_m', 0.0, 'stop learning when max|e| exceeds this [m] '
+    ParamSpec('divergence_bound_m', _GUARD.bound_m, 'stop learning when max|e| exceeds this [m] '
               '(0 = divergence_bound_factor × max|e| of the first trial)', 0.0, 1e9),
-    ParamSpec('divergence_bound_factor', 10.0, 'relative bound on max|e|, × max|e| of '
+    ParamSpec('divergence_bound_factor', _GUARD.bound_factor,
+              'relative bound on max|e|, × max|e| of '
               'the first trial (0 = none; used when divergence_bound_m is 0)', 0.0, 1e9),
-    ParamSpec('divergence_tolerance', 0.0, 'relative growth of max|e| that counts for '
+    ParamSpec('divergence_tolerance', _GUARD.tolerance, 'relative growth of max|e| that counts for '
               'divergence_patience: max|e_k| > (1 + tolerance)·max|e_k−1|', 0.0, 1e9),
-    ParamSpec('divergence_unfreeze_after_trials', 3, 'unfreeze learning after this many '
+    ParamSpec('divergence_unfreeze_after_trials', _GUARD.unfreeze_after_trials,
+              'unfreeze learning after this many '
               'consecutive good trials at the best Δu (0 = only on a ~/unfreeze request)',
               0, 1_000_000),
-    ParamSpec('divergence_unfreeze_margin', 0.5, 'a good trial while frozen has max|e| <= '
+    ParamSpec('divergence_unfreeze_margin', _GUARD.unfreeze_margin,
+              'a good trial while frozen has max|e| <= '
               '(1 + margin)·best max|e| (and within the bound)', 0.0, 1e9),
-    ParamSpec('divergence_max_unfreezes', 3, 'automatic unfreezes allowed in a run (then '
+    ParamSpec('divergence_max_unfreezes', _GUARD.max_unfreezes,
+              'automatic unfreezes allowed in a run (then '
               'only a ~/unfreeze request unfreezes)', 0, 1_000_000),
     KEY_PARAM_SPEC,
 )

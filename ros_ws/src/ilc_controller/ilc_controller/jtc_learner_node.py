@@ -61,7 +61,8 @@ _STAMP = struct.Struct('<iI')
 #: Status topic of jtc_learner.
 JTC_LEARNER_STATUS = 'ilc/jtc_learner_status'
 
-#: Parameters of jtc_learner; config/jtc_learner.yaml holds the same defaults.
+#: Parameters of jtc_learner: the one home of their defaults (config/jtc_learner.yaml is a
+#: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('controller_name', jtc_topics.DEFAULT_CONTROLLER, 'the JTC: trials go to '
               '<controller_name>/joint_trajectory'),

@@ -76,7 +76,8 @@ from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceAuthError
 
 _LFFC = LFFCSettings()  # the LFFC defaults (ilc_controller.lffc)
 
-#: Parameters of pd_controller; config/pd_controller.yaml holds the same defaults.
+#: Parameters of pd_controller: the one home of their defaults (config/pd_controller.yaml is a
+#: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('kp_a_per_m', 207.8, 'proportional gain Kp [A/m]', 0.0, 1e9),
     ParamSpec('kd_as_per_m', 4.10, 'derivative gain Kd [A·s/m]', 0.0, 1e9),

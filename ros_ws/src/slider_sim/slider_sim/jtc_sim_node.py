@@ -57,7 +57,8 @@ def physics_specs() -> tuple[ParamSpec, ...]:
     return tuple(by_name[name] for name in PHYSICS_NAMES)
 
 
-#: Parameters of jtc_sim; config/jtc_sim.yaml holds the same defaults.
+#: Parameters of jtc_sim: the one home of their defaults (config/jtc_sim.yaml is a
+#: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = physics_specs() + (
     ParamSpec('controller_name', jtc_topics.DEFAULT_CONTROLLER, 'controller name: the '
               'trajectory topic is <controller_name>/joint_trajectory'),

@@ -46,7 +46,10 @@ from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
 
 _BIG = 1e9  # generous upper bound of physical parameters
 
-#: Parameters of slider_sim; config/slider_sim.yaml holds the same defaults.
+_VARYING = VaryingDisturbance()  # the non-repeating disturbances' defaults (all off)
+
+#: Parameters of slider_sim: the one home of their defaults (config/slider_sim.yaml is a
+#: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('model', 'rigid', "plant model: 'rigid' (paper eq. 4) or 'flexible' "
               '(motor, belt, slider and frame, Table 1)', choices=('rigid', 'flexible')),
@@ -70,19 +73,25 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('disturbance_force_n', 2.0, 'repeating step force on the slider [N] '
               '(0 = none)', -_BIG, _BIG),
     ParamSpec('disturbance_start_s', 8.0, 'trial time the step force starts [s]', 0.0, _BIG),
-    ParamSpec('disturbance_force_spread_n', 0.0, 'non-repeating step: trial k draws the '
+    ParamSpec('disturbance_force_spread_n', _VARYING.force_spread_n,
+              'non-repeating step: trial k draws the '
               'step size disturbance_force_n + U(-spread, +spread) [N] (0 = repeating)',
               0.0, _BIG),
-    ParamSpec('disturbance_start_spread_s', 0.0, 'non-repeating step: trial k draws the '
+    ParamSpec('disturbance_start_spread_s', _VARYING.start_spread_s,
+              'non-repeating step: trial k draws the '
               'start disturbance_start_s + U(-spread, +spread) [s], spread <= '
               'disturbance_start_s (0 = repeating)', 0.0, _BIG),
-    ParamSpec('disturbance_noise_std_n', 0.0, 'band-limited random force on the slider, '
+    ParamSpec('disturbance_noise_std_n', _VARYING.noise_std_n,
+              'band-limited random force on the slider, '
               'standard deviation [N], new per trial (0 = none)', 0.0, _BIG),
-    ParamSpec('disturbance_noise_bandwidth_hz', 10.0, 'band-limited random force: '
+    ParamSpec('disturbance_noise_bandwidth_hz', _VARYING.noise_bandwidth_hz,
+              'band-limited random force: '
               'Butterworth low-pass -3 dB cutoff [Hz], below 0.5/dt_s', 1e-6, 1e9),
-    ParamSpec('disturbance_noise_order', 2, 'band-limited random force: Butterworth order',
+    ParamSpec('disturbance_noise_order', _VARYING.noise_order,
+              'band-limited random force: Butterworth order',
               1, 8),
-    ParamSpec('disturbance_seed', 0, 'seed of the non-repeating disturbances; trial k uses '
+    ParamSpec('disturbance_seed', _VARYING.seed,
+              'seed of the non-repeating disturbances; trial k uses '
               '(disturbance_seed, k)', 0, 2**31 - 1),
     ParamSpec('noise_std_m', 0.0, 'position measurement noise, standard deviation [m]',
               0.0, 1.0),

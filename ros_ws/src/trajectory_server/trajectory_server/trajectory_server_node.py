@@ -24,7 +24,8 @@ from trajectory_server.profiles import (DEFAULT_FADE_IN_S, Reference, csv_profil
                                         printer_profile, sinusoid_profile,
                                         start_from_rest_problems)
 
-#: Parameters of trajectory_server; config/trajectory_server.yaml holds the defaults.
+#: Parameters of trajectory_server: the one home of their defaults
+#: (config/trajectory_server.yaml is a template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('profile', 'printer', "reference profile: 'printer' (back-and-forth "
               "quintic moves with dwells), 'sinusoid' or 'csv'",

@@ -47,11 +47,12 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from ilc_motion.experiment import PAPER_EXPERIMENT  # noqa: E402
 from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,  # noqa: E402
                                      ExperimentError, Orchestrator, check_shared_parameters,
                                      config_with_overrides, merge_node_overrides)
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / 'config' / 'default_experiment.yaml'
+DEFAULT_CONFIG = PAPER_EXPERIMENT  # the paper's experiment
 
 
 def _parse_set(items: list[str]) -> dict[str, dict]:

@@ -37,7 +37,6 @@ from dataclasses import dataclass, field  # noqa: E402
 from typing import Any, Callable, Sequence  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_CONFIG = ROOT / 'scripts' / 'config' / 'default_experiment.yaml'
 for _pkg in ('ilc_motion_common', 'ilc_controller', 'trajectory_server', 'slider_sim'):
     _src = ROOT / 'ros_ws' / 'src' / _pkg
     if _src.is_dir() and str(_src) not in sys.path:
@@ -54,6 +53,7 @@ from ilc_motion_common.params import BUILTIN_PARAMETERS  # noqa: E402
 from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams  # noqa: E402
 from trajectory_server.profiles import make_reference  # noqa: E402
 
+from .experiment import PAPER_EXPERIMENT as DEFAULT_CONFIG  # noqa: E402
 from .experiment import SHARED_PARAMETERS, node_defaults  # noqa: E402
 
 EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2

@@ -157,7 +157,7 @@ def _callback_role(duration_s: float) -> None:
     from sensor_msgs.msg import JointState
 
     from ilc_controller.pd_controller_node import PDControllerNode
-    from ilc_motion.orchestrator import trial_phase
+    from ilc_motion.experiment import trial_phase
     from ilc_motion_common.graph_guard import trial_start_msg
     from ilc_motion_common.messages import feedforward_message
     from ilc_motion_common.reference_msg import reference_to_msg

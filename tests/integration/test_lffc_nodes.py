@@ -23,7 +23,7 @@ from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 
 from ilc_motion.launcher import wait_until  # noqa: E402
 from ilc_motion_common import qos, topics  # noqa: E402
-from ilc_motion.orchestrator import trial_phase  # noqa: E402
+from ilc_motion.experiment import trial_phase  # noqa: E402
 from ilc_motion_common.array_codec import (PHASE_ILC, PHASE_LFFC, PHASE_PD,  # noqa: E402
                                            TRIAL_SIGNALS, lffc_parameter_values)
 from ilc_controller.trial_controller import LFFC_SIGNALS  # noqa: E402

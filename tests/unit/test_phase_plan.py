@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from ilc_motion.orchestrator import ExperimentConfig, ExperimentError, trial_phase
+from ilc_motion.experiment import ExperimentConfig, ExperimentError, trial_phase
 from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC, PHASE_PD
 
 

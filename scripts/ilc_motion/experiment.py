@@ -1,0 +1,351 @@
+"""An experiment as data: its settings (:class:`ExperimentConfig`, the experiment YAML
+overridden by the CLI), the graph table (which nodes, which packages, which endpoints
+make a node "up") and the quantities several nodes share.
+
+Nothing here starts a process or touches ROS; :mod:`ilc_motion.orchestrator` runs it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from .errors import ExperimentError
+from .launcher import NodeSpec
+
+#: (node name, package, executable) of the graph, in start order.
+GRAPH: tuple[tuple[str, str, str], ...] = (
+    ('trajectory_server', 'trajectory_server', 'trajectory_server'),
+    ('slider_sim', 'slider_sim', 'slider_sim'),
+    ('pd_controller', 'ilc_controller', 'pd_controller'),
+    ('ilc_learner', 'ilc_controller', 'ilc_learner'),
+)
+NODE_NAMES = tuple(name for name, _, _ in GRAPH)
+#: The module of each node whose ``PARAMETERS`` (ParamSpecs) declare its parameters:
+#: the one home of every default, range and description.
+NODE_MODULES: dict[str, str] = {
+    'trajectory_server': 'trajectory_server.trajectory_server_node',
+    'slider_sim': 'slider_sim.slider_sim_node',
+    'pd_controller': 'ilc_controller.pd_controller_node',
+    'ilc_learner': 'ilc_controller.ilc_learner_node',
+}
+
+DESIGN_CHECKS = ('refuse', 'warn', 'off')
+
+#: Endpoints each node must have (again) before it counts as up: (topic, 'pub'|'sub').
+NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
+    'trajectory_server': (('reference', 'pub'),),
+    'slider_sim': (('trial/start', 'sub'), ('slider/state', 'pub'),
+                   ('slider/command', 'sub')),
+    'pd_controller': (('trial/start', 'sub'), ('slider/state', 'sub'),
+                      ('slider/command', 'pub'), ('ilc/trial_data', 'pub'),
+                      ('ilc/feedforward', 'sub'), ('reference', 'sub')),
+    'ilc_learner': (('ilc/trial_data', 'sub'), ('ilc/feedforward', 'pub'),
+                    ('reference', 'sub')),
+}
+#: Nodes a running trial does not need (restarted once the trial's data is in).
+NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
+
+#: Quantities several nodes declare that must agree: parameter -> nodes. An experiment
+#: sets one once, under ``shared:`` (or ``--set shared.<param>=<value>``), and the
+#: orchestrator gives it to every node listed; a node section setting it is refused.
+SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
+    'dt_s': ('trajectory_server', 'slider_sim'),
+    'current_limit_a': ('slider_sim', 'pd_controller', 'ilc_learner'),
+}
+
+
+@dataclass
+class ExperimentConfig:
+    """Settings of an experiment (the experiment YAML, overridden by the CLI).
+
+    Attributes:
+        name: run name (folder suffix).
+        iterations: ILC iterations after trial 0 (trials 0 .. iterations).
+        tolerance_m: stop when max|e| <= tolerance [m] (0 = run every iteration).
+        pd_only: learner disabled (Δu = 0); only trial 0 unless iterations is given.
+            Every trial runs PD (no LFFC either).
+        lffc_trials: trials 1 .. lffc_trials run LFFC + PD (the plan's phase in
+            ``trial/start``, :func:`trial_phase`); trial 0 is PD, later trials ILC.
+        record: write one bag per trial.
+        ready_timeout_s: deadline for the graph to become ready [s].
+        trial_timeout_s: deadline for one trial's data and next feed-forward [s].
+        bag_drain_timeout_s: deadline for the recorder to hold the whole trial [s].
+        strict_bags: abort on a bag that lacks samples (default: warn, go on; the run
+            then ends with :attr:`Orchestrator.incomplete_bags` non-empty).
+        max_restarts: restarts allowed per node when its process exits (0 = a node
+            that exits fails the experiment, as before).
+        restart_timeout_s: deadline for a restarted node to be up again [s].
+        learner_resume_grace_s: after a learner restart, how long to wait for it to
+            learn the latched trial data of the last trial before that trial is run
+            again [s].
+        max_trial_reruns: how often one trial may run again after it stalled (no trial
+            data within trial_timeout_s while every node was alive).
+        start_resend_s: with recording on, ``trial/start`` k is sent again (new seq)
+            when the recorder has seen no state of trial k this long after the start
+            [s] (a start lost while DDS re-matched a paused plant).
+        design_check: convergence analysis of the ILC design before any trial
+            (scripts/analyze_convergence.py): 'refuse' a design it flags (not
+            monotonically convergent, or a sampled learning circle above 1),
+            'warn' and run it anyway, or 'off'.
+        nodes: per-node parameter overrides, ``{node name: {param: value}}``, checked
+            against the nodes' ParamSpecs before anything starts.
+        shared: the quantities of :data:`SHARED_PARAMETERS` (e.g. ``dt_s``), set once
+            for every node that declares them.
+        composed: run slider_sim and pd_controller as two nodes in one process
+            (``ilc_composition lockstep_host``, :mod:`ilc_motion.composed`) instead
+            of one process each.
+    """
+
+    name: str = 'experiment'
+    iterations: int = 30
+    tolerance_m: float = 0.0
+    pd_only: bool = False
+    lffc_trials: int = 0
+    record: bool = True
+    ready_timeout_s: float = 60.0
+    trial_timeout_s: float = 60.0
+    bag_drain_timeout_s: float = 10.0
+    strict_bags: bool = False
+    max_restarts: int = 3
+    restart_timeout_s: float = 30.0
+    learner_resume_grace_s: float = 3.0
+    max_trial_reruns: int = 2
+    start_resend_s: float = 2.0
+    design_check: str = 'refuse'
+    nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    shared: dict[str, Any] = field(default_factory=dict)
+    composed: bool = False
+
+    @classmethod
+    def from_yaml(cls, path: Path | str) -> 'ExperimentConfig':
+        """Read an experiment file; unknown keys or nodes raise ExperimentError."""
+        with open(path) as handle:
+            raw = yaml.safe_load(handle) or {}
+        if not isinstance(raw, dict):
+            raise ExperimentError(f'{path}: an experiment file is a mapping')
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ExperimentError(f'{path}: unknown keys {unknown} (known: {sorted(known)})')
+        config = cls(**raw)
+        config.nodes = {k: dict(v or {}) for k, v in (config.nodes or {}).items()}
+        config.shared = dict(config.shared or {})
+        config.validate()
+        check_parameters(config, str(path))
+        return config
+
+    def validate(self) -> None:
+        if self.iterations < 0:
+            raise ExperimentError(f'iterations must be >= 0, got {self.iterations}')
+        if not (self.tolerance_m >= 0.0 and math.isfinite(self.tolerance_m)):
+            raise ExperimentError(f'tolerance_m must be finite and >= 0, got {self.tolerance_m}')
+        if self.design_check not in DESIGN_CHECKS:
+            raise ExperimentError(f'design_check must be one of {list(DESIGN_CHECKS)}, '
+                                  f'got {self.design_check!r}')
+        for name in ('ready_timeout_s', 'trial_timeout_s', 'bag_drain_timeout_s',
+                     'restart_timeout_s', 'learner_resume_grace_s', 'start_resend_s'):
+            if not getattr(self, name) > 0:
+                raise ExperimentError(f'{name} must be > 0')
+        if self.lffc_trials < 0:
+            raise ExperimentError(f'lffc_trials must be >= 0, got {self.lffc_trials}')
+        if 'lffc_trials' in (self.nodes or {}).get('pd_controller', {}):
+            raise ExperimentError('lffc_trials is a setting of the experiment (top level '
+                                  '`lffc_trials: N`, --lffc-trials N), not a pd_controller '
+                                  'parameter: the plan sends each trial\'s phase')
+        if self.max_restarts < 0:
+            raise ExperimentError(f'max_restarts must be >= 0, got {self.max_restarts}')
+        if self.max_trial_reruns < 0:
+            raise ExperimentError(f'max_trial_reruns must be >= 0, got {self.max_trial_reruns}')
+
+
+def trial_phase(k: int, lffc_trials: int, pd_only: bool = False) -> int:
+    """The plan's phase of trial k (``ilc_motion_common.array_codec.PHASE_*``): PD for
+    trial 0 (and every trial of a PD-only run), LFFC for 1 .. lffc_trials, ILC after.
+    """
+    from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC, PHASE_PD
+    if k == 0 or pd_only:
+        return PHASE_PD
+    return PHASE_LFFC if k <= lffc_trials else PHASE_ILC
+
+
+def node_parameter_specs(node: str) -> tuple[Any, ...]:
+    """The ParamSpecs ``node`` declares (its module's ``PARAMETERS``)."""
+    return tuple(importlib.import_module(NODE_MODULES[node]).PARAMETERS)
+
+
+def node_defaults(node: str) -> dict[str, Any]:
+    """``{parameter: default}`` of ``node``, from its ParamSpecs."""
+    from ilc_motion_common.params import spec_defaults
+    return spec_defaults(node_parameter_specs(node))
+
+
+def load_node_defaults(node: str, package: str | None = None) -> dict[str, Any]:
+    """:func:`node_defaults` (``package`` is not needed: kept for callers that give it)."""
+    return node_defaults(node)
+
+
+def parameter_problems(nodes: Mapping[str, Mapping[str, Any]],
+                       shared: Mapping[str, Any]) -> list[str]:
+    """Every problem of per-node overrides and shared quantities against the nodes'
+    ParamSpecs, one line each naming node and key: unknown nodes or parameters, wrong
+    types, out of range, a shared quantity set for one node."""
+    from ilc_motion_common.params import value_problems
+    problems: list[str] = []
+    for node, params in nodes.items():
+        if node not in NODE_MODULES:
+            problems.append(f'nodes.{node}: unknown node (nodes: {", ".join(NODE_NAMES)})')
+            continue
+        for key in params:
+            if key in SHARED_PARAMETERS:
+                problems.append(f'nodes.{node}.{key}: {key} is shared by '
+                                f'{", ".join(SHARED_PARAMETERS[key])}: set it once under '
+                                f'shared: (--set shared.{key}=VALUE)')
+        own = {k: v for k, v in params.items() if k not in SHARED_PARAMETERS}
+        problems += [f'nodes.{node}.{line}'
+                     for line in value_problems(node_parameter_specs(node), own)]
+    for key, value in shared.items():
+        if key not in SHARED_PARAMETERS:
+            problems.append(f'shared.{key}: not a shared quantity (shared: '
+                            f'{", ".join(SHARED_PARAMETERS)}; node parameters go under '
+                            'nodes: <node>:)')
+            continue
+        node = SHARED_PARAMETERS[key][0]
+        problems += [f'shared.{line}'
+                     for line in value_problems(node_parameter_specs(node), {key: value})]
+    return problems
+
+
+def check_parameters(config: 'ExperimentConfig', where: str = 'experiment') -> None:
+    """Raise ExperimentError naming ``where`` (the file, or --set) and every bad node
+    parameter or shared quantity of ``config`` (:func:`parameter_problems`)."""
+    problems = parameter_problems(config.nodes, config.shared)
+    if problems:
+        raise ExperimentError(f'{where}: invalid parameters:\n  - ' + '\n  - '.join(problems))
+
+
+def resolve_shared(shared: Mapping[str, Any],
+                   defaults: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The one value of each :data:`SHARED_PARAMETERS` quantity: the value the
+    experiment sets (``shared:``), else the nodes' common default.
+
+    Raises:
+        ExperimentError: the nodes' defaults differ (a drifted ParamSpec).
+    """
+    out: dict[str, Any] = {}
+    for param, nodes in SHARED_PARAMETERS.items():
+        if param in shared:
+            out[param] = shared[param]
+            continue
+        source = {node: defaults[node][param] for node in nodes
+                  if param in defaults.get(node, {})}
+        values = set(source.values())
+        if len(values) > 1:
+            what = ', '.join(f'{node}.{param}={value!r}' for node, value in source.items())
+            raise ExperimentError(f'{param} must be the same for {", ".join(nodes)}, but '
+                                  f'their defaults differ: {what}')
+        if values:
+            out[param] = values.pop()
+    return out
+
+
+def check_shared_parameters(config: ExperimentConfig) -> dict[str, Any]:
+    """Check ``config``'s parameters against the nodes' specs (:func:`check_parameters`)
+    and return the value of each shared quantity; ExperimentError before any node
+    starts."""
+    check_parameters(config)
+    return resolve_shared(config.shared, {name: node_defaults(name) for name in NODE_NAMES})
+
+
+def config_with_overrides(base: ExperimentConfig, **changes: Any) -> ExperimentConfig:
+    """A copy of ``base`` with the non-None ``changes`` applied."""
+    values = {k: v for k, v in changes.items() if v is not None}
+    return dataclasses.replace(base, **values)
+
+
+def merge_node_overrides(config: ExperimentConfig,
+                         extra: Mapping[str, Mapping[str, Any]]) -> ExperimentConfig:
+    """``config`` with ``extra`` (``--set node.param=value``; ``shared.param=value``
+    for a shared quantity) merged in (extra wins), checked against the specs."""
+    nodes = {k: dict(v) for k, v in config.nodes.items()}
+    shared = dict(config.shared)
+    for node, params in extra.items():
+        if node == 'shared':
+            shared.update(params)
+        else:
+            nodes.setdefault(node, {}).update(params)
+    extra_nodes = {node: params for node, params in extra.items() if node != 'shared'}
+    problems = parameter_problems(extra_nodes, extra.get('shared', {}))
+    if problems:
+        raise ExperimentError('--set: invalid parameters:\n  - ' + '\n  - '.join(problems))
+    return dataclasses.replace(config, nodes=nodes, shared=shared)
+
+
+def node_specs(config: ExperimentConfig, run_dir: Path, key_file: Path | None = None
+               ) -> tuple[list[NodeSpec], dict[str, dict[str, Any]]]:
+    """Every node's launch spec (the experiment's overrides on the node's own defaults, the
+    shared quantities (:data:`SHARED_PARAMETERS`) resolved, the learner's trial store in
+    ``run_dir/learner``, the graph key's path) and every node's effective parameters."""
+    from ilc_motion_common.graph_auth import KEY_PARAMETER
+    overrides = {name: dict(config.nodes.get(name, {})) for name in NODE_NAMES}
+    defaults = {name: node_defaults(name) for name in NODE_NAMES}
+    for param, value in check_shared_parameters(config).items():
+        for node in SHARED_PARAMETERS[param]:
+            overrides[node][param] = value
+    specs = []
+    effective: dict[str, dict[str, Any]] = {}
+    for name, package, executable in GRAPH:
+        own = overrides[name]
+        if name == 'ilc_learner':
+            own.setdefault('storage_dir', str((run_dir / 'learner').resolve()))
+            if config.pd_only:
+                own['enabled'] = False
+        if key_file is not None:
+            own[KEY_PARAMETER] = str(key_file.resolve())
+        effective[name] = {**defaults[name], **own}
+        specs.append(NodeSpec(package, executable, name, parameters=own))
+    if config.composed:  # slider_sim + pd_controller in one process
+        from .composed import compose_specs
+        specs = compose_specs(specs, effective)
+    return specs, effective
+
+
+#: The paper's experiment (``make run``'s default): the report judges a run against the
+#: paper's figures only when the run is this experiment.
+PAPER_EXPERIMENT = Path(__file__).resolve().parents[1] / 'config' / 'default_experiment.yaml'
+#: Experiment settings that change what a run measures (the others: timeouts,
+#: recording, process layout, do not).
+_SETUP_KEYS = ('name', 'iterations', 'tolerance_m', 'pd_only', 'lffc_trials')
+#: Node parameters that belong to the run, not to the setup.
+_RUN_LOCAL = frozenset({'storage_dir', 'graph_key_file', 'resume'})
+
+
+def paper_setup(config: ExperimentConfig, effective: Mapping[str, Mapping[str, Any]]
+                ) -> dict[str, Any]:
+    """Is this run the paper's experiment (:data:`PAPER_EXPERIMENT`)? Compares the
+    experiment's name, iterations, tolerance and PD-only flag and every effective node
+    parameter (but the run-local ones) with the paper file's.
+
+    Returns:
+        ``{'is_paper': bool, 'file': path, 'differences': ['<key> = <run> (paper: <value>)']}``
+        (written to params.yaml; the report reads it).
+    """
+    try:
+        paper = ExperimentConfig.from_yaml(PAPER_EXPERIMENT)
+    except (OSError, yaml.YAMLError, ExperimentError) as exc:
+        return {'is_paper': False, 'file': str(PAPER_EXPERIMENT),
+                'differences': [f'the paper experiment file cannot be read: {exc}']}
+    _, paper_effective = node_specs(paper, Path('.'))
+    diffs = [f'{key} = {getattr(config, key)!r} (paper: {getattr(paper, key)!r})'
+             for key in _SETUP_KEYS if getattr(config, key) != getattr(paper, key)]
+    for node in NODE_NAMES:
+        run, ref = effective.get(node, {}), paper_effective[node]
+        for key in sorted((set(run) | set(ref)) - _RUN_LOCAL):
+            if run.get(key) != ref.get(key):
+                diffs.append(f'{node}.{key} = {run.get(key)!r} (paper: {ref.get(key)!r})')
+    return {'is_paper': not diffs, 'file': str(PAPER_EXPERIMENT), 'differences': diffs}

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Convergence analysis of the ILC design before any trial runs.
+r"""Convergence analysis of the ILC design before any trial runs.
 
     scripts/ros_env.sh python scripts/analyze_convergence.py \\
         [--config scripts/config/default_experiment.yaml] [--lead 0] [--q-cutoff 100] \\

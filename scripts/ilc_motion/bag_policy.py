@@ -1,6 +1,7 @@
 """Bag-completeness policy: when a trial's bag counts as whole, and what happens when
 it is not (``strict_bags``: the run fails; default: a warning, the run goes on and
-ends with exit code 3)."""
+ends with exit code 3).
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -13,9 +14,12 @@ from .recorder import count_on_grid
 
 
 def bag_holds_trial(recorder: Any, dt_ns: int, n: int, ff_replayed: int) -> bool:
-    """Does the open bag hold the whole trial of N samples: states 0..N and commands
-    0..N−1 on the trial's grid (``dt_ns`` [ns]), the trial data and a feed-forward more
-    than the ``ff_replayed`` latched one(s) written at bag start?"""
+    """Whether the open bag holds the whole trial of N samples.
+
+    That is: states 0..N and commands 0..N−1 on the trial's grid (``dt_ns`` [ns]), the
+    trial data and a feed-forward more than the ``ff_replayed`` latched one(s) written
+    at bag start.
+    """
     from ilc_motion_common import topics
     return (recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) >= n + 1
             and recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) >= n
@@ -49,12 +53,12 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
     message = None
     if problems:
         message = (f'trial {k}: bag {bag_path} lost samples: ' + '; '.join(problems)
-                   + ' (the recorder did not get them before the writers\' history '
+                   + " (the recorder did not get them before the writers' history "
                    'moved on, e.g. starved of CPU)')
         if strict:
             raise ExperimentError(message)
         console.print(f'[red]{escape(message)}[/] (the trial itself is fine: its '
-                      'figures come from the controller\'s trial data)')
+                      "figures come from the controller's trial data)")
     extra = {topic: summary.count(topic) - count for topic, count in
              ((topics.SLIDER_STATE, states), (topics.SLIDER_COMMAND, commands))}
     off_grid = {topic: len(sets[topic]) - count for topic, count in

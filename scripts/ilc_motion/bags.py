@@ -79,7 +79,8 @@ class ReferenceData:
 @dataclass(frozen=True)
 class StateData:
     """Plant states by stamp: stamp_ns [ns], t [s], y [m], v [m/s], effort F [N],
-    receive time [ns]; ``duplicates`` = messages dropped for a repeated stamp."""
+    receive time [ns]; ``duplicates`` = messages dropped for a repeated stamp.
+    """
 
     stamp_ns: np.ndarray
     t: np.ndarray
@@ -295,7 +296,8 @@ def _decode_joint_states(bag: Bag, topic: str,
                          raws: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     """Stamps [ns] and (position[0], velocity[0], effort[0]) rows of the messages
     (NaN for an empty array). Messages of one length and layout are decoded together
-    with numpy; any other message with the bag's deserializer."""
+    with numpy; any other message with the bag's deserializer.
+    """
     out = np.empty((len(raws), 3))
     stamps = np.empty(len(raws), dtype=np.int64)
     by_length: dict[int, list[int]] = {}
@@ -329,7 +331,8 @@ def _decode_joint_states(bag: Bag, topic: str,
 def _stamped(source: BagSource, topic: str
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """JointStates of a topic sorted by stamp, the first of each stamp kept: stamps [ns],
-    receive times [ns], (position[0], velocity[0], effort[0]) rows, duplicates dropped."""
+    receive times [ns], (position[0], velocity[0], effort[0]) rows, duplicates dropped.
+    """
     bag = _bag(source, topic)
     raws = bag.raw(topic)
     stamps, values = _decode_joint_states(bag, topic, [data for _, data in raws])
@@ -409,7 +412,7 @@ def read_trial_start(source: BagSource) -> list[int]:
 
 
 def error_from_bag(source: BagSource) -> ErrorData:
-    """e = r − y from the standard messages of a trial bag: state stamps n·dt
+    """E = r − y from the standard messages of a trial bag: state stamps n·dt
     are matched to reference sample n (n = 0 .. N−1; the end state N, which has no
     reference sample, is left out).
 
@@ -442,7 +445,8 @@ def trial_bags(run_dir: Path | str) -> list[Path]:
     """The trial bags of a run folder (``<run>/bags/trial_NNNN``), in trial order.
 
     Bags of aborted trials (``trial_NNNN_aborted``, a trial the orchestrator ran
-    again after a node died) are left out: see :func:`aborted_bags`."""
+    again after a node died) are left out: see :func:`aborted_bags`.
+    """
     return sorted(p for p in (Path(run_dir) / 'bags').glob('trial_*')
                   if p.is_dir() and _TRIAL_BAG.fullmatch(p.name))
 

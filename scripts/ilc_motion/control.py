@@ -1,5 +1,6 @@
 """The orchestrator's control node: publishes ``trial/start``, follows the reference,
-the trial data and the feed-forward (only messages tagged with the run's graph key)."""
+the trial data and the feed-forward (only messages tagged with the run's graph key).
+"""
 from __future__ import annotations
 
 import threading
@@ -66,7 +67,7 @@ class _Control:
     def _refuse(self, topic: str, what: str) -> None:
         with self._cond:
             self.refused[topic] = self.refused.get(topic, 0) + 1
-        self.node.get_logger().error(f'REFUSED {topic} without the graph key\'s tag: {what}',
+        self.node.get_logger().error(f"REFUSED {topic} without the graph key's tag: {what}",
                                      throttle_duration_sec=1.0)
 
     def _on_trial(self, msg: Any) -> None:
@@ -138,7 +139,8 @@ class _Control:
     def endpoint_gids(self, topic: str, kind: str, node_name: str) -> set[tuple[int, ...]]:
         """GIDs of ``node_name``'s publishers (``kind='pub'``) or subscriptions on
         ``topic``. A killed process's endpoints stay in the graph until its DDS lease
-        ends (~20 s with Fast DDS): a restarted node is recognised by new GIDs."""
+        ends (~20 s with Fast DDS): a restarted node is recognised by new GIDs.
+        """
         name = self.node.resolve_topic_name(topic)
         infos = (self.node.get_publishers_info_by_topic(name) if kind == 'pub'
                  else self.node.get_subscriptions_info_by_topic(name))
@@ -147,7 +149,8 @@ class _Control:
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float,
                  check: Callable[[], None] | None = None, poll_s: float = 0.05) -> bool:
         """Wait until ``predicate()`` (under the lock); call ``check()`` every ``poll_s``
-        (raises to abort, e.g. a node died). Returns False on timeout."""
+        (raises to abort, e.g. a node died). Returns False on timeout.
+        """
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while not predicate():

@@ -1,4 +1,4 @@
-"""Convergence analysis of the ILC design before any trial runs.
+r"""Convergence analysis of the ILC design before any trial runs.
 
     scripts/ros_env.sh python scripts/analyze_convergence.py \\
         [--config scripts/config/default_experiment.yaml] [--lead 0] [--q-cutoff 100] \\
@@ -36,15 +36,23 @@ from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
-ROOT = Path(__file__).resolve().parents[2]
-
 import numpy as np
 
-from ilc_controller.convergence import (ConvergenceReport, analyze_convergence, analyze_law,
-                                        default_frequency_grid, law_frequency_gain)
+from ilc_controller.convergence import (
+    ConvergenceReport,
+    analyze_convergence,
+    analyze_law,
+    default_frequency_grid,
+    law_frequency_gain,
+)
 from ilc_controller.ilc import ILCSettings
-from ilc_controller.laws import (FrictionLinearisation, closed_loop_lti, default_model,
-                                 make_law, settings_from_params)
+from ilc_controller.laws import (
+    FrictionLinearisation,
+    closed_loop_lti,
+    default_model,
+    make_law,
+    settings_from_params,
+)
 from ilc_motion_common.params import BUILTIN_PARAMETERS
 from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams
 from trajectory_server.profiles import make_reference
@@ -52,6 +60,7 @@ from trajectory_server.profiles import make_reference
 from .experiment import PAPER_EXPERIMENT as DEFAULT_CONFIG
 from .experiment import SHARED_PARAMETERS, node_defaults
 
+ROOT = Path(__file__).resolve().parents[2]
 EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
 
 #: The nodes whose parameters describe the design (their defaults: the nodes' ParamSpecs).
@@ -75,45 +84,98 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(description=__doc__.split('\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--config', type=Path, default=None,
-                   help=f'experiment YAML with per-node overrides (default: {DEFAULT_CONFIG.relative_to(ROOT)} '
-                        'if it exists)')
-    p.add_argument('--model', choices=('rigid', 'flexible'), help='design plant (default: slider_sim.model)')
+    p = _Parser(
+        description=__doc__.split('\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        '--config',
+        type=Path,
+        default=None,
+        help='experiment YAML with per-node overrides (default: '
+        f'{DEFAULT_CONFIG.relative_to(ROOT)} if it exists)',
+    )
+    p.add_argument(
+        '--model', choices=('rigid', 'flexible'), help='design plant (default: slider_sim.model)'
+    )
     p.add_argument('--dt', type=float, help='sample time [s] (default: dt_s)')
     p.add_argument('--pd-kp', type=float, help='PD Kp [A/m] (default: pd_controller.kp_a_per_m)')
     p.add_argument('--pd-kd', type=float, help='PD Kd [A s/m] (default: pd_controller.kd_as_per_m)')
-    p.add_argument('--signal', choices=('feedback', 'error'), help='learning signal (default: ilc_learner.learning_signal)')
+    p.add_argument(
+        '--signal',
+        choices=('feedback', 'error'),
+        help='learning signal (default: ilc_learner.learning_signal)',
+    )
     p.add_argument('--kp', type=float, help='ILC proportional gain (default: ilc_learner.kp)')
     p.add_argument('--kd', type=float, help='ILC derivative gain [s] (default: ilc_learner.kd_s)')
-    p.add_argument('--lead', type=int, help='ILC phase lead [samples] (default: ilc_learner.lead_samples)')
-    p.add_argument('--q-cutoff', type=float, help='Q-filter cut-off [Hz], 0 = none (default: ilc_learner.q_cutoff_hz)')
-    p.add_argument('--q-order', type=int, help='Q-filter Butterworth order per pass (default: ilc_learner.q_order)')
-    p.add_argument('--disturbance-force', type=float, help='repeating step force [N] (default: slider_sim.disturbance_force_n)')
-    p.add_argument('--disturbance-start', type=float, help='its start [s] (default: slider_sim.disturbance_start_s)')
+    p.add_argument(
+        '--lead', type=int, help='ILC phase lead [samples] (default: ilc_learner.lead_samples)'
+    )
+    p.add_argument(
+        '--q-cutoff',
+        type=float,
+        help='Q-filter cut-off [Hz], 0 = none (default: ilc_learner.q_cutoff_hz)',
+    )
+    p.add_argument(
+        '--q-order',
+        type=int,
+        help='Q-filter Butterworth order per pass (default: ilc_learner.q_order)',
+    )
+    p.add_argument(
+        '--disturbance-force',
+        type=float,
+        help='repeating step force [N] (default: slider_sim.disturbance_force_n)',
+    )
+    p.add_argument(
+        '--disturbance-start',
+        type=float,
+        help='its start [s] (default: slider_sim.disturbance_start_s)',
+    )
     p.add_argument('--n-lift', type=int, default=400, help='lifted horizon [samples] (default 400)')
-    p.add_argument('--max-iterations', type=int, default=300,
-                   help='cap of the whole-trial iteration for the predicted error (default 300)')
-    p.add_argument('--no-predict', action='store_true',
-                   help='skip the whole-trial iteration (predicted converged error)')
-    p.add_argument('--law', choices=('pd_type', 'norm_optimal', 'gradient', 'inverse'),
-                   help='learning law (default: ilc_learner.law of the config, else pd_type)')
-    p.add_argument('--model-file', type=Path, default=None,
-                   help='design model YAML of the law (default: ilc_learner.model_file, else the '
-                        'Table-1 rigid plant with the default PD, as the learner)')
-    p.add_argument('--true-model-file', type=Path, default=None,
-                   help='"true" model YAML to predict the convergence for (default: the '
-                        'configured slider_sim plant and PD)')
-    p.add_argument('--law-iterations', type=int, default=10,
-                   help='trials of the numpy closed loop (friction included) the law is run for '
-                        'the predicted error (default 10)')
+    p.add_argument(
+        '--max-iterations',
+        type=int,
+        default=300,
+        help='cap of the whole-trial iteration for the predicted error (default 300)',
+    )
+    p.add_argument(
+        '--no-predict',
+        action='store_true',
+        help='skip the whole-trial iteration (predicted converged error)',
+    )
+    p.add_argument(
+        '--law',
+        choices=('pd_type', 'norm_optimal', 'gradient', 'inverse'),
+        help='learning law (default: ilc_learner.law of the config, else pd_type)',
+    )
+    p.add_argument(
+        '--model-file',
+        type=Path,
+        default=None,
+        help='design model YAML of the law (default: ilc_learner.model_file, else the '
+        'Table-1 rigid plant with the default PD, as the learner)',
+    )
+    p.add_argument(
+        '--true-model-file',
+        type=Path,
+        default=None,
+        help='"true" model YAML to predict the convergence for (default: the '
+        'configured slider_sim plant and PD)',
+    )
+    p.add_argument(
+        '--law-iterations',
+        type=int,
+        default=10,
+        help='trials of the numpy closed loop (friction included) the law is run for '
+        'the predicted error (default 10)',
+    )
     p.add_argument('--plot', type=Path, default=None, help='write the learning-circle plot (PNG)')
     return p
 
 
 def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
     """Defaults merged with the per-node overrides of ``path`` (None: the default
-    experiment file if it exists)."""
+    experiment file if it exists).
+    """
     merged = {node: node_defaults(node) for node in DESIGN_NODES}
     explicit = path is not None
     path = path if explicit else DEFAULT_CONFIG
@@ -153,8 +215,10 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
             for key in unknown:
                 close = difflib.get_close_matches(key, sorted(known), n=1)
                 hints.append(f'{node}.{key}' + (f' (did you mean {close[0]}?)' if close else ''))
-            raise ConfigError(f'{path}: unknown parameter(s) {", ".join(hints)}: the node does '
-                              'not declare them, so they would be analysed as the default')
+            raise ConfigError(
+                f'{path}: unknown parameter(s) {", ".join(hints)}: the node does '
+                'not declare them, so they would be analysed as the default'
+            )
         for key, value in section.items():
             if key in merged[node]:
                 merged[node][key] = value
@@ -171,48 +235,90 @@ def _num(cfg: dict[str, Any], key: str, node: str) -> float:
 def resolve(args: argparse.Namespace) -> dict[str, Any]:
     """The design to analyse: plant, dt, PD gains, ILC settings, reference, disturbance."""
     cfg = load_config(args.config)
-    sim, pd, il, tr = cfg['slider_sim'], cfg['pd_controller'], cfg['ilc_learner'], cfg['trajectory_server']
-    overrides = [(sim, 'model', args.model), (sim, 'dt_s', args.dt), (pd, 'kp_a_per_m', args.pd_kp),
-                 (pd, 'kd_as_per_m', args.pd_kd), (il, 'learning_signal', args.signal),
-                 (il, 'kp', args.kp), (il, 'kd_s', args.kd), (il, 'lead_samples', args.lead),
-                 (il, 'q_cutoff_hz', args.q_cutoff), (il, 'q_order', args.q_order),
-                 (sim, 'disturbance_force_n', args.disturbance_force),
-                 (sim, 'disturbance_start_s', args.disturbance_start)]
+    sim, pd, il, tr = (
+        cfg['slider_sim'],
+        cfg['pd_controller'],
+        cfg['ilc_learner'],
+        cfg['trajectory_server'],
+    )
+    overrides = [
+        (sim, 'model', args.model),
+        (sim, 'dt_s', args.dt),
+        (pd, 'kp_a_per_m', args.pd_kp),
+        (pd, 'kd_as_per_m', args.pd_kd),
+        (il, 'learning_signal', args.signal),
+        (il, 'kp', args.kp),
+        (il, 'kd_s', args.kd),
+        (il, 'lead_samples', args.lead),
+        (il, 'q_cutoff_hz', args.q_cutoff),
+        (il, 'q_order', args.q_order),
+        (sim, 'disturbance_force_n', args.disturbance_force),
+        (sim, 'disturbance_start_s', args.disturbance_start),
+    ]
     for section, key, value in overrides:
         if value is not None:
             section[key] = value
     try:
         dt = _num(sim, 'dt_s', 'slider_sim')
-        rigid = RigidParams(**{k: _num(sim, k, 'slider_sim') for k in (
-            'mass_kg', 'motor_constant_n_per_a', 'viscous_friction_ns_per_m', 'coulomb_friction_n',
-            'coulomb_slope_s_per_m')})
+        rigid = RigidParams(
+            **{
+                k: _num(sim, k, 'slider_sim')
+                for k in (
+                    'mass_kg',
+                    'motor_constant_n_per_a',
+                    'viscous_friction_ns_per_m',
+                    'coulomb_friction_n',
+                    'coulomb_slope_s_per_m',
+                )
+            }
+        )
         model = sim['model']
         if model == 'rigid':
             plant = LinearFrictionPlant.rigid(rigid)
         elif model == 'flexible':
-            flex = FlexibleParams(**{k: _num(sim, k, 'slider_sim') for k in (
-                'motor_mass_kg', 'belt_stiffness_n_per_m', 'belt_damping_ns_per_m', 'frame_mass_kg',
-                'frame_stiffness_n_per_m', 'frame_damping_ns_per_m')})
+            flex = FlexibleParams(
+                **{
+                    k: _num(sim, k, 'slider_sim')
+                    for k in (
+                        'motor_mass_kg',
+                        'belt_stiffness_n_per_m',
+                        'belt_damping_ns_per_m',
+                        'frame_mass_kg',
+                        'frame_stiffness_n_per_m',
+                        'frame_damping_ns_per_m',
+                    )
+                }
+            )
             plant = LinearFrictionPlant.flexible(rigid, flex)
         else:
             raise ConfigError(f"slider_sim.model must be 'rigid' or 'flexible', got {model!r}")
-        settings = ILCSettings(kp=_num(il, 'kp', 'ilc_learner'), kd_s=_num(il, 'kd_s', 'ilc_learner'),
-                               lead_samples=il['lead_samples'], learning_signal=il['learning_signal'],
-                               q_cutoff_hz=_num(il, 'q_cutoff_hz', 'ilc_learner'),
-                               q_order=il['q_order']).validate(dt)
+        settings = ILCSettings(
+            kp=_num(il, 'kp', 'ilc_learner'),
+            kd_s=_num(il, 'kd_s', 'ilc_learner'),
+            lead_samples=il['lead_samples'],
+            learning_signal=il['learning_signal'],
+            q_cutoff_hz=_num(il, 'q_cutoff_hz', 'ilc_learner'),
+            q_order=il['q_order'],
+        ).validate(dt)
         force = _num(sim, 'disturbance_force_n', 'slider_sim')
-        disturbance = Disturbance(force, _num(sim, 'disturbance_start_s', 'slider_sim')) if force else None
+        disturbance = (
+            Disturbance(force, _num(sim, 'disturbance_start_s', 'slider_sim')) if force else None
+        )
         profile = tr['profile']
         if profile not in _PROFILE_ARGS:
-            raise ConfigError(f'trajectory_server.profile must be one of {sorted(_PROFILE_ARGS)}, '
-                              f'got {profile!r}')
+            raise ConfigError(
+                f'trajectory_server.profile must be one of {sorted(_PROFILE_ARGS)}, got {profile!r}'
+            )
         kwargs = {k: tr[k] for k in _PROFILE_ARGS[profile]}
         if profile == 'csv':
             kwargs = {'path': tr['csv_path'], 'dt': dt}
         else:
             kwargs['dt'] = dt
         reference = make_reference(profile, **kwargs)
-        pd_kp, pd_kd = _num(pd, 'kp_a_per_m', 'pd_controller'), _num(pd, 'kd_as_per_m', 'pd_controller')
+        pd_kp, pd_kd = (
+            _num(pd, 'kp_a_per_m', 'pd_controller'),
+            _num(pd, 'kd_as_per_m', 'pd_controller'),
+        )
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     if args.n_lift < 4:
@@ -226,18 +332,30 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
             raise ConfigError(f'ilc_learner: {exc}') from None
     else:
         law_settings = settings
-    return {'plant': plant, 'model': model, 'dt': dt, 'pd_kp': pd_kp, 'pd_kd': pd_kd,
-            'settings': settings, 'reference': reference, 'disturbance': disturbance,
-            'initial_position_m': _num(sim, 'initial_position_m', 'slider_sim'),
-            'law': law, 'law_settings': law_settings, 'model_file': model_file,
-            'true_model_file': args.true_model_file,
-            'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0)}
+    return {
+        'plant': plant,
+        'model': model,
+        'dt': dt,
+        'pd_kp': pd_kp,
+        'pd_kd': pd_kd,
+        'settings': settings,
+        'reference': reference,
+        'disturbance': disturbance,
+        'initial_position_m': _num(sim, 'initial_position_m', 'slider_sim'),
+        'law': law,
+        'law_settings': law_settings,
+        'model_file': model_file,
+        'true_model_file': args.true_model_file,
+        'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0),
+    }
 
 
 def plot_learning_circle(report: ConvergenceReport, path: Path, title: str) -> None:
     """Nyquist plot of the (Q-weighted) learning map against the unit circle centred
-    at 1, and |Q||1 − ·| over frequency, as a PNG."""
+    at 1, and |Q||1 − ·| over frequency, as a PNG.
+    """
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
@@ -252,19 +370,36 @@ def plot_learning_circle(report: ConvergenceReport, path: Path, title: str) -> N
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 5.6))
     th = np.linspace(0, 2 * np.pi, 400)
     ax.fill(1 + np.cos(th), np.sin(th), color='tab:green', alpha=0.08)
-    ax.plot(1 + np.cos(th), np.sin(th), color='tab:green', lw=1.2, label='learning circle |1 − X| = 1')
+    ax.plot(
+        1 + np.cos(th), np.sin(th), color='tab:green', lw=1.2, label='learning circle |1 − X| = 1'
+    )
     ax.plot(xc.real, xc.imag, color='tab:blue', lw=1.6, label=f'continuous  X = Gc·H{q_note}')
-    ax.plot(xs.real, xs.imag, color='tab:red', lw=1.6,
-            label=f'sampled  X = z^{report.lead_samples}·L·P{q_note}, 0 … Nyquist')
+    ax.plot(
+        xs.real,
+        xs.imag,
+        color='tab:red',
+        lw=1.6,
+        label=f'sampled  X = z^{report.lead_samples}·L·P{q_note}, 0 … Nyquist',
+    )
     i_s = int(np.argmax(report.sampled_curve))
     i_c = int(np.argmax(report.continuous_curve))
     ax.plot(xs.real[i_s], xs.imag[i_s], 'o', color='tab:red', ms=7)
-    ax.annotate(f' worst sampled: {report.circle_sampled:.3f}\n at {report.circle_sampled_hz:.4g} Hz',
-                (xs.real[i_s], xs.imag[i_s]), color='tab:red', fontsize=9)
+    ax.annotate(
+        f' worst sampled: {report.circle_sampled:.3f}\n at {report.circle_sampled_hz:.4g} Hz',
+        (xs.real[i_s], xs.imag[i_s]),
+        color='tab:red',
+        fontsize=9,
+    )
     ax.plot(xc.real[i_c], xc.imag[i_c], 's', color='tab:blue', ms=6)
-    ax.annotate(f' worst continuous: {report.circle_continuous:.3f}\n at {report.circle_continuous_hz:.4g} Hz',
-                (xc.real[i_c], xc.imag[i_c]), color='tab:blue', fontsize=9,
-                xytext=(0, -28), textcoords='offset points')
+    ax.annotate(
+        f' worst continuous: {report.circle_continuous:.3f}\n'
+        f' at {report.circle_continuous_hz:.4g} Hz',
+        (xc.real[i_c], xc.imag[i_c]),
+        color='tab:blue',
+        fontsize=9,
+        xytext=(0, -28),
+        textcoords='offset points',
+    )
     ax.plot([1], [0], '+', color='tab:green', ms=10)
     pts = np.concatenate([xs, xc, [0, 2, 1 + 1j, 1 - 1j]])
     pts = pts[np.abs(pts) < 10]
@@ -280,18 +415,34 @@ def plot_learning_circle(report: ConvergenceReport, path: Path, title: str) -> N
     ax.legend(loc='lower left', fontsize=8)
     ax.grid(alpha=0.3)
 
-    ax2.semilogx(fc[fc > 0], report.continuous_curve[fc > 0], color='tab:blue', label='continuous |Q||1 − Gc·H|')
-    ax2.semilogx(fs[fs > 0], report.sampled_curve[fs > 0], color='tab:red', label='sampled |Q|²|1 − L·P|')
+    ax2.semilogx(
+        fc[fc > 0],
+        report.continuous_curve[fc > 0],
+        color='tab:blue',
+        label='continuous |Q||1 − Gc·H|',
+    )
+    ax2.semilogx(
+        fs[fs > 0], report.sampled_curve[fs > 0], color='tab:red', label='sampled |Q|²|1 − L·P|'
+    )
     ax2.axhline(1.0, color='k', ls='--', lw=1, label='1 (convergence bound)')
-    ax2.axvline(fs.max(), color='0.5', ls=':', lw=1,
-                label=f'Nyquist {fs.max():g} Hz')
+    ax2.axvline(fs.max(), color='0.5', ls=':', lw=1, label=f'Nyquist {fs.max():g} Hz')
     ax2.plot(report.circle_sampled_hz, report.circle_sampled, 'o', color='tab:red')
     ax2.set_xlim(1e-2, fc.max())
-    ax2.set_ylim(0, max(1.2, 1.1 * float(np.max(report.sampled_curve)), 1.1 * float(np.max(report.continuous_curve))))
+    ax2.set_ylim(
+        0,
+        max(
+            1.2,
+            1.1 * float(np.max(report.sampled_curve)),
+            1.1 * float(np.max(report.continuous_curve)),
+        ),
+    )
     ax2.set_xlabel('frequency [Hz]')
     ax2.set_ylabel('per-iteration error gain')
-    ax2.set_title(f'verdict: {report.verdict}' + (' + transient growth' if report.transient_growth else '')
-                  + f'\nlifted N = {report.n_lift}: ρ = {report.rho:.3f}, σ_max = {report.sigma_max:.3f}')
+    ax2.set_title(
+        f'verdict: {report.verdict}'
+        + (' + transient growth' if report.transient_growth else '')
+        + f'\nlifted N = {report.n_lift}: ρ = {report.rho:.3f}, σ_max = {report.sigma_max:.3f}'
+    )
     ax2.legend(loc='upper left', fontsize=8)
     ax2.grid(alpha=0.3, which='both')
     fig.suptitle(title, fontsize=11)
@@ -345,31 +496,52 @@ def analyze(args: argparse.Namespace) -> DesignAnalysis:
     if d['law'] != 'pd_type':
         return analyze_other_law(d, args)
     s = d['settings']
-    report = analyze_convergence(d['plant'], d['dt'], d['pd_kp'], d['pd_kd'], s, n_lift=args.n_lift,
-                                 reference=d['reference'], disturbance=d['disturbance'],
-                                 initial_position_m=d['initial_position_m'],
-                                 predict=not args.no_predict, max_iterations=args.max_iterations)
-    lines = [f"design plant: {d['model']} (linear part), dt = {d['dt']:g} s, "
-             f"PD Kp = {d['pd_kp']:g} A/m, Kd = {d['pd_kd']:g} A s/m; "
-             f"ILC kp = {s.kp:g}, kd = {s.kd_s:g}, lead = {s.lead_samples}, "
-             f"signal = {s.learning_signal}, Q = {s.q_cutoff_hz:g} Hz (order {s.q_order})",
-             report.summary()]
-    title = (f"{d['model']} plant, PD {d['pd_kp']:g}/{d['pd_kd']:g}, ILC from {s.learning_signal}: "
-             f"kp {s.kp:g}, kd {s.kd_s:g} s, lead {s.lead_samples}, "
-             f"Q {'none' if s.q_cutoff_hz == 0 else f'{s.q_cutoff_hz:g} Hz'}")
+    report = analyze_convergence(
+        d['plant'],
+        d['dt'],
+        d['pd_kp'],
+        d['pd_kd'],
+        s,
+        n_lift=args.n_lift,
+        reference=d['reference'],
+        disturbance=d['disturbance'],
+        initial_position_m=d['initial_position_m'],
+        predict=not args.no_predict,
+        max_iterations=args.max_iterations,
+    )
+    lines = [
+        f'design plant: {d["model"]} (linear part), dt = {d["dt"]:g} s, '
+        f'PD Kp = {d["pd_kp"]:g} A/m, Kd = {d["pd_kd"]:g} A s/m; '
+        f'ILC kp = {s.kp:g}, kd = {s.kd_s:g}, lead = {s.lead_samples}, '
+        f'signal = {s.learning_signal}, Q = {s.q_cutoff_hz:g} Hz (order {s.q_order})',
+        report.summary(),
+    ]
+    title = (
+        f'{d["model"]} plant, PD {d["pd_kp"]:g}/{d["pd_kd"]:g}, ILC from {s.learning_signal}: '
+        f'kp {s.kp:g}, kd {s.kd_s:g} s, lead {s.lead_samples}, '
+        f'Q {"none" if s.q_cutoff_hz == 0 else f"{s.q_cutoff_hz:g} Hz"}'
+    )
     if report.flagged:
         why = 'divergent' if report.verdict == 'divergent' else 'transient growth'
-        verdict = (f'FLAGGED design ({why}): do not run it as is; add a lead of >= '
-                   f'{report.relative_degree} sample(s) and/or a Q-filter')
+        verdict = (
+            f'FLAGGED design ({why}): do not run it as is; add a lead of >= '
+            f'{report.relative_degree} sample(s) and/or a Q-filter'
+        )
     else:
         verdict = f'design OK ({report.verdict})'
-    return DesignAnalysis(lines, report.flagged, verdict, report,
-                          lambda path: plot_learning_circle(report, path, title))
+    return DesignAnalysis(
+        lines,
+        report.flagged,
+        verdict,
+        report,
+        lambda path: plot_learning_circle(report, path, title),
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The command: print the analysis, draw it with --plot; exit 0 (OK), 2 (flagged)
-    or 1 (bad configuration)."""
+    or 1 (bad configuration).
+    """
     args = build_parser().parse_args(argv)
     try:
         result = analyze(args)
@@ -390,22 +562,30 @@ def main(argv: Sequence[str] | None = None) -> int:
 def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnalysis:
     """Analysis of a model-based law: lifted iteration for the design model and the
     true one (the configured plant, or --true-model-file), and the law run on the
-    numpy closed loop of the configured plant (friction, disturbance included)."""
+    numpy closed loop of the configured plant (friction, disturbance included).
+    """
     from ilc_controller.model_file import load_design_model
     from ilc_controller.pd import PDController
     from ilc_controller.closed_loop import simulate_closed_loop
     from slider_sim.plant import SliderSimulation
+
     dt, name = d['dt'], d['law']
     pd_default = node_defaults('pd_controller')
     try:
         if d['model_file'] is not None:
             design = load_design_model(d['model_file'], dt)
-            design_text = f"model file {d['model_file']}"
+            design_text = f'model file {d["model_file"]}'
         else:
-            design = default_model(name, LinearFrictionPlant.rigid(), dt, pd_default['kp_a_per_m'],
-                                   pd_default['kd_as_per_m'])
-            design_text = ('Table-1 rigid plant, default PD' + (
-                ', friction linearised along each trial (LTV)' if name == 'norm_optimal' else ''))
+            design = default_model(
+                name,
+                LinearFrictionPlant.rigid(),
+                dt,
+                pd_default['kp_a_per_m'],
+                pd_default['kd_as_per_m'],
+            )
+            design_text = 'Table-1 rigid plant, default PD' + (
+                ', friction linearised along each trial (LTV)' if name == 'norm_optimal' else ''
+            )
         limit = d['current_limit_a'] if d['current_limit_a'] > 0 else math.inf
         law = make_law(name, d['law_settings'], design, dt, limit)
         if d['true_model_file'] is not None:
@@ -422,27 +602,40 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
     moving = np.flatnonzero(rd != 0.0)
     i0 = max(0, min((int(moving[0]) if moving.size else 0) - 10, ref.n - n))
     lti_design = design if not getattr(design, 'ltv', False) else None
-    report = analyze_law(make_law(name, d['law_settings'], design, dt), lti_design or design,
-                         true_model, n, v=rd[i0:i0 + n])
-    lines = [f"learning law {name} ({d['law_settings']}); design model: {design_text}; true plant: "
-             f"{d['true_model_file'] or d['model'] + ' (configured, PD ' + format(d['pd_kp'], 'g') + '/' + format(d['pd_kd'], 'g') + ')'}; "
-             f"dt = {dt:g} s; window from t = {i0 * dt:g} s",
-             report.summary()]
+    report = analyze_law(
+        make_law(name, d['law_settings'], design, dt),
+        lti_design or design,
+        true_model,
+        n,
+        v=rd[i0 : i0 + n],
+    )
+    configured = f'{d["model"]} (configured, PD {d["pd_kp"]:g}/{d["pd_kd"]:g})'
+    lines = [
+        f'learning law {name} ({d["law_settings"]}); design model: {design_text}; true plant: '
+        f'{d["true_model_file"] or configured}; '
+        f'dt = {dt:g} s; window from t = {i0 * dt:g} s',
+        report.summary(),
+    ]
     freq = None
     if not getattr(design, 'ltv', False) and not isinstance(true_model, FrictionLinearisation):
         f = default_frequency_grid(dt)
         freq = (f, law_frequency_gain(law, design, f), law_frequency_gain(law, true_model, f))
         for label, lam in (('design', freq[1]), ('true', freq[2])):
             i = int(np.argmax(np.abs(lam)))
-            lines.append(f'learning circle (stationary, long trial), {label} model: max |lambda| = '
-                         f'{float(np.abs(lam[i])):.6f} at {f[i]:.4g} Hz')
+            lines.append(
+                f'learning circle (stationary, long trial), {label} model: max |lambda| = '
+                f'{float(np.abs(lam[i])):.6f} at {f[i]:.4g} Hz'
+            )
     else:
-        lines.append('learning circle: not drawn for an LTV design model (friction linearised '
-                     'along each trial); see the lifted figures and the prediction')
+        lines.append(
+            'learning circle: not drawn for an LTV design model (friction linearised '
+            'along each trial); see the lifted figures and the prediction'
+        )
     peaks: list[float] = []
     if not args.no_predict:
-        sim = SliderSimulation(d['plant'], dt, disturbance=d['disturbance'],
-                               initial_position_m=d['initial_position_m'])
+        sim = SliderSimulation(
+            d['plant'], dt, disturbance=d['disturbance'], initial_position_m=d['initial_position_m']
+        )
         pd = PDController(d['pd_kp'], d['pd_kd'])
         du = np.zeros(ref.n)
         for k in range(args.law_iterations + 1):
@@ -451,32 +644,44 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
             if k == args.law_iterations or not math.isfinite(peaks[-1]) or peaks[-1] > 1.0:
                 break
             du = law.update(du, trial)
-        lines.append(f'predicted max|e| on the numpy closed loop ({d["model"]} plant, Coulomb '
-                     f'friction and disturbance included), trials 0..{len(peaks) - 1}: '
-                     + ', '.join(f'{x:.3e}' for x in peaks) + ' m')
+        lines.append(
+            f'predicted max|e| on the numpy closed loop ({d["model"]} plant, Coulomb '
+            f'friction and disturbance included), trials 0..{len(peaks) - 1}: '
+            + ', '.join(f'{x:.3e}' for x in peaks)
+            + ' m'
+        )
     diverged = len(peaks) > 1 and (not math.isfinite(peaks[-1]) or peaks[-1] > peaks[0])
     circle = freq is not None and float(np.max(np.abs(freq[2]))) > 1.0 + 1e-9
     flagged = bool(report.flagged or diverged or circle)
     if flagged:
-        why = ('the lifted iteration diverges' if report.flagged else
-               'the predicted error grows' if diverged else
-               'learning circle > 1 for the true model: growth on long trials')
+        why = (
+            'the lifted iteration diverges'
+            if report.flagged
+            else 'the predicted error grows'
+            if diverged
+            else 'learning circle > 1 for the true model: growth on long trials'
+        )
         verdict = f'FLAGGED design ({why}): do not run it as is'
     else:
         verdict = f'design OK ({(report.true or report.design).verdict})'
     plot = None
     if peaks or freq is not None:
+
         def plot(path: Path) -> None:
             plot_law(name, freq, peaks, path)
+
     return DesignAnalysis(lines, flagged, verdict, report, plot)
 
 
 def plot_law(name: str, freq: Any, peaks: list[float], path: Path) -> None:
     """The stationary learning circle (design and true model, when LTI) and the
-    predicted max|e| per trial of a model-based law, as a PNG."""
+    predicted max|e| per trial of a model-based law, as a PNG.
+    """
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(13, 5))
     ax = axes[0]
     if freq is not None:
@@ -489,8 +694,14 @@ def plot_law(name: str, freq: Any, peaks: list[float], path: Path) -> None:
         ax.set_title('learning circle (stationary): inside = converging')
         ax.legend(fontsize=8)
     else:
-        ax.text(0.5, 0.5, 'LTV design model:\nno stationary learning circle', ha='center',
-                va='center', transform=ax.transAxes)
+        ax.text(
+            0.5,
+            0.5,
+            'LTV design model:\nno stationary learning circle',
+            ha='center',
+            va='center',
+            transform=ax.transAxes,
+        )
     ax.grid(alpha=0.3)
     ax = axes[1]
     if peaks:

@@ -2,7 +2,8 @@
 (:mod:`ilc_motion.design_analysis`, the code of scripts/analyze_convergence.py) run in
 the orchestrator's process on the run's effective parameters (params.yaml). The verdict
 is read from its result object; the text goes to ``convergence.txt``, the plot to
-``convergence.png``."""
+``convergence.png``.
+"""
 from __future__ import annotations
 
 from pathlib import Path

@@ -14,7 +14,8 @@ class ExperimentError(RuntimeError):
 
 class NodeDied(ExperimentError):
     """A node process exited. Attributes: ``name`` (node), ``code`` (exit code,
-    negative = killed by that signal), ``log_tail`` (last lines of its log)."""
+    negative = killed by that signal), ``log_tail`` (last lines of its log).
+    """
 
     def __init__(self, name: str, code: int, log_path: Path, log_tail: str) -> None:
         super().__init__(f'node {name} exited with code {code}; last lines of {log_path}:\n'

@@ -157,7 +157,7 @@ class ExperimentConfig:
         if 'lffc_trials' in (self.nodes or {}).get('pd_controller', {}):
             raise ExperimentError('lffc_trials is a setting of the experiment (top level '
                                   '`lffc_trials: N`, --lffc-trials N), not a pd_controller '
-                                  'parameter: the plan sends each trial\'s phase')
+                                  "parameter: the plan sends each trial's phase")
         if self.max_restarts < 0:
             raise ExperimentError(f'max_restarts must be >= 0, got {self.max_restarts}')
         if self.max_trial_reruns < 0:
@@ -194,7 +194,8 @@ def parameter_problems(nodes: Mapping[str, Mapping[str, Any]],
                        shared: Mapping[str, Any]) -> list[str]:
     """Every problem of per-node overrides and shared quantities against the nodes'
     ParamSpecs, one line each naming node and key: unknown nodes or parameters, wrong
-    types, out of range, a shared quantity set for one node."""
+    types, out of range, a shared quantity set for one node.
+    """
     from ilc_motion_common.params import value_problems
     problems: list[str] = []
     for node, params in nodes.items():
@@ -223,7 +224,8 @@ def parameter_problems(nodes: Mapping[str, Mapping[str, Any]],
 
 def check_parameters(config: 'ExperimentConfig', where: str = 'experiment') -> None:
     """Raise ExperimentError naming ``where`` (the file, or --set) and every bad node
-    parameter or shared quantity of ``config`` (:func:`parameter_problems`)."""
+    parameter or shared quantity of ``config`` (:func:`parameter_problems`).
+    """
     problems = parameter_problems(config.nodes, config.shared)
     if problems:
         raise ExperimentError(f'{where}: invalid parameters:\n  - ' + '\n  - '.join(problems))
@@ -257,7 +259,8 @@ def resolve_shared(shared: Mapping[str, Any],
 def check_shared_parameters(config: ExperimentConfig) -> dict[str, Any]:
     """Check ``config``'s parameters against the nodes' specs (:func:`check_parameters`)
     and return the value of each shared quantity; ExperimentError before any node
-    starts."""
+    starts.
+    """
     check_parameters(config)
     return resolve_shared(config.shared, {name: node_defaults(name) for name in NODE_NAMES})
 
@@ -271,7 +274,8 @@ def config_with_overrides(base: ExperimentConfig, **changes: Any) -> ExperimentC
 def merge_node_overrides(config: ExperimentConfig,
                          extra: Mapping[str, Mapping[str, Any]]) -> ExperimentConfig:
     """``config`` with ``extra`` (``--set node.param=value``; ``shared.param=value``
-    for a shared quantity) merged in (extra wins), checked against the specs."""
+    for a shared quantity) merged in (extra wins), checked against the specs.
+    """
     nodes = {k: dict(v) for k, v in config.nodes.items()}
     shared = dict(config.shared)
     for node, params in extra.items():
@@ -290,7 +294,8 @@ def node_specs(config: ExperimentConfig, run_dir: Path, key_file: Path | None = 
                ) -> tuple[list[NodeSpec], dict[str, dict[str, Any]]]:
     """Every node's launch spec (the experiment's overrides on the node's own defaults, the
     shared quantities (:data:`SHARED_PARAMETERS`) resolved, the learner's trial store in
-    ``run_dir/learner``, the graph key's path) and every node's effective parameters."""
+    ``run_dir/learner``, the graph key's path) and every node's effective parameters.
+    """
     from ilc_motion_common.graph_auth import KEY_PARAMETER
     overrides = {name: dict(config.nodes.get(name, {})) for name in NODE_NAMES}
     defaults = {name: node_defaults(name) for name in NODE_NAMES}

@@ -118,7 +118,8 @@ class Orchestrator(Supervision, RunFolder):
 
     def run(self) -> list[TrialResult]:
         """Run the experiment. Raises ExperimentError (or KeyboardInterrupt); every node
-        is stopped and every bag closed in any case."""
+        is stopped and every bag closed in any case.
+        """
         cfg = self.config
         t_setup = time.monotonic()
         try:
@@ -241,7 +242,8 @@ class Orchestrator(Supervision, RunFolder):
 
     def _check_applied_feedforward(self, k: int) -> None:
         """An ILC / PD trial must have applied the learner's Δu_k (an LFFC trial applies
-        its own u_lffc). Anything else is an event, and the run ends non-zero."""
+        its own u_lffc). Anything else is an event, and the run ends non-zero.
+        """
         control = self._control
         assert control is not None
         from ilc_motion_common.array_codec import PHASE_LFFC
@@ -257,14 +259,15 @@ class Orchestrator(Supervision, RunFolder):
                     if learned is not None and learned.shape == applied.shape else math.nan)
             self.foreign_feedforward_trials.append(k)
             self._note('foreign_feedforward_applied', 'pd_controller',
-                       f'trial {k} applied a feed-forward that is not the learner\'s Δu_{k} '
+                       f"trial {k} applied a feed-forward that is not the learner's Δu_{k} "
                        f'(max |difference| {diff:.3e} A, max |u_ff| '
                        f'{float(np.max(np.abs(applied))):.3e} A)')
 
     # -- set-up and tear-down ---------------------------------------------------------------
     def _open_run_folder(self) -> int:
         """Create the run folder, lease a domain, write the graph key and params.yaml;
-        returns the ROS_DOMAIN_ID."""
+        returns the ROS_DOMAIN_ID.
+        """
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / 'logs').mkdir(exist_ok=True)
         self._lease = DomainLease(self.domain_id_request)

@@ -101,7 +101,8 @@ _LENGTH = struct.Struct('<I')  # CDR string length (frame_id, after the stamp)
 def _frame_trial(data: bytes) -> int | None:
     """The trial index in a stamped message's ``header.frame_id`` ("<k>" or
     "<k>:<tag>") read straight from the CDR bytes (4-byte encapsulation, stamp, then
-    the string's uint32 length incl. NUL and its characters); None when absent."""
+    the string's uint32 length incl. NUL and its characters); None when absent.
+    """
     if len(data) < 16:
         return None
     (length,) = _LENGTH.unpack_from(data, 12)
@@ -112,7 +113,8 @@ def _frame_trial(data: bytes) -> int | None:
 def count_on_grid(stamps: Iterable[tuple[int, int]], dt_ns: int, count: int) -> int:
     """How many of the samples n = 0 .. count−1 (stamp n·dt) are among ``stamps``
     ((sec, nanosec) pairs): duplicates, foreign stamps off the grid or past the end
-    do not count."""
+    do not count.
+    """
     end = count * dt_ns
     hits = 0
     for sec, nsec in stamps:
@@ -134,7 +136,7 @@ def _ros_type(msgtype: str) -> Any:
 
 
 def _bag_qos(profile: QoSProfile) -> Any:
-    """rosbags ``Qos`` (offered QoS in metadata.yaml) of an rclpy profile."""
+    """Rosbags ``Qos`` (offered QoS in metadata.yaml) of an rclpy profile."""
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
     history = (QosHistory.KEEP_ALL if profile.history == HistoryPolicy.KEEP_ALL
@@ -294,7 +296,8 @@ class BagRecorder(Node):
     @property
     def subscriptions(self) -> Iterator[Any]:
         """The node's subscriptions an executor may serve: not the recorded ones
-        (the recorder's thread takes those itself)."""
+        (the recorder's thread takes those itself).
+        """
         return (s for s in super().subscriptions if id(s) not in self._hidden)
 
     # -- taking messages (the recorder's thread, or start/close_bag) ---------------------
@@ -407,7 +410,8 @@ class BagRecorder(Node):
 
     def bag_on_grid(self, topic: str, dt_ns: int, count: int) -> int:
         """Samples 0 .. count−1 of a stamped ``topic`` in the open bag
-        (:func:`count_on_grid`)."""
+        (:func:`count_on_grid`).
+        """
         name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
         with self._lock:
             bag = self._bag
@@ -416,7 +420,8 @@ class BagRecorder(Node):
 
     def matched_publishers(self, topic: str) -> int:
         """Publishers matched with the recorder's subscription to ``topic`` (0 when it
-        does not record ``topic``): wait for them before a bag that must be complete."""
+        does not record ``topic``): wait for them before a bag that must be complete.
+        """
         name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
         return sum(sub.get_publisher_count() for sub, _, t in self._recorded if t == name)
 
@@ -436,7 +441,8 @@ class BagRecorder(Node):
 
 def make_executor(context: Any, kind: str = 'events') -> Any:
     """An executor for ``context``: ``'events'`` (rclpy.experimental.EventsExecutor,
-    the fastest here) or ``'single'`` (SingleThreadedExecutor)."""
+    the fastest here) or ``'single'`` (SingleThreadedExecutor).
+    """
     if kind == 'events':
         try:
             from rclpy.experimental import EventsExecutor
@@ -448,9 +454,10 @@ def make_executor(context: Any, kind: str = 'events') -> Any:
 
 
 class ExecutorThread:
-    """Spin an executor in a daemon thread with ``spin_once(timeout)`` until
-    :meth:`stop`. (``EventsExecutor.shutdown()`` from another thread while it is
-    in ``spin()`` can hang here; a stop flag plus join does not.)
+    """Spin an executor in a daemon thread with ``spin_once(timeout)`` until stopped.
+
+    :meth:`stop` ends it (``EventsExecutor.shutdown()`` from another thread while it is
+    in ``spin()`` can hang here; a stop flag plus join does not).
 
     Args:
         executor: the executor, nodes already added.

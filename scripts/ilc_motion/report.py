@@ -75,7 +75,8 @@ class BadBag:
 @dataclass(frozen=True)
 class LffcParameters:
     """``lffc/parameters`` messages: trial time t [s] (receive time mapped onto the
-    states' stamps), names (a_m, b_m, c_m, d_m), values M × 4 (A·s²/m, A·s/m, A, A)."""
+    states' stamps), names (a_m, b_m, c_m, d_m), values M × 4 (A·s²/m, A·s/m, A, A).
+    """
 
     t: np.ndarray
     names: tuple[str, ...]
@@ -124,7 +125,8 @@ class RunData:
     def is_paper(self) -> bool:
         """The run is the paper's experiment (params.yaml ``paper_setup.is_paper``,
         written by the orchestrator): only then are its figures judged against the
-        paper's. Without that record (no params.yaml, another tool) they are not."""
+        paper's. Without that record (no params.yaml, another tool) they are not.
+        """
         setup = self.params.get('paper_setup') if isinstance(self.params, dict) else None
         return isinstance(setup, dict) and setup.get('is_paper') is True
 
@@ -386,7 +388,8 @@ def paper_comparison(run: RunData) -> list[ComparisonRow]:
         if trial is None:
             rows.append(ComparisonRow(figure, f'< {_sci(bound)} m', f'no {what} trial', '—', 'n/a'))
         else:
-            rows.append(ComparisonRow(figure, f'< {_sci(bound)} m', f'{_fmt(trial.max_abs_error_m)} m',
+            rows.append(ComparisonRow(figure, f'< {_sci(bound)} m',
+                                      f'{_fmt(trial.max_abs_error_m)} m',
                                       f'k = {trial.k}',
                                       'PASS' if trial.max_abs_error_m < bound else 'FAIL'))
 
@@ -432,7 +435,8 @@ def _disturbance_line(ax: Any, run: RunData, t: np.ndarray) -> None:
 def _bound_lines(ax: Any, bound: float | None, e: np.ndarray) -> None:
     """±bound [m] lines (none for ``None``: a run that is not the paper's); when the
     error is far below the bound (< 20 %) they would flatten it, so the bound is only
-    named in the legend (off scale)."""
+    named in the legend (off scale).
+    """
     if bound is None:
         return
     peak = float(np.max(np.abs(e))) if e.size else 0.0
@@ -485,7 +489,8 @@ def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str,
 
 def _ideal_lffc(run: RunData) -> dict[str, Any]:
     """Ideal a_m = m/km, b_m = d/km, c_m = dc/km and d_m = −F_dist/km (a step at the
-    disturbance start), from params.yaml slider_sim (empty if absent)."""
+    disturbance start), from params.yaml slider_sim (empty if absent).
+    """
     p = {name: _node_param(run.params, 'slider_sim', name) for name in
          ('mass_kg', 'motor_constant_n_per_a', 'viscous_friction_ns_per_m',
           'coulomb_friction_n', 'disturbance_force_n')}
@@ -606,7 +611,8 @@ def _learning_curve(plt: Any, run: RunData, out: Path) -> None:
 def _start_note(run: RunData, trial: TrialResult) -> str:
     """A sentence on the unlearnable start error of ``trial`` when the reference does
     not start at the plant's initial state (summary.json ``reference_start``) or the
-    largest error is at the start; '' otherwise."""
+    largest error is at the start; '' otherwise.
+    """
     from ilc_controller.metrics import start_split
     if trial.t.size < 2:
         return ''
@@ -615,7 +621,7 @@ def _start_note(run: RunData, trial: TrialResult) -> str:
     away = isinstance(start, dict) and start.get('at_rest') is False
     if not (away or s.max_abs_error_start_m > s.max_abs_error_rest_m):
         return ''
-    why = ('the reference does not start at the plant\'s initial state ('
+    why = ("the reference does not start at the plant's initial state ("
            + '; '.join(start.get('problems', [])) + ')' if away
            else 'the largest error is at the start of the trial')
     return (f' Start of the trial: {why}; max|e| over the first {s.window_s:g} s = '
@@ -671,11 +677,11 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     else:
         diffs = run.paper_differences
         md += ['## Measured figures', '',
-               'This run is not the paper\'s experiment ('
+               "This run is not the paper's experiment ("
                + ('differences: ' + '; '.join(f'`{d}`' for d in diffs[:12])
                   + (f'; and {len(diffs) - 12} more' if len(diffs) > 12 else '')
                   if diffs else 'no params.yaml record that it is')
-               + '), so its figures are shown without judging them against the paper\'s.', '']
+               + "), so its figures are shown without judging them against the paper's.", '']
         md += _table(['figure', 'measured', 'trial'],
                      [(r.figure.replace('peak max', 'max'), r.measured, r.trial)
                       for r in paper_comparison(run)
@@ -729,7 +735,8 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
         before = ~after
         split = ''
         if np.any(after) and np.any(before):
-            split = (f' Before the disturbance max|e| = {_fmt(float(np.max(np.abs(last.e[before]))))}'
+            peak_before = float(np.max(np.abs(last.e[before])))
+            split = (f' Before the disturbance max|e| = {_fmt(peak_before)}'
                      f' m, from t = {run.disturbance_start_s:g} s on '
                      f'{_fmt(float(np.max(np.abs(last.e[after]))))} m.')
         md += [f'Last ILC iteration k = {last.k}: max|e| = {_fmt(last.max_abs_error_m)} m, '

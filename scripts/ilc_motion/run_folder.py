@@ -2,7 +2,8 @@
 every node's effective parameters, host, git state, versions, whether the run is the
 paper's experiment: ``paper_setup``), ``processes.json`` (pids),
 ``summary.csv`` / ``summary.json`` (one row per trial, events, restarts) and the bags
-set aside as ``bags/trial_<k>_aborted`` when a trial runs again."""
+set aside as ``bags/trial_<k>_aborted`` when a trial runs again.
+"""
 from __future__ import annotations
 
 import csv
@@ -29,7 +30,8 @@ DEFAULT_RUNS_DIR = REPO_ROOT / 'runs'
 @dataclass
 class TrialResult:
     """Figures of one trial: errors [m], wall time [s], recorded message counts
-    (``states_distinct``: distinct state stamps in the bag, N + 1 when none was lost)."""
+    (``states_distinct``: distinct state stamps in the bag, N + 1 when none was lost).
+    """
 
     k: int
     max_abs_error_m: float
@@ -74,7 +76,8 @@ def git_state() -> dict[str, Any]:
 
 class RunFolder:
     """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: what it writes to its
-    run folder."""
+    run folder.
+    """
 
     run_dir: Path
     config: Any

@@ -58,7 +58,8 @@ class Supervision:
     """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: its fault handling.
     Uses the orchestrator's ``config``, ``processes``, ``specs``, ``events``,
     ``restarts``, ``trial_reruns``, ``results``, ``current_trial`` and its control
-    node, recorder and domain lease."""
+    node, recorder and domain lease.
+    """
 
     config: Any
     console: Any
@@ -83,7 +84,8 @@ class Supervision:
         """Body of a SIGINT/SIGTERM handler (main thread): raise KeyboardInterrupt now,
         or, inside a critical section (opening or closing a bag, starting a node
         process, shutting down), when that section ends, so that no bag is left
-        half-written and no started process is left untracked."""
+        half-written and no started process is left untracked.
+        """
         if self._critical:
             self.pending_interrupt = signum
             return
@@ -101,7 +103,8 @@ class Supervision:
 
     def _check_nodes(self, tolerate: frozenset[str] = frozenset()) -> None:
         """Raise NodeDied when a node process (not in ``tolerate``) has exited, with its
-        log tail; ExperimentError when the executor thread failed."""
+        log tail; ExperimentError when the executor thread failed.
+        """
         for name, proc in self.processes.items():
             code = proc.poll()
             if code is not None and name not in tolerate:
@@ -242,7 +245,8 @@ class Supervision:
         """After a learner restart: wait for its first feed-forward, then (up to
         ``learner_resume_grace_s``) for the one tagged ``want``. Returns ``want`` if it
         came, else the highest tag the restarted learner published (the trial it
-        resumed at)."""
+        resumed at).
+        """
         control = self._control
         assert control is not None
         timeout = self.config.restart_timeout_s
@@ -260,7 +264,8 @@ class Supervision:
 
     def _recover(self, died: NodeDied, k: int) -> int:
         """Restart ``died.name``; returns the trial to run next (``k`` unless a
-        restarted learner resumed elsewhere)."""
+        restarted learner resumed elsewhere).
+        """
         mark = self._restart_node(died)
         if died.name != 'ilc_learner':
             return k
@@ -281,7 +286,8 @@ class Supervision:
         """Wait up to ``timeout`` for trial k's data; the plant and the controller must
         stay alive (NodeDied otherwise). While the recorder has seen no state of the
         trial, ``trial/start`` k is sent again every ``start_resend_s``. Returns False
-        on timeout."""
+        on timeout.
+        """
         control, recorder = self._control, self._recorder
         assert control is not None
         from ilc_motion_common import topics
@@ -303,7 +309,8 @@ class Supervision:
 
     def _stalled(self, k: int, timeout: float) -> None:
         """Trial k gave no data within ``timeout`` with every node alive: raise
-        :class:`Rerun` (the bag is set aside) while reruns are left, else fail."""
+        :class:`Rerun` (the bag is set aside) while reruns are left, else fail.
+        """
         report = self._stall_report(k)
         done = self.trial_reruns.get(k, 0)
         if done >= self.config.max_trial_reruns:
@@ -318,7 +325,8 @@ class Supervision:
     def _await_feedforward(self, want: int, timeout: float) -> None:
         """Wait for Δu tagged ``want`` (= k + 1 after trial k). A node that died meanwhile
         is restarted; a restarted learner that did not learn trial ``want − 1`` from
-        the latched trial data raises :class:`Rerun`."""
+        the latched trial data raises :class:`Rerun`.
+        """
         control = self._control
         assert control is not None
         while True:

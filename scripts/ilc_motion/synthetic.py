@@ -38,7 +38,8 @@ TOPIC_TYPES: dict[str, str] = {
 
 class _Msgs:
     """Message builders on the rosbags Jazzy + ilc_interfaces typestore (also the
-    :class:`~ilc_motion_common.array_codec.MessageFactory` of the typed ones)."""
+    :class:`~ilc_motion_common.array_codec.MessageFactory` of the typed ones).
+    """
 
     def __init__(self) -> None:
         from .interfaces import typestore
@@ -73,7 +74,8 @@ class _Msgs:
     def cdr(self, msg: Any) -> bytes:
         """CDR bytes as DDS delivers them: padded to a multiple of 4 bytes, the padding
         counted in the encapsulation options (XCDR; a message ending in a uint8, such as
-        TrialStart, is 1-3 bytes longer on the wire than rosbags serializes it)."""
+        TrialStart, is 1-3 bytes longer on the wire than rosbags serializes it).
+        """
         data = bytes(self.ts.serialize_cdr(msg, msg.__msgtype__))
         pad = -len(data) % 4
         if pad:

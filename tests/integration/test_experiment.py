@@ -27,7 +27,8 @@ N = int(round(DURATION_S / DT_S))
 @pytest.fixture(scope='module')
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Run a 2 s, 3-iteration experiment once for every test of this module (trial 1
-    LFFC + PD, as the paper's plan)."""
+    LFFC + PD, as the paper's plan).
+    """
     base = tmp_path_factory.mktemp('experiment')
     config = {
         'name': 'it', 'iterations': ITERATIONS, 'tolerance_m': 0.0, 'lffc_trials': 1,
@@ -163,7 +164,8 @@ def test_rosbag2_metadata_names_mcap_and_ros2msg_schemas(run_dir: Path) -> None:
 
 def test_bags_decode_with_a_typestore_fed_only_from_their_own_schemas(run_dir: Path) -> None:
     """Every trial bag's trial data decodes with an EMPTY rosbags typestore that is
-    given nothing but the bag's embedded ros2msg schemas; its figures are the run's."""
+    given nothing but the bag's embedded ros2msg schemas; its figures are the run's.
+    """
     from mcap.reader import make_reader
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg
     summary = json.loads((run_dir / 'summary.json').read_text())

@@ -280,7 +280,8 @@ def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
 def test_trial_start_with_a_phase_the_controller_does_not_run_is_refused(
         launch_node, probe: Probe) -> None:
     """The plan's phase comes in trial/start; EXCITATION (or an unknown value) is not a
-    phase pd_controller runs: refused with the phases it does run, nothing armed."""
+    phase pd_controller runs: refused with the phases it does run, nothing armed.
+    """
     from ilc_motion_common.array_codec import PHASE_EXCITATION
     n = 20
     plant, _, pd = ready_controller(launch_node, probe, n)

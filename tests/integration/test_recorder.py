@@ -136,7 +136,8 @@ def _decode_with_the_bags_own_schemas(bag: Path, trial: int, phase: int, y: np.n
     """The recorder's bag opens with readers that know only the bag: a rosbags
     typestore fed from nothing but each MCAP channel's ros2msg schema
     (get_types_from_msg on the schema data, nested Signal / LockstepHealth / Header
-    included), and mcap-ros2-support's decoder."""
+    included), and mcap-ros2-support's decoder.
+    """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg

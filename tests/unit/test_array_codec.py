@@ -1,6 +1,7 @@
 """Round trips and error cases of the typed once-per-trial messages
 (ilc_motion_common.array_codec), on a plain-object factory (no rclpy, no rosbags):
-the codec reads messages by attribute only."""
+the codec reads messages by attribute only.
+"""
 from types import SimpleNamespace
 
 import numpy as np

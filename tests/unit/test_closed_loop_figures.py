@@ -83,7 +83,8 @@ def test_ilc_default_on_the_flexible_plant_30_iterations():
 @pytest.mark.slow
 def test_without_lead_the_learning_diverges():
     """λ = 0 fails the sampled learning circle at the Nyquist frequency
-    (max |1 - Gc L| = 2.08): converges for a few trials, then blows up."""
+    (max |1 - Gc L| = 2.08): converges for a few trials, then blows up.
+    """
     peaks, _ = _iterate(LinearFrictionPlant.rigid(), 30, ILCSettings(lead_samples=0))
     assert peaks[:10].min() < 3e-5
     assert peaks[-1] > 100 * peaks[:10].min()

@@ -1,5 +1,7 @@
-"""The nodes' parameter declarations (ParamSpecs): well formed, described, the agreed
-defaults. (That no other file repeats them: test_one_default.py.)"""
+"""The nodes' parameter declarations (ParamSpecs): well formed, described, the agreed defaults.
+
+That no other file repeats them: test_one_default.py.
+"""
 from __future__ import annotations
 
 import importlib

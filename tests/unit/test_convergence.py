@@ -1,10 +1,10 @@
 """Convergence analysis: lifted matrices by hand, learning circles against direct
 transfer-function evaluation, the default design's verdicts (λ = 0 flagged, λ = 1
-passes), Q-filter, predicted converged error, and the analyze_convergence command."""
+passes), Q-filter, predicted converged error, and the analyze_convergence command.
+"""
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
 
@@ -21,7 +21,7 @@ from ilc_controller.convergence import (analyze_convergence, continuous_learning
 from ilc_controller.ilc import ILCSettings, pd_type_update, q_filter
 from ilc_controller.pd import PDController
 from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
-from trajectory_server.profiles import Reference, printer_profile, sinusoid_profile
+from trajectory_server.profiles import printer_profile, sinusoid_profile
 
 DT = 1e-3
 KP, KD = 207.8, 4.10
@@ -62,7 +62,8 @@ def test_lifted_matrices_by_hand_first_order_n4_error_learning():
                         [-kp * h3, -kp * h2, 1 - kp * h1, 0],
                         [-kp * h3, -kp * h2, -kp * h1, 1]])
     np.testing.assert_allclose(m, by_hand, rtol=1e-12, atol=1e-15)
-    rep = analyze_convergence(_first_order(alpha, beta), dt, kp_pd, 0.0, st, n_lift=4, predict=False)
+    rep = analyze_convergence(_first_order(alpha, beta), dt, kp_pd, 0.0, st, n_lift=4,
+                              predict=False)
     assert rep.relative_degree == 1
     assert rep.rho == pytest.approx(abs(1 - kp * h1), rel=1e-9)   # last sample left out
     assert rep.rho_full == pytest.approx(1.0, abs=1e-12)          # the dead last input
@@ -103,7 +104,8 @@ def test_lifted_q_filter_is_the_implementation_and_has_norm_at_most_one():
 @pytest.mark.parametrize('signal, kp, kd', [('feedback', 1.0, 0.0128), ('error', 200.0, 1.0)])
 def test_lifted_iteration_equals_the_on_line_update(signal, kp, kd):
     """Δu_{k+1} = M Δu_k + Q L d with d the learning signal at Δu = 0 is exactly what
-    pd_type_update does on the (linear) closed loop."""
+    pd_type_update does on the (linear) closed loop.
+    """
     plant = LinearFrictionPlant.rigid()
     ref = sinusoid_profile(DT, 0.15, 0.01, 5.0, fade_in_s=0.0)
     st = ILCSettings(kp=kp, kd_s=kd, lead_samples=1, learning_signal=signal, q_cutoff_hz=100.0)
@@ -126,7 +128,8 @@ def test_lifted_iteration_equals_the_on_line_update(signal, kp, kd):
 @pytest.mark.parametrize('model', ['rigid', 'flexible'])
 def test_linear_trial_matches_the_simulator_on_a_linear_plant(model):
     params = RigidParams(coulomb_friction_n=0.0)
-    plant = LinearFrictionPlant.rigid(params) if model == 'rigid' else LinearFrictionPlant.flexible(params)
+    plant = (LinearFrictionPlant.rigid(params) if model == 'rigid'
+             else LinearFrictionPlant.flexible(params))
     ref = printer_profile(dt=DT, duration_s=1.5, dwell_s=0.1)
     dist = Disturbance(2.0, 0.9)
     du = 0.05 * np.sin(np.arange(ref.n) * 0.01)
@@ -152,14 +155,15 @@ def test_continuous_map_against_the_transfer_functions(signal):
     g, f = _rigid_tf(s)
     pc = f * g / (1 + f * g) if signal == 'feedback' else g / (1 + f * g)  # eq. 18 / G/(1+FG)
     expected = pc * (1.0 + 0.0128 * s)
-    np.testing.assert_allclose(continuous_learning_map(LinearFrictionPlant.rigid(), KP, KD, st, freqs),
-                               expected, rtol=1e-9)
+    got = continuous_learning_map(LinearFrictionPlant.rigid(), KP, KD, st, freqs)
+    np.testing.assert_allclose(got, expected, rtol=1e-9)
 
 
 @pytest.mark.parametrize('lead', [0, 1, 2])
 def test_sampled_map_against_the_zoh_transfer_functions(lead):
     """P(z) = T/(1 + T), T = Kp·Gy + Kd·Gv from scipy's ZOH of the rigid plant (y and
-    the measured velocity v), L(z) = z^λ (kp + kd (1 − z⁻¹)/dt)."""
+    the measured velocity v), L(z) = z^λ (kp + kd (1 − z⁻¹)/dt).
+    """
     a = np.array([[-D / M, 0.0], [1.0, 0.0]])
     b = np.array([[KM / M], [0.0]])
     c = np.array([[0.0, 1.0], [1.0, 0.0]])
@@ -209,7 +213,8 @@ def reports():
 @pytest.mark.parametrize('model', ['rigid', 'flexible'])
 def test_without_lead_the_design_is_flagged(reports, model):
     """λ = 0: ρ = 1 (L P has no diagonal) and the sampled circle fails at Nyquist
-    (2.08 rigid): converges for a few iterations, then diverges."""
+    (2.08 rigid): converges for a few iterations, then diverges.
+    """
     r = reports[model, 'lead0']
     assert r.circle_continuous < 1.0                     # the paper's eq. 23 is met ...
     assert r.circle_sampled > 2.0                        # ... the sampled circle is not
@@ -262,15 +267,18 @@ def test_q_filter_keeps_the_circle_below_one_at_high_frequency(reports, model):
 def test_circle_value_is_the_max_of_the_direct_evaluation(reports):
     r = reports['rigid', 'lead1']
     f = np.array([1.0, 5.0, 10.0, r.circle_sampled_hz, 100.0, 500.0])
-    direct = np.abs(1 - sampled_learning_map(LinearFrictionPlant.rigid(), DT, KP, KD, ILCSettings(), f))
+    direct = np.abs(1 - sampled_learning_map(LinearFrictionPlant.rigid(), DT, KP, KD,
+                                             ILCSettings(), f))
     assert np.all(direct <= r.circle_sampled + 1e-12)
     assert direct[3] == pytest.approx(r.circle_sampled, rel=1e-12)
 
 
 def test_asymptotic_only_with_transient_growth_is_flagged():
-    """kp = 2: ρ < 1 on the horizon (the diagonal) but σ > 1 and the sampled circle
-    1.6 > 1: flagged although not 'divergent'."""
-    r = analyze_convergence(LinearFrictionPlant.rigid(), DT, KP, KD, ILCSettings(kp=2.0), n_lift=150)
+    """Kp = 2: ρ < 1 on the horizon (the diagonal) but σ > 1 and the sampled circle
+    1.6 > 1: flagged although not 'divergent'.
+    """
+    r = analyze_convergence(LinearFrictionPlant.rigid(), DT, KP, KD, ILCSettings(kp=2.0),
+                            n_lift=150)
     assert r.verdict == 'asymptotic only'
     assert r.rho < 1.0 <= r.sigma_max
     assert r.transient_growth and r.flagged
@@ -311,24 +319,16 @@ def test_settings_errors():
 
 def test_predict_stops_on_divergence_quickly():
     ref = printer_profile(dt=DT, duration_s=3.0)
-    p = predict_converged_error(LinearFrictionPlant.rigid(), ref, KP, KD, ILCSettings(lead_samples=0),
-                                max_iterations=200)
+    p = predict_converged_error(LinearFrictionPlant.rigid(), ref, KP, KD,
+                                ILCSettings(lead_samples=0), max_iterations=200)
     assert not p.converged and p.iterations < 60
     assert len(p.history_m) == p.iterations + 1
 
 
 # ------------------------------------------------------------ the command
-def _load_command():
-    spec = importlib.util.spec_from_file_location('analyze_convergence',
-                                                  ROOT / 'scripts' / 'analyze_convergence.py')
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.fixture(scope='module')
-def command():
-    return _load_command()
+def command(load_script):
+    return load_script('analyze_convergence')
 
 
 @pytest.fixture
@@ -366,7 +366,8 @@ def test_command_reads_config_overrides(command, tmp_path, capsys):
     assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict']) == 2
     assert 'flexible' in capsys.readouterr().out
     # command-line flags win over the file
-    assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict', '--lead', '1']) == 0
+    assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict',
+                         '--lead', '1']) == 0
     assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict', '--lead', '0',
                          '--q-cutoff', '100']) == 0
 
@@ -399,7 +400,8 @@ def test_command_refuses_a_misspelt_parameter(command, tmp_path, capsys):
 @pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse'])
 def test_command_analyses_the_other_laws(command, tmp_path, capsys, law):
     """The orchestrator's design check must not refuse the new laws: exit 0 and
-    'design OK' for the defaults, with the prediction on the numpy closed loop."""
+    'design OK' for the defaults, with the prediction on the numpy closed loop.
+    """
     cfg = tmp_path / 'law.yaml'
     cfg.write_text(f'ilc_learner:\n  law: {law}\n')
     png = tmp_path / 'law.png'
@@ -413,7 +415,8 @@ def test_command_analyses_the_other_laws(command, tmp_path, capsys, law):
 
 def test_command_law_with_a_true_model_file_that_breaks_it(command, tmp_path, capsys):
     """Design: the Table-1 loop; "true": a loop with 20x the gain. The gradient step
-    chosen for the design is then far too large: flagged with exit 2."""
+    chosen for the design is then far too large: flagged with exit 2.
+    """
     from ilc_controller.laws import closed_loop_lti
     from slider_sim.plant import LinearFrictionPlant
     import yaml

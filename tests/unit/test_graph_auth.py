@@ -60,7 +60,8 @@ def test_stream_tags_bind_trial_stamp_and_values() -> None:
 
 def test_typed_messages_carry_their_tag_in_the_frame_id() -> None:
     """Trial start, trial data and feed-forward (ilc_interfaces, rclpy): the tag in
-    header.frame_id "<k>:<tag>" covers the fields that steer; a change to any refuses."""
+    header.frame_id "<k>:<tag>" covers the fields that steer; a change to any refuses.
+    """
     pytest.importorskip('rclpy')
     from ilc_motion_common.array_codec import (PHASE_ILC, PHASE_LFFC, PHASE_PD, TRIAL_SIGNALS,
                                                Feedforward, Health, feedforward_authentic,

@@ -136,7 +136,7 @@ def test_default_jtc_gains_are_the_lockstep_gains_times_km() -> None:
 
 @pytest.mark.parametrize('module', ['slider_sim.jtc_sim_node', 'ilc_controller.jtc_learner_node'])
 def test_spec_names_are_unique(module: str) -> None:
-    """(Their config/<node>.yaml repeats no default: test_one_default.py.)"""
+    """Each spec name once (their config/<node>.yaml repeats no default: test_one_default)."""
     pytest.importorskip('rclpy')
     import importlib
     spec = importlib.import_module(module).PARAMETERS

@@ -1,6 +1,7 @@
 """One home for each parameter default: the node's ParamSpecs (``PARAMETERS`` of its
 module). No package YAML, experiment file or analysis repeats one, and an experiment
-file is checked against the same specs before anything starts."""
+file is checked against the same specs before anything starts.
+"""
 from __future__ import annotations
 
 import ast
@@ -58,7 +59,8 @@ def package_yaml_copies(path: Path) -> list[str]:
 
 def experiment_copies(path: Path) -> list[str]:
     """Keys of an experiment file set to a default: of ExperimentConfig, of a node's spec
-    (``nodes:``), or of a shared quantity (``shared:``)."""
+    (``nodes:``), or of a shared quantity (``shared:``).
+    """
     raw = yaml.safe_load(path.read_text()) or {}
     config_defaults = {f.name: f.default for f in dataclasses.fields(ExperimentConfig)
                        if f.default is not dataclasses.MISSING}
@@ -76,7 +78,8 @@ def experiment_copies(path: Path) -> list[str]:
 
 def literal_defaults(source: str) -> list[str]:
     """Dict literals in ``source`` that map a node parameter's name to a constant (a
-    second table of defaults, like the analysis's old ``DEFAULTS``)."""
+    second table of defaults, like the analysis's old ``DEFAULTS``).
+    """
     names = {name for node in NODE_NAMES for name in node_defaults(node)}
     found = []
     for node in ast.walk(ast.parse(source)):
@@ -124,7 +127,8 @@ def test_the_checks_find_a_copy(tmp_path: Path) -> None:
 
 def test_shared_quantities_have_one_default() -> None:
     """dt_s and current_limit_a: every node that declares one has the same default
-    (ilc_motion_common.sampling / .limits)."""
+    (ilc_motion_common.sampling / .limits).
+    """
     from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
     from ilc_motion_common.sampling import DEFAULT_DT_S
     assert resolve_shared({}, {n: node_defaults(n) for n in NODE_NAMES}) == {
@@ -194,7 +198,8 @@ SETTINGS = {
 
 def spec_literals_of_settings(node: str, source: str) -> list[str]:
     """ParamSpecs in ``source`` whose default is a literal although a settings dataclass
-    of the node holds that default (it must be taken from the dataclass)."""
+    of the node holds that default (it must be taken from the dataclass).
+    """
     fields: dict[str, str] = {}
     for prefix, (module, name) in SETTINGS.get(node, {}).items():
         cls = getattr(importlib.import_module(module), name)

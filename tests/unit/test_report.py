@@ -149,7 +149,8 @@ def test_fail_rows_no_lffc_summary_override_and_default_disturbance(tmp_path: Pa
 def test_other_experiments_are_not_judged_against_the_paper(tmp_path: Path,
                                                             params: str | None) -> None:
     """A run that is not the paper's experiment (or says nothing about it) gets its
-    figures, the differences, and no PASS/FAIL, no paper bound."""
+    figures, the differences, and no PASS/FAIL, no paper bound.
+    """
     run = tmp_path / 'run'
     _make_run(run, params=False)
     if params is not None:

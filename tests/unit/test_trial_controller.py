@@ -35,6 +35,7 @@ def test_phase_values_are_the_messages():
     assert (Phase.PD, Phase.LFFC, Phase.ILC) == (TrialData.PHASE_PD, TrialData.PHASE_LFFC,
                                                  TrialData.PHASE_ILC)
 
+
 def test_answer_is_pd_plus_delta_u_and_the_record_holds_the_trial():
     n = 4
     ref = _ref(n)

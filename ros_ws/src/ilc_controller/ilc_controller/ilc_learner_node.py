@@ -44,7 +44,6 @@ import math
 import sys
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from ilc_interfaces.msg import Feedforward, LearnerStatus, TrialData
 from std_srvs.srv import Trigger
@@ -97,7 +96,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "(ilc_controller.model_file; '' = from the Table-1 rigid plant and the default "
               "PD: norm_optimal linearised along every trial, the others LTI)"),
     ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'project every Δu onto |Δu| <= '
-              'limit [A], the drive limit as slider_sim\'s (0 = none)',
+              "limit [A], the drive limit as slider_sim's (0 = none)",
               0.0, 1e9),
     ParamSpec('norm_optimal_error_weight', NormOptimalSettings.error_weight,
               'norm_optimal: weight Q of ‖e_k+1‖² [1/m²]', 1e-300, 1e300),
@@ -147,7 +146,6 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 LEARNER_STATUS = topics.LEARNER_STATUS
 #: Service (std_srvs/Trigger) that unfreezes a frozen divergence guard.
 UNFREEZE_SERVICE = '~/unfreeze'
-
 
 
 class ILCLearnerNode(Node):
@@ -260,7 +258,8 @@ class ILCLearnerNode(Node):
 
     def _replay_guard(self, last: int) -> None:
         """Rebuild the divergence guard from the stored trials 0..last and the recorded
-        unfreeze requests."""
+        unfreeze requests.
+        """
         try:
             requests = self._store.unfreeze_requests()
         except ValueError as exc:
@@ -460,6 +459,7 @@ class ILCLearnerNode(Node):
             last_max_abs_error_m=float(g.history[-1][1]) if g.history else math.nan,
             frozen_at_trial=g.tripped_at if g.frozen else -1, law=self._law_name,
             current_limit_active_samples=int(limited), event=self._last_event))
+
 
 def main(args: list[str] | None = None) -> int:
     """Run ilc_learner; exit code 1 on a bad configuration."""

@@ -3,8 +3,8 @@
 u_n = Kp·e_n + Kd·ė_n + u_ff[n] [A], e = r − y, ė = ṙ − v (thin adapter over
 :class:`ilc_controller.trial_controller.TrialController`, the per-sample trial logic
 also driven by the numpy closed loop :mod:`ilc_controller.closed_loop`). The phase of
-each trial is not decided here: ``trial/start`` carries it (the experiment plan owns it) and the trial data
-echoes it. The feed-forward u_ff is
+each trial is not decided here: ``trial/start`` carries it (the experiment plan owns
+it) and the trial data echoes it. The feed-forward u_ff is
 
 - Δu_k[n], the learner's feed-forward tagged k, in a PD or ILC phase (the PD trial 0
   has Δu_0 = 0 from the learner);
@@ -107,7 +107,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('lffc_publish_every', 100, 'samples between lffc/parameters messages in an '
               'LFFC trial (one more at its end)', 1, 1_000_000_000),
     ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'refuse a feed-forward with '
-              '|Δu| above this motor current [A] (the drive limit, as slider_sim\'s; '
+              "|Δu| above this motor current [A] (the drive limit, as slider_sim's; "
               '0 = none)', 0.0, 1e9),
     KEY_PARAM_SPEC,
 )

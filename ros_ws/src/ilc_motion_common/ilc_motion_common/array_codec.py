@@ -64,7 +64,6 @@ LEARNER_STATUS_TYPE = 'ilc_interfaces/msg/LearnerStatus'
 LFFC_PARAMETERS_TYPE = 'ilc_interfaces/msg/LffcParameters'
 
 
-
 class CodecError(ValueError):
     """A message does not match the documented layout."""
 
@@ -128,7 +127,8 @@ def _frame_id(trial: int, key: GraphKey | None, kind: bytes, parts: Sequence[byt
 
 def _authentic(msg: Any, key: GraphKey | None, kind: bytes, parts: Sequence[bytes]) -> bool:
     """True without a key; with one, the frame_id names the message's trial and holds
-    the right tag."""
+    the right tag.
+    """
     if key is None:
         return True
     frame_id = msg.header.frame_id
@@ -141,7 +141,8 @@ def _authentic(msg: Any, key: GraphKey | None, kind: bytes, parts: Sequence[byte
 @dataclass(frozen=True)
 class TrialStart:
     """``trial/start``: start trial ``trial`` of ``samples`` samples (0 = unknown) in
-    ``phase``; ``seq`` grows with every start of the run."""
+    ``phase``; ``seq`` grows with every start of the run.
+    """
 
     trial: int
     seq: int
@@ -207,7 +208,8 @@ def trial_data_msg(factory: MessageFactory, trial: int, phase: int, dt_s: float,
                    key: GraphKey | None = None, stamp: Any = None) -> Any:
     """A TrialData message; ``signals`` must hold every name in TRIAL_SIGNALS (others,
     e.g. an LFFC trial's ``u_lffc``, follow in the mapping's order; units from
-    :data:`SIGNAL_UNITS`, '' for an unknown name). ``stamp``: builtin_interfaces/Time."""
+    :data:`SIGNAL_UNITS`, '' for an unknown name). ``stamp``: builtin_interfaces/Time.
+    """
     phase_name(phase)
     missing = [name for name in TRIAL_SIGNALS if name not in signals]
     if missing:
@@ -244,7 +246,8 @@ def trial_data_authentic(msg: Any, key: GraphKey | None) -> bool:
 
 def read_trial_data(msg: Any) -> Trial:
     """The trial in a TrialData (signals as float64 arrays, views where possible);
-    CodecError when a signal's length is not ``samples`` or a name repeats."""
+    CodecError when a signal's length is not ``samples`` or a name repeats.
+    """
     n = int(msg.samples)
     signals: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
@@ -269,7 +272,8 @@ def read_trial_data(msg: Any) -> Trial:
 @dataclass
 class Feedforward:
     """Δu_k [A] for trial k; learning state (LEARNING / FROZEN / DISABLED), best trial
-    (-1 = none)."""
+    (-1 = none).
+    """
 
     trial: int
     values: np.ndarray
@@ -298,7 +302,8 @@ def feedforward_authentic(msg: Any, key: GraphKey | None) -> bool:
 
 def read_feedforward(msg: Any) -> Feedforward:
     """The Δu in a Feedforward; CodecError when it is not one joint of ``samples``
-    values in A."""
+    values in A.
+    """
     values = msg.values
     arr = np.frombuffer(values, dtype=np.float64) if hasattr(values, 'typecode') \
         else np.asarray(values, dtype=np.float64)
@@ -317,7 +322,8 @@ def read_feedforward(msg: Any) -> Feedforward:
 def lffc_parameters_msg(factory: MessageFactory, trial: int, sample: int,
                         parameters: Sequence[float]) -> Any:
     """LffcParameters (a_m [A·s²/m], b_m [A·s/m], c_m [A], d_m [A]) after ``sample``
-    samples of trial ``trial``'s adaptation."""
+    samples of trial ``trial``'s adaptation.
+    """
     a, b, c, d = (float(v) for v in parameters)
     return factory.new(LFFC_PARAMETERS_TYPE, header=factory.new('std_msgs/msg/Header'),
                        trial=int(trial), sample=int(sample), a_m=a, b_m=b, c_m=c, d_m=d)

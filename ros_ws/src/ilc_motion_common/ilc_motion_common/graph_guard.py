@@ -1,7 +1,8 @@
 """Node side of :mod:`ilc_motion_common.graph_auth`: the key parameter, the
 ``trial/start`` message (rclpy), and refusals logged with the publishers that may have sent
 them (rclpy's message info has no publisher GID, so the log lists every publisher
-of the topic that is not the expected producer, from the graph API)."""
+of the topic that is not the expected producer, from the graph API).
+"""
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -39,7 +40,8 @@ def load_node_key(node: 'Node', path: str) -> GraphKey | None:
 
 class RefusalLog:
     """Counts and logs refused messages of one topic (ERROR, the first ones at once,
-    then throttled), naming the publishers other than ``producer`` on the topic."""
+    then throttled), naming the publishers other than ``producer`` on the topic.
+    """
 
     def __init__(self, node: 'Node', topic: str, producer: str) -> None:
         self._node = node
@@ -50,7 +52,8 @@ class RefusalLog:
     def suspects(self) -> str:
         """Who may have sent it: every publisher of the topic not named ``producer``,
         and all those named ``producer`` when there is more than one (a node can take
-        any name)."""
+        any name).
+        """
         infos = self._node.get_publishers_info_by_topic(
             self._node.resolve_topic_name(self._topic))
 
@@ -85,6 +88,7 @@ class RefusalLog:
 def trial_start_msg(k: int, seq: int, n_samples: int = 0, key: GraphKey | None = None,
                     phase: int = PHASE_PD):
     """``trial/start`` (ilc_interfaces/TrialStart) k, seq, N (0: unknown), phase, tagged
-    with ``key`` in ``header.frame_id``."""
+    with ``key`` in ``header.frame_id``.
+    """
     from .messages import RCLPY
     return build_start(RCLPY, TrialStart(int(k), int(seq), int(n_samples), int(phase)), key)

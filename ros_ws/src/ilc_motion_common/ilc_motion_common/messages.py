@@ -1,6 +1,7 @@
 """rclpy side of :mod:`ilc_motion_common.array_codec`: the message factory over the
 rclpy classes (``float64[]`` fields as ``array.array``: a copy of ~µs, not the ~ms of a
-list check), and the ``/diagnostics`` status of a trial's lockstep health."""
+list check), and the ``/diagnostics`` status of a trial's lockstep health.
+"""
 from __future__ import annotations
 
 import array
@@ -40,7 +41,8 @@ def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m
                          stamp: Any = None, hardware_id: str = 'slider') -> Any:
     """diagnostic_msgs/DiagnosticArray with one status for trial k: level OK (nothing
     unexpected), WARN (valid, but duplicates / stale / bad states), ERROR (invalid:
-    lost samples or a conflicting duplicate); the counters as key/values."""
+    lost samples or a conflicting duplicate); the counters as key/values.
+    """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     if not health.valid:
         level, text = DiagnosticStatus.ERROR, f'trial {trial} invalid (not learned)'
@@ -64,7 +66,8 @@ def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m
 
 def feedforward_message(k: int, values: np.ndarray, key: Any = None, **fields: Any) -> Any:
     """ilc_interfaces/Feedforward Δu_k [A] (``fields``: learning_state, best_trial, law),
-    tagged with ``key``."""
+    tagged with ``key``.
+    """
     from .array_codec import Feedforward, feedforward_msg
     return feedforward_msg(RCLPY, Feedforward(int(k), np.asarray(values), **fields), key)
 
@@ -73,7 +76,8 @@ def trial_data_message(k: int, signals: Any, phase: int | None = None,
                        health: Health | None = None, key: Any = None,
                        dt_s: float | None = None) -> Any:
     """ilc_interfaces/TrialData of trial k (phase default: the plan's rule without
-    LFFC, PD for k = 0 else ILC; dt from ``signals['t']`` unless given)."""
+    LFFC, PD for k = 0 else ILC; dt from ``signals['t']`` unless given).
+    """
     from .array_codec import PHASE_ILC, PHASE_PD, trial_data_msg
     if phase is None:
         phase = PHASE_PD if k == 0 else PHASE_ILC

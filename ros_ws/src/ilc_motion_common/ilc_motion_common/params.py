@@ -152,7 +152,8 @@ def value_problems(specs: Iterable[ParamSpec], values: Mapping[str, Any]) -> lis
     """What :func:`declare_parameters` would refuse in ``values`` (``{name: value}``),
     checked without a node (an experiment file before anything starts): unknown names
     (with the closest known one), wrong types, values out of range or not allowed.
-    One line per problem, each starting with the parameter's name; empty = fine."""
+    One line per problem, each starting with the parameter's name; empty = fine.
+    """
     import difflib
     by_name = {spec.name: spec for spec in specs}
     problems: list[str] = []

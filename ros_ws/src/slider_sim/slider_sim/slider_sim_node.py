@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 import sys
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -60,7 +59,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('viscous_friction_ns_per_m', 3.0, 'viscous friction d [N·s/m]', 0.0, _BIG),
     ParamSpec('coulomb_friction_n', 0.5, 'Coulomb friction level dc [N]', 0.0, _BIG),
     ParamSpec('coulomb_slope_s_per_m', 1000.0, 'slope of dc·tanh(slope·v) [s/m]', 1e-9, _BIG),
-    ParamSpec('motor_mass_kg', 1e-5, "flexible model: motor inertia as a mass [kg]",
+    ParamSpec('motor_mass_kg', 1e-5, 'flexible model: motor inertia as a mass [kg]',
               1e-12, _BIG),
     ParamSpec('belt_stiffness_n_per_m', 80e3, 'flexible model: belt stiffness [N/m]',
               1e-9, _BIG),
@@ -250,7 +249,8 @@ class SliderSimNode(Node):
 
     def _on_stall_timer(self) -> None:
         """Resend state n when no command came since the previous check (n > 0; state 0
-        has its own resend timer), until the trial's end state N."""
+        has its own resend timer), until the trial's end state N.
+        """
         n = self._n
         stalled = self._active and n > 0 and n == self._stall_n \
             and not (self._n_samples and n >= self._n_samples)

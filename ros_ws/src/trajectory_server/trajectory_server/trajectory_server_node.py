@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
@@ -30,7 +29,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('profile', 'printer', "reference profile: 'printer' (back-and-forth "
               "quintic moves with dwells), 'sinusoid' or 'csv'",
               choices=('printer', 'sinusoid', 'csv')),
-    ParamSpec('dt_s', DEFAULT_DT_S, 'sample time dt [s] (must equal the plant\'s)', 1e-6, 1.0),
+    ParamSpec('dt_s', DEFAULT_DT_S, "sample time dt [s] (must equal the plant's)", 1e-6, 1.0),
     ParamSpec('duration_s', 10.0, "trial duration [s] ('printer', 'sinusoid')", 1e-6, 1e6),
     ParamSpec('stroke_m', 0.1, "'printer': move length [m] (negative = towards home)",
               -10.0, 10.0),
@@ -68,7 +67,8 @@ def start_warnings(profile: str, ref: Reference) -> list[str]:
     """Warnings for a reference that does not start at rest (ṙ(0), r̈(0) ≠ 0). The
     plant starts every trial at rest; its start position is slider_sim's
     initial_position_m, which this node does not know: the orchestrator compares it
-    with r(0)."""
+    with r(0).
+    """
     hint = ' (set fade_in_s > 0)' if profile == 'sinusoid' else ''
     return [f"reference '{profile}' does not start at rest: {problem}; the error at the "
             f'start cannot be learned{hint}'

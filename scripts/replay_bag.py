@@ -31,7 +31,6 @@ Exit codes: 0 done, 1 bad arguments / unreadable bag / no topic to replay, 130 C
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import signal
 import sys
@@ -39,6 +38,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
+
+from ilc_motion.recorder import message_class
 
 
 #: Pause after the subscribers were discovered [s]: DDS matches the two sides of a
@@ -136,13 +137,6 @@ def topic_qos(plan: TopicPlan, depth_cap: int) -> Any:
         depth = 1
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
-
-
-def message_class(msgtype: str) -> Any:
-    """``pkg/msg/Name`` -> the rclpy message class (ImportError if not installed)."""
-    pkg, _, name = msgtype.rpartition('/')
-    module = importlib.import_module(pkg.replace('/', '.'))
-    return getattr(module, name)
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:

@@ -128,11 +128,11 @@ def _unused(_data: bytes) -> None:
     """Callback of the recorded subscriptions: never called (the recorder takes them)."""
 
 
-def _ros_type(msgtype: str) -> Any:
-    """The rclpy message class of ``'pkg/msg/Type'``."""
+def message_class(msgtype: str) -> Any:
+    """``pkg/msg/Name`` -> the rclpy message class (ImportError if not installed)."""
     import importlib
-    pkg, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    pkg, _, name = msgtype.rpartition('/')
+    return getattr(importlib.import_module(pkg.replace('/', '.')), name)
 
 
 def _bag_qos(profile: QoSProfile) -> Any:
@@ -281,7 +281,7 @@ class BagRecorder(Node):
                                      depth=max(int(profile.depth), stream_depth),
                                      reliability=profile.reliability,
                                      durability=profile.durability)
-            sub = self.create_subscription(_ros_type(spec.msgtype), spec.name, _unused,
+            sub = self.create_subscription(message_class(spec.msgtype), spec.name, _unused,
                                            profile, raw=True)
             self._specs.append((spec, sub.topic_name))
             self._recorded.append((sub, spec, sub.topic_name))
@@ -339,11 +339,6 @@ class BagRecorder(Node):
                             bag.summary.errors.append(f'{topic}: {exc!r}')
 
     # -- bag control (any thread) ------------------------------------------------------
-    @property
-    def topic_names(self) -> list[str]:
-        """Resolved names of the recorded topics."""
-        return [name for _, name in self._specs]
-
     def start_bag(self, path: Path | str, trial: int | None = None) -> None:
         """Open a new bag at ``path`` (must not exist) and write the last latched
         messages received before (reference, feed-forward) into it. With ``trial``,
@@ -383,10 +378,6 @@ class BagRecorder(Node):
             return None
         bag.summary.errors += self.take_errors + ([problem] if problem else [])
         return bag.close()
-
-    @property
-    def is_recording(self) -> bool:
-        return self._bag is not None
 
     @property
     def open_bag_path(self) -> Path | None:

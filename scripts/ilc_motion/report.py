@@ -252,11 +252,12 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
         phase = 'pd' if k == 0 else 'ilc'
         notes.append('no trial data in the bag: phase guessed from k')
 
-    e = err.e
+    from ilc_controller.metrics import trial_metrics
+    figures = trial_metrics(err.r, err.y)
     return TrialResult(
-        k=int(k), bag=path, phase=phase, t=err.t, r=err.r, y=err.y, e=e,
-        max_abs_error_m=float(np.max(np.abs(e))), rms_error_m=float(np.sqrt(np.mean(e * e))),
-        sum_abs_error_m=float(np.sum(np.abs(e))),
+        k=int(k), bag=path, phase=phase, t=err.t, r=err.r, y=err.y, e=err.e,
+        max_abs_error_m=figures.max_abs_error_m, rms_error_m=figures.rms_error_m,
+        sum_abs_error_m=figures.sum_abs_error_m,
         states=int(counts.get(bags.SLIDER_STATE, 0)),
         commands=int(counts.get(bags.SLIDER_COMMAND, 0)),
         lffc=lffc, signals=signals, notes=notes, source=source)

@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip('rclpy')  # the node modules import rclpy (no ROS graph needed)
 
-from ilc_motion_common.params import ParamSpec, check_spec_against_yaml  # noqa: E402
+from ilc_motion_common.params import ParamSpec  # noqa: E402
 
 NODES = [
     ('slider_sim', 'slider_sim.slider_sim_node', 'slider_sim'),
@@ -66,4 +66,3 @@ def test_spec_rejects_inconsistent_entries() -> None:
         ParamSpec('x', 5.0, 'd', 0.0, 1.0)
     with pytest.raises(ValueError, match='not in'):
         ParamSpec('x', 'c', 'd', choices=('a', 'b'))
-    assert check_spec_against_yaml([ParamSpec('x', 1.0, 'd')], {'x': 1}) != []  # int != double

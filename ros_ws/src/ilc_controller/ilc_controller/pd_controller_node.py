@@ -36,15 +36,12 @@ Topics (relative names, see docs/ARCHITECTURE.md):
   ``lffc_publish_every`` samples and at the end of the trial (m = N: the parameters
   the next LFFC trial starts with).
 
-Faults (rules in :mod:`ilc_controller.trial_controller`) are detected on the cold
-path only (the expected state costs one stamp compare and one finiteness test): a
-state with a gap in its stamp (lost states),
-a duplicate, a stale state or a bad state (non-finite, missing values, stamp off
-the n·dt grid) is counted, logged, and never integrated silently; a trial with
-lost samples (NaN in its data) is marked invalid (``health.valid`` false). A
-feed-forward tagged for another trial than the pending one is held for that trial
-and never displaces the one the pending trial needs (one Δu per tag, the newest few
-tags). A feed-forward whose magnitude exceeds ``current_limit_a`` is refused.
+Faults (rules in :mod:`ilc_controller.trial_controller`; cold path only): lost
+states, a duplicate, a stale or a bad state (non-finite, missing values, stamp off the
+n·dt grid) are counted, logged, never integrated silently; a trial with lost samples
+(NaN) is marked invalid (``health.valid`` false). A feed-forward tagged for another
+trial than the pending one is held for it and never displaces the one the pending
+trial needs (the newest few tags). A feed-forward above ``current_limit_a`` is refused.
 
 With ``graph_key_file`` set (the orchestrator sets it), every input that steers the
 machine (reference, feed-forward, ``trial/start``, state) must carry the graph key's

@@ -179,23 +179,6 @@ def value_problems(specs: Iterable[ParamSpec], values: Mapping[str, Any]) -> lis
     return problems
 
 
-def check_spec_against_yaml(specs: Iterable[ParamSpec],
-                            yaml_params: Mapping[str, Any]) -> list[str]:
-    """Differences between a spec and a ``ros__parameters`` mapping (empty = equal):
-    missing or extra keys, different values or types.
-    """
-    defaults = spec_defaults(specs)
-    diffs = [f'missing in YAML: {name}' for name in sorted(set(defaults) - set(yaml_params))]
-    diffs += [f'not declared by the node: {name}'
-              for name in sorted(set(yaml_params) - set(defaults))]
-    for name in sorted(set(defaults) & set(yaml_params)):
-        want, got = defaults[name], yaml_params[name]
-        if type(want) is not type(got) or want != got:
-            diffs.append(f'{name}: YAML {got!r} ({_type_name(got)}) != '
-                         f'code {want!r} ({_type_name(want)})')
-    return diffs
-
-
 def exit_on_parameter_error(exc: ParameterError, fallback_logger: str) -> int:
     """Log ``exc`` as an error through rclpy's logging and return the exit code 1."""
     import rclpy.logging

@@ -14,7 +14,7 @@ import numpy as np
 
 #: message type names, in the order they are published and written
 NAMES = ('Signal', 'LockstepHealth', 'TrialData', 'Feedforward', 'LearnerStatus',
-         'LffcParameters', 'TrialStart')
+         'LffcParameters', 'TrialStart', 'JtcLearnerStatus')
 
 
 def topic(name: str) -> str:
@@ -27,8 +27,9 @@ def samples() -> dict[str, Any]:
     from builtin_interfaces.msg import Time
     from std_msgs.msg import Header
 
-    from ilc_interfaces.msg import (Feedforward, LearnerStatus, LffcParameters,
-                                    LockstepHealth, Signal, TrialData, TrialStart)
+    from ilc_interfaces.msg import (Feedforward, JtcLearnerStatus, LearnerStatus,
+                                    LffcParameters, LockstepHealth, Signal, TrialData,
+                                    TrialStart)
 
     def header(sec: int) -> Header:
         return Header(stamp=Time(sec=sec, nanosec=250_000_000), frame_id='')
@@ -63,6 +64,13 @@ def samples() -> dict[str, Any]:
                                          a_m=0.0539, b_m=0.485, c_m=0.101, d_m=-0.339),
         'TrialStart': TrialStart(header=header(14), trial=5, seq=6, samples=10000,
                                  phase=TrialData.PHASE_LFFC),
+        'JtcLearnerStatus': JtcLearnerStatus(
+            header=header(15), state=JtcLearnerStatus.RUNNING,
+            event=JtcLearnerStatus.EVENT_REFUSED, event_trial=2, next_trial=2, iterations=5,
+            refusals=1, reason="joint_states names ['elbow'] do not match", last_trial=1,
+            last_max_abs_error_m=math.nan, samples=2010, duplicates=3, late_spacings=4,
+            spacing_mean_s=1e-3, spacing_std_s=6.25e-5, spacing_p99_s=1.5e-3,
+            spacing_max_s=0.0078125, missing_head_s=0.0, missing_tail_s=0.5e-3),
     }
 
 

@@ -5,6 +5,7 @@ is on an event with a deadline, never a fixed sleep.
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 from pathlib import Path
@@ -15,8 +16,8 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from ilc_interfaces.msg import JtcLearnerStatus  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ilc_controller.trial_store import TrialStore  # noqa: E402
@@ -29,7 +30,6 @@ pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
 
 JTC_SIM = ('slider_sim', 'jtc_sim')
 JTC_LEARNER = ('ilc_controller', 'jtc_learner')
-STATUS = 'ilc/jtc_learner_status'
 READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -38,17 +38,21 @@ READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 class Statuses:
     def __init__(self, node) -> None:
         self.lock = threading.Lock()
-        self.msgs: list[str] = []
-        node.create_subscription(String, STATUS, self._on, READER)
+        self.msgs: list[JtcLearnerStatus] = []
+        node.create_subscription(JtcLearnerStatus, jtc_topics.JTC_LEARNER_STATUS, self._on,
+                                 READER)
 
-    def _on(self, msg: String) -> None:
+    def _on(self, msg: JtcLearnerStatus) -> None:
         with self.lock:
-            self.msgs.append(msg.data)
+            self.msgs.append(msg)
 
-    def fields(self) -> dict[str, str]:
+    def last(self) -> JtcLearnerStatus | None:
         with self.lock:
-            last = self.msgs[-1] if self.msgs else ''
-        return dict(part.split('=', 1) for part in last.split(';') if '=' in part)
+            return self.msgs[-1] if self.msgs else None
+
+    def state(self) -> int | None:
+        last = self.last()
+        return None if last is None else last.state
 
 
 def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Path) -> None:
@@ -62,14 +66,22 @@ def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Pa
     learner = launch_node(spec(JTC_LEARNER, iterations=3, storage_dir=str(store_dir),
                                settle_s=0.5, max_refusals=5))
     deadline = STARTUP_S + 8 * 6.0 + 60.0   # 4 trials (+ refusals) of ~4 s, generous
-    wait_until(lambda: statuses.fields().get('state') in ('done', 'failed'), deadline,
-               poll_s=0.05, what='jtc_learner state done')
-    assert statuses.fields()['state'] == 'done', statuses.msgs[-3:]
+    wait_until(lambda: statuses.state() in (JtcLearnerStatus.DONE, JtcLearnerStatus.FAILED),
+               deadline, poll_s=0.05, what='jtc_learner state done')
+    last = statuses.last()
+    assert last.state == JtcLearnerStatus.DONE, statuses.msgs[-3:]
+    assert (last.event, last.event_trial, last.next_trial, last.iterations, last.last_trial) \
+        == (JtcLearnerStatus.EVENT_LEARNED, 3, 3, 3, 3), last
     assert sim.is_running() and learner.is_running()
     store = TrialStore(store_dir)
     assert store.indices() == [0, 1, 2, 3]
     errors = [store.load(k)['e'] for k in range(4)]
     peaks = [float(np.max(np.abs(e))) for e in errors]
+    # The status carries the last trial's figures: its max|e| and how its joint_states
+    # looked (1 kHz, 2 s reference: about 2000 samples in the window, spacing ~1 ms).
+    assert last.last_max_abs_error_m == peaks[3], (last.last_max_abs_error_m, peaks)
+    assert last.samples >= 1990 and last.reason == '', last
+    assert 0.9e-3 < last.spacing_mean_s < 1.1e-3 and last.spacing_max_s <= 0.02, last
     rms = [float(np.sqrt(np.mean(e * e))) for e in errors]
     # PD alone on the 2 s reference with the 2 N step at 1 s: a few mm.
     assert 1e-3 < peaks[0] < 1e-2, peaks
@@ -102,7 +114,8 @@ def test_jtc_learner_refuses_joint_states_with_other_names(launch_node, ros_node
 
     def refused_for_names() -> bool:
         with statuses.lock:
-            return any('event=refused_trial_0' in m and "['elbow']" in m and "['slider']" in m
+            return any(m.event == JtcLearnerStatus.EVENT_REFUSED and m.event_trial == 0
+                       and "['elbow']" in m.reason and "['slider']" in m.reason
                        for m in statuses.msgs)
 
     answered = 0
@@ -124,3 +137,6 @@ def test_jtc_learner_refuses_joint_states_with_other_names(launch_node, ros_node
                what='trial 0 sent again')
     assert learner.is_running()
     assert TrialStore(store_dir).indices() == []
+    refused = next(m for m in statuses.msgs if m.event == JtcLearnerStatus.EVENT_REFUSED)
+    assert refused.state == JtcLearnerStatus.RUNNING and refused.refusals >= 1, refused
+    assert refused.last_trial == -1 and math.isnan(refused.last_max_abs_error_m), refused

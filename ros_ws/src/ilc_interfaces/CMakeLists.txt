@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LearnerStatus.msg"
   "msg/LffcParameters.msg"
   "msg/TrialStart.msg"
+  "msg/JtcLearnerStatus.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -15,9 +15,10 @@ Topics (relative names):
   and the learned feed-forward in ``effort`` [N] (shifted by the JTC's one-sample
   look-ahead), plus the release point; ``header.stamp`` = the trial's start
   (now + ``start_delay_s``), so the learner knows which samples belong to it.
-- pub ``ilc/jtc_learner_status`` (latched std_msgs/String):
-  ``state=waiting|running|done|failed;trial=<k>;iterations=<n>;last_max_abs_e_m=..;
-  event=<what happened last>``; the per-trial figures go to the log.
+- pub ``ilc/jtc_learner_status`` (latched ilc_interfaces/JtcLearnerStatus): state,
+  the last event and its trial, the next trial, refusals and their reason, and max|e|
+  and the joint_states spacing report of the last trial learned from; the per-trial
+  figures also go to the log.
 
 The joint_states reader queue holds 20 s at 1 kHz, so a starved learner falls
 behind without losing samples, and the callback is cheap: the subscription is raw,
@@ -29,7 +30,7 @@ trial k+1 once the machine had ``settle_s`` after the release point. Trial 0 has
 Δu = 0 (PD alone); ``iterations`` ILC trials follow it. Bad samples (joint names
 that do not match, a gap or missing tail longer than ``max_gap_s``, stamps that go
 back) refuse the trial: logged, nothing learned or stored, the same trial is sent
-again (at most ``max_refusals`` times in a row, then state=failed; node alive).
+again (at most ``max_refusals`` times in a row, then state FAILED; node alive).
 """
 from __future__ import annotations
 
@@ -42,13 +43,14 @@ from builtin_interfaces.msg import Duration, Time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ilc_interfaces.msg import JtcLearnerStatus
 
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.jtc_trial import JTCLearning, trial_command, trial_signals
-from ilc_controller.resample import (METHODS, ResampleError, ResampleSettings,
-                                     resample_joint_states)
+from ilc_controller.resample import (METHODS, ResampleError, ResampleReport,
+                                     ResampleSettings, resample_joint_states)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import jtc_topics, qos, topics
 from ilc_motion_common.executors import run_node
@@ -58,9 +60,6 @@ from ilc_motion_common.reference_msg import ReferenceMessageError, reference_fro
 #: builtin_interfaces/Time (sec int32, nanosec uint32) right after the 4-byte CDR
 #: encapsulation header: the first field of a JointState.
 _STAMP = struct.Struct('<iI')
-
-#: Status topic of jtc_learner.
-JTC_LEARNER_STATUS = 'ilc/jtc_learner_status'
 
 #: Parameters of jtc_learner: the one home of their defaults (config/jtc_learner.yaml is a
 #: template that sets nothing).
@@ -122,9 +121,13 @@ class JTCLearnerNode(Node):
         self._names: tuple[str, ...] = (topics.SLIDER_JOINT,)
         self._k = 0
         self._delta_u = np.empty(0)
-        self._state = 'waiting'
-        self._event = 'started'
-        self._last_peak: float | None = None
+        self._state = JtcLearnerStatus.WAITING
+        self._event = JtcLearnerStatus.EVENT_STARTED
+        self._event_trial = 0
+        self._reason = ''
+        self._last_trial = -1       # last trial learned from (-1 = none yet)
+        self._last_peak = float('nan')   # its max|e| [m]
+        self._last_report = ResampleReport()
         self._refusals = 0
         self._start_ns = 0          # start of the running trial [ns, node clock]
         self._record_from_ns = 0
@@ -139,7 +142,8 @@ class JTCLearnerNode(Node):
             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE))
-        self._status_pub = self.create_publisher(String, JTC_LEARNER_STATUS, qos.LATCHED)
+        self._status_pub = self.create_publisher(JtcLearnerStatus,
+                                                  jtc_topics.JTC_LEARNER_STATUS, qos.LATCHED)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
                                  qos.LATCHED)
         self.create_subscription(JointState, jtc_topics.JOINT_STATES, self._on_joint_state,
@@ -169,14 +173,16 @@ class JTCLearnerNode(Node):
             self._learning = JTCLearning(self._settings, ref.dt, self._p['jtc_p'],
                                          self._p['jtc_d'])
         except ValueError as exc:
-            self.get_logger().error(f'cannot learn with this reference: {exc}')
-            self._state, self._event = 'failed', 'bad_settings'
+            self._reason = f'cannot learn with this reference: {exc}'
+            self.get_logger().error(self._reason)
+            self._state, self._event_trial = JtcLearnerStatus.FAILED, 0
+            self._event = JtcLearnerStatus.EVENT_BAD_SETTINGS
             self._publish_status()
             return
         self._ref = ref
         self._names = tuple(msg.joint_names)
         self._delta_u = np.zeros(ref.n)
-        self._state = 'running'
+        self._state = JtcLearnerStatus.RUNNING
         self._next_start_ns = self.get_clock().now().nanoseconds
         self._send_trial()
 
@@ -248,15 +254,15 @@ class JTCLearnerNode(Node):
         self._latest_ns = 0
         self._recording = True
         self._traj_pub.publish(msg)
-        self._event = f'sent_trial_{self._k}'
+        self._event, self._event_trial, self._reason = JtcLearnerStatus.EVENT_SENT, self._k, ''
         self._publish_status()
         self.get_logger().info(f'trial {self._k} sent: starts at {start / 1e9:.3f} s, '
                                f'max |effort| {float(np.max(np.abs(self._delta_u))):.3f} N')
 
     def _on_timer(self) -> None:
-        if self._state == 'running' and self._send_pending:
+        if self._state == JtcLearnerStatus.RUNNING and self._send_pending:
             self._send_trial()
-        if self._state != 'running' or not self._recording:
+        if self._state != JtcLearnerStatus.RUNNING or not self._recording:
             return
         now = self.get_clock().now().nanoseconds
         complete = self._latest_ns >= self._record_to_ns
@@ -289,45 +295,46 @@ class JTCLearnerNode(Node):
         self._refusals = 0
         if self._store is not None:
             self._store.save(k, signals, next_du)
-        self._last_peak = metrics.max_abs_error_m
+        self._last_trial, self._last_peak = k, metrics.max_abs_error_m
+        self._last_report = res.report
         self.get_logger().info(
             f'trial {k}: max|e| {metrics.max_abs_error_m:.3e} m, rms '
             f'{metrics.rms_error_m:.3e} m; joint_states: {res.report.describe()}')
-        self._event = f'learned_trial_{k}'
+        self._event, self._event_trial, self._reason = JtcLearnerStatus.EVENT_LEARNED, k, ''
         if k >= self._p['iterations']:
-            self._state = 'done'
-            self._publish_status(res.report)
+            self._state = JtcLearnerStatus.DONE
+            self._publish_status()
             return
         self._k, self._delta_u = k + 1, next_du
-        self._publish_status(res.report)
+        self._publish_status()
         self._send_trial()
 
     def _refuse(self, k: int, reason: str) -> None:
         self._refusals += 1
         self.get_logger().error(f'trial {k} refused, nothing learned: {reason}')
-        self._event = f'refused_trial_{k}'
+        self._event, self._event_trial, self._reason = JtcLearnerStatus.EVENT_REFUSED, k, reason
         if self._refusals >= self._p['max_refusals']:
-            self._state = 'failed'
+            self._state = JtcLearnerStatus.FAILED
             self.get_logger().error(f'{self._refusals} trials refused in a row: giving up')
-            self._publish_status(reason=reason)
+            self._publish_status()
             return
-        self._publish_status(reason=reason)
+        self._publish_status()
         self._send_trial()
 
-    def _publish_status(self, report=None, reason: str | None = None) -> None:
-        fields = [f'state={self._state}', f'trial={self._k}',
-                  f'iterations={self._p["iterations"]}']
-        if self._last_peak is not None:
-            fields.append(f'last_max_abs_e_m={self._last_peak:.6e}')
-        if report is not None:
-            fields += [f'samples={report.samples}', f'duplicates={report.duplicates}',
-                       f'late_spacings={report.late_spacings}',
-                       f'spacing_p99_ms={report.period_p99_s * 1e3:.3f}',
-                       f'spacing_max_ms={report.period_max_s * 1e3:.3f}']
-        fields.append(f'event={self._event}')
-        if reason:
-            fields.append('reason=' + reason.replace(';', ','))
-        self._status_pub.publish(String(data=';'.join(fields)))
+    def _publish_status(self) -> None:
+        """Latch the state, the last event and the last trial learned from."""
+        rep = self._last_report
+        msg = JtcLearnerStatus(
+            state=self._state, event=self._event, event_trial=self._event_trial,
+            next_trial=self._k, iterations=self._p['iterations'], refusals=self._refusals,
+            reason=self._reason, last_trial=self._last_trial,
+            last_max_abs_error_m=float(self._last_peak), samples=rep.samples,
+            duplicates=rep.duplicates, late_spacings=rep.late_spacings,
+            spacing_mean_s=rep.period_mean_s, spacing_std_s=rep.period_std_s,
+            spacing_p99_s=rep.period_p99_s, spacing_max_s=rep.period_max_s,
+            missing_head_s=rep.missing_head_s, missing_tail_s=rep.missing_tail_s)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._status_pub.publish(msg)
 
 
 def main(args: list[str] | None = None) -> int:

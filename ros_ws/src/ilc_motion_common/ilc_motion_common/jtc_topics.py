@@ -7,6 +7,9 @@ the names a real ros2_control robot uses).
 #: sensor_msgs/JointState of every joint (joint_state_broadcaster, or jtc_sim).
 JOINT_STATES = 'joint_states'
 
+#: ilc_interfaces/JtcLearnerStatus of jtc_learner (latched).
+JTC_LEARNER_STATUS = 'ilc/jtc_learner_status'
+
 #: Default controller name (the JTC's topic is ``<controller>/joint_trajectory``).
 DEFAULT_CONTROLLER = 'joint_trajectory_controller'
 

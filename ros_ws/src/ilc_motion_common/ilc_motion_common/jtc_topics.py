@@ -1,7 +1,7 @@
-"""Topic names of the ros2_control side: JointTrajectoryController (JTC) and the
-joint_state_broadcaster (relative names, so a namespace or remap applies; in the
-root namespace they are ``/joint_states`` and ``/<controller>/joint_trajectory``,
-the names a real ros2_control robot uses).
+"""Topic names of the JTC mode: the ros2_control side, JointTrajectoryController (JTC)
+and joint_state_broadcaster, and jtc_learner's status (relative names, so a namespace
+or remap applies; in the root namespace they are ``/joint_states`` and
+``/<controller>/joint_trajectory``, the names a real ros2_control robot uses).
 """
 
 #: sensor_msgs/JointState of every joint (joint_state_broadcaster, or jtc_sim).

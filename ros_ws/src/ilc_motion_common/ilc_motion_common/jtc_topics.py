@@ -1,11 +1,14 @@
-"""Topic names of the ros2_control side: JointTrajectoryController (JTC) and the
-joint_state_broadcaster (relative names, so a namespace or remap applies; in the
-root namespace they are ``/joint_states`` and ``/<controller>/joint_trajectory``,
-the names a real ros2_control robot uses).
+"""Topic names of the JTC mode: the ros2_control side, JointTrajectoryController (JTC)
+and joint_state_broadcaster, and jtc_learner's status (relative names, so a namespace
+or remap applies; in the root namespace they are ``/joint_states`` and
+``/<controller>/joint_trajectory``, the names a real ros2_control robot uses).
 """
 
 #: sensor_msgs/JointState of every joint (joint_state_broadcaster, or jtc_sim).
 JOINT_STATES = 'joint_states'
+
+#: ilc_interfaces/JtcLearnerStatus of jtc_learner (latched).
+JTC_LEARNER_STATUS = 'ilc/jtc_learner_status'
 
 #: Default controller name (the JTC's topic is ``<controller>/joint_trajectory``).
 DEFAULT_CONTROLLER = 'joint_trajectory_controller'

@@ -12,6 +12,16 @@ BUILD_LOG_TAIL := 40
 # Arguments passed through to the experiment, e.g. make run ARGS="--iterations 10"
 ARGS ?=
 
+# Set-up timing (printed at the end of make run, scripts/ilc_motion/phase_timings.py):
+# each set-up recipe this make runs appends "<MAKE_ID> <step> <nanoseconds>" to
+# SETUP_TIMES; make run passes MAKE_ID, so only this make's set-up is counted.
+MAKE_ID := $(shell date +%s%N)
+SETUP_TIMES := ros_ws/log/setup_times.txt
+now_ns = $$(date +%s%N)
+# $(call setup_time,STEP,START_NS): append this make's time for STEP
+setup_time = mkdir -p $(dir $(SETUP_TIMES)) && \
+    echo "$(MAKE_ID) $(1) $$(( $(now_ns) - $(2) ))" >> $(SETUP_TIMES)
+
 .PHONY: all check-python venv build run test unit integration bench soak clean distclean
 
 all: build
@@ -21,7 +31,7 @@ all: build
 # too); a venv made with another Python is refused with a message, never mixed.
 $(STAMP): requirements.txt requirements-tools.txt constraints.txt pyproject.toml \
     scripts/setup_venv.sh scripts/fix_wheel_cmake_paths.py | check-python
-	@scripts/setup_venv.sh '$(PYTHON)' $(VENV)
+	@t0=$(now_ns); scripts/setup_venv.sh '$(PYTHON)' $(VENV) && $(call setup_time,venv,$$t0)
 	@touch $@
 
 # Only when the caller chose PYTHON: is the existing venv made with it?
@@ -37,10 +47,11 @@ venv: $(STAMP)
 # stops with colcon's exit code, so a failed build is never stamped as done.
 $(BUILD_STAMP): $(STAMP) $(SRC)
 	@echo "colcon build (ros_ws) ..."
-	@mkdir -p ros_ws/log; \
+	@t0=$(now_ns); mkdir -p ros_ws/log; \
 	if (cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary-) \
 	    > $(BUILD_LOG) 2>&1; then \
 	  grep -E '^Finished <<<' $(BUILD_LOG) || tail -n 3 $(BUILD_LOG); \
+	  $(call setup_time,build,$$t0); \
 	else \
 	  status=$$?; tail -n $(BUILD_LOG_TAIL) $(BUILD_LOG); \
 	  echo "colcon build failed (exit $$status); full output: $(BUILD_LOG)" >&2; \
@@ -51,7 +62,10 @@ $(BUILD_STAMP): $(STAMP) $(SRC)
 build: $(BUILD_STAMP)
 
 # The experiment (scripts/config/default_experiment.yaml: the paper's), then its report
-# from the bags: runs/<run>/report/report.md and figures, its path printed last.
+# from the bags: runs/<run>/report/report.md and figures, its path printed last, just
+# after the time each phase took (this make's set-up, start, trials, report).
+run: export ILC_SETUP_TIMES = $(SETUP_TIMES)
+run: export ILC_MAKE_ID = $(MAKE_ID)
 run: build
 	$(ROS_ENV) python scripts/run_experiment.py $(ARGS)
 

@@ -6,12 +6,14 @@ processes in a private ROS domain (localhost discovery only), runs trial 0 (PD
 only) and ILC iterations in lockstep, records one rosbag2/MCAP bag per trial and
 writes runs/<YYYYmmdd-HHMMSS>_<name>/ with bags/, params.yaml, summary.csv,
 summary.json, logs/ and learner/, and ends with the report built from the bags
-(report/report.md and its figures, scripts/build_report.py; its path is printed last).
+(report/report.md and its figures, scripts/build_report.py; its path is printed last,
+just after the time each phase took: make's set-up, start, trials, report, also in
+summary.json phase_timings_s).
 The report judges the figures against the paper's only for the paper's experiment.
 
-Before any trial, the ILC design is checked by the convergence analysis
-(scripts/analyze_convergence.py; report in convergence.txt and convergence.png):
-a design it flags is refused unless --allow-unsafe-design is given.
+Before any trial (while the node processes start), the ILC design is checked by the
+convergence analysis (scripts/analyze_convergence.py; report in convergence.txt and
+convergence.png): a design it flags is refused unless --allow-unsafe-design is given.
 
 A node process that dies is restarted with the same parameters (at most
 max_restarts times per node, experiment file; the learner resumes from its trial
@@ -40,6 +42,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +53,7 @@ from ilc_motion.experiment import PAPER_EXPERIMENT
 from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,
                                      ExperimentError, Orchestrator, check_shared_parameters,
                                      config_with_overrides, merge_node_overrides)
+from ilc_motion.phase_timings import add_to_summary, make_setup_seconds, phase_line
 
 DEFAULT_CONFIG = PAPER_EXPERIMENT  # the paper's experiment
 
@@ -169,13 +173,21 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'[bold green]done[/]: {len(results)} trials, max|e| '
                       f'{first.max_abs_error_m:.3e} m (trial {first.k}) -> '
                       f'{last.max_abs_error_m:.3e} m (trial {last.k}); {orchestrator.run_dir}')
+    extra: dict[str, Any] = {'setup': make_setup_seconds()}
+    report = None
     if config.record and not args.no_report:
+        t_report = time.monotonic()
         try:
-            _report(console, orchestrator.run_dir)
+            report = _report(console, orchestrator.run_dir)
         except KeyboardInterrupt:
             console.print('[yellow]interrupted while building the report; the run is '
                           f'complete in {orchestrator.run_dir}[/]')
             return 130
+        extra['report'] = time.monotonic() - t_report
+    timings = add_to_summary(orchestrator.run_dir, extra)
+    console.print(phase_line({**orchestrator.phase_s, **timings}))
+    if report is not None:
+        console.print(f'report: [bold]{report}[/]')
     return code
 
 
@@ -196,16 +208,15 @@ def _outcome(console: Any, orchestrator: Orchestrator) -> int:
     return 0
 
 
-def _report(console: Any, run_dir: Path) -> None:
-    """Build report.md and its figures from the run's bags; print its path last."""
+def _report(console: Any, run_dir: Path) -> Path | None:
+    """Build report.md and its figures from the run's bags; its path (None: failed)."""
     from ilc_motion.report import ReportError, build_report
     console.print('building the report (report.md and figures, from the bags) ...')
     try:
-        path = build_report(run_dir, log=lambda msg: console.print(f'[yellow]{msg}[/]'))
+        return build_report(run_dir, log=lambda msg: console.print(f'[yellow]{msg}[/]'))
     except (ReportError, OSError) as exc:
         console.print(f'[red]no report:[/] {exc}')
-        return
-    console.print(f'report: [bold]{path}[/]')
+        return None
 
 
 if __name__ == '__main__':

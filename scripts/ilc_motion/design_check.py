@@ -2,46 +2,62 @@
 (:mod:`ilc_motion.design_analysis`, the code of scripts/analyze_convergence.py) run in
 the orchestrator's process on the run's effective parameters (params.yaml). The verdict
 is read from its result object; the text goes to ``convergence.txt``, the plot to
-``convergence.png``.
+``convergence.png`` (for a design that runs: after the trials, off the start-up path).
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from rich.markup import escape
 
 from .errors import DesignRefused, ExperimentError
 
 
-def check_design(config: Any, run_dir: Path, console: Any) -> None:
+def check_design(config: Any, run_dir: Path, console: Any) -> Callable[[], None] | None:
     """Analyse the design of ``run_dir/params.yaml`` unless ``config.design_check`` is
     'off' or the run is PD only.
 
+    Returns:
+        for a design that is run: the writer of ``convergence.png`` (about 1 s of
+        matplotlib, which the start of the graph need not wait for: the orchestrator
+        calls it after the trials); None when there is nothing to plot.
     Raises:
-        DesignRefused: the analysis flags the design and design_check is 'refuse'.
+        DesignRefused: the analysis flags the design and design_check is 'refuse'
+            (its plot is written first).
         ExperimentError: the analysis could not run (bad configuration, a failure).
     """
     if config.design_check == 'off' or config.pd_only:
-        return
+        return None
     from .design_analysis import analyze, build_parser
     text_path, plot_path = run_dir / 'convergence.txt', run_dir / 'convergence.png'
     args = build_parser().parse_args(['--config', str(run_dir / 'params.yaml')])
     try:
         result = analyze(args)
-        lines = list(result.lines)
-        if result.can_plot:
-            result.plot(plot_path)
-            lines.append(f'plot written to {plot_path}')
     except Exception as exc:  # noqa: BLE001 - any failure of the analysis stops the run
         text_path.write_text(f'analyze_convergence: error: {exc}\n')
         raise ExperimentError(f'convergence analysis failed: {exc}') from exc
-    text = '\n'.join(lines + [result.verdict]) + '\n'
+    text = '\n'.join(list(result.lines) + [result.verdict]) + '\n'
     text_path.write_text(text)
+
+    def write_plot() -> None:
+        """convergence.png, noted at the end of convergence.txt (a failure is printed,
+        never raised: it runs in the orchestrator's clean-up too).
+        """
+        try:
+            result.plot(plot_path)
+            with open(text_path, 'a') as handle:
+                handle.write(f'plot written to {plot_path}\n')
+        except Exception as exc:  # noqa: BLE001 - the plot is an extra, not the verdict
+            console.print(f'[yellow]convergence.png not written: {escape(repr(exc))}[/]')
+
+    plot = write_plot if result.can_plot else None
     if not result.flagged:
         console.print(f'convergence analysis: {escape(result.verdict)} '
-                      f'(convergence.txt, convergence.png)')
-        return
+                      f'(convergence.txt; convergence.png after the trials)')
+        return plot
+    if plot is not None:
+        plot()
     console.print(escape(text.rstrip()), style='yellow')
     if config.design_check == 'refuse':
         raise DesignRefused(
@@ -50,3 +66,4 @@ def check_design(config: Any, run_dir: Path, console: Any) -> None:
             'or pass --allow-unsafe-design to run it anyway')
     console.print('[yellow]warning: running a flagged ILC design '
                   '(--allow-unsafe-design)[/]')
+    return None

@@ -110,6 +110,7 @@ class Orchestrator(Supervision, RunFolder):
         self._launch_specs: list[NodeSpec] = []
         self.reference_start: dict[str, Any] | None = None  # r(0) vs the plant's start
         self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
+        self.phase_s: dict[str, float] = {}  # 'start' (processes -> graph ready), 'trials' [s]
 
     @property
     def recorder(self) -> Any:
@@ -121,13 +122,18 @@ class Orchestrator(Supervision, RunFolder):
         is stopped and every bag closed in any case.
         """
         cfg = self.config
-        t_setup = time.monotonic()
+        plot = None  # convergence.png of the design check, written at the end
         try:
             domain_id = self._open_run_folder()  # folder, domain, graph key, params.yaml
-            check_design(cfg, self.run_dir, self.console)  # refuses a flagged ILC design
+            t_start = time.monotonic()
             self._start_graph(domain_id)  # node processes, control node, recorder
+            # While the node processes start: refuse a flagged ILC design (the nodes are
+            # stopped in ``finally``; no trial has run).
+            plot = check_design(cfg, self.run_dir, self.console)
             first = self._wait_ready()  # the first trial: 0, or where a learner resumed
-            self._reference_ready(first, time.monotonic() - t_setup)
+            t_ready = time.monotonic()
+            self.phase_s['start'] = t_ready - t_start
+            self._reference_ready(first, self.phase_s['start'])
             last = cfg.iterations  # trials 0 .. iterations (a resumed run ends there too)
             k = first
             header = True
@@ -156,6 +162,7 @@ class Orchestrator(Supervision, RunFolder):
                                        f'{cfg.tolerance_m:.3e} m after trial {k}[/]')
                     break
                 k += 1
+            self.phase_s['trials'] = time.monotonic() - t_ready
             return self.results
         except LaunchError as exc:
             raise ExperimentError(str(exc)) from exc
@@ -165,6 +172,8 @@ class Orchestrator(Supervision, RunFolder):
                 self.shutdown()
                 if self.results or self.events:
                     self._write_summary()
+                if plot is not None:
+                    plot()
             finally:
                 self._critical -= 1
 
@@ -291,13 +300,16 @@ class Orchestrator(Supervision, RunFolder):
             self._write_processes()
             self._start_ros(domain_id)
 
-    def _reference_ready(self, first: int, setup_s: float) -> None:
-        """Take N and dt from the reference, check its start against the plant's."""
+    def _reference_ready(self, first: int, start_s: float) -> None:
+        """Take N and dt from the reference, check its start against the plant's;
+        ``start_s``: node processes started -> graph ready [s].
+        """
         ref = self._control.reference
         self.n_samples, self.dt_s = ref.n, ref.dt
         self.reference_start = check_reference_start(
             ref, self.effective_params.get('slider_sim', {}), self.console)
-        self.console.print(f'graph ready in {setup_s:.1f} s: N = {ref.n} samples, '
+        self.console.print(f'graph ready {start_s:.1f} s after the node processes started: '
+                           f'N = {ref.n} samples, '
                            f'dt = {ref.dt * 1e3:g} ms, first trial {first}'
                            + (' (resumed)' if first else ''))
 

@@ -1,7 +1,8 @@
 """The run folder ``runs/<YYYYmmdd-HHMMSS>_<name>/``: ``params.yaml`` (the experiment,
 every node's effective parameters, host, git state, versions, whether the run is the
 paper's experiment: ``paper_setup``), ``processes.json`` (pids),
-``summary.csv`` / ``summary.json`` (one row per trial, events, restarts) and the bags
+``summary.csv`` / ``summary.json`` (one row per trial, events, restarts, the time each
+phase took: ``phase_timings_s``, :mod:`.phase_timings`) and the bags
 set aside as ``bags/trial_<k>_aborted`` when a trial runs again.
 """
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 import yaml
 
 from .experiment import paper_setup
+from .phase_timings import PHASE_TIMINGS_KEY
 from .reference_start import start_summary
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -93,6 +95,7 @@ class RunFolder:
     dt_s: float | None
     reference_start: dict[str, Any] | None
     start_errors: dict[int, dict[str, Any]]
+    phase_s: dict[str, float]
     _lease: Any
 
     def _write_params(self) -> None:
@@ -144,7 +147,8 @@ class RunFolder:
         doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
                'trials': rows, 'events': self.events, 'restarts': self.restarts,
                'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
-               'foreign_feedforward_trials': self.foreign_feedforward_trials}
+               'foreign_feedforward_trials': self.foreign_feedforward_trials,
+               PHASE_TIMINGS_KEY: dict(self.phase_s)}
         with open(self.run_dir / 'summary.json', 'w') as handle:
             doc.update(start_summary(self.reference_start, self.start_errors, self.results))
             json.dump(doc, handle, indent=2)

@@ -194,10 +194,11 @@ def _run_one_trial(tmp_path: Path, setting: str) -> tuple[Path, subprocess.Compl
     return run, proc
 
 
-def test_flagged_ilc_design_is_refused_before_any_node_starts(tmp_path: Path) -> None:
+def test_flagged_ilc_design_is_refused_before_any_trial(tmp_path: Path) -> None:
     """The paper's law without lead fails the sampled learning circle (2.08 at
-    Nyquist): the orchestrator refuses it with exit code 2 and leaves the analysis
-    (text + Nyquist plot) in the run folder; no trial runs.
+    Nyquist): the orchestrator refuses it with exit code 2 (the node processes, started
+    while it analysed, are stopped) and leaves the analysis (text + Nyquist plot) in the
+    run folder; no trial runs.
     """
     run, proc = _run_one_trial(tmp_path, 'ilc_learner.lead_samples=0')
     assert proc.returncode == 2, proc.stdout + proc.stderr

@@ -14,10 +14,16 @@ from pathlib import Path
 
 import pytest
 
+from ilc_motion.phase_timings import MAKE_ID_ENV, SETUP_TIMES_ENV, make_setup_seconds
+
 ROOT = Path(__file__).resolve().parents[2]
 
 FAKE_ENV = """#!/usr/bin/env bash
-# stands in for scripts/ros_env.sh: "colcon build" prints a lot, then fails or not
+# stands in for scripts/ros_env.sh: "colcon build" prints a lot, then fails or not;
+# "python ..." (make run) prints what make passes on for the phase timings
+if [ "$1" = python ]; then
+  echo "ILC_SETUP_TIMES=$ILC_SETUP_TIMES"; echo "ILC_MAKE_ID=$ILC_MAKE_ID"; exit 0
+fi
 for i in $(seq 1 200); do echo "build line $i"; done
 if [ -n "${FAKE_COLCON_FAIL:-}" ]; then
   echo "CMake Error: the failing package's own message" >&2
@@ -51,16 +57,22 @@ def tree(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def _make_build(tree: Path, fail: bool) -> subprocess.CompletedProcess:
+def _make_build(tree: Path, fail: bool, target: str = 'build') -> subprocess.CompletedProcess:
     env = dict(os.environ)
     env.pop('FAKE_COLCON_FAIL', None)
-    for name in ('MAKEFLAGS', 'PYTHON', 'ROS_DISTRO'):
+    for name in ('MAKEFLAGS', 'PYTHON', 'ROS_DISTRO', SETUP_TIMES_ENV, MAKE_ID_ENV):
         env.pop(name, None)
     if fail:
         env['FAKE_COLCON_FAIL'] = '1'
     return subprocess.run(
-        ['make', '--no-print-directory', 'build', 'ROS_ENV=fake_env.sh'],
+        ['make', '--no-print-directory', target, 'ROS_ENV=./fake_env.sh'],
         cwd=tree, env=env, capture_output=True, text=True, timeout=60)
+
+
+def _passed_on(stdout: str) -> dict[str, str]:
+    """The ILC_* variables the fake run printed (make run's environment)."""
+    pairs = (line.partition('=') for line in stdout.splitlines() if line.startswith('ILC_'))
+    return {key: value for key, _, value in pairs}
 
 
 def test_failed_build_stops_make_with_its_error(tree: Path) -> None:
@@ -81,3 +93,26 @@ def test_good_build_is_short_and_stamped(tree: Path) -> None:
     assert len(result.stdout.splitlines()) <= 5, result.stdout
     assert (tree / 'ros_ws' / 'install' / '.built').exists()
     assert (tree / 'ros_ws' / 'log' / 'make_build.log').read_text().count('build line') == 200
+
+
+def test_make_run_passes_on_the_set_up_it_ran(tree: Path) -> None:
+    """A make run times the set-up steps it runs (here the build; the venv is up to
+    date) and passes their times on; a second make run has nothing to do: empty set-up.
+    """
+    first = _make_build(tree, fail=False, target='run')
+    assert first.returncode == 0, first.stdout + first.stderr
+    env = _passed_on(first.stdout)
+    assert env[SETUP_TIMES_ENV] and env[MAKE_ID_ENV].isdigit(), first.stdout
+    env[SETUP_TIMES_ENV] = str(tree / env[SETUP_TIMES_ENV])
+    setup = make_setup_seconds(env)
+    assert setup is not None and list(setup) == ['build'] and setup['build'] > 0.0
+
+    built = tree / 'ros_ws' / 'install' / '.built'
+    after_venv = (tree / '.venv' / '.installed').stat().st_mtime + 1.0  # fixture: future
+    os.utime(built, (after_venv, after_venv))
+    again = _make_build(tree, fail=False, target='run')
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert 'colcon' not in again.stdout  # nothing rebuilt
+    env2 = _passed_on(again.stdout)
+    assert env2[MAKE_ID_ENV] != env[MAKE_ID_ENV]
+    assert make_setup_seconds({**env2, SETUP_TIMES_ENV: env[SETUP_TIMES_ENV]}) == {}

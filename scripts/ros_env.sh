@@ -5,7 +5,9 @@
 #   sourced system ROS its prefix (the PyPI ROS wheels) is the ament underlay,
 # - sources the colcon workspace overlay (ros_ws/install/setup.bash) if built,
 # - keeps DDS discovery on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)
-#   unless the caller already chose a range.
+#   unless the caller already chose a range,
+# - makes Fast DDS participants find each other within 0.5 s
+#   (scripts/config/fastdds_discovery.xml) unless the caller chose a profiles file.
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 if [ -x "$root/.venv/bin/python" ]; then
   # shellcheck disable=SC1091
@@ -24,4 +26,5 @@ if [ -f "$root/ros_ws/install/setup.bash" ]; then
   source "$root/ros_ws/install/setup.bash"
 fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/scripts/config/fastdds_discovery.xml}"
 exec "$@"

@@ -36,7 +36,6 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
-import scipy.signal
 
 __all__ = ['ILCSettings', 'pd_type_update', 'q_filter', 'lead_learning_operator', 'PDTypeILC',
            'LEARNING_SIGNALS']
@@ -127,6 +126,7 @@ def q_filter(x: np.ndarray, dt: float, cutoff_hz: float, order: int = 2) -> np.n
     x = np.asarray(x, dtype=float)
     if cutoff_hz == 0.0:
         return x.copy()
+    import scipy.signal  # here, not at import: the learner starts ~0.7 s sooner without it
     sos = _butter_sos(order, float(cutoff_hz), 1.0 / float(dt))
     forward = scipy.signal.sosfilt(sos, x)
     return scipy.signal.sosfilt(sos, forward[::-1])[::-1].copy()
@@ -139,6 +139,7 @@ def _butter_sos(order: int, cutoff_hz: float, fs_hz: float) -> np.ndarray:
     key = (order, cutoff_hz, fs_hz)
     sos = _SOS_CACHE.get(key)
     if sos is None:
+        import scipy.signal
         sos = scipy.signal.butter(order, cutoff_hz, btype='low', fs=fs_hz, output='sos')
         _SOS_CACHE[key] = sos
     return sos

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-import scipy.signal
 
 from ..ilc import q_filter
 from .base import FixedModel, LearningLaw, check_number, trial_signal
@@ -91,6 +90,7 @@ class StableInverse:
         self.dc_gain_check = float(np.real(np.sum(self.b) / np.sum(self.a)))
 
     def apply(self, e: np.ndarray) -> np.ndarray:
+        import scipy.signal  # not at import: the learner's start
         x = scipy.signal.lfilter(self.b, self.a, np.asarray(e, float))
         k = self.advance
         if k <= 0:

@@ -29,8 +29,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
 from .base import ModelSource
 
@@ -75,6 +73,7 @@ def causal_filter(h: np.ndarray, x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.size == 0 or not np.any(x):
         return np.zeros_like(x)
+    import scipy.signal  # scipy is imported where used: the learner's start does not wait
     return scipy.signal.oaconvolve(x, h[: x.size])[: x.size] if h.size > 1 else h[0] * x
 
 
@@ -173,6 +172,7 @@ class DesignModel:
         """(num, den) in powers of z (descending) of the LTI model."""
         if self.ltv:
             raise ValueError('a transfer function needs an LTI model')
+        import scipy.signal
         num, den = scipy.signal.ss2tf(self.a, self.b[:, None], self.c[None, :],
                                       np.array([[self.d]]))
         return np.asarray(num[0], float), np.asarray(den, float)
@@ -260,6 +260,7 @@ def _zoh(a_cont: np.ndarray, b_cont: np.ndarray, dt: float) -> tuple[np.ndarray,
     aug = np.zeros(lead + (n + 1, n + 1))
     aug[..., :n, :n] = a_cont
     aug[..., :n, n] = b_cont
+    import scipy.linalg
     e = scipy.linalg.expm(aug * dt)
     return e[..., :n, :n], e[..., :n, n]
 

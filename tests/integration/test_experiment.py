@@ -42,14 +42,28 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     config_path = base / 'experiment.yaml'
     config_path.write_text(yaml.safe_dump(config))
     run = base / 'run'
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', COLUMNS='1000')
     env.pop('ROS_STATIC_PEERS', None)
     proc = subprocess.run(
         [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), '--config',
          str(config_path), '--run-dir', str(run)],
         env=env, capture_output=True, text=True, timeout=90)
     assert proc.returncode == 0, f'experiment failed:\n{proc.stdout}\n{proc.stderr}'
+    (base / 'stdout.txt').write_text(proc.stdout)
     return run
+
+
+def test_phase_timings_come_just_before_the_report_path(run_dir: Path) -> None:
+    """The run ends with the time per phase, then the report's path; summary.json keeps
+    the times (no set-up: the run was not started by make).
+    """
+    lines = (run_dir.parent / 'stdout.txt').read_text().rstrip().splitlines()
+    assert lines[-1] == f'report: {run_dir / "report" / "report.md"}', lines[-3:]
+    assert lines[-2].startswith('time per phase: set-up not run by make, start '), lines[-3:]
+    timings = json.loads((run_dir / 'summary.json').read_text())['phase_timings_s']
+    assert timings['setup'] is None
+    assert {'start', 'trials', 'report'} <= set(timings)
+    assert all(timings[key] > 0.0 for key in ('start', 'trials', 'report')), timings
 
 
 def _decoded(mcap_path: Path, topic: str) -> list:

@@ -1,6 +1,11 @@
 """Bag-completeness policy: when a trial's bag counts as whole, and what happens when
 it is not (``strict_bags``: the run fails; default: a warning, the run goes on and
 ends with exit code 3).
+
+A wall-clock trial (slider_sim ``clock_mode: wall_clock``) is whole with states
+0..N, the trial data, the feed-forward and its two ``slider/command_timing``
+messages (announcement and final counts); commands the plant counted missing are
+missing from the bag too, reported, not a lost bag.
 """
 from __future__ import annotations
 
@@ -13,27 +18,33 @@ from .errors import ExperimentError
 from .recorder import count_on_grid
 
 
-def bag_holds_trial(recorder: Any, dt_ns: int, n: int, ff_replayed: int) -> bool:
+def bag_holds_trial(recorder: Any, dt_ns: int, n: int, ff_replayed: int,
+                    wall_clock: bool = False) -> bool:
     """Whether the open bag holds the whole trial of N samples.
 
     That is: states 0..N and commands 0..N−1 on the trial's grid (``dt_ns`` [ns]), the
     trial data and a feed-forward more than the ``ff_replayed`` latched one(s) written
-    at bag start.
+    at bag start; ``wall_clock``: the trial's two command-timing messages instead of
+    every command.
     """
     from ilc_motion_common import topics
+    commands_in = (recorder.bag_count(topics.COMMAND_TIMING) >= 2 if wall_clock
+                   else recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) >= n)
     return (recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) >= n + 1
-            and recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) >= n
+            and commands_in
             and recorder.bag_count(topics.TRIAL_DATA) >= 1
             and recorder.bag_count(topics.FEEDFORWARD) >= ff_replayed + 1)
 
 
 def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
               resolve_topic_name: Any, strict: bool,
-              console: Any) -> tuple[bool, int, str | None]:
+              console: Any, wall_clock: bool = False) -> tuple[bool, int, str | None]:
     """Does the closed bag of trial k hold every sample: states 0..N, commands
     0..N−1 (distinct stamps on the trial's grid, ``dt_ns`` [ns]: repeats are
     duplicates, not extra samples; foreign stamps off the grid do not count)? Prints
-    what it holds on top.
+    what it holds on top. ``wall_clock``: commands absent from the bag are reported
+    (the plant's command timing counts them), they do not make the bag incomplete; the
+    bag must hold the trial's final command timing.
 
     Returns:
         (complete, distinct states, the message of a bag that lost samples or None).
@@ -48,7 +59,13 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
     problems = list(summary.errors)
     if states != n + 1:
         problems.append(f'{n + 1 - states} of the N + 1 = {n + 1} states are not in it')
-    if commands != n:
+    if wall_clock:
+        if summary.count(topics.COMMAND_TIMING) < 2:
+            problems.append('the command timing of the trial is not in it')
+        if commands != n:
+            console.print(f'[yellow]trial {k}: {n - commands} of the N = {n} commands are '
+                          'not in the bag (wall-clock plant: see its command timing)[/]')
+    elif commands != n:
         problems.append(f'{n - commands} of the N = {n} commands are not in it')
     message = None
     if problems:

@@ -18,6 +18,8 @@ and a reference whose bytes were decoded before is taken from a small cache.
 - :func:`read_trial_data` -> the ``ilc/trial_data`` signals of trial k;
   :func:`read_trial` the whole trial (phase, dt, units, health).
 - :func:`read_feedforward` -> {k: Δu_k} of ``ilc/feedforward``.
+- :func:`read_command_timing` -> {k: CommandTiming} of ``slider/command_timing``
+  (wall-clock trials).
 - :func:`error_from_bag` -> e = r − y, matching state stamps n·dt to reference samples.
 """
 from __future__ import annotations
@@ -35,10 +37,12 @@ from ilc_motion_common.array_codec import CodecError, Trial
 from ilc_motion_common.array_codec import read_feedforward as _read_ff
 from ilc_motion_common.array_codec import read_trial_data as _read_trial
 from ilc_motion_common.array_codec import read_trial_start as _read_start
+from ilc_motion_common.command_timing import CommandTiming
 
 __all__ = ['Bag', 'open_bag', 'ReferenceData', 'StateData', 'CommandData', 'BagError', 'ErrorData',
            'topic_counts', 'read_reference', 'read_states', 'read_commands',
-           'read_trial_data', 'read_trial', 'read_feedforward', 'error_from_bag',
+           'read_trial_data', 'read_trial', 'read_feedforward', 'read_command_timing',
+           'error_from_bag',
            'trial_bags']
 
 
@@ -55,6 +59,7 @@ TRIAL_DATA = bag_topic(_topics.TRIAL_DATA)
 FEEDFORWARD = bag_topic(_topics.FEEDFORWARD)
 LFFC_PARAMETERS = bag_topic(_topics.LFFC_PARAMETERS)
 LEARNER_STATUS = bag_topic(_topics.LEARNER_STATUS)
+COMMAND_TIMING = bag_topic(_topics.COMMAND_TIMING)
 
 
 class BagError(ValueError):
@@ -403,6 +408,20 @@ def read_feedforward(source: BagSource) -> dict[int, np.ndarray]:
         except CodecError as exc:
             raise BagError(f'{_bag_path(source)}: feed-forward: {exc}') from None
         out[ff.trial] = np.array(ff.values, dtype=np.float64)
+    return out
+
+
+def read_command_timing(source: BagSource) -> dict[int, CommandTiming]:
+    """The final command timing of every wall-clock trial in the bag, by trial k
+    (announcements left out; empty for a lockstep bag).
+    """
+    out: dict[int, CommandTiming] = {}
+    for _, msg in _messages(source, COMMAND_TIMING):
+        if msg.complete:
+            out[int(msg.trial)] = CommandTiming(
+                int(msg.samples), int(msg.commands_on_time), int(msg.commands_late),
+                int(msg.commands_missing), float(msg.latency_p50_s),
+                float(msg.latency_p99_s), float(msg.latency_max_s))
     return out
 
 

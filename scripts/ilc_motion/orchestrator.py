@@ -168,6 +168,11 @@ class Orchestrator(Supervision, RunFolder):
             finally:
                 self._critical -= 1
 
+    @property
+    def _wall_clock(self) -> bool:
+        """slider_sim runs ``clock_mode: wall_clock`` (--set or the experiment file)."""
+        return self.config.nodes.get('slider_sim', {}).get('clock_mode') == 'wall_clock'
+
     # -- one trial ------------------------------------------------------------------------
     def _run_trial(self, k: int) -> TrialResult:
         from ilc_motion_common import topics
@@ -203,7 +208,8 @@ class Orchestrator(Supervision, RunFolder):
             if recorder is not None:
                 dt_ns = control.reference.dt_ns
                 try:
-                    wait_until(lambda: bag_holds_trial(recorder, dt_ns, n, ff_replayed),
+                    wait_until(lambda: bag_holds_trial(recorder, dt_ns, n, ff_replayed,
+                                                       self._wall_clock),
                                self.config.bag_drain_timeout_s, poll_s=0.005,
                                what='the recorder to hold the whole trial')
                 except TimeoutError:
@@ -232,7 +238,8 @@ class Orchestrator(Supervision, RunFolder):
             commands = summary.count(topics.SLIDER_COMMAND)
             complete, distinct, lost = check_bag(
                 k, bag_path, summary, n, control.reference.dt_ns,
-                self._recorder.resolve_topic_name, self.config.strict_bags, self.console)
+                self._recorder.resolve_topic_name, self.config.strict_bags, self.console,
+                self._wall_clock)
             if lost is not None:
                 self.incomplete_bags.append(lost)
         return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,

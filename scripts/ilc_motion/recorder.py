@@ -43,7 +43,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ilc_motion_common import qos as ilc_qos
 from ilc_motion_common import topics
-from ilc_motion_common.array_codec import (FEEDFORWARD_TYPE, LEARNER_STATUS_TYPE,
+from ilc_motion_common.array_codec import (COMMAND_TIMING_TYPE, FEEDFORWARD_TYPE,
+                                           LEARNER_STATUS_TYPE,
                                            LFFC_PARAMETERS_TYPE, TRIAL_DATA_TYPE,
                                            TRIAL_START_TYPE)
 
@@ -92,6 +93,9 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
               ilc_qos.LFFC_PARAMETERS),
     TopicSpec(topics.LEARNER_STATUS, LEARNER_STATUS_TYPE, ilc_qos.LATCHED,
               replay_at_bag_start=True),
+    # wall-clock trials only (slider_sim clock_mode wall_clock): the announcement and
+    # the final command timing of the bag's trial; not replayed at bag start.
+    TopicSpec(topics.COMMAND_TIMING, COMMAND_TIMING_TYPE, ilc_qos.LATCHED),
 )
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header

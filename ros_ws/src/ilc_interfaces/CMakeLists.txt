@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LffcParameters.msg"
   "msg/TrialStart.msg"
   "msg/JtcLearnerStatus.msg"
+  "msg/CommandTiming.msg"
   DEPENDENCIES std_msgs
 )
 

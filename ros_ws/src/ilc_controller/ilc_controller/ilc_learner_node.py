@@ -26,6 +26,11 @@ Faults (see docs/ERRORS.md):
 - trial data the controller marked invalid (``health.valid`` false / ``lost > 0``:
   lockstep states were lost) is not learned nor stored: the learner logs an error,
   keeps Δu_k published and still expects trial k.
+- a wall-clock trial (slider_sim ``clock_mode: wall_clock``, sub
+  ``slider/command_timing``, latched ilc_interfaces/CommandTiming) whose late +
+  missing commands exceed ``max_command_miss_fraction`` of N is not learned nor
+  stored, as an invalid one (event ``rejected_timing_trial_<k>``). Trial data of a
+  trial announced as wall-clock waits for that trial's final timing.
 - divergence guard (:mod:`ilc_controller.divergence`): when max|e| grows in
   ``divergence_patience`` consecutive trials or exceeds the bound, learning stops
   and the best Δu so far (the feed-forward applied in the trial with the smallest
@@ -45,7 +50,7 @@ import sys
 
 import numpy as np
 from rclpy.node import Node
-from ilc_interfaces.msg import Feedforward, LearnerStatus, TrialData
+from ilc_interfaces.msg import CommandTiming, Feedforward, LearnerStatus, TrialData
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -60,6 +65,8 @@ from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_LFF
                                            CodecError, Feedforward as FeedforwardData,
                                            feedforward_msg, read_trial_data,
                                            trial_data_authentic)
+from ilc_motion_common.command_timing import (DEFAULT_MAX_MISS_FRACTION,
+                                              CommandTiming as Timing, timing_refusal)
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
@@ -139,6 +146,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('divergence_max_unfreezes', _GUARD.max_unfreezes,
               'automatic unfreezes allowed in a run (then '
               'only a ~/unfreeze request unfreezes)', 0, 1_000_000),
+    ParamSpec('max_command_miss_fraction', DEFAULT_MAX_MISS_FRACTION,
+              'wall-clock plant: do not learn from a trial whose late + missing commands '
+              'exceed this fraction of N (ilc_motion_common.command_timing)', 0.0, 1.0),
     KEY_PARAM_SPEC,
 )
 
@@ -183,6 +193,10 @@ class ILCLearnerNode(Node):
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._guard = DivergenceGuard(self._guard_settings)
         self._last_event = 'started'
+        self._max_miss = p['max_command_miss_fraction']
+        self._timings: dict[int, Timing] = {}     # final command timing per trial
+        self._announced: set[int] = set()         # trials run in wall-clock time
+        self._timing_wait: TrialData | None = None  # trial data waiting for its timing
         self._ilc: LearningLaw | None = None
         self._n = 0
         self._dt = 0.0
@@ -194,6 +208,8 @@ class ILCLearnerNode(Node):
                                  qos.LATCHED)
         self.create_subscription(TrialData, topics.TRIAL_DATA, self._on_trial_data,
                                  qos.LATCHED)
+        self.create_subscription(CommandTiming, topics.COMMAND_TIMING,
+                                 self._on_command_timing, qos.LATCHED)
         self.create_service(Trigger, UNFREEZE_SERVICE, self._on_unfreeze)
         self.get_logger().info(
             f"ready: {'learning' if self._enabled else 'disabled (Δu = 0)'}, law "
@@ -287,6 +303,45 @@ class ILCLearnerNode(Node):
                 f'learning FROZEN (from the stored trials): {self._guard.reason}; the best '
                 f'Δu (trial {self._guard.best_trial}) is published for every trial')
 
+    def _on_command_timing(self, msg: CommandTiming) -> None:
+        """Wall-clock trial k announced (complete false) or its final counts."""
+        k = int(msg.trial)
+        if not msg.complete:   # a (re)run of trial k: earlier counts are void
+            self._timings.pop(k, None)
+            self._announced = {j for j in self._announced if j >= k - 2} | {k}
+            return
+        self._timings = {j: t for j, t in self._timings.items() if j >= k - 2}
+        self._timings[k] = Timing(int(msg.samples), int(msg.commands_on_time),
+                                  int(msg.commands_late), int(msg.commands_missing),
+                                  msg.latency_p50_s, msg.latency_p99_s, msg.latency_max_s)
+        waiting = self._timing_wait
+        if waiting is not None and waiting.trial == k:
+            self._timing_wait = None
+            self._on_trial_data(waiting)
+
+    def _timing_ok(self, msg: TrialData, k: int) -> bool:
+        """Trial k may be learned from as far as its command timing goes (a lockstep
+        trial has none); False: refused (logged, status published) or waiting for it.
+        """
+        if k not in self._announced:
+            return True
+        timing = self._timings.get(k)
+        if timing is None:
+            self._timing_wait = msg
+            self.get_logger().info(f'trial data {k}: waiting for its command timing '
+                                   '(wall-clock plant)')
+            return False
+        why = timing_refusal(timing, self._max_miss)
+        if why is None:
+            self.get_logger().info(f'trial {k} command timing: {timing.summary()}')
+            return True
+        self._last_event = f'rejected_timing_trial_{k}'
+        self.get_logger().error(
+            f'trial data {k} rejected: wall-clock command timing: {why}: not learned, not '
+            f'stored; Δu_{k} stays published and trial {k} is expected again')
+        self._publish_status()
+        return False
+
     def _on_trial_data(self, msg: TrialData) -> None:
         if not trial_data_authentic(msg, self._key):
             self._refused[topics.TRIAL_DATA].refuse(
@@ -314,6 +369,8 @@ class ILCLearnerNode(Node):
                 f'{health.describe()}): not learned, not stored; Δu_{k} stays published '
                 f'and trial {k} is expected again')
             self._publish_status()
+            return
+        if not self._timing_ok(msg, k):
             return
         wrong = [f'{name} has {value.size}' for name, value in trial.items()
                  if value.size != self._n]

@@ -62,6 +62,7 @@ TRIAL_DATA_TYPE = 'ilc_interfaces/msg/TrialData'
 FEEDFORWARD_TYPE = 'ilc_interfaces/msg/Feedforward'
 LEARNER_STATUS_TYPE = 'ilc_interfaces/msg/LearnerStatus'
 LFFC_PARAMETERS_TYPE = 'ilc_interfaces/msg/LffcParameters'
+COMMAND_TIMING_TYPE = 'ilc_interfaces/msg/CommandTiming'
 
 
 class CodecError(ValueError):

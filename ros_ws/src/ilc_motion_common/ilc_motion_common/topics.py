@@ -8,6 +8,8 @@ CLOCK = 'clock'
 TRIAL_DATA = 'ilc/trial_data'
 FEEDFORWARD = 'ilc/feedforward'
 LEARNER_STATUS = 'ilc/learner_status'
+#: Command timing of a wall-clock trial (slider_sim, latched ilc_interfaces/CommandTiming).
+COMMAND_TIMING = 'slider/command_timing'
 #: LFFC parameters (a_m, b_m, c_m, d_m) during an LFFC trial (pd_controller, latched).
 LFFC_PARAMETERS = 'lffc/parameters'
 #: ROS diagnostics (absolute, the convention): the controller's per-trial lockstep health.

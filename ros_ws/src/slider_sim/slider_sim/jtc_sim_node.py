@@ -17,15 +17,15 @@ Topics (relative names; in the root namespace as on a ros2_control robot):
   late_max_us=..`` (missed samples = samples without an update of their own).
 
 The update loop runs in its own thread, sleeping to each sample time n·dt of the
-monotonic clock; an update that wakes late integrates the plant over the samples
-it missed with the held effort (see :mod:`slider_sim.jtc`).
+monotonic clock (:class:`slider_sim.sample_clock.SampleClock`, shared with slider_sim's
+wall-clock mode); an update that wakes late integrates the plant over the samples it
+missed with the held effort (see :mod:`slider_sim.jtc`).
 """
 from __future__ import annotations
 
 import os
 import sys
 import threading
-import time
 
 import numpy as np
 from rclpy.node import Node
@@ -39,6 +39,7 @@ from ilc_motion_common.executors import run_node
 from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
                                       spec_defaults)
 from slider_sim import slider_sim_node
+from slider_sim.sample_clock import SampleClock
 from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
                             TrialDisturbance)
 
@@ -201,19 +202,16 @@ class JTCSimNode(Node):
         self._set_priority()
         dt = self._dt_ns
         jtc = self._jtc
-        t0_mono = time.monotonic_ns()
+        clock = SampleClock(dt)
         t0_clock = self.get_clock().now().nanoseconds
         n_next = 1
         state = self._state
         stamp = state.header.stamp
         try:
             while not self._stop.is_set():
-                target = t0_mono + n_next * dt
-                wait = target - time.monotonic_ns()
-                if wait > 0:
-                    time.sleep(wait / 1e9)
-                now = time.monotonic_ns()
-                n = (now - t0_mono) // dt
+                target = clock.due_ns(n_next)
+                now = clock.sleep_until(n_next)
+                n = clock.sample_at(now)
                 t_ns = t0_clock + n * dt
                 with self._lock:
                     fresh = jtc.has_pending

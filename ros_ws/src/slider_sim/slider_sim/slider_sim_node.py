@@ -1,4 +1,5 @@
-"""slider_sim: the plant in lockstep (thin adapter over :mod:`slider_sim.plant`).
+"""slider_sim: the plant, in lockstep or in wall-clock time (thin adapter over
+:mod:`slider_sim.plant`).
 
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``trial/start`` (ilc_interfaces/TrialStart: k, seq, N, phase): reset to rest,
@@ -17,6 +18,19 @@ state n resent every ``stall_resend_s`` until the command comes or the trial end
 is replaced; the controller answers a repeat of the state it answered with the same
 command, so either lost direction recovers.
 
+``clock_mode: wall_clock``: the plant does not wait. After command 0 (state 0 is
+resent until it comes, as in lockstep; that arrival is t0) a dedicated thread
+integrates sample n−1 → n at t0 + n·dt of the monotonic clock
+(:class:`slider_sim.sample_clock.SampleClock`) with the newest command it has (zero-order
+hold; a command for an older sample than the held one is counted, never applied) and
+publishes state n, up to state N. Commands are counted on time / late / missing
+(:mod:`ilc_motion_common.command_timing`); the counts and the state-to-command
+latency p50 / p99 / max go out on
+- pub ``slider/command_timing`` (latched ilc_interfaces/CommandTiming): at
+  trial/start (``complete`` false) and when the trial's timing closed (command N−1
+  in, or ``timing_grace_s`` after sample N was due). Stamps and ``clock`` as in
+  lockstep (n·dt).
+
 With ``graph_key_file`` set (the orchestrator sets it), commands and ``trial/start``
 must carry the graph key's tag (:mod:`ilc_motion_common.graph_auth`): others are
 refused and logged with the topic's other publishers; states are tagged.
@@ -25,21 +39,25 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
+import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from ilc_interfaces.msg import TrialStart
+from ilc_interfaces.msg import CommandTiming, TrialStart
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
 from ilc_motion_common.array_codec import read_trial_start
+from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
 from ilc_motion_common.sampling import DEFAULT_DT_S
+from slider_sim.sample_clock import SampleClock
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
                               RigidParams, SliderSimulation, VaryingDisturbance)
 
@@ -105,6 +123,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'resends (error logged)', 1, 1_000_000),
     ParamSpec('stall_resend_s', 0.5, 'resend the current state n > 0 when its command has '
               'not come for this long [s] (a stalled lockstep exchange)', 0.001, 60.0),
+    ParamSpec('clock_mode', 'lockstep', "'lockstep': integrate sample n when command n "
+              "arrives; 'wall_clock': one sample every dt of real time on the held "
+              'command, commands counted on time / late / missing',
+              choices=('lockstep', 'wall_clock')),
+    ParamSpec('timing_grace_s', 0.1, 'wall_clock: after sample N was due, commands still '
+              'count as late this long before the rest count as missing [s]', 0.0, 60.0),
     ParamSpec('publish_clock', True, 'publish clock (sim time = state stamp) with every state'),
     KEY_PARAM_SPEC,
 )
@@ -142,7 +166,9 @@ def build_simulation(p: dict) -> SliderSimulation:
 
 
 class SliderSimNode(Node):
-    """Lockstep plant: publishes state n, integrates on command n, publishes n+1."""
+    """The plant: in lockstep (publishes state n, integrates on command n, publishes
+    n+1) or in wall-clock time (``clock_mode``).
+    """
 
     def __init__(self) -> None:
         super().__init__('slider_sim')
@@ -175,22 +201,28 @@ class SliderSimNode(Node):
         self._state.name = [topics.SLIDER_JOINT]
         self._clock_msg = ClockMsg()
 
+        self._wall = p['clock_mode'] == 'wall_clock'
         self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE,
                                                 qos.SAMPLE_WRITER)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
         self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
-        self.create_subscription(JointState, topics.SLIDER_COMMAND, self._on_command,
+        self.create_subscription(JointState, topics.SLIDER_COMMAND,
+                                 self._on_command_wall if self._wall else self._on_command,
                                  qos.STREAM)
         # Steady clock: this node drives sim time itself, it must not wait on it.
         self._resend_timer = self.create_timer(
             p['first_state_resend_s'], self._on_resend_timer,
             clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
-        self._stall_timer = self.create_timer(
-            p['stall_resend_s'], self._on_stall_timer,
-            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self._wall:
+            self._init_wall_clock(p['timing_grace_s'])
+        else:  # in wall-clock time states keep coming: nothing stalls
+            self._stall_timer = self.create_timer(
+                p['stall_resend_s'], self._on_stall_timer,
+                clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f"ready: {p['model']} model, dt {p['dt_s']} s, {p['substeps']} substeps, "
+            f"ready: {p['clock_mode']}, {p['model']} model, dt {p['dt_s']} s, "
+            f"{p['substeps']} substeps, "
             f"disturbance {p['disturbance_force_n']} N from {p['disturbance_start_s']} s, "
             f"noise {p['noise_std_m']} m, current limit "
             f"{p['current_limit_a'] or 'none'} A")
@@ -206,6 +238,9 @@ class SliderSimNode(Node):
         if self._key is not None and seq <= self._start_seq:
             self._refused_starts.refuse(f'trial {k}: seq {seq} already used (a replay)')
             return
+        if self._wall:
+            self._start_wall_trial(k, seq, n_samples)
+            return
         self._start_seq = seq
         if self._active and self._n > 0:
             self.get_logger().info(f'trial {k}: reset (trial {self._trial} stopped at sample '
@@ -217,6 +252,15 @@ class SliderSimNode(Node):
         if self._active and self.stall_resends:
             self.get_logger().warn(f'trial {self._trial}: {self.stall_resends} state(s) '
                                    'resent after a stall')
+        self._reset_trial(k, n_samples)
+        self._stall_n = -1
+        self.stall_resends = 0
+        self._update_clock_subscribers()
+        self._publish_state()
+        self._resend_timer.reset()
+
+    def _reset_trial(self, k: int, n_samples: int) -> None:
+        """Trial k of N samples at rest, at sample 0, with no command counted yet."""
         self._trial = k
         self._n_samples = n_samples
         self._sim.reset(k)
@@ -224,16 +268,18 @@ class SliderSimNode(Node):
         self._exp_sec = self._exp_nsec = 0
         self._active = True
         self._resends = 0
-        self._stall_n = -1
-        self.stall_resends = 0
         self.stale_commands = 0
         self.duplicate_commands = 0
         self.bad_commands = 0
-        self._update_clock_subscribers()
-        self._publish_state()
-        self._resend_timer.reset()
 
     def _on_resend_timer(self) -> None:
+        if self._wall:
+            with self._lock:
+                self._resend_state_0()
+            return
+        self._resend_state_0()
+
+    def _resend_state_0(self) -> None:
         if not (self._active and self._n == 0):
             self._resend_timer.cancel()
             return
@@ -246,6 +292,8 @@ class SliderSimNode(Node):
             return
         self._resends += 1
         self._publish_state()
+        if self._wall:
+            self._sent[0] = time.monotonic_ns()
 
     def _on_stall_timer(self) -> None:
         """Resend state n when no command came since the previous check (n > 0; state 0
@@ -269,25 +317,8 @@ class SliderSimNode(Node):
         if not self._active or stamp.sec != self._exp_sec or stamp.nanosec != self._exp_nsec:
             self._ignore_command(msg)
             return
-        effort = msg.effort
-        if len(effort) != 1:
-            self.bad_commands += 1
-            self.get_logger().error(f'command for sample {self._n} has {len(effort)} effort '
-                                    'values, expected 1 (motor current [A]); ignored')
-            return
-        current = effort[0]
-        if not math.isfinite(current):
-            self.bad_commands += 1
-            self.get_logger().error(
-                f'trial {self._trial} sample {self._n}: non-finite motor current {current!r} A '
-                f'ignored ({self.bad_commands} bad commands so far); the trial waits for a '
-                'finite command')
-            return
-        key = self._key
-        if key is not None and not key.command_ok(
-                sample_tag(msg.header.frame_id), self._trial, self._n * self._dt_ns, current):
-            self._refused_commands.refuse(f'trial {self._trial} sample {self._n}: '
-                                          f'{current!r} A')
+        current = self._checked_current(msg, self._n)
+        if current is None:
             return
         if self._n == 0:
             self._resend_timer.cancel()
@@ -300,6 +331,166 @@ class SliderSimNode(Node):
         if not self._n % 1000:
             self._update_clock_subscribers()
         self._publish_state()
+
+    def _checked_current(self, msg: JointState, n: int) -> float | None:
+        """The motor current [A] of command n, or None (bad or refused: logged, counted)."""
+        effort = msg.effort
+        if len(effort) != 1:
+            self.bad_commands += 1
+            self.get_logger().error(f'command for sample {n} has {len(effort)} effort '
+                                    'values, expected 1 (motor current [A]); ignored')
+            return None
+        current = effort[0]
+        if not math.isfinite(current):
+            self.bad_commands += 1
+            self.get_logger().error(
+                f'trial {self._trial} sample {n}: non-finite motor current {current!r} A '
+                f'ignored ({self.bad_commands} bad commands so far); '
+                + ('the held command stays' if self._wall else
+                   'the trial waits for a finite command'))
+            return None
+        key = self._key
+        if key is not None and not key.command_ok(
+                sample_tag(msg.header.frame_id), self._trial, n * self._dt_ns, current):
+            self._refused_commands.refuse(f'trial {self._trial} sample {n}: {current!r} A')
+            return None
+        return current
+
+    # ---------------------------------------------------------- wall clock
+    def _init_wall_clock(self, grace_s: float) -> None:
+        self._lock = threading.Lock()       # the sim and the trial's timing records
+        self._grace_ns = int(round(grace_s * 1e9))
+        self._gen = 0                       # trial generation (a new start abandons)
+        self._clock: SampleClock | None = None
+        self._closed = True                 # the current trial's timing is published
+        self._sent: list[int] = []          # per sample: when state n was published [ns]
+        self._arrival: list[int] = []       # per sample: when command n came [ns]
+        self._held = 0.0                    # held motor current [A] (zero-order hold)
+        self._held_n = -1                   # sample of the held command
+        self._go = threading.Event()        # command 0 came: the trial's clock runs
+        self._last_in = threading.Event()   # command N−1 came
+        self._stop = threading.Event()
+        self._timing_pub = self.create_publisher(CommandTiming, topics.COMMAND_TIMING,
+                                                 qos.LATCHED)
+        self._thread = threading.Thread(target=self._wall_loop, name='slider-wall-clock',
+                                        daemon=True)
+        self._thread.start()
+
+    def _start_wall_trial(self, k: int, seq: int, n_samples: int) -> None:
+        if n_samples <= 0:
+            self.get_logger().error(f'trial/start {k}: samples {n_samples}: wall_clock mode '
+                                    'needs the trial length N; trial not started')
+            return
+        with self._lock:
+            if self._active and not self._closed:
+                self.get_logger().info(f'trial {k}: reset (trial {self._trial} stopped at '
+                                       f'sample {self._n})')
+            self._start_seq = seq
+            self._gen += 1
+            self._reset_trial(k, n_samples)
+            self._closed = False
+            self._clock = None
+            self._sent = [0] * n_samples
+            self._arrival = [NOT_ARRIVED] * n_samples
+            self._held, self._held_n = 0.0, -1
+            self._go.clear()
+            self._last_in.clear()
+            announce = CommandTiming(trial=k, complete=False, dt_s=self._dt_ns / 1e9,
+                                     samples=n_samples)
+            announce.header.frame_id = str(k)
+            self._timing_pub.publish(announce)
+            self._update_clock_subscribers()
+            self._publish_state()
+            self._sent[0] = time.monotonic_ns()
+        self._resend_timer.reset()
+
+    def _on_command_wall(self, msg: JointState) -> None:
+        now = time.monotonic_ns()
+        stamp = msg.header.stamp
+        m, off_grid = divmod(stamp.sec * _NS_PER_S + stamp.nanosec, self._dt_ns)
+        with self._lock:
+            if self._closed or off_grid or not 0 <= m < self._n_samples:
+                self._ignore_command(msg)
+                return
+            current = self._checked_current(msg, m)
+            if current is None:
+                return
+            if self._arrival[m] != NOT_ARRIVED:
+                self.duplicate_commands += 1
+                return
+            self._arrival[m] = now
+            if m > self._held_n:   # the newest command is held; older ones only counted
+                self._held, self._held_n = current, m
+            if m == 0 and self._clock is None:
+                self._resend_timer.cancel()
+                self._clock = SampleClock(self._dt_ns, now)
+                self._go.set()
+            if m == self._n_samples - 1:
+                self._last_in.set()
+
+    def _wall_loop(self) -> None:
+        """One sample every dt from command 0 on, then the trial's timing."""
+        try:
+            while not self._stop.is_set():
+                if not self._go.wait(0.1):
+                    continue
+                self._go.clear()
+                with self._lock:
+                    gen, clock, n_samples = self._gen, self._clock, self._n_samples
+                if clock is not None:
+                    self._run_wall_trial(gen, clock, n_samples)
+        except Exception as exc:  # pragma: no cover - surfaced in the log
+            if not self._stop.is_set() and self.context.ok():
+                self.get_logger().error(f'wall-clock loop stopped: {exc!r}')
+
+    def _run_wall_trial(self, gen: int, clock: SampleClock, n_samples: int) -> None:
+        wake_late = 0
+        for n in range(1, n_samples + 1):
+            now = clock.sleep_until(n, self._stop)
+            if self._stop.is_set():
+                return
+            wake_late = max(wake_late, now - clock.due_ns(n))
+            with self._lock:
+                if self._gen != gen:
+                    return  # replaced by a new trial/start
+                self._sim.step(self._held)
+                self._n = n
+                self._exp_sec, self._exp_nsec = divmod(n * self._dt_ns, _NS_PER_S)
+                if not n % 1000:
+                    self._update_clock_subscribers()
+                if n < n_samples:
+                    self._sent[n] = time.monotonic_ns()
+                self._publish_state()
+        close_ns = clock.due_ns(n_samples) + self._grace_ns
+        self._last_in.wait(max(0.0, (close_ns - time.monotonic_ns()) / 1e9))
+        with self._lock:
+            if self._gen != gen:
+                return
+            self._closed = True
+            timing = classify_commands(clock.start_ns, self._dt_ns, self._sent, self._arrival)
+            sec, nsec = divmod(n_samples * self._dt_ns, _NS_PER_S)
+            msg = CommandTiming(
+                trial=self._trial, complete=True, dt_s=self._dt_ns / 1e9, samples=n_samples,
+                commands_on_time=timing.commands_on_time, commands_late=timing.commands_late,
+                commands_missing=timing.commands_missing,
+                commands_duplicate=self.duplicate_commands,
+                latency_p50_s=timing.latency_p50_s, latency_p99_s=timing.latency_p99_s,
+                latency_max_s=timing.latency_max_s, wake_late_max_s=wake_late / 1e9)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            msg.header.frame_id = str(self._trial)
+            self._timing_pub.publish(msg)
+        text = (f'trial {msg.trial} wall-clock timing: {timing.summary()}; loop woke up to '
+                f'{wake_late / 1e6:.3f} ms late')
+        if timing.commands_late or timing.commands_missing:
+            self.get_logger().warn(text)
+        else:
+            self.get_logger().info(text)
+
+    def destroy_node(self) -> None:
+        if self._wall:
+            self._stop.set()
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
 
     # ------------------------------------------------------------- helpers
     def _publish_state(self) -> None:

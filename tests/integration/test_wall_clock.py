@@ -1,0 +1,107 @@
+"""slider_sim in ``clock_mode: wall_clock`` under the orchestrator: short trials run end
+to end, the bags hold each trial's command timing (on time + late + missing = N), and a
+trial with forced misses (the controller paused with SIGSTOP mid-trial, SIGCONT after
+the plant ran on for a fifth of the trial) is not learned from.
+
+No timing is asserted (the machine is shared): the counts' sum, the bag's content and
+the learner's decision are. Every wait is on an event with a deadline.
+"""
+from __future__ import annotations
+
+import os
+import signal
+from pathlib import Path
+from typing import Any, Callable
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from ilc_motion.errors import ExperimentError  # noqa: E402
+from ilc_motion.launcher import wait_until  # noqa: E402
+from ilc_motion.orchestrator import ExperimentConfig, Orchestrator  # noqa: E402
+
+DT_S = 2e-3
+DURATION_S = 2.0
+N = int(round(DURATION_S / DT_S))
+PAUSE_SAMPLES = N // 5
+
+
+def run_wall_clock(run_dir: Path, on_event: Callable | None = None, iterations: int = 1,
+                   learner: dict[str, Any] | None = None,
+                   trial_timeout_s: float = 30.0) -> Orchestrator:
+    from rich.console import Console
+    config = ExperimentConfig(
+        name='wall_clock', iterations=iterations, trial_timeout_s=trial_timeout_s,
+        ready_timeout_s=30.0, design_check='off', strict_bags=True, max_trial_reruns=0,
+        shared={'dt_s': DT_S},
+        nodes={'trajectory_server': {'profile': 'printer', 'duration_s': DURATION_S,
+                                     'stroke_m': 0.1},
+               'slider_sim': {'clock_mode': 'wall_clock', 'disturbance_start_s': 1.5},
+               'ilc_learner': dict(learner or {})})
+    orch = Orchestrator(config, run_dir=run_dir, console=Console(width=120, highlight=False),
+                        on_event=on_event)
+    orch.run()
+    return orch
+
+
+def test_wall_clock_trials_run_end_to_end_and_the_bags_hold_their_timing(
+        tmp_path: Path) -> None:
+    from ilc_controller.trial_store import TrialStore
+    from ilc_motion.bags import read_command_timing, topic_counts
+    run = tmp_path / 'run'
+    # learn whatever the load does to the timing: this test is about the plumbing
+    orch = run_wall_clock(run, learner={'max_command_miss_fraction': 1.0})
+    assert [r.k for r in orch.results] == [0, 1]
+    assert orch.incomplete_bags == [] and orch.aborted_bags == []
+    for k in (0, 1):
+        bag = run / 'bags' / f'trial_{k:04d}'
+        timing = read_command_timing(bag)
+        assert list(timing) == [k]
+        t = timing[k]
+        assert t.samples == N
+        assert t.commands_on_time + t.commands_late + t.commands_missing == N
+        assert t.latency_p50_s > 0.0 and t.latency_max_s >= t.latency_p99_s
+        counts = topic_counts(bag)
+        assert counts['/slider/command_timing'] == 2  # announcement + final counts
+        assert counts['/slider/state'] >= N + 1  # the plant does not wait: every state
+    latest = TrialStore(run / 'learner').latest()
+    assert latest is not None and latest[0] == 1  # trials 0 and 1 were learned and stored
+
+
+def test_a_trial_with_forced_misses_is_not_learned_from(tmp_path: Path) -> None:
+    from ilc_controller.trial_store import TrialStore
+    from ilc_motion.bags import LEARNER_STATUS, open_bag, read_command_timing
+    paused: dict[str, int] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event != 'trial_started' or paused:
+            return
+        group = orch.processes['pd_controller'].pid
+
+        def states() -> int:
+            return orch.recorder.bag_count('slider/state')
+        wait_until(lambda: states() >= 20, 15.0, poll_s=0.002, what='20 states of trial 0')
+        os.killpg(group, signal.SIGSTOP)
+        try:
+            paused['at'] = states()
+            wait_until(lambda: states() >= paused['at'] + PAUSE_SAMPLES, 15.0, poll_s=0.002,
+                       what='the plant running on without the controller')
+        finally:
+            os.killpg(group, signal.SIGCONT)
+
+    run = tmp_path / 'run'
+    # default threshold (1 %); the refused trial 0 gets no Δu_1: the run stops after
+    # trial_timeout_s, as after an invalid (lockstep-lost) trial
+    with pytest.raises(ExperimentError, match='no feed-forward 1'):
+        run_wall_clock(run, on_event, trial_timeout_s=8.0)
+    assert paused
+    bag = run / 'bags' / 'trial_0000_aborted'
+    t = read_command_timing(bag)[0]
+    assert t.commands_on_time + t.commands_late + t.commands_missing == N
+    assert t.commands_late + t.commands_missing >= PAUSE_SAMPLES // 2
+    events = [msg.event for _, msg in open_bag(bag, [LEARNER_STATUS]).messages(LEARNER_STATUS)]
+    assert 'rejected_timing_trial_0' in events
+    log = (run / 'logs' / 'ilc_learner.log').read_text(errors='replace')
+    assert 'trial data 0 rejected: wall-clock command timing' in log
+    assert TrialStore(run / 'learner').latest() is None  # trial 0 not stored

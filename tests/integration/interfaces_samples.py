@@ -14,7 +14,7 @@ import numpy as np
 
 #: message type names, in the order they are published and written
 NAMES = ('Signal', 'LockstepHealth', 'TrialData', 'Feedforward', 'LearnerStatus',
-         'LffcParameters', 'TrialStart', 'JtcLearnerStatus')
+         'LffcParameters', 'TrialStart', 'JtcLearnerStatus', 'CommandTiming')
 
 
 def topic(name: str) -> str:
@@ -27,7 +27,7 @@ def samples() -> dict[str, Any]:
     from builtin_interfaces.msg import Time
     from std_msgs.msg import Header
 
-    from ilc_interfaces.msg import (Feedforward, JtcLearnerStatus, LearnerStatus,
+    from ilc_interfaces.msg import (CommandTiming, Feedforward, JtcLearnerStatus, LearnerStatus,
                                     LffcParameters, LockstepHealth, Signal, TrialData,
                                     TrialStart)
 
@@ -71,6 +71,11 @@ def samples() -> dict[str, Any]:
             last_max_abs_error_m=math.nan, samples=2010, duplicates=3, late_spacings=4,
             spacing_mean_s=1e-3, spacing_std_s=6.25e-5, spacing_p99_s=1.5e-3,
             spacing_max_s=0.0078125, missing_head_s=0.0, missing_tail_s=0.5e-3),
+        'CommandTiming': CommandTiming(
+            header=header(16), trial=7, complete=True, dt_s=2e-3, samples=1000,
+            commands_on_time=990, commands_late=8, commands_missing=2, commands_duplicate=1,
+            latency_p50_s=6.25e-4, latency_p99_s=3.5e-3, latency_max_s=math.nan,
+            wake_late_max_s=0.015625),
     }
 
 

@@ -11,6 +11,7 @@ so the curve shows what the misses do; the trials the default 1 % threshold woul
 refuse are counted in the table).
 
     scripts/ros_env.sh python benchmarks/wall_clock.py [--iterations 10] [--dt 0.001 0.002 0.004]
+        [--composed]
 """
 from __future__ import annotations
 
@@ -27,12 +28,13 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET_M = 2e-4
 
 
-def run(dt: float, mode: str, iterations: int, run_dir: Path) -> tuple[list[float], list]:
+def run(dt: float, mode: str, iterations: int, run_dir: Path,
+        composed: bool = False) -> tuple[list[float], list]:
     """One experiment; returns max|e| per trial [m] and the bags' command timings."""
     from ilc_motion.bags import read_command_timing, trial_bags
     cmd = [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'),
            '--iterations', str(iterations), '--no-report', '--run-dir', str(run_dir),
-           '--set', f'shared.dt_s={dt}']
+           '--set', f'shared.dt_s={dt}'] + (['--composed'] if composed else [])
     if mode == 'wall_clock':
         cmd += ['--set', 'slider_sim.clock_mode=wall_clock',
                 '--set', 'ilc_learner.max_command_miss_fraction=1.0']
@@ -61,6 +63,8 @@ def main() -> int:
     ap.add_argument('--iterations', type=int, default=10)
     ap.add_argument('--dt', type=float, nargs='+', default=[0.001, 0.002, 0.004])
     ap.add_argument('--work', type=Path, default=None, help='folder of the runs')
+    ap.add_argument('--composed', action='store_true',
+                    help='slider_sim and pd_controller in one process (lockstep_host)')
     args = ap.parse_args()
     from ilc_motion_common.command_timing import DEFAULT_MAX_MISS_FRACTION, timing_refusal
     work = args.work or Path(tempfile.mkdtemp(prefix='wall_clock_bench_'))
@@ -68,8 +72,9 @@ def main() -> int:
     print(f'load before: {os.getloadavg()[0]:.2f} (1 min); runs in {work}', flush=True)
     rows = []
     for dt in args.dt:
-        lock, _ = run(dt, 'lockstep', args.iterations, work / f'lockstep_{dt:g}')
-        wall, timing = run(dt, 'wall_clock', args.iterations, work / f'wall_{dt:g}')
+        lock, _ = run(dt, 'lockstep', args.iterations, work / f'lockstep_{dt:g}', args.composed)
+        wall, timing = run(dt, 'wall_clock', args.iterations, work / f'wall_{dt:g}',
+                           args.composed)
         n = sum(t.samples for t in timing)
         late = sum(t.commands_late for t in timing)
         missing = sum(t.commands_missing for t in timing)

@@ -50,7 +50,7 @@ from ilc_interfaces.msg import CommandTiming, TrialStart
 
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
+from ilc_motion_common.graph_auth import sample_frame_id, sample_tag, sample_trial
 from ilc_motion_common.array_codec import read_trial_start
 from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
@@ -409,7 +409,8 @@ class SliderSimNode(Node):
         stamp = msg.header.stamp
         m, off_grid = divmod(stamp.sec * _NS_PER_S + stamp.nanosec, self._dt_ns)
         with self._lock:
-            if self._closed or off_grid or not 0 <= m < self._n_samples:
+            other = sample_trial(msg.header.frame_id) not in (None, self._trial)
+            if self._closed or other or off_grid or not 0 <= m < self._n_samples:
                 self._ignore_command(msg)
                 return
             current = self._checked_current(msg, m)

@@ -164,3 +164,36 @@ def test_applied_feedforward_that_is_not_the_learners_is_an_event(tmp_path: Path
     assert orch.foreign_feedforward_trials == [3]
     assert [e['event'] for e in orch.events] == ['foreign_feedforward_applied']
     assert '1.000e+06' in orch.events[0]['detail']
+
+
+def test_command_timing_carries_its_tag_in_the_frame_id() -> None:
+    """slider/command_timing decides whether the learner learns a wall-clock trial: a
+    foreign publisher must not make it refuse a good trial (counts raised) or learn a bad
+    one (counts lowered), nor announce a lockstep trial as wall-clock.
+    """
+    pytest.importorskip('rclpy')
+    from ilc_interfaces.msg import CommandTiming
+
+    from ilc_motion_common.array_codec import command_timing_authentic, sign_command_timing
+
+    def timing(**fields: object) -> CommandTiming:
+        base = dict(trial=4, complete=True, dt_s=1e-3, samples=1000, commands_on_time=990,
+                    commands_late=10, latency_p50_s=4e-4, latency_p99_s=2e-3,
+                    latency_max_s=5e-3, wake_late_max_s=1e-4)
+        base.update(fields)
+        return CommandTiming(**base)
+
+    msg = sign_command_timing(timing(), KEY)
+    assert msg.header.frame_id.startswith('4:')
+    assert command_timing_authentic(msg, KEY) and not command_timing_authentic(msg, OTHER)
+    for field, value in (('commands_late', 0), ('commands_on_time', 1000), ('trial', 5),
+                         ('complete', False), ('latency_max_s', 0.0)):
+        forged = sign_command_timing(timing(), KEY)
+        setattr(forged, field, value)
+        assert not command_timing_authentic(forged, KEY), field
+    unsigned = timing()
+    unsigned.header.frame_id = '4'
+    assert not command_timing_authentic(unsigned, KEY)
+    assert command_timing_authentic(unsigned, None)   # no key: nothing is checked
+    nan = sign_command_timing(timing(latency_p50_s=float('nan')), KEY)
+    assert command_timing_authentic(nan, KEY)         # NaN (none arrived) signs as bytes

@@ -63,8 +63,8 @@ from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_LFFC,
                                            CodecError, Feedforward as FeedforwardData,
-                                           feedforward_msg, read_trial_data,
-                                           trial_data_authentic)
+                                           command_timing_authentic, feedforward_msg,
+                                           read_trial_data, trial_data_authentic)
 from ilc_motion_common.command_timing import (DEFAULT_MAX_MISS_FRACTION,
                                               CommandTiming as Timing, timing_refusal)
 from ilc_motion_common.executors import run_node
@@ -168,7 +168,9 @@ class ILCLearnerNode(Node):
         self._refused = {topics.REFERENCE: RefusalLog(self, topics.REFERENCE,
                                                       'trajectory_server'),
                          topics.TRIAL_DATA: RefusalLog(self, topics.TRIAL_DATA,
-                                                       'pd_controller')}
+                                                       'pd_controller'),
+                         topics.COMMAND_TIMING: RefusalLog(self, topics.COMMAND_TIMING,
+                                                           'slider_sim')}
         self._law_name = p['law']
         self._model_file = p['model_file']
         self._current_limit_a = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
@@ -305,6 +307,10 @@ class ILCLearnerNode(Node):
 
     def _on_command_timing(self, msg: CommandTiming) -> None:
         """Wall-clock trial k announced (complete false) or its final counts."""
+        if not command_timing_authentic(msg, self._key):
+            self._refused[topics.COMMAND_TIMING].refuse(
+                f'trial {msg.trial}, frame_id {msg.header.frame_id[:40]!r}')
+            return
         k = int(msg.trial)
         if not msg.complete:   # a (re)run of trial k: earlier counts are void
             self._timings.pop(k, None)

@@ -5,7 +5,7 @@
 # Field names as LockstepHealth's timing fields.
 
 std_msgs/Header header    # stamp: sim time of the trial's end (N·dt; 0 at the start);
-                          # frame_id "<k>"
+                          # frame_id "<k>:<tag>" (graph key tag; "<k>" without a key)
 uint32 trial              # trial index k
 bool complete             # false: announcement at trial start; true: the final counts
 float64 dt_s              # sample time [s]

@@ -25,6 +25,7 @@ from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
 
+from .graph_auth import COMMAND_TIMING as _KIND_TIMING
 from .graph_auth import FEEDFORWARD as _KIND_FF
 from .graph_auth import TRIAL_DATA as _KIND_TRIAL
 from .graph_auth import TRIAL_START as _KIND_START
@@ -120,6 +121,14 @@ def _ff_parts(msg: Any) -> tuple[bytes, ...]:
     parts += [_text(j) for j in msg.joint_names]
     parts.append(_f64(msg.values))
     return tuple(parts)
+
+
+def _timing_parts(msg: Any) -> tuple[bytes, ...]:
+    return (struct.pack('<I?dIIIIIdddd', int(msg.trial), bool(msg.complete), float(msg.dt_s),
+                        int(msg.samples), int(msg.commands_on_time), int(msg.commands_late),
+                        int(msg.commands_missing), int(msg.commands_duplicate),
+                        float(msg.latency_p50_s), float(msg.latency_p99_s),
+                        float(msg.latency_max_s), float(msg.wake_late_max_s)),)
 
 
 def _frame_id(trial: int, key: GraphKey | None, kind: bytes, parts: Sequence[bytes]) -> str:
@@ -319,6 +328,17 @@ def read_feedforward(msg: Any) -> Feedforward:
 
 
 # -- lffc/parameters and ilc/learner_status ----------------------------------------------------
+
+def sign_command_timing(msg: Any, key: GraphKey | None) -> Any:
+    """Tag a CommandTiming (``slider/command_timing``) with ``key`` in its frame_id."""
+    msg.header.frame_id = _frame_id(int(msg.trial), key, _KIND_TIMING, _timing_parts(msg))
+    return msg
+
+
+def command_timing_authentic(msg: Any, key: GraphKey | None) -> bool:
+    """The CommandTiming carries the graph key's tag (always True without a key)."""
+    return _authentic(msg, key, _KIND_TIMING, _timing_parts(msg))
+
 
 def lffc_parameters_msg(factory: MessageFactory, trial: int, sample: int,
                         parameters: Sequence[float]) -> Any:

@@ -51,6 +51,7 @@ REFERENCE = b'R'
 TRIAL_START = b'T'
 TRIAL_DATA = b'D'
 FEEDFORWARD = b'F'
+COMMAND_TIMING = b'W'
 
 _STATE = struct.Struct('<IQddd')    # trial, stamp [ns], position [m], velocity [m/s], effort [N]
 _COMMAND = struct.Struct('<IQd')    # trial, stamp [ns], current [A]

@@ -51,7 +51,7 @@ from ilc_interfaces.msg import CommandTiming, TrialStart
 from ilc_motion_common import qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_frame_id, sample_tag, sample_trial
-from ilc_motion_common.array_codec import read_trial_start
+from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
 from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
@@ -397,8 +397,7 @@ class SliderSimNode(Node):
             self._last_in.clear()
             announce = CommandTiming(trial=k, complete=False, dt_s=self._dt_ns / 1e9,
                                      samples=n_samples)
-            announce.header.frame_id = str(k)
-            self._timing_pub.publish(announce)
+            self._timing_pub.publish(sign_command_timing(announce, self._key))
             self._update_clock_subscribers()
             self._publish_state()
             self._sent[0] = time.monotonic_ns()
@@ -478,8 +477,7 @@ class SliderSimNode(Node):
                 latency_p50_s=timing.latency_p50_s, latency_p99_s=timing.latency_p99_s,
                 latency_max_s=timing.latency_max_s, wake_late_max_s=wake_late / 1e9)
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
-            msg.header.frame_id = str(self._trial)
-            self._timing_pub.publish(msg)
+            self._timing_pub.publish(sign_command_timing(msg, self._key))
         text = (f'trial {msg.trial} wall-clock timing: {timing.summary()}; loop woke up to '
                 f'{wake_late / 1e6:.3f} ms late')
         if timing.commands_late or timing.commands_missing:

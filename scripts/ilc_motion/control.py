@@ -8,6 +8,7 @@ import time
 from typing import Any, Callable
 
 import numpy as np
+from ilc_motion_common import topics
 
 from .experiment import trial_phase
 
@@ -37,7 +38,6 @@ class _Control:
         self.trial_data_time: dict[int, float] = {}
         self.feedforward_tags: list[int] = []
         self.feedforwards: dict[int, np.ndarray] = {}      # the learner's Δu_k by tag
-        self.refused: dict[str, int] = {}                  # untagged messages per topic
         self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                     qos.BY_TOPIC[topics.TRIAL_START])
         self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
@@ -53,7 +53,7 @@ class _Control:
         try:
             ref = reference_from_msg(msg, self._key)
         except ReferenceAuthError as exc:
-            self._refuse('reference', str(exc))
+            self._refuse(topics.REFERENCE, str(exc))
             return
         except ReferenceMessageError as exc:
             with self._cond:
@@ -65,8 +65,6 @@ class _Control:
             self._cond.notify_all()
 
     def _refuse(self, topic: str, what: str) -> None:
-        with self._cond:
-            self.refused[topic] = self.refused.get(topic, 0) + 1
         self.node.get_logger().error(f"REFUSED {topic} without the graph key's tag: {what}",
                                      throttle_duration_sec=1.0)
 
@@ -74,7 +72,7 @@ class _Control:
         from ilc_motion_common.array_codec import (CodecError, read_trial_data,
                                                    trial_data_authentic)
         if not trial_data_authentic(msg, self._key):
-            self._refuse('ilc/trial_data', 'bad tag')
+            self._refuse(topics.TRIAL_DATA, 'bad tag')
             return
         try:
             trial = read_trial_data(msg)
@@ -92,7 +90,7 @@ class _Control:
         from ilc_motion_common.array_codec import (CodecError, feedforward_authentic,
                                                    read_feedforward)
         if not feedforward_authentic(msg, self._key):
-            self._refuse('ilc/feedforward', 'bad tag')
+            self._refuse(topics.FEEDFORWARD, 'bad tag')
             return
         try:
             ff = read_feedforward(msg)

@@ -33,7 +33,7 @@ import difflib
 import math
 import sys
 from pathlib import Path
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -232,6 +232,13 @@ def _num(cfg: dict[str, Any], key: str, node: str) -> float:
     return float(value)
 
 
+def _plant_fields(params: type, sim: dict[str, Any]) -> dict[str, float]:
+    """The slider_sim parameters named as the fields of ``params`` (RigidParams,
+    FlexibleParams), each checked as a finite number.
+    """
+    return {f.name: _num(sim, f.name, 'slider_sim') for f in fields(params)}
+
+
 def resolve(args: argparse.Namespace) -> dict[str, Any]:
     """The design to analyse: plant, dt, PD gains, ILC settings, reference, disturbance."""
     cfg = load_config(args.config)
@@ -260,35 +267,12 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
             section[key] = value
     try:
         dt = _num(sim, 'dt_s', 'slider_sim')
-        rigid = RigidParams(
-            **{
-                k: _num(sim, k, 'slider_sim')
-                for k in (
-                    'mass_kg',
-                    'motor_constant_n_per_a',
-                    'viscous_friction_ns_per_m',
-                    'coulomb_friction_n',
-                    'coulomb_slope_s_per_m',
-                )
-            }
-        )
+        rigid = RigidParams(**_plant_fields(RigidParams, sim))
         model = sim['model']
         if model == 'rigid':
             plant = LinearFrictionPlant.rigid(rigid)
         elif model == 'flexible':
-            flex = FlexibleParams(
-                **{
-                    k: _num(sim, k, 'slider_sim')
-                    for k in (
-                        'motor_mass_kg',
-                        'belt_stiffness_n_per_m',
-                        'belt_damping_ns_per_m',
-                        'frame_mass_kg',
-                        'frame_stiffness_n_per_m',
-                        'frame_damping_ns_per_m',
-                    )
-                }
-            )
+            flex = FlexibleParams(**_plant_fields(FlexibleParams, sim))
             plant = LinearFrictionPlant.flexible(rigid, flex)
         else:
             raise ConfigError(f"slider_sim.model must be 'rigid' or 'flexible', got {model!r}")

@@ -10,6 +10,12 @@ declares them all, then checks
 - string parameters with ``choices`` hold one of them,
 - no parameter override (``--params-file`` / ``-p``) names an undeclared parameter
   (rclpy silently ignores those; a typo would otherwise go unnoticed),
+- ``joint_names`` (:data:`JOINT_NAMES_SPEC`) is a non-empty list of distinct names,
+
+Several joints: a spec with ``per_joint=True`` may be set for one joint as
+``<joint>.<name>`` (in a params file ``<joint>: {<name>: value}``, as ros2_control's
+``gains.<joint>.p``); the plain ``<name>`` is every joint's default.
+:func:`joint_values` gives one joint's values.
 
 and raises one :class:`ParameterError` listing every problem. The node's ``main()``
 logs the message and exits with code 1 (see :func:`exit_on_parameter_error`).
@@ -20,7 +26,10 @@ with the YAML files in ``config/`` without a ROS graph.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import re
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+
+from .topics import SLIDER_JOINT
 
 if TYPE_CHECKING:  # pragma: no cover
     from rclpy.node import Node
@@ -60,6 +69,7 @@ class ParamSpec:
     max_value: float | int | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = True
+    per_joint: bool = False   # may also be set per joint, as '<joint>.<name>'
 
     def __post_init__(self) -> None:
         if (self.min_value is None) != (self.max_value is None):
@@ -90,6 +100,38 @@ class ParamSpec:
         return desc
 
 
+#: The joints a node handles, in order; the reference's ``joint_names`` must be the
+#: same list. One joint, the paper's slider, by default.
+JOINT_NAMES_SPEC = ParamSpec('joint_names', [SLIDER_JOINT],
+                             "joints in order (the reference's joint_names); per-joint "
+                             'parameters are set as <joint>.<name>')
+
+_JOINT_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*\Z')
+
+
+def joint_names_problems(names: Any) -> list[str]:
+    """Why ``names`` cannot be a ``joint_names`` value (empty = fine): a non-empty
+    list of distinct names of letters, digits and '_' (a parameter name's token).
+    """
+    if not isinstance(names, (list, tuple)) or not names:
+        return [f'joint_names = {names!r}: give a non-empty list of joint names']
+    bad = [n for n in names if not isinstance(n, str) or not _JOINT_NAME.match(n)]
+    if bad:
+        return [f'joint_names = {list(names)!r}: {bad!r} not a name of letters, digits '
+                "and '_' starting with a letter"]
+    if len(set(names)) != len(names):
+        return [f'joint_names = {list(names)!r}: a joint is named twice']
+    return []
+
+
+def joint_values(values: Mapping[str, ParamValue], joint: str) -> dict[str, ParamValue]:
+    """One joint's parameter values from :func:`declare_parameters`' result: every
+    plain ``<name>``, replaced by ``<joint>.<name>`` where that is declared.
+    """
+    return {name: values.get(f'{joint}.{name}', value)
+            for name, value in values.items() if '.' not in name}
+
+
 def _type_name(value: Any) -> str:
     return {bool: 'bool', int: 'integer', float: 'double', str: 'string'}.get(
         type(value), type(value).__name__)
@@ -102,36 +144,24 @@ def declare_parameters(node: 'Node', specs: Iterable[ParamSpec]) -> dict[str, Pa
         ParameterError: listing every out-of-range, wrongly typed, not-allowed or
             unknown parameter (all of them, not only the first).
     """
-    from rclpy.exceptions import (InvalidParameterTypeException,
-                                  InvalidParameterValueException)
     specs = list(specs)
     problems: list[str] = []
     values: dict[str, ParamValue] = {}
     overrides = getattr(node, '_parameter_overrides', {})
     for spec in specs:
-        given = overrides[spec.name].value if spec.name in overrides else spec.default
-        try:
-            if (isinstance(spec.default, float) and isinstance(given, int)
-                    and not isinstance(given, bool)):
-                # '-p mass_kg:=1' is an integer for rcl; accept it for a double parameter.
-                param = node.declare_parameter(spec.name, float(given), spec.descriptor(),
-                                               ignore_override=True)
-            else:
-                param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
-        except InvalidParameterValueException:
-            problems.append(f'{spec.name} = {given!r} is out of range '
-                            f'[{spec.min_value}, {spec.max_value}]: {spec.description}')
-            continue
-        except InvalidParameterTypeException:
-            problems.append(f'{spec.name} = {given!r} has type {_type_name(given)}, expected '
-                            f'{_type_name(spec.default)} (e.g. {spec.default!r})')
-            continue
-        value = param.value
-        if spec.choices is not None and value not in spec.choices:
-            problems.append(f'{spec.name} = {value!r} is not one of {", ".join(spec.choices)}')
-            continue
-        values[spec.name] = value
+        _declare_one(node, spec.name, spec.default, spec, overrides, values, problems)
     declared = {spec.name for spec in specs}
+    joints = values.get(JOINT_NAMES_SPEC.name)
+    if joints is not None:
+        joint_problems = joint_names_problems(joints)
+        problems += joint_problems
+        per_joint = [s for s in specs if s.per_joint and s.name in values]
+        for joint in (joints if not joint_problems else ()):
+            for spec in per_joint:
+                name = f'{joint}.{spec.name}'
+                declared.add(name)
+                _declare_one(node, name, values[spec.name], spec, overrides, values,
+                             problems)
     unknown = sorted(name for name in overrides
                      if name not in declared and not node.has_parameter(name)
                      and name not in BUILTIN_PARAMETERS)
@@ -143,27 +173,91 @@ def declare_parameters(node: 'Node', specs: Iterable[ParamSpec]) -> dict[str, Pa
     return values
 
 
+def _declare_one(node: 'Node', name: str, default: ParamValue, spec: ParamSpec,
+                 overrides: Mapping[str, Any], values: dict[str, ParamValue],
+                 problems: list[str]) -> None:
+    """Declare ``name`` (``spec``'s type, range and choices, ``default``); store its
+    value in ``values`` or one line in ``problems``.
+    """
+    from rclpy.exceptions import (InvalidParameterTypeException,
+                                  InvalidParameterValueException)
+    given = overrides[name].value if name in overrides else default
+    try:
+        if (isinstance(spec.default, float) and isinstance(given, int)
+                and not isinstance(given, bool)):
+            # '-p mass_kg:=1' is an integer for rcl; accept it for a double parameter.
+            param = node.declare_parameter(name, float(given), spec.descriptor(),
+                                           ignore_override=True)
+        else:
+            param = node.declare_parameter(name, default, spec.descriptor())
+    except InvalidParameterValueException:
+        problems.append(f'{name} = {given!r} is out of range '
+                        f'[{spec.min_value}, {spec.max_value}]: {spec.description}')
+        return
+    except InvalidParameterTypeException:
+        problems.append(f'{name} = {given!r} has type {_type_name(given)}, expected '
+                        f'{_type_name(spec.default)} (e.g. {spec.default!r})')
+        return
+    value = param.value
+    if spec.choices is not None and value not in spec.choices:
+        problems.append(f'{name} = {value!r} is not one of {", ".join(spec.choices)}')
+        return
+    values[name] = value
+
+
 def spec_defaults(specs: Iterable[ParamSpec]) -> dict[str, ParamValue]:
     """``{name: default}`` of a spec (what the package's config YAML must hold)."""
     return {spec.name: spec.default for spec in specs}
 
 
-def value_problems(specs: Iterable[ParamSpec], values: Mapping[str, Any]) -> list[str]:
-    """What :func:`declare_parameters` would refuse in ``values`` (``{name: value}``),
-    checked without a node (an experiment file before anything starts): unknown names
-    (with the closest known one), wrong types, values out of range or not allowed.
+def flat_parameters(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """``{'gantry_x': {'mass_kg': 1.2}}`` as rcl reads it from a params file:
+    ``{'gantry_x.mass_kg': 1.2}`` (nested mappings joined with '.').
+    """
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            out.update(flat_parameters(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def value_problems(specs: Iterable[ParamSpec], values: Mapping[str, Any],
+                   joint_names: Sequence[str] | None = None) -> list[str]:
+    """What :func:`declare_parameters` would refuse in ``values`` (``{name: value}``,
+    nested mappings read as ``<joint>.<name>``), checked without a node (an experiment
+    file before anything starts): unknown names (with the closest known one), wrong
+    types, values out of range or not allowed, a per-joint value for a joint not in
+    ``joint_names`` (``values``' own, else the argument, else the spec's default).
     One line per problem, each starting with the parameter's name; empty = fine.
     """
     import difflib
     by_name = {spec.name: spec for spec in specs}
+    values = flat_parameters(values)
+    if JOINT_NAMES_SPEC.name in values:
+        joint_names = values[JOINT_NAMES_SPEC.name]
+    elif joint_names is None and JOINT_NAMES_SPEC.name in by_name:
+        joint_names = by_name[JOINT_NAMES_SPEC.name].default  # type: ignore[assignment]
     problems: list[str] = []
     for name, given in values.items():
-        spec = by_name.get(name)
+        joint, _, plain = name.rpartition('.')
+        spec = by_name.get(plain if joint else name)
         if spec is None:
             if name not in BUILTIN_PARAMETERS:
-                close = difflib.get_close_matches(name, sorted(by_name), n=1)
+                close = difflib.get_close_matches(plain, sorted(by_name), n=1)
                 problems.append(f'{name}: unknown parameter'
                                 + (f' (did you mean {close[0]}?)' if close else ''))
+            continue
+        if joint and not spec.per_joint:
+            problems.append(f'{name}: {plain} is not set per joint (set {plain} itself)')
+            continue
+        if joint and (not isinstance(joint_names, (list, tuple)) or joint not in joint_names):
+            problems.append(f'{name}: {joint!r} is not in joint_names {joint_names!r}')
+            continue
+        if spec.name == JOINT_NAMES_SPEC.name:
+            problems += joint_names_problems(given)
             continue
         want = spec.default
         int_for_double = (isinstance(want, float) and isinstance(given, int)

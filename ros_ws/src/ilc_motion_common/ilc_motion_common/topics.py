@@ -15,6 +15,14 @@ LFFC_PARAMETERS = 'lffc/parameters'
 #: ROS diagnostics (absolute, the convention): the controller's per-trial lockstep health.
 DIAGNOSTICS = '/diagnostics'
 
-#: Joint name in the reference and the state; the command names the motor.
+#: Joint name in the reference and the state (the default joint_names: one joint).
 SLIDER_JOINT = 'slider'
-MOTOR_JOINT = 'slider_motor'
+
+
+def motor_name(joint: str) -> str:
+    """The name a command on ``slider/command`` gives joint ``joint``'s motor."""
+    return f'{joint}_motor'
+
+
+#: The default joint's motor.
+MOTOR_JOINT = motor_name(SLIDER_JOINT)

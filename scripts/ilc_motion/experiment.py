@@ -57,6 +57,7 @@ NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
 SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
     'dt_s': ('trajectory_server', 'slider_sim'),
     'current_limit_a': ('slider_sim', 'pd_controller', 'ilc_learner'),
+    'joint_names': ('trajectory_server', 'slider_sim', 'pd_controller', 'ilc_learner'),
 }
 
 
@@ -134,7 +135,10 @@ class ExperimentConfig:
         if unknown:
             raise ExperimentError(f'{path}: unknown keys {unknown} (known: {sorted(known)})')
         config = cls(**raw)
-        config.nodes = {k: dict(v or {}) for k, v in (config.nodes or {}).items()}
+        from ilc_motion_common.params import flat_parameters
+        # per-joint values nested as in a params file (gantry_x: {mass_kg: 0.9}) read as
+        # '<joint>.<name>', the form --set and the nodes use
+        config.nodes = {k: flat_parameters(v or {}) for k, v in (config.nodes or {}).items()}
         config.shared = dict(config.shared or {})
         config.validate()
         check_parameters(config, str(path))
@@ -209,7 +213,8 @@ def parameter_problems(nodes: Mapping[str, Mapping[str, Any]],
                                 f'shared: (--set shared.{key}=VALUE)')
         own = {k: v for k, v in params.items() if k not in SHARED_PARAMETERS}
         problems += [f'nodes.{node}.{line}'
-                     for line in value_problems(node_parameter_specs(node), own)]
+                     for line in value_problems(node_parameter_specs(node), own,
+                                                shared.get('joint_names'))]
     for key, value in shared.items():
         if key not in SHARED_PARAMETERS:
             problems.append(f'shared.{key}: not a shared quantity (shared: '
@@ -246,13 +251,13 @@ def resolve_shared(shared: Mapping[str, Any],
             continue
         source = {node: defaults[node][param] for node in nodes
                   if param in defaults.get(node, {})}
-        values = set(source.values())
-        if len(values) > 1:
+        values = list(source.values())
+        if any(value != values[0] for value in values):
             what = ', '.join(f'{node}.{param}={value!r}' for node, value in source.items())
             raise ExperimentError(f'{param} must be the same for {", ".join(nodes)}, but '
                                   f'their defaults differ: {what}')
         if values:
-            out[param] = values.pop()
+            out[param] = values[0]
     return out
 
 

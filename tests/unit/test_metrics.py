@@ -72,3 +72,20 @@ def test_start_split_separates_the_unlearnable_start_of_a_sinusoid():
     assert raw.max_abs_error_start_m > 3e-3  # the unlearnable start (3.7e-3 m)
     assert raw.max_abs_error_rest_m < 1e-5
     assert faded.max_abs_error_start_m < 1e-5 and faded.max_abs_error_rest_m < 1e-5
+
+
+def test_joint_metrics_per_joint_and_overall():
+    from ilc_controller.metrics import joint_metrics, start_split
+    r = np.array([[0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 0.0]])
+    y = np.array([[0.0, 1.0, 2.0, 2.5], [0.0, 0.1, -0.2, 0.0]])
+    per = joint_metrics(r, y)
+    assert [m.max_abs_error_m for m in per] == [0.5, 0.2]
+    overall = trial_metrics(r, y)
+    assert overall.max_abs_error_m == 0.5
+    assert overall.sum_abs_error_m == pytest.approx(0.8)
+    assert overall.rms_error_m == pytest.approx(np.sqrt((0.25 + 0.01 + 0.04) / 8))
+    # one joint as a (1, N) array: the same figures as the 1-D pair
+    assert trial_metrics(r[:1], y[:1]) == trial_metrics(r[0], y[0])
+    split = start_split(r, y, dt=1.0, window_s=2.0)   # samples 0, 1 | 2, 3
+    assert split.max_abs_error_start_m == pytest.approx(0.1)
+    assert split.max_abs_error_rest_m == 0.5

@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ['TrialMetrics', 'trial_metrics', 'StartSplit', 'start_split', 'START_WINDOW_S']
+__all__ = ['TrialMetrics', 'trial_metrics', 'joint_metrics', 'StartSplit', 'start_split', 'START_WINDOW_S']
 
 #: Length of the trial's start window of :func:`start_split` [s]. The plant starts
 #: every trial at rest; when the reference does not, the error it leaves is an initial-
@@ -33,17 +33,30 @@ class TrialMetrics(NamedTuple):
 
 
 def trial_metrics(r: np.ndarray, y: np.ndarray) -> TrialMetrics:
-    """Figures of e = r − y for reference r [m] and measured output y [m]
-    (1-D arrays of equal, non-zero length).
+    """Figures of e = r − y for reference r [m] and measured output y [m]: 1-D arrays
+    of equal, non-zero length (one joint), or (n_joints, N) arrays, then the figures
+    over every joint's samples (max|e| the largest of the joints', RMS over n·N).
     """
     r = np.asarray(r, dtype=float)
     y = np.asarray(y, dtype=float)
-    if r.ndim != 1 or r.shape != y.shape or r.size == 0:
-        raise ValueError(f'r and y must be non-empty 1-D arrays of equal length, '
-                         f'got shapes {r.shape} and {y.shape}')
+    if r.ndim not in (1, 2) or r.shape != y.shape or r.size == 0:
+        raise ValueError(f'r and y must be non-empty 1-D or (n_joints, N) arrays of equal '
+                         f'shape, got shapes {r.shape} and {y.shape}')
     e = r - y
     a = np.abs(e)
     return TrialMetrics(float(a.max()), float(np.sqrt(np.mean(e * e))), float(a.sum()))
+
+
+def joint_metrics(r: np.ndarray, y: np.ndarray) -> list[TrialMetrics]:
+    """:func:`trial_metrics` of each joint of (n_joints, N) arrays r, y [m] (a 1-D pair
+    is one joint).
+    """
+    r2 = np.atleast_2d(np.asarray(r, dtype=float))
+    y2 = np.atleast_2d(np.asarray(y, dtype=float))
+    if r2.ndim != 2 or r2.shape != y2.shape:
+        raise ValueError(f'r and y must be (n_joints, N) arrays of equal shape, got shapes '
+                         f'{np.shape(r)} and {np.shape(y)}')
+    return [trial_metrics(rj, yj) for rj, yj in zip(r2, y2)]
 
 
 class StartSplit(NamedTuple):
@@ -73,7 +86,8 @@ class StartSplit(NamedTuple):
 def start_split(r: np.ndarray, y: np.ndarray, dt: float,
                 window_s: float = START_WINDOW_S) -> StartSplit:
     """Split the error of reference r [m] and output y [m] sampled at ``dt`` [s] at
-    ``window_s`` [s] (> 0) into the trial's start and the rest (see :class:`StartSplit`).
+    ``window_s`` [s] (> 0) into the trial's start and the rest (see :class:`StartSplit`);
+    (n_joints, N) arrays give the figures over every joint.
     """
     trial_metrics(r, y)  # same checks on r and y
     if not (np.isfinite(dt) and dt > 0.0):
@@ -81,8 +95,8 @@ def start_split(r: np.ndarray, y: np.ndarray, dt: float,
     if not (np.isfinite(window_s) and window_s > 0.0):
         raise ValueError(f'window_s must be finite and > 0, got {window_s!r}')
     e = np.asarray(r, dtype=float) - np.asarray(y, dtype=float)
-    m = int(np.count_nonzero(np.arange(e.size) * dt < window_s))
-    start, rest = e[:m], e[m:]
+    m = int(np.count_nonzero(np.arange(e.shape[-1]) * dt < window_s))
+    start, rest = e[..., :m], e[..., m:]
     if rest.size == 0:
         return StartSplit(float(window_s), float(np.abs(start).max()), math.nan, math.nan)
     return StartSplit(float(window_s), float(np.abs(start).max()), float(np.abs(rest).max()),

@@ -37,7 +37,7 @@ from ilc_motion_common.array_codec import CodecError, Trial
 from ilc_motion_common.array_codec import read_feedforward as _read_ff
 from ilc_motion_common.array_codec import read_trial_data as _read_trial
 from ilc_motion_common.array_codec import read_trial_start as _read_start
-from ilc_motion_common.command_timing import CommandTiming
+from ilc_motion_common.command_timing import CommandTiming, timing_from_msg
 
 __all__ = ['Bag', 'open_bag', 'ReferenceData', 'StateData', 'CommandData', 'BagError', 'ErrorData',
            'topic_counts', 'read_reference', 'read_states', 'read_commands',
@@ -418,10 +418,7 @@ def read_command_timing(source: BagSource) -> dict[int, CommandTiming]:
     out: dict[int, CommandTiming] = {}
     for _, msg in _messages(source, COMMAND_TIMING):
         if msg.complete:
-            out[int(msg.trial)] = CommandTiming(
-                int(msg.samples), int(msg.commands_on_time), int(msg.commands_late),
-                int(msg.commands_missing), float(msg.latency_p50_s),
-                float(msg.latency_p99_s), float(msg.latency_max_s))
+            out[int(msg.trial)] = timing_from_msg(msg)
     return out
 
 

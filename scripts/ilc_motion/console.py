@@ -19,9 +19,12 @@ def print_progress(console: Any, res: Any) -> None:
     """
     rec = '' if res.states_recorded is None else \
         f' {res.states_recorded:>7d} {res.commands_recorded:>6d}'
+    timing = '' if res.commands_late is None else \
+        (f'  commands late {res.commands_late}, missing {res.commands_missing}, '
+         f'latency p99 {res.latency_p99_s * 1e3:.3f} ms')
     console.print(f'{res.k:>3d} {res.phase.upper():>5} {res.max_abs_error_m:>11.3e} '
                   f'{res.rms_error_m:>11.3e} '
-                  f'{res.sum_abs_error_m:>14.4e} {res.trial_wall_s:>8.2f}{rec}')
+                  f'{res.sum_abs_error_m:>14.4e} {res.trial_wall_s:>8.2f}{rec}{timing}')
 
 
 def print_fault(console: Any, entry: dict[str, Any]) -> None:

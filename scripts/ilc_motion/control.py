@@ -21,7 +21,7 @@ class _Control:
     def __init__(self, context: Any, key: Any = None,
                  phase_of: Callable[[int], int] | None = None) -> None:
         import rclpy
-        from ilc_interfaces.msg import Feedforward, TrialData, TrialStart
+        from ilc_interfaces.msg import CommandTiming, Feedforward, TrialData, TrialStart
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion_common import qos, topics
@@ -38,6 +38,7 @@ class _Control:
         self.trial_data_time: dict[int, float] = {}
         self.feedforward_tags: list[int] = []
         self.feedforwards: dict[int, np.ndarray] = {}      # the learner's Δu_k by tag
+        self.command_timings: dict[int, Any] = {}  # wall clock: trial k's final CommandTiming
         self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                     qos.BY_TOPIC[topics.TRIAL_START])
         self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
@@ -46,6 +47,8 @@ class _Control:
                                       qos.BY_TOPIC[topics.TRIAL_DATA])
         self.node.create_subscription(Feedforward, topics.FEEDFORWARD, self._on_ff,
                                       qos.BY_TOPIC[topics.FEEDFORWARD])
+        self.node.create_subscription(CommandTiming, topics.COMMAND_TIMING, self._on_timing,
+                                      qos.LATCHED)
 
     def _on_reference(self, msg: Any) -> None:
         from ilc_motion_common.reference_msg import (ReferenceAuthError,
@@ -105,6 +108,22 @@ class _Control:
                 del self.feedforwards[old]
             self._cond.notify_all()
 
+    def _on_timing(self, msg: Any) -> None:
+        from ilc_motion_common.array_codec import command_timing_authentic
+        from ilc_motion_common.command_timing import timing_from_msg
+        if not command_timing_authentic(msg, self._key):
+            self._refuse(topics.COMMAND_TIMING, 'bad tag')
+            return
+        k = int(msg.trial)
+        with self._cond:
+            if msg.complete:
+                self.command_timings[k] = timing_from_msg(msg)
+                for old in sorted(self.command_timings)[:-4]:
+                    del self.command_timings[old]
+            else:  # a (re)run of trial k: earlier counts are void
+                self.command_timings.pop(k, None)
+            self._cond.notify_all()
+
     def has_feedforward(self, k: int) -> bool:
         with self._cond:
             return k in self.feedforward_tags
@@ -125,6 +144,7 @@ class _Control:
             self.trial_data.pop(k, None)
             self.trial_data_time.pop(k, None)
             self.trial_phase.pop(k, None)
+            self.command_timings.pop(k, None)
 
     def forget_trials_before(self, k: int) -> None:
         """Drop the data of trials < k (8·N doubles each: a long run must not grow)."""

@@ -211,6 +211,7 @@ class Orchestrator(Supervision, RunFolder):
                 self._stalled(k, timeout)
             wall = control.trial_data_time[k] - t0
             self._hook('trial_data', k)
+            timing = self._check_command_timing(k, timeout)
             self._check_applied_feedforward(k)
             self._await_feedforward(k + 1, timeout)
             aborted = False
@@ -251,10 +252,14 @@ class Orchestrator(Supervision, RunFolder):
                 self._wall_clock)
             if lost is not None:
                 self.incomplete_bags.append(lost)
+        timing_fields = {} if timing is None else {
+            name: getattr(timing, name) for name in (
+                'commands_on_time', 'commands_late', 'commands_missing', 'latency_p50_s',
+                'latency_p99_s', 'latency_max_s')}
         return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
                            commands_recorded=commands, bag_complete=complete,
                            states_distinct=None if summary is None else distinct,
-                           phase=phase)
+                           phase=phase, **timing_fields)
 
     def _check_applied_feedforward(self, k: int) -> None:
         """An ILC / PD trial must have applied the learner's Δu_k (an LFFC trial applies

@@ -51,7 +51,7 @@ __all__ = ['PAPER', 'LFFC_PARAMETERS', 'ReportError', 'BadBag', 'LffcParameters'
 LFFC_PARAMETERS = bags.LFFC_PARAMETERS
 #: What the report reads of a bag (slider/command only by its count in the index).
 _REPORT_TOPICS = (bags.TRIAL_START, bags.REFERENCE, bags.SLIDER_STATE, bags.TRIAL_DATA,
-                  bags.FEEDFORWARD, LFFC_PARAMETERS)
+                  bags.FEEDFORWARD, LFFC_PARAMETERS, bags.COMMAND_TIMING)
 
 #: The paper's figures (section 5) [m].
 PAPER = {'pd_peak_m': 7e-3, 'lffc_peak_m': 3e-3, 'ilc_peak_m': 2e-4}
@@ -103,6 +103,7 @@ class TrialResult:
     signals: dict[str, np.ndarray] | None = None
     notes: list[str] = field(default_factory=list)
     source: str = 'states'  # where e came from: 'states' (+ reference) or 'trial data'
+    timing: Any = None      # wall-clock plant: the trial's CommandTiming (None: lockstep)
 
 
 @dataclass
@@ -252,6 +253,8 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
         phase = 'pd' if k == 0 else 'ilc'
         notes.append('no trial data in the bag: phase guessed from k')
 
+    timing = bags.read_command_timing(bag).get(int(k)) \
+        if counts.get(bags.COMMAND_TIMING, 0) else None
     from ilc_controller.metrics import trial_metrics
     figures = trial_metrics(err.r, err.y)
     return TrialResult(
@@ -260,7 +263,7 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
         sum_abs_error_m=figures.sum_abs_error_m,
         states=int(counts.get(bags.SLIDER_STATE, 0)),
         commands=int(counts.get(bags.SLIDER_COMMAND, 0)),
-        lffc=lffc, signals=signals, notes=notes, source=source)
+        lffc=lffc, signals=signals, notes=notes, source=source, timing=timing)
 
 
 def _load_optional(path: Path, warnings: list[str]) -> dict[str, Any] | None:
@@ -762,6 +765,7 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     md += ['States / commands: messages in the bag (expected N + 1 / N; ⚠ = fewer or '
            'more). "e from": the bag\'s states matched to the reference, or the trial data '
            'when the bag lost states.', '']
+    md += _timing_section(run)
     notes = [f'- k = {t.k}: {n}' for t in run.trials for n in t.notes] + \
             [f'- {w}' for w in run.warnings]
     if notes:
@@ -770,6 +774,25 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     report = out / 'report.md'
     report.write_text('\n'.join(md))
     return report
+
+
+def _timing_section(run: RunData) -> list[str]:
+    """The wall-clock plant's command timing per trial (nothing for a lockstep run)."""
+    timed = [t for t in run.trials if t.timing is not None]
+    if not timed:
+        return []
+    md = ['## Command timing (wall-clock plant)', '',
+          "Per trial, from the bag's `slider/command_timing`: commands on time / late / "
+          'missing of N and the state-to-command latency. The learner refuses a trial '
+          'above its `max_command_miss_fraction`; the orchestrator runs it again (its bag '
+          'is set aside as `trial_<k>_aborted`).', '']
+    md += _table(['k', 'on time', 'late', 'missing', 'miss [%]', 'p50 [ms]', 'p99 [ms]',
+                  'max [ms]'],
+                 [(str(t.k), str(t.timing.commands_on_time), str(t.timing.commands_late),
+                   str(t.timing.commands_missing), f'{100 * t.timing.miss_fraction:.2f}',
+                   f'{t.timing.latency_p50_s * 1e3:.3f}', f'{t.timing.latency_p99_s * 1e3:.3f}',
+                   f'{t.timing.latency_max_s * 1e3:.3f}') for t in timed]) + ['']
+    return md
 
 
 def main(argv: Sequence[str] | None = None) -> int:

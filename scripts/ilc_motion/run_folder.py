@@ -32,7 +32,9 @@ DEFAULT_RUNS_DIR = REPO_ROOT / 'runs'
 @dataclass
 class TrialResult:
     """Figures of one trial: errors [m], wall time [s], recorded message counts
-    (``states_distinct``: distinct state stamps in the bag, N + 1 when none was lost).
+    (``states_distinct``: distinct state stamps in the bag, N + 1 when none was lost),
+    and for a wall-clock trial the plant's command timing (counts, latencies [s]; None
+    in lockstep).
     """
 
     k: int
@@ -45,6 +47,12 @@ class TrialResult:
     bag_complete: bool | None = None
     states_distinct: int | None = None
     phase: str = ''             # 'pd' / 'lffc' / 'ilc': the trial data's (the plan's) phase
+    commands_on_time: int | None = None
+    commands_late: int | None = None
+    commands_missing: int | None = None
+    latency_p50_s: float | None = None
+    latency_p99_s: float | None = None
+    latency_max_s: float | None = None
 
     def row(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -69,6 +69,8 @@ class Supervision:
     restarts: dict[str, int]
     trial_reruns: dict[int, int]
     results: list[Any]
+    effective_params: dict[str, dict[str, Any]]
+    _wall_clock: bool
     run_dir: Path
     current_trial: int | None
     pending_interrupt: int | None
@@ -321,6 +323,37 @@ class Supervision:
         self._note('trial_stalled', None, f'no trial data after {timeout:.0f} s ({first_line}); '
                    f'rerun {done + 1} of {self.config.max_trial_reruns}')
         raise Rerun(k, f'trial {k} stalled')
+
+    def _check_command_timing(self, k: int, timeout: float) -> Any:
+        """Wall clock: trial k's command timing (None in lockstep). When the learner
+        refuses to learn from it (:func:`ilc_motion_common.command_timing.timing_refusal`
+        with its ``max_command_miss_fraction``), trial k runs again (:class:`Rerun`, its
+        bag set aside) while reruns are left, else the run fails.
+        """
+        if not self._wall_clock:
+            return None
+        control = self._control
+        assert control is not None
+        if not control.wait_for(lambda: k in control.command_timings, timeout,
+                                check=lambda: self._check_nodes(tolerate=NOT_IN_LOOP)):
+            raise ExperimentError(f'trial {k}: slider_sim published no command timing '
+                                  f'within {timeout:.0f} s of the trial data')
+        timing = control.command_timings[k]
+        learner = self.effective_params.get('ilc_learner', {})
+        if not learner.get('enabled', True):
+            return timing
+        from ilc_motion_common.command_timing import timing_refusal
+        why = timing_refusal(timing, float(learner['max_command_miss_fraction']))
+        if why is None:
+            return timing
+        done = self.trial_reruns.get(k, 0)
+        if done >= self.config.max_trial_reruns:
+            raise ExperimentError(f'trial {k}: the learner refuses its command timing ({why}), '
+                                  f'{done} rerun(s) already')
+        self.trial_reruns[k] = done + 1
+        self._note('trial_timing_refused', None,
+                   f'{why}; rerun {done + 1} of {self.config.max_trial_reruns}')
+        raise Rerun(k, f'trial {k} command timing refused')
 
     def _await_feedforward(self, want: int, timeout: float) -> None:
         """Wait for Δu tagged ``want`` (= k + 1 after trial k). A node that died meanwhile

@@ -17,7 +17,6 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from ilc_motion.errors import ExperimentError  # noqa: E402
 from ilc_motion.launcher import wait_until  # noqa: E402
 from ilc_motion.orchestrator import ExperimentConfig, Orchestrator  # noqa: E402
 
@@ -29,11 +28,12 @@ PAUSE_SAMPLES = N // 5
 
 def run_wall_clock(run_dir: Path, on_event: Callable | None = None, iterations: int = 1,
                    learner: dict[str, Any] | None = None,
-                   trial_timeout_s: float = 30.0) -> Orchestrator:
+                   trial_timeout_s: float = 30.0, max_trial_reruns: int = 0) -> Orchestrator:
     from rich.console import Console
     config = ExperimentConfig(
         name='wall_clock', iterations=iterations, trial_timeout_s=trial_timeout_s,
-        ready_timeout_s=30.0, design_check='off', strict_bags=True, max_trial_reruns=0,
+        ready_timeout_s=30.0, design_check='off', strict_bags=True,
+        max_trial_reruns=max_trial_reruns,
         shared={'dt_s': DT_S},
         nodes={'trajectory_server': {'profile': 'printer', 'duration_s': DURATION_S,
                                      'stroke_m': 0.1},
@@ -69,10 +69,12 @@ def test_wall_clock_trials_run_end_to_end_and_the_bags_hold_their_timing(
     assert latest is not None and latest[0] == 1  # trials 0 and 1 were learned and stored
 
 
-def test_a_trial_with_forced_misses_is_not_learned_from(tmp_path: Path) -> None:
+def test_a_trial_with_forced_misses_is_not_learned_from_and_runs_again(
+        tmp_path: Path) -> None:
     from ilc_controller.trial_store import TrialStore
     from ilc_motion.bags import LEARNER_STATUS, open_bag, read_command_timing
     paused: dict[str, int] = {}
+    pause_samples = int(0.7 * N)   # the controller paused for 70 % of trial 0's samples
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
         if event != 'trial_started' or paused:
@@ -85,23 +87,31 @@ def test_a_trial_with_forced_misses_is_not_learned_from(tmp_path: Path) -> None:
         os.killpg(group, signal.SIGSTOP)
         try:
             paused['at'] = states()
-            wait_until(lambda: states() >= paused['at'] + PAUSE_SAMPLES, 15.0, poll_s=0.002,
+            wait_until(lambda: states() >= paused['at'] + pause_samples, 15.0, poll_s=0.002,
                        what='the plant running on without the controller')
         finally:
             os.killpg(group, signal.SIGCONT)
 
     run = tmp_path / 'run'
-    # default threshold (1 %); the refused trial 0 gets no Δu_1: the run stops after
-    # trial_timeout_s, as after an invalid (lockstep-lost) trial
-    with pytest.raises(ExperimentError, match='no feed-forward 1'):
-        run_wall_clock(run, on_event, trial_timeout_s=8.0)
+    # threshold 50 %: the paused run of trial 0 (>= 35 % missing or late, counted below)
+    # is refused, the trials without a pause are learned at this machine's timing
+    orch = run_wall_clock(run, on_event, learner={'max_command_miss_fraction': 0.5},
+                          max_trial_reruns=1)
     assert paused
+    assert [r.k for r in orch.results] == [0, 1]
+    assert orch.trial_reruns == {0: 1}
+    assert any(e['event'] == 'trial_timing_refused' for e in orch.events)
     bag = run / 'bags' / 'trial_0000_aborted'
     t = read_command_timing(bag)[0]
     assert t.commands_on_time + t.commands_late + t.commands_missing == N
-    assert t.commands_late + t.commands_missing >= PAUSE_SAMPLES // 2
+    assert t.commands_late + t.commands_missing > N // 2
     events = [msg.event for _, msg in open_bag(bag, [LEARNER_STATUS]).messages(LEARNER_STATUS)]
     assert 'rejected_timing_trial_0' in events
     log = (run / 'logs' / 'ilc_learner.log').read_text(errors='replace')
     assert 'trial data 0 rejected: wall-clock command timing' in log
-    assert TrialStore(run / 'learner').latest() is None  # trial 0 not stored
+    # the rerun of trial 0 and trial 1 were learned and stored; the summary has their timing
+    assert TrialStore(run / 'learner').latest()[0] == 1
+    rerun = read_command_timing(run / 'bags' / 'trial_0000')[0]
+    assert rerun.miss_fraction <= 0.5
+    assert orch.results[0].commands_late == rerun.commands_late
+    assert orch.results[0].latency_p99_s == rerun.latency_p99_s

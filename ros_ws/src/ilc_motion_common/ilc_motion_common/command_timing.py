@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 __all__ = ['NOT_ARRIVED', 'CommandTiming', 'classify_commands', 'timing_refusal',
-           'DEFAULT_MAX_MISS_FRACTION']
+           'timing_from_msg', 'DEFAULT_MAX_MISS_FRACTION']
 
 #: Arrival time of a command that never came (any negative value means the same).
 NOT_ARRIVED = -1
@@ -64,6 +64,15 @@ class CommandTiming:
                 f'{self.commands_missing} missing of {self.samples}; latency p50 '
                 f'{self.latency_p50_s * 1e3:.3f} ms, p99 {self.latency_p99_s * 1e3:.3f} ms, '
                 f'max {self.latency_max_s * 1e3:.3f} ms')
+
+
+def timing_from_msg(msg: Any) -> CommandTiming:
+    """The counts of an ``ilc_interfaces/CommandTiming`` message (rclpy or rosbags;
+    anything with its fields).
+    """
+    return CommandTiming(int(msg.samples), int(msg.commands_on_time), int(msg.commands_late),
+                         int(msg.commands_missing), float(msg.latency_p50_s),
+                         float(msg.latency_p99_s), float(msg.latency_max_s))
 
 
 def classify_commands(start_ns: int, dt_ns: int, state_sent_ns: Sequence[int],

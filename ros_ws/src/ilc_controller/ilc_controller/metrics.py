@@ -7,7 +7,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ['TrialMetrics', 'trial_metrics', 'joint_metrics', 'StartSplit', 'start_split', 'START_WINDOW_S']
+__all__ = ['TrialMetrics', 'trial_metrics', 'joint_metrics', 'StartSplit', 'start_split',
+           'START_WINDOW_S']
 
 #: Length of the trial's start window of :func:`start_split` [s]. The plant starts
 #: every trial at rest; when the reference does not, the error it leaves is an initial-

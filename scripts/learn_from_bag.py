@@ -78,7 +78,7 @@ def learn(args: argparse.Namespace) -> str:
     from ilc_motion.jtc_bags import (Trajectory, read_joint_states, read_trajectories,
                                      trajectory_from_yaml, trajectory_to_yaml,
                                      write_trajectory_bag)
-    from ilc_motion_common import jtc_topics, topics
+    from ilc_motion_common import jtc_topics
     if not args.bag.exists():
         raise BagError(f'{args.bag}: no such bag')
     out_yaml, out_bag = args.out.with_suffix('.yaml'), args.out
@@ -105,8 +105,9 @@ def learn(args: argparse.Namespace) -> str:
         rdd = cmd.accelerations[:n] if cmd.accelerations is not None else zeros
     elif args.reference.is_dir():
         ref = bags.read_reference(args.reference)
-        names, dt_ns, n = (topics.SLIDER_JOINT,), int(round(ref.dt * 1e9)), ref.n
-        r, rd, rdd = ref.position, ref.velocity, ref.acceleration
+        names, dt_ns, n = ref.joint_names, int(round(ref.dt * 1e9)), ref.n
+        # bags.ReferenceData is (joints, N); this script works in (N, joints)
+        r, rd, rdd = ref.position.T, ref.velocity.T, ref.acceleration.T
     else:
         ref_t = trajectory_from_yaml(args.reference)
         dt_ns, n = _uniform_prefix(ref_t.tfs_ns)

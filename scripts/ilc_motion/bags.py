@@ -68,23 +68,28 @@ class BagError(ValueError):
 
 @dataclass(frozen=True)
 class ReferenceData:
-    """Reference of a trial: dt [s]; N-value arrays t [s], r [m], ṙ [m/s], r̈ [m/s²]."""
+    """Reference of a trial: dt [s]; t [s] (N values); r [m], ṙ [m/s], r̈ [m/s²] as
+    (n_joints, N) arrays, joint by joint in ``joint_names`` order.
+    """
 
     dt: float
     t: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+    joint_names: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
-        return int(self.position.size)
+        """Samples N."""
+        return int(self.position.shape[-1])
 
 
 @dataclass(frozen=True)
 class StateData:
-    """Plant states by stamp: stamp_ns [ns], t [s], y [m], v [m/s], effort F [N],
-    receive time [ns]; ``duplicates`` = messages dropped for a repeated stamp.
+    """Plant states by stamp: stamp_ns [ns], t [s], receive time [ns] (M values);
+    y [m], v [m/s], effort F [N] as (n_joints, M) arrays; ``duplicates`` = messages
+    dropped for a repeated stamp; ``names`` = the first message's joint names.
     """
 
     stamp_ns: np.ndarray
@@ -94,22 +99,28 @@ class StateData:
     effort: np.ndarray
     receive_ns: np.ndarray
     duplicates: int
+    names: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class CommandData:
-    """Commands by stamp: stamp_ns [ns], t [s], motor current i [A], receive time [ns]."""
+    """Commands by stamp: stamp_ns [ns], t [s], receive time [ns] (M values); motor
+    current i [A] as an (n_joints, M) array; ``names`` = the first message's motors.
+    """
 
     stamp_ns: np.ndarray
     t: np.ndarray
     current: np.ndarray
     receive_ns: np.ndarray
     duplicates: int
+    names: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class ErrorData:
-    """Tracking error over the N samples: n, t [s], r [m], y [m], e = r − y [m]."""
+    """Tracking error over the N samples: n, t [s] (N values); r [m], y [m],
+    e = r − y [m] as (n_joints, N) arrays.
+    """
 
     n: np.ndarray
     t: np.ndarray
@@ -211,22 +222,39 @@ _REFERENCE_CACHE: dict[tuple[str, bytes], tuple[np.ndarray, ...]] = {}
 _REFERENCE_CACHE_SIZE = 4
 
 
-def _reference_arrays(bag: Bag, data: bytes) -> tuple[np.ndarray, ...]:
-    """r, ṙ, r̈ [m, m/s, m/s²] and time_from_start [ns] of a serialized reference."""
+def _reference_arrays(bag: Bag, data: bytes) -> tuple[Any, ...]:
+    """r, ṙ, r̈ [m, m/s, m/s²] as (n_joints, N) arrays, time_from_start [ns] and the
+    joint names of a serialized reference.
+
+    Raises:
+        BagError: a point's positions / velocities / accelerations are not one per
+            joint (velocities and accelerations may be empty: NaN).
+    """
     key = (bag.msgtypes[REFERENCE], data)
     cached = _REFERENCE_CACHE.get(key)
     if cached is None:
-        pts = bag.deserialize(data, REFERENCE).points
-        cached = (
-            np.array([p.positions[0] for p in pts], dtype=np.float64),
-            np.array([p.velocities[0] if len(p.velocities) else np.nan for p in pts]),
-            np.array([p.accelerations[0] if len(p.accelerations) else np.nan for p in pts]),
-            np.array([p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
-                      for p in pts], dtype=np.int64))
+        msg = bag.deserialize(data, REFERENCE)
+        names = tuple(str(j) for j in msg.joint_names)
+        pts, n_joints = msg.points, len(names)
+
+        def rows(field: str, optional: bool) -> np.ndarray:
+            out = np.full((len(pts), n_joints), np.nan)
+            for i, p in enumerate(pts):
+                values = getattr(p, field)
+                if len(values) == n_joints:
+                    out[i] = values
+                elif not (optional and len(values) == 0):
+                    raise BagError(f'{bag.path}: reference point {i} has {len(values)} '
+                                   f'{field} for {n_joints} joints {list(names)}')
+            return np.ascontiguousarray(out.T)
+        cached = (rows('positions', False), rows('velocities', True),
+                  rows('accelerations', True),
+                  np.array([p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+                            for p in pts], dtype=np.int64), names)
         if len(_REFERENCE_CACHE) >= _REFERENCE_CACHE_SIZE:
             _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
         _REFERENCE_CACHE[key] = cached
-    return tuple(a.copy() for a in cached)
+    return tuple(a.copy() if isinstance(a, np.ndarray) else a for a in cached)
 
 
 def read_reference(source: BagSource) -> ReferenceData:
@@ -240,13 +268,14 @@ def read_reference(source: BagSource) -> ReferenceData:
     raws = bag.raw(REFERENCE)
     if not raws:
         raise BagError(f'{path}: no {REFERENCE} message')
-    r, rd, rdd, tfs = _reference_arrays(bag, raws[-1][1])
-    if r.size < 2:
-        raise BagError(f'{path}: reference has {r.size} points (needs >= 2)')
+    r, rd, rdd, tfs, names = _reference_arrays(bag, raws[-1][1])
+    if tfs.size < 2 or not names:
+        raise BagError(f'{path}: reference has {tfs.size} points of {len(names)} joints '
+                       '(needs >= 2 points, >= 1 joint)')
     dt_ns = int(tfs[1] - tfs[0])
     if dt_ns <= 0 or not np.array_equal(tfs, tfs[0] + dt_ns * np.arange(tfs.size)):
         raise BagError(f'{path}: reference time_from_start is not uniform')
-    return ReferenceData(dt_ns * 1e-9, tfs * 1e-9, r, rd, rdd)
+    return ReferenceData(dt_ns * 1e-9, tfs * 1e-9, r, rd, rdd, names)
 
 
 # -- sensor_msgs/JointState, decoded in bulk ------------------------------------------------
@@ -297,13 +326,22 @@ def _joint_state_layout(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
     return fixed, arrays
 
 
-def _decode_joint_states(bag: Bag, topic: str,
-                         raws: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
-    """Stamps [ns] and (position[0], velocity[0], effort[0]) rows of the messages
-    (NaN for an empty array). Messages of one length and layout are decoded together
-    with numpy; any other message with the bag's deserializer.
+def _decode_joint_states(bag: Bag, topic: str, raws: list[bytes]
+                         ) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Stamps [ns], values (M, 3, n_joints): position, velocity, effort per joint (NaN
+    for an empty array), and the first message's names. Messages of one length and
+    layout are decoded together with numpy; any other message with the bag's
+    deserializer.
+
+    Raises:
+        BagError: a message's arrays are not one value per name of the first message.
     """
-    out = np.empty((len(raws), 3))
+    if not raws:
+        return np.empty(0, dtype=np.int64), np.empty((0, 3, 0)), ()
+    first = bag.deserialize(raws[0], topic)
+    names = tuple(str(n) for n in first.name)
+    n_joints = len(names) or max(len(first.position), len(first.velocity), len(first.effort))
+    out = np.empty((len(raws), 3, n_joints))
     stamps = np.empty(len(raws), dtype=np.int64)
     by_length: dict[int, list[int]] = {}
     for i, data in enumerate(raws):
@@ -315,6 +353,9 @@ def _decode_joint_states(bag: Bag, topic: str,
         except ValueError:
             slow += rows
             continue
+        if any(count not in (0, n_joints) for count, _ in arrays):
+            slow += rows  # the slow path names the message
+            continue
         block = np.frombuffer(b''.join(raws[i] for i in rows), dtype=np.uint8).reshape(
             len(rows), length)
         same = np.all(block[:, fixed] == block[0, fixed], axis=1)
@@ -323,48 +364,49 @@ def _decode_joint_states(bag: Bag, topic: str,
         stamps[idx] = (good[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64) * 1_000_000_000
                        + good[:, 8:12].copy().view('<u4')[:, 0])
         for col, (count, offset) in enumerate(arrays):
-            out[idx, col] = (good[:, offset:offset + 8].copy().view('<f8')[:, 0] if count
-                             else np.nan)
+            out[idx, col] = (good[:, offset:offset + 8 * n_joints].copy().view('<f8')
+                             if count else np.nan)
         slow += np.asarray(rows)[~same].tolist()
     for i in slow:
         msg = bag.deserialize(raws[i], topic)
         stamps[i] = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        out[i] = [_first(msg.position), _first(msg.velocity), _first(msg.effort)]
-    return stamps, out
+        for col, values in enumerate((msg.position, msg.velocity, msg.effort)):
+            if len(values) not in (0, n_joints):
+                raise BagError(f'{bag.path}: {topic} message {i} has {len(values)} values '
+                               f'for {n_joints} joints {list(names)}')
+            out[i, col] = values if len(values) else np.nan
+    return stamps, out, names
 
 
 def _stamped(source: BagSource, topic: str
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, tuple[str, ...]]:
     """JointStates of a topic sorted by stamp, the first of each stamp kept: stamps [ns],
-    receive times [ns], (position[0], velocity[0], effort[0]) rows, duplicates dropped.
+    receive times [ns], values (3, n_joints, M): position, velocity, effort; duplicates
+    dropped; the joint names.
     """
     bag = _bag(source, topic)
     raws = bag.raw(topic)
-    stamps, values = _decode_joint_states(bag, topic, [data for _, data in raws])
+    stamps, values, names = _decode_joint_states(bag, topic, [data for _, data in raws])
     recv = np.array([ts for ts, _ in raws], dtype=np.int64)
     unique, first = np.unique(stamps, return_index=True)  # first occurrence of each stamp
-    return unique, recv[first], values[first], len(raws) - unique.size
-
-
-def _first(values: Any) -> float:
-    return float(values[0]) if len(values) else float('nan')
+    return (unique, recv[first], np.ascontiguousarray(values[first].transpose(1, 2, 0)),
+            len(raws) - unique.size, names)
 
 
 def read_states(source: BagSource) -> StateData:
-    """``slider/state`` by stamp (y = position[0], v = velocity[0], F = effort[0])."""
-    stamps, recv, values, dup = _stamped(source, SLIDER_STATE)
+    """``slider/state`` by stamp (y = position, v = velocity, F = effort; per joint)."""
+    stamps, recv, values, dup, names = _stamped(source, SLIDER_STATE)
     if not stamps.size:
         raise BagError(f'{_bag_path(source)}: no {SLIDER_STATE} message')
-    return StateData(stamps, stamps * 1e-9, values[:, 0].copy(), values[:, 1].copy(),
-                     values[:, 2].copy(), recv, dup)
+    return StateData(stamps, stamps * 1e-9, values[0], values[1], values[2], recv, dup, names)
 
 
 def read_commands(source: BagSource) -> CommandData:
-    """``slider/command`` by stamp (i = effort[0] [A])."""
-    stamps, recv, values, dup = _stamped(source, SLIDER_COMMAND)
+    """``slider/command`` by stamp (i = effort [A], per motor)."""
+    stamps, recv, values, dup, names = _stamped(source, SLIDER_COMMAND)
     if not stamps.size:
         raise BagError(f'{_bag_path(source)}: no {SLIDER_COMMAND} message')
-    return CommandData(stamps, stamps * 1e-9, values[:, 2].copy(), recv, dup)
+    return CommandData(stamps, stamps * 1e-9, values[2], recv, dup, names)
 
 
 def _bag_path(source: BagSource) -> Path | str:
@@ -445,12 +487,15 @@ def error_from_bag(source: BagSource) -> ErrorData:
         bad = int(np.argmax(n * dt_ns != states.stamp_ns))
         raise BagError(f'{path}: state stamp {states.stamp_ns[bad]} ns is not n·dt')
     keep = (n >= 0) & (n < ref.n)
-    n, y = n[keep], states.y[keep]
+    n, y = n[keep], states.y[:, keep]
     if n.size != ref.n:
         missing = np.setdiff1d(np.arange(ref.n), n)
         raise BagError(f'{path}: {missing.size} of {ref.n} samples have no state '
                        f'(first missing n = {int(missing[0])})')
-    r = ref.position[n]
+    if states.names and ref.joint_names and states.names != ref.joint_names:
+        raise BagError(f'{path}: state joints {list(states.names)} are not the '
+                       f"reference's {list(ref.joint_names)}")
+    r = ref.position[:, n]
     return ErrorData(n, ref.t[n], r, y, r - y)
 
 

@@ -85,7 +85,10 @@ class LffcParameters:
 
 @dataclass
 class TrialResult:
-    """One trial, from its bag: error signals [s, m], figures [m], message counts."""
+    """One trial, from its bag: t [s] (N values), r, y, e [m] as (n_joints, N) arrays
+    (row j = ``joint_names[j]``), figures over every joint [m] and per joint
+    (``joint_max_abs_error_m``), message counts.
+    """
 
     k: int
     bag: Path
@@ -104,6 +107,16 @@ class TrialResult:
     notes: list[str] = field(default_factory=list)
     source: str = 'states'  # where e came from: 'states' (+ reference) or 'trial data'
     timing: Any = None      # wall-clock plant: the trial's CommandTiming (None: lockstep)
+    joint_names: tuple[str, ...] = ()
+    joint_max_abs_error_m: tuple[float, ...] = ()
+
+    def rows(self) -> list[tuple[str, int]]:
+        """(label suffix, row) of each joint: '' for the only joint, ' (name)' else."""
+        n = int(np.shape(self.e)[0])
+        if n == 1:
+            return [('', 0)]
+        names = self.joint_names or tuple(f'joint {j}' for j in range(n))
+        return [(f' ({names[j]})', j) for j in range(n)]
 
 
 @dataclass
@@ -217,14 +230,14 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
         if signals is None or 'r' not in signals or 'y' not in signals:
             raise
         # the recorder lost states, but the controller's trial data is complete
-        r, y = signals['r'], signals['y']
-        n = np.arange(r.size)
+        r, y = np.atleast_2d(signals['r']), np.atleast_2d(signals['y'])
+        n = np.arange(r.shape[-1])
         t = signals['t'] if 't' in signals else n * bags.read_reference(bag).dt
         err = bags.ErrorData(n, t, r, y, r - y)
         source = 'trial data'
         notes.append(f'{str(exc).replace(f"{path}: ", "")}: error taken from ilc/trial_data')
     if source == 'states' and signals is not None and signals.get('e') is not None \
-            and signals['e'].size == err.e.size:
+            and np.shape(signals['e'])[-1] == err.e.shape[-1]:
         diff = float(np.max(np.abs(signals['e'] - err.e)))
         if diff > 1e-9:
             notes.append(f'trial data e differs from the bag states by {diff:.2e} m')
@@ -255,9 +268,15 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
 
     timing = bags.read_command_timing(bag).get(int(k)) \
         if counts.get(bags.COMMAND_TIMING, 0) else None
-    from ilc_controller.metrics import trial_metrics
+    from ilc_controller.metrics import joint_metrics, trial_metrics
     figures = trial_metrics(err.r, err.y)
+    names = tuple(trial.joint_names) if signals is not None and hasattr(trial, 'joint_names') \
+        else ()
+    if not names:
+        names = bags.read_reference(bag).joint_names
     return TrialResult(
+        joint_names=names,
+        joint_max_abs_error_m=tuple(m.max_abs_error_m for m in joint_metrics(err.r, err.y)),
         k=int(k), bag=path, phase=phase, t=err.t, r=err.r, y=err.y, e=err.e,
         max_abs_error_m=figures.max_abs_error_m, rms_error_m=figures.rms_error_m,
         sum_abs_error_m=figures.sum_abs_error_m,
@@ -451,26 +470,41 @@ def _bound_lines(ax: Any, bound: float | None, e: np.ndarray) -> None:
         ax.plot([], [], ' ', label=f'paper bound ±{_sci(bound)} m (off scale)')
 
 
+#: Line styles of joints 0, 1, 2, 3 (one joint: the first, as before several joints).
+_JOINT_STYLES = ('-', '-.', ':', (0, (5, 1)))
+
+
+def _joint_color(base: str, j: int) -> str:
+    """``base`` for joint 0, then other tab colours for the next joints."""
+    others = ('tab:orange', 'tab:green', 'tab:brown', 'tab:pink')
+    return base if j == 0 else others[(j - 1) % len(others)]
+
+
 def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str,
                      bound: float | None, out: Path) -> None:
     """r, y vs t; e vs t with the paper's bound; currents if the trial data has them."""
-    sig = trial.signals or {}
+    sig = {name: np.atleast_2d(v) for name, v in (trial.signals or {}).items()}
     currents = [s for s in ('u_fb', 'u_lffc', 'u_ff') if s in sig
-                and sig[s].size == trial.t.size and np.any(sig[s])]
-    if [c for c in currents if c != 'u_fb'] and 'u' in sig and sig['u'].size == trial.t.size:
+                and sig[s].shape == trial.e.shape and np.any(sig[s])]
+    if [c for c in currents if c != 'u_fb'] and 'u' in sig and sig['u'].shape == trial.e.shape:
         currents.append('u')
     rows = 3 if currents else 2
     fig, axes = plt.subplots(rows, 1, figsize=(8.0, 2.5 * rows + 0.6), sharex=True,
                              layout='constrained')
     ax = axes[0]
-    ax.plot(trial.t, trial.r, color='k', lw=1.6, label='reference r')
-    ax.plot(trial.t, trial.y, color='tab:blue', lw=1.0, ls='--', label='output y')
+    for j, (tag, row) in enumerate(trial.rows()):
+        ax.plot(trial.t, trial.r[row], color='k', lw=1.6, ls=_JOINT_STYLES[j % 4],
+                label=f'reference r{tag}')
+        ax.plot(trial.t, trial.y[row], color=_joint_color('tab:blue', j), lw=1.0, ls='--',
+                label=f'output y{tag}')
     ax.set_ylabel('position [m]')
     ax.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False,
                   borderaxespad=0.2)
     fig.suptitle(f'{title} — trial k = {trial.k} ({run.name})')
     ax = axes[1]
-    ax.plot(trial.t, trial.e, color='tab:red', lw=0.9, label='error e = r − y')
+    for j, (tag, row) in enumerate(trial.rows()):
+        ax.plot(trial.t, trial.e[row], color=_joint_color('tab:red', j), lw=0.9,
+                label=f'error e = r − y{tag}')
     _bound_lines(ax, bound, trial.e)
     _disturbance_line(ax, run, trial.t)
     ax.set_ylabel('tracking error [m]')
@@ -481,8 +515,9 @@ def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str,
         ax = axes[2]
         labels = {'u_fb': 'PD output u_fb', 'u_lffc': 'LFFC feed-forward u_lffc',
                   'u_ff': 'ILC feed-forward Δu', 'u': 'total command u'}
-        for s in currents:
-            ax.plot(trial.t, sig[s], lw=0.9, label=labels[s])
+        for tag, row in trial.rows():
+            for s in currents:
+                ax.plot(trial.t, sig[s][row], lw=0.9, label=labels[s] + tag)
         ax.set_ylabel('motor current [A]')
         ax.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False,
                   borderaxespad=0.2)
@@ -544,8 +579,11 @@ def _lffc_parameter_figure(plt: Any, run: RunData, trial: TrialResult, out: Path
 def _ilc_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
     """Fig. 8: last iteration's y over r; ε = Σ|r − y| per iteration."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 3.8))
-    ax1.plot(last.t, last.r, color='k', lw=1.8, label='reference r')
-    ax1.plot(last.t, last.y, color='tab:cyan', lw=0.9, ls='--', label=f'output y (k = {last.k})')
+    for j, (tag, row) in enumerate(last.rows()):
+        ax1.plot(last.t, last.r[row], color='k', lw=1.8, ls=_JOINT_STYLES[j % 4],
+                 label=f'reference r{tag}')
+        ax1.plot(last.t, last.y[row], color=_joint_color('tab:cyan', j), lw=0.9, ls='--',
+                 label=f'output y{tag} (k = {last.k})')
     ax1.set_xlabel('time t [s]')
     ax1.set_ylabel('position [m]')
     ax1.set_title('last ILC iteration: output over reference')
@@ -569,7 +607,9 @@ def _ilc_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
 
 def _last_error_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
     fig, ax = plt.subplots(figsize=(8.0, 3.6), layout='constrained')
-    ax.plot(last.t, last.e, color='tab:blue', lw=0.9, label=f'error e = r − y (k = {last.k})')
+    for j, (tag, row) in enumerate(last.rows()):
+        ax.plot(last.t, last.e[row], color=_joint_color('tab:blue', j), lw=0.9,
+                label=f'error e = r − y{tag} (k = {last.k})')
     _bound_lines(ax, PAPER['ilc_peak_m'] if run.is_paper else None, last.e)
     _disturbance_line(ax, run, last.t)
     ax.set_xlabel('time t [s]')
@@ -590,6 +630,12 @@ def _learning_curve(plt: Any, run: RunData, out: Path) -> None:
                 label='max|e|')
     ax.semilogy(ks, [t.rms_error_m for t in run.trials], '--', color='tab:green', lw=1.2,
                 label='RMS e')
+    names = run.trials[0].joint_names if run.trials else ()
+    if len(names) > 1 and all(len(t.joint_max_abs_error_m) == len(names) for t in run.trials):
+        for j, name in enumerate(names):
+            ax.semilogy(ks, [t.joint_max_abs_error_m[j] for t in run.trials],
+                        _JOINT_STYLES[(j + 1) % 4], color=_joint_color('tab:purple', j), lw=1.0,
+                        label=f'max|e| {name}')
     for phase in ('pd', 'lffc', 'ilc'):
         ts = run.of_phase(phase)
         if ts:
@@ -739,10 +785,14 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
         before = ~after
         split = ''
         if np.any(after) and np.any(before):
-            peak_before = float(np.max(np.abs(last.e[before])))
+            peak_before = float(np.max(np.abs(last.e[:, before])))
             split = (f' Before the disturbance max|e| = {_fmt(peak_before)}'
                      f' m, from t = {run.disturbance_start_s:g} s on '
-                     f'{_fmt(float(np.max(np.abs(last.e[after]))))} m.')
+                     f'{_fmt(float(np.max(np.abs(last.e[:, after]))))} m.')
+        if len(last.joint_max_abs_error_m) > 1:
+            split += ' Per joint: ' + ', '.join(
+                f'{name} {_fmt(v)} m' for name, v in zip(last.joint_names,
+                                                        last.joint_max_abs_error_m)) + '.'
         md += [f'Last ILC iteration k = {last.k}: max|e| = {_fmt(last.max_abs_error_m)} m, '
                f'ε = {last.sum_abs_error_m:.4g} m{paper("< 2e-4 m")}.' + split
                + _start_note(run, last), '',
@@ -756,12 +806,20 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     md += ['## Learning curve', '', '![learning curve](learning_curve.png)', '']
 
     md += ['## Trials', '']
-    md += _table(['k', 'phase', 'max\\|e\\| [m]', 'RMS e [m]', 'ε = Σ\\|e\\| [m]', 'states',
-                  'commands', 'bag', 'e from'],
-                 [(str(t.k), t.phase, f'{t.max_abs_error_m:.6e}', f'{t.rms_error_m:.6e}',
+    names = run.trials[0].joint_names if run.trials else ()
+    several = len(names) > 1 and all(t.joint_names == names for t in run.trials)
+    joint_cols = [f'max\\|e\\| {name} [m]' for name in names] if several else []
+    md += _table(['k', 'phase', 'max\\|e\\| [m]', *joint_cols, 'RMS e [m]', 'ε = Σ\\|e\\| [m]',
+                  'states', 'commands', 'bag', 'e from'],
+                 [(str(t.k), t.phase, f'{t.max_abs_error_m:.6e}',
+                   *([f'{v:.6e}' for v in t.joint_max_abs_error_m] if several else []),
+                   f'{t.rms_error_m:.6e}',
                    f'{t.sum_abs_error_m:.6e}', _count(t.states, t.t.size + 1),
                    _count(t.commands, t.t.size), f'`{t.bag.name}`', t.source)
                   for t in run.trials]) + ['']
+    if several:
+        md += ["max|e| is the largest over the joints; RMS and ε are over every joint's "
+               'samples.', '']
     md += ['States / commands: messages in the bag (expected N + 1 / N; ⚠ = fewer or '
            'more). "e from": the bag\'s states matched to the reference, or the trial data '
            'when the bag lost states.', '']

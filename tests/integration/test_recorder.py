@@ -106,14 +106,14 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
         assert sorted(bags.read_feedforward(bag)) == [trial, trial + 1]
         assert bags.read_trial_start(bag) == [trial]
         err = bags.error_from_bag(bag)
-        np.testing.assert_allclose(err.e, r - y[:n_samples], rtol=0, atol=0)
+        np.testing.assert_allclose(err.e[0], r - y[:n_samples], rtol=0, atol=0)
         k, data = bags.read_trial_data(bag)
         assert k == trial and bags.read_trial(bag).phase == phases[trial]
         np.testing.assert_array_equal(data['y'], y[:n_samples])
         _decode_with_the_bags_own_schemas(bag, trial, phases[trial], y[:n_samples], n_samples)
         ref = bags.read_reference(bag)
         assert ref.n == n_samples and ref.dt == pytest.approx(dt)
-        assert bags.read_commands(bag).current[-1] == pytest.approx(0.1 * (n_samples - 1))
+        assert bags.read_commands(bag).current[0, -1] == pytest.approx(0.1 * (n_samples - 1))
         # receive times: DDS reception times, in order within the bag
         opened = bags.open_bag(bag)
         times = [ts for topic in opened.msgtypes for ts, _ in opened.raw(topic)]

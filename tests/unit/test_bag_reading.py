@@ -50,8 +50,8 @@ def _plain_states(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
 
 
 def _odd_state_bag(path: Path) -> None:
-    """JointStates of many layouts: frame ids and names of other lengths, empty and
-    longer arrays, negative and large stamps, repeated and unsorted stamps, plus one
+    """JointStates of one joint in many layouts: frame ids and names of other lengths,
+    empty arrays, negative and large stamps, repeated and unsorted stamps, plus one
     big-endian message (decoded by the deserializer).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -75,12 +75,11 @@ def _odd_state_bag(path: Path) -> None:
         if kind == 0:
             msgs.append(state(n * 1_000_000, '', ['slider'], [p], [v], [e]))
         elif kind == 1:
-            msgs.append(state(n * 1_000_000, 'base_link', ['slider', 'motor'], [p, 1.0],
-                              [v, 2.0], [e]))
+            msgs.append(state(n * 1_000_000, 'base_link', ['slider_x'], [p], [v], [e]))
         elif kind == 2:
-            msgs.append(state(n * 1_000_000, 'ab', [], [], [v], []))
+            msgs.append(state(n * 1_000_000, 'ab', ['s'], [], [v], []))
         elif kind == 3:
-            msgs.append(state(n * 1_000_000 + 7, '', ['x' * (n % 5)], [p], [], [e, e]))
+            msgs.append(state(n * 1_000_000 + 7, '', ['x' * (n % 5 + 1)], [p], [], [e]))
         elif kind == 4:
             msgs.append(state((n - 3) * 1_000_000, '', ['slider'], [p], [v], [e]))  # repeat
         elif kind == 5:
@@ -103,7 +102,8 @@ def test_bulk_joint_state_decoding_matches_the_deserializer(tmp_path: Path) -> N
     got = bags.read_states(bag)
     np.testing.assert_array_equal(got.stamp_ns, stamps)
     np.testing.assert_array_equal(got.receive_ns, recv)
-    np.testing.assert_array_equal(np.column_stack([got.y, got.v, got.effort]), rows)
+    np.testing.assert_array_equal(np.column_stack([got.y[0], got.v[0], got.effort[0]]), rows)
+    assert got.names == ('slider',)
     assert got.duplicates == dup
     opened = bags.open_bag(bag)
     assert bags.read_states(opened).duplicates == dup
@@ -129,8 +129,42 @@ def test_truncated_joint_state_is_an_error(tmp_path: Path) -> None:
     from rosbags.serde import SerdeError
     with pytest.raises(SerdeError):
         bags._decode_joint_states(fake, STATE, raws)
-    stamps, rows = bags._decode_joint_states(fake, STATE, raws[:1])
-    assert stamps.tolist() == [1_000_000_002] and rows.tolist() == [[1.5, 2.5, 3.5]]
+    stamps, rows, names = bags._decode_joint_states(fake, STATE, raws[:1])
+    assert stamps.tolist() == [1_000_000_002] and rows.tolist() == [[[1.5], [2.5], [3.5]]]
+    assert names == ('slider',)
+
+
+def _joint_state_bytes(ts, ns: int, names: list[str], p: list[float], v: list[float],
+                       e: list[float]) -> bytes:
+    T = ts.types
+    sec, nsec = divmod(ns, 1_000_000_000)
+    msg = T['sensor_msgs/msg/JointState'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=sec, nanosec=nsec), frame_id=''),
+        name=names, position=np.array(p, float), velocity=np.array(v, float),
+        effort=np.array(e, float))
+    return bytes(ts.serialize_cdr(msg, msg.__msgtype__))
+
+
+def test_joint_states_of_two_joints_decode_per_joint(tmp_path: Path) -> None:
+    ts = bags._typestore()
+    fake = bags.Bag(tmp_path, {}, {STATE: 'sensor_msgs/msg/JointState'}, {},
+                    lambda raw, typ: ts.deserialize_cdr(raw, typ))
+    names = ['gantry_x', 'gantry_y']
+    raws = [_joint_state_bytes(ts, n * 1_000_000, names, [n, -n], [0.5 * n, 2.0], [1.0, n])
+            for n in range(5)]
+    raws.append(_joint_state_bytes(ts, 5_000_000, names, [5.0, -5.0], [], [1.0, 5.0]))
+    stamps, values, got_names = bags._decode_joint_states(fake, STATE, raws)
+    assert got_names == tuple(names)
+    assert values.shape == (6, 3, 2)
+    np.testing.assert_array_equal(values[:, 0, 0], np.arange(6.0))
+    np.testing.assert_array_equal(values[:, 0, 1], -np.arange(6.0))
+    np.testing.assert_array_equal(values[:5, 1, 1], 2.0)
+    assert np.isnan(values[5, 1]).all()       # an empty velocity array: NaN per joint
+    # one value short for two joints: an error naming the joints, not garbage
+    bad = raws + [_joint_state_bytes(ts, 6_000_000, names, [1.0], [1.0, 1.0], [1.0, 1.0])]
+    with pytest.raises(bags.BagError, match='1 values for 2 joints'):
+        bags._decode_joint_states(fake, STATE, bad)
 
 
 def test_reference_and_trial_bag_readers_match_the_deserializer(tmp_path: Path) -> None:
@@ -147,14 +181,15 @@ def test_reference_and_trial_bag_readers_match_the_deserializer(tmp_path: Path) 
         pts = reader.deserialize(raw, conn.msgtype).points
     for _ in range(2):  # the second read comes from the cache: equal, and a copy
         ref = bags.read_reference(path)
-        np.testing.assert_array_equal(ref.position, [p.positions[0] for p in pts])
-        np.testing.assert_array_equal(ref.velocity, [p.velocities[0] for p in pts])
-        np.testing.assert_array_equal(ref.acceleration, [p.accelerations[0] for p in pts])
+        assert ref.position.shape == (1, n) and ref.joint_names == ('slider',)
+        np.testing.assert_array_equal(ref.position[0], [p.positions[0] for p in pts])
+        np.testing.assert_array_equal(ref.velocity[0], [p.velocities[0] for p in pts])
+        np.testing.assert_array_equal(ref.acceleration[0], [p.accelerations[0] for p in pts])
         ref.position[:] = np.nan
     one = bags.open_bag(path)
     err = bags.error_from_bag(one)
     np.testing.assert_array_equal(err.e, bags.error_from_bag(path).e)
-    np.testing.assert_allclose(err.e, 1e-3 * np.cos(t), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(err.e[0], 1e-3 * np.cos(t), rtol=0, atol=1e-15)
     assert bags.read_trial_data(one)[0] == 0 and bags.read_trial_start(one) == [0]
     assert sorted(bags.read_feedforward(one)) == [0, 1]
 

@@ -110,3 +110,99 @@ def test_user_second_order_model_through_the_analysis_and_each_law(tmp_path, law
     assert norms[-1] < norms[0]
     if law != 'inverse':                    # no Q-filter: the error norm falls every trial
         assert np.all(np.diff(norms) < 0)
+
+
+# ---------------------------------------------------------- pickled python-control models
+def _same_model(a, b):
+    for key in ('a', 'b', 'c'):
+        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=0, atol=1e-12)
+    assert abs(float(a.d) - float(b.d)) <= 1e-12 and a.dt == b.dt
+
+
+def _ss(section):
+    import control
+    return control.ss(section['a'], section['b'], section['c'], section['d'], section['dt'])
+
+
+CONT_PLANT = {'num': [5.7], 'den': [0.3, 3.0, 0.0]}          # km/(m s² + d s), continuous
+CONT_PD = {'num': [4.1, 207.8], 'den': [1.0]}                 # Kd s + Kp (ideal, for the test)
+
+
+@pytest.mark.parametrize('case', ['discrete ss + tf', 'continuous tf + tf'])
+def test_pickled_sections_give_the_yaml_model(tmp_path, case):
+    import control
+    from ilc_controller.model_file import save_control_model
+    if case == 'discrete ss + tf':
+        plant, ctrl = PLANT, PD
+        sys_p, sys_c = _ss(PLANT), control.tf(PD['num'], PD['den'], DT)
+    else:
+        plant, ctrl = CONT_PLANT, {'num': [207.8], 'den': [1.0]}
+        sys_p, sys_c = control.tf(*CONT_PLANT.values()), control.tf([207.8], [1.0])
+    from_yaml = load_design_model(_write(tmp_path, {'plant': plant, 'controller': ctrl}), DT)
+    save_control_model(sys_p, tmp_path / 'plant.pkl')
+    save_control_model(sys_c, tmp_path / 'pd.pickle')
+    doc = {'plant': {'pickle': 'plant.pkl'}, 'controller': {'pickle': 'pd.pickle'}}
+    (tmp_path / 'pickled.yaml').write_text(yaml.safe_dump(doc))
+    from_pickle = load_design_model(tmp_path / 'pickled.yaml', DT)
+    _same_model(from_pickle, from_yaml)
+
+
+def test_a_pickle_file_alone_is_the_map_as_it_is(tmp_path):
+    import pickle
+    import control
+    from ilc_controller.model_file import save_control_model
+    stable = {'a': [[0.9, 0.05], [0.0, 0.8]], 'b': [[0.0], [1.0]], 'c': [[1.0, 0.0]],
+              'd': [[0.0]], 'dt': DT}
+    from_yaml = load_design_model(_write(tmp_path, {'plant': stable}), DT)
+    _same_model(load_design_model(save_control_model(_ss(stable), tmp_path / 'loop.pkl'), DT),
+                from_yaml)
+    # a TransferFunction pickled with the standard pickle (python-control can) reads too
+    num, den = control.tfdata(control.tf(_ss(stable)))
+    (tmp_path / 'tf.pickle').write_bytes(pickle.dumps(control.tf(num[0][0], den[0][0], DT)))
+    m = load_design_model(tmp_path / 'tf.pickle', DT)
+    u = np.random.default_rng(3).standard_normal(200)
+    np.testing.assert_allclose(m.forward(u), from_yaml.forward(u), rtol=0, atol=1e-12)
+
+
+def test_a_pickle_of_something_else_is_refused(tmp_path):
+    import pickle
+    import control
+    (tmp_path / 'array.pkl').write_bytes(pickle.dumps(np.eye(2)))
+    with pytest.raises(ModelFileError, match=r'holds a numpy.ndarray, not a control.StateSpace'):
+        load_design_model(tmp_path / 'array.pkl', DT)
+    (tmp_path / 'frd.pkl').write_bytes(b'not a pickle at all')
+    with pytest.raises(ModelFileError, match='not a readable pickle'):
+        load_design_model(tmp_path / 'frd.pkl', DT)
+    mimo = control.tf([[[1.0], [1.0]]], [[[1.0, 0.5], [1.0, 0.5]]], DT)
+    (tmp_path / 'mimo.pkl').write_bytes(pickle.dumps(mimo))
+    with pytest.raises(ModelFileError, match='must be SISO'):
+        load_design_model(tmp_path / 'mimo.pkl', DT)
+    (tmp_path / 'nodt.pkl').write_bytes(pickle.dumps(control.tf([1.0], [1.0, 0.5], True)))
+    with pytest.raises(ModelFileError, match='unspecified sample time'):
+        load_design_model(tmp_path / 'nodt.pkl', DT)
+
+
+class _Payload:
+    """A pickle that would create a file when loaded (it names pathlib.Path.touch)."""
+
+    def __init__(self, target):
+        self.target = target
+
+    def __reduce__(self):
+        from pathlib import Path
+        return (Path.touch, (Path(self.target),))
+
+
+def test_a_pickle_that_names_other_code_is_refused_before_it_runs(tmp_path):
+    import pickle
+    target = tmp_path / 'ran'
+    (tmp_path / 'evil.pkl').write_bytes(pickle.dumps(_Payload(str(target))))
+    with pytest.raises(ModelFileError, match=r'refused the pickle .*names pathlib'):
+        load_design_model(tmp_path / 'evil.pkl', DT)
+    assert not target.exists()
+    doc = {'plant': {'pickle': 'evil.pkl'}}
+    with pytest.raises(ModelFileError, match='refused the pickle'):
+        load_design_model(_write(tmp_path, doc), DT)
+    assert not target.exists()
+    with pytest.raises(ModelFileError, match='beside pickle'):
+        load_design_model(_write(tmp_path, {'plant': {'pickle': 'evil.pkl', 'dt': DT}}), DT)

@@ -22,11 +22,35 @@ Continuous models are converted by zero-order hold at the trial's sample time
 any trial): unknown keys, wrong shapes (the model must be SISO: b n×1, c 1×n, d 1×1),
 non-finite entries, a sample time that differs from the trial's, an unstable
 closed loop.
+
+Pickled python-control models. A section may name a pickle of a ``control.StateSpace``
+or ``control.TransferFunction`` (discrete or continuous, SISO) instead of giving its
+numbers; the path is relative to the YAML file:
+
+    plant:
+      pickle: plant.pkl          # the plant, current [A] → position [m]
+    controller:
+      pickle: pd.pkl             # optional, as above
+
+A ``model_file`` ending in ``.pkl`` / ``.pickle`` is the pickle alone, read as
+``plant: {pickle: FILE}`` without a controller: the map Δu → y as it is (a closed
+loop, or a plant without feedback). ``save_control_model(system, path)`` writes such
+a pickle (python-control 0.10.2 cannot pickle a StateSpace with the standard
+``pickle``: its ``__init__`` keeps lambdas, python-control issue #1162; this one is
+rebuilt as ``control.ss(A, B, C, D, dt)`` on load).
+
+Unpickling can run code: load only pickles you made or trust. The loader narrows
+the risk without removing it: it resolves only the python-control and numpy names a
+model needs (anything else, e.g. a function of ``os`` or a dill pickle, is refused
+before it is called) and refuses an object that is not a StateSpace or a
+TransferFunction.
 """
 
 from __future__ import annotations
 
+import io
 import math
+import pickle
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -34,10 +58,23 @@ import numpy as np
 
 from .laws.model import DesignModel
 
-__all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', 'control_system']
+__all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', 'control_system',
+           'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES']
 
 _SS_KEYS = {'a', 'b', 'c', 'd', 'dt'}
 _TF_KEYS = {'num', 'den', 'dt'}
+_PICKLE_KEYS = {'pickle'}
+#: File name endings read as a pickled python-control model.
+PICKLE_SUFFIXES = ('.pkl', '.pickle')
+#: The only globals a model pickle may name (module, name): python-control's two LTI
+#: classes and their constructors, and what numpy needs to rebuild an array.
+_PICKLE_GLOBALS = frozenset({
+    ('control.statesp', 'StateSpace'), ('control.statesp', 'ss'),
+    ('control.xferfcn', 'TransferFunction'), ('control.xferfcn', 'tf'),
+    ('numpy', 'ndarray'), ('numpy', 'dtype'),
+    ('numpy._core.multiarray', '_reconstruct'), ('numpy.core.multiarray', '_reconstruct'),
+    ('numpy._core.multiarray', 'scalar'), ('numpy.core.multiarray', 'scalar'),
+})
 
 
 class ModelFileError(ValueError):
@@ -70,12 +107,121 @@ def _sample_time(where: str, section: Mapping[str, Any]) -> float:
     return float(dt)
 
 
-def control_system(where: str, section: Any, dt: float):
-    """A python-control LTI system (discrete at ``dt`` [s]) from one model section."""
+class _RefusedGlobal(pickle.UnpicklingError):
+    """A model pickle names something outside ``_PICKLE_GLOBALS``."""
+
+
+class _ModelUnpickler(pickle.Unpickler):
+    """Resolves only the names in ``_PICKLE_GLOBALS`` (pickle docs: restricting globals)."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) not in _PICKLE_GLOBALS:
+            raise _RefusedGlobal(
+                f'it names {module}.{name}, which a python-control model does not need '
+                '(only control.StateSpace / TransferFunction and numpy arrays are read)')
+        return super().find_class(module, name)
+
+
+def load_control_pickle(path: str | Path, where: str | None = None) -> Any:
+    """The ``control.StateSpace`` / ``control.TransferFunction`` pickled in ``path``.
+
+    Raises ModelFileError: unreadable, not a pickle, a pickle naming anything but
+    python-control's LTI classes and numpy arrays, or an object of another type.
+    Unpickling can run code: load only files you trust (module docstring).
+    """
+    import control
+    p = Path(path)
+    where = where or f'model file {p}'
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ModelFileError(f'{where}: cannot read the pickle {p}: {exc.strerror}') from None
+    try:
+        obj = _ModelUnpickler(io.BytesIO(raw)).load()
+    except _RefusedGlobal as exc:
+        raise ModelFileError(f'{where}: refused the pickle {p}: {exc}') from None
+    except Exception as exc:  # noqa: BLE001 - a corrupt pickle raises anything
+        raise ModelFileError(f'{where}: {p} is not a readable pickle: {exc!r}') from None
+    if not isinstance(obj, (control.StateSpace, control.TransferFunction)):
+        raise ModelFileError(f'{where}: the pickle {p} holds a {type(obj).__module__}.'
+                             f'{type(obj).__qualname__}, not a control.StateSpace or '
+                             'control.TransferFunction')
+    return obj
+
+
+def save_control_model(system: Any, path: str | Path) -> Path:
+    """Pickle a SISO ``control.StateSpace`` / ``control.TransferFunction`` to ``path``
+    so that ``load_control_pickle`` reads it back (a StateSpace as
+    ``control.ss(A, B, C, D, dt)``: python-control 0.10.2 cannot pickle one itself).
+    """
+    import copyreg
+    import control
+    if not isinstance(system, (control.StateSpace, control.TransferFunction)):
+        raise TypeError(f'need a control.StateSpace or control.TransferFunction, got '
+                        f'{type(system).__name__}')
+    buf = io.BytesIO()
+    pickler = pickle.Pickler(buf, protocol=4)
+    pickler.dispatch_table = copyreg.dispatch_table.copy()
+    pickler.dispatch_table[control.StateSpace] = lambda s: (
+        control.ss, (np.asarray(s.A), np.asarray(s.B), np.asarray(s.C), np.asarray(s.D), s.dt))
+    pickler.dump(system)
+    out = Path(path)
+    out.write_bytes(buf.getvalue())
+    return out
+
+
+def _checked_pickle(where: str, sys: Any) -> tuple[Any, str, float]:
+    """(system, kind, sample time [s]; 0 = continuous) of a loaded pickle: SISO, finite,
+    with a definite time base.
+    """
+    import control
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ModelFileError(f'{where}: the model must be SISO, it has {sys.ninputs} '
+                             f'input(s) and {sys.noutputs} output(s)')
+    if isinstance(sys, control.StateSpace):
+        arrays: tuple[Any, ...] = (sys.A, sys.B, sys.C, sys.D)
+        kind = 'state_space'
+        static = sys.nstates == 0
+    else:
+        num, den = (np.trim_zeros(np.atleast_1d(np.asarray(x[0][0], dtype=float)), 'f')
+                    for x in control.tfdata(sys))
+        arrays, kind = (num, den), 'transfer_function'
+        if num.size > den.size:
+            raise ModelFileError(f'{where}: num has a higher degree than den (improper)')
+        static = den.size == 1
+    if not all(np.all(np.isfinite(np.asarray(x, dtype=float))) for x in arrays):
+        raise ModelFileError(f'{where}: the model has non-finite entries')
+    ts = sys.dt
+    if ts is None and static:
+        ts = 0   # a static gain (python-control gives it dt None): the same in any time base
+    if ts is None or isinstance(ts, bool):
+        raise ModelFileError(f'{where}: the model has an unspecified sample time (dt = {ts!r}); '
+                             'give dt = 0 (continuous) or the sample time [s]')
+    if not (isinstance(ts, (int, float, np.floating)) and math.isfinite(ts) and ts >= 0):
+        raise ModelFileError(f'{where}: dt must be a number >= 0 [s], got {ts!r}')
+    return sys, kind, float(ts)
+
+
+def control_system(where: str, section: Any, dt: float, base: Path | None = None):
+    """A python-control LTI system (discrete at ``dt`` [s]) from one model section
+    (numbers, or ``pickle: FILE`` relative to ``base``, the YAML file's folder).
+    """
     import control
     if not isinstance(section, Mapping):
-        raise ModelFileError(f'{where} must be a mapping (a, b, c, d[, dt] or num, den[, dt])')
+        raise ModelFileError(f'{where} must be a mapping (a, b, c, d[, dt], num, den[, dt] '
+                             'or pickle)')
     keys = set(section)
+    if 'pickle' in keys:
+        unknown = sorted(keys - _PICKLE_KEYS)
+        if unknown:
+            raise ModelFileError(f'{where}: unknown keys {unknown} beside pickle (the pickled '
+                                 'model carries its own dt)')
+        name = section['pickle']
+        if not isinstance(name, str) or not name:
+            raise ModelFileError(f'{where}.pickle must be a file name, got {name!r}')
+        path = Path(name) if base is None or Path(name).is_absolute() else base / name
+        sys, kind, ts = _checked_pickle(where, load_control_pickle(path, where))
+        return _discrete(where, sys, kind, ts, dt)
     if keys & {'a', 'b', 'c', 'd'}:
         kind, allowed = 'state_space', _SS_KEYS
     elif keys & {'num', 'den'}:
@@ -108,6 +254,14 @@ def control_system(where: str, section: Any, dt: float):
         if num.size > den.size:
             raise ModelFileError(f'{where}: num has a higher degree than den (improper)')
         sys = control.tf(num, den, ts if ts > 0 else 0)
+    return _discrete(where, sys, kind, ts, dt)
+
+
+def _discrete(where: str, sys: Any, kind: str, ts: float, dt: float) -> Any:
+    """``sys`` at the trial sample time ``dt`` [s]: a discrete one as it is (its ``ts``
+    must equal dt), a continuous one (ts = 0) by ZOH.
+    """
+    import control
     if ts > 0.0:
         if abs(ts - dt) > 1e-9 * dt:
             raise ModelFileError(f'{where}.dt = {ts!r} s differs from the trial sample time '
@@ -119,8 +273,11 @@ def control_system(where: str, section: Any, dt: float):
     return disc
 
 
-def design_model_from_mapping(doc: Any, dt: float, where: str = 'model') -> DesignModel:
-    """The closed-loop DesignModel Δu → y at sample time ``dt`` [s] from a parsed file."""
+def design_model_from_mapping(doc: Any, dt: float, where: str = 'model',
+                              base: Path | None = None) -> DesignModel:
+    """The closed-loop DesignModel Δu → y at sample time ``dt`` [s] from a parsed file
+    (``base``: the folder pickles are named relative to).
+    """
     import control
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
         raise ModelFileError(f'dt must be finite and > 0, got {dt!r}')
@@ -131,10 +288,10 @@ def design_model_from_mapping(doc: Any, dt: float, where: str = 'model') -> Desi
         raise ModelFileError(f'{where}: unknown keys {unknown} (known: controller, plant)')
     if 'plant' not in doc:
         raise ModelFileError(f'{where}: missing plant')
-    plant = control_system(f'{where}: plant', doc['plant'], dt)
+    plant = control_system(f'{where}: plant', doc['plant'], dt, base)
     loop = plant
     if doc.get('controller') is not None:
-        ctrl = control_system(f'{where}: controller', doc['controller'], dt)
+        ctrl = control_system(f'{where}: controller', doc['controller'], dt, base)
         loop = control.feedback(plant, ctrl, sign=-1)
         if isinstance(loop, control.TransferFunction):
             loop = control.minreal(loop, verbose=False)
@@ -153,13 +310,18 @@ def design_model_from_mapping(doc: Any, dt: float, where: str = 'model') -> Desi
 
 
 def load_design_model(path: str | Path, dt: float) -> DesignModel:
-    """Read the YAML model file ``path`` (module docstring) for trials at ``dt`` [s]."""
+    """Read the model file ``path`` (module docstring: YAML, or a pickle ending in
+    ``PICKLE_SUFFIXES``) for trials at ``dt`` [s].
+    """
     import yaml
     p = Path(path)
+    if p.suffix.lower() in PICKLE_SUFFIXES:
+        return design_model_from_mapping({'plant': {'pickle': str(p)}}, dt,
+                                         where=f'model file {p}')
     try:
         doc = yaml.safe_load(p.read_text())
     except OSError as exc:
         raise ModelFileError(f'model file {p}: cannot read it: {exc.strerror}') from None
     except yaml.YAMLError as exc:
         raise ModelFileError(f'model file {p}: not valid YAML: {exc}') from None
-    return design_model_from_mapping(doc, dt, where=f'model file {p}')
+    return design_model_from_mapping(doc, dt, where=f'model file {p}', base=p.parent)

@@ -46,10 +46,10 @@ from ilc_controller.convergence import (
     law_frequency_gain,
 )
 from ilc_controller.ilc import ILCSettings
+from ilc_controller.model_file import rigid_slider_document
 from ilc_controller.laws import (
     FrictionLinearisation,
     closed_loop_lti,
-    default_model,
     make_law,
     settings_from_params,
 )
@@ -151,8 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
         '--model-file',
         type=Path,
         default=None,
-        help='design model YAML of the law (default: ilc_learner.model_file, else the '
-        'Table-1 rigid plant with the default PD, as the learner)',
+        help='design model file (YAML or pickle) of the law (default: '
+        'ilc_learner.model_file, else the rigid slider with the configured slider_sim '
+        'parameters and PD, as a run of this configuration gives the learner)',
     )
     p.add_argument(
         '--true-model-file',
@@ -303,6 +304,9 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
             _num(pd, 'kp_a_per_m', 'pd_controller'),
             _num(pd, 'kd_as_per_m', 'pd_controller'),
         )
+        # the design model a run of this configuration gives the learner without a
+        # model_file (ilc_motion.design_model): the rigid slider with these parameters
+        design_document = rigid_slider_document(sim, pd)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     if args.n_lift < 4:
@@ -329,6 +333,7 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
         'law': law,
         'law_settings': law_settings,
         'model_file': model_file,
+        'design_document': design_document,
         'true_model_file': args.true_model_file,
         'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0),
     }
@@ -548,28 +553,26 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
     true one (the configured plant, or --true-model-file), and the law run on the
     numpy closed loop of the configured plant (friction, disturbance included).
     """
-    from ilc_controller.model_file import load_design_model
+    from ilc_controller.model_file import load_design_model, model_source, rigid_slider_source
     from ilc_controller.pd import PDController
     from ilc_controller.closed_loop import simulate_closed_loop
     from slider_sim.plant import SliderSimulation
 
     dt, name = d['dt'], d['law']
-    pd_default = node_defaults('pd_controller')
     try:
         if d['model_file'] is not None:
-            design = load_design_model(d['model_file'], dt)
+            design = model_source(d['model_file'], dt, name)
             design_text = f'model file {d["model_file"]}'
         else:
-            design = default_model(
-                name,
-                LinearFrictionPlant.rigid(),
-                dt,
-                pd_default['kp_a_per_m'],
-                pd_default['kd_as_per_m'],
+            doc = d['design_document']
+            design = rigid_slider_source(doc, dt, name, 'the configured rigid slider')
+            design_text = (
+                f'rigid slider of the configured slider_sim (mass '
+                f'{doc["rigid_slider"]["mass_kg"]:g} kg), PD {doc["pd"]["kp_a_per_m"]:g}/'
+                f'{doc["pd"]["kd_as_per_m"]:g}'
             )
-            design_text = 'Table-1 rigid plant, default PD' + (
-                ', friction linearised along each trial (LTV)' if name == 'norm_optimal' else ''
-            )
+        if getattr(design, 'ltv', False):
+            design_text += ', friction linearised along each trial (LTV)'
         limit = d['current_limit_a'] if d['current_limit_a'] > 0 else math.inf
         law = make_law(name, d['law_settings'], design, dt, limit)
         if d['true_model_file'] is not None:

@@ -292,6 +292,8 @@ class Orchestrator(Supervision, RunFolder):
         self._key = create_key_file(key_file)
         self._launch_specs, self.effective_params = node_specs(self.config, self.run_dir,
                                                                key_file)
+        from .design_model import provide_design_model  # the learner's default design model
+        provide_design_model(self.run_dir, self._launch_specs, self.effective_params)
         self._write_params()
         self.console.print(f'run folder [bold]{self.run_dir}[/] '
                            f'(ROS_DOMAIN_ID {self._lease.domain_id})')

@@ -99,9 +99,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10),
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
               'gradient, inverse (ilc_controller.laws)', choices=WIRED_LAWS),
-    ParamSpec('model_file', '', "design model YAML for norm_optimal / gradient / inverse "
-              "(ilc_controller.model_file; '' = from the Table-1 rigid plant and the default "
-              "PD: norm_optimal linearised along every trial, the others LTI)"),
+    ParamSpec('model_file', '', "design model file (YAML or pickle) for norm_optimal / "
+              "gradient / inverse (ilc_controller.model_file; '' = from the Table-1 rigid "
+              "plant and the default PD: norm_optimal linearised along every trial, the others "
+              "LTI; an experiment writes the run's own rigid_slider file instead)"),
     ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'project every Δu onto |Δu| <= '
               "limit [A], the drive limit as slider_sim's (0 = none)",
               0.0, 1e9),
@@ -264,8 +265,8 @@ class ILCLearnerNode(Node):
         """The learning law for trials at ``dt`` [s] (its design model first)."""
         model = None
         if self._model_file:
-            from ilc_controller.model_file import load_design_model
-            model = load_design_model(self._model_file, dt)
+            from ilc_controller.model_file import model_source
+            model = model_source(self._model_file, dt, self._law_name)
         elif self._law_name != 'pd_type':
             from ilc_controller.pd_controller_node import PARAMETERS as PD
             from slider_sim.plant import LinearFrictionPlant

@@ -39,6 +39,22 @@ a pickle (python-control 0.10.2 cannot pickle a StateSpace with the standard
 ``pickle``: its ``__init__`` keeps lambdas, python-control issue #1162; this one is
 rebuilt as ``control.ss(A, B, C, D, dt)`` on load).
 
+The rigid slider and its PD, by their node parameters (the kind the orchestrator
+writes into a run folder, ``design_model.yaml``, from the run's slider_sim and
+pd_controller parameters when a model-based law has no ``model_file``):
+
+    rigid_slider:                # slider_sim's rigid-plant parameters (RigidParams
+      mass_kg: 0.39              # fields; an omitted one: its Table-1 default)
+      coulomb_friction_n: 0.5
+    pd:                          # the PD gains pd_controller uses (both required)
+      kp_a_per_m: 207.8
+      kd_as_per_m: 4.1
+
+This kind keeps the Coulomb friction: ``model_source(path, dt, law)`` gives, as
+``laws.default_model``, norm_optimal the model linearised along every trial (LTV,
+``FrictionLinearisation``) and the other laws the LTI loop; ``load_design_model``
+gives the LTI loop (friction left out).
+
 Unpickling can run code: load only pickles you made or trust. The loader narrows
 the risk without removing it: it resolves only the python-control and numpy names a
 model needs (anything else, e.g. a function of ``os`` or a dill pickle, is refused
@@ -59,11 +75,15 @@ import numpy as np
 from .laws.model import DesignModel
 
 __all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', 'control_system',
-           'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES']
+           'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES', 'model_source',
+           'rigid_slider_document', 'rigid_slider_source', 'write_rigid_slider_model',
+           'PD_KEYS']
 
 _SS_KEYS = {'a', 'b', 'c', 'd', 'dt'}
 _TF_KEYS = {'num', 'den', 'dt'}
 _PICKLE_KEYS = {'pickle'}
+#: The PD gains of a ``rigid_slider`` file: pd_controller's parameter names.
+PD_KEYS = ('kp_a_per_m', 'kd_as_per_m')
 #: File name endings read as a pickled python-control model.
 PICKLE_SUFFIXES = ('.pkl', '.pickle')
 #: The only globals a model pickle may name (module, name): python-control's two LTI
@@ -285,7 +305,8 @@ def design_model_from_mapping(doc: Any, dt: float, where: str = 'model',
         raise ModelFileError(f'{where}: top level must be a mapping with plant[, controller]')
     unknown = sorted(set(doc) - {'plant', 'controller'})
     if unknown:
-        raise ModelFileError(f'{where}: unknown keys {unknown} (known: controller, plant)')
+        raise ModelFileError(f'{where}: unknown keys {unknown} (known: controller, plant; or '
+                             'rigid_slider, pd)')
     if 'plant' not in doc:
         raise ModelFileError(f'{where}: missing plant')
     plant = control_system(f'{where}: plant', doc['plant'], dt, base)
@@ -309,19 +330,115 @@ def design_model_from_mapping(doc: Any, dt: float, where: str = 'model',
                        name=f'{where} closed loop' if 'controller' in doc else where)
 
 
-def load_design_model(path: str | Path, dt: float) -> DesignModel:
-    """Read the model file ``path`` (module docstring: YAML, or a pickle ending in
-    ``PICKLE_SUFFIXES``) for trials at ``dt`` [s].
-    """
+def _read_yaml(p: Path) -> Any:
     import yaml
-    p = Path(path)
-    if p.suffix.lower() in PICKLE_SUFFIXES:
-        return design_model_from_mapping({'plant': {'pickle': str(p)}}, dt,
-                                         where=f'model file {p}')
     try:
-        doc = yaml.safe_load(p.read_text())
+        return yaml.safe_load(p.read_text())
     except OSError as exc:
         raise ModelFileError(f'model file {p}: cannot read it: {exc.strerror}') from None
     except yaml.YAMLError as exc:
         raise ModelFileError(f'model file {p}: not valid YAML: {exc}') from None
+
+
+def model_source(path: str | Path, dt: float, law: str) -> Any:
+    """The design model of learning law ``law`` from the model file ``path`` for trials
+    at ``dt`` [s]: a ``rigid_slider`` file gives ``laws.default_model`` of its plant
+    and PD (norm_optimal: LTV along every trial), every other kind its ``DesignModel``.
+    """
+    p = Path(path)
+    if p.suffix.lower() not in PICKLE_SUFFIXES:
+        doc = _read_yaml(p)
+        if isinstance(doc, Mapping) and 'rigid_slider' in doc:
+            return rigid_slider_source(doc, dt, law, f'model file {p}')
+    return load_design_model(p, dt)
+
+
+def rigid_slider_source(doc: Mapping[str, Any], dt: float, law: str | None,
+                        where: str = 'model') -> Any:
+    """The design model of ``law`` from a parsed ``rigid_slider`` document (module
+    docstring): ``laws.default_model`` of its plant and PD; ``law`` None: the LTI loop.
+    """
+    from .laws import closed_loop_lti, default_model
+    plant, kp, kd = _rigid_slider(doc, where)
+    try:
+        if law is None:
+            return closed_loop_lti(plant, dt, kp, kd)
+        return default_model(law, plant, dt, kp, kd)
+    except ValueError as exc:
+        raise ModelFileError(f'{where}: {exc}') from None
+
+
+def _rigid_slider(doc: Mapping[str, Any], where: str) -> tuple[Any, float, float]:
+    """(LinearFrictionPlant.rigid, Kp [A/m], Kd [A·s/m]) of a ``rigid_slider`` file."""
+    from dataclasses import fields
+    from slider_sim.plant import LinearFrictionPlant, RigidParams
+    unknown = sorted(set(doc) - {'rigid_slider', 'pd'})
+    if unknown:
+        raise ModelFileError(f'{where}: unknown keys {unknown} (known: pd, rigid_slider)')
+    rigid = doc['rigid_slider'] if doc['rigid_slider'] is not None else {}
+    pd = doc.get('pd')
+    names = [f.name for f in fields(RigidParams)]
+    if not isinstance(rigid, Mapping) or not isinstance(pd, Mapping):
+        raise ModelFileError(f'{where}: rigid_slider ({", ".join(names)}) and pd '
+                             f'({", ".join(PD_KEYS)}) must be mappings')
+    for section, allowed, needed in (('rigid_slider', names, ()), ('pd', PD_KEYS, PD_KEYS)):
+        keys = set(doc[section] or {})
+        if keys - set(allowed):
+            raise ModelFileError(f'{where}: {section}: unknown keys {sorted(keys - set(allowed))} '
+                                 f'(known: {", ".join(allowed)})')
+        if set(needed) - keys:
+            raise ModelFileError(f'{where}: {section}: missing {sorted(set(needed) - keys)}')
+    values = {}
+    for section, key in [('rigid_slider', k) for k in rigid] + [('pd', k) for k in PD_KEYS]:
+        value = doc[section][key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value):
+            raise ModelFileError(f'{where}: {section}.{key} must be a finite number, got '
+                                 f'{value!r}')
+        values[key] = float(value)
+    try:
+        plant = LinearFrictionPlant.rigid(RigidParams(**{k: values[k] for k in rigid}))
+    except ValueError as exc:
+        raise ModelFileError(f'{where}: rigid_slider: {exc}') from None
+    kp, kd = values[PD_KEYS[0]], values[PD_KEYS[1]]
+    if kp < 0.0 or kd < 0.0:
+        raise ModelFileError(f'{where}: pd gains must be >= 0, got {kp!r}, {kd!r}')
+    return plant, kp, kd
+
+
+def rigid_slider_document(slider_params: Mapping[str, Any],
+                          pd_params: Mapping[str, Any]) -> dict[str, Any]:
+    """A ``rigid_slider`` model document from slider_sim's parameters (the RigidParams
+    fields, same names) and pd_controller's (``PD_KEYS``); other keys are ignored.
+    """
+    from dataclasses import fields
+    from slider_sim.plant import RigidParams
+    return {'rigid_slider': {f.name: float(slider_params[f.name]) for f in fields(RigidParams)},
+            'pd': {k: float(pd_params[k]) for k in PD_KEYS}}
+
+
+def write_rigid_slider_model(path: str | Path, slider_params: Mapping[str, Any],
+                             pd_params: Mapping[str, Any]) -> Path:
+    """Write ``rigid_slider_document`` as a YAML model file at ``path``."""
+    import yaml
+    out = Path(path)
+    out.write_text('# design model: the rigid slider and the PD of this run '
+                   '(ilc_controller.model_file)\n'
+                   + yaml.safe_dump(rigid_slider_document(slider_params, pd_params),
+                                    sort_keys=False))
+    return out
+
+
+def load_design_model(path: str | Path, dt: float) -> DesignModel:
+    """Read the model file ``path`` (module docstring: YAML, or a pickle ending in
+    ``PICKLE_SUFFIXES``) for trials at ``dt`` [s] (a ``rigid_slider`` file: its LTI loop,
+    friction left out).
+    """
+    p = Path(path)
+    if p.suffix.lower() in PICKLE_SUFFIXES:
+        return design_model_from_mapping({'plant': {'pickle': str(p)}}, dt,
+                                         where=f'model file {p}')
+    doc = _read_yaml(p)
+    if isinstance(doc, Mapping) and 'rigid_slider' in doc:
+        return rigid_slider_source(doc, dt, None, f'model file {p}')
     return design_model_from_mapping(doc, dt, where=f'model file {p}', base=p.parent)

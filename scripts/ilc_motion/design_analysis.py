@@ -44,7 +44,9 @@ from ilc_controller.convergence import (
     analyze_law,
     default_frequency_grid,
     law_frequency_gain,
+    measured_learning_circle,
 )
+from ilc_controller.frequency_response import COHERENCE_THRESHOLD, FrequencyResponse
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.model_file import rigid_slider_document
 from ilc_controller.laws import (
@@ -159,8 +161,16 @@ def build_parser() -> argparse.ArgumentParser:
         '--true-model-file',
         type=Path,
         default=None,
-        help='"true" model YAML to predict the convergence for (default: the '
-        'configured slider_sim plant and PD)',
+        help='"true" model file to predict the convergence for (default: the '
+        'configured slider_sim plant and PD); a measured frequency response (.npz, '
+        'scripts/estimate_frequency_response.py): the learning circle on it where coherent',
+    )
+    p.add_argument(
+        '--min-coherence',
+        type=float,
+        default=COHERENCE_THRESHOLD,
+        help='a measured frequency response (--true-model-file F.npz) is used where its '
+        f'coherence is >= this (default {COHERENCE_THRESHOLD:g})',
     )
     p.add_argument(
         '--law-iterations',
@@ -339,9 +349,12 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def plot_learning_circle(report: ConvergenceReport, path: Path, title: str) -> None:
+def plot_learning_circle(
+    report: ConvergenceReport, path: Path, title: str, measured: Any = None
+) -> None:
     """Nyquist plot of the (Q-weighted) learning map against the unit circle centred
-    at 1, and |Q||1 − ·| over frequency, as a PNG.
+    at 1, and |Q||1 − ·| over frequency, as a PNG; ``measured``: (freqs [Hz], map,
+    curve) of ``convergence.measured_learning_circle``, drawn as points.
     """
     import matplotlib
 
@@ -390,6 +403,11 @@ def plot_learning_circle(report: ConvergenceReport, path: Path, title: str) -> N
         textcoords='offset points',
     )
     ax.plot([1], [0], '+', color='tab:green', ms=10)
+    if measured is not None and measured[0].size:
+        fm, mm, cm = measured
+        xm = 1.0 - cm / np.maximum(np.abs(1.0 - mm), 1e-300) * (1.0 - mm)
+        ax.plot(xm.real, xm.imag, '.', color='k', ms=4, label='measured (coherent) X')
+        ax2.semilogx(fm, cm, '.', color='k', ms=4, label='measured |Q|²|1 − L·P̂|')
     pts = np.concatenate([xs, xc, [0, 2, 1 + 1j, 1 - 1j]])
     pts = pts[np.abs(pts) < 10]
     pad = 0.15
@@ -510,8 +528,23 @@ def analyze(args: argparse.Namespace) -> DesignAnalysis:
         f'kp {s.kp:g}, kd {s.kd_s:g} s, lead {s.lead_samples}, '
         f'Q {"none" if s.q_cutoff_hz == 0 else f"{s.q_cutoff_hz:g} Hz"}'
     )
-    if report.flagged:
+    measured = None
+    if d['true_model_file'] is not None:
+        true_model = _load_true_model(d, None)
+        if not isinstance(true_model, FrequencyResponse):
+            lines.append(
+                'note: pd_type uses --true-model-file only as a measured frequency response'
+            )
+        else:
+            try:
+                measured = measured_learning_circle(s, true_model, args.min_coherence)
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
+            lines.append(_measured_line(true_model, measured[0], measured[2], args))
+    grows = measured is not None and measured[0].size and float(np.max(measured[2])) > 1.0
+    if report.flagged or grows:
         why = 'divergent' if report.verdict == 'divergent' else 'transient growth'
+        why = why if report.flagged else 'measured learning circle > 1'
         verdict = (
             f'FLAGGED design ({why}): do not run it as is; add a lead of >= '
             f'{report.relative_degree} sample(s) and/or a Q-filter'
@@ -520,10 +553,35 @@ def analyze(args: argparse.Namespace) -> DesignAnalysis:
         verdict = f'design OK ({report.verdict})'
     return DesignAnalysis(
         lines,
-        report.flagged,
+        bool(report.flagged or grows),
         verdict,
         report,
-        lambda path: plot_learning_circle(report, path, title),
+        lambda path: plot_learning_circle(report, path, title, measured),
+    )
+
+
+def _load_true_model(d: dict[str, Any], law: str | None) -> Any:
+    """The --true-model-file: a measured FrequencyResponse or a model (ConfigError)."""
+    from ilc_controller.model_file import load_analysis_model
+
+    try:
+        return load_analysis_model(d['true_model_file'], d['dt'], law)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def _measured_line(frf: Any, f: np.ndarray, curve: np.ndarray, args: Any) -> str:
+    """The report line of a learning circle on the measured (coherent) frequencies."""
+    head = (
+        f'learning circle on the measured response ({frf.name}; coherence >= '
+        f'{args.min_coherence:g}: {f.size} of {frf.freqs_hz.size} frequencies'
+    )
+    if not f.size:
+        return head + '): none coherent, nothing to check'
+    i = int(np.argmax(curve))
+    return (
+        head + f', {f.min():.3g} .. {f.max():.3g} Hz): max = {float(curve[i]):.6f} at '
+        f'{f[i]:.4g} Hz'
     )
 
 
@@ -553,7 +611,7 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
     true one (the configured plant, or --true-model-file), and the law run on the
     numpy closed loop of the configured plant (friction, disturbance included).
     """
-    from ilc_controller.model_file import load_design_model, model_source, rigid_slider_source
+    from ilc_controller.model_file import model_source, rigid_slider_source
     from ilc_controller.pd import PDController
     from ilc_controller.closed_loop import simulate_closed_loop
     from slider_sim.plant import SliderSimulation
@@ -576,7 +634,7 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
         limit = d['current_limit_a'] if d['current_limit_a'] > 0 else math.inf
         law = make_law(name, d['law_settings'], design, dt, limit)
         if d['true_model_file'] is not None:
-            true_model = load_design_model(d['true_model_file'], dt)
+            true_model = _load_true_model(d, name)
         elif getattr(design, 'ltv', False):
             true_model = FrictionLinearisation(d['plant'], dt, d['pd_kp'], d['pd_kd'])
         else:
@@ -589,10 +647,11 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
     moving = np.flatnonzero(rd != 0.0)
     i0 = max(0, min((int(moving[0]) if moving.size else 0) - 10, ref.n - n))
     lti_design = design if not getattr(design, 'ltv', False) else None
+    measured = true_model if isinstance(true_model, FrequencyResponse) else None
     report = analyze_law(
         make_law(name, d['law_settings'], design, dt),
         lti_design or design,
-        true_model,
+        None if measured is not None else true_model,
         n,
         v=rd[i0 : i0 + n],
     )
@@ -604,7 +663,17 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
         report.summary(),
     ]
     freq = None
-    if not getattr(design, 'ltv', False) and not isinstance(true_model, FrictionLinearisation):
+    if measured is not None and getattr(design, 'ltv', False):
+        lines.append(
+            'learning circle on the measured response: not for an LTV design model '
+            '(friction linearised along each trial); give an LTI model_file'
+        )
+    elif measured is not None:
+        f = measured.freqs_hz[measured.reliable(args.min_coherence)]
+        if f.size:
+            freq = (f, law_frequency_gain(law, design, f), law_frequency_gain(law, measured, f))
+        lines.append(_measured_line(measured, f, np.abs(freq[2]) if freq else f, args))
+    elif not getattr(design, 'ltv', False) and not isinstance(true_model, FrictionLinearisation):
         f = default_frequency_grid(dt)
         freq = (f, law_frequency_gain(law, design, f), law_frequency_gain(law, true_model, f))
         for label, lam in (('design', freq[1]), ('true', freq[2])):

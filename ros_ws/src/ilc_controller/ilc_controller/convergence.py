@@ -71,7 +71,8 @@ __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_
            'markov_parameters', 'lifted_toeplitz', 'lifted_learning_operator', 'lifted_q_filter',
            'lifted_iteration_matrix', 'linear_trial', 'predict_converged_error',
            'analyze_convergence', 'LawPrediction', 'LawReport', 'lifted_law_matrix',
-           'analyze_law', 'law_frequency_gain']
+           'analyze_law', 'law_frequency_gain', 'learning_operator_response',
+           'measured_learning_circle']
 
 _RHO_TOL = 1e-9
 
@@ -175,8 +176,37 @@ def sampled_learning_map(plant: Any, dt: float, pd_kp: float, pd_kd: float,
     z = np.exp(2j * np.pi * f * dt)
     c = _signal_row(loop, plant, pd_kp, pd_kd, settings.learning_signal)
     p = _resolvent(loop.a_cl, loop.gamma_i, c, z)
-    lz = z ** settings.lead_samples * (settings.kp + settings.kd_s * (1.0 - 1.0 / z) / dt)
-    return lz * p
+    return learning_operator_response(settings, f, dt) * p
+
+
+def learning_operator_response(settings: ILCSettings, freqs_hz: np.ndarray,
+                               dt: float) -> np.ndarray:
+    """L(z) = z^λ (kp + kd (1 − z⁻¹)/dt) at z = exp(j 2π f dt) (``ilc.lead_learning_operator``)."""
+    z = np.exp(2j * np.pi * _freqs(freqs_hz) * dt)
+    return z ** settings.lead_samples * (settings.kp + settings.kd_s * (1.0 - 1.0 / z) / dt)
+
+
+def measured_learning_circle(settings: ILCSettings, frf: Any,
+                             threshold: float | None = None
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The PD-type law's sampled learning circle on a measured response ``frf``
+    (``frequency_response.FrequencyResponse``) where its coherence >= ``threshold``
+    (default ``COHERENCE_THRESHOLD``): (freqs [Hz], L·P̂_s, |H_Q|²·|1 − L·P̂_s|), P̂_s =
+    the response of the learning signal (y for 'error', the PD output for 'feedback').
+    """
+    from .frequency_response import COHERENCE_THRESHOLD
+    mask = frf.reliable(COHERENCE_THRESHOLD if threshold is None else threshold)
+    f = frf.freqs_hz[mask]
+    if settings.learning_signal == 'feedback':
+        if frf.response_feedback is None:
+            raise ValueError(f'{frf.name}: learning from the PD output needs its measured '
+                             'response (response_feedback), which this file lacks')
+        p = frf.response_feedback[mask]
+    else:
+        p = frf.response[mask]
+    values = learning_operator_response(settings, f, frf.dt) * p if f.size else p
+    curve = q_filter_gain(settings, f, frf.dt) * np.abs(1.0 - values) if f.size else p.real
+    return f, values, curve
 
 
 def _sos_response(sos: np.ndarray, z: np.ndarray) -> np.ndarray:

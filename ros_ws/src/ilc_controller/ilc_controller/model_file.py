@@ -55,6 +55,11 @@ This kind keeps the Coulomb friction: ``model_source(path, dt, law)`` gives, as
 ``FrictionLinearisation``) and the other laws the LTI loop; ``load_design_model``
 gives the LTI loop (friction left out).
 
+A measured frequency response (``ilc_controller.frequency_response``, a ``.npz`` file
+written by scripts/estimate_frequency_response.py) has no state space: the learning
+laws refuse it (``model_source``, ``load_design_model``); ``load_analysis_model`` gives
+it to the analysis for the frequency-domain checks.
+
 Unpickling can run code: load only pickles you made or trust. The loader narrows
 the risk without removing it: it resolves only the python-control and numpy names a
 model needs (anything else, e.g. a function of ``os`` or a dill pickle, is refused
@@ -77,7 +82,7 @@ from .laws.model import DesignModel
 __all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', 'control_system',
            'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES', 'model_source',
            'rigid_slider_document', 'rigid_slider_source', 'write_rigid_slider_model',
-           'PD_KEYS']
+           'PD_KEYS', 'load_analysis_model']
 
 _SS_KEYS = {'a', 'b', 'c', 'd', 'dt'}
 _TF_KEYS = {'num', 'den', 'dt'}
@@ -346,11 +351,39 @@ def model_source(path: str | Path, dt: float, law: str) -> Any:
     and PD (norm_optimal: LTV along every trial), every other kind its ``DesignModel``.
     """
     p = Path(path)
+    _refuse_frequency_response(p, f'law {law!r}')
     if p.suffix.lower() not in PICKLE_SUFFIXES:
         doc = _read_yaml(p)
         if isinstance(doc, Mapping) and 'rigid_slider' in doc:
             return rigid_slider_source(doc, dt, law, f'model file {p}')
     return load_design_model(p, dt)
+
+
+def _refuse_frequency_response(p: Path, who: str) -> None:
+    from .frequency_response import FREQUENCY_RESPONSE_SUFFIX
+    if p.suffix.lower() == FREQUENCY_RESPONSE_SUFFIX:
+        raise ModelFileError(
+            f'model file {p} is a measured frequency response: it has no state space (A, B, '
+            f'C, D), which {who} needs; use it for the frequency-domain checks '
+            '(analyze_convergence.py --true-model-file), and a state-space or transfer-'
+            'function model file for the law')
+
+
+def load_analysis_model(path: str | Path, dt: float, law: str | None = None) -> Any:
+    """A model for the analysis: a ``FrequencyResponse`` for a measured ``.npz`` (its dt
+    checked against ``dt`` [s]), else ``model_source(path, dt, law)`` (``law`` None:
+    ``load_design_model``).
+    """
+    from .frequency_response import FREQUENCY_RESPONSE_SUFFIX, load_frequency_response
+    p = Path(path)
+    if p.suffix.lower() == FREQUENCY_RESPONSE_SUFFIX:
+        try:
+            frf = load_frequency_response(p)
+            frf.check_dt(dt)
+        except ValueError as exc:
+            raise ModelFileError(str(exc)) from None
+        return frf
+    return load_design_model(p, dt) if law is None else model_source(p, dt, law)
 
 
 def rigid_slider_source(doc: Mapping[str, Any], dt: float, law: str | None,
@@ -435,6 +468,7 @@ def load_design_model(path: str | Path, dt: float) -> DesignModel:
     friction left out).
     """
     p = Path(path)
+    _refuse_frequency_response(p, 'a design model')
     if p.suffix.lower() in PICKLE_SUFFIXES:
         return design_model_from_mapping({'plant': {'pickle': str(p)}}, dt,
                                          where=f'model file {p}')

@@ -287,14 +287,35 @@ def test_learner_runs_the_norm_optimal_law_with_a_current_limit(
                    'the limit in the status')
 
 
-def test_learner_refuses_a_bad_model_file(launch_node, tmp_path: Path) -> None:
-    bad = tmp_path / 'model.yaml'
-    bad.write_text('plant: {a: [[1.0, 0.001], [0.0, 1.01]], b: [[0.0], [0.02]], '
-                   'c: [[1.0, 0.0]], d: [[0.0]], dt: 0.001}\n')
+def _unstable_model(path: Path) -> str:
+    path.write_text('plant: {a: [[1.0, 0.001], [0.0, 1.01]], b: [[0.0], [0.02]], '
+                    'c: [[1.0, 0.0]], d: [[0.0]], dt: 0.001}\n')
+    return 'not stable'
+
+
+def _pickled_code(path: Path) -> str:
+    import pickle
+    path.write_bytes(pickle.dumps(print))        # names builtins.print: not a model
+    return 'refused the pickle'
+
+
+def _measured_response(path: Path) -> str:
+    from ilc_controller.frequency_response import FrequencyResponse
+    FrequencyResponse(np.array([0.0, 1.0]), np.ones(2), np.ones(2), DT).save(path)
+    return 'has no state space'
+
+
+@pytest.mark.parametrize('name, make', [('model.yaml', _unstable_model),
+                                        ('model.pkl', _pickled_code),
+                                        ('frf.npz', _measured_response)],
+                         ids=['unstable', 'pickle of code', 'measured response'])
+def test_learner_refuses_a_bad_model_file(launch_node, tmp_path: Path, name, make) -> None:
+    bad = tmp_path / name
+    what = make(bad)
     launch_node(spec(TRAJ, duration_s=0.5))
     learner = launch_node(spec(LEARNER, law='norm_optimal', model_file=str(bad)))
-    wait_until(lambda: 'not stable' in learner.log_text(), STARTUP_S,
-               what='the unstable design model to be refused')
+    wait_until(lambda: what in learner.log_text(), STARTUP_S,
+               what=f'the design model {name} to be refused ({what})')
 
 
 # ---------------------------------------------------------------- lockstep loop

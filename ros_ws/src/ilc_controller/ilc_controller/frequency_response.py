@@ -149,12 +149,14 @@ class FrequencyResponse:
     def save(self, path: str | Path) -> Path:
         """Write the ``.npz`` file of the module docstring."""
         out = Path(path)
-        extra = {} if self.response_feedback is None else \
-            {'response_feedback': self.response_feedback}
+        arrays: dict[str, Any] = {
+            'kind': np.array(_KIND), 'freqs_hz': self.freqs_hz, 'response': self.response,
+            'coherence': self.coherence, 'dt': np.array(self.dt),
+            'segments': np.array(self.segments)}
+        if self.response_feedback is not None:
+            arrays['response_feedback'] = self.response_feedback
         with open(out, 'wb') as handle:   # np.savez would append .npz to another name
-            np.savez(handle, kind=np.array(_KIND), freqs_hz=self.freqs_hz,
-                     response=self.response, coherence=self.coherence,
-                     dt=np.array(self.dt), segments=np.array(self.segments), **extra)
+            np.savez(handle, **arrays)
         return out
 
 

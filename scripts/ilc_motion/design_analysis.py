@@ -724,13 +724,16 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
     if peaks or freq is not None:
 
         def plot(path: Path) -> None:
-            plot_law(name, freq, peaks, path)
+            plot_law(name, freq, peaks, path, measured is not None)
 
     return DesignAnalysis(lines, flagged, verdict, report, plot)
 
 
-def plot_law(name: str, freq: Any, peaks: list[float], path: Path) -> None:
-    """The stationary learning circle (design and true model, when LTI) and the
+def plot_law(
+    name: str, freq: Any, peaks: list[float], path: Path, measured: bool = False
+) -> None:
+    """The stationary learning circle (design and true model, when LTI; ``measured``:
+    the true one is a measured response, drawn at its coherent frequencies) and the
     predicted max|e| per trial of a model-based law, as a PNG.
     """
     import matplotlib
@@ -745,7 +748,13 @@ def plot_law(name: str, freq: Any, peaks: list[float], path: Path) -> None:
         th = np.linspace(0, 2 * np.pi, 400)
         ax.plot(1 + np.cos(th), np.sin(th), color='tab:green', label='|1 − X| = 1')
         ax.plot((1 - lam_d).real, (1 - lam_d).imag, color='tab:blue', label='X = 1 − λ, design')
-        ax.plot((1 - lam_t).real, (1 - lam_t).imag, color='tab:red', label='X = 1 − λ, true')
+        ax.plot(
+            (1 - lam_t).real,
+            (1 - lam_t).imag,
+            '.' if measured else '-',
+            color='tab:red',
+            label='X = 1 − λ, measured (coherent)' if measured else 'X = 1 − λ, true',
+        )
         ax.set_aspect('equal', adjustable='datalim')
         ax.set_title('learning circle (stationary): inside = converging')
         ax.legend(fontsize=8)

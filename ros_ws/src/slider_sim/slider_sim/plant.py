@@ -28,9 +28,12 @@ The exact ZOH keeps the stiff flexible model (motor/belt mode near 14 kHz) stabl
 at any substep; the held Coulomb term needs substeps well below m/(dc*slope)
 (0.6 ms for the rigid model; the default 10 substeps of 0.1 ms are fine).
 
-``SliderSimulation`` is the plant of slider_sim's node and of the numpy closed loop
-(``ilc_controller.closed_loop``, the controller side being pd_controller's own
-``TrialController``); this package does not depend on ilc_controller.
+``SliderSimulation`` is the plant of one axis, ``MultiAxisSimulation`` n of them (one
+per joint, each with its own parameters, noise and disturbances) with an optional
+force coupling between the axes: the plant of slider_sim's node and of the numpy
+closed loop (``ilc_controller.closed_loop``, the controller side being
+pd_controller's own ``TrialController``); this package does not depend on
+ilc_controller.
 """
 
 from __future__ import annotations
@@ -51,6 +54,8 @@ __all__ = [
     'LinearFrictionPlant',
     'DiscretePlant',
     'SliderSimulation',
+    'MultiAxisSimulation',
+    'coupling_problems',
 ]
 
 
@@ -228,20 +233,26 @@ class VaryingDisturbance:
                              f'be <= the nominal step start {start!r} s (a step cannot start '
                              'before the trial)')
 
-    def step_for_trial(self, nominal: _ForceSource | None, trial: int) -> _ForceSource | None:
-        """The step of trial ``trial`` (the nominal one if the step does not vary)."""
+    def step_for_trial(self, nominal: _ForceSource | None, trial: int,
+                       joint: int = 0) -> _ForceSource | None:
+        """The step of trial ``trial`` (the nominal one if the step does not vary);
+        ``joint`` > 0 (joint index in a :class:`MultiAxisSimulation`) draws from
+        (seed, trial, 1, joint) instead of (seed, trial, 1).
+        """
         if not self.random_step:
             return nominal
         base = nominal if isinstance(nominal, Disturbance) else Disturbance(0.0, 0.0)
-        rng = np.random.default_rng([int(self.seed), int(trial), 1])
+        rng = np.random.default_rng(_seed_key(self.seed, trial, 1, joint))
         a, b = rng.uniform(-1.0, 1.0, 2).tolist()
         force = base.force_n + a * self.force_spread_n if self.force_spread_n > 0 else base.force_n
         start = base.start_s + b * self.start_spread_s if self.start_spread_s > 0 else base.start_s
         return Disturbance(float(force), max(0.0, float(start)))
 
-    def band_force(self, trial: int, dt: float) -> '_BandForce':
-        """Generator of the band-limited force of trial ``trial`` at sample time ``dt`` [s]."""
-        return _BandForce(self, int(trial), float(dt))
+    def band_force(self, trial: int, dt: float, joint: int = 0) -> '_BandForce':
+        """Generator of the band-limited force of trial ``trial`` at sample time ``dt``
+        [s]; ``joint`` > 0 draws from (seed, trial, 2, joint) instead of (seed, trial, 2).
+        """
+        return _BandForce(self, int(trial), float(dt), int(joint))
 
 
 class _BandForce:
@@ -253,7 +264,7 @@ class _BandForce:
 
     CHUNK = 16384
 
-    def __init__(self, spec: VaryingDisturbance, trial: int, dt: float) -> None:
+    def __init__(self, spec: VaryingDisturbance, trial: int, dt: float, joint: int = 0) -> None:
         import scipy.signal
         z, p, k = scipy.signal.butter(int(spec.noise_order), spec.noise_bandwidth_hz,
                                       fs=1.0 / dt, output='zpk')
@@ -263,7 +274,7 @@ class _BandForce:
         var = float((c @ scipy.linalg.solve_discrete_lyapunov(a, b @ b.T) @ c.T)[0, 0]
                     + d[0, 0] ** 2)
         self._scale = spec.noise_std_n / math.sqrt(var)
-        self._rng = np.random.default_rng([int(spec.seed), trial, 2])
+        self._rng = np.random.default_rng(_seed_key(spec.seed, trial, 2, joint))
         self._zi = np.zeros((self._sos.shape[0], 2))
         warmup = int(math.ceil(10.0 / (2.0 * math.pi * spec.noise_bandwidth_hz * dt)))
         self._filter(warmup)
@@ -284,6 +295,17 @@ class _BandForce:
         while n >= len(self.values):
             self.extend()
         return self.values[n]
+
+
+def _seed_key(seed: int, trial: int, *stream: int) -> list[int]:
+    """RNG seed sequence [seed, trial, *stream], the last stream entry (the joint
+    index) left out when it is 0, so joint 0 draws exactly what one joint drew before
+    several joints existed.
+    """
+    key = [int(seed), int(trial), *(int(s) for s in stream)]
+    if stream and key[-1] == 0:
+        key.pop()
+    return key
 
 
 class _ForceSource(Protocol):  # anything with force_at(t) can be a disturbance
@@ -466,6 +488,10 @@ class SliderSimulation:
     varying : disturbances that change from trial to trial (:class:`VaryingDisturbance`:
         random step size and start, band-limited random force), realised at every
         ``reset(trial)``; None = only the repeating ``disturbance``.
+    joint_index : index j of this axis in a :class:`MultiAxisSimulation` (0 = alone).
+        Joint j > 0 seeds its noise with (noise_seed, k, 0, j) and its varying
+        disturbance with (seed, k, 1, j) / (seed, k, 2, j), so equal seeds on two
+        joints still give independent draws; joint 0 draws as a lone axis.
 
     Attributes
     ----------
@@ -480,7 +506,7 @@ class SliderSimulation:
                  disturbance: _ForceSource | None = None, noise_std_m: float = 0.0,
                  noise_seed: int = 0, current_limit_a: float = math.inf,
                  initial_position_m: float = 0.0,
-                 varying: VaryingDisturbance | None = None) -> None:
+                 varying: VaryingDisturbance | None = None, joint_index: int = 0) -> None:
         if not (math.isfinite(noise_std_m) and noise_std_m >= 0.0):
             raise ValueError(f'noise_std_m must be finite and >= 0, got {noise_std_m!r}')
         if math.isnan(current_limit_a) or current_limit_a <= 0.0:
@@ -502,6 +528,9 @@ class SliderSimulation:
         self.noise_seed = int(noise_seed)
         self.current_limit_a = float(current_limit_a)
         self.initial_position_m = float(initial_position_m)
+        if int(joint_index) != joint_index or joint_index < 0:
+            raise ValueError(f'joint_index must be an integer >= 0, got {joint_index!r}')
+        self.joint_index = int(joint_index)
         self._x0 = plant.initial_state(self.initial_position_m)
         d = self.disc
         self._h = d.h
@@ -530,8 +559,9 @@ class SliderSimulation:
             self._dist_k = self.disturbance
             self._band = None
         else:
-            self._dist_k = varying.step_for_trial(self.disturbance, self.trial)
-            self._band = (varying.band_force(self.trial, self.dt)
+            self._dist_k = varying.step_for_trial(self.disturbance, self.trial,
+                                                  self.joint_index)
+            self._band = (varying.band_force(self.trial, self.dt, self.joint_index)
                           if varying.band_limited else None)
         self.n = 0
         self.last_force_n = 0.0
@@ -542,8 +572,9 @@ class SliderSimulation:
         else:
             self._state = x
             self._y, self._vr = (self._out @ x).tolist()
-        self._rng = (np.random.default_rng([self.noise_seed, self.trial])
-                     if self.noise_std_m > 0 else None)
+        key = ([self.noise_seed, self.trial] if not self.joint_index else
+               [self.noise_seed, self.trial, 0, self.joint_index])
+        self._rng = np.random.default_rng(key) if self.noise_std_m > 0 else None
         self._noise_buf: list[float] = []
         self._noise_idx = 0
         self._noise_now = self._next_noise()
@@ -585,9 +616,13 @@ class SliderSimulation:
         y, v = self.true_output()
         return y + self._noise_now, v
 
-    def step(self, current_a: float) -> None:
+    def step(self, current_a: float, external_force_n: float = 0.0) -> None:
         """Apply motor current ``current_a`` [A] (saturated at ±current_limit_a) over
         one sample, n += 1. Raises ValueError for a non-finite current.
+
+        ``external_force_n`` [N]: a further force on the slider (where the disturbance
+        acts), held over the sample (:class:`MultiAxisSimulation`'s coupling); 0 runs
+        the code of a lone axis.
         """
         i = float(current_a)
         if not math.isfinite(i):
@@ -608,8 +643,13 @@ class SliderSimulation:
             p00, p01, p10, p11 = self._p00, self._p01, self._p10, self._p11
             gc0, gc1, gd0, gd1 = self._gc0, self._gc1, self._gd0, self._gd1
             ui0, ui1 = self._gi0 * i, self._gi1 * i
-            if band is not None:  # band-limited force, held over the sample
-                fb = band.at(self.n)
+            if band is not None or external_force_n:  # forces held over the sample
+                if band is None:
+                    fb = float(external_force_n)
+                elif external_force_n:
+                    fb = band.at(self.n) + float(external_force_n)
+                else:
+                    fb = band.at(self.n)
                 for j in range(self.substeps):
                     fc = -dc * tanh(slope * v)
                     fd = fb if dist is None else dist.force_at(t0 + j * h) + fb
@@ -640,11 +680,14 @@ class SliderSimulation:
             fcs = [0.0] * nsub
             fds = [0.0] * nsub
             any_fd = False
-            if dist is not None or band is not None:
+            held = band is not None or external_force_n  # forces held over the sample
+            if dist is not None or held:
                 fb = 0.0 if band is None else band.at(self.n)
+                if external_force_n:
+                    fb += float(external_force_n)
                 for j in range(nsub):
                     f = fb if dist is None else dist.force_at(t0 + j * h)
-                    if band is not None and dist is not None:
+                    if held and dist is not None:
                         f += fb
                     if f:
                         fds[j] = f
@@ -708,3 +751,175 @@ class SliderSimulation:
         value = self._noise_buf[self._noise_idx]
         self._noise_idx += 1
         return value
+
+
+def coupling_problems(coupling: ArrayLike, n_joints: int) -> list[str]:
+    """Why ``coupling`` cannot be the force coupling of ``n_joints`` joints (empty =
+    fine): n×n (nested or flat row-major, n² values), finite, zero diagonal.
+    """
+    try:
+        c = np.asarray(coupling, dtype=np.float64)
+    except (TypeError, ValueError):
+        return [f'force_coupling = {coupling!r}: not a matrix of numbers']
+    n = int(n_joints)
+    if c.size != n * n or (c.ndim == 2 and c.shape != (n, n)) or c.ndim > 2:
+        return [f'force_coupling has {c.size} value(s) (shape {c.shape}); {n} joint(s) need '
+                f'an {n}x{n} matrix, {n * n} values row-major (entry (i, j) = fraction of '
+                "joint j's motor force acting on joint i)"]
+    c = c.reshape(n, n)
+    if not np.all(np.isfinite(c)):
+        return [f'force_coupling = {c.ravel().tolist()!r} holds non-finite values']
+    diag = np.flatnonzero(np.diag(c))
+    if diag.size:
+        i = int(diag[0])
+        return [f'force_coupling entry ({i}, {i}) = {c[i, i]!r}: the diagonal must be 0 '
+                "(a joint's own motor force is its motor constant's business)"]
+    return []
+
+
+class MultiAxisSimulation:
+    """n axes in lockstep: one :class:`SliderSimulation` per joint plus an optional
+    force coupling between them.
+
+    Coupling (a physical force, not a signal): entry (i, j) of ``force_coupling`` (n×n,
+    zero diagonal) is the fraction of joint j's motor force km_j·i_j (after joint j's
+    current limit) that acts on joint i's slider, as an external force (where the
+    disturbance acts), held over the sample with the currents (exact under ZOH for the
+    linear part, as the disturbance). Example: an XY gantry whose Y rail is out of
+    square with X by an angle θ pushes the Y carriage with sin θ of the X motor's
+    force and vice versa, ``[[0, sin θ], [sin θ, 0]]`` (the cos θ ≈ 1 − θ²/2 left on
+    each axis belongs in its own motor constant). Joint i's motor force ``last_force_n``
+    is its own km_i·i_i only.
+
+    Each joint keeps its own parameters, disturbance, noise and current limit; joint j
+    is built with ``joint_index=j`` (see :class:`SliderSimulation`): with equal seeds,
+    joint 0 draws what a lone axis draws and joint j > 0 draws from streams that append
+    j, so the joints' noises are independent. One joint without coupling gives exactly
+    (bit for bit) what its :class:`SliderSimulation` gives alone.
+
+    Parameters
+    ----------
+    joints : one SliderSimulation per joint, all with the same dt.
+    joint_names : the joints' names, in order (distinct).
+    force_coupling : n×n fractions (nested or n² values row-major); None or all zero
+        = no coupling.
+
+    Attributes
+    ----------
+    dt, n_joints, joint_names, joints, force_coupling ((n, n) array or None), n,
+    time_s; ``last_force_n`` / ``last_current_a``: (n,) arrays of the previous step.
+    """
+
+    def __init__(self, joints: 'list[SliderSimulation] | tuple[SliderSimulation, ...]',
+                 joint_names: 'list[str] | tuple[str, ...]',
+                 force_coupling: ArrayLike | None = None) -> None:
+        joints = tuple(joints)
+        names = tuple(str(n) for n in joint_names)
+        if not joints or len(joints) != len(names):
+            raise ValueError(f'{len(joints)} simulation(s) for joint_names {list(names)}: '
+                             'give one SliderSimulation per joint')
+        if len(set(names)) != len(names):
+            raise ValueError(f'joint_names {list(names)}: a joint is named twice')
+        dts = {j.dt for j in joints}
+        if len(dts) != 1:
+            raise ValueError(f'the joints have different sample times {sorted(dts)} s')
+        self.joints = joints
+        self.joint_names = names
+        self.n_joints = len(joints)
+        self.dt = joints[0].dt
+        self.force_coupling: np.ndarray | None = None
+        if force_coupling is not None and np.size(force_coupling):
+            problems = coupling_problems(force_coupling, self.n_joints)
+            if problems:
+                raise ValueError(problems[0])
+            c = np.asarray(force_coupling, dtype=np.float64).reshape(self.n_joints,
+                                                                     self.n_joints)
+            if np.any(c):
+                self.force_coupling = c
+        self._single = joints[0] if self.n_joints == 1 else None
+        self._limits = [j.current_limit_a for j in joints]
+        self._kms = [j._km for j in joints]
+        self._rows = (None if self.force_coupling is None else
+                      [[(k, float(c)) for k, c in enumerate(row) if c]
+                       for row in self.force_coupling.tolist()])
+
+    def reset(self, trial: int = 0) -> None:
+        """Every joint to rest at its initial position, n = 0 (see SliderSimulation)."""
+        for j in self.joints:
+            j.reset(trial)
+
+    @property
+    def n(self) -> int:
+        """Current sample index (0 after ``reset``)."""
+        return self.joints[0].n
+
+    @property
+    def trial(self) -> int:
+        return self.joints[0].trial
+
+    @property
+    def time_s(self) -> float:
+        """Trial time of the current sample, n*dt [s]."""
+        return self.joints[0].time_s
+
+    @property
+    def last_force_n(self) -> np.ndarray:
+        """Each joint's own motor force km·i of the previous step [N], (n,)."""
+        return np.array([j.last_force_n for j in self.joints])
+
+    @property
+    def last_current_a(self) -> np.ndarray:
+        """Each joint's motor current of the previous step after its limit [A], (n,)."""
+        return np.array([j.last_current_a for j in self.joints])
+
+    def measurement(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (positions [m], velocities [m/s]) of every joint at sample n, (n,)
+        each; positions include each joint's measurement noise.
+        """
+        if self._single is not None:
+            y, v = self._single.measurement()
+            return np.array([y]), np.array([v])
+        yv = [j.measurement() for j in self.joints]
+        return np.array([p[0] for p in yv]), np.array([p[1] for p in yv])
+
+    def true_output(self) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free (positions [m], velocities [m/s]) of every joint, (n,) each."""
+        yv = [j.true_output() for j in self.joints]
+        return np.array([p[0] for p in yv]), np.array([p[1] for p in yv])
+
+    def step(self, currents_a: ArrayLike) -> None:
+        """Apply one motor current per joint [A] (each saturated at its limit) over one
+        sample, with the coupling forces; n += 1. ValueError (nothing stepped) for a
+        wrong number of currents or a non-finite one.
+        """
+        single = self._single
+        if single is not None and type(currents_a) is np.ndarray and currents_a.shape == (1,):
+            i = float(currents_a[0])          # the one-joint fast path
+            if not math.isfinite(i):
+                raise ValueError(f'motor current of joint {self.joint_names[0]!r} must be '
+                                 f'finite, got {i!r}')
+            single.step(i)
+            return
+        currents = np.asarray(currents_a, dtype=np.float64).ravel().tolist()
+        if len(currents) != self.n_joints:
+            raise ValueError(f'{len(currents)} motor current(s) for {self.n_joints} joint(s) '
+                             f'{list(self.joint_names)}')
+        for name, i in zip(self.joint_names, currents):
+            if not math.isfinite(i):
+                raise ValueError(f'motor current of joint {name!r} must be finite, got {i!r}')
+        if single is not None:
+            single.step(currents[0])
+            return
+        rows = self._rows
+        if rows is None:
+            for j, i in zip(self.joints, currents):
+                j.step(i)
+            return
+        forces = []
+        for i, lim, km in zip(currents, self._limits, self._kms):
+            forces.append(km * (lim if i > lim else -lim if i < -lim else i))
+        for j, i, row in zip(self.joints, currents, rows):
+            ext = 0.0
+            for k, c in row:
+                ext += c * forces[k]
+            j.step(i, ext)

@@ -58,6 +58,22 @@ def test_stream_tags_bind_trial_stamp_and_values() -> None:
     assert cmd != KEY.tag(b'T', b'\x02')  # kinds never share a tag
 
 
+def test_joint_tags_cover_every_joint_and_equal_the_one_joint_tags() -> None:
+    assert KEY.joints_state_tag(2, 5_000_000, [0.01], [0.2], [1.5]) == \
+        KEY.state_tag(2, 5_000_000, 0.01, 0.2, 1.5)
+    assert KEY.joints_command_tag(2, 5_000_000, [1e6]) == KEY.command_tag(2, 5_000_000, 1e6)
+    tag = KEY.joints_state_tag(2, 5_000_000, [0.01, 0.02], [0.2, 0.3], [1.5, 2.5])
+    assert KEY.joints_state_ok(tag, 2, 5_000_000, [0.01, 0.02], [0.2, 0.3], [1.5, 2.5])
+    assert not KEY.joints_state_ok(tag, 2, 5_000_000, [0.01, 0.02], [0.2, 0.3], [1.5, 2.6])
+    assert not KEY.joints_state_ok(tag, 2, 5_000_000, [0.02, 0.01], [0.3, 0.2], [2.5, 1.5])
+    cmd = KEY.joints_command_tag(2, 5_000_000, [0.5, -0.5])
+    assert KEY.joints_command_ok(cmd, 2, 5_000_000, [0.5, -0.5])
+    assert not KEY.joints_command_ok(cmd, 2, 5_000_000, [-0.5, 0.5])
+    assert not KEY.joints_command_ok(cmd, 2, 5_000_000, [0.5])
+    with pytest.raises(ValueError, match='give n of each'):
+        KEY.joints_state_tag(2, 5_000_000, [0.01, 0.02], [0.2], [1.5, 2.5])
+
+
 def test_typed_messages_carry_their_tag_in_the_frame_id() -> None:
     """Trial start, trial data and feed-forward (ilc_interfaces, rclpy): the tag in
     header.frame_id "<k>:<tag>" covers the fields that steer; a change to any refuses.

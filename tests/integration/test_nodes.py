@@ -117,11 +117,13 @@ def command(n: int, current_a: float) -> JointState:
 
 
 def default_simulation(**overrides: Any):
-    """The simulator slider_sim builds from its default parameters (plus overrides)."""
+    """The simulator slider_sim builds from its default parameters (plus overrides):
+    its one joint's SliderSimulation.
+    """
     from slider_sim.slider_sim_node import PARAMETERS, build_simulation
     params = {s.name: s.default for s in PARAMETERS}
     params.update(overrides)
-    return build_simulation(params)
+    return build_simulation(params).joints[0]
 
 
 def exits_with_error(proc: NodeProcess, text: str) -> None:

@@ -47,23 +47,12 @@ def test_joint_values_take_the_joint_override():
 
 
 @pytest.fixture
-def make_node(domain_id):
-    import rclpy
+def make_node(make_in_context):
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    nodes = []
 
-    def make(**overrides):
-        params = [Parameter(name, value=value) for name, value in overrides.items()]
-        node = Node('joint_params_test', context=context, parameter_overrides=params)
-        nodes.append(node)
-        return node
-    yield make
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    def node(**kwargs):
+        return Node('joint_params_test', **kwargs)
+    return lambda **overrides: make_in_context(node, **overrides)
 
 
 def test_declared_per_joint_with_the_plain_value_as_default(make_node):
@@ -87,3 +76,13 @@ def test_declare_refuses_repeated_joint(make_node):
     node = make_node(joint_names=['x', 'x'])
     with pytest.raises(ParameterError, match='named twice'):
         declare_parameters(node, SPECS)
+
+
+def test_an_empty_list_default_is_a_double_array(make_node):
+    specs = (ParamSpec('coupling', [], 'matrix, row-major'),)
+    assert declare_parameters(make_node(), specs) == {'coupling': []}
+    assert declare_parameters(make_node(coupling=[0.0, 0.5]), specs) == {'coupling': [0.0, 0.5]}
+    assert declare_parameters(make_node(coupling=[0, 1]), specs) == {'coupling': [0.0, 1.0]}
+    with pytest.raises(ParameterError, match=r"coupling = 'x' has type string, expected a "
+                                             r'list of numbers'):
+        declare_parameters(make_node(coupling='x'), specs)

@@ -162,8 +162,8 @@ def test_bad_coupling_and_currents_are_refused():
         MultiAxisSimulation([SliderSimulation(LinearFrictionPlant.rigid(), DT),
                              SliderSimulation(LinearFrictionPlant.rigid(), 2 * DT)], ['x', 'y'])
     multi = MultiAxisSimulation(sims(), ['x', 'y'], [0.0, 0.1, 0.1, 0.0])
-    with pytest.raises(ValueError, match=r"1 motor current\(s\) for 2 joint"):
+    with pytest.raises(ValueError, match=r'1 motor current\(s\) for 2 joint'):
         multi.step([0.5])
-    with pytest.raises(ValueError, match="joint 'y' must be finite"):
+    with pytest.raises(ValueError, match=r"joint 'y' must be finite"):
         multi.step([0.5, math.inf])
     assert multi.n == 0 and multi.measurement()[0].tolist() == [0.0, 0.0]   # nothing stepped

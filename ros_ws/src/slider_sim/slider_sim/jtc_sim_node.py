@@ -92,7 +92,7 @@ class JTCSimNode(Node):
         physics = {**spec_defaults(slider_sim_node.PARAMETERS), **p}
         physics['disturbance_force_n'] = 0.0  # timed per trajectory instead (below)
         try:
-            sim = slider_sim_node.build_simulation(physics)
+            sim = slider_sim_node.build_simulation(physics).joints[0]  # one joint
             gains = JTCGains(p['gains_p'], p['gains_d'], p['ff_velocity_scale'])
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None

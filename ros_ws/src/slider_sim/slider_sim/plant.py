@@ -764,7 +764,7 @@ def coupling_problems(coupling: ArrayLike, n_joints: int) -> list[str]:
     n = int(n_joints)
     if c.size != n * n or (c.ndim == 2 and c.shape != (n, n)) or c.ndim > 2:
         return [f'force_coupling has {c.size} value(s) (shape {c.shape}); {n} joint(s) need '
-                f'an {n}x{n} matrix, {n * n} values row-major (entry (i, j) = fraction of '
+                f'a {n}x{n} matrix, {n * n} values row-major (entry (i, j) = fraction of '
                 "joint j's motor force acting on joint i)"]
     c = c.reshape(n, n)
     if not np.all(np.isfinite(c)):
@@ -772,7 +772,7 @@ def coupling_problems(coupling: ArrayLike, n_joints: int) -> list[str]:
     diag = np.flatnonzero(np.diag(c))
     if diag.size:
         i = int(diag[0])
-        return [f'force_coupling entry ({i}, {i}) = {c[i, i]!r}: the diagonal must be 0 '
+        return [f'force_coupling entry ({i}, {i}) = {float(c[i, i])!r}: the diagonal must be 0 '
                 "(a joint's own motor force is its motor constant's business)"]
     return []
 
@@ -892,21 +892,17 @@ class MultiAxisSimulation:
         sample, with the coupling forces; n += 1. ValueError (nothing stepped) for a
         wrong number of currents or a non-finite one.
         """
-        single = self._single
-        if single is not None and type(currents_a) is np.ndarray and currents_a.shape == (1,):
-            i = float(currents_a[0])          # the one-joint fast path
-            if not math.isfinite(i):
-                raise ValueError(f'motor current of joint {self.joint_names[0]!r} must be '
-                                 f'finite, got {i!r}')
-            single.step(i)
-            return
-        currents = np.asarray(currents_a, dtype=np.float64).ravel().tolist()
+        if type(currents_a) is list:          # the node's effort list: no array round trip
+            currents = [float(i) for i in currents_a]
+        else:
+            currents = np.asarray(currents_a, dtype=np.float64).ravel().tolist()
         if len(currents) != self.n_joints:
             raise ValueError(f'{len(currents)} motor current(s) for {self.n_joints} joint(s) '
                              f'{list(self.joint_names)}')
         for name, i in zip(self.joint_names, currents):
             if not math.isfinite(i):
                 raise ValueError(f'motor current of joint {name!r} must be finite, got {i!r}')
+        single = self._single
         if single is not None:
             single.step(currents[0])
             return

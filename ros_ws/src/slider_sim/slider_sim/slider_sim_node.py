@@ -4,10 +4,19 @@
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``trial/start`` (ilc_interfaces/TrialStart: k, seq, N, phase): reset to rest,
   publish state 0 of trial k (the phase is the controller's business).
-- sub ``slider/command`` (sensor_msgs/JointState, effort [i] A): integrate one sample
-  when the stamp equals the current sample's stamp n·dt, then publish state n+1.
-- pub ``slider/state`` (sensor_msgs/JointState): stamp n·dt, position [y] m,
-  velocity [v] m/s, effort [F = km·i] N applied during the previous step.
+- sub ``slider/command`` (sensor_msgs/JointState, ``name`` = the motors
+  ``[topics.motor_name(j) for j in joint_names]``, effort = one current [A] per
+  joint): integrate one sample when the stamp equals the current sample's stamp n·dt,
+  then publish state n+1. Other names, another number of efforts or a non-finite one:
+  refused (ERROR in the log, counted bad), the trial waits (lockstep) or the held
+  command stays (wall clock).
+- pub ``slider/state`` (sensor_msgs/JointState): stamp n·dt, ``name`` = joint_names,
+  position [y] m, velocity [v] m/s, effort [F = km·i] N applied during the previous
+  step, one value per joint.
+
+Several joints (``joint_names``): each joint is one :class:`slider_sim.plant.SliderSimulation`
+with its own ``<joint>.<name>`` parameters (the plain name is every joint's default),
+coupled by ``force_coupling`` (:class:`slider_sim.plant.MultiAxisSimulation`).
 - pub ``clock`` (rosgraph_msgs/Clock): the state's stamp (parameter ``publish_clock``).
 
 State 0 is resent every ``first_state_resend_s`` until command 0 arrives (discovery
@@ -41,6 +50,7 @@ import math
 import sys
 import threading
 import time
+from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -55,11 +65,13 @@ from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
 from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
-from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
+                                      declare_parameters, joint_values)
 from ilc_motion_common.sampling import DEFAULT_DT_S
 from slider_sim.sample_clock import SampleClock
 from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
-                              RigidParams, SliderSimulation, VaryingDisturbance)
+                              MultiAxisSimulation, RigidParams, SliderSimulation,
+                              VaryingDisturbance, coupling_problems)
 
 _BIG = 1e9  # generous upper bound of physical parameters
 
@@ -68,55 +80,66 @@ _VARYING = VaryingDisturbance()  # the non-repeating disturbances' defaults (all
 #: Parameters of slider_sim: the one home of their defaults (config/slider_sim.yaml is a
 #: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
+    JOINT_NAMES_SPEC,
     ParamSpec('model', 'rigid', "plant model: 'rigid' (paper eq. 4) or 'flexible' "
-              '(motor, belt, slider and frame, Table 1)', choices=('rigid', 'flexible')),
+              '(motor, belt, slider and frame, Table 1)', choices=('rigid', 'flexible'),
+              per_joint=True),
     ParamSpec('dt_s', DEFAULT_DT_S, 'sample time dt [s]', 1e-6, 1.0),
     ParamSpec('substeps', 10, 'integration substeps per sample (ZOH, Coulomb held)', 1, 1000),
-    ParamSpec('mass_kg', 0.3, 'slider mass m [kg]', 1e-9, _BIG),
-    ParamSpec('motor_constant_n_per_a', 5.7, 'motor constant km [N/A]', 1e-9, _BIG),
-    ParamSpec('viscous_friction_ns_per_m', 3.0, 'viscous friction d [N·s/m]', 0.0, _BIG),
-    ParamSpec('coulomb_friction_n', 0.5, 'Coulomb friction level dc [N]', 0.0, _BIG),
-    ParamSpec('coulomb_slope_s_per_m', 1000.0, 'slope of dc·tanh(slope·v) [s/m]', 1e-9, _BIG),
+    ParamSpec('mass_kg', 0.3, 'slider mass m [kg]', 1e-9, _BIG, per_joint=True),
+    ParamSpec('motor_constant_n_per_a', 5.7, 'motor constant km [N/A]', 1e-9, _BIG, per_joint=True),
+    ParamSpec('viscous_friction_ns_per_m', 3.0, 'viscous friction d [N·s/m]', 0.0, _BIG,
+              per_joint=True),
+    ParamSpec('coulomb_friction_n', 0.5, 'Coulomb friction level dc [N]', 0.0, _BIG,
+              per_joint=True),
+    ParamSpec('coulomb_slope_s_per_m', 1000.0, 'slope of dc·tanh(slope·v) [s/m]', 1e-9, _BIG,
+              per_joint=True),
     ParamSpec('motor_mass_kg', 1e-5, 'flexible model: motor inertia as a mass [kg]',
-              1e-12, _BIG),
+              1e-12, _BIG, per_joint=True),
     ParamSpec('belt_stiffness_n_per_m', 80e3, 'flexible model: belt stiffness [N/m]',
-              1e-9, _BIG),
-    ParamSpec('belt_damping_ns_per_m', 1.0, 'flexible model: belt damping [N·s/m]', 0.0, _BIG),
-    ParamSpec('frame_mass_kg', 0.8, 'flexible model: frame mass [kg]', 1e-9, _BIG),
+              1e-9, _BIG, per_joint=True),
+    ParamSpec('belt_damping_ns_per_m', 1.0, 'flexible model: belt damping [N·s/m]', 0.0, _BIG,
+              per_joint=True),
+    ParamSpec('frame_mass_kg', 0.8, 'flexible model: frame mass [kg]', 1e-9, _BIG, per_joint=True),
     ParamSpec('frame_stiffness_n_per_m', 6e3, 'flexible model: frame-to-ground stiffness '
-              '[N/m]', 1e-9, _BIG),
+              '[N/m]', 1e-9, _BIG, per_joint=True),
     ParamSpec('frame_damping_ns_per_m', 6.0, 'flexible model: frame-to-ground damping '
-              '[N·s/m]', 0.0, _BIG),
+              '[N·s/m]', 0.0, _BIG, per_joint=True),
     ParamSpec('disturbance_force_n', 2.0, 'repeating step force on the slider [N] '
-              '(0 = none)', -_BIG, _BIG),
-    ParamSpec('disturbance_start_s', 8.0, 'trial time the step force starts [s]', 0.0, _BIG),
+              '(0 = none)', -_BIG, _BIG, per_joint=True),
+    ParamSpec('disturbance_start_s', 8.0, 'trial time the step force starts [s]', 0.0, _BIG,
+              per_joint=True),
     ParamSpec('disturbance_force_spread_n', _VARYING.force_spread_n,
               'non-repeating step: trial k draws the '
               'step size disturbance_force_n + U(-spread, +spread) [N] (0 = repeating)',
-              0.0, _BIG),
+              0.0, _BIG, per_joint=True),
     ParamSpec('disturbance_start_spread_s', _VARYING.start_spread_s,
               'non-repeating step: trial k draws the '
               'start disturbance_start_s + U(-spread, +spread) [s], spread <= '
-              'disturbance_start_s (0 = repeating)', 0.0, _BIG),
+              'disturbance_start_s (0 = repeating)', 0.0, _BIG, per_joint=True),
     ParamSpec('disturbance_noise_std_n', _VARYING.noise_std_n,
               'band-limited random force on the slider, '
-              'standard deviation [N], new per trial (0 = none)', 0.0, _BIG),
+              'standard deviation [N], new per trial (0 = none)', 0.0, _BIG, per_joint=True),
     ParamSpec('disturbance_noise_bandwidth_hz', _VARYING.noise_bandwidth_hz,
               'band-limited random force: '
-              'Butterworth low-pass -3 dB cutoff [Hz], below 0.5/dt_s', 1e-6, 1e9),
+              'Butterworth low-pass -3 dB cutoff [Hz], below 0.5/dt_s', 1e-6, 1e9,
+              per_joint=True),
     ParamSpec('disturbance_noise_order', _VARYING.noise_order,
               'band-limited random force: Butterworth order',
-              1, 8),
+              1, 8, per_joint=True),
     ParamSpec('disturbance_seed', _VARYING.seed,
               'seed of the non-repeating disturbances; trial k uses '
-              '(disturbance_seed, k)', 0, 2**31 - 1),
+              '(disturbance_seed, k), joint j > 0 (disturbance_seed, k, ·, j)', 0, 2**31 - 1,
+              per_joint=True),
     ParamSpec('noise_std_m', 0.0, 'position measurement noise, standard deviation [m]',
-              0.0, 1.0),
-    ParamSpec('noise_seed', 0, 'noise RNG seed; trial k uses (noise_seed, k)', 0, 2**31 - 1),
+              0.0, 1.0, per_joint=True),
+    ParamSpec('noise_seed', 0, 'noise RNG seed; trial k uses (noise_seed, k), joint j > 0 '
+              '(noise_seed, k, 0, j)', 0, 2**31 - 1, per_joint=True),
     ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'motor current saturation '
-              '|i| <= limit [A] (0 = none; a real drive always has one)', 0.0, _BIG),
+              '|i| <= limit [A] (0 = none; a real drive always has one)', 0.0, _BIG,
+              per_joint=True),
     ParamSpec('initial_position_m', 0.0, 'slider position at rest at each trial start [m]',
-              -_BIG, _BIG),
+              -_BIG, _BIG, per_joint=True),
     ParamSpec('first_state_resend_s', 0.2, 'resend state 0 after this long without '
               'command 0 [s]', 0.001, 60.0),
     ParamSpec('max_first_state_resends', 100, 'give up resending state 0 after this many '
@@ -130,14 +153,41 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('timing_grace_s', 0.1, 'wall_clock: after sample N was due, commands still '
               'count as late this long before the rest count as missing [s]', 0.0, 60.0),
     ParamSpec('publish_clock', True, 'publish clock (sim time = state stamp) with every state'),
+    ParamSpec('force_coupling', [], "n×n row-major fractions: entry (i, j) of joint j's "
+              'motor force km·i (after its current limit) acts on joint i, held over the '
+              'sample; zero diagonal ([] = no coupling; e.g. an XY gantry out of square by '
+              'θ: [0.0, sin θ, sin θ, 0.0])'),
     KEY_PARAM_SPEC,
 )
 
 _NS_PER_S = 1_000_000_000
 
 
-def build_simulation(p: dict) -> SliderSimulation:
-    """The simulator from declared parameter values (ValueError on bad physics)."""
+def build_simulation(p: dict) -> MultiAxisSimulation:
+    """The simulator of every joint in ``p['joint_names']`` (default: the one joint
+    ``slider``) from declared parameter values (joint j's from
+    ``params.joint_values(p, j)``) and ``force_coupling``; ValueError on bad physics,
+    naming the joint when there are several.
+    """
+    names = list(p.get(JOINT_NAMES_SPEC.name, JOINT_NAMES_SPEC.default))
+    coupling = p.get('force_coupling', [])
+    if coupling:
+        problems = coupling_problems(coupling, len(names))
+        if problems:
+            raise ValueError(f'{problems[0]}; joint_names {names}')
+    axes = []
+    for j, name in enumerate(names):
+        try:
+            axes.append(build_axis(joint_values(p, name), j))
+        except ValueError as exc:
+            raise ValueError(f'joint {name!r}: {exc}' if len(names) > 1 else str(exc)) from None
+    return MultiAxisSimulation(axes, names, coupling or None)
+
+
+def build_axis(p: dict, joint_index: int = 0) -> SliderSimulation:
+    """One joint's simulator from its parameter values (plain names; ValueError on bad
+    physics); ``joint_index`` as in :class:`slider_sim.plant.SliderSimulation`.
+    """
     rigid = RigidParams(p['mass_kg'], p['motor_constant_n_per_a'],
                         p['viscous_friction_ns_per_m'], p['coulomb_friction_n'],
                         p['coulomb_slope_s_per_m'])
@@ -160,7 +210,7 @@ def build_simulation(p: dict) -> SliderSimulation:
                                 p['noise_std_m'], p['noise_seed'], limit,
                                 p['initial_position_m'],
                                 varying if varying.random_step or varying.band_limited
-                                else None)
+                                else None, joint_index)
     except ValueError as exc:  # name the node's parameters, not the dataclass fields
         raise ValueError(str(exc).replace('VaryingDisturbance.', 'disturbance_')) from None
 
@@ -170,14 +220,18 @@ class SliderSimNode(Node):
     n+1) or in wall-clock time (``clock_mode``).
     """
 
-    def __init__(self) -> None:
-        super().__init__('slider_sim')
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__('slider_sim', **node_kwargs)
         p = declare_parameters(self, PARAMETERS)
         try:
             self._sim = build_simulation(p)
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._key = load_node_key(self, p[KEY_PARAM_SPEC.name])
+        self._names = list(self._sim.joint_names)
+        self._motors = [topics.motor_name(j) for j in self._names]
+        self._n_joints = len(self._names)
+        self._zero = [0.0] * self._n_joints
         self._dt_ns = int(round(p['dt_s'] * 1e9))
         self._max_resends = p['max_first_state_resends']
         self._publish_clock = p['publish_clock']
@@ -198,7 +252,7 @@ class SliderSimNode(Node):
         self._refused_commands = RefusalLog(self, topics.SLIDER_COMMAND, 'pd_controller')
         self._refused_starts = RefusalLog(self, topics.TRIAL_START, 'ilc_orchestrator')
         self._state = JointState()
-        self._state.name = [topics.SLIDER_JOINT]
+        self._state.name = list(self._names)
         self._clock_msg = ClockMsg()
 
         self._wall = p['clock_mode'] == 'wall_clock'
@@ -220,8 +274,12 @@ class SliderSimNode(Node):
             self._stall_timer = self.create_timer(
                 p['stall_resend_s'], self._on_stall_timer,
                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+        joints = ('' if self._n_joints == 1 and self._names == JOINT_NAMES_SPEC.default else
+                  f'joints {self._names}'
+                  + (', force coupling' if self._sim.force_coupling is not None else '')
+                  + ' (values per joint: ros2 param dump), ')
         self.get_logger().info(
-            f"ready: {p['clock_mode']}, {p['model']} model, dt {p['dt_s']} s, "
+            f"ready: {p['clock_mode']}, {joints}{p['model']} model, dt {p['dt_s']} s, "
             f"{p['substeps']} substeps, "
             f"disturbance {p['disturbance_force_n']} N from {p['disturbance_start_s']} s, "
             f"noise {p['noise_std_m']} m, current limit "
@@ -317,44 +375,58 @@ class SliderSimNode(Node):
         if not self._active or stamp.sec != self._exp_sec or stamp.nanosec != self._exp_nsec:
             self._ignore_command(msg)
             return
-        current = self._checked_current(msg, self._n)
-        if current is None:
+        currents = self._checked_currents(msg, self._n)
+        if currents is None:
             return
         if self._n == 0:
             self._resend_timer.cancel()
             if self._resends:
                 self.get_logger().info(f'trial {self._trial}: command 0 arrived after '
                                        f'{self._resends} resend(s) of state 0')
-        self._sim.step(current)
+        self._sim.step(currents)
         self._n += 1
         self._exp_sec, self._exp_nsec = divmod(self._n * self._dt_ns, _NS_PER_S)
         if not self._n % 1000:
             self._update_clock_subscribers()
         self._publish_state()
 
-    def _checked_current(self, msg: JointState, n: int) -> float | None:
-        """The motor current [A] of command n, or None (bad or refused: logged, counted)."""
-        effort = msg.effort
-        if len(effort) != 1:
-            self.bad_commands += 1
-            self.get_logger().error(f'command for sample {n} has {len(effort)} effort '
-                                    'values, expected 1 (motor current [A]); ignored')
-            return None
-        current = effort[0]
-        if not math.isfinite(current):
+    def _checked_currents(self, msg: JointState, n: int) -> list[float] | None:
+        """The motor currents [A] of command n, one per joint in joint_names order, or
+        None (bad or refused: logged, counted).
+        """
+        waits = ('the held command stays' if self._wall else
+                 'the trial waits for a good command')
+        names = list(msg.name)
+        if names != self._motors:
             self.bad_commands += 1
             self.get_logger().error(
-                f'trial {self._trial} sample {n}: non-finite motor current {current!r} A '
-                f'ignored ({self.bad_commands} bad commands so far); '
-                + ('the held command stays' if self._wall else
-                   'the trial waits for a finite command'))
+                f'trial {self._trial} sample {n}: command names {names}, expected '
+                f'{self._motors} (the motors of joint_names {self._names}, in order); '
+                f'ignored ({self.bad_commands} bad commands so far); {waits}',
+                throttle_duration_sec=1.0)
             return None
+        currents = list(msg.effort)
+        if len(currents) != self._n_joints:
+            self.bad_commands += 1
+            self.get_logger().error(
+                f'trial {self._trial} sample {n}: command has {len(currents)} effort values, '
+                f'expected {self._n_joints} (motor current [A] of {self._motors}); ignored '
+                f'({self.bad_commands} bad commands so far); {waits}',
+                throttle_duration_sec=1.0)
+            return None
+        for motor, current in zip(self._motors, currents):
+            if not math.isfinite(current):
+                self.bad_commands += 1
+                self.get_logger().error(
+                    f'trial {self._trial} sample {n}: non-finite motor current {current!r} A '
+                    f'of {motor} ignored ({self.bad_commands} bad commands so far); {waits}')
+                return None
         key = self._key
-        if key is not None and not key.command_ok(
-                sample_tag(msg.header.frame_id), self._trial, n * self._dt_ns, current):
-            self._refused_commands.refuse(f'trial {self._trial} sample {n}: {current!r} A')
+        if key is not None and not key.joints_command_ok(
+                sample_tag(msg.header.frame_id), self._trial, n * self._dt_ns, currents):
+            self._refused_commands.refuse(f'trial {self._trial} sample {n}: {currents!r} A')
             return None
-        return current
+        return currents
 
     # ---------------------------------------------------------- wall clock
     def _init_wall_clock(self, grace_s: float) -> None:
@@ -365,7 +437,7 @@ class SliderSimNode(Node):
         self._closed = True                 # the current trial's timing is published
         self._sent: list[int] = []          # per sample: when state n was published [ns]
         self._arrival: list[int] = []       # per sample: when command n came [ns]
-        self._held = 0.0                    # held motor current [A] (zero-order hold)
+        self._held = self._zero             # held motor currents [A] (zero-order hold)
         self._held_n = -1                   # sample of the held command
         self._go = threading.Event()        # command 0 came: the trial's clock runs
         self._last_in = threading.Event()   # command N−1 came
@@ -392,7 +464,7 @@ class SliderSimNode(Node):
             self._clock = None
             self._sent = [0] * n_samples
             self._arrival = [NOT_ARRIVED] * n_samples
-            self._held, self._held_n = 0.0, -1
+            self._held, self._held_n = self._zero, -1
             self._go.clear()
             self._last_in.clear()
             announce = CommandTiming(trial=k, complete=False, dt_s=self._dt_ns / 1e9,
@@ -412,15 +484,15 @@ class SliderSimNode(Node):
             if self._closed or other or off_grid or not 0 <= m < self._n_samples:
                 self._ignore_command(msg)
                 return
-            current = self._checked_current(msg, m)
-            if current is None:
+            currents = self._checked_currents(msg, m)
+            if currents is None:
                 return
             if self._arrival[m] != NOT_ARRIVED:
                 self.duplicate_commands += 1
                 return
             self._arrival[m] = now
             if m > self._held_n:   # the newest command is held; older ones only counted
-                self._held, self._held_n = current, m
+                self._held, self._held_n = currents, m
             if m == 0 and self._clock is None:
                 self._resend_timer.cancel()
                 self._clock = SampleClock(self._dt_ns, now)
@@ -493,19 +565,19 @@ class SliderSimNode(Node):
 
     # ------------------------------------------------------------- helpers
     def _publish_state(self) -> None:
-        y, v = self._sim.measurement()
+        ys, vs = self._sim.measurement()
         state = self._state
         stamp = state.header.stamp
         stamp.sec = self._exp_sec
         stamp.nanosec = self._exp_nsec
-        force = self._sim.last_force_n
-        state.position = [y]
-        state.velocity = [v]
-        state.effort = [force]
+        y, v, force = ys.tolist(), vs.tolist(), self._sim.last_force_n.tolist()
+        state.position = y
+        state.velocity = v
+        state.effort = force
         key = self._key
-        state.header.frame_id = sample_frame_id(self._trial, None if key is None else
-                                                key.state_tag(self._trial, self._n * self._dt_ns,
-                                                              y, v, force))
+        state.header.frame_id = sample_frame_id(
+            self._trial, None if key is None else
+            key.joints_state_tag(self._trial, self._n * self._dt_ns, y, v, force))
         self._state_pub.publish(state)
         if self._clock_subscribed:
             self._clock_msg.clock = stamp

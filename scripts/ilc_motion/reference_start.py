@@ -26,8 +26,9 @@ def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
     """
     from trajectory_server.profiles import start_from_rest_problems
     x0 = float(slider_params.get('initial_position_m', 0.0))
-    r0, v0, a0 = (float(ref.position[0]), float(ref.velocity[0]),
-                  float(ref.acceleration[0]))
+    # first joint's start (N values, or a ReferenceArrays' (n_joints, N) rows)
+    r0, v0, a0 = (float(np.ravel(ref.position)[0]), float(np.ravel(ref.velocity)[0]),
+                  float(np.ravel(ref.acceleration)[0]))
     problems = start_from_rest_problems(r0, v0, a0, x0)
     if problems and console is not None:
         from rich.markup import escape

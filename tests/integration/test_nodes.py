@@ -205,10 +205,11 @@ def test_reference_is_latched_and_complete(launch_node, probe: Probe) -> None:
         assert len(p.positions) == len(p.velocities) == len(p.accelerations) == 1
         assert p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec == n * DT_NS
     ref = reference_from_msg(msg)
-    assert ref.dt == DT
-    np.testing.assert_array_equal(ref.position, expected.position)
-    np.testing.assert_array_equal(ref.velocity, expected.velocity)
-    np.testing.assert_array_equal(ref.acceleration, expected.acceleration)
+    assert ref.dt == DT and ref.joint_names == (topics.SLIDER_JOINT,)
+    assert ref.position.shape == (1, 1500)    # (n_joints, N)
+    np.testing.assert_array_equal(ref.position[0], expected.position)
+    np.testing.assert_array_equal(ref.velocity[0], expected.velocity)
+    np.testing.assert_array_equal(ref.acceleration[0], expected.acceleration)
 
 
 # ------------------------------------------------------------------------- learner

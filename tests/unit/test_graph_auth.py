@@ -129,7 +129,7 @@ def test_typed_messages_carry_their_tag_in_the_frame_id() -> None:
 
     r = np.linspace(0.0, 0.1, 5)
     ref = reference_to_msg(1e-3, r, np.zeros(5), np.zeros(5), KEY)
-    assert np.array_equal(reference_from_msg(ref, KEY).position, r)
+    assert np.array_equal(reference_from_msg(ref, KEY).position, [r])
     ref.points[2].positions = [0.5]
     with pytest.raises(ReferenceAuthError):
         reference_from_msg(ref, KEY)

@@ -228,8 +228,9 @@ class JTCLearnerNode(Node):
             return
         self._send_pending = False
         ref, dt = self._ref, self._ref.dt
-        cmd = trial_command(self._names, dt, ref.position, ref.velocity, ref.acceleration,
-                            self._delta_u, release_s=self._p['release_s'])
+        # one joint: row 0 of the (n_joints, N) reference arrays
+        cmd = trial_command(self._names, dt, ref.position[0], ref.velocity[0],
+                            ref.acceleration[0], self._delta_u, release_s=self._p['release_s'])
         msg = JointTrajectory(joint_names=list(self._names))
         points = []
         tfs_ns = np.round(cmd.time_s * 1e9).astype(np.int64).tolist()
@@ -286,7 +287,7 @@ class JTCLearnerNode(Node):
         except (ResampleError, ValueError) as exc:
             self._refuse(k, str(exc))
             return
-        signals = trial_signals(ref.position, ref.velocity, res, self._delta_u, ref.dt)
+        signals = trial_signals(ref.position[0], ref.velocity[0], res, self._delta_u, ref.dt)
         try:
             next_du, metrics = self._learning.update(self._delta_u, signals)
         except ValueError as exc:

@@ -206,7 +206,8 @@ class TrialController:
             if self.lffc is None:
                 raise ValueError(f'trial {trial} is an LFFC trial but the controller has no '
                                  'LFFC')
-            rd_ff, rdd_ff = self.lffc.reference_inputs(r, rd, reference.acceleration, dt)
+            rdd = np.array(reference.acceleration, dtype=np.float64).ravel()
+            rd_ff, rdd_ff = self.lffc.reference_inputs(r, rd, rdd, dt)
             self._lffc_rd, self._lffc_rdd = rd_ff.tolist(), rdd_ff.tolist()
             self._u_lffc = np.zeros(n)
             self._lffc_theta = [(0.0, 0.0, 0.0, 0.0)] * n

@@ -1,20 +1,28 @@
 """The reference trajectory as ``trajectory_msgs/JointTrajectory`` (topic ``reference``).
 
-``joint_names = ['slider']``; ``points[n]``: positions ``[r]`` m, velocities ``[ṙ]``
-m/s, accelerations ``[r̈]`` m/s², ``time_from_start = n·dt`` (exact integer ns);
-``header.frame_id``: the graph key's tag (:mod:`ilc_motion_common.graph_auth`), ''
-without a key.
+``joint_names`` n joints (default ``['slider']``); ``points[n]``: positions ``[r_0 ..
+r_{n-1}]`` m, velocities ``[ṙ_j]`` m/s, accelerations ``[r̈_j]`` m/s² (one value per
+joint, in ``joint_names`` order), ``time_from_start = n·dt`` (exact integer ns);
+``header.frame_id``: the graph key's tag (:mod:`ilc_motion_common.graph_auth`) over dt
+and every joint's r, ṙ, r̈ (float64, joint by joint: for one joint the bytes of
+before several joints existed), '' without a key. In Python a reference is
+:class:`ReferenceArrays`, arrays of shape (n_joints, N), also for one joint.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import chain
+from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from . import topics
 from .graph_auth import GraphKey
+from .params import JOINT_NAMES_SPEC, joint_names_problems
+
+#: The joint names a reference has unless told otherwise (``joint_names``' default).
+DEFAULT_JOINT_NAMES: tuple[str, ...] = tuple(JOINT_NAMES_SPEC.default)  # type: ignore[arg-type]
 
 
 class ReferenceMessageError(ValueError):
@@ -27,16 +35,25 @@ class ReferenceAuthError(ReferenceMessageError):
 
 @dataclass(frozen=True)
 class ReferenceArrays:
-    """A decoded reference: dt [s], and N-value arrays r [m], ṙ [m/s], r̈ [m/s²]."""
+    """A decoded reference: dt [s], and (n_joints, N) arrays r [m], ṙ [m/s], r̈ [m/s²]
+    (row j = joint ``joint_names[j]``).
+    """
 
     dt: float
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+    joint_names: tuple[str, ...] = DEFAULT_JOINT_NAMES
 
     @property
     def n(self) -> int:
-        return int(self.position.size)
+        """Number of samples N."""
+        return int(self.position.shape[-1])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return int(self.position.shape[0])
 
     @property
     def dt_ns(self) -> int:
@@ -45,64 +62,99 @@ class ReferenceArrays:
 
 
 def _tag(key: GraphKey, dt_ns: int, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray) -> str:
+    # C-order bytes of the (n_joints, N) arrays: joint 0's N values, then joint 1's, ...
     return key.reference_tag(dt_ns, (r.tobytes(), rd.tobytes(), rdd.tobytes()))
 
 
+def _joint_rows(values, name: str) -> np.ndarray:
+    arr = np.array(values, dtype=np.float64)          # a C-contiguous copy
+    if arr.ndim == 1:
+        arr = arr.reshape(1, -1)
+    if arr.ndim != 2:
+        raise ReferenceMessageError(f'{name} must be (n_joints, N) (or N values for one '
+                                    f'joint), got shape {arr.shape}')
+    return arr
+
+
+def _rows(values: list, n: int, nj: int) -> np.ndarray:
+    """N per-point sequences of nj values -> (nj, N) C-contiguous float64."""
+    flat = np.fromiter(chain.from_iterable(values), dtype=np.float64, count=n * nj)
+    return np.ascontiguousarray(flat.reshape(n, nj).T)
+
+
 def reference_to_msg(dt: float, position, velocity, acceleration,
-                     key: GraphKey | None = None) -> JointTrajectory:
-    """Build the reference message from dt [s] and N-value arrays (m, m/s, m/s²),
-    tagged with ``key`` when given.
+                     key: GraphKey | None = None,
+                     joint_names: Sequence[str] | None = None) -> JointTrajectory:
+    """Build the reference message from dt [s] and (n_joints, N) arrays (m, m/s, m/s²;
+    N values = one joint), tagged with ``key`` when given. ``joint_names``: n names
+    (None: ``['slider']`` for one joint).
     """
     dt_ns = int(round(float(dt) * 1e9))
     if dt_ns <= 0:
         raise ReferenceMessageError(f'dt must be > 0, got {dt!r}')
-    r = np.asarray(position, dtype=np.float64).ravel()
-    rd = np.asarray(velocity, dtype=np.float64).ravel()
-    rdd = np.asarray(acceleration, dtype=np.float64).ravel()
-    if not r.size == rd.size == rdd.size or r.size == 0:
+    r = _joint_rows(position, 'position')
+    rd = _joint_rows(velocity, 'velocity')
+    rdd = _joint_rows(acceleration, 'acceleration')
+    if not r.shape == rd.shape == rdd.shape or r.size == 0:
         raise ReferenceMessageError(
-            f'position/velocity/acceleration lengths differ or are 0: {r.size}, {rd.size}, '
-            f'{rdd.size}')
+            f'position/velocity/acceleration shapes differ or are empty: {r.shape}, '
+            f'{rd.shape}, {rdd.shape}')
+    if joint_names is None:
+        if r.shape[0] != 1:
+            raise ReferenceMessageError(f'{r.shape[0]} joints need their joint_names')
+        joint_names = DEFAULT_JOINT_NAMES
+    names = [str(j) for j in joint_names]
+    if len(names) != r.shape[0]:
+        raise ReferenceMessageError(f'joint_names {names} for {r.shape[0]} joint(s) of '
+                                    'position/velocity/acceleration')
     points = []
-    for n, (p, v, a) in enumerate(zip(r.tolist(), rd.tolist(), rdd.tolist())):
+    for n, (p, v, a) in enumerate(zip(r.T.tolist(), rd.T.tolist(), rdd.T.tolist())):
         sec, nsec = divmod(n * dt_ns, 1_000_000_000)
-        points.append(JointTrajectoryPoint(positions=[p], velocities=[v], accelerations=[a],
+        points.append(JointTrajectoryPoint(positions=p, velocities=v, accelerations=a,
                                            time_from_start=Duration(sec=sec, nanosec=nsec)))
-    msg = JointTrajectory(joint_names=[topics.SLIDER_JOINT], points=points)
+    msg = JointTrajectory(joint_names=names, points=points)
     if key is not None:
         msg.header.frame_id = _tag(key, dt_ns, r, rd, rdd)
     return msg
 
 
-def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None) -> ReferenceArrays:
-    """Decode and check a reference message (one joint, uniform time, all fields;
-    with ``key``, its tag).
+def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None,
+                       joint_names: Sequence[str] | None = DEFAULT_JOINT_NAMES
+                       ) -> ReferenceArrays:
+    """Decode and check a reference message (the expected ``joint_names`` in order —
+    None: any distinct names —, n values per field in every point, uniform time, all
+    fields; with ``key``, its tag).
 
     Raises:
-        ReferenceMessageError: with the first offending point.
+        ReferenceMessageError: naming both joint lists, or the first offending point.
         ReferenceAuthError: ``key`` given and the tag is missing or wrong.
     """
-    if list(msg.joint_names) != [topics.SLIDER_JOINT]:
+    names = list(msg.joint_names)
+    if joint_names is not None and names != list(joint_names):
         raise ReferenceMessageError(
-            f'joint_names must be [{topics.SLIDER_JOINT!r}], got {list(msg.joint_names)}')
+            f'joint_names must be {list(joint_names)} (the joint_names of the node that '
+            f'reads it, in order), got {names}')
+    problems = joint_names_problems(names)
+    if problems:
+        raise ReferenceMessageError(f'reference {problems[0]}')
+    nj = len(names)
     pts = msg.points
     n = len(pts)
     if n < 2:
         raise ReferenceMessageError(f'a reference needs at least 2 points, got {n}')
-    r = np.empty(n)
-    rd = np.empty(n)
-    rdd = np.empty(n)
     tfs = np.empty(n, dtype=np.int64)
     for i, p in enumerate(pts):
-        if len(p.positions) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1:
+        if len(p.positions) != nj or len(p.velocities) != nj or len(p.accelerations) != nj:
+            what = ('1 position, 1 velocity and 1 acceleration' if nj == 1 else
+                    f'{nj} positions, {nj} velocities and {nj} accelerations (one per joint '
+                    f'of {names})')
             raise ReferenceMessageError(
-                f'point {i}: needs exactly 1 position, 1 velocity and 1 acceleration, got '
+                f'point {i}: needs exactly {what}, got '
                 f'{len(p.positions)} / {len(p.velocities)} / {len(p.accelerations)} '
                 '(mismatched position/velocity/acceleration lengths)')
-        r[i] = p.positions[0]
-        rd[i] = p.velocities[0]
-        rdd[i] = p.accelerations[0]
         tfs[i] = p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+    r, rd, rdd = (_rows([getattr(p, field) for p in pts], n, nj)
+                  for field in ('positions', 'velocities', 'accelerations'))
     if tfs[0] != 0:
         raise ReferenceMessageError(
             f'time_from_start of point 0 must be 0, got {tfs[0] / 1e9!r} s')
@@ -121,12 +173,14 @@ def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None) -> Ref
             f'time_from_start must be n·dt with a uniform dt = {dt_ns / 1e9!r} s; point {i} '
             f'is at {tfs[i] / 1e9!r} s, expected {i * dt_ns / 1e9!r} s')
     for name, values in (('position', r), ('velocity', rd), ('acceleration', rdd)):
-        bad = np.flatnonzero(~np.isfinite(values))
+        bad = np.argwhere(~np.isfinite(values))
         if bad.size:
+            j, i = (int(x) for x in bad[np.argmin(bad[:, 1])])
+            joint = '' if nj == 1 else f' (joint {names[j]!r})'
             raise ReferenceMessageError(
-                f'reference holds non-finite values: {name} of point {int(bad[0])} is '
-                f'{float(values[bad[0]])!r}')
+                f'reference holds non-finite values: {name} of point {i}{joint} is '
+                f'{float(values[j, i])!r}')
     if key is not None and not key.same(msg.header.frame_id, _tag(key, dt_ns, r, rd, rdd)):
         raise ReferenceAuthError(f'{n} points at dt {dt_ns / 1e9!r} s: missing or wrong '
                                  'graph-key tag')
-    return ReferenceArrays(dt_ns / 1e9, r, rd, rdd)
+    return ReferenceArrays(dt_ns / 1e9, r, rd, rdd, tuple(names))

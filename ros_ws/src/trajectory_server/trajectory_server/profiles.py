@@ -17,7 +17,7 @@ import numpy as np
 
 __all__ = ['Reference', 'printer_profile', 'sinusoid_profile', 'csv_profile', 'make_reference',
            'PROFILES', 'fade_in', 'start_from_rest_problems', 'START_TOLERANCES',
-           'DEFAULT_FADE_IN_S']
+           'DEFAULT_FADE_IN_S', 'delayed']
 
 #: Default fade-in of the profiles that do not start at rest by themselves [s].
 DEFAULT_FADE_IN_S = 0.5
@@ -165,6 +165,32 @@ def fade_in(ref: Reference, fade_s: float) -> Reference:
     vel[:m] = dw * d + w * ref.velocity[:m]
     acc[:m] = ddw * d + 2.0 * dw * ref.velocity[:m] + w * ref.acceleration[:m]
     return Reference(ref.dt, pos, vel, acc)
+
+
+def delayed(ref: Reference, delay_s: float) -> Reference:
+    """The reference held at rest at its start position r(0) for ``delay_s`` [s]
+    (a whole number d of samples), then ``ref``: N + d samples, r_d[n] = r(0) and
+    ṙ_d = r̈_d = 0 for n < d, r_d[n] = r[n − d] after (bit for bit). ``ref`` must start
+    at rest (:func:`start_from_rest_problems`), else the join would jump in velocity
+    or acceleration: ValueError. ``delay_s`` = 0 returns ``ref`` unchanged.
+
+    Several joints on one time grid (trajectory_server's ``start_delay_s``): a joint
+    that starts later builds its profile over the duration less the delay.
+    """
+    delay_s = _finite('start_delay_s', delay_s)
+    if delay_s < 0.0:
+        raise ValueError(f'start_delay_s must be >= 0, got {delay_s!r}')
+    d = _samples('start_delay_s', delay_s, ref.dt)
+    if d == 0:
+        return ref
+    problems = start_from_rest_problems(float(ref.position[0]), float(ref.velocity[0]),
+                                        float(ref.acceleration[0]))
+    if problems:
+        raise ValueError(f'start_delay_s = {delay_s!r} s needs a profile that starts at rest: '
+                         + '; '.join(problems))
+    return Reference(ref.dt, np.concatenate([np.full(d, ref.position[0]), ref.position]),
+                     np.concatenate([np.zeros(d), ref.velocity]),
+                     np.concatenate([np.zeros(d), ref.acceleration]))
 
 
 def start_from_rest_problems(position_m: float, velocity_mps: float, acceleration_mps2: float,

@@ -83,6 +83,8 @@ def test_an_empty_list_default_is_a_double_array(make_node):
     assert declare_parameters(make_node(), specs) == {'coupling': []}
     assert declare_parameters(make_node(coupling=[0.0, 0.5]), specs) == {'coupling': [0.0, 0.5]}
     assert declare_parameters(make_node(coupling=[0, 1]), specs) == {'coupling': [0.0, 1.0]}
+    # a params file's 'coupling: []' reaches the node as a parameter without a value
+    assert declare_parameters(make_node(coupling=None), specs) == {'coupling': []}
     with pytest.raises(ParameterError, match=r"coupling = 'x' has type string, expected a "
                                              r'list of numbers'):
         declare_parameters(make_node(coupling='x'), specs)

@@ -37,6 +37,7 @@ def test_one_joint_is_bit_identical_to_the_lone_axis(model):
             ys, vs = multi.measurement()
             assert ys.shape == vs.shape == (1,)
             assert ys[0] == y and vs[0] == v          # bit for bit, noise included
+            assert multi.sample() == ([y], [v], [lone.last_force_n])
             lone.step(i)
             multi.step(np.array([i]))
             assert multi.last_force_n[0] == lone.last_force_n
@@ -61,6 +62,7 @@ def test_joints_without_coupling_are_independent_axes(model):
         ys, vs = multi.measurement()
         assert ys.tolist() == [x.measurement()[0], y1.measurement()[0]]
         assert vs.tolist() == [x.measurement()[1], y1.measurement()[1]]
+        assert multi.sample() == (ys.tolist(), vs.tolist(), multi.last_force_n.tolist())
         x.step(a)
         y1.step(b)
         multi.step([a, b])

@@ -58,7 +58,8 @@ class ParameterError(ValueError):
 @dataclass(frozen=True)
 class ParamSpec:
     """One parameter: name, default value (its type is the parameter's type; an
-    empty list ``[]`` is a double array, integers accepted), description with units,
+    empty list ``[]`` takes a list of numbers, read as doubles, and an empty YAML list,
+    which rcl passes as a value not set), description with units,
     optional inclusive range [min_value, max_value], allowed strings, and whether it
     may change at run time.
     """
@@ -187,16 +188,17 @@ def _declare_one(node: 'Node', name: str, default: ParamValue, spec: ParamSpec,
         if isinstance(spec.default, list) and not spec.default:
             # An empty list default is a double array (rclpy would type [] as bytes);
             # integers are accepted as doubles, as for a double parameter.
-            from rclpy.parameter import Parameter
+            if given is None:   # rcl reads an empty YAML list ('[]') as a value not set
+                given = []
             if not isinstance(given, (list, tuple)) or not all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in given):
                 problems.append(f'{name} = {given!r} has type {_type_name(given)}, expected '
                                 'a list of numbers (e.g. [0.0, 0.5])')
                 return
-            param = node.declare_parameter(
-                name, [float(v) for v in given] if given else Parameter.Type.DOUBLE_ARRAY,
-                spec.descriptor(), ignore_override=True)
-            values[name] = [] if param.value is None else list(param.value)
+            # (empty, rclpy types the value as a byte array: still a set, empty list)
+            param = node.declare_parameter(name, [float(v) for v in given], spec.descriptor(),
+                                           ignore_override=True)
+            values[name] = list(param.value)
             return
         if (isinstance(spec.default, float) and isinstance(given, int)
                 and not isinstance(given, bool)):

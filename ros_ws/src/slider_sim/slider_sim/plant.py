@@ -882,6 +882,20 @@ class MultiAxisSimulation:
         yv = [j.measurement() for j in self.joints]
         return np.array([p[0] for p in yv]), np.array([p[1] for p in yv])
 
+    def sample(self) -> tuple[list[float], list[float], list[float]]:
+        """What a state message carries, as plain lists (cheaper than arrays on the
+        node's per-sample path): measured positions [m], velocities [m/s] (as
+        :meth:`measurement`) and the motor forces of the previous step [N] (as
+        ``last_force_n``).
+        """
+        single = self._single
+        if single is not None:
+            y, v = single.measurement()
+            return [y], [v], [single.last_force_n]
+        yv = [j.measurement() for j in self.joints]
+        return ([p[0] for p in yv], [p[1] for p in yv],
+                [j.last_force_n for j in self.joints])
+
     def true_output(self) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free (positions [m], velocities [m/s]) of every joint, (n,) each."""
         yv = [j.true_output() for j in self.joints]

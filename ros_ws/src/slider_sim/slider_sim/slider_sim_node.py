@@ -565,12 +565,11 @@ class SliderSimNode(Node):
 
     # ------------------------------------------------------------- helpers
     def _publish_state(self) -> None:
-        ys, vs = self._sim.measurement()
+        y, v, force = self._sim.sample()
         state = self._state
         stamp = state.header.stamp
         stamp.sec = self._exp_sec
         stamp.nanosec = self._exp_nsec
-        y, v, force = ys.tolist(), vs.tolist(), self._sim.last_force_n.tolist()
         state.position = y
         state.velocity = v
         state.effort = force

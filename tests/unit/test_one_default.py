@@ -126,13 +126,15 @@ def test_the_checks_find_a_copy(tmp_path: Path) -> None:
 
 
 def test_shared_quantities_have_one_default() -> None:
-    """dt_s and current_limit_a: every node that declares one has the same default
-    (ilc_motion_common.sampling / .limits).
+    """dt_s, current_limit_a and joint_names: every node that declares one has the same
+    default (ilc_motion_common.sampling / .limits / .params).
     """
     from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
+    from ilc_motion_common.params import JOINT_NAMES_SPEC
     from ilc_motion_common.sampling import DEFAULT_DT_S
     assert resolve_shared({}, {n: node_defaults(n) for n in NODE_NAMES}) == {
-        'dt_s': DEFAULT_DT_S, 'current_limit_a': DEFAULT_CURRENT_LIMIT_A}
+        'dt_s': DEFAULT_DT_S, 'current_limit_a': DEFAULT_CURRENT_LIMIT_A,
+        'joint_names': JOINT_NAMES_SPEC.default}
     drifted = {n: node_defaults(n) for n in NODE_NAMES}
     drifted['slider_sim'] = dict(drifted['slider_sim'], dt_s=0.002)
     with pytest.raises(ExperimentError, match='dt_s must be the same for trajectory_server, '

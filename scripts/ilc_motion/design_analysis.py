@@ -55,9 +55,10 @@ from ilc_controller.laws import (
     make_law,
     settings_from_params,
 )
-from ilc_motion_common.params import BUILTIN_PARAMETERS
+from ilc_motion_common import topics
+from ilc_motion_common.params import BUILTIN_PARAMETERS, flat_parameters, joint_values
 from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams
-from trajectory_server.profiles import make_reference
+from trajectory_server.trajectory_server_node import build_reference
 
 from .experiment import PAPER_EXPERIMENT as DEFAULT_CONFIG
 from .experiment import SHARED_PARAMETERS, node_defaults
@@ -67,11 +68,6 @@ EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
 
 #: The nodes whose parameters describe the design (their defaults: the nodes' ParamSpecs).
 DESIGN_NODES = ('slider_sim', 'pd_controller', 'ilc_learner', 'trajectory_server')
-_PROFILE_ARGS = {
-    'printer': ('duration_s', 'stroke_m', 'move_time_s', 'dwell_s', 'start_m'),
-    'sinusoid': ('duration_s', 'amplitude_m', 'frequency_hz', 'offset_m', 'fade_in_s'),
-    'csv': ('csv_path',),
-}
 
 
 class ConfigError(Exception):
@@ -219,8 +215,10 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
             section = section['ros__parameters']
         if not isinstance(section, dict):
             raise ConfigError(f'{path}: {node}: must be a mapping of parameters')
+        section = flat_parameters(section)  # gantry_x: {mass_kg: ..} -> gantry_x.mass_kg
         known = set(merged[node]) | BUILTIN_PARAMETERS
-        unknown = sorted(set(section) - known)
+        unknown = sorted(key for key in set(section) - known
+                         if key.rpartition('.')[2] not in known)  # '<joint>.<name>'
         if unknown:
             hints = []
             for key in unknown:
@@ -231,9 +229,18 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
                 'not declare them, so they would be analysed as the default'
             )
         for key, value in section.items():
-            if key in merged[node]:
-                merged[node][key] = value
+            merged[node][key] = value
     return merged
+
+
+def design_joints(cfg: dict[str, dict[str, Any]]) -> list[tuple[str, dict[str, dict[str, Any]]]]:
+    """(joint, that joint's configuration) for each joint of ``cfg`` (slider_sim's
+    ``joint_names``): every node's values with the joint's ``<joint>.<name>`` applied
+    (:func:`ilc_motion_common.params.joint_values`).
+    """
+    names = cfg['slider_sim'].get('joint_names') or [topics.SLIDER_JOINT]
+    return [(str(joint), {node: joint_values(values, str(joint))
+                          for node, values in cfg.items()}) for joint in names]
 
 
 def _num(cfg: dict[str, Any], key: str, node: str) -> float:
@@ -251,8 +258,20 @@ def _plant_fields(params: type, sim: dict[str, Any]) -> dict[str, float]:
 
 
 def resolve(args: argparse.Namespace) -> dict[str, Any]:
-    """The design to analyse: plant, dt, PD gains, ILC settings, reference, disturbance."""
-    cfg = load_config(args.config)
+    """The design to analyse (the first joint's; :func:`resolve_joints` for every
+    joint): plant, dt, PD gains, ILC settings, reference, disturbance.
+    """
+    return resolve_joints(args)[0][1]
+
+
+def resolve_joints(args: argparse.Namespace) -> list[tuple[str, dict[str, Any]]]:
+    """(joint, :func:`resolve`'s design of that joint) for each joint, in order."""
+    return [(joint, _resolve_one(cfg, args))
+            for joint, cfg in design_joints(load_config(args.config))]
+
+
+def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace) -> dict[str, Any]:
+    """One joint's design from its configuration (``cfg``: node -> values)."""
     sim, pd, il, tr = (
         cfg['slider_sim'],
         cfg['pd_controller'],
@@ -299,17 +318,8 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
         disturbance = (
             Disturbance(force, _num(sim, 'disturbance_start_s', 'slider_sim')) if force else None
         )
-        profile = tr['profile']
-        if profile not in _PROFILE_ARGS:
-            raise ConfigError(
-                f'trajectory_server.profile must be one of {sorted(_PROFILE_ARGS)}, got {profile!r}'
-            )
-        kwargs = {k: tr[k] for k in _PROFILE_ARGS[profile]}
-        if profile == 'csv':
-            kwargs = {'path': tr['csv_path'], 'dt': dt}
-        else:
-            kwargs['dt'] = dt
-        reference = make_reference(profile, **kwargs)
+        # the reference as trajectory_server builds it, on the plant's dt
+        reference = build_reference({**tr, 'dt_s': dt})
         pd_kp, pd_kd = (
             _num(pd, 'kp_a_per_m', 'pd_controller'),
             _num(pd, 'kd_as_per_m', 'pd_controller'),
@@ -494,12 +504,38 @@ class DesignAnalysis:
 
 
 def analyze(args: argparse.Namespace) -> DesignAnalysis:
-    """Analyse the design ``args`` describes (see :func:`build_parser`).
+    """Analyse the design ``args`` describes (see :func:`build_parser`), joint by joint
+    (the laws are decoupled: each joint's loop alone; a force coupling between the
+    joints is not in the analysis).
 
     Raises:
         ConfigError: bad configuration or argument.
     """
-    d = resolve(args)
+    results = [(joint, _analyze_one(d, args)) for joint, d in resolve_joints(args)]
+    if len(results) == 1:
+        return results[0][1]
+    lines: list[str] = []
+    for joint, res in results:
+        lines += [f'joint {joint}:'] + [f'  {sub}' for line in res.lines
+                                        for sub in line.splitlines()]
+    flagged = [(joint, res) for joint, res in results if res.flagged]
+    if flagged:
+        verdict = 'FLAGGED design: ' + '; '.join(f'joint {j}: {r.verdict}' for j, r in flagged)
+    else:
+        verdict = 'design OK (' + '; '.join(
+            f'{joint}: {res.verdict.removeprefix("design OK (").removesuffix(")")}'
+            for joint, res in results) + ')'
+
+    def plot(path: Path) -> None:
+        """One plot per joint: ``<stem>_<joint><suffix>`` next to ``path``."""
+        for joint, res in results:
+            res.plot(path.with_name(f'{path.stem}_{joint}{path.suffix}'))
+    return DesignAnalysis(lines, bool(flagged), verdict, [res.report for _, res in results],
+                          plot if any(res.can_plot for _, res in results) else None)
+
+
+def _analyze_one(d: dict[str, Any], args: argparse.Namespace) -> DesignAnalysis:
+    """The analysis of one joint's design ``d`` (:func:`resolve`)."""
     if d['law'] != 'pd_type':
         return analyze_other_law(d, args)
     s = d['settings']

@@ -373,7 +373,8 @@ def _bag_path(source: BagSource) -> Path | str:
 
 def read_trial(source: BagSource, k: int | None = None) -> Trial:
     """The ``ilc/trial_data`` of trial k (None = the last in the bag): phase, dt [s],
-    signals by name (t, r, y, v, e, u_fb, u_ff, u, ...; N values each), units, health.
+    signals by name (t (N,), r, y, v, e, u_fb, u_ff, u, ... (n_joints, N) each), units,
+    health, joint names.
 
     Raises:
         BagError: no (matching) trial data, or a malformed message.
@@ -394,13 +395,15 @@ def read_trial(source: BagSource, k: int | None = None) -> Trial:
 
 
 def read_trial_data(source: BagSource, k: int | None = None) -> tuple[int, dict[str, np.ndarray]]:
-    """(k, signals) of ``ilc/trial_data`` (see :func:`read_trial`)."""
+    """(k, signals) of ``ilc/trial_data`` (see :func:`read_trial`), the signals of the
+    first joint as 1-D (N,) arrays.
+    """
     trial = read_trial(source, k)
-    return trial.trial, trial.signals
+    return trial.trial, trial.joint_signals(trial.joint_names[0])
 
 
 def read_feedforward(source: BagSource) -> dict[int, np.ndarray]:
-    """Every Δu_k [A] in the bag, by trial k (the last one per trial)."""
+    """Every Δu_k [A] in the bag, by trial k (the last one per trial), (n_joints, N)."""
     out: dict[int, np.ndarray] = {}
     for _, msg in _messages(source, FEEDFORWARD):
         try:

@@ -81,7 +81,8 @@ class _Control:
             return
         k = trial.trial
         with self._cond:
-            self.trial_data[k] = trial.signals
+            # One joint's 1-D signals (the first): the figures are still one-joint.
+            self.trial_data[k] = trial.joint_signals(trial.joint_names[0])
             self.trial_phase[k] = trial.phase
             self.trial_data_time[k] = time.monotonic()
             self._cond.notify_all()
@@ -100,7 +101,7 @@ class _Control:
             return
         with self._cond:
             self.feedforward_tags.append(k)
-            self.feedforwards[k] = np.array(values, copy=True)
+            self.feedforwards[k] = np.array(values[0], copy=True)  # the first joint's
             for old in sorted(self.feedforwards)[:-4]:
                 del self.feedforwards[old]
             self._cond.notify_all()

@@ -163,7 +163,7 @@ def read_lffc_parameters(path: bags.BagSource, state_receive_ns: np.ndarray | No
     names: tuple[str, ...] = ('a_m', 'b_m', 'c_m', 'd_m')
     for ts, msg in bags._messages(path, LFFC_PARAMETERS):
         recv.append(int(ts))
-        rows.append(np.asarray(lffc_parameter_values(msg), dtype=np.float64))
+        rows.append(lffc_parameter_values(msg)[0])   # the first joint's
     if not rows:
         return None
     values = np.vstack(rows)
@@ -208,7 +208,9 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
     data_phase: str | None = None
     if counts.get(bags.TRIAL_DATA, 0):
         trial = bags.read_trial(bag)
-        k, signals, data_phase = trial.trial, trial.signals, PHASE_NAMES[trial.phase]
+        # the first joint's 1-D signals: the report is one-joint so far
+        k, data_phase = trial.trial, PHASE_NAMES[trial.phase]
+        signals = trial.joint_signals(trial.joint_names[0])
     source = 'states'
     try:
         err = bags.error_from_bag(bag)

@@ -90,7 +90,7 @@ def test_typed_messages_carry_their_tag_in_the_frame_id() -> None:
     ff = feedforward_msg(RCLPY, Feedforward(2, np.ones(4)), KEY)
     assert feedforward_authentic(ff, KEY) and not feedforward_authentic(ff, OTHER)
     got = read_feedforward(ff)
-    assert got.trial == 2 and list(got.values) == [1.0] * 4
+    assert got.trial == 2 and got.values.tolist() == [[1.0] * 4]
     ff.values[1] = 1e6
     assert not feedforward_authentic(ff, KEY)
     assert feedforward_authentic(ff, None)   # no key: nothing is checked
@@ -109,7 +109,7 @@ def test_typed_messages_carry_their_tag_in_the_frame_id() -> None:
     data = trial_data_msg(RCLPY, 4, PHASE_ILC, 1e-3, signals, Health(), KEY)
     data.signals[2].values[0] = 1.0
     assert not trial_data_authentic(data, KEY)
-    assert read_trial_data(data).signals['y'][0] == 1.0
+    assert read_trial_data(data).signals['y'][0, 0] == 1.0
 
     r = np.linspace(0.0, 0.1, 5)
     ref = reference_to_msg(1e-3, r, np.zeros(5), np.zeros(5), KEY)

@@ -6,10 +6,15 @@ rosbags typestore in ``scripts/ilc_motion/synthetic.py``) and read by attribute
 access only, so the same readers decode an rclpy message and a rosbags one.
 
 - ``trial/start`` (``ilc_interfaces/TrialStart``): trial k, seq, samples N, phase.
-- ``ilc/trial_data`` (``ilc_interfaces/TrialData``): trial k, phase, dt, one
-  ``Signal`` per name (unit in :data:`SIGNAL_UNITS`), the ``LockstepHealth`` counters.
-- ``ilc/feedforward`` (``ilc_interfaces/Feedforward``): Δu_k [A], learning state,
-  best trial.
+- ``ilc/trial_data`` (``ilc_interfaces/TrialData``): trial k, phase, dt, the joint
+  names, ``t`` once (joint '') and every other signal once per joint, joint by joint
+  (unit in :data:`SIGNAL_UNITS`), the ``LockstepHealth`` counters.
+- ``ilc/feedforward`` (``ilc_interfaces/Feedforward``): Δu_k [A] of every joint
+  (joint-major), learning state, best trial.
+
+Several joints (docs/ARCHITECTURE.md, "Several joints"): in Python a per-joint signal
+is a float64 array of shape (n_joints, N), row j = joint j, also for one joint; ``t``
+is 1-D (N,).
 - ``lffc/parameters`` (``ilc_interfaces/LffcParameters``), ``ilc/learner_status``
   (``ilc_interfaces/LearnerStatus``).
 
@@ -203,7 +208,12 @@ class Health:
 
 @dataclass
 class Trial:
-    """The trial data of trial k: phase, dt [s], signals by name, lockstep health."""
+    """The trial data of trial k: phase, dt [s], signals by name, lockstep health,
+    joint names.
+
+    ``signals['t']`` has shape (N,) [s]; every other signal (n_joints, N), row j =
+    ``joint_names[j]``.
+    """
 
     trial: int
     phase: int
@@ -211,40 +221,91 @@ class Trial:
     signals: dict[str, np.ndarray]
     health: Health = field(default_factory=Health)
     units: dict[str, str] = field(default_factory=dict)
+    joint_names: tuple[str, ...] = (SLIDER_JOINT,)
+
+    def joint_signals(self, joint: str) -> dict[str, np.ndarray]:
+        """Joint ``joint``'s signals as 1-D (N,) views (``t`` included): what a
+        one-joint law or figure takes. CodecError for a joint not in the trial.
+        """
+        try:
+            j = self.joint_names.index(joint)
+        except ValueError:
+            raise CodecError(f"joint {joint!r} is not in the trial's joint_names "
+                             f'{list(self.joint_names)}') from None
+        return {name: values if values.ndim == 1 else values[j]
+                for name, values in self.signals.items()}
+
+
+def _joint_list(joint_names: Sequence[str] | None) -> list[str]:
+    """The joint names of a message to build (default: the one slider); CodecError
+    for an empty list, an empty or a repeated name.
+    """
+    names = [SLIDER_JOINT] if joint_names is None else [str(j) for j in joint_names]
+    _check_joint_names(names)
+    return names
+
+
+def _check_joint_names(names: Sequence[str]) -> None:
+    if not names:
+        raise CodecError('no joint names')
+    if any(not j for j in names):
+        raise CodecError(f'joint_names {list(names)} holds an empty name')
+    if len(set(names)) != len(names):
+        raise CodecError(f'joint_names {list(names)} names a joint twice')
+
+
+def _per_joint(name: str, values: Any, n_joints: int) -> np.ndarray:
+    """``values`` as an (n_joints, N) float64 array (1-D accepted for one joint)."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim == 1 and n_joints == 1:
+        return arr.reshape(1, -1)
+    if arr.ndim != 2 or arr.shape[0] != n_joints:
+        raise CodecError(f'{name} has shape {arr.shape}, expected ({n_joints}, N): one row '
+                         'per joint')
+    return arr
 
 
 def trial_data_msg(factory: MessageFactory, trial: int, phase: int, dt_s: float,
                    signals: Mapping[str, np.ndarray], health: Health,
-                   key: GraphKey | None = None, stamp: Any = None) -> Any:
+                   key: GraphKey | None = None, stamp: Any = None,
+                   joint_names: Sequence[str] | None = None) -> Any:
     """A TrialData message; ``signals`` must hold every name in TRIAL_SIGNALS (others,
     e.g. an LFFC trial's ``u_lffc``, follow in the mapping's order; units from
-    :data:`SIGNAL_UNITS`, '' for an unknown name). ``stamp``: builtin_interfaces/Time.
+    :data:`SIGNAL_UNITS`, '' for an unknown name). ``t`` [s] has shape (N,), every
+    other signal (n_joints, N) (1-D (N,) accepted for one joint); ``joint_names``
+    default ``['slider']``. The message holds ``t`` (joint '') once, then each joint's
+    signals in order. ``stamp``: builtin_interfaces/Time.
     """
     phase_name(phase)
+    joints = _joint_list(joint_names)
     missing = [name for name in TRIAL_SIGNALS if name not in signals]
     if missing:
         raise CodecError(f'trial data lacks signals {missing}')
-    names = list(TRIAL_SIGNALS) + [str(s) for s in signals if s not in TRIAL_SIGNALS]
-    rows = [np.asarray(signals[name], dtype=np.float64).ravel() for name in names]
-    n = rows[0].size
-    if any(row.size != n for row in rows):
-        raise CodecError('trial signals differ in length: '
-                         + ', '.join(f'{s}={r.size}' for s, r in zip(names, rows)))
+    names = [str(s) for s in TRIAL_SIGNALS[1:]] + [str(s) for s in signals
+                                                    if s not in TRIAL_SIGNALS]
     if any(not name for name in names):
         raise CodecError('a signal name is empty')
-    sig = [factory.new('ilc_interfaces/msg/Signal', name=name,
-                       joint='' if name == 't' else SLIDER_JOINT,
-                       unit=SIGNAL_UNITS.get(name, ''), values=factory.floats(row))
-           for name, row in zip(names, rows)]
-    h = factory.new('ilc_interfaces/msg/LockstepHealth', valid=bool(health.valid),
-                    lost=int(health.lost), duplicates=int(health.dup), stale=int(health.stale),
-                    bad=int(health.bad), latency_p50_s=float('nan'),
-                    latency_p99_s=float('nan'), latency_max_s=float('nan'))
-    header = factory.new('std_msgs/msg/Header') if stamp is None else \
-        factory.new('std_msgs/msg/Header', stamp=stamp)
-    msg = factory.new(TRIAL_DATA_TYPE, header=header, trial=int(trial), phase=int(phase),
-                      dt_s=float(dt_s), samples=int(n), joint_names=[SLIDER_JOINT],
-                      signals=sig, health=h)
+    t = np.asarray(signals['t'], dtype=np.float64).ravel()
+    rows = {name: _per_joint(f'signal {name!r}', signals[name], len(joints)) for name in names}
+    n = t.size
+    if any(row.shape[1] != n for row in rows.values()):
+        raise CodecError('trial signals differ in length: t=' + str(n) + ', '
+                         + ', '.join(f'{s}={r.shape[1]}' for s, r in rows.items()))
+    new, floats = factory.new, factory.floats
+    sig = [new('ilc_interfaces/msg/Signal', name='t', joint='', unit=SIGNAL_UNITS['t'],
+               values=floats(t))]
+    for j, joint in enumerate(joints):
+        sig += [new('ilc_interfaces/msg/Signal', name=name, joint=joint,
+                    unit=SIGNAL_UNITS.get(name, ''), values=floats(rows[name][j]))
+                for name in names]
+    h = new('ilc_interfaces/msg/LockstepHealth', valid=bool(health.valid),
+            lost=int(health.lost), duplicates=int(health.dup), stale=int(health.stale),
+            bad=int(health.bad), latency_p50_s=float('nan'),
+            latency_p99_s=float('nan'), latency_max_s=float('nan'))
+    header = new('std_msgs/msg/Header') if stamp is None else \
+        new('std_msgs/msg/Header', stamp=stamp)
+    msg = new(TRIAL_DATA_TYPE, header=header, trial=int(trial), phase=int(phase),
+              dt_s=float(dt_s), samples=int(n), joint_names=joints, signals=sig, health=h)
     msg.header.frame_id = _frame_id(int(trial), key, _KIND_TRIAL, _trial_parts(msg))
     return msg
 
@@ -254,35 +315,73 @@ def trial_data_authentic(msg: Any, key: GraphKey | None) -> bool:
     return _authentic(msg, key, _KIND_TRIAL, _trial_parts(msg))
 
 
+def _floats(values: Any) -> np.ndarray:
+    """A ``float64[]`` field as a float64 array (a view of an rclpy array.array)."""
+    return np.frombuffer(values, dtype=np.float64) if hasattr(values, 'typecode') \
+        else np.asarray(values, dtype=np.float64)
+
+
 def read_trial_data(msg: Any) -> Trial:
-    """The trial in a TrialData (signals as float64 arrays, views where possible);
-    CodecError when a signal's length is not ``samples`` or a name repeats.
+    """The trial in a TrialData: ``t`` (N,), every other signal (n_joints, N) in
+    ``joint_names`` order (one joint: a view of the message's values).
+
+    CodecError when a signal's length is not ``samples``, the joint names are empty
+    or repeat, a signal names a joint not in ``joint_names`` (``t`` must have joint
+    ''), a (name, joint) pair repeats, a signal does not cover every joint, or the
+    units of one signal differ between joints.
     """
     n = int(msg.samples)
-    signals: dict[str, np.ndarray] = {}
+    joints = tuple(str(j) for j in msg.joint_names)
+    _check_joint_names(joints)
+    index = {joint: j for j, joint in enumerate(joints)}
+    rows: dict[str, dict[int, np.ndarray]] = {}
     units: dict[str, str] = {}
+    t: np.ndarray | None = None
     for s in msg.signals:
-        values = s.values
-        arr = np.frombuffer(values, dtype=np.float64) if hasattr(values, 'typecode') \
-            else np.asarray(values, dtype=np.float64)
+        name, joint = str(s.name), str(s.joint)
+        arr = _floats(s.values)
         if arr.size != n:
-            raise CodecError(f'signal {s.name!r} has {arr.size} values, samples is {n}')
-        if s.name in signals:
-            raise CodecError(f'signal {s.name!r} appears twice')
-        signals[s.name] = arr
-        units[s.name] = s.unit
+            raise CodecError(f'signal {name!r} has {arr.size} values, samples is {n}')
+        if name == 't':
+            if joint:
+                raise CodecError(f"signal 't' has joint {joint!r}, expected '' (trial-wide)")
+            if t is not None:
+                raise CodecError("signal 't' appears twice")
+            t, units['t'] = arr, str(s.unit)
+            continue
+        j = index.get(joint)
+        if j is None:
+            raise CodecError(f'signal {name!r} is for joint {joint!r}, not in joint_names '
+                             f'{list(joints)}')
+        per_joint = rows.setdefault(name, {})
+        if j in per_joint:
+            raise CodecError(f'signal {name!r} of joint {joint!r} appears twice')
+        if units.setdefault(name, str(s.unit)) != str(s.unit):
+            raise CodecError(f'signal {name!r} has unit {s.unit!r} for joint {joint!r}, '
+                             f'{units[name]!r} for another joint')
+        per_joint[j] = arr
+    signals: dict[str, np.ndarray] = {} if t is None else {'t': t}
+    for name, per_joint in rows.items():
+        if len(per_joint) != len(joints):
+            lacking = [joint for joint, j in index.items() if j not in per_joint]
+            raise CodecError(f'signal {name!r} lacks joint(s) {lacking} of joint_names '
+                             f'{list(joints)}')
+        signals[name] = (per_joint[0].reshape(1, n) if len(joints) == 1
+                         else np.stack([per_joint[j] for j in range(len(joints))]))
     h = msg.health
     health = Health(bool(h.valid), int(h.lost), int(h.duplicates), int(h.stale), int(h.bad))
     phase_name(msg.phase)
-    return Trial(int(msg.trial), int(msg.phase), float(msg.dt_s), signals, health, units)
+    return Trial(int(msg.trial), int(msg.phase), float(msg.dt_s), signals, health, units,
+                 joints)
 
 
 # -- ilc/feedforward ---------------------------------------------------------------------------
 
 @dataclass
 class Feedforward:
-    """Δu_k [A] for trial k; learning state (LEARNING / FROZEN / DISABLED), best trial
-    (-1 = none).
+    """Δu_k [A] for trial k, shape (n_joints, N) (row j = ``joint_names[j]``; a 1-D
+    (N,) array is one joint's when building); learning state (LEARNING / FROZEN /
+    DISABLED), best trial (-1 = none).
     """
 
     trial: int
@@ -290,15 +389,20 @@ class Feedforward:
     learning_state: int = LEARNING
     best_trial: int = -1
     law: str = ''
+    joint_names: tuple[str, ...] = (SLIDER_JOINT,)
 
 
 def feedforward_msg(factory: MessageFactory, ff: Feedforward,
                     key: GraphKey | None = None) -> Any:
-    """A Feedforward message (one joint, unit A), tagged with ``key``."""
-    values = np.ascontiguousarray(ff.values, dtype=np.float64).ravel()
+    """A Feedforward message (unit A, ``values`` joint-major, ``samples`` = N per
+    joint), tagged with ``key``.
+    """
+    joints = _joint_list(ff.joint_names)
+    rows = _per_joint('feed-forward', ff.values, len(joints))
+    values = np.ascontiguousarray(rows).ravel()
     msg = factory.new(FEEDFORWARD_TYPE, header=factory.new('std_msgs/msg/Header'),
-                      trial=int(ff.trial), joint_names=[SLIDER_JOINT], unit='A',
-                      samples=int(values.size), values=factory.floats(values),
+                      trial=int(ff.trial), joint_names=joints, unit='A',
+                      samples=int(rows.shape[1]), values=factory.floats(values),
                       learning_state=int(ff.learning_state), best_trial=int(ff.best_trial),
                       law=str(ff.law))
     msg.header.frame_id = _frame_id(int(ff.trial), key, _KIND_FF, _ff_parts(msg))
@@ -311,20 +415,21 @@ def feedforward_authentic(msg: Any, key: GraphKey | None) -> bool:
 
 
 def read_feedforward(msg: Any) -> Feedforward:
-    """The Δu in a Feedforward; CodecError when it is not one joint of ``samples``
-    values in A.
+    """The Δu in a Feedforward, values (n_joints, N) [A] (a view of the message);
+    CodecError when the joint names are empty or repeat, the value count is not
+    n_joints·samples, or the unit is not A.
     """
-    values = msg.values
-    arr = np.frombuffer(values, dtype=np.float64) if hasattr(values, 'typecode') \
-        else np.asarray(values, dtype=np.float64)
-    if len(msg.joint_names) > 1:
-        raise CodecError(f'feed-forward for {len(msg.joint_names)} joints, expected 1')
-    if arr.size != int(msg.samples):
-        raise CodecError(f'feed-forward has {arr.size} values, samples is {msg.samples}')
+    arr = _floats(msg.values)
+    joints = tuple(str(j) for j in msg.joint_names)
+    _check_joint_names(joints)
+    n = int(msg.samples)
+    if arr.size != len(joints) * n:
+        raise CodecError(f'feed-forward has {arr.size} values, expected {len(joints)} '
+                         f'joints x samples {n} = {len(joints) * n}')
     if msg.unit not in ('A', ''):
         raise CodecError(f'feed-forward unit {msg.unit!r}, expected A')
-    return Feedforward(int(msg.trial), arr, int(msg.learning_state), int(msg.best_trial),
-                       str(msg.law))
+    return Feedforward(int(msg.trial), arr.reshape(len(joints), n), int(msg.learning_state),
+                       int(msg.best_trial), str(msg.law), joints)
 
 
 # -- lffc/parameters and ilc/learner_status ----------------------------------------------------
@@ -341,15 +446,31 @@ def command_timing_authentic(msg: Any, key: GraphKey | None) -> bool:
 
 
 def lffc_parameters_msg(factory: MessageFactory, trial: int, sample: int,
-                        parameters: Sequence[float]) -> Any:
-    """LffcParameters (a_m [A·s²/m], b_m [A·s/m], c_m [A], d_m [A]) after ``sample``
-    samples of trial ``trial``'s adaptation.
+                        parameters: Any, joint_names: Sequence[str] | None = None) -> Any:
+    """LffcParameters after ``sample`` samples of trial ``trial``'s adaptation:
+    ``parameters`` (n_joints, 4) rows (a_m [A·s²/m], b_m [A·s/m], c_m [A], d_m [A]) in
+    ``joint_names`` order (default the one slider; one 4-tuple accepted for it).
     """
-    a, b, c, d = (float(v) for v in parameters)
+    joints = _joint_list(joint_names)
+    p = np.asarray(parameters, dtype=np.float64)
+    if p.shape == (4,) and len(joints) == 1:
+        p = p.reshape(1, 4)
+    if p.shape != (len(joints), 4):
+        raise CodecError(f'LFFC parameters have shape {p.shape}, expected ({len(joints)}, 4)')
+    floats = factory.floats
     return factory.new(LFFC_PARAMETERS_TYPE, header=factory.new('std_msgs/msg/Header'),
-                       trial=int(trial), sample=int(sample), a_m=a, b_m=b, c_m=c, d_m=d)
+                       trial=int(trial), sample=int(sample), joint_names=joints,
+                       a_m=floats(p[:, 0]), b_m=floats(p[:, 1]), c_m=floats(p[:, 2]),
+                       d_m=floats(p[:, 3]))
 
 
-def lffc_parameter_values(msg: Any) -> tuple[float, float, float, float]:
-    """(a_m, b_m, c_m, d_m) of an LffcParameters."""
-    return (float(msg.a_m), float(msg.b_m), float(msg.c_m), float(msg.d_m))
+def lffc_parameter_values(msg: Any) -> np.ndarray:
+    """(n_joints, 4) rows (a_m, b_m, c_m, d_m) of an LffcParameters, in its
+    ``joint_names`` order; CodecError when the arrays do not have one value per joint.
+    """
+    joints = list(msg.joint_names)
+    cols = [_floats(getattr(msg, f)) for f in ('a_m', 'b_m', 'c_m', 'd_m')]
+    if any(c.size != len(joints) for c in cols) or not joints:
+        raise CodecError(f'LFFC parameters for joints {joints}: a_m, b_m, c_m, d_m have '
+                         f'{[c.size for c in cols]} values, expected one per joint')
+    return np.stack(cols, axis=1)

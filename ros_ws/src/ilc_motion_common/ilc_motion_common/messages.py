@@ -7,7 +7,7 @@ from __future__ import annotations
 import array
 import importlib
 import math
-from typing import Any
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -37,11 +37,18 @@ RCLPY = RclpyFactory()
 LOCKSTEP_STATUS_NAME = 'pd_controller: lockstep'
 
 
+def _sci(value: float) -> str:
+    return f'{value:.6e}' if math.isfinite(value) else 'nan'
+
+
 def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m: float,
-                         stamp: Any = None, hardware_id: str = 'slider') -> Any:
+                         stamp: Any = None, hardware_id: str = 'slider',
+                         max_abs_error_per_joint_m: Mapping[str, float] | None = None) -> Any:
     """diagnostic_msgs/DiagnosticArray with one status for trial k: level OK (nothing
     unexpected), WARN (valid, but duplicates / stale / bad states), ERROR (invalid:
-    lost samples or a conflicting duplicate); the counters as key/values.
+    lost samples or a conflicting duplicate); the counters as key/values, the overall
+    max|e| [m] and, with several joints, ``max_abs_error_m.<joint>`` for each joint
+    (``hardware_id``: the joint names, comma-separated).
     """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     if not health.valid:
@@ -53,8 +60,10 @@ def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m
     values = {'trial': trial, 'phase': phase_name(phase), 'valid': int(health.valid),
               'lost': health.lost, 'duplicates': health.dup, 'stale': health.stale,
               'bad': health.bad,
-              'max_abs_error_m': f'{max_abs_error_m:.6e}' if math.isfinite(max_abs_error_m)
-              else 'nan'}
+              'max_abs_error_m': _sci(max_abs_error_m)}
+    if max_abs_error_per_joint_m is not None and len(max_abs_error_per_joint_m) > 1:
+        values.update({f'max_abs_error_m.{joint}': _sci(float(peak))
+                       for joint, peak in max_abs_error_per_joint_m.items()})
     status = DiagnosticStatus(level=level, name=LOCKSTEP_STATUS_NAME, message=text,
                               hardware_id=hardware_id,
                               values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
@@ -65,8 +74,8 @@ def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m
 
 
 def feedforward_message(k: int, values: np.ndarray, key: Any = None, **fields: Any) -> Any:
-    """ilc_interfaces/Feedforward Δu_k [A] (``fields``: learning_state, best_trial, law),
-    tagged with ``key``.
+    """ilc_interfaces/Feedforward Δu_k [A] ((n_joints, N), or (N,) for one joint;
+    ``fields``: learning_state, best_trial, law, joint_names), tagged with ``key``.
     """
     from .array_codec import Feedforward, feedforward_msg
     return feedforward_msg(RCLPY, Feedforward(int(k), np.asarray(values), **fields), key)
@@ -74,9 +83,11 @@ def feedforward_message(k: int, values: np.ndarray, key: Any = None, **fields: A
 
 def trial_data_message(k: int, signals: Any, phase: int | None = None,
                        health: Health | None = None, key: Any = None,
-                       dt_s: float | None = None) -> Any:
+                       dt_s: float | None = None,
+                       joint_names: Sequence[str] | None = None) -> Any:
     """ilc_interfaces/TrialData of trial k (phase default: the plan's rule without
-    LFFC, PD for k = 0 else ILC; dt from ``signals['t']`` unless given).
+    LFFC, PD for k = 0 else ILC; dt from ``signals['t']`` unless given; signals as
+    :func:`~ilc_motion_common.array_codec.trial_data_msg` takes them).
     """
     from .array_codec import PHASE_ILC, PHASE_PD, trial_data_msg
     if phase is None:
@@ -84,4 +95,5 @@ def trial_data_message(k: int, signals: Any, phase: int | None = None,
     if dt_s is None:
         t = np.asarray(signals['t'], dtype=np.float64)
         dt_s = float(t[1] - t[0]) if t.size > 1 else 1e-3
-    return trial_data_msg(RCLPY, int(k), phase, dt_s, signals, health or Health(), key)
+    return trial_data_msg(RCLPY, int(k), phase, dt_s, signals, health or Health(), key,
+                          joint_names=joint_names)

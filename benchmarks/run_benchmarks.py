@@ -169,7 +169,7 @@ def _callback_role(duration_s: float) -> None:
     noise = 1e-4 * np.random.default_rng(0).standard_normal(ref.n)
     msgs = []
     for n in range(ref.n):
-        msg = JointState(position=[float(ref.position[n] + noise[n])],
+        msg = JointState(name=['slider'], position=[float(ref.position[n] + noise[n])],
                          velocity=[float(ref.velocity[n])], effort=[0.0])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(n * 1_000_000, 1_000_000_000)
         msgs.append(msg)

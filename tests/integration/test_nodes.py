@@ -78,18 +78,25 @@ class Probe:
         return [m for m in self.msgs[topics.SLIDER_STATE]
                 if m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == n * DT_NS]
 
-    def feedforward(self, k: int):
+    def feedforward(self, k: int, joint: int | None = 0):
+        """Δu_k of the first joint (N,), or of every joint (n_joints, N) with ``joint``
+        None.
+        """
         for msg in reversed(self.msgs[topics.FEEDFORWARD]):
             ff = read_feedforward(msg)
             if ff.trial == k:
-                return ff.values.copy()
+                return (ff.values if joint is None else ff.values[joint]).copy()
         return None
 
-    def trial(self, k: int):
+    def trial(self, k: int, joint: str | None = topics.SLIDER_JOINT):
+        """Trial k's signals of one joint (1-D), or of every joint ((n_joints, N), t
+        (N,)) with ``joint`` None.
+        """
         for msg in reversed(self.msgs[topics.TRIAL_DATA]):
             data = read_trial_data(msg)
             if data.trial == k:
-                return {name: value.copy() for name, value in data.signals.items()}
+                signals = data.signals if joint is None else data.joint_signals(joint)
+                return {name: value.copy() for name, value in signals.items()}
         return None
 
 
@@ -236,9 +243,9 @@ def test_learner_publishes_the_pd_type_update_and_stores_the_trial(
     du1 = probe.wait_for(lambda: probe.feedforward(1), 10.0, 'Δu tagged 1')
     expected = pd_type_update(np.zeros(n), u_fb, DT, ILCSettings())
     np.testing.assert_allclose(du1, expected, rtol=0, atol=1e-12)
-    stored = TrialStore(store_dir).load(0)
-    np.testing.assert_array_equal(stored['u_fb'], u_fb)
-    np.testing.assert_allclose(stored['next_delta_u'], expected, rtol=0, atol=1e-12)
+    stored = TrialStore(store_dir).load(0)       # per-joint arrays: (1, N) for one joint
+    np.testing.assert_array_equal(stored['u_fb'], [u_fb])
+    np.testing.assert_allclose(stored['next_delta_u'], [expected], rtol=0, atol=1e-12)
 
     # Trial data 0 again: already learned, ignored (no trial learned twice).
     data_pub.publish(trial_data_message(0, trial))

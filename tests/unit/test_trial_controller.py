@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from ilc_controller.lffc import LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
 from ilc_controller.trial_controller import LFFC_SIGNALS, Phase, TrialController
 from ilc_motion_common.array_codec import TRIAL_SIGNALS, Health
-from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
+from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3
@@ -48,11 +49,13 @@ def test_answer_is_pd_plus_delta_u_and_the_record_holds_the_trial():
     assert not tc.active and tc.next_sample == n and tc.faults == []
     rec = tc.record()
     assert rec.trial == 3 and rec.phase is Phase.ILC and rec.valid and rec.health.clean
-    assert tuple(rec.signals) == TRIAL_SIGNALS
-    np.testing.assert_array_equal(rec.signals['y'], ys)
-    np.testing.assert_array_equal(rec.signals['u_ff'], du)
-    np.testing.assert_array_equal(rec.signals['u'], rec.signals['u_fb'] + du)
-    np.testing.assert_array_equal(rec.signals['e'], ref.position - np.array(ys))
+    assert tuple(rec.signals) == TRIAL_SIGNALS and rec.joint_names == ('slider',)
+    assert rec.signals['t'].shape == (n,) and rec.signals['y'].shape == (1, n)
+    s = rec.joint_signals(0)
+    np.testing.assert_array_equal(s['y'], ys)
+    np.testing.assert_array_equal(s['u_ff'], du)
+    np.testing.assert_array_equal(s['u'], s['u_fb'] + du)
+    np.testing.assert_array_equal(s['e'], ref.position - np.array(ys))
 
 
 def test_duplicate_conflict_stale_lost_and_bad_follow_the_lockstep_rules():
@@ -78,10 +81,13 @@ def test_duplicate_conflict_stale_lost_and_bad_follow_the_lockstep_rules():
     assert tc.receive(5 * DT_NS, [1e-5], [0.0]) is not None   # states 2..4 lost
     assert tc.counters.lost == 3 and tc.next_sample == 6
     assert [f.kind for f in tc.faults] == ['lost']
+    assert tc.receive(5 * DT_NS, [1e-5, 0.0], [0.0, 0.0]) is None  # two values: bad
+    assert tc.counters.bad == 5
+    tc.faults.clear()
     rec = tc.record()
-    assert np.all(np.isnan(rec.signals['y'][2:5])) and rec.signals['y'][5] == 1e-5
+    assert np.all(np.isnan(rec.signals['y'][0, 2:5])) and rec.signals['y'][0, 5] == 1e-5
     assert not rec.valid
-    assert rec.health.health() == Health(valid=False, lost=3, dup=2, stale=2, bad=4)
+    assert rec.health.health() == Health(valid=False, lost=3, dup=2, stale=2, bad=5)
 
 
 def test_answer_without_a_stamp_is_receive_of_state_n():
@@ -125,13 +131,13 @@ def test_lffc_trial_records_the_parameters_and_carries_them_over():
     tc = TrialController(PD, lffc)
     first = run_trial(sim, tc, ref, np.full(ref.n, 0.2), trial=1, phase=Phase.LFFC)
     assert tuple(first.signals) == TRIAL_SIGNALS + LFFC_SIGNALS and first.phase is Phase.LFFC
-    s = first.signals
+    s = first.joint_signals(0)
     np.testing.assert_array_equal(s['u_ff'], s['u_lffc'])
     np.testing.assert_array_equal(s['u'], s['u_fb'] + s['u_lffc'])
     assert s['lffc_a_m'][0] == 0.0
     after_first = lffc.parameters
     second = run_trial(sim, tc, ref, None, trial=2, phase=Phase.LFFC)
-    assert [second.signals[f'lffc_{p}'][0] for p in ('a_m', 'b_m', 'c_m', 'd_m')] == \
+    assert [second.signals[f'lffc_{p}'][0, 0] for p in ('a_m', 'b_m', 'c_m', 'd_m')] == \
         pytest.approx(after_first, rel=1e-15, abs=0.0)
     # an ILC trial after it applies Δu and leaves the LFFC parameters alone
     after_second = lffc.parameters
@@ -139,7 +145,7 @@ def test_lffc_trial_records_the_parameters_and_carries_them_over():
     du = s['u_lffc']
     ilc = run_trial(sim, tc, ref, du, trial=3, phase=Phase.ILC)
     assert tuple(ilc.signals) == TRIAL_SIGNALS
-    np.testing.assert_array_equal(ilc.signals['u_ff'], du)
+    np.testing.assert_array_equal(ilc.signals['u_ff'][0], du)
     assert lffc.parameters == after_second
 
 
@@ -167,3 +173,127 @@ def test_closed_loop_stops_on_a_state_it_cannot_answer():
 
     with pytest.raises(ValueError, match='bad state .*non-finite position nan'):
         simulate_closed_loop(Broken(), _ref(3), PD)
+
+
+# -- several joints --------------------------------------------------------------------
+
+PD_Y = PDController(150.0, 2.5)        # the second joint's gains differ from the first's
+JOINTS = ('gx', 'gy')
+
+
+def _ref2(n: int):
+    """Two joints: the printer profile on gx, a scaled, shifted copy on gy."""
+    one = printer_profile(dt=DT, duration_s=n * DT, stroke_m=0.1)
+    two = printer_profile(dt=DT, duration_s=n * DT, stroke_m=0.05, dwell_s=0.3)
+    return SimpleNamespace(dt=DT, joint_names=JOINTS,
+                           position=np.vstack([one.position, two.position]),
+                           velocity=np.vstack([one.velocity, two.velocity]),
+                           acceleration=np.vstack([one.acceleration, two.acceleration]))
+
+
+class TwoAxes:
+    """Two independent SliderSimulations behind the n-joint simulator interface."""
+
+    def __init__(self, a: SliderSimulation, b: SliderSimulation) -> None:
+        self.axes = (a, b)
+        self.dt = a.dt
+
+    def reset(self, trial: int) -> None:
+        for s in self.axes:
+            s.reset(trial)
+
+    def measurement(self):
+        m = [s.measurement() for s in self.axes]
+        return np.array([p for p, _ in m]), np.array([v for _, v in m])
+
+    def step(self, currents) -> None:
+        assert len(currents) == 2
+        for s, i in zip(self.axes, currents):
+            s.step(float(i))
+
+
+def _axes():
+    heavy = LinearFrictionPlant.rigid(RigidParams(mass_kg=0.6))
+    return (SliderSimulation(LinearFrictionPlant.rigid(), DT, disturbance=Disturbance(2.0, 0.3)),
+            SliderSimulation(heavy, DT, noise_std_m=1e-6, noise_seed=4))
+
+
+def test_two_joints_each_get_their_own_pd_and_feedforward():
+    """Hand computation: u_j = Kp_j·(r_j − y_j) + Kd_j·(ṙ_j − v_j) + Δu_j[n]."""
+    n = 3
+    ref = _ref2(n)
+    du = np.array([[0.1, -0.2, 0.3], [0.01, 0.02, -0.03]])
+    tc = TrialController([PD, PD_Y], current_limit_a=10.0, joint_names=JOINTS)
+    tc.arm(2, ref, du, Phase.ILC)
+    ys = [(1e-4, -2e-4), (3e-4, 5e-5), (-1e-4, 2e-4)]
+    vs = [(0.01, -0.02), (0.0, 0.03), (0.05, 0.0)]
+    for k in range(n):
+        u = tc.receive(k * DT_NS, ys[k], vs[k])
+        expected = [kp * (ref.position[j, k] - ys[k][j]) + kd * (ref.velocity[j, k] - vs[k][j])
+                    + du[j, k] for j, (kp, kd) in enumerate(((207.8, 4.10), (150.0, 2.5)))]
+        assert isinstance(u, np.ndarray) and u.shape == (2,)
+        np.testing.assert_allclose(u, expected, rtol=1e-15, atol=1e-15)
+    rec = tc.record()
+    assert rec.joint_names == JOINTS and rec.signals['t'].shape == (n,)
+    assert all(rec.signals[name].shape == (2, n) for name in TRIAL_SIGNALS[1:])
+    np.testing.assert_array_equal(rec.signals['y'], np.array(ys).T)
+    np.testing.assert_array_equal(rec.signals['u_ff'], du)
+    np.testing.assert_array_equal(rec.signals['e'], ref.position - np.array(ys).T)
+
+
+def test_two_joints_faults_and_refusals():
+    ref = _ref2(4)
+    tc = TrialController([PD, PD_Y], current_limit_a=1.0, joint_names=JOINTS)
+    with pytest.raises(ValueError, match=r'joint gy: max \|Δu\| 1.500e\+00 A exceeds'):
+        tc.arm(0, ref, np.array([[0.0] * 4, [0.0, 1.5, 0.0, 0.0]]), Phase.ILC)
+    with pytest.raises(ValueError, match=r'delta_u must have 4 values for each of 2 joints'):
+        tc.arm(0, ref, np.zeros(4), Phase.ILC)
+    wrong = SimpleNamespace(**{**vars(ref), 'joint_names': ('gy', 'gx')})
+    with pytest.raises(ValueError, match=r"reference is for joints \['gy', 'gx'\], the "
+                                         r"controller for \['gx', 'gy'\]"):
+        tc.arm(0, wrong, None, Phase.ILC)
+    with pytest.raises(ValueError, match='no LFFC'):
+        tc.arm(0, ref, None, Phase.LFFC)
+    with pytest.raises(ValueError, match='2 PD laws: give the joint_names'):
+        TrialController([PD, PD_Y])
+    with pytest.raises(ValueError, match='1 LFFCs for 2 joints'):
+        TrialController([PD, PD_Y], [MRASFeedforward()], joint_names=JOINTS)
+    tc.arm(0, ref, None, Phase.ILC)
+    u0 = tc.receive(0, [0.0, 0.0], [0.0, 0.0])
+    assert tc.receive(0, [0.0, 0.0], [0.0, 0.0]).tolist() == u0.tolist()   # resend
+    assert tc.receive(DT_NS, [0.0], [0.0]) is None                         # one value
+    assert tc.receive(DT_NS, [0.0, math.nan], [0.0, 0.0]) is None         # non-finite
+    assert tc.receive(0, [0.0, 1e-3], [0.0, 0.0]) is None                  # a conflict
+    assert tc.counters.bad == 3 and tc.counters.conflicts == 1 and tc.counters.dup == 1
+    assert tc.receive(3 * DT_NS, [1e-5, 2e-5], [0.0, 0.0]).shape == (2,)  # 1, 2 lost
+    rec = tc.record()
+    assert rec.health.lost == 2 and np.all(np.isnan(rec.signals['u'][:, 1:3]))
+    assert rec.signals['y'][:, 3].tolist() == [1e-5, 2e-5]
+
+
+def test_two_uncoupled_joints_are_two_one_joint_closed_loops():
+    """The same trials, joint by joint: PD, ILC and LFFC (its parameters carrying over)."""
+    n = 1500
+    ref = _ref2(n)
+    du = np.vstack([0.05 * np.sin(np.arange(n) * 0.01), -0.03 * np.cos(np.arange(n) * 0.02)])
+    pds = [PD, PD_Y]
+    lffcs = [MRASFeedforward(LFFCSettings(30.0, 30.0, 30.0, 30.0)), MRASFeedforward()]
+    alone = [MRASFeedforward(LFFCSettings(30.0, 30.0, 30.0, 30.0)), MRASFeedforward()]
+    two, ones = TwoAxes(*_axes()), _axes()
+    for k, (delta_u, phase) in enumerate(((None, Phase.PD), (du, Phase.ILC),
+                                          (None, Phase.LFFC), (None, Phase.LFFC))):
+        lf = lffcs if phase is Phase.LFFC else None
+        both = simulate_closed_loop(two, ref, pds, delta_u, trial=k, lffc=lf, phase=phase,
+                                    joint_names=JOINTS)
+        assert both['t'].shape == (n,) and both['y'].shape == (2, n)
+        for j in range(2):
+            ref_j = SimpleNamespace(dt=DT, position=ref.position[j], velocity=ref.velocity[j],
+                                    acceleration=ref.acceleration[j])
+            one = simulate_closed_loop(ones[j], ref_j, pds[j],
+                                       None if delta_u is None else delta_u[j], trial=k,
+                                       lffc=alone[j] if lf else None, phase=phase)
+            assert set(one) == set(both)
+            for name, values in one.items():
+                got = both[name] if name == 't' else both[name][j]
+                np.testing.assert_allclose(got, values, rtol=0.0, atol=1e-12, err_msg=name)
+    assert np.max(np.abs(both['e'])) < 1e-2

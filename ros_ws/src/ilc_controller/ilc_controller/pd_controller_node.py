@@ -17,6 +17,12 @@ it) and the trial data echoes it. The feed-forward u_ff is
   arm the trial (unchanged protocol) but is not applied. A start with another
   phase (EXCITATION) is refused with an error.
 
+Several joints (``joint_names``, docs/ARCHITECTURE.md "Several joints"): one PD law
+and one LFFC per joint (``<joint>.kp_a_per_m`` etc.), decoupled. The reference, the
+feed-forward and every state must name exactly these joints, in order (else refused
+with an error naming both lists; a state is counted bad); a command carries
+``[<joint>_motor ...]`` and one current per joint.
+
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``reference`` (latched JointTrajectory): r, ṙ and N, dt.
 - sub ``ilc/feedforward`` (latched ilc_interfaces/Feedforward): Δu_k for trial k.
@@ -74,7 +80,8 @@ from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.messages import RCLPY, lockstep_diagnostics
-from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
+                                      declare_parameters, joint_values)
 from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceAuthError,
                                                ReferenceMessageError, reference_from_msg)
 
@@ -83,24 +90,30 @@ _LFFC = LFFCSettings()  # the LFFC defaults (ilc_controller.lffc)
 #: Parameters of pd_controller: the one home of their defaults (config/pd_controller.yaml is a
 #: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec('kp_a_per_m', 207.8, 'proportional gain Kp [A/m]', 0.0, 1e9),
-    ParamSpec('kd_as_per_m', 4.10, 'derivative gain Kd [A·s/m]', 0.0, 1e9),
+    JOINT_NAMES_SPEC,
+    ParamSpec('kp_a_per_m', 207.8, 'proportional gain Kp [A/m]', 0.0, 1e9, per_joint=True),
+    ParamSpec('kd_as_per_m', 4.10, 'derivative gain Kd [A·s/m]', 0.0, 1e9, per_joint=True),
     ParamSpec('lffc_gain_acceleration', _LFFC.gain_acceleration,
               'LFFC adaptation gain γ_a of the normalised acceleration parameter [1/s] '
-              '(0 freezes it)', 0.0, 1e9),
+              '(0 freezes it)', 0.0, 1e9, per_joint=True),
     ParamSpec('lffc_gain_velocity', _LFFC.gain_velocity,
-              'LFFC adaptation gain γ_b of the normalised viscous parameter [1/s]', 0.0, 1e9),
+              'LFFC adaptation gain γ_b of the normalised viscous parameter [1/s]', 0.0, 1e9,
+              per_joint=True),
     ParamSpec('lffc_gain_coulomb', _LFFC.gain_coulomb,
-              'LFFC adaptation gain γ_c of the Coulomb parameter [1/s]', 0.0, 1e9),
+              'LFFC adaptation gain γ_c of the Coulomb parameter [1/s]', 0.0, 1e9,
+              per_joint=True),
     ParamSpec('lffc_gain_bias', _LFFC.gain_bias,
-              'LFFC adaptation gain γ_d of the constant (bias) parameter [1/s]', 0.0, 1e9),
+              'LFFC adaptation gain γ_d of the constant (bias) parameter [1/s]', 0.0, 1e9,
+              per_joint=True),
     ParamSpec('lffc_acceleration_scale_mps2', _LFFC.acceleration_scale_mps2,
-              'LFFC regressor scale r̈_s: typical reference acceleration [m/s²]', 1e-9, 1e9),
+              'LFFC regressor scale r̈_s: typical reference acceleration [m/s²]', 1e-9, 1e9,
+              per_joint=True),
     ParamSpec('lffc_velocity_scale_mps', _LFFC.velocity_scale_mps,
-              'LFFC regressor scale ṙ_s: typical reference velocity [m/s]', 1e-9, 1e9),
+              'LFFC regressor scale ṙ_s: typical reference velocity [m/s]', 1e-9, 1e9,
+              per_joint=True),
     ParamSpec('lffc_coulomb_slope_s_per_m', _LFFC.coulomb_slope_s_per_m,
               'slope of the LFFC Coulomb regressor tanh(slope·ṙ) [s/m] (paper eq. 1: 1000)',
-              1e-9, 1e9),
+              1e-9, 1e9, per_joint=True),
     ParamSpec('lffc_publish_every', 100, 'samples between lffc/parameters messages in an '
               'LFFC trial (one more at its end)', 1, 1_000_000_000),
     ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'refuse a feed-forward with '
@@ -130,23 +143,29 @@ class PDControllerNode(Node):
             (topics.REFERENCE, 'trajectory_server'), (topics.FEEDFORWARD, 'ilc_learner'),
             (topics.TRIAL_START, 'ilc_orchestrator'), (topics.SLIDER_STATE, 'slider_sim'))}
         self._start_seq = 0                       # seq of the last trial/start accepted
-        # LFFC phase (trial/start says which trials): one MRASFeedforward for the node's
-        # life, so its parameters carry over from one LFFC trial to the next.
+        # The joints, in order: the reference, feed-forward and states must name them.
+        self._joints = tuple(p[JOINT_NAMES_SPEC.name])
+        self._joint_list = list(self._joints)
+        per_joint = [joint_values(p, j) for j in self._joints]
+        # LFFC phase (trial/start says which trials): one MRASFeedforward per joint for
+        # the node's life, so its parameters carry over from one LFFC trial to the next.
         try:
-            self._lffc = MRASFeedforward(LFFCSettings(
-                gain_acceleration=p['lffc_gain_acceleration'],
-                gain_velocity=p['lffc_gain_velocity'],
-                gain_coulomb=p['lffc_gain_coulomb'],
-                gain_bias=p['lffc_gain_bias'],
-                acceleration_scale_mps2=p['lffc_acceleration_scale_mps2'],
-                velocity_scale_mps=p['lffc_velocity_scale_mps'],
-                coulomb_slope_s_per_m=p['lffc_coulomb_slope_s_per_m']))
+            self._lffcs = [MRASFeedforward(LFFCSettings(
+                gain_acceleration=q['lffc_gain_acceleration'],
+                gain_velocity=q['lffc_gain_velocity'],
+                gain_coulomb=q['lffc_gain_coulomb'],
+                gain_bias=q['lffc_gain_bias'],
+                acceleration_scale_mps2=q['lffc_acceleration_scale_mps2'],
+                velocity_scale_mps=q['lffc_velocity_scale_mps'],
+                coulomb_slope_s_per_m=q['lffc_coulomb_slope_s_per_m'])) for q in per_joint]
+            pds = [PDController(q['kp_a_per_m'], q['kd_as_per_m']) for q in per_joint]
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._lffc_every = p['lffc_publish_every']
         # The trial logic (PD, feed-forward, fault rules, trial signals): pure numpy.
-        self._tc = TrialController(PDController(p['kp_a_per_m'], p['kd_as_per_m']),
-                                   self._lffc, self._current_limit)
+        self._tc = TrialController(pds, self._lffcs, self._current_limit, self._joints)
+        # One joint: the scalar fast path (a float per state, no array).
+        self._one = len(self._joints) == 1
         self._ref: ReferenceArrays | None = None  # latest reference
         # Feed-forwards Δu_k by tag k (the newest _FEEDFORWARDS_HELD tags).
         self._ff: dict[int, np.ndarray] = {}
@@ -155,7 +174,7 @@ class PDControllerNode(Node):
         self.ignored_states = 0                   # states while no trial was armed
 
         self._cmd = JointState()
-        self._cmd.name = [topics.MOTOR_JOINT]
+        self._cmd.name = [topics.motor_name(j) for j in self._joints]
         self._cmd_pub = self.create_publisher(JointState, topics.SLIDER_COMMAND,
                                               qos.SAMPLE_WRITER)
         self._data_pub = self.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
@@ -169,9 +188,10 @@ class PDControllerNode(Node):
         self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
         self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM)
-        self.get_logger().info(f"ready: Kp {p['kp_a_per_m']} A/m, Kd {p['kd_as_per_m']} A·s/m"
-                               f'; LFFC in the trials trial/start marks LFFC '
-                               f'({self._lffc.settings})')
+        gains = ', '.join(f"{j}: Kp {q['kp_a_per_m']} A/m, Kd {q['kd_as_per_m']} A·s/m"
+                          for j, q in zip(self._joints, per_joint))
+        self.get_logger().info(f'ready: {gains}; LFFC in the trials trial/start marks LFFC '
+                               f'({", ".join(str(lf.settings) for lf in self._lffcs)})')
 
     # ------------------------------------------------------ once per trial
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -183,11 +203,16 @@ class PDControllerNode(Node):
         except ReferenceMessageError as exc:
             self.get_logger().error(f'reference rejected: {exc}')
             return
+        names = tuple(getattr(ref, 'joint_names', (topics.SLIDER_JOINT,)))
+        if names != self._joints:
+            self.get_logger().error(f'reference rejected: its joint_names {list(names)} are '
+                                    f"not the controller's joint_names {self._joint_list}")
+            return
         self._ref = ref
         n = ref.n
-        for k in [k for k, ff in self._ff.items() if ff.size != n]:
-            self.get_logger().error(f'feed-forward tagged {k} has {self._ff[k].size} '
-                                    f'values but the new reference has {n}: dropped')
+        for k in [k for k, ff in self._ff.items() if ff.shape[1] != n]:
+            self.get_logger().error(f'feed-forward tagged {k} has {self._ff[k].shape[1]} '
+                                    f'values per joint but the new reference has {n}: dropped')
             del self._ff[k]
         self.get_logger().info(f'reference: {n} samples, dt {ref.dt} s')
         self._try_arm()
@@ -204,6 +229,11 @@ class PDControllerNode(Node):
         except CodecError as exc:
             self.get_logger().error(f'feed-forward rejected (malformed: {exc}); {held}')
             return
+        if ff.joint_names != self._joints:
+            self.get_logger().error(f'feed-forward tagged {k} rejected: its joint_names '
+                                    f"{list(ff.joint_names)} are not the controller's "
+                                    f'joint_names {self._joint_list}; {held}')
+            return
         try:
             peak = self._tc.check_feedforward(values, None if self._ref is None else self._ref.n)
         except ValueError as exc:
@@ -212,8 +242,9 @@ class PDControllerNode(Node):
         self._ff[k] = values.copy()
         for old in sorted(self._ff)[:-_FEEDFORWARDS_HELD]:
             del self._ff[old]
-        self.get_logger().info(f'feed-forward tagged {k}: {values.size} values, max |Δu| '
-                               f'{peak:.3e} A')
+        self.get_logger().info(f'feed-forward tagged {k}: {values.shape[1]} values'
+                               + (f' x {values.shape[0]} joints' if not self._one else '')
+                               + f', max |Δu| {peak:.3e} A')
         pending = self._pending_trial
         if pending is not None and k != pending:
             self.get_logger().warn(f'feed-forward tagged {k} held; trial {pending} still '
@@ -276,12 +307,10 @@ class PDControllerNode(Node):
             self.get_logger().error(f'trial {k} not armed: {exc}')
             return
         if phase is Phase.LFFC:
-            a, b, c, d = self._lffc.parameters
             self.get_logger().info(
                 f'trial {k}: LFFC + PD (phase lffc in trial/start): the LFFC '
                 f'feed-forward replaces Δu_{k} in this trial (Δu_{k} is not applied); '
-                f'start parameters a_m {a:.6g} A·s²/m, b_m {b:.6g} A·s/m, c_m {c:.6g} A, '
-                f'd_m {d:.6g} A')
+                f'start parameters {self._lffc_text()}')
         self.ignored_states = 0
         self.get_logger().info(f'trial {k} armed: {ref.n} samples, feed-forward tagged {k}, '
                                f'phase {PHASE_NAMES[phase]}')
@@ -291,19 +320,23 @@ class PDControllerNode(Node):
         signals = rec.signals
         c = rec.health
         e = signals['e']
-        peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else math.nan
+        peaks = {j: float(np.nanmax(np.abs(row))) if np.any(np.isfinite(row)) else math.nan
+                 for j, row in zip(self._joints, e)}
+        peak = max(peaks.values())  # the overall max|e|: the largest over the joints
         stamp_ns = self._tc.n_samples * self._tc.dt_ns
         stamp = Time(sec=stamp_ns // _NS_PER_S, nanosec=stamp_ns % _NS_PER_S)
         health = c.health()
         self._data_pub.publish(trial_data_msg(RCLPY, rec.trial, rec.phase, rec.dt, signals,
-                                              health, self._key, stamp))
+                                              health, self._key, stamp, self._joints))
         self._diag_pub.publish(lockstep_diagnostics(rec.trial, rec.phase, health, peak,
-                                                    self.get_clock().now().to_msg()))
+                                                    self.get_clock().now().to_msg(),
+                                                    ','.join(self._joints), peaks))
         if rec.phase is Phase.LFFC:
-            a, b, c_m, d = self._lffc.parameters
-            self.get_logger().info(
-                f'trial {rec.trial}: LFFC parameters at the end: a_m {a:.6g} A·s²/m, '
-                f'b_m {b:.6g} A·s/m, c_m {c_m:.6g} A, d_m {d:.6g} A')
+            self.get_logger().info(f'trial {rec.trial}: LFFC parameters at the end: '
+                                   f'{self._lffc_text()}')
+        if not self._one:
+            peak_text = ', '.join(f'{j} {v:.3e} m' for j, v in peaks.items())
+            self.get_logger().info(f'trial {rec.trial}: max |e| per joint: {peak_text}')
         if c.valid:
             # One call site per severity: rclpy refuses a second severity at one site.
             text = f'trial {rec.trial} done: max |e| {peak:.3e} m; lockstep: {c.summary()}'
@@ -325,11 +358,17 @@ class PDControllerNode(Node):
         if not tc.active:
             self.ignored_states += 1
             return
+        if msg.name != self._joint_list:
+            self._wrong_joints(msg)
+            return
         stamp_ns = stamp.sec * _NS_PER_S + stamp.nanosec
         if self._key is not None and not self._authentic(msg, stamp_ns):
             return
         n = tc.next_sample
-        u = tc.receive(stamp_ns, msg.position, msg.velocity)
+        if self._one:
+            u = tc.receive_one(stamp_ns, msg.position, msg.velocity)
+        else:
+            u = tc.receive(stamp_ns, msg.position, msg.velocity)
         if tc.faults:
             self._log_faults(tc.faults)
         if u is None:
@@ -343,33 +382,62 @@ class PDControllerNode(Node):
         if not tc.active:
             self._publish_trial_data()
 
-    def _send(self, stamp, stamp_ns: int, u: float) -> None:
-        """Publish command u [A] for the state stamped ``stamp`` (tagged with the key)."""
+    def _send(self, stamp, stamp_ns: int, u) -> None:
+        """Publish command u [A] (a float for one joint, else one per joint) for the
+        state stamped ``stamp`` (tagged with the key).
+        """
         cmd = self._cmd
         cmd.header.stamp = stamp
-        cmd.effort = [u]
         key = self._key
         k = self._tc.trial
-        cmd.header.frame_id = sample_frame_id(
-            k, None if key is None else key.command_tag(k, stamp_ns, u))
+        if self._one:
+            cmd.effort = [u]
+            tag = None if key is None else key.command_tag(k, stamp_ns, u)
+        else:
+            currents = u.tolist()
+            cmd.effort = currents
+            tag = None if key is None else key.joints_command_tag(k, stamp_ns, currents)
+        cmd.header.frame_id = sample_frame_id(k, tag)
         self._cmd_pub.publish(cmd)
 
     def _authentic(self, msg: JointState, stamp_ns: int) -> bool:
         """The state carries the graph key's tag for this trial (else refused, logged)."""
+        key = self._key
+        tag = sample_tag(msg.header.frame_id)
         try:
-            ok = self._key.state_ok(sample_tag(msg.header.frame_id), self._tc.trial, stamp_ns,
-                                    msg.position[0], msg.velocity[0], msg.effort[0])
-        except (IndexError, TypeError, struct.error):
+            if self._one:
+                ok = key.state_ok(tag, self._tc.trial, stamp_ns, msg.position[0],
+                                  msg.velocity[0], msg.effort[0])
+            else:
+                ok = key.joints_state_ok(tag, self._tc.trial, stamp_ns, msg.position,
+                                        msg.velocity, msg.effort)
+        except (IndexError, TypeError, ValueError, struct.error):
             ok = False
         if not ok:
             self._refused[topics.SLIDER_STATE].refuse(
                 f'trial {self._tc.trial}, stamp {stamp_ns / 1e9:.6f} s')
         return ok
 
+    def _wrong_joints(self, msg: JointState) -> None:
+        """A state that does not name the controller's joints: refused, counted bad."""
+        self._tc.bad_state(f'{topics.SLIDER_STATE} names joints {list(msg.name)}, the '
+                           f"controller's joint_names are {self._joint_list}")
+        self._log_faults(self._tc.faults)
+
+    def _lffc_text(self) -> str:
+        """The LFFC parameters of every joint, for the log."""
+        parts = []
+        for joint, lffc in zip(self._joints, self._lffcs):
+            a, b, c, d = lffc.parameters
+            parts.append(('' if self._one else f'{joint}: ')
+                         + f'a_m {a:.6g} A·s²/m, b_m {b:.6g} A·s/m, c_m {c:.6g} A, '
+                         f'd_m {d:.6g} A')
+        return '; '.join(parts)
+
     def _publish_lffc_parameters(self, m: int) -> None:
         """(a_m, b_m, c_m, d_m) after m samples of this trial's adaptation."""
-        self._lffc_pub.publish(lffc_parameters_msg(RCLPY, self._tc.trial, m,
-                                                   self._lffc.parameters))
+        self._lffc_pub.publish(lffc_parameters_msg(
+            RCLPY, self._tc.trial, m, [lf.parameters for lf in self._lffcs], self._joints))
 
     # ------------------------------------------------ cold path: faults
     def _log_faults(self, faults: list[StateFault]) -> None:

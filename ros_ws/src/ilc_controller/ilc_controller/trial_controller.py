@@ -19,6 +19,12 @@ Per trial:
 3. after sample N−1 (``active`` False): :meth:`TrialController.record`, the trial's
    signals and health.
 
+Several joints (docs/ARCHITECTURE.md, "Several joints"): one PD law (and, for LFFC
+trials, one LFFC) per joint, decoupled; the reference, Δu_k and the recorded signals
+are (n_joints, N) arrays (row j = joint j; ``t`` is (N,)); a state carries n_joints
+positions and velocities and is answered with n_joints currents. One joint runs its
+own scalar code (:meth:`TrialController.receive_one`), as fast as before.
+
 The command of sample n (:meth:`TrialController.answer`): e = r − y, ė = ṙ − v,
 u_fb = Kp·e + Kd·ė (:class:`ilc_controller.pd.PDController`) and
 
@@ -36,12 +42,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import IntEnum
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol, Sequence, cast
 
 import numpy as np
 
 from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC, PHASE_PD
 from ilc_motion_common.lockstep import LockstepCounters
+from ilc_motion_common.topics import SLIDER_JOINT
 
 from .lffc import PARAMETER_NAMES, MRASFeedforward
 
@@ -95,7 +102,8 @@ class TrialRecord:
     ``signals``: ``ilc_motion_common.array_codec.TRIAL_SIGNALS`` t [s], r [m], y [m],
     v [m/s], e = r − y [m], u_fb [A], u_ff [A] (the feed-forward applied: Δu_k, or
     u_lffc in an LFFC trial), u [A] (the command sent, before the drive's saturation),
-    then LFFC_SIGNALS in an LFFC trial; N values each, NaN at lost samples.
+    then LFFC_SIGNALS in an LFFC trial; ``t`` has shape (N,), every other signal
+    (n_joints, N) (row j = ``joint_names[j]``), NaN at lost samples.
     ``health``: the lockstep counters.
     """
 
@@ -104,6 +112,11 @@ class TrialRecord:
     dt: float
     signals: dict[str, np.ndarray]
     health: LockstepCounters
+    joint_names: tuple[str, ...] = (SLIDER_JOINT,)
+
+    def joint_signals(self, j: int = 0) -> dict[str, np.ndarray]:
+        """Joint j's signals as 1-D (N,) views (``t`` included)."""
+        return {name: v if v.ndim == 1 else v[j] for name, v in self.signals.items()}
 
     @property
     def valid(self) -> bool:
@@ -116,24 +129,55 @@ class TrialController:
 
     Parameters
     ----------
-    pd : the PD law (``command(e_m, e_dot_mps) -> A``), e.g. ``PDController``.
+    pd : the PD law (``command(e_m, e_dot_mps) -> A``), e.g. ``PDController``; or one
+        per joint (a sequence, in ``joint_names`` order).
     lffc : the MRAS learning feed-forward of the LFFC trials (None: no LFFC trial
-        can be armed). It is never reset here: its parameters carry over.
-    current_limit_a : refuse a feed-forward with |Δu| above this [A] (> 0; inf = none).
+        can be armed); with several joints a sequence of one per joint. It is never
+        reset here: its parameters carry over.
+    current_limit_a : refuse a feed-forward with |Δu| above this [A] (> 0; inf = none),
+        checked for every joint.
+    joint_names : the joints, in order (default ``['slider']`` for one law; needed for
+        several); a reference that names its joints must name these.
 
     Read-only attributes for the caller: ``trial``, ``phase``, ``active`` (armed and
     not finished), ``next_sample`` (the index of the state expected next),
-    ``n_samples``, ``dt`` [s], ``dt_ns``, ``lffc_on``, ``counters``, ``faults``.
+    ``n_samples``, ``dt`` [s], ``dt_ns``, ``lffc_on``, ``counters``, ``faults``,
+    ``joint_names``, ``n_joints``.
     """
 
-    def __init__(self, pd: CommandLaw, lffc: MRASFeedforward | None = None,
-                 current_limit_a: float = math.inf) -> None:
+    def __init__(self, pd: CommandLaw | Sequence[CommandLaw],
+                 lffc: MRASFeedforward | Sequence[MRASFeedforward] | None = None,
+                 current_limit_a: float = math.inf,
+                 joint_names: Sequence[str] | None = None) -> None:
         limit = float(current_limit_a)
         if math.isnan(limit) or limit <= 0.0:
             raise ValueError(f'current_limit_a must be > 0 (inf = none), got {current_limit_a!r}')
-        self.pd = pd
-        self._command = pd.command
-        self.lffc = lffc
+        pds: list[CommandLaw] = (list(cast(Sequence[CommandLaw], pd))
+                                 if isinstance(pd, (list, tuple)) else [cast(CommandLaw, pd)])
+        if not pds:
+            raise ValueError('give one PD law per joint, got none')
+        if joint_names is None:
+            if len(pds) > 1:
+                raise ValueError(f'{len(pds)} PD laws: give the joint_names')
+            joint_names = (SLIDER_JOINT,)
+        names = tuple(str(j) for j in joint_names)
+        if len(names) != len(pds) or len(set(names)) != len(names):
+            raise ValueError(f'joint_names {list(names)}: expected {len(pds)} distinct names, '
+                             'one per PD law')
+        lffcs: list[MRASFeedforward] | None = None
+        if lffc is not None:
+            lffcs = (list(cast(Sequence[MRASFeedforward], lffc))
+                     if isinstance(lffc, (list, tuple)) else [cast(MRASFeedforward, lffc)])
+            if len(lffcs) != len(pds):
+                raise ValueError(f'{len(lffcs)} LFFCs for {len(pds)} joints {list(names)}')
+        self.joint_names = names
+        self.n_joints = len(pds)
+        self.pds = pds
+        self.pd: CommandLaw = pds[0]              # the one-joint names of the first joint
+        self._command = pds[0].command
+        self._commands = [p.command for p in pds]
+        self.lffcs = lffcs
+        self.lffc: MRASFeedforward | None = None if lffcs is None else lffcs[0]
         self.current_limit_a = limit
         self.trial = -1
         self.phase: Phase | None = None
@@ -147,74 +191,124 @@ class TrialController:
         #: Faults of the last ``receive`` calls, oldest first; the caller logs and clears.
         self.faults: list[StateFault] = []
         self._faults_logged: set[str] = set()
-        # The armed trial (python lists: the cheapest per-sample indexing).
-        self._r = self._ff = np.empty(0)
-        self._r_l: list[float] = []
-        self._rd_l: list[float] = []
-        self._ff_l: list[float] = []
+        # The armed trial: (n_joints, N) arrays, their rows as python lists (the
+        # cheapest per-sample indexing); the one-joint path uses row 0 directly.
+        nj = self.n_joints
+        self._R = self._FF = np.empty((nj, 0))
+        self._r_ll: list[list[float]] = [[] for _ in range(nj)]
+        self._rd_ll: list[list[float]] = [[] for _ in range(nj)]
+        self._ff_ll: list[list[float]] = [[] for _ in range(nj)]
+        self._r_l = self._r_ll[0]
+        self._rd_l = self._rd_ll[0]
+        self._ff_l = self._ff_ll[0]
+        self._Y = self._V = self._U_FB = self._U = self._U_LFFC = np.empty((nj, 0))
         self._y = self._v = self._u_fb = self._u = self._u_lffc = np.empty(0)
-        self._lffc_rd: list[float] = []           # LFFC regressor inputs ṙ, r̈ per sample
-        self._lffc_rdd: list[float] = []
-        self._lffc_theta: list[tuple[float, ...]] = []  # normalised θ used at sample n
+        # LFFC regressor inputs ṙ, r̈ per joint and sample; normalised θ used at sample n
+        self._lffc_rd_ll: list[list[float]] = [[] for _ in range(nj)]
+        self._lffc_rdd_ll: list[list[float]] = [[] for _ in range(nj)]
+        self._theta_ll: list[list[tuple[float, ...]]] = [[] for _ in range(nj)]
+        self._lffc_rd = self._lffc_rd_ll[0]
+        self._lffc_rdd = self._lffc_rdd_ll[0]
+        self._lffc_theta = self._theta_ll[0]
 
     # ------------------------------------------------------ once per trial
-    def check_feedforward(self, values: np.ndarray, n_samples: int | None = None) -> float:
-        """Return max |Δu| [A] of a feed-forward the controller can apply.
+    def _rows(self, name: str, values: Any) -> np.ndarray:
+        """``values`` as an (n_joints, N) float64 copy (1-D accepted for one joint)."""
+        arr = np.array(values, dtype=np.float64)
+        if arr.ndim == 1 and self.n_joints == 1:
+            arr = arr.reshape(1, -1)
+        if arr.ndim != 2 or arr.shape[0] != self.n_joints:
+            raise ValueError(f'{name} has shape {arr.shape}, expected ({self.n_joints}, N): '
+                             f'one row per joint {list(self.joint_names)}')
+        return arr
 
-        ValueError naming what is wrong otherwise (length, non-finite values, above
-        the current limit).
+    def check_feedforward(self, values: np.ndarray, n_samples: int | None = None) -> float:
+        """Return max |Δu| [A] (over every joint) of a feed-forward the controller can
+        apply: (n_joints, N) values, or (N,) for one joint.
+
+        ValueError naming what is wrong otherwise (shape, length, non-finite values,
+        above the current limit; with several joints, the joint).
         """
-        if n_samples is not None and values.size != n_samples:
-            raise ValueError(f'{values.size} values, the reference has {n_samples}')
-        if not np.all(np.isfinite(values)):
-            raise ValueError('non-finite values')
-        peak = float(np.max(np.abs(values), initial=0.0))
-        if peak > self.current_limit_a:
-            raise ValueError(f'max |Δu| {peak:.3e} A exceeds the current limit '
-                             f'{self.current_limit_a:g} A (current_limit_a)')
+        values = np.asarray(values, dtype=np.float64)
+        rows = values.reshape(1, -1) if values.ndim == 1 and self.n_joints == 1 else values
+        if rows.ndim != 2 or rows.shape[0] != self.n_joints:
+            raise ValueError(f'shape {values.shape}, expected ({self.n_joints}, N): one row '
+                             f'per joint {list(self.joint_names)}')
+        if n_samples is not None and rows.shape[1] != n_samples:
+            raise ValueError(f'{rows.shape[1]} values, the reference has {n_samples}'
+                             + (' per joint' if self.n_joints > 1 else ''))
+        several = self.n_joints > 1
+        peak = 0.0
+        for joint, row in zip(self.joint_names, rows):
+            where = f'joint {joint}: ' if several else ''
+            if not np.all(np.isfinite(row)):
+                raise ValueError(f'{where}non-finite values')
+            p = float(np.max(np.abs(row), initial=0.0))
+            if p > self.current_limit_a:
+                raise ValueError(f'{where}max |Δu| {p:.3e} A exceeds the current limit '
+                                 f'{self.current_limit_a:g} A (current_limit_a)')
+            peak = max(peak, p)
         return peak
 
     def arm(self, trial: int, reference: Any, delta_u: np.ndarray | None, phase: Phase) -> None:
         """Start trial ``trial`` at sample 0 (abandons an active one).
 
         ``reference``: dt [s], position r [m], velocity ṙ [m/s] and, for an LFFC trial,
-        acceleration r̈ [m/s²] (N values each; ``dt_ns`` is used if it has one);
-        ``delta_u``: Δu_k [A], N values (None = zeros; checked, not applied in an LFFC
-        trial); ``phase``: PD, LFFC or ILC. ValueError for a feed-forward that does
-        not fit, or an LFFC trial without an LFFC. The arrays are copied.
+        acceleration r̈ [m/s²], (n_joints, N) each (N values for one joint; ``dt_ns``
+        is used if it has one; ``joint_names``, if it has them, must be the
+        controller's); ``delta_u``: Δu_k [A], the same shape (None = zeros; checked, not
+        applied in an LFFC trial); ``phase``: PD, LFFC or ILC. ValueError for a
+        reference or feed-forward that does not fit, or an LFFC trial without an LFFC.
+        The arrays are copied.
         """
         phase = Phase(phase)
-        r = np.array(reference.position, dtype=np.float64).ravel()
-        rd = np.array(reference.velocity, dtype=np.float64).ravel()
-        n = r.size
-        if rd.size != n or n == 0:
-            raise ValueError(f'reference: {n} positions and {rd.size} velocities, expected '
+        names = getattr(reference, 'joint_names', None)
+        if names is not None and tuple(names) != self.joint_names:
+            raise ValueError(f'the reference is for joints {list(names)}, the controller '
+                             f'for {list(self.joint_names)}')
+        r = self._rows('reference position', reference.position)
+        rd = self._rows('reference velocity', reference.velocity)
+        n = r.shape[1]
+        if rd.shape != r.shape or n == 0:
+            raise ValueError(f'reference: {n} positions and {rd.shape[1]} velocities, expected '
                              'N > 0 of each')
         dt = float(reference.dt)
         dt_ns = int(getattr(reference, 'dt_ns', round(dt * 1e9)))
         if not (math.isfinite(dt) and dt > 0.0 and dt_ns > 0):
             raise ValueError(f'reference dt must be > 0, got {reference.dt!r}')
+        nj = self.n_joints
         if delta_u is None:
-            ff = np.zeros(n)
+            ff = np.zeros((nj, n))
         else:
             ff = np.array(delta_u, dtype=np.float64)
-            if ff.shape != (n,):
-                raise ValueError(f'delta_u must have {n} values, got shape {ff.shape}')
+            if ff.shape != (nj, n) and not (nj == 1 and ff.shape == (n,)):
+                raise ValueError(f'delta_u must have {n} values'
+                                 + (f' for each of {nj} joints' if nj > 1 else '')
+                                 + f', got shape {ff.shape}')
+            ff = ff.reshape(nj, n)
             self.check_feedforward(ff, n)
         lffc_on = phase is Phase.LFFC
         if lffc_on:
-            if self.lffc is None:
+            if self.lffcs is None:
                 raise ValueError(f'trial {trial} is an LFFC trial but the controller has no '
                                  'LFFC')
-            rd_ff, rdd_ff = self.lffc.reference_inputs(r, rd, reference.acceleration, dt)
-            self._lffc_rd, self._lffc_rdd = rd_ff.tolist(), rdd_ff.tolist()
-            self._u_lffc = np.zeros(n)
-            self._lffc_theta = [(0.0, 0.0, 0.0, 0.0)] * n
+            rdd = self._rows('reference acceleration', reference.acceleration)
+            for j, lffc in enumerate(self.lffcs):
+                rd_ff, rdd_ff = lffc.reference_inputs(r[j], rd[j], rdd[j], dt)
+                self._lffc_rd_ll[j][:] = rd_ff.tolist()
+                self._lffc_rdd_ll[j][:] = rdd_ff.tolist()
+                self._theta_ll[j][:] = [(0.0, 0.0, 0.0, 0.0)] * n
+            self._U_LFFC = np.zeros((nj, n))
+            self._u_lffc = self._U_LFFC[0]
         self.trial, self.phase, self.lffc_on = int(trial), phase, lffc_on
         self.n_samples, self.dt, self.dt_ns = n, dt, dt_ns
-        self._r, self._r_l, self._rd_l = r, r.tolist(), rd.tolist()
-        self._ff, self._ff_l = ff, ff.tolist()
-        self._y, self._v, self._u_fb, self._u = (np.zeros(n) for _ in range(4))
+        self._R, self._FF = r, ff
+        for j in range(nj):
+            self._r_ll[j][:] = r[j].tolist()
+            self._rd_ll[j][:] = rd[j].tolist()
+            self._ff_ll[j][:] = ff[j].tolist()
+        self._Y, self._V, self._U_FB, self._U = (np.zeros((nj, n)) for _ in range(4))
+        self._y, self._v, self._u_fb, self._u = self._Y[0], self._V[0], self._U_FB[0], self._U[0]
         self.counters.reset()
         self.faults.clear()
         self._faults_logged.clear()
@@ -232,46 +326,63 @@ class TrialController:
         n = self.n_samples
         signals = {
             't': np.arange(n) * self.dt,
-            'r': self._r,
-            'y': self._y,
-            'v': self._v,
-            'e': self._r - self._y,
-            'u_fb': self._u_fb,
-            'u_ff': self._ff,
-            'u': self._u,
+            'r': self._R,
+            'y': self._Y,
+            'v': self._V,
+            'e': self._R - self._Y,
+            'u_fb': self._U_FB,
+            'u_ff': self._FF,
+            'u': self._U,
         }
-        if self.lffc_on and self.lffc is not None:
-            signals['u_ff'] = self._u_lffc
-            signals['u_lffc'] = self._u_lffc
+        if self.lffc_on and self.lffcs is not None:
+            signals['u_ff'] = self._U_LFFC
+            signals['u_lffc'] = self._U_LFFC
             # θ (normalised) -> physical units exactly as MRASFeedforward.parameters does.
-            s = self.lffc.settings
-            theta = np.array(self._lffc_theta, dtype=np.float64).reshape(n, 4)
-            signals['lffc_a_m'] = theta[:, 0] * (1.0 / float(s.acceleration_scale_mps2))
-            signals['lffc_b_m'] = theta[:, 1] * (1.0 / float(s.velocity_scale_mps))
-            signals['lffc_c_m'] = theta[:, 2].copy()
-            signals['lffc_d_m'] = theta[:, 3].copy()
-        return TrialRecord(self.trial, self.phase, self.dt, signals, replace(self.counters))
+            cols = [np.empty((self.n_joints, n)) for _ in range(4)]
+            for j, lffc in enumerate(self.lffcs):
+                s = lffc.settings
+                theta = np.array(self._theta_ll[j], dtype=np.float64).reshape(n, 4)
+                cols[0][j] = theta[:, 0] * (1.0 / float(s.acceleration_scale_mps2))
+                cols[1][j] = theta[:, 1] * (1.0 / float(s.velocity_scale_mps))
+                cols[2][j] = theta[:, 2]
+                cols[3][j] = theta[:, 3]
+            for name, col in zip(LFFC_SIGNALS[1:], cols):
+                signals[name] = col
+        return TrialRecord(self.trial, self.phase, self.dt, signals, replace(self.counters),
+                           self.joint_names)
 
     # ------------------------------------------------------------ hot path
-    def receive(self, stamp_ns: int, position: Sequence[float],
-                velocity: Sequence[float]) -> float | None:
-        """Classify a state of the active trial and answer it: the command u [A] to send
-        for it (also a duplicate's repeated command), or None (not answered).
+    def receive(self, stamp_ns: int, positions: Sequence[float],
+                velocities: Sequence[float]) -> np.ndarray | None:
+        """Classify a state of the active trial and answer it: the commands u [A] to
+        send for it, one per joint (also a duplicate's repeated commands), or None
+        (not answered).
 
-        ``stamp_ns``: the state's stamp, n·dt [ns] from the trial's start; ``position``
-        [m], ``velocity`` [m/s]: one value each. Faults are counted and queued in
-        ``faults``. Call only while ``active``.
+        ``stamp_ns``: the state's stamp, n·dt [ns] from the trial's start;
+        ``positions`` [m], ``velocities`` [m/s]: one value per joint, in
+        ``joint_names`` order. Faults are counted and queued in ``faults``. Call only
+        while ``active``.
+        """
+        if self.n_joints == 1:
+            u = self.receive_one(stamp_ns, positions, velocities)
+            return None if u is None else np.array((u,))
+        return self._receive_n(stamp_ns, positions, velocities)
+
+    def receive_one(self, stamp_ns: int, position: Sequence[float],
+                    velocity: Sequence[float]) -> float | None:
+        """:meth:`receive` of a one-joint controller, the command u [A] as a float (the
+        fast path: pd_controller and the numpy closed loop with one joint use it).
         """
         n = self.next_sample
         if stamp_ns != n * self.dt_ns:
-            return self._unexpected(stamp_ns, position, velocity)
-        try:
-            y = position[0]
-            v = velocity[0]
-        except IndexError:
+            repeat = self._unexpected(stamp_ns, position, velocity)
+            return None if repeat is None else float(repeat[0])
+        if len(position) != 1 or len(velocity) != 1:
             self._bad(n, f'{len(position)} position / {len(velocity)} velocity values, '
                          'expected 1 each')
             return None
+        y = position[0]
+        v = velocity[0]
         if self.lffc_on:
             return self._answer_lffc(n, y, v)
         u_fb = self._command(self._r_l[n] - y, self._rd_l[n] - v)
@@ -289,14 +400,17 @@ class TrialController:
             self.active = False
         return u
 
-    def answer(self, n: int, y: float, v: float) -> float | None:
-        """The command u [A] for state n = ``next_sample`` with position y [m] and
-        velocity v [m/s] (None: not finite, a bad state); ``receive`` without the stamp.
+    def answer(self, n: int, y: Any, v: Any) -> np.ndarray | None:
+        """The commands u [A] for state n = ``next_sample`` with positions y [m] and
+        velocities v [m/s] (one value each, or a float for one joint; None: not
+        finite, a bad state); ``receive`` without the stamp.
         """
         if n != self.next_sample or not self.active:
             raise ValueError(f'sample {n} is not the expected one ({self.next_sample}, '
                              f'active {self.active})')
-        return self.receive(n * self.dt_ns, (y,), (v,))
+        ys = (y,) if np.ndim(y) == 0 else y
+        vs = (v,) if np.ndim(v) == 0 else v
+        return self.receive(n * self.dt_ns, ys, vs)
 
     def _answer_lffc(self, n: int, y: float, v: float) -> float | None:
         """An LFFC trial's state n: u = u_fb + u_lffc, then θ adapts with u_fb. Kept
@@ -324,7 +438,58 @@ class TrialController:
             self.active = False
         return u
 
+    def _receive_n(self, stamp_ns: int, positions: Sequence[float],
+                   velocities: Sequence[float]) -> np.ndarray | None:
+        """:meth:`receive` with several joints: each joint's PD (and LFFC) on its own
+        error, the same arithmetic as the one-joint path.
+        """
+        n = self.next_sample
+        if stamp_ns != n * self.dt_ns:
+            return self._unexpected(stamp_ns, positions, velocities)
+        nj = self.n_joints
+        if len(positions) != nj or len(velocities) != nj:
+            self._bad(n, f'{len(positions)} position / {len(velocities)} velocity values, '
+                         f'expected {nj} each (joints {list(self.joint_names)})')
+            return None
+        ys = [float(p) for p in positions]
+        vs = [float(p) for p in velocities]
+        u_fb = [cmd(r[n] - y, rd[n] - v) for cmd, r, rd, y, v in
+                zip(self._commands, self._r_ll, self._rd_ll, ys, vs)]
+        lffcs = self.lffcs
+        if self.lffc_on:
+            assert lffcs is not None  # arm() refuses an LFFC trial without one
+            u_ff = [lf.feedforward(rd[n], rdd[n]) for lf, rd, rdd in
+                    zip(lffcs, self._lffc_rd_ll, self._lffc_rdd_ll)]
+        else:
+            u_ff = [ff[n] for ff in self._ff_ll]
+        u = [a + b for a, b in zip(u_fb, u_ff)]
+        if any(x - x != 0.0 for x in u):
+            self._bad(n, f'non-finite positions {ys!r} m / velocities {vs!r} m/s'
+                         + (f' or LFFC feed-forward {u_ff!r} A' if self.lffc_on else ''))
+            return None
+        self._Y[:, n] = ys
+        self._V[:, n] = vs
+        self._U_FB[:, n] = u_fb
+        self._U[:, n] = u
+        if self.lffc_on:
+            assert lffcs is not None
+            self._U_LFFC[:, n] = u_ff
+            for j, lf in enumerate(lffcs):
+                self._theta_ll[j][n] = lf.normalized_parameters
+                lf.adapt(u_fb[j], self.dt)
+        m = n + 1
+        self.next_sample = m
+        if m == self.n_samples:
+            self.active = False
+        return np.array(u)
+
     # ------------------------------------------------ cold path: faults
+    def bad_state(self, what: str) -> None:
+        """Count a state the caller refused before :meth:`receive` (e.g. it names other
+        joints) as bad, with ``what`` in the queued fault; not answered, not stored.
+        """
+        self._bad(self.next_sample, what)
+
     def _bad(self, n: int, what: str) -> None:
         c = self.counters
         c.bad += 1
@@ -340,7 +505,7 @@ class TrialController:
         return None
 
     def _unexpected(self, stamp_ns: int, position: Sequence[float],
-                    velocity: Sequence[float]) -> float | None:
+                    velocity: Sequence[float]) -> np.ndarray | None:
         n = self.next_sample
         c = self.counters
         m, off_grid = divmod(stamp_ns, self.dt_ns)
@@ -350,22 +515,27 @@ class TrialController:
         if n > 0 and m == n - 1:
             # A repeat of the state we answered (the plant resends state 0 while our
             # command may have been lost in discovery): answer it again, identically.
-            same = (len(position) == 1 and len(velocity) == 1
-                    and position[0] == self._y[n - 1] and velocity[0] == self._v[n - 1])
+            nj = self.n_joints
+            same = (len(position) == nj and len(velocity) == nj
+                    and all(position[j] == self._Y[j, n - 1] and velocity[j] == self._V[j, n - 1]
+                            for j in range(nj)))
             if not same:
                 c.bad += 1
                 c.conflicts += 1
+                previous = self._Y[:, n - 1].tolist()
                 self.faults.append(StateFault('conflict', (
                     f'trial {self.trial}: a second state {n - 1} with different values '
-                    f'(position {list(position)} vs {self._y[n - 1]!r} m): is a second '
-                    'plant publishing? Not answered; the trial is marked invalid')))
+                    f'(position {list(position)} vs '
+                    f'{previous[0] if nj == 1 else previous}'
+                    ' m): is a second plant publishing? Not answered; the trial is marked '
+                    'invalid')))
                 return None
             c.dup += 1
             if n > 1:  # a resend of state 0 is part of the start-up handshake
                 self.faults.append(StateFault('duplicate', (
                     f'trial {self.trial}: duplicate state {n - 1} answered again with the '
                     f'same command ({c.dup} duplicates this trial)'), throttle=True))
-            return float(self._u[n - 1])
+            return self._U[:, n - 1].copy()
         if m < n or m >= self.n_samples:
             c.stale += 1
             self.faults.append(StateFault('stale', (
@@ -376,11 +546,12 @@ class TrialController:
         # lost samples NaN, the trial invalid, and answer state m so the loop goes on.
         lost = m - n
         c.lost += lost
-        for buf in (self._y, self._v, self._u_fb, self._u):
-            buf[n:m] = np.nan
+        for buf in (self._Y, self._V, self._U_FB, self._U):
+            buf[:, n:m] = np.nan
         if self.lffc_on:
-            self._u_lffc[n:m] = np.nan
-            self._lffc_theta[n:m] = [(math.nan,) * 4] * lost
+            self._U_LFFC[:, n:m] = np.nan
+            for theta in self._theta_ll:
+                theta[n:m] = [(math.nan,) * 4] * lost
         self.faults.append(StateFault('lost', (
             f'trial {self.trial}: state {m} arrived while expecting {n}: {lost} state(s) '
             f'lost ({c.lost} this trial); samples {n}..{m - 1} are NaN and the trial will be '

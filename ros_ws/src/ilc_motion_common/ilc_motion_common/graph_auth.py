@@ -17,7 +17,10 @@ Where the tag is: always in ``header.frame_id``:
 - ``slider/state``, ``slider/command`` (JointState): ``header.frame_id =
   "<k>:<tag>"`` (``"<k>"`` without a key), k the trial index; the tag covers the
   trial index, the stamp and the values, so a replayed message of another trial is
-  refused. ``reference`` (JointTrajectory): ``header.frame_id = "<tag>"``.
+  refused; with n joints the tag covers the n values of each field
+  (:meth:`GraphKey.joints_state_tag`, :meth:`GraphKey.joints_command_tag`, the same
+  bytes as the one-joint tags for n = 1). ``reference`` (JointTrajectory):
+  ``header.frame_id = "<tag>"``, over dt and every joint's r, ṙ, r̈.
 - ``trial/start`` (ilc_interfaces/TrialStart), ``ilc/trial_data`` (TrialData),
   ``ilc/feedforward`` (Feedforward): ``header.frame_id = "<k>:<tag>"``, the tag over
   the fields that steer (:mod:`ilc_motion_common.array_codec` packs them: trial, seq,
@@ -37,7 +40,7 @@ import os
 import secrets
 import struct
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Sequence
 
 #: The node parameter holding the key file's path ('' = no authentication).
 KEY_PARAMETER = 'graph_key_file'
@@ -123,6 +126,39 @@ class GraphKey:
     def command_tag(self, trial: int, stamp_ns: int, current_a: float) -> str:
         return hashlib.blake2b(COMMAND + _COMMAND.pack(trial, stamp_ns, current_a),
                                key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
+
+    # -- several joints: the same bytes as above for one joint (n values of each) -------
+    def joints_state_tag(self, trial: int, stamp_ns: int, positions_m: Sequence[float],
+                         velocities_mps: Sequence[float], efforts_n: Sequence[float]) -> str:
+        """Tag of a state of n joints: trial, stamp, the n positions, the n velocities,
+        the n efforts; for one joint equal to :meth:`state_tag`.
+        """
+        n = len(positions_m)
+        if not len(velocities_mps) == len(efforts_n) == n:
+            raise ValueError(f'state of {n} position(s), {len(velocities_mps)} velocity(ies), '
+                             f'{len(efforts_n)} effort(s): give n of each')
+        return hashlib.blake2b(STATE + struct.pack(f'<IQ{3 * n}d', trial, stamp_ns,
+                                                   *positions_m, *velocities_mps, *efforts_n),
+                               key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
+
+    def joints_command_tag(self, trial: int, stamp_ns: int,
+                           currents_a: Sequence[float]) -> str:
+        """Tag of a command of n joints' currents; for one joint equal to
+        :meth:`command_tag`.
+        """
+        return hashlib.blake2b(COMMAND + struct.pack(f'<IQ{len(currents_a)}d', trial, stamp_ns,
+                                                     *currents_a),
+                               key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
+
+    def joints_state_ok(self, tag: str, trial: int, stamp_ns: int,
+                        positions_m: Sequence[float], velocities_mps: Sequence[float],
+                        efforts_n: Sequence[float]) -> bool:
+        return self.same(tag, self.joints_state_tag(trial, stamp_ns, positions_m,
+                                                     velocities_mps, efforts_n))
+
+    def joints_command_ok(self, tag: str, trial: int, stamp_ns: int,
+                          currents_a: Sequence[float]) -> bool:
+        return self.same(tag, self.joints_command_tag(trial, stamp_ns, currents_a))
 
     def state_ok(self, tag: str, trial: int, stamp_ns: int, position_m: float,
                  velocity_mps: float, effort_n: float) -> bool:

@@ -59,9 +59,17 @@ def samples() -> dict[str, Any]:
                                        best_trial=-1, best_max_abs_error_m=1.5e-6,
                                        last_max_abs_error_m=2.5e-3, frozen_at_trial=-1,
                                        law='pd_type', current_limit_active_samples=17,
-                                       event='learned trial 3'),
+                                       event='learned trial 3', joint_names=['a', 'b'],
+                                       best_max_abs_error_per_joint_m=array.array(
+                                           'd', [1.5e-6, 1.25e-6]),
+                                       last_max_abs_error_per_joint_m=array.array(
+                                           'd', [2.5e-3, math.nan])),
         'LffcParameters': LffcParameters(header=header(13), trial=1, sample=9999,
-                                         a_m=0.0539, b_m=0.485, c_m=0.101, d_m=-0.339),
+                                         joint_names=['a', 'b'],
+                                         a_m=array.array('d', [0.0539, 0.125]),
+                                         b_m=array.array('d', [0.485, 0.5]),
+                                         c_m=array.array('d', [0.101, 0.0]),
+                                         d_m=array.array('d', [-0.339, 1.0])),
         'TrialStart': TrialStart(header=header(14), trial=5, seq=6, samples=10000,
                                  phase=TrialData.PHASE_LFFC),
         'JtcLearnerStatus': JtcLearnerStatus(

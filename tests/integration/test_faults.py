@@ -419,7 +419,7 @@ def test_malformed_yaml_params_file_exits_1_with_a_clear_message(
     (NO_SECTION, 'holds a value but no ros__parameters section'),
     ('pd_controller:\n  ros__parameters:\n    kp_a_per_m: 1.0\n    kp_a_per_mm: 2.0\n',
      'unknown parameter(s): kp_a_per_mm; known: current_limit_a, graph_key_file, '
-     'kd_as_per_m, kp_a_per_m'),
+     'joint_names, kd_as_per_m, kp_a_per_m'),
     ('/**:\n  ros__parameters:\n    kd_as_per_m: fast\n',
      "kd_as_per_m = 'fast' has type string, expected double"),
 ], ids=['no-ros__parameters', 'unknown-key', 'wrong-type'])

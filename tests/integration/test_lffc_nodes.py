@@ -53,7 +53,7 @@ def trial_msg(probe: Probe, k: int):
 
 def lffc_messages(probe: Probe, k: int) -> list[tuple[int, np.ndarray]]:
     """(sample m, (a_m, b_m, c_m, d_m)) of the lffc/parameters of trial k."""
-    return [(msg.sample, np.array(lffc_parameter_values(msg)))
+    return [(msg.sample, lffc_parameter_values(msg)[0])
             for msg in probe.msgs[topics.LFFC_PARAMETERS] if msg.trial == k]
 
 

@@ -4,6 +4,15 @@ Thin adapter over a learning law of :mod:`ilc_controller.laws` (parameter ``law`
 default ``pd_type``, :class:`ilc_controller.ilc.PDTypeILC`) and
 :class:`ilc_controller.trial_store.TrialStore`.
 
+Several joints (``joint_names``, docs/ARCHITECTURE.md "Several joints"): one
+``pd_type`` law per joint, decoupled, with its own gains (``<joint>.kp``,
+``<joint>.kd_s``, ``<joint>.lead_samples``, ``<joint>.q_cutoff_hz``,
+``<joint>.q_order``); the model-based laws (norm_optimal, gradient, inverse) have a
+one-joint design model, so the learner refuses to start with them for several
+joints. Trial data and the reference must name the learner's joints, in order. The
+divergence guard and the best trial go by the overall max|e| (the largest over the
+joints); the status also gives max|e| per joint. Δu is (n_joints, N).
+
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``reference`` (latched JointTrajectory): N and dt.
 - sub ``ilc/trial_data`` (latched ilc_interfaces/TrialData): the whole trial k.
@@ -56,9 +65,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
 from ilc_controller.ilc import ILCSettings
-from ilc_controller.laws import (GradientSettings, InverseSettings, LearningLaw,
-                                 NormOptimalSettings, default_model, make_law,
-                                 settings_from_params)
+from ilc_controller.joint_laws import JointLaws
+from ilc_controller.laws import (GradientSettings, InverseSettings, NormOptimalSettings,
+                                 default_model, make_law, settings_from_params)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_LFFC,
@@ -71,7 +80,8 @@ from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.messages import RCLPY
-from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
+                                      declare_parameters, joint_values)
 from ilc_motion_common.reference_msg import (ReferenceAuthError, ReferenceMessageError,
                                                reference_from_msg)
 
@@ -84,19 +94,21 @@ _ILC, _GUARD = ILCSettings(), DivergenceSettings()  # the law's and the guard's 
 #: Parameters of ilc_learner: the one home of their defaults (config/ilc_learner.yaml
 #: is a template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
+    JOINT_NAMES_SPEC,
     ParamSpec('enabled', True, 'learn (true) or keep Δu = 0, PD only (false)'),
     ParamSpec('learning_signal', _ILC.learning_signal, "learning signal s_k: "
               "'feedback' (PD output u_fb, paper eq. 16) or 'error' (e = r − y)",
               choices=('feedback', 'error')),
     ParamSpec('kp', _ILC.kp, 'proportional learning gain (1 for feedback; A/m for '
-              'error)', -1e9, 1e9),
+              'error)', -1e9, 1e9, per_joint=True),
     ParamSpec('kd_s', _ILC.kd_s, 'derivative learning gain [s] for feedback (A·s/m for '
-              'error); paper: m/(km·Kd)', -1e9, 1e9),
+              'error); paper: m/(km·Kd)', -1e9, 1e9, per_joint=True),
     ParamSpec('lead_samples', _ILC.lead_samples, 'phase lead λ of the learning '
-              'operator [samples]', 0, 100000),
+              'operator [samples]', 0, 100000, per_joint=True),
     ParamSpec('q_cutoff_hz', _ILC.q_cutoff_hz, 'zero-phase Butterworth Q-filter cut-off [Hz] '
-              '(0 = no Q-filter; below Nyquist)', 0.0, 1e9),
-    ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10),
+              '(0 = no Q-filter; below Nyquist)', 0.0, 1e9, per_joint=True),
+    ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10,
+              per_joint=True),
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
               'gradient, inverse (ilc_controller.laws)', choices=WIRED_LAWS),
     ParamSpec('model_file', '', "design model YAML for norm_optimal / gradient / inverse "
@@ -174,8 +186,17 @@ class ILCLearnerNode(Node):
         self._law_name = p['law']
         self._model_file = p['model_file']
         self._current_limit_a = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
+        self._joints = tuple(p[JOINT_NAMES_SPEC.name])
+        if len(self._joints) > 1 and self._law_name != 'pd_type':
+            raise ParameterError(
+                [f'law {self._law_name} has a one-joint design model; for several joints '
+                 f'(joint_names {list(self._joints)}) use law pd_type, the decoupled law with '
+                 'per-joint gains (<joint>.kp, <joint>.kd_s, ...)'],
+                self.get_fully_qualified_name())
         try:
-            self._settings = settings_from_params(self._law_name, p)
+            # one law's settings per joint (pd_type: its per-joint gains)
+            self._settings = [settings_from_params(self._law_name, joint_values(p, j))
+                              for j in self._joints]
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._enabled = p['enabled']
@@ -199,11 +220,12 @@ class ILCLearnerNode(Node):
         self._timings: dict[int, Timing] = {}     # final command timing per trial
         self._announced: set[int] = set()         # trials run in wall-clock time
         self._timing_wait: TrialData | None = None  # trial data waiting for its timing
-        self._ilc: LearningLaw | None = None
+        self._ilc: JointLaws | None = None   # one law per joint
         self._n = 0
         self._dt = 0.0
         self._expected: int | None = None   # next trial to learn
-        self._delta_u = np.empty(0)         # Δu_k of the expected trial k
+        self._delta_u = np.empty((len(self._joints), 0))  # Δu_k of the expected trial k
+        self._peaks: dict[int, list[float]] = {}  # max|e| per joint of the learned trials
         self._pub = self.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
         self._status_pub = self.create_publisher(LearnerStatus, LEARNER_STATUS, qos.LATCHED)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
@@ -215,7 +237,10 @@ class ILCLearnerNode(Node):
         self.create_service(Trigger, UNFREEZE_SERVICE, self._on_unfreeze)
         self.get_logger().info(
             f"ready: {'learning' if self._enabled else 'disabled (Δu = 0)'}, law "
-            f"{self._law_name}: {self._settings}, "
+            f"{self._law_name}: "
+            + '; '.join(f'{j}: {st}' for j, st in zip(self._joints, self._settings))
+            + ', '
+            f"joints {list(self._joints)}, "
             f"storage {p['storage_dir'] or 'none'}")
 
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -226,6 +251,11 @@ class ILCLearnerNode(Node):
             return
         except ReferenceMessageError as exc:
             self.get_logger().error(f'reference rejected: {exc}')
+            return
+        names = tuple(getattr(ref, 'joint_names', (topics.SLIDER_JOINT,)))
+        if names != self._joints:
+            self.get_logger().error(f'reference rejected: its joint_names {list(names)} are '
+                                    f"not the learner's joint_names {list(self._joints)}")
             return
         if self._ilc is not None:
             if ref.n != self._n or ref.dt != self._dt:
@@ -240,7 +270,8 @@ class ILCLearnerNode(Node):
             raise ParameterError([f'with the reference dt {ref.dt} s: {exc}'],
                                  self.get_fully_qualified_name()) from None
         self._n, self._dt = ref.n, ref.dt
-        k, delta_u = 0, np.zeros(ref.n)
+        nj = len(self._joints)
+        k, delta_u = 0, np.zeros((nj, ref.n))
         latest = self._store.latest() if self._store is not None else None
         if latest is not None and not self._resume:
             self.get_logger().warn(f'{self._store.directory} holds trials up to {latest[0]}, '
@@ -248,20 +279,25 @@ class ILCLearnerNode(Node):
             self._store.clear_unfreeze_requests()
         elif latest is not None:
             j, stored = latest
-            if stored.shape != (ref.n,):
+            if stored.shape == (ref.n,) and nj == 1:
+                stored = stored.reshape(1, ref.n)    # a store of the one-joint learner
+            if stored.shape != (nj, ref.n):
                 raise ParameterError(
-                    [f'{self._store.directory}: stored Δu_{j + 1} has {stored.size} samples, '
-                     f'the reference has {ref.n}; use another storage_dir or resume:=false'],
+                    [f'{self._store.directory}: stored Δu_{j + 1} has shape {stored.shape}, '
+                     f'the reference has {ref.n} samples of joints {list(self._joints)}; use '
+                     'another storage_dir or resume:=false'],
                     self.get_fully_qualified_name())
             k, delta_u = j + 1, stored
             self.get_logger().info(f'resumed from {self._store.directory}: trials 0..{j} '
                                    'stored')
             if self._enabled:
                 self._replay_guard(j)
-        self._publish(k, delta_u if self._enabled else np.zeros(ref.n))
+        self._publish(k, delta_u if self._enabled else np.zeros((nj, ref.n)))
 
-    def _make_law(self, dt: float) -> LearningLaw:
-        """The learning law for trials at ``dt`` [s] (its design model first)."""
+    def _make_law(self, dt: float) -> JointLaws:
+        """The learning law of each joint for trials at ``dt`` [s] (its design model
+        first; several joints: pd_type only, checked at start).
+        """
         model = None
         if self._model_file:
             from ilc_controller.model_file import load_design_model
@@ -272,7 +308,8 @@ class ILCLearnerNode(Node):
             pd = {spec.name: spec.default for spec in PD}
             model = default_model(self._law_name, LinearFrictionPlant.rigid(), dt,
                                   pd['kp_a_per_m'], pd['kd_as_per_m'])
-        return make_law(self._law_name, self._settings, model, dt, self._current_limit_a)
+        return JointLaws([make_law(self._law_name, settings, model, dt, self._current_limit_a)
+                          for settings in self._settings], self._joints)
 
     def _replay_guard(self, last: int) -> None:
         """Rebuild the divergence guard from the stored trials 0..last and the recorded
@@ -284,7 +321,8 @@ class ILCLearnerNode(Node):
             self.get_logger().error(f'unfreeze requests not replayed: {exc}')
             requests = []
         observations = []
-        delta_u = np.zeros(self._n)
+        shape = (len(self._joints), self._n)
+        delta_u = np.zeros(shape)
         for j in range(last + 1):
             try:
                 data = self._store.load(j)
@@ -292,13 +330,15 @@ class ILCLearnerNode(Node):
                 self.get_logger().warn(f'divergence guard not rebuilt past trial {j}: {exc}')
                 requests = [r for r in requests if r < j]
                 break
-            e = np.asarray(data.get('e', np.empty(0)), dtype=float)
-            applied = np.asarray(data['u_ff'], dtype=float) if 'u_ff' in data else delta_u
-            if applied.shape != (self._n,):
+            e = _rows(data.get('e', np.empty(0)), shape)
+            applied = _rows(data['u_ff'], shape) if 'u_ff' in data else delta_u
+            if applied is None:
                 applied = delta_u
-            if e.size == self._n:
+            if e is not None:
+                self._peaks[j] = np.max(np.abs(e), axis=1).tolist()
                 observations.append((j, float(np.max(np.abs(e))), applied))
-            delta_u = np.asarray(data['next_delta_u'], dtype=float)
+            stored = _rows(data['next_delta_u'], shape)
+            delta_u = stored if stored is not None else np.zeros(shape)
         self._guard = DivergenceGuard.replay(self._guard_settings, observations, requests)
         if self._guard.frozen:
             self.get_logger().warn(
@@ -376,10 +416,15 @@ class ILCLearnerNode(Node):
                 f'and trial {k} is expected again')
             self._publish_status()
             return
+        if data.joint_names != self._joints:
+            self.get_logger().error(
+                f'trial data {k} rejected: its joint_names {list(data.joint_names)} are not '
+                f"the learner's joint_names {list(self._joints)}: not learned, not stored")
+            return
         if not self._timing_ok(msg, k):
             return
-        wrong = [f'{name} has {value.size}' for name, value in trial.items()
-                 if value.size != self._n]
+        wrong = [f'{name} has {value.shape[-1]}' for name, value in trial.items()
+                 if value.shape[-1] != self._n]
         if wrong:
             self.get_logger().error(f'trial data {k} rejected: {", ".join(wrong)} samples, '
                                     f'the reference has {self._n}')
@@ -408,7 +453,11 @@ class ILCLearnerNode(Node):
         else:
             base = self._delta_u
         e = trial.get('e')
-        peak = float(np.max(np.abs(e))) if e is not None else None
+        peak = float(np.max(np.abs(e))) if e is not None else None   # over every joint
+        if e is not None:
+            self._peaks[k] = np.max(np.abs(e), axis=1).tolist()
+            for old in [j for j in self._peaks if j < k - 1 and j != self._guard.best_trial]:
+                del self._peaks[old]
         if self._enabled:
             guard = self._guard
             was_frozen = guard.frozen
@@ -448,12 +497,14 @@ class ILCLearnerNode(Node):
                         f'(automatic unfreeze {guard.auto_unfreezes} of '
                         f'{guard.settings.max_unfreezes})')
         else:
-            next_du = np.zeros(self._n)
+            next_du = np.zeros((len(self._joints), self._n))
             self._last_event = f'stored_trial_{k}'
         if self._store is not None:
             self._store.save(k, trial, next_du)
         if peak is not None:
-            self.get_logger().info(f'learned trial {k}: max |e| {peak:.3e} m'
+            per_joint = '' if len(self._joints) == 1 else ' (' + ', '.join(
+                f'{j} {v:.3e} m' for j, v in zip(self._joints, self._peaks[k])) + ')'
+            self.get_logger().info(f'learned trial {k}: max |e| {peak:.3e} m{per_joint}'
                                    + (' (learning frozen)' if self._guard.frozen else ''))
         self._publish(k + 1, next_du)
 
@@ -505,14 +556,16 @@ class ILCLearnerNode(Node):
         self._delta_u = np.array(delta_u, dtype=np.float64)
         g = self._guard
         ff = FeedforwardData(k, self._delta_u, self._learning_state(),
-                             -1 if g.best_trial is None else g.best_trial, self._law_name)
+                             -1 if g.best_trial is None else g.best_trial, self._law_name,
+                             self._joints)
         self._pub.publish(feedforward_msg(RCLPY, ff, self._key))
         self._publish_status()
 
     def _publish_status(self) -> None:
         g = self._guard
-        limited = self._ilc.limited_samples if self._ilc is not None and \
-            self._ilc.limit_active else 0
+        limited = self._ilc.limited_samples if self._ilc is not None else 0
+        last = self._peaks.get(g.history[-1][0], []) if g.history else []
+        best = self._peaks.get(g.best_trial, []) if g.best_trial is not None else []
         self._status_pub.publish(LearnerStatus(
             learning_state=self._learning_state(),
             next_trial=0 if self._expected is None else self._expected,
@@ -521,7 +574,19 @@ class ILCLearnerNode(Node):
                                   else float(g.best_max_abs_error_m)),
             last_max_abs_error_m=float(g.history[-1][1]) if g.history else math.nan,
             frozen_at_trial=g.tripped_at if g.frozen else -1, law=self._law_name,
-            current_limit_active_samples=int(limited), event=self._last_event))
+            current_limit_active_samples=int(limited), event=self._last_event,
+            joint_names=list(self._joints), best_max_abs_error_per_joint_m=best,
+            last_max_abs_error_per_joint_m=last))
+
+
+def _rows(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray | None:
+    """A stored per-joint array as ``shape`` (n_joints, N) (a one-joint store's 1-D
+    arrays included), None if it does not fit.
+    """
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim == 1 and shape[0] == 1:
+        arr = arr.reshape(1, -1)
+    return arr if arr.shape == shape else None
 
 
 def main(args: list[str] | None = None) -> int:

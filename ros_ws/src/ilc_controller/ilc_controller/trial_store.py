@@ -1,10 +1,13 @@
 """Persistent store of learned trials, so a restarted learner resumes (pure numpy).
 
 One file per trial, ``<directory>/trial_0007.npz``, holding the trial's signals
-(the trial_data keys, arrays), ``next_delta_u`` (Δu_{k+1} [A] computed from it) and
-``trial`` (k). Files are written to a temporary file in the same directory, flushed
-and fsync'ed, then renamed with ``os.replace`` (atomic on POSIX), so a reader never
-sees a half-written trial; leftover temporary files are ignored.
+(the trial_data keys, arrays as given: ``t`` (N,), the others (n_joints, N)),
+``next_delta_u`` (Δu_{k+1} [A] computed from it, (n_joints, N)) and ``trial``
+(k). A store written by the one-joint learner before several joints holds 1-D
+arrays; the learner reads them as one joint. Files are written to a temporary file
+in the same directory, flushed and fsync'ed, then renamed with ``os.replace`` (atomic
+on POSIX), so a reader never sees a half-written trial; leftover temporary files are
+ignored.
 
 ``<directory>/unfreeze_requests.json`` (``{"before_trial": [5, 9]}``, written the same
 way) lists the trial index each granted request to unfreeze the divergence guard

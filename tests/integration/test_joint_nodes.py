@@ -78,12 +78,22 @@ def state(n: int, y, v, names=JOINTS) -> JointState:
 @needs_joint_reference
 def test_two_joint_controller_answers_both_motors_as_the_numpy_controller(
         launch_node, ros_node) -> None:
+    """Trial 0 (PD + Δu_0, a state with the joints swapped injected) and trial 1
+    (LFFC): every command, the trial data, /diagnostics and lffc/parameters against
+    the numpy TrialController with the same per-joint PD gains and LFFCs.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from ilc_controller.lffc import MRASFeedforward
     from ilc_controller.pd import PDController
     from ilc_controller.trial_controller import Phase, TrialController
+    from ilc_interfaces.msg import LffcParameters
+    from ilc_motion_common.array_codec import lffc_parameter_values
     n = 200
     probe = Probe(ros_node)
     probe.listen(topics.SLIDER_COMMAND, JointState, qos.STREAM)
     probe.listen(topics.TRIAL_DATA, TrialData, qos.LATCHED)
+    probe.listen(topics.DIAGNOSTICS, DiagnosticArray, 10)
+    probe.listen(topics.LFFC_PARAMETERS, LffcParameters, qos.LFFC_PARAMETERS)
     ref = reference(n)
     ref_pub = probe.node.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
     ff_pub = probe.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
@@ -100,50 +110,78 @@ def test_two_joint_controller_answers_both_motors_as_the_numpy_controller(
                and f'feed-forward tagged 0: {n} values x 2 joints' in pd.log_text(),
                STARTUP_S, what='the controller to get the reference and Δu_0')
 
-    def commands(i: int) -> list[JointState]:
-        return [m for m in probe.msgs[topics.SLIDER_COMMAND]
-                if m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == i * DT_NS]
+    def commands(k: int, i: int) -> list[JointState]:
+        return [m for m in probe.msgs[topics.SLIDER_COMMAND] if m.header.frame_id == str(k)
+                and m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == i * DT_NS]
 
-    expected_tc = TrialController([PDController(*g) for g in GAINS], joint_names=JOINTS)
-    expected_tc.arm(0, ref, delta_u, Phase.PD)
-    rng = np.random.default_rng(3)
-    start.publish(trial_start_msg(0, 0))
-    got, expected = [], []
-    for i in range(n):
-        y = ref.position[:, i] + 1e-4 * rng.standard_normal(2)
-        v = ref.velocity[:, i] + 1e-3 * rng.standard_normal(2)
-        if i == 0:   # resend state 0 until the controller has armed (as slider_sim does)
-            def answered(y=y, v=v):
-                if not commands(0):
-                    states.publish(state(0, y, v))
-                return commands(0)
-            (cmd,) = probe.wait_for(answered, 10.0, 'command 0')[:1]
-        else:
-            if i == 50:  # the joints in the other order: refused, counted bad, not answered
-                states.publish(state(i, y[::-1], v[::-1], names=JOINTS[::-1]))
-                wait_until(lambda: "slider/state names joints ['gantry_y', 'gantry_x']"
-                           in pd.log_text(), 10.0, what='the wrong joint names to be refused')
-                assert not commands(i) and pd.is_running()
-            states.publish(state(i, y, v))
-            cmd = probe.wait_for(lambda i=i: commands(i) and commands(i)[0], 10.0,
-                                 f'command {i}')
-        assert list(cmd.name) == ['gantry_x_motor', 'gantry_y_motor']
-        got.append(list(cmd.effort))
-        expected.append(expected_tc.receive(i * DT_NS, y, v).tolist())
-    np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-12)
-
-    def trial_data():
+    def trial_data(k: int):
         for msg in probe.msgs[topics.TRIAL_DATA]:
-            if msg.trial == 0:
+            if msg.trial == k:
                 return read_trial_data(msg)
         return None
-    data = probe.wait_for(trial_data, 10.0, 'trial data 0')
-    assert data.joint_names == JOINTS and data.health.bad == 1 and data.health.valid
-    record = expected_tc.record()
-    for name in ('y', 'e', 'u_fb', 'u_ff', 'u'):
-        assert data.signals[name].shape == (2, n)
-        np.testing.assert_allclose(data.signals[name], record.signals[name], rtol=0.0,
-                                   atol=1e-12, err_msg=name)
+
+    lffcs = [MRASFeedforward(), MRASFeedforward()]   # the node's default LFFC settings
+    expected_tc = TrialController([PDController(*g) for g in GAINS], lffcs,
+                                  joint_names=JOINTS)
+    rng = np.random.default_rng(3)
+    for k, phase in ((0, Phase.PD), (1, Phase.LFFC)):
+        du = delta_u if k == 0 else np.zeros((2, n))
+        if k == 1:
+            ff_pub.publish(feedforward_message(1, du, joint_names=JOINTS))
+            wait_until(lambda: 'feed-forward tagged 1' in pd.log_text(), 10.0,
+                       what='the controller to get Δu_1')
+        expected_tc.arm(k, ref, du, phase)
+        start.publish(trial_start_msg(k, k, phase=int(phase)))
+        got, expected = [], []
+        for i in range(n):
+            y = ref.position[:, i] + 1e-4 * rng.standard_normal(2)
+            v = ref.velocity[:, i] + 1e-3 * rng.standard_normal(2)
+            if i == 0:   # resend state 0 until the controller has armed (as slider_sim does)
+                def answered(y=y, v=v, k=k):
+                    if not commands(k, 0):
+                        states.publish(state(0, y, v))
+                    return commands(k, 0)
+                cmd = probe.wait_for(answered, 10.0, f'command 0 of trial {k}')[0]
+            else:
+                if i == 50 and k == 0:  # the joints in the other order: refused, counted bad
+                    states.publish(state(i, y[::-1], v[::-1], names=JOINTS[::-1]))
+                    wait_until(lambda: "slider/state names joints ['gantry_y', 'gantry_x']"
+                               in pd.log_text(), 10.0,
+                               what='the wrong joint names to be refused')
+                    assert not commands(k, i) and pd.is_running()
+                states.publish(state(i, y, v))
+                cmd = probe.wait_for(lambda i=i, k=k: commands(k, i) and commands(k, i)[0],
+                                     10.0, f'command {i} of trial {k}')
+            assert list(cmd.name) == ['gantry_x_motor', 'gantry_y_motor']
+            got.append(list(cmd.effort))
+            expected.append(expected_tc.receive(i * DT_NS, y, v).tolist())
+        np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-12,
+                                   err_msg=f'trial {k}')
+        data = probe.wait_for(lambda k=k: trial_data(k), 10.0, f'trial data {k}')
+        assert data.joint_names == JOINTS and data.health.valid
+        assert data.health.bad == (1 if k == 0 else 0)
+        record = expected_tc.record()
+        for name in record.signals:
+            if name != 't':
+                assert data.signals[name].shape == (2, n)
+            np.testing.assert_allclose(data.signals[name], record.signals[name], rtol=0.0,
+                                       atol=1e-12, err_msg=f'trial {k} {name}')
+    # /diagnostics of trial 0: every joint's max|e| and the overall one
+    diag = probe.wait_for(lambda: probe.msgs[topics.DIAGNOSTICS], 10.0, '/diagnostics')[0]
+    (status,) = diag.status
+    values = {kv.key: kv.value for kv in status.values}
+    peaks = np.max(np.abs(trial_data(0).signals['e']), axis=1)
+    assert status.hardware_id == 'gantry_x,gantry_y'
+    assert [float(values[f'max_abs_error_m.{j}']) for j in JOINTS] == pytest.approx(peaks,
+                                                                               rel=1e-6)
+    assert float(values['max_abs_error_m']) == pytest.approx(peaks.max(), rel=1e-6)
+    # lffc/parameters after the LFFC trial: one row per joint, the numpy LFFCs' values
+    last = probe.wait_for(lambda: [m for m in probe.msgs[topics.LFFC_PARAMETERS]
+                                   if m.trial == 1 and m.sample == n], 10.0,
+                          'lffc/parameters at the end of trial 1')[-1]
+    assert list(last.joint_names) == list(JOINTS)
+    np.testing.assert_allclose(lffc_parameter_values(last), [lf.parameters for lf in lffcs],
+                               rtol=0.0, atol=1e-12)
     assert pd.is_running()
 
 

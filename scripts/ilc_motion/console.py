@@ -22,9 +22,13 @@ def print_progress(console: Any, res: Any) -> None:
     timing = '' if res.commands_late is None else \
         (f'  commands late {res.commands_late}, missing {res.commands_missing}, '
          f'latency p99 {res.latency_p99_s * 1e3:.3f} ms')
+    joints = res.max_abs_error_per_joint_m
+    per_joint = '' if len(joints) < 2 else \
+        '  max|e| ' + ', '.join(f'{name} {value:.3e}' for name, value in joints.items())
     console.print(f'{res.k:>3d} {res.phase.upper():>5} {res.max_abs_error_m:>11.3e} '
                   f'{res.rms_error_m:>11.3e} '
-                  f'{res.sum_abs_error_m:>14.4e} {res.trial_wall_s:>8.2f}{rec}{timing}')
+                  f'{res.sum_abs_error_m:>14.4e} {res.trial_wall_s:>8.2f}{rec}{per_joint}'
+                  f'{timing}')
 
 
 def print_fault(console: Any, entry: dict[str, Any]) -> None:

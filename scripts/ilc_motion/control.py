@@ -19,13 +19,15 @@ class _Control:
     """
 
     def __init__(self, context: Any, key: Any = None,
-                 phase_of: Callable[[int], int] | None = None) -> None:
+                 phase_of: Callable[[int], int] | None = None,
+                 joint_names: Any = None) -> None:
         import rclpy
         from ilc_interfaces.msg import CommandTiming, Feedforward, TrialData, TrialStart
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion_common import qos, topics
         self._key = key                     # GraphKey: only tagged messages count
+        self.joint_names = tuple(joint_names or (topics.SLIDER_JOINT,))  # the run's joints
         self._start_seq = 0
         self._phase_of = phase_of or (lambda k: trial_phase(k, 0))
         self.node = rclpy.create_node('ilc_orchestrator', context=context)
@@ -54,7 +56,7 @@ class _Control:
         from ilc_motion_common.reference_msg import (ReferenceAuthError,
                                                      ReferenceMessageError, reference_from_msg)
         try:
-            ref = reference_from_msg(msg, self._key)
+            ref = reference_from_msg(msg, self._key, self.joint_names)
         except ReferenceAuthError as exc:
             self._refuse(topics.REFERENCE, str(exc))
             return
@@ -84,7 +86,12 @@ class _Control:
             return
         k = trial.trial
         with self._cond:
-            self.trial_data[k] = trial.signals
+            if tuple(trial.joint_names) != self.joint_names:
+                self.node.get_logger().error(
+                    f'trial data {k} names the joints {list(trial.joint_names)}, the run '
+                    f'{list(self.joint_names)}: ignored')
+                return
+            self.trial_data[k] = trial.signals   # t (N,), the others (n_joints, N)
             self.trial_phase[k] = trial.phase
             self.trial_data_time[k] = time.monotonic()
             self._cond.notify_all()
@@ -103,7 +110,7 @@ class _Control:
             return
         with self._cond:
             self.feedforward_tags.append(k)
-            self.feedforwards[k] = np.array(values, copy=True)
+            self.feedforwards[k] = np.array(values, copy=True)  # (n_joints, N)
             for old in sorted(self.feedforwards)[:-4]:
                 del self.feedforwards[old]
             self._cond.notify_all()

@@ -234,11 +234,14 @@ class Orchestrator(Supervision, RunFolder):
         signals = control.trial_data[k]
         phase = PHASE_NAMES.get(control.trial_phase.get(k, -1), '?')
         control.forget_trials_before(k)
-        r, y = signals['r'], signals['y']
-        if r.size != n:
-            raise ExperimentError(f'trial {k}: trial data has {r.size} samples, reference {n}')
-        from ilc_controller.metrics import trial_metrics
-        figures = trial_metrics(r, y)
+        r, y = signals['r'], signals['y']          # (n_joints, N)
+        if r.shape[-1] != n:
+            raise ExperimentError(f'trial {k}: trial data has {r.shape[-1]} samples, '
+                                  f'reference {n}')
+        from ilc_controller.metrics import joint_metrics, trial_metrics
+        figures = trial_metrics(r, y)   # over every joint
+        per_joint = {name: m.max_abs_error_m
+                     for name, m in zip(control.joint_names, joint_metrics(r, y))}
         self.start_errors[k] = start_error_row(k, r, y, control.reference.dt)
         states = commands = None
         complete = None
@@ -259,7 +262,7 @@ class Orchestrator(Supervision, RunFolder):
         return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
                            commands_recorded=commands, bag_complete=complete,
                            states_distinct=None if summary is None else distinct,
-                           phase=phase, **timing_fields)
+                           phase=phase, max_abs_error_per_joint_m=per_joint, **timing_fields)
 
     def _check_applied_feedforward(self, k: int) -> None:
         """An ILC / PD trial must have applied the learner's Δu_k (an LFFC trial applies
@@ -340,7 +343,8 @@ class Orchestrator(Supervision, RunFolder):
                    signal_handler_options=SignalHandlerOptions.NO)
         config = self.config
         self._control = _Control(self._context, self._key,
-                                 lambda k: trial_phase(k, config.lffc_trials, config.pd_only))
+                                 lambda k: trial_phase(k, config.lffc_trials, config.pd_only),
+                                 self.effective_params['trajectory_server']['joint_names'])
         executor = make_executor(self._context, self.executor_kind)
         executor.add_node(self._control.node)
         if self.config.record:

@@ -177,7 +177,7 @@ def read_lffc_parameters(path: bags.BagSource, state_receive_ns: np.ndarray | No
     names: tuple[str, ...] = ('a_m', 'b_m', 'c_m', 'd_m')
     for ts, msg in bags._messages(path, LFFC_PARAMETERS):
         recv.append(int(ts))
-        rows.append(np.asarray(lffc_parameter_values(msg), dtype=np.float64))
+        rows.append(lffc_parameter_values(msg)[0])   # the first joint's
     if not rows:
         return None
     values = np.vstack(rows)

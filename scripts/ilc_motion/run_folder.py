@@ -53,12 +53,33 @@ class TrialResult:
     latency_p50_s: float | None = None
     latency_p99_s: float | None = None
     latency_max_s: float | None = None
+    #: max|e| of each joint [m] (``max_abs_error_m`` is the largest of them)
+    max_abs_error_per_joint_m: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def row(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
 SUMMARY_FIELDS = [f.name for f in dataclasses.fields(TrialResult)]
+_PER_JOINT = 'max_abs_error_per_joint_m'
+
+
+def csv_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A summary.json trial row for summary.csv: the per-joint max|e| as columns
+    ``max_abs_error_m[<joint>]``.
+    """
+    out = {k: v for k, v in row.items() if k != _PER_JOINT}
+    out.update({f'max_abs_error_m[{joint}]': v for joint, v in row.get(_PER_JOINT, {}).items()})
+    return out
+
+
+def csv_fields(rows: list[dict[str, Any]]) -> list[str]:
+    """summary.csv's columns: the TrialResult fields, the per-joint one as one column per
+    joint of the rows.
+    """
+    joints = list(dict.fromkeys(j for row in rows for j in row.get(_PER_JOINT, {})))
+    return [f for f in SUMMARY_FIELDS if f != _PER_JOINT] + \
+        [f'max_abs_error_m[{joint}]' for joint in joints]
 
 
 def versions() -> dict[str, str]:
@@ -149,9 +170,9 @@ class RunFolder:
     def _write_summary(self) -> None:
         rows = [r.row() for r in self.results]
         with open(self.run_dir / 'summary.csv', 'w', newline='') as handle:
-            writer = csv.DictWriter(handle, fieldnames=SUMMARY_FIELDS)
+            writer = csv.DictWriter(handle, fieldnames=csv_fields(rows))
             writer.writeheader()
-            writer.writerows(rows)
+            writer.writerows(csv_row(row) for row in rows)
         doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
                'trials': rows, 'events': self.events, 'restarts': self.restarts,
                'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,

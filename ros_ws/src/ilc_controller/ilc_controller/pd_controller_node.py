@@ -131,6 +131,25 @@ _NS_PER_S = 1_000_000_000
 _PHASES_RUN = (Phase.PD, Phase.LFFC, Phase.ILC)
 
 
+def build_trial_controller(p: dict) -> TrialController:
+    """The trial logic (PD, LFFC, feed-forward, fault rules, trial signals; pure numpy)
+    from declared parameter values: one PD law and one LFFC per joint of
+    ``joint_names`` (ValueError on bad gains). The numpy twin of this node.
+    """
+    per_joint = [joint_values(p, j) for j in p[JOINT_NAMES_SPEC.name]]
+    lffcs = [MRASFeedforward(LFFCSettings(
+        gain_acceleration=q['lffc_gain_acceleration'],
+        gain_velocity=q['lffc_gain_velocity'],
+        gain_coulomb=q['lffc_gain_coulomb'],
+        gain_bias=q['lffc_gain_bias'],
+        acceleration_scale_mps2=q['lffc_acceleration_scale_mps2'],
+        velocity_scale_mps=q['lffc_velocity_scale_mps'],
+        coulomb_slope_s_per_m=q['lffc_coulomb_slope_s_per_m'])) for q in per_joint]
+    pds = [PDController(q['kp_a_per_m'], q['kd_as_per_m']) for q in per_joint]
+    return TrialController(pds, lffcs, p['current_limit_a'] or math.inf,
+                           tuple(p[JOINT_NAMES_SPEC.name]))
+
+
 class PDControllerNode(Node):
     """Answers every plant state of a trial with a command and records the trial."""
 
@@ -146,24 +165,16 @@ class PDControllerNode(Node):
         # The joints, in order: the reference, feed-forward and states must name them.
         self._joints = tuple(p[JOINT_NAMES_SPEC.name])
         self._joint_list = list(self._joints)
-        per_joint = [joint_values(p, j) for j in self._joints]
-        # LFFC phase (trial/start says which trials): one MRASFeedforward per joint for
-        # the node's life, so its parameters carry over from one LFFC trial to the next.
+        # The trial logic, with one MRASFeedforward per joint for the node's life (LFFC
+        # phase: trial/start says which trials), so its parameters carry over from one
+        # LFFC trial to the next.
         try:
-            self._lffcs = [MRASFeedforward(LFFCSettings(
-                gain_acceleration=q['lffc_gain_acceleration'],
-                gain_velocity=q['lffc_gain_velocity'],
-                gain_coulomb=q['lffc_gain_coulomb'],
-                gain_bias=q['lffc_gain_bias'],
-                acceleration_scale_mps2=q['lffc_acceleration_scale_mps2'],
-                velocity_scale_mps=q['lffc_velocity_scale_mps'],
-                coulomb_slope_s_per_m=q['lffc_coulomb_slope_s_per_m'])) for q in per_joint]
-            pds = [PDController(q['kp_a_per_m'], q['kd_as_per_m']) for q in per_joint]
+            self._tc = build_trial_controller(p)
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._lffcs = self._tc.lffcs
+        per_joint = [joint_values(p, j) for j in self._joints]
         self._lffc_every = p['lffc_publish_every']
-        # The trial logic (PD, feed-forward, fault rules, trial signals): pure numpy.
-        self._tc = TrialController(pds, self._lffcs, self._current_limit, self._joints)
         # One joint: the scalar fast path (a float per state, no array).
         self._one = len(self._joints) == 1
         self._ref: ReferenceArrays | None = None  # latest reference

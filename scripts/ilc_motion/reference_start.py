@@ -19,17 +19,29 @@ __all__ = ['check_reference_start', 'start_error_row', 'start_summary']
 
 def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
                           console: Any = None) -> dict[str, Any]:
-    """Compare r(0), ṙ(0), r̈(0) of ``ref`` (dt, position, velocity, acceleration
-    arrays) with the plant's initial state (at rest at
-    ``slider_params['initial_position_m']``, default 0 m); print a warning on
-    ``console`` if they differ. Returns summary.json's ``reference_start``.
+    """Compare each joint's r(0), ṙ(0), r̈(0) of ``ref`` (dt, (n_joints, N) position,
+    velocity, acceleration arrays, ``joint_names``) with the plant's initial state (at
+    rest at that joint's ``initial_position_m`` of ``slider_params``, default 0 m);
+    print a warning on ``console`` if they differ. Returns summary.json's
+    ``reference_start`` (the first joint's figures; ``joints``: every joint's).
     """
+    from ilc_motion_common.params import joint_values
     from trajectory_server.profiles import start_from_rest_problems
-    x0 = float(slider_params.get('initial_position_m', 0.0))
-    # first joint's start (N values, or a ReferenceArrays' (n_joints, N) rows)
-    r0, v0, a0 = (float(np.ravel(ref.position)[0]), float(np.ravel(ref.velocity)[0]),
-                  float(np.ravel(ref.acceleration)[0]))
-    problems = start_from_rest_problems(r0, v0, a0, x0)
+    position, velocity, acceleration = (np.atleast_2d(np.asarray(a, dtype=float))
+                                        for a in (ref.position, ref.velocity, ref.acceleration))
+    names = tuple(getattr(ref, 'joint_names', ())) or tuple(
+        f'joint {j}' for j in range(position.shape[0]))
+    joints: dict[str, dict[str, Any]] = {}
+    for j, name in enumerate(names):
+        x0 = float(joint_values(slider_params, name).get('initial_position_m', 0.0))
+        r0, v0, a0 = float(position[j, 0]), float(velocity[j, 0]), float(acceleration[j, 0])
+        problems = start_from_rest_problems(r0, v0, a0, x0)
+        if len(names) > 1:
+            problems = [f'{name}: {p}' for p in problems]
+        joints[name] = {'position_m': r0, 'velocity_mps': v0, 'acceleration_mps2': a0,
+                        'plant_initial_position_m': x0, 'at_rest': not problems,
+                        'problems': problems}
+    problems = [p for row in joints.values() for p in row['problems']]
     if problems and console is not None:
         from rich.markup import escape
         console.print("[yellow]warning: the reference does not start at the plant's initial "
@@ -37,8 +49,11 @@ def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
                       + escape('; '.join(problems))
                       + '. The error at the start of every trial cannot be learned; '
                       'summary.json "start_error" says how large it is.[/]')
-    return {'position_m': r0, 'velocity_mps': v0, 'acceleration_mps2': a0,
-            'plant_initial_position_m': x0, 'at_rest': not problems, 'problems': problems}
+    first = joints[names[0]]
+    out = {**first, 'at_rest': not problems, 'problems': problems}
+    if len(names) > 1:
+        out['joints'] = joints
+    return out
 
 
 def start_error_row(k: int, r: np.ndarray, y: np.ndarray, dt: float) -> dict[str, Any]:

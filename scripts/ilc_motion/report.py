@@ -526,11 +526,15 @@ def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str,
     plt.close(fig)
 
 
-def _ideal_lffc(run: RunData) -> dict[str, Any]:
+def _ideal_lffc(run: RunData, joint: str = '') -> dict[str, Any]:
     """Ideal a_m = m/km, b_m = d/km, c_m = dc/km and d_m = −F_dist/km (a step at the
-    disturbance start), from params.yaml slider_sim (empty if absent).
+    disturbance start), from params.yaml slider_sim (``joint``'s ``<joint>.<name>``
+    where set; empty if absent).
     """
-    p = {name: _node_param(run.params, 'slider_sim', name) for name in
+    def value(name: str) -> Any:
+        own = _node_param(run.params, 'slider_sim', f'{joint}.{name}') if joint else None
+        return own if own is not None else _node_param(run.params, 'slider_sim', name)
+    p = {name: value(name) for name in
          ('mass_kg', 'motor_constant_n_per_a', 'viscous_friction_ns_per_m',
           'coulomb_friction_n', 'disturbance_force_n')}
     km = p['motor_constant_n_per_a']
@@ -549,7 +553,7 @@ def _ideal_lffc(run: RunData) -> dict[str, Any]:
 def _lffc_parameter_figure(plt: Any, run: RunData, trial: TrialResult, out: Path) -> None:
     lp = trial.lffc
     assert lp is not None
-    ideal = _ideal_lffc(run)
+    ideal = _ideal_lffc(run, trial.joint_names[0] if trial.joint_names else '')
     n = len(lp.names)
     fig, axes = plt.subplots(n, 1, figsize=(8.0, 1.9 * n + 0.6), sharex=True)
     axes = np.atleast_1d(axes)
@@ -568,7 +572,8 @@ def _lffc_parameter_figure(plt: Any, run: RunData, trial: TrialResult, out: Path
             ax.axhline(target, color='k', ls='--', lw=1.0, label=f'ideal {target:.4g}')
         ax.set_ylabel(f'{name} [{PARAM_UNITS.get(name, "?")}]')
         ax.legend(loc='best', framealpha=0.85)
-    axes[0].set_title(f'LFFC parameters during trial k = {trial.k}'
+    of_joint = f' of joint {trial.joint_names[0]}' if len(trial.joint_names) > 1 else ''
+    axes[0].set_title(f'LFFC parameters{of_joint} during trial k = {trial.k}'
                       + ('' if ideal else ' (no params.yaml: ideal values unknown)'))
     axes[-1].set_xlabel('trial time t [s] (receive time mapped onto state stamps)')
     fig.tight_layout()
@@ -764,10 +769,13 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
             figures.append('fig7b_lffc_parameters.png')
             last_vals = ', '.join(f'{n} = {v:.4g} {PARAM_UNITS.get(n, "")}'
                                   for n, v in zip(t.lffc.names, t.lffc.values[-1]))
-            ideal = _ideal_lffc(run)
+            ideal = _ideal_lffc(run, t.joint_names[0] if t.joint_names else '')
             ideal_txt = ', '.join(f'{n} = {v:.4g}' for n, v in ideal.items()
                                   if not isinstance(v, tuple))
-            md += [f'Learned parameters ({t.lffc.values.shape[0]} messages), last: {last_vals}.'
+            of_joint = (f' of the first joint, {t.joint_names[0]}'
+                        if len(t.joint_names) > 1 else '')
+            md += [f'Learned parameters{of_joint} ({t.lffc.values.shape[0]} messages), last: '
+                   f'{last_vals}.'
                    + (f' Ideal (params.yaml): {ideal_txt}.' if ideal_txt else ''), '',
                    '![LFFC parameters](fig7b_lffc_parameters.png)', '']
         else:

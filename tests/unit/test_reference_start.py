@@ -65,3 +65,18 @@ def test_orchestrator_start_check_and_split():
                           1e-3)
     assert row == {'k': 3, 'window_s': 0.2, 'max_abs_error_start_m': 1e-3,
                    'max_abs_error_rest_m': 2e-6, 'rms_error_rest_m': pytest.approx(2e-6)}
+
+
+def test_every_joint_start_is_checked_against_its_own_initial_position() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+    from ilc_motion.reference_start import check_reference_start
+    ref = SimpleNamespace(position=np.array([[0.0, 0.1], [0.02, 0.03]]),
+                          velocity=np.zeros((2, 2)), acceleration=np.zeros((2, 2)),
+                          joint_names=('gantry_x', 'gantry_y'))
+    params = {'initial_position_m': 0.0, 'gantry_y.initial_position_m': 0.02}
+    assert check_reference_start(ref, params)['at_rest']
+    moved = check_reference_start(ref, {'initial_position_m': 0.0})
+    assert not moved['at_rest'] and moved['joints']['gantry_x']['at_rest']
+    assert moved['problems'] and moved['problems'][0].startswith('gantry_y: ')

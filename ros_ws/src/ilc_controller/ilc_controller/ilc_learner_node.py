@@ -77,13 +77,12 @@ from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_LFF
 from ilc_motion_common.command_timing import (DEFAULT_MAX_MISS_FRACTION,
                                               CommandTiming as Timing, timing_refusal)
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
+                                           received_reference)
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.messages import RCLPY
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
                                       declare_parameters, joint_values)
-from ilc_motion_common.reference_msg import (ReferenceAuthError, ReferenceMessageError,
-                                               reference_from_msg)
 
 #: Laws the learner runs (model_free needs an extra excitation trial per update,
 #: which the orchestrator does not run yet).
@@ -245,13 +244,9 @@ class ILCLearnerNode(Node):
             f"storage {p['storage_dir'] or 'none'}")
 
     def _on_reference(self, msg: JointTrajectory) -> None:
-        try:
-            ref = reference_from_msg(msg, self._key, self._joints)
-        except ReferenceAuthError as exc:
-            self._refused[topics.REFERENCE].refuse(str(exc))
-            return
-        except ReferenceMessageError as exc:
-            self.get_logger().error(f'reference rejected: {exc}')
+        ref = received_reference(self, msg, self._key, self._joints,
+                                 self._refused[topics.REFERENCE])
+        if ref is None:
             return
         if self._ilc is not None:
             if ref.n != self._n or ref.dt != self._dt:

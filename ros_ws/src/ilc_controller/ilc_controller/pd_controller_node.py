@@ -77,13 +77,13 @@ from ilc_motion_common.array_codec import (PHASE_NAMES, CodecError, feedforward_
                                            read_trial_start, trial_data_msg)
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
-from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
+                                           received_reference)
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.messages import RCLPY, lockstep_diagnostics
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
                                       declare_parameters, joint_values)
-from ilc_motion_common.reference_msg import (ReferenceArrays, ReferenceAuthError,
-                                               ReferenceMessageError, reference_from_msg)
+from ilc_motion_common.reference_msg import ReferenceArrays
 
 _LFFC = LFFCSettings()  # the LFFC defaults (ilc_controller.lffc)
 
@@ -206,13 +206,9 @@ class PDControllerNode(Node):
 
     # ------------------------------------------------------ once per trial
     def _on_reference(self, msg: JointTrajectory) -> None:
-        try:
-            ref = reference_from_msg(msg, self._key, self._joints)
-        except ReferenceAuthError as exc:
-            self._refused[topics.REFERENCE].refuse(str(exc))
-            return
-        except ReferenceMessageError as exc:
-            self.get_logger().error(f'reference rejected: {exc}')
+        ref = received_reference(self, msg, self._key, self._joints,
+                                 self._refused[topics.REFERENCE])
+        if ref is None:
             return
         self._ref = ref
         n = ref.n

@@ -5,7 +5,7 @@ of the topic that is not the expected producer, from the graph API).
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Sequence
 
 from .array_codec import PHASE_PD, TrialStart
 from .array_codec import trial_start_msg as build_start
@@ -15,6 +15,8 @@ from .params import ParameterError, ParamSpec
 
 if TYPE_CHECKING:  # pragma: no cover
     from rclpy.node import Node
+
+    from .reference_msg import ReferenceArrays
 
 #: Declared by every node of the graph (the orchestrator sets it).
 KEY_PARAM_SPEC = ParamSpec(
@@ -83,6 +85,24 @@ class RefusalLog:
             self._node.get_logger().error(text)
         else:
             self._node.get_logger().error(text, throttle_duration_sec=1.0)
+
+
+def received_reference(node: 'Node', msg: Any, key: GraphKey | None,
+                       joint_names: Sequence[str] | None, refused: RefusalLog
+                       ) -> 'ReferenceArrays | None':
+    """A reference message as ``node`` takes it (:func:`reference_msg.reference_from_msg`
+    with its key and joints): None when it is refused (an untagged or forged one through
+    ``refused``, naming the publishers; a malformed one, or one of other joints, logged as
+    an error).
+    """
+    from .reference_msg import ReferenceAuthError, ReferenceMessageError, reference_from_msg
+    try:
+        return reference_from_msg(msg, key, joint_names)
+    except ReferenceAuthError as exc:
+        refused.refuse(str(exc))
+    except ReferenceMessageError as exc:
+        node.get_logger().error(f'reference rejected: {exc}')
+    return None
 
 
 def trial_start_msg(k: int, seq: int, n_samples: int = 0, key: GraphKey | None = None,

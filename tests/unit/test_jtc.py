@@ -3,14 +3,17 @@ encoding of the learner (ilc_controller.jtc_trial).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.jtc_trial import (EFFORT_LOOKAHEAD_SAMPLES, JTCLearning, delta_u_from_effort,
                                       effort_gain, trial_command)
-from slider_sim.jtc import JTCGains, JTCStandIn, SampledTrajectory, TrialDisturbance, jtc_effort
-from slider_sim.plant import LinearFrictionPlant, SliderSimulation
+from slider_sim.jtc import (JTCGains, JTCStandIn, SampledTrajectory, TrialDisturbance,
+                            jtc_effort, trajectory_from_points)
+from slider_sim.plant import LinearFrictionPlant, RigidParams, SliderSimulation
 
 KM = 5.7
 MS = 1_000_000
@@ -53,27 +56,97 @@ def test_stand_in_update_by_hand() -> None:
     traj = SampledTrajectory([0, MS, 2 * MS], [0.0, 0.001, 0.003], [0.0, 1.0, 0.0],
                              effort=[0.0, 4.0, 8.0])
     jtc.set_trajectory(traj)          # header.stamp 0: starts at the next update
-    y0, v0, f0 = jtc.update(0, 5 * MS)
+    [y0], [v0], [f0] = jtc.update(0, 5 * MS)
     # desired = point 0 (0, 0); next = point 1 (velocity 1, effort 4)
     assert (y0, v0) == (0.0, 0.0)
     assert f0 == pytest.approx(0.5 * 1.0 + 4.0, abs=1e-12)
     ref = _sim()
     ref.step(f0 / KM)                 # effort [N] -> current [A] = F / km
-    y1, v1, f1 = jtc.update(1, 6 * MS)
+    [y1], [v1], [f1] = jtc.update(1, 6 * MS)
     assert (y1, v1) == ref.measurement()
     # desired = point 1; next = point 2 (velocity 0, effort 8)
     assert f1 == pytest.approx(0.0 + 8.0 + 1000.0 * (0.001 - y1) + 20.0 * (1.0 - v1), abs=1e-9)
     # a late update: the plant ran 3 samples on the held effort f1
     for _ in range(3):
         ref.step(f1 / KM)
-    y4, v4, _ = jtc.update(4, 9 * MS)
+    [y4], [v4], _ = jtc.update(4, 9 * MS)
     assert (y4, v4) == ref.measurement()
     assert jtc.missed_samples == 2 and jtc.updates == 3
 
 
+def test_two_joints_by_hand() -> None:
+    """Two joints, each with its own gains, km and plant: joint j's effort is
+    ff_j·ṙ_next + effort_next + p_j·e + d_j·ė, its current effort / km_j.
+    """
+    gx, gy = JTCGains(p=1000.0, d=20.0, ff_velocity_scale=0.5), JTCGains(p=400.0, d=8.0)
+    heavy = RigidParams(mass_kg=1.2, motor_constant_n_per_a=4.0)
+
+    def sims():
+        return [_sim(), SliderSimulation(LinearFrictionPlant.rigid(heavy), 0.001, 10)]
+    jtc = JTCStandIn(sims(), ['x', 'y'], [gx, gy], [KM, 4.0])
+    traj = SampledTrajectory([0, MS, 2 * MS], [[0.0, 0.0], [0.001, -0.002], [0.003, -0.004]],
+                             [[0.0, 0.0], [1.0, -2.0], [0.0, 0.0]],
+                             effort=[[0.0, 0.0], [4.0, -1.0], [8.0, -3.0]])
+    jtc.set_trajectory(traj)
+    ys, vs, f0 = jtc.update(0, 5 * MS)
+    assert (ys, vs) == ([0.0, 0.0], [0.0, 0.0])
+    assert f0 == pytest.approx([0.5 * 1.0 + 4.0, -1.0], abs=1e-12)
+    ref = sims()
+    ref[0].step(f0[0] / KM)
+    ref[1].step(f0[1] / 4.0)
+    ys, vs, f1 = jtc.update(1, 6 * MS)
+    assert (ys[0], vs[0]) == ref[0].measurement() and (ys[1], vs[1]) == ref[1].measurement()
+    assert ys[1] < 0.0 < ys[0]   # each joint moved its own way
+    assert f1[0] == pytest.approx(8.0 + 1000.0 * (0.001 - ys[0]) + 20.0 * (1.0 - vs[0]),
+                                  abs=1e-9)
+    assert f1[1] == pytest.approx(-3.0 + 400.0 * (-0.002 - ys[1]) + 8.0 * (-2.0 - vs[1]),
+                                  abs=1e-9)
+
+
+def test_trajectory_validation_mirrors_the_jtc() -> None:
+    ctrl = ['x', 'y']
+    tfs = [0, MS, 2 * MS]
+    pos = [[0.0, 1.0], [0.1, 1.1], [0.2, 1.2]]
+    vel = [[0.0, 0.0], [1.0, 2.0], [0.0, 0.0]]
+    eff = [[5.0, 6.0]] * 3
+    # a permutation is put in the controller's order (sort_to_local_joint_order)
+    swapped = [q[::-1] for q in pos]
+    t = trajectory_from_points(ctrl, ['y', 'x'], tfs, swapped, [q[::-1] for q in vel],
+                               [[]] * 3, [q[::-1] for q in eff])
+    np.testing.assert_array_equal(t.pos, pos)
+    np.testing.assert_array_equal(t.vel, vel)
+    np.testing.assert_array_equal(t.eff, eff)
+    assert t.acc is None
+    # a subset: refused unless allow_partial_joints_goal; then the other joint holds
+    with pytest.raises(ValueError, match=r"joint_names \['y'\] are not the controller's "
+                                         r"joints \['x', 'y'\]"):
+        trajectory_from_points(ctrl, ['y'], tfs, [[1.0]] * 3, [[0.0]] * 3, [[]] * 3, [[]] * 3)
+    t = trajectory_from_points(ctrl, ['y'], tfs, [[1.0], [1.5], [2.0]], [[0.0]] * 3,
+                               [[]] * 3, [[2.0]] * 3, current_positions=[0.25, 0.9],
+                               allow_partial_joints_goal=True)
+    np.testing.assert_array_equal(t.pos, [[0.25, 1.0], [0.25, 1.5], [0.25, 2.0]])
+    np.testing.assert_array_equal(t.eff, [[0.0, 2.0]] * 3)
+    bad = [
+        (dict(joint_names=['x', 'z']), r"\['z'\] not among the controller's joints"),
+        (dict(joint_names=['x', 'x']), 'name a joint twice'),
+        (dict(positions=[[0.0, 1.0], [0.1], [0.2, 1.2]]), 'point 1 has 1 positions for 2'),
+        (dict(effort=[[5.0, 6.0], [5.0], [5.0, 6.0]]), 'point 1 has 1 effort for 2 joints'),
+        (dict(velocities=[[0.0, 0.0], [1.0, 2.0], [0.0, 0.5]]),
+         "velocity of the last point of joint 'y' is not 0"),
+        (dict(time_from_start_ns=[0, MS, MS]), 'points 1 and 2 is not strictly increasing'),
+        (dict(start_ns=10 * MS, now_ns=20 * MS), 'ends in the past'),
+    ]
+    for change, message in bad:
+        kw = dict(joint_names=ctrl, time_from_start_ns=tfs, positions=pos, velocities=vel,
+                  accelerations=[[]] * 3, effort=eff)
+        kw.update(change)
+        with pytest.raises(ValueError, match=message):
+            trajectory_from_points(ctrl, **kw)
+
+
 def test_stand_in_holds_the_start_position_without_a_trajectory() -> None:
     jtc = JTCStandIn(_sim(), ['slider'], [JTCGains(1000.0, 20.0)], KM)
-    assert jtc.update(0, 0) == (0.0, 0.0, 0.0)
+    assert jtc.update(0, 0) == ([0.0], [0.0], [0.0])
 
 
 def test_future_start_and_trajectory_timed_disturbance() -> None:
@@ -106,7 +179,7 @@ def test_stand_in_applies_delta_u_n_during_sample_n() -> None:
     jtc = JTCStandIn(_sim(), ['slider'], [JTCGains(0.0, 0.0)], KM)
     jtc.set_trajectory(SampledTrajectory(np.arange(n) * MS, cmd.positions, cmd.velocities,
                                          cmd.accelerations, cmd.effort))
-    applied = [jtc.update(k, k * MS)[2] for k in range(n - 1)]
+    applied = [jtc.update(k, k * MS)[2][0] for k in range(n - 1)]
     assert applied == du[:n - 1].tolist()
 
 
@@ -149,4 +222,14 @@ def test_jtc_sim_takes_slider_sims_physics_specs() -> None:
     ours = {s.name: s for s in jtc_sim_node.PARAMETERS}
     for s in slider_sim_node.PARAMETERS:
         if s.name in jtc_sim_node.PHYSICS_NAMES:
-            assert ours[s.name] is s
+            # the same spec, settable per joint except the loop's dt_s and substeps
+            per_joint = s.name not in jtc_sim_node.SHARED_PHYSICS
+            assert ours[s.name] == dataclasses.replace(s, per_joint=per_joint)
+
+
+def test_jtc_gains_in_the_jtc_layout() -> None:
+    pytest.importorskip('rclpy')
+    from slider_sim.jtc_sim_node import gain_specs
+    specs = {s.name: s.default for s in gain_specs(['x', 'y'])}
+    assert specs == {'gains.x.p': 1184.46, 'gains.x.d': 23.37, 'gains.x.ff_velocity_scale': 0.0,
+                     'gains.y.p': 1184.46, 'gains.y.d': 23.37, 'gains.y.ff_velocity_scale': 0.0}

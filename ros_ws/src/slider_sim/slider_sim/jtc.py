@@ -20,12 +20,24 @@ What it mirrors of ros2_controllers' JTC (read from its source, jazzy branch,
   e = desired.position − y, ė = desired.velocity − v (``gains.<joint>.p/d``; the
   integral gain is 0 here, so ``i``, ``i_clamp`` are not modelled).
 - Hold: before any trajectory, the position at start-up (velocity 0) is held.
+- Several joints (``joints``): each joint has its own gains and its own effort
+  law; a trajectory is checked as ``validate_trajectory_msg`` does and put in the
+  controller's joint order as ``sort_to_local_joint_order`` does
+  (:func:`trajectory_from_points`): its joint_names may be the controller's in any
+  order; a subset only with ``allow_partial_joints_goal`` (the missing joints hold
+  their current position, velocity / acceleration / effort 0, as
+  ``fill_partial_goal`` does), else refused.
 
 The plant is driven in real (wall-clock) time on a grid of samples n·dt: an
 update at sample n first integrates the plant from the previous update's sample
 to n with the effort held (zero-order hold, as a drive holds its last command),
 so a late update leaves the plant running on the old command, as on hardware.
 The effort [N] becomes the motor current i = F/km (the drive's torque constant).
+
+The plant: a list of one-axis ``slider_sim.plant.SliderSimulation`` (one per
+joint, :class:`JointSimulations`), or any object with the multi-axis interface
+``dt``, ``measurement() -> (positions (n,), velocities (n,))`` and
+``step(currents (n,))`` (slider_sim's multi-axis simulation).
 """
 
 from __future__ import annotations
@@ -36,10 +48,16 @@ from typing import Sequence
 
 import numpy as np
 
+from slider_sim.plant import SliderSimulation
+
 __all__ = ['JTCGains', 'Point', 'SampledTrajectory', 'jtc_effort', 'JTCStandIn',
-           'INTERPOLATION_METHODS', 'TrialDisturbance']
+           'INTERPOLATION_METHODS', 'TrialDisturbance', 'JointSimulations',
+           'trajectory_from_points', 'LAST_VELOCITY_TOLERANCE']
 
 INTERPOLATION_METHODS = ('splines', 'none')
+
+#: The JTC's test of a zero last velocity: |v| > float epsilon is not zero.
+LAST_VELOCITY_TOLERANCE = float(np.finfo(np.float32).eps)
 
 
 @dataclass(frozen=True)
@@ -231,41 +249,105 @@ class TrialDisturbance:
         return self.force_n
 
 
+class JointSimulations:
+    """One-axis simulations, one per joint, behind the multi-axis interface
+    (``dt``, ``measurement()``, ``step(currents)``): joint j is ``sims[j]``, stepped
+    with its own current; no coupling.
+    """
+
+    def __init__(self, sims: Sequence) -> None:
+        self.sims = list(sims)
+        if not self.sims:
+            raise ValueError('at least one joint simulation is needed')
+        self.dt = float(self.sims[0].dt)
+        for j, sim in enumerate(self.sims):
+            if float(sim.dt) != self.dt:
+                raise ValueError(f'joint {j} has dt {sim.dt} s, joint 0 {self.dt} s')
+
+    def measurement(self) -> tuple[list[float], list[float]]:
+        """Positions [m] and velocities [m/s], one per joint."""
+        ys, vs = [], []
+        for sim in self.sims:
+            y, v = sim.measurement()
+            ys.append(y)
+            vs.append(v)
+        return ys, vs
+
+    def step(self, currents: Sequence[float]) -> None:
+        """One sample with currents [A] (one per joint) held."""
+        for sim, current in zip(self.sims, currents):
+            sim.step(current)
+
+
+def _as_plant(sim):
+    """A one-axis simulation or a list of them -> :class:`JointSimulations`;
+    a multi-axis object as it is.
+    """
+    if isinstance(sim, SliderSimulation):
+        return JointSimulations([sim])
+    if isinstance(sim, (list, tuple)):
+        return JointSimulations(sim)
+    return sim
+
+
+def _per_joint(value, n: int, name: str) -> tuple:
+    """A value for every joint, or one per joint (a sequence of n)."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != n:
+            raise ValueError(f'{name}: {len(value)} values for {n} joints')
+        return tuple(value)
+    return (value,) * n
+
+
 class JTCStandIn:
     """Update loop of the stand-in (one call per controller update).
 
     Args:
-        sim: a ``slider_sim.plant.SliderSimulation`` (one joint; never reset here:
-            the plant runs on between trajectories, as a machine does).
-        joint_names: the controlled joints (one).
-        gains: per joint.
-        motor_constant_n_per_a: km [N/A]: current i = effort / km.
+        sim: the plant of the joints (see the module docstring; a single
+            ``SliderSimulation`` is one joint). Never reset here: the plant runs on
+            between trajectories, as a machine does.
+        joint_names: the controlled joints, in the controller's order (n).
+        gains: per joint (n).
+        motor_constant_n_per_a: km [N/A], one for all or one per joint:
+            current i_j = effort_j / km_j.
         interpolation_method: 'splines' or 'none'.
-        disturbance: a :class:`TrialDisturbance` the sim was built with, or None.
+        disturbance: a :class:`TrialDisturbance` the sim was built with (one
+            joint), or one per joint (None where there is none), or None.
     """
 
     def __init__(self, sim, joint_names: Sequence[str], gains: Sequence[JTCGains],
-                 motor_constant_n_per_a: float, interpolation_method: str = 'splines',
-                 disturbance: TrialDisturbance | None = None) -> None:
-        if len(joint_names) != 1 or len(gains) != 1:
-            raise ValueError('the slider stand-in drives exactly one joint')
+                 motor_constant_n_per_a: float | Sequence[float],
+                 interpolation_method: str = 'splines',
+                 disturbance: TrialDisturbance | Sequence[TrialDisturbance | None] | None = None
+                 ) -> None:
+        n = len(joint_names)
+        if n == 0 or len(set(joint_names)) != n:
+            raise ValueError(f'joint_names must be distinct and non-empty, got {list(joint_names)}')
+        if len(gains) != n:
+            raise ValueError(f'{len(gains)} gains for {n} joints {list(joint_names)}')
         if interpolation_method not in INTERPOLATION_METHODS:
             raise ValueError(f'interpolation_method must be one of {INTERPOLATION_METHODS}, '
                              f'got {interpolation_method!r}')
-        self.sim = sim
+        self.sim = _as_plant(sim)
         self.names = tuple(joint_names)
         self.gains = tuple(gains)
-        self.km = float(motor_constant_n_per_a)
+        self.km = tuple(float(k) for k in _per_joint(motor_constant_n_per_a, n,
+                                                     'motor_constant_n_per_a'))
         self.method = interpolation_method
-        self.dt = float(sim.dt)
+        self.dt = float(self.sim.dt)
         self.dt_ns = int(round(self.dt * 1e9))
-        self.disturbance = disturbance
-        self.effort = 0.0              # held command [N]
+        self.disturbances = tuple(d for d in _per_joint(disturbance, n, 'disturbance')
+                                  if d is not None)
+        self.efforts = [0.0] * n       # held commands [N]
         self.n = 0                     # sample of the last update
         self.missed_samples = 0        # samples integrated without an update of their own
         self.updates = 0
-        y, _ = sim.measurement()
-        self.hold = Point((y,), (0.0,), (0.0,), (0.0,))
+        ys, _ = self.sim.measurement()
+        if len(ys) != n:
+            raise ValueError(f'the plant has {len(ys)} joints, joint_names {n}')
+        self.positions = list(ys)      # the state read at the last update [m]
+        zero = (0.0,) * n
+        self.hold = Point(tuple(ys), zero, zero, zero)
         self.active: SampledTrajectory | None = None
         self._pending: SampledTrajectory | None = None
         self.active_start_ns = 0
@@ -276,41 +358,143 @@ class JTCStandIn:
         return self._pending is not None
 
     def set_trajectory(self, traj: SampledTrajectory) -> None:
-        """Replace the trajectory at the next update (the JTC's realtime buffer)."""
+        """Replace the trajectory at the next update (the JTC's realtime buffer);
+        its columns are the controller's joints in order (:func:`trajectory_from_points`).
+        """
+        if traj.joints != len(self.names):
+            raise ValueError(f'the trajectory has {traj.joints} joints, the controller '
+                             f'{len(self.names)}')
         self._pending = traj
 
-    def update(self, n: int, time_ns: int) -> tuple[float, float, float]:
+    def update(self, n: int, time_ns: int) -> tuple[list[float], list[float], list[float]]:
         """Controller update at driver sample ``n`` (>= the last one), clock time
-        ``time_ns`` [ns] of that sample. Returns (position, velocity, effort) of the
-        joint: the state read at sample n and the effort [N] commanded from it.
+        ``time_ns`` [ns] of that sample. Returns per joint (positions [m],
+        velocities [m/s], efforts [N]): the state read at sample n and the effort
+        commanded from it.
         """
         if n < self.n:
             raise ValueError(f'update for sample {n} after sample {self.n}')
         step = self.sim.step
-        current = self.effort / self.km
+        currents = [f / k for f, k in zip(self.efforts, self.km)]
         for _ in range(n - self.n):
-            step(current)
+            step(currents)
         if n - self.n > 1:
             self.missed_samples += n - self.n - 1
         self.n = n
         self.updates += 1
-        y, v = self.sim.measurement()
+        ys, vs = self.sim.measurement()
+        self.positions = list(ys)
         if self._pending is not None:
             traj, self._pending = self._pending, None
-            traj.before = Point((y,), (v,), (0.0,), (self.effort,))
+            traj.before = Point(tuple(ys), tuple(vs), (0.0,) * len(ys), tuple(self.efforts))
             start = traj.start_ns if traj.start_ns else time_ns
             traj.before_s = (time_ns - start) * 1e-9
             self.active, self.active_start_ns = traj, start
-            if self.disturbance is not None:
-                t0 = n * self.dt + (start - time_ns) * 1e-9
-                self.disturbance.window = (t0, t0 + traj.duration_s)
-        g = self.gains[0]
+            t0 = n * self.dt + (start - time_ns) * 1e-9
+            for dist in self.disturbances:
+                dist.window = (t0, t0 + traj.duration_s)
         if self.active is None:
             desired = nxt = self.hold
         else:
             t_s = (time_ns - self.active_start_ns) * 1e-9
             desired = self.active.sample(t_s, self.method)
             nxt = self.active.sample(t_s + self.dt, self.method, advance=False)
-        self.effort = jtc_effort(g, desired.positions[0] - y, desired.velocities[0] - v,
-                                 nxt.velocities[0], nxt.effort[0])
-        return y, v, self.effort
+        self.efforts = [jtc_effort(g, desired.positions[j] - ys[j],
+                                   desired.velocities[j] - vs[j],
+                                   nxt.velocities[j], nxt.effort[j])
+                        for j, g in enumerate(self.gains)]
+        return list(ys), list(vs), list(self.efforts)
+
+
+def trajectory_from_points(controller_joints: Sequence[str], joint_names: Sequence[str],
+                           time_from_start_ns: Sequence[int],
+                           positions: Sequence[Sequence[float]],
+                           velocities: Sequence[Sequence[float]],
+                           accelerations: Sequence[Sequence[float]],
+                           effort: Sequence[Sequence[float]], start_ns: int = 0, *,
+                           now_ns: int | None = None,
+                           current_positions: Sequence[float] | None = None,
+                           allow_partial_joints_goal: bool = False,
+                           allow_nonzero_velocity_at_trajectory_end: bool = False
+                           ) -> SampledTrajectory:
+    """A JointTrajectory's points checked as the JTC's ``validate_trajectory_msg``
+    (jazzy) does for an effort controller, then put in the controller's joint order.
+
+    Args:
+        controller_joints: the controller's joints (``joints``), in order (n).
+        joint_names: the message's joint_names (J).
+        time_from_start_ns: per point [ns] (M).
+        positions, velocities, accelerations, effort: per point, J values each
+            (velocities / accelerations / effort: J or none; a field is used only
+            when every point carries it).
+        start_ns: ``header.stamp`` [ns] (0 = at the first update).
+        now_ns: the clock [ns]; a trajectory with a start that ends before it is
+            refused (None: not checked).
+        current_positions: the joints' current positions [m] (n), held by the
+            joints a partial goal leaves out.
+        allow_partial_joints_goal, allow_nonzero_velocity_at_trajectory_end: the
+            JTC parameters of those names.
+
+    Raises:
+        ValueError: naming what is wrong (the JTC logs and drops such a trajectory).
+    """
+    ctrl, names = list(controller_joints), list(joint_names)
+    n, j = len(ctrl), len(names)
+    if not allow_partial_joints_goal and j != n:
+        raise ValueError(f"joint_names {names} are not the controller's joints {ctrl} "
+                         '(a subset needs allow_partial_joints_goal: true)')
+    if not names:
+        raise ValueError('empty joint_names')
+    if len(set(names)) != j:
+        raise ValueError(f'joint_names {names} name a joint twice')
+    foreign = [x for x in names if x not in ctrl]
+    if foreign:
+        raise ValueError(f"joint_names {names}: {foreign} not among the controller's "
+                         f'joints {ctrl}')
+    m = len(time_from_start_ns)
+    if m == 0:
+        raise ValueError('empty trajectory')
+    tfs = np.asarray(time_from_start_ns, dtype=np.int64)
+    if start_ns and now_ns is not None and start_ns + int(tfs[-1]) < now_ns:
+        raise ValueError('trajectory ends in the past (header.stamp + last time_from_start)')
+    back = np.flatnonzero(np.diff(tfs) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise ValueError(f'time_from_start of points {i - 1} and {i} is not strictly '
+                         f'increasing: {tfs[i - 1] / 1e9} s, {tfs[i] / 1e9} s')
+    for i, q in enumerate(positions):
+        if len(q) != j:
+            raise ValueError(f'point {i} has {len(q)} positions for {j} joints '
+                             '(allow_integration_in_goal_trajectories is not mirrored)')
+    fields = {}
+    for field, rows in (('velocities', velocities), ('accelerations', accelerations),
+                        ('effort', effort)):
+        for i, q in enumerate(rows):
+            if len(q) not in (0, j):
+                raise ValueError(f'point {i} has {len(q)} {field} for {j} joints '
+                                 f'(expected 0 or {j})')
+        fields[field] = (np.array(rows, dtype=float).reshape(m, j)
+                         if all(len(q) for q in rows) else None)
+    if not allow_nonzero_velocity_at_trajectory_end:
+        for k, v in enumerate(velocities[-1]):
+            if abs(v) > LAST_VELOCITY_TOLERANCE:
+                raise ValueError(f'velocity of the last point of joint {names[k]!r} is not '
+                                 f'0: {v!r} (allow_nonzero_velocity_at_trajectory_end is '
+                                 'false)')
+    pos = np.array(positions, dtype=float).reshape(m, j)
+    if j != n:   # fill_partial_goal: the missing joints hold where they are
+        if current_positions is None or len(current_positions) != n:
+            raise ValueError(f'a partial goal for {names} needs the current positions of '
+                             f'{ctrl}')
+        missing = [x for x in ctrl if x not in names]
+        hold = np.array([[current_positions[ctrl.index(x)] for x in missing]])
+        pos = np.hstack([pos, np.repeat(hold, m, axis=0)])
+        for field, a in fields.items():
+            if a is not None:
+                fields[field] = np.hstack([a, np.zeros((m, len(missing)))])
+        names = names + missing
+    order = [names.index(x) for x in ctrl]   # sort_to_local_joint_order
+    pos = pos[:, order]
+    cols = {f: (None if a is None else a[:, order]) for f, a in fields.items()}
+    return SampledTrajectory(tfs, pos, cols['velocities'], cols['accelerations'],
+                             cols['effort'], start_ns=start_ns)

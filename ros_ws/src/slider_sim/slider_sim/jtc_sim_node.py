@@ -1,17 +1,24 @@
 """jtc_sim: a stand-in for ros2_control's joint_trajectory_controller (effort
-command interface) driving the simulated slider in wall-clock time.
+command interface) driving the simulated slider's joints in wall-clock time.
 
 Thin adapter over :mod:`slider_sim.jtc` and :mod:`slider_sim.plant`; the physics
-parameters are slider_sim's own ParamSpecs (imported, not copied).
+parameters are slider_sim's own ParamSpecs (imported, not copied), read per joint
+(``params.joint_values``). Joints: ``joint_names`` (the JTC's ``joints``); gains
+per joint as the JTC's, ``gains.<joint>.p`` / ``.d`` / ``.ff_velocity_scale``
+(:func:`gain_specs`). The old one-joint parameter ``joint`` is refused with a
+message naming ``joint_names``.
 
 Topics (relative names; in the root namespace as on a ros2_control robot):
 - sub ``<controller_name>/joint_trajectory`` (trajectory_msgs/JointTrajectory):
   the trajectory to follow; points carry positions [m], velocities [m/s],
   optional accelerations [m/s²] and optional ``effort`` [N], the feed-forward
-  added to the PD output. ``header.stamp`` 0 = start at the next update.
+  added to the PD output, one value per joint of its joint_names (the
+  controller's joints in any order, or a subset with ``allow_partial_joints_goal``;
+  checked by :func:`slider_sim.jtc.trajectory_from_points`). ``header.stamp`` 0 =
+  start at the next update.
 - pub ``joint_states`` (sensor_msgs/JointState) at every update (1/dt_s): stamp
-  = node-clock time of the sample, position [m], velocity [m/s], effort [N]
-  commanded from that sample.
+  = node-clock time of the sample, name = joint_names, per joint position [m],
+  velocity [m/s], effort [N] commanded from that sample.
 - pub ``~/status`` (latched std_msgs/String) after each trajectory's last point:
   ``trajectory=<k>;updates=..;missed_samples=..;late_p50_us=..;late_p99_us=..;
   late_max_us=..`` (missed samples = samples without an update of their own).
@@ -23,6 +30,7 @@ missed with the held effort (see :mod:`slider_sim.jtc`).
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import threading
@@ -34,14 +42,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
-from ilc_motion_common import jtc_topics, qos, topics
+from ilc_motion_common import jtc_topics, qos
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.params import (ParameterError, ParamSpec, declare_parameters,
+from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
+                                      declare_parameters, joint_names_problems, joint_values,
                                       spec_defaults)
 from slider_sim import slider_sim_node
 from slider_sim.sample_clock import SampleClock
 from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
-                            TrialDisturbance)
+                            TrialDisturbance, trajectory_from_points)
 
 #: slider_sim's physics parameters used here (taken from slider_sim_node.PARAMETERS).
 PHYSICS_NAMES = ('model', 'dt_s', 'substeps', 'mass_kg', 'motor_constant_n_per_a',
@@ -52,31 +61,67 @@ PHYSICS_NAMES = ('model', 'dt_s', 'substeps', 'mass_kg', 'motor_constant_n_per_a
                  'current_limit_a', 'initial_position_m')
 
 
+#: Physics shared by all joints (one update loop); every other one is per joint.
+SHARED_PHYSICS = ('dt_s', 'substeps')
+
+
 def physics_specs() -> tuple[ParamSpec, ...]:
-    """The physics subset of slider_sim's ParamSpecs (KeyError if one is gone)."""
+    """The physics subset of slider_sim's ParamSpecs (KeyError if one is gone), each
+    settable per joint (``<joint>.mass_kg``) except :data:`SHARED_PHYSICS`.
+    """
     by_name = {s.name: s for s in slider_sim_node.PARAMETERS}
-    return tuple(by_name[name] for name in PHYSICS_NAMES)
+    return tuple(by_name[name] if name in SHARED_PHYSICS
+                 else dataclasses.replace(by_name[name], per_joint=True)
+                 for name in PHYSICS_NAMES)
 
 
 #: Parameters of jtc_sim: the one home of their defaults (config/jtc_sim.yaml is a
 #: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = physics_specs() + (
+    JOINT_NAMES_SPEC,
     ParamSpec('controller_name', jtc_topics.DEFAULT_CONTROLLER, 'controller name: the '
               'trajectory topic is <controller_name>/joint_trajectory'),
-    ParamSpec('joint', topics.SLIDER_JOINT, 'name of the (prismatic) joint'),
-    ParamSpec('gains_p', jtc_topics.DEFAULT_GAIN_P_N_PER_M, 'JTC gains.<joint>.p [N/m]',
-              0.0, 1e9),
-    ParamSpec('gains_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, 'JTC gains.<joint>.d [N·s/m]',
-              0.0, 1e9),
-    ParamSpec('ff_velocity_scale', 0.0, 'JTC gains.<joint>.ff_velocity_scale [N·s/m]',
-              -1e9, 1e9),
     ParamSpec('interpolation_method', 'splines', 'JTC interpolation_method',
               choices=INTERPOLATION_METHODS),
     ParamSpec('allow_nonzero_velocity_at_trajectory_end', False, 'JTC parameter of that name'),
+    ParamSpec('allow_partial_joints_goal', False, 'JTC parameter of that name: accept a '
+              'trajectory for a subset of the joints (the others hold their position)'),
     ParamSpec('thread_priority', 0, 'SCHED_FIFO priority of the update thread, as '
               "controller_manager's thread_priority (0 = normal scheduling; needs "
               'CAP_SYS_NICE, else a warning and normal scheduling)', 0, 99),
 )
+
+#: The JTC's per-joint gains (``gains.<joint>.<name>``): default, unit, range.
+GAINS: tuple[tuple[str, float, str, float, float], ...] = (
+    ('p', jtc_topics.DEFAULT_GAIN_P_N_PER_M, 'N/m', 0.0, 1e9),
+    ('d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, 'N·s/m', 0.0, 1e9),
+    ('ff_velocity_scale', 0.0, 'N·s/m', -1e9, 1e9),
+)
+
+
+def gain_specs(joint_names) -> tuple[ParamSpec, ...]:
+    """``gains.<joint>.p`` / ``.d`` / ``.ff_velocity_scale`` of each joint, the JTC's
+    parameter layout (params file: ``gains: {x: {p: 1000.0, d: 20.0}}``); the
+    defaults are the slider's lockstep PD in N (jtc_topics), not the JTC's 0.
+    """
+    return tuple(ParamSpec(f'gains.{joint}.{name}', default,
+                           f'JTC gains.<joint>.{name} [{unit}] of joint {joint}', lo, hi)
+                 for joint in joint_names for name, default, unit, lo, hi in GAINS)
+
+
+def _joint_names_given(node: Node) -> list:
+    """joint_names as overridden on the command line / params file (or the default),
+    read before declaring, to declare each joint's gains.
+    """
+    over = getattr(node, '_parameter_overrides', {})
+    if 'joint' in over:
+        raise ParameterError([f"joint = {over['joint'].value!r}: the parameter 'joint' was "
+                              f"replaced by 'joint_names' (a list): set joint_names: "
+                              f"[{over['joint'].value!r}]"], node.get_fully_qualified_name())
+    names = (over[JOINT_NAMES_SPEC.name].value if JOINT_NAMES_SPEC.name in over
+             else JOINT_NAMES_SPEC.default)
+    return list(names) if not joint_names_problems(names) else []
+
 
 _NS = 1_000_000_000
 
@@ -86,25 +131,33 @@ class JTCSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__('jtc_sim')
-        p = declare_parameters(self, PARAMETERS)
-        # slider_sim's defaults for what jtc_sim does not declare (e.g. the varying
-        # disturbances: off), then this node's values
-        physics = {**spec_defaults(slider_sim_node.PARAMETERS), **p}
-        physics['disturbance_force_n'] = 0.0  # timed per trajectory instead (below)
+        p = declare_parameters(self, PARAMETERS + gain_specs(_joint_names_given(self)))
+        self._joints = list(p[JOINT_NAMES_SPEC.name])
+        sims, gains, km, dists = [], [], [], []
         try:
-            sim = slider_sim_node.build_simulation(physics).joints[0]  # one joint
-            gains = JTCGains(p['gains_p'], p['gains_d'], p['ff_velocity_scale'])
+            for joint in self._joints:
+                # slider_sim's defaults for what jtc_sim does not declare (e.g. the
+                # varying disturbances: off), then this joint's values
+                physics = {**spec_defaults(slider_sim_node.PARAMETERS),
+                           **joint_values(p, joint)}
+                force = physics['disturbance_force_n']
+                physics['disturbance_force_n'] = 0.0  # timed per trajectory instead
+                sim = slider_sim_node.build_simulation(physics).joints[0]  # one axis
+                dist = None
+                if force != 0.0:
+                    dist = TrialDisturbance(force, physics['disturbance_start_s'])
+                    sim.disturbance = dist
+                sims.append(sim)
+                dists.append(dist)
+                km.append(physics['motor_constant_n_per_a'])
+                gains.append(JTCGains(*(p[f'gains.{joint}.{name}'] for name, *_ in GAINS)))
+            self._jtc = JTCStandIn(sims, self._joints, gains, km, p['interpolation_method'],
+                                   dists)
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
-        dist = None
-        if p['disturbance_force_n'] != 0.0:
-            dist = TrialDisturbance(p['disturbance_force_n'], p['disturbance_start_s'])
-            sim.disturbance = dist
-        self._jtc = JTCStandIn(sim, [p['joint']], [gains], p['motor_constant_n_per_a'],
-                               p['interpolation_method'], dist)
-        self._joint = p['joint']
         self._priority = p['thread_priority']
         self._allow_nonzero_end = p['allow_nonzero_velocity_at_trajectory_end']
+        self._allow_partial = p['allow_partial_joints_goal']
         self._dt_ns = int(round(p['dt_s'] * 1e9))
         self._lock = threading.Lock()
         self._count = 0                   # trajectories accepted
@@ -113,7 +166,7 @@ class JTCSimNode(Node):
         self._missed_at_start = 0
         self._updates_at_start = 0
         self._state = JointState()
-        self._state.name = [self._joint]
+        self._state.name = list(self._joints)
         # Reliable, KEEP_LAST 20000 (20 s at 1 kHz): a reader that falls behind loses
         # nothing the writer could still resend.
         self._js_pub = self.create_publisher(
@@ -130,11 +183,14 @@ class JTCSimNode(Node):
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='jtc-update', daemon=True)
         self._thread.start()
+        per_joint = '; '.join(
+            f"{j}: p {g.p} N/m, d {g.d} N·s/m, {joint_values(p, j)['model']} plant, "
+            f"disturbance {joint_values(p, j)['disturbance_force_n']} N from "
+            f"{joint_values(p, j)['disturbance_start_s']} s of each trajectory"
+            for j, g in zip(self._joints, gains))
         self.get_logger().info(
-            f"ready: joint {self._joint!r} on {self.resolve_topic_name(topic)}, "
-            f"{1e9 / self._dt_ns:.0f} Hz, p {gains.p} N/m, d {gains.d} N·s/m, "
-            f"{p['model']} plant, disturbance {p['disturbance_force_n']} N from "
-            f"{p['disturbance_start_s']} s of each trajectory")
+            f'ready: joints {self._joints} on {self.resolve_topic_name(topic)}, '
+            f'{1e9 / self._dt_ns:.0f} Hz; {per_joint}')
 
     # --------------------------------------------------------------- input
     def _on_trajectory(self, msg: JointTrajectory) -> None:
@@ -150,41 +206,21 @@ class JTCSimNode(Node):
                                f'{"next update" if not traj.start_ns else traj.start_ns / 1e9}')
 
     def _trajectory_from_msg(self, msg: JointTrajectory) -> SampledTrajectory:
-        """Check a message as the JTC's validate_trajectory_msg does (the subset that
-        applies to one joint), then build the sampled trajectory.
+        """Check a message as the JTC's validate_trajectory_msg does and put it in the
+        controller's joint order (:func:`slider_sim.jtc.trajectory_from_points`).
         """
-        names = list(msg.joint_names)
-        if names != [self._joint]:
-            raise ValueError(f"joint_names {names} do not match the controller's "
-                             f'[{self._joint!r}]')
         pts = msg.points
-        if not pts:
-            raise ValueError('empty trajectory')
-        m = len(pts)
-        tfs = np.empty(m, dtype=np.int64)
-        pos = np.empty(m)
-        vel = np.empty(m) if all(len(q.velocities) for q in pts) else None
-        acc = np.empty(m) if all(len(q.accelerations) for q in pts) else None
-        eff = np.empty(m) if all(len(q.effort) for q in pts) else None
-        for i, q in enumerate(pts):
-            if len(q.positions) != 1:
-                raise ValueError(f'point {i} has {len(q.positions)} positions, expected 1 '
-                                 '(allow_integration_in_goal_trajectories is not mirrored)')
-            for field, arr in (('velocities', vel), ('accelerations', acc), ('effort', eff)):
-                values = getattr(q, field)
-                if len(values) not in (0, 1):
-                    raise ValueError(f'point {i} has {len(values)} {field}, expected 0 or 1')
-                if arr is not None:
-                    arr[i] = values[0]
-            pos[i] = q.positions[0]
-            tfs[i] = q.time_from_start.sec * _NS + q.time_from_start.nanosec
-        if not self._allow_nonzero_end and vel is not None and abs(vel[-1]) > 1.2e-7:
-            raise ValueError(f'last point velocity {vel[-1]} is not 0 '
-                             '(allow_nonzero_velocity_at_trajectory_end is false)')
-        start = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
-        if start and start + int(tfs[-1]) < self.get_clock().now().nanoseconds:
-            raise ValueError('trajectory ends in the past (header.stamp + last time_from_start)')
-        return SampledTrajectory(tfs, pos, vel, acc, eff, start_ns=start)
+        with self._lock:
+            current = list(self._jtc.positions)
+        return trajectory_from_points(
+            self._joints, list(msg.joint_names),
+            [q.time_from_start.sec * _NS + q.time_from_start.nanosec for q in pts],
+            [q.positions for q in pts], [q.velocities for q in pts],
+            [q.accelerations for q in pts], [q.effort for q in pts],
+            msg.header.stamp.sec * _NS + msg.header.stamp.nanosec,
+            now_ns=self.get_clock().now().nanoseconds, current_positions=current,
+            allow_partial_joints_goal=self._allow_partial,
+            allow_nonzero_velocity_at_trajectory_end=self._allow_nonzero_end)
 
     # ---------------------------------------------------------- update loop
     def _set_priority(self) -> None:
@@ -215,7 +251,7 @@ class JTCSimNode(Node):
                 t_ns = t0_clock + n * dt
                 with self._lock:
                     fresh = jtc.has_pending
-                    y, v, effort = jtc.update(n, t_ns)
+                    ys, vs, efforts = jtc.update(n, t_ns)
                     if fresh:
                         self._begin_trajectory()
                     if self._active_end_ns is not None:
@@ -223,9 +259,9 @@ class JTCSimNode(Node):
                         if t_ns >= self._active_end_ns:
                             self._end_trajectory()
                 stamp.sec, stamp.nanosec = divmod(t_ns, _NS)
-                state.position = [y]
-                state.velocity = [v]
-                state.effort = [effort]
+                state.position = ys
+                state.velocity = vs
+                state.effort = efforts
                 self._js_pub.publish(state)
                 n_next = n + 1
         except Exception as exc:  # pragma: no cover - surfaced in the log

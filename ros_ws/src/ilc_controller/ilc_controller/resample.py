@@ -3,8 +3,12 @@
 Pure numpy (no rclpy). Input: what ``/joint_states`` carries on any ROS robot, i.e.
 per message a stamp [s], joint names, positions [m or rad], velocities [m/s or
 rad/s]; plus the reference's time grid t_n = t_start + n·dt (n = 0..N-1) and its
-joint names. Output: positions and velocities at t_n, one column per reference
-joint, and a :class:`ResampleReport` of what was found on the way.
+joint names. Output: positions and velocities at t_n, one row per reference joint
+((n_joints, N), each joint resampled on its own), and one
+:class:`ResampleReport` of what was found on the way (the stamps are the
+messages', one per message for all joints, so gaps and jitter are reported once).
+Messages that name their joints in different orders are put in the reference's
+order first (:func:`joint_columns`).
 
 Method: linear interpolation between the two samples around t_n (``'linear'``,
 the default; error ≤ max|ÿ|·Δt²/8, 1.3e-6 m for 10 m/s² at 1 kHz), or cubic
@@ -15,7 +19,8 @@ interpolated linearly.
 Rules (each a :class:`ResampleError` naming what is wrong, or a reported count):
 
 - joint names: the message's names must be the reference's, in any order (the
-  columns are reordered); a missing or extra name is an error.
+  columns are reordered); a missing or extra name is an error (with
+  :func:`joint_columns`, naming the message).
 - stamps that go back (t[i] < t[i-1]): error (the first offending index). A bag
   read in receive order or a driver whose clock jumped must not be learned from.
 - duplicate stamps (t[i] == t[i-1]): the first sample is kept; counted.
@@ -38,7 +43,7 @@ from typing import Sequence
 import numpy as np
 
 __all__ = ['ResampleError', 'ResampleSettings', 'ResampleReport', 'ResampledTrial',
-           'resample_joint_states', 'METHODS']
+           'resample_joint_states', 'joint_columns', 'METHODS']
 
 METHODS = ('linear', 'hermite')
 
@@ -106,8 +111,8 @@ class ResampleReport:
 
 @dataclass(frozen=True)
 class ResampledTrial:
-    """Samples on the grid: t [s] (N), position and velocity (N, J) in reference
-    joint order ``names``; ``report`` says how they were found.
+    """Samples on the grid: t [s] (N), position and velocity (n_joints, N), row j =
+    reference joint ``names[j]``; ``report`` says how they were found.
     """
 
     t: np.ndarray
@@ -129,6 +134,39 @@ def _column_order(sample_names: Sequence[str], ref_names: Sequence[str]) -> list
             + (f': missing {missing}' if missing else '')
             + (f', unexpected {extra}' if extra else ''))
     return [sample_names.index(n) for n in ref_names]
+
+
+def joint_columns(message_names: Sequence[Sequence[str]], positions: Sequence[Sequence[float]],
+                  velocities: Sequence[Sequence[float]], reference_names: Sequence[str]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-message joint values in the reference's joint order: message i names
+    its joints ``message_names[i]`` (any order) with one position and one velocity
+    each. Returns (positions, velocities), each (M, J) in ``reference_names`` order.
+
+    Raises:
+        ResampleError: naming the message whose names are not the reference's (a
+            joint missing or extra), or whose values do not match its names.
+    """
+    ref = tuple(reference_names)
+    j = len(ref)
+    pos = np.empty((len(message_names), j))
+    vel = np.empty((len(message_names), j))
+    order: list[int] = list(range(j))
+    last: tuple[str, ...] = ref
+    for i, names in enumerate(message_names):
+        names = tuple(names)
+        if names != last:   # most messages name their joints as the one before
+            try:
+                order = _column_order(names, ref)
+            except ResampleError as exc:
+                raise ResampleError(f'message {i}: {exc}') from None
+            last = names
+        if len(positions[i]) != j or len(velocities[i]) != j:
+            raise ResampleError(f'message {i} has {len(positions[i])} positions and '
+                                f'{len(velocities[i])} velocities for {j} joints {list(names)}')
+        pos[i] = [positions[i][c] for c in order]
+        vel[i] = [velocities[i][c] for c in order]
+    return pos, vel
 
 
 def _as_2d(name: str, values: np.ndarray, rows: int, cols: int) -> np.ndarray:
@@ -154,7 +192,8 @@ def resample_joint_states(stamps_s: np.ndarray, names: Sequence[str], position: 
     Args:
         stamps_s: sample stamps [s] (M), in the order received; any epoch, the
             same as ``grid_t_s``'s.
-        names: joint names of the samples' columns (J).
+        names: joint names of the samples' columns (J) (messages that name them
+            in other orders: :func:`joint_columns` first).
         position, velocity: (M, J) arrays (or (M,) for one joint) [m, m/s or rad, rad/s].
         grid_t_s: the reference's sample times [s] (N, increasing, uniform).
         reference_names: the reference's joint names (J), the output's column order.
@@ -217,22 +256,22 @@ def resample_joint_states(stamps_s: np.ndarray, names: Sequence[str], position: 
             raise ResampleError(f'{big.size} gap(s) longer than max_gap_s = '
                                 f'{settings.max_gap_s} s in the samples: {listing}; '
                                 'trial refused')
-    out_pos = np.empty((grid.size, j))
-    out_vel = np.empty((grid.size, j))
-    for c in range(j):
-        out_vel[:, c] = np.interp(grid, t, vel[:, c])
-        if settings.method == 'linear':
-            out_pos[:, c] = np.interp(grid, t, pos[:, c])
-        else:
-            out_pos[:, c] = _hermite(grid, t, pos[:, c], vel[:, c])
-    # Short missing head / tail: extrapolate with the edge sample's velocity.
+    out_pos = np.empty((j, grid.size))
+    out_vel = np.empty((j, grid.size))
     head = grid < t[0]
     tail = grid > t[-1]
+    for c in range(j):   # each joint on its own
+        out_vel[c] = np.interp(grid, t, vel[:, c])
+        if settings.method == 'linear':
+            out_pos[c] = np.interp(grid, t, pos[:, c])
+        else:
+            out_pos[c] = _hermite(grid, t, pos[:, c], vel[:, c])
+        # Short missing head / tail: extrapolate with the edge sample's velocity.
+        out_pos[c, head] = pos[0, c] + (grid[head] - t[0]) * vel[0, c]
+        out_pos[c, tail] = pos[-1, c] + (grid[tail] - t[-1]) * vel[-1, c]
     if head.any():
-        out_pos[head] = pos[0] + np.outer(grid[head] - t[0], vel[0])
         report.notes.append(f'head extrapolated over {report.missing_head_s:.6f} s')
     if tail.any():
-        out_pos[tail] = pos[-1] + np.outer(grid[tail] - t[-1], vel[-1])
         report.notes.append(f'tail extrapolated over {report.missing_tail_s:.6f} s')
     return ResampledTrial(grid.copy(), tuple(reference_names), out_pos, out_vel, report)
 

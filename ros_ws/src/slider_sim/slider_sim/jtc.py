@@ -104,7 +104,7 @@ class SampledTrajectory:
         start_ns: ``header.stamp`` [ns]; 0 = start at the first update.
     """
 
-    def __init__(self, time_from_start_ns: Sequence[int], positions: np.ndarray,
+    def __init__(self, time_from_start_ns: Sequence[int] | np.ndarray, positions: np.ndarray,
                  velocities: np.ndarray | None = None, accelerations: np.ndarray | None = None,
                  effort: np.ndarray | None = None, start_ns: int = 0) -> None:
         self.tfs_ns = np.asarray(time_from_start_ns, dtype=np.int64)

@@ -93,7 +93,7 @@ def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Pa
     assert rms[1] < rms[0] and rms[2] < rms[1] and rms[3] < rms[2], rms
     assert peaks[3] < 0.2 * peaks[0], peaks
     # The stored feed-forward is what the next trial carried (N, one value per sample).
-    assert store.load(0)['u_ff'].tolist() == [0.0] * 2000
+    assert store.load(0)['u_ff'].tolist() == [[0.0] * 2000]   # (n_joints, N)
     np.testing.assert_array_equal(store.load(1)['u_ff'], store.load(0)['next_delta_u'])
 
 

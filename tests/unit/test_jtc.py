@@ -10,7 +10,8 @@ import pytest
 
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.jtc_trial import (EFFORT_LOOKAHEAD_SAMPLES, JTCLearning, delta_u_from_effort,
-                                      effort_gain, trial_command)
+                                      effort_gain, trial_command, trial_signals)
+from ilc_controller.resample import ResampledTrial, ResampleReport
 from slider_sim.jtc import (JTCGains, JTCStandIn, SampledTrajectory, TrialDisturbance,
                             jtc_effort, trajectory_from_points)
 from slider_sim.plant import LinearFrictionPlant, RigidParams, SliderSimulation
@@ -187,11 +188,52 @@ def test_learning_rebuilds_the_pd_output_from_the_error() -> None:
     learn = JTCLearning(ILCSettings(1.0, 0.0, 0, 'feedback'), 0.001, pd_p=100.0, pd_d=2.0)
     sig = {'r': np.zeros(3), 'y': np.array([0.0, -0.01, 0.0]), 'e': np.array([0.0, 0.01, 0.0]),
            'e_dot': np.array([0.0, 0.5, 0.0])}
-    nxt, m = learn.update(np.zeros(3), sig)
-    np.testing.assert_allclose(nxt, [0.0, 100 * 0.01 + 2 * 0.5, 0.0])
-    assert m.max_abs_error_m == 0.01
+    nxt, m, [m0] = learn.update(np.zeros(3), sig)
+    np.testing.assert_allclose(nxt, [[0.0, 100 * 0.01 + 2 * 0.5, 0.0]])
+    assert m.max_abs_error_m == m0.max_abs_error_m == 0.01
     with pytest.raises(ValueError, match="needs the JTC's gains"):
         JTCLearning(ILCSettings(learning_signal='feedback'), 0.001)
+
+
+def test_two_joints_learn_as_two_one_joint_laws() -> None:
+    """One law per joint, each with its own settings and JTC gains: the 2-joint
+    command, signals and update equal two 1-joint computations.
+    """
+    rng = np.random.default_rng(5)
+    n, dt = 400, 0.001
+    t = np.arange(n) * dt
+    r = np.vstack([0.05 * np.sin(5 * t), 0.02 * (1 - np.cos(3 * t))])
+    rd = np.vstack([0.25 * np.cos(5 * t), 0.06 * np.sin(3 * t)])
+    rdd = np.vstack([-1.25 * np.sin(5 * t), 0.18 * np.cos(3 * t)])
+    y = r - 1e-3 * rng.standard_normal((2, n))
+    v = rd - 1e-2 * rng.standard_normal((2, n))
+    du = rng.standard_normal((2, n))
+    settings = [ILCSettings(1.0, 0.0128, 1), ILCSettings(0.8, 0.02, 2, q_cutoff_hz=80.0)]
+    p, d = [1184.46, 600.0], [23.37, 11.0]
+    res = ResampledTrial(t, ('x', 'z'), y, v, ResampleReport())
+    both = JTCLearning(settings, dt, p, d)
+    sig = trial_signals(r, rd, res, du, dt)
+    assert all(sig[k].shape == (2, n) for k in ('r', 'y', 'v', 'e', 'e_dot', 'u_ff'))
+    nxt, overall, per_joint = both.update(du, sig)
+    cmd = trial_command(['x', 'z'], dt, r, rd, rdd, nxt, release_s=0.2)
+    for j in range(2):
+        one = JTCLearning(settings[j], dt, p[j], d[j])
+        res_j = ResampledTrial(t, ('x',), y[j:j + 1], v[j:j + 1], ResampleReport())
+        sig_j = trial_signals(r[j], rd[j], res_j, du[j], dt)
+        nxt_j, m_j, _ = one.update(du[j], sig_j)
+        np.testing.assert_array_equal(nxt[j], nxt_j[0])
+        np.testing.assert_array_equal(sig['u_fb'][j], sig_j['u_fb'][0])
+        assert per_joint[j] == m_j
+        cmd_j = trial_command(['x'], dt, r[j], rd[j], rdd[j], nxt_j, release_s=0.2)
+        for field in ('positions', 'velocities', 'accelerations', 'effort'):
+            np.testing.assert_array_equal(getattr(cmd, field)[:, j], getattr(cmd_j, field)[:, 0])
+        np.testing.assert_array_equal(delta_u_from_effort(cmd.effort[:n].T)[j],
+                                      delta_u_from_effort(cmd_j.effort[:n, 0]))
+    assert overall.max_abs_error_m == max(m.max_abs_error_m for m in per_joint)
+    with pytest.raises(ValueError, match='different numbers of joints'):
+        JTCLearning(settings, dt, [1.0, 2.0, 3.0], 1.0)
+    with pytest.raises(ValueError, match=r'delta_u must be \(2, 400\)'):
+        trial_command(['x', 'z'], dt, r, rd, rdd, du[:1])
 
 
 def test_default_jtc_gains_are_the_lockstep_gains_times_km() -> None:

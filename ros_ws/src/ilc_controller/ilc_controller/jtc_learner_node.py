@@ -9,16 +9,23 @@ an ``effort`` command interface.
 
 Topics (relative names):
 - sub ``reference`` (latched JointTrajectory, trajectory_server): r, ṙ, r̈, dt.
-- sub ``joint_states`` (sensor_msgs/JointState): recorded during each trial.
-- pub ``<controller_name>/joint_trajectory`` (JointTrajectory): trial k, points
-  n = 0..N-1 at n·dt with the reference's positions, velocities, accelerations
-  and the learned feed-forward in ``effort`` [N] (shifted by the JTC's one-sample
-  look-ahead), plus the release point; ``header.stamp`` = the trial's start
-  (now + ``start_delay_s``), so the learner knows which samples belong to it.
+- sub ``joint_states`` (sensor_msgs/JointState): recorded during each trial; every
+  message must name the reference's joints (any order: mapped by name).
+- pub ``<controller_name>/joint_trajectory`` (JointTrajectory): trial k, joint_names
+  = the reference's, points n = 0..N-1 at n·dt with per joint the reference's
+  positions, velocities, accelerations and the learned feed-forward in ``effort``
+  [N] (shifted by the JTC's one-sample look-ahead), plus the release point;
+  ``header.stamp`` = the trial's start (now + ``start_delay_s``), so the learner
+  knows which samples belong to it.
 - pub ``ilc/jtc_learner_status`` (latched ilc_interfaces/JtcLearnerStatus): state,
   the last event and its trial, the next trial, refusals and their reason, and max|e|
-  and the joint_states spacing report of the last trial learned from; the per-trial
-  figures also go to the log.
+  (overall and per joint) and the joint_states spacing report of the last trial
+  learned from; the per-trial figures also go to the log.
+
+Joints: ``joint_names`` (default ``['slider']``); the reference's joint_names must
+equal it (else the reference is refused, naming both lists). One PD-type law per
+joint; the law's gains and the JTC's ``jtc_p`` / ``jtc_d`` may be set per joint
+(``<joint>.kp`` etc., :mod:`ilc_motion_common.params`).
 
 The joint_states reader queue holds 20 s at 1 kHz, so a starved learner falls
 behind without losing samples, and the callback is cheap: the subscription is raw,
@@ -50,11 +57,12 @@ from ilc_interfaces.msg import JtcLearnerStatus
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.jtc_trial import JTCLearning, trial_command, trial_signals
 from ilc_controller.resample import (METHODS, ResampleError, ResampleReport,
-                                     ResampleSettings, resample_joint_states)
+                                     ResampleSettings, joint_columns, resample_joint_states)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import jtc_topics, qos, topics
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.params import ParameterError, ParamSpec, declare_parameters
+from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
+                                      declare_parameters, joint_values)
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
 
 #: builtin_interfaces/Time (sec int32, nanosec uint32) right after the 4-byte CDR
@@ -64,6 +72,7 @@ _STAMP = struct.Struct('<iI')
 #: Parameters of jtc_learner: the one home of their defaults (config/jtc_learner.yaml is a
 #: template that sets nothing).
 PARAMETERS: tuple[ParamSpec, ...] = (
+    JOINT_NAMES_SPEC,
     ParamSpec('controller_name', jtc_topics.DEFAULT_CONTROLLER, 'the JTC: trials go to '
               '<controller_name>/joint_trajectory'),
     ParamSpec('iterations', 5, 'ILC iterations after the PD-only trial 0', 0, 1_000_000),
@@ -71,17 +80,18 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "output rebuilt with jtc_p, jtc_d (paper eq. 16); 'error': s = e",
               choices=('feedback', 'error')),
     ParamSpec('kp', 1.0, 'proportional learning gain (1 for feedback; N/m for error)',
-              -1e9, 1e9),
+              -1e9, 1e9, per_joint=True),
     ParamSpec('kd_s', 0.0128, 'derivative learning gain [s] for feedback (N·s/m for '
-              'error); paper: m/(km·Kd)', -1e9, 1e9),
-    ParamSpec('lead_samples', 1, 'phase lead λ of the learning operator [samples]', 0, 100000),
+              'error); paper: m/(km·Kd)', -1e9, 1e9, per_joint=True),
+    ParamSpec('lead_samples', 1, 'phase lead λ of the learning operator [samples]', 0, 100000,
+              per_joint=True),
     ParamSpec('q_cutoff_hz', 0.0, 'zero-phase Butterworth Q-filter cut-off [Hz] (0 = none)',
-              0.0, 1e9),
-    ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10),
+              0.0, 1e9, per_joint=True),
+    ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10, per_joint=True),
     ParamSpec('jtc_p', jtc_topics.DEFAULT_GAIN_P_N_PER_M, "the JTC's gains.<joint>.p "
-              '[N/m] (to rebuild its PD output)', 0.0, 1e9),
+              '[N/m] (to rebuild its PD output)', 0.0, 1e9, per_joint=True),
     ParamSpec('jtc_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, "the JTC's gains.<joint>.d "
-              '[N·s/m]', 0.0, 1e9),
+              '[N·s/m]', 0.0, 1e9, per_joint=True),
     ParamSpec('start_delay_s', 2.0, 'a trial starts this long after it is sent [s]',
               0.01, 60.0),
     ParamSpec('release_s', 0.2, 'the release point (effort ramps to 0) comes this long '
@@ -109,24 +119,31 @@ class JTCLearnerNode(Node):
         super().__init__('jtc_learner')
         p = declare_parameters(self, PARAMETERS)
         self._p = p
+        self._joints = tuple(p[JOINT_NAMES_SPEC.name])
+        per_joint = [joint_values(p, j) for j in self._joints]
+        self._jtc_p = [v['jtc_p'] for v in per_joint]
+        self._jtc_d = [v['jtc_d'] for v in per_joint]
         try:
-            self._settings = ILCSettings(p['kp'], p['kd_s'], p['lead_samples'],
-                                         p['learning_signal'], p['q_cutoff_hz'], p['q_order'])
+            self._settings = [ILCSettings(v['kp'], v['kd_s'], v['lead_samples'],
+                                          p['learning_signal'], v['q_cutoff_hz'], v['q_order'])
+                              for v in per_joint]
             self._resample = ResampleSettings(p['max_gap_s'], p['resample_method'])
             self._store = TrialStore(p['storage_dir']) if p['storage_dir'] else None
         except (ValueError, OSError) as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._ref = None
         self._learning: JTCLearning | None = None
-        self._names: tuple[str, ...] = (topics.SLIDER_JOINT,)
+        self._names: tuple[str, ...] = ()   # the reference's joints, once it came
         self._k = 0
-        self._delta_u = np.empty(0)
+        self._delta_u = np.empty((0, 0))   # (n_joints, N) [N]
+        self._r = self._rd = self._rdd = np.empty((0, 0))
         self._state = JtcLearnerStatus.WAITING
         self._event = JtcLearnerStatus.EVENT_STARTED
         self._event_trial = 0
         self._reason = ''
         self._last_trial = -1       # last trial learned from (-1 = none yet)
         self._last_peak = float('nan')   # its max|e| [m]
+        self._last_peaks: list[float] = []   # per joint [m]
         self._last_report = ResampleReport()
         self._refusals = 0
         self._start_ns = 0          # start of the running trial [ns, node clock]
@@ -154,9 +171,10 @@ class JTCLearnerNode(Node):
         self._timer = self.create_timer(0.02, self._on_timer)
         self._publish_status()
         self.get_logger().info(
-            f"ready: {p['iterations']} iterations via "
+            f"ready: joints {list(self._joints)}, {p['iterations']} iterations via "
             f"{self.resolve_topic_name(jtc_topics.trajectory_topic(p['controller_name']))}, "
-            f"{self._settings}, resampling {self._resample}")
+            f"{self._settings[0] if len(self._settings) == 1 else self._settings}, "
+            f"resampling {self._resample}")
 
     # ------------------------------------------------------------ inputs
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -165,13 +183,19 @@ class JTCLearnerNode(Node):
         except ReferenceMessageError as exc:
             self.get_logger().error(f'reference rejected: {exc}')
             return
+        names = tuple(getattr(ref, 'joint_names', msg.joint_names))
+        if names != self._joints:
+            self._reason = (f"reference rejected: its joint_names {list(names)} are not "
+                            f"this node's joint_names {list(self._joints)}")
+            self.get_logger().error(self._reason)
+            self._publish_status()
+            return
         if self._ref is not None:
             if ref.n != self._ref.n or ref.dt != self._ref.dt:
                 self.get_logger().error('reference changed while learning: ignored')
             return
         try:
-            self._learning = JTCLearning(self._settings, ref.dt, self._p['jtc_p'],
-                                         self._p['jtc_d'])
+            self._learning = JTCLearning(self._settings, ref.dt, self._jtc_p, self._jtc_d)
         except ValueError as exc:
             self._reason = f'cannot learn with this reference: {exc}'
             self.get_logger().error(self._reason)
@@ -180,8 +204,11 @@ class JTCLearnerNode(Node):
             self._publish_status()
             return
         self._ref = ref
-        self._names = tuple(msg.joint_names)
-        self._delta_u = np.zeros(ref.n)
+        self._names = names
+        # (n_joints, N); a one-joint reference may come as (N,)
+        self._r, self._rd, self._rdd = (np.atleast_2d(a) for a in
+                                        (ref.position, ref.velocity, ref.acceleration))
+        self._delta_u = np.zeros((len(names), ref.n))
         self._state = JtcLearnerStatus.RUNNING
         self._next_start_ns = self.get_clock().now().nanoseconds
         self._send_trial()
@@ -198,23 +225,14 @@ class JTCLearnerNode(Node):
             self._samples.append((t, bytes(data)))
 
     def _decode_samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stamps [ns], positions and velocities (M, J) of the recorded messages, in
-        arrival order (ResampleError for other joint names or missing values).
+        """Stamps [ns], positions and velocities (M, J) in the reference's joint order
+        of the recorded messages, in arrival order (ResampleError naming the message
+        whose joint names are not the reference's, or whose values are missing).
         """
-        stamps, pos, vel = [], [], []
-        for t, data in self._samples:
-            msg = deserialize_message(data, JointState)
-            if tuple(msg.name) != self._names:
-                raise ResampleError(f'joint_states names {list(msg.name)} do not match the '
-                                    f'reference {list(self._names)}')
-            if len(msg.position) != len(self._names) or len(msg.velocity) != len(self._names):
-                raise ResampleError(f'a joint_states message has {len(msg.position)} positions '
-                                    f'and {len(msg.velocity)} velocities for '
-                                    f'{len(self._names)} joints')
-            stamps.append(t)
-            pos.append(list(msg.position))
-            vel.append(list(msg.velocity))
-        return np.array(stamps, dtype=np.int64), np.array(pos), np.array(vel)
+        msgs = [deserialize_message(data, JointState) for _, data in self._samples]
+        pos, vel = joint_columns([m.name for m in msgs], [m.position for m in msgs],
+                                 [m.velocity for m in msgs], self._names)
+        return np.array([t for t, _ in self._samples], dtype=np.int64), pos, vel
 
     # ------------------------------------------------------------ trials
     def _send_trial(self) -> None:
@@ -228,9 +246,8 @@ class JTCLearnerNode(Node):
             return
         self._send_pending = False
         ref, dt = self._ref, self._ref.dt
-        # one joint: row 0 of the (n_joints, N) reference arrays
-        cmd = trial_command(self._names, dt, ref.position[0], ref.velocity[0],
-                            ref.acceleration[0], self._delta_u, release_s=self._p['release_s'])
+        cmd = trial_command(self._names, dt, self._r, self._rd, self._rdd, self._delta_u,
+                            release_s=self._p['release_s'])
         msg = JointTrajectory(joint_names=list(self._names))
         points = []
         tfs_ns = np.round(cmd.time_s * 1e9).astype(np.int64).tolist()
@@ -257,8 +274,10 @@ class JTCLearnerNode(Node):
         self._traj_pub.publish(msg)
         self._event, self._event_trial, self._reason = JtcLearnerStatus.EVENT_SENT, self._k, ''
         self._publish_status()
+        peaks = ', '.join(f'{j} {float(np.max(np.abs(du))):.3f} N'
+                          for j, du in zip(self._names, self._delta_u))
         self.get_logger().info(f'trial {self._k} sent: starts at {start / 1e9:.3f} s, '
-                               f'max |effort| {float(np.max(np.abs(self._delta_u))):.3f} N')
+                               f'max |effort| {peaks}')
 
     def _on_timer(self) -> None:
         if self._state == JtcLearnerStatus.RUNNING and self._send_pending:
@@ -287,9 +306,9 @@ class JTCLearnerNode(Node):
         except (ResampleError, ValueError) as exc:
             self._refuse(k, str(exc))
             return
-        signals = trial_signals(ref.position[0], ref.velocity[0], res, self._delta_u, ref.dt)
+        signals = trial_signals(self._r, self._rd, res, self._delta_u, ref.dt)
         try:
-            next_du, metrics = self._learning.update(self._delta_u, signals)
+            next_du, metrics, per_joint = self._learning.update(self._delta_u, signals)
         except ValueError as exc:
             self._refuse(k, str(exc))
             return
@@ -297,9 +316,13 @@ class JTCLearnerNode(Node):
         if self._store is not None:
             self._store.save(k, signals, next_du)
         self._last_trial, self._last_peak = k, metrics.max_abs_error_m
+        self._last_peaks = [m.max_abs_error_m for m in per_joint]
         self._last_report = res.report
+        joints = (' (' + ', '.join(f'{j} {m.max_abs_error_m:.3e}'
+                                   for j, m in zip(self._names, per_joint)) + ')'
+                  if len(per_joint) > 1 else '')
         self.get_logger().info(
-            f'trial {k}: max|e| {metrics.max_abs_error_m:.3e} m, rms '
+            f'trial {k}: max|e| {metrics.max_abs_error_m:.3e} m{joints}, rms '
             f'{metrics.rms_error_m:.3e} m; joint_states: {res.report.describe()}')
         self._event, self._event_trial, self._reason = JtcLearnerStatus.EVENT_LEARNED, k, ''
         if k >= self._p['iterations']:
@@ -328,8 +351,10 @@ class JTCLearnerNode(Node):
         msg = JtcLearnerStatus(
             state=self._state, event=self._event, event_trial=self._event_trial,
             next_trial=self._k, iterations=self._p['iterations'], refusals=self._refusals,
-            reason=self._reason, last_trial=self._last_trial,
-            last_max_abs_error_m=float(self._last_peak), samples=rep.samples,
+            reason=self._reason, joint_names=list(self._names), last_trial=self._last_trial,
+            last_max_abs_error_m=float(self._last_peak),
+            last_max_abs_error_per_joint_m=[float(x) for x in self._last_peaks],
+            samples=rep.samples,
             duplicates=rep.duplicates, late_spacings=rep.late_spacings,
             spacing_mean_s=rep.period_mean_s, spacing_std_s=rep.period_std_s,
             spacing_p99_s=rep.period_p99_s, spacing_max_s=rep.period_max_s,

@@ -2,6 +2,11 @@
 
 Pure numpy (no rclpy); used by the ``jtc_learner`` node and ``scripts/learn_from_bag.py``.
 
+Several joints: signals are (n_joints, N) arrays (row j = joint j, also for one
+joint; ``t`` is (N,)), the trajectory's points carry one value per joint, and one
+PD-type law per joint learns from that joint's signals alone (decoupled), each
+with its own settings and JTC gains.
+
 Units: the feed-forward Δu lives in the joint's effort unit, N for a prismatic
 joint (N·m for a revolute one), because that is what a JTC with an ``effort``
 command interface adds to its PID output. The PD-type law
@@ -34,7 +39,7 @@ from typing import Sequence
 import numpy as np
 
 from ilc_controller.ilc import ILCSettings, PDTypeILC
-from ilc_controller.metrics import TrialMetrics, trial_metrics
+from ilc_controller.metrics import TrialMetrics, joint_metrics, trial_metrics
 from ilc_controller.resample import ResampledTrial
 
 __all__ = ['EFFORT_LOOKAHEAD_SAMPLES', 'TrialCommand', 'effort_gain', 'trial_command',
@@ -51,9 +56,9 @@ def effort_gain(gain_per_ampere: float, motor_constant_n_per_a: float) -> float:
 
 @dataclass(frozen=True)
 class TrialCommand:
-    """The trajectory of one trial: point times [s] from its start (N), and per
-    point and joint (N, J) positions [m], velocities [m/s], accelerations [m/s²]
-    and the feed-forward effort [N].
+    """The trajectory of one trial, per point as the message carries it: point
+    times [s] from its start (M), and (M, n_joints) positions [m], velocities
+    [m/s], accelerations [m/s²] and the feed-forward effort [N].
     """
 
     names: tuple[str, ...]
@@ -64,12 +69,20 @@ class TrialCommand:
     effort: np.ndarray
 
 
-def _column(x: np.ndarray, n: int, name: str) -> np.ndarray:
+def joint_rows(x: np.ndarray, n_samples: int, name: str, n_joints: int | None = None
+               ) -> np.ndarray:
+    """A per-joint signal as (n_joints, N) float64: (N,) is one joint.
+
+    Raises:
+        ValueError: another shape, non-finite values.
+    """
     a = np.asarray(x, dtype=float)
     if a.ndim == 1:
-        a = a.reshape(-1, 1)
-    if a.ndim != 2 or a.shape[0] != n:
-        raise ValueError(f'{name} must have {n} rows (one per reference sample), got {a.shape}')
+        a = a.reshape(1, -1)
+    if a.ndim != 2 or a.shape[1] != n_samples or (n_joints is not None
+                                                  and a.shape[0] != n_joints):
+        want = f'({n_joints if n_joints is not None else "n_joints"}, {n_samples})'
+        raise ValueError(f'{name} must be {want} (joints × reference samples), got {a.shape}')
     if not np.all(np.isfinite(a)):
         raise ValueError(f'{name} holds non-finite values')
     return a
@@ -79,19 +92,22 @@ def trial_command(names: Sequence[str], dt: float, position: np.ndarray, velocit
                   acceleration: np.ndarray, delta_u: np.ndarray,
                   lookahead: int = EFFORT_LOOKAHEAD_SAMPLES,
                   release_s: float = 0.0) -> TrialCommand:
-    """The trajectory for a trial with feed-forward Δu [N] (N, or (N, J)): the
-    reference's points with point n's effort = Δu[n − lookahead] (held at Δu[0]),
-    plus, when ``release_s`` > 0 [s], the release point (module docstring).
+    """The trajectory for a trial: the reference r, ṙ, r̈ and the feed-forward Δu [N]
+    ((n_joints, N) each, or (N,) for one joint) as points with point n's effort =
+    Δu[n − lookahead] (held at Δu[0]), plus, when ``release_s`` > 0 [s], the release
+    point (module docstring).
     """
-    r = _column(position, np.asarray(position).shape[0], 'position')
-    n = r.shape[0]
-    du = _column(delta_u, n, 'delta_u')
+    n = np.asarray(position).shape[-1]
+    r = joint_rows(position, n, 'position', len(names))
+    j = r.shape[0]
+    rd = joint_rows(velocity, n, 'velocity', j)
+    rdd = joint_rows(acceleration, n, 'acceleration', j)
+    du = joint_rows(delta_u, n, 'delta_u', j)
     idx = np.clip(np.arange(n) - int(lookahead), 0, n - 1)
     t = np.arange(n) * float(dt)
-    rd, rdd, eff = (_column(velocity, n, 'velocity'), _column(acceleration, n, 'acceleration'),
-                    du[idx].copy())
+    r, rd, rdd, eff = r.T.copy(), rd.T.copy(), rdd.T.copy(), du[:, idx].T.copy()
     if release_s > 0.0:
-        zero = np.zeros((1, r.shape[1]))
+        zero = np.zeros((1, j))
         t = np.append(t, t[-1] + float(release_s))
         r = np.vstack([r, r[-1:]])
         rd, rdd, eff = np.vstack([rd, zero]), np.vstack([rdd, zero]), np.vstack([eff, zero])
@@ -100,27 +116,30 @@ def trial_command(names: Sequence[str], dt: float, position: np.ndarray, velocit
 
 def delta_u_from_effort(effort: np.ndarray, lookahead: int = EFFORT_LOOKAHEAD_SAMPLES
                         ) -> np.ndarray:
-    """Inverse of :func:`trial_command`'s shift: Δu[n] = effort[n + lookahead]
-    (the last ``lookahead`` values held at the last point's effort).
+    """Inverse of :func:`trial_command`'s shift on (n_joints, N) (or (N,)) effort:
+    Δu[n] = effort[n + lookahead] (the last ``lookahead`` values held at the last
+    point's effort).
     """
     e = np.asarray(effort, dtype=float)
-    n = e.shape[0]
+    n = e.shape[-1]
     idx = np.clip(np.arange(n) + int(lookahead), 0, n - 1)
-    return e[idx].copy()
+    return e[..., idx].copy()
 
 
 def trial_signals(reference_position: np.ndarray, reference_velocity: np.ndarray,
-                  resampled: ResampledTrial, delta_u: np.ndarray, dt: float,
-                  joint: int = 0) -> dict[str, np.ndarray]:
-    """Trial data of one joint (the keys of the lockstep trial data the law and the
-    store use): t [s], r [m], y [m], v [m/s], e = r − y [m], u_ff = Δu [N].
+                  resampled: ResampledTrial, delta_u: np.ndarray, dt: float
+                  ) -> dict[str, np.ndarray]:
+    """Trial data (the keys of the lockstep trial data the law and the store use),
+    (n_joints, N) per joint in the resampled joints' order, ``t`` (N,): t [s], r [m],
+    y [m], v [m/s], e = r − y [m], e_dot = ṙ − v [m/s], u_ff = Δu [N].
     """
-    r = np.asarray(reference_position, dtype=float).reshape(resampled.t.size, -1)[:, joint]
-    rd = np.asarray(reference_velocity, dtype=float).reshape(resampled.t.size, -1)[:, joint]
-    y = resampled.position[:, joint].copy()
-    v = resampled.velocity[:, joint].copy()
-    du = np.asarray(delta_u, dtype=float).reshape(resampled.t.size, -1)[:, joint]
-    return {'t': np.arange(r.size) * float(dt), 'r': r.copy(), 'y': y, 'v': v, 'e': r - y,
+    n_joints, n = resampled.position.shape
+    r = joint_rows(reference_position, n, 'reference position', n_joints)
+    rd = joint_rows(reference_velocity, n, 'reference velocity', n_joints)
+    y = resampled.position.copy()
+    v = resampled.velocity.copy()
+    du = joint_rows(delta_u, n, 'delta_u', n_joints)
+    return {'t': np.arange(n) * float(dt), 'r': r.copy(), 'y': y, 'v': v, 'e': r - y,
             'e_dot': rd - v, 'u_ff': du.copy()}
 
 
@@ -131,28 +150,61 @@ class JTCLearning:
     the resampled samples: 'feedback' uses s = p·e + d·ė (N), the PD output the JTC
     computed with its gains ``gains.<joint>.p/d`` (paper eq. 16: kp = 1, kd_s =
     m/(km·Kd) s, the lockstep graph's law unchanged); 'error' uses s = e with kp
-    in N/m and kd_s in N·s/m.
+    in N/m and kd_s in N·s/m. One law per joint, on that joint's signals alone.
 
     Args:
-        settings: the law (kp, kd_s, lead, Q-filter, learning_signal).
+        settings: the law (kp, kd_s, lead, Q-filter, learning_signal): one for
+            every joint, or one per joint.
         dt: reference sample time [s].
-        pd_p, pd_d: the JTC's p [N/m] and d [N·s/m] (used by 'feedback').
+        pd_p, pd_d: the JTC's p [N/m] and d [N·s/m] (used by 'feedback'), one for
+            every joint or one per joint.
+        n_joints: number of joints (1 by default; taken from a sequence given).
     """
 
-    def __init__(self, settings: ILCSettings, dt: float, pd_p: float = 0.0,
-                 pd_d: float = 0.0) -> None:
-        if settings.learning_signal == 'feedback' and not (pd_p > 0.0 or pd_d > 0.0):
-            raise ValueError("learning from 'feedback' needs the JTC's gains p, d > 0 "
-                             '(the PD output is rebuilt as p·e + d·ė)')
-        self.ilc = PDTypeILC(settings, dt)
-        self.pd_p = float(pd_p)
-        self.pd_d = float(pd_d)
+    def __init__(self, settings: ILCSettings | Sequence[ILCSettings], dt: float,
+                 pd_p: float | Sequence[float] = 0.0, pd_d: float | Sequence[float] = 0.0,
+                 n_joints: int | None = None) -> None:
+        lengths = {len(x) for x in (settings, pd_p, pd_d) if isinstance(x, (list, tuple))}
+        if n_joints is not None:
+            lengths.add(n_joints)
+        if len(lengths) > 1:
+            raise ValueError(f'settings and gains given for different numbers of joints: '
+                             f'{sorted(lengths)}')
+        n = lengths.pop() if lengths else 1
+        if n < 1:
+            raise ValueError('at least one joint')
+
+        def each(x) -> list:
+            return list(x) if isinstance(x, (list, tuple)) else [x] * n
+        self.pd_p = [float(x) for x in each(pd_p)]
+        self.pd_d = [float(x) for x in each(pd_d)]
+        all_settings = each(settings)
+        for j, (st, p, d) in enumerate(zip(all_settings, self.pd_p, self.pd_d)):
+            if st.learning_signal == 'feedback' and not (p > 0.0 or d > 0.0):
+                raise ValueError("learning from 'feedback' needs the JTC's gains p, d > 0 "
+                                 f'(the PD output is rebuilt as p·e + d·ė; joint {j})')
+        self.laws = [PDTypeILC(st, dt) for st in all_settings]
+
+    @property
+    def n_joints(self) -> int:
+        """Joints learned (one law each)."""
+        return len(self.laws)
 
     def update(self, delta_u: np.ndarray, signals: dict[str, np.ndarray]
-               ) -> tuple[np.ndarray, TrialMetrics]:
-        """Δu_{k+1} [N] and the figures of trial k (one joint's signals; adds the
-        rebuilt ``u_fb`` [N] to ``signals``).
+               ) -> tuple[np.ndarray, TrialMetrics, list[TrialMetrics]]:
+        """Δu_{k+1} [N] (n_joints, N) from Δu_k and trial k's signals
+        (:func:`trial_signals`), the figures of trial k over all joints and per
+        joint; adds the rebuilt ``u_fb`` [N] (n_joints, N) to ``signals``.
         """
-        signals['u_fb'] = self.pd_p * signals['e'] + self.pd_d * signals['e_dot']
-        return (self.ilc.update(delta_u, signals),
-                trial_metrics(signals['r'], signals['y']))
+        e = joint_rows(signals['e'], np.shape(signals['e'])[-1], 'e', self.n_joints)
+        n = e.shape[1]
+        e_dot = joint_rows(signals['e_dot'], n, 'e_dot', self.n_joints)
+        du = joint_rows(delta_u, n, 'delta_u', self.n_joints)
+        p = np.array(self.pd_p)[:, None]
+        d = np.array(self.pd_d)[:, None]
+        signals['u_fb'] = p * e + d * e_dot
+        rows = [{key: np.atleast_2d(value)[j] for key, value in signals.items()
+                 if key != 't'} for j in range(self.n_joints)]
+        nxt = np.vstack([law.update(du[j], rows[j]) for j, law in enumerate(self.laws)])
+        r, y = np.atleast_2d(signals['r']), np.atleast_2d(signals['y'])
+        return nxt, trial_metrics(r, y), joint_metrics(r, y)

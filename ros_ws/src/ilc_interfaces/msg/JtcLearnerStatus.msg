@@ -24,9 +24,12 @@ uint32 iterations             # ILC iterations after the PD-only trial 0 (trials
 uint32 refusals               # trials refused in a row (0 after a trial learned from)
 string reason                 # why event_trial was refused / the settings rejected ('' otherwise)
 
-# The last trial learned from (last_trial = -1: none yet, the fields below are 0 / NaN).
+string[] joint_names          # the joints learned, in order (the reference's; [] before it)
+
+# The last trial learned from (last_trial = -1: none yet, the fields below are 0 / NaN / []).
 int32 last_trial              # last trial learned from; -1 = none yet
-float64 last_max_abs_error_m  # its max|e| [m], e = r - y; NaN = none yet
+float64 last_max_abs_error_m  # its max|e| [m], e = r - y, the largest over the joints; NaN = none yet
+float64[] last_max_abs_error_per_joint_m  # its max|e| [m] per joint, in joint_names order; [] = none yet
 # Its joint_states as resampled onto the reference grid (ilc_controller.resample's ResampleReport).
 uint32 samples                # joint_states messages in the trial window
 uint32 duplicates             # dropped for a repeated stamp

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import yaml
@@ -27,7 +27,7 @@ _NS = 1_000_000_000
 @dataclass(frozen=True)
 class JointStateSamples:
     """/joint_states in bag order: stamps [ns] (M), names (J), position and
-    velocity (M, J).
+    velocity (M, J) in ``names`` order.
     """
 
     stamp_ns: np.ndarray
@@ -57,33 +57,38 @@ def _topic(topic: str) -> str:
     return topic if topic.startswith('/') else '/' + topic
 
 
-def read_joint_states(path: Path | str, topic: str = '/joint_states') -> JointStateSamples:
-    """Every JointState of ``topic``, in bag order.
+def read_joint_states(path: Path | str, topic: str = '/joint_states',
+                      joint_names: Sequence[str] | None = None) -> JointStateSamples:
+    """Every JointState of ``topic``, in bag order, with its values in the order of
+    ``joint_names`` (each message may name them in any order: mapped by name), or
+    without ``joint_names`` in the first message's order (every message naming
+    the same joints in the same order).
 
     Raises:
-        BagError: no such topic, names that change within the bag, a sample
-            without a position or velocity per joint.
+        BagError: no such topic, a message whose names are not ``joint_names`` (or
+            the first message's), a sample without a position or velocity per joint.
     """
+    from ilc_controller.resample import ResampleError, joint_columns
     topic = _topic(topic)
     if topic_counts(path).get(topic, 0) == 0:
         raise BagError(f'{path}: no {topic} message (topics: {sorted(topic_counts(path))})')
-    names: tuple[str, ...] | None = None
-    stamps, pos, vel = [], [], []
-    for i, (_, msg) in enumerate(_messages(path, topic)):
-        these = tuple(msg.name)
-        if names is None:
-            names = these
-        elif these != names:
-            raise BagError(f'{path}: {topic} message {i} names {list(these)}, the first '
-                           f'named {list(names)}')
-        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            raise BagError(f'{path}: {topic} message {i} has {len(msg.position)} positions '
-                           f'and {len(msg.velocity)} velocities for {len(names)} joints')
+    stamps, names, pos, vel = [], [], [], []
+    for _, msg in _messages(path, topic):
         stamps.append(int(msg.header.stamp.sec) * _NS + int(msg.header.stamp.nanosec))
-        pos.append(np.asarray(msg.position, dtype=float))
-        vel.append(np.asarray(msg.velocity, dtype=float))
-    return JointStateSamples(np.array(stamps, dtype=np.int64), names or (), np.array(pos),
-                             np.array(vel))
+        names.append(tuple(msg.name))
+        pos.append(msg.position)
+        vel.append(msg.velocity)
+    want = tuple(joint_names) if joint_names is not None else names[0]
+    if joint_names is None:
+        other = next((i for i, n in enumerate(names) if n != want), None)
+        if other is not None:
+            raise BagError(f'{path}: {topic} message {other} names {list(names[other])}, the '
+                           f'first named {list(want)}')
+    try:
+        position, velocity = joint_columns(names, pos, vel, want)
+    except ResampleError as exc:
+        raise BagError(f'{path}: {topic} {exc}') from None
+    return JointStateSamples(np.array(stamps, dtype=np.int64), want, position, velocity)
 
 
 def _field(points: Any, name: str, j: int) -> np.ndarray | None:

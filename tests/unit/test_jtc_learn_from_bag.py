@@ -22,37 +22,56 @@ from ilc_motion.jtc_bags import (Trajectory, read_trajectories,  # noqa: E402
                                  trajectory_from_yaml)
 from ilc_motion_common import jtc_topics  # noqa: E402
 from slider_sim.jtc import JTCGains, JTCStandIn, SampledTrajectory  # noqa: E402
-from slider_sim.plant import LinearFrictionPlant, SliderSimulation  # noqa: E402
+from slider_sim.plant import LinearFrictionPlant, RigidParams, SliderSimulation  # noqa: E402
 from trajectory_server.profiles import printer_profile  # noqa: E402
 
 MS = 1_000_000
 START = 1_700_000_000 * 1_000_000_000 + 123_456_789   # an arbitrary wall-clock start [ns]
 TOPIC = '/' + jtc_topics.trajectory_topic()
+#: The second joint of the 2-joint runs: a heavier axis on its own gains, moving the
+#: reference scaled by -0.5 (each joint's own motion).
+Z_SCALE, Z_MASS, Z_P, Z_D = -0.5, 0.9, 2400.0, 50.0
 
 
-def run_trial(delta_u: np.ndarray | None = None):
+def reference_rows(names=('slider',)):
+    """Dt [s] and (n_joints, N) r, ṙ, r̈ of a 0.6 s printer move (joint 2: scaled)."""
     ref = printer_profile(dt=0.001, duration_s=0.6, move_time_s=0.2, dwell_s=0.1)
-    du = np.zeros(ref.n) if delta_u is None else delta_u
-    cmd = trial_command(['slider'], ref.dt, ref.position, ref.velocity, ref.acceleration, du,
-                        release_s=0.2)
+    scale = np.array([1.0, Z_SCALE][:len(names)])[:, None]
+    return ref.dt, scale * ref.position, scale * ref.velocity, scale * ref.acceleration
+
+
+def run_trial(delta_u: np.ndarray | None = None, names=('slider',)):
+    """One trial through the pure stand-in: the reference, the commanded
+    Trajectory and the joint states [(stamp ns, positions, velocities)].
+    """
+    dt, r, rd, rdd = reference_rows(names)
+    n = r.shape[1]
+    du = np.zeros_like(r) if delta_u is None else delta_u
+    cmd = trial_command(list(names), dt, r, rd, rdd, du, release_s=0.2)
     tfs = np.round(cmd.time_s * 1e9).astype(np.int64)
-    jtc = JTCStandIn(SliderSimulation(LinearFrictionPlant.rigid(), ref.dt, 10), ['slider'],
-                     [JTCGains(jtc_topics.DEFAULT_GAIN_P_N_PER_M,
-                               jtc_topics.DEFAULT_GAIN_D_NS_PER_M)], 5.7)
+    sims = [SliderSimulation(LinearFrictionPlant.rigid(), dt, 10),
+            SliderSimulation(LinearFrictionPlant.rigid(RigidParams(mass_kg=Z_MASS)), dt, 10)]
+    gains = [JTCGains(jtc_topics.DEFAULT_GAIN_P_N_PER_M, jtc_topics.DEFAULT_GAIN_D_NS_PER_M),
+             JTCGains(Z_P, Z_D)]
+    jtc = JTCStandIn(sims[:len(names)], list(names), gains[:len(names)], 5.7)
     jtc.set_trajectory(SampledTrajectory(tfs, cmd.positions, cmd.velocities,
                                          cmd.accelerations, cmd.effort, start_ns=START))
     t0 = START - 20 * MS + 300_000             # the driver's own grid, 0.3 ms off the start
     states = []
-    for n in range(ref.n + 60):
-        t = t0 + n * MS
-        y, v, _ = jtc.update(n, t)
-        states.append((t, y, v))
-    traj = Trajectory(START, START - 500 * MS, ('slider',), tfs, cmd.positions, cmd.velocities,
+    for k in range(n + 60):
+        t = t0 + k * MS
+        ys, vs, _ = jtc.update(k, t)
+        states.append((t, ys, vs))
+    traj = Trajectory(START, START - 500 * MS, tuple(names), tfs, cmd.positions, cmd.velocities,
                       cmd.accelerations, cmd.effort)
-    return ref, traj, states
+    return (dt, r, rd), traj, states
 
 
-def write_bag(path: Path, traj: Trajectory | None, states, names=('slider',)) -> Path:
+def write_bag(path: Path, traj: Trajectory | None, states, names=('slider',),
+              reverse_every_other: bool = False) -> Path:
+    """The trajectory alone, or the joint states alone (their names ``names``; with
+    ``reverse_every_other`` every second message lists its joints the other way round).
+    """
     from rclpy.qos import QoSProfile
     from rosbags.typesys import Stores, get_typestore
 
@@ -65,20 +84,25 @@ def write_bag(path: Path, traj: Trajectory | None, states, names=('slider',)) ->
         return path
     spec = TopicSpec('/joint_states', 'sensor_msgs/msg/JointState', QoSProfile(depth=10))
     bag = _OpenBag(path, [(spec, '/joint_states')])
-    for i, (t, y, v) in enumerate(states):   # received in list order, 0.2 ms after
+    for i, (t, ys, vs) in enumerate(states):   # received in list order, 0.2 ms after
+        flip = reverse_every_other and i % 2 == 1
+        order = slice(None, None, -1) if flip else slice(None)
         msg = T['sensor_msgs/msg/JointState'](
             header=T['std_msgs/msg/Header'](
                 stamp=T['builtin_interfaces/msg/Time'](sec=t // 10**9, nanosec=t % 10**9),
                 frame_id=''),
-            name=list(names), position=np.array([y]), velocity=np.array([v]),
-            effort=np.array([0.0]))
+            name=list(names)[order],
+            position=np.ascontiguousarray(np.array(ys, dtype=float)[order]),
+            velocity=np.ascontiguousarray(np.array(vs, dtype=float)[order]),
+            effort=np.zeros(len(ys)))
         recv = states[0][0] + i * MS + 200_000
         bag.write('/joint_states', recv, bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/JointState')))
     bag.close()
     return path
 
 
-def trial_bag(tmp_path: Path, traj, states, names=('slider',)) -> Path:
+def trial_bag(tmp_path: Path, traj, states, names=('slider',),
+              reverse_every_other: bool = False) -> Path:
     """A bag holding both topics (the recorder writes one bag per trial likewise)."""
     from rclpy.qos import QoSProfile
     from rosbags.highlevel import AnyReader
@@ -86,7 +110,7 @@ def trial_bag(tmp_path: Path, traj, states, names=('slider',)) -> Path:
 
     from ilc_motion.recorder import TopicSpec, _OpenBag
     parts = [write_bag(tmp_path / 'part_traj', traj, None),
-             write_bag(tmp_path / 'part_js', None, states, names)]
+             write_bag(tmp_path / 'part_js', None, states, names, reverse_every_other)]
     out = tmp_path / 'trial'
     specs = [(TopicSpec(TOPIC, 'trajectory_msgs/msg/JointTrajectory', QoSProfile(depth=10)),
               TOPIC),
@@ -100,6 +124,21 @@ def trial_bag(tmp_path: Path, traj, states, names=('slider',)) -> Path:
     return out
 
 
+def expected_next(learn_from_bag, states, names, r, rd, dt, delta_u, jtc_p=None, jtc_d=None):
+    """The law on the resampled states (jtc_learner's defaults unless given)."""
+    d = learn_from_bag._defaults()
+    t = np.array([s[0] for s in states])
+    n = r.shape[1]
+    res = resample_joint_states((t - START) * 1e-9, list(names), np.array([s[1] for s in states]),
+                                np.array([s[2] for s in states]), np.arange(n) * dt, list(names))
+    sig = trial_signals(r, rd, res, delta_u, dt)
+    learning = JTCLearning(ILCSettings(d['kp'], d['kd_s'], d['lead_samples'],
+                                       d['learning_signal'], d['q_cutoff_hz'], d['q_order']),
+                           dt, jtc_p if jtc_p is not None else d['jtc_p'],
+                           jtc_d if jtc_d is not None else d['jtc_d'], n_joints=len(names))
+    return learning.update(delta_u, sig)
+
+
 @pytest.fixture(scope='module')
 def learn_from_bag(load_script) -> ModuleType:
     """scripts/learn_from_bag.py, the command under test."""
@@ -108,35 +147,27 @@ def learn_from_bag(load_script) -> ModuleType:
 
 def test_next_feedforward_equals_the_learning_law(learn_from_bag: ModuleType, tmp_path: Path,
                                                   capsys) -> None:
-    ref, traj, states = run_trial()
+    (dt, r, rd), traj, states = run_trial()
+    n = r.shape[1]
     bag = trial_bag(tmp_path, traj, states)
     out = tmp_path / 'next'
     assert learn_from_bag.main([str(bag), '--out', str(out)]) == 0
     printed = capsys.readouterr().out
     assert 'max|e|' in printed and 'next.yaml' in printed
-    # Expected: the law on the resampled states (jtc_learner's defaults).
-    d = learn_from_bag._defaults()
-    t = np.array([s[0] for s in states])
-    res = resample_joint_states((t - START) * 1e-9, ['slider'], np.array([s[1] for s in states]),
-                                np.array([s[2] for s in states]), np.arange(ref.n) * ref.dt,
-                                ['slider'])
-    sig = trial_signals(ref.position, ref.velocity, res, np.zeros(ref.n), ref.dt)
-    learning = JTCLearning(ILCSettings(d['kp'], d['kd_s'], d['lead_samples'],
-                                       d['learning_signal'], d['q_cutoff_hz'], d['q_order']),
-                           ref.dt, d['jtc_p'], d['jtc_d'])
-    expected, metrics = learning.update(np.zeros(ref.n), sig)
+    expected, metrics, _ = expected_next(learn_from_bag, states, ('slider',), r, rd, dt,
+                                         np.zeros((1, n)))
     assert 1e-3 < metrics.max_abs_error_m < 1e-2      # PD alone moved and lagged
     nxt = trajectory_from_yaml(out.with_suffix('.yaml'))
     assert nxt.start_ns == 0 and nxt.names == ('slider',)
-    assert nxt.tfs_ns.size == ref.n + 1                # + the release point
-    np.testing.assert_allclose(nxt.effort[1:ref.n, 0], expected[:ref.n - 1], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(nxt.positions[:ref.n, 0], ref.position, atol=0)
+    assert nxt.tfs_ns.size == n + 1                    # + the release point
+    np.testing.assert_allclose(nxt.effort[1:n, 0], expected[0, :n - 1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(nxt.positions[:n, 0], r[0], atol=0)
     [in_bag] = read_trajectories(out, TOPIC)           # the one-message bag
     np.testing.assert_array_equal(in_bag.effort, nxt.effort)
     # The same with the reference from an ilc-motion bag's /reference topic.
     from ilc_motion.jtc_bags import write_trajectory_bag
-    ref_traj = Trajectory(0, 0, ('slider',), traj.tfs_ns[:ref.n], traj.positions[:ref.n],
-                          traj.velocities[:ref.n], traj.accelerations[:ref.n], None)
+    ref_traj = Trajectory(0, 0, ('slider',), traj.tfs_ns[:n], traj.positions[:n],
+                          traj.velocities[:n], traj.accelerations[:n], None)
     ref_bag = write_trajectory_bag(tmp_path / 'refbag', '/reference', ref_traj)
     assert learn_from_bag.main([str(bag), '--reference', str(ref_bag),
                                 '--out', str(tmp_path / 'next_ref')]) == 0
@@ -144,7 +175,7 @@ def test_next_feedforward_equals_the_learning_law(learn_from_bag: ModuleType, tm
                                   nxt.effort)
     capsys.readouterr()
     # Learning again from a trial run with that feed-forward lowers the error.
-    ref, traj2, states2 = run_trial(expected)
+    _, traj2, states2 = run_trial(expected)
     (tmp_path / 'second').mkdir()
     bag2 = trial_bag(tmp_path / 'second', traj2, states2)
     assert learn_from_bag.main([str(bag2), '--out', str(tmp_path / 'next2')]) == 0
@@ -152,8 +183,69 @@ def test_next_feedforward_equals_the_learning_law(learn_from_bag: ModuleType, tm
         0.5 * metrics.max_abs_error_m
 
 
+def test_two_joints(learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
+    """A 2-joint bag (joint_states naming the joints in alternating orders): the
+    next feed-forward is each joint's law on its own states, with its own JTC gains;
+    a second trial with it lowers every joint's error.
+    """
+    names = ('x', 'z')
+    (dt, r, rd), traj, states = run_trial(names=names)
+    n = r.shape[1]
+    bag = trial_bag(tmp_path, traj, states, names, reverse_every_other=True)
+    out = tmp_path / 'next'
+    gains = ['--jtc-p', f'{jtc_topics.DEFAULT_GAIN_P_N_PER_M},{Z_P}',
+             '--jtc-d', f'{jtc_topics.DEFAULT_GAIN_D_NS_PER_M},{Z_D}']
+    assert learn_from_bag.main([str(bag), '--out', str(out)] + gains) == 0
+    printed = capsys.readouterr().out
+    assert '2 joint(s)' in printed and '\n  x: max|e|' in printed and '\n  z: max|e|' in printed
+    expected, _, per_joint = expected_next(
+        learn_from_bag, states, names, r, rd, dt, np.zeros((2, n)),
+        [jtc_topics.DEFAULT_GAIN_P_N_PER_M, Z_P], [jtc_topics.DEFAULT_GAIN_D_NS_PER_M, Z_D])
+    assert all(1e-4 < m.max_abs_error_m < 1e-2 for m in per_joint), per_joint
+    nxt = trajectory_from_yaml(out.with_suffix('.yaml'))
+    assert nxt.names == names and nxt.positions.shape == (n + 1, 2)
+    np.testing.assert_allclose(nxt.effort[1:n].T, expected[:, :n - 1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(nxt.positions[:n].T, r, atol=0)
+    [in_bag] = read_trajectories(out, TOPIC)
+    np.testing.assert_array_equal(in_bag.effort, nxt.effort)
+    # the second trial, run with the learned feed-forward: every joint's error falls
+    _, traj2, states2 = run_trial(expected, names)
+    (tmp_path / 'second').mkdir()
+    bag2 = trial_bag(tmp_path / 'second', traj2, states2, names)
+    assert learn_from_bag.main([str(bag2), '--out', str(tmp_path / 'next2')] + gains) == 0
+    _, _, per_joint2 = expected_next(
+        learn_from_bag, states2, names, r, rd, dt, expected,
+        [jtc_topics.DEFAULT_GAIN_P_N_PER_M, Z_P], [jtc_topics.DEFAULT_GAIN_D_NS_PER_M, Z_D])
+    for first, second in zip(per_joint, per_joint2):
+        assert second.max_abs_error_m < 0.5 * first.max_abs_error_m, (per_joint, per_joint2)
+    capsys.readouterr()
+    # refusals: joint_states of other joints, a trajectory for other joints, a
+    # per-joint option with the wrong count
+    (tmp_path / 'names').mkdir()
+    bad = trial_bag(tmp_path / 'names', traj, states, ('x', 'y'))
+    assert learn_from_bag.main([str(bad), '--out', str(tmp_path / 'a')]) == 1
+    assert ("message 0: joint names ['x', 'y'] do not match the reference ['x', 'z']: "
+            "missing ['z'], unexpected ['y']") in capsys.readouterr().err
+    other = Trajectory(traj.start_ns, traj.receive_ns, ('x', 'y'), traj.tfs_ns, traj.positions,
+                       traj.velocities, traj.accelerations, traj.effort)
+    (tmp_path / 'cmd').mkdir()
+    bad = trial_bag(tmp_path / 'cmd', other, states, names)
+    ref_yaml = tmp_path / 'ref.yaml'
+    from ilc_motion.jtc_bags import trajectory_to_yaml
+    ref_yaml.write_text(trajectory_to_yaml(traj))
+    assert learn_from_bag.main([str(bad), '--reference', str(ref_yaml),
+                                '--out', str(tmp_path / 'b')]) == 1
+    assert ("the commanded trajectory names the joints ['x', 'y'], the reference ['x', 'z']"
+            in capsys.readouterr().err)
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'c'),
+                                '--jtc-p', '1,2,3']) == 1
+    assert '--jtc-p: 3 values for the 2 joints' in capsys.readouterr().err
+    for name in 'abc':
+        assert not (tmp_path / name).exists() and not (tmp_path / f'{name}.yaml').exists()
+
+
 def test_bad_bags_are_refused(learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
-    ref, traj, states = run_trial()
+    _, traj, states = run_trial()
     # no /joint_states
     only_traj = write_bag(tmp_path / 'only_traj', traj, None)
     assert learn_from_bag.main([str(only_traj), '--out', str(tmp_path / 'a')]) == 1

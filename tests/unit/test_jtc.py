@@ -275,3 +275,22 @@ def test_jtc_gains_in_the_jtc_layout() -> None:
     specs = {s.name: s.default for s in gain_specs(['x', 'y'])}
     assert specs == {'gains.x.p': 1184.46, 'gains.x.d': 23.37, 'gains.x.ff_velocity_scale': 0.0,
                      'gains.y.p': 1184.46, 'gains.y.d': 23.37, 'gains.y.ff_velocity_scale': 0.0}
+
+
+def test_jtc_sim_joint_plant_applies_the_trajectory_timed_disturbance() -> None:
+    """jtc_sim's plant of one joint: the step force acts (the simulation takes its
+    disturbance at reset, so setting it afterwards alone would leave it off).
+    """
+    pytest.importorskip('rclpy')
+    from ilc_motion_common.params import spec_defaults
+    from slider_sim.jtc_sim_node import PARAMETERS, joint_simulation
+    values = {**spec_defaults(PARAMETERS), 'disturbance_force_n': 2.0,
+              'disturbance_start_s': 0.0, 'coulomb_friction_n': 0.0}
+    sim, dist = joint_simulation(values)
+    assert sim.trial_disturbance() is dist
+    dist.window = (0.0, 1.0)
+    for _ in range(10):
+        sim.step(0.0)
+    assert sim.measurement()[1] > 0.0       # pushed along +x by the 2 N step
+    quiet, none = joint_simulation({**values, 'disturbance_force_n': 0.0})
+    assert none is None and quiet.trial_disturbance() is None

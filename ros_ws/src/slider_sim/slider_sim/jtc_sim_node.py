@@ -48,6 +48,7 @@ from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpe
                                       declare_parameters, joint_names_problems, joint_values,
                                       spec_defaults)
 from slider_sim import slider_sim_node
+from slider_sim.plant import SliderSimulation
 from slider_sim.sample_clock import SampleClock
 from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
                             TrialDisturbance, trajectory_from_points)
@@ -109,6 +110,24 @@ def gain_specs(joint_names) -> tuple[ParamSpec, ...]:
                  for joint in joint_names for name, default, unit, lo, hi in GAINS)
 
 
+def joint_simulation(values: dict) -> tuple[SliderSimulation, TrialDisturbance | None]:
+    """One joint's plant from its parameter values (``params.joint_values``), and
+    the step disturbance timed from each trajectory's start (None without one).
+    """
+    # slider_sim's defaults for what jtc_sim does not declare (e.g. the varying
+    # disturbances: off), then this joint's values
+    physics = {**spec_defaults(slider_sim_node.PARAMETERS), **values}
+    force = physics['disturbance_force_n']
+    physics['disturbance_force_n'] = 0.0  # timed per trajectory instead
+    sim = slider_sim_node.build_simulation(physics).joints[0]  # one axis
+    dist = None
+    if force != 0.0:
+        dist = TrialDisturbance(force, physics['disturbance_start_s'])
+        sim.disturbance = dist
+        sim.reset(0)   # the simulation takes its disturbance at reset
+    return sim, dist
+
+
 def _joint_names_given(node: Node) -> list:
     """joint_names as overridden on the command line / params file (or the default),
     read before declaring, to declare each joint's gains.
@@ -136,20 +155,11 @@ class JTCSimNode(Node):
         sims, gains, km, dists = [], [], [], []
         try:
             for joint in self._joints:
-                # slider_sim's defaults for what jtc_sim does not declare (e.g. the
-                # varying disturbances: off), then this joint's values
-                physics = {**spec_defaults(slider_sim_node.PARAMETERS),
-                           **joint_values(p, joint)}
-                force = physics['disturbance_force_n']
-                physics['disturbance_force_n'] = 0.0  # timed per trajectory instead
-                sim = slider_sim_node.build_simulation(physics).joints[0]  # one axis
-                dist = None
-                if force != 0.0:
-                    dist = TrialDisturbance(force, physics['disturbance_start_s'])
-                    sim.disturbance = dist
+                values = joint_values(p, joint)
+                sim, dist = joint_simulation(values)
                 sims.append(sim)
                 dists.append(dist)
-                km.append(physics['motor_constant_n_per_a'])
+                km.append(values['motor_constant_n_per_a'])
                 gains.append(JTCGains(*(p[f'gains.{joint}.{name}'] for name, *_ in GAINS)))
             self._jtc = JTCStandIn(sims, self._joints, gains, km, p['interpolation_method'],
                                    dists)

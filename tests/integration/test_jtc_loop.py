@@ -143,3 +143,74 @@ def test_jtc_learner_refuses_joint_states_with_other_names(launch_node, ros_node
     refused = next(m for m in statuses.msgs if m.event == JtcLearnerStatus.EVENT_REFUSED)
     assert refused.state == JtcLearnerStatus.RUNNING and refused.refusals >= 1, refused
     assert refused.last_trial == -1 and math.isnan(refused.last_max_abs_error_m), refused
+
+
+GANTRY = ['gantry_x', 'gantry_y']
+#: gantry_y: a heavier axis (0.9 kg) on its own JTC gains; its law's kd = m / d [s]
+#: (paper eq. 16 in N: m/(km·Kd) = m/d).
+Y_MASS, Y_P, Y_D = 0.9, 2400.0, 50.0
+
+
+def two_joint_reference(duration_s: float = 2.0) -> JointTrajectory:
+    """gantry_x: the printer move; gantry_y: the same move scaled by -0.5."""
+    from ilc_controller.jtc_learner_node import trajectory_msg
+    from ilc_controller.jtc_trial import trial_command
+    from trajectory_server.profiles import printer_profile
+    ref = printer_profile(dt=0.001, duration_s=duration_s)
+    scale = np.array([[1.0], [-0.5]])
+    return trajectory_msg(trial_command(GANTRY, ref.dt, scale * ref.position,
+                                        scale * ref.velocity, scale * ref.acceleration,
+                                        np.zeros((2, ref.n))), effort=False)
+
+
+def _n_joint_reference_decoded() -> bool:
+    """Whether ilc_motion_common.reference_msg decodes a 2-joint reference (the
+    n-joint reference contract, ARCHITECTURE 'Several joints').
+    """
+    from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+    try:
+        ref = reference_from_msg(two_joint_reference(0.01))
+    except ReferenceMessageError:
+        return False
+    return tuple(getattr(ref, 'joint_names', ())) == tuple(GANTRY)
+
+
+@pytest.mark.skipif(not _n_joint_reference_decoded(),
+                    reason='needs the n-joint reference (reference_from_msg with joint_names, '
+                           '(n_joints, N) arrays), which this tree does not have yet')
+def test_two_joint_jtc_loop_reduces_each_joints_error(launch_node, ros_node,
+                                                      tmp_path: Path) -> None:
+    """Two joints with different masses and gains, each learned by its own law from
+    the 2-joint /joint_states: every joint's error falls (2 s reference, 3 iterations).
+    """
+    statuses = Statuses(ros_node)
+    store_dir = tmp_path / 'store'
+    ref_pub = ros_node.create_publisher(JointTrajectory, 'reference', qos.LATCHED)
+    ref_pub.publish(two_joint_reference())
+    sim = launch_node(spec(JTC_SIM, joint_names=GANTRY, disturbance_start_s=1.0,
+                           thread_priority=50, gantry_y={'mass_kg': Y_MASS},
+                           gains={'gantry_y': {'p': Y_P, 'd': Y_D}}))
+    learner = launch_node(spec(JTC_LEARNER, joint_names=GANTRY, iterations=3,
+                               storage_dir=str(store_dir), settle_s=0.5, max_refusals=5,
+                               gantry_y={'jtc_p': Y_P, 'jtc_d': Y_D, 'kd_s': Y_MASS / Y_D}))
+    deadline = STARTUP_S + 8 * 6.0 + 60.0
+    wait_until(lambda: statuses.state() in (JtcLearnerStatus.DONE, JtcLearnerStatus.FAILED),
+               deadline, poll_s=0.05, what='jtc_learner state done')
+    last = statuses.last()
+    assert last.state == JtcLearnerStatus.DONE, statuses.msgs[-3:]
+    assert sim.is_running() and learner.is_running()
+    assert list(last.joint_names) == GANTRY
+    store = TrialStore(store_dir)
+    assert store.indices() == [0, 1, 2, 3]
+    errors = [store.load(k)['e'] for k in range(4)]
+    assert all(e.shape == (2, 2000) for e in errors)
+    peaks = np.array([np.max(np.abs(e), axis=1) for e in errors])       # (trial, joint)
+    rms = np.array([np.sqrt(np.mean(e * e, axis=1)) for e in errors])
+    assert list(last.last_max_abs_error_per_joint_m) == peaks[3].tolist(), last
+    assert last.last_max_abs_error_m == peaks[3].max(), last
+    for j in range(2):
+        # PD alone lags by mm; each iteration lowers the joint's RMS error, and its
+        # peak ends well below PD alone
+        assert 1e-4 < peaks[0, j] < 1e-2, peaks
+        assert rms[1, j] < rms[0, j] and rms[2, j] < rms[1, j] and rms[3, j] < rms[2, j], rms
+        assert peaks[3, j] < 0.2 * peaks[0, j], peaks

@@ -55,7 +55,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from ilc_interfaces.msg import JtcLearnerStatus
 
 from ilc_controller.ilc import ILCSettings
-from ilc_controller.jtc_trial import JTCLearning, trial_command, trial_signals
+from ilc_controller.jtc_trial import JTCLearning, TrialCommand, trial_command, trial_signals
 from ilc_controller.resample import (METHODS, ResampleError, ResampleReport,
                                      ResampleSettings, joint_columns, resample_joint_states)
 from ilc_controller.trial_store import TrialStore
@@ -110,6 +110,22 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('max_refusals', 3, 'trials refused in a row before giving up', 1, 1000),
     ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
 )
+
+
+def trajectory_msg(cmd: TrialCommand, effort: bool = True) -> JointTrajectory:
+    """A trial's JointTrajectory (header.stamp 0): per point the positions,
+    velocities, accelerations and (with ``effort``) the effort of every joint.
+    Without ``effort`` the same points are a reference message (r, ṙ, r̈).
+    """
+    msg = JointTrajectory(joint_names=list(cmd.names))
+    tfs_ns = np.round(cmd.time_s * 1e9).astype(np.int64).tolist()
+    efforts = cmd.effort.tolist() if effort else [[]] * len(tfs_ns)
+    msg.points = [JointTrajectoryPoint(
+        positions=q, velocities=v, accelerations=a, effort=e,
+        time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
+        for ns, q, v, a, e in zip(tfs_ns, cmd.positions.tolist(), cmd.velocities.tolist(),
+                                  cmd.accelerations.tolist(), efforts)]
+    return msg
 
 
 class JTCLearnerNode(Node):
@@ -248,17 +264,8 @@ class JTCLearnerNode(Node):
         ref, dt = self._ref, self._ref.dt
         cmd = trial_command(self._names, dt, self._r, self._rd, self._rdd, self._delta_u,
                             release_s=self._p['release_s'])
-        msg = JointTrajectory(joint_names=list(self._names))
-        points = []
+        msg = trajectory_msg(cmd)
         tfs_ns = np.round(cmd.time_s * 1e9).astype(np.int64).tolist()
-        for i, (ns, q, v, a, e) in enumerate(zip(tfs_ns, cmd.positions.tolist(),
-                                                 cmd.velocities.tolist(),
-                                                 cmd.accelerations.tolist(),
-                                                 cmd.effort.tolist())):
-            points.append(JointTrajectoryPoint(
-                positions=q, velocities=v, accelerations=a, effort=e,
-                time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-        msg.points = points
         # Stamped once built (building 10^4 points takes a while in Python).
         now = self.get_clock().now().nanoseconds
         start = max(now + int(self._p['start_delay_s'] * 1e9), self._next_start_ns)

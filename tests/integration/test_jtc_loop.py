@@ -55,6 +55,25 @@ class Statuses:
         return None if last is None else last.state
 
 
+def moving_rms(trial: dict) -> np.ndarray:
+    """RMS error [m] of each joint from the reference's first move on ((n_joints,)).
+
+    The plant runs on between trials (no reset), so a trial starts wherever the
+    JTC's PD left the slider after the previous one: within its Coulomb band,
+    up to F_c/p = 0.5 N / 1184 N/m = 0.42 mm off r(0), a different offset each
+    trial (it depends on how the 2 N step's end and the release ramp met the
+    friction). No feed-forward learns that, and over the 0.5 s dwell at the start
+    of a 2 s reference it alone is an RMS of up to 0.2 mm; the learning is judged
+    from the first move on.
+    """
+    r, e = np.atleast_2d(trial['r']), np.atleast_2d(trial['e'])
+    out = []
+    for rj, ej in zip(r, e):
+        first = int(np.argmax(rj != rj[0]))
+        out.append(float(np.sqrt(np.mean(ej[first:] ** 2))))
+    return np.array(out)
+
+
 def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Path) -> None:
     statuses = Statuses(ros_node)
     store_dir = tmp_path / 'store'
@@ -85,11 +104,11 @@ def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Pa
     assert 0.0 < last.spacing_mean_s <= last.spacing_max_s, last
     assert last.spacing_p99_s <= last.spacing_max_s, last
     assert 1.5 < (last.samples - 1) * last.spacing_mean_s < 2.5, last
-    rms = [float(np.sqrt(np.mean(e * e))) for e in errors]
+    rms = [float(moving_rms(store.load(k))[0]) for k in range(4)]
     # PD alone on the 2 s reference with the 2 N step at 1 s: a few mm.
     assert 1e-3 < peaks[0] < 1e-2, peaks
-    # Every iteration lowers the RMS error; the peak (which a stall of the loaded
-    # machine in one trial can raise) ends well below PD alone.
+    # Every iteration lowers the RMS error from the first move on; the peak (which a
+    # stall of the loaded machine in one trial can raise) ends well below PD alone.
     assert rms[1] < rms[0] and rms[2] < rms[1] and rms[3] < rms[2], rms
     assert peaks[3] < 0.2 * peaks[0], peaks
     # The stored feed-forward is what the next trial carried (N, one value per sample).
@@ -205,12 +224,12 @@ def test_two_joint_jtc_loop_reduces_each_joints_error(launch_node, ros_node,
     errors = [store.load(k)['e'] for k in range(4)]
     assert all(e.shape == (2, 2000) for e in errors)
     peaks = np.array([np.max(np.abs(e), axis=1) for e in errors])       # (trial, joint)
-    rms = np.array([np.sqrt(np.mean(e * e, axis=1)) for e in errors])
+    rms = np.array([moving_rms(store.load(k)) for k in range(4)])   # (trial, joint)
     assert list(last.last_max_abs_error_per_joint_m) == peaks[3].tolist(), last
     assert last.last_max_abs_error_m == peaks[3].max(), last
     for j in range(2):
-        # PD alone lags by mm; each iteration lowers the joint's RMS error, and its
-        # peak ends well below PD alone
+        # PD alone lags by mm; each iteration lowers the joint's RMS error from the
+        # first move on, and its peak ends well below PD alone
         assert 1e-4 < peaks[0, j] < 1e-2, peaks
         assert rms[1, j] < rms[0, j] and rms[2, j] < rms[1, j] and rms[3, j] < rms[2, j], rms
         assert peaks[3, j] < 0.2 * peaks[0, j], peaks

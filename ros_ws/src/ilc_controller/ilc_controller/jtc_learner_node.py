@@ -33,7 +33,9 @@ the stamp is read from the CDR bytes and only messages inside the trial's window
 are kept (as bytes); they are deserialized once the window is complete. Per trial:
 record /joint_states stamped in [start − 10·dt, start + T + margin_s],
 resample onto start + n·dt, learn Δu_{k+1} (PD-type law), store trial k, send
-trial k+1 once the machine had ``settle_s`` after the release point. Trial 0 has
+trial k+1 once trial k's release point is reached (a JTC replaces its trajectory on
+receipt: sent earlier, k+1 would cut the release short), to start ``settle_s``
+after the release point at the earliest. Trial 0 has
 Δu = 0 (PD alone); ``iterations`` ILC trials follow it. Bad samples (joint names
 that do not match, a gap or missing tail longer than ``max_gap_s``, stamps that go
 back) refuse the trial: logged, nothing learned or stored, the same trial is sent
@@ -166,8 +168,10 @@ class JTCLearnerNode(Node):
         self._record_from_ns = 0
         self._record_to_ns = 0
         self._next_start_ns = 0     # earliest start of the next trial
+        self._send_after_ns = 0     # the running trial's release point: send no earlier
         self._recording = False
-        self._send_pending = False  # a trial waits for a subscriber of the trajectory topic
+        self._send_pending = False  # a trial waits (release point, subscriber)
+        self._warned_no_subscriber = False
         self._latest_ns = 0         # latest joint_states stamp seen [ns]
         self._samples: list[tuple[int, bytes]] = []
         self._traj_pub = self.create_publisher(
@@ -252,15 +256,22 @@ class JTCLearnerNode(Node):
 
     # ------------------------------------------------------------ trials
     def _send_trial(self) -> None:
+        if self.get_clock().now().nanoseconds < self._send_after_ns:
+            # A JTC replaces its trajectory when a new one arrives (a future start
+            # included): sent earlier, trial k+1 would cut trial k's release point short
+            # and leave the machine wherever that left it.
+            self._send_pending = True
+            return
         if self._traj_pub.get_subscription_count() == 0:
             # Nobody (no JTC) listens yet: a volatile message would be lost.
-            if not self._send_pending:
+            if not self._warned_no_subscriber:
                 self.get_logger().warn(f'trial {self._k}: waiting for a subscriber on '
                                        f'{self._traj_pub.topic_name} (is the controller '
                                        'active?)')
+                self._warned_no_subscriber = True
             self._send_pending = True
             return
-        self._send_pending = False
+        self._send_pending = self._warned_no_subscriber = False
         ref, dt = self._ref, self._ref.dt
         cmd = trial_command(self._names, dt, self._r, self._rd, self._rdd, self._delta_u,
                             release_s=self._p['release_s'])
@@ -274,7 +285,8 @@ class JTCLearnerNode(Node):
         self._start_ns = start
         self._record_from_ns = start - 10 * dt_ns
         self._record_to_ns = start + (ref.n - 1) * dt_ns + int(self._p['margin_s'] * 1e9)
-        self._next_start_ns = start + tfs_ns[-1] + int(self._p['settle_s'] * 1e9)
+        self._send_after_ns = start + tfs_ns[-1]
+        self._next_start_ns = self._send_after_ns + int(self._p['settle_s'] * 1e9)
         self._samples = []
         self._latest_ns = 0
         self._recording = True

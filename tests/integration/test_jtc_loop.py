@@ -182,21 +182,6 @@ def two_joint_reference(duration_s: float = 2.0) -> JointTrajectory:
                                         np.zeros((2, ref.n))), effort=False)
 
 
-def _n_joint_reference_decoded() -> bool:
-    """Whether ilc_motion_common.reference_msg decodes a 2-joint reference (the
-    n-joint reference contract, ARCHITECTURE 'Several joints').
-    """
-    from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
-    try:
-        ref = reference_from_msg(two_joint_reference(0.01))
-    except ReferenceMessageError:
-        return False
-    return tuple(getattr(ref, 'joint_names', ())) == tuple(GANTRY)
-
-
-@pytest.mark.skipif(not _n_joint_reference_decoded(),
-                    reason='needs the n-joint reference (reference_from_msg with joint_names, '
-                           '(n_joints, N) arrays), which this tree does not have yet')
 def test_two_joint_jtc_loop_reduces_each_joints_error(launch_node, ros_node,
                                                       tmp_path: Path) -> None:
     """Two joints with different masses and gains, each learned by its own law from

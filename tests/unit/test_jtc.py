@@ -277,20 +277,29 @@ def test_jtc_gains_in_the_jtc_layout() -> None:
                      'gains.y.p': 1184.46, 'gains.y.d': 23.37, 'gains.y.ff_velocity_scale': 0.0}
 
 
-def test_jtc_sim_joint_plant_applies_the_trajectory_timed_disturbance() -> None:
-    """jtc_sim's plant of one joint: the step force acts (the simulation takes its
+def test_jtc_sim_plant_applies_the_trajectory_timed_disturbance_per_joint() -> None:
+    """jtc_sim's plant (slider_sim's MultiAxisSimulation): each joint's step force
+    acts from its own trajectory-timed window (a SliderSimulation takes its
     disturbance at reset, so setting it afterwards alone would leave it off).
     """
     pytest.importorskip('rclpy')
     from ilc_motion_common.params import spec_defaults
-    from slider_sim.jtc_sim_node import PARAMETERS, joint_simulation
-    values = {**spec_defaults(PARAMETERS), 'disturbance_force_n': 2.0,
-              'disturbance_start_s': 0.0, 'coulomb_friction_n': 0.0}
-    sim, dist = joint_simulation(values)
-    assert sim.trial_disturbance() is dist
-    dist.window = (0.0, 1.0)
+    from slider_sim.jtc_sim_node import PARAMETERS, plant_simulation
+    values = {**spec_defaults(PARAMETERS), 'joint_names': ['a', 'b'],
+              'disturbance_force_n': 2.0, 'disturbance_start_s': 0.0,
+              'coulomb_friction_n': 0.0, 'b.disturbance_force_n': -1.0}
+    sim, (da, db) = plant_simulation(values)
+    assert sim.joint_names == ('a', 'b')
+    assert sim.joints[0].trial_disturbance() is da and sim.joints[1].trial_disturbance() is db
+    assert (da.force_n, db.force_n) == (2.0, -1.0)
     for _ in range(10):
-        sim.step(0.0)
-    assert sim.measurement()[1] > 0.0       # pushed along +x by the 2 N step
-    quiet, none = joint_simulation({**values, 'disturbance_force_n': 0.0})
-    assert none is None and quiet.trial_disturbance() is None
+        sim.step([0.0, 0.0])
+    assert sim.measurement()[1].tolist() == [0.0, 0.0]   # no window yet: no force
+    da.window = db.window = (0.0, 1.0)
+    for _ in range(10):
+        sim.step([0.0, 0.0])
+    v = sim.measurement()[1]
+    assert v[0] > 0.0 > v[1]                              # pushed by +2 N and -1 N
+    _, none = plant_simulation({**values, 'disturbance_force_n': 0.0,
+                                'b.disturbance_force_n': 0.0})
+    assert none == [None, None]

@@ -23,7 +23,8 @@ Topics (relative names):
   learned from; the per-trial figures also go to the log.
 
 Joints: ``joint_names`` (default ``['slider']``); the reference's joint_names must
-equal it (else the reference is refused, naming both lists). One PD-type law per
+equal it (else the reference is refused, naming both lists, in the log and the
+status' ``reason``). One PD-type law per
 joint; the law's gains and the JTC's ``jtc_p`` / ``jtc_d`` may be set per joint
 (``<joint>.kp`` etc., :mod:`ilc_motion_common.params`).
 
@@ -198,18 +199,14 @@ class JTCLearnerNode(Node):
 
     # ------------------------------------------------------------ inputs
     def _on_reference(self, msg: JointTrajectory) -> None:
-        try:
-            ref = reference_from_msg(msg)
+        try:   # joint_names other than this node's are refused, naming both lists
+            ref = reference_from_msg(msg, joint_names=self._joints)
         except ReferenceMessageError as exc:
-            self.get_logger().error(f'reference rejected: {exc}')
-            return
-        names = tuple(getattr(ref, 'joint_names', msg.joint_names))
-        if names != self._joints:
-            self._reason = (f"reference rejected: its joint_names {list(names)} are not "
-                            f"this node's joint_names {list(self._joints)}")
+            self._reason = f'reference rejected: {exc}'
             self.get_logger().error(self._reason)
             self._publish_status()
             return
+        names = tuple(ref.joint_names)
         if self._ref is not None:
             if ref.n != self._ref.n or ref.dt != self._ref.dt:
                 self.get_logger().error('reference changed while learning: ignored')
@@ -225,9 +222,7 @@ class JTCLearnerNode(Node):
             return
         self._ref = ref
         self._names = names
-        # (n_joints, N); a one-joint reference may come as (N,)
-        self._r, self._rd, self._rdd = (np.atleast_2d(a) for a in
-                                        (ref.position, ref.velocity, ref.acceleration))
+        self._r, self._rd, self._rdd = ref.position, ref.velocity, ref.acceleration  # (n, N)
         self._delta_u = np.zeros((len(names), ref.n))
         self._state = JtcLearnerStatus.RUNNING
         self._next_start_ns = self.get_clock().now().nanoseconds

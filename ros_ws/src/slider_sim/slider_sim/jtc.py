@@ -34,10 +34,10 @@ to n with the effort held (zero-order hold, as a drive holds its last command),
 so a late update leaves the plant running on the old command, as on hardware.
 The effort [N] becomes the motor current i = F/km (the drive's torque constant).
 
-The plant: a list of one-axis ``slider_sim.plant.SliderSimulation`` (one per
-joint, :class:`JointSimulations`), or any object with the multi-axis interface
-``dt``, ``measurement() -> (positions (n,), velocities (n,))`` and
-``step(currents (n,))`` (slider_sim's multi-axis simulation).
+The plant: slider_sim's ``MultiAxisSimulation`` (one ``SliderSimulation`` per
+joint, optional force coupling), or anything with its interface ``dt``,
+``measurement() -> (positions (n,), velocities (n,))`` and ``step(currents (n,))``;
+a one-axis ``SliderSimulation`` or a list of them is wrapped in one.
 """
 
 from __future__ import annotations
@@ -48,11 +48,11 @@ from typing import Sequence
 
 import numpy as np
 
-from slider_sim.plant import SliderSimulation
+from slider_sim.plant import MultiAxisSimulation, SliderSimulation
 
 __all__ = ['JTCGains', 'Point', 'SampledTrajectory', 'jtc_effort', 'JTCStandIn',
-           'INTERPOLATION_METHODS', 'TrialDisturbance', 'JointSimulations',
-           'trajectory_from_points', 'LAST_VELOCITY_TOLERANCE']
+           'INTERPOLATION_METHODS', 'TrialDisturbance', 'trajectory_from_points',
+           'LAST_VELOCITY_TOLERANCE']
 
 INTERPOLATION_METHODS = ('splines', 'none')
 
@@ -249,44 +249,15 @@ class TrialDisturbance:
         return self.force_n
 
 
-class JointSimulations:
-    """One-axis simulations, one per joint, behind the multi-axis interface
-    (``dt``, ``measurement()``, ``step(currents)``): joint j is ``sims[j]``, stepped
-    with its own current; no coupling.
-    """
-
-    def __init__(self, sims: Sequence) -> None:
-        self.sims = list(sims)
-        if not self.sims:
-            raise ValueError('at least one joint simulation is needed')
-        self.dt = float(self.sims[0].dt)
-        for j, sim in enumerate(self.sims):
-            if float(sim.dt) != self.dt:
-                raise ValueError(f'joint {j} has dt {sim.dt} s, joint 0 {self.dt} s')
-
-    def measurement(self) -> tuple[list[float], list[float]]:
-        """Positions [m] and velocities [m/s], one per joint."""
-        ys, vs = [], []
-        for sim in self.sims:
-            y, v = sim.measurement()
-            ys.append(y)
-            vs.append(v)
-        return ys, vs
-
-    def step(self, currents: Sequence[float]) -> None:
-        """One sample with currents [A] (one per joint) held."""
-        for sim, current in zip(self.sims, currents):
-            sim.step(current)
-
-
-def _as_plant(sim):
-    """A one-axis simulation or a list of them -> :class:`JointSimulations`;
-    a multi-axis object as it is.
+def _as_plant(sim, names: Sequence[str]):
+    """A one-axis simulation or a list of them (one per joint) -> a
+    :class:`slider_sim.plant.MultiAxisSimulation` of ``names`` without coupling; a
+    multi-axis object as it is.
     """
     if isinstance(sim, SliderSimulation):
-        return JointSimulations([sim])
+        return MultiAxisSimulation([sim], list(names))
     if isinstance(sim, (list, tuple)):
-        return JointSimulations(sim)
+        return MultiAxisSimulation(sim, list(names))
     return sim
 
 
@@ -304,8 +275,8 @@ class JTCStandIn:
 
     Args:
         sim: the plant of the joints (see the module docstring; a single
-            ``SliderSimulation`` is one joint). Never reset here: the plant runs on
-            between trajectories, as a machine does.
+            ``SliderSimulation`` is one joint, a list one per joint). Never reset
+            here: the plant runs on between trajectories, as a machine does.
         joint_names: the controlled joints, in the controller's order (n).
         gains: per joint (n).
         motor_constant_n_per_a: km [N/A], one for all or one per joint:
@@ -322,13 +293,14 @@ class JTCStandIn:
                  ) -> None:
         n = len(joint_names)
         if n == 0 or len(set(joint_names)) != n:
-            raise ValueError(f'joint_names must be distinct and non-empty, got {list(joint_names)}')
+            raise ValueError(f'joint_names must be distinct and non-empty, got '
+                             f'{list(joint_names)}')
         if len(gains) != n:
             raise ValueError(f'{len(gains)} gains for {n} joints {list(joint_names)}')
         if interpolation_method not in INTERPOLATION_METHODS:
             raise ValueError(f'interpolation_method must be one of {INTERPOLATION_METHODS}, '
                              f'got {interpolation_method!r}')
-        self.sim = _as_plant(sim)
+        self.sim = _as_plant(sim, joint_names)
         self.names = tuple(joint_names)
         self.gains = tuple(gains)
         self.km = tuple(float(k) for k in _per_joint(motor_constant_n_per_a, n,

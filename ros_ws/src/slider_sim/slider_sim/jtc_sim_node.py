@@ -48,7 +48,7 @@ from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpe
                                       declare_parameters, joint_names_problems, joint_values,
                                       spec_defaults)
 from slider_sim import slider_sim_node
-from slider_sim.plant import SliderSimulation
+from slider_sim.plant import MultiAxisSimulation
 from slider_sim.sample_clock import SampleClock
 from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
                             TrialDisturbance, trajectory_from_points)
@@ -59,11 +59,12 @@ PHYSICS_NAMES = ('model', 'dt_s', 'substeps', 'mass_kg', 'motor_constant_n_per_a
                  'motor_mass_kg', 'belt_stiffness_n_per_m', 'belt_damping_ns_per_m',
                  'frame_mass_kg', 'frame_stiffness_n_per_m', 'frame_damping_ns_per_m',
                  'disturbance_force_n', 'disturbance_start_s', 'noise_std_m', 'noise_seed',
-                 'current_limit_a', 'initial_position_m')
+                 'current_limit_a', 'initial_position_m', 'force_coupling')
 
 
-#: Physics shared by all joints (one update loop); every other one is per joint.
-SHARED_PHYSICS = ('dt_s', 'substeps')
+#: Physics shared by all joints (one update loop, the coupling); every other one is
+#: per joint.
+SHARED_PHYSICS = ('dt_s', 'substeps', 'force_coupling')
 
 
 def physics_specs() -> tuple[ParamSpec, ...]:
@@ -110,22 +111,29 @@ def gain_specs(joint_names) -> tuple[ParamSpec, ...]:
                  for joint in joint_names for name, default, unit, lo, hi in GAINS)
 
 
-def joint_simulation(values: dict) -> tuple[SliderSimulation, TrialDisturbance | None]:
-    """One joint's plant from its parameter values (``params.joint_values``), and
-    the step disturbance timed from each trajectory's start (None without one).
+def plant_simulation(values: dict) -> tuple[MultiAxisSimulation, list[TrialDisturbance | None]]:
+    """The plant of every joint (slider_sim's ``build_simulation``: per-joint physics,
+    ``force_coupling``) from jtc_sim's parameter values, and per joint the step
+    disturbance timed from each trajectory's start (None where there is none).
     """
     # slider_sim's defaults for what jtc_sim does not declare (e.g. the varying
-    # disturbances: off), then this joint's values
+    # disturbances: off), then this node's values
     physics = {**spec_defaults(slider_sim_node.PARAMETERS), **values}
-    force = physics['disturbance_force_n']
-    physics['disturbance_force_n'] = 0.0  # timed per trajectory instead
-    sim = slider_sim_node.build_simulation(physics).joints[0]  # one axis
-    dist = None
-    if force != 0.0:
-        dist = TrialDisturbance(force, physics['disturbance_start_s'])
-        sim.disturbance = dist
-        sim.reset(0)   # the simulation takes its disturbance at reset
-    return sim, dist
+    names = list(physics[JOINT_NAMES_SPEC.name])
+    per_joint = [joint_values(physics, j) for j in names]
+    for j in names:   # timed per trajectory instead (below)
+        physics[f'{j}.disturbance_force_n'] = 0.0
+    physics['disturbance_force_n'] = 0.0
+    sim = slider_sim_node.build_simulation(physics)
+    dists: list[TrialDisturbance | None] = []
+    for axis, v in zip(sim.joints, per_joint):
+        dist = None
+        if v['disturbance_force_n'] != 0.0:
+            dist = TrialDisturbance(v['disturbance_force_n'], v['disturbance_start_s'])
+            axis.disturbance = dist
+            axis.reset(0)   # a SliderSimulation takes its disturbance at reset
+        dists.append(dist)
+    return sim, dists
 
 
 def _joint_names_given(node: Node) -> list:
@@ -152,16 +160,12 @@ class JTCSimNode(Node):
         super().__init__('jtc_sim')
         p = declare_parameters(self, PARAMETERS + gain_specs(_joint_names_given(self)))
         self._joints = list(p[JOINT_NAMES_SPEC.name])
-        sims, gains, km, dists = [], [], [], []
         try:
-            for joint in self._joints:
-                values = joint_values(p, joint)
-                sim, dist = joint_simulation(values)
-                sims.append(sim)
-                dists.append(dist)
-                km.append(values['motor_constant_n_per_a'])
-                gains.append(JTCGains(*(p[f'gains.{joint}.{name}'] for name, *_ in GAINS)))
-            self._jtc = JTCStandIn(sims, self._joints, gains, km, p['interpolation_method'],
+            sim, dists = plant_simulation(p)
+            gains = [JTCGains(*(p[f'gains.{joint}.{name}'] for name, *_ in GAINS))
+                     for joint in self._joints]
+            km = [joint_values(p, joint)['motor_constant_n_per_a'] for joint in self._joints]
+            self._jtc = JTCStandIn(sim, self._joints, gains, km, p['interpolation_method'],
                                    dists)
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None

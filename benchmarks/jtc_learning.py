@@ -8,8 +8,7 @@ one axis, default reference; prints max|e| per trial (trial 0 = PD alone) and th
 
 ``--joints 2``: two axes, gantry_x (the slider) and gantry_y (0.9 kg, JTC gains
 p 2400 N/m, d 50 N·s/m, law kd = m/d), gantry_y moving the reference scaled by
--0.5; the reference is published by this script (needs the n-joint reference
-decoding of ilc_motion_common.reference_msg); max|e| per joint and trial.
+-0.5; the reference is published by this script; max|e| per joint and trial.
 """
 from __future__ import annotations
 

@@ -55,6 +55,25 @@ class Statuses:
         return None if last is None else last.state
 
 
+def moving_rms(trial: dict) -> np.ndarray:
+    """RMS error [m] of each joint from the reference's first move on ((n_joints,)).
+
+    The plant runs on between trials (no reset), so a trial starts wherever the
+    JTC's PD left the slider after the previous one: within its Coulomb band,
+    up to F_c/p = 0.5 N / 1184 N/m = 0.42 mm off r(0), a different offset each
+    trial (it depends on how the 2 N step's end and the release ramp met the
+    friction). No feed-forward learns that, and over the 0.5 s dwell at the start
+    of a 2 s reference it alone is an RMS of up to 0.2 mm; the learning is judged
+    from the first move on.
+    """
+    r, e = np.atleast_2d(trial['r']), np.atleast_2d(trial['e'])
+    out = []
+    for rj, ej in zip(r, e):
+        first = int(np.argmax(rj != rj[0]))
+        out.append(float(np.sqrt(np.mean(ej[first:] ** 2))))
+    return np.array(out)
+
+
 def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Path) -> None:
     statuses = Statuses(ros_node)
     store_dir = tmp_path / 'store'
@@ -85,15 +104,15 @@ def test_jtc_learning_loop_reduces_the_error(launch_node, ros_node, tmp_path: Pa
     assert 0.0 < last.spacing_mean_s <= last.spacing_max_s, last
     assert last.spacing_p99_s <= last.spacing_max_s, last
     assert 1.5 < (last.samples - 1) * last.spacing_mean_s < 2.5, last
-    rms = [float(np.sqrt(np.mean(e * e))) for e in errors]
+    rms = [float(moving_rms(store.load(k))[0]) for k in range(4)]
     # PD alone on the 2 s reference with the 2 N step at 1 s: a few mm.
     assert 1e-3 < peaks[0] < 1e-2, peaks
-    # Every iteration lowers the RMS error; the peak (which a stall of the loaded
-    # machine in one trial can raise) ends well below PD alone.
+    # Every iteration lowers the RMS error from the first move on; the peak (which a
+    # stall of the loaded machine in one trial can raise) ends well below PD alone.
     assert rms[1] < rms[0] and rms[2] < rms[1] and rms[3] < rms[2], rms
     assert peaks[3] < 0.2 * peaks[0], peaks
     # The stored feed-forward is what the next trial carried (N, one value per sample).
-    assert store.load(0)['u_ff'].tolist() == [0.0] * 2000
+    assert store.load(0)['u_ff'].tolist() == [[0.0] * 2000]   # (n_joints, N)
     np.testing.assert_array_equal(store.load(1)['u_ff'], store.load(0)['next_delta_u'])
 
 
@@ -143,3 +162,59 @@ def test_jtc_learner_refuses_joint_states_with_other_names(launch_node, ros_node
     refused = next(m for m in statuses.msgs if m.event == JtcLearnerStatus.EVENT_REFUSED)
     assert refused.state == JtcLearnerStatus.RUNNING and refused.refusals >= 1, refused
     assert refused.last_trial == -1 and math.isnan(refused.last_max_abs_error_m), refused
+
+
+GANTRY = ['gantry_x', 'gantry_y']
+#: gantry_y: a heavier axis (0.9 kg) on its own JTC gains; its law's kd = m / d [s]
+#: (paper eq. 16 in N: m/(km·Kd) = m/d).
+Y_MASS, Y_P, Y_D = 0.9, 2400.0, 50.0
+
+
+def two_joint_reference(duration_s: float = 2.0) -> JointTrajectory:
+    """gantry_x: the printer move; gantry_y: the same move scaled by -0.5."""
+    from ilc_controller.jtc_learner_node import trajectory_msg
+    from ilc_controller.jtc_trial import trial_command
+    from trajectory_server.profiles import printer_profile
+    ref = printer_profile(dt=0.001, duration_s=duration_s)
+    scale = np.array([[1.0], [-0.5]])
+    return trajectory_msg(trial_command(GANTRY, ref.dt, scale * ref.position,
+                                        scale * ref.velocity, scale * ref.acceleration,
+                                        np.zeros((2, ref.n))), effort=False)
+
+
+def test_two_joint_jtc_loop_reduces_each_joints_error(launch_node, ros_node,
+                                                      tmp_path: Path) -> None:
+    """Two joints with different masses and gains, each learned by its own law from
+    the 2-joint /joint_states: every joint's error falls (2 s reference, 3 iterations).
+    """
+    statuses = Statuses(ros_node)
+    store_dir = tmp_path / 'store'
+    ref_pub = ros_node.create_publisher(JointTrajectory, 'reference', qos.LATCHED)
+    ref_pub.publish(two_joint_reference())
+    sim = launch_node(spec(JTC_SIM, joint_names=GANTRY, disturbance_start_s=1.0,
+                           thread_priority=50, gantry_y={'mass_kg': Y_MASS},
+                           gains={'gantry_y': {'p': Y_P, 'd': Y_D}}))
+    learner = launch_node(spec(JTC_LEARNER, joint_names=GANTRY, iterations=3,
+                               storage_dir=str(store_dir), settle_s=0.5, max_refusals=5,
+                               gantry_y={'jtc_p': Y_P, 'jtc_d': Y_D, 'kd_s': Y_MASS / Y_D}))
+    deadline = STARTUP_S + 8 * 6.0 + 60.0
+    wait_until(lambda: statuses.state() in (JtcLearnerStatus.DONE, JtcLearnerStatus.FAILED),
+               deadline, poll_s=0.05, what='jtc_learner state done')
+    last = statuses.last()
+    assert last.state == JtcLearnerStatus.DONE, statuses.msgs[-3:]
+    assert sim.is_running() and learner.is_running()
+    assert list(last.joint_names) == GANTRY
+    store = TrialStore(store_dir)
+    assert store.indices() == [0, 1, 2, 3]
+    errors = [store.load(k)['e'] for k in range(4)]
+    assert all(e.shape == (2, 2000) for e in errors)
+    peaks = np.array([np.max(np.abs(e), axis=1) for e in errors])       # (trial, joint)
+    rms = np.array([moving_rms(store.load(k)) for k in range(4)])   # (trial, joint)
+    assert list(last.last_max_abs_error_per_joint_m) == peaks[3].tolist(), last
+    assert last.last_max_abs_error_m == peaks[3].max(), last
+    for j in range(2):
+        # PD alone lags by mm; each iteration lowers the joint's RMS error from the
+        # first move on, and its peak ends well below PD alone
+        assert 1e-4 < peaks[0, j] < 1e-2, peaks
+        assert rms[1, j] < rms[0, j] and rms[2, j] < rms[1, j] and rms[3, j] < rms[2, j], rms
+        assert peaks[3, j] < 0.2 * peaks[0, j], peaks

@@ -10,11 +10,13 @@ with its own settings and JTC gains.
 Units: the feed-forward Δu lives in the joint's effort unit, N for a prismatic
 joint (N·m for a revolute one), because that is what a JTC with an ``effort``
 command interface adds to its PID output. The PD-type law
-(:class:`ilc_controller.ilc.PDTypeILC`, linear in its signal, unchanged) learns from
-the JTC's PD output rebuilt from the samples, s = p·e + d·ė [N] (kp = 1, kd_s in s,
-as the lockstep graph learns from u_fb), or from the error e = r − y with gains in
-N/m and N·s/m (:class:`JTCLearning`). For the slider, where the lockstep graph
-works in motor current i [A], F = km·i with km the motor constant [N/A]: a gain of
+(:class:`ilc_controller.laws.pd_type.PDTypeLaw`, the learner's pd_type law, one per
+joint through :class:`ilc_controller.joint_laws.JointLaws`; linear in its signal,
+unchanged) learns from the JTC's PD output rebuilt from the samples,
+s = p·e + d·ė [N] (kp = 1, kd_s in s, as the lockstep graph learns from u_fb), or
+from the error e = r − y with gains in N/m and N·s/m (:class:`JTCLearning`). For the
+slider, where the lockstep graph works in motor current i [A], F = km·i with km the
+motor constant [N/A]: a gain of
 K [A/m] there is km·K [N/m] here (:func:`effort_gain`).
 
 The JTC's look-ahead: in its update at trajectory time t the JTC adds the effort
@@ -38,7 +40,9 @@ from typing import Sequence
 
 import numpy as np
 
-from ilc_controller.ilc import ILCSettings, PDTypeILC
+from ilc_controller.ilc import ILCSettings
+from ilc_controller.joint_laws import JointLaws
+from ilc_controller.laws.pd_type import PDTypeLaw
 from ilc_controller.metrics import TrialMetrics, joint_metrics, trial_metrics
 from ilc_controller.resample import ResampledTrial
 
@@ -183,7 +187,8 @@ class JTCLearning:
             if st.learning_signal == 'feedback' and not (p > 0.0 or d > 0.0):
                 raise ValueError("learning from 'feedback' needs the JTC's gains p, d > 0 "
                                  f'(the PD output is rebuilt as p·e + d·ė; joint {j})')
-        self.laws = [PDTypeILC(st, dt) for st in all_settings]
+        self.laws = [PDTypeLaw(st, dt) for st in all_settings]   # no current limit: N
+        self._joint_laws = JointLaws(self.laws, [f'joint {j}' for j in range(n)])
 
     @property
     def n_joints(self) -> int:
@@ -203,8 +208,7 @@ class JTCLearning:
         p = np.array(self.pd_p)[:, None]
         d = np.array(self.pd_d)[:, None]
         signals['u_fb'] = p * e + d * e_dot
-        rows = [{key: np.atleast_2d(value)[j] for key, value in signals.items()
-                 if key != 't'} for j in range(self.n_joints)]
-        nxt = np.vstack([law.update(du[j], rows[j]) for j, law in enumerate(self.laws)])
+        nxt = self._joint_laws.update(du, {key: value for key, value in signals.items()
+                                           if key != 't'})
         r, y = np.atleast_2d(signals['r']), np.atleast_2d(signals['y'])
         return nxt, trial_metrics(r, y), joint_metrics(r, y)

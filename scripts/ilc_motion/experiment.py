@@ -72,7 +72,8 @@ class ExperimentConfig:
         pd_only: learner disabled (Δu = 0); only trial 0 unless iterations is given.
             Every trial runs PD (no LFFC either).
         lffc_trials: trials 1 .. lffc_trials run LFFC + PD (the plan's phase in
-            ``trial/start``, :func:`trial_phase`); trial 0 is PD, later trials ILC.
+            ``trial/start``, :func:`trial_phase`); trial 0 is PD, later trials ILC
+            (alternating with EXCITATION trials for the model-free law).
         record: write one bag per trial.
         ready_timeout_s: deadline for the graph to become ready [s].
         trial_timeout_s: deadline for one trial's data and next feed-forward [s].
@@ -168,14 +169,31 @@ class ExperimentConfig:
             raise ExperimentError(f'max_trial_reruns must be >= 0, got {self.max_trial_reruns}')
 
 
-def trial_phase(k: int, lffc_trials: int, pd_only: bool = False) -> int:
+def trial_phase(k: int, lffc_trials: int, pd_only: bool = False,
+                excitation: bool = False) -> int:
     """The plan's phase of trial k (``ilc_motion_common.array_codec.PHASE_*``): PD for
     trial 0 (and every trial of a PD-only run), LFFC for 1 .. lffc_trials, ILC after.
+    With ``excitation`` (a law that needs an extra trial per update, :func:`plan_excitation`)
+    the trials after the LFFC ones alternate ILC, EXCITATION, ILC, ...: trial
+    lffc_trials + 1 is ILC, lffc_trials + 2 EXCITATION, and so on.
     """
-    from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC, PHASE_PD
+    from ilc_motion_common.array_codec import PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC, PHASE_PD
     if k == 0 or pd_only:
         return PHASE_PD
-    return PHASE_LFFC if k <= lffc_trials else PHASE_ILC
+    if k <= lffc_trials:
+        return PHASE_LFFC
+    return PHASE_EXCITATION if excitation and (k - lffc_trials) % 2 == 0 else PHASE_ILC
+
+
+def plan_excitation(effective: Mapping[str, Mapping[str, Any]]) -> bool:
+    """Does the plan run EXCITATION trials? Yes when the learner's effective ``law``
+    needs one before each update (``ilc_controller.laws.needs_excitation``: model_free)
+    and learning is enabled.
+    """
+    from ilc_controller.laws import needs_excitation
+    learner = effective.get('ilc_learner', {})
+    return bool(learner.get('enabled', True)) and needs_excitation(
+        str(learner.get('law', 'pd_type')))
 
 
 def node_parameter_specs(node: str) -> tuple[Any, ...]:

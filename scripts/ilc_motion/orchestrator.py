@@ -44,7 +44,7 @@ from .errors import DesignRefused, ExperimentError, NodeDied, Rerun
 from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
                          ExperimentConfig, check_shared_parameters, config_with_overrides,
                          load_node_defaults, merge_node_overrides, node_specs,
-                         resolve_shared, trial_phase)
+                         plan_excitation, resolve_shared, trial_phase)
 from .launcher import DomainLease, LaunchError, NodeProcess, NodeSpec, wait_until
 from .reference_start import check_reference_start, start_error_row
 from .run_folder import DEFAULT_RUNS_DIR, RunFolder, TrialResult
@@ -129,7 +129,8 @@ class Orchestrator(Supervision, RunFolder):
             self._start_graph(domain_id)  # node processes, control node, recorder
             # While the node processes start: refuse a flagged ILC design (the nodes are
             # stopped in ``finally``; no trial has run).
-            plot = check_design(cfg, self.run_dir, self.console)
+            plot = check_design(cfg, self.run_dir, self.console,
+                                plan_excitation(self.effective_params))
             first = self._wait_ready()  # the first trial: 0, or where a learner resumed
             t_ready = time.monotonic()
             self.phase_s['start'] = t_ready - t_start
@@ -265,8 +266,10 @@ class Orchestrator(Supervision, RunFolder):
                            phase=phase, max_abs_error_per_joint_m=per_joint, **timing_fields)
 
     def _check_applied_feedforward(self, k: int) -> None:
-        """An ILC / PD trial must have applied the learner's Δu_k (an LFFC trial applies
-        its own u_lffc). Anything else is an event, and the run ends non-zero.
+        """An ILC / PD / EXCITATION trial must have applied the learner's Δu_k (an
+        EXCITATION trial's Δu_k is the model-free law's excitation input, published by
+        the learner as Feedforward k; an LFFC trial applies its own u_lffc). Anything
+        else is an event, and the run ends non-zero.
         """
         control = self._control
         assert control is not None
@@ -342,8 +345,10 @@ class Orchestrator(Supervision, RunFolder):
         rclpy.init(context=self._context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         config = self.config
+        excitation = plan_excitation(self.effective_params)
         self._control = _Control(self._context, self._key,
-                                 lambda k: trial_phase(k, config.lffc_trials, config.pd_only),
+                                 lambda k: trial_phase(k, config.lffc_trials, config.pd_only,
+                                                       excitation),
                                  self.effective_params['trajectory_server']['joint_names'])
         executor = make_executor(self._context, self.executor_kind)
         executor.add_node(self._control.node)

@@ -277,21 +277,30 @@ def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
                10.0, what='trial 1 armed')
 
 
-def test_trial_start_with_a_phase_the_controller_does_not_run_is_refused(
+def test_trial_start_with_an_unknown_phase_is_refused_and_excitation_applies_delta_u(
         launch_node, probe: Probe) -> None:
-    """The plan's phase comes in trial/start; EXCITATION (or an unknown value) is not a
-    phase pd_controller runs: refused with the phases it does run, nothing armed.
+    """The plan's phase comes in trial/start; an unknown value is refused with the phases
+    pd_controller runs, nothing armed. EXCITATION (the model-free law's extra trial)
+    applies the learner's Δu_k exactly as an ILC trial.
     """
     from ilc_motion_common.array_codec import PHASE_EXCITATION
     n = 20
-    plant, _, pd = ready_controller(launch_node, probe, n)
-    plant.start.publish(trial_start_msg(0, 0, phase=PHASE_EXCITATION))
-    wait_until(lambda: 'trial/start 0 refused: phase 3 (excitation); pd_controller runs '
-               '0 (pd), 1 (lffc), 2 (ilc)' in pd.log_text(), 10.0, what='the refusal')
+    plant, _, pd = ready_controller(launch_node, probe, n, ff_value=0.25)
+    unknown = trial_start_msg(0, 0)
+    unknown.phase = 7            # the codec refuses to build it: set on the message
+    plant.start.publish(unknown)
+    wait_until(lambda: 'trial/start 0 refused: phase 7 (unknown); pd_controller runs '
+               '0 (pd), 1 (lffc), 2 (ilc), 3 (excitation)' in pd.log_text(), 10.0,
+               what='the refusal')
     assert 'trial 0 armed' not in pd.log_text()
-    plant.start.publish(trial_start_msg(0, 0))
-    wait_until(lambda: 'trial 0 armed: 20 samples, feed-forward tagged 0, phase pd'
-               in pd.log_text(), 10.0, what='trial 0 armed in phase pd')
+    plant.start.publish(trial_start_msg(0, 0, phase=PHASE_EXCITATION))
+    wait_until(lambda: 'trial 0 armed: 20 samples, feed-forward tagged 0, phase excitation'
+               in pd.log_text(), 10.0, what='trial 0 armed in phase excitation')
+    cmd0 = plant.first_state()
+    assert cmd0[0].effort[0] == pytest.approx(0.25)   # r = y = 0 at t = 0: u = Δu_0[0]
+    plant.run(range(1, n))
+    trial = probe.wait_for(lambda: probe.trial(0), 10.0, 'trial data 0')
+    np.testing.assert_array_equal(trial['u_ff'], np.full(n, 0.25))
     assert pd.is_running()
 
 

@@ -5,11 +5,11 @@ default ``pd_type``, :class:`ilc_controller.ilc.PDTypeILC`) and
 :class:`ilc_controller.trial_store.TrialStore`.
 
 Several joints (``joint_names``, docs/ARCHITECTURE.md "Several joints"): one
-``pd_type`` law per joint, decoupled, with its own gains (``<joint>.kp``,
-``<joint>.kd_s``, ``<joint>.lead_samples``, ``<joint>.q_cutoff_hz``,
-``<joint>.q_order``); the model-based laws (norm_optimal, gradient, inverse) have a
-one-joint design model, so the learner refuses to start with them for several
-joints. Trial data and the reference must name the learner's joints, in order. The
+``pd_type`` (or ``model_free``) law per joint, decoupled, with its own gains
+(``<joint>.kp``, ``<joint>.kd_s``, ``<joint>.lead_samples``, ``<joint>.q_cutoff_hz``,
+``<joint>.q_order``; ``<joint>.model_free_step_size``, ...); the model-based laws
+(norm_optimal, gradient, inverse) have a one-joint design model, so the learner
+refuses to start with them for several joints. Trial data and the reference must name the learner's joints, in order. The
 divergence guard and the best trial go by the overall max|e| (the largest over the
 joints); the status also gives max|e| per joint. Δu is (n_joints, N).
 
@@ -24,6 +24,16 @@ u_ff is the published Δu_k (a difference is warned); in an LFFC trial (``phase`
 LFFC in the trial data, set by the experiment plan) it is the LFFC feed-forward, so the ILC
 starts from what the LFFC learned (paper section 5). Trial data without ``u_ff``
 falls back to the published Δu_k.
+
+Model-free law (``law: model_free``, :class:`ilc_controller.laws.ModelFreeILC`): the
+plan alternates ILC and EXCITATION trials (scripts/ilc_motion/experiment.py
+``trial_phase``). After a PD or LFFC trial k, Δu_{k+1} is the feed-forward it applied
+(u_ff,k: the ILC starts from it). After an ILC trial k, Feedforward k+1 is the
+excitation input (``law`` field ``model_free/excitation``, ``EXCITATION_LAW_SUFFIX``);
+after the EXCITATION trial k+1, ``set_excitation`` + ``update`` give Δu_{k+2}. The
+divergence guard and the best trial never see an EXCITATION trial (its error is
+perturbed on purpose); the store keeps it with its ``phase``, and a resumed learner
+whose last stored trial is an ILC trial re-arms the excitation from it.
 
 Once the reference is known it publishes zeros tagged 0, or, with ``resume`` and a
 ``storage_dir`` holding trials 0..j, the stored Δu_{j+1} tagged j+1. Trial data k is
@@ -66,11 +76,13 @@ from trajectory_msgs.msg import JointTrajectory
 from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.joint_laws import JointLaws
-from ilc_controller.laws import (GradientSettings, InverseSettings, NormOptimalSettings,
-                                 default_model, make_law, settings_from_params)
+from ilc_controller.laws import (LAWS, MODEL_LAWS, GradientSettings, InverseSettings,
+                                 ModelFreeSettings, NormOptimalSettings, default_model,
+                                 make_law, settings_from_params)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
-from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_LFFC,
+from ilc_motion_common.array_codec import (DISABLED, EXCITATION_LAW_SUFFIX, FROZEN, LEARNING,
+                                           PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC,
                                            CodecError, Feedforward as FeedforwardData,
                                            command_timing_authentic, feedforward_msg,
                                            read_trial_data, trial_data_authentic)
@@ -85,9 +97,8 @@ from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpe
 from ilc_motion_common.reference_msg import (ReferenceAuthError, ReferenceMessageError,
                                                reference_from_msg)
 
-#: Laws the learner runs (model_free needs an extra excitation trial per update,
-#: which the orchestrator does not run yet).
-WIRED_LAWS = ('pd_type', 'norm_optimal', 'gradient', 'inverse')
+#: Laws the learner runs (model_free with the plan's EXCITATION trials).
+WIRED_LAWS = LAWS
 
 _ILC, _GUARD = ILCSettings(), DivergenceSettings()  # the law's and the guard's defaults
 
@@ -110,7 +121,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10,
               per_joint=True),
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
-              'gradient, inverse (ilc_controller.laws)', choices=WIRED_LAWS),
+              'gradient, inverse, model_free (ilc_controller.laws; model_free: the plan '
+              'alternates ILC and EXCITATION trials)', choices=WIRED_LAWS),
     ParamSpec('model_file', '', "design model file (YAML or pickle) for norm_optimal / "
               "gradient / inverse (ilc_controller.model_file; '' = from the Table-1 rigid "
               "plant and the default PD: norm_optimal linearised along every trial, the others "
@@ -137,6 +149,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'inverse: zero-phase Q-filter cut-off [Hz] (0 = none)', 0.0, 1e9),
     ParamSpec('inverse_q_order', InverseSettings.q_order,
               'inverse: Butterworth order of one Q pass', 1, 10),
+    ParamSpec('model_free_step_size', ModelFreeSettings.step_size,
+              'model_free: step β of Δu_k+1 = Δu_k + β·Pᵀe_k [A²/m²], > 0', 1e-300, 1e300,
+              per_joint=True),
+    ParamSpec('model_free_excitation_a', ModelFreeSettings.excitation_a,
+              'model_free: amplitude a of the time-reversed error in the excitation '
+              'trial [A], > 0', 1e-300, 1e300, per_joint=True),
     ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
     ParamSpec('resume', True, 'resume from the last trial in storage_dir'),
     ParamSpec('divergence_patience', _GUARD.patience,
@@ -188,11 +206,11 @@ class ILCLearnerNode(Node):
         self._model_file = p['model_file']
         self._current_limit_a = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
         self._joints = tuple(p[JOINT_NAMES_SPEC.name])
-        if len(self._joints) > 1 and self._law_name != 'pd_type':
+        if len(self._joints) > 1 and self._law_name in MODEL_LAWS:
             raise ParameterError(
                 [f'law {self._law_name} has a one-joint design model; for several joints '
-                 f'(joint_names {list(self._joints)}) use law pd_type, the decoupled law with '
-                 'per-joint gains (<joint>.kp, <joint>.kd_s, ...)'],
+                 f'(joint_names {list(self._joints)}) use law pd_type (or model_free), the '
+                 'decoupled laws with per-joint gains (<joint>.kp, <joint>.kd_s, ...)'],
                 self.get_fully_qualified_name())
         try:
             # one law's settings per joint (pd_type: its per-joint gains)
@@ -227,6 +245,9 @@ class ILCLearnerNode(Node):
         self._expected: int | None = None   # next trial to learn
         self._delta_u = np.empty((len(self._joints), 0))  # Δu_k of the expected trial k
         self._peaks: dict[int, list[float]] = {}  # max|e| per joint of the learned trials
+        # model_free: (k, Δu_k applied, trial k's signals) of the ILC trial whose
+        # excitation input is published for trial k + 1
+        self._excitation_of: tuple[int, np.ndarray, dict[str, np.ndarray]] | None = None
         self._pub = self.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
         self._status_pub = self.create_publisher(LearnerStatus, LEARNER_STATUS, qos.LATCHED)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
@@ -268,6 +289,7 @@ class ILCLearnerNode(Node):
         self._n, self._dt = ref.n, ref.dt
         nj = len(self._joints)
         k, delta_u = 0, np.zeros((nj, ref.n))
+        excitation = False   # Δu_k is a model-free excitation input
         latest = self._store.latest() if self._store is not None else None
         if latest is not None and not self._resume:
             self.get_logger().warn(f'{self._store.directory} holds trials up to {latest[0]}, '
@@ -288,7 +310,44 @@ class ILCLearnerNode(Node):
                                    'stored')
             if self._enabled:
                 self._replay_guard(j)
-        self._publish(k, delta_u if self._enabled else np.zeros((nj, ref.n)))
+                excitation = self._rearm_excitation(j, stored)
+        self._publish(k, delta_u if self._enabled else np.zeros((nj, ref.n)), excitation)
+
+    def _rearm_excitation(self, j: int, stored: np.ndarray) -> bool:
+        """Resumed after trial j (model_free): if j is a stored ILC trial and the guard
+        is not frozen, its Δu_{j+1} is the excitation input: compute it again from
+        trial j (the law's pending state) so that the EXCITATION trial j + 1 is learned
+        from. Returns True when Δu_{j+1} is that excitation input.
+        """
+        if not self._ilc.needs_excitation or self._guard.frozen:
+            return False
+        try:
+            data = self._store.load(j)
+        except (ValueError, FileNotFoundError) as exc:
+            self.get_logger().warn(f'excitation of trial {j} not re-armed: {exc}')
+            return False
+        if data.get('phase') != PHASE_ILC:
+            return False
+        shape = (len(self._joints), self._n)
+        signals = {name: np.asarray(v) for name, v in data.items()
+                   if name not in ('next_delta_u', 'trial', 'phase')}
+        base = _rows(data['u_ff'], shape) if 'u_ff' in data else None
+        if base is None:
+            self.get_logger().warn(f'excitation of trial {j} not re-armed: no u_ff stored')
+            return False
+        try:
+            again = self._ilc.excitation_input(base, signals)
+        except ValueError as exc:
+            self.get_logger().warn(f'excitation of trial {j} not re-armed: {exc}')
+            return False
+        if not np.allclose(again, stored, rtol=0.0, atol=1e-12):
+            self.get_logger().warn(f'excitation of trial {j} not re-armed: the stored Δu_'
+                                   f'{j + 1} is not its excitation input')
+            return False
+        self._excitation_of = (j, base, signals)
+        self.get_logger().info(f'resumed after ILC trial {j}: Δu_{j + 1} is its excitation '
+                               'input (model_free)')
+        return True
 
     def _make_law(self, dt: float) -> JointLaws:
         """The learning law of each joint for trials at ``dt`` [s] (its design model
@@ -330,7 +389,8 @@ class ILCLearnerNode(Node):
             applied = _rows(data['u_ff'], shape) if 'u_ff' in data else delta_u
             if applied is None:
                 applied = delta_u
-            if e is not None:
+            # an excitation trial (model_free) is not a trial of the guard
+            if e is not None and data.get('phase') != PHASE_EXCITATION:
                 self._peaks[j] = np.max(np.abs(e), axis=1).tolist()
                 observations.append((j, float(np.max(np.abs(e))), applied))
             stored = _rows(data['next_delta_u'], shape)
@@ -454,16 +514,29 @@ class ILCLearnerNode(Node):
             self._peaks[k] = np.max(np.abs(e), axis=1).tolist()
             for old in [j for j in self._peaks if j < k - 1 and j != self._guard.best_trial]:
                 del self._peaks[old]
-        if self._enabled:
+        excitation = False   # Feedforward k + 1 is an excitation input
+        if self._enabled and data.phase == PHASE_EXCITATION:
+            # model_free: the extra trial; not a trial of the guard (perturbed on purpose)
+            next_du = self._learn_excitation(k, trial)
+            if next_du is None:
+                return
+        elif self._enabled:
             guard = self._guard
             was_frozen = guard.frozen
+            model_free = self._ilc.needs_excitation
             # Update first (also while frozen: the guard may unfreeze on this trial):
             # a trial the law rejects must not enter the guard's history.
             try:
-                candidate = self._ilc.update(base, trial)
+                if not model_free:
+                    candidate = self._ilc.update(base, trial)
+                elif data.phase == PHASE_ILC:    # model_free: its excitation trial next
+                    candidate = self._ilc.excitation_input(base, trial)
+                else:                            # model_free after PD / LFFC: start from it
+                    candidate = np.array(base, dtype=np.float64)
             except ValueError as exc:
                 self.get_logger().error(f'trial data {k} rejected: {exc}')
                 return
+            self._excitation_of = None
             decision = None
             if peak is not None:
                 decision = guard.observe(k, peak, base)
@@ -484,6 +557,10 @@ class ILCLearnerNode(Node):
             else:
                 next_du = candidate
                 self._last_event = f'learned_trial_{k}'
+                if model_free and data.phase == PHASE_ILC:
+                    excitation = True
+                    self._excitation_of = (k, np.array(base, dtype=np.float64),
+                                           {n: np.array(v) for n, v in trial.items()})
                 if decision is not None and decision.unfrozen_now:
                     self._last_event = f'unfrozen_after_trial_{k}'
                     self.get_logger().warn(
@@ -496,13 +573,42 @@ class ILCLearnerNode(Node):
             next_du = np.zeros((len(self._joints), self._n))
             self._last_event = f'stored_trial_{k}'
         if self._store is not None:
-            self._store.save(k, trial, next_du)
+            self._store.save(k, trial, next_du, data.phase)
         if peak is not None:
             per_joint = '' if len(self._joints) == 1 else ' (' + ', '.join(
                 f'{j} {v:.3e} m' for j, v in zip(self._joints, self._peaks[k])) + ')'
             self.get_logger().info(f'learned trial {k}: max |e| {peak:.3e} m{per_joint}'
-                                   + (' (learning frozen)' if self._guard.frozen else ''))
-        self._publish(k + 1, next_du)
+                                   + (' (excitation trial)' if data.phase == PHASE_EXCITATION
+                                      else '')
+                                   + (' (learning frozen)' if self._guard.frozen else '')
+                                   + (f'; Δu_{k + 1} is the excitation input' if excitation
+                                      else ''))
+        self._publish(k + 1, next_du, excitation)
+
+    def _learn_excitation(self, k: int, trial: dict[str, np.ndarray]) -> np.ndarray | None:
+        """Δu_{k+1} after the EXCITATION trial k: the model-free update of trial k − 1
+        with this trial's data; without a pending excitation of trial k − 1 (the guard
+        was frozen, or the law needs none) the Δu_k applied is kept. None: rejected.
+        """
+        pending, self._excitation_of = self._excitation_of, None
+        if pending is None or pending[0] != k - 1:
+            self._last_event = f'excitation_trial_{k}_unused'
+            self.get_logger().warn(
+                f'trial {k} is an excitation trial but no excitation input of trial {k - 1} '
+                f'was published (law {self._law_name}'
+                + (', learning frozen' if self._guard.frozen else '')
+                + f'): not learned from; Δu_{k + 1} = the Δu_{k} applied')
+            return np.array(self._delta_u, dtype=np.float64)
+        _, base, trial_k = pending
+        try:
+            self._ilc.set_excitation(trial)
+            next_du = self._ilc.update(base, trial_k)
+        except ValueError as exc:
+            self._excitation_of = pending      # trial k may come again
+            self.get_logger().error(f'trial data {k} (excitation) rejected: {exc}')
+            return None
+        self._last_event = f'learned_excitation_trial_{k}'
+        return next_du
 
     def _way_out(self) -> str:
         """How a frozen guard gets unfrozen, for the log."""
@@ -547,12 +653,16 @@ class ILCLearnerNode(Node):
             return DISABLED
         return FROZEN if self._guard.frozen else LEARNING
 
-    def _publish(self, k: int, delta_u: np.ndarray) -> None:
+    def _publish(self, k: int, delta_u: np.ndarray, excitation: bool = False) -> None:
+        """Feedforward k: Δu_k [A]; ``excitation``: it is the model-free law's
+        excitation input (``law`` field ``<law>/excitation``).
+        """
         self._expected = k
         self._delta_u = np.array(delta_u, dtype=np.float64)
         g = self._guard
+        law = self._law_name + (EXCITATION_LAW_SUFFIX if excitation else '')
         ff = FeedforwardData(k, self._delta_u, self._learning_state(),
-                             -1 if g.best_trial is None else g.best_trial, self._law_name,
+                             -1 if g.best_trial is None else g.best_trial, law,
                              self._joints)
         self._pub.publish(feedforward_msg(RCLPY, ff, self._key))
         self._publish_status()

@@ -6,16 +6,17 @@ also driven by the numpy closed loop :mod:`ilc_controller.closed_loop`). The pha
 each trial is not decided here: ``trial/start`` carries it (the experiment plan owns
 it) and the trial data echoes it. The feed-forward u_ff is
 
-- Δu_k[n], the learner's feed-forward tagged k, in a PD or ILC phase (the PD trial 0
-  has Δu_0 = 0 from the learner);
+- Δu_k[n], the learner's feed-forward tagged k, in a PD, ILC or EXCITATION phase (the
+  PD trial 0 has Δu_0 = 0 from the learner; an EXCITATION trial applies the model-free
+  law's excitation input, published as Δu_k, exactly as an ILC trial);
 - u_lffc[n], the MRAS-based learning feed-forward (paper section 3,
   :class:`ilc_controller.lffc.MRASFeedforward`, gains ``lffc_*``) in an LFFC phase:
   u_lffc = a_m·r̈ + b_m·ṙ + c_m·tanh(slope·ṙ) + d_m with the
   reference inputs computed once per trial at arming, and the parameters adapted
   each sample with the PD output (θ += dt·γ·φ·u_fb). The parameters persist from
   one LFFC trial to the next (in this process). Δu_k tagged k is still needed to
-  arm the trial (unchanged protocol) but is not applied. A start with another
-  phase (EXCITATION) is refused with an error.
+  arm the trial (unchanged protocol) but is not applied. A start with an unknown
+  phase value is refused with an error.
 
 Several joints (``joint_names``, docs/ARCHITECTURE.md "Several joints"): one PD law
 and one LFFC per joint (``<joint>.kp_a_per_m`` etc.), decoupled. The reference, the
@@ -127,8 +128,9 @@ _FEEDFORWARDS_HELD = 4
 
 _NS_PER_S = 1_000_000_000
 
-#: Phases a trial/start may ask for (PD and ILC run the same code: u = u_fb + Δu_k).
-_PHASES_RUN = (Phase.PD, Phase.LFFC, Phase.ILC)
+#: Phases a trial/start may ask for (PD, ILC and EXCITATION run the same code:
+#: u = u_fb + Δu_k).
+_PHASES_RUN = tuple(Phase)
 
 
 def build_trial_controller(p: dict) -> TrialController:

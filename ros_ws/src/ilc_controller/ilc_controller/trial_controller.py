@@ -46,7 +46,7 @@ from typing import Any, Protocol, Sequence, cast
 
 import numpy as np
 
-from ilc_motion_common.array_codec import PHASE_ILC, PHASE_LFFC, PHASE_PD
+from ilc_motion_common.array_codec import PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC, PHASE_PD
 from ilc_motion_common.lockstep import LockstepCounters
 from ilc_motion_common.topics import SLIDER_JOINT
 
@@ -64,8 +64,9 @@ _FAULTS_LOGGED_AT_ONCE = 10
 
 
 class Phase(IntEnum):
-    """What a trial applies besides the PD: PD (Δu_0, zero), LFFC (u_lffc, not Δu_k)
-    or ILC (the learned Δu_k). The values are ``ilc_interfaces/TrialData``'s PHASE_*
+    """What a trial applies besides the PD: PD (Δu_0, zero), LFFC (u_lffc, not Δu_k),
+    ILC (the learned Δu_k) or EXCITATION (the learner's Δu_k too: the model-free law's
+    excitation input, applied exactly as in an ILC trial). The values are ``ilc_interfaces/TrialData``'s PHASE_*
     (:mod:`ilc_motion_common.array_codec`); the experiment plan decides each trial's
     phase and ``trial/start`` carries it.
     """
@@ -73,6 +74,7 @@ class Phase(IntEnum):
     PD = PHASE_PD
     LFFC = PHASE_LFFC
     ILC = PHASE_ILC
+    EXCITATION = PHASE_EXCITATION
 
 
 class CommandLaw(Protocol):
@@ -257,7 +259,7 @@ class TrialController:
         acceleration r̈ [m/s²], (n_joints, N) each (N values for one joint; ``dt_ns``
         is used if it has one; ``joint_names``, if it has them, must be the
         controller's); ``delta_u``: Δu_k [A], the same shape (None = zeros; checked, not
-        applied in an LFFC trial); ``phase``: PD, LFFC or ILC. ValueError for a
+        applied in an LFFC trial); ``phase``: PD, LFFC, ILC or EXCITATION. ValueError for a
         reference or feed-forward that does not fit, or an LFFC trial without an LFFC.
         The arrays are copied.
         """

@@ -2,8 +2,10 @@
 
 One file per trial, ``<directory>/trial_0007.npz``, holding the trial's signals
 (the trial_data keys, arrays as given: ``t`` (N,), the others (n_joints, N)),
-``next_delta_u`` (Δu_{k+1} [A] computed from it, (n_joints, N)) and ``trial``
-(k). A store written by the one-joint learner before several joints holds 1-D
+``next_delta_u`` (Δu_{k+1} [A] computed from it, (n_joints, N)), ``trial``
+(k) and ``phase`` (the trial data's PHASE_* value: an EXCITATION trial of the
+model-free law is stored like the others and told apart by it; a store written
+before it has no ``phase``). A store written by the one-joint learner before several joints holds 1-D
 arrays; the learner reads them as one joint. Files are written to a temporary file
 in the same directory, flushed and fsync'ed, then renamed with ``os.replace`` (atomic
 on POSIX), so a reader never sees a half-written trial; leftover temporary files are
@@ -29,7 +31,7 @@ import numpy as np
 __all__ = ['TrialStore']
 
 _NAME = re.compile(r'^trial_(\d{4,})\.npz$')
-_RESERVED = ('next_delta_u', 'trial')
+_RESERVED = ('next_delta_u', 'trial', 'phase')
 #: File name of the recorded unfreeze requests in the store directory.
 UNFREEZE_REQUESTS = 'unfreeze_requests.json'
 
@@ -51,8 +53,11 @@ class TrialStore:
             raise ValueError(f'trial index must be an integer >= 0, got {k!r}')
         return int(k)
 
-    def save(self, k: int, trial: Mapping[str, np.ndarray], next_delta_u: np.ndarray) -> Path:
-        """Store trial k and Δu_{k+1} [A] atomically; returns the file path."""
+    def save(self, k: int, trial: Mapping[str, np.ndarray], next_delta_u: np.ndarray,
+             phase: int | None = None) -> Path:
+        """Store trial k, Δu_{k+1} [A] and the trial's phase (PHASE_*, None = not
+        stored) atomically; returns the file path.
+        """
         k = self._index(k)
         arrays: dict[str, Any] = {}   # Any: numpy's savez stub types **kwds like allow_pickle
         for key, value in trial.items():
@@ -61,6 +66,8 @@ class TrialStore:
             arrays[str(key)] = np.asarray(value)
         arrays['next_delta_u'] = np.asarray(next_delta_u, dtype=float)
         arrays['trial'] = np.asarray(k, dtype=np.int64)
+        if phase is not None:
+            arrays['phase'] = np.asarray(int(phase), dtype=np.int64)
         return self._write_atomic(self.path(k), lambda fh: np.savez(fh, **arrays))
 
     def _write_atomic(self, final: Path, write: Callable[[BinaryIO], object]) -> Path:
@@ -107,7 +114,8 @@ class TrialStore:
         return self.path(k).is_file()
 
     def load(self, k: int) -> dict[str, np.ndarray]:
-        """Trial k's signals plus 'next_delta_u' [A] and 'trial' (int).
+        """Trial k's signals plus 'next_delta_u' [A], 'trial' (int) and, if stored,
+        'phase' (int).
 
         Raises FileNotFoundError if trial k is not stored, ValueError if the file
         is unreadable.
@@ -123,6 +131,8 @@ class TrialStore:
         if 'next_delta_u' not in out or 'trial' not in out:
             raise ValueError(f'{path}: not a trial file (no next_delta_u / trial)')
         out['trial'] = int(out['trial'])
+        if 'phase' in out:
+            out['phase'] = int(out['phase'])
         return out
 
     def latest(self) -> tuple[int, np.ndarray] | None:

@@ -55,6 +55,9 @@ PHASE_EXCITATION = 3
 #: Phase value -> name (summary rows, progress table, report).
 PHASE_NAMES: dict[int, str] = {PHASE_PD: 'pd', PHASE_LFFC: 'lffc', PHASE_ILC: 'ilc',
                                PHASE_EXCITATION: 'excitation'}
+#: Ends the ``law`` field of a Feedforward that is an excitation input (the model-free
+#: law's feed-forward for an EXCITATION trial), e.g. ``model_free/excitation``.
+EXCITATION_LAW_SUFFIX = '/excitation'
 
 # Learning states (ilc_interfaces/Feedforward LEARNING / FROZEN / DISABLED).
 LEARNING = 0

@@ -29,7 +29,7 @@ from .model_free import ModelFreeILC, ModelFreeSettings
 from .norm_optimal import NormOptimalILC, NormOptimalSettings
 from .pd_type import PDTypeLaw
 
-__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'make_law', 'default_model',
+__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'make_law', 'default_model', 'needs_excitation',
            'settings_from_params',
            'LearningLaw', 'DesignModel', 'FrictionLinearisation', 'FixedModel', 'ModelSource',
            'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
@@ -46,6 +46,22 @@ LAW_SETTINGS: dict[str, type] = {
 LAWS = tuple(LAW_SETTINGS)
 #: laws that need a design model
 MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse')
+#: The class of each law (its ``needs_excitation`` flag: the one home of which laws
+#: need an extra excitation trial before each update).
+_LAW_CLASSES: dict[str, type[LearningLaw]] = {
+    'pd_type': PDTypeLaw, 'norm_optimal': NormOptimalILC, 'gradient': GradientILC,
+    'inverse': InverseILC, 'model_free': ModelFreeILC,
+}
+
+
+def needs_excitation(name: str) -> bool:
+    """Law ``name`` needs an EXCITATION trial before each update (model_free): the
+    experiment plan alternates ILC and EXCITATION trials for it. ValueError for an
+    unknown law.
+    """
+    if name not in _LAW_CLASSES:
+        raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
+    return bool(_LAW_CLASSES[name].needs_excitation)
 
 
 def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) -> Any:

@@ -8,7 +8,7 @@ from rich.markup import escape
 
 def print_progress_header(console: Any) -> None:
     """The column titles of the progress table."""
-    console.print(escape(f'{"k":>3} {"phase":>5} {"max|e| [m]":>11} {"RMS [m]":>11} '
+    console.print(escape(f'{"k":>3} {"phase":>5.5} {"max|e| [m]":>11} {"RMS [m]":>11} '
                          f'{"eps=sum|e| [m]":>14} {"wall [s]":>8} '
                          f'{"states":>7} {"cmds":>6}'), style='bold')
 
@@ -25,7 +25,7 @@ def print_progress(console: Any, res: Any) -> None:
     joints = res.max_abs_error_per_joint_m
     per_joint = '' if len(joints) < 2 else \
         '  max|e| ' + ', '.join(f'{name} {value:.3e}' for name, value in joints.items())
-    console.print(f'{res.k:>3d} {res.phase.upper():>5} {res.max_abs_error_m:>11.3e} '
+    console.print(f'{res.k:>3d} {res.phase.upper():>5.5} {res.max_abs_error_m:>11.3e} '
                   f'{res.rms_error_m:>11.3e} '
                   f'{res.sum_abs_error_m:>14.4e} {res.trial_wall_s:>8.2f}{rec}{per_joint}'
                   f'{timing}')

@@ -57,7 +57,12 @@ _REPORT_TOPICS = (bags.TRIAL_START, bags.REFERENCE, bags.SLIDER_STATE, bags.TRIA
 PAPER = {'pd_peak_m': 7e-3, 'lffc_peak_m': 3e-3, 'ilc_peak_m': 2e-4}
 DEFAULT_DISTURBANCE_S = 8.0
 PARAM_UNITS = {'a_m': 'A·s²/m', 'b_m': 'A·s/m', 'c_m': 'A', 'd_m': 'A'}
-PHASE_COLORS = {'pd': 'tab:red', 'lffc': 'tab:orange', 'ilc': 'tab:blue'}
+#: Marker colour of each phase in the figures (EXCITATION: the model-free law's extra
+#: trials, which the ILC figures and figures of merit leave out).
+PHASE_COLORS = {'pd': 'tab:red', 'lffc': 'tab:orange', 'ilc': 'tab:blue',
+                'excitation': 'tab:olive'}
+#: Marker of each phase ('o' unless given).
+PHASE_MARKERS = {'excitation': 'x'}
 
 
 class ReportError(Exception):
@@ -588,10 +593,11 @@ def _ilc_figure(plt: Any, run: RunData, last: TrialResult, out: Path) -> None:
     ax1.set_ylabel('position [m]')
     ax1.set_title('last ILC iteration: output over reference')
     ax1.legend(loc='center right', framealpha=0.85)
-    for phase in ('pd', 'lffc', 'ilc'):
+    for phase in PHASE_COLORS:
         ts = run.of_phase(phase)
         if ts:
-            ax2.plot([t.k for t in ts], [t.sum_abs_error_m for t in ts], 'o',
+            ax2.plot([t.k for t in ts], [t.sum_abs_error_m for t in ts],
+                     PHASE_MARKERS.get(phase, 'o'),
                      color=PHASE_COLORS[phase], ms=4, label=phase.upper(), zorder=3)
     ax2.plot([t.k for t in run.trials], [t.sum_abs_error_m for t in run.trials], '-',
              color='gray', lw=0.8, zorder=2)
@@ -636,12 +642,13 @@ def _learning_curve(plt: Any, run: RunData, out: Path) -> None:
             ax.semilogy(ks, [t.joint_max_abs_error_m[j] for t in run.trials],
                         _JOINT_STYLES[(j + 1) % 4], color=_joint_color('tab:purple', j), lw=1.0,
                         label=f'max|e| {name}')
-    for phase in ('pd', 'lffc', 'ilc'):
+    for phase in PHASE_COLORS:
         ts = run.of_phase(phase)
+        marker = PHASE_MARKERS.get(phase, 'o')
         if ts:
-            ax.semilogy([t.k for t in ts], [t.max_abs_error_m for t in ts], 'o', ms=5,
+            ax.semilogy([t.k for t in ts], [t.max_abs_error_m for t in ts], marker, ms=5,
                         color=PHASE_COLORS[phase], label=f'{phase.upper()} trial', zorder=3)
-            ax.semilogy([t.k for t in ts], [t.rms_error_m for t in ts], 'o', ms=5,
+            ax.semilogy([t.k for t in ts], [t.rms_error_m for t in ts], marker, ms=5,
                         color=PHASE_COLORS[phase], zorder=3)
     for name, key, color in (('PD', 'pd_peak_m', 'tab:red'), ('LFFC', 'lffc_peak_m', 'tab:orange'),
                              ('ILC', 'ilc_peak_m', 'tab:blue')) if run.is_paper else ():
@@ -713,7 +720,9 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     first_n = run.trials[0].t.size
     dt = float(run.trials[0].t[1] - run.trials[0].t[0]) if first_n > 1 else float('nan')
     md += [f'N = {first_n} samples, dt = {dt * 1e3:.3g} ms; trials: '
-           f'{len(pd)} PD-only, {len(lffc)} LFFC + PD, {len(ilc)} ILC. '
+           f'{len(pd)} PD-only, {len(lffc)} LFFC + PD, {len(ilc)} ILC'
+           + (f', {len(exc)} excitation (model-free law: not counted as ILC iterations)'
+              if (exc := run.of_phase('excitation')) else '') + '. '
            f'Disturbance start t = {run.disturbance_start_s:g} s ({run.disturbance_source})'
            + ('' if first_n and run.trials[0].t[0] <= run.disturbance_start_s
               <= run.trials[0].t[-1] else ', outside the trial: not marked') + '.', '']

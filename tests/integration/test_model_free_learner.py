@@ -1,0 +1,89 @@
+"""The learner's model-free protocol on the learner alone (the probe plays the
+trajectory server and the controller): after an ILC trial it publishes the excitation
+input (``law`` ``model_free/excitation``), after the EXCITATION trial the update, both
+equal to :class:`ModelFreeILC` driven by hand; the EXCITATION trial is stored with its
+phase and is never the best trial; a resumed learner re-arms the excitation from the
+stored ILC trial. Every wait is on an event with a deadline, never a fixed sleep.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from test_nodes import DT, LEARNER, STARTUP_S, Probe, spec  # noqa: E402
+from test_unfreeze import N, FakeController  # noqa: E402
+
+from ilc_controller.laws import ModelFreeILC, ModelFreeSettings  # noqa: E402
+from ilc_controller.trial_store import TrialStore  # noqa: E402
+from ilc_motion_common import topics  # noqa: E402
+from ilc_motion_common.array_codec import (PHASE_EXCITATION, PHASE_ILC,  # noqa: E402
+                                           PHASE_PD, read_feedforward)
+from ilc_motion_common.messages import trial_data_message  # noqa: E402
+
+SETTINGS = ModelFreeSettings(step_size=3e4, excitation_a=0.02)
+
+
+@pytest.fixture
+def probe(ros_node) -> Probe:
+    return Probe(ros_node)
+
+
+def _trial(du: np.ndarray, e: np.ndarray) -> dict[str, np.ndarray]:
+    u_fb = 100.0 * e
+    return {'t': np.arange(N) * DT, 'r': e, 'y': np.zeros(N), 'v': np.zeros(N), 'e': e,
+            'u_fb': u_fb, 'u_ff': du, 'u': u_fb + du}
+
+
+def _run(ctl: FakeController, k: int, e: np.ndarray, phase: int) -> np.ndarray:
+    du = ctl.feedforward(k, STARTUP_S)
+    ctl.data.publish(trial_data_message(k, _trial(du, e), phase=phase))
+    return ctl.feedforward(k + 1)
+
+
+def _law_field(probe: Probe, k: int) -> str:
+    for msg in reversed(probe.msgs[topics.FEEDFORWARD]):
+        if read_feedforward(msg).trial == k:
+            return read_feedforward(msg).law
+    raise AssertionError(f'no Δu tagged {k}')
+
+
+def test_excitation_then_update_and_resume(launch_node, probe: Probe, tmp_path: Path) -> None:
+    ctl = FakeController(probe)
+    store = tmp_path / 'store'
+    params = dict(storage_dir=str(store), law='model_free',
+                  model_free_step_size=SETTINGS.step_size,
+                  model_free_excitation_a=SETTINGS.excitation_a)
+    learner = launch_node(spec(LEARNER, **params))
+    ctl.start()
+    t = np.arange(N) * DT
+    e0 = 1e-3 * np.sin(2 * np.pi * t / (N * DT))
+    du1 = _run(ctl, 0, e0, PHASE_PD)
+    np.testing.assert_array_equal(du1, np.zeros(N))     # after PD: start from its u_ff
+    e1 = 0.8 * e0
+    du2 = _run(ctl, 1, e1, PHASE_ILC)
+    hand = ModelFreeILC(SETTINGS, DT)
+    np.testing.assert_allclose(du2, hand.excitation_input(du1, {'e': e1}), rtol=0, atol=1e-15)
+    assert _law_field(probe, 2) == 'model_free/excitation'
+    assert _law_field(probe, 1) == 'model_free'
+
+    # restart: the resumed learner re-arms the excitation of ILC trial 1
+    learner.stop()
+    probe.msgs[topics.FEEDFORWARD].clear()
+    again = launch_node(spec(LEARNER, **params))
+    np.testing.assert_array_equal(ctl.feedforward(2, STARTUP_S), du2)
+    assert _law_field(probe, 2) == 'model_free/excitation'
+    e2 = 0.1 * e0          # the excitation trial's error: smallest, yet never the best
+    du3 = _run(ctl, 2, e2, PHASE_EXCITATION)
+    hand.set_excitation({'e': e2})
+    np.testing.assert_allclose(du3, hand.update(du1, {'e': e1}), rtol=0, atol=1e-15)
+    assert not np.allclose(du3, du1)
+    assert _law_field(probe, 3) == 'model_free'
+    assert 'resumed after ILC trial 1: Δu_2 is its excitation input' in again.log_text()
+    status = ctl.status(lambda m: m.next_trial == 3, 'the status after trial 2')
+    assert status.best_trial == 1 and status.event == 'learned_excitation_trial_2', status
+    phases = [TrialStore(store).load(k)['phase'] for k in range(3)]
+    assert phases == [PHASE_PD, PHASE_ILC, PHASE_EXCITATION]

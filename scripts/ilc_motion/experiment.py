@@ -174,15 +174,17 @@ def trial_phase(k: int, lffc_trials: int, pd_only: bool = False,
     """The plan's phase of trial k (``ilc_motion_common.array_codec.PHASE_*``): PD for
     trial 0 (and every trial of a PD-only run), LFFC for 1 .. lffc_trials, ILC after.
     With ``excitation`` (a law that needs an extra trial per update, :func:`plan_excitation`)
-    the trials after the LFFC ones alternate ILC, EXCITATION, ILC, ...: trial
-    lffc_trials + 1 is ILC, lffc_trials + 2 EXCITATION, and so on.
+    the trials after the LFFC ones alternate EXCITATION, ILC, EXCITATION, ...: the
+    last PD / LFFC trial is the first trial k the model-free law learns from (its
+    error is the error at the feed-forward it applied), so trial lffc_trials + 1 is its
+    EXCITATION trial, lffc_trials + 2 the first ILC trial with an updated Δu.
     """
     from ilc_motion_common.array_codec import PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC, PHASE_PD
     if k == 0 or pd_only:
         return PHASE_PD
     if k <= lffc_trials:
         return PHASE_LFFC
-    return PHASE_EXCITATION if excitation and (k - lffc_trials) % 2 == 0 else PHASE_ILC
+    return PHASE_EXCITATION if excitation and (k - lffc_trials) % 2 == 1 else PHASE_ILC
 
 
 def plan_excitation(effective: Mapping[str, Mapping[str, Any]]) -> bool:

@@ -1,9 +1,9 @@
 """The learner's model-free protocol on the learner alone (the probe plays the
-trajectory server and the controller): after an ILC trial it publishes the excitation
+trajectory server and the controller): after a PD / ILC trial it publishes the excitation
 input (``law`` ``model_free/excitation``), after the EXCITATION trial the update, both
 equal to :class:`ModelFreeILC` driven by hand; the EXCITATION trial is stored with its
 phase and is never the best trial; a resumed learner re-arms the excitation from the
-stored ILC trial. Every wait is on an event with a deadline, never a fixed sleep.
+stored trial before. Every wait is on an event with a deadline, never a fixed sleep.
 """
 from __future__ import annotations
 
@@ -61,29 +61,35 @@ def test_excitation_then_update_and_resume(launch_node, probe: Probe, tmp_path: 
     ctl.start()
     t = np.arange(N) * DT
     e0 = 1e-3 * np.sin(2 * np.pi * t / (N * DT))
-    du1 = _run(ctl, 0, e0, PHASE_PD)
-    np.testing.assert_array_equal(du1, np.zeros(N))     # after PD: start from its u_ff
-    e1 = 0.8 * e0
-    du2 = _run(ctl, 1, e1, PHASE_ILC)
     hand = ModelFreeILC(SETTINGS, DT)
-    np.testing.assert_allclose(du2, hand.excitation_input(du1, {'e': e1}), rtol=0, atol=1e-15)
-    assert _law_field(probe, 2) == 'model_free/excitation'
-    assert _law_field(probe, 1) == 'model_free'
+    du0 = np.zeros(N)
+    du1 = _run(ctl, 0, e0, PHASE_PD)       # after the PD trial: its excitation input
+    np.testing.assert_allclose(du1, hand.excitation_input(du0, {'e': e0}), rtol=0, atol=1e-15)
+    assert not np.allclose(du1, du0)
+    assert _law_field(probe, 1) == 'model_free/excitation'
+    assert _law_field(probe, 0) == 'model_free'
 
-    # restart: the resumed learner re-arms the excitation of ILC trial 1
+    # restart: the resumed learner re-arms the excitation of trial 0
     learner.stop()
     probe.msgs[topics.FEEDFORWARD].clear()
     again = launch_node(spec(LEARNER, **params))
-    np.testing.assert_array_equal(ctl.feedforward(2, STARTUP_S), du2)
-    assert _law_field(probe, 2) == 'model_free/excitation'
-    e2 = 0.1 * e0          # the excitation trial's error: smallest, yet never the best
-    du3 = _run(ctl, 2, e2, PHASE_EXCITATION)
-    hand.set_excitation({'e': e2})
-    np.testing.assert_allclose(du3, hand.update(du1, {'e': e1}), rtol=0, atol=1e-15)
-    assert not np.allclose(du3, du1)
-    assert _law_field(probe, 3) == 'model_free'
-    assert 'resumed after ILC trial 1: Δu_2 is its excitation input' in again.log_text()
+    np.testing.assert_array_equal(ctl.feedforward(1, STARTUP_S), du1)
+    assert _law_field(probe, 1) == 'model_free/excitation'
+    e1 = 0.1 * e0          # the excitation trial's error: smallest, yet never the best
+    du2 = _run(ctl, 1, e1, PHASE_EXCITATION)
+    hand.set_excitation({'e': e1})
+    np.testing.assert_allclose(du2, hand.update(du0, {'e': e0}), rtol=0, atol=1e-15)
+    assert not np.allclose(du2, du0)
+    assert _law_field(probe, 2) == 'model_free'
+    assert 'resumed after trial 0: Δu_1 is its excitation input' in again.log_text()
+    status = ctl.status(lambda m: m.next_trial == 2, 'the status after trial 1')
+    assert status.best_trial == 0 and status.event == 'learned_excitation_trial_1', status
+
+    e2 = 0.8 * e0          # ILC trial 2 with the updated Δu: its excitation input next
+    du3 = _run(ctl, 2, e2, PHASE_ILC)
+    np.testing.assert_allclose(du3, hand.excitation_input(du2, {'e': e2}), rtol=0, atol=1e-15)
+    assert _law_field(probe, 3) == 'model_free/excitation'
     status = ctl.status(lambda m: m.next_trial == 3, 'the status after trial 2')
-    assert status.best_trial == 1 and status.event == 'learned_excitation_trial_2', status
+    assert status.best_trial == 2, status
     phases = [TrialStore(store).load(k)['phase'] for k in range(3)]
-    assert phases == [PHASE_PD, PHASE_ILC, PHASE_EXCITATION]
+    assert phases == [PHASE_PD, PHASE_EXCITATION, PHASE_ILC]

@@ -1,5 +1,5 @@
 """Model-free ILC over the experiment: the plan's phases (ILC and EXCITATION trials
-alternate after the LFFC ones) and the learner's per-joint sequence (JointLaws:
+alternate after the LFFC ones, EXCITATION first) and the learner's per-joint sequence (JointLaws:
 excitation_input, set_excitation, update) equal to ModelFreeILC driven by hand.
 """
 import numpy as np
@@ -18,9 +18,9 @@ def phases(n, lffc, excitation, pd_only=False):
 
 
 def test_the_plan_alternates_ilc_and_excitation_for_model_free():
-    assert phases(7, 1, True) == ['pd', 'lffc', 'ilc', 'excitation', 'ilc', 'excitation',
-                                  'ilc']
-    assert phases(4, 0, True) == ['pd', 'ilc', 'excitation', 'ilc']
+    assert phases(7, 1, True) == ['pd', 'lffc', 'excitation', 'ilc', 'excitation', 'ilc',
+                                  'excitation']
+    assert phases(4, 0, True) == ['pd', 'excitation', 'ilc', 'excitation']
     assert phases(5, 1, False) == ['pd', 'lffc', 'ilc', 'ilc', 'ilc']   # unchanged
     assert phases(3, 1, True, pd_only=True) == ['pd', 'pd', 'pd']
 

@@ -249,3 +249,25 @@ def test_unlearnable_start_error_is_named(tmp_path: Path) -> None:
     plain = tmp_path / 'plain'
     _make_run(plain)
     assert 'Start of the trial' not in report.build_report(plain).read_text()
+
+
+def test_excitation_trials_have_their_phase_and_the_ilc_figures_skip_them(
+        tmp_path: Path) -> None:
+    """A model-free run: the EXCITATION trial after the last ILC trial (its error
+    deliberately perturbed, here the smallest) is in the trial table as 'excitation',
+    counted apart, and the ILC figures of merit use the last ILC trial.
+    """
+    from ilc_motion_common.array_codec import PHASE_EXCITATION
+    run = tmp_path / 'run'
+    _make_run(run)
+    e_exc = 1.0e-5 * np.sin(2.0 * np.pi * T)
+    du = 0.1 * np.sin(2.0 * np.pi * T)
+    write_trial_bag(_bag(run, 4), 4, R, R - e_exc, DT, delta_u=du, next_delta_u=du,
+                    start_ns=5 * 10**18, phase=PHASE_EXCITATION)
+    md = report.build_report(run).read_text()
+    rows = _trial_rows(md)
+    assert rows[4][1] == 'excitation' and rows[3][1] == 'ilc'
+    assert '2 ILC, 1 excitation (model-free law' in md
+    ilc_row = _paper_rows(md)[2]
+    assert f'{_figures(E_ILC2)[0]:.3e}' in ilc_row and 'k = 3' in ilc_row
+    assert (run / 'report' / 'learning_curve.png').read_bytes()[:8] == PNG_MAGIC

@@ -27,13 +27,16 @@ falls back to the published Δu_k.
 
 Model-free law (``law: model_free``, :class:`ilc_controller.laws.ModelFreeILC`): the
 plan alternates ILC and EXCITATION trials (scripts/ilc_motion/experiment.py
-``trial_phase``). After a PD or LFFC trial k, Δu_{k+1} is the feed-forward it applied
-(u_ff,k: the ILC starts from it). After an ILC trial k, Feedforward k+1 is the
-excitation input (``law`` field ``model_free/excitation``, ``EXCITATION_LAW_SUFFIX``);
-after the EXCITATION trial k+1, ``set_excitation`` + ``update`` give Δu_{k+2}. The
+``trial_phase``: EXCITATION right after the last PD / LFFC trial, then ILC,
+EXCITATION, ...). After a PD, LFFC or ILC trial k, Feedforward k+1 is the excitation
+input from the feed-forward trial k applied (u_ff,k; after the LFFC trial its u_lffc:
+the ILC starts from it) and trial k's error (``law`` field ``model_free/excitation``,
+``EXCITATION_LAW_SUFFIX``); after the EXCITATION trial k+1, ``set_excitation`` +
+``update`` give Δu_{k+2}. An LFFC trial that follows does not apply it; its own data
+gives the next excitation input. The
 divergence guard and the best trial never see an EXCITATION trial (its error is
 perturbed on purpose); the store keeps it with its ``phase``, and a resumed learner
-whose last stored trial is an ILC trial re-arms the excitation from it.
+whose last stored trial is not an EXCITATION trial re-arms the excitation from it.
 
 Once the reference is known it publishes zeros tagged 0, or, with ``resume`` and a
 ``storage_dir`` holding trials 0..j, the stored Δu_{j+1} tagged j+1. Trial data k is
@@ -82,7 +85,7 @@ from ilc_controller.laws import (LAWS, MODEL_LAWS, GradientSettings, InverseSett
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (DISABLED, EXCITATION_LAW_SUFFIX, FROZEN, LEARNING,
-                                           PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC,
+                                           PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC, PHASE_PD,
                                            CodecError, Feedforward as FeedforwardData,
                                            command_timing_authentic, feedforward_msg,
                                            read_trial_data, trial_data_authentic)
@@ -314,8 +317,8 @@ class ILCLearnerNode(Node):
         self._publish(k, delta_u if self._enabled else np.zeros((nj, ref.n)), excitation)
 
     def _rearm_excitation(self, j: int, stored: np.ndarray) -> bool:
-        """Resumed after trial j (model_free): if j is a stored ILC trial and the guard
-        is not frozen, its Δu_{j+1} is the excitation input: compute it again from
+        """Resumed after trial j (model_free): if j is a stored PD / LFFC / ILC trial
+        (not EXCITATION; a store without phases: not re-armed) and the guard is not frozen, its Δu_{j+1} is the excitation input: compute it again from
         trial j (the law's pending state) so that the EXCITATION trial j + 1 is learned
         from. Returns True when Δu_{j+1} is that excitation input.
         """
@@ -326,7 +329,7 @@ class ILCLearnerNode(Node):
         except (ValueError, FileNotFoundError) as exc:
             self.get_logger().warn(f'excitation of trial {j} not re-armed: {exc}')
             return False
-        if data.get('phase') != PHASE_ILC:
+        if data.get('phase') not in (PHASE_PD, PHASE_LFFC, PHASE_ILC):
             return False
         shape = (len(self._joints), self._n)
         signals = {name: np.asarray(v) for name, v in data.items()
@@ -345,7 +348,7 @@ class ILCLearnerNode(Node):
                                    f'{j + 1} is not its excitation input')
             return False
         self._excitation_of = (j, base, signals)
-        self.get_logger().info(f'resumed after ILC trial {j}: Δu_{j + 1} is its excitation '
+        self.get_logger().info(f'resumed after trial {j}: Δu_{j + 1} is its excitation '
                                'input (model_free)')
         return True
 
@@ -527,12 +530,10 @@ class ILCLearnerNode(Node):
             # Update first (also while frozen: the guard may unfreeze on this trial):
             # a trial the law rejects must not enter the guard's history.
             try:
-                if not model_free:
-                    candidate = self._ilc.update(base, trial)
-                elif data.phase == PHASE_ILC:    # model_free: its excitation trial next
+                if model_free:   # its excitation trial comes next
                     candidate = self._ilc.excitation_input(base, trial)
-                else:                            # model_free after PD / LFFC: start from it
-                    candidate = np.array(base, dtype=np.float64)
+                else:
+                    candidate = self._ilc.update(base, trial)
             except ValueError as exc:
                 self.get_logger().error(f'trial data {k} rejected: {exc}')
                 return
@@ -557,7 +558,7 @@ class ILCLearnerNode(Node):
             else:
                 next_du = candidate
                 self._last_event = f'learned_trial_{k}'
-                if model_free and data.phase == PHASE_ILC:
+                if model_free:
                     excitation = True
                     self._excitation_of = (k, np.array(base, dtype=np.float64),
                                            {n: np.array(v) for n, v in trial.items()})

@@ -9,9 +9,10 @@ Several joints (``joint_names``, docs/ARCHITECTURE.md "Several joints"): one
 (``<joint>.kp``, ``<joint>.kd_s``, ``<joint>.lead_samples``, ``<joint>.q_cutoff_hz``,
 ``<joint>.q_order``; ``<joint>.model_free_step_size``, ...); the model-based laws
 (norm_optimal, gradient, inverse) have a one-joint design model, so the learner
-refuses to start with them for several joints. Trial data and the reference must name the learner's joints, in order. The
-divergence guard and the best trial go by the overall max|e| (the largest over the
-joints); the status also gives max|e| per joint. Δu is (n_joints, N).
+refuses to start with them for several joints. Trial data and the reference must
+name the learner's joints, in order. The divergence guard and the best trial go by
+the overall max|e| (the largest over the joints); the status also gives max|e| per
+joint. Δu is (n_joints, N).
 
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``reference`` (latched JointTrajectory): N and dt.
@@ -318,7 +319,8 @@ class ILCLearnerNode(Node):
 
     def _rearm_excitation(self, j: int, stored: np.ndarray) -> bool:
         """Resumed after trial j (model_free): if j is a stored PD / LFFC / ILC trial
-        (not EXCITATION; a store without phases: not re-armed) and the guard is not frozen, its Δu_{j+1} is the excitation input: compute it again from
+        (not EXCITATION; a store without phases: not re-armed) and the guard is not
+        frozen, its Δu_{j+1} is the excitation input: compute it again from
         trial j (the law's pending state) so that the EXCITATION trial j + 1 is learned
         from. Returns True when Δu_{j+1} is that excitation input.
         """

@@ -66,9 +66,9 @@ _FAULTS_LOGGED_AT_ONCE = 10
 class Phase(IntEnum):
     """What a trial applies besides the PD: PD (Δu_0, zero), LFFC (u_lffc, not Δu_k),
     ILC (the learned Δu_k) or EXCITATION (the learner's Δu_k too: the model-free law's
-    excitation input, applied exactly as in an ILC trial). The values are ``ilc_interfaces/TrialData``'s PHASE_*
-    (:mod:`ilc_motion_common.array_codec`); the experiment plan decides each trial's
-    phase and ``trial/start`` carries it.
+    excitation input, applied exactly as in an ILC trial). The values are
+    ``ilc_interfaces/TrialData``'s PHASE_* (:mod:`ilc_motion_common.array_codec`); the
+    experiment plan decides each trial's phase and ``trial/start`` carries it.
     """
 
     PD = PHASE_PD

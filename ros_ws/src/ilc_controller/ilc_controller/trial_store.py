@@ -5,8 +5,8 @@ One file per trial, ``<directory>/trial_0007.npz``, holding the trial's signals
 ``next_delta_u`` (Δu_{k+1} [A] computed from it, (n_joints, N)), ``trial``
 (k) and ``phase`` (the trial data's PHASE_* value: an EXCITATION trial of the
 model-free law is stored like the others and told apart by it; a store written
-before it has no ``phase``). A store written by the one-joint learner before several joints holds 1-D
-arrays; the learner reads them as one joint. Files are written to a temporary file
+before it has no ``phase``). A store written by the one-joint learner before several
+joints holds 1-D arrays; the learner reads them as one joint. Files are written to a temporary file
 in the same directory, flushed and fsync'ed, then renamed with ``os.replace`` (atomic
 on POSIX), so a reader never sees a half-written trial; leftover temporary files are
 ignored.

@@ -356,7 +356,7 @@ class ILCLearnerNode(Node):
 
     def _make_law(self, dt: float) -> JointLaws:
         """The learning law of each joint for trials at ``dt`` [s] (its design model
-        first; several joints: pd_type only, checked at start).
+        first; several joints: pd_type or model_free only, checked at start).
         """
         model = None
         if self._model_file:

@@ -15,6 +15,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from test_nodes import DT, LEARNER, STARTUP_S, Probe, spec  # noqa: E402
+from test_joint_nodes import needs_joint_reference  # noqa: E402
 from test_unfreeze import N, FakeController  # noqa: E402
 
 from ilc_controller.laws import ModelFreeILC, ModelFreeSettings  # noqa: E402
@@ -93,3 +94,42 @@ def test_excitation_then_update_and_resume(launch_node, probe: Probe, tmp_path: 
     assert status.best_trial == 2, status
     phases = [TrialStore(store).load(k)['phase'] for k in range(3)]
     assert phases == [PHASE_PD, PHASE_EXCITATION, PHASE_ILC]
+
+
+@needs_joint_reference
+def test_two_joints_each_get_their_own_model_free_law(launch_node, ros_node) -> None:
+    """law model_free for two joints (per-joint step sizes): the excitation input and
+    the update are each joint's ModelFreeILC driven by hand.
+    """
+    from test_joint_nodes import JOINTS, reference, reference_msg, two_joint_trial
+    from test_nodes import wait_matched
+    from ilc_interfaces.msg import Feedforward, TrialData
+    from trajectory_msgs.msg import JointTrajectory
+    from ilc_motion_common import qos
+    n = 300
+    probe = Probe(ros_node)
+    probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
+    ref_pub = probe.node.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
+    data_pub = probe.node.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
+    ref_pub.publish(reference_msg(reference(n)))
+    launch_node(spec(LEARNER, law='model_free', joint_names=list(JOINTS),
+                     gantry_y={'model_free_step_size': 5e3}))
+    du0 = probe.wait_for(lambda: probe.feedforward(0, joint=None), STARTUP_S, 'Δu tagged 0')
+    hand = [ModelFreeILC(ModelFreeSettings(), DT),
+            ModelFreeILC(ModelFreeSettings(step_size=5e3), DT)]
+    trial0 = two_joint_trial(n, seed=1)
+    wait_matched(data_pub, 1)
+    data_pub.publish(trial_data_message(0, trial0, joint_names=JOINTS))
+    du1 = probe.wait_for(lambda: probe.feedforward(1, joint=None), 10.0, 'Δu tagged 1')
+    for j, h in enumerate(hand):
+        np.testing.assert_allclose(du1[j], h.excitation_input(du0[j], {'e': trial0['e'][j]}),
+                                   rtol=0, atol=1e-15)
+    trial1 = dict(two_joint_trial(n, seed=2), u_ff=du1)
+    data_pub.publish(trial_data_message(1, trial1, phase=PHASE_EXCITATION,
+                                        joint_names=JOINTS))
+    du2 = probe.wait_for(lambda: probe.feedforward(2, joint=None), 10.0, 'Δu tagged 2')
+    for j, h in enumerate(hand):
+        h.set_excitation({'e': trial1['e'][j]})
+        np.testing.assert_allclose(du2[j], h.update(du0[j], {'e': trial0['e'][j]}),
+                                   rtol=0, atol=1e-15)
+    assert not np.allclose(du2[0] - du0[0], 0.0) and not np.allclose(du2[1] - du0[1], 0.0)

@@ -98,7 +98,7 @@ def test_excitation_then_update_and_resume(launch_node, probe: Probe, tmp_path: 
 
 @needs_joint_reference
 def test_two_joints_each_get_their_own_model_free_law(launch_node, ros_node) -> None:
-    """law model_free for two joints (per-joint step sizes): the excitation input and
+    """Law model_free for two joints (per-joint step sizes): the excitation input and
     the update are each joint's ModelFreeILC driven by hand.
     """
     from test_joint_nodes import JOINTS, reference, reference_msg, two_joint_trial

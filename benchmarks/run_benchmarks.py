@@ -227,7 +227,7 @@ class _Bench:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('bench_orchestrator', context=self.context)
         ref = printer_profile(dt=dt, duration_s=duration_s)
-        self.n = ref.n
+        self.n, self.dt = ref.n, dt
         self.ref_pub = self.node.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
         self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration))
         self.ff_pub = self.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
@@ -268,18 +268,32 @@ class _Bench:
         wait_until(lambda: k in self.done, 120.0, poll_s=0.001, what=f'trial data {k}')
         wall = self.done[k] - t0
         if self.recorder is not None and bag is not None:
+            dt_ns = int(round(self.dt * 1e9))
+            rec = self.recorder
             try:
-                wait_until(lambda: self.recorder.bag_count('slider/command') >= self.n, 30.0,
-                           what='recorder drained')
+                wait_until(lambda: rec.bag_on_grid('slider/state', dt_ns, self.n + 1) > self.n
+                           and rec.bag_on_grid('slider/command', dt_ns, self.n) >= self.n,
+                           30.0, what='recorder drained')
             except TimeoutError:
                 pass  # printed below: the samples the bag lacks
-            summary = self.recorder.close_bag()
+            summary = rec.close_bag()
             print(f'  recorded: {summary.count("slider/state")} states, '
                   f'{summary.count("slider/command")} commands'
-                  + (f' (LOST {self.n - summary.count("slider/command")} commands)'
-                     if summary.count('slider/command') < self.n else '')
+                  + ''.join(f' (LOST {lost} {what})' for lost, what in self.lost(summary) if lost)
+                  + ''.join(f' (DDS reported {lost} lost on {topic})'
+                            for topic, lost in summary.messages_lost.items() if lost)
                   + (f'; errors {summary.errors}' if summary.errors else ''))
         return wall
+
+    def lost(self, summary) -> list[tuple[int, str]]:
+        """(missing, what) of a bag: states 0..N and commands 0..N−1 not on its grid."""
+        from ilc_motion.recorder import count_on_grid
+        dt_ns = int(round(self.dt * 1e9))
+        sets = summary.stamp_sets
+        return [(self.n + 1 - count_on_grid(sets.get('/slider/state', set()), dt_ns,
+                                            self.n + 1), 'states'),
+                (self.n - count_on_grid(sets.get('/slider/command', set()), dt_ns, self.n),
+                 'commands')]
 
     def close(self) -> None:
         self.spinner.stop()

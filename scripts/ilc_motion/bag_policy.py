@@ -88,4 +88,10 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
                 'start-up handshake, a stall or a restart; not extra samples)'
                 + (f', {off_grid[topic]} message(s) stamped outside this trial'
                    if off_grid[topic] else '') + '[/]')
+    dds_lost = {topic: lost for topic, lost in summary.messages_lost.items() if lost}
+    if dds_lost:  # the recorder's message_lost events: said, whatever the stamps show
+        console.print(f'[yellow]trial {k}: DDS reported messages lost to the recorder while '
+                      'the bag was open: ' + ', '.join(f'{t} {n_lost}' for t, n_lost
+                                                        in dds_lost.items())
+                      + ' (samples of this trial missing from the bag are counted above)[/]')
     return not problems, states, message

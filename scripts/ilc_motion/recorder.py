@@ -25,9 +25,22 @@ AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
   lease), its last ``qos.STREAM.depth`` samples come again, so none is lost. A bag opened for trial
   k (:meth:`BagRecorder.start_bag`) keeps out a sample whose ``header.frame_id``
   names another trial (counted in ``BagSummary.other_trial``).
-- The stream subscriptions use a deep reader history (``stream_depth``): the DDS
-  receive thread queues messages while the recorder's thread catches up, so a
-  busy machine delays the recording but loses nothing.
+- The stream subscriptions keep all (reliable, ``KEEP_ALL`` reader history): the
+  DDS receive thread queues messages while the recorder's thread catches up, so a
+  busy machine delays the recording but loses nothing. A ``KEEP_LAST`` reader of
+  depth d drops its oldest untaken sample silently once d are queued (DDS reports
+  no loss then): a writer's TRANSIENT_LOCAL replay of its 20,000-sample history on a
+  match plus the trial's new samples lost 2-20 samples a match that way (see
+  benchmarks/README.md). With ``KEEP_ALL`` the only way to lose a sample is the
+  writer's ``KEEP_LAST`` history moving on before the recorder got it, which DDS
+  reports (below).
+- Loss is never silent: every recorded subscription has a ``message_lost`` event
+  callback (rclpy ``SubscriptionEventCallbacks``; served by the executor the node is
+  added to); the messages DDS reports lost are counted per topic
+  (:attr:`BagRecorder.messages_lost`, and ``BagSummary.messages_lost`` of the bag open
+  when DDS reported them; the bag check prints them). Not an error of the bag by
+  itself: a re-match's replay may lose samples of earlier trials only; whether the
+  bag's own trial is whole is the stamp check's to say.
 """
 from __future__ import annotations
 
@@ -38,6 +51,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -171,6 +185,9 @@ class BagSummary:
             (e.g. a state 0 the plant resent).
         other_trial: samples per stamped topic not written because their
             ``header.frame_id`` names another trial than the bag's.
+        messages_lost: messages per topic that DDS reported lost (rmw
+            ``message_lost`` event) while the bag was open (Fast DDS may count a
+            run of lost samples as fewer: a lower bound; a topic without a loss is absent).
         start_ns, end_ns: receive time of the first and last message [ns].
         errors: write errors (the recorder keeps going and reports them here).
     """
@@ -181,6 +198,7 @@ class BagSummary:
     stamp_sets: dict[str, set[tuple[int, int]]] = field(default_factory=dict)
     duplicate_stamps: dict[str, int] = field(default_factory=dict)
     other_trial: dict[str, int] = field(default_factory=dict)
+    messages_lost: dict[str, int] = field(default_factory=dict)
     start_ns: int = 0
     end_ns: int = 0
     errors: list[str] = field(default_factory=list)
@@ -258,15 +276,16 @@ class BagRecorder(Node):
     Args:
         topics: what to record (default: :data:`DEFAULT_TOPICS`).
         node_name: name of the recorder node.
-        stream_depth: reader history depth of volatile stream topics; make it at
-            least N + 1 so a slow recorder never overflows it (default 20,000).
+        stream_depth: None (default): the per-sample topics' readers keep all
+            (``KEEP_ALL``); a number: ``KEEP_LAST`` of that depth (at least the
+            contract's), whose overflow is silent: for tests only.
         drain_period_s: how often the recorder's thread takes the arrived messages [s]
             (the reader history holds them meanwhile).
         **node_kwargs: passed to ``rclpy.node.Node`` (e.g. ``context``, ``namespace``).
     """
 
     def __init__(self, topics: Iterable[TopicSpec] = DEFAULT_TOPICS,
-                 node_name: str = 'ilc_recorder', stream_depth: int = 20_000,
+                 node_name: str = 'ilc_recorder', stream_depth: int | None = None,
                  drain_period_s: float = 0.005, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._lock = threading.Lock()        # bag, counts, latched messages
@@ -277,19 +296,29 @@ class BagRecorder(Node):
         self._latched: dict[str, bytes] = {}
         self._received: dict[str, int] = {}
         self.take_errors: list[str] = []
+        #: messages DDS reported lost per topic since the recorder started
+        self.messages_lost: dict[str, int] = {}
         for spec in topics:
             profile = spec.qos
             if spec.stamped or profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
-                # per-sample topics: a deep reader history (the executor may lag)
-                profile = QoSProfile(history=HistoryPolicy.KEEP_LAST,
-                                     depth=max(int(profile.depth), stream_depth),
-                                     reliability=profile.reliability,
-                                     durability=profile.durability)
-            sub = self.create_subscription(message_class(spec.msgtype), spec.name, _unused,
-                                           profile, raw=True)
+                # per-sample topics: keep every sample until the recorder's thread takes it
+                profile = (QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                      reliability=profile.reliability,
+                                      durability=profile.durability)
+                           if stream_depth is None else
+                           QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                                      depth=max(int(profile.depth), stream_depth),
+                                      reliability=profile.reliability,
+                                      durability=profile.durability))
+            name = self.resolve_topic_name(spec.name)
+            sub = self.create_subscription(
+                message_class(spec.msgtype), spec.name, _unused, profile, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    message_lost=lambda info, topic=name: self._on_lost(topic, info)))
             self._specs.append((spec, sub.topic_name))
             self._recorded.append((sub, spec, sub.topic_name))
             self._received[sub.topic_name] = 0
+            self.messages_lost[sub.topic_name] = 0
         self._hidden = {id(sub) for sub, _, _ in self._recorded}
         self._period_s = drain_period_s
         self._stop = threading.Event()
@@ -303,6 +332,17 @@ class BagRecorder(Node):
         (the recorder's thread takes those itself).
         """
         return (s for s in super().subscriptions if id(s) not in self._hidden)
+
+    def _on_lost(self, topic: str, info: Any) -> None:
+        """``message_lost`` event of the subscription to ``topic``: count the loss
+        (since the start and in the open bag, whose summary then names it).
+        """
+        lost = int(info.total_count_change)
+        with self._lock:
+            self.messages_lost[topic] = self.messages_lost.get(topic, 0) + lost
+            if self._bag is not None:
+                counts = self._bag.summary.messages_lost
+                counts[topic] = counts.get(topic, 0) + lost
 
     # -- taking messages (the recorder's thread, or start/close_bag) ---------------------
     def _drain_loop(self) -> None:

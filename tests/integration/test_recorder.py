@@ -176,3 +176,57 @@ def _decode_with_the_bags_own_schemas(bag: Path, trial: int, phase: int, y: np.n
     np.testing.assert_array_equal(
         next(s.values for s in data.signals if s.name == 'y'), y)
     assert seen['/trial/start'][0].samples == n
+
+
+def test_recorder_reports_messages_lost(domain_id: int, tmp_path: Path):
+    """A recorder that misses samples says so: its process is stopped (SIGSTOP) while a
+    writer with a 10-sample history publishes 2,000 samples, so the writer moves on past
+    samples the recorder never got; the bag's summary names the loss (message_lost).
+    """
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import JointState
+
+    from ilc_motion.launcher import wait_until
+    topic, published = '/loss_probe/state', 2000
+    child = subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name('recorder_loss_probe.py')),
+         str(domain_id), str(tmp_path / 'bag'), topic],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        assert child.stdout is not None and child.stdout.readline().strip() == 'ready'
+        node = rclpy.create_node('loss_writer', context=context)
+        pub = node.create_publisher(JointState, topic, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        wait_until(lambda: pub.get_subscription_count() >= 1, 20.0, what='recorder matched')
+        os.kill(child.pid, signal.SIGSTOP)
+        try:
+            for i in range(published):
+                msg = JointState()
+                msg.header.stamp.nanosec = i * 1000
+                msg.position = [float(i)]
+                pub.publish(msg)
+        finally:
+            os.kill(child.pid, signal.SIGCONT)
+        out, _ = child.communicate('', timeout=90)  # stdin closed: the probe closes the bag
+        summary = json.loads(out.strip().splitlines()[-1])
+        assert child.returncode == 0
+        assert summary['count'] < published, (
+            f'the recorder got all {published} samples: the test did not force a loss')
+        assert summary['messages_lost'].get(topic, 0) >= 1, summary
+        node.destroy_node()
+    finally:
+        if child.poll() is None:
+            os.kill(child.pid, signal.SIGCONT)
+            child.kill()
+            child.wait()
+        rclpy.try_shutdown(context=context)

@@ -75,8 +75,10 @@ def samples() -> dict[str, Any]:
         'JtcLearnerStatus': JtcLearnerStatus(
             header=header(15), state=JtcLearnerStatus.RUNNING,
             event=JtcLearnerStatus.EVENT_REFUSED, event_trial=2, next_trial=2, iterations=5,
-            refusals=1, reason="joint_states names ['elbow'] do not match", last_trial=1,
-            last_max_abs_error_m=math.nan, samples=2010, duplicates=3, late_spacings=4,
+            refusals=1, reason="joint_states names ['elbow'] do not match",
+            joint_names=['slider'], last_trial=1, last_max_abs_error_m=math.nan,
+            last_max_abs_error_per_joint_m=array.array('d', [math.nan]), samples=2010,
+            duplicates=3, late_spacings=4,
             spacing_mean_s=1e-3, spacing_std_s=6.25e-5, spacing_p99_s=1.5e-3,
             spacing_max_s=0.0078125, missing_head_s=0.0, missing_tail_s=0.5e-3),
         'CommandTiming': CommandTiming(

@@ -668,8 +668,11 @@ class ILCLearnerNode(Node):
     def _publish_status(self) -> None:
         g = self._guard
         limited = self._ilc.limited_samples if self._ilc is not None else 0
-        last = self._peaks.get(g.history[-1][0], []) if g.history else []
-        best = self._peaks.get(g.best_trial, []) if g.best_trial is not None else []
+        # NaN per joint = none yet: never an empty float64[] (rosbags 0.11.9 cannot
+        # decode an empty float64 sequence as Fast-CDR writes it)
+        none = [math.nan] * len(self._joints)
+        last = self._peaks.get(g.history[-1][0], none) if g.history else none
+        best = self._peaks.get(g.best_trial, none) if g.best_trial is not None else none
         self._status_pub.publish(LearnerStatus(
             learning_state=self._learning_state(),
             next_trial=0 if self._expected is None else self._expected,

@@ -44,6 +44,7 @@ again (at most ``max_refusals`` times in a row, then state FAILED; node alive).
 """
 from __future__ import annotations
 
+import math
 import struct
 import sys
 
@@ -365,9 +366,13 @@ class JTCLearnerNode(Node):
         msg = JtcLearnerStatus(
             state=self._state, event=self._event, event_trial=self._event_trial,
             next_trial=self._k, iterations=self._p['iterations'], refusals=self._refusals,
-            reason=self._reason, joint_names=list(self._names), last_trial=self._last_trial,
+            reason=self._reason, joint_names=list(self._names or self._joints),
+            last_trial=self._last_trial,
             last_max_abs_error_m=float(self._last_peak),
-            last_max_abs_error_per_joint_m=[float(x) for x in self._last_peaks],
+            # NaN per joint = none yet: never an empty float64[] (rosbags 0.11.9
+            # cannot decode an empty float64 sequence as Fast-CDR writes it)
+            last_max_abs_error_per_joint_m=[float(x) for x in self._last_peaks]
+            or [math.nan] * len(self._names or self._joints),
             samples=rep.samples,
             duplicates=rep.duplicates, late_spacings=rep.late_spacings,
             spacing_mean_s=rep.period_mean_s, spacing_std_s=rep.period_std_s,

@@ -26,10 +26,10 @@ string reason                 # why event_trial was refused / the settings rejec
 
 string[] joint_names          # the joints learned, in order (the reference's; [] before it)
 
-# The last trial learned from (last_trial = -1: none yet, the fields below are 0 / NaN / []).
+# The last trial learned from (last_trial = -1: none yet, the fields below are 0 / NaN).
 int32 last_trial              # last trial learned from; -1 = none yet
 float64 last_max_abs_error_m  # its max|e| [m], e = r - y, the largest over the joints; NaN = none yet
-float64[] last_max_abs_error_per_joint_m  # its max|e| [m] per joint, in joint_names order; [] = none yet
+float64[] last_max_abs_error_per_joint_m  # its max|e| [m] per joint, in joint_names order; NaN = none yet
 # Its joint_states as resampled onto the reference grid (ilc_controller.resample's ResampleReport).
 uint32 samples                # joint_states messages in the trial window
 uint32 duplicates             # dropped for a repeated stamp

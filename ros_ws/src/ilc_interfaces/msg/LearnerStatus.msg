@@ -11,5 +11,5 @@ string law                    # learning law, e.g. "pd_type"
 uint32 current_limit_active_samples  # samples of the last du clipped to the current limit (0 = none; all joints)
 string event                  # what happened last, e.g. "learned_trial_3", "diverged_at_trial_7"
 string[] joint_names          # joints, in the order of the arrays below
-float64[] best_max_abs_error_per_joint_m  # max|e| of best_trial per joint [m] (empty = none yet)
-float64[] last_max_abs_error_per_joint_m  # max|e| of the last trial learned from, per joint [m] (empty = none)
+float64[] best_max_abs_error_per_joint_m  # max|e| of best_trial per joint [m] (NaN = none yet)
+float64[] last_max_abs_error_per_joint_m  # max|e| of the last trial learned from, per joint [m] (NaN = none)

@@ -22,7 +22,8 @@ class _Control:
                  phase_of: Callable[[int], int] | None = None,
                  joint_names: Any = None) -> None:
         import rclpy
-        from ilc_interfaces.msg import CommandTiming, Feedforward, TrialData, TrialStart
+        from ilc_interfaces.msg import (CommandTiming, Feedforward, LearnerStatus, TrialData,
+                                        TrialStart)
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion_common import qos, topics
@@ -41,6 +42,7 @@ class _Control:
         self.feedforward_tags: list[int] = []
         self.feedforwards: dict[int, np.ndarray] = {}      # the learner's Δu_k by tag
         self.command_timings: dict[int, Any] = {}  # wall clock: trial k's final CommandTiming
+        self.learner_events: list[str] = []  # LearnerStatus.event, newest last (the last 16)
         self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                     qos.BY_TOPIC[topics.TRIAL_START])
         self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
@@ -51,6 +53,8 @@ class _Control:
                                       qos.BY_TOPIC[topics.FEEDFORWARD])
         self.node.create_subscription(CommandTiming, topics.COMMAND_TIMING, self._on_timing,
                                       qos.LATCHED)
+        self.node.create_subscription(LearnerStatus, topics.LEARNER_STATUS,
+                                      self._on_learner_status, qos.LATCHED)
 
     def _on_reference(self, msg: Any) -> None:
         from ilc_motion_common.reference_msg import (ReferenceAuthError,
@@ -129,6 +133,11 @@ class _Control:
                     del self.command_timings[old]
             else:  # a (re)run of trial k: earlier counts are void
                 self.command_timings.pop(k, None)
+            self._cond.notify_all()
+
+    def _on_learner_status(self, msg: Any) -> None:
+        with self._cond:
+            self.learner_events = (self.learner_events + [str(msg.event)])[-16:]
             self._cond.notify_all()
 
     def has_feedforward(self, k: int) -> bool:

@@ -54,6 +54,10 @@ def tail(text: str, lines: int = 20) -> str:
     return '\n'.join(text.rstrip().splitlines()[-lines:])
 
 
+#: How long a refused wall-clock trial waits for the learner's matching status [s].
+_REFUSAL_STATUS_WAIT_S = 5.0
+
+
 class Supervision:
     """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: its fault handling.
     Uses the orchestrator's ``config``, ``processes``, ``specs``, ``events``,
@@ -351,8 +355,19 @@ class Supervision:
             raise ExperimentError(f'trial {k}: the learner refuses its command timing ({why}), '
                                   f'{done} rerun(s) already')
         self.trial_reruns[k] = done + 1
+        # the learner refuses it by the same rule: wait (a few seconds at most) until its
+        # status says so and the recorder holds that status, so the set-aside bag shows it
+        from ilc_motion_common import topics
+        event = f'rejected_timing_trial_{k}'
+        recorder = self._recorder
+        seen = control.wait_for(
+            lambda: event in control.learner_events
+            and (recorder is None or recorder.bag_count(topics.LEARNER_STATUS) >= 2),
+            _REFUSAL_STATUS_WAIT_S)
         self._note('trial_timing_refused', None,
-                   f'{why}; rerun {done + 1} of {self.config.max_trial_reruns}')
+                   f'{why}; rerun {done + 1} of {self.config.max_trial_reruns}'
+                   + ('' if seen else f" (the learner's {event} status was not seen and "
+                      f'recorded within {_REFUSAL_STATUS_WAIT_S:g} s)'))
         raise Rerun(k, f'trial {k} command timing refused')
 
     def _await_feedforward(self, want: int, timeout: float) -> None:

@@ -17,9 +17,9 @@ os.environ.pop('ROS_STATIC_PEERS', None)
 SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
 
 
-def _load_script(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f'{name}.py')
-    assert spec is not None and spec.loader is not None, f'no script {name}.py in {SCRIPTS}'
+def _load_script(name: str, folder: Path = SCRIPTS) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, folder / f'{name}.py')
+    assert spec is not None and spec.loader is not None, f'no script {name}.py in {folder}'
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module   # dataclasses in the script look their module up there
     spec.loader.exec_module(module)
@@ -28,8 +28,9 @@ def _load_script(name: str) -> ModuleType:
 
 @pytest.fixture(scope='session')
 def load_script() -> Callable[[str], ModuleType]:
-    """``load_script('learn_from_bag')``: scripts/<name>.py as a module. The scripts are
-    commands, not part of the installed package ilc_motion, so tests load them by path.
+    """``load_script('learn_from_bag')``: scripts/<name>.py as a module (``load_script(
+    'law_table', folder)``: folder/<name>.py). The scripts are commands, not part
+    of the installed package ilc_motion, so tests load them by path.
     """
     return _load_script
 

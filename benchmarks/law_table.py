@@ -65,6 +65,11 @@ def run_args(case: str, law: str, run_dir: Path, design_file: Path) -> list[str]
             '--name', run_dir.name, *[a for s in sets for a in ('--set', s)]]
 
 
+def _m(x: float) -> str:
+    """A length [m] as the README table writes it: 1.33e-5."""
+    return f'{x:.2e}'.replace('e-0', 'e-').replace('e+0', 'e+')
+
+
 def _first_at(errors: list[float], bound: float) -> str:
     return next((str(i) for i, e in enumerate(errors, 1) if e <= bound), '–')
 
@@ -88,12 +93,12 @@ def table_row(run_dir: Path, case_label: str, law: str) -> str:
     verdict = verdict_line(conv.read_text()) if conv.exists() else '–'
     if len(ilc) >= ILC_ITERATIONS:
         after = ilc[ILC_ITERATIONS - 1]
-        max10, rms10 = f'{after["max_abs_error_m"]:.2e}', f'{after["rms_error_m"]:.2e}'
+        max10, rms10 = _m(after['max_abs_error_m']), _m(after['rms_error_m'])
     else:
         max10 = rms10 = f'– ({len(ilc)} ILC trials run)'
     if errors:
         best = min(range(len(errors)), key=errors.__getitem__)
-        floor = f'{errors[best]:.2e} (at {best + 1})'
+        floor = f'{_m(errors[best])} (at {best + 1})'
     else:
         floor = '–'
     extra = ' (+1 excitation trial each)' if any(t.get('phase') == 'excitation'

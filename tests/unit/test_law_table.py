@@ -46,8 +46,8 @@ def test_row_of_a_run(law_table, tmp_path):
                      'plot written to x.png\n')
     cells = _cells(law_table.table_row(run, '(b) ROS, flexible', 'gradient'))
     assert len(cells) == law_table.HEADER.splitlines()[0].count(' | ') + 1
-    assert cells[:6] == ['(b) ROS, flexible', 'gradient', '2', '5', '7.00e-07', '7.00e-08']
-    assert cells[7] == '5.00e-07 (at 8)'
+    assert cells[:6] == ['(b) ROS, flexible', 'gradient', '2', '5', '7.00e-7', '7.00e-8']
+    assert cells[7] == '5.00e-7 (at 8)'
     assert cells[9] == 'yes (12 bags)'
     assert cells[10] == 'design OK (monotonic)'
 
@@ -64,8 +64,8 @@ def test_incomplete_bag_and_model_free_plan(law_table, tmp_path):
                      'convergence analysis: not run: the model-free law has no design model\n')
     cells = _cells(law_table.table_row(run, '(d) ROS, noise', 'model_free'))
     assert cells[1] == 'model_free (+1 excitation trial each)'
-    assert cells[2:6] == ['–', '–', '1.91e-03', '1.80e-04']
-    assert cells[7] == '1.91e-03 (at 10)'
+    assert cells[2:6] == ['–', '–', '1.91e-3', '1.80e-4']
+    assert cells[7] == '1.91e-3 (at 10)'
     assert cells[9] == 'NO (22 bags)'
     assert cells[10].startswith('convergence analysis: not run')
 
@@ -76,6 +76,6 @@ def test_short_run_without_design_check(law_table, tmp_path):
     run = _write_run(tmp_path / 'a_pd_type', trials, None)
     cells = _cells(law_table.table_row(run, '(a) ROS', 'pd_type'))
     assert cells[4] == '– (1 ILC trials run)'
-    assert cells[7] == '1.00e-03 (at 1)'
+    assert cells[7] == '1.00e-3 (at 1)'
     assert cells[9] == 'NO (3 bags)'
     assert cells[10] == '–'

@@ -27,12 +27,13 @@ from ilc_motion.run_folder import DEFAULT_RUNS_DIR
 
 REPO = Path(__file__).resolve().parents[1]
 ILC_ITERATIONS = 10
-#: Each case: its label, its ``--set`` options, whether it needs the Table-1 design model file.
+#: Each case: its label, its ``--set`` options (values parsed as YAML: 1.0e-6, not 1e-6,
+#: which YAML reads as a string), whether it needs the Table-1 design model file.
 CASES: dict[str, tuple[str, list[str], bool]] = {
     'a': ('(a) ROS', [], False),
     'b': ('(b) ROS, flexible', ['slider_sim.model=flexible'], True),
     'c': ('(c) ROS, mass +30 %', ['slider_sim.mass_kg=0.39'], True),
-    'd': ('(d) ROS, noise', ['slider_sim.noise_std_m=1e-6'], False),
+    'd': ('(d) ROS, noise', ['slider_sim.noise_std_m=1.0e-6'], False),
 }
 LAWS = ('pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free')
 HEADER = ('| case | law | iters to 1e-5 m | iters to 1e-6 m | max\\|e\\| after 10 | '

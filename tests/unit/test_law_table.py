@@ -79,3 +79,16 @@ def test_short_run_without_design_check(law_table, tmp_path):
     assert cells[7] == '1.00e-3 (at 1)'
     assert cells[9] == 'NO (3 bags)'
     assert cells[10] == '–'
+
+
+def test_every_case_and_law_is_a_valid_run_experiment_configuration(law_table, load_script,
+                                                                     tmp_path):
+    # run_experiment.py parses each --set value as YAML (1e-6 would be a string there).
+    from ilc_motion.experiment import parameter_problems
+    run_experiment = load_script('run_experiment')
+    design = law_table.table1_design_model(tmp_path / 'design.yaml')
+    for case in law_table.CASES:
+        for law in law_table.LAWS:
+            argv = law_table.run_args(case, law, tmp_path / f'{case}_{law}', design)
+            args = run_experiment.build_parser().parse_args(argv)
+            assert parameter_problems(run_experiment._parse_set(args.set), {}) == [], (case, law)

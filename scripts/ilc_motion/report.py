@@ -275,10 +275,8 @@ def analyse_bag(path: Path | str, phase_override: dict[int, str] | None = None) 
         if counts.get(bags.COMMAND_TIMING, 0) else None
     from ilc_controller.metrics import joint_metrics, trial_metrics
     figures = trial_metrics(err.r, err.y)
-    names = tuple(trial.joint_names) if signals is not None and hasattr(trial, 'joint_names') \
-        else ()
-    if not names:
-        names = bags.read_reference(bag).joint_names
+    names = tuple(trial.joint_names) if signals is not None \
+        else bags.read_reference(bag).joint_names
     return TrialResult(
         joint_names=names,
         joint_max_abs_error_m=tuple(m.max_abs_error_m for m in joint_metrics(err.r, err.y)),

@@ -91,7 +91,8 @@ from ilc_motion_common.array_codec import (DISABLED, EXCITATION_LAW_SUFFIX, FROZ
                                            command_timing_authentic, feedforward_msg,
                                            read_trial_data, trial_data_authentic)
 from ilc_motion_common.command_timing import (DEFAULT_MAX_MISS_FRACTION,
-                                              CommandTiming as Timing, timing_refusal)
+                                              CommandTiming as Timing, timing_from_msg,
+                                              timing_refusal)
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
                                            received_reference)
@@ -413,9 +414,7 @@ class ILCLearnerNode(Node):
             self._announced = {j for j in self._announced if j >= k - 2} | {k}
             return
         self._timings = {j: t for j, t in self._timings.items() if j >= k - 2}
-        self._timings[k] = Timing(int(msg.samples), int(msg.commands_on_time),
-                                  int(msg.commands_late), int(msg.commands_missing),
-                                  msg.latency_p50_s, msg.latency_p99_s, msg.latency_max_s)
+        self._timings[k] = timing_from_msg(msg)
         waiting = self._timing_wait
         if waiting is not None and waiting.trial == k:
             self._timing_wait = None

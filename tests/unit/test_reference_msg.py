@@ -72,6 +72,25 @@ def test_wrong_joint_names_are_refused_naming_both_lists():
         reference_from_msg(msg, None, None)
 
 
+def test_with_a_key_a_foreign_reference_is_refused_as_not_ours_whatever_it_holds():
+    """An untagged reference of other joints (or malformed) from a foreign node is an
+    authentication refusal (the node logs it naming the publishers and goes on), not a
+    content error of the graph's own reference (which ended an experiment).
+    """
+    r, rd, rdd = _two()
+    foreign = reference_to_msg(DT, r[:1], rd[:1], rdd[:1], None, ['slider'])
+    with pytest.raises(ReferenceAuthError, match='missing or wrong graph-key tag'):
+        reference_from_msg(foreign, KEY, NAMES)
+    foreign.points[3].positions = []
+    with pytest.raises(ReferenceAuthError, match=r'not verifiable \(point 3'):
+        reference_from_msg(foreign, KEY, NAMES)
+    # the graph's own (tagged) reference of other joints still names both lists
+    ours = reference_to_msg(DT, r, rd, rdd, KEY, NAMES)
+    with pytest.raises(ReferenceMessageError, match=r"joint_names must be \['slider'\]") as info:
+        reference_from_msg(ours, KEY, ['slider'])
+    assert not isinstance(info.value, ReferenceAuthError)
+
+
 def test_a_point_with_one_value_for_two_joints_is_refused():
     r, rd, rdd = _two()
     msg = reference_to_msg(DT, r, rd, rdd, None, NAMES)

@@ -118,22 +118,12 @@ def reference_to_msg(dt: float, position, velocity, acceleration,
     return msg
 
 
-def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None,
-                       joint_names: Sequence[str] | None = DEFAULT_JOINT_NAMES
-                       ) -> ReferenceArrays:
-    """Decode and check a reference message (the expected ``joint_names`` in order —
-    None: any distinct names —, n values per field in every point, uniform time, all
-    fields; with ``key``, its tag).
-
-    Raises:
-        ReferenceMessageError: naming both joint lists, or the first offending point.
-        ReferenceAuthError: ``key`` given and the tag is missing or wrong.
+def _points(msg: JointTrajectory) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray,
+                                             np.ndarray]:
+    """The message's own joint names, time_from_start [ns] and (nj, N) r, ṙ, r̈;
+    ReferenceMessageError when it is not that shape (names, points of nj values each).
     """
     names = list(msg.joint_names)
-    if joint_names is not None and names != list(joint_names):
-        raise ReferenceMessageError(
-            f'joint_names must be {list(joint_names)} (the joint_names of the node that '
-            f'reads it, in order), got {names}')
     problems = joint_names_problems(names)
     if problems:
         raise ReferenceMessageError(f'reference {problems[0]}')
@@ -155,6 +145,38 @@ def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None,
         tfs[i] = p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
     r, rd, rdd = (_rows([getattr(p, field) for p in pts], n, nj)
                   for field in ('positions', 'velocities', 'accelerations'))
+    return names, tfs, r, rd, rdd
+
+
+def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None,
+                       joint_names: Sequence[str] | None = DEFAULT_JOINT_NAMES
+                       ) -> ReferenceArrays:
+    """Decode and check a reference message: with ``key``, its tag first (a message that
+    is not ours is refused as such, whatever it holds), then the expected
+    ``joint_names`` in order (None: any distinct names), n values per field in every
+    point, uniform time, finite values.
+
+    Raises:
+        ReferenceMessageError: naming both joint lists, or the first offending point.
+        ReferenceAuthError: ``key`` given and the tag is missing or wrong (or the
+            message is too malformed to carry one of ours).
+    """
+    try:
+        names, tfs, r, rd, rdd = _points(msg)
+    except ReferenceMessageError as exc:
+        if key is None:
+            raise
+        raise ReferenceAuthError(f'not verifiable ({exc}): missing or wrong graph-key '
+                                 'tag') from None
+    n, nj = tfs.size, len(names)
+    dt_ns = int(tfs[1] - tfs[0])
+    if key is not None and not key.same(msg.header.frame_id, _tag(key, dt_ns, r, rd, rdd)):
+        raise ReferenceAuthError(f'{n} points at dt {dt_ns / 1e9!r} s: missing or wrong '
+                                 'graph-key tag')
+    if joint_names is not None and names != list(joint_names):
+        raise ReferenceMessageError(
+            f'joint_names must be {list(joint_names)} (the joint_names of the node that '
+            f'reads it, in order), got {names}')
     if tfs[0] != 0:
         raise ReferenceMessageError(
             f'time_from_start of point 0 must be 0, got {tfs[0] / 1e9!r} s')
@@ -165,7 +187,6 @@ def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None,
         raise ReferenceMessageError(
             f'time_from_start is not increasing at point {i} ({tfs[i - 1] / 1e9!r} s -> '
             f'{tfs[i] / 1e9!r} s)')
-    dt_ns = int(steps[0])
     uneven = np.flatnonzero(steps != dt_ns)
     if uneven.size:
         i = int(uneven[0]) + 1
@@ -180,7 +201,4 @@ def reference_from_msg(msg: JointTrajectory, key: GraphKey | None = None,
             raise ReferenceMessageError(
                 f'reference holds non-finite values: {name} of point {i}{joint} is '
                 f'{float(values[j, i])!r}')
-    if key is not None and not key.same(msg.header.frame_id, _tag(key, dt_ns, r, rd, rdd)):
-        raise ReferenceAuthError(f'{n} points at dt {dt_ns / 1e9!r} s: missing or wrong '
-                                 'graph-key tag')
     return ReferenceArrays(dt_ns / 1e9, r, rd, rdd, tuple(names))

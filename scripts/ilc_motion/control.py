@@ -46,15 +46,15 @@ class _Control:
         self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                     qos.BY_TOPIC[topics.TRIAL_START])
         self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
-                                      qos.BY_TOPIC[topics.REFERENCE])
+                                      qos.LATCHED_READER)
         self.node.create_subscription(TrialData, topics.TRIAL_DATA, self._on_trial,
-                                      qos.BY_TOPIC[topics.TRIAL_DATA])
+                                      qos.LATCHED_READER)
         self.node.create_subscription(Feedforward, topics.FEEDFORWARD, self._on_ff,
-                                      qos.BY_TOPIC[topics.FEEDFORWARD])
+                                      qos.LATCHED_READER)
         self.node.create_subscription(CommandTiming, topics.COMMAND_TIMING, self._on_timing,
-                                      qos.LATCHED)
+                                      qos.LATCHED_READER)
         self.node.create_subscription(LearnerStatus, topics.LEARNER_STATUS,
-                                      self._on_learner_status, qos.LATCHED)
+                                      self._on_learner_status, qos.LATCHED_READER)
 
     def _on_reference(self, msg: Any) -> None:
         from ilc_motion_common.reference_msg import (ReferenceAuthError,

@@ -310,6 +310,11 @@ class BagRecorder(Node):
                                       depth=max(int(profile.depth), stream_depth),
                                       reliability=profile.reliability,
                                       durability=profile.durability))
+            else:  # latched: every writer's last sample comes at a match (qos.LATCHED_READER)
+                profile = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                                     depth=max(int(profile.depth), ilc_qos.LATCHED_READER.depth),
+                                     reliability=profile.reliability,
+                                     durability=profile.durability)
             name = self.resolve_topic_name(spec.name)
             sub = self.create_subscription(
                 message_class(spec.msgtype), spec.name, _unused, profile, raw=True,

@@ -255,11 +255,11 @@ class ILCLearnerNode(Node):
         self._pub = self.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
         self._status_pub = self.create_publisher(LearnerStatus, LEARNER_STATUS, qos.LATCHED)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
-                                 qos.LATCHED)
+                                 qos.LATCHED_READER)
         self.create_subscription(TrialData, topics.TRIAL_DATA, self._on_trial_data,
-                                 qos.LATCHED)
+                                 qos.LATCHED_READER)
         self.create_subscription(CommandTiming, topics.COMMAND_TIMING,
-                                 self._on_command_timing, qos.LATCHED)
+                                 self._on_command_timing, qos.LATCHED_READER)
         self.create_service(Trigger, UNFREEZE_SERVICE, self._on_unfreeze)
         self.get_logger().info(
             f"ready: {'learning' if self._enabled else 'disabled (Δu = 0)'}, law "

@@ -184,7 +184,7 @@ class JTCLearnerNode(Node):
         self._status_pub = self.create_publisher(JtcLearnerStatus,
                                                   jtc_topics.JTC_LEARNER_STATUS, qos.LATCHED)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
-                                 qos.LATCHED)
+                                 qos.LATCHED_READER)
         self.create_subscription(JointState, jtc_topics.JOINT_STATES, self._on_joint_state,
                                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                                             reliability=ReliabilityPolicy.RELIABLE,

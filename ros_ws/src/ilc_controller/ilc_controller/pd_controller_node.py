@@ -195,9 +195,9 @@ class PDControllerNode(Node):
         self._lffc_pub = self.create_publisher(LffcParameters, topics.LFFC_PARAMETERS,
                                                qos.LFFC_PARAMETERS)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
-                                 qos.LATCHED)
+                                 qos.LATCHED_READER)
         self.create_subscription(Feedforward, topics.FEEDFORWARD, self._on_feedforward,
-                                 qos.LATCHED)
+                                 qos.LATCHED_READER)
         self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
         self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM)

@@ -32,13 +32,24 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: The readers of the latched topics: as LATCHED, but their history keeps the last 10
+#: samples. At a match every TRANSIENT_LOCAL writer of the topic delivers its last
+#: sample at once; a depth-1 reader keeps only the one that came last, so a foreign
+#: writer's latched message (which the graph-key check then refuses) replaced the real
+#: one in about half the matches (measured: 9-13 of 20 matches lost the real reference;
+#: 0 of 20 with depth 10). Writers keep depth 1: a late joiner needs only the last.
+LATCHED_READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: ``lffc/parameters`` (pd_controller, LFFC trials only): reliable, latched, depth 1.
 #: Kept out of BY_TOPIC until the recorder's DEFAULT_TOPICS records it
 #: (tests/integration/test_recorder.py publishes on every BY_TOPIC entry and waits for
 #: the recorder to match each one).
 LFFC_PARAMETERS = LATCHED
 
-#: QoS of every topic, by name, for the recorder and the tests.
+#: QoS of every topic's writers, by name, for the recorder and the tests (a reader of a
+#: latched topic uses LATCHED_READER).
 BY_TOPIC = {
     topics.TRIAL_START: STREAM,
     topics.REFERENCE: LATCHED,

@@ -67,6 +67,7 @@ def plant_figures(samples: int, repeats: int) -> None:
 def node_figures(samples: int, repeats: int) -> None:
     import rclpy
     from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
     from ilc_motion.launcher import DomainLease
@@ -87,7 +88,7 @@ def node_figures(samples: int, repeats: int) -> None:
                                      effort=[0.3 if (n // 200) % 2 else -0.3] * len(names))
                     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(n * 1_000_000,
                                                                             1_000_000_000)
-                    msgs.append(msg)
+                    msgs.append(serialize_message(msg))   # taken raw by the node
                 seq = [0]
 
                 def run(node=node, msgs=msgs) -> float:
@@ -95,7 +96,7 @@ def node_figures(samples: int, repeats: int) -> None:
                     node._on_trial_start(trial_start_msg(seq[0], seq[0]))
                     t0 = time.perf_counter()
                     for msg in msgs:
-                        node._on_command(msg)
+                        node._on_command_data(msg)
                     return (time.perf_counter() - t0) / samples * 1e6
                 print(f'slider_sim command callback, {len(names)} joint(s): '
                       f'{_best(run, repeats):.2f} µs/sample (step + state publish)')

@@ -9,8 +9,9 @@
    one 10 s trial at 1 kHz: wall time and steps/s (this process serves the reference
    and a zero Δu, as trajectory_server and ilc_learner would);
 2b. pd_controller's state callback alone, in one process without transport (the node
-   object fed 10,000 JointState messages directly; the command publish included, no
-   subscriber): best µs per sample over 4 PD / ILC trials, and one LFFC trial;
+   object fed 10,000 serialized JointState messages directly, as its raw subscription
+   takes them; the command publish included, no subscriber): best µs per sample over
+   4 PD / ILC trials, and one LFFC trial;
 3. recording overhead: the same trial with the BagRecorder in this process;
 2c./3c. the same two with slider_sim + pd_controller composed in one process
    (ilc_composition lockstep_host), then the lines
@@ -154,6 +155,7 @@ def _callback_role(duration_s: float) -> None:
     """
     import numpy as np
     import rclpy
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
     from ilc_controller.pd_controller_node import PDControllerNode
@@ -172,7 +174,7 @@ def _callback_role(duration_s: float) -> None:
         msg = JointState(name=['slider'], position=[float(ref.position[n] + noise[n])],
                          velocity=[float(ref.velocity[n])], effort=[0.0])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(n * 1_000_000, 1_000_000_000)
-        msgs.append(msg)
+        msgs.append(serialize_message(msg))   # the node's subscription takes them raw
     per_sample = []
     for k in range(6):  # trial 0 PD, 1 LFFC, 2.. ILC
         node._on_feedforward(feedforward_message(k, np.full(ref.n, 0.01)))

@@ -72,7 +72,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ilc_controller.lffc import LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
 from ilc_controller.trial_controller import Phase, StateFault, TrialController
-from ilc_motion_common import qos, topics
+from ilc_motion_common import joint_state_cdr, qos, topics
 from ilc_motion_common.array_codec import (PHASE_NAMES, CodecError, feedforward_authentic,
                                            lffc_parameters_msg, read_feedforward,
                                            read_trial_start, trial_data_msg)
@@ -186,8 +186,7 @@ class PDControllerNode(Node):
         self._pending_phase = Phase.PD            # its phase (TrialStart.phase)
         self.ignored_states = 0                   # states while no trial was armed
 
-        self._cmd = JointState()
-        self._cmd.name = [topics.motor_name(j) for j in self._joints]
+        self._motors = [topics.motor_name(j) for j in self._joints]   # command names
         self._cmd_pub = self.create_publisher(JointState, topics.SLIDER_COMMAND,
                                               qos.SAMPLE_WRITER)
         self._data_pub = self.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
@@ -200,7 +199,10 @@ class PDControllerNode(Node):
                                  qos.LATCHED_READER)
         self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
-        self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM)
+        # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
+        # message conversion cost ~45 µs a sample here).
+        self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM,
+                                 raw=True)
         gains = ', '.join(f"{j}: Kp {q['kp_a_per_m']} A/m, Kd {q['kd_as_per_m']} A·s/m"
                           for j, q in zip(self._joints, per_joint))
         self.get_logger().info(f'ready: {gains}; LFFC in the trials trial/start marks LFFC '
@@ -356,16 +358,24 @@ class PDControllerNode(Node):
                 f'received samples; lockstep: {c.summary()}')
 
     # ------------------------------------------------------------ hot path
-    def _on_state(self, msg: JointState) -> None:
-        stamp = msg.header.stamp
+    def _on_state(self, data: bytes) -> None:
+        """A serialized ``slider/state`` JointState (positions [m], velocities [m/s],
+        forces [N], stamped with sample n's time): answer with command n.
+        """
         tc = self._tc
         if not tc.active:
             self.ignored_states += 1
             return
+        try:
+            msg = joint_state_cdr.decode(data)
+        except joint_state_cdr.JointStateCdrError as exc:
+            tc.bad_state(f'{topics.SLIDER_STATE}: malformed JointState: {exc}')
+            self._log_faults(tc.faults)
+            return
         if msg.name != self._joint_list:
             self._wrong_joints(msg)
             return
-        stamp_ns = stamp.sec * _NS_PER_S + stamp.nanosec
+        stamp_ns = msg.sec * _NS_PER_S + msg.nanosec
         if self._key is not None and not self._authentic(msg, stamp_ns):
             return
         n = tc.next_sample
@@ -377,7 +387,7 @@ class PDControllerNode(Node):
             self._log_faults(tc.faults)
         if u is None:
             return
-        self._send(stamp, stamp_ns, u)
+        self._send(msg.sec, msg.nanosec, stamp_ns, u)
         m = tc.next_sample
         if m == n:
             return                    # a duplicate, answered again
@@ -386,28 +396,26 @@ class PDControllerNode(Node):
         if not tc.active:
             self._publish_trial_data()
 
-    def _send(self, stamp, stamp_ns: int, u) -> None:
+    def _send(self, sec: int, nanosec: int, stamp_ns: int, u) -> None:
         """Publish command u [A] (a float for one joint, else one per joint) for the
-        state stamped ``stamp`` (tagged with the key).
+        state stamped (sec, nanosec) = ``stamp_ns`` [ns] (tagged with the key): a
+        JointState with the motors' names and effort only.
         """
-        cmd = self._cmd
-        cmd.header.stamp = stamp
         key = self._key
         k = self._tc.trial
         if self._one:
-            cmd.effort = [u]
+            currents = [u]
             tag = None if key is None else key.command_tag(k, stamp_ns, u)
         else:
             currents = u.tolist()
-            cmd.effort = currents
             tag = None if key is None else key.joints_command_tag(k, stamp_ns, currents)
-        cmd.header.frame_id = sample_frame_id(k, tag)
-        self._cmd_pub.publish(cmd)
+        self._cmd_pub.publish(joint_state_cdr.encode(
+            sec, nanosec, sample_frame_id(k, tag), self._motors, (), (), currents))
 
-    def _authentic(self, msg: JointState, stamp_ns: int) -> bool:
+    def _authentic(self, msg: joint_state_cdr.JointStateSample, stamp_ns: int) -> bool:
         """The state carries the graph key's tag for this trial (else refused, logged)."""
         key = self._key
-        tag = sample_tag(msg.header.frame_id)
+        tag = sample_tag(msg.frame_id)
         try:
             if self._one:
                 ok = key.state_ok(tag, self._tc.trial, stamp_ns, msg.position[0],
@@ -422,7 +430,7 @@ class PDControllerNode(Node):
                 f'trial {self._tc.trial}, stamp {stamp_ns / 1e9:.6f} s')
         return ok
 
-    def _wrong_joints(self, msg: JointState) -> None:
+    def _wrong_joints(self, msg: joint_state_cdr.JointStateSample) -> None:
         """A state that does not name the controller's joints: refused, counted bad."""
         self._tc.bad_state(f'{topics.SLIDER_STATE} names joints {list(msg.name)}, the '
                            f"controller's joint_names are {self._joint_list}")

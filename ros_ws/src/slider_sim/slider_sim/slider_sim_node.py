@@ -58,9 +58,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from ilc_interfaces.msg import CommandTiming, TrialStart
 
-from ilc_motion_common import qos, topics
+from ilc_motion_common import joint_state_cdr, qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_frame_id, sample_tag, sample_trial
+from ilc_motion_common.joint_state_cdr import JointStateSample
 from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
 from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
@@ -251,8 +252,7 @@ class SliderSimNode(Node):
         self.bad_commands = 0
         self._refused_commands = RefusalLog(self, topics.SLIDER_COMMAND, 'pd_controller')
         self._refused_starts = RefusalLog(self, topics.TRIAL_START, 'ilc_orchestrator')
-        self._state = JointState()
-        self._state.name = list(self._names)
+        self._state_names = list(self._names)
         self._clock_msg = ClockMsg()
 
         self._wall = p['clock_mode'] == 'wall_clock'
@@ -261,9 +261,11 @@ class SliderSimNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
         self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
-        self.create_subscription(JointState, topics.SLIDER_COMMAND,
-                                 self._on_command_wall if self._wall else self._on_command,
-                                 qos.STREAM)
+        # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
+        # message conversion cost ~45 µs a sample here).
+        self._command_handler = self._on_command_wall if self._wall else self._on_command
+        self.create_subscription(JointState, topics.SLIDER_COMMAND, self._on_command_data,
+                                 qos.STREAM, raw=True)
         # Steady clock: this node drives sim time itself, it must not wait on it.
         self._resend_timer = self.create_timer(
             p['first_state_resend_s'], self._on_resend_timer,
@@ -370,9 +372,21 @@ class SliderSimNode(Node):
                                throttle_duration_sec=2.0)
         self._publish_state()
 
-    def _on_command(self, msg: JointState) -> None:
-        stamp = msg.header.stamp
-        if not self._active or stamp.sec != self._exp_sec or stamp.nanosec != self._exp_nsec:
+    def _on_command_data(self, data: bytes) -> None:
+        """A serialized ``slider/command`` JointState (motor currents [A] as effort):
+        decoded, then handled (lockstep or wall clock); a malformed one is counted bad.
+        """
+        try:
+            msg = joint_state_cdr.decode(data)
+        except joint_state_cdr.JointStateCdrError as exc:
+            self.bad_commands += 1
+            self.get_logger().error(f'malformed command ignored ({self.bad_commands} bad '
+                                    f'commands so far): {exc}', throttle_duration_sec=1.0)
+            return
+        self._command_handler(msg)
+
+    def _on_command(self, msg: JointStateSample) -> None:
+        if not self._active or msg.sec != self._exp_sec or msg.nanosec != self._exp_nsec:
             self._ignore_command(msg)
             return
         currents = self._checked_currents(msg, self._n)
@@ -390,13 +404,13 @@ class SliderSimNode(Node):
             self._update_clock_subscribers()
         self._publish_state()
 
-    def _checked_currents(self, msg: JointState, n: int) -> list[float] | None:
+    def _checked_currents(self, msg: JointStateSample, n: int) -> list[float] | None:
         """The motor currents [A] of command n, one per joint in joint_names order, or
         None (bad or refused: logged, counted).
         """
         waits = ('the held command stays' if self._wall else
                  'the trial waits for a good command')
-        names = list(msg.name)
+        names = msg.name
         if names != self._motors:
             self.bad_commands += 1
             self.get_logger().error(
@@ -423,7 +437,7 @@ class SliderSimNode(Node):
                 return None
         key = self._key
         if key is not None and not key.joints_command_ok(
-                sample_tag(msg.header.frame_id), self._trial, n * self._dt_ns, currents):
+                sample_tag(msg.frame_id), self._trial, n * self._dt_ns, currents):
             self._refused_commands.refuse(f'trial {self._trial} sample {n}: {currents!r} A')
             return None
         return currents
@@ -475,12 +489,11 @@ class SliderSimNode(Node):
             self._sent[0] = time.monotonic_ns()
         self._resend_timer.reset()
 
-    def _on_command_wall(self, msg: JointState) -> None:
+    def _on_command_wall(self, msg: JointStateSample) -> None:
         now = time.monotonic_ns()
-        stamp = msg.header.stamp
-        m, off_grid = divmod(stamp.sec * _NS_PER_S + stamp.nanosec, self._dt_ns)
+        m, off_grid = divmod(msg.sec * _NS_PER_S + msg.nanosec, self._dt_ns)
         with self._lock:
-            other = sample_trial(msg.header.frame_id) not in (None, self._trial)
+            other = sample_trial(msg.frame_id) not in (None, self._trial)
             if self._closed or other or off_grid or not 0 <= m < self._n_samples:
                 self._ignore_command(msg)
                 return
@@ -565,21 +578,19 @@ class SliderSimNode(Node):
 
     # ------------------------------------------------------------- helpers
     def _publish_state(self) -> None:
+        """Publish the state of sample n (positions [m], velocities [m/s], forces [N]),
+        stamped n·dt and tagged with the key, as a serialized JointState.
+        """
         y, v, force = self._sim.sample()
-        state = self._state
-        stamp = state.header.stamp
-        stamp.sec = self._exp_sec
-        stamp.nanosec = self._exp_nsec
-        state.position = y
-        state.velocity = v
-        state.effort = force
         key = self._key
-        state.header.frame_id = sample_frame_id(
+        frame_id = sample_frame_id(
             self._trial, None if key is None else
             key.joints_state_tag(self._trial, self._n * self._dt_ns, y, v, force))
-        self._state_pub.publish(state)
+        self._state_pub.publish(joint_state_cdr.encode(
+            self._exp_sec, self._exp_nsec, frame_id, self._state_names, y, v, force))
         if self._clock_subscribed:
-            self._clock_msg.clock = stamp
+            clock = self._clock_msg.clock
+            clock.sec, clock.nanosec = self._exp_sec, self._exp_nsec
             self._clock_pub.publish(self._clock_msg)
 
     def _update_clock_subscribers(self) -> None:
@@ -588,9 +599,8 @@ class SliderSimNode(Node):
         self._clock_subscribed = (self._publish_clock
                                   and self._clock_pub.get_subscription_count() > 0)
 
-    def _ignore_command(self, msg: JointState) -> None:
-        stamp = msg.header.stamp
-        got = stamp.sec * _NS_PER_S + stamp.nanosec
+    def _ignore_command(self, msg: JointStateSample) -> None:
+        got = msg.sec * _NS_PER_S + msg.nanosec
         if self._active and self._n > 0 and got == (self._n - 1) * self._dt_ns:
             # The controller answered a resent state n − 1 again: already integrated.
             self.duplicate_commands += 1

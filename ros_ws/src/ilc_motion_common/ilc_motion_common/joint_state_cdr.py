@@ -1,0 +1,149 @@
+"""``sensor_msgs/msg/JointState`` as CDR bytes, for the lockstep hot path.
+
+slider_sim and pd_controller exchange one JointState per sample and direction. rclpy
+turns every message received into Python objects (``JointState``, ``Header``,
+``Time``, three ``array('d')``) and every message sent back into C: measured here,
+30 µs to deserialize and 14 µs to serialize a one-joint JointState, about 90 µs of a
+300 µs composed lockstep step (benchmarks/README.md). The two nodes instead take
+the serialized message (``raw=True`` subscription) and publish bytes built here,
+about 2 µs each way.
+
+The bytes are those rclpy (rmw_fastrtps, Fast-CDR) writes for the same message, byte
+for byte (tests/unit/test_joint_state_cdr.py compares them with
+``rclpy.serialization.serialize_message`` and decodes its output): little-endian CDR
+with the 4-byte encapsulation header ``00 01 00 00``; alignment counts from the end
+of that header; ``stamp`` int32 sec + uint32 nanosec; a string is its uint32 length
+(with the NUL) then its UTF-8 bytes and the NUL; a sequence is its uint32 count, then
+its elements (float64 aligned to 8 only when there is at least one: Fast-CDR writes
+no padding before an empty sequence's elements). Other tools see ordinary
+JointState messages on the same topics.
+
+:func:`decode` refuses what is not a whole, well-formed JointState
+(:class:`JointStateCdrError`), so a foreign message cannot crash a node.
+"""
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple, Sequence
+
+__all__ = ['JointStateCdrError', 'JointStateSample', 'encode', 'decode']
+
+_HEADER = b'\x00\x01\x00\x00'   # CDR little endian, no options
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_ENCAPSULATION = len(_HEADER)
+
+
+class JointStateCdrError(ValueError):
+    """The bytes are not a whole little-endian CDR ``sensor_msgs/msg/JointState``."""
+
+
+class JointStateSample(NamedTuple):
+    """A decoded JointState: stamp (sec, nanosec), ``header.frame_id``, names and the
+    position [m], velocity [m/s] and effort [N or A] values (as sent: any lengths).
+    """
+
+    sec: int
+    nanosec: int
+    frame_id: str
+    name: list[str]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+_PAD = (b'', b'\x00', b'\x00\x00', b'\x00\x00\x00', b'\x00' * 4, b'\x00' * 5, b'\x00' * 6,
+        b'\x00' * 7)
+_DOUBLES = [struct.Struct(f'<{n}d') for n in range(9)]   # 0..8 values: precompiled
+
+
+def _doubles_struct(n: int) -> struct.Struct:
+    return _DOUBLES[n] if n < len(_DOUBLES) else struct.Struct(f'<{n}d')
+
+
+def encode(sec: int, nanosec: int, frame_id: str, name: Sequence[str],
+           position: Sequence[float], velocity: Sequence[float],
+           effort: Sequence[float]) -> bytes:
+    """The CDR bytes of a JointState with this stamp, frame_id and values (decoded
+    by rclpy as the same message; padding bytes are zero).
+    """
+    u32 = _U32.pack
+    text = frame_id.encode()
+    parts = [_HEADER, _STAMP.pack(sec, nanosec), u32(len(text) + 1), text, b'\x00']
+    off = 13 + len(text)           # offset after the encapsulation header
+    pad = -off % 4
+    parts += (_PAD[pad], u32(len(name)))
+    off += pad + 4
+    for item in name:
+        text = item.encode()
+        pad = -off % 4
+        parts += (_PAD[pad], u32(len(text) + 1), text, b'\x00')
+        off += pad + 5 + len(text)
+    for values in (position, velocity, effort):
+        n = len(values)
+        pad = -off % 4
+        parts += (_PAD[pad], u32(n))
+        off += pad + 4
+        if n:
+            pad = -off % 8
+            parts += (_PAD[pad], _doubles_struct(n).pack(*values))
+            off += pad + 8 * n
+    return b''.join(parts)
+
+
+def _string_at(data: bytes, off: int) -> tuple[str, int]:
+    """The CDR string at payload offset ``off`` (aligned to 4 first) and the offset
+    after it.
+    """
+    off += -off % 4
+    (length,) = _U32.unpack_from(data, _ENCAPSULATION + off)
+    start = _ENCAPSULATION + off + 4
+    end = start + length - 1          # the NUL
+    if length == 0 or end >= len(data) or data[end] != 0:
+        raise JointStateCdrError(f'bad string (length {length}) at byte {start - 4}')
+    return data[start:end].decode(), end + 1 - _ENCAPSULATION
+
+
+def _doubles_at(data: bytes, off: int) -> tuple[tuple[float, ...], int]:
+    """The float64 sequence at payload offset ``off`` and the offset after it."""
+    off += -off % 4
+    (n,) = _U32.unpack_from(data, _ENCAPSULATION + off)
+    off += 4
+    if not n:
+        return (), off
+    off += -off % 8
+    if _ENCAPSULATION + off + 8 * n > len(data):
+        raise JointStateCdrError(f'{n} float64 values do not fit in {len(data)} bytes')
+    return _doubles_struct(n).unpack_from(data, _ENCAPSULATION + off), off + 8 * n
+
+
+def decode(data: bytes) -> JointStateSample:
+    """The fields of a serialized JointState (``raw=True`` subscription bytes).
+
+    Raises:
+        JointStateCdrError: truncated, not CDR little endian, a count past the end, a
+            string without its NUL or not UTF-8.
+    """
+    if data[:2] != _HEADER[:2]:
+        raise JointStateCdrError(f'not a little-endian CDR message (header '
+                                 f'{bytes(data[:4]).hex()})')
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, _ENCAPSULATION)
+        frame_id, off = _string_at(data, 8)
+        off += -off % 4
+        (count,) = _U32.unpack_from(data, _ENCAPSULATION + off)
+        off += 4
+        if count * 5 > len(data):   # a name takes 5 bytes at least: refuse before looping
+            raise JointStateCdrError(f'{count} names cannot fit in {len(data)} bytes')
+        names = []
+        for _ in range(count):
+            item, off = _string_at(data, off)
+            names.append(item)
+        position, off = _doubles_at(data, off)
+        velocity, off = _doubles_at(data, off)
+        effort, off = _doubles_at(data, off)
+    except struct.error as exc:          # a field past the end
+        raise JointStateCdrError(f'truncated JointState ({len(data)} bytes): {exc}') from None
+    except UnicodeDecodeError as exc:
+        raise JointStateCdrError(f'a string is not UTF-8: {exc}') from None
+    return JointStateSample(sec, nanosec, frame_id, names, position, velocity, effort)

@@ -1,6 +1,7 @@
 """Executor choice for the lockstep hot path, and the common main() of the nodes."""
 from __future__ import annotations
 
+import time
 from typing import Callable, Optional, Sequence
 
 import rclpy
@@ -23,16 +24,27 @@ def fast_executor(context: Optional[rclpy.Context] = None) -> Executor:
 
 
 def spin_until_shutdown(executor: Executor, context: Optional[rclpy.Context] = None,
-                        period_s: float = 0.25) -> None:
+                        period_s: float = 0.25, ok_check_s: float = 0.01) -> None:
     """Spin ``executor`` until ``context`` (default: the global one) shuts down.
 
     Uses ``spin_once(timeout_sec=period_s)`` in a loop, never the executor's own
     ``spin()``: with rclpy 7.1.6 wheels, ``EventsExecutor.spin()`` was *measured*
     here to busy-loop at ~90 % CPU without ever running a callback, and to ignore
-    SIGINT/SIGTERM; ``spin_once`` with a timeout works.
+    SIGINT/SIGTERM; ``spin_once`` with a timeout works. ``spin_once`` runs one
+    callback, so the lockstep pair calls it twice a sample: ``context.ok()`` (a lock
+    and a call into rcl, 8 % of the composed host's time when asked every time) is
+    asked at most every ``ok_check_s`` [s] while callbacks come, and after every idle
+    ``spin_once``; a shutdown is seen within ``period_s + ok_check_s``.
     """
     context = context if context is not None else rclpy.get_default_context()
-    while context.ok():
+    clock = time.monotonic
+    next_check = 0.0
+    while True:
+        now = clock()
+        if now >= next_check:
+            if not context.ok():
+                return
+            next_check = now + ok_check_s
         executor.spin_once(timeout_sec=period_s)
 
 

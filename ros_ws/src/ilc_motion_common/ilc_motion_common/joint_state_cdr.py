@@ -31,6 +31,7 @@ __all__ = ['JointStateCdrError', 'JointStateSample', 'encode', 'decode']
 _HEADER = b'\x00\x01\x00\x00'   # CDR little endian, no options
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
+_STAMP_LENGTH = struct.Struct('<iII')   # stamp, then frame_id's length
 _ENCAPSULATION = len(_HEADER)
 
 
@@ -91,34 +92,12 @@ def encode(sec: int, nanosec: int, frame_id: str, name: Sequence[str],
     return b''.join(parts)
 
 
-def _string_at(data: bytes, off: int) -> tuple[str, int]:
-    """The CDR string at payload offset ``off`` (aligned to 4 first) and the offset
-    after it.
-    """
-    off += -off % 4
-    (length,) = _U32.unpack_from(data, _ENCAPSULATION + off)
-    start = _ENCAPSULATION + off + 4
-    end = start + length - 1          # the NUL
-    if length == 0 or end >= len(data) or data[end] != 0:
-        raise JointStateCdrError(f'bad string (length {length}) at byte {start - 4}')
-    return data[start:end].decode(), end + 1 - _ENCAPSULATION
-
-
-def _doubles_at(data: bytes, off: int) -> tuple[tuple[float, ...], int]:
-    """The float64 sequence at payload offset ``off`` and the offset after it."""
-    off += -off % 4
-    (n,) = _U32.unpack_from(data, _ENCAPSULATION + off)
-    off += 4
-    if not n:
-        return (), off
-    off += -off % 8
-    if _ENCAPSULATION + off + 8 * n > len(data):
-        raise JointStateCdrError(f'{n} float64 values do not fit in {len(data)} bytes')
-    return _doubles_struct(n).unpack_from(data, _ENCAPSULATION + off), off + 8 * n
-
-
 def decode(data: bytes) -> JointStateSample:
     """The fields of a serialized JointState (``raw=True`` subscription bytes).
+
+    One flat pass (this runs twice per lockstep sample): ``p`` is the absolute byte
+    offset; 4-alignment from the end of the 4-byte header is ``-p % 4``, 8-alignment
+    ``(4 - p) % 8``.
 
     Raises:
         JointStateCdrError: truncated, not CDR little endian, a count past the end, a
@@ -127,23 +106,46 @@ def decode(data: bytes) -> JointStateSample:
     if data[:2] != _HEADER[:2]:
         raise JointStateCdrError(f'not a little-endian CDR message (header '
                                  f'{bytes(data[:4]).hex()})')
+    size = len(data)
+    u32 = _U32.unpack_from
     try:
-        sec, nanosec = _STAMP.unpack_from(data, _ENCAPSULATION)
-        frame_id, off = _string_at(data, 8)
-        off += -off % 4
-        (count,) = _U32.unpack_from(data, _ENCAPSULATION + off)
-        off += 4
-        if count * 5 > len(data):   # a name takes 5 bytes at least: refuse before looping
-            raise JointStateCdrError(f'{count} names cannot fit in {len(data)} bytes')
+        sec, nanosec, length = _STAMP_LENGTH.unpack_from(data, _ENCAPSULATION)
+        p = _ENCAPSULATION + 12
+        end = p + length - 1                       # the string's NUL
+        if length == 0 or end >= size or data[end]:
+            raise JointStateCdrError(f'bad frame_id (length {length})')
+        frame_id = data[p:end].decode()
+        p = end + 1
+        p += -p % 4
+        (count,) = u32(data, p)
+        p += 4
+        if count * 5 > size:   # a name takes 5 bytes at least: refuse before looping
+            raise JointStateCdrError(f'{count} names cannot fit in {size} bytes')
         names = []
         for _ in range(count):
-            item, off = _string_at(data, off)
-            names.append(item)
-        position, off = _doubles_at(data, off)
-        velocity, off = _doubles_at(data, off)
-        effort, off = _doubles_at(data, off)
+            p += -p % 4
+            (length,) = u32(data, p)
+            p += 4
+            end = p + length - 1
+            if length == 0 or end >= size or data[end]:
+                raise JointStateCdrError(f'bad name (length {length}) at byte {p - 4}')
+            names.append(data[p:end].decode())
+            p = end + 1
+        arrays = [names]
+        for _ in range(3):                         # position, velocity, effort
+            p += -p % 4
+            (n,) = u32(data, p)
+            p += 4
+            if n:
+                p += (4 - p) % 8
+                if p + 8 * n > size:
+                    raise JointStateCdrError(f'{n} float64 values do not fit in {size} bytes')
+                arrays.append(_doubles_struct(n).unpack_from(data, p))
+                p += 8 * n
+            else:
+                arrays.append(())
     except struct.error as exc:          # a field past the end
-        raise JointStateCdrError(f'truncated JointState ({len(data)} bytes): {exc}') from None
+        raise JointStateCdrError(f'truncated JointState ({size} bytes): {exc}') from None
     except UnicodeDecodeError as exc:
         raise JointStateCdrError(f'a string is not UTF-8: {exc}') from None
-    return JointStateSample(sec, nanosec, frame_id, names, position, velocity, effort)
+    return JointStateSample._make((sec, nanosec, frame_id, *arrays))

@@ -32,6 +32,7 @@ from typing import Any, Callable, Collection, Iterator, Union
 
 import numpy as np
 
+from ilc_motion_common import joint_state_cdr
 from ilc_motion_common import topics as _topics
 from ilc_motion_common.array_codec import CodecError, Trial
 from ilc_motion_common.array_codec import read_feedforward as _read_ff
@@ -278,52 +279,7 @@ def read_reference(source: BagSource) -> ReferenceData:
     return ReferenceData(dt_ns * 1e-9, tfs * 1e-9, r, rd, rdd, names)
 
 
-# -- sensor_msgs/JointState, decoded in bulk ------------------------------------------------
-
-_CDR_LE = b'\x00\x01'  # encapsulation header of little-endian CDR (byte 2-3: options)
-
-
-def _joint_state_layout(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
-    """Where a little-endian CDR JointState keeps its values.
-
-    Returns:
-        the byte offsets that fix the layout (encapsulation header, every string length
-        and sequence count), and (count, byte offset of the first float64) of position,
-        velocity and effort. Offsets count from the start of ``data``.
-    Raises:
-        ValueError: not little-endian CDR, or shorter than its counts say.
-    """
-    if data[:2] != _CDR_LE:
-        raise ValueError('not little-endian CDR')
-    size = len(data) - 4
-    fixed = [0, 1]
-    o = 8  # after header.stamp (int32 sec, uint32 nanosec), relative to byte 4
-
-    def u32() -> int:
-        nonlocal o
-        o += -o % 4
-        if o + 4 > size:
-            raise ValueError('truncated')
-        fixed.extend(range(4 + o, 8 + o))
-        value = int.from_bytes(data[4 + o:8 + o], 'little')
-        o += 4
-        return value
-
-    skip = u32()  # header.frame_id (its length includes the NUL)
-    o += skip
-    for _ in range(u32()):  # name[]
-        skip = u32()
-        o += skip
-    arrays = []
-    for _ in range(3):  # position[], velocity[], effort[]
-        count = u32()
-        if count:
-            o += -o % 8
-        arrays.append((count, 4 + o))
-        o += 8 * count
-    if o > size:
-        raise ValueError('truncated')
-    return fixed, arrays
+# -- sensor_msgs/JointState, decoded in bulk (layout: ilc_motion_common.joint_state_cdr) ---------
 
 
 def _decode_joint_states(bag: Bag, topic: str, raws: list[bytes]
@@ -349,7 +305,7 @@ def _decode_joint_states(bag: Bag, topic: str, raws: list[bytes]
     slow: list[int] = []
     for length, rows in by_length.items():
         try:
-            fixed, arrays = _joint_state_layout(raws[rows[0]])
+            fixed, arrays = joint_state_cdr.layout(raws[rows[0]])
         except ValueError:
             slow += rows
             continue

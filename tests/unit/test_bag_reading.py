@@ -22,6 +22,7 @@ pytest.importorskip('matplotlib')
 
 from ilc_motion import bags, report  # noqa: E402
 from ilc_motion.synthetic import write_trial_bag  # noqa: E402
+from ilc_motion_common import joint_state_cdr  # noqa: E402
 
 GOLDEN = Path(__file__).resolve().parent / 'data' / 'report_golden'
 STATE = bags.SLIDER_STATE
@@ -123,7 +124,7 @@ def test_truncated_joint_state_is_an_error(tmp_path: Path) -> None:
     data = bytes(ts.serialize_cdr(msg, msg.__msgtype__))
     raws = [data, data[:-8]]
     with pytest.raises(ValueError):
-        bags._joint_state_layout(data[:-8])
+        joint_state_cdr.layout(data[:-8])
     fake = bags.Bag(tmp_path, {}, {STATE: 'sensor_msgs/msg/JointState'}, {},
                     lambda raw, typ: ts.deserialize_cdr(raw, typ))
     from rosbags.serde import SerdeError

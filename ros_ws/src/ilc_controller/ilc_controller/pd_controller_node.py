@@ -369,11 +369,11 @@ class PDControllerNode(Node):
         try:
             msg = joint_state_cdr.decode(data)
         except joint_state_cdr.JointStateCdrError as exc:
-            tc.bad_state(f'{topics.SLIDER_STATE}: malformed JointState: {exc}')
-            self._log_faults(tc.faults)
+            self._refuse_state(f'{topics.SLIDER_STATE}: malformed JointState: {exc}')
             return
         if msg.name != self._joint_list:
-            self._wrong_joints(msg)
+            self._refuse_state(f'{topics.SLIDER_STATE} names joints {list(msg.name)}, the '
+                               f"controller's joint_names are {self._joint_list}")
             return
         stamp_ns = msg.sec * _NS_PER_S + msg.nanosec
         if self._key is not None and not self._authentic(msg, stamp_ns):
@@ -430,10 +430,11 @@ class PDControllerNode(Node):
                 f'trial {self._tc.trial}, stamp {stamp_ns / 1e9:.6f} s')
         return ok
 
-    def _wrong_joints(self, msg: joint_state_cdr.JointStateSample) -> None:
-        """A state that does not name the controller's joints: refused, counted bad."""
-        self._tc.bad_state(f'{topics.SLIDER_STATE} names joints {list(msg.name)}, the '
-                           f"controller's joint_names are {self._joint_list}")
+    def _refuse_state(self, what: str) -> None:
+        """A state that is malformed or does not name the controller's joints: refused,
+        counted bad, logged.
+        """
+        self._tc.bad_state(what)
         self._log_faults(self._tc.faults)
 
     def _lffc_text(self) -> str:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import struct
 from typing import NamedTuple, Sequence
 
-__all__ = ['JointStateCdrError', 'JointStateSample', 'encode', 'decode']
+__all__ = ['JointStateCdrError', 'JointStateSample', 'encode', 'decode', 'layout']
 
 _HEADER = b'\x00\x01\x00\x00'   # CDR little endian, no options
 _U32 = struct.Struct('<I')
@@ -149,3 +149,47 @@ def decode(data: bytes) -> JointStateSample:
     except UnicodeDecodeError as exc:
         raise JointStateCdrError(f'a string is not UTF-8: {exc}') from None
     return JointStateSample._make((sec, nanosec, frame_id, *arrays))
+
+
+def layout(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
+    """Where a little-endian CDR JointState keeps its values, for decoding many
+    messages of one layout at once (``ilc_motion.bags`` reads a bag's states with numpy).
+
+    Returns:
+        the byte offsets that fix the layout (encapsulation header, every string length
+        and sequence count), and (count, byte offset of the first float64) of position,
+        velocity and effort. Offsets count from the start of ``data``.
+    Raises:
+        JointStateCdrError: not little-endian CDR, or shorter than its counts say.
+    """
+    if data[:2] != _HEADER[:2]:
+        raise JointStateCdrError('not little-endian CDR')
+    size = len(data) - _ENCAPSULATION
+    fixed = [0, 1]
+    o = 8  # after header.stamp (int32 sec, uint32 nanosec), relative to byte 4
+
+    def u32() -> int:
+        nonlocal o
+        o += -o % 4
+        if o + 4 > size:
+            raise JointStateCdrError('truncated')
+        fixed.extend(range(4 + o, 8 + o))
+        value = int.from_bytes(data[4 + o:8 + o], 'little')
+        o += 4
+        return value
+
+    skip = u32()  # header.frame_id (its length includes the NUL)
+    o += skip
+    for _ in range(u32()):  # name[]
+        skip = u32()
+        o += skip
+    arrays = []
+    for _ in range(3):  # position[], velocity[], effort[]
+        count = u32()
+        if count:
+            o += -o % 8
+        arrays.append((count, 4 + o))
+        o += 8 * count
+    if o > size:
+        raise JointStateCdrError('truncated')
+    return fixed, arrays

@@ -42,6 +42,8 @@ endif
 
 venv: $(STAMP)
 
+# The installed packages and scripts/ilc_motion are byte-compiled after the build (as the
+# venv is, scripts/setup_venv.sh says why: no process compiles them again at its start).
 # colcon's output goes to $(BUILD_LOG): on success only its 'Finished' lines are shown, on
 # failure its last $(BUILD_LOG_TAIL) lines (the failing package's own error) and make
 # stops with colcon's exit code, so a failed build is never stamped as done.
@@ -51,6 +53,7 @@ $(BUILD_STAMP): $(STAMP) $(SRC)
 	if (cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary-) \
 	    > $(BUILD_LOG) 2>&1; then \
 	  grep -E '^Finished <<<' $(BUILD_LOG) || tail -n 3 $(BUILD_LOG); \
+	  $(ROS_ENV) python -m compileall -q -j 0 ros_ws/install scripts/ilc_motion >/dev/null; \
 	  $(call setup_time,build,$$t0); \
 	else \
 	  status=$$?; tail -n $(BUILD_LOG_TAIL) $(BUILD_LOG); \

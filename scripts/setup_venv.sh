@@ -72,12 +72,28 @@ install_ilc_motion() {
   pip_quietly install --no-deps --no-build-isolation -e "$root"
 }
 
+# Byte-compile the venv's packages (2 processes). Python writes no .pyc files of its own
+# where PYTHONDONTWRITEBYTECODE=1 (it is set on this VM), so without them every process
+# compiled numpy and scipy from source at each start: lockstep_host's imports took 3.2 s
+# instead of 1.0 s, the design check's 7.6 s instead of 0.8 s. Left out (a module of
+# them that a run imports is still compiled in memory): tests, set-up and dev tools.
+compile_site_packages() {
+  local site start=$SECONDS
+  site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+  echo "venv: byte-compiling $site"
+  "$venv/bin/python" -m compileall -q -j 0 \
+    -x '/(tests?|pip|setuptools|pkg_resources|mypy|mypyc|fontTools|pygments|docutils|coverage|colcon_[a-z_]*|distlib)/' \
+    "$site" >/dev/null
+  echo "  compiled in $((SECONDS - start)) s"
+}
+
 if [ -n "${ROS_DISTRO:-}" ]; then
   # System Jazzy: its own python3 (the one its packages are built for).
   [ "$check_only" = 1 ] && exit 0
   echo "venv: system ROS 2 $ROS_DISTRO sourced: $venv with system site packages + tools"
   test -x "$venv/bin/python" || python3 -m venv --system-site-packages "$venv"
   "$venv/bin/python" -m pip install --quiet -r "$root/requirements-tools.txt"
+  compile_site_packages
   install_ilc_motion
   exit 0
 fi
@@ -102,9 +118,10 @@ fi
 echo "venv: upgrading pip"
 pip_quietly install --upgrade pip
 echo "venv: installing the pinned packages (requirements.txt + constraints.txt; ~1 min from nothing)"
-# --no-compile: pip would byte-compile all ~5,000 modules (13 s of one core here);
-# Python compiles the few hundred a run imports when it first imports them.
+# --no-compile: pip would byte-compile all ~5,000 modules on one core (13 s here);
+# compile_site_packages does the ~2,600 that runs import, on both cores.
 pip_quietly install --no-compile -r "$root/requirements.txt" -c "$root/constraints.txt"
+compile_site_packages
 echo "venv: pointing the ROS wheels' CMake files at this Python"
 "$venv/bin/python" "$root/scripts/fix_wheel_cmake_paths.py" "$venv"
 install_ilc_motion

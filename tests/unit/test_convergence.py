@@ -433,3 +433,20 @@ def test_command_law_with_a_true_model_file_that_breaks_it(command, tmp_path, ca
     assert rc == 2, captured.out
     assert 'true model (model file' in captured.out and 'divergent' in captured.out
     assert 'FLAGGED' in captured.err
+
+
+def test_the_default_design_check_does_not_import_scipy_signal():
+    """The orchestrator's design check runs beside every start of the nodes: importing
+    scipy.signal costs ~2 s of CPU there, so the default design (no Q-filter) must not.
+    """
+    import subprocess
+    import sys
+    code = ('import sys\n'
+            'from ilc_motion.design_analysis import analyze, build_parser\n'
+            'r = analyze(build_parser().parse_args([]))\n'
+            'print(r.verdict)\n'
+            'print("scipy.signal" in sys.modules)\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split('\n')
+    assert out[0].startswith('design OK'), out
+    assert out[1] == 'False', out

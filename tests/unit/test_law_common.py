@@ -101,3 +101,15 @@ def test_frequency_view_matches_the_lifted_iteration_mid_trial(name):
     lam = law_frequency_gain(law, model, [37.0])[0]
     mid = slice(1000, 2000)
     assert np.linalg.norm(y[mid]) / np.linalg.norm(x[mid]) == pytest.approx(abs(lam), rel=2e-3)
+
+
+@pytest.mark.parametrize('n_h, n_x', [(1, 7), (5, 300), (300, 300), (900, 300), (2, 1)])
+def test_causal_filter_is_the_direct_convolution(n_h, n_x):
+    """causal_filter (numpy FFT) = the first len(x) samples of the direct sum."""
+    from ilc_controller.laws.model import causal_filter
+    rng = np.random.default_rng(n_h * 1000 + n_x)
+    h, x = rng.standard_normal(n_h), rng.standard_normal(n_x)
+    y = causal_filter(h, x)
+    assert y.shape == x.shape
+    np.testing.assert_allclose(y, np.convolve(h, x)[:n_x], rtol=0, atol=1e-12 * np.abs(y).max())
+    assert not np.any(causal_filter(h, np.zeros(n_x)))

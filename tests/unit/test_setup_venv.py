@@ -1,10 +1,15 @@
-"""scripts/setup_venv.sh --check: which Python PYTHON means, and a venv of another one."""
+"""scripts/setup_venv.sh --check: which Python PYTHON means, and a venv of another one;
+the set-up byte-compiles what runs import.
+"""
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / 'scripts' / 'setup_venv.sh'
@@ -35,3 +40,15 @@ def test_a_venv_of_another_python_version_is_refused(tmp_path: Path) -> None:
     result = _check(sys.executable, venv)
     assert result.returncode == 1
     assert f'{venv} was made with Python 2.7' in result.stderr
+
+
+@pytest.mark.parametrize('module', ['numpy', 'scipy.linalg', 'yaml', 'rosbags.rosbag2',
+                                    'ilc_controller.convergence', 'slider_sim.plant',
+                                    'ilc_motion.orchestrator'])
+def test_the_set_up_byte_compiled_what_runs_import(module: str) -> None:
+    """Make's set-up leaves a .pyc beside each module a run imports (venv: setup_venv.sh;
+    ros_ws/install and scripts/ilc_motion: the build), so no process compiles it again.
+    """
+    spec = importlib.util.find_spec(module)
+    assert spec is not None and spec.origin is not None
+    assert Path(importlib.util.cache_from_source(spec.origin)).is_file(), spec.origin

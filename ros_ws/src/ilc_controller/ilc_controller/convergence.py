@@ -62,9 +62,9 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from .ilc import ILCSettings, lead_learning_operator, pd_type_update, q_filter
+from .laws.model import causal_filter
 
 __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_closed_loop',
            'continuous_learning_map', 'sampled_learning_map', 'q_filter_gain', 'learning_circle',
@@ -229,6 +229,7 @@ def q_filter_gain(settings: ILCSettings, freqs_hz: np.ndarray,
         return np.ones_like(f)
     if dt is None:
         return 1.0 / (1.0 + (f / fc) ** (2 * settings.q_order))
+    import scipy.signal  # here: the design check at every start does not wait for it
     sos = scipy.signal.butter(settings.q_order, fc, btype='low', fs=1.0 / dt, output='sos')
     return np.abs(_sos_response(sos, np.exp(2j * np.pi * f * dt))) ** 2
 
@@ -309,11 +310,6 @@ def _relative_degree(h: np.ndarray) -> int:
 
 
 # ------------------------------------------------------------ linear trials
-def _conv(h: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """(h * x)[n] = Σ_j h[n − j] x[j], first len(x) samples."""
-    if not np.any(x):
-        return np.zeros_like(x)
-    return scipy.signal.fftconvolve(h, x)[: x.size]
 
 
 @dataclass
@@ -348,8 +344,8 @@ def _free_trial(model: _LinearTrialModel, reference: Any, disturbance: Any,
     w = loop.pd_kp * (r - initial_position_m) + loop.pd_kd * rd
     t = np.arange(n) * loop.dt
     f = np.zeros(n) if disturbance is None else np.array([disturbance.force_at(ti) for ti in t])
-    y = _conv(model.h_y, w) + _conv(model.g_y, f) + initial_position_m
-    kx = _conv(model.h_k, w) + _conv(model.g_k, f)
+    y = causal_filter(model.h_y, w) + causal_filter(model.g_y, f) + initial_position_m
+    kx = causal_filter(model.h_k, w) + causal_filter(model.g_k, f)
     return {'r': r, 'y': y, 'e': r - y, 'u_fb': w - kx}
 
 
@@ -371,8 +367,8 @@ def linear_trial(plant: Any, reference: Any, pd_kp: float, pd_kd: float,
 
 def _apply_du(model: _LinearTrialModel, free: dict[str, np.ndarray],
               du: np.ndarray) -> dict[str, np.ndarray]:
-    dy = _conv(model.h_y, du)
-    dkx = _conv(model.h_k, du)
+    dy = causal_filter(model.h_y, du)
+    dkx = causal_filter(model.h_k, du)
     y = free['y'] + dy
     u_fb = free['u_fb'] - dkx
     return {'r': free['r'], 'y': y, 'e': free['r'] - y, 'u_fb': u_fb, 'u_ff': du.copy(),
@@ -882,6 +878,7 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
         s = law.settings
         qg = np.ones_like(f)
         if s.q_cutoff_hz > 0.0:
+            import scipy.signal
             sos = scipy.signal.butter(s.q_order, s.q_cutoff_hz, btype='low', fs=1.0 / p_d.dt,
                                       output='sos')
             qg = np.abs(_sos_response(sos, z)) ** 2

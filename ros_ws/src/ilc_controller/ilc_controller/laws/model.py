@@ -67,14 +67,20 @@ def powers_times(a: np.ndarray, x: np.ndarray, tol: float = 1e-20,
 
 
 def causal_filter(h: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """y[n] = Σ_j h[n − j] x[j], first len(x) samples (overlap-add FFT convolution:
-    O(N log len(h)), linear in N for a fixed response).
+    """y[n] = Σ_j h[n − j] x[j], first len(x) samples: FFT convolution, O(N log N).
+
+    numpy's FFT, not ``scipy.signal``: importing scipy.signal costs 2.3 s of CPU here,
+    which the orchestrator's design check (and every process start beside it) would wait for.
     """
     x = np.asarray(x, dtype=float)
     if x.size == 0 or not np.any(x):
         return np.zeros_like(x)
-    import scipy.signal  # scipy is imported where used: the learner's start does not wait
-    return scipy.signal.oaconvolve(x, h[: x.size])[: x.size] if h.size > 1 else h[0] * x
+    h = np.asarray(h, dtype=float)[: x.size]
+    if h.size == 1:
+        return h[0] * x
+    n_fft = 1 << (x.size + h.size - 2).bit_length()  # a power of two >= the full length
+    y = np.fft.irfft(np.fft.rfft(x, n_fft) * np.fft.rfft(h, n_fft), n_fft)
+    return y[: x.size]
 
 
 @dataclass(frozen=True, eq=False)

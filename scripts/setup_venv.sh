@@ -72,17 +72,18 @@ install_ilc_motion() {
   pip_quietly install --no-deps --no-build-isolation -e "$root"
 }
 
-# Byte-compile the venv's packages (2 processes). Python writes no .pyc files of its own
+# Byte-compile the venv's packages (one process per core). Python writes no .pyc files of its own
 # where PYTHONDONTWRITEBYTECODE=1 (it is set on this VM), so without them every process
 # compiled numpy and scipy from source at each start: lockstep_host's imports took 3.2 s
 # instead of 1.0 s, the design check's 7.6 s instead of 0.8 s. Left out (a module of
-# them that a run imports is still compiled in memory): tests, set-up and dev tools.
+# them that a run imports is still compiled in memory): tests, pip, type checkers,
+# fonts, docs and coverage tools. setuptools and colcon are kept: colcon build runs them.
 compile_site_packages() {
   local site start=$SECONDS
   site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
   echo "venv: byte-compiling $site"
   "$venv/bin/python" -m compileall -q -j 0 \
-    -x '/(tests?|pip|setuptools|pkg_resources|mypy|mypyc|fontTools|pygments|docutils|coverage|colcon_[a-z_]*|distlib)/' \
+    -x '/(tests?|pip|mypy|mypyc|fontTools|pygments|docutils|coverage)/' \
     "$site" >/dev/null
   echo "  compiled in $((SECONDS - start)) s"
 }

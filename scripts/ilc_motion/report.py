@@ -32,9 +32,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -336,12 +337,116 @@ def _find_bags(run_dir: Path) -> list[Path]:
     return found
 
 
-def load_run(run_dir: Path | str, log: Any = None) -> RunData:
+def _analyse_or_why(path: Path, overrides: dict[int, str]) -> tuple[TrialResult | None, str]:
+    """(the trial, '') of a readable bag, (None, why not) of an unreadable one."""
+    try:
+        return analyse_bag(path, overrides), ''
+    except Exception as exc:  # noqa: BLE001 - any unreadable bag is reported
+        if isinstance(exc, (ReportError, bags.BagError)):
+            return None, str(exc).replace(f'{path}: ', '')
+        return None, _short(exc) + ' (truncated or corrupt bag?)'
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity), at least 1."""
+    return max(1, len(os.sched_getaffinity(0)))
+
+
+class _Workers:
+    """Up to ``workers`` worker processes for the report (none for ``workers`` < 2):
+    bag reading is pure Python (~0.3 s per 10 s trial here, 32 bags ~10 s on one core)
+    and each figure ~0.4 s of matplotlib. The processes start at the first use.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._pool: Any = None
+        self._drawn: list[Any] = []
+
+    def __enter__(self) -> _Workers:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=exc[0] is not None)
+
+    def _executor(self) -> Any:
+        if self._pool is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+            # spawn: a fresh interpreter per worker, never a fork of a caller with threads
+            # (the orchestrator builds its report in-process; numpy's BLAS has threads)
+            self._pool = ProcessPoolExecutor(self.workers,
+                                             mp_context=multiprocessing.get_context('spawn'),
+                                             initializer=_worker_ignores_sigint)
+        return self._pool
+
+    @staticmethod
+    def _died(exc: BaseException) -> ReportError:
+        return ReportError(f'a report worker process died ({exc}); workers=1 does the '
+                           'work in this process')
+
+    def map(self, fn: Any, *iterables: Sequence[Any]) -> list[Any]:
+        """[fn(*args) for args in zip(*iterables)], in order, on the workers."""
+        if self.workers < 2 or len(iterables[0]) < 2:
+            return [fn(*args) for args in zip(*iterables)]
+        from concurrent.futures.process import BrokenProcessPool
+        try:
+            return list(self._executor().map(fn, *iterables))
+        except BrokenProcessPool as exc:
+            raise self._died(exc) from exc
+
+    def draw(self, figure: Any, *args: Any) -> None:
+        """``figure(plt, *args)``: here without workers, else on one (:meth:`wait`)."""
+        if self.workers < 2:
+            figure(_plt(), *args)
+        else:
+            self._drawn.append(self._executor().submit(_draw, figure.__name__, *args))
+
+    def wait(self) -> None:
+        """Wait for every figure :meth:`draw` sent; a figure's error is raised here."""
+        from concurrent.futures.process import BrokenProcessPool
+        drawn, self._drawn = self._drawn, []
+        try:
+            for future in drawn:
+                future.result()
+        except BrokenProcessPool as exc:
+            raise self._died(exc) from exc
+
+
+def _worker_ignores_sigint() -> None:
+    """A worker leaves Ctrl-C (SIGINT to the whole process group) to its parent, which
+    stops the pool after the tasks running finish (< 1 s each).
+    """
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _draw(name: str, *args: Any) -> None:
+    """A worker's figure: the module's figure function ``name`` (plt, *args)."""
+    globals()[name](_plt(), *args)
+
+
+def _with_trial(run: RunData, trial: TrialResult) -> RunData:
+    """``run`` with only ``trial`` (what a figure of that trial needs, to a worker)."""
+    return replace(run, trials=[trial], bad=[])
+
+
+def load_run(run_dir: Path | str, log: Any = None, workers: int = 1) -> RunData:
     """Read every trial bag of a run folder; unreadable bags are collected, not fatal.
+
+    ``workers`` > 1 reads the bags on that many processes (``multiprocessing`` spawn:
+    a caller's script must guard its top level with ``if __name__ == '__main__':``, as
+    build_report.py and run_experiment.py do); the result is the same.
 
     Raises:
         ReportError: no folder, no bags, or no readable bag.
     """
+    with _Workers(workers) as pool:
+        return _load_run(run_dir, log, pool)
+
+
+def _load_run(run_dir: Path | str, log: Any, pool: _Workers) -> RunData:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ReportError(f'run folder {run_dir} does not exist')
@@ -354,17 +459,14 @@ def load_run(run_dir: Path | str, log: Any = None) -> RunData:
     overrides = _phase_overrides(summary)
     trials: list[TrialResult] = []
     bad: list[BadBag] = []
-    for path in paths:
-        try:
-            trials.append(analyse_bag(path, overrides))
-        except Exception as exc:  # noqa: BLE001 - any unreadable bag is reported
-            if isinstance(exc, (ReportError, bags.BagError)):
-                reason = str(exc).replace(f'{path}: ', '')
-            else:
-                reason = _short(exc) + ' (truncated or corrupt bag?)'
-            bad.append(BadBag(path, reason))
-            if log:
-                log(f'unreadable bag {path}: {reason}')
+    for path, (trial, reason) in zip(paths, pool.map(_analyse_or_why, paths,
+                                                     [overrides] * len(paths))):
+        if trial is not None:
+            trials.append(trial)
+            continue
+        bad.append(BadBag(path, reason))
+        if log:
+            log(f'unreadable bag {path}: {reason}')
     if not trials:
         raise ReportError(f'none of the {len(paths)} bags in {run_dir} is readable: ' +
                           '; '.join(f'{b.path.name}: {b.reason}' for b in bad))
@@ -700,16 +802,23 @@ def _count(got: int, expected: int) -> str:
 
 
 def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
-                 log: Any = None) -> Path:
-    """Write ``report.md`` and the PNG figures; returns the report path.
+                 log: Any = None, workers: int = 1) -> Path:
+    """Write ``report.md`` and the PNG figures; returns the report path (``workers``:
+    processes that read the bags and draw the one-trial figures, as :func:`load_run`
+    says; the same report).
 
     Raises:
         ReportError: no folder, no bags, or none readable.
     """
-    run = load_run(run_dir, log=log)
+    with _Workers(workers) as pool:
+        return _build_report(run_dir, out_dir, log, pool)
+
+
+def _build_report(run_dir: Path | str, out_dir: Path | str | None, log: Any,
+                  pool: _Workers) -> Path:
+    run = _load_run(run_dir, log, pool)
     out = Path(out_dir) if out_dir is not None else run.run_dir / 'report'
     out.mkdir(parents=True, exist_ok=True)
-    plt = _plt()
     md: list[str] = [f'# ilc-motion report: {run.name}', '',
                      f'Run folder: `{run.run_dir}`. Computed from the trial bags only '
                      f'(e = r − y, state stamps matched to reference samples); '
@@ -755,8 +864,8 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     figures: list[str] = []
     md += ['## Fig. 6 counterpart: PD only', '']
     if pd:
-        _tracking_figure(plt, run, pd[0], 'PD only (paper Fig. 6)',
-                         PAPER['pd_peak_m'] if judged else None, out / 'fig6_pd_only.png')
+        pool.draw(_tracking_figure, _with_trial(run, pd[0]), pd[0], 'PD only (paper Fig. 6)',
+                  PAPER['pd_peak_m'] if judged else None, out / 'fig6_pd_only.png')
         figures.append('fig6_pd_only.png')
         md += [f'Trial k = {pd[0].k}: max|e| = {_fmt(pd[0].max_abs_error_m)} m'
                f'{paper("< 7e-3 m")}.', '', '![PD only](fig6_pd_only.png)', '']
@@ -766,13 +875,14 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     md += ['## Fig. 7 counterpart: LFFC + PD', '']
     if lffc:
         t = lffc[0]
-        _tracking_figure(plt, run, t, 'LFFC + PD (paper Fig. 7)',
-                         PAPER['lffc_peak_m'] if judged else None, out / 'fig7_lffc_pd.png')
+        pool.draw(_tracking_figure, _with_trial(run, t), t, 'LFFC + PD (paper Fig. 7)',
+                  PAPER['lffc_peak_m'] if judged else None, out / 'fig7_lffc_pd.png')
         figures.append('fig7_lffc_pd.png')
         md += [f'Trial k = {t.k}: max|e| = {_fmt(t.max_abs_error_m)} m{paper("< 3e-3 m")}.', '',
                '![LFFC + PD](fig7_lffc_pd.png)', '']
         if t.lffc is not None:
-            _lffc_parameter_figure(plt, run, t, out / 'fig7b_lffc_parameters.png')
+            pool.draw(_lffc_parameter_figure, _with_trial(run, t), t,
+                      out / 'fig7b_lffc_parameters.png')
             figures.append('fig7b_lffc_parameters.png')
             last_vals = ', '.join(f'{n} = {v:.4g} {PARAM_UNITS.get(n, "")}'
                                   for n, v in zip(t.lffc.names, t.lffc.values[-1]))
@@ -793,8 +903,9 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     md += ['## Fig. 8 / 9 counterparts: ILC', '']
     if ilc:
         last = ilc[-1]
-        _ilc_figure(plt, run, last, out / 'fig8_ilc.png')
-        _last_error_figure(plt, run, last, out / 'fig9_last_iteration_error.png')
+        pool.draw(_last_error_figure, _with_trial(run, last), last,
+                  out / 'fig9_last_iteration_error.png')
+        _ilc_figure(_plt(), run, last, out / 'fig8_ilc.png')  # every trial's ε: here
         figures += ['fig8_ilc.png', 'fig9_last_iteration_error.png']
         after = last.t >= run.disturbance_start_s
         before = ~after
@@ -816,7 +927,8 @@ def build_report(run_dir: Path | str, out_dir: Path | str | None = None,
     else:
         md += ['No ILC trial among the readable bags.', '']
 
-    _learning_curve(plt, run, out / 'learning_curve.png')
+    _learning_curve(_plt(), run, out / 'learning_curve.png')
+    pool.wait()
     figures.append('learning_curve.png')
     md += ['## Learning curve', '', '![learning curve](learning_curve.png)', '']
 
@@ -869,25 +981,35 @@ def _timing_section(run: RunData) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``build_report.py RUN_DIR [--out DIR]``; exit 1 with a clear message on errors."""
+    """CLI: ``build_report.py RUN_DIR [--out DIR] [--workers N]``; exit 1 with a clear
+    message on errors.
+    """
     import argparse
     parser = argparse.ArgumentParser(description='Markdown + PNG report of an ilc-motion run '
                                      'folder, computed from its trial bags.')
     parser.add_argument('run_dir', type=Path, help='run folder (runs/<stamp>_<name>/)')
     parser.add_argument('--out', type=Path, default=None,
                         help='output folder (default RUN_DIR/report)')
+    parser.add_argument('--workers', type=int, default=available_cpus(),
+                        help='processes that read the bags (default: the CPUs this process '
+                        'may use, %(default)s here; 1 = this process only)')
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f'--workers must be >= 1, got {args.workers}')
 
     def log(msg: str) -> None:
         print(f'warning: {msg}', file=sys.stderr)
 
     try:
-        report = build_report(args.run_dir, args.out, log=log)
+        report = build_report(args.run_dir, args.out, log=log, workers=args.workers)
     except ReportError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
     except OSError as exc:
         print(f'error: cannot write the report: {exc}', file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print('interrupted: the report is not complete', file=sys.stderr)
+        return 130
     print(f'report: {report}')
     return 0

@@ -191,6 +191,41 @@ def test_broken_bags_are_named_and_skipped(tmp_path: Path, capsys) -> None:
     assert 'trial_0001' in err and 'Traceback' not in err
 
 
+def test_worker_processes_read_the_same_run(tmp_path: Path) -> None:
+    """load_run on 2 worker processes = in this process: trials in order, the same
+    figures and arrays, the same unreadable bags and reasons.
+    """
+    run = tmp_path / 'run'
+    _make_run(run)                                     # trials 0 .. 3
+    _truncate_mcap(_bag(run, 2))
+    (run / 'bags' / 'trial_0004').mkdir()              # empty folder
+    here, there = report.load_run(run, workers=1), report.load_run(run, workers=2)
+    assert [t.k for t in there.trials] == [t.k for t in here.trials] == [0, 1, 3]
+    for a, b in zip(here.trials, there.trials):
+        assert (a.phase, a.max_abs_error_m, a.states, a.commands) == \
+            (b.phase, b.max_abs_error_m, b.states, b.commands)
+        np.testing.assert_array_equal(a.e, b.e)
+        assert (a.lffc is None) == (b.lffc is None)
+    assert [(b.path, b.reason) for b in there.bad] == [(b.path, b.reason) for b in here.bad]
+    assert [b.path.name for b in here.bad] == ['trial_0002', 'trial_0004']
+
+
+def test_worker_processes_write_the_same_report(tmp_path: Path) -> None:
+    """build_report on 2 worker processes (bags read, one-trial figures drawn there)
+    writes the same report.md and the same PNG bytes as in this process.
+    """
+    run = tmp_path / 'run'
+    _make_run(run)
+    here = report.build_report(run, tmp_path / 'here', workers=1).parent
+    there = report.build_report(run, tmp_path / 'there', workers=2).parent
+    names = sorted(p.name for p in here.iterdir())
+    assert names == sorted(p.name for p in there.iterdir()) and len(names) == 7, names
+    assert (here / 'report.md').read_text().replace(str(here), '') == \
+        (there / 'report.md').read_text().replace(str(there), '')
+    for name in names:
+        assert (here / name).read_bytes() == (there / name).read_bytes(), name
+
+
 def test_bag_with_missing_states(tmp_path: Path) -> None:
     """States lost by the recorder: the trial data stands in when the bag has it
     (flagged), else the bag is named unreadable and skipped.

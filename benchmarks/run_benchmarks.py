@@ -24,7 +24,8 @@
    the LTV model, gradient, inverse) at the same N, then the lines
    ``norm-optimal update N=10000: X ms`` and ``norm-optimal LTV update N=10000: X ms``;
 5. analysis time: ``scripts/build_report.py``'s ``main`` on a run folder of 50
-   synthetic trial bags (``ilc_motion.synthetic.write_trial_bag``, 2 s trials);
+   synthetic trial bags (``ilc_motion.synthetic.write_trial_bag``, 2 s trials), with
+   its default workers (one per CPU) and, as the baseline of the same run, ``--workers 1``;
 6. last line: ``lockstep/ping-pong ratio: X.XX`` (steps/s over round trips/s).
 
 4 and 5 need no ROS graph and run first; ``--only-offline`` runs just them.
@@ -71,11 +72,12 @@ def _pingpong_role(role: str, round_trips: int) -> None:
     if role == 'pong':
         pub = node.create_publisher(JointState, 'pong', qos)
         node.create_subscription(JointState, 'ping', pub.publish, qos)
+        from rclpy.executors import ExternalShutdownException
         try:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
-        except KeyboardInterrupt:
-            pass
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass  # the parent's SIGINT: rclpy's handler shuts the context down
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
@@ -484,14 +486,20 @@ def bench_analysis(work: Path, trials: int = 50, duration_s: float = 2.0,
                         start_ns=1_700_000_000_000_000_000 + k * 10**10)
         du = next_du
     t_write = time.perf_counter() - t0
+    from ilc_motion.report import available_cpus
     from ilc_motion.report import main as report_main
-    t0 = time.perf_counter()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        code = report_main([str(run), '--out', str(work / 'report')])
-    t_report = time.perf_counter() - t0
-    if code != 0:
-        raise RuntimeError(f'build_report failed with exit code {code}')
-    return {'trials': trials, 'n': ref.n, 'write_s': t_write, 'report_s': t_report}
+
+    def report_s(workers: int) -> float:
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            code = report_main([str(run), '--out', str(work / f'report_{workers}'),
+                                '--workers', str(workers)])
+        if code != 0:
+            raise RuntimeError(f'build_report failed with exit code {code}')
+        return time.perf_counter() - t0
+    workers = available_cpus()
+    return {'trials': trials, 'n': ref.n, 'write_s': t_write, 'report_s': report_s(workers),
+            'workers': workers, 'report_1_s': report_s(1) if workers > 1 else None}
 
 
 def print_offline(args: argparse.Namespace) -> None:
@@ -519,9 +527,10 @@ def print_offline(args: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory(prefix='ilc_bench_analysis_') as tmp:
         a = bench_analysis(Path(tmp), trials=args.analysis_trials,
                            duration_s=args.analysis_duration)
+    one = (f'; --workers 1: {a["report_1_s"]:.2f} s' if a['report_1_s'] is not None else '')
     print(f'analysis: build_report.py main on {a["trials"]} synthetic trial bags '
-          f'(N = {a["n"]} each): {a["report_s"]:.2f} s '
-          f'({a["report_s"] / a["trials"] * 1e3:.0f} ms/trial; writing the bags took '
+          f'(N = {a["n"]} each), {a["workers"]} workers: {a["report_s"]:.2f} s '
+          f'({a["report_s"] / a["trials"] * 1e3:.0f} ms/trial{one}; writing the bags took '
           f'{a["write_s"]:.2f} s)')
 
 

@@ -352,6 +352,12 @@ def available_cpus() -> int:
     return max(1, len(os.sched_getaffinity(0)))
 
 
+#: Bags holding fewer bytes than this in all are read in this process, whatever the
+#: workers: starting a worker (~1 s of imports here) would cost more than it saves (32
+#: MB: ~8 of the default 10 s trial bags, ~2.5 s of reading on one core here).
+PARALLEL_MIN_BYTES = 32 * 1024 * 1024
+
+
 class _Workers:
     """Up to ``workers`` worker processes for the report (none for ``workers`` < 2):
     bag reading is pure Python (~0.3 s per 10 s trial here, 32 bags ~10 s on one core)
@@ -362,6 +368,13 @@ class _Workers:
         self.workers = workers
         self._pool: Any = None
         self._drawn: list[Any] = []
+
+    def size_for(self, paths: Sequence[Path]) -> None:
+        """No workers for bags of fewer than :data:`PARALLEL_MIN_BYTES` in all."""
+        total = sum(f.stat().st_size for path in paths if path.is_dir()
+                    for f in path.iterdir() if f.suffix in ('.mcap', '.db3'))
+        if total < PARALLEL_MIN_BYTES:
+            self.workers = 1
 
     def __enter__(self) -> _Workers:
         return self
@@ -437,7 +450,8 @@ def load_run(run_dir: Path | str, log: Any = None, workers: int = 1) -> RunData:
 
     ``workers`` > 1 reads the bags on that many processes (``multiprocessing`` spawn:
     a caller's script must guard its top level with ``if __name__ == '__main__':``, as
-    build_report.py and run_experiment.py do); the result is the same.
+    build_report.py and run_experiment.py do) when they hold at least
+    :data:`PARALLEL_MIN_BYTES`; the result is the same.
 
     Raises:
         ReportError: no folder, no bags, or no readable bag.
@@ -459,6 +473,7 @@ def _load_run(run_dir: Path | str, log: Any, pool: _Workers) -> RunData:
     overrides = _phase_overrides(summary)
     trials: list[TrialResult] = []
     bad: list[BadBag] = []
+    pool.size_for(paths)
     for path, (trial, reason) in zip(paths, pool.map(_analyse_or_why, paths,
                                                      [overrides] * len(paths))):
         if trial is not None:

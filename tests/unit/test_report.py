@@ -191,10 +191,11 @@ def test_broken_bags_are_named_and_skipped(tmp_path: Path, capsys) -> None:
     assert 'trial_0001' in err and 'Traceback' not in err
 
 
-def test_worker_processes_read_the_same_run(tmp_path: Path) -> None:
+def test_worker_processes_read_the_same_run(tmp_path: Path, monkeypatch) -> None:
     """load_run on 2 worker processes = in this process: trials in order, the same
     figures and arrays, the same unreadable bags and reasons.
     """
+    monkeypatch.setattr(report, 'PARALLEL_MIN_BYTES', 0)  # small bags: workers all the same
     run = tmp_path / 'run'
     _make_run(run)                                     # trials 0 .. 3
     _truncate_mcap(_bag(run, 2))
@@ -210,10 +211,12 @@ def test_worker_processes_read_the_same_run(tmp_path: Path) -> None:
     assert [b.path.name for b in here.bad] == ['trial_0002', 'trial_0004']
 
 
-def test_worker_processes_write_the_same_report(tmp_path: Path) -> None:
+def test_worker_processes_write_the_same_report(tmp_path: Path, monkeypatch) -> None:
     """build_report on 2 worker processes (bags read, one-trial figures drawn there)
-    writes the same report.md and the same PNG bytes as in this process.
+    writes the same report.md and the same PNG bytes as in this process; bags smaller
+    than PARALLEL_MIN_BYTES start no worker.
     """
+    monkeypatch.setattr(report, 'PARALLEL_MIN_BYTES', 0)
     run = tmp_path / 'run'
     _make_run(run)
     here = report.build_report(run, tmp_path / 'here', workers=1).parent
@@ -224,6 +227,12 @@ def test_worker_processes_write_the_same_report(tmp_path: Path) -> None:
         (there / 'report.md').read_text().replace(str(there), '')
     for name in names:
         assert (here / name).read_bytes() == (there / name).read_bytes(), name
+
+    monkeypatch.setattr(report, 'PARALLEL_MIN_BYTES', 1 << 40)
+    started = []
+    monkeypatch.setattr(report._Workers, '_executor', lambda self: started.append(1))
+    report.build_report(run, tmp_path / 'small', workers=2)
+    assert not started
 
 
 def test_bag_with_missing_states(tmp_path: Path) -> None:

@@ -1006,8 +1006,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--out', type=Path, default=None,
                         help='output folder (default RUN_DIR/report)')
     parser.add_argument('--workers', type=int, default=available_cpus(),
-                        help='processes that read the bags (default: the CPUs this process '
-                        'may use, %(default)s here; 1 = this process only)')
+                        help='processes that read the bags and draw the one-trial figures '
+                        '(default: the CPUs this process may use, %(default)s here; 1 = this '
+                        f'process only; bags under {PARALLEL_MIN_BYTES >> 20} MB in all: '
+                        'this process)')
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error(f'--workers must be >= 1, got {args.workers}')

@@ -30,6 +30,7 @@ Added here because :mod:`ilc_motion.bags` lacks it: :func:`read_lffc_parameters`
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -37,7 +38,7 @@ import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -395,36 +396,36 @@ class _Workers:
         return self._pool
 
     @staticmethod
-    def _died(exc: BaseException) -> ReportError:
-        return ReportError(f'a report worker process died ({exc}); workers=1 does the '
-                           'work in this process')
+    @contextlib.contextmanager
+    def _died_is_report_error() -> Iterator[None]:
+        """A worker that died (killed, crashed) is a ReportError of the report."""
+        from concurrent.futures.process import BrokenProcessPool
+        try:
+            yield
+        except BrokenProcessPool as exc:
+            raise ReportError(f'a report worker process died ({exc}); workers=1 does the '
+                              'work in this process') from exc
 
     def map(self, fn: Any, *iterables: Sequence[Any]) -> list[Any]:
         """[fn(*args) for args in zip(*iterables)], in order, on the workers."""
         if self.workers < 2 or len(iterables[0]) < 2:
             return [fn(*args) for args in zip(*iterables)]
-        from concurrent.futures.process import BrokenProcessPool
-        try:
+        with self._died_is_report_error():
             return list(self._executor().map(fn, *iterables))
-        except BrokenProcessPool as exc:
-            raise self._died(exc) from exc
 
     def draw(self, figure: Any, *args: Any) -> None:
         """``figure(plt, *args)``: here without workers, else on one (:meth:`wait`)."""
         if self.workers < 2:
             figure(_plt(), *args)
         else:
-            self._drawn.append(self._executor().submit(_draw, figure.__name__, *args))
+            self._drawn.append(self._executor().submit(_draw, figure, *args))
 
     def wait(self) -> None:
         """Wait for every figure :meth:`draw` sent; a figure's error is raised here."""
-        from concurrent.futures.process import BrokenProcessPool
         drawn, self._drawn = self._drawn, []
-        try:
+        with self._died_is_report_error():
             for future in drawn:
                 future.result()
-        except BrokenProcessPool as exc:
-            raise self._died(exc) from exc
 
 
 def _worker_ignores_sigint() -> None:
@@ -435,9 +436,9 @@ def _worker_ignores_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _draw(name: str, *args: Any) -> None:
-    """A worker's figure: the module's figure function ``name`` (plt, *args)."""
-    globals()[name](_plt(), *args)
+def _draw(figure: Any, *args: Any) -> None:
+    """A worker's figure: ``figure(plt, *args)`` (a module-level function of this module)."""
+    figure(_plt(), *args)
 
 
 def _with_trial(run: RunData, trial: TrialResult) -> RunData:

@@ -1,10 +1,16 @@
 """slider_sim in ``clock_mode: wall_clock`` under the orchestrator: short trials run end
 to end, the bags hold each trial's command timing (on time + late + missing = N), and a
 trial with forced misses (the controller paused with SIGSTOP mid-trial, SIGCONT after
-the plant ran on for a fifth of the trial) is not learned from.
+the plant ran on for 70 % of the trial) is not learned from.
 
 No timing is asserted (the machine is shared): the counts' sum, the bag's content and
 the learner's decision are. Every wait is on an event with a deadline.
+
+The forced-miss test runs at 100 Hz (dt 10 ms), not 500 Hz: its rerun must be learned,
+so its commands must come on time without the pause. The state → command latency of two
+Python nodes over DDS is 0.4-1.1 ms (p50) here, p99 up to 9 ms with two CPU hogs beside
+it: 2 ms deadlines are missed on a slower or loaded VM (CI once saw 839 of 1000 commands
+late in the rerun); of 10 ms ones, 1-3 of 200 were.
 """
 from __future__ import annotations
 
@@ -23,18 +29,21 @@ from ilc_motion.orchestrator import ExperimentConfig, Orchestrator  # noqa: E402
 DT_S = 2e-3
 DURATION_S = 2.0
 N = int(round(DURATION_S / DT_S))
-PAUSE_SAMPLES = N // 5
+#: The forced-miss test's sample time [s]: deadlines any machine here meets.
+SLOW_DT_S = 10e-3
+SLOW_N = int(round(DURATION_S / SLOW_DT_S))
 
 
 def run_wall_clock(run_dir: Path, on_event: Callable | None = None, iterations: int = 1,
                    learner: dict[str, Any] | None = None,
-                   trial_timeout_s: float = 30.0, max_trial_reruns: int = 0) -> Orchestrator:
+                   trial_timeout_s: float = 30.0, max_trial_reruns: int = 0,
+                   dt_s: float = DT_S) -> Orchestrator:
     from rich.console import Console
     config = ExperimentConfig(
         name='wall_clock', iterations=iterations, trial_timeout_s=trial_timeout_s,
         ready_timeout_s=30.0, design_check='off', strict_bags=True,
         max_trial_reruns=max_trial_reruns,
-        shared={'dt_s': DT_S},
+        shared={'dt_s': dt_s},
         nodes={'trajectory_server': {'profile': 'printer', 'duration_s': DURATION_S,
                                      'stroke_m': 0.1},
                'slider_sim': {'clock_mode': 'wall_clock', 'disturbance_start_s': 1.5},
@@ -74,7 +83,7 @@ def test_a_trial_with_forced_misses_is_not_learned_from_and_runs_again(
     from ilc_controller.trial_store import TrialStore
     from ilc_motion.bags import LEARNER_STATUS, open_bag, read_command_timing
     paused: dict[str, int] = {}
-    pause_samples = int(0.7 * N)   # the controller paused for 70 % of trial 0's samples
+    pause_samples = int(0.7 * SLOW_N)   # the controller paused for 70 % of trial 0's samples
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
         if event != 'trial_started' or paused:
@@ -83,7 +92,7 @@ def test_a_trial_with_forced_misses_is_not_learned_from_and_runs_again(
 
         def states() -> int:
             return orch.recorder.bag_count('slider/state')
-        wait_until(lambda: states() >= 20, 15.0, poll_s=0.002, what='20 states of trial 0')
+        wait_until(lambda: states() >= 5, 15.0, poll_s=0.002, what='5 states of trial 0')
         os.killpg(group, signal.SIGSTOP)
         try:
             paused['at'] = states()
@@ -93,18 +102,18 @@ def test_a_trial_with_forced_misses_is_not_learned_from_and_runs_again(
             os.killpg(group, signal.SIGCONT)
 
     run = tmp_path / 'run'
-    # threshold 50 %: the paused run of trial 0 (>= 35 % missing or late, counted below)
+    # threshold 50 %: the paused run of trial 0 (>= 70 % missing or late, counted below)
     # is refused, the trials without a pause are learned at this machine's timing
     orch = run_wall_clock(run, on_event, learner={'max_command_miss_fraction': 0.5},
-                          max_trial_reruns=1)
+                          max_trial_reruns=1, dt_s=SLOW_DT_S)
     assert paused
     assert [r.k for r in orch.results] == [0, 1]
     assert orch.trial_reruns == {0: 1}
     assert any(e['event'] == 'trial_timing_refused' for e in orch.events)
     bag = run / 'bags' / 'trial_0000_aborted'
     t = read_command_timing(bag)[0]
-    assert t.commands_on_time + t.commands_late + t.commands_missing == N
-    assert t.commands_late + t.commands_missing > N // 2
+    assert t.commands_on_time + t.commands_late + t.commands_missing == SLOW_N
+    assert t.commands_late + t.commands_missing > SLOW_N // 2
     events = [msg.event for _, msg in open_bag(bag, [LEARNER_STATUS]).messages(LEARNER_STATUS)]
     assert 'rejected_timing_trial_0' in events
     log = (run / 'logs' / 'ilc_learner.log').read_text(errors='replace')

@@ -26,9 +26,14 @@
 5. analysis time: ``scripts/build_report.py``'s ``main`` on a run folder of 50
    synthetic trial bags (``ilc_motion.synthetic.write_trial_bag``, 2 s trials), with
    its default workers (one per CPU) and, as the baseline of the same run, ``--workers 1``;
+5b. numeric hot paths (best of 3): one plant step (``SliderSimulation.step``, rigid
+   and flexible model, with the repeating step force alone and with a varying
+   disturbance, µs/step), one MRAS LFFC sample (feed-forward + adaptation,
+   µs/sample), and the default design check (``analyze_convergence`` of the printer
+   reference, rigid and flexible plant, the default ILC settings, s);
 6. last line: ``lockstep/ping-pong ratio: X.XX`` (steps/s over round trips/s).
 
-4 and 5 need no ROS graph and run first; ``--only-offline`` runs just them.
+4, 5 and 5b need no ROS graph and run first; ``--only-offline`` runs just them.
 """
 from __future__ import annotations
 
@@ -502,6 +507,58 @@ def bench_analysis(work: Path, trials: int = 50, duration_s: float = 2.0,
             'workers': workers, 'report_1_s': report_s(1) if workers > 1 else None}
 
 
+# -- 5b. numeric hot paths -------------------------------------------------------------------
+
+def _best_of(fn, repeats: int = 3) -> float:
+    """Best wall time [s] of ``repeats`` calls of ``fn()``."""
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_hot_paths(steps: int = 5000, lffc_samples: int = 20_000) -> dict[str, float]:
+    """Per-call costs of the plant step [µs], the LFFC sample [µs] and the default
+    design check [s] (see the module docstring, 5b).
+    """
+    from ilc_controller.convergence import analyze_convergence
+    from ilc_controller.ilc import ILCSettings
+    from ilc_controller.lffc import MRASFeedforward
+    from slider_sim.plant import (Disturbance, LinearFrictionPlant, SliderSimulation,
+                                  VaryingDisturbance)
+    from trajectory_server.profiles import printer_profile
+    dt = 1e-3
+    out: dict[str, float] = {}
+    varying = VaryingDisturbance(force_spread_n=1.0, start_spread_s=1.0, noise_std_n=0.5)
+    for model in ('rigid', 'flexible'):
+        for label, spec in (('', None), ('_varying', varying)):
+            sim = SliderSimulation(getattr(LinearFrictionPlant, model)(), dt,
+                                   disturbance=Disturbance(), varying=spec)
+
+            def run_steps() -> None:
+                sim.reset(0)
+                for k in range(steps):
+                    sim.step(0.3 if (k // 200) % 2 else -0.3)
+            out[f'step_{model}{label}_us'] = _best_of(run_steps) / steps * 1e6
+    lffc = MRASFeedforward()
+    feedforward, adapt = lffc.feedforward, lffc.adapt
+
+    def run_lffc() -> None:
+        for _ in range(lffc_samples):
+            adapt(feedforward(0.5, 3.0) * 0.01, dt)
+    out['lffc_us'] = _best_of(run_lffc) / lffc_samples * 1e6
+    ref = printer_profile(dt=dt)
+
+    def design_check() -> None:
+        for model in ('rigid', 'flexible'):
+            analyze_convergence(getattr(LinearFrictionPlant, model)(), dt, 207.8, 4.10,
+                                ILCSettings(), reference=ref, disturbance=Disturbance(2.0, 8.0))
+    out['design_s'] = _best_of(design_check)
+    return out
+
+
 def print_offline(args: argparse.Namespace) -> None:
     sizes = [10 ** e for e in range(3, args.ilc_max_exp + 1)]
     rows = bench_ilc_update(sizes)
@@ -532,6 +589,11 @@ def print_offline(args: argparse.Namespace) -> None:
           f'(N = {a["n"]} each), {a["workers"]} workers: {a["report_s"]:.2f} s '
           f'({a["report_s"] / a["trials"] * 1e3:.0f} ms/trial{one}; writing the bags took '
           f'{a["write_s"]:.2f} s)')
+    h = bench_hot_paths()
+    print(f'plant step: {h["step_rigid_us"]:.1f} µs rigid, {h["step_flexible_us"]:.1f} µs '
+          f'flexible; with a varying disturbance {h["step_rigid_varying_us"]:.1f} / '
+          f'{h["step_flexible_varying_us"]:.1f} µs; LFFC sample: {h["lffc_us"]:.2f} µs; '
+          f'default design check (rigid + flexible): {h["design_s"]:.2f} s')
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -552,7 +614,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--analysis-duration', type=float, default=2.0,
                         help='length of each synthetic trial [s] (default %(default)s)')
     parser.add_argument('--only-offline', action='store_true',
-                        help='only the benchmarks without ROS (ILC update, analysis)')
+                        help='only the benchmarks without ROS (ILC update, analysis, hot paths)')
     args = parser.parse_args(argv)
     if args.role == 'callback':
         _callback_role(args.duration)

@@ -304,10 +304,6 @@ def test_leading_rest_is_skipped_for_the_lifted_window():
     assert r.predicted is None
 
 
-def test_analysis_is_fast(reports):
-    assert max(r.runtime_s for r in reports.values()) < 5.0
-
-
 def test_settings_errors():
     with pytest.raises(ValueError, match='n_lift'):
         analyze_convergence(LinearFrictionPlant.rigid(), DT, KP, KD, ILCSettings(), n_lift=2)

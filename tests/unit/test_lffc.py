@@ -5,7 +5,6 @@ convergence of the parameters to the inverse model, the ILC's initial Δu.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -97,17 +96,6 @@ def test_reference_inputs_are_hold_interval_averages():
     v, a = MRASFeedforward(LFFCSettings(zoh_average=False)).reference_inputs(r, rd, rdd, 0.5)
     np.testing.assert_array_equal(v, rd)
     np.testing.assert_array_equal(a, rdd)
-
-
-def test_hot_path_is_a_few_microseconds():
-    lf = MRASFeedforward()
-    ff, ad = lf.feedforward, lf.adapt
-    n = 20000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        ad(ff(0.5, 3.0) * 0.01, DT)
-    per_sample = (time.perf_counter() - t0) / n
-    assert per_sample < 10e-6, per_sample  # ~0.5 µs here
 
 
 def test_closed_loop_signals_with_lffc():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -287,27 +286,6 @@ def test_simulate_closed_loop_sample_order():
         simulate_closed_loop(sim, Ref(), pd, np.zeros(4))
 
 
-def _per_step_us(sim: SliderSimulation, n: int = 5000) -> float:
-    best = math.inf
-    for _ in range(3):
-        sim.reset(0)
-        t0 = time.perf_counter()
-        for k in range(n):
-            sim.step(0.3 if (k // 200) % 2 else -0.3)
-        best = min(best, (time.perf_counter() - t0) / n * 1e6)
-    return best
-
-
-def test_step_is_cheap():
-    """Target < 20 µs/step for the rigid model (measured ~4-6 µs); the bounds here
-    are loose so that a loaded CI machine does not fail the suite.
-    """
-    rigid = SliderSimulation(LinearFrictionPlant.rigid(), 1e-3, disturbance=Disturbance())
-    flex = SliderSimulation(LinearFrictionPlant.flexible(), 1e-3, disturbance=Disturbance())
-    assert _per_step_us(rigid) < 60.0
-    assert _per_step_us(flex) < 150.0
-
-
 # ------------------------------------------------- non-repeating disturbances
 def _closed_loop_y(sim: SliderSimulation, trials=(0, 1)) -> list[np.ndarray]:
     from ilc_controller.pd import PDController
@@ -445,16 +423,3 @@ def test_varying_disturbance_must_fit_the_simulation():
     with pytest.raises(ValueError, match='start_spread_s.*before the trial'):
         SliderSimulation(plant, 1e-3, disturbance=Disturbance(2.0, 0.5),
                          varying=VaryingDisturbance(start_spread_s=1.0))
-
-
-def test_step_with_varying_disturbance_is_cheap():
-    """The band-limited force is precomputed at reset: a step costs about as much as
-    with the repeating step alone (loose bounds, see test_step_is_cheap).
-    """
-    spec = VaryingDisturbance(force_spread_n=1.0, start_spread_s=1.0, noise_std_n=0.5)
-    rigid = SliderSimulation(LinearFrictionPlant.rigid(), 1e-3, disturbance=Disturbance(),
-                             varying=spec)
-    flex = SliderSimulation(LinearFrictionPlant.flexible(), 1e-3, disturbance=Disturbance(),
-                            varying=spec)
-    assert _per_step_us(rigid) < 60.0
-    assert _per_step_us(flex) < 150.0

@@ -1,10 +1,12 @@
 """Read an ilc-motion trial bag (rosbag2 directory, MCAP storage) without ROS.
 
-Uses ``rosbags.highlevel.AnyReader`` with the schemas embedded in the bag (the
-Jazzy typestore as a fallback), so analysis needs no running graph and no rclpy:
-everything is computed from the standard and ``ilc_interfaces`` messages in the bag
-(the typed ones decoded by the pure :mod:`ilc_motion_common.array_codec`, topic names
-from :mod:`ilc_motion_common.topics`, absolute as a bag stores them).
+Uses ``rosbags.rosbag2.Reader`` with the schemas embedded in the bag (the Jazzy
+typestore as a fallback; as ``rosbags.highlevel.AnyReader`` does, but each distinct
+set of schemas parsed once per process, :func:`bag_typestore`), so analysis needs no
+running graph and no rclpy: everything is computed from the standard and
+``ilc_interfaces`` messages in the bag (the typed ones decoded by the pure
+:mod:`ilc_motion_common.array_codec`, topic names from :mod:`ilc_motion_common.topics`,
+absolute as a bag stores them).
 
 Each function takes a bag directory or a :class:`Bag` (:func:`open_bag`: the bag
 read once, in one pass). ``sensor_msgs/JointState`` topics are decoded in bulk with
@@ -135,6 +137,56 @@ def _typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+#: Typestores by the schemas a bag embeds: the recorder writes the same ones into every
+#: trial bag, and parsing them took ~60-85 ms a bag here (a third of reading one).
+_TYPESTORE_CACHE: dict[tuple[tuple[str, str, str, str], ...], Any] = {}
+_TYPESTORE_CACHE_SIZE = 8
+
+
+def bag_typestore(connections: Collection[Any]) -> Any:
+    """The typestore of a rosbag2 bag's connections, as AnyReader builds it: every
+    type of the embedded schemas (``.msg`` or ``.idl``), each checked against the
+    RIHS01 hash the bag stores; the Jazzy typestore when the bag embeds none.
+
+    Raises:
+        BagError: a schema does not give the type hash stored beside it.
+    """
+    from rosbags.interfaces import MessageDefinitionFormat as Format
+    from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+    with_defs = [c for c in connections if c.msgdef.format != Format.NONE]
+    key = tuple(sorted({(c.msgtype, c.msgdef.format.name, c.msgdef.data, c.digest or '')
+                        for c in with_defs}))
+    cached = _TYPESTORE_CACHE.get(key)
+    if cached is not None:
+        return cached
+    if not with_defs:
+        typestore = _typestore()
+    else:
+        types: dict[str, Any] = {}
+        digests: dict[str, str] = {}
+        sep = '=' * 80 + '\n'
+        for msgtype, fmt, data, digest in key:
+            if fmt == Format.MSG.name:
+                types.update(get_types_from_msg(data, msgtype))
+            elif data.startswith(f'{sep}IDL: '):   # several IDL files, each with a header
+                for part in data.split(sep)[1:]:
+                    types.update(get_types_from_idl(part.split('\n', 1)[1]))
+            else:
+                types.update(get_types_from_idl(data))
+            if digest:
+                digests[msgtype] = digest
+        typestore = get_typestore(Stores.EMPTY)
+        typestore.register(types)
+        for msgtype, digest in digests.items():
+            if (have := typestore.hash_rihs01(msgtype)) != digest:
+                raise BagError(f"message type {msgtype!r}: the bag's schema hashes to "
+                               f'{have}, the bag says {digest}')
+    if len(_TYPESTORE_CACHE) >= _TYPESTORE_CACHE_SIZE:
+        _TYPESTORE_CACHE.pop(next(iter(_TYPESTORE_CACHE)))
+    _TYPESTORE_CACHE[key] = typestore
+    return typestore
+
+
 class Bag:
     """A trial bag read in one pass: the raw CDR messages of its topics, in bag order.
 
@@ -176,18 +228,26 @@ BagSource = Union[Path, str, Bag]
 
 
 def open_bag(path: Path | str, topics: Collection[str] | None = None) -> Bag:
-    """Read the messages of ``topics`` (default: every topic) of a bag in one pass."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    """Read the messages of ``topics`` (default: every topic) of a bag in one pass.
+
+    Raises:
+        BagError: the embedded schemas do not match their stored hashes.
+        rosbags.rosbag2.ReaderError: the bag is unreadable (metadata, storage file).
+    """
+    from rosbags.rosbag2 import Reader
     from rosbags.serde import SerdeError
     path = Path(path)
-    with AnyReader([path], default_typestore=_typestore()) as reader:
-        typestore = reader.typestore  # the bag's schemas (the reader drops it on close)
+    with Reader(path) as reader:
+        try:
+            typestore = bag_typestore(reader.connections)
+        except BagError as exc:
+            raise BagError(f'{path}: {exc}') from None
 
         def deserialize(data: bytes, msgtype: str) -> Any:
-            try:  # as AnyReader.deserialize does for rosbag2
+            try:
                 return typestore.deserialize_cdr(data, msgtype)
             except SerdeError as err:
-                raise AnyReaderError(*err.args) from None
+                raise BagError(f'{path}: {msgtype}: {err}') from None
 
         counts: dict[str, int] = {}
         msgtypes: dict[str, str] = {}

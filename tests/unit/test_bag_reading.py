@@ -195,6 +195,38 @@ def test_reference_and_trial_bag_readers_match_the_deserializer(tmp_path: Path) 
     assert sorted(bags.read_feedforward(one)) == [0, 1]
 
 
+def test_a_runs_schemas_are_parsed_once_and_checked_against_their_hashes(
+        tmp_path: Path) -> None:
+    """Bags with the same embedded schemas share one typestore (parsed once); a schema
+    that does not give the RIHS01 hash stored beside it is refused, as AnyReader does.
+    """
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    n, dt = 50, 0.01
+    r = np.linspace(0.0, 0.1, n)
+    paths = [tmp_path / f'trial_{k:04d}' for k in range(2)]
+    for k, path in enumerate(paths):
+        write_trial_bag(path, k, r, r - 1e-3, dt, delta_u=np.zeros(n))
+    stores = []
+    for path in paths:
+        with Reader(path) as reader:
+            stores.append(bags.bag_typestore(reader.connections))
+    assert stores[0] is stores[1]
+    np.testing.assert_allclose(bags.error_from_bag(paths[1]).e, np.full((1, n), 1e-3), atol=1e-15)
+
+    ts = bags._typestore()
+    bad = tmp_path / 'bad_hash'
+    with Writer(bad, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        msgdef, _ = ts.generate_msgdef('sensor_msgs/msg/JointState')
+        writer.add_connection(STATE, 'sensor_msgs/msg/JointState', msgdef=msgdef,
+                              rihs01=ts.hash_rihs01('std_msgs/msg/Header'))
+    with pytest.raises(bags.BagError, match='JointState.*schema hashes to'):
+        bags.open_bag(bad)
+    with pytest.raises(AnyReaderError, match='hash mismatch'):  # the oracle agrees
+        with AnyReader([bad]):
+            pass
+
+
 def _golden_run(tmp_path: Path) -> tuple[str, dict[str, str]]:
     from test_report import _make_run   # tests/unit is on sys.path (pytest's rootdir-less import)
     run = tmp_path / 'run'

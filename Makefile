@@ -30,7 +30,7 @@ all: build
 # PYTHON may be a path or a name (make test PYTHON=python3.12; pyenv versions are found
 # too); a venv made with another Python is refused with a message, never mixed.
 $(STAMP): requirements.txt requirements-tools.txt constraints.txt pyproject.toml \
-    scripts/setup_venv.sh scripts/fix_wheel_cmake_paths.py | check-python
+    scripts/setup_venv.sh scripts/fix_wheel_cmake_paths.py scripts/uv_index_args.py | check-python
 	@t0=$(now_ns); scripts/setup_venv.sh '$(PYTHON)' $(VENV) && $(call setup_time,venv,$$t0)
 	@touch $@
 

@@ -67,7 +67,7 @@ pip_quietly() {
 pinned() { sed -n "s/^$1==//p" "$root/constraints.txt"; }
 
 # uv, with the indexes pip is configured with (scripts/uv_index_args.py), into the venv;
-# its summary line printed, its whole output in $venv/pip.log. Its cache: UV_CACHE_DIR,
+# its summary lines printed, its whole output in $venv/pip.log. Its cache: UV_CACHE_DIR,
 # else PIP_CACHE_DIR/uv when PIP_CACHE_DIR is set (one knob for a fresh download).
 uv_quietly() {
   local log="$venv/pip.log" status=0 cert out args=() with="$venv/bin/python" from

@@ -41,7 +41,8 @@ def tree(tmp_path: Path) -> Path:
     shutil.copy(ROOT / 'Makefile', tmp_path / 'Makefile')
     (tmp_path / 'scripts').mkdir()
     for name in ('requirements.txt', 'requirements-tools.txt', 'constraints.txt', 'pyproject.toml',
-                 'scripts/setup_venv.sh', 'scripts/fix_wheel_cmake_paths.py'):
+                 'scripts/setup_venv.sh', 'scripts/fix_wheel_cmake_paths.py',
+                 'scripts/uv_index_args.py'):
         (tmp_path / name).write_text('')  # the venv's prerequisites, older than its stamp
     (tmp_path / 'ros_ws' / 'src' / 'pkg').mkdir(parents=True)
     (tmp_path / 'ros_ws' / 'src' / 'pkg' / 'package.xml').write_text('<package/>')

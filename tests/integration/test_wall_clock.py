@@ -29,7 +29,7 @@ from ilc_motion.orchestrator import ExperimentConfig, Orchestrator  # noqa: E402
 DT_S = 2e-3
 DURATION_S = 2.0
 N = int(round(DURATION_S / DT_S))
-#: The forced-miss test's sample time [s]: deadlines any machine here meets.
+#: The forced-miss test's sample time [s]: deadlines this VM met with two CPU hogs beside it.
 SLOW_DT_S = 10e-3
 SLOW_N = int(round(DURATION_S / SLOW_DT_S))
 

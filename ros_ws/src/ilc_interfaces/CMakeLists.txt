@@ -20,8 +20,8 @@ endif()
 option(ILC_INTERFACES_CPP "generate the C++ type supports (needs rclcpp to be of use)"
        ${_ilc_cpp_default})
 if(NOT ILC_INTERFACES_CPP)
-  message(STATUS "ilc_interfaces: C type supports only (rclpy); no rclcpp in the underlay, "
-                 "so no C++ type supports (-DILC_INTERFACES_CPP=ON builds them)")
+  message(STATUS "ilc_interfaces: C type supports only, for rclpy (ILC_INTERFACES_CPP=OFF: "
+                 "no rclcpp found, or chosen; -DILC_INTERFACES_CPP=ON builds the C++ ones)")
   # find_package(std_msgs) registered every generator its messages were built with;
   # drop the C++ ones from rosidl's extension point before it runs.
   list(FILTER AMENT_EXTENSIONS_rosidl_generate_idl_interfaces EXCLUDE REGEX

@@ -26,6 +26,7 @@ and a reference whose bytes were decoded before is taken from a small cache.
 """
 from __future__ import annotations
 
+import functools
 import re
 
 from dataclasses import dataclass
@@ -137,53 +138,45 @@ def _typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-#: Typestores by the schemas a bag embeds: the recorder writes the same ones into every
-#: trial bag, and parsing them took ~60-85 ms a bag here (a third of reading one).
-_TYPESTORE_CACHE: dict[tuple[tuple[str, str, str, str], ...], Any] = {}
-_TYPESTORE_CACHE_SIZE = 8
-
-
 def bag_typestore(connections: Collection[Any]) -> Any:
     """The typestore of a rosbag2 bag's connections, as AnyReader builds it: every
     type of the embedded schemas (``.msg`` or ``.idl``), each checked against the
-    RIHS01 hash the bag stores; the Jazzy typestore when the bag embeds none.
+    RIHS01 hash the bag stores; the Jazzy typestore when the bag embeds none. The
+    recorder writes the same schemas into every trial bag, and parsing them took ~60-85
+    ms a bag here (a third of reading one): each distinct set is parsed once.
 
     Raises:
         BagError: a schema does not give the type hash stored beside it.
     """
     from rosbags.interfaces import MessageDefinitionFormat as Format
+    return _schemas_typestore(tuple(sorted(
+        {(c.msgtype, c.msgdef.format.name, c.msgdef.data, c.digest or '')
+         for c in connections if c.msgdef.format != Format.NONE})))
+
+
+@functools.lru_cache(maxsize=8)
+def _schemas_typestore(schemas: tuple[tuple[str, str, str, str], ...]) -> Any:
+    """:func:`bag_typestore` of (msgtype, format name, definition, RIHS01 hash) tuples."""
+    from rosbags.interfaces import MessageDefinitionFormat as Format
     from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
-    with_defs = [c for c in connections if c.msgdef.format != Format.NONE]
-    key = tuple(sorted({(c.msgtype, c.msgdef.format.name, c.msgdef.data, c.digest or '')
-                        for c in with_defs}))
-    cached = _TYPESTORE_CACHE.get(key)
-    if cached is not None:
-        return cached
-    if not with_defs:
-        typestore = _typestore()
-    else:
-        types: dict[str, Any] = {}
-        digests: dict[str, str] = {}
-        sep = '=' * 80 + '\n'
-        for msgtype, fmt, data, digest in key:
-            if fmt == Format.MSG.name:
-                types.update(get_types_from_msg(data, msgtype))
-            elif data.startswith(f'{sep}IDL: '):   # several IDL files, each with a header
-                for part in data.split(sep)[1:]:
-                    types.update(get_types_from_idl(part.split('\n', 1)[1]))
-            else:
-                types.update(get_types_from_idl(data))
-            if digest:
-                digests[msgtype] = digest
-        typestore = get_typestore(Stores.EMPTY)
-        typestore.register(types)
-        for msgtype, digest in digests.items():
-            if (have := typestore.hash_rihs01(msgtype)) != digest:
-                raise BagError(f"message type {msgtype!r}: the bag's schema hashes to "
-                               f'{have}, the bag says {digest}')
-    if len(_TYPESTORE_CACHE) >= _TYPESTORE_CACHE_SIZE:
-        _TYPESTORE_CACHE.pop(next(iter(_TYPESTORE_CACHE)))
-    _TYPESTORE_CACHE[key] = typestore
+    if not schemas:
+        return _typestore()
+    types: dict[str, Any] = {}
+    sep = '=' * 80 + '\n'
+    for msgtype, fmt, data, _ in schemas:
+        if fmt == Format.MSG.name:
+            types.update(get_types_from_msg(data, msgtype))
+        elif data.startswith(f'{sep}IDL: '):   # several IDL files, each with a header
+            for part in data.split(sep)[1:]:
+                types.update(get_types_from_idl(part.split('\n', 1)[1]))
+        else:
+            types.update(get_types_from_idl(data))
+    typestore = get_typestore(Stores.EMPTY)
+    typestore.register(types)
+    for msgtype, _, _, digest in schemas:
+        if digest and (have := typestore.hash_rihs01(msgtype)) != digest:
+            raise BagError(f"message type {msgtype!r}: the bag's schema hashes to "
+                           f'{have}, the bag says {digest}')
     return typestore
 
 

@@ -69,22 +69,32 @@ pinned() { sed -n "s/^$1==//p" "$root/constraints.txt"; }
 # uv, with the indexes pip is configured with (scripts/uv_index_args.py), into the venv;
 # its summary lines printed, its whole output in $venv/pip.log. Its cache: UV_CACHE_DIR,
 # else PIP_CACHE_DIR/uv when PIP_CACHE_DIR is set (one knob for a fresh download).
-uv_quietly() {
-  local log="$venv/pip.log" status=0 cert out args=() with="$venv/bin/python" from
+uv_index=()      # uv's index options and pip's CA bundle, read once (read_uv_config)
+uv_cert=
+uv_config_read=0
+read_uv_config() {
+  local out with="$venv/bin/python"
+  [ "$uv_config_read" = 1 ] && return 0
   [ -x "$venv/bin/pip" ] || with="$python"   # pip's configuration, read by a pip that exists
   out="$("$with" "$root/scripts/uv_index_args.py")" || return 1
-  [ -z "$out" ] || mapfile -t args <<<"$out"
-  cert="$("$with" "$root/scripts/uv_index_args.py" --cert)" || return 1
-  echo "--- uv pip install ${args[*]} $*" >>"$log"
+  [ -z "$out" ] || mapfile -t uv_index <<<"$out"
+  uv_cert="$("$with" "$root/scripts/uv_index_args.py" --cert)" || return 1
+  uv_config_read=1
+}
+
+uv_quietly() {
+  local log="$venv/pip.log" status=0 from
+  read_uv_config || return 1
+  echo "--- uv pip install ${uv_index[*]} $*" >>"$log"
   from=$(($(wc -l <"$log") + 1))
   if [ -z "${UV_CACHE_DIR:-}" ] && [ -n "${PIP_CACHE_DIR:-}" ]; then
     export UV_CACHE_DIR="$PIP_CACHE_DIR/uv"
   fi
   # --link-mode copy: scripts/fix_wheel_cmake_paths.py edits installed files, which must
   # not be hard links into uv's cache.
-  SSL_CERT_FILE="${SSL_CERT_FILE:-$cert}" "$venv/bin/uv" pip install \
+  SSL_CERT_FILE="${SSL_CERT_FILE:-$uv_cert}" "$venv/bin/uv" pip install \
       --python "$venv/bin/python" --no-progress --link-mode copy \
-      --index-strategy unsafe-best-match "${args[@]}" "$@" >>"$log" 2>&1 || status=$?
+      --index-strategy unsafe-best-match "${uv_index[@]}" "$@" >>"$log" 2>&1 || status=$?
   if [ "$status" -ne 0 ]; then
     grep -v "is ignored: it is neither a file nor a directory" "$log" | tail -n 15 \
       | cut -c 1-300 >&2

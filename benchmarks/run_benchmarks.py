@@ -12,7 +12,8 @@
    object fed 10,000 serialized JointState messages directly, as its raw subscription
    takes them; the command publish included, no subscriber): best µs per sample over
    4 PD / ILC trials, and one LFFC trial;
-3. recording overhead: the same trial with the BagRecorder in this process;
+3. recording overhead: the same trial with the BagRecorder in this process (composed:
+   fed by lockstep_host's record tap, the way the orchestrator records composed runs);
 2c./3c. the same two with slider_sim + pd_controller composed in one process
    (ilc_composition lockstep_host), then the lines
    ``composed lockstep/in-process ping-pong ratio: X.XX`` (composed steps/s over
@@ -252,10 +253,13 @@ class _Bench:
         self.spinner = ExecutorThread(self.executor).start()
         self.recorder = None
 
-    def add_recorder(self) -> None:
+    def add_recorder(self, batched: tuple[str, ...] = ()) -> None:
+        """Add the BagRecorder (``batched``: the topics it gets from lockstep_host's
+        record tap, composed mode).
+        """
         from ilc_motion.recorder import BagRecorder
         self.spinner.stop()
-        self.recorder = BagRecorder(context=self.context)
+        self.recorder = BagRecorder(context=self.context, batched=batched)
         from ilc_motion.recorder import ExecutorThread, make_executor
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
@@ -338,7 +342,8 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
         for _ in range(repeats):
             k += 1
             out['plain'].append(bench.trial(k))
-        bench.add_recorder()
+        from ilc_motion.composed import batched_topics
+        bench.add_recorder(batched_topics(composed))
         k += 1
         bench.trial(k, bag=work / 'bag_warmup')  # the writers have matched the new readers
         for _ in range(repeats):

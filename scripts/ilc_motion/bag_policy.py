@@ -88,6 +88,9 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
                 'start-up handshake, a stall or a restart; not extra samples)'
                 + (f', {off_grid[topic]} message(s) stamped outside this trial'
                    if off_grid[topic] else '') + '[/]')
+    if summary.refused_batches:  # foreign or broken: a lost sample of ours shows above
+        console.print(f'[yellow]trial {k}: {len(summary.refused_batches)} sample batch(es) '
+                      f'refused: {escape(summary.refused_batches[0])}[/]')
     dds_lost = {topic: lost for topic, lost in summary.messages_lost.items() if lost}
     if dds_lost:  # the recorder's message_lost events: said, whatever the stamps show
         console.print(f'[yellow]trial {k}: DDS reported messages lost to the recorder while '

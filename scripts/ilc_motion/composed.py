@@ -25,20 +25,37 @@ from typing import Any, Mapping, Sequence
 from .launcher import LaunchError, NodeSpec, write_params_file
 
 __all__ = ['HOST_PACKAGE', 'HOST_EXECUTABLE', 'hosted_nodes', 'ComposedSpec',
-           'compose_specs', 'process_nodes']
+           'compose_specs', 'process_nodes', 'batched_topics', 'recorder_source']
 
 HOST_PACKAGE = 'ilc_composition'
 HOST_EXECUTABLE = 'lockstep_host'
 
 
-def hosted_nodes() -> tuple[str, ...]:
-    """Names of the nodes ``lockstep_host`` runs (``ilc_composition.LOCKSTEP_HOST``)."""
+def _host_package() -> Any:
     try:
-        from ilc_composition import LOCKSTEP_HOST
+        import ilc_composition
     except ImportError as exc:
         raise LaunchError(f'composed mode needs the {HOST_PACKAGE} package ({exc}); build '
                           'the workspace (make build)') from None
-    return LOCKSTEP_HOST
+    return ilc_composition
+
+
+def hosted_nodes() -> tuple[str, ...]:
+    """Names of the graph's nodes ``lockstep_host`` runs (``ilc_composition.LOCKSTEP_HOST``)."""
+    return _host_package().LOCKSTEP_HOST
+
+
+def recorder_source() -> str:
+    """The node of ``lockstep_host`` that sends its samples to the recorder in batches."""
+    return _host_package().RECORD_TAP
+
+
+def batched_topics(composed: bool) -> tuple[str, ...]:
+    """The topics whose samples the recorder gets in batches from :func:`recorder_source`
+    (``BagRecorder(batched=...)``): state and command when ``composed``, else none.
+    """
+    from ilc_motion_common import topics
+    return (topics.SLIDER_STATE, topics.SLIDER_COMMAND) if composed else ()
 
 
 @dataclass
@@ -104,5 +121,8 @@ def compose_specs(specs: Sequence[NodeSpec],
 
 
 def process_nodes(process: str) -> tuple[str, ...]:
-    """The node names the process ``process`` runs (itself for a one-node process)."""
-    return hosted_nodes() if process == HOST_EXECUTABLE else (process,)
+    """The node names the process ``process`` runs (itself for a one-node process;
+    ``lockstep_host``: the hosted nodes and its record tap).
+    """
+    return (_host_package().LOCKSTEP_HOST_PROCESS if process == HOST_EXECUTABLE
+            else (process,))

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
+from ilc_motion_common import topics
 
 from .errors import ExperimentError
 from .launcher import NodeSpec
@@ -39,14 +40,16 @@ DESIGN_CHECKS = ('refuse', 'warn', 'off')
 
 #: Endpoints each node must have (again) before it counts as up: (topic, 'pub'|'sub').
 NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
-    'trajectory_server': (('reference', 'pub'),),
-    'slider_sim': (('trial/start', 'sub'), ('slider/state', 'pub'),
-                   ('slider/command', 'sub')),
-    'pd_controller': (('trial/start', 'sub'), ('slider/state', 'sub'),
-                      ('slider/command', 'pub'), ('ilc/trial_data', 'pub'),
-                      ('ilc/feedforward', 'sub'), ('reference', 'sub')),
-    'ilc_learner': (('ilc/trial_data', 'sub'), ('ilc/feedforward', 'pub'),
-                    ('reference', 'sub')),
+    'trajectory_server': ((topics.REFERENCE, 'pub'),),
+    'slider_sim': ((topics.TRIAL_START, 'sub'), (topics.SLIDER_STATE, 'pub'),
+                   (topics.SLIDER_COMMAND, 'sub')),
+    'pd_controller': ((topics.TRIAL_START, 'sub'), (topics.SLIDER_STATE, 'sub'),
+                      (topics.SLIDER_COMMAND, 'pub'), (topics.TRIAL_DATA, 'pub'),
+                      (topics.FEEDFORWARD, 'sub'), (topics.REFERENCE, 'sub')),
+    'ilc_learner': ((topics.TRIAL_DATA, 'sub'), (topics.FEEDFORWARD, 'pub'),
+                    (topics.REFERENCE, 'sub')),
+    # lockstep_host's third node (ilc_composition.RECORD_TAP)
+    'record_tap': ((topics.RECORDED_SAMPLES, 'pub'),),
 }
 #: Nodes a running trial does not need (restarted once the trial's data is in).
 NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})

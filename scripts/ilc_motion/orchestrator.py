@@ -353,7 +353,9 @@ class Orchestrator(Supervision, RunFolder):
         executor = make_executor(self._context, self.executor_kind)
         executor.add_node(self._control.node)
         if self.config.record:
-            self._recorder = BagRecorder(context=self._context)
+            from .composed import batched_topics
+            self._recorder = BagRecorder(context=self._context,
+                                         batched=batched_topics(self.config.composed))
             executor.add_node(self._recorder)
         self._spinner = ExecutorThread(executor).start()
 

@@ -41,6 +41,15 @@ AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
   when DDS reported them; the bag check prints them). Not an error of the bag by
   itself: a re-match's replay may lose samples of earlier trials only; whether the
   bag's own trial is whole is the stamp check's to say.
+- Composed mode (``batched``): the composed host's state and command samples come in
+  batches on ``recorder/samples`` (``ilc_interfaces/SampleBatch`` from its
+  ``record_tap``, :mod:`ilc_motion_common.sample_batch`), not one message per sample:
+  an inter-process send per sample cost the host's thread +45-50 % of a trial. The
+  recorder unpacks each batch into the bag's ``slider/state`` and ``slider/command``
+  messages (the bytes the host's nodes published, logged at their publish time) and
+  does not subscribe to those topics itself: another node's samples on them are not
+  recorded then. A batch whose arrays disagree is refused whole
+  (``BagSummary.refused_batches``).
 """
 from __future__ import annotations
 
@@ -59,8 +68,10 @@ from ilc_motion_common import qos as ilc_qos
 from ilc_motion_common import topics
 from ilc_motion_common.array_codec import (COMMAND_TIMING_TYPE, FEEDFORWARD_TYPE,
                                            LEARNER_STATUS_TYPE,
-                                           LFFC_PARAMETERS_TYPE, TRIAL_DATA_TYPE,
-                                           TRIAL_START_TYPE)
+                                           LFFC_PARAMETERS_TYPE, SAMPLE_BATCH_TYPE,
+                                           TRIAL_DATA_TYPE, TRIAL_START_TYPE)
+from ilc_motion_common.sample_batch import SampleBatchError, unpack
+from ilc_motion_common.topics import RECORDED_SAMPLES
 
 __all__ = ['TopicSpec', 'DEFAULT_TOPICS', 'BagSummary', 'BagRecorder', 'ExecutorThread',
            'make_executor']
@@ -187,7 +198,12 @@ class BagSummary:
             ``header.frame_id`` names another trial than the bag's.
         messages_lost: messages per topic that DDS reported lost (rmw
             ``message_lost`` event) while the bag was open (Fast DDS may count a
-            run of lost samples as fewer: a lower bound; a topic without a loss is absent).
+            run of lost samples as fewer: a lower bound; a topic without a loss is
+            absent; in composed mode lost batches count under ``/recorder/samples``).
+        refused_batches: why each sample batch refused while the bag was open was
+            refused (its arrays disagree, or it does not deserialize: a foreign or
+            broken batch; if it was the host's, the stamp check finds its samples
+            missing).
         start_ns, end_ns: receive time of the first and last message [ns].
         errors: write errors (the recorder keeps going and reports them here).
     """
@@ -199,6 +215,7 @@ class BagSummary:
     duplicate_stamps: dict[str, int] = field(default_factory=dict)
     other_trial: dict[str, int] = field(default_factory=dict)
     messages_lost: dict[str, int] = field(default_factory=dict)
+    refused_batches: list[str] = field(default_factory=list)
     start_ns: int = 0
     end_ns: int = 0
     errors: list[str] = field(default_factory=list)
@@ -281,12 +298,16 @@ class BagRecorder(Node):
             contract's), whose overflow is silent: for tests only.
         drain_period_s: how often the recorder's thread takes the arrived messages [s]
             (the reader history holds them meanwhile).
+        batched: stamped topics of ``topics`` (relative names, e.g.
+            ``topics.SLIDER_STATE``) whose samples come batched on
+            ``topics.RECORDED_SAMPLES`` (composed mode) instead of on their own topic.
         **node_kwargs: passed to ``rclpy.node.Node`` (e.g. ``context``, ``namespace``).
     """
 
     def __init__(self, topics: Iterable[TopicSpec] = DEFAULT_TOPICS,
                  node_name: str = 'ilc_recorder', stream_depth: int | None = None,
-                 drain_period_s: float = 0.005, **node_kwargs: Any) -> None:
+                 drain_period_s: float = 0.005, batched: Iterable[str] = (),
+                 **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._lock = threading.Lock()        # bag, counts, latched messages
         self._take_lock = threading.Lock()   # one thread takes at a time
@@ -298,7 +319,22 @@ class BagRecorder(Node):
         self.take_errors: list[str] = []
         #: messages DDS reported lost per topic since the recorder started
         self.messages_lost: dict[str, int] = {}
+        topics = tuple(topics)
+        batched = set(batched)
+        stamped = {spec.name for spec in topics if spec.stamped}
+        if not batched <= stamped:
+            raise ValueError(f'batched topics {sorted(batched - stamped)} are not stamped '
+                             f'topics of the recorder ({sorted(stamped)})')
+        #: resolved name -> spec of the topics whose samples come in batches
+        self._batched: dict[str, TopicSpec] = {}
+        self._batch_sub: Any = None
         for spec in topics:
+            if spec.name in batched:
+                name = self.resolve_topic_name(spec.name)
+                self._specs.append((spec, name))
+                self._batched[name] = spec
+                self._received[name] = 0
+                continue
             profile = spec.qos
             if spec.stamped or profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
                 # per-sample topics: keep every sample until the recorder's thread takes it
@@ -324,7 +360,17 @@ class BagRecorder(Node):
             self._recorded.append((sub, spec, sub.topic_name))
             self._received[sub.topic_name] = 0
             self.messages_lost[sub.topic_name] = 0
-        self._hidden = {id(sub) for sub, _, _ in self._recorded}
+        if self._batched:
+            name = self.resolve_topic_name(RECORDED_SAMPLES)
+            self._batch_sub = self.create_subscription(
+                message_class(SAMPLE_BATCH_TYPE), RECORDED_SAMPLES, _unused,
+                QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                           reliability=ilc_qos.SAMPLE_BATCH.reliability,
+                           durability=ilc_qos.SAMPLE_BATCH.durability), raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    message_lost=lambda info, topic=name: self._on_lost(topic, info)))
+            self.messages_lost[name] = 0
+        self._hidden = {id(sub) for sub, _, _ in self._recorded} | {id(self._batch_sub)}
         self._period_s = drain_period_s
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._drain_loop, name='ilc-recorder',
@@ -372,11 +418,14 @@ class BagRecorder(Node):
                         data, info = taken
                         stamp = int(info.get('received_timestamp') or 0) or time.time_ns()
                         batch.append((stamp, len(batch), spec, topic, data))
-            if not batch:
+            refused = self._take_batches(batch)
+            if not batch and not refused:
                 return
-            batch.sort(key=lambda m: (m[0], m[1]))  # receive order across topics
+            batch.sort(key=lambda m: (m[0], m[1]))  # receive (batched: publish) order
             with self._lock:
                 bag = self._bag
+                if bag is not None:
+                    bag.summary.refused_batches += refused
                 for stamp, _, spec, topic, data in batch:
                     self._received[topic] += 1
                     if spec.replay_at_bag_start:
@@ -386,6 +435,34 @@ class BagRecorder(Node):
                             bag.write(topic, stamp, data)
                         except Exception as exc:  # keep recording; report at close
                             bag.summary.errors.append(f'{topic}: {exc!r}')
+
+    def _take_batches(self, batch: list[tuple[int, int, TopicSpec, str, bytes]]) -> list[str]:
+        """Take the arrived sample batches (composed mode) and add their samples of the
+        batched topics to ``batch`` (publish time as the stamp). Returns why each
+        refused batch was refused.
+        """
+        sub = self._batch_sub
+        if sub is None:
+            return []
+        from rclpy.serialization import deserialize_message
+        refused = []
+        with sub.handle:
+            while True:
+                taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    return refused
+                try:
+                    samples = list(unpack(deserialize_message(taken[0], sub.msg_type)))
+                except SampleBatchError as exc:
+                    refused.append(str(exc))
+                    continue
+                except Exception as exc:  # does not deserialize: a foreign publisher's
+                    refused.append(f'not a SampleBatch: {exc!r}')
+                    continue
+                for topic, stamp, data in samples:
+                    spec = self._batched.get(topic)
+                    if spec is not None:
+                        batch.append((stamp, len(batch), spec, topic, data))
 
     # -- bag control (any thread) ------------------------------------------------------
     def start_bag(self, path: Path | str, trial: int | None = None) -> None:
@@ -463,6 +540,8 @@ class BagRecorder(Node):
         does not record ``topic``): wait for them before a bag that must be complete.
         """
         name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
+        if name in self._batched:
+            return self._batch_sub.get_publisher_count()
         return sum(sub.get_publisher_count() for sub, _, t in self._recorded if t == name)
 
     def received(self, topic: str) -> int:

@@ -169,8 +169,15 @@ class Supervision:
             (topics.TRIAL_DATA, 'sub', {'ilc_learner'}),
         ]
         if self._recorder is not None:
-            needs += [(topics.SLIDER_STATE, 'sub', {self._recorder.get_name()}),
-                      (topics.SLIDER_COMMAND, 'sub', {self._recorder.get_name()})]
+            from .composed import batched_topics, recorder_source
+            recorder = {self._recorder.get_name()}
+            batched = batched_topics(self.config.composed)
+            needs += [(topic, 'sub', recorder)
+                      for topic in (topics.SLIDER_STATE, topics.SLIDER_COMMAND)
+                      if topic not in batched]
+            if batched:
+                needs += [(topics.RECORDED_SAMPLES, 'pub', {recorder_source()}),
+                          (topics.RECORDED_SAMPLES, 'sub', recorder)]
 
         def matched() -> bool:
             return all(nodes <= control.node_names_on(topic, kind) for topic, kind, nodes in needs)

@@ -1,6 +1,7 @@
 """BagRecorder with small publishers of our own: counts, latched replay, read-back."""
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -230,3 +231,89 @@ def test_recorder_reports_messages_lost(domain_id: int, tmp_path: Path):
             child.kill()
             child.wait()
         rclpy.try_shutdown(context=context)
+
+
+def test_composed_mode_records_the_tapped_samples_from_their_batches(domain_id: int,
+                                                                     tmp_path: Path):
+    """BagRecorder(batched=state, command) with lockstep_host's RecordTap: the bag holds
+    exactly the samples published through the tapped publishers (their bytes, logged at
+    their publish time), the batch publisher counts as the topics' matched publisher;
+    a sample published on slider/state past the tap is not recorded, and a foreign
+    batch whose arrays disagree is refused whole without spoiling the bag.
+    """
+    from ilc_interfaces.msg import SampleBatch
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import JointState
+
+    from ilc_composition.record_tap import RecordTap
+    from ilc_motion import bags
+    from ilc_motion.composed import batched_topics
+    from ilc_motion.launcher import wait_until
+    from ilc_motion.recorder import BagRecorder, ExecutorThread, make_executor
+    from ilc_motion_common import joint_state_cdr, qos, topics
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    recorder = BagRecorder(context=context, batched=batched_topics(True))
+    tap = RecordTap(context=context)
+    host = rclpy.create_node('fake_host', context=context)
+    executor = make_executor(context)
+    for node in (recorder, tap, host):
+        executor.add_node(node)
+    spinner = ExecutorThread(executor).start()
+    try:
+        state_pub = host.create_publisher(JointState, topics.SLIDER_STATE, qos.SAMPLE_WRITER)
+        command_pub = host.create_publisher(JointState, topics.SLIDER_COMMAND,
+                                            qos.SAMPLE_WRITER)
+        foreign = host.create_publisher(SampleBatch, topics.RECORDED_SAMPLES, qos.SAMPLE_BATCH)
+        tapped_state, tapped_command = tap.tap(state_pub), tap.tap(command_pub)
+        wait_until(lambda: recorder.matched_publishers(topics.SLIDER_STATE) >= 2
+                   and recorder.matched_publishers(topics.SLIDER_COMMAND) >= 2, 10.0,
+                   what='the recorder matched the batch publishers')
+        assert state_pub.get_subscription_count() == 0  # the recorder reads batches only
+
+        n, dt_ns = 300, 1_000_000
+        recorder.start_bag(tmp_path / 'trial_0003', trial=3)
+        t0 = time.time_ns()
+        sent = {}
+        for k in range(n + 1):
+            sec, nsec = divmod(k * dt_ns, 10**9)
+            data = joint_state_cdr.encode(sec, nsec, '3', ['slider'], [0.001 * k], [0.0],
+                                          [0.0])
+            tapped_state.publish(data)
+            sent[k] = data
+            if k < n:
+                tapped_command.publish(joint_state_cdr.encode(
+                    sec, nsec, '3', ['slider_motor'], [], [], [0.01 * k]))
+            if k == n // 2:
+                state_pub.publish(joint_state_cdr.encode(9, 0, '3', ['slider'], [9.0],
+                                                         [0.0], [0.0]))
+                foreign.publish(SampleBatch(topics=['/slider/state'], topic_index=[0],
+                                            stamp_ns=[1], size=[99], data=[0, 1, 0, 0]))
+        t1 = time.time_ns()
+        wait_until(lambda: recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) == n + 1
+                   and recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) == n, 10.0,
+                   what='every tapped sample in the bag')
+        wait_until(lambda: tap.batches_sent >= 1, 5.0)
+        summary = recorder.close_bag()
+    finally:
+        spinner.stop()
+        for node in (host, tap, recorder):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+    assert not summary.errors
+    assert summary.count(topics.SLIDER_STATE) == n + 1
+    assert summary.count(topics.SLIDER_COMMAND) == n
+    assert summary.duplicate_stamps['/slider/state'] == 0
+    assert len(summary.refused_batches) == 1
+    assert 'add up to 99 bytes, the data has 4' in summary.refused_batches[0]
+    opened = bags.open_bag(tmp_path / 'trial_0003')
+    raw_states = list(opened.raw(bags.SLIDER_STATE))
+    assert [bytes(data) for _, data in raw_states] == [sent[k] for k in range(n + 1)]
+    assert all(t0 <= t <= t1 for t, _ in raw_states)  # publish times
+    states = bags.read_states(tmp_path / 'trial_0003')
+    np.testing.assert_allclose(states.y[0], 0.001 * np.arange(n + 1), rtol=0, atol=0)
+    np.testing.assert_allclose(bags.read_commands(tmp_path / 'trial_0003').current[0],
+                               0.01 * np.arange(n), rtol=0, atol=1e-15)

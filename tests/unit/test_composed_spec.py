@@ -45,7 +45,7 @@ def test_member_remappings_are_node_scoped(tmp_path: Path) -> None:
 
 
 def test_process_nodes() -> None:
-    assert process_nodes('lockstep_host') == ('slider_sim', 'pd_controller')
+    assert process_nodes('lockstep_host') == ('slider_sim', 'pd_controller', 'record_tap')
     assert process_nodes('ilc_learner') == ('ilc_learner',)
 
 

@@ -38,6 +38,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrialStart.msg"
   "msg/JtcLearnerStatus.msg"
   "msg/CommandTiming.msg"
+  "msg/SampleBatch.msg"
   DEPENDENCIES std_msgs
 )
 

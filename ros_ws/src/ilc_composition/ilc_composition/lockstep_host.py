@@ -5,14 +5,19 @@ two separate nodes (:class:`slider_sim.slider_sim_node.SliderSimNode` and
 :class:`ilc_controller.pd_controller_node.PDControllerNode`, unchanged) added to one
 ``EventsExecutor`` (spun with ``spin_once``, see
 :func:`ilc_motion_common.executors.spin_until_shutdown`). They still talk over the
-same topics (``slider/state``, ``slider/command``, ...), so the recorder, the learner
-and any tool see the same messages as with one process per node; only the round
-trip is shorter (no inter-process hop between plant and controller).
+same topics (``slider/state``, ``slider/command``, ...), so the learner and any tool
+see the same messages as with one process per node; only the round trip is shorter
+(no inter-process hop between plant and controller).
+
+A third node, ``record_tap`` (:mod:`ilc_composition.record_tap`), sends every state
+and command the two publish to the bag recorder in batches on ``recorder/samples``
+(the orchestrator's recorder records them from there in composed mode): one
+inter-process message per ~100 samples instead of one per sample.
 
 Each node keeps its name and its own parameters: give them as node-name-scoped
 sections of ``--params-file`` files (``slider_sim: {ros__parameters: {...}}``,
-``pd_controller: {ros__parameters: {...}}``); a ``/**`` section applies to both
-nodes, so a parameter only one node knows is refused by the other. Remap one node
+``pd_controller: {ros__parameters: {...}}``); a ``/**`` section applies to every
+node, so a parameter only one node knows is refused by the other. Remap one node
 with a node-scoped rule, e.g. ``-r slider_sim:__node:=plant``.
 
     ros2 run ilc_composition lockstep_host --ros-args \
@@ -24,20 +29,37 @@ Exit code 1 on a bad configuration of either node.
 from __future__ import annotations
 
 import sys
+from typing import Callable
 
 from ilc_controller.pd_controller_node import PDControllerNode
 from ilc_motion_common.executors import run_nodes
 from slider_sim.slider_sim_node import SliderSimNode
+
+from .record_tap import RecordTap
 
 #: The node classes, in the order and with the names of :data:`LOCKSTEP_HOST`.
 NODE_CLASSES = (SliderSimNode, PDControllerNode)
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run slider_sim and pd_controller in this process; exit code 1 on a bad
-    configuration of either.
+    """Run slider_sim, pd_controller and their record_tap in this process; exit code 1
+    on a bad configuration of either.
     """
-    return run_nodes(NODE_CLASSES, 'lockstep_host', args, lockstep=True)
+    taps: list[RecordTap] = []
+
+    def make_tap() -> RecordTap:
+        taps.append(RecordTap())
+        return taps[0]
+
+    def tapped(node_class: Callable[[], SliderSimNode | PDControllerNode]) -> Callable:
+        def factory() -> SliderSimNode | PDControllerNode:
+            node = node_class()
+            node.wrap_stream_publisher(taps[0].tap)
+            return node
+        return factory
+
+    return run_nodes((make_tap, *map(tapped, NODE_CLASSES)), 'lockstep_host', args,
+                     lockstep=True)
 
 
 if __name__ == '__main__':

@@ -60,6 +60,7 @@ from __future__ import annotations
 import math
 import struct
 import sys
+from typing import Any, Callable
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -209,6 +210,12 @@ class PDControllerNode(Node):
                                f'({", ".join(str(lf.settings) for lf in self._lffcs)})')
 
     # ------------------------------------------------------ once per trial
+    def wrap_stream_publisher(self, wrap: Callable[[Any], Any]) -> None:
+        """Publish the commands through ``wrap(command publisher)`` from now on (the
+        composed host's record tap, :meth:`ilc_composition.record_tap.RecordTap.tap`).
+        """
+        self._cmd_pub = wrap(self._cmd_pub)
+
     def _on_reference(self, msg: JointTrajectory) -> None:
         ref = received_reference(self, msg, self._key, self._joints,
                                  self._refused[topics.REFERENCE])

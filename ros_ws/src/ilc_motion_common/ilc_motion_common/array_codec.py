@@ -72,6 +72,7 @@ FEEDFORWARD_TYPE = 'ilc_interfaces/msg/Feedforward'
 LEARNER_STATUS_TYPE = 'ilc_interfaces/msg/LearnerStatus'
 LFFC_PARAMETERS_TYPE = 'ilc_interfaces/msg/LffcParameters'
 COMMAND_TIMING_TYPE = 'ilc_interfaces/msg/CommandTiming'
+SAMPLE_BATCH_TYPE = 'ilc_interfaces/msg/SampleBatch'
 
 
 class CodecError(ValueError):

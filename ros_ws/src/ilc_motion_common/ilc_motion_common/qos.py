@@ -26,6 +26,15 @@ SAMPLE_WRITER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM.depth,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: The composed host's batches of its own stream samples for the recorder
+#: (``recorder/samples``, ilc_interfaces/SampleBatch, one every few ms): reliable and
+#: TRANSIENT_LOCAL like SAMPLE_WRITER, so a recorder that DDS re-matches mid-trial gets
+#: the last batches again (the recorder keeps re-sent samples of another trial out, as
+#: for SAMPLE_WRITER). 1000 batches hold at least SAMPLE_WRITER's 20,000 samples once
+#: a batch carries 20 or more (the composed host sends ~100 a batch).
+SAMPLE_BATCH = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Once-per-trial data (reference, trial data, feed-forward): reliable and latched,
 #: so a late joiner (a restarted node, the recorder) still gets the last message.
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,

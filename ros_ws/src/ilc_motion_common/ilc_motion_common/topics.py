@@ -12,6 +12,9 @@ LEARNER_STATUS = 'ilc/learner_status'
 COMMAND_TIMING = 'slider/command_timing'
 #: LFFC parameters (a_m, b_m, c_m, d_m) during an LFFC trial (pd_controller, latched).
 LFFC_PARAMETERS = 'lffc/parameters'
+#: The composed host's own stream samples (state, command), batched for the bag
+#: recorder (record_tap, latched ilc_interfaces/SampleBatch; ilc_motion_common.sample_batch).
+RECORDED_SAMPLES = 'recorder/samples'
 #: ROS diagnostics (absolute, the convention): the controller's per-trial lockstep health.
 DIAGNOSTICS = '/diagnostics'
 

@@ -50,7 +50,7 @@ import math
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -569,6 +569,12 @@ class SliderSimNode(Node):
             self.get_logger().warn(text)
         else:
             self.get_logger().info(text)
+
+    def wrap_stream_publisher(self, wrap: Callable[[Any], Any]) -> None:
+        """Publish the states through ``wrap(state publisher)`` from now on (the composed
+        host's record tap, :meth:`ilc_composition.record_tap.RecordTap.tap`).
+        """
+        self._state_pub = wrap(self._state_pub)
 
     def destroy_node(self) -> None:
         if self._wall:

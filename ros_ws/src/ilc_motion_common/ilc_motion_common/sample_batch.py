@@ -1,0 +1,114 @@
+"""Batches of serialized samples (``ilc_interfaces/SampleBatch``): the layout's one home.
+
+The composed lockstep host publishes its state and command samples on their topics as
+always, and hands each one's CDR bytes to a :class:`SampleBuffer` too; every few ms
+the buffer's contents become one ``SampleBatch`` message for the bag recorder
+(:func:`SampleBuffer.take` gives the message's fields). Sending the recorder one
+message per sample costs the publishing thread an inter-process send and a
+cross-CPU wake-up for each sample (+45-50 % of a composed trial here,
+benchmarks/README.md); one message per batch costs that once per ~100 samples.
+
+Layout (ilc_interfaces/msg/SampleBatch.msg): sample i was published on
+``topics[topic_index[i]]`` at ``stamp_ns[i]`` [ns since the epoch]; its bytes are
+``data[offset_i : offset_i + size[i]]``, offset_i = size[0] + ... + size[i-1].
+:func:`unpack` refuses a batch that breaks it (:class:`SampleBatchError`), so a
+foreign or truncated batch cannot put garbage into a bag. No rclpy import.
+"""
+from __future__ import annotations
+
+import array
+from collections import deque
+from typing import Any, Iterator, NamedTuple, Sequence
+
+__all__ = ['SampleBatchError', 'Sample', 'SampleBuffer', 'unpack']
+
+
+class SampleBatchError(ValueError):
+    """A SampleBatch whose arrays do not agree with each other (see the module doc)."""
+
+
+class Sample(NamedTuple):
+    """One serialized sample of a batch."""
+
+    topic: str       #: resolved topic name it was published on
+    stamp_ns: int    #: publish time [ns since the epoch]
+    data: bytes      #: its CDR bytes
+
+
+class SampleBuffer:
+    """The samples published since the last :meth:`take`, in publish order. :meth:`add`
+    and :meth:`take` may run in different threads (a deque's append and popleft are
+    atomic: no sample is lost between them).
+
+    Args:
+        topics: the resolved topic names samples may name (their index is the
+            ``topic`` argument of :meth:`add`); at most 256.
+    """
+
+    def __init__(self, topics: Sequence[str] = ()) -> None:
+        self.topics: list[str] = []
+        self._samples: deque[tuple[int, int, bytes]] = deque()
+        for topic in topics:
+            self.topic_index(topic)
+
+    def topic_index(self, topic: str) -> int:
+        """The index of ``topic`` (added when new).
+
+        Raises:
+            SampleBatchError: a 257th topic.
+        """
+        if topic not in self.topics:
+            if len(self.topics) == 256:
+                raise SampleBatchError('a batch names at most 256 topics (uint8 index)')
+            self.topics.append(topic)
+        return self.topics.index(topic)
+
+    def add(self, topic: int, stamp_ns: int, data: bytes) -> None:
+        """Keep one sample: topic index, publish time [ns], CDR bytes (the hot path:
+        one deque append).
+        """
+        self._samples.append((topic, stamp_ns, data))
+
+    def __len__(self) -> int:
+        return len(self._samples)
+
+    def take(self) -> dict[str, Any] | None:
+        """The fields of one SampleBatch holding every sample kept since the last take
+        (``SampleBatch(**fields)``), and forget them; None when there are none.
+        """
+        if not self._samples:
+            return None
+        pop = self._samples.popleft
+        samples = [pop() for _ in range(len(self._samples))]
+        index, stamps, chunks = zip(*samples)
+        return {'topics': list(self.topics),
+                'topic_index': array.array('B', index),
+                'stamp_ns': array.array('q', stamps),
+                'size': array.array('I', map(len, chunks)),
+                'data': array.array('B', b''.join(chunks))}
+
+
+def unpack(batch: Any) -> Iterator[Sample]:
+    """The samples of a SampleBatch message (rclpy or rosbags object), in order.
+
+    Raises:
+        SampleBatchError: the per-sample arrays differ in length, an index names no
+            topic, or the sizes do not add up to the data's length. Nothing is
+            yielded then: the whole batch is checked first.
+    """
+    topics, index = list(batch.topics), batch.topic_index
+    stamps, sizes, data = batch.stamp_ns, batch.size, memoryview(batch.data).cast('B')
+    count = len(stamps)
+    if not len(index) == len(sizes) == count:
+        raise SampleBatchError(f'{len(index)} topic indices, {count} stamps and '
+                               f'{len(sizes)} sizes: they must be as many')
+    if count and max(index) >= len(topics):
+        raise SampleBatchError(f'a topic index {max(index)} with {len(topics)} topics')
+    total = sum(sizes)
+    if total != len(data):
+        raise SampleBatchError(f'the sizes add up to {total} bytes, the data has {len(data)}')
+    offset = 0
+    for i in range(count):
+        end = offset + sizes[i]
+        yield Sample(topics[index[i]], int(stamps[i]), data[offset:end].tobytes())
+        offset = end

@@ -1,0 +1,78 @@
+"""ilc_motion_common.sample_batch: the batches the composed host sends the recorder."""
+from __future__ import annotations
+
+import threading
+from types import SimpleNamespace
+
+import pytest
+
+from ilc_motion_common.sample_batch import Sample, SampleBatchError, SampleBuffer, unpack
+
+STATE, COMMAND = '/slider/state', '/slider/command'
+
+
+def test_a_batch_gives_back_every_sample_in_order_through_cdr() -> None:
+    """SampleBuffer.take -> ilc_interfaces/SampleBatch -> CDR -> unpack: the same
+    samples (topic, publish time, bytes), in publish order; the buffer is empty after.
+    """
+    pytest.importorskip('rclpy')
+    from ilc_interfaces.msg import SampleBatch
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    buffer = SampleBuffer([STATE])
+    sent = [Sample(STATE, 1_000 + i, bytes([0, 1, 0, 0, i]) * (i + 1)) for i in range(5)]
+    sent.insert(2, Sample(COMMAND, 1_500, b''))       # an empty sample keeps its place
+    for sample in sent:
+        buffer.add(buffer.topic_index(sample.topic), sample.stamp_ns, sample.data)
+    assert len(buffer) == len(sent)
+    fields = buffer.take()
+    assert fields is not None and fields['topics'] == [STATE, COMMAND]
+    assert buffer.take() is None and len(buffer) == 0
+    wire = serialize_message(SampleBatch(**fields))
+    assert list(unpack(deserialize_message(wire, SampleBatch))) == sent
+
+
+def _batch(**fields):
+    base = {'topics': [STATE], 'topic_index': [0, 0], 'stamp_ns': [1, 2], 'size': [2, 3],
+            'data': b'abcde'}
+    return SimpleNamespace(**{**base, **fields})
+
+
+@pytest.mark.parametrize('fields, says', [
+    ({'stamp_ns': [1]}, 'must be as many'),
+    ({'size': [5]}, 'must be as many'),
+    ({'topic_index': [0, 1]}, 'topic index 1 with 1 topics'),
+    ({'size': [2, 4]}, 'add up to 6 bytes, the data has 5'),
+    ({'data': b'abcdef'}, 'add up to 5 bytes, the data has 6'),
+])
+def test_a_batch_whose_arrays_disagree_is_refused_whole(fields, says) -> None:
+    assert list(unpack(_batch())) == [Sample(STATE, 1, b'ab'), Sample(STATE, 2, b'cde')]
+    with pytest.raises(SampleBatchError, match=says):
+        next(unpack(_batch(**fields)))
+
+
+def test_no_sample_is_lost_when_add_and_take_run_in_two_threads() -> None:
+    """The wall-clock plant publishes from its own thread while the executor takes."""
+    buffer = SampleBuffer([STATE])
+    count, taken = 200_000, []
+
+    def publish() -> None:
+        for i in range(count):
+            buffer.add(0, i, b'')
+
+    thread = threading.Thread(target=publish)
+    thread.start()
+    while thread.is_alive():
+        fields = buffer.take()
+        if fields is not None:
+            taken.extend(fields['stamp_ns'])
+    thread.join()
+    taken.extend((buffer.take() or {'stamp_ns': []})['stamp_ns'])
+    assert taken == list(range(count))
+
+
+def test_at_most_256_topics() -> None:
+    buffer = SampleBuffer([f'/t{i}' for i in range(256)])
+    assert buffer.topic_index('/t255') == 255
+    with pytest.raises(SampleBatchError, match='256'):
+        buffer.topic_index('/t256')

@@ -25,11 +25,13 @@ def test_a_batch_gives_back_every_sample_in_order_through_cdr() -> None:
     for sample in sent:
         buffer.add(buffer.topic_index(sample.topic), sample.stamp_ns, sample.data)
     assert len(buffer) == len(sent)
-    fields = buffer.take()
-    assert fields is not None and fields['topics'] == [STATE, COMMAND]
+    batches = [buffer.take(limit=4), buffer.take(limit=4)]   # at most 4 samples a batch
+    assert all(b is not None and b['topics'] == [STATE, COMMAND] for b in batches)
     assert buffer.take() is None and len(buffer) == 0
-    wire = serialize_message(SampleBatch(**fields))
-    assert list(unpack(deserialize_message(wire, SampleBatch))) == sent
+    got = [s for b in batches
+           for s in unpack(deserialize_message(serialize_message(SampleBatch(**b)),
+                                               SampleBatch))]
+    assert [len(b['stamp_ns']) for b in batches] == [4, 2] and got == sent
 
 
 def _batch(**fields):

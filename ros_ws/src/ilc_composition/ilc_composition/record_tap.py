@@ -32,10 +32,13 @@ from ilc_motion_common.sample_batch import SampleBuffer
 
 from . import RECORD_TAP
 
-__all__ = ['FLUSH_PERIOD_S', 'TappedPublisher', 'RecordTap']
+__all__ = ['FLUSH_PERIOD_S', 'MAX_BATCH_SAMPLES', 'TappedPublisher', 'RecordTap']
 
-#: How often the buffered samples are sent as one batch [s].
+#: How often the buffered samples are sent [s].
 FLUSH_PERIOD_S = 0.01
+#: The most samples one batch holds (~12 KB of JointStates): bounds the memory of the
+#: batch writer's history (``qos.SAMPLE_BATCH`` depth × this); more go in more batches.
+MAX_BATCH_SAMPLES = 128
 
 
 class TappedPublisher:
@@ -80,9 +83,10 @@ class RecordTap(Node):
         return TappedPublisher(publisher, self._buffer)
 
     def flush(self) -> None:
-        """Publish the samples kept since the last flush as one batch (none: nothing)."""
-        fields = self._buffer.take()
-        if fields is not None:
+        """Publish the samples kept since the last flush, in batches of at most
+        :data:`MAX_BATCH_SAMPLES` (none kept: nothing).
+        """
+        while (fields := self._buffer.take(MAX_BATCH_SAMPLES)) is not None:
             self._pub.publish(SampleBatch(**fields))
             self.batches_sent += 1
 

@@ -72,14 +72,16 @@ class SampleBuffer:
     def __len__(self) -> int:
         return len(self._samples)
 
-    def take(self) -> dict[str, Any] | None:
-        """The fields of one SampleBatch holding every sample kept since the last take
-        (``SampleBatch(**fields)``), and forget them; None when there are none.
+    def take(self, limit: int | None = None) -> dict[str, Any] | None:
+        """The fields of one SampleBatch holding the samples kept since the last take,
+        the oldest ``limit`` of them at most (``SampleBatch(**fields)``), and forget
+        them; None when there are none.
         """
-        if not self._samples:
+        count = len(self._samples) if limit is None else min(limit, len(self._samples))
+        if not count:
             return None
         pop = self._samples.popleft
-        samples = [pop() for _ in range(len(self._samples))]
+        samples = [pop() for _ in range(count)]
         index, stamps, chunks = zip(*samples)
         return {'topics': list(self.topics),
                 'topic_index': array.array('B', index),

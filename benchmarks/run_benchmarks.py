@@ -13,7 +13,9 @@
    takes them; the command publish included, no subscriber): best µs per sample over
    4 PD / ILC trials, and one LFFC trial;
 3. recording overhead: the same trial with the BagRecorder in this process (composed:
-   fed by lockstep_host's record tap, the way the orchestrator records composed runs);
+   fed by lockstep_host's record tap, the way the orchestrator records composed runs),
+   its ``--repeats`` trials between as many plain ones before and after (drift on a
+   VM biases neither side); overhead of the best and of the medians;
 2c./3c. the same two with slider_sim + pd_controller composed in one process
    (ilc_composition lockstep_host), then the lines
    ``composed lockstep/in-process ping-pong ratio: X.XX`` (composed steps/s over
@@ -41,6 +43,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -270,6 +273,18 @@ class _Bench:
                    and self.recorder.matched_publishers('slider/command') >= 1, 30.0,
                    what='recorder matched')
 
+    def remove_recorder(self) -> None:
+        """Destroy the BagRecorder (its subscriptions leave the graph)."""
+        from ilc_motion.recorder import ExecutorThread, make_executor
+        self.spinner.stop()
+        self.recorder.destroy_node()
+        self.recorder = None
+        self.executor = make_executor(self.context)
+        self.executor.add_node(self.node)
+        self.spinner = ExecutorThread(self.executor).start()
+        wait_until(lambda: self.start_pub.get_subscription_count() == 2, 30.0,
+                   what='recorder gone')
+
     def trial(self, k: int, bag: Path | None = None) -> float:
         """Run trial k (zero Δu); returns its wall time [s]."""
         self.ff_pub.publish(self._ff_msg(k, self.np.zeros(self.n)))
@@ -320,6 +335,8 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
                    repeats: int, composed: bool = False) -> dict[str, list[float]]:
     """Wall times [s] of lockstep trials without and with the recorder; ``composed``:
     slider_sim and pd_controller in one process (ilc_composition lockstep_host).
+    The order is plain, recorded, plain (``repeats`` trials each; 'plain' holds both
+    plain runs), so a VM whose speed drifts within the minute biases neither side.
     """
     specs = [NodeSpec('slider_sim', 'slider_sim', 'slider_sim', params_files=[
                  package_prefix('slider_sim') / 'share/slider_sim/config/slider_sim.yaml'],
@@ -349,6 +366,10 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
         for _ in range(repeats):
             k += 1
             out['recorded'].append(bench.trial(k, bag=work / f'bag_{k:04d}'))
+        bench.remove_recorder()
+        for _ in range(repeats):
+            k += 1
+            out['plain'].append(bench.trial(k))
         return out
     finally:
         if bench is not None:
@@ -369,24 +390,29 @@ def _composed_specs(specs: list[NodeSpec], dt: float) -> list[NodeSpec]:
 
 
 def print_lockstep(prefix: str, title: str, walls: dict[str, list[float]], n: int) -> None:
-    """The lockstep trial's two lines: plain and with the recorder (best of repeats)."""
+    """The lockstep trial's two lines: plain (before and after the recorded trials)
+    and with the recorder: best of repeats, and the overhead of the medians too.
+    """
     plain, rec = min(walls['plain']), min(walls['recorded'])
+    median = statistics.median
     print(f'{prefix}lockstep trial ({title}): wall '
           + ', '.join(f'{w:.2f}' for w in walls['plain'])
           + f' s -> best {plain:.2f} s, {n / plain:,.0f} steps/s')
     print(f'{prefix}with recorder: wall ' + ', '.join(f'{w:.2f}' for w in walls['recorded'])
           + f' s -> best {rec:.2f} s, {n / rec:,.0f} steps/s, '
-          f'overhead {100 * (rec / plain - 1):+.0f} %')
+          f'overhead {100 * (rec / plain - 1):+.0f} % (medians: '
+          f'{100 * (median(walls["recorded"]) / median(walls["plain"]) - 1):+.0f} %)')
 
 
 def print_composed(rate: float, inproc: float, walls: dict[str, list[float]],
-                   composed: dict[str, list[float]], n: int, duration_s: float) -> None:
+                   composed: dict[str, list[float]], n: int, duration_s: float,
+                   repeats: int) -> None:
     """The composed-mode lines (the in-process ping-pong and the composed lockstep
     trial, plain and recorded) and their two ratios.
     """
     plain, cplain = min(walls['plain']), min(composed['plain'])
     print(f'in-process ping-pong (two nodes, one EventsExecutor, one process; best of '
-          f'{len(walls["plain"])}): {inproc:,.0f} round trips/s ({1e6 / inproc:.0f} µs each; '
+          f'{repeats}): {inproc:,.0f} round trips/s ({1e6 / inproc:.0f} µs each; '
           f'{inproc / rate:.2f} × the two-process ping-pong)')
     print_lockstep('composed ', f'lockstep_host, {duration_s:g} s at 1 kHz, N = {n}', composed, n)
     print(f'composed lockstep/in-process ping-pong ratio: {n / cplain / inproc:.2f}')
@@ -653,7 +679,7 @@ def main(argv: list[str] | None = None) -> int:
                                       args.repeats, composed=True)
     steps = n / min(walls['plain'])
     print_lockstep('', f'{args.duration:g} s at 1 kHz, N = {n}', walls, n)
-    print_composed(rate, inproc, walls, composed, n, args.duration)
+    print_composed(rate, inproc, walls, composed, n, args.duration, args.repeats)
     print(f'lockstep/ping-pong ratio: {steps / rate:.2f}')
     return 0
 

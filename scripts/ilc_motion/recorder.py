@@ -48,8 +48,8 @@ AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
   recorder unpacks each batch into the bag's ``slider/state`` and ``slider/command``
   messages (the bytes the host's nodes published, logged at their publish time) and
   does not subscribe to those topics itself: another node's samples on them are not
-  recorded then. A batch whose arrays disagree is refused whole
-  (``BagSummary.refused_batches``).
+  recorded then. A batch that is not a SampleBatch, whose arrays disagree or with a
+  sample that is not a whole JointState is refused whole (``BagSummary.refused_batches``).
 """
 from __future__ import annotations
 
@@ -70,7 +70,9 @@ from ilc_motion_common.array_codec import (COMMAND_TIMING_TYPE, FEEDFORWARD_TYPE
                                            LEARNER_STATUS_TYPE,
                                            LFFC_PARAMETERS_TYPE, SAMPLE_BATCH_TYPE,
                                            TRIAL_DATA_TYPE, TRIAL_START_TYPE)
-from ilc_motion_common.sample_batch import SampleBatchError, unpack
+from ilc_motion_common.joint_state_cdr import JointStateCdrError
+from ilc_motion_common.joint_state_cdr import decode as decode_joint_state
+from ilc_motion_common.sample_batch import SampleBatchError, decode, unpack
 from ilc_motion_common.topics import RECORDED_SAMPLES
 
 __all__ = ['TopicSpec', 'DEFAULT_TOPICS', 'BagSummary', 'BagRecorder', 'ExecutorThread',
@@ -122,6 +124,10 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
     # the final command timing of the bag's trial; not replayed at bag start.
     TopicSpec(topics.COMMAND_TIMING, COMMAND_TIMING_TYPE, ilc_qos.LATCHED),
 )
+
+#: What a batched sample of a type must pass to be written (composed mode): a batch with
+#: one sample that is not a whole message of its topic's type is refused whole.
+_SAMPLE_CHECKS = {'sensor_msgs/msg/JointState': decode_joint_state}
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header
 _LENGTH = struct.Struct('<I')  # CDR string length (frame_id, after the stamp)
@@ -201,9 +207,9 @@ class BagSummary:
             run of lost samples as fewer: a lower bound; a topic without a loss is
             absent; in composed mode lost batches count under ``/recorder/samples``).
         refused_batches: why each sample batch refused while the bag was open was
-            refused (its arrays disagree, or it does not deserialize: a foreign or
-            broken batch; if it was the host's, the stamp check finds its samples
-            missing).
+            refused (it is not a SampleBatch, its arrays disagree, or a sample in it
+            is not a whole JointState: a foreign or broken batch; if it was the
+            host's, the stamp check finds its samples missing).
         start_ns, end_ns: receive time of the first and last message [ns].
         errors: write errors (the recorder keeps going and reports them here).
     """
@@ -444,25 +450,24 @@ class BagRecorder(Node):
         sub = self._batch_sub
         if sub is None:
             return []
-        from rclpy.serialization import deserialize_message
         refused = []
         with sub.handle:
             while True:
                 taken = sub.handle.take_message(sub.msg_type, True)
                 if taken is None:
                     return refused
-                try:
-                    samples = list(unpack(deserialize_message(taken[0], sub.msg_type)))
-                except SampleBatchError as exc:
+                try:  # decode, not rclpy: its deserializer prints every failure
+                    samples = [(self._batched[s.topic], s) for s in unpack(decode(taken[0]))
+                               if s.topic in self._batched]
+                    for spec, sample in samples:   # whole messages only, or none
+                        check = _SAMPLE_CHECKS.get(spec.msgtype)
+                        if check is not None:
+                            check(sample.data)
+                except (SampleBatchError, JointStateCdrError) as exc:  # foreign or broken
                     refused.append(str(exc))
                     continue
-                except Exception as exc:  # does not deserialize: a foreign publisher's
-                    refused.append(f'not a SampleBatch: {exc!r}')
-                    continue
-                for topic, stamp, data in samples:
-                    spec = self._batched.get(topic)
-                    if spec is not None:
-                        batch.append((stamp, len(batch), spec, topic, data))
+                for spec, (topic, stamp, data) in samples:
+                    batch.append((stamp, len(batch), spec, topic, data))
 
     # -- bag control (any thread) ------------------------------------------------------
     def start_bag(self, path: Path | str, trial: int | None = None) -> None:

@@ -238,8 +238,9 @@ def test_composed_mode_records_the_tapped_samples_from_their_batches(domain_id: 
     """BagRecorder(batched=state, command) with lockstep_host's RecordTap: the bag holds
     exactly the samples published through the tapped publishers (their bytes, logged at
     their publish time), the batch publisher counts as the topics' matched publisher;
-    a sample published on slider/state past the tap is not recorded, and a foreign
-    batch whose arrays disagree is refused whole without spoiling the bag.
+    a sample published on slider/state past the tap is not recorded, and foreign
+    batches (arrays that disagree; a sample that is no whole JointState) are refused
+    whole without spoiling the bag.
     """
     from ilc_interfaces.msg import SampleBatch
     from rclpy.signals import SignalHandlerOptions
@@ -291,6 +292,9 @@ def test_composed_mode_records_the_tapped_samples_from_their_batches(domain_id: 
                                                          [0.0], [0.0]))
                 foreign.publish(SampleBatch(topics=['/slider/state'], topic_index=[0],
                                             stamp_ns=[1], size=[99], data=[0, 1, 0, 0]))
+                foreign.publish(SampleBatch(topics=['/slider/state'], topic_index=[0],
+                                            stamp_ns=[5], size=[8],
+                                            data=list(b'\x00\x01\x00\x00a\x00\x00\x00')))
         t1 = time.time_ns()
         wait_until(lambda: recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) == n + 1
                    and recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) == n, 10.0,
@@ -307,8 +311,9 @@ def test_composed_mode_records_the_tapped_samples_from_their_batches(domain_id: 
     assert summary.count(topics.SLIDER_STATE) == n + 1
     assert summary.count(topics.SLIDER_COMMAND) == n
     assert summary.duplicate_stamps['/slider/state'] == 0
-    assert len(summary.refused_batches) == 1
+    assert len(summary.refused_batches) == 2, summary.refused_batches
     assert 'add up to 99 bytes, the data has 4' in summary.refused_batches[0]
+    assert 'truncated JointState (8 bytes)' in summary.refused_batches[1]
     opened = bags.open_bag(tmp_path / 'trial_0003')
     raw_states = list(opened.raw(bags.SLIDER_STATE))
     assert [bytes(data) for _, data in raw_states] == [sent[k] for k in range(n + 1)]

@@ -78,3 +78,49 @@ def test_at_most_256_topics() -> None:
     assert buffer.topic_index('/t255') == 255
     with pytest.raises(SampleBatchError, match='256'):
         buffer.topic_index('/t256')
+
+
+def _serialized(fields: dict) -> bytes:
+    from ilc_interfaces.msg import SampleBatch
+    from rclpy.serialization import serialize_message
+    return serialize_message(SampleBatch(**fields))
+
+
+@pytest.mark.parametrize('samples', [0, 1, 3, 128])
+def test_decode_reads_what_rclpy_writes(samples: int) -> None:
+    """:func:`decode` (no rclpy) gives the fields rclpy serialized: empty batches, odd string
+    and data lengths (the int64 stamps' alignment) included.
+    """
+    pytest.importorskip('rclpy')
+    import random
+    from ilc_motion_common.sample_batch import decode
+    rng = random.Random(samples)
+    buffer = SampleBuffer(['/a', '/slider/state', '/ns/slider/command'][:1 + samples % 3])
+    sent = [Sample(buffer.topics[rng.randrange(len(buffer.topics))], rng.getrandbits(62),
+                   bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 120))))
+            for _ in range(samples)]
+    for sample in sent:
+        buffer.add(buffer.topic_index(sample.topic), sample.stamp_ns, sample.data)
+    fields = buffer.take() or {'topics': buffer.topics, 'topic_index': b'',
+                               'stamp_ns': [], 'size': [], 'data': b''}
+    batch = decode(_serialized(fields))
+    assert batch.topics == buffer.topics and list(unpack(batch)) == sent
+
+
+def test_decode_refuses_every_truncation_and_other_bytes() -> None:
+    """Cut short anywhere (beyond the zero padding DDS may add back), or not CDR at all:
+    SampleBatchError, never another exception and never a print.
+    """
+    pytest.importorskip('rclpy')
+    from ilc_motion_common.sample_batch import decode
+    buffer = SampleBuffer([STATE, COMMAND])
+    for i in range(5):
+        buffer.add(i % 2, 10 * i, bytes(range(i * 7)))
+    wire = _serialized(buffer.take())
+    for cut in range(len(wire)):
+        with pytest.raises(SampleBatchError):
+            list(unpack(decode(wire[:cut])))
+    with pytest.raises(SampleBatchError, match='little-endian'):
+        decode(b'\x00\x00\x00\x00' + wire[4:])
+    with pytest.raises(SampleBatchError, match='after the last field'):
+        decode(wire + bytes(8))  # rclpy pads to 8 bytes at most

@@ -12,15 +12,20 @@ Layout (ilc_interfaces/msg/SampleBatch.msg): sample i was published on
 ``topics[topic_index[i]]`` at ``stamp_ns[i]`` [ns since the epoch]; its bytes are
 ``data[offset_i : offset_i + size[i]]``, offset_i = size[0] + ... + size[i-1].
 :func:`unpack` refuses a batch that breaks it (:class:`SampleBatchError`), so a
-foreign or truncated batch cannot put garbage into a bag. No rclpy import.
+foreign or truncated batch cannot put garbage into a bag, and :func:`decode` reads
+the message's CDR bytes without rclpy (whose deserializer prints a line for every
+malformed message: a foreign publisher flooded the orchestrator's console with them).
+No rclpy import.
 """
 from __future__ import annotations
 
 import array
+import struct
+import sys
 from collections import deque
 from typing import Any, Iterator, NamedTuple, Sequence
 
-__all__ = ['SampleBatchError', 'Sample', 'SampleBuffer', 'unpack']
+__all__ = ['SampleBatchError', 'Sample', 'SampleBuffer', 'Batch', 'decode', 'unpack']
 
 
 class SampleBatchError(ValueError):
@@ -90,8 +95,80 @@ class SampleBuffer:
                 'data': array.array('B', b''.join(chunks))}
 
 
+class Batch(NamedTuple):
+    """The fields of one SampleBatch as :func:`decode` reads them."""
+
+    topics: list[str]
+    topic_index: bytes
+    stamp_ns: array.array   # 'q'
+    size: array.array       # 'I'
+    data: memoryview
+
+
+_U32 = struct.Struct('<I')
+_ENCAPSULATION = b'\x00\x01'   # CDR little endian (options: the 2 bytes after)
+
+
+def decode(message: bytes) -> Batch:
+    """The fields of a serialized ``ilc_interfaces/msg/SampleBatch`` (little-endian CDR
+    as Fast-CDR writes it: alignment counted after the 4-byte encapsulation header, a
+    sequence's uint32 count aligned to 4, int64 elements aligned to 8 when there is at
+    least one; up to 7 bytes after the last field: rclpy's serialized messages end
+    on an 8-byte boundary, and padding bytes are not always zero).
+
+    Raises:
+        SampleBatchError: not such a message (another encoding, a count or a string
+            running past the end, bytes left over).
+    """
+    view = memoryview(message).cast('B')
+    if len(view) < 4 or bytes(view[:2]) != _ENCAPSULATION:
+        raise SampleBatchError('not a little-endian CDR message')
+    body = view[4:]
+    pos = 0
+
+    def count_at(width: int, align: int) -> tuple[int, int]:
+        """(element count, start of the elements) of the sequence at ``pos``."""
+        start = (pos + 3) & ~3
+        if start + 4 > len(body):
+            raise SampleBatchError('the message ends inside a sequence length')
+        (count,) = _U32.unpack_from(body, start)
+        first = start + 4
+        if count and align > 4:
+            first = (first + align - 1) & ~(align - 1)
+        if first + count * width > len(body):
+            raise SampleBatchError(f'a sequence of {count} elements runs past the end')
+        return count, first
+
+    count, pos = count_at(1, 1)
+    topics = []
+    for _ in range(count):
+        length, start = count_at(1, 1)
+        if length == 0 or body[start + length - 1] != 0:
+            raise SampleBatchError('a topic name is not a NUL-terminated string')
+        topics.append(bytes(body[start:start + length - 1]).decode('utf-8', 'replace'))
+        pos = start + length
+    count, pos = count_at(1, 1)
+    topic_index = bytes(body[pos:pos + count])
+    pos += count
+    arrays = []
+    for typecode, width in (('q', 8), ('I', 4)):
+        count, pos = count_at(width, width)
+        values = array.array(typecode)
+        values.frombytes(body[pos:pos + count * width])
+        if sys.byteorder != 'little':  # pragma: no cover - big-endian hosts
+            values.byteswap()
+        arrays.append(values)
+        pos += count * width
+    count, pos = count_at(1, 1)
+    data = body[pos:pos + count]
+    if len(body) - (pos + count) > 7:
+        raise SampleBatchError(f'{len(body) - pos - count} bytes after the last field')
+    return Batch(topics, topic_index, arrays[0], arrays[1], data)
+
+
 def unpack(batch: Any) -> Iterator[Sample]:
-    """The samples of a SampleBatch message (rclpy or rosbags object), in order.
+    """The samples of a SampleBatch (a :class:`Batch`, an rclpy or a rosbags message),
+    in order.
 
     Raises:
         SampleBatchError: the per-sample arrays differ in length, an index names no

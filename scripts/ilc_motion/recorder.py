@@ -210,7 +210,8 @@ class BagSummary:
             refused (it is not a SampleBatch, its arrays disagree, or a sample in it
             is not a whole JointState: a foreign or broken batch; if it was the
             host's, the stamp check finds its samples missing).
-        start_ns, end_ns: receive time of the first and last message [ns].
+        start_ns, end_ns: receive time (batched samples: publish time) of the first
+            and last message [ns].
         errors: write errors (the recorder keeps going and reports them here).
     """
 

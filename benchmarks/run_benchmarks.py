@@ -256,6 +256,14 @@ class _Bench:
         self.spinner = ExecutorThread(self.executor).start()
         self.recorder = None
 
+    def _spin(self, *nodes) -> None:
+        """Spin ``nodes`` on a new executor thread (the old one stopped)."""
+        from ilc_motion.recorder import ExecutorThread, make_executor
+        self.executor = make_executor(self.context)
+        for node in nodes:
+            self.executor.add_node(node)
+        self.spinner = ExecutorThread(self.executor).start()
+
     def add_recorder(self, batched: tuple[str, ...] = ()) -> None:
         """Add the BagRecorder (``batched``: the topics it gets from lockstep_host's
         record tap, composed mode).
@@ -263,11 +271,7 @@ class _Bench:
         from ilc_motion.recorder import BagRecorder
         self.spinner.stop()
         self.recorder = BagRecorder(context=self.context, batched=batched)
-        from ilc_motion.recorder import ExecutorThread, make_executor
-        self.executor = make_executor(self.context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.recorder)
-        self.spinner = ExecutorThread(self.executor).start()
+        self._spin(self.node, self.recorder)
         wait_until(lambda: self.start_pub.get_subscription_count() >= 3
                    and self.recorder.matched_publishers('slider/state') >= 1
                    and self.recorder.matched_publishers('slider/command') >= 1, 30.0,
@@ -275,13 +279,10 @@ class _Bench:
 
     def remove_recorder(self) -> None:
         """Destroy the BagRecorder (its subscriptions leave the graph)."""
-        from ilc_motion.recorder import ExecutorThread, make_executor
         self.spinner.stop()
         self.recorder.destroy_node()
         self.recorder = None
-        self.executor = make_executor(self.context)
-        self.executor.add_node(self.node)
-        self.spinner = ExecutorThread(self.executor).start()
+        self._spin(self.node)
         wait_until(lambda: self.start_pub.get_subscription_count() == 2, 30.0,
                    what='recorder gone')
 

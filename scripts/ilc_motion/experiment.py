@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
+from ilc_composition import RECORD_TAP
 from ilc_motion_common import topics
 
 from .errors import ExperimentError
@@ -48,8 +49,7 @@ NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
                       (topics.FEEDFORWARD, 'sub'), (topics.REFERENCE, 'sub')),
     'ilc_learner': ((topics.TRIAL_DATA, 'sub'), (topics.FEEDFORWARD, 'pub'),
                     (topics.REFERENCE, 'sub')),
-    # lockstep_host's third node (ilc_composition.RECORD_TAP)
-    'record_tap': ((topics.RECORDED_SAMPLES, 'pub'),),
+    RECORD_TAP: ((topics.RECORDED_SAMPLES, 'pub'),),   # lockstep_host's third node
 }
 #: Nodes a running trial does not need (restarted once the trial's data is in).
 NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})

@@ -159,6 +159,14 @@ def count_on_grid(stamps: Iterable[tuple[int, int]], dt_ns: int, count: int) -> 
     return hits
 
 
+def _keep_all(profile: QoSProfile) -> QoSProfile:
+    """A reader of ``profile``'s reliability and durability that keeps every sample until
+    taken (``KEEP_ALL``).
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=profile.reliability,
+                      durability=profile.durability)
+
+
 def _unused(_data: bytes) -> None:
     """Callback of the recorded subscriptions: never called (the recorder takes them)."""
 
@@ -345,10 +353,7 @@ class BagRecorder(Node):
             profile = spec.qos
             if spec.stamped or profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
                 # per-sample topics: keep every sample until the recorder's thread takes it
-                profile = (QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                                      reliability=profile.reliability,
-                                      durability=profile.durability)
-                           if stream_depth is None else
+                profile = (_keep_all(profile) if stream_depth is None else
                            QoSProfile(history=HistoryPolicy.KEEP_LAST,
                                       depth=max(int(profile.depth), stream_depth),
                                       reliability=profile.reliability,
@@ -371,13 +376,13 @@ class BagRecorder(Node):
             name = self.resolve_topic_name(RECORDED_SAMPLES)
             self._batch_sub = self.create_subscription(
                 message_class(SAMPLE_BATCH_TYPE), RECORDED_SAMPLES, _unused,
-                QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                           reliability=ilc_qos.SAMPLE_BATCH.reliability,
-                           durability=ilc_qos.SAMPLE_BATCH.durability), raw=True,
+                _keep_all(ilc_qos.SAMPLE_BATCH), raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
                     message_lost=lambda info, topic=name: self._on_lost(topic, info)))
             self.messages_lost[name] = 0
-        self._hidden = {id(sub) for sub, _, _ in self._recorded} | {id(self._batch_sub)}
+        self._hidden = {id(sub) for sub, _, _ in self._recorded}
+        if self._batch_sub is not None:
+            self._hidden.add(id(self._batch_sub))
         self._period_s = drain_period_s
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._drain_loop, name='ilc-recorder',

@@ -31,8 +31,8 @@ SAMPLE_WRITER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM.depth,
 #: TRANSIENT_LOCAL like SAMPLE_WRITER, so a recorder that DDS re-matches mid-trial gets
 #: the last batches again (the recorder keeps re-sent samples of another trial out, as
 #: for SAMPLE_WRITER). 1000 batches hold at least SAMPLE_WRITER's 20,000 samples once
-#: a batch carries 20 or more (the composed host sends ~100 a batch, at most 128:
-#: ~12 MB of history at most).
+#: a batch carries 20 or more (the composed host sends ~100 a batch, at most
+#: ilc_composition.record_tap.MAX_BATCH_SAMPLES: ~12 MB of history at most).
 SAMPLE_BATCH = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)

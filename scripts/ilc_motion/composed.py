@@ -3,8 +3,10 @@
 With ``composed: true`` in the experiment file (``run_experiment.py --composed``) the
 orchestrator starts ``ros2 run ilc_composition lockstep_host`` in place of the two
 processes ``slider_sim`` and ``pd_controller``: the same two nodes, with their own
-names and parameters, on one executor in one process, talking over the same topics
-(the bags hold the same messages). The default stays one process per node.
+names and parameters, on one executor in one process, publishing on the same topics
+(the bags hold the same messages). The two hand each other their states and
+commands in the process (:func:`in_process_endpoints`: those two subscriptions
+are not in the graph). The default stays one process per node.
 
 :func:`compose_specs` turns the graph's node specs into the process specs;
 :func:`process_nodes` tells which nodes a process runs (a restarted host must
@@ -25,7 +27,8 @@ from typing import Any, Mapping, Sequence
 from .launcher import LaunchError, NodeSpec, write_params_file
 
 __all__ = ['HOST_PACKAGE', 'HOST_EXECUTABLE', 'hosted_nodes', 'ComposedSpec',
-           'compose_specs', 'process_nodes', 'batched_topics', 'recorder_source']
+           'compose_specs', 'process_nodes', 'batched_topics', 'recorder_source',
+           'in_process_endpoints']
 
 HOST_PACKAGE = 'ilc_composition'
 HOST_EXECUTABLE = 'lockstep_host'
@@ -56,6 +59,17 @@ def batched_topics(composed: bool) -> tuple[str, ...]:
     """
     from ilc_motion_common import topics
     return (topics.SLIDER_STATE, topics.SLIDER_COMMAND) if composed else ()
+
+
+def in_process_endpoints(composed: bool) -> frozenset[tuple[str, str, str]]:
+    """The (node, topic, 'sub') endpoints not in the graph because ``lockstep_host``
+    hands those samples from one hosted node to the other in the process (the
+    controller's states, the plant's commands) when ``composed``; else none.
+    """
+    if not composed:
+        return frozenset()
+    return frozenset((node, topic, 'sub')
+                     for node, topic in _host_package().IN_PROCESS_SUBSCRIPTIONS)
 
 
 @dataclass

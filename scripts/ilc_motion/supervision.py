@@ -168,6 +168,10 @@ class Supervision:
             (topics.SLIDER_COMMAND, 'sub', {'slider_sim'}),
             (topics.TRIAL_DATA, 'sub', {'ilc_learner'}),
         ]
+        from .composed import in_process_endpoints
+        in_process = in_process_endpoints(self.config.composed)
+        needs = [(topic, kind, {n for n in nodes if (n, topic, kind) not in in_process})
+                 for topic, kind, nodes in needs]
         if self._recorder is not None:
             from .composed import batched_topics, recorder_source
             recorder = {self._recorder.get_name()}
@@ -218,9 +222,11 @@ class Supervision:
         self.restarts[name] = count
         self._note('node_died', name, f'exit code {died.code}; restart {count} of '
                    f'{self.config.max_restarts}')
-        from .composed import process_nodes
+        from .composed import in_process_endpoints, process_nodes
+        in_process = in_process_endpoints(self.config.composed)
         old = {(node, topic, kind): control.endpoint_gids(topic, kind, node)
-               for node in process_nodes(name) for topic, kind in NODE_ENDPOINTS.get(node, ())}
+               for node in process_nodes(name) for topic, kind in NODE_ENDPOINTS.get(node, ())
+               if (node, topic, kind) not in in_process}
         mark = control.feedforward_mark()
         ref_mark = control.reference_count
         spec = self.specs[name]

@@ -97,6 +97,57 @@ def test_composed_trial_equals_separate_processes(launch_node, probe: Probe) -> 
     assert host.stop() == 0, host.log_text()
 
 
+def test_hosted_nodes_hand_over_samples_in_process_and_still_publish_them(
+        launch_node, probe: Probe) -> None:
+    """The composed controller takes its states, and the plant its commands, from each
+    other in the process: neither subscribes to them over DDS (a foreign publisher on
+    those topics reaches neither), yet every state and command is published on its
+    topic for other nodes: an outside listener gets all N + 1 states and N commands,
+    the trial's own values.
+    """
+    from sensor_msgs.msg import JointState
+    probe.listen(topics.TRIAL_DATA, TrialData, qos.LATCHED)
+    probe.listen(topics.SLIDER_STATE, JointState, qos.SAMPLE_WRITER)
+    probe.listen(topics.SLIDER_COMMAND, JointState, qos.STREAM)
+    ff_pub = probe.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
+    start = probe.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
+    ff_pub.publish(feedforward_message(0, np.zeros(N)))
+    launch_node(spec(TRAJ, duration_s=1.0))
+    host_spec, = compose_specs([spec(SIM), spec(PD)], {})
+    host = launch_node(host_spec)
+    wait_matched(start, 2)
+    node = probe.node
+
+    def nodes_on(topic: str, kind: str) -> set[str]:
+        info = (node.get_publishers_info_by_topic if kind == 'pub' else
+                node.get_subscriptions_info_by_topic)(topic)
+        return {i.node_name for i in info}
+    wait_until(lambda: nodes_on(topics.SLIDER_STATE, 'pub') == {'slider_sim'}
+               and nodes_on(topics.SLIDER_COMMAND, 'pub') == {'pd_controller'}, STARTUP_S,
+               what="the host's stream publishers, by node name")
+    data = _trial(probe, start, host.log_text)
+    # checked after the trial, long after the host's endpoints were discovered
+    assert nodes_on(topics.SLIDER_STATE, 'sub') == {'test_probe'}
+    assert nodes_on(topics.SLIDER_COMMAND, 'sub') == {'test_probe'}
+    received = probe.wait_for(
+        lambda: len(probe.msgs[topics.SLIDER_STATE]) > N
+        and len(probe.msgs[topics.SLIDER_COMMAND]) >= N
+        and (list(probe.msgs[topics.SLIDER_STATE]), list(probe.msgs[topics.SLIDER_COMMAND])),
+        10.0, 'every state and command on the topics')
+    states, commands = received
+
+    def by_stamp(msgs, field: str) -> dict[int, float]:
+        return {m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec:
+                getattr(m, field)[0] for m in msgs}
+    # (the last state may come twice: resent while the trial's end is unknown)
+    positions, currents = by_stamp(states, 'position'), by_stamp(commands, 'effort')
+    assert sorted(positions) == [n * 1_000_000 for n in range(N + 1)]
+    assert sorted(currents) == [n * 1_000_000 for n in range(N)]
+    np.testing.assert_array_equal([positions[n * 1_000_000] for n in range(N)], data['y'])
+    np.testing.assert_array_equal([currents[n * 1_000_000] for n in range(N)], data['u'])
+    assert host.stop() == 0, host.log_text()
+
+
 def test_a_parameter_for_both_nodes_that_one_lacks_exits_1(launch_node) -> None:
     """Host-level parameters reach both nodes: one only the plant knows is refused by
     the controller, with a clear message naming it.

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import yaml
 
-from ilc_motion.composed import ComposedSpec, compose_specs, process_nodes
+from ilc_motion.composed import ComposedSpec, compose_specs, in_process_endpoints, process_nodes
+from ilc_motion.experiment import NODE_ENDPOINTS
 from ilc_motion.launcher import NodeSpec
 from ilc_motion.orchestrator import GRAPH, ExperimentConfig
 
@@ -47,6 +48,18 @@ def test_member_remappings_are_node_scoped(tmp_path: Path) -> None:
 def test_process_nodes() -> None:
     assert process_nodes('lockstep_host') == ('slider_sim', 'pd_controller', 'record_tap')
     assert process_nodes('ilc_learner') == ('ilc_learner',)
+
+
+def test_in_process_endpoints_are_the_hosted_stream_subscriptions() -> None:
+    """Composed, the controller's state and the plant's command subscriptions are not in
+    the graph (handed over in the host): the supervision leaves exactly those out.
+    """
+    assert in_process_endpoints(False) == frozenset()
+    absent = in_process_endpoints(True)
+    assert absent == {('pd_controller', 'slider/state', 'sub'),
+                      ('slider_sim', 'slider/command', 'sub')}
+    for node, topic, kind in absent:
+        assert (topic, kind) in NODE_ENDPOINTS[node]
 
 
 def test_experiment_file_key(tmp_path: Path) -> None:

@@ -4,10 +4,12 @@ The lockstep pair composed the way ROS 2 composes C++ components in a container:
 two separate nodes (:class:`slider_sim.slider_sim_node.SliderSimNode` and
 :class:`ilc_controller.pd_controller_node.PDControllerNode`, unchanged) added to one
 ``EventsExecutor`` (spun with ``spin_once``, see
-:func:`ilc_motion_common.executors.spin_until_shutdown`). They still talk over the
+:func:`ilc_motion_common.executors.spin_until_shutdown`). They still publish on the
 same topics (``slider/state``, ``slider/command``, ...), so the learner and any tool
-see the same messages as with one process per node; only the round trip is shorter
-(no inter-process hop between plant and controller).
+see the same messages as with one process per node. Each hands its samples to the
+other in the process, as rclcpp's intra-process communication does
+(:mod:`ilc_composition.intra_process`): the controller takes its states, and the plant
+its commands, from the other hosted node only, never over DDS.
 
 A third node, ``record_tap`` (:mod:`ilc_composition.record_tap`), sends every state
 and command the two publish to the bag recorder in batches on ``recorder/samples``
@@ -29,37 +31,46 @@ Exit code 1 on a bad configuration of either node.
 from __future__ import annotations
 
 import sys
-from typing import Callable
+from functools import partial
+
+from rclpy.executors import Executor
+from rclpy.node import Node
 
 from ilc_controller.pd_controller_node import PDControllerNode
 from ilc_motion_common.executors import run_nodes
 from slider_sim.slider_sim_node import SliderSimNode
 
+from .intra_process import IntraProcessQueue
 from .record_tap import RecordTap
 
 #: The node classes, in the order and with the names of :data:`LOCKSTEP_HOST`.
 NODE_CLASSES = (SliderSimNode, PDControllerNode)
 
 
+def connect(executor: Executor, nodes: list[Node]) -> IntraProcessQueue:
+    """Wire the built nodes (record tap, plant, controller; both built with
+    ``stream_in_process``): each stream publisher is tapped for the recorder and hands
+    its samples to the other hosted node in the process.
+
+    Returns:
+        the queue of the in-process deliveries.
+    """
+    tap, plant, controller = nodes
+    queue = IntraProcessQueue(executor)
+    to_controller = controller.in_process_stream_handler()
+    to_plant = plant.in_process_stream_handler()
+    plant.wrap_stream_publisher(lambda pub: queue.publisher(tap.tap(pub), to_controller))
+    controller.wrap_stream_publisher(lambda pub: queue.publisher(tap.tap(pub), to_plant))
+    return queue
+
+
 def main(args: list[str] | None = None) -> int:
     """Run slider_sim, pd_controller and their record_tap in this process; exit code 1
     on a bad configuration of either.
     """
-    taps: list[RecordTap] = []
-
-    def make_tap() -> RecordTap:
-        taps.append(RecordTap())
-        return taps[0]
-
-    def tapped(node_class: Callable[[], SliderSimNode | PDControllerNode]) -> Callable:
-        def factory() -> SliderSimNode | PDControllerNode:
-            node = node_class()
-            node.wrap_stream_publisher(taps[0].tap)
-            return node
-        return factory
-
-    return run_nodes((make_tap, *map(tapped, NODE_CLASSES)), 'lockstep_host', args,
-                     lockstep=True)
+    factories = [partial(node_class, stream_in_process=True) for node_class in NODE_CLASSES]
+    return run_nodes((RecordTap, *factories), 'lockstep_host', args, lockstep=True,
+                     connect=connect)
 
 
 if __name__ == '__main__':

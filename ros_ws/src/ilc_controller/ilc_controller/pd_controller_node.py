@@ -156,7 +156,11 @@ def build_trial_controller(p: dict) -> TrialController:
 class PDControllerNode(Node):
     """Answers every plant state of a trial with a command and records the trial."""
 
-    def __init__(self) -> None:
+    def __init__(self, stream_in_process: bool = False) -> None:
+        """``stream_in_process``: take no ``slider/state`` over DDS; the composed host
+        hands this node the states of the plant in its process
+        (:meth:`in_process_stream_handler`).
+        """
         super().__init__('pd_controller')
         p = declare_parameters(self, PARAMETERS)
         self._key = load_node_key(self, p[KEY_PARAM_SPEC.name])
@@ -202,8 +206,10 @@ class PDControllerNode(Node):
                                  qos.STREAM)
         # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
         # message conversion cost ~45 µs a sample here).
-        self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state, qos.STREAM,
-                                 raw=True)
+        self._stream_in_process = stream_in_process
+        if not stream_in_process:
+            self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state,
+                                     qos.STREAM, raw=True)
         gains = ', '.join(f"{j}: Kp {q['kp_a_per_m']} A/m, Kd {q['kd_as_per_m']} A·s/m"
                           for j, q in zip(self._joints, per_joint))
         self.get_logger().info(f'ready: {gains}; LFFC in the trials trial/start marks LFFC '
@@ -215,6 +221,16 @@ class PDControllerNode(Node):
         composed host's record tap, :meth:`ilc_composition.record_tap.RecordTap.tap`).
         """
         self._cmd_pub = wrap(self._cmd_pub)
+
+    def in_process_stream_handler(self) -> Callable[[bytes], None]:
+        """The handler of one serialized state, for the composed host to call with the
+        states of the plant in its process (:mod:`ilc_composition.intra_process`); only
+        for a node built with ``stream_in_process`` (else each would come twice).
+        """
+        if not self._stream_in_process:
+            raise RuntimeError('pd_controller takes its states over DDS: build it with '
+                               'stream_in_process=True to hand them over in the process')
+        return self._on_state
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         ref = received_reference(self, msg, self._key, self._joints,

@@ -68,7 +68,8 @@ def run_node(node_factory: Callable[[], Node], name: str,
 
 
 def run_nodes(node_factories: Sequence[Callable[[], Node]], name: str,
-              args: Optional[Sequence[str]] = None, lockstep: bool = False) -> int:
+              args: Optional[Sequence[str]] = None, lockstep: bool = False,
+              connect: Optional[Callable[[Executor, list[Node]], None]] = None) -> int:
     """:func:`run_node` for several nodes in one process, on one executor (manual
     composition): each node keeps its own name and its node-name-scoped parameters
     (``<node>: {ros__parameters: ...}`` sections of the ``--params-file`` files;
@@ -78,6 +79,8 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], name: str,
     Args:
         node_factories: build the nodes, in this order (each may raise ParameterError).
         name: the process's name for messages before the nodes exist.
+        connect: called with the executor and the nodes once all are built, before
+            the first spin (the composed host wires its nodes together there).
     """
     from rclpy.executors import ExternalShutdownException
 
@@ -93,6 +96,8 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]], name: str,
         for factory in node_factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
+        if connect is not None:
+            connect(executor, nodes)
         if lockstep:
             spin_until_shutdown(executor)
         else:

@@ -221,7 +221,11 @@ class SliderSimNode(Node):
     n+1) or in wall-clock time (``clock_mode``).
     """
 
-    def __init__(self, **node_kwargs: Any) -> None:
+    def __init__(self, stream_in_process: bool = False, **node_kwargs: Any) -> None:
+        """``stream_in_process``: take no ``slider/command`` over DDS; the composed host
+        hands this node the commands of the controller in its process
+        (:meth:`in_process_stream_handler`).
+        """
         super().__init__('slider_sim', **node_kwargs)
         p = declare_parameters(self, PARAMETERS)
         try:
@@ -264,8 +268,10 @@ class SliderSimNode(Node):
         # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
         # message conversion cost ~45 µs a sample here).
         self._command_handler = self._on_command_wall if self._wall else self._on_command
-        self.create_subscription(JointState, topics.SLIDER_COMMAND, self._on_command_data,
-                                 qos.STREAM, raw=True)
+        self._stream_in_process = stream_in_process
+        if not stream_in_process:
+            self.create_subscription(JointState, topics.SLIDER_COMMAND, self._on_command_data,
+                                     qos.STREAM, raw=True)
         # Steady clock: this node drives sim time itself, it must not wait on it.
         self._resend_timer = self.create_timer(
             p['first_state_resend_s'], self._on_resend_timer,
@@ -575,6 +581,16 @@ class SliderSimNode(Node):
         host's record tap, :meth:`ilc_composition.record_tap.RecordTap.tap`).
         """
         self._state_pub = wrap(self._state_pub)
+
+    def in_process_stream_handler(self) -> Callable[[bytes], None]:
+        """The handler of one serialized command, for the composed host to call with the
+        commands of the controller in its process (:mod:`ilc_composition.intra_process`);
+        only for a node built with ``stream_in_process`` (else each would come twice).
+        """
+        if not self._stream_in_process:
+            raise RuntimeError('slider_sim takes its commands over DDS: build it with '
+                               'stream_in_process=True to hand them over in the process')
+        return self._on_command_data
 
     def destroy_node(self) -> None:
         if self._wall:

@@ -244,13 +244,17 @@ class _OpenBag:
     """The writer and the bookkeeping of the bag being written."""
 
     def __init__(self, path: Path, specs: Sequence[tuple[TopicSpec, str]],
-                 trial: int | None = None) -> None:
+                 trial: int | None = None, typestore: Any = None) -> None:
+        """``typestore``: rosbags typestore of every recorded type (Jazzy +
+        ilc_interfaces: the bag embeds their schemas); None builds one (~35 ms).
+        """
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         from .interfaces import typestore as interfaces_typestore
-        typestore = interfaces_typestore()   # Jazzy + ilc_interfaces: schemas embedded
+        typestore = interfaces_typestore() if typestore is None else typestore
         self.path = path
         self.trial = trial
+        self.typestore = typestore
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.connections: dict[str, Any] = {}
@@ -327,6 +331,7 @@ class BagRecorder(Node):
         self._lock = threading.Lock()        # bag, counts, latched messages
         self._take_lock = threading.Lock()   # one thread takes at a time
         self._bag: _OpenBag | None = None
+        self._typestore: Any = None           # rosbags typestore of the bags (start_bag)
         self._specs: list[tuple[TopicSpec, str]] = []
         self._recorded: list[tuple[Any, TopicSpec, str]] = []  # (subscription, spec, topic)
         self._latched: dict[str, bytes] = {}
@@ -491,7 +496,8 @@ class BagRecorder(Node):
         with self._lock:
             if self._bag is not None:
                 raise RuntimeError(f'a bag is already open: {self._bag.path}')
-            bag = _OpenBag(path, self._specs, trial)
+            bag = _OpenBag(path, self._specs, trial, self._typestore)
+            self._typestore = bag.typestore  # built once (~35 ms): the types do not change
             now = time.time_ns()
             for topic, data in self._latched.items():
                 bag.write(topic, now, data)

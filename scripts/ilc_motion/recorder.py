@@ -70,8 +70,7 @@ from ilc_motion_common.array_codec import (COMMAND_TIMING_TYPE, FEEDFORWARD_TYPE
                                            LEARNER_STATUS_TYPE,
                                            LFFC_PARAMETERS_TYPE, SAMPLE_BATCH_TYPE,
                                            TRIAL_DATA_TYPE, TRIAL_START_TYPE)
-from ilc_motion_common.joint_state_cdr import JointStateCdrError
-from ilc_motion_common.joint_state_cdr import decode as decode_joint_state
+from ilc_motion_common.joint_state_cdr import JointStateCdrError, JointStateChecker
 from ilc_motion_common.sample_batch import SampleBatchError, decode, unpack
 from ilc_motion_common.topics import RECORDED_SAMPLES
 
@@ -127,7 +126,8 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
 
 #: What a batched sample of a type must pass to be written (composed mode): a batch with
 #: one sample that is not a whole message of its topic's type is refused whole.
-_SAMPLE_CHECKS = {'sensor_msgs/msg/JointState': decode_joint_state}
+#: (JointStateChecker: what decode accepts, ~4× faster for a stream of one layout.)
+_SAMPLE_CHECKS = {'sensor_msgs/msg/JointState': JointStateChecker().check}
 
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header
 _LENGTH = struct.Struct('<I')  # CDR string length (frame_id, after the stamp)

@@ -83,3 +83,51 @@ def test_malformed_messages_are_refused() -> None:
     with pytest.raises(cdr.JointStateCdrError, match='names cannot fit'):
         cdr.decode(cdr.encode(0, 0, '', [], [], [], [])[:-16]
                    + b'\xff\xff\xff\x7f' + b'\x00' * 12)
+
+
+def _accepts(check, data: bytes) -> bool:
+    try:
+        check(data)
+    except cdr.JointStateCdrError:
+        return False
+    return True
+
+
+def test_the_checker_accepts_exactly_what_decode_accepts() -> None:
+    """JointStateChecker (the recorder's check of batched samples): on messages of the
+    layouts it has learnt and on every kind of damage to them (flipped bytes in the
+    structure, in frame_id, in the values; truncations), the same verdict as decode.
+    """
+    rng = random.Random(11)
+    checker = cdr.JointStateChecker()
+    fast = 0
+    for _ in range(40):
+        names = [''.join(rng.choice('xyz_é') for _ in range(rng.randint(1, 8)))
+                 for _ in range(rng.randint(0, 3))]
+        frame = ''.join(rng.choice('0123456789:ab') for _ in range(rng.randint(1, 20)))
+        values = [[rng.uniform(-1, 1) for _ in names] for _ in range(3)]
+        data = cdr.encode(rng.randint(0, 99), rng.randint(0, 10**9 - 1), frame, names, *values)
+        checker.check(data)                                   # learns this layout
+        for _ in range(150):
+            mutated = bytearray(data)
+            for _ in range(rng.randint(1, 3)):
+                mutated[rng.randrange(len(mutated))] = rng.randrange(256)
+            if rng.random() < 0.1:
+                mutated = mutated[:rng.randrange(len(mutated))]
+            sample = bytes(mutated)
+            fast += len(sample) == len(data)
+            assert _accepts(checker.check, sample) == _accepts(cdr.decode, sample), sample.hex()
+    assert fast > 4000          # most went the fast way (same length as a learnt layout)
+    # a non-UTF-8 frame_id of a known layout is refused on the fast path too
+    good = cdr.encode(1, 2, 'abc', ['slider'], [0.1], [0.2], [0.3])
+    checker.check(good)
+    bad = good[:16] + b'\xff' + good[17:]
+    with pytest.raises(cdr.JointStateCdrError, match='UTF-8'):
+        checker.check(bad)
+
+
+def test_the_checker_keeps_a_bounded_number_of_layouts() -> None:
+    checker = cdr.JointStateChecker(max_layouts=4)
+    for n in range(20):
+        checker.check(cdr.encode(0, 0, 'x' * n, ['slider'], [0.0], [0.0], [0.0]))
+        assert len(checker._layouts) <= 4

@@ -8,8 +8,9 @@ for C++ components, the host instead calls the receiving node's handler with the
 very bytes that were published:
 
 - a hosted node's stream publisher is wrapped (:meth:`IntraProcessQueue.publisher`):
-  it still publishes every sample on its topic, for every other node (recorder,
-  ``ros2 topic echo``, Foxglove), and also queues ``(handler, bytes)`` here;
+  it still publishes every sample on its topic, for every other node (``ros2 topic
+  echo``, Foxglove; the record tap keeps it too), and also queues ``(handler, bytes)``
+  here;
 - the receiving node has no DDS subscription to that topic (the nodes'
   ``stream_in_process``), so nothing is delivered twice;
 - the queue is drained on the executor's thread, in one executor task of at most

@@ -2,7 +2,8 @@ r"""lockstep_host: slider_sim and pd_controller in ONE process, on one executor.
 
 The lockstep pair composed the way ROS 2 composes C++ components in a container:
 two separate nodes (:class:`slider_sim.slider_sim_node.SliderSimNode` and
-:class:`ilc_controller.pd_controller_node.PDControllerNode`, unchanged) added to one
+:class:`ilc_controller.pd_controller_node.PDControllerNode`, the classes of the two
+executables) added to one
 ``EventsExecutor`` (spun with ``spin_once``, see
 :func:`ilc_motion_common.executors.spin_until_shutdown`). They still publish on the
 same topics (``slider/state``, ``slider/command``, ...), so the learner and any tool

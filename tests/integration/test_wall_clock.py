@@ -92,7 +92,11 @@ def test_a_trial_with_forced_misses_is_not_learned_from_and_runs_again(
 
         def states() -> int:
             return orch.recorder.bag_count('slider/state')
-        wait_until(lambda: states() >= 5, 15.0, poll_s=0.002, what='5 states of trial 0')
+        # 5 distinct samples: command 0 came and the plant's clock runs (before it, the
+        # plant only resends state 0, and a controller paused then would stop the trial)
+        dt_ns = int(round(SLOW_DT_S * 1e9))
+        wait_until(lambda: orch.recorder.bag_on_grid('slider/state', dt_ns, SLOW_N) >= 5,
+                   15.0, poll_s=0.002, what='5 states of trial 0')
         os.killpg(group, signal.SIGSTOP)
         try:
             paused['at'] = states()

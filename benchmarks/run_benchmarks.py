@@ -14,8 +14,9 @@
    4 PD / ILC trials, and one LFFC trial;
 3. recording overhead: the same trial with the BagRecorder in this process (composed:
    fed by lockstep_host's record tap, the way the orchestrator records composed runs),
-   its ``--repeats`` trials between as many plain ones before and after (drift on a
-   VM biases neither side); overhead of the best and of the medians;
+   its ``--repeats`` trials between half as many plain ones before and half after (drift
+   on a VM biases neither side; each side's best is of as many trials); overhead of the
+   best and of the medians;
 2c./3c. the same two with slider_sim + pd_controller composed in one process
    (ilc_composition lockstep_host), then the lines
    ``composed lockstep/in-process ping-pong ratio: X.XX`` (composed steps/s over
@@ -336,8 +337,10 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
                    repeats: int, composed: bool = False) -> dict[str, list[float]]:
     """Wall times [s] of lockstep trials without and with the recorder; ``composed``:
     slider_sim and pd_controller in one process (ilc_composition lockstep_host).
-    The order is plain, recorded, plain (``repeats`` trials each; 'plain' holds both
-    plain runs), so a VM whose speed drifts within the minute biases neither side.
+    The order is plain, recorded, plain: ``repeats`` recorded trials between half as
+    many plain ones before and after ('plain' holds both halves), so a VM whose speed
+    drifts within the minute biases neither side, and the best of each side is the
+    best of as many trials.
     """
     specs = [NodeSpec('slider_sim', 'slider_sim', 'slider_sim', params_files=[
                  package_prefix('slider_sim') / 'share/slider_sim/config/slider_sim.yaml'],
@@ -357,7 +360,7 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
         out: dict[str, list[float]] = {'plain': [], 'recorded': []}
         k = 0
         bench.trial(k)  # warm-up (first-state resend, caches)
-        for _ in range(repeats):
+        for _ in range((repeats + 1) // 2):
             k += 1
             out['plain'].append(bench.trial(k))
         from ilc_motion.composed import batched_topics
@@ -368,7 +371,7 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
             k += 1
             out['recorded'].append(bench.trial(k, bag=work / f'bag_{k:04d}'))
         bench.remove_recorder()
-        for _ in range(repeats):
+        for _ in range(repeats // 2):
             k += 1
             out['plain'].append(bench.trial(k))
         return out

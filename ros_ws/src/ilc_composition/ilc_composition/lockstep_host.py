@@ -3,8 +3,7 @@ r"""lockstep_host: slider_sim and pd_controller in ONE process, on one executor.
 The lockstep pair composed the way ROS 2 composes C++ components in a container:
 two separate nodes (:class:`slider_sim.slider_sim_node.SliderSimNode` and
 :class:`ilc_controller.pd_controller_node.PDControllerNode`, the classes of the two
-executables) added to one
-``EventsExecutor`` (spun with ``spin_once``, see
+executables) added to one ``EventsExecutor`` (spun with ``spin_once``, see
 :func:`ilc_motion_common.executors.spin_until_shutdown`). They still publish on the
 same topics (``slider/state``, ``slider/command``, ...), so the learner and any tool
 see the same messages as with one process per node. Each hands its samples to the
@@ -48,13 +47,10 @@ from .record_tap import RecordTap
 NODE_CLASSES = (SliderSimNode, PDControllerNode)
 
 
-def connect(executor: Executor, nodes: list[Node]) -> IntraProcessQueue:
+def connect(executor: Executor, nodes: list[Node]) -> None:
     """Wire the built nodes (record tap, plant, controller; both built with
     ``stream_in_process``): each stream publisher is tapped for the recorder and hands
     its samples to the other hosted node in the process.
-
-    Returns:
-        the queue of the in-process deliveries.
     """
     tap, plant, controller = nodes
     queue = IntraProcessQueue(executor)
@@ -62,7 +58,6 @@ def connect(executor: Executor, nodes: list[Node]) -> IntraProcessQueue:
     to_plant = plant.in_process_stream_handler()
     plant.wrap_stream_publisher(lambda pub: queue.publisher(tap.tap(pub), to_controller))
     controller.wrap_stream_publisher(lambda pub: queue.publisher(tap.tap(pub), to_plant))
-    return queue
 
 
 def main(args: list[str] | None = None) -> int:

@@ -204,31 +204,17 @@ def _skeleton(data: bytes) -> tuple[tuple[tuple[int, int], ...], int, int]:
         the (start, end) byte ranges of everything but the stamp, frame_id's characters
         and the float64 values (encapsulation header, frame_id's length and NUL, the
         names: count, lengths, characters, NULs and the padding between them, and the
-        three sequence counts), and frame_id's characters as (start, end).
+        three sequence counts: :func:`layout`'s last 12 fixed bytes), and frame_id's
+        characters as (start, end).
     """
-    u32 = _U32.unpack_from
-    (length,) = u32(data, _ENCAPSULATION + 8)
+    fixed, _ = layout(data)
+    counts = fixed[-12::4]                         # first byte of each sequence count
+    (length,) = _U32.unpack_from(data, _ENCAPSULATION + 8)
     start = _ENCAPSULATION + 12
     end = start + length - 1                       # frame_id's NUL
-    ranges = [(0, 2), (start - 4, start), (end, end + 1)]
-    p = end + 1
-    p += -p % 4
-    names = p
-    (count,) = u32(data, p)
-    p += 4
-    for _ in range(count):
-        p += -p % 4
-        (length,) = u32(data, p)
-        p += 4 + length
-    ranges.append((names, p))
-    for _ in range(3):
-        p += -p % 4
-        ranges.append((p, p + 4))
-        (n,) = u32(data, p)
-        p += 4
-        if n:
-            p += (4 - p) % 8 + 8 * n
-    return tuple(ranges), start, end
+    ranges = ((0, 2), (start - 4, start), (end, counts[0] + 4),
+              (counts[1], counts[1] + 4), (counts[2], counts[2] + 4))
+    return ranges, start, end
 
 
 class JointStateChecker:

@@ -5,7 +5,8 @@
 Records ``TOPIC`` (sensor_msgs/JointState, reliable, volatile; the recorder's reader
 history as in production) into a bag at BAG_DIR, prints ``ready`` once the bag is
 open, records until its stdin is closed, waits until the bag's count has not grown
-for 2 s (deadline 60 s), closes the bag and prints its summary as one JSON line.
+for 2 s after DDS reported a loss, or for 10 s (deadline 60 s), closes the bag and
+prints its summary as one JSON line.
 The test stops this process (SIGSTOP) while it publishes, so the writer's history
 moves on past samples the recorder has not got.
 """
@@ -39,7 +40,12 @@ def main() -> int:
         print('ready', flush=True)
         sys.stdin.read()
         last, since, deadline = -1, time.monotonic(), time.monotonic() + 60.0
-        while time.monotonic() - since < 2.0 and time.monotonic() < deadline:
+        while time.monotonic() < deadline:
+            # quiet for 2 s once DDS reported the loss, else for 10 s: the writer's gap
+            # may reach the reader only with its next periodic heartbeat (3 s in Fast DDS)
+            quiet = 2.0 if recorder.messages_lost.get(topic, 0) else 10.0
+            if time.monotonic() - since >= quiet:
+                break
             count = recorder.bag_count(topic)
             if count != last:
                 last, since = count, time.monotonic()

@@ -11,7 +11,9 @@ AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
 
 - The recorder's own thread takes the serialized messages in batches every few ms
   (rcl take, no executor callback per message: half the recorder's CPU time per
-  trial, see benchmarks/README.md); a batch is written in receive order.
+  trial, see benchmarks/README.md); a batch is written in receive order, in one bulk
+  write of MCAP records (:mod:`ilc_motion.mcap_bulk`: the bytes rosbags' ``Writer.write``
+  would write, ~4× faster per message).
 - Timestamps are receive times [ns since the epoch]: the DDS reception time of each
   message (rmw ``received_timestamp``; the take time where the rmw gives none).
 - Latched topics that are re-sent by nobody during a trial (reference,
@@ -251,15 +253,18 @@ class _OpenBag:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         from .interfaces import typestore as interfaces_typestore
+        from .mcap_bulk import BulkWriter
         typestore = interfaces_typestore() if typestore is None else typestore
         self.path = path
         self.trial = trial
         self.typestore = typestore
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
+        self.bulk = BulkWriter(self.writer)
         self.connections: dict[str, Any] = {}
         self.summary = BagSummary(path=path)
         self.stamps: dict[str, set[tuple[int, int]]] = {}
+        self._trial_of: dict[bytes, int | None] = {}   # frame_id bytes -> trial it names
         for spec, resolved in specs:
             self.connections[resolved] = self.writer.add_connection(
                 resolved, spec.msgtype, typestore=typestore,
@@ -270,25 +275,58 @@ class _OpenBag:
                 self.summary.duplicate_stamps[resolved] = 0
                 self.summary.other_trial[resolved] = 0
 
+    def _frame_trial(self, data: bytes) -> int | None:
+        """:func:`_frame_trial`, remembered per frame_id (a stream repeats one)."""
+        if len(data) < 16:
+            return None
+        (length,) = _LENGTH.unpack_from(data, 12)
+        frame = data[16:15 + length]
+        try:
+            return self._trial_of[frame]
+        except KeyError:
+            if len(self._trial_of) >= 64:   # a flood of frame_ids cannot grow it
+                self._trial_of.clear()
+            named = self._trial_of[frame] = _frame_trial(data)
+            return named
+
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
-        seen = self.stamps.get(topic)
-        if seen is not None and self.trial is not None:
-            trial = _frame_trial(data)
-            if trial is not None and trial != self.trial:
-                self.summary.other_trial[topic] += 1
-                return
-        self.writer.write(self.connections[topic], stamp_ns, data)
-        summary = self.summary
-        summary.counts[topic] += 1
+        """Write one message of ``topic`` received at ``stamp_ns`` [ns] (:meth:`write_many`)."""
+        self.write_many([(stamp_ns, topic, data)])
+
+    def write_many(self, messages: Iterable[tuple[int, str, bytes]]) -> None:
+        """Write messages (receive time [ns], topic, CDR bytes) in their order, in one
+        bulk write (:class:`~ilc_motion.mcap_bulk.BulkWriter`); a stamped message whose
+        frame_id names another trial is kept out and counted, and its stamps are kept.
+        The counts grow only once the messages are written.
+        """
+        summary, stamps, trial = self.summary, self.stamps, self.trial
+        connections = self.connections
+        out: list[tuple[Any, int, bytes]] = []
+        written: dict[str, int] = {}
+        for stamp_ns, topic, data in messages:
+            seen = stamps.get(topic)
+            if seen is not None:
+                if trial is not None:
+                    named = self._frame_trial(data)
+                    if named is not None and named != trial:
+                        summary.other_trial[topic] += 1
+                        continue
+                if len(data) >= 12:
+                    stamp = _STAMP.unpack_from(data, 4)
+                    if stamp in seen:
+                        summary.duplicate_stamps[topic] += 1
+                    else:
+                        seen.add(stamp)
+            out.append((connections[topic], stamp_ns, data))
+            written[topic] = written.get(topic, 0) + 1
+        if not out:
+            return
+        self.bulk.write(out)
+        for topic, count in written.items():
+            summary.counts[topic] += count
         if not summary.start_ns:
-            summary.start_ns = stamp_ns
-        summary.end_ns = max(summary.end_ns, stamp_ns)
-        if seen is not None and len(data) >= 12:
-            stamp = _STAMP.unpack_from(data, 4)
-            if stamp in seen:
-                summary.duplicate_stamps[topic] += 1
-            else:
-                seen.add(stamp)
+            summary.start_ns = out[0][1]
+        summary.end_ns = max(summary.end_ns, max(stamp for _, stamp, _ in out))
 
     def close(self) -> BagSummary:
         self.writer.close()
@@ -440,18 +478,21 @@ class BagRecorder(Node):
                 return
             batch.sort(key=lambda m: (m[0], m[1]))  # receive (batched: publish) order
             with self._lock:
-                bag = self._bag
-                if bag is not None:
-                    bag.summary.refused_batches += refused
-                for stamp, _, spec, topic, data in batch:
-                    self._received[topic] += 1
+                received, latched = self._received, self._latched
+                for _, _, spec, topic, data in batch:
+                    received[topic] += 1
                     if spec.replay_at_bag_start:
-                        self._latched[topic] = data
-                    if bag is not None:
-                        try:
-                            bag.write(topic, stamp, data)
-                        except Exception as exc:  # keep recording; report at close
-                            bag.summary.errors.append(f'{topic}: {exc!r}')
+                        latched[topic] = data
+                bag = self._bag
+                if bag is None:
+                    return
+                bag.summary.refused_batches += refused
+                try:
+                    bag.write_many([(stamp, topic, data) for stamp, _, _, topic, data in batch])
+                except Exception as exc:  # keep recording; report at close
+                    topics = sorted({topic for _, _, _, topic, _ in batch})
+                    bag.summary.errors.append(
+                        f'writing {len(batch)} messages of {", ".join(topics)}: {exc!r}')
 
     def _take_batches(self, batch: list[tuple[int, int, TopicSpec, str, bytes]]) -> list[str]:
         """Take the arrived sample batches (composed mode) and add their samples of the

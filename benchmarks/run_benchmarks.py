@@ -14,9 +14,9 @@
    4 PD / ILC trials, and one LFFC trial;
 3. recording overhead: the same trial with the BagRecorder in this process (composed:
    fed by lockstep_host's record tap, the way the orchestrator records composed runs),
-   its ``--repeats`` trials between half as many plain ones before and half after (drift
-   on a VM biases neither side; each side's best is of as many trials); overhead of the
-   best and of the medians;
+   ``--pairs`` pairs of one plain and one recorded trial in alternating order (a new
+   recorder for each recorded trial, its replay taken first): the best of each side,
+   and the overhead as the median of the pairs' ratios with a 95 % bootstrap interval;
 2c./3c. the same two with slider_sim + pd_controller composed in one process
    (ilc_composition lockstep_host), then the lines
    ``composed lockstep/in-process ping-pong ratio: X.XX`` (composed steps/s over
@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -217,6 +216,13 @@ def bench_state_callback(domain_id: int, duration_s: float) -> tuple[float, floa
 
 # -- 2./3. lockstep trial ---------------------------------------------------------------------
 
+#: How long a new recorder must get no sample before the replay of the writers' latched
+#: history counts as taken [s]: longer than Fast DDS's default heartbeat period (3 s).
+#: With 2 s, the first recorded bag of one run held the 20,000 samples of the two trials
+#: before it (the replay may come only with the writer's next heartbeat: not confirmed).
+REPLAY_QUIET_S = 4.0
+
+
 class _Bench:
     """This process's side of the lockstep benchmark: reference, Δu, trial start."""
 
@@ -267,16 +273,28 @@ class _Bench:
 
     def add_recorder(self, batched: tuple[str, ...] = ()) -> None:
         """Add the BagRecorder (``batched``: the topics it gets from lockstep_host's
-        record tap, composed mode).
+        record tap, composed mode) and wait until it has matched the stream writers and
+        taken what their latched histories replay to a new reader, so that replay does not
+        fall into the trial timed next: until :data:`REPLAY_QUIET_S` pass without a new
+        sample (the replay may start only with a writer's next heartbeat).
         """
         from ilc_motion.recorder import BagRecorder
         self.spinner.stop()
         self.recorder = BagRecorder(context=self.context, batched=batched)
         self._spin(self.node, self.recorder)
+        rec = self.recorder
         wait_until(lambda: self.start_pub.get_subscription_count() >= 3
-                   and self.recorder.matched_publishers('slider/state') >= 1
-                   and self.recorder.matched_publishers('slider/command') >= 1, 30.0,
+                   and rec.matched_publishers('slider/state') >= 1
+                   and rec.matched_publishers('slider/command') >= 1, 30.0,
                    what='recorder matched')
+        seen = {'count': -1, 'since': time.monotonic()}
+
+        def quiet() -> bool:
+            count = rec.received('slider/state') + rec.received('slider/command')
+            if count != seen['count']:
+                seen['count'], seen['since'] = count, time.monotonic()
+            return time.monotonic() - seen['since'] >= REPLAY_QUIET_S
+        wait_until(quiet, 60.0, poll_s=0.05, what='the replay to the new recorder taken')
 
     def remove_recorder(self) -> None:
         """Destroy the BagRecorder (its subscriptions leave the graph)."""
@@ -334,13 +352,16 @@ class _Bench:
 
 
 def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
-                   repeats: int, composed: bool = False) -> dict[str, list[float]]:
+                   pairs: int, composed: bool = False) -> dict[str, list[float]]:
     """Wall times [s] of lockstep trials without and with the recorder; ``composed``:
     slider_sim and pd_controller in one process (ilc_composition lockstep_host).
-    The order is plain, recorded, plain: ``repeats`` recorded trials between half as
-    many plain ones before and after ('plain' holds both halves), so a VM whose speed
-    drifts within the minute biases neither side, and the best of each side is the
-    best of as many trials.
+
+    ``pairs`` pairs of one plain and one recorded trial, in the order plain-recorded,
+    recorded-plain, plain-recorded, ... (a VM whose speed drifts within the minute then
+    biases neither side); a new recorder is added before each recorded trial (its replay
+    taken first, :meth:`_Bench.add_recorder`) and removed after it, so each plain trial
+    runs with no recorder on the graph. ``out['plain'][i]`` and ``out['recorded'][i]``
+    are pair i.
     """
     specs = [NodeSpec('slider_sim', 'slider_sim', 'slider_sim', params_files=[
                  package_prefix('slider_sim') / 'share/slider_sim/config/slider_sim.yaml'],
@@ -357,23 +378,20 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
         wait_until(lambda: bench.start_pub.get_subscription_count() >= 2
                    and bench.ref_pub.get_subscription_count() >= 1, 60.0,
                    what='slider_sim and pd_controller matched')
+        from ilc_motion.composed import batched_topics
+        batched = batched_topics(composed)
         out: dict[str, list[float]] = {'plain': [], 'recorded': []}
         k = 0
         bench.trial(k)  # warm-up (first-state resend, caches)
-        for _ in range((repeats + 1) // 2):
-            k += 1
-            out['plain'].append(bench.trial(k))
-        from ilc_motion.composed import batched_topics
-        bench.add_recorder(batched_topics(composed))
-        k += 1
-        bench.trial(k, bag=work / 'bag_warmup')  # the writers have matched the new readers
-        for _ in range(repeats):
-            k += 1
-            out['recorded'].append(bench.trial(k, bag=work / f'bag_{k:04d}'))
-        bench.remove_recorder()
-        for _ in range(repeats // 2):
-            k += 1
-            out['plain'].append(bench.trial(k))
+        for i in range(pairs):
+            for kind in (('plain', 'recorded') if i % 2 == 0 else ('recorded', 'plain')):
+                k += 1
+                if kind == 'plain':
+                    out['plain'].append(bench.trial(k))
+                    continue
+                bench.add_recorder(batched)
+                out['recorded'].append(bench.trial(k, bag=work / f'bag_{k:04d}'))
+                bench.remove_recorder()
         return out
     finally:
         if bench is not None:
@@ -393,19 +411,34 @@ def _composed_specs(specs: list[NodeSpec], dt: float) -> list[NodeSpec]:
     return compose_specs(specs, effective)
 
 
+def paired_overhead(walls: dict[str, list[float]], resamples: int = 10_000,
+                    seed: int = 0) -> tuple[float, float, float]:
+    """The recording overhead of paired trials: the median of recorded/plain − 1 over
+    the pairs, and its 95 % bootstrap interval (``resamples`` resamplings of the pairs,
+    a fixed seed: the same walls give the same figures) [fractions, +0.1 = 10 % slower].
+    """
+    import numpy as np
+    ratios = np.asarray(walls['recorded']) / np.asarray(walls['plain'])
+    rng = np.random.default_rng(seed)
+    medians = np.median(rng.choice(ratios, size=(resamples, ratios.size)), axis=1)
+    low, high = np.percentile(medians, [2.5, 97.5])
+    return float(np.median(ratios)) - 1, float(low) - 1, float(high) - 1
+
+
 def print_lockstep(prefix: str, title: str, walls: dict[str, list[float]], n: int) -> None:
-    """The lockstep trial's two lines: plain (before and after the recorded trials)
-    and with the recorder: best of repeats, and the overhead of the medians too.
+    """The lockstep trial's two lines: plain and recorded walls (pair by pair), the best
+    of each, and the recording overhead of the pairs (:func:`paired_overhead`).
     """
     plain, rec = min(walls['plain']), min(walls['recorded'])
-    median = statistics.median
+    overhead, low, high = paired_overhead(walls)
+    slower = sum(r > p for p, r in zip(walls['plain'], walls['recorded']))
     print(f'{prefix}lockstep trial ({title}): wall '
           + ', '.join(f'{w:.2f}' for w in walls['plain'])
           + f' s -> best {plain:.2f} s, {n / plain:,.0f} steps/s')
     print(f'{prefix}with recorder: wall ' + ', '.join(f'{w:.2f}' for w in walls['recorded'])
-          + f' s -> best {rec:.2f} s, {n / rec:,.0f} steps/s, '
-          f'overhead {100 * (rec / plain - 1):+.0f} % (medians: '
-          f'{100 * (median(walls["recorded"]) / median(walls["plain"]) - 1):+.0f} %)')
+          + f' s -> best {rec:.2f} s, {n / rec:,.0f} steps/s; recording overhead '
+          f'{100 * overhead:+.0f} % (median of {len(walls["plain"])} pairs, 95 % interval '
+          f'{100 * low:+.0f} .. {100 * high:+.0f} %; recorded slower in {slower})')
 
 
 def print_composed(rate: float, inproc: float, walls: dict[str, list[float]],
@@ -640,7 +673,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--duration', type=float, default=10.0,
                         help='lockstep trial length [s] (default %(default)s)')
     parser.add_argument('--repeats', type=int, default=2,
-                        help='timed trials per configuration (default %(default)s)')
+                        help='in-process ping-pong runs, the best kept (default %(default)s)')
+    parser.add_argument('--pairs', type=int, default=6,
+                        help='plain + recorded lockstep trial pairs, separate and composed '
+                             '(default %(default)s)')
     parser.add_argument('--ilc-max-exp', type=int, default=6,
                         help='ILC update benchmark up to N = 10^E (default %(default)s)')
     parser.add_argument('--analysis-trials', type=int, default=50,
@@ -677,10 +713,10 @@ def main(argv: list[str] | None = None) -> int:
               f'included): {cb_pd:.2f} µs/sample PD/ILC (best of 5 trials), {cb_lffc:.2f} '
               'µs/sample LFFC (1 trial)')
         with tempfile.TemporaryDirectory(prefix='ilc_bench_') as tmp:
-            walls = bench_lockstep(lease.domain_id, Path(tmp), args.duration, dt, args.repeats)
+            walls = bench_lockstep(lease.domain_id, Path(tmp), args.duration, dt, args.pairs)
         with tempfile.TemporaryDirectory(prefix='ilc_bench_composed_') as tmp:
             composed = bench_lockstep(lease.domain_id, Path(tmp), args.duration, dt,
-                                      args.repeats, composed=True)
+                                      args.pairs, composed=True)
     steps = n / min(walls['plain'])
     print_lockstep('', f'{args.duration:g} s at 1 kHz, N = {n}', walls, n)
     print_composed(rate, inproc, walls, composed, n, args.duration, args.repeats)

@@ -9,7 +9,8 @@ running graph and no rclpy: everything is computed from the standard and
 absolute as a bag stores them).
 
 Each function takes a bag directory or a :class:`Bag` (:func:`open_bag`: the bag
-read once, in one pass). ``sensor_msgs/JointState`` topics are decoded in bulk with
+read once, in one pass; the MCAP records walked in bulk by
+:func:`ilc_motion.mcap_read.read_by_topic`, which gives what ``Reader.messages`` gives). ``sensor_msgs/JointState`` topics are decoded in bulk with
 numpy (messages of one layout at once; any other through the bag's deserializer),
 and a reference whose bytes were decoded before is taken from a small cache.
 
@@ -229,6 +230,8 @@ def open_bag(path: Path | str, topics: Collection[str] | None = None) -> Bag:
     """
     from rosbags.rosbag2 import Reader
     from rosbags.serde import SerdeError
+
+    from .mcap_read import read_by_topic
     path = Path(path)
     with Reader(path) as reader:
         try:
@@ -248,10 +251,8 @@ def open_bag(path: Path | str, topics: Collection[str] | None = None) -> Bag:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
             msgtypes[c.topic] = c.msgtype
         wanted = [c for c in reader.connections if topics is None or c.topic in topics]
-        raw: dict[str, list[tuple[int, bytes]]] = {}
-        if wanted:
-            for connection, timestamp, data in reader.messages(connections=wanted):
-                raw.setdefault(connection.topic, []).append((timestamp, data))
+        # reader.messages' messages of each topic, in its order, faster (mcap_read)
+        raw = read_by_topic(reader, wanted) if wanted else {}
         return Bag(path, counts, msgtypes, raw, deserialize)
 
 

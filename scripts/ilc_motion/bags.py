@@ -10,8 +10,9 @@ absolute as a bag stores them).
 
 Each function takes a bag directory or a :class:`Bag` (:func:`open_bag`: the bag
 read once, in one pass; the MCAP records walked in bulk by
-:func:`ilc_motion.mcap_read.read_by_topic`, which gives what ``Reader.messages`` gives). ``sensor_msgs/JointState`` topics are decoded in bulk with
-numpy (messages of one layout at once; any other through the bag's deserializer),
+:func:`ilc_motion.mcap_read.read_by_topic`, which gives what ``Reader.messages``
+gives). ``sensor_msgs/JointState`` topics are decoded in bulk with numpy (messages of
+one layout at once; any other through the bag's deserializer),
 and a reference whose bytes were decoded before is taken from a small cache.
 
 - :func:`read_reference` -> r, ṙ, r̈ of the ``reference`` topic.

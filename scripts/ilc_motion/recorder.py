@@ -295,9 +295,10 @@ class _OpenBag:
 
     def write_many(self, messages: Iterable[tuple[int, str, bytes]]) -> None:
         """Write messages (receive time [ns], topic, CDR bytes) in their order, in one
-        bulk write (:class:`~ilc_motion.mcap_bulk.BulkWriter`); a stamped message whose
-        frame_id names another trial is kept out and counted, and its stamps are kept.
-        The counts grow only once the messages are written.
+        bulk write (:class:`~ilc_motion.mcap_bulk.BulkWriter`). A stamped message whose
+        frame_id names another trial is kept out and counted; the header stamps of the
+        others are kept (duplicates counted). The counts grow only once the messages are
+        written.
         """
         summary, stamps, trial = self.summary, self.stamps, self.trial
         connections = self.connections
@@ -490,9 +491,9 @@ class BagRecorder(Node):
                 try:
                     bag.write_many([(stamp, topic, data) for stamp, _, _, topic, data in batch])
                 except Exception as exc:  # keep recording; report at close
-                    topics = sorted({topic for _, _, _, topic, _ in batch})
+                    names = sorted({topic for _, _, _, topic, _ in batch})
                     bag.summary.errors.append(
-                        f'writing {len(batch)} messages of {", ".join(topics)}: {exc!r}')
+                        f'writing {len(batch)} messages of {", ".join(names)}: {exc!r}')
 
     def _take_batches(self, batch: list[tuple[int, int, TopicSpec, str, bytes]]) -> list[str]:
         """Take the arrived sample batches (composed mode) and add their samples of the

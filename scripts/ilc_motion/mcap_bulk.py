@@ -20,6 +20,10 @@ import struct
 from collections import Counter
 from typing import Any, Sequence
 
+from rosbags.rosbag2 import WriterError
+from rosbags.rosbag2.enums import CompressionMode
+from rosbags.rosbag2.storage_mcap import McapWriter
+
 __all__ = ['BulkWriter']
 
 #: MCAP Message record up to its data: opcode 0x05, record length (uint64), channel id
@@ -39,8 +43,6 @@ class BulkWriter:
     """
 
     def __init__(self, writer: Any) -> None:
-        from rosbags.rosbag2.enums import CompressionMode
-        from rosbags.rosbag2.storage_mcap import McapWriter
         self._writer = writer
         storage = writer.storage
         self._bulk = (type(storage) is McapWriter
@@ -53,7 +55,6 @@ class BulkWriter:
             rosbags.rosbag2.WriterError: the bag is closed, or a connection is not one
                 of its own (nothing is written then).
         """
-        from rosbags.rosbag2 import WriterError
         writer = self._writer
         if writer.storage is None:
             raise WriterError('Bag was not opened.')
@@ -70,6 +71,7 @@ class BulkWriter:
                 raise WriterError(f'Tried to write to unknown connection {connection!r}.')
         pack = _MESSAGE.pack
         head = _MESSAGE.size
+        stamps = [stamp_ns for _, stamp_ns, _ in messages]
         parts: list[bytes] = []
         chunk = storage.chunk
         offset = chunk.bio.tell()
@@ -81,12 +83,13 @@ class BulkWriter:
                            stamp_ns), data)
             offset += head + len(data)
             if offset > _CHUNK_LIMIT:   # as McapWriter.write: close the chunk after it
-                self._close_chunk(messages[first:i + 1], parts)
+                self._end_chunk(stamps[first:i + 1], parts)
+                storage.close_chunk()   # rosbags opens the next
                 chunk = storage.chunk
                 offset, index, first = 0, chunk.msgs, i + 1
                 parts = []
-        self._end_chunk(messages[first:], parts)
-        stamps = [stamp_ns for _, stamp_ns, _ in messages]
+        if first < len(messages):
+            self._end_chunk(stamps[first:], parts)
         low, high = min(stamps), max(stamps)
         storage.message_start_time = min(storage.message_start_time, low)
         storage.message_end_time = max(storage.message_end_time, high)
@@ -96,20 +99,11 @@ class BulkWriter:
             storage.channel_stats[cid] += count
             writer.counts[cid] += count
 
-    def _end_chunk(self, messages: Sequence[tuple[Any, int, bytes]], parts: list[bytes]) -> None:
-        """Append ``parts`` (the records of ``messages``) to the open chunk and widen its
-        time range to theirs.
+    def _end_chunk(self, stamps: list[int], parts: list[bytes]) -> None:
+        """Append ``parts`` (the records of messages logged at ``stamps``, at least one)
+        to the open chunk and widen its time range to theirs.
         """
-        if not messages:
-            return
         chunk = self._writer.storage.chunk
         chunk.bio.write(b''.join(parts))
-        stamps = [stamp_ns for _, stamp_ns, _ in messages]
         chunk.message_start_time = min(chunk.message_start_time, min(stamps))
         chunk.message_end_time = max(chunk.message_end_time, max(stamps))
-
-    def _close_chunk(self, messages: Sequence[tuple[Any, int, bytes]],
-                     parts: list[bytes]) -> None:
-        """:meth:`_end_chunk`, then close the chunk (rosbags opens the next)."""
-        self._end_chunk(messages, parts)
-        self._writer.storage.close_chunk()

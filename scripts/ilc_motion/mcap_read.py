@@ -20,6 +20,10 @@ from __future__ import annotations
 import struct
 from typing import Any, Collection
 
+from rosbags.rosbag2 import ReaderError
+from rosbags.rosbag2.reader import DirectoryReader
+from rosbags.rosbag2.storage_mcap import McapReader, decompress
+
 __all__ = ['read_by_topic']
 
 _RECORD = struct.Struct('<BQ')       # opcode, record length [bytes]
@@ -44,8 +48,6 @@ def read_by_topic(reader: Any, connections: Collection[Any]
     """
     if not connections:
         connections = reader.connections
-    from rosbags.rosbag2.reader import DirectoryReader
-    from rosbags.rosbag2.storage_mcap import McapReader
     storage = reader.storage
     out: dict[str, list[tuple[int, bytes]]] = {}
     if (type(storage) is not DirectoryReader or storage.metadata.compression_mode == 'message'
@@ -88,8 +90,6 @@ def _chunk_messages(mcap: Any, chunk: Any, topic_of: dict[int, str],
     """Append (log time, bytes) of one chunk's messages on ``topic_of``'s channels to
     ``out[topic]``, in record order.
     """
-    from rosbags.rosbag2 import ReaderError
-    from rosbags.rosbag2.storage_mcap import decompress
     bio = mcap.bio
     # the Chunk record: opcode and length (9 bytes), start and end time, uncompressed
     # size (24), CRC (4), compression string (4 + n), compressed size (8), then the data

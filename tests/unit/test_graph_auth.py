@@ -11,7 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ilc_motion_common.graph_auth import GraphKey, KeyFileError, create_key_file, load_key
+from ilc_motion_common import joint_state_cdr as cdr
+from ilc_motion_common.graph_auth import (COMMAND, STATE, GraphKey, KeyFileError,
+                                          SampleTagVerifier, create_key_file, load_key,
+                                          sample_frame_id)
 
 KEY = GraphKey(bytes(range(32)))
 OTHER = GraphKey(bytes(range(1, 33)))
@@ -72,6 +75,63 @@ def test_joint_tags_cover_every_joint_and_equal_the_one_joint_tags() -> None:
     assert not KEY.joints_command_ok(cmd, 2, 5_000_000, [0.5])
     with pytest.raises(ValueError, match='give n of each'):
         KEY.joints_state_tag(2, 5_000_000, [0.01, 0.02], [0.2], [1.5, 2.5])
+
+
+def _state(k: int, n: int, y, v, f, key: GraphKey | None = KEY, tag: str | None = None,
+           names=None) -> bytes:
+    """A serialized state of trial k, sample n (1 ms), tagged as slider_sim tags it."""
+    if tag is None and key is not None:
+        tag = key.joints_state_tag(k, n * 1_000_000, y, v, f)
+    names = names or [f'j{i}' for i in range(len(y))]
+    return cdr.encode(*divmod(n * 1_000_000, 1_000_000_000), sample_frame_id(k, tag), names,
+                      y, v, f)
+
+
+def _command(k: int, n: int, currents, key: GraphKey | None = KEY) -> bytes:
+    tag = None if key is None else key.joints_command_tag(k, n * 1_000_000, currents)
+    return cdr.encode(0, n * 1_000_000, sample_frame_id(k, tag),
+                      [f'm{i}' for i in range(len(currents))], (), (), currents)
+
+
+def test_the_sample_verifier_accepts_the_graphs_samples_only() -> None:
+    """SampleTagVerifier on the CDR bytes agrees with the nodes' checks on the decoded
+    values: the graph's own states (1 and 3 joints, stamps past 1 s) and commands pass;
+    any change of trial, stamp, a value, the tag, the kind or the key, an untagged or a
+    broken message does not.
+    """
+    states, commands = SampleTagVerifier(KEY, STATE), SampleTagVerifier(KEY, COMMAND)
+    for k, n, y, v, f in [(0, 0, [0.0], [0.0], [0.0]), (2, 5, [0.01], [0.2], [1.5]),
+                          (7, 1234, [0.1, -0.2, 0.3], [1.0, 2.0, 3.0], [-4.0, 5.0, 6.5])]:
+        good = _state(k, n, y, v, f)
+        assert states.ok(good) and states.ok(good)            # learned layout, then cached
+        tag = cdr.decode(good).frame_id.partition(':')[2]
+        assert KEY.joints_state_ok(tag, k, n * 1_000_000, y, v, f)
+        assert not commands.ok(good)                           # a state is no command
+        assert not SampleTagVerifier(OTHER, STATE).ok(good)    # another graph's key
+        assert not states.ok(_state(k + 1, n, y, v, f, tag=tag))           # replayed trial
+        assert not states.ok(_state(k, n + 1, y, v, f, tag=tag))           # another stamp
+        assert not states.ok(_state(k, n, [*y[:-1], y[-1] + 1e-9], v, f, tag=tag))
+        assert not states.ok(_state(k, n, y, v, [*f[:-1], f[-1] * 2 + 1], tag=tag))
+        assert not states.ok(_state(k, n, y, v, f, key=None))              # untagged "k"
+        assert not states.ok(_state(k, n, y, v, f, tag=tag[:-1] + ('0' if tag[-1] != '0'
+                                                                       else '1')))
+        assert not states.ok(_state(k, n, y, v, f, tag=tag.upper() + 'x'))
+        assert not states.ok(good[:-1]) and not states.ok(good[:-8])       # truncated
+        assert not states.ok(b'\x00\x01\x00\x00' + bytes(8)) and not states.ok(b'')
+        # the same values under another joint name: the tag does not cover the names
+        assert states.ok(_state(k, n, y, v, f, names=[f'x{i}' for i in range(len(y))]))
+    assert not states.ok(_state(1, 1, [0.0, 1.0], [0.0], [0.0, 0.0], tag='0' * 16))
+    cmd = _command(3, 17, [2.5])
+    assert commands.ok(cmd) and not states.ok(cmd)
+    assert commands.ok(_command(3, 17, [2.5, -1.0, 0.0]))
+    assert not commands.ok(_command(3, 17, [2.5], key=None))
+    tag = cdr.decode(cmd).frame_id.partition(':')[2]
+    forged = cdr.encode(0, 17_000_000, f'3:{tag}', ['m0'], (), (), [2.6])
+    assert not commands.ok(forged)
+    huge = cdr.encode(0, 0, f'{1 << 40}:{tag}', ['m0'], (), (), [2.5])  # trial past uint32
+    assert not commands.ok(huge)
+    with pytest.raises(ValueError, match='not a sample kind'):
+        SampleTagVerifier(KEY, b'T')
 
 
 def test_typed_messages_carry_their_tag_in_the_frame_id() -> None:

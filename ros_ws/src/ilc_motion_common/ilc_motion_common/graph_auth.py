@@ -40,7 +40,7 @@ import os
 import secrets
 import struct
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 #: The node parameter holding the key file's path ('' = no authentication).
 KEY_PARAMETER = 'graph_key_file'
@@ -58,6 +58,13 @@ COMMAND_TIMING = b'W'
 
 _STATE = struct.Struct('<IQddd')    # trial, stamp [ns], position [m], velocity [m/s], effort [N]
 _COMMAND = struct.Struct('<IQd')    # trial, stamp [ns], current [A]
+_SAMPLE_HEAD = struct.Struct('<IQ')  # trial, stamp [ns]: what every sample tag starts with
+_CDR_STAMP = struct.Struct('<iI')   # header.stamp (sec, nanosec) after the 4-byte CDR header
+
+#: The JointState fields (0 position, 1 velocity, 2 effort) a sample's tag covers after
+#: trial and stamp, in order, per kind: a state's n positions [m], n velocities [m/s] and
+#: n efforts [N]; a command's efforts (motor currents [A]).
+SAMPLE_FIELDS = {STATE: (0, 1, 2), COMMAND: (2,)}
 
 
 class KeyFileError(ValueError):
@@ -137,17 +144,23 @@ class GraphKey:
         if not len(velocities_mps) == len(efforts_n) == n:
             raise ValueError(f'state of {n} position(s), {len(velocities_mps)} velocity(ies), '
                              f'{len(efforts_n)} effort(s): give n of each')
-        return hashlib.blake2b(STATE + struct.pack(f'<IQ{3 * n}d', trial, stamp_ns,
-                                                   *positions_m, *velocities_mps, *efforts_n),
-                               key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
+        return self.sample_tag(STATE, trial, stamp_ns, struct.pack(
+            f'<{3 * n}d', *positions_m, *velocities_mps, *efforts_n))
 
     def joints_command_tag(self, trial: int, stamp_ns: int,
                            currents_a: Sequence[float]) -> str:
         """Tag of a command of n joints' currents; for one joint equal to
         :meth:`command_tag`.
         """
-        return hashlib.blake2b(COMMAND + struct.pack(f'<IQ{len(currents_a)}d', trial, stamp_ns,
-                                                     *currents_a),
+        return self.sample_tag(COMMAND, trial, stamp_ns,
+                               struct.pack(f'<{len(currents_a)}d', *currents_a))
+
+    def sample_tag(self, kind: bytes, trial: int, stamp_ns: int, values: bytes) -> str:
+        """Tag of a state or command (``kind`` STATE or COMMAND) of trial ``trial``
+        stamped ``stamp_ns`` [ns], whose :data:`SAMPLE_FIELDS` are ``values``:
+        little-endian float64 bytes, field after field. Every sample tag is this one.
+        """
+        return hashlib.blake2b(kind + _SAMPLE_HEAD.pack(trial, stamp_ns) + values,
                                key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
 
     def joints_state_ok(self, tag: str, trial: int, stamp_ns: int,
@@ -172,6 +185,79 @@ class GraphKey:
     def reference_tag(self, dt_ns: int, arrays: Iterable[bytes | memoryview]) -> str:
         """Tag of a reference: dt [ns] and the r, ṙ, r̈ arrays as float64 bytes."""
         return self.tag(REFERENCE, struct.pack('<Q', dt_ns), *arrays)
+
+
+class SampleTagVerifier:
+    """Checks the graph key's tag of serialized states or commands (``sensor_msgs/
+    JointState`` CDR bytes, as a ``raw=True`` subscription takes them) of one kind,
+    without decoding their values: the tag covers the float64 bytes as they lie in the
+    little-endian message (:meth:`GraphKey.sample_tag`). The bag recorder keeps what
+    other nodes publish on the graph's stream topics out of the bags this way
+    (~4 µs a message here, most of it the structure check and the BLAKE2b).
+
+    Args:
+        key: the graph's key.
+        kind: STATE or COMMAND.
+    """
+
+    def __init__(self, key: GraphKey, kind: bytes) -> None:
+        from .joint_state_cdr import JointStateCdrError, JointStateChecker
+        if kind not in SAMPLE_FIELDS:
+            raise ValueError(f'not a sample kind: {kind!r} (give STATE or COMMAND)')
+        self._kind = kind
+        self._fields = SAMPLE_FIELDS[kind]
+        # keyed once: a copy of this hasher costs less than keying a new one per sample
+        self._mac = hashlib.blake2b(kind, key=key._key, digest_size=_DIGEST_BYTES)
+        self._whole = JointStateChecker().check
+        self._error = JointStateCdrError
+        self._shape: Any = None                 # the last layout seen, and
+        self._spans: tuple[slice, ...] | None = None   # where its tagged values are
+
+    def _values(self, shape: Any) -> tuple[slice, ...] | None:
+        """Where the tagged fields' float64 bytes are in a message of ``shape``; None
+        when they do not hold as many values each (then no tag of ours fits).
+        """
+        arrays = [shape.arrays[i] for i in self._fields]
+        if len({count for count, _ in arrays}) != 1:
+            return None
+        return tuple(slice(offset, offset + 8 * count) for count, offset in arrays)
+
+    def ok(self, data: bytes) -> bool:
+        """``data`` (bytes) is a whole JointState whose ``header.frame_id`` is
+        ``"<k>:<tag>"``, the key's tag of trial k over its stamp and values (a state:
+        as many positions, velocities and efforts); False for anything else.
+        """
+        try:
+            return self.verify(data)
+        except self._error:
+            return False
+
+    def verify(self, data: bytes) -> bool:
+        """:meth:`ok` for a whole JointState.
+
+        Raises:
+            JointStateCdrError: ``data`` is not a whole JointState.
+        """
+        shape = self._whole(data)
+        if shape is not self._shape:           # a stream keeps one layout
+            self._shape, self._spans = shape, self._values(shape)
+        spans = self._spans
+        start, end = shape.frame_start, shape.frame_end
+        colon = data.find(b':', start, end)
+        if spans is None or colon < 0 or end - colon - 1 != TAG_HEX_CHARS:
+            return False
+        named = data[start:colon]
+        if not named.isdigit():
+            return False
+        sec, nanosec = _CDR_STAMP.unpack_from(data, 4)
+        mac = self._mac.copy()
+        try:
+            mac.update(_SAMPLE_HEAD.pack(int(named), sec * 1_000_000_000 + nanosec))
+        except struct.error:            # a trial or stamp out of the tag's range
+            return False
+        for span in spans:
+            mac.update(data[span])
+        return hmac.compare_digest(data[colon + 1:end], mac.hexdigest().encode())
 
 
 def sample_frame_id(trial: int, tag: str | None) -> str:

@@ -42,7 +42,8 @@ def load_node_key(node: 'Node', path: str) -> GraphKey | None:
 
 class RefusalLog:
     """Counts and logs refused messages of one topic (ERROR, the first ones at once,
-    then throttled), naming the publishers other than ``producer`` on the topic.
+    then throttled), naming the publishers other than ``producer`` on the topic (every
+    publisher for ``producer`` '').
     """
 
     def __init__(self, node: 'Node', topic: str, producer: str) -> None:
@@ -69,16 +70,18 @@ class RefusalLog:
         named = [who(i) for i in infos if i.node_name == self._producer]
         parts = []
         if others:
-            parts.append(f'publishers of {self._topic} other than {self._producer}: '
-                         + ', '.join(others))
+            parts.append(f'publishers of {self._topic}'
+                         + (f' other than {self._producer}' if self._producer else '')
+                         + ': ' + ', '.join(others))
         if len(named) > 1:
             parts.append(f'{len(named)} publishers named {self._producer} (all but one '
                          'impostors): ' + ', '.join(named))
         return '; '.join(parts) or (f'no publisher of {self._topic} but {self._producer} is '
                                     'in the graph (the sender left already)')
 
-    def refuse(self, what: str) -> None:
-        self.count += 1
+    def refuse(self, what: str, count: int = 1) -> None:
+        """Count ``count`` refused messages (``what`` says which) and log them."""
+        self.count += count
         text = (f'REFUSED {self._topic} ({what}): not authenticated by the graph key '
                 f'({self.count} refused); {self.suspects()}')
         if self.count <= 3:

@@ -27,8 +27,8 @@ from __future__ import annotations
 import struct
 from typing import NamedTuple, Sequence
 
-__all__ = ['JointStateCdrError', 'JointStateSample', 'encode', 'decode', 'layout',
-           'JointStateChecker']
+__all__ = ['JointStateCdrError', 'JointStateSample', 'JointStateShape', 'encode', 'decode',
+           'layout', 'JointStateChecker']
 
 _HEADER = b'\x00\x01\x00\x00'   # CDR little endian, no options
 _U32 = struct.Struct('<I')
@@ -197,24 +197,40 @@ def layout(data: bytes) -> tuple[list[int], list[tuple[int, int]]]:
     return fixed, arrays
 
 
-def _skeleton(data: bytes) -> tuple[tuple[tuple[int, int], ...], int, int]:
+class JointStateShape(NamedTuple):
+    """Where a whole JointState keeps frame_id and its values (byte offsets into the
+    message, see :meth:`JointStateChecker.check`).
+
+    Attributes:
+        frame_start, frame_end: ``header.frame_id``'s characters are
+            ``data[frame_start:frame_end]``.
+        arrays: (count, byte offset of the first float64) of position, velocity and
+            effort; a field's little-endian float64 bytes are
+            ``data[offset:offset + 8 * count]``.
+    """
+
+    frame_start: int
+    frame_end: int
+    arrays: tuple[tuple[int, int], tuple[int, int], tuple[int, int]]
+
+
+def _skeleton(data: bytes) -> tuple[tuple[tuple[int, int], ...], JointStateShape]:
     """Where a JointState that :func:`decode` accepts keeps its structure bytes.
 
     Returns:
         the (start, end) byte ranges of everything but the stamp, frame_id's characters
         and the float64 values (encapsulation header, frame_id's length and NUL, the
         names: count, lengths, characters, NULs and the padding between them, and the
-        three sequence counts: :func:`layout`'s last 12 fixed bytes), and frame_id's
-        characters as (start, end).
+        three sequence counts: :func:`layout`'s last 12 fixed bytes), and its shape.
     """
-    fixed, _ = layout(data)
+    fixed, arrays = layout(data)
     counts = fixed[-12::4]                         # first byte of each sequence count
     (length,) = _U32.unpack_from(data, _ENCAPSULATION + 8)
     start = _ENCAPSULATION + 12
     end = start + length - 1                       # frame_id's NUL
     ranges = ((0, 2), (start - 4, start), (end, counts[0] + 4),
               (counts[1], counts[1] + 4), (counts[2], counts[2] + 4))
-    return ranges, start, end
+    return ranges, JointStateShape(start, end, tuple(arrays))
 
 
 class JointStateChecker:
@@ -232,25 +248,27 @@ class JointStateChecker:
     def __init__(self, max_layouts: int = 64) -> None:
         self._max = max_layouts
         self._layouts: dict[int, tuple[tuple[tuple[int, int], ...], tuple[bytes, ...],
-                                       int, int]] = {}
+                                       JointStateShape]] = {}
 
-    def check(self, data: bytes) -> None:
-        """Return if ``data`` is a whole JointState, else raise.
+    def check(self, data: bytes) -> JointStateShape:
+        """Return where ``data`` keeps frame_id and its values if it is a whole
+        JointState, else raise.
 
         Raises:
             JointStateCdrError: as :func:`decode` would.
         """
         known = self._layouts.get(len(data))
         if known is not None:
-            ranges, expected, start, end = known
+            ranges, expected, shape = known
             if tuple([data[a:b] for a, b in ranges]) == expected:
                 try:
-                    data[start:end].decode()
+                    data[shape.frame_start:shape.frame_end].decode()
                 except UnicodeDecodeError as exc:
                     raise JointStateCdrError(f'a string is not UTF-8: {exc}') from None
-                return
+                return shape
         decode(data)
         if len(self._layouts) >= self._max:
             self._layouts.clear()
-        ranges, start, end = _skeleton(data)
-        self._layouts[len(data)] = (ranges, tuple([data[a:b] for a, b in ranges]), start, end)
+        ranges, shape = _skeleton(data)
+        self._layouts[len(data)] = (ranges, tuple([data[a:b] for a, b in ranges]), shape)
+        return shape

@@ -91,6 +91,10 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
     if summary.refused_batches:  # foreign or broken: a lost sample of ours shows above
         console.print(f'[yellow]trial {k}: {len(summary.refused_batches)} sample batch(es) '
                       f'refused: {escape(summary.refused_batches[0])}[/]')
+    for topic, count in summary.unauthenticated.items():   # a foreign publisher's
+        console.print(f'[yellow]trial {k}: {count} {topic} message(s) without the graph '
+                      f"key's tag kept out of the bag; "
+                      f'{escape(summary.refused_from.get(topic, ""))}[/]')
     dds_lost = {topic: lost for topic, lost in summary.messages_lost.items() if lost}
     if dds_lost:  # the recorder's message_lost events: said, whatever the stamps show
         console.print(f'[yellow]trial {k}: DDS reported messages lost to the recorder while '

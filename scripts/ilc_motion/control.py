@@ -10,7 +10,7 @@ from typing import Any, Callable
 import numpy as np
 from ilc_motion_common import topics
 
-from .experiment import trial_phase
+from .experiment import ORCHESTRATOR_NODE, trial_phase
 
 
 class _Control:
@@ -31,7 +31,7 @@ class _Control:
         self.joint_names = tuple(joint_names or (topics.SLIDER_JOINT,))  # the run's joints
         self._start_seq = 0
         self._phase_of = phase_of or (lambda k: trial_phase(k, 0))
-        self.node = rclpy.create_node('ilc_orchestrator', context=context)
+        self.node = rclpy.create_node(ORCHESTRATOR_NODE, context=context)
         self._cond = threading.Condition()
         self.reference: Any = None          # ReferenceArrays
         self.reference_count = 0            # references received (a restart re-sends it)

@@ -51,6 +51,16 @@ NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
                     (topics.REFERENCE, 'sub')),
     RECORD_TAP: ((topics.RECORDED_SAMPLES, 'pub'),),   # lockstep_host's third node
 }
+#: The orchestrator's own node (it publishes trial/start).
+ORCHESTRATOR_NODE = 'ilc_orchestrator'
+#: Topic -> the node that publishes it: what a refusal of a message on it names the
+#: other publishers against (the recorder's, see ilc_motion.recorder).
+TOPIC_PRODUCERS: dict[str, str] = {
+    **{topic: node for node, endpoints in NODE_ENDPOINTS.items()
+       for topic, kind in endpoints if kind == 'pub'},
+    topics.TRIAL_START: ORCHESTRATOR_NODE,
+    topics.COMMAND_TIMING: 'slider_sim',   # wall-clock trials only
+}
 #: Nodes a running trial does not need (restarted once the trial's data is in).
 NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
 

@@ -263,6 +263,8 @@ class Orchestrator(Supervision, RunFolder):
         return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
                            commands_recorded=commands, bag_complete=complete,
                            states_distinct=None if summary is None else distinct,
+                           messages_refused=None if summary is None else
+                           sum(summary.unauthenticated.values()),
                            phase=phase, max_abs_error_per_joint_m=per_joint, **timing_fields)
 
     def _check_applied_feedforward(self, k: int) -> None:
@@ -354,8 +356,10 @@ class Orchestrator(Supervision, RunFolder):
         executor.add_node(self._control.node)
         if self.config.record:
             from .composed import batched_topics
+            from .experiment import TOPIC_PRODUCERS
             self._recorder = BagRecorder(context=self._context,
-                                         batched=batched_topics(self.config.composed))
+                                         batched=batched_topics(self.config.composed),
+                                         graph_key=self._key, producers=TOPIC_PRODUCERS)
             executor.add_node(self._recorder)
         self._spinner = ExecutorThread(executor).start()
 

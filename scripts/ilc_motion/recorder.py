@@ -19,6 +19,16 @@ AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
 - Latched topics that are re-sent by nobody during a trial (reference,
   feed-forward) are re-written at each :meth:`BagRecorder.start_bag` with the
   last message received earlier, so every trial's bag holds them.
+- With the run's graph key (``graph_key``), only the graph's own messages are recorded:
+  a state or command whose ``header.frame_id`` lacks the key's tag over its trial, stamp
+  and values (:class:`~ilc_motion_common.graph_auth.SampleTagVerifier`, on the CDR bytes),
+  and a trial start, reference, trial data, feed-forward or command timing whose tag is
+  missing or wrong, is kept out of every bag and out of the latched messages replayed at
+  bag start; it is counted (:attr:`BagRecorder.unauthenticated`,
+  ``BagSummary.unauthenticated``, with the topic's other publishers in
+  ``BagSummary.refused_from``) and logged as the nodes log their refusals. Without a key
+  every message is recorded, as ``ros2 bag record`` does. ``lffc/parameters`` and
+  ``ilc/learner_status`` carry no tag: recorded from anyone.
 - Per bag, the recorder counts messages per topic and, for stamped topics
   (state, command), the distinct header stamps, so the orchestrator can check
   that a bag holds exactly N + 1 states and N commands.
@@ -59,8 +69,9 @@ import struct
 import threading
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -68,16 +79,64 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ilc_motion_common import qos as ilc_qos
 from ilc_motion_common import topics
+from ilc_motion_common import graph_auth
 from ilc_motion_common.array_codec import (COMMAND_TIMING_TYPE, FEEDFORWARD_TYPE,
                                            LEARNER_STATUS_TYPE,
                                            LFFC_PARAMETERS_TYPE, SAMPLE_BATCH_TYPE,
-                                           TRIAL_DATA_TYPE, TRIAL_START_TYPE)
+                                           TRIAL_DATA_TYPE, TRIAL_START_TYPE,
+                                           command_timing_authentic, feedforward_authentic,
+                                           read_trial_start, trial_data_authentic)
+from ilc_motion_common.graph_auth import GraphKey, SampleTagVerifier
+from ilc_motion_common.graph_guard import RefusalLog
 from ilc_motion_common.joint_state_cdr import JointStateCdrError, JointStateChecker
 from ilc_motion_common.sample_batch import SampleBatchError, decode, unpack
 from ilc_motion_common.topics import RECORDED_SAMPLES
 
 __all__ = ['TopicSpec', 'DEFAULT_TOPICS', 'BagSummary', 'BagRecorder', 'ExecutorThread',
            'make_executor']
+
+#: Builds, from the graph key and a deserializer of the topic's CDR bytes, the test of
+#: whether a message of the topic is the graph's own (tagged with the key); a stamped
+#: topic's test raises JointStateCdrError for what is not a whole JointState.
+Authenticator = Callable[[GraphKey, Callable[[bytes], Any]], Callable[[bytes], bool]]
+
+
+def _sample_tags(kind: bytes) -> Authenticator:
+    """States (``kind`` STATE) or commands (COMMAND): the tag checked on the CDR bytes."""
+    return lambda key, _deserialize: SampleTagVerifier(key, kind).verify
+
+
+def _never_raising(test: Callable[[bytes], bool]) -> Callable[[bytes], bool]:
+    """``test``, False where it raises JointStateCdrError (a broken message: not ours)."""
+    def ok(data: bytes) -> bool:
+        try:
+            return test(data)
+        except JointStateCdrError:
+            return False
+    return ok
+
+
+def _message_tags(authentic: Callable[[Any, GraphKey], bool]) -> Authenticator:
+    """A once-per-trial message: deserialized, then ``authentic(msg, key)``."""
+    def build(key: GraphKey, deserialize: Callable[[bytes], Any]) -> Callable[[bytes], bool]:
+        def ok(data: bytes) -> bool:
+            try:
+                return bool(authentic(deserialize(data), key))
+            except Exception:  # not even a message of the type: not ours
+                return False
+        return ok
+    return build
+
+
+def _start_authentic(msg: Any, key: GraphKey) -> bool:
+    read_trial_start(msg, key)   # ValueError with a missing or wrong tag
+    return True
+
+
+def _reference_authentic(msg: Any, key: GraphKey) -> bool:
+    from ilc_motion_common.reference_msg import reference_from_msg
+    reference_from_msg(msg, key, None)   # ReferenceAuthError with a missing or wrong tag
+    return True
 
 
 @dataclass(frozen=True)
@@ -91,6 +150,8 @@ class TopicSpec:
         replay_at_bag_start: re-write the last message received before a bag
             starts at the start of that bag (latched once-per-trial topics).
         stamped: the message starts with a ``std_msgs/Header``; count distinct stamps.
+        authenticated: how the graph's own messages of the topic are told apart (their
+            graph-key tag); None: the topic carries no tag, every message is recorded.
     """
 
     name: str
@@ -98,23 +159,30 @@ class TopicSpec:
     qos: QoSProfile
     replay_at_bag_start: bool = False
     stamped: bool = False
+    authenticated: Authenticator | None = None
 
 
 #: The graph's topics (docs/ARCHITECTURE.md, "Topics"). ``clock`` is left out: it
 #: repeats the state stamps at 1 kHz; add ``TopicSpec(topics.CLOCK, ...)`` to record it.
 DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(topics.TRIAL_START, TRIAL_START_TYPE,
-              ilc_qos.BY_TOPIC[topics.TRIAL_START]),
+              ilc_qos.BY_TOPIC[topics.TRIAL_START],
+              authenticated=_message_tags(_start_authentic)),
     TopicSpec(topics.REFERENCE, 'trajectory_msgs/msg/JointTrajectory',
-              ilc_qos.BY_TOPIC[topics.REFERENCE], replay_at_bag_start=True),
+              ilc_qos.BY_TOPIC[topics.REFERENCE], replay_at_bag_start=True,
+              authenticated=_message_tags(_reference_authentic)),
     TopicSpec(topics.SLIDER_STATE, 'sensor_msgs/msg/JointState',
-              ilc_qos.BY_TOPIC[topics.SLIDER_STATE], stamped=True),
+              ilc_qos.BY_TOPIC[topics.SLIDER_STATE], stamped=True,
+              authenticated=_sample_tags(graph_auth.STATE)),
     TopicSpec(topics.SLIDER_COMMAND, 'sensor_msgs/msg/JointState',
-              ilc_qos.BY_TOPIC[topics.SLIDER_COMMAND], stamped=True),
+              ilc_qos.BY_TOPIC[topics.SLIDER_COMMAND], stamped=True,
+              authenticated=_sample_tags(graph_auth.COMMAND)),
     TopicSpec(topics.TRIAL_DATA, TRIAL_DATA_TYPE,
-              ilc_qos.BY_TOPIC[topics.TRIAL_DATA]),
+              ilc_qos.BY_TOPIC[topics.TRIAL_DATA],
+              authenticated=_message_tags(trial_data_authentic)),
     TopicSpec(topics.FEEDFORWARD, FEEDFORWARD_TYPE,
-              ilc_qos.BY_TOPIC[topics.FEEDFORWARD], replay_at_bag_start=True),
+              ilc_qos.BY_TOPIC[topics.FEEDFORWARD], replay_at_bag_start=True,
+              authenticated=_message_tags(feedforward_authentic)),
     # Not replayed at bag start: a bag holds lffc/parameters only if its trial ran LFFC
     # (the report tells LFFC trials by it).
     TopicSpec(topics.LFFC_PARAMETERS, LFFC_PARAMETERS_TYPE,
@@ -123,7 +191,8 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
               replay_at_bag_start=True),
     # wall-clock trials only (slider_sim clock_mode wall_clock): the announcement and
     # the final command timing of the bag's trial; not replayed at bag start.
-    TopicSpec(topics.COMMAND_TIMING, COMMAND_TIMING_TYPE, ilc_qos.LATCHED),
+    TopicSpec(topics.COMMAND_TIMING, COMMAND_TIMING_TYPE, ilc_qos.LATCHED,
+              authenticated=_message_tags(command_timing_authentic)),
 )
 
 #: What a batched sample of a type must pass to be written (composed mode): a batch with
@@ -220,6 +289,12 @@ class BagSummary:
             refused (it is not a SampleBatch, its arrays disagree, or a sample in it
             is not a whole JointState: a foreign or broken batch; if it was the
             host's, the stamp check finds its samples missing).
+        unauthenticated: messages per topic not written, received while the bag was
+            open, because they lack the graph key's tag (recorder with a key only; a
+            topic without one is absent).
+        refused_from: per topic of ``unauthenticated``, who may have sent them (the
+            publishers of the topic, or in composed mode of ``recorder/samples``, other
+            than its producer, at the bag's first refusal).
         start_ns, end_ns: receive time (batched samples: publish time) of the first
             and last message [ns].
         errors: write errors (the recorder keeps going and reports them here).
@@ -233,6 +308,8 @@ class BagSummary:
     other_trial: dict[str, int] = field(default_factory=dict)
     messages_lost: dict[str, int] = field(default_factory=dict)
     refused_batches: list[str] = field(default_factory=list)
+    unauthenticated: dict[str, int] = field(default_factory=dict)
+    refused_from: dict[str, str] = field(default_factory=dict)
     start_ns: int = 0
     end_ns: int = 0
     errors: list[str] = field(default_factory=list)
@@ -359,12 +436,19 @@ class BagRecorder(Node):
         batched: stamped topics of ``topics`` (relative names, e.g.
             ``topics.SLIDER_STATE``) whose samples come batched on
             ``topics.RECORDED_SAMPLES`` (composed mode) instead of on their own topic.
+        graph_key: the run's graph key: record only the messages tagged with it on
+            the topics whose spec says how (``TopicSpec.authenticated``); None: record
+            every message.
+        producers: relative topic name -> the node that publishes it (e.g.
+            ``{'slider/state': 'slider_sim'}``): a refusal names the topic's other
+            publishers (all of them for a topic not listed).
         **node_kwargs: passed to ``rclpy.node.Node`` (e.g. ``context``, ``namespace``).
     """
 
     def __init__(self, topics: Iterable[TopicSpec] = DEFAULT_TOPICS,
                  node_name: str = 'ilc_recorder', stream_depth: int | None = None,
                  drain_period_s: float = 0.005, batched: Iterable[str] = (),
+                 graph_key: GraphKey | None = None, producers: Mapping[str, str] = {},
                  **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._lock = threading.Lock()        # bag, counts, latched messages
@@ -378,6 +462,13 @@ class BagRecorder(Node):
         self.take_errors: list[str] = []
         #: messages DDS reported lost per topic since the recorder started
         self.messages_lost: dict[str, int] = {}
+        #: messages per topic not recorded since the start: not tagged with the graph key
+        self.unauthenticated: dict[str, int] = {}
+        self._authentic: dict[str, Callable[[bytes], bool]] = {}   # topic -> test
+        self._batch_tags: dict[str, Callable[[bytes], bool]] = {}  # batched topic -> test
+        self._refusal_logs: dict[str, RefusalLog] = {}
+        self._unlogged: dict[str, int] = {}       # refused, not logged yet (throttle)
+        self._next_log: dict[str, float] = {}     # monotonic time of the next log [s]
         topics = tuple(topics)
         batched = set(batched)
         stamped = {spec.name for spec in topics if spec.stamped}
@@ -424,6 +515,8 @@ class BagRecorder(Node):
                 event_callbacks=SubscriptionEventCallbacks(
                     message_lost=lambda info, topic=name: self._on_lost(topic, info)))
             self.messages_lost[name] = 0
+        if graph_key is not None:
+            self._authenticate(graph_key, dict(producers))
         self._hidden = {id(sub) for sub, _, _ in self._recorded}
         if self._batch_sub is not None:
             self._hidden.add(id(self._batch_sub))
@@ -432,6 +525,64 @@ class BagRecorder(Node):
         self._thread = threading.Thread(target=self._drain_loop, name='ilc-recorder',
                                         daemon=True)
         self._thread.start()
+
+    def _authenticate(self, key: GraphKey, producers: dict[str, str]) -> None:
+        """The tag test and the refusal log of every recorded topic whose spec has one."""
+        from .interfaces import typestore as interfaces_typestore
+        self._typestore = interfaces_typestore()   # the bags' too (start_bag)
+        batched_carrier = RECORDED_SAMPLES
+        for spec, topic in self._specs:
+            if spec.authenticated is None:
+                continue
+            test = spec.authenticated(
+                key, partial(self._typestore.deserialize_cdr, typename=spec.msgtype))
+            if topic in self._batched:   # checked with the batch's structure check
+                self._batch_tags[topic] = test
+            else:
+                self._authentic[topic] = _never_raising(test) if spec.stamped else test
+            carrier = batched_carrier if topic in self._batched else spec.name
+            self._refusal_logs[topic] = RefusalLog(self, carrier,
+                                                   producers.get(carrier, ''))
+            self.unauthenticated[topic] = 0
+            self._unlogged[topic] = 0
+
+    def _keep_authentic(self, batch: list[tuple[int, int, TopicSpec, str, bytes]]
+                        ) -> dict[str, int]:
+        """Remove from ``batch`` the messages without the graph key's tag; returns how
+        many of each topic were removed.
+        """
+        authentic = self._authentic
+        kept, refused = [], {}
+        for message in batch:
+            test = authentic.get(message[3])
+            if test is None or test(message[4]):
+                kept.append(message)
+            else:
+                refused[message[3]] = refused.get(message[3], 0) + 1
+        if refused:
+            batch[:] = kept
+        return refused
+
+    def _count_refused(self, refused: dict[str, int]) -> None:
+        """Count the unauthenticated messages (since the start and in the open bag, with
+        the suspects at the bag's first refusal of a topic) and log them (the first
+        refusals of a topic at once, then at most once a second). Under ``_lock``.
+        """
+        now = time.monotonic()
+        bag = self._bag
+        for topic, count in refused.items():
+            self.unauthenticated[topic] += count
+            log = self._refusal_logs[topic]
+            if bag is not None:
+                counts = bag.summary.unauthenticated
+                if topic not in counts:
+                    bag.summary.refused_from[topic] = log.suspects()
+                counts[topic] = counts.get(topic, 0) + count
+            self._unlogged[topic] += count
+            if now >= self._next_log.get(topic, 0.0):
+                unlogged, self._unlogged[topic] = self._unlogged[topic], 0
+                log.refuse(f'{unlogged} {topic} message(s) not recorded', count=unlogged)
+                self._next_log[topic] = now + 1.0
 
     @property
     def subscriptions(self) -> Iterator[Any]:
@@ -474,11 +625,17 @@ class BagRecorder(Node):
                         data, info = taken
                         stamp = int(info.get('received_timestamp') or 0) or time.time_ns()
                         batch.append((stamp, len(batch), spec, topic, data))
-            refused = self._take_batches(batch)
-            if not batch and not refused:
+            unauthenticated: dict[str, int] = {}
+            refused = self._take_batches(batch, unauthenticated)
+            if not batch and not refused and not unauthenticated:
                 return
+            if self._authentic:
+                for topic, count in self._keep_authentic(batch).items():
+                    unauthenticated[topic] = count
             batch.sort(key=lambda m: (m[0], m[1]))  # receive (batched: publish) order
             with self._lock:
+                if unauthenticated:
+                    self._count_refused(unauthenticated)
                 received, latched = self._received, self._latched
                 for _, _, spec, topic, data in batch:
                     received[topic] += 1
@@ -495,15 +652,18 @@ class BagRecorder(Node):
                     bag.summary.errors.append(
                         f'writing {len(batch)} messages of {", ".join(names)}: {exc!r}')
 
-    def _take_batches(self, batch: list[tuple[int, int, TopicSpec, str, bytes]]) -> list[str]:
+    def _take_batches(self, batch: list[tuple[int, int, TopicSpec, str, bytes]],
+                      unauthenticated: dict[str, int]) -> list[str]:
         """Take the arrived sample batches (composed mode) and add their samples of the
-        batched topics to ``batch`` (publish time as the stamp). Returns why each
-        refused batch was refused.
+        batched topics to ``batch`` (publish time as the stamp); with a graph key only
+        those tagged with it, the others counted in ``unauthenticated``. Returns why
+        each refused batch was refused.
         """
         sub = self._batch_sub
         if sub is None:
             return []
         refused = []
+        tags = self._batch_tags
         with sub.handle:
             while True:
                 taken = sub.handle.take_message(sub.msg_type, True)
@@ -512,15 +672,24 @@ class BagRecorder(Node):
                 try:  # decode, not rclpy: its deserializer prints every failure
                     samples = [(self._batched[s.topic], s) for s in unpack(decode(taken[0]))
                                if s.topic in self._batched]
+                    verdicts = []
                     for spec, sample in samples:   # whole messages only, or none
+                        tag_ok = tags.get(sample.topic)
+                        if tag_ok is not None:     # includes the structure check
+                            verdicts.append(tag_ok(sample.data))
+                            continue
                         check = _SAMPLE_CHECKS.get(spec.msgtype)
                         if check is not None:
                             check(sample.data)
+                        verdicts.append(True)
                 except (SampleBatchError, JointStateCdrError) as exc:  # foreign or broken
                     refused.append(str(exc))
                     continue
-                for spec, (topic, stamp, data) in samples:
-                    batch.append((stamp, len(batch), spec, topic, data))
+                for (spec, (topic, stamp, data)), authentic in zip(samples, verdicts):
+                    if authentic:
+                        batch.append((stamp, len(batch), spec, topic, data))
+                    else:
+                        unauthenticated[topic] = unauthenticated.get(topic, 0) + 1
 
     # -- bag control (any thread) ------------------------------------------------------
     def start_bag(self, path: Path | str, trial: int | None = None) -> None:
@@ -604,7 +773,9 @@ class BagRecorder(Node):
         return sum(sub.get_publisher_count() for sub, _, t in self._recorded if t == name)
 
     def received(self, topic: str) -> int:
-        """Messages of ``topic`` received since the recorder started (in or out of bags)."""
+        """Messages of ``topic`` received since the recorder started (in or out of bags;
+        with a graph key, those tagged with it).
+        """
         name = topic if topic.startswith('/') else self.resolve_topic_name(topic)
         with self._lock:
             return self._received.get(name, 0)

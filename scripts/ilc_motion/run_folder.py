@@ -53,6 +53,8 @@ class TrialResult:
     latency_p50_s: float | None = None
     latency_p99_s: float | None = None
     latency_max_s: float | None = None
+    #: messages without the graph key's tag kept out of the trial's bag (another node's)
+    messages_refused: int | None = None
     #: max|e| of each joint [m] (``max_abs_error_m`` is the largest of them)
     max_abs_error_per_joint_m: dict[str, float] = dataclasses.field(default_factory=dict)
 

@@ -27,7 +27,7 @@ from ilc_motion.orchestrator import Orchestrator  # noqa: E402
 from test_experiment import _decoded, _mcap_file  # noqa: E402
 # baseline: the uninterrupted run, a fixture shared with test_orchestrator_faults
 from test_orchestrator_faults import (N, assert_same_learning_as_baseline,  # noqa: E402,F401
-                                      baseline, run_in_process)
+                                      baseline, run_in_process, summary)
 
 PAUSE_S = 25.0  # longer than Fast DDS's 20 s participant lease
 
@@ -138,8 +138,11 @@ class Intruder:
                                              qos.LATCHED)
         self.start = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                 qos.STREAM)
+        # the stream writers' own QoS: the recorder's transient-local readers match it
         self.command = self.node.create_publisher(JointState, topics.SLIDER_COMMAND,
-                                                  qos.STREAM)
+                                                  qos.SAMPLE_WRITER)
+        self.state = self.node.create_publisher(JointState, topics.SLIDER_STATE,
+                                                qos.SAMPLE_WRITER)
         self.genuine: list[Any] = []   # the learner's feed-forwards, as received
         self.node.create_subscription(Feedforward, topics.FEEDFORWARD,
                                       self.genuine.append, qos.LATCHED)
@@ -150,12 +153,12 @@ class Intruder:
 
     def matched(self) -> bool:
         """Matched with the controller, the orchestrator and the recorder (feed-forward),
-        the plant, the controller and the recorder (start), the plant (command: the
-        recorder asks for transient_local samples, which this volatile writer does not
-        offer).
+        the plant, the controller and the recorder (start), the plant and the recorder
+        (command), the controller and the recorder (state).
         """
         return (self.ff.get_subscription_count() >= 3 and self.start.get_subscription_count()
-                >= 3 and self.command.get_subscription_count() >= 1)
+                >= 3 and self.command.get_subscription_count() >= 2
+                and self.state.get_subscription_count() >= 2)
 
     def close(self) -> None:
         import rclpy
@@ -168,8 +171,11 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
     """Between Δu_2 and trial/start 2 a foreign node publishes: a well-formed 1e6 A
     feed-forward tagged 2; the learner's own Δu_2 message copied with 1e6 A in it; a
     feed-forward tagged 3; trial/start 4294967295; and, during trial 2, commands of
-    1e3 A with the current stamps. Each is refused and logged with the sender; the run
-    ends as the uninterrupted one (today's main applied the 1e6 A: max|e| 5e3 m).
+    1e3 A with the current stamps and untagged states of 1 m naming trial 2, both with
+    the stream writers' QoS. Each is refused and logged with the sender; the run ends
+    as the uninterrupted one (an early main applied the 1e6 A: max|e| 5e3 m), and no
+    foreign message is in a bag (the recorder used to record the states, the commands
+    and the feed-forwards: the report then said max|e| 1 m).
     """
     from sensor_msgs.msg import JointState
 
@@ -209,6 +215,11 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
                 cmd = JointState(name=['slider_motor'], effort=[1e3])
                 cmd.header.stamp.nanosec = n * 1_000_000
                 state['intruder'].command.publish(cmd)
+                forged = JointState(name=['slider'], position=[1.0], velocity=[0.0],
+                                    effort=[0.0])
+                forged.header.stamp.nanosec = n * 1_000_000
+                forged.header.frame_id = '2'
+                state['intruder'].state.publish(forged)
 
     run = tmp_path / 'run'
     try:
@@ -221,9 +232,15 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
     sim_log = (run / 'logs' / 'slider_sim.log').read_text(errors='replace')
     assert 'intruder (gid' in pd_log  # the sender is named
     assert 'REFUSED trial/start' in sim_log and 'REFUSED trial/start' in pd_log
+    assert 'REFUSED slider/state' in pd_log
     # the plant refused or ignored every foreign command (none of 1e3 A was integrated)
     for k in range(5):
         mcap = _mcap_file(run / 'bags' / f'trial_{k:04d}')
         efforts = [m.effort[0] for m in _decoded(mcap, '/slider/state')]
         assert max(abs(f) for f in efforts) < 100.0, k   # force km·i [N]
-    assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+        feedforwards = _decoded(mcap, '/ilc/feedforward')
+        assert feedforwards and all(np.max(np.abs(m.values)) < 1e3 for m in feedforwards), k
+    # no foreign state, command or feed-forward in a bag: exactly the baseline's counts
+    assert_same_learning_as_baseline(run, baseline, exact_bags=True)
+    rows = {r['k']: r for r in summary(run)['trials']}
+    assert rows[2]['messages_refused'] >= 40, rows[2]   # 20 states + 20 commands

@@ -50,6 +50,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from ilc_motion.launcher import (DomainLease, NodeProcess, NodeSpec,
                                  package_prefix, ros_environment, wait_until)
@@ -224,9 +225,11 @@ REPLAY_QUIET_S = 4.0
 
 
 class _Bench:
-    """This process's side of the lockstep benchmark: reference, Δu, trial start."""
+    """This process's side of the lockstep benchmark: reference, Δu, trial start, all
+    tagged with ``key`` (the graph key the nodes were given, as in a run).
+    """
 
-    def __init__(self, domain_id: int, duration_s: float, dt: float) -> None:
+    def __init__(self, domain_id: int, duration_s: float, dt: float, key: Any) -> None:
         import numpy as np
         import rclpy
         from rclpy.signals import SignalHandlerOptions
@@ -240,6 +243,7 @@ class _Bench:
         from ilc_motion_common.reference_msg import reference_to_msg
         from trajectory_server.profiles import printer_profile
         self.np, self.rclpy = np, rclpy
+        self.key = key
         self._ff_msg = feedforward_message
         self._start_msg = trial_start_msg
         self.context = rclpy.Context()
@@ -249,7 +253,8 @@ class _Bench:
         ref = printer_profile(dt=dt, duration_s=duration_s)
         self.n, self.dt = ref.n, dt
         self.ref_pub = self.node.create_publisher(JointTrajectory, topics.REFERENCE, qos.LATCHED)
-        self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration))
+        self.ref_pub.publish(reference_to_msg(dt, ref.position, ref.velocity, ref.acceleration,
+                                              key=key))
         self.ff_pub = self.node.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
         self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START, qos.STREAM)
         self.done: dict[int, float] = {}
@@ -278,9 +283,11 @@ class _Bench:
         fall into the trial timed next: until :data:`REPLAY_QUIET_S` pass without a new
         sample (the replay may start only with a writer's next heartbeat).
         """
+        from ilc_motion.experiment import TOPIC_PRODUCERS
         from ilc_motion.recorder import BagRecorder
         self.spinner.stop()
-        self.recorder = BagRecorder(context=self.context, batched=batched)
+        self.recorder = BagRecorder(context=self.context, batched=batched, graph_key=self.key,
+                                    producers=TOPIC_PRODUCERS)
         self._spin(self.node, self.recorder)
         rec = self.recorder
         wait_until(lambda: self.start_pub.get_subscription_count() >= 3
@@ -307,12 +314,12 @@ class _Bench:
 
     def trial(self, k: int, bag: Path | None = None) -> float:
         """Run trial k (zero Δu); returns its wall time [s]."""
-        self.ff_pub.publish(self._ff_msg(k, self.np.zeros(self.n)))
+        self.ff_pub.publish(self._ff_msg(k, self.np.zeros(self.n), key=self.key))
         time.sleep(0.3)  # Δu_k reaches pd_controller (latched) before the start
         if bag is not None and self.recorder is not None:
             self.recorder.start_bag(bag)
         t0 = time.perf_counter()
-        self.start_pub.publish(self._start_msg(k, 0, self.n))
+        self.start_pub.publish(self._start_msg(k, k + 1, self.n, key=self.key))
         wait_until(lambda: k in self.done, 120.0, poll_s=0.001, what=f'trial data {k}')
         wall = self.done[k] - t0
         if self.recorder is not None and bag is not None:
@@ -330,6 +337,8 @@ class _Bench:
                   + ''.join(f' (LOST {lost} {what})' for lost, what in self.lost(summary) if lost)
                   + ''.join(f' (DDS reported {lost} lost on {topic})'
                             for topic, lost in summary.messages_lost.items() if lost)
+                  + ''.join(f" ({count} {topic} without the graph key's tag kept out)"
+                            for topic, count in summary.unauthenticated.items())
                   + (f'; errors {summary.errors}' if summary.errors else ''))
         return wall
 
@@ -361,20 +370,25 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
     biases neither side); a new recorder is added before each recorded trial (its replay
     taken first, :meth:`_Bench.add_recorder`) and removed after it, so each plain trial
     runs with no recorder on the graph. ``out['plain'][i]`` and ``out['recorded'][i]``
-    are pair i.
+    are pair i. The nodes, the trial messages and the recorder use a graph key, as in a
+    run (the nodes tag and check every sample; the recorder checks every tag).
     """
+    from ilc_motion_common.graph_auth import KEY_PARAMETER, create_key_file
+    key_file = work / f'graph{"_composed" if composed else ""}.key'
+    key = create_key_file(key_file)
+    keyed = {KEY_PARAMETER: str(key_file)}
     specs = [NodeSpec('slider_sim', 'slider_sim', 'slider_sim', params_files=[
                  package_prefix('slider_sim') / 'share/slider_sim/config/slider_sim.yaml'],
-                 parameters={'dt_s': dt}),
+                 parameters={'dt_s': dt, **keyed}),
              NodeSpec('ilc_controller', 'pd_controller', 'pd_controller', params_files=[
                  package_prefix('ilc_controller') / 'share/ilc_controller/config/'
-                 'pd_controller.yaml'])]
+                 'pd_controller.yaml'], parameters=keyed)]
     if composed:
-        specs = _composed_specs(specs, dt)
+        specs = _composed_specs(specs, dt, keyed)
     procs = [NodeProcess(spec, domain_id, work / 'logs').start() for spec in specs]
     bench = None
     try:
-        bench = _Bench(domain_id, duration_s, dt)
+        bench = _Bench(domain_id, duration_s, dt, key)
         wait_until(lambda: bench.start_pub.get_subscription_count() >= 2
                    and bench.ref_pub.get_subscription_count() >= 1, 60.0,
                    what='slider_sim and pd_controller matched')
@@ -400,14 +414,18 @@ def bench_lockstep(domain_id: int, work: Path, duration_s: float, dt: float,
             proc.stop()
 
 
-def _composed_specs(specs: list[NodeSpec], dt: float) -> list[NodeSpec]:
+def _composed_specs(specs: list[NodeSpec], dt: float, keyed: dict[str, str]
+                    ) -> list[NodeSpec]:
     """The lockstep pair as one lockstep_host process, each node with the effective
-    parameters of its separate spec (package defaults + overrides).
+    parameters of its separate spec (package defaults + overrides, ``keyed``: the graph
+    key's parameter).
     """
     from ilc_motion.composed import compose_specs
     from ilc_motion.orchestrator import load_node_defaults
-    effective = {'slider_sim': {**load_node_defaults('slider_sim', 'slider_sim'), 'dt_s': dt},
-                 'pd_controller': load_node_defaults('pd_controller', 'ilc_controller')}
+    effective = {'slider_sim': {**load_node_defaults('slider_sim', 'slider_sim'), 'dt_s': dt,
+                                **keyed},
+                 'pd_controller': {**load_node_defaults('pd_controller', 'ilc_controller'),
+                                   **keyed}}
     return compose_specs(specs, effective)
 
 

@@ -14,8 +14,9 @@ import scipy.signal
 
 from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.convergence import (analyze_convergence, continuous_learning_map,
-                                        lifted_iteration_matrix, lifted_learning_operator,
-                                        lifted_q_filter, lifted_toeplitz, linear_trial,
+                                        impulse_responses, lifted_iteration_matrix,
+                                        lifted_learning_operator, lifted_q_filter,
+                                        lifted_toeplitz, linear_trial,
                                         markov_parameters, predict_converged_error, q_filter_gain,
                                         sampled_closed_loop, sampled_learning_map)
 from ilc_controller.ilc import ILCSettings, pd_type_update, q_filter
@@ -34,6 +35,31 @@ def _first_order(alpha: float = 20.0, beta: float = 50.0) -> LinearFrictionPlant
     return LinearFrictionPlant(a=[[-alpha]], b_i=[beta], b_f=[1.0], c_v=[0.0], c_y=[1.0],
                                coulomb_friction_n=0.0, coulomb_slope_s_per_m=1.0,
                                motor_constant_n_per_a=1.0, name='first-order')
+
+
+# ------------------------------------------------------------ impulse responses
+@pytest.mark.parametrize('n', [0, 1, 2, 3, 4, 5, 10, 17, 101, 10_000])
+def test_impulse_responses_in_blocks_equal_the_sample_by_sample_recursion(n: int) -> None:
+    """The blocked Markov parameters equal x ← a x one sample at a time (the default
+    plant's PD loop, state, current and disturbance inputs, two output rows) to 1e-12 of
+    their peak, and h_0 = 0; block edges (n = m² + 1, m² ± 1) included.
+    """
+    loop = sampled_closed_loop(LinearFrictionPlant.rigid(), DT, KP, KD)
+    rows = np.vstack([loop.c_y, loop.k])
+    inputs = np.column_stack([loop.gamma_i, loop.gamma_d])
+    expected = np.zeros((2, 2, n))
+    x = inputs.copy()
+    for i in range(1, n):
+        expected[:, :, i] = rows @ x
+        x = loop.a_cl @ x
+    h = impulse_responses(loop.a_cl, rows, inputs, n)
+    assert h.shape == (2, 2, n)
+    if n:
+        scale = np.max(np.abs(expected), axis=2, keepdims=True) + 1e-300
+        assert np.max(np.abs(h - expected) / scale) < 1e-12
+        assert not h[..., 0].any()
+    np.testing.assert_allclose(markov_parameters(loop, n, loop.c_y), expected[0, 0],
+                               rtol=0, atol=1e-12 * (np.max(np.abs(expected[0, 0])) if n else 0))
 
 
 # ------------------------------------------------------------ lifted, by hand

@@ -68,7 +68,8 @@ from .laws.model import causal_filter
 
 __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_closed_loop',
            'continuous_learning_map', 'sampled_learning_map', 'q_filter_gain', 'learning_circle',
-           'markov_parameters', 'lifted_toeplitz', 'lifted_learning_operator', 'lifted_q_filter',
+           'impulse_responses', 'markov_parameters', 'lifted_toeplitz', 'lifted_learning_operator',
+           'lifted_q_filter',
            'lifted_iteration_matrix', 'linear_trial', 'predict_converged_error',
            'analyze_convergence', 'LawPrediction', 'LawReport', 'lifted_law_matrix',
            'analyze_law', 'law_frequency_gain', 'learning_operator_response',
@@ -254,17 +255,43 @@ def learning_circle(values: np.ndarray, q_gain: np.ndarray,
 
 
 # --------------------------------------------------------------------- lifted
+def impulse_responses(a: np.ndarray, rows: np.ndarray, inputs: np.ndarray,
+                      n: int) -> np.ndarray:
+    """h[r, q, i] = rows[r] · a^(i−1) · inputs[:, q] for i = 1 .. n−1, h[..., 0] = 0: the
+    Markov parameters of x_i+1 = a x_i + inputs u_i, outputs rows · x, in blocks of
+    m = ⌈√n⌉ samples (a^j · inputs for j < m, then the rows times a^(m b) block by
+    block): 2√n small products instead of n (10,000 samples: 0.25 s → ms here).
+
+    Args:
+        a: (s, s) state matrix; rows: (p, s) output rows; inputs: (s, q) input columns.
+        n: number of samples.
+    """
+    a = np.asarray(a, dtype=float)
+    rows = np.atleast_2d(np.asarray(rows, dtype=float))
+    inputs = np.asarray(inputs, dtype=float).reshape(a.shape[0], -1)
+    n = int(n)
+    h = np.zeros((rows.shape[0], inputs.shape[1], max(n, 0)))
+    if n <= 1:
+        return h
+    m = math.isqrt(n - 1) + 1                          # block length: m² >= n − 1
+    powers = np.empty((m,) + inputs.shape)             # a^j · inputs, j < m
+    powers[0] = inputs
+    for j in range(1, m):
+        powers[j] = a @ powers[j - 1]
+    a_m = a @ np.linalg.matrix_power(a, m - 1)         # a^m
+    left = rows                                        # rows · a^(m b)
+    for start in range(1, n, m):                       # samples start .. start + m − 1
+        count = min(m, n - start)
+        h[:, :, start:start + count] = np.einsum('ps,jsq->pqj', left, powers[:count])
+        left = left @ a_m
+    return h
+
+
 def markov_parameters(loop: SampledClosedLoop, n: int, row: np.ndarray,
                       input_vector: np.ndarray | None = None) -> np.ndarray:
     """h_0 .. h_n−1: h_0 = 0, h_i = row · A_cl^(i−1) · input (default Γ, the current)."""
     b = loop.gamma_i if input_vector is None else np.asarray(input_vector, float)
-    h = np.zeros(int(n))
-    x = b.copy()
-    a = loop.a_cl
-    for i in range(1, int(n)):
-        h[i] = row @ x
-        x = a @ x
-    return h
+    return impulse_responses(loop.a_cl, row, b, n)[0, 0]
 
 
 def lifted_toeplitz(h: np.ndarray) -> np.ndarray:
@@ -322,17 +349,9 @@ class _LinearTrialModel:
 
 
 def _trial_model(loop: SampledClosedLoop, n: int) -> _LinearTrialModel:
-    h = np.zeros((2, n))
-    g = np.zeros((2, n))
-    rows = np.vstack([loop.c_y, loop.k])
-    x, xd = loop.gamma_i.copy(), loop.gamma_d.copy()
-    a = loop.a_cl
-    for i in range(1, n):
-        h[:, i] = rows @ x
-        g[:, i] = rows @ xd
-        x = a @ x
-        xd = a @ xd
-    return _LinearTrialModel(h[0], h[1], g[0], g[1], loop)
+    h = impulse_responses(loop.a_cl, np.vstack([loop.c_y, loop.k]),
+                          np.column_stack([loop.gamma_i, loop.gamma_d]), n)
+    return _LinearTrialModel(h[0, 0], h[1, 0], h[0, 1], h[1, 1], loop)
 
 
 def _free_trial(model: _LinearTrialModel, reference: Any, disturbance: Any,

@@ -527,15 +527,17 @@ class BagRecorder(Node):
         self._thread.start()
 
     def _authenticate(self, key: GraphKey, producers: dict[str, str]) -> None:
-        """The tag test and the refusal log of every recorded topic whose spec has one."""
-        from .interfaces import typestore as interfaces_typestore
-        self._typestore = interfaces_typestore()   # the bags' too (start_bag)
+        """The tag test and the refusal log of every recorded topic whose spec has one
+        (messages deserialized by rclpy: a rosbags typestore would cost ~0.4 s of CPU in
+        the start, the graph's busiest seconds).
+        """
+        from rclpy.serialization import deserialize_message
         batched_carrier = RECORDED_SAMPLES
         for spec, topic in self._specs:
             if spec.authenticated is None:
                 continue
-            test = spec.authenticated(
-                key, partial(self._typestore.deserialize_cdr, typename=spec.msgtype))
+            test = spec.authenticated(key, partial(deserialize_message,
+                                                   message_type=message_class(spec.msgtype)))
             if topic in self._batched:   # checked with the batch's structure check
                 self._batch_tags[topic] = test
             else:

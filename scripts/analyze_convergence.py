@@ -11,13 +11,11 @@ design, 1 for bad arguments or configuration. See scripts/ilc_motion/design_anal
 """
 from __future__ import annotations
 
-import os
 import sys
 
-# Dense eigen / singular values of a few-hundred matrix: one BLAS thread is ~10x
-# faster here than a contended thread pool. Set before numpy is imported.
-for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
-    os.environ.setdefault(_var, '1')
+from ilc_motion.blas_threads import one_blas_thread
+
+one_blas_thread()   # before numpy is imported
 
 from ilc_motion.design_analysis import main  # noqa: E402  (after the BLAS settings)
 

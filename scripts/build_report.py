@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import sys
 
+from ilc_motion.blas_threads import one_blas_thread
 
-from ilc_motion.report import main
+one_blas_thread()   # before numpy is imported; the report's workers inherit it
+
+from ilc_motion.report import main  # noqa: E402
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -46,14 +46,17 @@ import time
 from pathlib import Path
 from typing import Any
 
-import yaml
+from ilc_motion.blas_threads import one_blas_thread
 
+one_blas_thread()   # before numpy is imported; the node processes inherit it
 
-from ilc_motion.experiment import PAPER_EXPERIMENT
-from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,
+import yaml  # noqa: E402
+from ilc_motion.experiment import PAPER_EXPERIMENT  # noqa: E402
+from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,  # noqa: E402
                                      ExperimentError, Orchestrator, check_shared_parameters,
                                      config_with_overrides, merge_node_overrides)
-from ilc_motion.phase_timings import add_to_summary, make_setup_seconds, phase_line
+from ilc_motion.phase_timings import (add_to_summary, make_setup_seconds,  # noqa: E402
+                                      phase_line)
 
 DEFAULT_CONFIG = PAPER_EXPERIMENT  # the paper's experiment
 

@@ -31,12 +31,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from ilc_motion.blas_threads import one_blas_thread
 
+one_blas_thread()   # before numpy is imported; the node processes inherit it
 
-from ilc_motion.orchestrator import (ExperimentConfig, Orchestrator,
+import numpy as np  # noqa: E402
+from ilc_motion.orchestrator import (ExperimentConfig, Orchestrator,  # noqa: E402
                                      merge_node_overrides)
-from run_experiment import DEFAULT_CONFIG, _parse_set
+from run_experiment import DEFAULT_CONFIG, _parse_set  # noqa: E402
 
 
 def vm_rss_kib(pid: int) -> int | None:

@@ -15,6 +15,11 @@ import pytest
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
 SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
+# One BLAS thread, as run_experiment.py sets it (the in-process orchestrators of the
+# tests and the node processes they start inherit it); before numpy is imported.
+from ilc_motion.blas_threads import one_blas_thread  # noqa: E402
+
+one_blas_thread()
 
 
 def _load_script(name: str, folder: Path = SCRIPTS) -> ModuleType:

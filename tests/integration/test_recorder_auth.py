@@ -6,6 +6,7 @@ publisher; the graph's own messages are recorded byte for byte.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -57,6 +58,18 @@ class _Graph:
             self.executor.add_node(node)
         self.spinner = ExecutorThread(self.executor).start()
 
+    def publisher(self, node: str, topic: str) -> Any:
+        """A publisher of ``node`` on ``topic`` with the QoS the graph's writer uses
+        (states and commands: the stream writers'; the feed-forward: latched).
+        """
+        from ilc_interfaces.msg import Feedforward
+        from sensor_msgs.msg import JointState
+
+        from ilc_motion_common import qos, topics
+        if topic == topics.FEEDFORWARD:
+            return self.nodes[node].create_publisher(Feedforward, topic, qos.LATCHED)
+        return self.nodes[node].create_publisher(JointState, topic, qos.SAMPLE_WRITER)
+
     def close(self) -> None:
         self.spinner.stop()
         for node in (*self.nodes.values(), self.recorder):
@@ -74,29 +87,20 @@ def test_untagged_messages_stay_out_of_the_bags_and_the_latched_replay(domain_id
     bag starts with the learner's Δu_4 (not the intruder's), and the refusals are
     counted and name the intruder.
     """
-    from ilc_interfaces.msg import Feedforward
-    from sensor_msgs.msg import JointState
-
     from ilc_motion import bags
     from ilc_motion.launcher import wait_until
-    from ilc_motion_common import joint_state_cdr, qos, topics
+    from ilc_motion_common import joint_state_cdr, topics
     from ilc_motion_common.messages import feedforward_message
 
     graph = _Graph(domain_id)
-    rec, nodes = graph.recorder, graph.nodes
+    rec = graph.recorder
     try:
-        state_pub = nodes['slider_sim'].create_publisher(JointState, topics.SLIDER_STATE,
-                                                         qos.SAMPLE_WRITER)
-        command_pub = nodes['pd_controller'].create_publisher(
-            JointState, topics.SLIDER_COMMAND, qos.SAMPLE_WRITER)
-        ff_pub = nodes['ilc_learner'].create_publisher(Feedforward, topics.FEEDFORWARD,
-                                                       qos.LATCHED)
-        forged_state = nodes['intruder'].create_publisher(JointState, topics.SLIDER_STATE,
-                                                          qos.SAMPLE_WRITER)
-        forged_command = nodes['intruder'].create_publisher(
-            JointState, topics.SLIDER_COMMAND, qos.SAMPLE_WRITER)
-        forged_ff = nodes['intruder'].create_publisher(Feedforward, topics.FEEDFORWARD,
-                                                       qos.LATCHED)
+        state_pub = graph.publisher('slider_sim', topics.SLIDER_STATE)
+        command_pub = graph.publisher('pd_controller', topics.SLIDER_COMMAND)
+        ff_pub = graph.publisher('ilc_learner', topics.FEEDFORWARD)
+        forged_state, forged_command, forged_ff = (
+            graph.publisher('intruder', topic)
+            for topic in (topics.SLIDER_STATE, topics.SLIDER_COMMAND, topics.FEEDFORWARD))
         wait_until(lambda: rec.matched_publishers(topics.SLIDER_STATE) == 2
                    and rec.matched_publishers(topics.SLIDER_COMMAND) == 2
                    and rec.matched_publishers(topics.FEEDFORWARD) == 2, 10.0,
@@ -167,7 +171,6 @@ def test_composed_mode_keeps_untagged_samples_of_a_forged_batch_out(domain_id: i
     graph are all recorded.
     """
     from ilc_interfaces.msg import SampleBatch
-    from sensor_msgs.msg import JointState
 
     from ilc_composition.record_tap import RecordTap
     from ilc_motion import bags
@@ -180,11 +183,8 @@ def test_composed_mode_keeps_untagged_samples_of_a_forged_batch_out(domain_id: i
     tap = RecordTap(context=graph.context)
     graph.executor.add_node(tap)
     try:
-        state_pub = nodes['slider_sim'].create_publisher(JointState, topics.SLIDER_STATE,
-                                                         qos.SAMPLE_WRITER)
-        command_pub = nodes['pd_controller'].create_publisher(
-            JointState, topics.SLIDER_COMMAND, qos.SAMPLE_WRITER)
-        tapped_state, tapped_command = tap.tap(state_pub), tap.tap(command_pub)
+        tapped_state = tap.tap(graph.publisher('slider_sim', topics.SLIDER_STATE))
+        tapped_command = tap.tap(graph.publisher('pd_controller', topics.SLIDER_COMMAND))
         foreign = nodes['intruder'].create_publisher(SampleBatch, topics.RECORDED_SAMPLES,
                                                      qos.SAMPLE_BATCH)
         wait_until(lambda: rec.matched_publishers(topics.SLIDER_STATE) == 2, 10.0,

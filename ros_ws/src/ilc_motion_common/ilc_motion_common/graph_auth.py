@@ -193,7 +193,8 @@ class SampleTagVerifier:
     without decoding their values: the tag covers the float64 bytes as they lie in the
     little-endian message (:meth:`GraphKey.sample_tag`). The bag recorder keeps what
     other nodes publish on the graph's stream topics out of the bags this way
-    (~4 µs a message here, most of it the structure check and the BLAKE2b).
+    (5-12 µs a message on this VM, as fast or slow as it ran; the structure check
+    1.8-4.2 µs of it).
 
     Args:
         key: the graph's key.

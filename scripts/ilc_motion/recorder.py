@@ -88,7 +88,8 @@ from ilc_motion_common.array_codec import (COMMAND_TIMING_TYPE, FEEDFORWARD_TYPE
                                            read_trial_start, trial_data_authentic)
 from ilc_motion_common.graph_auth import GraphKey, SampleTagVerifier
 from ilc_motion_common.graph_guard import RefusalLog
-from ilc_motion_common.joint_state_cdr import JointStateCdrError, JointStateChecker
+from ilc_motion_common.joint_state_cdr import (STAMP, STAMP_OFFSET, JointStateCdrError,
+                                               JointStateChecker)
 from ilc_motion_common.sample_batch import SampleBatchError, decode, unpack
 from ilc_motion_common.topics import RECORDED_SAMPLES
 
@@ -96,24 +97,16 @@ __all__ = ['TopicSpec', 'DEFAULT_TOPICS', 'BagSummary', 'BagRecorder', 'Executor
            'make_executor']
 
 #: Builds, from the graph key and a deserializer of the topic's CDR bytes, the test of
-#: whether a message of the topic is the graph's own (tagged with the key); a stamped
-#: topic's test raises JointStateCdrError for what is not a whole JointState.
-Authenticator = Callable[[GraphKey, Callable[[bytes], Any]], Callable[[bytes], bool]]
+#: whether a message of the topic is the graph's own (tagged with the key): a
+#: ``(bytes) -> bool``, or for states and commands a SampleTagVerifier (its ``ok``; in
+#: composed mode its ``verify``, which refuses a broken sample's whole batch).
+Authenticator = Callable[[GraphKey, Callable[[bytes], Any]],
+                         'Callable[[bytes], bool] | SampleTagVerifier']
 
 
 def _sample_tags(kind: bytes) -> Authenticator:
     """States (``kind`` STATE) or commands (COMMAND): the tag checked on the CDR bytes."""
-    return lambda key, _deserialize: SampleTagVerifier(key, kind).verify
-
-
-def _never_raising(test: Callable[[bytes], bool]) -> Callable[[bytes], bool]:
-    """``test``, False where it raises JointStateCdrError (a broken message: not ours)."""
-    def ok(data: bytes) -> bool:
-        try:
-            return test(data)
-        except JointStateCdrError:
-            return False
-    return ok
+    return lambda key, _deserialize: SampleTagVerifier(key, kind)
 
 
 def _message_tags(authentic: Callable[[Any, GraphKey], bool]) -> Authenticator:
@@ -200,7 +193,6 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
 #: (JointStateChecker: what decode accepts, ~4× faster for a stream of one layout.)
 _SAMPLE_CHECKS = {'sensor_msgs/msg/JointState': JointStateChecker().check}
 
-_STAMP = struct.Struct('<iI')  # builtin_interfaces/Time after the 4-byte CDR header
 _LENGTH = struct.Struct('<I')  # CDR string length (frame_id, after the stamp)
 
 
@@ -390,7 +382,7 @@ class _OpenBag:
                         summary.other_trial[topic] += 1
                         continue
                 if len(data) >= 12:
-                    stamp = _STAMP.unpack_from(data, 4)
+                    stamp = STAMP.unpack_from(data, STAMP_OFFSET)
                     if stamp in seen:
                         summary.duplicate_stamps[topic] += 1
                     else:
@@ -538,10 +530,12 @@ class BagRecorder(Node):
                 continue
             test = spec.authenticated(key, partial(deserialize_message,
                                                    message_type=message_class(spec.msgtype)))
+            if isinstance(test, SampleTagVerifier):
+                test = test.verify if topic in self._batched else test.ok
             if topic in self._batched:   # checked with the batch's structure check
                 self._batch_tags[topic] = test
             else:
-                self._authentic[topic] = _never_raising(test) if spec.stamped else test
+                self._authentic[topic] = test
             carrier = batched_carrier if topic in self._batched else spec.name
             self._refusal_logs[topic] = RefusalLog(self, carrier,
                                                    producers.get(carrier, ''))

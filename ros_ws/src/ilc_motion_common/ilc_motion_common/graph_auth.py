@@ -42,6 +42,8 @@ import struct
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+from .joint_state_cdr import STAMP, STAMP_OFFSET, JointStateCdrError, JointStateChecker
+
 #: The node parameter holding the key file's path ('' = no authentication).
 KEY_PARAMETER = 'graph_key_file'
 _DIGEST_BYTES = 8
@@ -59,7 +61,6 @@ COMMAND_TIMING = b'W'
 _STATE = struct.Struct('<IQddd')    # trial, stamp [ns], position [m], velocity [m/s], effort [N]
 _COMMAND = struct.Struct('<IQd')    # trial, stamp [ns], current [A]
 _SAMPLE_HEAD = struct.Struct('<IQ')  # trial, stamp [ns]: what every sample tag starts with
-_CDR_STAMP = struct.Struct('<iI')   # header.stamp (sec, nanosec) after the 4-byte CDR header
 
 #: The JointState fields (0 position, 1 velocity, 2 effort) a sample's tag covers after
 #: trial and stamp, in order, per kind: a state's n positions [m], n velocities [m/s] and
@@ -202,7 +203,6 @@ class SampleTagVerifier:
     """
 
     def __init__(self, key: GraphKey, kind: bytes) -> None:
-        from .joint_state_cdr import JointStateCdrError, JointStateChecker
         if kind not in SAMPLE_FIELDS:
             raise ValueError(f'not a sample kind: {kind!r} (give STATE or COMMAND)')
         self._kind = kind
@@ -210,7 +210,6 @@ class SampleTagVerifier:
         # keyed once: a copy of this hasher costs less than keying a new one per sample
         self._mac = hashlib.blake2b(kind, key=key._key, digest_size=_DIGEST_BYTES)
         self._whole = JointStateChecker().check
-        self._error = JointStateCdrError
         self._shape: Any = None                 # the last layout seen, and
         self._spans: tuple[slice, ...] | None = None   # where its tagged values are
 
@@ -230,7 +229,7 @@ class SampleTagVerifier:
         """
         try:
             return self.verify(data)
-        except self._error:
+        except JointStateCdrError:
             return False
 
     def verify(self, data: bytes) -> bool:
@@ -250,7 +249,7 @@ class SampleTagVerifier:
         named = data[start:colon]
         if not named.isdigit():
             return False
-        sec, nanosec = _CDR_STAMP.unpack_from(data, 4)
+        sec, nanosec = STAMP.unpack_from(data, STAMP_OFFSET)
         mac = self._mac.copy()
         try:
             mac.update(_SAMPLE_HEAD.pack(int(named), sec * 1_000_000_000 + nanosec))

@@ -27,14 +27,17 @@ from __future__ import annotations
 import struct
 from typing import NamedTuple, Sequence
 
-__all__ = ['JointStateCdrError', 'JointStateSample', 'JointStateShape', 'encode', 'decode',
-           'layout', 'JointStateChecker']
+__all__ = ['JointStateCdrError', 'JointStateSample', 'JointStateShape', 'STAMP', 'STAMP_OFFSET',
+           'encode', 'decode', 'layout', 'JointStateChecker']
 
 _HEADER = b'\x00\x01\x00\x00'   # CDR little endian, no options
 _U32 = struct.Struct('<I')
-_STAMP = struct.Struct('<iI')
+#: ``header.stamp`` (int32 sec, uint32 nanosec), at byte :data:`STAMP_OFFSET` of the
+#: message (after the 4-byte encapsulation header) of any stamped message.
+STAMP = struct.Struct('<iI')
 _STAMP_LENGTH = struct.Struct('<iII')   # stamp, then frame_id's length
 _ENCAPSULATION = len(_HEADER)
+STAMP_OFFSET = _ENCAPSULATION
 
 
 class JointStateCdrError(ValueError):
@@ -72,7 +75,7 @@ def encode(sec: int, nanosec: int, frame_id: str, name: Sequence[str],
     """
     u32 = _U32.pack
     text = frame_id.encode()
-    parts = [_HEADER, _STAMP.pack(sec, nanosec), u32(len(text) + 1), text, b'\x00']
+    parts = [_HEADER, STAMP.pack(sec, nanosec), u32(len(text) + 1), text, b'\x00']
     off = 13 + len(text)           # offset after the encapsulation header
     pad = -off % 4
     parts += (_PAD[pad], u32(len(name)))

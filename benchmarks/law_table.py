@@ -46,7 +46,7 @@ VERDICT_PREFIXES = ('design OK', 'FLAGGED design', 'convergence analysis:',
 
 def table1_design_model(path: Path) -> Path:
     """The Table-1 rigid slider with the default PD as a ``rigid_slider`` model file."""
-    from ilc_controller.model_file import write_rigid_slider_model
+    from ilc_model.model_file import write_rigid_slider_model
     from ilc_motion.experiment import node_defaults
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_rigid_slider_model(path, node_defaults('slider_sim'),

@@ -25,8 +25,10 @@ def _best(run: Callable[[], float], repeats: int) -> float:
 
 
 def plant_figures(samples: int, repeats: int) -> None:
-    from slider_sim.plant import (Disturbance, LinearFrictionPlant, MultiAxisSimulation,
-                                  SliderSimulation)
+    from ilc_model.disturbance import Disturbance
+    from ilc_model.slider import LinearFrictionPlant
+    from ilc_model.multi_axis import MultiAxisSimulation
+    from ilc_model.simulation import SliderSimulation
 
     def per_sample(sim, measure, currents) -> Callable[[], float]:
         def run() -> float:

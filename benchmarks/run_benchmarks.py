@@ -520,8 +520,9 @@ def bench_law_updates(sizes: list[int], dt: float = 1e-3, min_time_s: float = 0.
     import numpy as np
 
     from ilc_controller.laws import (GradientSettings, InverseSettings, NormOptimalSettings,
-                                     closed_loop_lti, default_model, make_law)
-    from slider_sim.plant import LinearFrictionPlant
+                                     default_model, make_law)
+    from ilc_model.pd_loop import closed_loop_lti
+    from ilc_model.slider import LinearFrictionPlant
     plant = LinearFrictionPlant.rigid()
     lti = closed_loop_lti(plant, dt, 207.8, 4.10)
     ltv = default_model('norm_optimal', plant, dt, 207.8, 4.10)
@@ -612,8 +613,9 @@ def bench_hot_paths(steps: int = 5000, lffc_samples: int = 20_000) -> dict[str, 
     from ilc_controller.convergence import analyze_convergence
     from ilc_controller.ilc import ILCSettings
     from ilc_controller.lffc import MRASFeedforward
-    from slider_sim.plant import (Disturbance, LinearFrictionPlant, SliderSimulation,
-                                  VaryingDisturbance)
+    from ilc_model.disturbance import Disturbance, VaryingDisturbance
+    from ilc_model.slider import LinearFrictionPlant
+    from ilc_model.simulation import SliderSimulation
     from trajectory_server.profiles import printer_profile
     dt = 1e-3
     out: dict[str, float] = {}

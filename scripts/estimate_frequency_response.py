@@ -7,7 +7,7 @@ r"""Estimate the closed loop's frequency response from two trial bags.
 BAG_k and BAG_k+1 are two trial bags of one run (``runs/<run>/bags/trial_<k>``), the same
 reference, PD or ILC trials (not LFFC: the LFFC adapts its feed-forward with the PD
 output within the trial). Their ``ilc/trial_data`` give δu = u_ff,k+1 − u_ff,k and
-δe = e_k+1 − e_k = −P δu; :mod:`ilc_controller.frequency_response` estimates P (Welch
+δe = e_k+1 − e_k = −P δu; :mod:`ilc_model.frequency_response` estimates P (Welch
 H1) and its coherence, and writes FRF.npz, which ``analyze_convergence.py
 --true-model-file FRF.npz`` checks a design against (the learning circle where the
 coherence is >= ``--min-coherence``). A dedicated excitation trial (u_ff,k+1 = u_ff,k + a
@@ -47,7 +47,7 @@ def joint_signals(trial: Any, joint: int) -> dict[str, np.ndarray]:
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    from ilc_controller.frequency_response import COHERENCE_THRESHOLD
+    from ilc_model.frequency_response import COHERENCE_THRESHOLD
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('bag_k', type=Path, help='trial bag k')
     p.add_argument('bag_k1', type=Path, help='trial bag k+1 (same reference)')
@@ -65,7 +65,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 def estimate(bag_k: Path, bag_k1: Path, segment_samples: int | None = None,
              joint: int = 0) -> Any:
     """The FrequencyResponse of the two bags (ValueError / BagError for bad input)."""
-    from ilc_controller.frequency_response import estimate_from_trials
+    from ilc_model.frequency_response import estimate_from_trials
     from ilc_motion.bags import read_trial
     from ilc_motion_common.array_codec import PHASE_LFFC
     trials = [read_trial(bag_k), read_trial(bag_k1)]

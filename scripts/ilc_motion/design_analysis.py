@@ -38,26 +38,18 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ilc_controller.convergence import (
-    ConvergenceReport,
-    analyze_convergence,
-    analyze_law,
-    default_frequency_grid,
-    law_frequency_gain,
-    measured_learning_circle,
-)
-from ilc_controller.frequency_response import COHERENCE_THRESHOLD, FrequencyResponse
+from ilc_controller.convergence import (ConvergenceReport, analyze_convergence, analyze_law,
+                                        default_frequency_grid, law_frequency_gain,
+                                        measured_learning_circle)
+from ilc_model.frequency_response import COHERENCE_THRESHOLD, FrequencyResponse
 from ilc_controller.ilc import ILCSettings
-from ilc_controller.model_file import rigid_slider_document
-from ilc_controller.laws import (
-    FrictionLinearisation,
-    closed_loop_lti,
-    make_law,
-    settings_from_params,
-)
+from ilc_model.model_file import rigid_slider_document
+from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti
+from ilc_controller.laws import LTV_LAWS, make_law, settings_from_params
 from ilc_motion_common import topics
 from ilc_motion_common.params import BUILTIN_PARAMETERS, flat_parameters, joint_values
-from slider_sim.plant import Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams
+from ilc_model.disturbance import Disturbance
+from ilc_model.slider import FlexibleParams, LinearFrictionPlant, RigidParams
 from trajectory_server.trajectory_server_node import build_reference
 
 from .experiment import PAPER_EXPERIMENT as DEFAULT_CONFIG
@@ -598,10 +590,10 @@ def _analyze_one(d: dict[str, Any], args: argparse.Namespace) -> DesignAnalysis:
 
 def _load_true_model(d: dict[str, Any], law: str | None) -> Any:
     """The --true-model-file: a measured FrequencyResponse or a model (ConfigError)."""
-    from ilc_controller.model_file import load_analysis_model
+    from ilc_model.model_file import load_analysis_model
 
     try:
-        return load_analysis_model(d['true_model_file'], d['dt'], law)
+        return load_analysis_model(d['true_model_file'], d['dt'], law in LTV_LAWS)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 
@@ -647,19 +639,20 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
     true one (the configured plant, or --true-model-file), and the law run on the
     numpy closed loop of the configured plant (friction, disturbance included).
     """
-    from ilc_controller.model_file import model_source, rigid_slider_source
+    from ilc_model.model_file import rigid_slider_source
+    from ilc_controller.laws import model_from_file
     from ilc_controller.pd import PDController
     from ilc_controller.closed_loop import simulate_closed_loop
-    from slider_sim.plant import SliderSimulation
+    from ilc_model.simulation import SliderSimulation
 
     dt, name = d['dt'], d['law']
     try:
         if d['model_file'] is not None:
-            design = model_source(d['model_file'], dt, name)
+            design = model_from_file(name, d['model_file'], dt)
             design_text = f'model file {d["model_file"]}'
         else:
             doc = d['design_document']
-            design = rigid_slider_source(doc, dt, name, 'the configured rigid slider')
+            design = rigid_slider_source(doc, dt, name in LTV_LAWS, 'the configured rigid slider')
             design_text = (
                 f'rigid slider of the configured slider_sim (mass '
                 f'{doc["rigid_slider"]["mass_kg"]:g} kg), PD {doc["pd"]["kp_a_per_m"]:g}/'

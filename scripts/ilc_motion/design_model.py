@@ -1,6 +1,6 @@
 """The default design model of a run: the rigid slider with the run's own slider_sim
 parameters (mass, motor constant, friction, its slope) and the PD gains pd_controller
-uses, written as a ``rigid_slider`` model file (``ilc_controller.model_file``) into the
+uses, written as a ``rigid_slider`` model file (``ilc_model.model_file``) into the
 run folder and given to ilc_learner as its ``model_file``. So a run with ``--set
 slider_sim.mass_kg=0.39`` designs for 0.39 kg (norm_optimal: the friction linearised
 along every trial, LTV), and the design check, which reads params.yaml, analyses the
@@ -23,7 +23,7 @@ def provide_design_model(run_dir: Path, specs: Sequence[Any],
     plain ``<name>`` values (every joint's default).
     """
     from ilc_controller.laws import MODEL_LAWS
-    from ilc_controller.model_file import write_rigid_slider_model
+    from ilc_model.model_file import write_rigid_slider_model
     learner = effective.get('ilc_learner', {})
     if learner.get('law') not in MODEL_LAWS or learner.get('model_file'):
         return None

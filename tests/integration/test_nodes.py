@@ -269,7 +269,7 @@ def test_learner_runs_the_norm_optimal_law_with_a_current_limit(
     in-process law's, projected onto the limit, and the status says so.
     """
     from ilc_controller.laws import NormOptimalSettings, default_model, make_law
-    from slider_sim.plant import LinearFrictionPlant
+    from ilc_model.slider import LinearFrictionPlant
     probe.listen(topics.FEEDFORWARD, Feedforward, qos.LATCHED)
     probe.listen(topics.LEARNER_STATUS, LearnerStatus, qos.LATCHED)
     data_pub = probe.node.create_publisher(TrialData, topics.TRIAL_DATA, qos.LATCHED)
@@ -310,7 +310,7 @@ def _pickled_code(path: Path) -> str:
 
 
 def _measured_response(path: Path) -> str:
-    from ilc_controller.frequency_response import FrequencyResponse
+    from ilc_model.frequency_response import FrequencyResponse
     FrequencyResponse(np.array([0.0, 1.0]), np.ones(2), np.ones(2), DT).save(path)
     return 'has no state space'
 

@@ -308,7 +308,9 @@ def _closed_loop_figures(stroke_m: float, iterations: int) -> list[float]:
     from ilc_controller.ilc import ILCSettings, PDTypeILC
     from ilc_controller.metrics import trial_metrics
     from ilc_controller.pd import PDController
-    from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
+    from ilc_model.disturbance import Disturbance
+    from ilc_model.slider import LinearFrictionPlant
+    from ilc_model.simulation import SliderSimulation
     from trajectory_server.profiles import printer_profile
     ref = printer_profile(dt=DT_S, duration_s=DURATION_S, stroke_m=stroke_m)
     sim = SliderSimulation(LinearFrictionPlant.rigid(), DT_S,

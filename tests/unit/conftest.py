@@ -1,6 +1,6 @@
 """Markers of the unit tests.
 
-The ROS packages' modules (slider_sim.plant etc.) are imported from the colcon overlay
+The ROS packages' modules (ilc_model.slider etc.) are imported from the colcon overlay
 (ros_ws/install, sourced by scripts/ros_env.sh; `make unit` / `make test` build it first),
 ilc_motion from the venv (installed editable, pyproject.toml).
 """

@@ -17,7 +17,9 @@ from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.ilc import ILCSettings, PDTypeILC
 from ilc_controller.metrics import trial_metrics
 from ilc_controller.pd import PDController
-from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
+from ilc_model.disturbance import Disturbance
+from ilc_model.slider import LinearFrictionPlant
+from ilc_model.simulation import SliderSimulation
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3

@@ -14,14 +14,16 @@ import scipy.signal
 
 from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.convergence import (analyze_convergence, continuous_learning_map,
-                                        impulse_responses, lifted_iteration_matrix,
-                                        lifted_learning_operator, lifted_q_filter,
-                                        lifted_toeplitz, linear_trial,
-                                        markov_parameters, predict_converged_error, q_filter_gain,
-                                        sampled_closed_loop, sampled_learning_map)
+                                        lifted_iteration_matrix, lifted_learning_operator,
+                                        lifted_q_filter, linear_trial, predict_converged_error,
+                                        q_filter_gain, sampled_learning_map)
+from ilc_model.lifted import impulse_responses, lifted_toeplitz
+from ilc_model.pd_loop import markov_parameters, sampled_closed_loop
 from ilc_controller.ilc import ILCSettings, pd_type_update, q_filter
 from ilc_controller.pd import PDController
-from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
+from ilc_model.disturbance import Disturbance
+from ilc_model.slider import LinearFrictionPlant, RigidParams
+from ilc_model.simulation import SliderSimulation
 from trajectory_server.profiles import printer_profile, sinusoid_profile
 
 DT = 1e-3
@@ -439,8 +441,8 @@ def test_command_law_with_a_true_model_file_that_breaks_it(command, tmp_path, ca
     """Design: the Table-1 loop; "true": a loop with 20x the gain. The gradient step
     chosen for the design is then far too large: flagged with exit 2.
     """
-    from ilc_controller.laws import closed_loop_lti
-    from slider_sim.plant import LinearFrictionPlant
+    from ilc_model.pd_loop import closed_loop_lti
+    from ilc_model.slider import LinearFrictionPlant
     import yaml
     m = closed_loop_lti(LinearFrictionPlant.rigid(), 1e-3, 207.8, 4.10)
     true = {'plant': {'a': m.a.tolist(), 'b': (20 * m.b[:, None]).tolist(),

@@ -13,10 +13,11 @@ import yaml
 
 pytest.importorskip('control')
 
-from ilc_controller.laws import FrictionLinearisation, closed_loop_lti  # noqa: E402
-from ilc_controller.model_file import (ModelFileError, load_design_model,  # noqa: E402
-                                       model_source, write_rigid_slider_model)
-from slider_sim.plant import LinearFrictionPlant, RigidParams  # noqa: E402
+from ilc_controller.laws import model_from_file  # noqa: E402
+from ilc_model.model_file import (ModelFileError, load_design_model,  # noqa: E402
+                                  write_rigid_slider_model)
+from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti  # noqa: E402
+from ilc_model.slider import LinearFrictionPlant, RigidParams  # noqa: E402
 
 DT = 1e-3
 SIM = {'mass_kg': 0.39, 'motor_constant_n_per_a': 5.5, 'viscous_friction_ns_per_m': 2.5,
@@ -36,7 +37,7 @@ def test_written_file_loads_to_the_model_of_those_parameters(tmp_path):
                                     'viscous_friction_ns_per_m': 2.5, 'coulomb_friction_n': 0.6,
                                     'coulomb_slope_s_per_m': 800.0},
                    'pd': {'kp_a_per_m': 180.0, 'kd_as_per_m': 3.5}}
-    ltv = model_source(path, DT, 'norm_optimal')
+    ltv = model_from_file('norm_optimal', path, DT)
     assert isinstance(ltv, FrictionLinearisation)
     v = 0.05 * np.sin(np.linspace(0.0, 6.0, 300)) ** 3          # through rest and motion
     want = FrictionLinearisation(_expected_plant(), DT, 180.0, 3.5).model(v)
@@ -45,7 +46,7 @@ def test_written_file_loads_to_the_model_of_those_parameters(tmp_path):
         np.testing.assert_allclose(getattr(got, key), getattr(want, key), rtol=0, atol=1e-12)
     lti_want = closed_loop_lti(_expected_plant(), DT, 180.0, 3.5)
     for law in ('gradient', 'inverse'):
-        lti = model_source(path, DT, law)
+        lti = model_from_file(law, path, DT)
         assert not lti.ltv
         np.testing.assert_allclose(lti.a, lti_want.a, rtol=0, atol=1e-12)
         np.testing.assert_allclose(lti.b, lti_want.b, rtol=0, atol=1e-12)
@@ -59,7 +60,7 @@ def test_a_user_file_may_give_only_the_mass(tmp_path):
     path = tmp_path / 'mass_off.yaml'
     path.write_text(yaml.safe_dump({'rigid_slider': {'mass_kg': 0.3},
                                     'pd': {'kp_a_per_m': 207.8, 'kd_as_per_m': 4.1}}))
-    got = model_source(path, DT, 'gradient')
+    got = model_from_file('gradient', path, DT)
     want = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.1)
     np.testing.assert_allclose(got.a, want.a, rtol=0, atol=1e-12)
 
@@ -80,7 +81,7 @@ def test_bad_rigid_slider_files(tmp_path, doc, match):
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(doc))
     with pytest.raises(ModelFileError, match=match):
-        model_source(path, DT, 'norm_optimal')
+        model_from_file('norm_optimal', path, DT)
 
 
 def _effective(**learner):
@@ -100,7 +101,7 @@ def test_the_run_gives_the_learner_its_own_design_model(tmp_path):
     assert path == (tmp_path / DESIGN_MODEL_FILE).resolve()
     assert spec.parameters['model_file'] == eff['ilc_learner']['model_file'] == str(path)
     assert other.parameters == {}
-    src = model_source(path, DT, 'norm_optimal')
+    src = model_from_file('norm_optimal', path, DT)
     assert isinstance(src, FrictionLinearisation)
     assert src.plant.b_i[0] == pytest.approx(5.7 / 0.39, rel=1e-12)
     # an explicit model file (a design 30 % off) and a law without a model stay as they are

@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 
 from ilc_controller.closed_loop import simulate_closed_loop
-from ilc_controller.frequency_response import (COHERENCE_THRESHOLD, FrequencyResponse,
-                                               estimate_from_trials, load_frequency_response)
+from ilc_model.frequency_response import (COHERENCE_THRESHOLD, FrequencyResponse,
+                                          estimate_from_trials, load_frequency_response)
 from ilc_controller.ilc import ILCSettings, PDTypeILC
-from ilc_controller.laws import closed_loop_lti
+from ilc_model.pd_loop import closed_loop_lti
 from ilc_controller.pd import PDController
-from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
+from ilc_model.disturbance import Disturbance
+from ilc_model.slider import LinearFrictionPlant, RigidParams
+from ilc_model.simulation import SliderSimulation
 from trajectory_server.profiles import make_reference
 
 DT = 1e-3
@@ -60,8 +62,8 @@ def test_multisine_excitation_trial_matches_the_model_where_coherent(loop, tmp_p
     assert np.median(coh[quiet]) < 0.3 and np.mean(frf.reliable()[quiet]) < 0.05
     # the PD-output map (learning from u_fb): δu_fb = −(K x) response = −P_s δu
     z = np.exp(2j * np.pi * f[band] * DT)
-    from ilc_controller.convergence import sampled_closed_loop
-    from slider_sim.plant import LinearFrictionPlant as LFP
+    from ilc_model.pd_loop import sampled_closed_loop
+    from ilc_model.slider import LinearFrictionPlant as LFP
     cl = sampled_closed_loop(LFP.rigid(RigidParams(coulomb_friction_n=0.0)), DT, KP, KD)
     p_s = np.array([cl.k @ np.linalg.solve(zi * np.eye(2) - cl.a_cl, cl.gamma_i) for zi in z])
     assert np.max(np.abs(frf.feedback_response(f[band]) - p_s) / np.abs(p_s)) < TOL
@@ -124,10 +126,10 @@ def measured(loop, tmp_path_factory):
 
 
 def test_the_laws_refuse_a_measured_response(measured):
-    from ilc_controller.model_file import (ModelFileError, load_analysis_model,
-                                           load_design_model, model_source)
+    from ilc_controller.laws import model_from_file
+    from ilc_model.model_file import ModelFileError, load_analysis_model, load_design_model
     for load in (lambda: load_design_model(measured, DT),
-                 lambda: model_source(measured, DT, 'norm_optimal')):
+                 lambda: model_from_file('norm_optimal', measured, DT)):
         with pytest.raises(ModelFileError, match='measured frequency response: it has no '
                                                  r'state space \(A, B, C, D\)'):
             load()

@@ -14,7 +14,8 @@ from ilc_controller.jtc_trial import (EFFORT_LOOKAHEAD_SAMPLES, JTCLearning, del
 from ilc_controller.resample import ResampledTrial, ResampleReport
 from slider_sim.jtc import (JTCGains, JTCStandIn, SampledTrajectory, TrialDisturbance,
                             jtc_effort, trajectory_from_points)
-from slider_sim.plant import LinearFrictionPlant, RigidParams, SliderSimulation
+from ilc_model.slider import LinearFrictionPlant, RigidParams
+from ilc_model.simulation import SliderSimulation
 
 KM = 5.7
 MS = 1_000_000

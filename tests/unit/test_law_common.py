@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from ilc_controller.ilc import ILCSettings, PDTypeILC
-from ilc_controller.laws import (LAWS, LAW_SETTINGS, default_model, make_law,
-                                 settings_from_params)
-from slider_sim.plant import LinearFrictionPlant
+from ilc_controller.laws import LAWS, LAW_SETTINGS, default_model, make_law, settings_from_params
+from ilc_model.slider import LinearFrictionPlant
 
 DT = 1e-3
 
@@ -90,7 +89,7 @@ def test_frequency_view_matches_the_lifted_iteration_mid_trial(name):
     37 Hz cosine through one update (e = −P Δu), gain read in the middle.
     """
     from ilc_controller.convergence import law_frequency_gain
-    from ilc_controller.laws import closed_loop_lti
+    from ilc_model.pd_loop import closed_loop_lti
     model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.10)
     settings = LAW_SETTINGS[name](**({'error_weight': 1e8} if name == 'norm_optimal' else {}))
     law = make_law(name, settings, model, DT)
@@ -106,7 +105,7 @@ def test_frequency_view_matches_the_lifted_iteration_mid_trial(name):
 @pytest.mark.parametrize('n_h, n_x', [(1, 7), (5, 300), (300, 300), (900, 300), (2, 1)])
 def test_causal_filter_is_the_direct_convolution(n_h, n_x):
     """causal_filter (numpy FFT) = the first len(x) samples of the direct sum."""
-    from ilc_controller.laws.model import causal_filter
+    from ilc_model.design_model import causal_filter
     rng = np.random.default_rng(n_h * 1000 + n_x)
     h, x = rng.standard_normal(n_h), rng.standard_normal(n_x)
     y = causal_filter(h, x)

@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilc_controller.laws import GradientILC, GradientSettings, closed_loop_lti, closed_loop_ltv
+from ilc_controller.laws import GradientILC, GradientSettings
+from ilc_model.pd_loop import closed_loop_lti, closed_loop_ltv
 from law_helpers import exact_model_norms
-from slider_sim.plant import LinearFrictionPlant
+from ilc_model.slider import LinearFrictionPlant
 
 DT = 1e-3
 

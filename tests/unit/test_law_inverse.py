@@ -6,10 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilc_controller.laws import DesignModel, InverseILC, InverseSettings, closed_loop_lti
+from ilc_model.design_model import DesignModel
+from ilc_controller.laws import InverseILC, InverseSettings
+from ilc_model.pd_loop import closed_loop_lti
 from ilc_controller.laws.inverse import StableInverse
 from law_helpers import exact_model_norms
-from slider_sim.plant import LinearFrictionPlant
+from ilc_model.slider import LinearFrictionPlant
 
 DT = 1e-3
 

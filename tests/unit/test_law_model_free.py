@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilc_controller.laws import ModelFreeILC, ModelFreeSettings, closed_loop_lti
-from slider_sim.plant import LinearFrictionPlant
+from ilc_controller.laws import ModelFreeILC, ModelFreeSettings
+from ilc_model.pd_loop import closed_loop_lti
+from ilc_model.slider import LinearFrictionPlant
 
 DT = 1e-3
 

@@ -6,11 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilc_controller.laws import (DesignModel, FrictionLinearisation, NormOptimalILC,
-                                 NormOptimalSettings, closed_loop_lti, closed_loop_ltv, make_law)
+from ilc_model.design_model import DesignModel
+from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti, closed_loop_ltv
+from ilc_controller.laws import NormOptimalILC, NormOptimalSettings, make_law
 from ilc_controller.laws.riccati import StationaryRiccati, norm_optimal_step
 from law_helpers import exact_model_norms
-from slider_sim.plant import LinearFrictionPlant
+from ilc_model.slider import LinearFrictionPlant
 
 DT = 1e-3
 KP, KD = 207.8, 4.10

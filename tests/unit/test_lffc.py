@@ -15,7 +15,9 @@ from ilc_controller.lffc import (LFFCSettings, MRASFeedforward, ideal_parameters
                                  initial_delta_u_from_lffc)
 from ilc_controller.metrics import trial_metrics
 from ilc_controller.pd import PDController
-from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
+from ilc_model.disturbance import Disturbance
+from ilc_model.slider import LinearFrictionPlant, RigidParams
+from ilc_model.simulation import SliderSimulation
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3

@@ -54,7 +54,8 @@ def test_start_split_separates_the_unlearnable_start_of_a_sinusoid():
     from ilc_controller.metrics import start_split
     from ilc_controller.pd import PDController
     from ilc_controller.closed_loop import simulate_closed_loop
-    from slider_sim.plant import LinearFrictionPlant, SliderSimulation
+    from ilc_model.slider import LinearFrictionPlant
+    from ilc_model.simulation import SliderSimulation
     from trajectory_server.profiles import sinusoid_profile
     dt = 1e-3
     out = {}

@@ -10,7 +10,7 @@ import yaml
 pytest.importorskip('control')
 
 from ilc_controller.laws import NormOptimalSettings, make_law  # noqa: E402
-from ilc_controller.model_file import ModelFileError, load_design_model  # noqa: E402
+from ilc_model.model_file import ModelFileError, load_design_model  # noqa: E402
 from law_helpers import exact_model_norms  # noqa: E402
 
 DT = 1e-3
@@ -131,7 +131,7 @@ CONT_PD = {'num': [4.1, 207.8], 'den': [1.0]}                 # Kd s + Kp (ideal
 @pytest.mark.parametrize('case', ['discrete ss + tf', 'continuous tf + tf'])
 def test_pickled_sections_give_the_yaml_model(tmp_path, case):
     import control
-    from ilc_controller.model_file import save_control_model
+    from ilc_model.model_file import save_control_model
     if case == 'discrete ss + tf':
         plant, ctrl = PLANT, PD
         sys_p, sys_c = _ss(PLANT), control.tf(PD['num'], PD['den'], DT)
@@ -150,7 +150,7 @@ def test_pickled_sections_give_the_yaml_model(tmp_path, case):
 def test_a_pickle_file_alone_is_the_map_as_it_is(tmp_path):
     import pickle
     import control
-    from ilc_controller.model_file import save_control_model
+    from ilc_model.model_file import save_control_model
     stable = {'a': [[0.9, 0.05], [0.0, 0.8]], 'b': [[0.0], [1.0]], 'c': [[1.0, 0.0]],
               'd': [[0.0]], 'dt': DT}
     from_yaml = load_design_model(_write(tmp_path, {'plant': stable}), DT)

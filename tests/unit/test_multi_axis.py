@@ -1,4 +1,4 @@
-"""MultiAxisSimulation (slider_sim.plant): n SliderSimulations and the force coupling
+"""MultiAxisSimulation (ilc_model.multi_axis): n SliderSimulations and the force coupling
 between them, against the lone axes and against a hand computation.
 """
 import math
@@ -6,9 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from slider_sim.plant import (Disturbance, LinearFrictionPlant, MultiAxisSimulation,
-                              RigidParams, SliderSimulation, VaryingDisturbance,
-                              coupling_problems)
+from ilc_model.disturbance import Disturbance, VaryingDisturbance
+from ilc_model.slider import LinearFrictionPlant, RigidParams
+from ilc_model.multi_axis import MultiAxisSimulation, coupling_problems
+from ilc_model.simulation import SliderSimulation
 
 DT = 1e-3
 VARYING = VaryingDisturbance(force_spread_n=0.5, start_spread_s=0.01, noise_std_n=0.3,

@@ -194,7 +194,7 @@ SETTINGS = {
                     'gradient_': ('ilc_controller.laws', 'GradientSettings'),
                     'inverse_': ('ilc_controller.laws', 'InverseSettings')},
     'pd_controller': {'lffc_': ('ilc_controller.lffc', 'LFFCSettings')},
-    'slider_sim': {'disturbance_': ('slider_sim.plant', 'VaryingDisturbance')},
+    'slider_sim': {'disturbance_': ('ilc_model.disturbance', 'VaryingDisturbance')},
 }
 
 

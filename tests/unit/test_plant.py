@@ -9,9 +9,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ilc_controller.closed_loop import simulate_closed_loop
-from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant, RigidParams,
-                              SliderSimulation, VaryingDisturbance)
-from slider_sim.plant import _BandForce  # chunk size, for the chunking test
+from ilc_model.disturbance import Disturbance, VaryingDisturbance
+from ilc_model.slider import FlexibleParams, LinearFrictionPlant, RigidParams
+from ilc_model.simulation import SliderSimulation
+from ilc_model.disturbance import _BandForce  # chunk size, for the chunking test
 
 M, KM, D = 0.3, 5.7, 3.0
 LINEAR = RigidParams(coulomb_friction_n=0.0)

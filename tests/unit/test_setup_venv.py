@@ -43,7 +43,7 @@ def test_a_venv_of_another_python_version_is_refused(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize('module', ['numpy', 'scipy.linalg', 'yaml', 'rosbags.rosbag2',
-                                    'ilc_controller.convergence', 'slider_sim.plant',
+                                    'ilc_controller.convergence', 'ilc_model.simulation',
                                     'ilc_motion.orchestrator'])
 def test_the_set_up_byte_compiled_what_runs_import(module: str) -> None:
     """Make's set-up leaves a .pyc beside each module a run imports (venv: setup_venv.sh;

@@ -9,8 +9,9 @@ import pytest
 pytest.importorskip('rclpy')
 
 from ilc_motion_common.params import ParameterError, spec_defaults, value_problems  # noqa: E402
-from slider_sim.plant import (Disturbance, LinearFrictionPlant, RigidParams,  # noqa: E402
-                              SliderSimulation)
+from ilc_model.disturbance import Disturbance
+from ilc_model.slider import LinearFrictionPlant, RigidParams
+from ilc_model.simulation import SliderSimulation
 from slider_sim.slider_sim_node import PARAMETERS, build_simulation  # noqa: E402
 
 DEFAULTS = spec_defaults(PARAMETERS)

@@ -12,7 +12,9 @@ from ilc_controller.lffc import LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
 from ilc_controller.trial_controller import LFFC_SIGNALS, Phase, TrialController
 from ilc_motion_common.array_codec import TRIAL_SIGNALS, Health
-from slider_sim.plant import Disturbance, LinearFrictionPlant, RigidParams, SliderSimulation
+from ilc_model.disturbance import Disturbance
+from ilc_model.slider import LinearFrictionPlant, RigidParams
+from ilc_model.simulation import SliderSimulation
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3

@@ -9,7 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ilc_motion_common</exec_depend>
-  <exec_depend>slider_sim</exec_depend>
+  <exec_depend>ilc_model</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>ilc_interfaces</exec_depend>

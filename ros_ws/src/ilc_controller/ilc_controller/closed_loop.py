@@ -7,7 +7,7 @@ pd_controller runs for every state), and the command u_n it returns is applied o
 one sample (``sim.step``). So a trial here applies exactly what the nodes apply: in
 PD and ILC trials u = u_fb + Δu_k, in LFFC trials u = u_fb + u_lffc (Δu_k not applied).
 
-``sim`` is a ``slider_sim.plant.SliderSimulation`` (or anything with ``dt``,
+``sim`` is a ``ilc_model.simulation.SliderSimulation`` (or anything with ``dt``,
 ``reset(trial)``, ``measurement() -> (m, m/s)`` and ``step(current_a)``), or an
 n-joint simulator with ``measurement() -> (positions (n,), velocities (n,))`` and
 ``step(currents (n,))``; the plant package does not depend on this one

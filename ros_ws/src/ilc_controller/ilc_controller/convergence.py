@@ -61,10 +61,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from .ilc import ILCSettings, lead_learning_operator, pd_type_update, q_filter
-from .laws.model import causal_filter
+from ilc_model.design_model import causal_filter
+from ilc_model.lifted import impulse_responses, lifted_toeplitz
+from ilc_model.pd_loop import SampledClosedLoop, markov_parameters, sampled_closed_loop
 
 __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_closed_loop',
            'continuous_learning_map', 'sampled_learning_map', 'q_filter_gain', 'learning_circle',
@@ -79,50 +80,6 @@ _RHO_TOL = 1e-9
 
 
 # --------------------------------------------------------------------- models
-@dataclass(frozen=True)
-class SampledClosedLoop:
-    """Exact ZOH model of the PD loop at sample time ``dt`` [s] (linear part only).
-
-    x_n+1 = a_cl x_n + gamma_i (Δu_n + w_n) + gamma_d F_dist,n with
-    w_n = Kp r_n + Kd ṙ_n; u_fb,n = w_n − k x_n; y_n = c_y x_n; v_n = c_v x_n.
-    """
-
-    phi: np.ndarray
-    gamma_i: np.ndarray
-    gamma_d: np.ndarray
-    a_cl: np.ndarray
-    k: np.ndarray
-    c_y: np.ndarray
-    c_v: np.ndarray
-    dt: float
-    pd_kp: float
-    pd_kd: float
-
-
-def sampled_closed_loop(plant: Any, dt: float, pd_kp: float, pd_kd: float) -> SampledClosedLoop:
-    """ZOH-discretise the linear part of ``plant`` (a ``LinearFrictionPlant``) and close
-    the PD loop Kp [A/m], Kd [A·s/m] in the nodes' sample order.
-    """
-    if not (math.isfinite(dt) and dt > 0.0):
-        raise ValueError(f'dt must be finite and > 0, got {dt!r}')
-    for name, g in (('pd_kp', pd_kp), ('pd_kd', pd_kd)):
-        if not (math.isfinite(g) and g >= 0.0):
-            raise ValueError(f'{name} must be finite and >= 0, got {g!r}')
-    a = np.asarray(plant.a, dtype=float)
-    n = a.shape[0]
-    b = np.column_stack([plant.b_i, plant.b_dist])
-    aug = np.zeros((n + 2, n + 2))
-    aug[:n, :n] = a
-    aug[:n, n:] = b
-    e = scipy.linalg.expm(aug * dt)
-    phi, gi, gd = e[:n, :n], e[:n, n], e[:n, n + 1]
-    c_y = np.asarray(plant.c_y, dtype=float)
-    c_v = np.asarray(plant.c_v, dtype=float)
-    k = pd_kp * c_y + pd_kd * c_v
-    return SampledClosedLoop(phi=phi, gamma_i=gi, gamma_d=gd, a_cl=phi - np.outer(gi, k), k=k,
-                             c_y=c_y, c_v=c_v, dt=float(dt), pd_kp=float(pd_kp),
-                             pd_kd=float(pd_kd))
-
 
 def _signal_row(loop: SampledClosedLoop | None, plant: Any, pd_kp: float, pd_kd: float,
                 learning_signal: str) -> np.ndarray:
@@ -195,7 +152,7 @@ def measured_learning_circle(settings: ILCSettings, frf: Any,
     (default ``COHERENCE_THRESHOLD``): (freqs [Hz], L·P̂_s, |H_Q|²·|1 − L·P̂_s|), P̂_s =
     the response of the learning signal (y for 'error', the PD output for 'feedback').
     """
-    from .frequency_response import COHERENCE_THRESHOLD
+    from ilc_model.frequency_response import COHERENCE_THRESHOLD
     mask = frf.reliable(COHERENCE_THRESHOLD if threshold is None else threshold)
     f = frf.freqs_hz[mask]
     if settings.learning_signal == 'feedback':
@@ -255,51 +212,6 @@ def learning_circle(values: np.ndarray, q_gain: np.ndarray,
 
 
 # --------------------------------------------------------------------- lifted
-def impulse_responses(a: np.ndarray, rows: np.ndarray, inputs: np.ndarray,
-                      n: int) -> np.ndarray:
-    """h[r, q, i] = rows[r] · a^(i−1) · inputs[:, q] for i = 1 .. n−1, h[..., 0] = 0: the
-    Markov parameters of x_i+1 = a x_i + inputs u_i, outputs rows · x, in blocks of
-    m = ⌈√n⌉ samples (a^j · inputs for j < m, then the rows times a^(m b) block by
-    block): 2√n small products instead of n (10,000 samples: 0.25 s → ms here).
-
-    Args:
-        a: (s, s) state matrix; rows: (p, s) output rows; inputs: (s, q) input columns.
-        n: number of samples.
-    """
-    a = np.asarray(a, dtype=float)
-    rows = np.atleast_2d(np.asarray(rows, dtype=float))
-    inputs = np.asarray(inputs, dtype=float).reshape(a.shape[0], -1)
-    n = int(n)
-    h = np.zeros((rows.shape[0], inputs.shape[1], max(n, 0)))
-    if n <= 1:
-        return h
-    m = math.isqrt(n - 1) + 1                          # block length: m² >= n − 1
-    powers = np.empty((m,) + inputs.shape)             # a^j · inputs, j < m
-    powers[0] = inputs
-    for j in range(1, m):
-        powers[j] = a @ powers[j - 1]
-    a_m = a @ np.linalg.matrix_power(a, m - 1)         # a^m
-    left = rows                                        # rows · a^(m b)
-    for start in range(1, n, m):                       # samples start .. start + m − 1
-        count = min(m, n - start)
-        h[:, :, start:start + count] = np.einsum('ps,jsq->pqj', left, powers[:count])
-        left = left @ a_m
-    return h
-
-
-def markov_parameters(loop: SampledClosedLoop, n: int, row: np.ndarray,
-                      input_vector: np.ndarray | None = None) -> np.ndarray:
-    """h_0 .. h_n−1: h_0 = 0, h_i = row · A_cl^(i−1) · input (default Γ, the current)."""
-    b = loop.gamma_i if input_vector is None else np.asarray(input_vector, float)
-    return impulse_responses(loop.a_cl, row, b, n)[0, 0]
-
-
-def lifted_toeplitz(h: np.ndarray) -> np.ndarray:
-    """Lower-triangular Toeplitz matrix P[n, j] = h[n − j] (n >= j)."""
-    h = np.asarray(h, dtype=float)
-    return scipy.linalg.toeplitz(h, np.zeros_like(h))
-
-
 def lifted_learning_operator(n: int, dt: float, settings: ILCSettings) -> np.ndarray:
     """L (n × n) of ``lead_learning_operator``, end-of-trial hold included: the
     operator applied to the identity (it indexes along axis 0, so column j is L e_j).

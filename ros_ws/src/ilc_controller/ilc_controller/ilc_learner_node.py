@@ -81,8 +81,8 @@ from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.joint_laws import JointLaws
 from ilc_controller.laws import (LAWS, MODEL_LAWS, GradientSettings, InverseSettings,
-                                 ModelFreeSettings, NormOptimalSettings, default_model,
-                                 make_law, settings_from_params)
+                                 ModelFreeSettings, NormOptimalSettings, default_model, make_law,
+                                 model_from_file, settings_from_params)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (DISABLED, EXCITATION_LAW_SUFFIX, FROZEN, LEARNING,
@@ -128,7 +128,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'gradient, inverse, model_free (ilc_controller.laws; model_free: the plan '
               'alternates ILC and EXCITATION trials)', choices=WIRED_LAWS),
     ParamSpec('model_file', '', "design model file (YAML or pickle) for norm_optimal / "
-              "gradient / inverse (ilc_controller.model_file; '' = from the Table-1 rigid "
+              "gradient / inverse (ilc_model.model_file; '' = from the Table-1 rigid "
               "plant and the default PD: norm_optimal linearised along every trial, the others "
               "LTI; an experiment writes the run's own rigid_slider file instead)"),
     ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'project every Δu onto |Δu| <= '
@@ -356,11 +356,10 @@ class ILCLearnerNode(Node):
         """
         model = None
         if self._model_file:
-            from ilc_controller.model_file import model_source
-            model = model_source(self._model_file, dt, self._law_name)
+            model = model_from_file(self._law_name, self._model_file, dt)
         elif self._law_name != 'pd_type':
             from ilc_controller.pd_controller_node import PARAMETERS as PD
-            from slider_sim.plant import LinearFrictionPlant
+            from ilc_model.slider import LinearFrictionPlant
             pd = {spec.name: spec.default for spec in PD}
             model = default_model(self._law_name, LinearFrictionPlant.rigid(), dt,
                                   pd['kp_a_per_m'], pd['kd_as_per_m'])

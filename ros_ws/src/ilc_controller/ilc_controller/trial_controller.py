@@ -3,7 +3,7 @@
 The ``Pid`` half of the control_toolbox ``Pid`` / ``PidROS`` split: ``pd_controller``
 (:mod:`ilc_controller.pd_controller_node`) only converts messages to and from a
 :class:`TrialController`, and the numpy closed loop (:mod:`ilc_controller.closed_loop`)
-drives the same object against ``slider_sim.plant.SliderSimulation``, so both apply
+drives the same object against ``ilc_model.simulation.SliderSimulation``, so both apply
 the same command to the same state by construction.
 
 Per trial:

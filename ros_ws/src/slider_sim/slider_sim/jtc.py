@@ -48,7 +48,8 @@ from typing import Sequence
 
 import numpy as np
 
-from slider_sim.plant import MultiAxisSimulation, SliderSimulation
+from ilc_model.multi_axis import MultiAxisSimulation
+from ilc_model.simulation import SliderSimulation
 
 __all__ = ['JTCGains', 'Point', 'SampledTrajectory', 'jtc_effort', 'JTCStandIn',
            'INTERPOLATION_METHODS', 'TrialDisturbance', 'trajectory_from_points',
@@ -251,7 +252,7 @@ class TrialDisturbance:
 
 def _as_plant(sim, names: Sequence[str]):
     """A one-axis simulation or a list of them (one per joint) -> a
-    :class:`slider_sim.plant.MultiAxisSimulation` of ``names`` without coupling; a
+    :class:`ilc_model.multi_axis.MultiAxisSimulation` of ``names`` without coupling; a
     multi-axis object as it is.
     """
     if isinstance(sim, SliderSimulation):

@@ -1,7 +1,7 @@
 """jtc_sim: a stand-in for ros2_control's joint_trajectory_controller (effort
 command interface) driving the simulated slider's joints in wall-clock time.
 
-Thin adapter over :mod:`slider_sim.jtc` and :mod:`slider_sim.plant`; the physics
+Thin adapter over :mod:`slider_sim.jtc` and :mod:`ilc_model.multi_axis`; the physics
 parameters are slider_sim's own ParamSpecs (imported, not copied), read per joint
 (``params.joint_values``). Joints: ``joint_names`` (the JTC's ``joints``); gains
 per joint as the JTC's, ``gains.<joint>.p`` / ``.d`` / ``.ff_velocity_scale``
@@ -48,7 +48,7 @@ from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpe
                                       declare_parameters, joint_names_problems, joint_values,
                                       spec_defaults)
 from slider_sim import slider_sim_node
-from slider_sim.plant import MultiAxisSimulation
+from ilc_model.multi_axis import MultiAxisSimulation
 from slider_sim.sample_clock import SampleClock
 from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
                             TrialDisturbance, trajectory_from_points)

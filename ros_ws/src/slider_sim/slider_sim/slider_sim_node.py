@@ -1,5 +1,5 @@
 """slider_sim: the plant, in lockstep or in wall-clock time (thin adapter over
-:mod:`slider_sim.plant`).
+:mod:`ilc_model.simulation`).
 
 Topics (relative names, see docs/ARCHITECTURE.md):
 - sub ``trial/start`` (ilc_interfaces/TrialStart: k, seq, N, phase): reset to rest,
@@ -14,9 +14,9 @@ Topics (relative names, see docs/ARCHITECTURE.md):
   position [y] m, velocity [v] m/s, effort [F = km·i] N applied during the previous
   step, one value per joint.
 
-Several joints (``joint_names``): each joint is one :class:`slider_sim.plant.SliderSimulation`
+Several joints (``joint_names``): each joint is one :class:`ilc_model.simulation.SliderSimulation`
 with its own ``<joint>.<name>`` parameters (the plain name is every joint's default),
-coupled by ``force_coupling`` (:class:`slider_sim.plant.MultiAxisSimulation`).
+coupled by ``force_coupling`` (:class:`ilc_model.multi_axis.MultiAxisSimulation`).
 - pub ``clock`` (rosgraph_msgs/Clock): the state's stamp (parameter ``publish_clock``).
 
 State 0 is resent every ``first_state_resend_s`` until command 0 arrives (discovery
@@ -70,9 +70,10 @@ from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpe
                                       declare_parameters, joint_values)
 from ilc_motion_common.sampling import DEFAULT_DT_S
 from slider_sim.sample_clock import SampleClock
-from slider_sim.plant import (Disturbance, FlexibleParams, LinearFrictionPlant,
-                              MultiAxisSimulation, RigidParams, SliderSimulation,
-                              VaryingDisturbance, coupling_problems)
+from ilc_model.disturbance import Disturbance, VaryingDisturbance
+from ilc_model.slider import FlexibleParams, LinearFrictionPlant, RigidParams
+from ilc_model.multi_axis import MultiAxisSimulation, coupling_problems
+from ilc_model.simulation import SliderSimulation
 
 _BIG = 1e9  # generous upper bound of physical parameters
 
@@ -187,7 +188,7 @@ def build_simulation(p: dict) -> MultiAxisSimulation:
 
 def build_axis(p: dict, joint_index: int = 0) -> SliderSimulation:
     """One joint's simulator from its parameter values (plain names; ValueError on bad
-    physics); ``joint_index`` as in :class:`slider_sim.plant.SliderSimulation`.
+    physics); ``joint_index`` as in :class:`ilc_model.simulation.SliderSimulation`.
     """
     rigid = RigidParams(p['mass_kg'], p['motor_constant_n_per_a'],
                         p['viscous_friction_ns_per_m'], p['coulomb_friction_n'],

@@ -20,21 +20,22 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ilc_model.model_file import model_source
+from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti
+
 from ..ilc import ILCSettings
-from .base import FixedModel, LearningLaw, ModelSource
+from .base import LearningLaw
 from .gradient import GradientILC, GradientSettings
 from .inverse import InverseILC, InverseSettings
-from .model import DesignModel, FrictionLinearisation, closed_loop_lti, closed_loop_ltv
 from .model_free import ModelFreeILC, ModelFreeSettings
 from .norm_optimal import NormOptimalILC, NormOptimalSettings
 from .pd_type import PDTypeLaw
 
-__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'make_law', 'default_model', 'needs_excitation',
-           'settings_from_params',
-           'LearningLaw', 'DesignModel', 'FrictionLinearisation', 'FixedModel', 'ModelSource',
-           'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
+__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAWS', 'make_law', 'default_model',
+           'model_from_file', 'needs_excitation', 'settings_from_params',
+           'LearningLaw', 'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
-           'ModelFreeSettings', 'closed_loop_lti', 'closed_loop_ltv']
+           'ModelFreeSettings']
 
 LAW_SETTINGS: dict[str, type] = {
     'pd_type': ILCSettings,
@@ -46,6 +47,8 @@ LAW_SETTINGS: dict[str, type] = {
 LAWS = tuple(LAW_SETTINGS)
 #: laws that need a design model
 MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse')
+#: laws that take the slider's model linearised along every trial (LTV) where it has one
+LTV_LAWS = ('norm_optimal',)
 #: The class of each law (its ``needs_excitation`` flag: the one home of which laws
 #: need an extra excitation trial before each update).
 _LAW_CLASSES: dict[str, type[LearningLaw]] = {
@@ -66,14 +69,21 @@ def needs_excitation(name: str) -> bool:
 
 def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) -> Any:
     """The design model of law ``name`` from a ``LinearFrictionPlant`` and the PD gains:
-    norm_optimal: friction linearised along every trial (LTV, ``FrictionLinearisation``);
-    gradient, inverse: the LTI closed loop (Coulomb friction left out); others: None.
+    ``LTV_LAWS``: friction linearised along every trial (``FrictionLinearisation``);
+    the other ``MODEL_LAWS``: the LTI closed loop (Coulomb friction left out); others: None.
     """
-    if name == 'norm_optimal':
+    if name in LTV_LAWS:
         return FrictionLinearisation(plant, dt, pd_kp, pd_kd)
     if name in MODEL_LAWS:
         return closed_loop_lti(plant, dt, pd_kp, pd_kd)
     return None
+
+
+def model_from_file(name: str, path: Any, dt: float) -> Any:
+    """The design model of law ``name`` from the model file ``path`` for trials at ``dt``
+    [s] (``ilc_model.model_file``): a ``rigid_slider`` file LTV for ``LTV_LAWS``.
+    """
+    return model_source(path, dt, ltv=name in LTV_LAWS, who=f'law {name!r}')
 
 
 def make_law(name: str, settings: Any, model: Any, dt: float,

@@ -15,6 +15,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ilc_model.design_model import FixedModel, ModelSource
+
 __all__ = ['LearningLaw', 'ModelBasedLaw', 'check_number', 'check_dt', 'trial_signal',
            'ModelSource', 'FixedModel']
 
@@ -58,34 +60,6 @@ def trial_signal(trial: Mapping[str, np.ndarray], key: str, n: int, law: str) ->
     if not np.all(np.isfinite(x)):
         raise ValueError(f'trial {key!r} has non-finite values')
     return x
-
-
-class ModelSource:
-    """Gives the design model for a trial: ``model_for(trial, n)``."""
-
-    ltv = False
-
-    def model_for(self, trial: Mapping[str, np.ndarray], n: int):  # pragma: no cover
-        raise NotImplementedError
-
-    def check_dt(self, dt: float) -> None:  # pragma: no cover
-        """Raise ValueError when the trial's sample time differs from the model's."""
-        raise NotImplementedError
-
-
-class FixedModel(ModelSource):
-    """The same (LTI or LTV) model for every trial."""
-
-    def __init__(self, model: Any) -> None:
-        self.model = model
-        self.ltv = bool(model.ltv)
-
-    def model_for(self, trial: Mapping[str, np.ndarray], n: int):
-        self.model.check_samples(n)
-        return self.model
-
-    def check_dt(self, dt: float) -> None:
-        self.model.check_dt(dt)
 
 
 class LearningLaw:

@@ -15,7 +15,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .base import FixedModel, ModelBasedLaw, check_number, trial_signal
+from ilc_model.design_model import FixedModel
+from .base import ModelBasedLaw, check_number, trial_signal
 
 __all__ = ['GradientSettings', 'GradientILC']
 

@@ -23,7 +23,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..ilc import q_filter
-from .base import FixedModel, LearningLaw, check_number, trial_signal
+from ilc_model.design_model import FixedModel
+from .base import LearningLaw, check_number, trial_signal
 
 __all__ = ['InverseSettings', 'InverseILC', 'StableInverse']
 

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import DesignModel, causal_filter, powers_times
+from ilc_model.design_model import DesignModel, causal_filter, powers_times
 
 __all__ = ['norm_optimal_step', 'StationaryRiccati']
 

@@ -34,7 +34,7 @@ it (None when the trials have no u_fb).
 File format (``save`` / ``load_frequency_response``, ``.npz``; no pickle): arrays
 ``freqs_hz`` (Hz, ascending, >= 0), ``response`` (complex, m/A), ``coherence`` (0..1),
 optional ``response_feedback`` (complex, A/A), scalars ``dt`` (s), ``segments`` (number of
-averages) and ``kind`` = 'frequency_response'. ``ilc_controller.model_file`` reads it
+averages) and ``kind`` = 'frequency_response'. ``ilc_model.model_file`` reads it
 as a frequency-response design model (frequency-domain checks only: the time-domain
 laws refuse it).
 """

@@ -50,12 +50,12 @@ pd_controller parameters when a model-based law has no ``model_file``):
       kp_a_per_m: 207.8
       kd_as_per_m: 4.1
 
-This kind keeps the Coulomb friction: ``model_source(path, dt, law)`` gives, as
-``laws.default_model``, norm_optimal the model linearised along every trial (LTV,
-``FrictionLinearisation``) and the other laws the LTI loop; ``load_design_model``
-gives the LTI loop (friction left out).
+This kind keeps the Coulomb friction: ``model_source(path, dt, ltv=True)`` gives the
+model linearised along every trial (LTV, ``pd_loop.FrictionLinearisation``),
+``ltv=False`` and ``load_design_model`` the LTI loop (friction left out). Which one a
+learning law takes is the law's business (``ilc_controller.laws.model_from_file``).
 
-A measured frequency response (``ilc_controller.frequency_response``, a ``.npz`` file
+A measured frequency response (``ilc_model.frequency_response``, a ``.npz`` file
 written by scripts/estimate_frequency_response.py) has no state space: the learning
 laws refuse it (``model_source``, ``load_design_model``); ``load_analysis_model`` gives
 it to the analysis for the frequency-domain checks.
@@ -77,12 +77,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .laws.model import DesignModel
+from .design_model import DesignModel
 
 __all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', 'control_system',
            'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES', 'model_source',
            'rigid_slider_document', 'rigid_slider_source', 'write_rigid_slider_model',
-           'PD_KEYS', 'load_analysis_model']
+           'PD_KEYS', 'load_analysis_model', 'rigid_slider_loop']
 
 _SS_KEYS = {'a', 'b', 'c', 'd', 'dt'}
 _TF_KEYS = {'num', 'den', 'dt'}
@@ -345,17 +345,18 @@ def _read_yaml(p: Path) -> Any:
         raise ModelFileError(f'model file {p}: not valid YAML: {exc}') from None
 
 
-def model_source(path: str | Path, dt: float, law: str) -> Any:
-    """The design model of learning law ``law`` from the model file ``path`` for trials
-    at ``dt`` [s]: a ``rigid_slider`` file gives ``laws.default_model`` of its plant
-    and PD (norm_optimal: LTV along every trial), every other kind its ``DesignModel``.
+def model_source(path: str | Path, dt: float, ltv: bool = False, who: str = 'a law') -> Any:
+    """The design model in the model file ``path`` for trials at ``dt`` [s]: a
+    ``rigid_slider`` file gives its PD loop (``ltv``: linearised along every trial, a
+    ``FrictionLinearisation``; else the LTI loop), every other kind its ``DesignModel``.
+    ``who`` names the user of the model in the refusal of a frequency response.
     """
     p = Path(path)
-    _refuse_frequency_response(p, f'law {law!r}')
+    _refuse_frequency_response(p, who)
     if p.suffix.lower() not in PICKLE_SUFFIXES:
         doc = _read_yaml(p)
         if isinstance(doc, Mapping) and 'rigid_slider' in doc:
-            return rigid_slider_source(doc, dt, law, f'model file {p}')
+            return rigid_slider_source(doc, dt, ltv, f'model file {p}')
     return load_design_model(p, dt)
 
 
@@ -369,10 +370,9 @@ def _refuse_frequency_response(p: Path, who: str) -> None:
             'function model file for the law')
 
 
-def load_analysis_model(path: str | Path, dt: float, law: str | None = None) -> Any:
+def load_analysis_model(path: str | Path, dt: float, ltv: bool = False) -> Any:
     """A model for the analysis: a ``FrequencyResponse`` for a measured ``.npz`` (its dt
-    checked against ``dt`` [s]), else ``model_source(path, dt, law)`` (``law`` None:
-    ``load_design_model``).
+    checked against ``dt`` [s]), else ``model_source(path, dt, ltv)``.
     """
     from .frequency_response import FREQUENCY_RESPONSE_SUFFIX, load_frequency_response
     p = Path(path)
@@ -383,28 +383,28 @@ def load_analysis_model(path: str | Path, dt: float, law: str | None = None) -> 
         except ValueError as exc:
             raise ModelFileError(str(exc)) from None
         return frf
-    return load_design_model(p, dt) if law is None else model_source(p, dt, law)
+    return model_source(p, dt, ltv, 'the analysis')
 
 
-def rigid_slider_source(doc: Mapping[str, Any], dt: float, law: str | None,
+def rigid_slider_source(doc: Mapping[str, Any], dt: float, ltv: bool = False,
                         where: str = 'model') -> Any:
-    """The design model of ``law`` from a parsed ``rigid_slider`` document (module
-    docstring): ``laws.default_model`` of its plant and PD; ``law`` None: the LTI loop.
+    """The design model of a parsed ``rigid_slider`` document (module docstring): its
+    plant and PD closed, LTI, or with ``ltv`` linearised along every trial.
     """
-    from .laws import closed_loop_lti, default_model
-    plant, kp, kd = _rigid_slider(doc, where)
+    from .pd_loop import FrictionLinearisation, closed_loop_lti
+    plant, kp, kd = rigid_slider_loop(doc, where)
     try:
-        if law is None:
-            return closed_loop_lti(plant, dt, kp, kd)
-        return default_model(law, plant, dt, kp, kd)
+        if ltv:
+            return FrictionLinearisation(plant, dt, kp, kd)
+        return closed_loop_lti(plant, dt, kp, kd)
     except ValueError as exc:
         raise ModelFileError(f'{where}: {exc}') from None
 
 
-def _rigid_slider(doc: Mapping[str, Any], where: str) -> tuple[Any, float, float]:
+def rigid_slider_loop(doc: Mapping[str, Any], where: str = 'model') -> tuple[Any, float, float]:
     """(LinearFrictionPlant.rigid, Kp [A/m], Kd [A·s/m]) of a ``rigid_slider`` file."""
     from dataclasses import fields
-    from slider_sim.plant import LinearFrictionPlant, RigidParams
+    from .slider import LinearFrictionPlant, RigidParams
     unknown = sorted(set(doc) - {'rigid_slider', 'pd'})
     if unknown:
         raise ModelFileError(f'{where}: unknown keys {unknown} (known: pd, rigid_slider)')
@@ -445,7 +445,7 @@ def rigid_slider_document(slider_params: Mapping[str, Any],
     fields, same names) and pd_controller's (``PD_KEYS``); other keys are ignored.
     """
     from dataclasses import fields
-    from slider_sim.plant import RigidParams
+    from .slider import RigidParams
     return {'rigid_slider': {f.name: float(slider_params[f.name]) for f in fields(RigidParams)},
             'pd': {k: float(pd_params[k]) for k in PD_KEYS}}
 
@@ -456,7 +456,7 @@ def write_rigid_slider_model(path: str | Path, slider_params: Mapping[str, Any],
     import yaml
     out = Path(path)
     out.write_text('# design model: the rigid slider and the PD of this run '
-                   '(ilc_controller.model_file)\n'
+                   '(ilc_model.model_file)\n'
                    + yaml.safe_dump(rigid_slider_document(slider_params, pd_params),
                                     sort_keys=False))
     return out
@@ -474,5 +474,5 @@ def load_design_model(path: str | Path, dt: float) -> DesignModel:
                                          where=f'model file {p}')
     doc = _read_yaml(p)
     if isinstance(doc, Mapping) and 'rigid_slider' in doc:
-        return rigid_slider_source(doc, dt, None, f'model file {p}')
+        return rigid_slider_source(doc, dt, False, f'model file {p}')
     return design_model_from_mapping(doc, dt, where=f'model file {p}', base=p.parent)

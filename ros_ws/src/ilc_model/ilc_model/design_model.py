@@ -14,28 +14,19 @@ with the impulse response truncated where it has decayed to 1e-20 of its peak
 1.5e-8 off the state-space recursion, this is ~1e-15).
 
 A model is LTI (A: (n, n), B, C: (n,), D: scalar) or LTV (A: (N, n, n), B, C:
-(N, n), D: (N,)). ``closed_loop_lti`` builds the LTI model of a ``LinearFrictionPlant``
-with the PD closed in the nodes' sample order (``convergence.sampled_closed_loop``,
-Coulomb friction left out); ``closed_loop_ltv`` the one linearised along a trial's
-measured velocity v_n: the Coulomb force −dc·tanh(slope·v) becomes the damping
-dc·slope·sech²(slope·v_n) [N·s/m] on the relative velocity, held over sample n
-(ZOH on a grid of damping levels, interpolated per sample: ``FrictionLinearisation``).
+(N, n), D: (N,)). The slider's models with its PD are built in ``pd_loop``, a user's in
+``model_file``; ``ModelSource`` gives a law the model of each trial.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
-from .base import ModelSource
-
-_LEVELS = 1025        # damping levels of the LTV discretisation grid
-
-__all__ = ['DesignModel', 'powers_times', 'causal_filter', 'closed_loop_lti', 'closed_loop_ltv',
-           'FrictionLinearisation', 'friction_damping']
+__all__ = ['DesignModel', 'powers_times', 'causal_filter', 'ModelSource', 'FixedModel']
 
 
 def powers_times(a: np.ndarray, x: np.ndarray, tol: float = 1e-20,
@@ -259,111 +250,29 @@ class DesignModel:
         return p
 
 
-def _zoh(a_cont: np.ndarray, b_cont: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH of (a, b) over dt; batched over a leading axis of ``a_cont``."""
-    n = a_cont.shape[-1]
-    lead = a_cont.shape[:-2]
-    aug = np.zeros(lead + (n + 1, n + 1))
-    aug[..., :n, :n] = a_cont
-    aug[..., :n, n] = b_cont
-    import scipy.linalg
-    e = scipy.linalg.expm(aug * dt)
-    return e[..., :n, :n], e[..., :n, n]
+class ModelSource:
+    """Gives the design model for a trial: ``model_for(trial, n)``."""
+
+    ltv = False
+
+    def model_for(self, trial: Mapping[str, np.ndarray], n: int):  # pragma: no cover
+        raise NotImplementedError
+
+    def check_dt(self, dt: float) -> None:  # pragma: no cover
+        """Raise ValueError when the trial's sample time differs from the model's."""
+        raise NotImplementedError
 
 
-def _pd_row(plant: Any, pd_kp: float, pd_kd: float) -> np.ndarray:
-    for name, g in (('pd_kp', pd_kp), ('pd_kd', pd_kd)):
-        if not (math.isfinite(g) and g >= 0.0):
-            raise ValueError(f'{name} must be finite and >= 0, got {g!r}')
-    return pd_kp * np.asarray(plant.c_y, float) + pd_kd * np.asarray(plant.c_v, float)
+class FixedModel(ModelSource):
+    """The same (LTI or LTV) model for every trial."""
 
+    def __init__(self, model: Any) -> None:
+        self.model = model
+        self.ltv = bool(model.ltv)
 
-def closed_loop_lti(plant: Any, dt: float, pd_kp: float, pd_kd: float) -> DesignModel:
-    """LTI model Δu → y of a ``LinearFrictionPlant``'s linear part with the PD
-    u_fb = Kp (r − y) + Kd (ṙ − v) closed in the nodes' sample order.
-    """
-    from ..convergence import sampled_closed_loop
-    loop = sampled_closed_loop(plant, dt, pd_kp, pd_kd)
-    return DesignModel(loop.a_cl, loop.gamma_i, loop.c_y, 0.0, dt,
-                       name=f'{getattr(plant, "name", "plant")} LTI closed loop')
-
-
-def friction_damping(plant: Any, v: np.ndarray) -> np.ndarray:
-    """Slope of the Coulomb force, dc·slope·sech²(slope·v) [N·s/m], at velocities v [m/s]."""
-    dc = float(plant.coulomb_friction_n)
-    slope = float(plant.coulomb_slope_s_per_m)
-    x = np.minimum(np.abs(slope * np.asarray(v, float)), 350.0)   # cosh(350)² < inf
-    return dc * slope / np.cosh(x) ** 2
-
-
-class FrictionLinearisation(ModelSource):
-    """A ``base.ModelSource``: Builds the LTV closed-loop model of a ``LinearFrictionPlant``
-    along a trial's velocities (see ``closed_loop_ltv``). The ZOH of the linearised A is computed
-    once, at construction, on a uniform grid of 1025 damping levels from 0 to
-    dc·slope (the two ends: moving fast and at rest, exact); per trial each sample's
-    Φ, Γ are interpolated linearly between the two neighbouring levels (Table-1
-    rigid and flexible plants: relative error of Φ, Γ < 4e-7), O(N).
-    """
-
-    def __init__(self, plant: Any, dt: float, pd_kp: float, pd_kd: float) -> None:
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f'dt must be finite and > 0, got {dt!r}')
-        self.plant, self.dt = plant, float(dt)
-        self.k = _pd_row(plant, pd_kp, pd_kd)
-        a = np.asarray(plant.a, float)
-        bf = np.asarray(plant.b_f, float)
-        cv = np.asarray(plant.c_v, float)
-        bi = np.asarray(plant.b_i, float)
-        top = float(plant.coulomb_friction_n) * float(plant.coulomb_slope_s_per_m)
-        self.grid = np.linspace(0.0, top, _LEVELS) if top > 0.0 else np.zeros(1)
-        phi, gam = _zoh(a[None] - self.grid[:, None, None] * np.outer(bf, cv)[None],
-                        np.broadcast_to(bi, (self.grid.size, a.shape[0])), dt)
-        self._a_cl = phi - gam[:, :, None] * self.k[None, None, :]
-        self._gam = gam
-        self._c_y = np.asarray(plant.c_y, float)
-        self.name = f'{getattr(plant, "name", "plant")} LTV closed loop'
-
-    ltv = True
-
-    def model_for(self, trial: Any, n: int) -> DesignModel:
-        """The model along the trial's measured velocity ``trial['v']`` [m/s]."""
-        if 'v' not in trial:
-            raise ValueError(f"trial data has no 'v' signal (the {self.name} is linearised "
-                             f"along it); keys: {sorted(trial)}")
-        v = np.asarray(trial['v'], dtype=float)
-        if v.shape != (n,):
-            raise ValueError(f"trial 'v' has shape {v.shape}, Δu has {n} samples")
-        return self.model(v)
+    def model_for(self, trial: Mapping[str, np.ndarray], n: int):
+        self.model.check_samples(n)
+        return self.model
 
     def check_dt(self, dt: float) -> None:
-        if abs(float(dt) - self.dt) > 1e-9 * self.dt:
-            raise ValueError(f'{self.name}: model sample time {self.dt!r} s differs from the '
-                             f'trial sample time {float(dt)!r} s')
-
-    def model(self, v: np.ndarray) -> DesignModel:
-        """The LTV model linearised along the velocities v_n [m/s] of a trial."""
-        v = np.asarray(v, dtype=float)
-        if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
-            raise ValueError('v must be a non-empty finite 1-D array of velocities [m/s]')
-        n = v.size
-        c = np.broadcast_to(self._c_y, (n, self._c_y.size))
-        if self.grid.size == 1:
-            return DesignModel(np.broadcast_to(self._a_cl[0], (n,) + self._a_cl.shape[1:]),
-                               np.broadcast_to(self._gam[0], (n, self._gam.shape[1])), c,
-                               np.zeros(n), self.dt, name=self.name)
-        pos = friction_damping(self.plant, v) / self.grid[-1] * (self.grid.size - 1)
-        idx = np.minimum(pos.astype(np.int64), self.grid.size - 2)
-        w = pos - idx
-        a_cl = self._a_cl[idx] * (1.0 - w)[:, None, None] + self._a_cl[idx + 1] * w[:, None, None]
-        gam = self._gam[idx] * (1.0 - w)[:, None] + self._gam[idx + 1] * w[:, None]
-        return DesignModel(a_cl, gam, c, np.zeros(n), self.dt, name=self.name)
-
-
-def closed_loop_ltv(plant: Any, dt: float, pd_kp: float, pd_kd: float,
-                    v: np.ndarray) -> DesignModel:
-    """LTV model Δu → y linearised along the measured velocities v_n [m/s] of a trial:
-    per sample the continuous A − friction_damping(v_n)·b_f c_v, ZOH over dt, and the
-    PD closed as in ``closed_loop_lti`` (one-off; ``FrictionLinearisation`` reuses
-    the discretisation grid over trials).
-    """
-    return FrictionLinearisation(plant, dt, pd_kp, pd_kd).model(v)
+        self.model.check_dt(dt)

@@ -1,0 +1,20 @@
+from setuptools import find_packages, setup
+
+package_name = 'ilc_model'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ilc-motion developers',
+    maintainer_email='dev@ilc-motion.invalid',
+    description=('Plant and closed-loop models of ilc-motion (no rclpy): the slider and model '
+                 'files, discretisation, interconnection, lifted maps, simulation.'),
+    license='Apache-2.0',
+)

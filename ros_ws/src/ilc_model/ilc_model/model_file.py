@@ -82,7 +82,8 @@ from .design_model import DesignModel
 __all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', 'control_system',
            'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES', 'model_source',
            'rigid_slider_document', 'rigid_slider_source', 'write_rigid_slider_model',
-           'PD_KEYS', 'load_analysis_model', 'rigid_slider_loop']
+           'PD_KEYS', 'load_analysis_model', 'rigid_slider_loop', 'load_loop',
+           'loop_from_mapping']
 
 _SS_KEYS = {'a', 'b', 'c', 'd', 'dt'}
 _TF_KEYS = {'num', 'den', 'dt'}
@@ -476,3 +477,35 @@ def load_design_model(path: str | Path, dt: float) -> DesignModel:
     if isinstance(doc, Mapping) and 'rigid_slider' in doc:
         return rigid_slider_source(doc, dt, False, f'model file {p}')
     return design_model_from_mapping(doc, dt, where=f'model file {p}', base=p.parent)
+
+
+def loop_from_mapping(doc: Any, dt: float, where: str = 'model',
+                      base: Path | None = None) -> Any:
+    """The ``loop.FeedbackLoop`` (trial maps Δu → y, Δu → u_fb and the trial without
+    learning) of a parsed model document at ``dt`` [s]: plant and controller, or a
+    ``rigid_slider`` document's PD loop (friction left out). ModelFileError as
+    ``design_model_from_mapping``.
+    """
+    from .loop import FeedbackLoop
+    from .pd_loop import sampled_closed_loop
+    if isinstance(doc, Mapping) and 'rigid_slider' in doc:
+        plant, kp, kd = rigid_slider_loop(doc, where)
+        return FeedbackLoop.from_pd_loop(sampled_closed_loop(plant, dt, kp, kd),
+                                         name=f'{where}: rigid slider and PD')
+    to_y = design_model_from_mapping(doc, dt, where, base)   # every check, the stability too
+    plant = control_system(f'{where}: plant', doc['plant'], dt, base)
+    ctrl = None
+    if doc.get('controller') is not None:
+        ctrl = control_system(f'{where}: controller', doc['controller'], dt, base)
+    return FeedbackLoop.from_systems(plant, ctrl, dt, name=to_y.name)
+
+
+def load_loop(path: str | Path, dt: float) -> Any:
+    """``loop_from_mapping`` of the model file ``path`` (YAML or a pickle, module
+    docstring) for trials at ``dt`` [s]; a measured frequency response is refused.
+    """
+    p = Path(path)
+    _refuse_frequency_response(p, 'a trial simulation')
+    if p.suffix.lower() in PICKLE_SUFFIXES:
+        return loop_from_mapping({'plant': {'pickle': str(p)}}, dt, where=f'model file {p}')
+    return loop_from_mapping(_read_yaml(p), dt, where=f'model file {p}', base=p.parent)

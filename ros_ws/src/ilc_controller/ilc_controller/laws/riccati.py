@@ -36,7 +36,10 @@ from ilc_model.design_model import DesignModel, causal_filter, powers_times
 
 __all__ = ['norm_optimal_step', 'StationaryRiccati']
 
-_CONVERGED = 1e-15   # relative change of P_n that counts as stationary
+#: Relative change of P_n that counts as stationary: the round-off floor. Once
+#: stationary, P_n flickers by a few ulp (a DC-motor position loop with a PD: 1-2e-15 for
+#: ever, so a 1e-15 bound never held 20 steps and the tail ran to ``max_tail``).
+_CONVERGED = 64 * float(np.finfo(float).eps)
 _CONFIRM = 20        # ... for this many consecutive steps
 
 

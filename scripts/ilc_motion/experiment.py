@@ -34,7 +34,7 @@ NODE_MODULES: dict[str, str] = {
     'trajectory_server': 'trajectory_server.trajectory_server_node',
     'slider_sim': 'slider_sim.slider_sim_node',
     'pd_controller': 'ilc_controller.pd_controller_node',
-    'ilc_learner': 'ilc_controller.ilc_learner_node',
+    'ilc_learner': 'ilc_controller.learner_params',   # no rclpy: the CLI reads it
 }
 
 DESIGN_CHECKS = ('refuse', 'warn', 'off')

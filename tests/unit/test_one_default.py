@@ -192,7 +192,8 @@ SETTINGS = {
                     'divergence_': ('ilc_controller.divergence', 'DivergenceSettings'),
                     'norm_optimal_': ('ilc_controller.laws', 'NormOptimalSettings'),
                     'gradient_': ('ilc_controller.laws', 'GradientSettings'),
-                    'inverse_': ('ilc_controller.laws', 'InverseSettings')},
+                    'inverse_': ('ilc_controller.laws', 'InverseSettings'),
+                    'model_free_': ('ilc_controller.laws', 'ModelFreeSettings')},
     'pd_controller': {'lffc_': ('ilc_controller.lffc', 'LFFCSettings')},
     'slider_sim': {'disturbance_': ('slider_sim.plant', 'VaryingDisturbance')},
 }

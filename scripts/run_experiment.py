@@ -24,9 +24,21 @@ With --composed (experiment file: composed: true) slider_sim and pd_controller r
 as two nodes in one process (ilc_composition's lockstep_host, one executor), on the
 same topics: the lockstep round trip skips the inter-process hop.
 
+Before any node starts, the law settings are checked against the sample time, the
+trial length and the loop (ilc_controller.settings_check: a Q cut-off at or above
+Nyquist, a model-free step beyond its stability bound 2/‖P‖², learning from u_fb
+without a feedback controller, a lead >= N, ...): each refusal is one line
+"error: <setting> = <value> must be <bound> (try <value>)", exit code 2
+(--allow-unsafe-design: a warning).
+
+Every ilc_learner parameter has a flag of the same name with '-' for '_' (e.g.
+--law model_free, --norm-optimal-error-weight 1e10): the same as
+--set ilc_learner.<name>=VALUE (per-joint values: --set only). A --set value is read as
+YAML, and any number (1e-6, 2E3, .5) as a number; NaN and inf are refused.
+
 Exit codes: 0 done, 1 failed (a node died too often or stalled), 2 bad
-configuration or a refused design, 3 done but a bag lost samples, 4 done but a
-trial applied a feed-forward that was not the learner's, 130 interrupted
+configuration, a refused law setting or a refused design, 3 done but a bag lost
+samples, 4 done but a trial applied a feed-forward that was not the learner's, 130 interrupted
 (SIGINT or SIGTERM: every node is stopped and every bag written so far is closed).
 
 Examples:
@@ -52,9 +64,11 @@ one_blas_thread()   # before numpy is imported; the node processes inherit it
 
 import yaml  # noqa: E402
 from ilc_motion.experiment import PAPER_EXPERIMENT  # noqa: E402
+from ilc_motion.law_flags import add_law_flags, law_overrides, parse_value  # noqa: E402
 from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,  # noqa: E402
-                                     ExperimentError, Orchestrator, check_shared_parameters,
-                                     config_with_overrides, merge_node_overrides)
+                                     ExperimentError, Orchestrator, SettingsRefused,
+                                     check_shared_parameters, config_with_overrides,
+                                     merge_node_overrides)
 from ilc_motion.phase_timings import (add_to_summary, make_setup_seconds,  # noqa: E402
                                       phase_line)
 
@@ -62,14 +76,16 @@ DEFAULT_CONFIG = PAPER_EXPERIMENT  # the paper's experiment
 
 
 def _parse_set(items: list[str]) -> dict[str, dict]:
-    """``node.param=value`` (value parsed as YAML: 1.0 float, 1 int, true bool)."""
+    """``node.param=value`` (value: ``law_flags.parse_value``: YAML, 1e-6 a number,
+    NaN / inf refused).
+    """
     out: dict[str, dict] = {}
     for item in items:
         key, sep, value = item.partition('=')
         node, dot, param = key.partition('.')
         if not sep or not dot or not node or not param:
             raise argparse.ArgumentTypeError(f'--set needs node.param=value, got {item!r}')
-        out.setdefault(node, {})[param] = yaml.safe_load(value)
+        out.setdefault(node, {})[param] = parse_value(value, f'--set {key}')
     return out
 
 
@@ -114,8 +130,36 @@ def build_parser() -> argparse.ArgumentParser:
                              'build them from the bags; --no-record implies it)')
     parser.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                         help='override one node parameter (repeatable), e.g. '
-                             'slider_sim.noise_std_m=1e-6')
+                             'slider_sim.noise_std_m=1e-6 (applied after the '
+                             'ilc_learner flags below)')
+    add_law_flags(parser)
     return parser
+
+
+def experiment_config(args: argparse.Namespace) -> ExperimentConfig:
+    """The experiment of the parsed command line: the file, the CLI's overrides, the
+    ilc_learner flags, then --set; checked against the nodes' specs (ExperimentError,
+    OSError, yaml.YAMLError, TypeError, argparse.ArgumentTypeError).
+    """
+    config = ExperimentConfig.from_yaml(args.config)
+    iterations = args.iterations
+    if iterations is None and args.pd_only:
+        iterations = 0
+    config = config_with_overrides(
+        config, iterations=iterations, tolerance_m=args.tolerance, name=args.name,
+        trial_timeout_s=args.trial_timeout, pd_only=True if args.pd_only else None,
+        lffc_trials=args.lffc_trials,
+        record=False if args.no_record else None,
+        composed=True if args.composed else None,
+        strict_bags=True if args.strict_bags else None,
+        design_check='warn' if args.allow_unsafe_design else None)
+    flags = law_overrides(args)
+    if flags:
+        config = merge_node_overrides(config, {'ilc_learner': flags}, where='flags')
+    config = merge_node_overrides(config, _parse_set(args.set))
+    config.validate()
+    check_shared_parameters(config)
+    return config
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,21 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     from rich.console import Console
     console = Console(highlight=False)
     try:
-        config = ExperimentConfig.from_yaml(args.config)
-        iterations = args.iterations
-        if iterations is None and args.pd_only:
-            iterations = 0
-        config = config_with_overrides(
-            config, iterations=iterations, tolerance_m=args.tolerance, name=args.name,
-            trial_timeout_s=args.trial_timeout, pd_only=True if args.pd_only else None,
-            lffc_trials=args.lffc_trials,
-            record=False if args.no_record else None,
-            composed=True if args.composed else None,
-            strict_bags=True if args.strict_bags else None,
-            design_check='warn' if args.allow_unsafe_design else None)
-        config = merge_node_overrides(config, _parse_set(args.set))
-        config.validate()
-        check_shared_parameters(config)
+        config = experiment_config(args)
     except (OSError, yaml.YAMLError, ExperimentError, TypeError,
             argparse.ArgumentTypeError) as exc:
         console.print(f'[red]configuration error:[/] {exc}')
@@ -163,6 +193,10 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'[yellow]interrupted: nodes stopped, bags closed; partial results in '
                       f'{orchestrator.run_dir}[/]')
         return 130
+    except SettingsRefused as exc:   # before any node started
+        for line in exc.lines:
+            console.print(f'error: {line}', markup=False, soft_wrap=True)
+        return 2
     except DesignRefused as exc:
         console.print(f'[red]refused:[/] {exc}')
         return 2

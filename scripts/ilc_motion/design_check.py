@@ -15,10 +15,11 @@ from .errors import DesignRefused, ExperimentError
 
 
 def check_design(config: Any, run_dir: Path, console: Any,
-                 model_free: bool = False) -> Callable[[], None] | None:
+                 model_free: bool = False, learning: bool = True) -> Callable[[], None] | None:
     """Analyse the design of ``run_dir/params.yaml`` unless ``config.design_check`` is
-    'off', the run is PD only or the learner's law is model-free (``model_free``: it
-    has no design model to analyse; noted on the console and in convergence.txt).
+    'off', the run is PD only or its learner disabled (``learning`` false: Δu = 0,
+    nothing to analyse), or the learner's law is model-free (``model_free``: it has no
+    design model to analyse; noted on the console and in convergence.txt).
 
     Returns:
         for a design that is run: the writer of ``convergence.png`` (about 1 s of
@@ -29,7 +30,7 @@ def check_design(config: Any, run_dir: Path, console: Any,
             (its plot is written first).
         ExperimentError: the analysis could not run (bad configuration, a failure).
     """
-    if config.design_check == 'off' or config.pd_only:
+    if config.design_check == 'off' or config.pd_only or not learning:
         return None
     if model_free:
         note = ('convergence analysis: not run: the model-free law has no design model '

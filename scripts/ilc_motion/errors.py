@@ -8,6 +8,17 @@ class DesignRefused(RuntimeError):
     """The convergence analysis flagged the ILC design and design_check is 'refuse'."""
 
 
+class SettingsRefused(DesignRefused):
+    """Law settings that cannot work on this sample time, trial and loop
+    (:mod:`ilc_motion.settings_gate`), refused before any node starts. ``lines``: one
+    refusal each (``<setting> = <value> must be <bound> (try <value>)``).
+    """
+
+    def __init__(self, lines: list[str]) -> None:
+        super().__init__('\n'.join(lines))
+        self.lines = list(lines)
+
+
 class ExperimentError(RuntimeError):
     """The experiment failed (a node died or stalled, data was lost, bad config)."""
 

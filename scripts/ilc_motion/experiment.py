@@ -310,9 +310,11 @@ def config_with_overrides(base: ExperimentConfig, **changes: Any) -> ExperimentC
 
 
 def merge_node_overrides(config: ExperimentConfig,
-                         extra: Mapping[str, Mapping[str, Any]]) -> ExperimentConfig:
+                         extra: Mapping[str, Mapping[str, Any]],
+                         where: str = '--set') -> ExperimentConfig:
     """``config`` with ``extra`` (``--set node.param=value``; ``shared.param=value``
-    for a shared quantity) merged in (extra wins), checked against the specs.
+    for a shared quantity) merged in (extra wins), checked against the specs (an
+    ExperimentError names ``where``).
     """
     nodes = {k: dict(v) for k, v in config.nodes.items()}
     shared = dict(config.shared)
@@ -322,9 +324,11 @@ def merge_node_overrides(config: ExperimentConfig,
         else:
             nodes.setdefault(node, {}).update(params)
     extra_nodes = {node: params for node, params in extra.items() if node != 'shared'}
-    problems = parameter_problems(extra_nodes, extra.get('shared', {}))
+    # the merged shared quantities: a per-joint --set is checked against the
+    # experiment's joint_names
+    problems = parameter_problems(extra_nodes, shared)
     if problems:
-        raise ExperimentError('--set: invalid parameters:\n  - ' + '\n  - '.join(problems))
+        raise ExperimentError(f'{where}: invalid parameters:\n  - ' + '\n  - '.join(problems))
     return dataclasses.replace(config, nodes=nodes, shared=shared)
 
 

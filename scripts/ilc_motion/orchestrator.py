@@ -14,8 +14,9 @@ holds N + 1 states and N commands, close the bag, compute max|e|, RMS and
 The jobs around it live in their own modules: the experiment and the graph table
 (:mod:`.experiment`), the control node (:mod:`.control`), faults, restarts and reruns
 (:mod:`.supervision`, which describes them), the run folder (:mod:`.run_folder`), the
-bag-completeness policy (:mod:`.bag_policy`), the design check (:mod:`.design_check`)
-and the console (:mod:`.console`).
+bag-completeness policy (:mod:`.bag_policy`), the law-settings check before anything
+starts (:mod:`.settings_gate`), the design check (:mod:`.design_check`) and the console
+(:mod:`.console`).
 
 Trust: the run folder holds ``graph.key`` (mode 0600); every node gets its path
 (``graph_key_file``) and refuses steering messages without its tag
@@ -35,12 +36,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from ilc_controller.laws import needs_excitation
 
 from .bag_policy import bag_holds_trial, check_bag
 from .console import print_progress, print_progress_header
 from .control import _Control
 from .design_check import check_design
-from .errors import DesignRefused, ExperimentError, NodeDied, Rerun
+from .errors import DesignRefused, ExperimentError, NodeDied, Rerun, SettingsRefused
 from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
                          ExperimentConfig, check_shared_parameters, config_with_overrides,
                          load_node_defaults, merge_node_overrides, node_specs,
@@ -48,9 +50,11 @@ from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
 from .launcher import DomainLease, LaunchError, NodeProcess, NodeSpec, wait_until
 from .reference_start import check_reference_start, start_error_row
 from .run_folder import DEFAULT_RUNS_DIR, RunFolder, TrialResult
+from .settings_gate import check_settings_first
 from .supervision import EventHook, Supervision
 
-__all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused', 'NodeDied',
+__all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused',
+           'SettingsRefused', 'NodeDied',
            'TrialResult', 'GRAPH', 'NODE_NAMES', 'SHARED_PARAMETERS', 'check_shared_parameters',
            'config_with_overrides', 'merge_node_overrides', 'resolve_shared',
            'load_node_defaults']
@@ -122,6 +126,9 @@ class Orchestrator(Supervision, RunFolder):
         is stopped and every bag closed in any case.
         """
         cfg = self.config
+        # law settings that cannot work (Nyquist, the model-free bound, ...): refused
+        # before the run folder and any node process exist
+        check_settings_first(cfg, self.console)
         plot = None  # convergence.png of the design check, written at the end
         try:
             domain_id = self._open_run_folder()  # folder, domain, graph key, params.yaml
@@ -129,8 +136,10 @@ class Orchestrator(Supervision, RunFolder):
             self._start_graph(domain_id)  # node processes, control node, recorder
             # While the node processes start: refuse a flagged ILC design (the nodes are
             # stopped in ``finally``; no trial has run).
+            learner = self.effective_params.get('ilc_learner', {})
             plot = check_design(cfg, self.run_dir, self.console,
-                                plan_excitation(self.effective_params))
+                                needs_excitation(str(learner.get('law', 'pd_type'))),
+                                learning=bool(learner.get('enabled', True)))
             first = self._wait_ready()  # the first trial: 0, or where a learner resumed
             t_ready = time.monotonic()
             self.phase_s['start'] = t_ready - t_start

@@ -32,8 +32,8 @@ def test_minimum_phase_inverse_is_exact_up_to_the_end():
 
 
 def test_zpetc_has_zero_phase_and_unit_dc_gain():
-    model = _second_order(-1.2)             # non-minimum phase zero
-    inv = StableInverse(model, zero_radius=0.9)
+    model = _second_order(-1.2)             # non-minimum phase zero, by ZPETC on request
+    inv = StableInverse(model, zero_radius=0.9, nmp_method='zpetc')
     assert inv.zeros_zpetc.size == 1
     n = 4000
     x = np.zeros(n)

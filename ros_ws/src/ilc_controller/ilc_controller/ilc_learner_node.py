@@ -83,6 +83,7 @@ from ilc_controller.joint_laws import JointLaws
 from ilc_controller.laws import (LAWS, MODEL_LAWS, GradientSettings, InverseSettings,
                                  ModelFreeSettings, NormOptimalSettings, default_model, make_law,
                                  model_from_file, settings_from_params)
+from ilc_controller.laws.inverse import NMP_METHODS
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (DISABLED, EXCITATION_LAW_SUFFIX, FROZEN, LEARNING,
@@ -148,11 +149,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('inverse_gain', InverseSettings.gain, 'inverse: learning gain γ in (0, 2)',
               0.0, 2.0),
     ParamSpec('inverse_zero_radius', InverseSettings.zero_radius,
-              'inverse: model zeros with |z| >= this are inverted by ZPETC', 0.0, 1.0),
+              'inverse: model zeros with this <= |z| <= 1/this are inverted by ZPETC', 0.0, 1.0),
     ParamSpec('inverse_q_cutoff_hz', InverseSettings.q_cutoff_hz,
               'inverse: zero-phase Q-filter cut-off [Hz] (0 = none)', 0.0, 1e9),
     ParamSpec('inverse_q_order', InverseSettings.q_order,
               'inverse: Butterworth order of one Q pass', 1, 10),
+    ParamSpec('inverse_nmp_method', InverseSettings.nmp_method,
+              "inverse: model zeros with |z| > 1/zero_radius: 'stable_inversion' (exact, "
+              "anti-causal) or 'zpetc' (zero phase, not exact)", choices=NMP_METHODS),
     ParamSpec('model_free_step_size', ModelFreeSettings.step_size,
               'model_free: step β of Δu_k+1 = Δu_k + β·Pᵀe_k [A²/m²], > 0', 1e-300, 1e300,
               per_joint=True),

@@ -8,6 +8,7 @@ from ilc_controller.divergence import DivergenceSettings
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.laws import (LAWS, GradientSettings, InverseSettings, ModelFreeSettings,
                                  NormOptimalSettings)
+from ilc_controller.laws.inverse import NMP_METHODS
 from ilc_motion_common.command_timing import DEFAULT_MAX_MISS_FRACTION
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
@@ -62,11 +63,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('inverse_gain', InverseSettings.gain, 'inverse: learning gain γ in (0, 2)',
               0.0, 2.0),
     ParamSpec('inverse_zero_radius', InverseSettings.zero_radius,
-              'inverse: model zeros with |z| >= this are inverted by ZPETC', 0.0, 1.0),
+              'inverse: model zeros with this <= |z| <= 1/this are inverted by ZPETC', 0.0, 1.0),
     ParamSpec('inverse_q_cutoff_hz', InverseSettings.q_cutoff_hz,
               'inverse: zero-phase Q-filter cut-off [Hz] (0 = none)', 0.0, 1e9),
     ParamSpec('inverse_q_order', InverseSettings.q_order,
               'inverse: Butterworth order of one Q pass', 1, 10),
+    ParamSpec('inverse_nmp_method', InverseSettings.nmp_method,
+              "inverse: model zeros with |z| > 1/zero_radius: 'stable_inversion' (exact, "
+              "anti-causal) or 'zpetc' (zero phase, not exact)", choices=NMP_METHODS),
     ParamSpec('model_free_step_size', ModelFreeSettings.step_size,
               'model_free: step β of Δu_k+1 = Δu_k + β·Pᵀe_k [A²/m²], > 0', 1e-300, 1e300,
               per_joint=True),

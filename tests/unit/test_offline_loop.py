@@ -1,5 +1,5 @@
 """Offline iterations of every law on model files the project did not write
-(ilc_controller.offline_loop).
+(ilc_controller.offline_loop, scripts/simulate_laws.py).
 
 Models (written in tmp_path): a textbook DC motor position plant K/(s(Ts + 1)),
 K = 2 m/(A·s), T = 0.1 s, with a PD controller Kp + Kd·s/(τs + 1), Kp = 50 A/m,
@@ -10,6 +10,8 @@ ZOH's) with no controller. References: the printer profile over 1.5-2 s.
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import math
 from pathlib import Path
 
@@ -25,6 +27,7 @@ from ilc_controller.offline_loop import (LinearLoop, SliderLoop, build_law, lift
 from trajectory_server.profiles import printer_profile
 
 DT = 1e-3
+ROOT = Path(__file__).resolve().parents[2]
 MOTOR = {'plant': {'num': [2.0], 'den': [0.1, 1.0, 0.0]},
          'controller': {'num': [50.0 * 1e-3 + 1.0, 50.0], 'den': [1e-3, 1.0]}}
 DELAY = {'plant': {'num': [0.05], 'den': [1.0, -1.7, 0.72], 'dt': DT}}
@@ -160,3 +163,94 @@ def test_the_slider_runs_its_nonlinear_loop(tmp_path: Path):
     run = run_iterations(build_law('norm_optimal', LAW_SETTINGS['norm_optimal'](), path, DT,
                                    loop.current_limit_a), loop, 2)
     assert not run.diverged and run.max_errors()[-1] < 0.1 * run.max_errors()[0]
+
+
+# ------------------------------------------------------------------------- the command
+def _cli():
+    spec = importlib.util.spec_from_file_location('simulate_laws', ROOT / 'scripts' /
+                                                  'simulate_laws.py')
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.main
+
+
+def _main(argv: list[str]) -> int:
+    try:
+        return _cli()(argv)
+    except SystemExit as exc:   # argparse's usage errors
+        return int(exc.code or 0)
+
+
+def test_cli_runs_and_writes_json_and_plot(motor: Path, tmp_path: Path, capsys):
+    out, png = tmp_path / 'out.json', tmp_path / 'out.png'
+    code = _main(['--model-file', str(motor), '--dt', '0.001', '--duration-s', '1.5',
+                  '--laws', 'norm_optimal,model_free', '--iterations', '2',
+                  '--set', 'model_free.step_size=1e3', '--set', 'model_free.excitation_a=1e-6',
+                  '--json', str(out),
+                  '--plot', str(png)])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert 'exc' in text and 'norm_optimal' in text
+    doc = json.loads(out.read_text())
+    assert doc['samples'] == 1500 and doc['dt_s'] == 0.001
+    mf = doc['laws']['model_free']
+    assert mf['settings'] == {'step_size': 1e3, 'excitation_a': 1e-6}
+    assert mf['excitation_trials'] == 2 and len(mf['trials']) == 5
+    assert png.stat().st_size > 1000
+
+
+@pytest.mark.parametrize('extra', [
+    ['--set', 'model_free.step_size=1e12', '--laws', 'model_free'],
+    ['--set', 'inverse.gain=1.9', '--set', 'inverse.q_cutoff_hz=0', '--laws', 'inverse',
+     '--design-model-file', 'WRONG'],
+])
+def test_cli_exit_2_for_a_diverging_law(motor: Path, tmp_path: Path, capsys, extra):
+    wrong = dict(MOTOR, plant={'num': [0.5], 'den': [0.1, 1.0, 0.0]})  # K 4x too small
+    extra = [str(_write(tmp_path, 'wrong.yaml', wrong)) if a == 'WRONG' else a for a in extra]
+    code = _main(['--model-file', str(motor), '--dt', '0.001', '--duration-s', '1.5',
+                  '--iterations', '4'] + extra)
+    captured = capsys.readouterr()
+    assert code == 2, captured.out + captured.err
+    assert 'DIVERGED' in captured.out and 'diverged' in captured.err
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--model-file', 'MISSING'], 'no such file'),
+    (['--set', 'inverse.gain=nan'], 'not a finite number'),
+    (['--set', 'inverse.gain'], 'LAW.FIELD=VALUE'),
+    (['--set', 'inverse.nope=1'], 'no setting'),
+    (['--set', 'inverse.gain=5'], 'gain'),
+    (['--laws', 'nope'], 'unknown'),
+    (['--iterations', 'x'], 'invalid int'),
+    (['--dt', ''], 'invalid float'),
+])
+def test_cli_exit_1_for_bad_input(motor: Path, tmp_path: Path, capsys, argv, message):
+    argv = [str(tmp_path / 'missing.yaml') if a == 'MISSING' else a for a in argv]
+    if '--model-file' not in argv:
+        argv = ['--model-file', str(motor), '--dt', '0.001'] + argv
+    code = _main(argv)
+    err = capsys.readouterr().err
+    assert code == 1
+    assert len(err.strip().splitlines()) == 1 and message in err, err
+
+
+def test_cli_takes_a_reference_csv(delay: Path, tmp_path: Path, capsys):
+    t = np.arange(1200) * DT
+    csv = tmp_path / 'ref.csv'
+    rows = ''.join(f'{a!r},{0.01 * (1 - math.cos(a))!r}\n' for a in t.tolist())
+    csv.write_text('t,position\n' + rows)
+    out = tmp_path / 'out.json'
+    assert _main(['--model-file', str(delay), '--reference-csv', str(csv), '--laws',
+                  'gradient', '--iterations', '1', '--json', str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc['samples'] == 1200
+    assert doc['laws']['gradient']['trials'][0]['max_abs_error_m'] == pytest.approx(
+        0.01 * (1 - math.cos(1.199)), rel=1e-9)   # the plant starts at rest: e_0 = r
+
+
+def test_cli_needs_dt_for_a_continuous_model(motor: Path, delay: Path, capsys):
+    assert _main(['--model-file', str(motor)]) == 1
+    assert 'give --dt' in capsys.readouterr().err
+    assert _main(['--model-file', str(delay), '--duration-s', '1', '--laws', 'inverse',
+                  '--iterations', '1']) == 0

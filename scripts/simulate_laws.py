@@ -4,7 +4,7 @@ r"""Compare learning laws offline: N ILC iterations of each law on a model, no R
     scripts/ros_env.sh python scripts/simulate_laws.py --model-file MODEL.yaml [--dt S]
         [--reference-csv REF.csv | --duration-s S] [--laws norm_optimal,inverse]
         [--iterations 10] [--noise-std-m M --seed K] [--set LAW.FIELD=VALUE ...]
-        [--design-model-file OTHER.yaml] [--json OUT.json] [--plot OUT.png]
+        [--design-model-file OTHER.yaml] [--predict] [--json OUT.json] [--plot OUT.png]
 
 Inputs. MODEL.yaml is a model file (ilc_controller.model_file): ``plant:`` (current
 [A] -> position [m]) and optional ``controller:`` (e = r - y [m] -> current [A]),
@@ -25,6 +25,10 @@ model_free law's extra excitation trials are marked 'exc'), its max|e| and RMS o
 r - y [m] (y as measured: with the --noise-std-m noise), and the wall time of the law
 [s] (simulating its trials; building it and its updates); --json OUT
 writes the same as JSON, --plot OUT.png max|e| per iteration of every law (log scale).
+--predict adds, for the laws with an LTI design model (norm_optimal, gradient,
+inverse), the design model's prediction: max|e_k| of the law on the lifted recursion
+e_k = e_0 - P du_k from the loop's trial 0, and its largest relative difference from
+the loop's max|e| (on an LTI model file with no noise they agree to rounding).
 
 Exit codes: 0 every law ran; 1 bad input (one line on stderr); 2 some law diverged
 (a trial's max|e| above 10x trial 0's, or not finite).
@@ -82,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=0, help='noise seed (trial k: (seed, k))')
     p.add_argument('--set', action='append', default=[], metavar='LAW.FIELD=VALUE',
                    help='override a setting of one law (repeatable)')
+    p.add_argument('--predict', action='store_true',
+                   help="add the design model's lifted prediction of max|e| per iteration")
     p.add_argument('--json', type=Path, metavar='OUT', help='write the results as JSON')
     p.add_argument('--plot', type=Path, metavar='OUT.png', help='plot max|e| per iteration')
     return p
@@ -160,15 +166,32 @@ def prepare(args: argparse.Namespace) -> tuple[Any, dict[str, Any], dict[str, An
     return loop, built, settings
 
 
-def _table(name: str, run: Any, total_s: float) -> list[str]:
+def _gap(run: Any, predicted: Any) -> float:
+    """Largest |loop − predicted| / predicted of max|e| over the iterations both have."""
+    import numpy as np
+    loop = run.max_errors()
+    both = predicted[:loop.size]
+    ok = np.isfinite(both) & np.isfinite(loop[:both.size]) & (both > 0.0)
+    return float(np.max(np.abs(loop[:both.size][ok] - both[ok]) / both[ok])) if ok.any() \
+        else math.nan
+
+
+def _table(name: str, run: Any, total_s: float, predicted: Any = None) -> list[str]:
     lines = [f'{name}: {run.excitation_trials} excitation trials, {total_s:.3f} s '
              f'(simulation {run.sim_s:.3f} s, law {total_s - run.sim_s:.3f} s)'
              + (f'  DIVERGED: {run.reason}' if run.diverged else ''),
-             '  trial  kind  iteration  max|e| [m]   RMS [m]']
+             '  trial  kind  iteration  max|e| [m]   RMS [m]'
+             + ('     predicted [m]' if predicted is not None else '')]
     for t in run.trials:
         kind = 'exc' if t.kind == 'excitation' else t.kind
-        lines.append(f'  {t.trial:5d}  {kind:4s}  {t.iteration:9d}  {t.max_abs_error_m:10.4e}  '
-                     f'{t.rms_error_m:10.4e}')
+        row = (f'  {t.trial:5d}  {kind:4s}  {t.iteration:9d}  {t.max_abs_error_m:10.4e}  '
+               f'{t.rms_error_m:10.4e}')
+        if predicted is not None and t.kind != 'excitation' and t.iteration < predicted.size:
+            row += f'  {predicted[t.iteration]:10.4e}'
+        lines.append(row)
+    if predicted is not None:
+        lines.append(f'  prediction vs loop: max|e| differs by at most '
+                     f'{100.0 * _gap(run, predicted):.3g} %')
     return lines
 
 
@@ -188,21 +211,37 @@ def _plot(path: Path, runs: dict[str, Any]) -> None:
     plt.close(fig)
 
 
+def _clean(obj: Any) -> Any:
+    """``obj`` with every non-finite float as None (strict JSON has no NaN, inf)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj
+
+
 def _json(args: argparse.Namespace, loop: Any, runs: dict[str, Any],
-          settings: dict[str, Any]) -> dict[str, Any]:
-    return {'model_file': str(args.model_file), 'dt_s': loop.dt, 'samples': loop.n,
+          settings: dict[str, Any], predictions: dict[str, Any]) -> dict[str, Any]:
+    def predicted(name: str) -> Any:
+        p = predictions.get(name)
+        return None if p is None else [float(x) for x in p]
+
+    return _clean({'model_file': str(args.model_file), 'dt_s': loop.dt, 'samples': loop.n,
             'iterations': args.iterations, 'noise_std_m': args.noise_std_m, 'seed': args.seed,
             'laws': {name: {'settings': dataclasses.asdict(settings[name]),
                             'diverged': run.diverged, 'reason': run.reason,
                             'excitation_trials': run.excitation_trials, 'wall_s': total,
                             'sim_s': run.sim_s, 'law_s': total - run.sim_s,
+                            'predicted_max_abs_error_m': predicted(name),
                             'trials': [dataclasses.asdict(t) for t in run.trials]}
-                     for name, (run, total) in runs.items()}}
+                     for name, (run, total) in runs.items()}})
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the laws; print the table; exit 0, 1 (bad input) or 2 (a law diverged)."""
-    from ilc_controller.offline_loop import run_iterations
+    from ilc_controller.offline_loop import predicted_errors, run_iterations
     args = build_parser().parse_args(argv)
     try:
         loop, built, settings = prepare(args)
@@ -211,13 +250,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     print(f'{args.model_file}: {loop.n} samples at dt = {loop.dt:g} s, '
           f'{args.iterations} iterations per law')
-    runs = {}
+    runs, predictions = {}, {}
     for name, (law, build_s) in built.items():
         run = run_iterations(law, loop, args.iterations)
         runs[name] = (run, build_s + run.sim_s + run.law_s)
-        print('\n'.join(_table(name, run, runs[name][1])))
+        if args.predict:
+            predictions[name] = predicted_errors(name, settings[name], args.design_model_file
+                                                 or args.model_file, loop, args.iterations)
+        print('\n'.join(_table(name, run, runs[name][1], predictions.get(name))))
     if args.json is not None:
-        args.json.write_text(json.dumps(_json(args, loop, runs, settings), indent=1))
+        args.json.write_text(json.dumps(_json(args, loop, runs, settings, predictions),
+                                        indent=1, allow_nan=False))
     if args.plot is not None:
         _plot(args.plot, runs)
     diverged = [name for name, (run, _) in runs.items() if run.diverged]

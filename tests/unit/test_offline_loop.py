@@ -187,14 +187,17 @@ def test_cli_runs_and_writes_json_and_plot(motor: Path, tmp_path: Path, capsys):
     code = _main(['--model-file', str(motor), '--dt', '0.001', '--duration-s', '1.5',
                   '--laws', 'norm_optimal,model_free', '--iterations', '2',
                   '--set', 'model_free.step_size=1e3', '--set', 'model_free.excitation_a=1e-6',
-                  '--json', str(out),
-                  '--plot', str(png)])
+                  '--json', str(out), '--plot', str(png), '--predict'])
     text = capsys.readouterr().out
     assert code == 0, text
-    assert 'exc' in text and 'norm_optimal' in text
+    assert 'exc' in text and 'norm_optimal' in text and 'predicted [m]' in text
     doc = json.loads(out.read_text())
     assert doc['samples'] == 1500 and doc['dt_s'] == 0.001
+    no = doc['laws']['norm_optimal']
+    loop = [t['max_abs_error_m'] for t in no['trials']]
+    np.testing.assert_allclose(no['predicted_max_abs_error_m'], loop, rtol=0.02)
     mf = doc['laws']['model_free']
+    assert mf['predicted_max_abs_error_m'] is None
     assert mf['settings'] == {'step_size': 1e3, 'excitation_a': 1e-6}
     assert mf['excitation_trials'] == 2 and len(mf['trials']) == 5
     assert png.stat().st_size > 1000
@@ -209,10 +212,12 @@ def test_cli_exit_2_for_a_diverging_law(motor: Path, tmp_path: Path, capsys, ext
     wrong = dict(MOTOR, plant={'num': [0.5], 'den': [0.1, 1.0, 0.0]})  # K 4x too small
     extra = [str(_write(tmp_path, 'wrong.yaml', wrong)) if a == 'WRONG' else a for a in extra]
     code = _main(['--model-file', str(motor), '--dt', '0.001', '--duration-s', '1.5',
-                  '--iterations', '4'] + extra)
+                  '--iterations', '4', '--json', str(tmp_path / 'out.json')] + extra)
     captured = capsys.readouterr()
     assert code == 2, captured.out + captured.err
     assert 'DIVERGED' in captured.out and 'diverged' in captured.err
+    doc = json.loads((tmp_path / 'out.json').read_text())   # strict JSON (no NaN)
+    assert next(iter(doc['laws'].values()))['diverged'] is True
 
 
 @pytest.mark.parametrize('argv, message', [

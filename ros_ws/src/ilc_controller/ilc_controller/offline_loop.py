@@ -19,7 +19,8 @@ at dt [s] for a feed-forward Δu [A] and give the trial data the laws take (keys
 iteration the law's update and the next trial; a law that needs excitation trials
 (model_free) gets one before each update (``excitation_input``, ``set_excitation``).
 ``lifted_iterations`` runs a law on the design model's lifted recursion
-e_k = e_0 − P Δu_k instead of a loop: the prediction the loop is checked against.
+e_k = e_0 − P Δu_k instead of a loop: the prediction the loop is checked against
+(``predicted_errors`` from a model file).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from .model_file import (PICKLE_SUFFIXES, ModelFileError, _read_yaml, control_sy
                          load_control_pickle, model_source)
 
 __all__ = ['TrialLoop', 'LinearLoop', 'SliderLoop', 'load_loop', 'model_file_dt', 'build_law',
-           'TrialResult', 'LawRun', 'run_iterations', 'lifted_iterations',
+           'TrialResult', 'LawRun', 'run_iterations', 'lifted_iterations', 'predicted_errors',
            'DIVERGENCE_FACTOR']
 
 #: A run diverged when a trial's max|e| exceeds this many times trial 0's (or is not finite).
@@ -351,16 +352,36 @@ def lifted_iterations(law: LearningLaw, model: Any, trial0: Mapping[str, np.ndar
     on the lifted recursion e_k = e_0 − P Δu_k (P = ``model.forward``, an LTI
     ``DesignModel``; e_0 = trial0['e']). The trial data passed to the law keep
     trial 0's other signals, with y = r − e_k and u_ff = Δu_k (no u_fb: laws
-    that learn from the error only).
+    that learn from the error only). NaN from the first non-finite e_k on.
     """
     e0 = np.asarray(trial0['e'], dtype=float)
     base = {k: np.asarray(v) for k, v in trial0.items() if k not in ('u_fb', 'u')}
     du = np.zeros(e0.size)
-    out = [float(np.max(np.abs(e0)))]
+    out = np.full(iterations + 1, math.nan)
+    out[0] = float(np.max(np.abs(e0)))
     e = e0
-    for _ in range(iterations):
+    for k in range(1, iterations + 1):
         data = dict(base, e=e, y=base['r'] - e, u_ff=du)
-        du = law.update(du, data)
-        e = e0 - model.forward(du)
-        out.append(float(np.max(np.abs(e))))
-    return np.array(out)
+        with np.errstate(over='ignore', invalid='ignore'):
+            du = law.update(du, data)
+            e = e0 - model.forward(du)
+        if not np.all(np.isfinite(e)):
+            break
+        out[k] = float(np.max(np.abs(e)))
+    return out
+
+
+def predicted_errors(name: str, settings: Any, model_file: str | Path, loop: TrialLoop,
+                     iterations: int) -> np.ndarray | None:
+    """``lifted_iterations`` of law ``name`` (a fresh one) on its design model from
+    ``model_file``, from the loop's trial 0 (Δu = 0); None for a law without an LTI
+    design model (pd_type, model_free; norm_optimal on a rigid_slider file: LTV).
+    """
+    from .laws import DesignModel
+    if name not in MODEL_LAWS:
+        return None
+    model = model_source(model_file, loop.dt, name)
+    if not isinstance(model, DesignModel) or model.ltv:
+        return None
+    law = make_law(name, settings, model, loop.dt, loop.current_limit_a)
+    return lifted_iterations(law, model, loop.run(np.zeros(loop.n), 0), iterations)

@@ -92,6 +92,7 @@ def test_norm_optimal_converges_monotonically(motor: Path):
 def test_loop_without_a_controller(delay: Path):
     loop = load_loop(delay, printer_profile(DT, 1.0))
     assert isinstance(loop, LinearLoop) and model_file_dt(delay) == DT
+    assert not loop.exact_state_space   # lfilter of the transfer functions
     du = np.zeros(loop.n)
     du[0] = 1.0
     data = loop.run(du)
@@ -124,6 +125,22 @@ def test_loop_with_a_controller_matches_the_design_model(motor: Path):
     np.testing.assert_allclose(d1['e'] - d0['e'], -p.forward(du), atol=1e-12, rtol=0)
     np.testing.assert_allclose(d1['u'], d1['u_fb'] + du)
     assert np.max(np.abs(d1['u_fb'])) > 0.0
+
+
+def test_a_high_order_loop_steps_its_state_space():
+    """Eight repeated poles at 0.99: the transfer function's impulse response is not
+    exact to 1e-9, so the loop steps the state space (the DC motor's is exact).
+    """
+    import control
+    from ilc_controller.laws import DesignModel
+    n = 8
+    a, b, c = np.eye(n) * 0.99 + np.eye(n, k=-1) * 0.01, np.eye(n, 1), np.eye(1, n, n - 1)
+    ref = printer_profile(DT, 1.0)
+    loop = LinearLoop(control.ss(a, b, c, 0.0, DT), None, ref)
+    assert loop.exact_state_space
+    du = np.random.default_rng(1).standard_normal(ref.n)
+    want = DesignModel(a, b[:, 0], c[0], 0.0, DT).forward(du)
+    np.testing.assert_allclose(loop.run(du)['y'], want, atol=1e-12 * np.max(np.abs(want)))
 
 
 @pytest.mark.parametrize('name', MODEL_LAWS)

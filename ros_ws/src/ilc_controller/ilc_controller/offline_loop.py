@@ -9,8 +9,10 @@ at dt [s] for a feed-forward Δu [A] and give the trial data the laws take (keys
   u = C(r − y_m) + Δu, y = G u, y_m = y + noise (what is recorded and fed back);
   without a controller u = Δu and u_fb = 0. Each channel of the interconnection
   (r, Δu, noise → y, u_fb) runs as ``scipy.signal.lfilter`` of its transfer
-  function, O(N); v is the central difference of the noise-free y (slider_sim
-  also measures the velocity without noise).
+  function, O(N) (the state space stepped by ``scipy.signal.dlsim`` instead when
+  the transfer functions' impulse responses are not exact to 1e-9); v is the
+  central difference of the noise-free y (slider_sim also measures the velocity
+  without noise).
 - ``SliderLoop``: a ``rigid_slider`` document, run as the project's nonlinear numpy
   loop (``closed_loop.simulate_closed_loop`` on a ``slider_sim`` SliderSimulation:
   Coulomb friction, the default step disturbance, the drive's current limit).
@@ -93,27 +95,48 @@ class LinearLoop:
         if poles.size and np.max(np.abs(poles)) >= 1.0:
             raise ValueError(f'the loop is not stable (largest pole magnitude '
                              f'{float(np.max(np.abs(poles))):.6g} >= 1)')
-        self._channels = self._transfer_functions(loop)
+        self._ss = tuple(np.asarray(m, dtype=float) for m in (loop.A, loop.B, loop.C, loop.D))
+        self._channels = self._transfer_functions()
+        self.exact_state_space = not self._transfer_functions_agree()
         self._free = self._response(0, self.r) if self.has_controller else None
 
-    @staticmethod
-    def _transfer_functions(loop: Any) -> list[list[tuple[np.ndarray, np.ndarray]]]:
-        """[input][output] (num, den) in powers of z⁻¹ of the state-space ``loop``."""
+    def _transfer_functions(self) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+        """[input][output] (num, den) in powers of z⁻¹ of the loop's state space."""
         import scipy.signal
-        a, b, c, d = (np.asarray(m, dtype=float) for m in (loop.A, loop.B, loop.C, loop.D))
-        out = []
-        for j in range(b.shape[1]):
-            if a.size == 0:
-                out.append([(d[i, j:j + 1], np.ones(1)) for i in range(c.shape[0])])
-                continue
-            num, den = scipy.signal.ss2tf(a, b, c, d, input=j)
-            out.append([(np.asarray(num[i], float), np.asarray(den, float))
-                        for i in range(c.shape[0])])
-        return out
+        a, b, c, d = self._ss
+        if a.size == 0:   # a static gain
+            return [[(d[i, j:j + 1], np.ones(1)) for i in range(c.shape[0])]
+                    for j in range(b.shape[1])]
+        tfs = [scipy.signal.ss2tf(a, b, c, d, input=j) for j in range(b.shape[1])]
+        return [[(np.asarray(num[i], float), np.asarray(den, float)) for i in range(c.shape[0])]
+                for num, den in tfs]
+
+    def _transfer_functions_agree(self, samples: int = 400, tol: float = 1e-9) -> bool:
+        """The transfer functions' impulse responses equal the state space's Markov
+        parameters (D, CB, CAB, ...) over ``samples`` to ``tol`` of their peak (a
+        high-order loop's polynomial coefficients can lose that accuracy; then
+        ``_response`` steps the state space instead, ``scipy.signal.dlsim``).
+        """
+        import scipy.signal
+        a, b, c, d = self._ss
+        impulse = np.zeros(samples)
+        impulse[0] = 1.0
+        x, markov = b.copy(), [d]
+        for _ in range(samples - 1):
+            markov.append(c @ x)
+            x = a @ x
+        want = np.stack(markov)                                  # (samples, out, in)
+        got = np.stack([np.stack([scipy.signal.lfilter(num, den, impulse) for num, den in ch])
+                        for ch in self._channels], axis=-1)      # (out, samples, in)
+        err = np.max(np.abs(got.transpose(1, 0, 2) - want))
+        return bool(err <= tol * max(float(np.max(np.abs(want))), 1e-300))
 
     def _response(self, j: int, x: np.ndarray) -> np.ndarray:
         """(outputs, N) response of the loop's outputs to input j alone."""
         import scipy.signal
+        if self.exact_state_space:
+            a, b, c, d = self._ss
+            return scipy.signal.dlsim((a, b[:, j:j + 1], c, d[:, j:j + 1], self.dt), x)[1].T
         return np.stack([scipy.signal.lfilter(num, den, x) for num, den in self._channels[j]])
 
     def run(self, delta_u: np.ndarray, trial: int = 0,

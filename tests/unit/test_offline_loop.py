@@ -21,7 +21,7 @@ import yaml
 
 from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.laws import LAW_SETTINGS, LAWS, MODEL_LAWS
-from ilc_controller.model_file import model_source
+from ilc_controller.laws import model_from_file
 from ilc_controller.offline_loop import (LinearLoop, SliderLoop, build_law, lifted_iterations,
                                          load_loop, model_file_dt, run_iterations)
 from trajectory_server.profiles import printer_profile
@@ -108,10 +108,10 @@ def test_loop_without_a_controller(delay: Path):
 
 def test_loop_with_a_controller_matches_the_design_model(motor: Path):
     """e_0 = r − CG/(1 + CG) r, and e_k − e_0 = −P Δu with P the model file's closed
-    loop (model_source).
+    loop (laws.model_from_file).
     """
     import control
-    from ilc_controller.model_file import control_system
+    from ilc_model.model_file import control_system
     ref = printer_profile(DT, 1.5)
     loop = load_loop(motor, ref)
     g, c = (control_system(k, MOTOR[k], DT) for k in ('plant', 'controller'))
@@ -121,7 +121,7 @@ def test_loop_with_a_controller_matches_the_design_model(motor: Path):
     rng = np.random.default_rng(3)
     du = rng.standard_normal(ref.n) * 0.01
     d0, d1 = loop.run(np.zeros(ref.n)), loop.run(du)
-    p = model_source(motor, DT, 'gradient')
+    p = model_from_file('gradient', motor, DT)
     np.testing.assert_allclose(d1['e'] - d0['e'], -p.forward(du), atol=1e-12, rtol=0)
     np.testing.assert_allclose(d1['u'], d1['u_fb'] + du)
     assert np.max(np.abs(d1['u_fb'])) > 0.0
@@ -132,7 +132,7 @@ def test_a_high_order_loop_steps_its_state_space():
     exact to 1e-9, so the loop steps the state space (the DC motor's is exact).
     """
     import control
-    from ilc_controller.laws import DesignModel
+    from ilc_model.design_model import DesignModel
     n = 8
     a, b, c = np.eye(n) * 0.99 + np.eye(n, k=-1) * 0.01, np.eye(n, 1), np.eye(1, n, n - 1)
     ref = printer_profile(DT, 1.0)
@@ -151,7 +151,7 @@ def test_prediction_matches_the_loop(motor: Path, name: str):
     settings = LAW_SETTINGS[name]()
     run = run_iterations(build_law(name, settings, motor, DT), loop, 4)
     predicted = lifted_iterations(build_law(name, settings, motor, DT),
-                                  model_source(motor, DT, name), loop.run(np.zeros(ref.n)), 4)
+                                  model_from_file(name, motor, DT), loop.run(np.zeros(ref.n)), 4)
     np.testing.assert_allclose(run.max_errors(), predicted, rtol=0.02)
     assert predicted[-1] < 0.5 * predicted[0]
 
@@ -166,7 +166,9 @@ def test_measurement_noise_is_seeded(motor: Path):
 
 def test_the_slider_runs_its_nonlinear_loop(tmp_path: Path):
     from ilc_controller.pd import PDController
-    from slider_sim.plant import Disturbance, LinearFrictionPlant, SliderSimulation
+    from ilc_model.disturbance import Disturbance
+    from ilc_model.slider import LinearFrictionPlant
+    from ilc_model.simulation import SliderSimulation
     path = _write(tmp_path, 'slider.yaml', {'rigid_slider': {},
                                              'pd': {'kp_a_per_m': 207.8, 'kd_as_per_m': 4.1}})
     ref = printer_profile(DT, 8.5)   # past the step disturbance's start, 8 s

@@ -35,10 +35,10 @@ from typing import Any, Mapping, Protocol
 
 import numpy as np
 
-from .laws import MODEL_LAWS, LearningLaw, make_law
+from .laws import MODEL_LAWS, LearningLaw, make_law, model_from_file
 from .metrics import trial_metrics
-from .model_file import (PICKLE_SUFFIXES, ModelFileError, _read_yaml, control_system,
-                         load_control_pickle, model_source)
+from ilc_model.model_file import (PICKLE_SUFFIXES, ModelFileError, control_system,
+                                  load_control_pickle, read_document)
 
 __all__ = ['TrialLoop', 'LinearLoop', 'SliderLoop', 'load_loop', 'model_file_dt', 'build_law',
            'TrialResult', 'LawRun', 'run_iterations', 'lifted_iterations', 'predicted_errors',
@@ -172,10 +172,11 @@ class SliderLoop:
     def __init__(self, doc: Mapping[str, Any], reference: Any, noise_std_m: float = 0.0,
                  seed: int = 0, where: str = 'model') -> None:
         from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
-        from slider_sim.plant import Disturbance, SliderSimulation
-        from .model_file import _rigid_slider
+        from ilc_model.disturbance import Disturbance
+        from ilc_model.simulation import SliderSimulation
+        from ilc_model.model_file import rigid_slider_loop
         from .pd import PDController
-        plant, kp, kd = _rigid_slider(doc, where)
+        plant, kp, kd = rigid_slider_loop(doc, where)
         self.dt, self.n, self.reference = float(reference.dt), int(reference.n), reference
         self.current_limit_a = float(DEFAULT_CURRENT_LIMIT_A)
         self.sim = SliderSimulation(plant, self.dt, disturbance=Disturbance(),
@@ -202,7 +203,7 @@ def model_file_dt(path: str | Path) -> float | None:
         sections: list[Any] = [{'pickle': str(p)}]
         base = None
     else:
-        doc = _read_yaml(p)
+        doc = read_document(p)
         if not isinstance(doc, Mapping) or 'rigid_slider' in doc:
             return None
         sections, base = [doc.get('plant'), doc.get('controller')], p.parent
@@ -231,7 +232,7 @@ def load_loop(path: str | Path, reference: Any, noise_std_m: float = 0.0,
         doc: Any = {'plant': {'pickle': str(p)}}
         base = None
     else:
-        doc, base = _read_yaml(p), p.parent
+        doc, base = read_document(p), p.parent
     if isinstance(doc, Mapping) and 'rigid_slider' in doc:
         return SliderLoop(doc, reference, noise_std_m, seed, where)
     if not isinstance(doc, Mapping) or 'plant' not in doc:
@@ -249,10 +250,10 @@ def load_loop(path: str | Path, reference: Any, noise_std_m: float = 0.0,
 
 def build_law(name: str, settings: Any, model_file: str | Path, dt: float,
               current_limit_a: float = math.inf) -> LearningLaw:
-    """Law ``name`` with its design model from ``model_file`` (``model_source``; the
+    """Law ``name`` with its design model from ``model_file`` (``laws.model_from_file``; the
     model-free laws need none).
     """
-    model = model_source(model_file, dt, name) if name in MODEL_LAWS else None
+    model = model_from_file(name, model_file, dt) if name in MODEL_LAWS else None
     return make_law(name, settings, model, dt, current_limit_a)
 
 
@@ -400,10 +401,10 @@ def predicted_errors(name: str, settings: Any, model_file: str | Path, loop: Tri
     ``model_file``, from the loop's trial 0 (Δu = 0); None for a law without an LTI
     design model (pd_type, model_free; norm_optimal on a rigid_slider file: LTV).
     """
-    from .laws import DesignModel
+    from ilc_model.design_model import DesignModel
     if name not in MODEL_LAWS:
         return None
-    model = model_source(model_file, loop.dt, name)
+    model = model_from_file(name, model_file, loop.dt)
     if not isinstance(model, DesignModel) or model.ltv:
         return None
     law = make_law(name, settings, model, loop.dt, loop.current_limit_a)

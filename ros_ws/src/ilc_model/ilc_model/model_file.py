@@ -83,7 +83,7 @@ __all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', '
            'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES', 'model_source',
            'rigid_slider_document', 'rigid_slider_source', 'write_rigid_slider_model',
            'PD_KEYS', 'load_analysis_model', 'rigid_slider_loop', 'load_loop',
-           'loop_from_mapping']
+           'loop_from_mapping', 'read_document']
 
 _SS_KEYS = {'a', 'b', 'c', 'd', 'dt'}
 _TF_KEYS = {'num', 'den', 'dt'}
@@ -336,7 +336,8 @@ def design_model_from_mapping(doc: Any, dt: float, where: str = 'model',
                        name=f'{where} closed loop' if 'controller' in doc else where)
 
 
-def _read_yaml(p: Path) -> Any:
+def read_document(p: Path) -> Any:
+    """The parsed YAML of model file ``p`` (ModelFileError naming it when unreadable)."""
     import yaml
     try:
         return yaml.safe_load(p.read_text())
@@ -355,7 +356,7 @@ def model_source(path: str | Path, dt: float, ltv: bool = False, who: str = 'a l
     p = Path(path)
     _refuse_frequency_response(p, who)
     if p.suffix.lower() not in PICKLE_SUFFIXES:
-        doc = _read_yaml(p)
+        doc = read_document(p)
         if isinstance(doc, Mapping) and 'rigid_slider' in doc:
             return rigid_slider_source(doc, dt, ltv, f'model file {p}')
     return load_design_model(p, dt)
@@ -473,7 +474,7 @@ def load_design_model(path: str | Path, dt: float) -> DesignModel:
     if p.suffix.lower() in PICKLE_SUFFIXES:
         return design_model_from_mapping({'plant': {'pickle': str(p)}}, dt,
                                          where=f'model file {p}')
-    doc = _read_yaml(p)
+    doc = read_document(p)
     if isinstance(doc, Mapping) and 'rigid_slider' in doc:
         return rigid_slider_source(doc, dt, False, f'model file {p}')
     return design_model_from_mapping(doc, dt, where=f'model file {p}', base=p.parent)
@@ -508,4 +509,4 @@ def load_loop(path: str | Path, dt: float) -> Any:
     _refuse_frequency_response(p, 'a trial simulation')
     if p.suffix.lower() in PICKLE_SUFFIXES:
         return loop_from_mapping({'plant': {'pickle': str(p)}}, dt, where=f'model file {p}')
-    return loop_from_mapping(_read_yaml(p), dt, where=f'model file {p}', base=p.parent)
+    return loop_from_mapping(read_document(p), dt, where=f'model file {p}', base=p.parent)

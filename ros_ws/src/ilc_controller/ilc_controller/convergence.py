@@ -73,7 +73,7 @@ __all__ = ['SampledClosedLoop', 'ConvergenceReport', 'PredictedError', 'sampled_
            'lifted_q_filter',
            'lifted_iteration_matrix', 'linear_trial', 'predict_converged_error',
            'analyze_convergence', 'LawPrediction', 'LawReport', 'lifted_law_matrix',
-           'analyze_law', 'law_frequency_gain', 'learning_operator_response',
+           'analyze_law', 'law_frequency_gain', 'learning_operator_response', 'law_prediction',
            'measured_learning_circle']
 
 _RHO_TOL = 1e-9
@@ -699,7 +699,11 @@ def lifted_law_matrix(law: Any, p_true: np.ndarray, v: np.ndarray | None = None)
     return m
 
 
-def _law_prediction(name: str, m: np.ndarray, p: np.ndarray, dead: int) -> LawPrediction:
+def law_prediction(name: str, m: np.ndarray, p: np.ndarray, dead: int) -> LawPrediction:
+    """The verdict of a lifted Δu iteration M (n × n) with the lifted map P of the
+    model it runs on, the last ``dead`` inputs (which reach no sample of the window) left
+    out (``LawPrediction``).
+    """
     k = m.shape[0] - dead
     mo = m[:k, :k]
     rho = float(np.max(np.abs(np.linalg.eigvals(mo))))
@@ -754,14 +758,14 @@ def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int
     col = np.abs(h) > 1e-12 * max(float(np.max(np.abs(h))), 1e-300)
     lag = int(np.flatnonzero(col)[0]) if np.any(col) else n
     dead = max(dead, lag)
-    pred_d = _law_prediction(design.name, lifted_law_matrix(law, p_d, vel), p_d, dead)
+    pred_d = law_prediction(design.name, lifted_law_matrix(law, p_d, vel), p_d, dead)
     pred_t = None
     if true_model is not None:
         if hasattr(true_model, 'model') and not hasattr(true_model, 'lifted'):
             true_model = true_model.model(vel)
         true_model.check_dt(design.dt)
         p_t = true_model.lifted(n)
-        pred_t = _law_prediction(true_model.name, lifted_law_matrix(law, p_t, vel), p_t, dead)
+        pred_t = law_prediction(true_model.name, lifted_law_matrix(law, p_t, vel), p_t, dead)
         if pred_t.verdict == 'divergent' and pred_d.verdict != 'divergent':
             messages.append('converges for the design model but NOT for the true model: the '
                             'model error breaks the law; raise its robustness (norm_optimal: '

@@ -3,10 +3,10 @@ r"""Compare learning laws offline: N ILC iterations of each law on a model, no R
 
     scripts/ros_env.sh python scripts/simulate_laws.py --model-file MODEL.yaml [--dt S]
         [--reference-csv REF.csv | --duration-s S] [--laws norm_optimal,inverse]
-        [--iterations 10] [--noise-std-m M --seed K] [--set LAW.FIELD=VALUE ...]
+        [--iterations 10] [--noise-std-m M --seed K] [--LAW-PARAMETER VALUE ...]
         [--design-model-file OTHER.yaml] [--predict] [--json OUT.json] [--plot OUT.png]
 
-Inputs. MODEL.yaml is a model file (ilc_controller.model_file): ``plant:`` (current
+Inputs. MODEL.yaml is a model file (ilc_model.model_file): ``plant:`` (current
 [A] -> position [m]) and optional ``controller:`` (e = r - y [m] -> current [A]),
 state space (a, b, c, d[, dt]) or transfer function (num, den[, dt]), or a pickle; it
 is simulated as the linear loop u = C(r - y) + du, y = G u (no controller: u = du).
@@ -15,8 +15,9 @@ A ``rigid_slider:`` + ``pd:`` document runs the project's nonlinear slider loop 
 required when the model file fixes no sample time. The reference is the default
 printer profile (trajectory_server's, over --duration-s) or a CSV with a header row
 ``t,position[,velocity[,acceleration]]`` (s, m, m/s, m/s^2). Each law starts from its
-default settings (ilc_controller.laws.LAW_SETTINGS); ``--set inverse.gain=1.0``
-changes one field (numbers: plain floats, 1e-6 is a number; repeatable). The laws'
+default settings (the learner's parameters, ilc_controller.learner_params); one flag
+per learner parameter changes it, with the parameter's name (``--inverse-gain 1.0`` is
+``ilc_learner.inverse_gain``; numbers as 1e-6, 2E3 or .5; ``--help`` lists them). The laws'
 design model comes from --design-model-file (default: MODEL.yaml), to try a law on
 a model that is not the loop's.
 
@@ -35,7 +36,7 @@ Exit codes: 0 every law ran; 1 bad input (one line on stderr); 2 some law diverg
 
 Example:
     scripts/ros_env.sh python scripts/simulate_laws.py --model-file motor.yaml --dt 0.001 \
-        --laws norm_optimal,gradient --iterations 5 --set gradient.step_fraction=0.9
+        --laws norm_optimal,gradient --iterations 5 --gradient-step-fraction 0.9
 """
 from __future__ import annotations
 
@@ -52,6 +53,8 @@ import math  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, Sequence  # noqa: E402
+
+from ilc_motion.law_flags import add_law_flags, law_overrides  # noqa: E402
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 1, 2
 PROG = 'simulate_laws'
@@ -84,50 +87,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--noise-std-m', type=float, default=0.0,
                    help='position measurement noise, standard deviation [m] (default 0)')
     p.add_argument('--seed', type=int, default=0, help='noise seed (trial k: (seed, k))')
-    p.add_argument('--set', action='append', default=[], metavar='LAW.FIELD=VALUE',
-                   help='override a setting of one law (repeatable)')
     p.add_argument('--predict', action='store_true',
                    help="add the design model's lifted prediction of max|e| per iteration")
     p.add_argument('--json', type=Path, metavar='OUT', help='write the results as JSON')
     p.add_argument('--plot', type=Path, metavar='OUT.png', help='plot max|e| per iteration')
+    add_law_flags(p)
     return p
 
 
-def _value(text: str, default: Any, where: str) -> Any:
-    """``text`` as the type of the field's default (int, float or str)."""
-    if isinstance(default, str):
-        return text
+def law_settings(laws: Sequence[str], args: argparse.Namespace) -> dict[str, Any]:
+    """Each law's settings: the learner's parameter defaults (its ParamSpecs) with the law
+    flags given (``law_flags``: the same names as the parameters).
+    """
+    from ilc_controller.laws import settings_from_params
+    from ilc_controller.learner_params import PARAMETERS
+    params = {spec.name: spec.default for spec in PARAMETERS}
+    params.update(law_overrides(args))
     try:
-        value = int(text) if isinstance(default, int) else float(text)
-    except ValueError:
-        kind = 'an integer' if isinstance(default, int) else 'a number'
-        raise BadInput(f'--set {where}: {text!r} is not {kind}') from None
-    if not math.isfinite(value):
-        raise BadInput(f'--set {where}: {text!r} is not a finite number')
-    return value
-
-
-def law_settings(laws: Sequence[str], items: Sequence[str]) -> dict[str, Any]:
-    """Each law's default settings with the ``--set LAW.FIELD=VALUE`` overrides."""
-    from ilc_controller.laws import LAW_SETTINGS
-    changes: dict[str, dict[str, Any]] = {name: {} for name in laws}
-    for item in items:
-        key, eq, text = item.partition('=')
-        law, dot, name = key.strip().partition('.')
-        if not eq or not dot or not name:
-            raise BadInput(f'--set {item!r}: expected LAW.FIELD=VALUE')
-        if law not in changes:
-            raise BadInput(f'--set {item!r}: law {law!r} is not in --laws ({",".join(laws)})')
-        defaults = LAW_SETTINGS[law]()
-        fields = [f.name for f in dataclasses.fields(defaults)]
-        if name not in fields:
-            raise BadInput(f'--set {item!r}: {law} has no setting {name!r} (settings: '
-                           f'{", ".join(fields)})')
-        changes[law][name] = _value(text.strip(), getattr(defaults, name), key)
-    try:
-        return {law: dataclasses.replace(LAW_SETTINGS[law](), **changes[law]) for law in laws}
-    except ValueError as exc:
-        raise BadInput(f'--set: {exc}') from None
+        return {law: settings_from_params(law, params) for law in laws}
+    except (ValueError, TypeError) as exc:
+        raise BadInput(f'law settings: {exc}') from None
 
 
 def _reference(args: argparse.Namespace, dt: float) -> Any:
@@ -147,7 +126,7 @@ def prepare(args: argparse.Namespace) -> tuple[Any, dict[str, Any], dict[str, An
         raise BadInput(f'--laws: unknown {unknown} (laws: {",".join(LAWS)})')
     if args.iterations < 0:
         raise BadInput(f'--iterations must be >= 0, got {args.iterations}')
-    settings = law_settings(laws, args.set)
+    settings = law_settings(laws, args)
     for path in (args.model_file, args.design_model_file):
         if path is not None and not path.is_file():
             raise BadInput(f'model file {path}: no such file')

@@ -45,7 +45,7 @@ from ilc_model.frequency_response import COHERENCE_THRESHOLD, FrequencyResponse
 from ilc_controller.ilc import ILCSettings
 from ilc_model.model_file import rigid_slider_document
 from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti
-from ilc_controller.laws import LTV_LAWS, make_law, settings_from_params
+from ilc_controller.laws import LAWS, LTV_LAWS, make_law, settings_from_params
 from ilc_motion_common import topics
 from ilc_motion_common.params import BUILTIN_PARAMETERS, flat_parameters, joint_values
 from ilc_model.disturbance import Disturbance
@@ -54,6 +54,8 @@ from trajectory_server.trajectory_server_node import build_reference
 
 from .experiment import PAPER_EXPERIMENT as DEFAULT_CONFIG
 from .experiment import SHARED_PARAMETERS, node_defaults
+from .law_flags import add_law_flags, law_overrides
+from .study_view import ALL_LAWS, study_analysis, uses_study
 
 ROOT = Path(__file__).resolve().parents[2]
 EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
@@ -134,8 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         '--law',
-        choices=('pd_type', 'norm_optimal', 'gradient', 'inverse'),
-        help='learning law (default: ilc_learner.law of the config, else pd_type)',
+        choices=LAWS + (ALL_LAWS,),
+        help='learning law (default: ilc_learner.law of the config, else pd_type); all: the '
+        'design study of every law (a table)',
     )
     p.add_argument(
         '--model-file',
@@ -143,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help='design model file (YAML or pickle) of the law (default: '
         'ilc_learner.model_file, else the rigid slider with the configured slider_sim '
-        'parameters and PD, as a run of this configuration gives the learner)',
+        'parameters and PD, as a run of this configuration gives the learner); a plant '
+        '(and controller) file: the design study of the law on it (--dt: its sample time)',
     )
     p.add_argument(
         '--true-model-file',
@@ -168,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
         'the predicted error (default 10)',
     )
     p.add_argument('--plot', type=Path, default=None, help='write the learning-circle plot (PNG)')
+    p.add_argument('--json', type=Path, default=None,
+                   help='write the verdict, the report lines and the design study (JSON)')
+    add_law_flags(p)
     return p
 
 
@@ -270,6 +277,7 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace) -> di
         cfg['ilc_learner'],
         cfg['trajectory_server'],
     )
+    il.update(law_overrides(args))
     overrides = [
         (sim, 'model', args.model),
         (sim, 'dt_s', args.dt),
@@ -325,7 +333,7 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace) -> di
         raise ConfigError(f'--n-lift must be >= 4, got {args.n_lift}')
     law = args.law or il.get('law', 'pd_type')
     model_file = args.model_file or (Path(il['model_file']) if il.get('model_file') else None)
-    if law != 'pd_type':
+    if law not in ('pd_type', ALL_LAWS):
         try:
             law_settings = settings_from_params(law, il)
         except (ValueError, KeyError) as exc:
@@ -348,6 +356,7 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace) -> di
         'design_document': design_document,
         'true_model_file': args.true_model_file,
         'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0),
+        'learner': il,
     }
 
 
@@ -528,6 +537,8 @@ def analyze(args: argparse.Namespace) -> DesignAnalysis:
 
 def _analyze_one(d: dict[str, Any], args: argparse.Namespace) -> DesignAnalysis:
     """The analysis of one joint's design ``d`` (:func:`resolve`)."""
+    if uses_study(d):
+        return study_analysis(d, args, DesignAnalysis, ConfigError)
     if d['law'] != 'pd_type':
         return analyze_other_law(d, args)
     s = d['settings']
@@ -613,6 +624,16 @@ def _measured_line(frf: Any, f: np.ndarray, curve: np.ndarray, args: Any) -> str
     )
 
 
+def write_json(result: DesignAnalysis, path: Path) -> None:
+    """The verdict, the report lines and (a design study) its data as JSON at ``path``."""
+    import json
+    data: dict[str, Any] = {'verdict': result.verdict, 'flagged': result.flagged,
+                            'lines': result.lines}
+    if hasattr(result.report, 'to_dict'):
+        data['study'] = result.report.to_dict()
+    Path(path).write_text(json.dumps(data, indent=2, allow_nan=False) + '\n')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The command: print the analysis, draw it with --plot; exit 0 (OK), 2 (flagged)
     or 1 (bad configuration).
@@ -624,6 +645,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'analyze_convergence: error: {exc}', file=sys.stderr)
         return EXIT_ERROR
     print('\n'.join(result.lines))
+    if args.json is not None:
+        write_json(result, args.json)
+        print(f'JSON written to {args.json}')
     if args.plot is not None and result.can_plot:
         result.plot(args.plot)
         print(f'plot written to {args.plot}')

@@ -15,11 +15,11 @@ from .errors import DesignRefused, ExperimentError
 
 
 def check_design(config: Any, run_dir: Path, console: Any,
-                 model_free: bool = False, learning: bool = True) -> Callable[[], None] | None:
+                 learning: bool = True) -> Callable[[], None] | None:
     """Analyse the design of ``run_dir/params.yaml`` unless ``config.design_check`` is
     'off', the run is PD only or its learner disabled (``learning`` false: Δu = 0,
-    nothing to analyse), or the learner's law is model-free (``model_free``: it has no
-    design model to analyse; noted on the console and in convergence.txt).
+    nothing to analyse). The model-free law (and a user's model file) get the design
+    study of analyze_convergence (``study_view``).
 
     Returns:
         for a design that is run: the writer of ``convergence.png`` (about 1 s of
@@ -31,12 +31,6 @@ def check_design(config: Any, run_dir: Path, console: Any,
         ExperimentError: the analysis could not run (bad configuration, a failure).
     """
     if config.design_check == 'off' or config.pd_only or not learning:
-        return None
-    if model_free:
-        note = ('convergence analysis: not run: the model-free law has no design model '
-                '(it estimates Pᵀe from its EXCITATION trials)')
-        (run_dir / 'convergence.txt').write_text(note + '\n')
-        console.print(note)
         return None
     from .design_analysis import analyze, build_parser
     text_path, plot_path = run_dir / 'convergence.txt', run_dir / 'convergence.png'

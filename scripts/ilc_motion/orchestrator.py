@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from ilc_controller.laws import needs_excitation
 
 from .bag_policy import bag_holds_trial, check_bag
 from .console import print_progress, print_progress_header
@@ -138,7 +137,6 @@ class Orchestrator(Supervision, RunFolder):
             # stopped in ``finally``; no trial has run).
             learner = self.effective_params.get('ilc_learner', {})
             plot = check_design(cfg, self.run_dir, self.console,
-                                needs_excitation(str(learner.get('law', 'pd_type'))),
                                 learning=bool(learner.get('enabled', True)))
             first = self._wait_ready()  # the first trial: 0, or where a learner resumed
             t_ready = time.monotonic()

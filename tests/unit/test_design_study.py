@@ -65,6 +65,7 @@ def test_every_law_gets_a_verdict_on_the_users_plant(delay_loop) -> None:
     assert by['inverse'].verdict == 'refused' and 'Nyquist' in by['inverse'].messages[0]
     # pd_type from u_fb on a plant without feedback learns nothing, and says so
     assert by['pd_type'].max_abs_error_m[-1] == pytest.approx(by['pd_type'].max_abs_error_m[0])
+    assert by['pd_type'].verdict == 'learns nothing'
     assert any('no feedback controller' in m for m in by['pd_type'].messages)
     assert res.flagged
     d = res.to_dict()
@@ -105,3 +106,70 @@ def test_the_predicted_trials_match_a_time_domain_simulation(motor_loop, law) ->
         np.testing.assert_allclose(trial['y'], y_sim, rtol=0,
                                    atol=1e-6 * float(np.max(np.abs(r - free[0]))))
         du, _ = _update(law_obj, du, trial, motor_loop, r, free)
+
+
+def _settings_that_run(name: str):
+    """Settings the delay plant (Ts 0.01 s, no controller) can take: the defaults but a
+    Q below Nyquist, learning from e, and a model-free step below its bound (0.19).
+    """
+    from ilc_controller.ilc import ILCSettings
+    from ilc_controller.laws import LAW_SETTINGS, ModelFreeSettings
+    if name == 'pd_type':
+        return ILCSettings(kp=0.2, kd_s=0.0, lead_samples=1, learning_signal='error')
+    if name == 'inverse':
+        return InverseSettings(gain=0.5, q_cutoff_hz=0.0)
+    if name == 'model_free':
+        return ModelFreeSettings(step_size=0.09)
+    return LAW_SETTINGS[name]()
+
+
+@pytest.mark.parametrize('name', ['pd_type', 'norm_optimal', 'gradient', 'inverse',
+                                  'model_free'])
+def test_each_verdict_matches_the_offline_loop(tmp_path, name) -> None:
+    """The study's prediction (lifted maps, FFT convolution) against offline_loop's
+    time-domain simulation (lfilter of the interconnected loop) of the same file: the
+    same verdict, and max|e| of every trial within 2 % (where above 1e-12 m).
+    """
+    from ilc_controller.offline_loop import build_law, load_loop as sim_loop, run_iterations
+    from trajectory_server.profiles import printer_profile
+    path = tmp_path / 'delay.yaml'
+    path.write_text(DELAY_PLANT)
+    ref = printer_profile(0.01, 6.0, 0.1, 0.5, 0.5, 0.0)
+    settings = _settings_that_run(name)
+    s = study_law(name, load_loop(path, 0.01), ref.position, settings, iterations=6, n_lift=120)
+    run = run_iterations(build_law(name, settings, path, 0.01), sim_loop(path, ref), 6)
+    got = run.max_errors()
+    assert (s.verdict == 'divergent') == run.diverged, (s.verdict, run.reason)
+    want = np.asarray(s.max_abs_error_m[:got.size])
+    keep = want > 1e-12
+    np.testing.assert_allclose(got[keep], want[keep], rtol=0.02)
+
+
+def test_analyze_convergence_studies_the_users_model_file(tmp_path) -> None:
+    """analyze_convergence --model-file analyses that model (it used to analyse the
+    slider whatever the file), for pd_type and with --law all, --json, --plot.
+    """
+    import json
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[2]
+    path = tmp_path / 'delay.yaml'
+    path.write_text(DELAY_PLANT)
+    cmd = [sys.executable, str(root / 'scripts' / 'analyze_convergence.py'), '--model-file',
+           str(path), '--dt', '0.01', '--law-iterations', '3', '--n-lift', '80']
+    one = subprocess.run(cmd + ['--law', 'pd_type'], capture_output=True, text=True, timeout=300)
+    assert one.returncode == 2, one.stderr
+    assert 'delay.yaml' in one.stdout and 'learns nothing' in one.stdout
+    out = tmp_path / 'study.json'
+    every = subprocess.run(cmd + ['--law', 'all', '--json', str(out), '--plot',
+                                  str(tmp_path / 's.png'), '--learning-signal', 'error',
+                                  '--kp', '0.2', '--kd-s', '0', '--inverse-q-cutoff-hz', '0',
+                                  '--model-free-step-size', '0.09'],
+                           capture_output=True, text=True, timeout=300)
+    assert every.returncode == 0, every.stdout + every.stderr
+    data = json.loads(out.read_text())
+    assert [law['law'] for law in data['study']['laws']] == ['pd_type', 'norm_optimal',
+                                                            'gradient', 'inverse', 'model_free']
+    assert all(law['verdict'] == 'monotonic' or law['verdict'] == 'asymptotic only'
+               for law in data['study']['laws'])
+    assert (tmp_path / 's.png').stat().st_size > 10_000

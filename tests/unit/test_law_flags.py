@@ -131,9 +131,10 @@ def test_the_users_model_is_refused_for_each_default(tmp_path: Path) -> None:
     assert refused['norm_optimal'] == refused['gradient'] == []
 
 
-def test_model_free_in_the_config_runs_without_a_design_analysis(tmp_path: Path) -> None:
-    """law: model_free in --config: no refusal, and the design check (which has no model
-    to analyse) is skipped also when the learner is disabled (it failed there before).
+def test_model_free_in_the_config_gets_the_design_study(tmp_path: Path) -> None:
+    """law: model_free in --config: no refusal; the design check is skipped when the
+    learner is disabled (it failed there before), and else studies the model-free law on
+    the run's slider loop.
     """
     from ilc_motion.design_check import check_design
     from rich.console import Console
@@ -142,10 +143,12 @@ def test_model_free_in_the_config_runs_without_a_design_analysis(tmp_path: Path)
     config = ExperimentConfig.from_yaml(path)
     assert settings_refusals(config) == []
     console = Console(quiet=True)
-    assert check_design(config, tmp_path, console, model_free=True, learning=False) is None
+    assert check_design(config, tmp_path, console, learning=False) is None
     assert not (tmp_path / 'convergence.txt').exists()
-    assert check_design(config, tmp_path, console, model_free=True) is None
-    assert 'not run: the model-free law' in (tmp_path / 'convergence.txt').read_text()
+    (tmp_path / 'params.yaml').write_text('nodes:\n  ilc_learner:\n    law: model_free\n')
+    check_design(config, tmp_path, console)
+    text = (tmp_path / 'convergence.txt').read_text()
+    assert 'design OK (model_free: non-expansive (slow))' in text
 
 
 def test_a_bad_setting_is_refused_before_any_node_starts(run_experiment, tmp_path, capsys,

@@ -205,7 +205,7 @@ def test_cli_runs_and_writes_json_and_plot(motor: Path, tmp_path: Path, capsys):
     out, png = tmp_path / 'out.json', tmp_path / 'out.png'
     code = _main(['--model-file', str(motor), '--dt', '0.001', '--duration-s', '1.5',
                   '--laws', 'norm_optimal,model_free', '--iterations', '2',
-                  '--set', 'model_free.step_size=1e3', '--set', 'model_free.excitation_a=1e-6',
+                  '--model-free-step-size', '1e3', '--model-free-excitation-a', '1e-6',
                   '--json', str(out), '--plot', str(png), '--predict'])
     text = capsys.readouterr().out
     assert code == 0, text
@@ -223,8 +223,8 @@ def test_cli_runs_and_writes_json_and_plot(motor: Path, tmp_path: Path, capsys):
 
 
 @pytest.mark.parametrize('extra', [
-    ['--set', 'model_free.step_size=1e12', '--laws', 'model_free'],
-    ['--set', 'inverse.gain=1.9', '--set', 'inverse.q_cutoff_hz=0', '--laws', 'inverse',
+    ['--model-free-step-size', '1e12', '--laws', 'model_free'],
+    ['--inverse-gain', '1.9', '--inverse-q-cutoff-hz', '0', '--laws', 'inverse',
      '--design-model-file', 'WRONG'],
 ])
 def test_cli_exit_2_for_a_diverging_law(motor: Path, tmp_path: Path, capsys, extra):
@@ -241,10 +241,10 @@ def test_cli_exit_2_for_a_diverging_law(motor: Path, tmp_path: Path, capsys, ext
 
 @pytest.mark.parametrize('argv, message', [
     (['--model-file', 'MISSING'], 'no such file'),
-    (['--set', 'inverse.gain=nan'], 'not a finite number'),
-    (['--set', 'inverse.gain'], 'LAW.FIELD=VALUE'),
-    (['--set', 'inverse.nope=1'], 'no setting'),
-    (['--set', 'inverse.gain=5'], 'gain'),
+    (['--inverse-gain', 'nan'], 'not a finite number'),
+    (['--inverse-gain'], 'expected one argument'),
+    (['--inverse-nope', '1'], 'unrecognized arguments'),
+    (['--inverse-gain', '5'], 'gain'),
     (['--laws', 'nope'], 'unknown'),
     (['--iterations', 'x'], 'invalid int'),
     (['--dt', ''], 'invalid float'),

@@ -32,10 +32,13 @@ import numpy as np
 from .convergence import LawPrediction, law_prediction
 from .laws import LAW_SETTINGS, LAWS, MODEL_LAWS, make_law
 
-__all__ = ['LawStudy', 'DesignStudy', 'study', 'study_law', 'run_law', 'lifted_iteration']
+__all__ = ['LawStudy', 'DesignStudy', 'study', 'study_law', 'run_law', 'lifted_iteration',
+           'FLAGGED_VERDICTS']
 
 #: An iteration whose max|e| exceeds this multiple of the first trial's has diverged.
 DIVERGED_FACTOR = 10.0
+#: Verdicts that flag a design: it must not run as is.
+FLAGGED_VERDICTS = ('divergent', 'refused', 'learns nothing')
 #: The predicted trials stop early past this multiple (the verdict is clear by then).
 _STOP_FACTOR = 1e6
 
@@ -52,6 +55,7 @@ class LawStudy:
     excitation_trials : model_free's extra trials (not counted as iterations).
     mean_rate : geometric mean of ‖e_k+1‖₂/‖e_k‖₂ over the iterations.
     diverged : the predicted error grew past ``DIVERGED_FACTOR`` × trial 0 or non-finite.
+    learns : False when the lifted iteration is the identity (Δu never changes).
     messages : notes (e.g. why a law could not be studied).
     """
 
@@ -64,6 +68,7 @@ class LawStudy:
     mean_rate: float
     diverged: bool
     messages: tuple[str, ...] = ()
+    learns: bool = True
 
     @property
     def verdict(self) -> str:
@@ -72,6 +77,8 @@ class LawStudy:
         """
         if not self.max_abs_error_m:
             return 'refused'
+        if not self.learns:
+            return 'learns nothing'
         if self.diverged:
             return 'divergent'
         return self.lifted.verdict if self.lifted is not None else 'not analysed'
@@ -91,20 +98,21 @@ class DesignStudy:
     @property
     def flagged(self) -> bool:
         """Some law diverges on the loop it runs on, or refuses its settings."""
-        return any(s.verdict in ('divergent', 'refused') for s in self.laws)
+        return any(s.verdict in FLAGGED_VERDICTS for s in self.laws)
 
     def table(self) -> str:
         """Plain-text table: per law the verdict, ρ, σ, rate and the predicted max|e|."""
         runs_on = self.true_loop or self.loop
         head = (f'design study: laws designed on {self.loop}, run on {runs_on}; '
                 f'N = {self.samples} samples, dt = {self.dt:g} s, lifted on {self.n_lift}')
-        cols = f'{"law":<13}{"verdict":<22}{"rho":>10}{"sigma":>10}{"rate/it":>9}  max|e| [m] per trial'
+        cols = (f'{"law":<13}{"verdict":<22}{"rho":>11}{"sigma":>11}{"rate/it":>9}  '
+                'max|e| [m] per trial')
         lines = [head, cols]
         for s in self.laws:
-            rho = f'{s.lifted.rho:10.6f}' if s.lifted else f'{"-":>10}'
-            sig = f'{s.lifted.sigma:10.6f}' if s.lifted else f'{"-":>10}'
+            rho = f'{s.lifted.rho:>11.5g}' if s.lifted else f'{"-":>11}'
+            sig = f'{s.lifted.sigma:>11.5g}' if s.lifted else f'{"-":>11}'
             errs = ' '.join(f'{x:.3e}' for x in s.max_abs_error_m)
-            lines.append(f'{s.law:<13}{s.verdict:<22}{rho}{sig}{s.mean_rate:9.4f}  {errs}')
+            lines.append(f'{s.law:<13}{s.verdict:<22}{rho}{sig}{s.mean_rate:9.4g}  {errs}')
             lines.extend(f'  note ({s.law}): {m}' for m in s.messages)
         return '\n'.join(lines)
 
@@ -221,11 +229,12 @@ def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
     except ValueError as exc:
         return LawStudy(name, values, None, (), (), 0, math.nan, False, (str(exc),))
     n = int(min(n_lift, np.asarray(reference).size))
-    lifted = None
+    lifted, learns = None, True
     try:
         m = lifted_iteration(_build(name, settings, loop, loop.dt), runs_on, n)
         p = runs_on.to_output.lifted(n)
         lifted = law_prediction(runs_on.name, m, p, _dead_inputs(p))
+        learns = bool(np.any(m != np.eye(n)))
     except ValueError as exc:
         messages.append(f'no lifted verdict: {exc}')
     errors, excitations = run_law(_build(name, settings, loop, loop.dt), runs_on, reference,
@@ -244,7 +253,7 @@ def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
         messages.append('learns from the feedback signal u_fb, but this loop has no feedback '
                         'controller: u_fb = 0 and nothing is learned (use learning_signal error)')
     return LawStudy(name, values, lifted, max_abs, rms,
-                    excitations, rate, diverged, tuple(messages))
+                    excitations, rate, diverged, tuple(messages), learns)
 
 
 def study(loop: Any, reference: np.ndarray, laws: Iterable[str] = LAWS,
@@ -257,6 +266,6 @@ def study(loop: Any, reference: np.ndarray, laws: Iterable[str] = LAWS,
     names: Sequence[str] = tuple(laws)
     results = tuple(study_law(name, loop, reference, settings.get(name), true_loop,
                               iterations, n_lift) for name in names)
+    n = int(np.asarray(reference).size)
     return DesignStudy(loop.name, None if true_loop is None else true_loop.name, loop.dt,
-                       int(np.asarray(reference).size), int(min(n_lift, np.asarray(reference).size)),
-                       results)
+                       n, int(min(n_lift, n)), results)

@@ -1,0 +1,69 @@
+"""The design study of analyze_convergence for any model and every law: the command's
+view of :mod:`ilc_controller.design_study` (a table, JSON, a plot).
+
+Used when the design is not the slider's PD-type learning circle: a user's model file
+(``--model-file``, any law, pd_type included), ``--law all``, or the model-free law. The
+loop is the model file's (plant and controller), else the configured rigid slider with
+its PD (friction left out); ``--true-model-file`` (a model file, not a measured
+frequency response) is the loop the laws are predicted on.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, Callable
+
+from ilc_controller.design_study import FLAGGED_VERDICTS, DesignStudy, study
+from ilc_controller.laws import LAWS, settings_from_params
+from ilc_model.frequency_response import FREQUENCY_RESPONSE_SUFFIX
+from ilc_model.model_file import load_loop, loop_from_mapping, read_document
+
+__all__ = ['uses_study', 'study_analysis', 'ALL_LAWS']
+
+#: ``--law all``: study every law.
+ALL_LAWS = 'all'
+
+
+def _is_rigid_slider(path: Path) -> bool:
+    if path.suffix.lower() in ('.pkl', '.pickle', FREQUENCY_RESPONSE_SUFFIX):
+        return False
+    doc = read_document(path)
+    return isinstance(doc, dict) and 'rigid_slider' in doc
+
+
+def uses_study(d: dict[str, Any]) -> bool:
+    """The resolved design ``d`` goes to the design study (module docstring)."""
+    if d['law'] in (ALL_LAWS, 'model_free'):
+        return True
+    return d['model_file'] is not None and not _is_rigid_slider(Path(d['model_file']))
+
+
+def study_analysis(d: dict[str, Any], args: argparse.Namespace,
+                   make_result: Callable[..., Any], error: type[Exception]) -> Any:
+    """The study of ``d`` as a ``DesignAnalysis`` (``make_result``: its class; ``error``:
+    the command's ConfigError).
+    """
+    dt = d['dt']
+    try:
+        if d['model_file'] is not None:
+            loop = load_loop(d['model_file'], dt)
+        else:
+            loop = loop_from_mapping(d['design_document'], dt, 'the configured rigid slider')
+        true_loop = None
+        if d['true_model_file'] is not None:
+            true_loop = load_loop(d['true_model_file'], dt)
+        names = LAWS if d['law'] == ALL_LAWS else (d['law'],)
+        settings = {name: settings_from_params(name, d['learner']) for name in names}
+        result: DesignStudy = study(loop, d['reference'].position, names, settings, true_loop,
+                                    iterations=args.law_iterations,
+                                    n_lift=min(args.n_lift, d['reference'].position.size))
+    except (ValueError, KeyError, OSError) as exc:
+        raise error(str(exc)) from None
+    bad = [f'{s.law}: {s.verdict}' for s in result.laws if s.verdict in FLAGGED_VERDICTS]
+    if bad:
+        verdict = 'FLAGGED design: ' + '; '.join(bad)
+    else:
+        verdict = 'design OK (' + '; '.join(f'{s.law}: {s.verdict}' for s in result.laws) + ')'
+    return make_result(result.table().splitlines(), bool(bad), verdict, result,
+                       lambda path: result.plot(path))

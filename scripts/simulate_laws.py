@@ -26,10 +26,10 @@ model_free law's extra excitation trials are marked 'exc'), its max|e| and RMS o
 r - y [m] (y as measured: with the --noise-std-m noise), and the wall time of the law
 [s] (simulating its trials; building it and its updates); --json OUT
 writes the same as JSON, --plot OUT.png max|e| per iteration of every law (log scale).
---predict adds, for the laws with an LTI design model (norm_optimal, gradient,
-inverse), the design model's prediction: max|e_k| of the law on the lifted recursion
-e_k = e_0 - P du_k from the loop's trial 0, and its largest relative difference from
-the loop's max|e| (on an LTI model file with no noise they agree to rounding).
+--predict adds the design study's prediction (ilc_controller.design_study: the law on
+the linear trial maps of the design model file, friction left out), max|e_k| per
+iteration, and its largest relative difference from the loop's max|e| (on an LTI
+model file with no noise they agree to rounding).
 
 Exit codes: 0 every law ran; 1 bad input (one line on stderr); 2 some law diverged
 (a trial's max|e| above 10x trial 0's, or not finite).

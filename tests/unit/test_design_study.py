@@ -88,14 +88,14 @@ def test_the_predicted_trials_match_a_time_domain_simulation(motor_loop, law) ->
     and controller with the law's Δu: e_k agree to 1e-6 of e_0 (different arithmetic:
     state-space recursion vs. FFT convolution of truncated impulse responses).
     """
-    from ilc_controller.design_study import _build, _update
+    from ilc_controller.design_study import _update, law_on_loop
     from ilc_controller.laws import LAW_SETTINGS
     dt, n = 1e-3, 2000
     r = _smooth_move(n, dt)
     g = control.c2d(control.tf([20.0], [0.05, 1.0, 0.0]), dt, 'zoh')
     c = control.c2d(control.tf([2.0, 40.0], [0.001, 1.0]), dt, 'zoh')
     tracking, to_y = control.feedback(g * c, 1), control.feedback(g, c)
-    law_obj = _build(law, LAW_SETTINGS[law](), motor_loop, dt)
+    law_obj = law_on_loop(law, LAW_SETTINGS[law](), motor_loop, dt)
     free = motor_loop.free(r)
     du = np.zeros(n)
     t = np.arange(n) * dt

@@ -22,7 +22,7 @@ import yaml
 from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_controller.laws import LAW_SETTINGS, LAWS, MODEL_LAWS
 from ilc_controller.laws import model_from_file
-from ilc_controller.offline_loop import (LinearLoop, SliderLoop, build_law, lifted_iterations,
+from ilc_controller.offline_loop import (LinearLoop, SliderLoop, build_law, predicted_errors,
                                          load_loop, model_file_dt, run_iterations)
 from trajectory_server.profiles import printer_profile
 
@@ -145,13 +145,14 @@ def test_a_high_order_loop_steps_its_state_space():
 
 @pytest.mark.parametrize('name', MODEL_LAWS)
 def test_prediction_matches_the_loop(motor: Path, name: str):
-    """The design study's lifted recursion e_k = e_0 − P Δu_k agrees with the loop."""
+    """The design study's prediction (the law on the loop's trial maps) agrees with the
+    time-domain loop.
+    """
     ref = printer_profile(DT, 1.5)
     loop = load_loop(motor, ref)
     settings = LAW_SETTINGS[name]()
     run = run_iterations(build_law(name, settings, motor, DT), loop, 4)
-    predicted = lifted_iterations(build_law(name, settings, motor, DT),
-                                  model_from_file(name, motor, DT), loop.run(np.zeros(ref.n)), 4)
+    predicted = predicted_errors(name, settings, motor, loop, 4)
     np.testing.assert_allclose(run.max_errors(), predicted, rtol=0.02)
     assert predicted[-1] < 0.5 * predicted[0]
 
@@ -216,7 +217,7 @@ def test_cli_runs_and_writes_json_and_plot(motor: Path, tmp_path: Path, capsys):
     loop = [t['max_abs_error_m'] for t in no['trials']]
     np.testing.assert_allclose(no['predicted_max_abs_error_m'], loop, rtol=0.02)
     mf = doc['laws']['model_free']
-    assert mf['predicted_max_abs_error_m'] is None
+    assert len(mf['predicted_max_abs_error_m']) == 3   # trial 0 and 2 iterations
     assert mf['settings'] == {'step_size': 1e3, 'excitation_a': 1e-6}
     assert mf['excitation_trials'] == 2 and len(mf['trials']) == 5
     assert png.stat().st_size > 1000

@@ -784,7 +784,7 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
     - norm_optimal: λ = 1 − (q P̄_d P_t + r) / (q |P_d|² + s + r) (the stationary Riccati
       solution is this Wiener filter);
     - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm);
-    - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the ZPETC inverse with its advance.
+    - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the stable inverse with its advance.
     """
     f = _freqs(freqs_hz)
     name = getattr(law, 'name', '')
@@ -806,10 +806,8 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
             beta = law.settings.step_fraction * 2.0 / (1.001 * p_d.hinf_norm()) ** 2
         return 1.0 - beta * np.conj(gd) * gt
     if name == 'inverse':
-        inv = law.inverse
         z = np.exp(2j * np.pi * f * p_d.dt)
-        zi = 1.0 / z
-        h_inv = (np.polyval(inv.b[::-1], zi) / np.polyval(inv.a[::-1], zi)) * z ** inv.advance
+        h_inv = law.inverse.frequency_response(f)
         s = law.settings
         qg = np.ones_like(f)
         if s.q_cutoff_hz > 0.0:

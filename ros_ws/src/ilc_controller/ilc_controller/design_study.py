@@ -33,6 +33,7 @@ from .convergence import LawPrediction, law_prediction
 from .laws import LAW_SETTINGS, LAWS, MODEL_LAWS, make_law
 
 __all__ = ['LawStudy', 'DesignStudy', 'study', 'study_law', 'run_law', 'lifted_iteration',
+           'law_on_loop',
            'FLAGGED_VERDICTS']
 
 #: An iteration whose max|e| exceeds this multiple of the first trial's has diverged.
@@ -154,7 +155,8 @@ class DesignStudy:
         return out
 
 
-def _build(name: str, settings: Any, loop: Any, dt: float) -> Any:
+def law_on_loop(name: str, settings: Any, loop: Any, dt: float) -> Any:
+    """Law ``name`` as the learner builds it for ``loop`` (design model: Δu → y)."""
     model = loop.to_output if name in MODEL_LAWS else None
     return make_law(name, settings, model, dt)
 
@@ -225,19 +227,19 @@ def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
     fields = getattr(settings, '__dataclass_fields__', {})
     values = {f: getattr(settings, f) for f in fields}
     try:
-        _build(name, settings, loop, loop.dt)
+        law_on_loop(name, settings, loop, loop.dt)
     except ValueError as exc:
         return LawStudy(name, values, None, (), (), 0, math.nan, False, (str(exc),))
     n = int(min(n_lift, np.asarray(reference).size))
     lifted, learns = None, True
     try:
-        m = lifted_iteration(_build(name, settings, loop, loop.dt), runs_on, n)
+        m = lifted_iteration(law_on_loop(name, settings, loop, loop.dt), runs_on, n)
         p = runs_on.to_output.lifted(n)
         lifted = law_prediction(runs_on.name, m, p, _dead_inputs(p))
         learns = bool(np.any(m != np.eye(n)))
     except ValueError as exc:
         messages.append(f'no lifted verdict: {exc}')
-    errors, excitations = run_law(_build(name, settings, loop, loop.dt), runs_on, reference,
+    errors, excitations = run_law(law_on_loop(name, settings, loop, loop.dt), runs_on, reference,
                                   iterations)
     max_abs = tuple(float(np.max(np.abs(e))) for e in errors)
     rms = tuple(float(np.sqrt(np.mean(e ** 2))) for e in errors)

@@ -41,7 +41,7 @@ from ilc_model.model_file import (PICKLE_SUFFIXES, ModelFileError, control_syste
                                   load_control_pickle, read_document)
 
 __all__ = ['TrialLoop', 'LinearLoop', 'SliderLoop', 'load_loop', 'model_file_dt', 'build_law',
-           'TrialResult', 'LawRun', 'run_iterations', 'lifted_iterations', 'predicted_errors',
+           'TrialResult', 'LawRun', 'run_iterations', 'predicted_errors',
            'DIVERGENCE_FACTOR']
 
 #: A run diverged when a trial's max|e| exceeds this many times trial 0's (or is not finite).
@@ -53,6 +53,7 @@ class TrialLoop(Protocol):
 
     dt: float
     n: int
+    r: np.ndarray            # the reference position [m], n samples
     current_limit_a: float
 
     def run(self, delta_u: np.ndarray, trial: int,
@@ -178,6 +179,7 @@ class SliderLoop:
         from .pd import PDController
         plant, kp, kd = rigid_slider_loop(doc, where)
         self.dt, self.n, self.reference = float(reference.dt), int(reference.n), reference
+        self.r = np.asarray(reference.position, dtype=float)
         self.current_limit_a = float(DEFAULT_CURRENT_LIMIT_A)
         self.sim = SliderSimulation(plant, self.dt, disturbance=Disturbance(),
                                     noise_std_m=noise_std_m, noise_seed=seed,
@@ -370,42 +372,19 @@ def _healthy(run: LawRun, first: float, factor: float) -> bool:
     return not run.diverged
 
 
-def lifted_iterations(law: LearningLaw, model: Any, trial0: Mapping[str, np.ndarray],
-                      iterations: int) -> np.ndarray:
-    """The design model's prediction: max|e_k| [m], k = 0 .. iterations, of ``law``
-    on the lifted recursion e_k = e_0 − P Δu_k (P = ``model.forward``, an LTI
-    ``DesignModel``; e_0 = trial0['e']). The trial data passed to the law keep
-    trial 0's other signals, with y = r − e_k and u_ff = Δu_k (no u_fb: laws
-    that learn from the error only). NaN from the first non-finite e_k on.
-    """
-    e0 = np.asarray(trial0['e'], dtype=float)
-    base = {k: np.asarray(v) for k, v in trial0.items() if k not in ('u_fb', 'u')}
-    du = np.zeros(e0.size)
-    out = np.full(iterations + 1, math.nan)
-    out[0] = float(np.max(np.abs(e0)))
-    e = e0
-    for k in range(1, iterations + 1):
-        data = dict(base, e=e, y=base['r'] - e, u_ff=du)
-        with np.errstate(over='ignore', invalid='ignore'):
-            du = law.update(du, data)
-            e = e0 - model.forward(du)
-        if not np.all(np.isfinite(e)):
-            break
-        out[k] = float(np.max(np.abs(e)))
-    return out
-
-
 def predicted_errors(name: str, settings: Any, model_file: str | Path, loop: TrialLoop,
-                     iterations: int) -> np.ndarray | None:
-    """``lifted_iterations`` of law ``name`` (a fresh one) on its design model from
-    ``model_file``, from the loop's trial 0 (Δu = 0); None for a law without an LTI
-    design model (pd_type, model_free; norm_optimal on a rigid_slider file: LTV).
+                     iterations: int) -> np.ndarray:
+    """The design study's prediction (``design_study.run_law``: the law on the linear loop
+    of ``model_file``, friction left out) of max|e_k| [m], k = 0 .. iterations, for the
+    reference of ``loop``; NaN past a trial that was not finite.
     """
-    from ilc_model.design_model import DesignModel
-    if name not in MODEL_LAWS:
-        return None
-    model = model_from_file(name, model_file, loop.dt)
-    if not isinstance(model, DesignModel) or model.ltv:
-        return None
-    law = make_law(name, settings, model, loop.dt, loop.current_limit_a)
-    return lifted_iterations(law, model, loop.run(np.zeros(loop.n), 0), iterations)
+    from ilc_model.model_file import load_loop as load_feedback_loop
+
+    from .design_study import law_on_loop, run_law
+    feedback = load_feedback_loop(model_file, loop.dt)
+    law = law_on_loop(name, settings, feedback, loop.dt)
+    errors, _ = run_law(law, feedback, np.asarray(loop.r, float), iterations)
+    out = np.full(iterations + 1, math.nan)
+    values = [float(np.max(np.abs(e))) for e in errors]
+    out[:len(values)] = values
+    return out

@@ -6,7 +6,8 @@ projected onto |Δu| <= current_limit_a, with ``limit_active``. Laws:
 - ``pd_type``: the paper's PD-type law (``ilc.PDTypeILC``, unchanged);
 - ``norm_optimal``: Amann-Owens-Rogers norm-optimal ILC, O(N) Riccati two-pass;
 - ``gradient``: adjoint ILC, β from the model's norm;
-- ``inverse``: stable (ZPETC) model inverse with a zero-phase Q-filter;
+- ``inverse``: stable model inverse (exact, non-minimum-phase zeros by stable
+  inversion; ZPETC near the unit circle) with a zero-phase Q-filter;
 - ``model_free``: time-reversal gradient estimate from an extra excitation trial.
 
 ``make_law(name, settings, model, dt, current_limit_a)`` builds one; ``settings``

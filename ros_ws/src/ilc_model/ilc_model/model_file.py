@@ -69,15 +69,15 @@ TransferFunction.
 
 from __future__ import annotations
 
-import io
 import math
-import pickle
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from .design_model import DesignModel
+from .errors import ModelFileError
+from .model_pickle import PICKLE_SUFFIXES, checked_pickle, load_control_pickle, save_control_model
 
 __all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', 'control_system',
            'load_control_pickle', 'save_control_model', 'PICKLE_SUFFIXES', 'model_source',
@@ -90,21 +90,6 @@ _TF_KEYS = {'num', 'den', 'dt'}
 _PICKLE_KEYS = {'pickle'}
 #: The PD gains of a ``rigid_slider`` file: pd_controller's parameter names.
 PD_KEYS = ('kp_a_per_m', 'kd_as_per_m')
-#: File name endings read as a pickled python-control model.
-PICKLE_SUFFIXES = ('.pkl', '.pickle')
-#: The only globals a model pickle may name (module, name): python-control's two LTI
-#: classes and their constructors, and what numpy needs to rebuild an array.
-_PICKLE_GLOBALS = frozenset({
-    ('control.statesp', 'StateSpace'), ('control.statesp', 'ss'),
-    ('control.xferfcn', 'TransferFunction'), ('control.xferfcn', 'tf'),
-    ('numpy', 'ndarray'), ('numpy', 'dtype'),
-    ('numpy._core.multiarray', '_reconstruct'), ('numpy.core.multiarray', '_reconstruct'),
-    ('numpy._core.multiarray', 'scalar'), ('numpy.core.multiarray', 'scalar'),
-})
-
-
-class ModelFileError(ValueError):
-    """A model file that cannot be used (the message names the file and the key)."""
 
 
 def _matrix(where: str, key: str, value: Any, ndim: int) -> np.ndarray:
@@ -133,101 +118,6 @@ def _sample_time(where: str, section: Mapping[str, Any]) -> float:
     return float(dt)
 
 
-class _RefusedGlobal(pickle.UnpicklingError):
-    """A model pickle names something outside ``_PICKLE_GLOBALS``."""
-
-
-class _ModelUnpickler(pickle.Unpickler):
-    """Resolves only the names in ``_PICKLE_GLOBALS`` (pickle docs: restricting globals)."""
-
-    def find_class(self, module: str, name: str) -> Any:
-        if (module, name) not in _PICKLE_GLOBALS:
-            raise _RefusedGlobal(
-                f'it names {module}.{name}, which a python-control model does not need '
-                '(only control.StateSpace / TransferFunction and numpy arrays are read)')
-        return super().find_class(module, name)
-
-
-def load_control_pickle(path: str | Path, where: str | None = None) -> Any:
-    """The ``control.StateSpace`` / ``control.TransferFunction`` pickled in ``path``.
-
-    Raises ModelFileError: unreadable, not a pickle, a pickle naming anything but
-    python-control's LTI classes and numpy arrays, or an object of another type.
-    Unpickling can run code: load only files you trust (module docstring).
-    """
-    import control
-    p = Path(path)
-    where = where or f'model file {p}'
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ModelFileError(f'{where}: cannot read the pickle {p}: {exc.strerror}') from None
-    try:
-        obj = _ModelUnpickler(io.BytesIO(raw)).load()
-    except _RefusedGlobal as exc:
-        raise ModelFileError(f'{where}: refused the pickle {p}: {exc}') from None
-    except Exception as exc:  # noqa: BLE001 - a corrupt pickle raises anything
-        raise ModelFileError(f'{where}: {p} is not a readable pickle: {exc!r}') from None
-    if not isinstance(obj, (control.StateSpace, control.TransferFunction)):
-        raise ModelFileError(f'{where}: the pickle {p} holds a {type(obj).__module__}.'
-                             f'{type(obj).__qualname__}, not a control.StateSpace or '
-                             'control.TransferFunction')
-    return obj
-
-
-def save_control_model(system: Any, path: str | Path) -> Path:
-    """Pickle a SISO ``control.StateSpace`` / ``control.TransferFunction`` to ``path``
-    so that ``load_control_pickle`` reads it back (a StateSpace as
-    ``control.ss(A, B, C, D, dt)``: python-control 0.10.2 cannot pickle one itself).
-    """
-    import copyreg
-    import control
-    if not isinstance(system, (control.StateSpace, control.TransferFunction)):
-        raise TypeError(f'need a control.StateSpace or control.TransferFunction, got '
-                        f'{type(system).__name__}')
-    buf = io.BytesIO()
-    pickler = pickle.Pickler(buf, protocol=4)
-    pickler.dispatch_table = copyreg.dispatch_table.copy()
-    pickler.dispatch_table[control.StateSpace] = lambda s: (
-        control.ss, (np.asarray(s.A), np.asarray(s.B), np.asarray(s.C), np.asarray(s.D), s.dt))
-    pickler.dump(system)
-    out = Path(path)
-    out.write_bytes(buf.getvalue())
-    return out
-
-
-def _checked_pickle(where: str, sys: Any) -> tuple[Any, str, float]:
-    """(system, kind, sample time [s]; 0 = continuous) of a loaded pickle: SISO, finite,
-    with a definite time base.
-    """
-    import control
-    if sys.ninputs != 1 or sys.noutputs != 1:
-        raise ModelFileError(f'{where}: the model must be SISO, it has {sys.ninputs} '
-                             f'input(s) and {sys.noutputs} output(s)')
-    if isinstance(sys, control.StateSpace):
-        arrays: tuple[Any, ...] = (sys.A, sys.B, sys.C, sys.D)
-        kind = 'state_space'
-        static = sys.nstates == 0
-    else:
-        num, den = (np.trim_zeros(np.atleast_1d(np.asarray(x[0][0], dtype=float)), 'f')
-                    for x in control.tfdata(sys))
-        arrays, kind = (num, den), 'transfer_function'
-        if num.size > den.size:
-            raise ModelFileError(f'{where}: num has a higher degree than den (improper)')
-        static = den.size == 1
-    if not all(np.all(np.isfinite(np.asarray(x, dtype=float))) for x in arrays):
-        raise ModelFileError(f'{where}: the model has non-finite entries')
-    ts = sys.dt
-    if ts is None and static:
-        ts = 0   # a static gain (python-control gives it dt None): the same in any time base
-    if ts is None or isinstance(ts, bool):
-        raise ModelFileError(f'{where}: the model has an unspecified sample time (dt = {ts!r}); '
-                             'give dt = 0 (continuous) or the sample time [s]')
-    if not (isinstance(ts, (int, float, np.floating)) and math.isfinite(ts) and ts >= 0):
-        raise ModelFileError(f'{where}: dt must be a number >= 0 [s], got {ts!r}')
-    return sys, kind, float(ts)
-
-
 def control_system(where: str, section: Any, dt: float, base: Path | None = None):
     """A python-control LTI system (discrete at ``dt`` [s]) from one model section
     (numbers, or ``pickle: FILE`` relative to ``base``, the YAML file's folder).
@@ -246,7 +136,7 @@ def control_system(where: str, section: Any, dt: float, base: Path | None = None
         if not isinstance(name, str) or not name:
             raise ModelFileError(f'{where}.pickle must be a file name, got {name!r}')
         path = Path(name) if base is None or Path(name).is_absolute() else base / name
-        sys, kind, ts = _checked_pickle(where, load_control_pickle(path, where))
+        sys, kind, ts = checked_pickle(where, load_control_pickle(path, where))
         return _discrete(where, sys, kind, ts, dt)
     if keys & {'a', 'b', 'c', 'd'}:
         kind, allowed = 'state_space', _SS_KEYS

@@ -3,6 +3,8 @@ monotonic error decrease for the exact model, and the LTV model along a trial.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -106,7 +108,84 @@ def test_ltv_law_rebuilds_the_model_from_each_trial():
 
 @pytest.mark.parametrize('field, value', [('error_weight', 0.0), ('change_weight', -1.0),
                                           ('input_weight', -1e-3), ('error_weight', np.inf),
-                                          ('change_weight', 'x')])
+                                          ('change_weight', 'x'), ('noise_min_gain', 0.0),
+                                          ('noise_min_gain', 1.5), ('noise_band', 0.0),
+                                          ('noise_band', 1.0)])
 def test_bad_weights_name_the_field(field, value):
     with pytest.raises(ValueError, match=f'NormOptimalSettings.{field}'):
         NormOptimalSettings(**{field: value})
+
+
+SIGMA = 1e-6
+
+
+def _noisy_loop(law, model, d: np.ndarray, iterations: int, sigma: float,
+                seed: int = 5) -> list[float]:
+    """RMS [m] of the measured error e_k = d − P Δu_k − n_k, k = 0 .. iterations−1."""
+    rng = np.random.default_rng(seed)
+    du = np.zeros(d.size)
+    rms = []
+    for _ in range(iterations):
+        e = d - model.forward(du) - sigma * rng.standard_normal(d.size)
+        rms.append(float(np.sqrt(np.mean(e ** 2))))
+        du = law.update(du, {'e': e})
+    return rms
+
+
+def _smooth_error(n: int) -> np.ndarray:
+    t = np.arange(n) * DT
+    return 1e-3 * np.sin(2 * np.pi * 0.7 * t) ** 3 + 2e-4 * np.sin(2 * np.pi * 3.0 * t)
+
+
+def test_noise_free_learning_is_unchanged_by_the_shrinkage():
+    """No noise: what did not repeat is only rounding, G = 1: the default law and the
+    fixed full step give the same Δu.
+    """
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, KP, KD)
+    d = _smooth_error(2000)
+    full = NormOptimalILC(NormOptimalSettings(noise_min_gain=1.0), model, DT)
+    shrunk = NormOptimalILC(NormOptimalSettings(), model, DT)
+    du_full, du_shrunk = np.zeros(d.size), np.zeros(d.size)
+    for _ in range(6):
+        du_full = full.update(du_full, {'e': d - model.forward(du_full)})
+        du_shrunk = shrunk.update(du_shrunk, {'e': d - model.forward(du_shrunk)})
+    assert shrunk.noise.noise_std_m < 1e-15
+    np.testing.assert_allclose(du_shrunk, du_full, rtol=0, atol=1e-9 * np.max(np.abs(du_full)))
+
+
+def test_noisy_learning_reaches_the_floor_within_five_iterations():
+    """σ = 1 µm on the exact model: the fixed full step learns the noise (RMS ≈ 1.18 σ
+    for this loop); the default shrinkage reaches <= 1.2 σ by the fifth update and
+    ends near σ; its noise estimate is σ within 10 %.
+    """
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, KP, KD)
+    d = _smooth_error(2000)
+    full = _noisy_loop(NormOptimalILC(NormOptimalSettings(noise_min_gain=1.0), model, DT),
+                       model, d, 20, SIGMA)
+    law = NormOptimalILC(NormOptimalSettings(), model, DT)
+    shrunk = _noisy_loop(law, model, d, 20, SIGMA)
+    assert min(full[5:]) > 1.1 * SIGMA
+    assert max(shrunk[5:]) <= 1.2 * SIGMA and np.mean(shrunk[-10:]) < 1.06 * SIGMA
+    assert law.noise.noise_std_m == pytest.approx(SIGMA, rel=0.10)
+    assert 0.1 <= law.noise.mean_gain < 0.3
+
+
+def test_a_delta_u_the_law_did_not_return_gets_the_full_step():
+    """The estimate needs consecutive trials: another Δu (a restored one, the unit
+    vectors of a lifted analysis) gives G = 1, so analyze_law sees the full-gain law.
+    """
+    from ilc_controller.convergence import lifted_law_matrix
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, KP, KD)
+    rng = np.random.default_rng(0)
+    e1, e2 = 1e-6 * rng.standard_normal((2, 400))
+    law = NormOptimalILC(NormOptimalSettings(), model, DT)
+    full = NormOptimalILC(NormOptimalSettings(noise_min_gain=1.0), model, DT)
+    du1 = law.update(np.zeros(400), {'e': e1})
+    law.update(du1, {'e': e2})
+    assert law.noise.mean_gain < 0.9                     # consecutive: shrunk
+    other = du1 + 1e-6
+    np.testing.assert_array_equal(law.update(other, {'e': e2}), full.update(other, {'e': e2}))
+    assert math.isnan(law.noise.noise_std_m) and law.noise.mean_gain == 1.0
+    p = model.lifted(80)
+    fresh = NormOptimalILC(NormOptimalSettings(), model, DT)
+    np.testing.assert_array_equal(lifted_law_matrix(fresh, p), lifted_law_matrix(full, p))

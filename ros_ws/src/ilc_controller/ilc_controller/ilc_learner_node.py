@@ -140,6 +140,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'norm_optimal: weight S of ‖Δu_k+1 − Δu_k‖² [1/A²]', 1e-300, 1e300),
     ParamSpec('norm_optimal_input_weight', NormOptimalSettings.input_weight,
               'norm_optimal: weight R of ‖Δu_k+1‖² [1/A²] (0 = none)', 0.0, 1e300),
+    ParamSpec('norm_optimal_noise_min_gain', NormOptimalSettings.noise_min_gain,
+              'norm_optimal: smallest gain of the noise shrinkage, the share of the '
+              'measurement noise learned at the noise floor, in (0, 1] (1 = none)', 1e-300, 1.0),
+    ParamSpec('norm_optimal_noise_band', NormOptimalSettings.noise_band,
+              'norm_optimal: lower edge of the band where the trial-to-trial change of e is '
+              'taken as noise, as a fraction of Nyquist, in (0, 1)', 1e-300, 1.0),
     ParamSpec('gradient_step_fraction', GradientSettings.step_fraction,
               'gradient: step β as a fraction of the monotonic bound 2/‖P‖², in (0, 1)',
               0.0, 1.0),

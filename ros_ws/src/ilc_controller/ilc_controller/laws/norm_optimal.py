@@ -7,6 +7,12 @@ predicted error e_{k+1} = e_k − P δ of the design model P (closed loop: plant
 every iteration: ‖e_{k+1}‖ <= ‖e_k‖, since δ = 0 is admissible and the cost is
 strictly convex.
 
+Measurement noise: by default the step learns from the error after the noise
+shrinkage of ``noise_gain`` (per frequency G = 1 where the error stands above the
+noise, down to ``noise_min_gain`` where it is noise), so the noise is not learned
+into Δu at full gain; the noise is estimated from what did not repeat between two
+consecutive trials, and a noise-free error is learned as before (G = 1).
+
 The model comes from a ``ModelSource``: a fixed LTI/LTV model, or the plant's
 friction linearised along the last trial's measured velocity (rebuilt every trial).
 """
@@ -20,6 +26,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .base import ModelBasedLaw, check_number, trial_signal
+from .noise_gain import NoiseShrinkage
 from .riccati import StationaryRiccati, norm_optimal_step
 
 __all__ = ['NormOptimalSettings', 'NormOptimalILC']
@@ -35,21 +42,33 @@ class NormOptimalSettings:
     change_weight : S [1/A²], > 0, on the change Δu_{k+1} − Δu_k (the larger S/Q,
         the slower and more robust the learning).
     input_weight : R [1/A²], >= 0, on Δu_{k+1} itself (R > 0 leaves a floor).
+    noise_min_gain : smallest gain g_min of the noise shrinkage (dimensionless), in
+        (0, 1]: the share of the noise learned once the error is at the noise level
+        (stationary RMS error ≈ σ·√(2/(2 − g_min)) for an exact model); 1 = no
+        shrinkage (every step at full gain).
+    noise_band : lower edge of the band where the trial-to-trial change of the error
+        is taken as measurement noise, as a fraction of the Nyquist frequency, in (0, 1).
     """
 
     error_weight: float = 1e10
     change_weight: float = 1.0
     input_weight: float = 0.0
+    noise_min_gain: float = 0.1
+    noise_band: float = 0.9
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
         check_number(owner, 'error_weight', self.error_weight, 0.0, low_inclusive=False)
         check_number(owner, 'change_weight', self.change_weight, 0.0, low_inclusive=False)
         check_number(owner, 'input_weight', self.input_weight, 0.0)
+        check_number(owner, 'noise_min_gain', self.noise_min_gain, 0.0, False, 1.0)
+        check_number(owner, 'noise_band', self.noise_band, 0.0, False, 1.0, False)
 
 
 class NormOptimalILC(ModelBasedLaw):
-    """Norm-optimal learner on the error e = r − y; ``update(delta_u, trial)``."""
+    """Norm-optimal learner on the error e = r − y; ``update(delta_u, trial)``;
+    ``noise`` the shrinkage (its ``noise_std_m`` and ``mean_gain`` of the last update).
+    """
 
     name = 'norm_optimal'
 
@@ -57,6 +76,7 @@ class NormOptimalILC(ModelBasedLaw):
                  current_limit_a: float = math.inf) -> None:
         super().__init__(settings, model, dt, current_limit_a)
         self._stationary: StationaryRiccati | None = None
+        self.noise = NoiseShrinkage(settings.noise_band, settings.noise_min_gain, self.dt)
 
     def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
         du = self._check_delta_u(delta_u)
@@ -69,6 +89,10 @@ class NormOptimalILC(ModelBasedLaw):
                 self._stationary = StationaryRiccati(model, s.error_weight, s.change_weight,
                                                      s.input_weight)
             stationary = self._stationary
-        delta = norm_optimal_step(model, e, du, s.error_weight, s.change_weight,
+        learned = self.noise.shrink(du, e)
+        delta = norm_optimal_step(model, learned, du, s.error_weight, s.change_weight,
                                   s.input_weight, stationary)
-        return self._project(du + delta)
+        out = self._project(du + delta)
+        if self.noise.active:
+            self.noise.expect(out, e - model.forward(out - du))
+        return out

@@ -76,11 +76,12 @@ def test_settings_from_params():
     params = {'kp': 1.0, 'kd_s': 0.0128, 'lead_samples': 1, 'learning_signal': 'feedback',
               'q_cutoff_hz': 0.0, 'q_order': 2, 'norm_optimal_error_weight': 5.0,
               'norm_optimal_change_weight': 2.0, 'norm_optimal_input_weight': 0.0,
-              'norm_optimal_noise_min_gain': 0.2, 'norm_optimal_noise_band': 0.8}
+              'norm_optimal_noise_min_gain': 0.2, 'norm_optimal_noise_band': 0.8,
+              'norm_optimal_noise_onset': 10.0}
     assert settings_from_params('pd_type', params) == ILCSettings()
     s = settings_from_params('norm_optimal', params)
     assert (s.error_weight, s.change_weight) == (5.0, 2.0)
-    assert (s.noise_min_gain, s.noise_band) == (0.2, 0.8)
+    assert (s.noise_min_gain, s.noise_band, s.noise_onset) == (0.2, 0.8, 10.0)
     params['norm_optimal_change_weight'] = 0.0
     with pytest.raises(ValueError, match='change_weight'):
         settings_from_params('norm_optimal', params)

@@ -110,7 +110,7 @@ def test_ltv_law_rebuilds_the_model_from_each_trial():
                                           ('input_weight', -1e-3), ('error_weight', np.inf),
                                           ('change_weight', 'x'), ('noise_min_gain', 0.0),
                                           ('noise_min_gain', 1.5), ('noise_band', 0.0),
-                                          ('noise_band', 1.0)])
+                                          ('noise_band', 1.0), ('noise_onset', 0.5)])
 def test_bad_weights_name_the_field(field, value):
     with pytest.raises(ValueError, match=f'NormOptimalSettings.{field}'):
         NormOptimalSettings(**{field: value})
@@ -189,3 +189,21 @@ def test_a_delta_u_the_law_did_not_return_gets_the_full_step():
     p = model.lifted(80)
     fresh = NormOptimalILC(NormOptimalSettings(), model, DT)
     np.testing.assert_array_equal(lifted_law_matrix(fresh, p), lifted_law_matrix(full, p))
+
+
+def test_far_above_the_floor_the_model_error_is_not_taken_for_noise():
+    """Design: the rigid loop; plant: the flexible one. Noise-free, the innovation is
+    the model's error (σ̂ > 0), but the error stays far above it (RMS > noise_onset σ̂):
+    every step is the full one, Δu as without shrinkage.
+    """
+    design = closed_loop_lti(LinearFrictionPlant.rigid(), DT, KP, KD)
+    plant = closed_loop_lti(LinearFrictionPlant.flexible(), DT, KP, KD)
+    d = _smooth_error(2000)
+    full = NormOptimalILC(NormOptimalSettings(noise_min_gain=1.0), design, DT)
+    law = NormOptimalILC(NormOptimalSettings(), design, DT)
+    du_full, du = np.zeros(d.size), np.zeros(d.size)
+    for _ in range(4):
+        du_full = full.update(du_full, {'e': d - plant.forward(du_full)})
+        du = law.update(du, {'e': d - plant.forward(du)})
+        np.testing.assert_array_equal(du, du_full)
+    assert law.noise.noise_std_m > 0.0 and law.noise.mean_gain == 1.0

@@ -146,6 +146,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('norm_optimal_noise_band', NormOptimalSettings.noise_band,
               'norm_optimal: lower edge of the band where the trial-to-trial change of e is '
               'taken as noise, as a fraction of Nyquist, in (0, 1)', 1e-300, 1.0),
+    ParamSpec('norm_optimal_noise_onset', NormOptimalSettings.noise_onset,
+              'norm_optimal: the noise shrinkage acts once RMS(e) <= this × the estimated '
+              'noise (>= 1; above, full steps)', 1.0, 1e300),
     ParamSpec('gradient_step_fraction', GradientSettings.step_fraction,
               'gradient: step β as a fraction of the monotonic bound 2/‖P‖², in (0, 1)',
               0.0, 1.0),

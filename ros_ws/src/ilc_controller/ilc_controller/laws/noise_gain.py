@@ -10,8 +10,12 @@ the Wiener (James-Stein) gain of "deterministic error in noise",
 with Ŝ_e(f) the power density of e_k [m² per sample] smoothed over ``SMOOTHING_HZ``
 and σ̂² the noise's: what did not repeat. The innovation ε_k = e_k − ê_k, with ê_k =
 e_k−1 − P(Δu_k − Δu_k−1) the error the model predicted after the last step, is the
-difference of two independent noises (plus model error), so σ̂² = mean |ε(f)|² / (2N)
-over the band f >= ``band`` × Nyquist, where a smooth tracking error has no power.
+difference of two independent noises (plus the model's error), so σ̂² = mean |ε(f)|² /
+(2N) over the band f >= ``band`` × Nyquist, where a smooth tracking error has little
+power. The shrinkage acts only once RMS(e) <= ``onset`` · σ̂: far above the floor the
+noise learned in one trial is an error of the next and learned away at full gain
+(it does not accumulate), while the model's error in a large step, read as noise,
+would hold back the bands of little power.
 Where the error stands far above the noise G = 1 (the step is unchanged); where it
 is at the noise level G → g_min. G > 0 keeps the law's fixed points, and for a step
 inside the learning circle |1 − X| < 1 the shrunk step 1 − G X is inside too (a
@@ -49,11 +53,13 @@ class NoiseShrinkage:
 
     band : lower edge of the noise band as a fraction of the Nyquist frequency, in (0, 1).
     min_gain : g_min in (0, 1]; 1 = no shrinkage (``shrink`` returns e unchanged).
+    onset : RMS(e)/σ̂ at and below which the shrinkage acts (dimensionless, > 0).
     dt : sample time [s].
     """
 
-    def __init__(self, band: float, min_gain: float, dt: float) -> None:
+    def __init__(self, band: float, min_gain: float, onset: float, dt: float) -> None:
         self.band, self.min_gain, self.dt = float(band), float(min_gain), float(dt)
+        self.onset = float(onset)
         self._expected_du: np.ndarray | None = None
         self._expected_e: np.ndarray | None = None
         #: σ̂ of the last update [m] (nan: no estimate, G = 1)
@@ -86,6 +92,8 @@ class NoiseShrinkage:
         top = freqs >= self.band * 0.5 / self.dt
         sigma2 = float(np.mean(np.abs(np.fft.rfft(innovation, m)[top]) ** 2)) / (2.0 * n)
         self.noise_std_m = math.sqrt(sigma2)
+        if float(np.mean(e ** 2)) > self.onset ** 2 * sigma2:
+            return e                                  # far above the floor: full step
         width = max(1, int(round(SMOOTHING_HZ * m * self.dt))) | 1
         power = _smooth(np.abs(spec) ** 2 / n, width)
         with np.errstate(divide='ignore', invalid='ignore'):

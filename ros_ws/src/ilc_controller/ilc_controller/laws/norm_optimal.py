@@ -7,11 +7,12 @@ predicted error e_{k+1} = e_k − P δ of the design model P (closed loop: plant
 every iteration: ‖e_{k+1}‖ <= ‖e_k‖, since δ = 0 is admissible and the cost is
 strictly convex.
 
-Measurement noise: by default the step learns from the error after the noise
-shrinkage of ``noise_gain`` (per frequency G = 1 where the error stands above the
-noise, down to ``noise_min_gain`` where it is noise), so the noise is not learned
-into Δu at full gain; the noise is estimated from what did not repeat between two
-consecutive trials, and a noise-free error is learned as before (G = 1).
+Measurement noise: by default, once the error is within ``noise_onset`` times the
+noise, the step learns from the error after the noise shrinkage of ``noise_gain``
+(per frequency G = 1 where the error stands above the noise, down to
+``noise_min_gain`` where it is noise), so the noise is not learned into Δu at full
+gain; the noise is estimated from what did not repeat between two consecutive
+trials, and a noise-free error is learned as before (G = 1).
 
 The model comes from a ``ModelSource``: a fixed LTI/LTV model, or the plant's
 friction linearised along the last trial's measured velocity (rebuilt every trial).
@@ -48,6 +49,8 @@ class NormOptimalSettings:
         shrinkage (every step at full gain).
     noise_band : lower edge of the band where the trial-to-trial change of the error
         is taken as measurement noise, as a fraction of the Nyquist frequency, in (0, 1).
+    noise_onset : the shrinkage acts once RMS(e) <= noise_onset × the estimated noise
+        σ̂ (dimensionless, >= 1); above, every step is at full gain.
     """
 
     error_weight: float = 1e10
@@ -55,6 +58,7 @@ class NormOptimalSettings:
     input_weight: float = 0.0
     noise_min_gain: float = 0.1
     noise_band: float = 0.9
+    noise_onset: float = 30.0
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -63,6 +67,7 @@ class NormOptimalSettings:
         check_number(owner, 'input_weight', self.input_weight, 0.0)
         check_number(owner, 'noise_min_gain', self.noise_min_gain, 0.0, False, 1.0)
         check_number(owner, 'noise_band', self.noise_band, 0.0, False, 1.0, False)
+        check_number(owner, 'noise_onset', self.noise_onset, 1.0)
 
 
 class NormOptimalILC(ModelBasedLaw):
@@ -76,7 +81,8 @@ class NormOptimalILC(ModelBasedLaw):
                  current_limit_a: float = math.inf) -> None:
         super().__init__(settings, model, dt, current_limit_a)
         self._stationary: StationaryRiccati | None = None
-        self.noise = NoiseShrinkage(settings.noise_band, settings.noise_min_gain, self.dt)
+        self.noise = NoiseShrinkage(settings.noise_band, settings.noise_min_gain,
+                                    settings.noise_onset, self.dt)
 
     def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
         du = self._check_delta_u(delta_u)

@@ -1,12 +1,14 @@
 """Robustness study (ilc_controller.robustness): the per-sample draw depends on (seed, i)
 only, divergence is found and counted as a direct loop over analyze_law counts it,
 models that fail to build are counted apart, the process pool and a local dask cluster
-give the same table, and bad specs raise a clear error.
+give the same table, bad specs raise a clear error, and the command's exit codes.
 """
 
 from __future__ import annotations
 
 import copy
+import importlib.util
+import json
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +25,7 @@ from ilc_controller.robustness import (StudyError, _models, _WithExcitation, dra
 ROOT = Path(__file__).resolve().parents[2]
 DT = 1e-3
 N_LIFT = 60
-#: the DC-motor position loop of scripts/config/robustness_example.yaml
+#: the DC-motor position loop of scripts/config/studies/robustness_example.yaml
 MODEL = {'plant': {'num': [0.0274], 'den': [8.87810e-12, 1.29136096e-05, 7.647908e-04, 0.0]},
          'controller': {'num': [0.1, 5.0], 'den': [0.001, 1.0]}}
 
@@ -205,3 +207,37 @@ def test_bad_runs_raise_a_clear_error() -> None:
         run_study(study_from_mapping(no_dt), workers=1)
     with pytest.raises(StudyError, match='laws must be'):
         run_study(study_from_mapping(_spec({'plant.num.0': {'relative': 0.1}})), laws=['pid'])
+
+
+def _command() -> Any:
+    spec = importlib.util.spec_from_file_location('robustness_study',
+                                                  ROOT / 'scripts' / 'robustness_study.py')
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_command_exit_codes_and_json(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    import yaml
+    main = _command().main
+    ok = tmp_path / 'ok.yaml'
+    ok.write_text(yaml.safe_dump(_spec({'plant.num.0': {'relative': 0.1}}, samples=3)))
+    out = tmp_path / 'out.json'
+    assert main(['--study', str(ok), '--laws', 'inverse', '--n-lift', '30', '--workers', '1',
+                 '--json', str(out)]) == 0
+    assert 'every law converges on every model' in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data['laws']['inverse']['analysed'] == 3 and len(data['outcomes']) == 3
+    bad = tmp_path / 'diverges.yaml'
+    bad.write_text(yaml.safe_dump(_spec({'plant.num.0': {'uniform': [0.01, 0.15]}})))
+    assert main(['--study', str(bad), '--laws', 'gradient', '--n-lift', str(N_LIFT),
+                 '--workers', '1']) == 2
+    assert 'gradient: divergent on 3 model(s)' in capsys.readouterr().out
+    wrong = tmp_path / 'wrong.yaml'
+    wrong.write_text(yaml.safe_dump(_spec({'plant.numerator.0': {'relative': 0.1}})))
+    assert main(['--study', str(wrong), '--workers', '1']) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count('\n') == 0 and str(wrong) in err and 'plant.numerator' in err
+    assert main(['--study', str(tmp_path / 'missing.yaml')]) == 1
+    assert 'cannot read it' in capsys.readouterr().err

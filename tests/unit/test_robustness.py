@@ -17,7 +17,7 @@ import pytest
 
 from ilc_controller.convergence import analyze_law, lifted_law_matrix
 from ilc_controller.laws import LAW_SETTINGS, make_law
-from ilc_controller.model_file import control_system, design_model_from_mapping
+from ilc_model.model_file import control_system, design_model_from_mapping
 from ilc_controller.robustness import (StudyError, _models, _WithExcitation, draw_parameters,
                                        perturbed_document, run_chunk, run_study,
                                        study_from_mapping)
@@ -128,7 +128,7 @@ def test_rigid_slider_study_uses_the_projects_design_models() -> None:
     here) as laws.default_model gives it, the others on the LTI loop; the result is what
     analyze_law gives with the nominal design and the perturbed true model.
     """
-    from ilc_controller.model_file import rigid_slider_source
+    from ilc_model.model_file import rigid_slider_source
     doc = {'model': {'rigid_slider': {'mass_kg': 0.3, 'coulomb_friction_n': 0.5},
                      'pd': {'kp_a_per_m': 207.8, 'kd_as_per_m': 4.1}},
            'perturb': {'rigid_slider.mass_kg': {'relative': 0.5}}, 'samples': 3, 'seed': 1,
@@ -138,9 +138,9 @@ def test_rigid_slider_study_uses_the_projects_design_models() -> None:
     for i in range(3):
         true = perturbed_document(study, draw_parameters(study, i))
         law = make_law('norm_optimal', LAW_SETTINGS['norm_optimal'](),
-                       rigid_slider_source(study.model, DT, 'norm_optimal'), DT)
-        want = analyze_law(law, rigid_slider_source(study.model, DT, None),
-                           rigid_slider_source(true, DT, 'norm_optimal'), 30).true
+                       rigid_slider_source(study.model, DT, True), DT)
+        want = analyze_law(law, rigid_slider_source(study.model, DT, False),
+                           rigid_slider_source(true, DT, True), 30).true
         got = result.outcomes[i].results[0]
         assert got[0] == 'norm_optimal' and got[1] == want
     assert all(s.analysed == 3 for s in result.summaries)

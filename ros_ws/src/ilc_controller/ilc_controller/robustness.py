@@ -51,8 +51,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .convergence import LawPrediction, analyze_law
-from .laws import LAWS, DesignModel, make_law
-from .model_file import control_system, design_model_from_mapping, rigid_slider_source
+from .laws import LAWS, make_law
+from ilc_model.design_model import DesignModel
+from ilc_model.model_file import control_system, design_model_from_mapping, rigid_slider_source
 from .robustness_report import LawSummary, SampleOutcome, StudyResult, summarise
 from .robustness_spec import (DISTRIBUTIONS, Perturbation, Study, StudyError, draw_parameters,
                               load_study, perturbed_document, study_from_mapping)
@@ -78,8 +79,8 @@ def _models(doc: Mapping[str, Any], dt: float, where: str, base: Path | None) ->
     """The maps of ``doc`` at ``dt`` [s]; ModelFileError (a ValueError) when it fails."""
     import control
     if 'rigid_slider' in doc:
-        lti = rigid_slider_source(doc, dt, None, where)
-        ltv = rigid_slider_source(doc, dt, 'norm_optimal', where)
+        lti = rigid_slider_source(doc, dt, False, where)
+        ltv = rigid_slider_source(doc, dt, True, where)
         return _Models(lti, DesignModel(lti.a, lti.b, -ltv.k, 0.0, dt, f'{where} u_fb'), ltv)
     lti = design_model_from_mapping(doc, dt, where, base)
     if doc.get('controller') is None:

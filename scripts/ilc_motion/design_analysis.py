@@ -172,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
         'the predicted error (default 10)',
     )
     p.add_argument('--plot', type=Path, default=None, help='write the learning-circle plot (PNG)')
+    p.add_argument('--noise-std-m', type=float, default=None,
+                   help='measurement noise sigma [m] for the predicted noise floor of each law '
+                   '(design study; default: slider_sim.noise_std_m)')
     p.add_argument('--json', type=Path, default=None,
                    help='write the verdict, the report lines and the design study (JSON)')
     add_law_flags(p)
@@ -357,6 +360,8 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace) -> di
         'true_model_file': args.true_model_file,
         'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0),
         'learner': il,
+        'noise_std_m': float(args.noise_std_m if args.noise_std_m is not None
+                             else sim.get('noise_std_m', 0.0) or 0.0),
     }
 
 

@@ -57,7 +57,8 @@ def study_analysis(d: dict[str, Any], args: argparse.Namespace,
         settings = {name: settings_from_params(name, d['learner']) for name in names}
         result: DesignStudy = study(loop, d['reference'].position, names, settings, true_loop,
                                     iterations=args.law_iterations,
-                                    n_lift=min(args.n_lift, d['reference'].position.size))
+                                    n_lift=min(args.n_lift, d['reference'].position.size),
+                                    noise_std_m=d['noise_std_m'])
     except (ValueError, KeyError, OSError) as exc:
         raise error(str(exc)) from None
     bad = [f'{s.law}: {s.verdict}' for s in result.laws if s.verdict in FLAGGED_VERDICTS]

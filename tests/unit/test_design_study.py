@@ -173,3 +173,20 @@ def test_analyze_convergence_studies_the_users_model_file(tmp_path) -> None:
     assert all(law['verdict'] == 'monotonic' or law['verdict'] == 'asymptotic only'
                for law in data['study']['laws'])
     assert (tmp_path / 's.png').stat().st_size > 10_000
+
+
+def test_the_study_predicts_the_noise_floor(motor_loop) -> None:
+    """With a measurement noise sigma the study gives each law's predicted floor (the
+    default norm-optimal's shrinkage keeps it near sigma); without, none.
+    """
+    r = _smooth_move(2000, 1e-3)
+    noisy = study(motor_loop, r, ('norm_optimal', 'gradient', 'model_free'), iterations=2,
+                  n_lift=60, noise_std_m=1e-6)
+    by = {s.law: s for s in noisy.laws}
+    assert 1e-6 <= by['norm_optimal'].noise_floor_rms_m <= 1.2e-6
+    assert 1e-6 <= by['gradient'].noise_floor_rms_m <= 1.5e-6
+    assert np.isnan(by['model_free'].noise_floor_rms_m)
+    assert any('noise floor not predicted' in m for m in by['model_free'].messages)
+    assert 'noise floor (norm_optimal)' in noisy.table()
+    quiet = study(motor_loop, r, ('norm_optimal',), iterations=2, n_lift=60)
+    assert np.isnan(quiet.laws[0].noise_floor_rms_m)

@@ -57,6 +57,9 @@ class LawStudy:
     mean_rate : geometric mean of ‖e_k+1‖₂/‖e_k‖₂ over the iterations.
     diverged : the predicted error grew past ``DIVERGED_FACTOR`` × trial 0 or non-finite.
     learns : False when the lifted iteration is the identity (Δu never changes).
+    noise_floor_rms_m : predicted stationary RMS of the measured error [m] when the
+        study is given a measurement noise σ (``noise_floor.predict_noise_floor``;
+        NaN: not asked, or not predicted, the reason in ``messages``).
     messages : notes (e.g. why a law could not be studied).
     """
 
@@ -70,6 +73,7 @@ class LawStudy:
     diverged: bool
     messages: tuple[str, ...] = ()
     learns: bool = True
+    noise_floor_rms_m: float = math.nan
 
     @property
     def verdict(self) -> str:
@@ -95,6 +99,7 @@ class DesignStudy:
     samples: int
     n_lift: int
     laws: tuple[LawStudy, ...]
+    noise_std_m: float = 0.0
 
     @property
     def flagged(self) -> bool:
@@ -114,6 +119,10 @@ class DesignStudy:
             sig = f'{s.lifted.sigma:>11.5g}' if s.lifted else f'{"-":>11}'
             errs = ' '.join(f'{x:.3e}' for x in s.max_abs_error_m)
             lines.append(f'{s.law:<13}{s.verdict:<22}{rho}{sig}{s.mean_rate:9.4g}  {errs}')
+            if self.noise_std_m > 0.0 and math.isfinite(s.noise_floor_rms_m):
+                lines.append(f'  noise floor ({s.law}): RMS {s.noise_floor_rms_m:.3e} m = '
+                             f'{s.noise_floor_rms_m / self.noise_std_m:.3f} sigma '
+                             f'(sigma = {self.noise_std_m:g} m)')
             lines.extend(f'  note ({s.law}): {m}' for m in s.messages)
         return '\n'.join(lines)
 
@@ -216,9 +225,28 @@ def run_law(law: Any, loop: Any, reference: np.ndarray,
     return errors, excitations
 
 
+def _noise_floor(name: str, settings: Any, loop: Any, runs_on: Any, sigma: float,
+                 n: int) -> tuple[float, str]:
+    """(predicted noise-floor RMS [m], '') or (NaN, why not)."""
+    from .noise_floor import predict_noise_floor
+    pd_gains = getattr(loop, 'pd_gains', None)
+    if name == 'pd_type' and getattr(settings, 'learning_signal', '') == 'feedback' \
+            and pd_gains is None:
+        return math.nan, 'noise floor not predicted: pd_type from u_fb needs the PD gains'
+    try:
+        floor = predict_noise_floor(law_on_loop(name, settings, loop, loop.dt), loop.to_output,
+                                    sigma, n, runs_on.to_output, pd_gains)
+    except ValueError as exc:
+        return math.nan, f'noise floor not predicted: {exc}'
+    return floor.rms_m, ''
+
+
 def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
-              true_loop: Any = None, iterations: int = 10, n_lift: int = 200) -> LawStudy:
-    """The study of law ``name`` (module docstring); ``settings`` None: its defaults."""
+              true_loop: Any = None, iterations: int = 10, n_lift: int = 200,
+              noise_std_m: float = 0.0) -> LawStudy:
+    """The study of law ``name`` (module docstring); ``settings`` None: its defaults;
+    ``noise_std_m`` > 0: also the predicted floor under that measurement noise [m].
+    """
     if name not in LAW_SETTINGS:
         raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
     settings = LAW_SETTINGS[name]() if settings is None else settings
@@ -254,20 +282,26 @@ def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
             and not runs_on.has_feedback:
         messages.append('learns from the feedback signal u_fb, but this loop has no feedback '
                         'controller: u_fb = 0 and nothing is learned (use learning_signal error)')
+    floor = math.nan
+    if noise_std_m > 0.0:
+        floor, why = _noise_floor(name, settings, loop, runs_on, noise_std_m,
+                                  int(np.asarray(reference).size))
+        if why:
+            messages.append(why)
     return LawStudy(name, values, lifted, max_abs, rms,
-                    excitations, rate, diverged, tuple(messages), learns)
+                    excitations, rate, diverged, tuple(messages), learns, floor)
 
 
 def study(loop: Any, reference: np.ndarray, laws: Iterable[str] = LAWS,
           settings: Mapping[str, Any] | None = None, true_loop: Any = None,
-          iterations: int = 10, n_lift: int = 200) -> DesignStudy:
+          iterations: int = 10, n_lift: int = 200, noise_std_m: float = 0.0) -> DesignStudy:
     """``study_law`` for each of ``laws`` (``settings``: law → settings object)."""
     settings = settings or {}
     if true_loop is not None:
         true_loop.to_output.check_dt(loop.dt)
     names: Sequence[str] = tuple(laws)
     results = tuple(study_law(name, loop, reference, settings.get(name), true_loop,
-                              iterations, n_lift) for name in names)
+                              iterations, n_lift, noise_std_m) for name in names)
     n = int(np.asarray(reference).size)
     return DesignStudy(loop.name, None if true_loop is None else true_loop.name, loop.dt,
-                       n, int(min(n_lift, n)), results)
+                       n, int(min(n_lift, n)), results, float(noise_std_m))

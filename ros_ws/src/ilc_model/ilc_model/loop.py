@@ -52,7 +52,8 @@ class FeedbackLoop:
     to_output : P, Δu [A] → y [m].
     to_feedback : P_fb, Δu [A] → u_fb [A]; None without a feedback controller.
     free : r [m] (N,) → (y₀ [m], u_fb,₀ [A]), the trial with Δu = 0.
-    velocity : y [m] → v [m/s] of a trial, or None for the backward difference.
+    velocity : (r, Δu) → v [m/s] of a trial, or None for the backward difference of y.
+    pd_gains : (Kp [A/m], Kd [A·s/m]) of a PD loop (``from_pd_loop``), else None.
     name : text for messages.
     """
 
@@ -61,6 +62,7 @@ class FeedbackLoop:
     free: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
     name: str = 'loop'
     velocity: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    pd_gains: tuple[float, float] | None = None
 
     @property
     def dt(self) -> float:
@@ -108,7 +110,7 @@ class FeedbackLoop:
 
         def velocity(r: np.ndarray, du: np.ndarray) -> np.ndarray:
             return to_v.forward(reference_input(r) + du)
-        return cls(to_y, to_fb, free, name, velocity)
+        return cls(to_y, to_fb, free, name, velocity, (kp, kd))
 
     def trial(self, reference: np.ndarray, delta_u: np.ndarray,
               free: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:

@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ilc_controller.convergence import analyze_law, lifted_law_matrix
+from ilc_controller.convergence import analyze_law
 from ilc_controller.laws import LAW_SETTINGS, make_law
 from ilc_model.model_file import control_system, design_model_from_mapping
-from ilc_controller.robustness import (StudyError, _models, _WithExcitation, draw_parameters,
+from ilc_controller.design_study import lifted_iteration
+from ilc_controller.robustness import (StudyError, _models, draw_parameters,
                                        perturbed_document, run_chunk, run_study,
                                        study_from_mapping)
 
@@ -106,21 +107,22 @@ def test_model_free_is_analysed_through_its_excitation_trial() -> None:
     true = design_model_from_mapping(MODEL, DT)
     law = make_law('model_free', LAW_SETTINGS['model_free'](step_size=25.0), None, DT)
     p = true.lifted(N_LIFT)
-    m = lifted_law_matrix(_WithExcitation(law, true), p)
+    m = lifted_iteration(law, _models(MODEL, DT, 'model', None).loop, N_LIFT)
     np.testing.assert_allclose(m, np.eye(N_LIFT) - 25.0 * p.T @ p, atol=1e-12)
 
 
 def test_pd_type_learns_from_the_controller_output_of_the_true_model() -> None:
     """u_fb = C e with e = −P Δu: the controller's own response to the error."""
     import control
-    models = _models(MODEL, DT, 'model', None)
-    assert models.feedback is not None
+    loop = _models(MODEL, DT, 'model', None).loop
+    assert loop.to_feedback is not None
     du = np.random.default_rng(0).standard_normal(N_LIFT)
     ctrl = control_system('c', MODEL['controller'], DT)
-    e = -models.lti.forward(du)
+    e = -loop.to_output.forward(du)
     u_fb = control.forced_response(ctrl, T=np.arange(N_LIFT) * DT, U=e).outputs
-    np.testing.assert_allclose(models.feedback.forward(du), u_fb, atol=1e-9)
-    assert _models({'plant': {'num': [1.0], 'den': [0.01, 1.0]}}, DT, 'm', None).feedback is None
+    np.testing.assert_allclose(loop.to_feedback.forward(du), u_fb, atol=1e-9)
+    bare = _models({'plant': {'num': [1.0], 'den': [0.01, 1.0]}}, DT, 'm', None).loop
+    assert not bare.has_feedback
 
 
 def test_rigid_slider_study_uses_the_projects_design_models() -> None:

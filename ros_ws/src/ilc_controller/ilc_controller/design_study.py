@@ -33,7 +33,7 @@ from .convergence import LawPrediction, law_prediction
 from .laws import LAW_SETTINGS, LAWS, MODEL_LAWS, make_law
 
 __all__ = ['LawStudy', 'DesignStudy', 'study', 'study_law', 'run_law', 'lifted_iteration',
-           'law_on_loop',
+           'law_on_loop', 'dead_inputs',
            'FLAGGED_VERDICTS']
 
 #: An iteration whose max|e| exceeds this multiple of the first trial's has diverged.
@@ -193,7 +193,7 @@ def lifted_iteration(law: Any, loop: Any, n: int) -> np.ndarray:
     return m
 
 
-def _dead_inputs(p: np.ndarray) -> int:
+def dead_inputs(p: np.ndarray) -> int:
     """Trailing inputs that reach no output sample of the window, and the lag of P."""
     n = p.shape[0]
     nz = np.flatnonzero(np.abs(p).sum(axis=0) > 0)
@@ -263,7 +263,7 @@ def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
     try:
         m = lifted_iteration(law_on_loop(name, settings, loop, loop.dt), runs_on, n)
         p = runs_on.to_output.lifted(n)
-        lifted = law_prediction(runs_on.name, m, p, _dead_inputs(p))
+        lifted = law_prediction(runs_on.name, m, p, dead_inputs(p))
         learns = bool(np.any(m != np.eye(n)))
     except ValueError as exc:
         messages.append(f'no lifted verdict: {exc}')

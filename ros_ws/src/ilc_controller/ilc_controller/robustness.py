@@ -21,16 +21,14 @@ order of ``perturb``: they depend on (seed, i) only, never on which process ran 
 in which order. Every law is built once on the NOMINAL model with its settings
 (``laws.LAW_SETTINGS[name](**settings[name])``, its defaults without; norm_optimal on a
 rigid_slider file is linearised along the trial, LTV, as ``laws.default_model``) and
-analysed on each sample's model with ``convergence.analyze_law`` (lifted Δu iteration on
-n_lift samples). Two laws
-need a signal analyze_law does not give, supplied exactly from the true model:
-
-- pd_type learning from the PD output ('feedback', its default): u_fb = −C·P/(1 + C·P)·Δu
-  (rigid_slider: −K x of the sampled PD loop); a document without a controller has no
-  u_fb, and the law is reported as not analysable there;
-- model_free: its excitation trial is run on the true model, linear and noise-free:
-  e_exc = e − P_true (Δu_exc − Δu) exactly, so the law's own update is what is analysed
-  (measurement noise and friction, which would blur its estimate, are not modelled).
+analysed on each sample's model by the design study's lifted iteration
+(``design_study.lifted_iteration``: the law's own update through the sample's
+``FeedbackLoop``, n_lift samples). pd_type learning from the PD output ('feedback', its
+default) takes the loop's u_fb = −C·P/(1 + C·P)·Δu (rigid_slider: −K x of the sampled PD
+loop); a document without a controller has no u_fb, and the law is reported as not
+analysable there. model_free runs its excitation trial on the sample's loop, linear and
+noise-free (measurement noise and friction, which would blur its estimate, are not
+modelled).
 
 Execution (``run_study``): samples in chunks on a local process pool (``workers``,
 default ``os.cpu_count()``; 1 = in this process) or, with ``scheduler`` (a dask
@@ -50,10 +48,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .convergence import LawPrediction, analyze_law
-from .laws import LAWS, make_law
-from ilc_model.design_model import DesignModel
-from ilc_model.model_file import control_system, design_model_from_mapping, rigid_slider_source
+from ilc_model.model_file import loop_from_mapping, rigid_slider_source
+
+from .convergence import LawPrediction, analyze_law, law_prediction
+from .design_study import dead_inputs, law_on_loop, lifted_iteration
+from .laws import LAWS, LTV_LAWS, make_law
 from .robustness_report import LawSummary, SampleOutcome, StudyResult, summarise
 from .robustness_spec import (DISTRIBUTIONS, Perturbation, Study, StudyError, draw_parameters,
                               load_study, perturbed_document, study_from_mapping)
@@ -66,89 +65,50 @@ __all__ = ['StudyError', 'Perturbation', 'Study', 'study_from_mapping', 'load_st
 # ------------------------------------------------------------------ the models
 @dataclass(frozen=True)
 class _Models:
-    """The maps of one model document: Δu → y (LTI), Δu → u_fb (None without a
-    controller) and, for a rigid slider, the friction-linearised LTV source.
+    """One model document's loop (``ilc_model.loop.FeedbackLoop``: Δu → y, Δu → u_fb)
+    and, for a rigid slider, its friction-linearised LTV source.
     """
 
-    lti: DesignModel
-    feedback: DesignModel | None
+    loop: Any
     ltv: Any = None
 
 
 def _models(doc: Mapping[str, Any], dt: float, where: str, base: Path | None) -> _Models:
     """The maps of ``doc`` at ``dt`` [s]; ModelFileError (a ValueError) when it fails."""
-    import control
-    if 'rigid_slider' in doc:
-        lti = rigid_slider_source(doc, dt, False, where)
-        ltv = rigid_slider_source(doc, dt, True, where)
-        return _Models(lti, DesignModel(lti.a, lti.b, -ltv.k, 0.0, dt, f'{where} u_fb'), ltv)
-    lti = design_model_from_mapping(doc, dt, where, base)
-    if doc.get('controller') is None:
-        return _Models(lti, None)
-    plant = control_system(f'{where}: plant', doc['plant'], dt, base)
-    ctrl = control_system(f'{where}: controller', doc['controller'], dt, base)
-    ss = control.ss(-control.feedback(control.series(plant, ctrl), 1, sign=-1))
-    fb = DesignModel(np.asarray(ss.A), np.asarray(ss.B).reshape(-1), np.asarray(ss.C).reshape(-1),
-                     float(np.asarray(ss.D).reshape(-1)[0]), dt, f'{where} u_fb')
-    return _Models(lti, fb)
-
-
-class _WithFeedback:
-    """pd_type with the PD output u_fb = F Δu of a model added to each trial."""
-
-    needs_excitation = False
-
-    def __init__(self, law: Any, feedback: DesignModel) -> None:
-        self.law, self.feedback, self.name = law, feedback, law.name
-
-    def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
-        return self.law.update(delta_u, {**trial, 'u_fb': self.feedback.forward(delta_u)})
-
-
-class _WithExcitation:
-    """model_free with its excitation trial run on a linear model: e_exc = e − P (Δu_exc − Δu)."""
-
-    needs_excitation = False
-
-    def __init__(self, law: Any, model: DesignModel) -> None:
-        self.law, self.model, self.name = law, model, law.name
-
-    def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
-        exc = self.law.excitation_input(delta_u, trial)
-        e = np.asarray(trial['e'], float)
-        self.law.set_excitation({'e': e - self.model.forward(exc - delta_u)})
-        return self.law.update(delta_u, trial)
+    loop = loop_from_mapping(doc, dt, where, base)
+    ltv = rigid_slider_source(doc, dt, True, where) if 'rigid_slider' in doc else None
+    return _Models(loop, ltv)
 
 
 def _design_laws(study: Study, names: Sequence[str], nominal: _Models,
                  dt: float) -> dict[str, Any]:
-    """Each law with the study's settings, built on the nominal model."""
+    """Each law with the study's settings, built on the nominal model (norm_optimal on a
+    rigid slider: LTV, as the learner builds it).
+    """
     out = {}
     for name in names:
-        model = None
-        if name == 'norm_optimal' and nominal.ltv is not None:
-            model = nominal.ltv
-        elif name in ('norm_optimal', 'gradient', 'inverse'):
-            model = nominal.lti
-        out[name] = make_law(name, study.law_settings(name), model, dt)
+        if name in LTV_LAWS and nominal.ltv is not None:
+            out[name] = make_law(name, study.law_settings(name), nominal.ltv, dt)
+        else:
+            out[name] = law_on_loop(name, study.law_settings(name), nominal.loop, dt)
     return out
 
 
 def _predict(law: Any, true: _Models, n_lift: int) -> LawPrediction:
-    """The lifted iteration of ``law`` (designed on the nominal model) on ``true``."""
-    if law.name == 'pd_type' and law.signal_key == 'u_fb':
-        if true.feedback is None:
-            raise ValueError('learning from the PD output needs the controller, and the model '
-                             'has none (set learning from the error)')
-        law = _WithFeedback(law, true.feedback)
-    elif law.name == 'model_free':
-        law = _WithExcitation(law, true.lti)
-    elif getattr(getattr(law, 'source', None), 'ltv', False):
-        report = analyze_law(law, true.lti, true.ltv, n_lift)
+    """The lifted iteration of ``law`` (designed on the nominal model) on ``true``: the
+    law's own update through the true loop's maps (``design_study.lifted_iteration``;
+    model_free with its excitation trial on the true loop, linear and noise-free).
+    """
+    if getattr(law, 'signal_key', '') == 'u_fb' and not true.loop.has_feedback:
+        raise ValueError('learning from the PD output needs the controller, and the model '
+                         'has none (set learning from the error)')
+    if getattr(getattr(law, 'source', None), 'ltv', False):
+        report = analyze_law(law, true.loop.to_output, true.ltv, n_lift)
         assert report.true is not None
         return report.true
-    # the true model in analyze_law's design slot: the law's own update on its lifted map
-    return analyze_law(law, true.lti, None, n_lift).design
+    m = lifted_iteration(law, true.loop, n_lift)
+    p = true.loop.to_output.lifted(n_lift)
+    return law_prediction(true.loop.name, m, p, dead_inputs(p))
 
 
 def _outcome(index: int, params: tuple[tuple[str, float], ...], laws: Mapping[str, Any],

@@ -53,7 +53,8 @@ def test_phases_alternate_and_the_ilc_error_falls(run: Path) -> None:
     # (max|e| need not, at first)
     rms = [r['rms_error_m'] for r in rows if r['phase'] in ('lffc', 'ilc')]
     assert all(b < a for a, b in zip(rms, rms[1:])), rms
-    assert 'not run: the model-free law' in (run / 'convergence.txt').read_text()
+    # the design check studies the model-free law on the run's slider loop (design_study)
+    assert 'design OK (model_free: ' in (run / 'convergence.txt').read_text()
 
 
 def test_excitation_bags_apply_the_learners_excitation_input(run: Path) -> None:

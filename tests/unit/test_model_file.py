@@ -206,3 +206,25 @@ def test_a_pickle_that_names_other_code_is_refused_before_it_runs(tmp_path):
     assert not target.exists()
     with pytest.raises(ModelFileError, match='beside pickle'):
         load_design_model(_write(tmp_path, {'plant': {'pickle': 'evil.pkl', 'dt': DT}}), DT)
+
+
+def test_a_zpk_section_is_the_same_model_as_its_transfer_function(tmp_path) -> None:
+    """Zeros / poles / gain (complex roots as [re, im]) give the transfer function's model;
+    an unpaired complex root and more zeros than poles are refused.
+    """
+    zpk = tmp_path / 'zpk.yaml'
+    zpk.write_text('plant:\n  zeros: [0.5]\n  poles: [[0.9, 0.1], [0.9, -0.1], 0.2]\n'
+                   '  gain: 0.02\n  dt: 0.01\n')
+    tf = tmp_path / 'tf.yaml'
+    den = np.real(np.poly([0.9 + 0.1j, 0.9 - 0.1j, 0.2]))
+    tf.write_text(f'plant:\n  num: [0.02, -0.01]\n  den: {den.tolist()}\n  dt: 0.01\n')
+    a, b = load_design_model(zpk, 0.01), load_design_model(tf, 0.01)
+    np.testing.assert_allclose(a.markov(50), b.markov(50), rtol=0, atol=1e-15)
+    assert abs(a.markov(3)[2] - 0.02) < 1e-15          # relative degree 2: h_2 = gain
+    for bad, match in (('zeros: [0.5]\n  poles: [[0.9, 0.1], 0.2]', 'conjugate pairs'),
+                       ('zeros: [0.5, 0.1]\n  poles: [0.2]', 'improper'),
+                       ('zeros: [.nan]\n  poles: [0.2]', 'finite')):
+        path = tmp_path / 'bad.yaml'
+        path.write_text(f'plant:\n  {bad}\n  gain: 1.0\n  dt: 0.01\n')
+        with pytest.raises(ModelFileError, match=match):
+            load_design_model(path, 0.01)

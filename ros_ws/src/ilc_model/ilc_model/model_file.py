@@ -17,6 +17,10 @@ map Δu → y as it is (a plant without feedback, or a loop the user closed alre
       den: [1.0]
       dt: 0.001
 
+A section may also be zeros, poles and gain (``zeros: [0.5]``, ``poles: [[0.9, 0.1],
+[0.9, -0.1]]``, ``gain: 0.02``, optional ``dt``): each root a number or [re, im], complex
+roots in conjugate pairs; the gain multiplies Π(s − z)/Π(s − p) (z for a discrete one).
+
 Continuous models are converted by zero-order hold at the trial's sample time
 (``control.c2d``); a discrete model's ``dt`` must equal the trial's. Errors (before
 any trial): unknown keys, wrong shapes (the model must be SISO: b n×1, c 1×n, d 1×1),
@@ -87,6 +91,7 @@ __all__ = ['ModelFileError', 'load_design_model', 'design_model_from_mapping', '
 
 _SS_KEYS = {'a', 'b', 'c', 'd', 'dt'}
 _TF_KEYS = {'num', 'den', 'dt'}
+_ZPK_KEYS = {'zeros', 'poles', 'gain', 'dt'}
 _PICKLE_KEYS = {'pickle'}
 #: The PD gains of a ``rigid_slider`` file: pd_controller's parameter names.
 PD_KEYS = ('kp_a_per_m', 'kd_as_per_m')
@@ -124,8 +129,8 @@ def control_system(where: str, section: Any, dt: float, base: Path | None = None
     """
     import control
     if not isinstance(section, Mapping):
-        raise ModelFileError(f'{where} must be a mapping (a, b, c, d[, dt], num, den[, dt] '
-                             'or pickle)')
+        raise ModelFileError(f'{where} must be a mapping (a, b, c, d[, dt], num, den[, dt], '
+                             'zeros, poles, gain[, dt] or pickle)')
     keys = set(section)
     if 'pickle' in keys:
         unknown = sorted(keys - _PICKLE_KEYS)
@@ -142,9 +147,11 @@ def control_system(where: str, section: Any, dt: float, base: Path | None = None
         kind, allowed = 'state_space', _SS_KEYS
     elif keys & {'num', 'den'}:
         kind, allowed = 'transfer_function', _TF_KEYS
+    elif keys & {'zeros', 'poles', 'gain'}:
+        kind, allowed = 'zpk', _ZPK_KEYS
     else:
-        raise ModelFileError(f'{where}: give a state space (a, b, c, d) or a transfer function '
-                             f'(num, den); keys: {sorted(keys)}')
+        raise ModelFileError(f'{where}: give a state space (a, b, c, d), a transfer function '
+                             f'(num, den) or zeros, poles, gain; keys: {sorted(keys)}')
     unknown = sorted(keys - allowed)
     if unknown:
         raise ModelFileError(f'{where}: unknown keys {unknown} for a {kind} (known: '
@@ -162,6 +169,8 @@ def control_system(where: str, section: Any, dt: float, base: Path | None = None
                 raise ModelFileError(f'{where}.{key} must have shape {shape} (SISO with {n} '
                                      f'states), got {arr.shape}')
         sys = control.ss(a, b, c, d, ts if ts > 0 else 0)
+    elif kind == 'zpk':
+        sys = _zpk(where, section, ts)
     else:
         num = _matrix(where, 'num', section['num'], 1)
         den = _matrix(where, 'den', section['den'], 1)
@@ -171,6 +180,39 @@ def control_system(where: str, section: Any, dt: float, base: Path | None = None
             raise ModelFileError(f'{where}: num has a higher degree than den (improper)')
         sys = control.tf(num, den, ts if ts > 0 else 0)
     return _discrete(where, sys, kind, ts, dt)
+
+
+def _roots(where: str, key: str, value: Any) -> np.ndarray:
+    """Roots of a zpk section: numbers or [re, im] pairs, in conjugate pairs."""
+    if not isinstance(value, list):
+        raise ModelFileError(f'{where}.{key} must be a list of roots (a number or [re, im] '
+                             f'each), got {value!r}')
+    roots = []
+    for item in value:
+        pair = item if isinstance(item, list) else [item, 0.0]
+        if len(pair) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                     and math.isfinite(x) for x in pair):
+            raise ModelFileError(f'{where}.{key}: {item!r} is not a finite number or [re, im]')
+        roots.append(complex(pair[0], pair[1]))
+    out = np.array(roots, dtype=complex)
+    if np.max(np.abs(np.imag(np.poly(out))), initial=0.0) > 1e-9 * max(
+            1.0, float(np.max(np.abs(np.poly(out)), initial=1.0))):
+        raise ModelFileError(f'{where}.{key}: complex roots must come in conjugate pairs')
+    return out
+
+
+def _zpk(where: str, section: Mapping[str, Any], ts: float) -> Any:
+    """The python-control system of a zeros / poles / gain section."""
+    import control
+    zeros = _roots(where, 'zeros', section['zeros'])
+    poles = _roots(where, 'poles', section['poles'])
+    gain = section['gain']
+    if isinstance(gain, bool) or not isinstance(gain, (int, float)) or not math.isfinite(gain):
+        raise ModelFileError(f'{where}.gain must be a finite number, got {gain!r}')
+    if zeros.size > poles.size:
+        raise ModelFileError(f'{where}: more zeros than poles (improper)')
+    num = float(gain) * np.real(np.poly(zeros)) if zeros.size else np.array([float(gain)])
+    return control.tf(num, np.real(np.poly(poles)), ts if ts > 0 else 0)
 
 
 def _discrete(where: str, sys: Any, kind: str, ts: float, dt: float) -> Any:
@@ -184,7 +226,7 @@ def _discrete(where: str, sys: Any, kind: str, ts: float, dt: float) -> Any:
                                  f'{dt!r} s')
         return sys
     disc = control.c2d(sys, dt, method='zoh')
-    if kind == 'transfer_function':   # c2d of a TF can leave cancelling pole/zero pairs
+    if kind in ('transfer_function', 'zpk'):   # c2d of a TF can leave cancelling pairs
         disc = control.minreal(disc, verbose=False)
     return disc
 

@@ -190,3 +190,29 @@ def test_the_study_predicts_the_noise_floor(motor_loop) -> None:
     assert 'noise floor (norm_optimal)' in noisy.table()
     quiet = study(motor_loop, r, ('norm_optimal',), iterations=2, n_lift=60)
     assert np.isnan(quiet.laws[0].noise_floor_rms_m)
+
+
+def test_a_measured_response_flags_the_law_it_breaks(tmp_path, motor_loop) -> None:
+    """analyze_convergence --model-file M --true-model-file F.npz: each law's iteration
+    factor on the measured response; a response 4x the model's breaks the gradient law
+    at step 0.9 (1 − 0.9·2·4 < −1), not the same response measured as it is.
+    """
+    import subprocess
+    import sys
+    from ilc_model.frequency_response import FrequencyResponse
+    root = Path(__file__).resolve().parents[2]
+    model = tmp_path / 'motor.yaml'
+    model.write_text(DC_MOTOR)
+    f = np.linspace(0.0, 500.0, 201)
+    p = motor_loop.to_output.frequency_response(f)
+    cmd = [sys.executable, str(root / 'scripts' / 'analyze_convergence.py'), '--model-file',
+           str(model), '--dt', '0.001', '--law', 'gradient', '--gradient-step-fraction', '0.9',
+           '--law-iterations', '2', '--n-lift', '60']
+    for scale, code in ((1.0, 0), (4.0, 2)):
+        frf = FrequencyResponse(f, scale * p, np.ones_like(f), 1e-3, name=f'x{scale:g}')
+        path = frf.save(tmp_path / f'frf{scale:g}.npz')
+        out = subprocess.run(cmd + ['--true-model-file', str(path)], capture_output=True,
+                             text=True, timeout=300)
+        assert out.returncode == code, out.stdout + out.stderr
+        assert 'gradient iteration factor max' in out.stdout
+    assert 'measured iteration factor > 1' in out.stderr

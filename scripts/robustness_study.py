@@ -43,7 +43,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from ilc_motion.blas_threads import one_blas_thread
 
@@ -51,6 +51,7 @@ one_blas_thread()   # before numpy is imported (here and in every worker process
 
 from ilc_controller.laws import LAWS  # noqa: E402
 from ilc_controller.robustness import StudyError, load_study, run_study  # noqa: E402
+from ilc_motion.law_flags import add_law_flags, law_overrides  # noqa: E402
 
 EXIT_OK, EXIT_ERROR, EXIT_DIVERGES = 0, 1, 2
 
@@ -73,7 +74,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--scheduler', metavar='ADDRESS',
                         help='dask scheduler address (tcp://HOST:PORT): run there instead')
     parser.add_argument('--json', type=Path, metavar='OUT', help='write the results as JSON')
+    add_law_flags(parser)
     return parser
+
+
+def with_law_flags(study: Any, overrides: dict[str, Any]) -> Any:
+    """``study`` with the law flags given (learner parameter names, ``laws.param_name``)
+    over its file's ``settings:``.
+    """
+    from ilc_controller.laws import LAW_SETTINGS, param_name
+    settings = {law: dict(values) for law, values in study.settings.items()}
+    for law, cls in LAW_SETTINGS.items():
+        for f in dataclasses.fields(cls):
+            if param_name(law, f.name) in overrides:
+                settings.setdefault(law, {})[f.name] = overrides[param_name(law, f.name)]
+    return dataclasses.replace(study, settings=settings)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -89,6 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             study = dataclasses.replace(
                 study, samples=study.samples if args.samples is None else args.samples,
                 seed=study.seed if args.seed is None else args.seed)
+        study = with_law_flags(study, law_overrides(args))
         result = run_study(study, args.dt, args.laws, args.n_lift, args.workers, args.scheduler)
         if args.json is not None:
             args.json.write_text(json.dumps(result.to_dict(), indent=1) + '\n')

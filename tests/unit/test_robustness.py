@@ -229,6 +229,14 @@ def test_command_exit_codes_and_json(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(['--study', str(ok), '--laws', 'inverse', '--n-lift', '30', '--workers', '1',
                  '--json', str(out)]) == 0
     assert 'every law converges on every model' in capsys.readouterr().out
+    # a law flag (the learner's parameter name) overrides the study's settings
+    assert main(['--study', str(ok), '--laws', 'inverse', '--n-lift', '30', '--workers', '1',
+                 '--inverse-gain', '1.99', '--inverse-q-cutoff-hz', '0']) in (0, 2)
+    base = study_from_mapping(_spec({'plant.num.0': {'relative': 0.1}}))
+    flagged = _command().with_law_flags(base, {'inverse_gain': 1.5, 'kp': 0.5})
+    assert flagged.law_settings('inverse').gain == 1.5
+    assert flagged.law_settings('pd_type').kp == 0.5
+    capsys.readouterr()
     data = json.loads(out.read_text())
     assert data['laws']['inverse']['analysed'] == 3 and len(data['outcomes']) == 3
     bad = tmp_path / 'diverges.yaml'

@@ -39,9 +39,11 @@ from typing import Any
 
 import numpy as np
 
+from .laws import param_name
+
 __all__ = ['Refusal', 'DerivedDefault', 'PlantKnowledge', 'check_settings', 'derived_defaults',
            'model_free_step_bound', 'loop_bandwidth_hz', 'suggested_q_cutoff_hz',
-           'relative_degree', 'param_name', 'LEARNER']
+           'relative_degree', 'LEARNER']
 
 #: The prefix of the learner's parameters in an experiment (``--set ilc_learner.x=v``).
 LEARNER = 'ilc_learner.'
@@ -107,14 +109,6 @@ def _round2(x: float) -> float:
     if x == 0.0 or not math.isfinite(x):
         return x
     return float(f'{x:.2g}')
-
-
-def param_name(law: str, field: str) -> str:
-    """The learner parameter of settings field ``field`` of law ``law`` (the naming
-    ``laws.settings_from_params`` reads: pd_type's fields by their own name, another
-    law's as ``<law>_<field>``).
-    """
-    return field if law == 'pd_type' else f'{law}_{field}'
 
 
 def model_free_step_bound(model: Any, n: int) -> tuple[float, float]:

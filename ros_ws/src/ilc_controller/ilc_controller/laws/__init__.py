@@ -33,7 +33,7 @@ from .norm_optimal import NormOptimalILC, NormOptimalSettings
 from .pd_type import PDTypeLaw
 
 __all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAWS', 'make_law', 'default_model',
-           'model_from_file', 'needs_excitation', 'settings_from_params',
+           'model_from_file', 'needs_excitation', 'settings_from_params', 'param_name',
            'LearningLaw', 'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
            'ModelFreeSettings']
@@ -109,16 +109,19 @@ def make_law(name: str, settings: Any, model: Any, dt: float,
     return ModelFreeILC(settings, dt, current_limit_a)
 
 
+def param_name(law: str, field: str) -> str:
+    """The learner parameter of settings field ``field`` of law ``law``: pd_type's fields
+    by their own name, another law's as ``<law>_<field>`` (the one home of the rule).
+    """
+    return field if law == 'pd_type' else f'{law}_{field}'
+
+
 def settings_from_params(name: str, params: dict[str, Any]) -> Any:
-    """Settings of law ``name`` from the learner's parameters: ``pd_type`` from kp, kd_s,
-    lead_samples, learning_signal, q_cutoff_hz, q_order; another law's field ``f``
-    from ``<name>_<f>``. Raises ValueError naming the field.
+    """Settings of law ``name`` from the learner's parameters (``param_name`` of each
+    field). Raises ValueError naming the field.
     """
     if name not in LAW_SETTINGS:
         raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
-    if name == 'pd_type':
-        return ILCSettings(params['kp'], params['kd_s'], params['lead_samples'],
-                           params['learning_signal'], params['q_cutoff_hz'], params['q_order'])
-    cls = LAW_SETTINGS[name]
     import dataclasses
-    return cls(**{f.name: params[f'{name}_{f.name}'] for f in dataclasses.fields(cls)})
+    cls = LAW_SETTINGS[name]
+    return cls(**{f.name: params[param_name(name, f.name)] for f in dataclasses.fields(cls)})

@@ -305,7 +305,8 @@ def test_interrupted_orchestrator_stops_every_node_and_closes_every_bag(
 def _closed_loop_figures(stroke_m: float, iterations: int) -> list[float]:
     """max|e| per trial of the same experiment in pure numpy."""
     from ilc_controller.closed_loop import simulate_closed_loop
-    from ilc_controller.ilc import ILCSettings, PDTypeILC
+    from ilc_controller.ilc import ILCSettings
+    from ilc_controller.laws.pd_type import PDTypeLaw
     from ilc_controller.metrics import trial_metrics
     from ilc_controller.pd import PDController
     from ilc_model.disturbance import Disturbance
@@ -315,7 +316,7 @@ def _closed_loop_figures(stroke_m: float, iterations: int) -> list[float]:
     ref = printer_profile(dt=DT_S, duration_s=DURATION_S, stroke_m=stroke_m)
     sim = SliderSimulation(LinearFrictionPlant.rigid(), DT_S,
                            disturbance=Disturbance(2.0, 0.7))
-    pd, ilc = PDController(207.8, 4.1), PDTypeILC(ILCSettings(), DT_S)
+    pd, ilc = PDController(207.8, 4.1), PDTypeLaw(ILCSettings(), DT_S)
     du, peaks = np.zeros(ref.n), []
     for k in range(iterations + 1):
         trial = simulate_closed_loop(sim, ref, pd, du, trial=k)

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from ilc_controller.closed_loop import simulate_closed_loop
-from ilc_controller.ilc import ILCSettings, PDTypeILC
+from ilc_controller.ilc import ILCSettings
+from ilc_controller.laws.pd_type import PDTypeLaw
 from ilc_controller.metrics import trial_metrics
 from ilc_controller.pd import PDController
 from ilc_model.disturbance import Disturbance
@@ -29,7 +30,7 @@ def _iterate(plant: LinearFrictionPlant, iterations: int, settings: ILCSettings)
     ref = printer_profile(dt=DT)
     sim = SliderSimulation(plant, DT, disturbance=Disturbance(2.0, 8.0))
     pd = PDController(207.8, 4.10)
-    ilc = PDTypeILC(settings, DT)
+    ilc = PDTypeLaw(settings, DT)
     du = np.zeros(ref.n)
     peaks, sums = [], []
     for k in range(iterations + 1):

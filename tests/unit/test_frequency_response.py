@@ -14,7 +14,8 @@ import pytest
 from ilc_controller.closed_loop import simulate_closed_loop
 from ilc_model.frequency_response import (COHERENCE_THRESHOLD, FrequencyResponse,
                                           estimate_from_trials, load_frequency_response)
-from ilc_controller.ilc import ILCSettings, PDTypeILC
+from ilc_controller.ilc import ILCSettings
+from ilc_controller.laws.pd_type import PDTypeLaw
 from ilc_model.pd_loop import closed_loop_lti
 from ilc_controller.pd import PDController
 from ilc_model.disturbance import Disturbance
@@ -80,7 +81,7 @@ def test_two_ilc_trials_measure_the_loop_where_the_update_excites_it(loop):
     (measured: 15 %; 22 % where γ² >= 0.9).
     """
     sim, ref, pd, model = loop
-    law = PDTypeILC(ILCSettings(), DT)
+    law = PDTypeLaw(ILCSettings(), DT)
     trial0 = simulate_closed_loop(sim, ref, pd, np.zeros(ref.n), trial=0)
     du1 = law.update(np.zeros(ref.n), trial0)
     trial1 = simulate_closed_loop(sim, ref, pd, du1, trial=1)

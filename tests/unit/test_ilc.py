@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from ilc_controller.ilc import (ILCSettings, PDTypeILC, lead_learning_operator, pd_type_update,
+from ilc_controller.ilc import (ILCSettings, lead_learning_operator, pd_type_update,
                                 q_filter)
+from ilc_controller.laws.pd_type import PDTypeLaw
 
 DT = 1e-3
 
@@ -40,14 +41,14 @@ def test_both_learning_signals_through_the_learner():
     trial = {'u_fb': np.arange(n, dtype=float) ** 2, 'e': np.linspace(0.0, 1e-3, n),
              'r': np.zeros(n), 'y': np.zeros(n)}
     du = np.full(n, 0.05)
-    fb = PDTypeILC(ILCSettings(kp=1.0, kd_s=0.0128, lead_samples=1), DT)
+    fb = PDTypeLaw(ILCSettings(kp=1.0, kd_s=0.0128, lead_samples=1), DT)
     assert fb.signal_key == 'u_fb'
     u = trial['u_fb']
     hand = du + np.array([u[min(k + 1, n - 1)] + 12.8 * (u[min(k + 1, n - 1)] - u[k])
                           for k in range(n)])
     np.testing.assert_allclose(fb.update(du, trial), hand, rtol=1e-14)
 
-    err = PDTypeILC(ILCSettings(kp=200.0, kd_s=4.0, lead_samples=0,
+    err = PDTypeLaw(ILCSettings(kp=200.0, kd_s=4.0, lead_samples=0,
                                 learning_signal='error'), DT)
     assert err.signal_key == 'e'
     e = trial['e']
@@ -108,7 +109,7 @@ def test_invalid_settings_name_the_field(kwargs, field):
 
 def test_cutoff_above_nyquist_and_bad_inputs():
     with pytest.raises(ValueError, match='Nyquist'):
-        PDTypeILC(ILCSettings(q_cutoff_hz=500.0), DT)
+        PDTypeLaw(ILCSettings(q_cutoff_hz=500.0), DT)
     st = ILCSettings()
     with pytest.raises(ValueError, match='length'):
         pd_type_update(np.zeros(3), np.zeros(4), DT, st)

@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from ilc_controller.ilc import ILCSettings, PDTypeILC
+from ilc_controller.ilc import ILCSettings
+
+from ilc_controller.laws.pd_type import PDTypeLaw
 from ilc_controller.laws import LAWS, LAW_SETTINGS, default_model, make_law, settings_from_params
 from ilc_model.slider import LinearFrictionPlant
 
@@ -24,7 +26,7 @@ def test_pd_type_law_is_pd_type_ilc_to_the_digit():
     tr = _trial()
     du = np.linspace(0, 1, 500)
     law = make_law('pd_type', s, None, DT)
-    np.testing.assert_array_equal(law.update(du, tr), PDTypeILC(s, DT).update(du, tr))
+    np.testing.assert_array_equal(law.update(du, tr), PDTypeLaw(s, DT).update(du, tr))
     assert law.limit_active is False
 
 

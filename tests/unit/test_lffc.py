@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from ilc_controller.closed_loop import simulate_closed_loop
-from ilc_controller.ilc import ILCSettings, PDTypeILC, pd_type_update
+from ilc_controller.laws.pd_type import PDTypeLaw
+from ilc_controller.ilc import ILCSettings, pd_type_update
 from ilc_controller.lffc import (LFFCSettings, MRASFeedforward, ideal_parameters,
                                  initial_delta_u_from_lffc)
 from ilc_controller.metrics import trial_metrics
@@ -217,7 +218,7 @@ def test_initial_delta_u_from_an_lffc_trial():
         initial_delta_u_from_lffc(tr, st)
     # the ILC started from it: no worse than the LFFC at once, then better
     du = initial_delta_u_from_lffc(tr)
-    ilc = PDTypeILC(st, DT)
+    ilc = PDTypeLaw(st, DT)
     peaks = []
     for k in range(4):
         t = simulate_closed_loop(sim, ref, PD, du, trial=k)

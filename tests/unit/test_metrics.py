@@ -50,7 +50,8 @@ def test_start_split_separates_the_unlearnable_start_of_a_sinusoid():
     """Sinusoid 0.05 m, 2 Hz without fade-in: after 10 ILC iterations the whole max|e|
     is in the first 0.2 s and the rest is learned; faded in, nothing is left at the start.
     """
-    from ilc_controller.ilc import ILCSettings, PDTypeILC
+    from ilc_controller.ilc import ILCSettings
+    from ilc_controller.laws.pd_type import PDTypeLaw
     from ilc_controller.metrics import start_split
     from ilc_controller.pd import PDController
     from ilc_controller.closed_loop import simulate_closed_loop
@@ -63,7 +64,7 @@ def test_start_split_separates_the_unlearnable_start_of_a_sinusoid():
         ref = sinusoid_profile(dt, 2.0, 0.05, 2.0, fade_in_s=fade)
         sim = SliderSimulation(LinearFrictionPlant.rigid(), dt)
         pd = PDController(207.8, 4.10)
-        ilc = PDTypeILC(ILCSettings(kp=1.0, kd_s=0.0128, lead_samples=1), dt)
+        ilc = PDTypeLaw(ILCSettings(kp=1.0, kd_s=0.0128, lead_samples=1), dt)
         du = np.zeros(ref.n)
         for k in range(11):
             trial = simulate_closed_loop(sim, ref, pd, du, trial=k)

@@ -33,11 +33,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Mapping
-
 import numpy as np
 
-__all__ = ['ILCSettings', 'pd_type_update', 'q_filter', 'lead_learning_operator', 'PDTypeILC',
+__all__ = ['ILCSettings', 'pd_type_update', 'q_filter', 'lead_learning_operator',
            'LEARNING_SIGNALS']
 
 LEARNING_SIGNALS = {'feedback': 'u_fb', 'error': 'e'}
@@ -167,31 +165,3 @@ def pd_type_update(delta_u: np.ndarray, signal: np.ndarray, dt: float,
                          'in length')
     out = du + lead_learning_operator(s, dt, settings.kp, settings.kd_s, settings.lead_samples)
     return q_filter(out, dt, settings.q_cutoff_hz, settings.q_order)
-
-
-class PDTypeILC:
-    """PD-type learner: ``update(delta_u, trial) -> Δu_{k+1}`` [A].
-
-    ``trial`` is a dict with the trial_data signals (keys 't', 'r', 'y', 'v', 'e',
-    'u_fb', 'u_ff', 'u'); the learning signal is ``trial['u_fb']`` ('feedback') or
-    ``trial['e']`` ('error').
-    """
-
-    def __init__(self, settings: ILCSettings, dt: float) -> None:
-        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f'dt must be finite and > 0, got {dt!r}')
-        self.settings = settings.validate(dt)
-        self.dt = float(dt)
-
-    @property
-    def signal_key(self) -> str:
-        """trial_data key of the learning signal."""
-        return LEARNING_SIGNALS[self.settings.learning_signal]
-
-    def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Δu_{k+1} from Δu_k [A] and the data of trial k."""
-        key = self.signal_key
-        if key not in trial:
-            raise ValueError(f'trial data has no {key!r} signal (needed for learning from '
-                             f'{self.settings.learning_signal!r}); keys: {sorted(trial)}')
-        return pd_type_update(delta_u, trial[key], self.dt, self.settings)

@@ -282,7 +282,7 @@ def initial_delta_u_from_lffc(trial: Mapping[str, np.ndarray],
         raise ValueError('trial["u_ff"] must be a non-empty finite 1-D array')
     if settings is None:
         return u_ff.copy()
-    from .ilc import PDTypeILC  # local import: keep this module importable on its own
+    from .laws.pd_type import PDTypeLaw  # local import: keep this module importable alone
     if dt is None:
         raise ValueError('dt is needed to apply a learning step')
-    return PDTypeILC(settings, dt).update(u_ff, trial)
+    return PDTypeLaw(settings, dt).update(u_ff, trial)

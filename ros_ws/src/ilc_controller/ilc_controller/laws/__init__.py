@@ -3,7 +3,7 @@
 One interface (``base.LearningLaw``): ``update(delta_u, trial) -> Δu_{k+1}`` [A],
 projected onto |Δu| <= current_limit_a, with ``limit_active``. Laws:
 
-- ``pd_type``: the paper's PD-type law (``ilc.PDTypeILC``, unchanged);
+- ``pd_type``: the paper's PD-type law (``pd_type.PDTypeLaw``: ``ilc.pd_type_update``, unchanged);
 - ``norm_optimal``: Amann-Owens-Rogers norm-optimal ILC, O(N) Riccati two-pass;
 - ``gradient``: adjoint ILC, β from the model's norm;
 - ``inverse``: stable model inverse (exact, non-minimum-phase zeros by stable

@@ -1,6 +1,6 @@
 """Common interface of the learning laws (pure numpy, no rclpy).
 
-Every law has ``update(delta_u, trial) -> Δu_{k+1}`` [A] like ``ilc.PDTypeILC``:
+Every law has ``update(delta_u, trial) -> Δu_{k+1}`` [A] like ``pd_type.PDTypeLaw``:
 ``delta_u`` the feed-forward applied in trial k, ``trial`` the trial_data signals
 (keys 't', 'r', 'y', 'v', 'e', 'u_fb', 'u_ff', 'u'). The returned Δu is projected
 onto |Δu| <= ``current_limit_a`` (inf = no limit); ``limit_active`` says whether

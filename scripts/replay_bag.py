@@ -23,6 +23,10 @@ PATH is one bag directory (metadata.yaml + .mcap) or a run folder, whose trial b
   replayed topic has a subscriber (discovery of viewers started beforehand).
 - At the end, waits (up to 5 s) until reliable subscribers acknowledged
   everything, then keeps the latched topics up for ``--linger`` seconds.
+- ``--restamp S``: every trajectory_msgs/JointTrajectory gets ``header.stamp`` = now +
+  S seconds when it is published (a JointTrajectoryController starts it then), so a
+  trial written by scripts/learn_from_bag.py is sent with a start in the future and
+  the recorded trial carries its real start: replay -> record -> learn iterates.
 - Ctrl-C or SIGTERM stops cleanly (exit code 130). Discovery stays on this machine:
   ROS_AUTOMATIC_DISCOVERY_RANGE is set to LOCALHOST when unset.
 
@@ -155,7 +159,11 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument('--depth', type=int, default=20000,
                    help="cap of the stream topics' writer history depth (default 20000)")
     p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.add_argument('--restamp', type=float, default=None, metavar='S',
+                   help='JointTrajectory header.stamp = now + S s when published (> 0)')
     args = p.parse_args(argv)
+    if args.restamp is not None and not args.restamp > 0.0:
+        p.error('--restamp must be > 0')
     if not args.rate >= 0.0:
         p.error('--rate must be >= 0')
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
@@ -224,7 +232,8 @@ def replay(args: argparse.Namespace) -> int:
             for bag in bags:
                 progress.update(task, description=f'{bag.name} (domain {domain})')
                 try:
-                    _replay_bag(bag, pubs, args.rate, progress, task, AnyReader, sent)
+                    _replay_bag(bag, pubs, args.rate, progress, task, AnyReader, sent,
+                                _restamper(node, args.restamp))
                 except KeyboardInterrupt:
                     raise
                 except Exception as exc:  # noqa: BLE001 - a bag broken mid-way
@@ -247,8 +256,31 @@ def replay(args: argparse.Namespace) -> int:
         rclpy.try_shutdown(context=context)
 
 
+#: The message type ``--restamp`` restamps.
+JOINT_TRAJECTORY = 'trajectory_msgs/msg/JointTrajectory'
+
+
+def _restamper(node: Any, restamp_s: float | None) -> Any:
+    """None, or ``f(msgtype, raw) -> message`` setting a JointTrajectory's
+    header.stamp to the node clock's now + ``restamp_s`` (other types: raw unchanged).
+    """
+    if restamp_s is None:
+        return None
+    from rclpy.serialization import deserialize_message
+    cls = message_class(JOINT_TRAJECTORY)
+
+    def restamp(msgtype: str, raw: bytes) -> Any:
+        if msgtype != JOINT_TRAJECTORY:
+            return raw
+        msg = deserialize_message(raw, cls)
+        start = node.get_clock().now().nanoseconds + int(restamp_s * 1e9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start, 1_000_000_000)
+        return msg
+    return restamp
+
+
 def _replay_bag(bag: Path, pubs: dict[str, Any], rate: float, progress: Any, task: Any,
-                reader_cls: Any, total: list[int]) -> int:
+                reader_cls: Any, total: list[int], restamp: Any = None) -> int:
     """Publish one bag's messages (raw CDR) with the given timing (``rate`` × original
     speed by receive time, 0 = as fast as possible); adds to ``total[0]`` as it goes and
     returns the bag's count.
@@ -265,7 +297,8 @@ def _replay_bag(bag: Path, pubs: dict[str, Any], rate: float, progress: Any, tas
                 delay = wall0 + (stamp_ns - first_ns) * 1e-9 / rate - time.monotonic()
                 if delay > 0.0:
                     time.sleep(delay)
-            pubs[conn.topic].publish(bytes(raw))
+            pubs[conn.topic].publish(bytes(raw) if restamp is None
+                                     else restamp(conn.msgtype, bytes(raw)))
             sent += 1
             total[0] += 1
             if sent % 50 == 0:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ilc_controller.ilc import ILCSettings
+from ilc_controller.learner import LearnerConfig
 from ilc_controller.jtc_trial import (EFFORT_LOOKAHEAD_SAMPLES, JTCLearning, delta_u_from_effort,
                                       effort_gain, trial_command, trial_signals)
 from ilc_controller.resample import ResampledTrial, ResampleReport
@@ -185,15 +186,20 @@ def test_stand_in_applies_delta_u_n_during_sample_n() -> None:
     assert applied == du[:n - 1].tolist()
 
 
+def _config(*settings: ILCSettings, joints: tuple[str, ...] = ('slider',)) -> LearnerConfig:
+    """A pd_type learner of ``joints`` with ``settings`` (one per joint)."""
+    return LearnerConfig('pd_type', tuple(settings), joints, resume=False)
+
+
 def test_learning_rebuilds_the_pd_output_from_the_error() -> None:
-    learn = JTCLearning(ILCSettings(1.0, 0.0, 0, 'feedback'), 0.001, pd_p=100.0, pd_d=2.0)
+    learn = JTCLearning(_config(ILCSettings(1.0, 0.0, 0, 'feedback')), 0.001, [100.0], [2.0])
     sig = {'r': np.zeros(3), 'y': np.array([0.0, -0.01, 0.0]), 'e': np.array([0.0, 0.01, 0.0]),
            'e_dot': np.array([0.0, 0.5, 0.0])}
     nxt, m, [m0] = learn.update(np.zeros(3), sig)
     np.testing.assert_allclose(nxt, [[0.0, 100 * 0.01 + 2 * 0.5, 0.0]])
     assert m.max_abs_error_m == m0.max_abs_error_m == 0.01
     with pytest.raises(ValueError, match="needs the JTC's gains"):
-        JTCLearning(ILCSettings(learning_signal='feedback'), 0.001)
+        JTCLearning(_config(ILCSettings(learning_signal='feedback')), 0.001, [0.0], [0.0])
 
 
 def test_two_joints_learn_as_two_one_joint_laws() -> None:
@@ -212,13 +218,13 @@ def test_two_joints_learn_as_two_one_joint_laws() -> None:
     settings = [ILCSettings(1.0, 0.0128, 1), ILCSettings(0.8, 0.02, 2, q_cutoff_hz=80.0)]
     p, d = [1184.46, 600.0], [23.37, 11.0]
     res = ResampledTrial(t, ('x', 'z'), y, v, ResampleReport())
-    both = JTCLearning(settings, dt, p, d)
+    both = JTCLearning(_config(*settings, joints=('x', 'z')), dt, p, d)
     sig = trial_signals(r, rd, res, du, dt)
     assert all(sig[k].shape == (2, n) for k in ('r', 'y', 'v', 'e', 'e_dot', 'u_ff'))
     nxt, overall, per_joint = both.update(du, sig)
     cmd = trial_command(['x', 'z'], dt, r, rd, rdd, nxt, release_s=0.2)
     for j in range(2):
-        one = JTCLearning(settings[j], dt, p[j], d[j])
+        one = JTCLearning(_config(settings[j], joints=('x',)), dt, [p[j]], [d[j]])
         res_j = ResampledTrial(t, ('x',), y[j:j + 1], v[j:j + 1], ResampleReport())
         sig_j = trial_signals(r[j], rd[j], res_j, du[j], dt)
         nxt_j, m_j, _ = one.update(du[j], sig_j)
@@ -231,8 +237,8 @@ def test_two_joints_learn_as_two_one_joint_laws() -> None:
         np.testing.assert_array_equal(delta_u_from_effort(cmd.effort[:n].T)[j],
                                       delta_u_from_effort(cmd_j.effort[:n, 0]))
     assert overall.max_abs_error_m == max(m.max_abs_error_m for m in per_joint)
-    with pytest.raises(ValueError, match='different numbers of joints'):
-        JTCLearning(settings, dt, [1.0, 2.0, 3.0], 1.0)
+    with pytest.raises(ValueError, match='give one of each per joint'):
+        JTCLearning(_config(*settings, joints=('x', 'z')), dt, [1.0, 2.0, 3.0], [1.0])
     with pytest.raises(ValueError, match=r'delta_u must be \(2, 400\)'):
         trial_command(['x', 'z'], dt, r, rd, rdd, du[:1])
 

@@ -17,6 +17,7 @@ pytest.importorskip('rosbags')
 # imports after the skips: their modules need rclpy / rosbags
 from ilc_controller.ilc import ILCSettings  # noqa: E402
 from ilc_controller.jtc_trial import JTCLearning, trial_command, trial_signals  # noqa: E402
+from ilc_controller.learner import LearnerConfig  # noqa: E402
 from ilc_controller.resample import resample_joint_states  # noqa: E402
 from ilc_motion.jtc_bags import (Trajectory, read_trajectories,  # noqa: E402
                                  trajectory_from_yaml)
@@ -32,6 +33,9 @@ TOPIC = '/' + jtc_topics.trajectory_topic()
 #: The second joint of the 2-joint runs: a heavier axis on its own gains, moving the
 #: reference scaled by -0.5 (each joint's own motion).
 Z_SCALE, Z_MASS, Z_P, Z_D = -0.5, 0.9, 2400.0, 50.0
+#: The stand-in JTC's gains, given on the command line (learn_from_bag has no default).
+G = ['--jtc-p', str(jtc_topics.DEFAULT_GAIN_P_N_PER_M),
+     '--jtc-d', str(jtc_topics.DEFAULT_GAIN_D_NS_PER_M)]
 
 
 def reference_rows(names=('slider',)):
@@ -127,16 +131,19 @@ def trial_bag(tmp_path: Path, traj, states, names=('slider',),
 
 def expected_next(learn_from_bag, states, names, r, rd, dt, delta_u, jtc_p=None, jtc_d=None):
     """The law on the resampled states (jtc_learner's defaults unless given)."""
-    d = learn_from_bag._defaults()
+    from ilc_controller.jtc_learner_params import PARAMETERS
+    d = {s.name: s.default for s in PARAMETERS}
     t = np.array([s[0] for s in states])
     n = r.shape[1]
     res = resample_joint_states((t - START) * 1e-9, list(names), np.array([s[1] for s in states]),
                                 np.array([s[2] for s in states]), np.arange(n) * dt, list(names))
     sig = trial_signals(r, rd, res, delta_u, dt)
-    learning = JTCLearning(ILCSettings(d['kp'], d['kd_s'], d['lead_samples'],
-                                       d['learning_signal'], d['q_cutoff_hz'], d['q_order']),
-                           dt, jtc_p if jtc_p is not None else d['jtc_p'],
-                           jtc_d if jtc_d is not None else d['jtc_d'], n_joints=len(names))
+    st = ILCSettings(d['kp'], d['kd_s'], d['lead_samples'], d['learning_signal'],
+                     d['q_cutoff_hz'], d['q_order'])
+    nj = len(names)
+    learning = JTCLearning(LearnerConfig('pd_type', (st,) * nj, tuple(names), resume=False),
+                           dt, jtc_p if jtc_p is not None else [d['jtc_p']] * nj,
+                           jtc_d if jtc_d is not None else [d['jtc_d']] * nj)
     return learning.update(delta_u, sig)
 
 
@@ -152,14 +159,22 @@ def test_next_feedforward_equals_the_learning_law(learn_from_bag: ModuleType, tm
     n = r.shape[1]
     bag = trial_bag(tmp_path, traj, states)
     out = tmp_path / 'next'
-    assert learn_from_bag.main([str(bag), '--out', str(out)]) == 0
+    assert learn_from_bag.main([str(bag), '--out', str(out)] + G) == 0
     printed = capsys.readouterr().out
     assert 'max|e|' in printed and 'next.yaml' in printed
     expected, metrics, _ = expected_next(learn_from_bag, states, ('slider',), r, rd, dt,
                                          np.zeros((1, n)))
     assert 1e-3 < metrics.max_abs_error_m < 1e-2      # PD alone moved and lagged
     nxt = trajectory_from_yaml(out.with_suffix('.yaml'))
-    assert nxt.start_ns == 0 and nxt.names == ('slider',)
+    # stamped one trial later (never 0: the next record -> learn knows its start)
+    assert nxt.start_ns == traj.start_ns + int(traj.tfs_ns[-1]) + 1_000_000_000
+    assert nxt.names == ('slider',)
+    # Δu_{k+1} also as .npy (n_joints, N) [N] and CSV (t_s, slider_N)
+    np.testing.assert_allclose(np.load(tmp_path / 'next.npy'), expected, rtol=0, atol=1e-9)
+    table = np.loadtxt(tmp_path / 'next.csv', delimiter=',', skiprows=1)
+    assert (tmp_path / 'next.csv').read_text().splitlines()[0] == 't_s,slider_N'
+    np.testing.assert_allclose(table[:, 1], expected[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(table[:, 0], np.arange(n) * dt, rtol=0, atol=1e-12)
     assert nxt.tfs_ns.size == n + 1                    # + the release point
     np.testing.assert_allclose(nxt.effort[1:n, 0], expected[0, :n - 1], rtol=0, atol=1e-9)
     np.testing.assert_allclose(nxt.positions[:n, 0], r[0], atol=0)
@@ -171,7 +186,7 @@ def test_next_feedforward_equals_the_learning_law(learn_from_bag: ModuleType, tm
                           traj.velocities[:n], traj.accelerations[:n], None)
     ref_bag = write_trajectory_bag(tmp_path / 'refbag', '/reference', ref_traj)
     assert learn_from_bag.main([str(bag), '--reference', str(ref_bag),
-                                '--out', str(tmp_path / 'next_ref')]) == 0
+                                '--out', str(tmp_path / 'next_ref')] + G) == 0
     np.testing.assert_array_equal(trajectory_from_yaml(tmp_path / 'next_ref.yaml').effort,
                                   nxt.effort)
     capsys.readouterr()
@@ -179,7 +194,7 @@ def test_next_feedforward_equals_the_learning_law(learn_from_bag: ModuleType, tm
     _, traj2, states2 = run_trial(expected)
     (tmp_path / 'second').mkdir()
     bag2 = trial_bag(tmp_path / 'second', traj2, states2)
-    assert learn_from_bag.main([str(bag2), '--out', str(tmp_path / 'next2')]) == 0
+    assert learn_from_bag.main([str(bag2), '--out', str(tmp_path / 'next2')] + G) == 0
     assert float(capsys.readouterr().out.split('max|e| ')[1].split(' m')[0]) < \
         0.5 * metrics.max_abs_error_m
 
@@ -224,7 +239,7 @@ def test_two_joints(learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
     # per-joint option with the wrong count
     (tmp_path / 'names').mkdir()
     bad = trial_bag(tmp_path / 'names', traj, states, ('x', 'y'))
-    assert learn_from_bag.main([str(bad), '--out', str(tmp_path / 'a')]) == 1
+    assert learn_from_bag.main([str(bad), '--out', str(tmp_path / 'a')] + G) == 1
     assert ("message 0: joint names ['x', 'y'] do not match the reference ['x', 'z']: "
             "missing ['z'], unexpected ['y']") in capsys.readouterr().err
     other = Trajectory(traj.start_ns, traj.receive_ns, ('x', 'y'), traj.tfs_ns, traj.positions,
@@ -235,11 +250,11 @@ def test_two_joints(learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
     from ilc_motion.jtc_bags import trajectory_to_yaml
     ref_yaml.write_text(trajectory_to_yaml(traj))
     assert learn_from_bag.main([str(bad), '--reference', str(ref_yaml),
-                                '--out', str(tmp_path / 'b')]) == 1
+                                '--out', str(tmp_path / 'b')] + G) == 1
     assert ("the commanded trajectory names the joints ['x', 'y'], the reference ['x', 'z']"
             in capsys.readouterr().err)
     assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'c'),
-                                '--jtc-p', '1,2,3']) == 1
+                                '--jtc-p', '1,2,3', '--jtc-d', '1']) == 2
     assert '--jtc-p: 3 values for the 2 joints' in capsys.readouterr().err
     for name in 'abc':
         assert not (tmp_path / name).exists() and not (tmp_path / f'{name}.yaml').exists()
@@ -249,12 +264,12 @@ def test_bad_bags_are_refused(learn_from_bag: ModuleType, tmp_path: Path, capsys
     _, traj, states = run_trial()
     # no /joint_states
     only_traj = write_bag(tmp_path / 'only_traj', traj, None)
-    assert learn_from_bag.main([str(only_traj), '--out', str(tmp_path / 'a')]) == 1
+    assert learn_from_bag.main([str(only_traj), '--out', str(tmp_path / 'a')] + G) == 1
     assert 'no /joint_states message' in capsys.readouterr().err
     # names that do not match
     (tmp_path / 'names').mkdir()
     bag = trial_bag(tmp_path / 'names', traj, states, names=('elbow',))
-    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'b')]) == 1
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'b')] + G) == 1
     assert "joint names ['elbow'] do not match the reference ['slider']" in \
         capsys.readouterr().err
     # stamps that go back
@@ -262,7 +277,7 @@ def test_bad_bags_are_refused(learn_from_bag: ModuleType, tmp_path: Path, capsys
     swapped[100], swapped[101] = swapped[101], swapped[100]
     (tmp_path / 'back').mkdir()
     bag = trial_bag(tmp_path / 'back', traj, swapped)
-    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'c')]) == 1
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'c')] + G) == 1
     assert 'stamps are not monotonic' in capsys.readouterr().err
     # a trajectory with fewer points than the reference
     short = Trajectory(traj.start_ns, traj.receive_ns, traj.names, traj.tfs_ns[:300],
@@ -274,7 +289,84 @@ def test_bad_bags_are_refused(learn_from_bag: ModuleType, tmp_path: Path, capsys
     from ilc_motion.jtc_bags import trajectory_to_yaml
     ref_yaml.write_text(trajectory_to_yaml(traj))
     assert learn_from_bag.main([str(bag), '--reference', str(ref_yaml),
-                                '--out', str(tmp_path / 'd')]) == 1
+                                '--out', str(tmp_path / 'd')] + G) == 1
     assert 'fewer than the reference' in capsys.readouterr().err
     for name in 'abcd':
         assert not (tmp_path / name).exists() and not (tmp_path / f'{name}.yaml').exists()
+
+
+def test_the_robot_gains_are_required_or_read_from_its_controller_yaml(
+        learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
+    """No silent slider gains: without --jtc-p/--jtc-d or --controller-yaml, exit 2; the
+    ros2_control JTC parameter file's gains.<joint>.p/d give the same Δu as the flags.
+    """
+    _, traj, states = run_trial()
+    bag = trial_bag(tmp_path, traj, states)
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'a')]) == 2
+    err = capsys.readouterr().err
+    assert 'give its gains, --jtc-p and --jtc-d' in err and len(err.splitlines()) == 1
+    assert not (tmp_path / 'a').exists()
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'flags')] + G) == 0
+    yaml_file = tmp_path / 'controllers.yaml'
+    yaml_file.write_text(
+        'joint_trajectory_controller:\n  ros__parameters:\n    joints: [slider]\n'
+        '    command_interfaces: [effort]\n    gains:\n'
+        f'      slider: {{p: {jtc_topics.DEFAULT_GAIN_P_N_PER_M}, '
+        f'd: {jtc_topics.DEFAULT_GAIN_D_NS_PER_M}, i: 0.0}}\n')
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'yaml'),
+                                '--controller-yaml', str(yaml_file)]) == 0
+    np.testing.assert_array_equal(np.load(tmp_path / 'yaml.npy'), np.load(tmp_path / 'flags.npy'))
+    # other gains give another Δu (the gains are used)
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'other'), '--jtc-p', '100',
+                                '--jtc-d', '1']) == 0
+    assert not np.allclose(np.load(tmp_path / 'other.npy'), np.load(tmp_path / 'flags.npy'))
+    # 'error' learning needs no gains
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'err'), '--learning-signal',
+                                'error', '--kp', '100', '--kd-s', '2']) == 0
+    capsys.readouterr()
+    yaml_file.write_text('joint_trajectory_controller:\n  ros__parameters:\n    gains:\n'
+                         '      elbow: {p: 1.0}\n')
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'b'),
+                                '--controller-yaml', str(yaml_file)]) == 2
+    assert "no gains.<joint>.p for ['slider']" in capsys.readouterr().err
+
+
+def test_a_truncated_empty_or_foreign_bag_is_one_line_and_exit_1(
+        learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
+    """Bad input of every kind: one line on stderr, exit code 1, nothing written."""
+    import shutil
+    _, traj, states = run_trial()
+    bag = trial_bag(tmp_path, traj, states)
+    cut = tmp_path / 'cut'
+    shutil.copytree(bag, cut)
+    [mcap] = cut.glob('*.mcap')
+    mcap.write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 2])   # truncated
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    foreign = tmp_path / 'foreign'
+    foreign.mkdir()
+    (foreign / 'metadata.yaml').write_text('not: a bag\n')
+    for i, path in enumerate((cut, empty, foreign, tmp_path / 'nowhere')):
+        out = tmp_path / f'out{i}'
+        assert learn_from_bag.main([str(path), '--out', str(out)] + G) == 1, path
+        err = capsys.readouterr().err
+        assert err.startswith('learn_from_bag: error: ') and len(err.splitlines()) == 1, err
+        assert not out.exists() and not out.with_name(out.name + '.npy').exists()
+    # too large a gap: 60 ms of joint_states missing
+    holey = [s for s in states if not 200 * MS < s[0] - START < 260 * MS]
+    (tmp_path / 'gap').mkdir()
+    gap = trial_bag(tmp_path / 'gap', traj, holey)
+    assert learn_from_bag.main([str(gap), '--out', str(tmp_path / 'g')] + G) == 1
+    assert 'longer than max_gap_s' in capsys.readouterr().err
+    assert learn_from_bag.main([str(gap), '--out', str(tmp_path / 'g'), '--max-gap-s', '0.07']
+                               + G) == 0
+
+
+def test_help_names_inputs_outputs_units_and_exit_codes(learn_from_bag: ModuleType,
+                                                        capsys) -> None:
+    with pytest.raises(SystemExit):
+        learn_from_bag.main(['--help'])
+    text = capsys.readouterr().out
+    for word in ('Inputs', 'Outputs', 'NEXT.npy', 'NEXT.csv', '[N/m]', 'Exit codes',
+                 '--controller-yaml', '--law', '--model-file'):
+        assert word in text, word

@@ -24,16 +24,19 @@ Topics (relative names):
 
 Joints: ``joint_names`` (default ``['slider']``); the reference's joint_names must
 equal it (else the reference is refused, naming both lists, in the log and the
-status' ``reason``). One PD-type law per
+status' ``reason``). One law per
 joint; the law's gains and the JTC's ``jtc_p`` / ``jtc_d`` may be set per joint
-(``<joint>.kp`` etc., :mod:`ilc_motion_common.params`).
+(``<joint>.kp`` etc., :mod:`ilc_motion_common.params`). The parameters are declared
+in :mod:`ilc_controller.jtc_learner_params`; learning is
+:class:`ilc_controller.learner.Learner`'s (any law but model_free; a model-based one
+needs ``model_file``), through :class:`ilc_controller.jtc_trial.JTCLearning`.
 
 The joint_states reader queue holds 20 s at 1 kHz, so a starved learner falls
 behind without losing samples, and the callback is cheap: the subscription is raw,
 the stamp is read from the CDR bytes and only messages inside the trial's window
 are kept (as bytes); they are deserialized once the window is complete. Per trial:
 record /joint_states stamped in [start − 10·dt, start + T + margin_s],
-resample onto start + n·dt, learn Δu_{k+1} (PD-type law), store trial k, send
+resample onto start + n·dt, learn Δu_{k+1} and store trial k (the Learner), send
 trial k+1 once trial k's release point is reached (a JTC replaces its trajectory on
 receipt: sent earlier, k+1 would cut the release short), to start ``settle_s``
 after the release point at the earliest. Trial 0 has
@@ -58,62 +61,21 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ilc_interfaces.msg import JtcLearnerStatus
 
-from ilc_controller.ilc import ILCSettings
+from ilc_controller.jtc_learner_params import PARAMETERS
 from ilc_controller.jtc_trial import JTCLearning, TrialCommand, trial_command, trial_signals
-from ilc_controller.resample import (METHODS, ResampleError, ResampleReport,
+from ilc_controller.learner import learner_config
+from ilc_controller.resample import (ResampleError, ResampleReport,
                                      ResampleSettings, joint_columns, resample_joint_states)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import jtc_topics, qos, topics
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
-                                      declare_parameters, joint_values)
+from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, declare_parameters,
+                                      joint_values)
 from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
 
 #: builtin_interfaces/Time (sec int32, nanosec uint32) right after the 4-byte CDR
 #: encapsulation header: the first field of a JointState.
 _STAMP = struct.Struct('<iI')
-
-#: Parameters of jtc_learner: the one home of their defaults (config/jtc_learner.yaml is a
-#: template that sets nothing).
-PARAMETERS: tuple[ParamSpec, ...] = (
-    JOINT_NAMES_SPEC,
-    ParamSpec('controller_name', jtc_topics.DEFAULT_CONTROLLER, 'the JTC: trials go to '
-              '<controller_name>/joint_trajectory'),
-    ParamSpec('iterations', 5, 'ILC iterations after the PD-only trial 0', 0, 1_000_000),
-    ParamSpec('learning_signal', 'feedback', "'feedback': s = p·e + d·ė, the JTC's PD "
-              "output rebuilt with jtc_p, jtc_d (paper eq. 16); 'error': s = e",
-              choices=('feedback', 'error')),
-    ParamSpec('kp', 1.0, 'proportional learning gain (1 for feedback; N/m for error)',
-              -1e9, 1e9, per_joint=True),
-    ParamSpec('kd_s', 0.0128, 'derivative learning gain [s] for feedback (N·s/m for '
-              'error); paper: m/(km·Kd)', -1e9, 1e9, per_joint=True),
-    ParamSpec('lead_samples', 1, 'phase lead λ of the learning operator [samples]', 0, 100000,
-              per_joint=True),
-    ParamSpec('q_cutoff_hz', 0.0, 'zero-phase Butterworth Q-filter cut-off [Hz] (0 = none)',
-              0.0, 1e9, per_joint=True),
-    ParamSpec('q_order', 2, 'Butterworth order of one Q-filter pass', 1, 10, per_joint=True),
-    ParamSpec('jtc_p', jtc_topics.DEFAULT_GAIN_P_N_PER_M, "the JTC's gains.<joint>.p "
-              '[N/m] (to rebuild its PD output)', 0.0, 1e9, per_joint=True),
-    ParamSpec('jtc_d', jtc_topics.DEFAULT_GAIN_D_NS_PER_M, "the JTC's gains.<joint>.d "
-              '[N·s/m]', 0.0, 1e9, per_joint=True),
-    ParamSpec('start_delay_s', 2.0, 'a trial starts this long after it is sent [s]',
-              0.01, 60.0),
-    ParamSpec('release_s', 0.2, 'the release point (effort ramps to 0) comes this long '
-              "after the reference's last point [s] (0 = none)", 0.0, 60.0),
-    ParamSpec('settle_s', 1.0, 'the next trial starts at least this long after the '
-              'release point [s]', 0.0, 600.0),
-    ParamSpec('margin_s', 0.05, "record /joint_states this long past the reference's "
-              'end [s]', 0.0, 60.0),
-    ParamSpec('wait_s', 10.0, 'learn from what arrived this long past the recording '
-              'window at the latest (normally a joint_states stamped past it ends the '
-              'recording) [s]', 0.0, 600.0),
-    ParamSpec('max_gap_s', 0.02, 'longest allowed gap in the samples and missing head '
-              'or tail [s]', 1e-6, 60.0),
-    ParamSpec('resample_method', 'linear', 'position interpolation onto the reference '
-              "grid: 'linear' or 'hermite'", choices=METHODS),
-    ParamSpec('max_refusals', 3, 'trials refused in a row before giving up', 1, 1000),
-    ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
-)
 
 
 def trajectory_msg(cmd: TrialCommand, effort: bool = True) -> JointTrajectory:
@@ -144,13 +106,12 @@ class JTCLearnerNode(Node):
         self._jtc_p = [v['jtc_p'] for v in per_joint]
         self._jtc_d = [v['jtc_d'] for v in per_joint]
         try:
-            self._settings = [ILCSettings(v['kp'], v['kd_s'], v['lead_samples'],
-                                          p['learning_signal'], v['q_cutoff_hz'], v['q_order'])
-                              for v in per_joint]
+            self._config = learner_config({**p, 'resume': False})
             self._resample = ResampleSettings(p['max_gap_s'], p['resample_method'])
             self._store = TrialStore(p['storage_dir']) if p['storage_dir'] else None
         except (ValueError, OSError) as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
+        self._settings = self._config.settings
         self._ref = None
         self._learning: JTCLearning | None = None
         self._names: tuple[str, ...] = ()   # the reference's joints, once it came
@@ -198,6 +159,16 @@ class JTCLearnerNode(Node):
             f"{self._settings[0] if len(self._settings) == 1 else self._settings}, "
             f"resampling {self._resample}")
 
+    def _log(self, level: str, text: str) -> None:
+        """The Learner's log (one call site per severity: rclpy wants that)."""
+        logger = self.get_logger()
+        if level == 'error':
+            logger.error(text)
+        elif level == 'warn':
+            logger.warning(text)
+        else:
+            logger.info(text)
+
     # ------------------------------------------------------------ inputs
     def _on_reference(self, msg: JointTrajectory) -> None:
         try:   # joint_names other than this node's are refused, naming both lists
@@ -213,7 +184,8 @@ class JTCLearnerNode(Node):
                 self.get_logger().error('reference changed while learning: ignored')
             return
         try:
-            self._learning = JTCLearning(self._settings, ref.dt, self._jtc_p, self._jtc_d)
+            self._learning = JTCLearning(self._config, ref.dt, self._jtc_p, self._jtc_d,
+                                         self._store, self._log)
         except ValueError as exc:
             self._reason = f'cannot learn with this reference: {exc}'
             self.get_logger().error(self._reason)
@@ -328,8 +300,6 @@ class JTCLearnerNode(Node):
             self._refuse(k, str(exc))
             return
         self._refusals = 0
-        if self._store is not None:
-            self._store.save(k, signals, next_du)
         self._last_trial, self._last_peak = k, metrics.max_abs_error_m
         self._last_peaks = [m.max_abs_error_m for m in per_joint]
         self._last_report = res.report

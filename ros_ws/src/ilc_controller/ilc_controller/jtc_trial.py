@@ -4,15 +4,14 @@ Pure numpy (no rclpy); used by the ``jtc_learner`` node and ``scripts/learn_from
 
 Several joints: signals are (n_joints, N) arrays (row j = joint j, also for one
 joint; ``t`` is (N,)), the trajectory's points carry one value per joint, and one
-PD-type law per joint learns from that joint's signals alone (decoupled), each
-with its own settings and JTC gains.
+law per joint learns from that joint's signals alone (decoupled), each with its
+own settings and JTC gains.
 
 Units: the feed-forward Δu lives in the joint's effort unit, N for a prismatic
 joint (N·m for a revolute one), because that is what a JTC with an ``effort``
-command interface adds to its PID output. The PD-type law
-(:class:`ilc_controller.laws.pd_type.PDTypeLaw`, the learner's pd_type law, one per
-joint through :class:`ilc_controller.joint_laws.JointLaws`; linear in its signal,
-unchanged) learns from the JTC's PD output rebuilt from the samples,
+command interface adds to its PID output. The learner
+(:class:`ilc_controller.learner.Learner`, the one of ilc_learner, any law but
+model_free, one per joint) learns from the JTC's PD output rebuilt from the samples,
 s = p·e + d·ė [N] (kp = 1, kd_s in s, as the lockstep graph learns from u_fb), or
 from the error e = r − y with gains in N/m and N·s/m (:class:`JTCLearning`). For the
 slider, where the lockstep graph works in motor current i [A], F = km·i with km the
@@ -40,11 +39,10 @@ from typing import Sequence
 
 import numpy as np
 
-from ilc_controller.ilc import ILCSettings
-from ilc_controller.joint_laws import JointLaws
-from ilc_controller.laws.pd_type import PDTypeLaw
+from ilc_controller.learner import Learner, LearnerConfig, Log, TrialInput
 from ilc_controller.metrics import TrialMetrics, joint_metrics, trial_metrics
 from ilc_controller.resample import ResampledTrial
+from ilc_controller.trial_store import TrialStore
 
 __all__ = ['EFFORT_LOOKAHEAD_SAMPLES', 'TrialCommand', 'effort_gain', 'trial_command',
            'delta_u_from_effort', 'trial_signals', 'JTCLearning']
@@ -148,67 +146,67 @@ def trial_signals(reference_position: np.ndarray, reference_velocity: np.ndarray
 
 
 class JTCLearning:
-    """PD-type ILC per joint, Δu_{k+1} = Q(Δu_k + L s_k) [N], from /joint_states alone.
+    """ILC per joint through a JTC, Δu_{k+1} [N] from /joint_states alone: the
+    :class:`ilc_controller.learner.Learner` of ``config`` (any law of
+    ``jtc_learner_params.JTC_LAWS``) fed with the JTC's PD output rebuilt.
 
     A JTC does not publish its PID output, so the learning signal is rebuilt from
-    the resampled samples: 'feedback' uses s = p·e + d·ė (N), the PD output the JTC
+    the resampled samples: 'feedback' uses u_fb = p·e + d·ė (N), the PD output the JTC
     computed with its gains ``gains.<joint>.p/d`` (paper eq. 16: kp = 1, kd_s =
     m/(km·Kd) s, the lockstep graph's law unchanged); 'error' uses s = e with kp
     in N/m and kd_s in N·s/m. One law per joint, on that joint's signals alone.
 
     Args:
-        settings: the law (kp, kd_s, lead, Q-filter, learning_signal): one for
-            every joint, or one per joint.
+        config: the learner (``learner.learner_config`` of jtc_learner's parameters).
         dt: reference sample time [s].
-        pd_p, pd_d: the JTC's p [N/m] and d [N·s/m] (used by 'feedback'), one for
-            every joint or one per joint.
-        n_joints: number of joints (1 by default; taken from a sequence given).
+        pd_p, pd_d: the JTC's p [N/m] and d [N·s/m] per joint (in ``config.joints``
+            order; used by 'feedback').
+        store, log: the learner's trial store and log (see ``Learner``).
     """
 
-    def __init__(self, settings: ILCSettings | Sequence[ILCSettings], dt: float,
-                 pd_p: float | Sequence[float] = 0.0, pd_d: float | Sequence[float] = 0.0,
-                 n_joints: int | None = None) -> None:
-        lengths = {len(x) for x in (settings, pd_p, pd_d) if isinstance(x, (list, tuple))}
-        if n_joints is not None:
-            lengths.add(n_joints)
-        if len(lengths) > 1:
-            raise ValueError(f'settings and gains given for different numbers of joints: '
-                             f'{sorted(lengths)}')
-        n = lengths.pop() if lengths else 1
-        if n < 1:
-            raise ValueError('at least one joint')
-
-        def each(x) -> list:
-            return list(x) if isinstance(x, (list, tuple)) else [x] * n
-        self.pd_p = [float(x) for x in each(pd_p)]
-        self.pd_d = [float(x) for x in each(pd_d)]
-        all_settings = each(settings)
-        for j, (st, p, d) in enumerate(zip(all_settings, self.pd_p, self.pd_d)):
-            if st.learning_signal == 'feedback' and not (p > 0.0 or d > 0.0):
+    def __init__(self, config: LearnerConfig, dt: float, pd_p: Sequence[float],
+                 pd_d: Sequence[float], store: TrialStore | None = None,
+                 log: Log | None = None) -> None:
+        n = len(config.joints)
+        if len(pd_p) != n or len(pd_d) != n:
+            raise ValueError(f'{len(pd_p)} p and {len(pd_d)} d gains for the {n} joints '
+                             f'{list(config.joints)}: give one of each per joint')
+        self.pd_p = [float(x) for x in pd_p]
+        self.pd_d = [float(x) for x in pd_d]
+        for j, st in enumerate(config.settings):
+            if getattr(st, 'learning_signal', 'error') == 'feedback' and not (
+                    self.pd_p[j] > 0.0 or self.pd_d[j] > 0.0):
                 raise ValueError("learning from 'feedback' needs the JTC's gains p, d > 0 "
-                                 f'(the PD output is rebuilt as p·e + d·ė; joint {j})')
-        self.laws = [PDTypeLaw(st, dt) for st in all_settings]   # no current limit: N
-        self._joint_laws = JointLaws(self.laws, [f'joint {j}' for j in range(n)])
+                                 f'(the PD output is rebuilt as p·e + d·ė; joint '
+                                 f'{config.joints[j]})')
+        self.dt = float(dt)
+        self.learner = Learner(config, store, log) if log else Learner(config, store)
+        self.learner.make_laws(self.dt)   # ValueError now for settings that do not fit dt
 
     @property
     def n_joints(self) -> int:
         """Joints learned (one law each)."""
-        return len(self.laws)
+        return len(self.learner.config.joints)
 
     def update(self, delta_u: np.ndarray, signals: dict[str, np.ndarray]
                ) -> tuple[np.ndarray, TrialMetrics, list[TrialMetrics]]:
-        """Δu_{k+1} [N] (n_joints, N) from Δu_k and trial k's signals
+        """Δu_{k+1} [N] (n_joints, N) from the Δu_k applied and trial k's signals
         (:func:`trial_signals`), the figures of trial k over all joints and per
-        joint; adds the rebuilt ``u_fb`` [N] (n_joints, N) to ``signals``.
+        joint; adds the rebuilt ``u_fb`` [N] (n_joints, N) to ``signals``. The first
+        call starts the learner at this trial; ValueError: the learner refused it.
         """
         e = joint_rows(signals['e'], np.shape(signals['e'])[-1], 'e', self.n_joints)
         n = e.shape[1]
         e_dot = joint_rows(signals['e_dot'], n, 'e_dot', self.n_joints)
         du = joint_rows(delta_u, n, 'delta_u', self.n_joints)
-        p = np.array(self.pd_p)[:, None]
-        d = np.array(self.pd_d)[:, None]
-        signals['u_fb'] = p * e + d * e_dot
-        nxt = self._joint_laws.update(du, {key: value for key, value in signals.items()
-                                           if key != 't'})
+        signals['u_fb'] = np.array(self.pd_p)[:, None] * e + np.array(self.pd_d)[:, None] * e_dot
+        lrn = self.learner
+        if lrn.expected is None:
+            lrn.start(n, self.dt, du)
+        assert lrn.expected is not None
+        out = lrn.learn(TrialInput(lrn.expected, {key: value for key, value in signals.items()
+                                                  if key != 't'}, lrn.config.joints))
+        if not out.accepted:
+            raise ValueError(out.reason)
         r, y = np.atleast_2d(signals['r']), np.atleast_2d(signals['y'])
-        return nxt, trial_metrics(r, y), joint_metrics(r, y)
+        return out.delta_u, trial_metrics(r, y), joint_metrics(r, y)

@@ -24,9 +24,13 @@ Inputs
     flags below, jtc_learner's parameters); the model-based laws need --model-file,
     the design model of the robot's closed loop with Δu in N.
 
-Method: /joint_states are resampled onto start + n·dt (ilc_controller.resample); Δu_k
-  is the trajectory's effort (the JTC's one-sample look-ahead undone); the learner
-  (ilc_controller.learner.Learner, the live learners' own) gives Δu_{k+1}.
+Method: /joint_states are placed on the driver's clock estimated from their jittered
+  stamps where that explains the positions better than the stamps (--stamp-grid auto)
+  and resampled onto start + n·dt (ilc_controller.resample);
+  samples filled across dropped messages or a gap are not learned from (their Δu is
+  kept) nor in max|e|; Δu_k is the trajectory's effort (the JTC's one-sample look-ahead
+  undone); the learner (ilc_controller.learner.Learner, the live learners' own) gives
+  Δu_{k+1}.
 
 Outputs (NEXT is --out)
   NEXT.yaml  the next trial's JointTrajectory (as ``ros2 topic pub`` takes it), Δu_{k+1}
@@ -259,7 +263,8 @@ def learn(args: argparse.Namespace) -> str:
     params, p, d = learner_params(args, names)
     try:
         config = learner_config({**params, 'resume': False})
-        resample = ResampleSettings(params['max_gap_s'], params['resample_method'])
+        resample = ResampleSettings(params['max_gap_s'], params['resample_method'],
+                                    params['stamp_grid'])
     except ValueError as exc:
         raise ArgumentsError(str(exc)) from None
     cmd_dt, cmd_n = _uniform_prefix(cmd.tfs_ns)
@@ -281,7 +286,7 @@ def learn(args: argparse.Namespace) -> str:
         learning = JTCLearning(config, dt, p, d)
     except ValueError as exc:
         raise ArgumentsError(str(exc)) from None
-    next_du, metrics, per_joint = learning.update(delta_u, signals)
+    next_du, metrics, per_joint = learning.update(delta_u, signals, res.filled)
     nxt = trial_command(names, dt, r, rd, rdd, next_du, release_s=params['release_s'])
     start = args.start_stamp if args.start_stamp is not None else (
         cmd.start_ns + int(cmd.tfs_ns[-1]) + 1_000_000_000)

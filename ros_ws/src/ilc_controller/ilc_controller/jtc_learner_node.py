@@ -107,7 +107,8 @@ class JTCLearnerNode(Node):
         self._jtc_d = [v['jtc_d'] for v in per_joint]
         try:
             self._config = learner_config({**p, 'resume': False})
-            self._resample = ResampleSettings(p['max_gap_s'], p['resample_method'])
+            self._resample = ResampleSettings(p['max_gap_s'], p['resample_method'],
+                                              p['stamp_grid'])
             self._store = TrialStore(p['storage_dir']) if p['storage_dir'] else None
         except (ValueError, OSError) as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
@@ -295,7 +296,8 @@ class JTCLearnerNode(Node):
             return
         signals = trial_signals(self._r, self._rd, res, self._delta_u, ref.dt)
         try:
-            next_du, metrics, per_joint = self._learning.update(self._delta_u, signals)
+            next_du, metrics, per_joint = self._learning.update(self._delta_u, signals,
+                                                                res.filled)
         except ValueError as exc:
             self._refuse(k, str(exc))
             return

@@ -9,7 +9,7 @@ import dataclasses
 
 from ilc_controller.laws import needs_excitation
 from ilc_controller.learner_params import PARAMETERS as LEARNER_PARAMETERS
-from ilc_controller.resample import METHODS
+from ilc_controller.resample import METHODS, STAMP_GRIDS
 from ilc_motion_common import jtc_topics
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC
 from ilc_motion_common.params import ParamSpec
@@ -60,6 +60,10 @@ RESAMPLE_PARAMETERS: tuple[ParamSpec, ...] = (
               'or tail [s]', 1e-6, 60.0),
     ParamSpec('resample_method', 'linear', 'position interpolation onto the reference '
               "grid: 'linear' or 'hermite'", choices=METHODS),
+    ParamSpec('stamp_grid', 'auto', "'driver': the samples are on the driver's regular "
+              'clock, estimated from the jittered stamps (dropped samples skip a tick); '
+              "'stamps': the stamps are the sample times; 'auto': the driver's clock "
+              'where it explains the positions (Δy ≈ v·Δt) better', choices=STAMP_GRIDS),
     ParamSpec('release_s', 0.2, 'the release point (effort ramps to 0) comes this long '
               "after the reference's last point [s] (0 = none)", 0.0, 60.0),
 )

@@ -188,12 +188,15 @@ class JTCLearning:
         """Joints learned (one law each)."""
         return len(self.learner.config.joints)
 
-    def update(self, delta_u: np.ndarray, signals: dict[str, np.ndarray]
+    def update(self, delta_u: np.ndarray, signals: dict[str, np.ndarray],
+               hold: np.ndarray | None = None
                ) -> tuple[np.ndarray, TrialMetrics, list[TrialMetrics]]:
         """Δu_{k+1} [N] (n_joints, N) from the Δu_k applied and trial k's signals
         (:func:`trial_signals`), the figures of trial k over all joints and per
         joint; adds the rebuilt ``u_fb`` [N] (n_joints, N) to ``signals``. The first
         call starts the learner at this trial; ValueError: the learner refused it.
+        ``hold`` (N,) bool: samples filled, not measured (``ResampledTrial.filled``): not
+        learned from, not in the figures.
         """
         e = joint_rows(signals['e'], np.shape(signals['e'])[-1], 'e', self.n_joints)
         n = e.shape[1]
@@ -205,8 +208,11 @@ class JTCLearning:
             lrn.start(n, self.dt, du)
         assert lrn.expected is not None
         out = lrn.learn(TrialInput(lrn.expected, {key: value for key, value in signals.items()
-                                                  if key != 't'}, lrn.config.joints))
+                                                  if key != 't'}, lrn.config.joints,
+                                   hold=hold))
         if not out.accepted:
             raise ValueError(out.reason)
         r, y = np.atleast_2d(signals['r']), np.atleast_2d(signals['y'])
+        if hold is not None and not np.all(hold):
+            r, y = r[:, ~np.asarray(hold, dtype=bool)], y[:, ~np.asarray(hold, dtype=bool)]
         return out.delta_u, trial_metrics(r, y), joint_metrics(r, y)

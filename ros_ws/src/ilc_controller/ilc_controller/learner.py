@@ -105,6 +105,7 @@ class TrialInput:
     joint_names: tuple[str, ...]
     phase: int = PHASE_ILC
     invalid: str = ''
+    hold: Any = None
 
 
 @dataclass(frozen=True)
@@ -233,6 +234,22 @@ class Learner:
                       f'rejected_nonfinite_trial_{k}')
         return None
 
+    def _held(self, hold: Any) -> np.ndarray | None:
+        """The samples whose Δu is kept (N,): ``hold`` widened by the laws' lead
+        (Δu[n] learns from s[n + λ] and s[n + λ − 1]), None for none.
+        """
+        if hold is None:
+            return None
+        h = np.asarray(hold, dtype=bool).ravel()
+        if h.shape != (self.n,) or not h.any():
+            return None
+        lead = max(int(getattr(st, 'lead_samples', 1)) for st in self.config.settings)
+        idx = np.flatnonzero(h)
+        out = np.zeros(self.n, dtype=bool)
+        for shift in range(-lead - 1, 2):
+            out[np.clip(idx + shift, 0, self.n - 1)] = True
+        return out
+
     def _base(self, k: int, trial: Mapping[str, np.ndarray], phase: int) -> np.ndarray:
         """The feed-forward trial k applied: its u_ff (else the Δu_k published)."""
         if 'u_ff' not in trial:
@@ -256,7 +273,10 @@ class Learner:
         k = t.trial
         trial = {name: np.asarray(v, dtype=np.float64) for name, v in t.signals.items()}
         base = self._base(k, trial, t.phase)
+        held = self._held(t.hold)
         e = trial.get('e')
+        if e is not None and held is not None and not held.all():
+            e = np.atleast_2d(e)[:, ~held]
         peaks = tuple(np.max(np.abs(np.atleast_2d(e)), axis=1).tolist()) if e is not None else ()
         peak = max(peaks) if peaks else None
         excitation = False
@@ -272,6 +292,8 @@ class Learner:
                 next_du, event, excitation = self._learn_ilc(k, base, trial, peak)
             except ValueError as exc:
                 return Outcome(False, k, k, self.delta_u, f'trial data {k} rejected: {exc}')
+            if held is not None and event and not excitation:
+                next_du = np.where(held, base, next_du)
         if peaks:
             self.peaks[k] = list(peaks)
             for old in [j for j in self.peaks if j < k - 1 and j != self.guard.best_trial]:

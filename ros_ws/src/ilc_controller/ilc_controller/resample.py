@@ -43,9 +43,13 @@ from typing import Sequence
 import numpy as np
 
 __all__ = ['ResampleError', 'ResampleSettings', 'ResampleReport', 'ResampledTrial',
-           'resample_joint_states', 'joint_columns', 'METHODS']
+           'resample_joint_states', 'joint_columns', 'driver_clock', 'METHODS', 'STAMP_GRIDS']
 
 METHODS = ('linear', 'hermite')
+STAMP_GRIDS = ('auto', 'driver', 'stamps')
+#: Longest span of consecutive samples [driver periods] bridged by Hermite through
+#: positions and velocities; a longer one is a gap: its grid samples are ``filled``.
+SHORT_DROP = 4.5
 
 
 class ResampleError(ValueError):
@@ -60,12 +64,20 @@ class ResampleSettings:
         max_gap_s: longest allowed spacing of consecutive stamps, and longest
             missing head or tail [s] (default 5 ms = 5 samples at 1 kHz).
         method: 'linear' or 'hermite' (see the module docstring).
+        stamp_grid: 'driver': the samples were taken on the driver's regular clock
+            and the stamps jitter around it: the clock is estimated from the stamps
+            (:func:`driver_clock`) and the samples are placed on it; 'stamps': the
+            stamps are the sample times; 'auto': the driver's clock where it explains
+            the positions better than the stamps do (Δy ≈ v̄·Δt, least squares).
     """
 
     max_gap_s: float = 0.005
     method: str = 'linear'
+    stamp_grid: str = 'auto'
 
     def __post_init__(self) -> None:
+        if self.stamp_grid not in STAMP_GRIDS:
+            raise ValueError(f'stamp_grid must be one of {STAMP_GRIDS}, got {self.stamp_grid!r}')
         if not (isinstance(self.max_gap_s, (int, float)) and math.isfinite(self.max_gap_s)
                 and self.max_gap_s > 0.0):
             raise ValueError(f'max_gap_s must be a finite number > 0, got {self.max_gap_s!r}')
@@ -112,7 +124,9 @@ class ResampleReport:
 @dataclass(frozen=True)
 class ResampledTrial:
     """Samples on the grid: t [s] (N), position and velocity (n_joints, N), row j =
-    reference joint ``names[j]``; ``report`` says how they were found.
+    reference joint ``names[j]``; ``report`` says how they were found; ``filled``: the
+    grid samples between two samples more than ``SHORT_DROP`` driver periods apart (a
+    gap: interpolated, not measured), or outside the samples.
     """
 
     t: np.ndarray
@@ -120,6 +134,7 @@ class ResampledTrial:
     position: np.ndarray
     velocity: np.ndarray
     report: ResampleReport
+    filled: np.ndarray | None = None   # (N,) bool: interpolated across missing samples
 
 
 def _column_order(sample_names: Sequence[str], ref_names: Sequence[str]) -> list[int]:
@@ -227,6 +242,17 @@ def resample_joint_states(stamps_s: np.ndarray, names: Sequence[str], position: 
     t, pos, vel = t[keep], pos[keep], vel[keep]
     if t.size < 2:
         raise ResampleError('fewer than 2 distinct stamps: cannot resample')
+    period = dt
+    if settings.stamp_grid != 'stamps':
+        clock = driver_clock(t, dt)
+        if clock is not None and settings.stamp_grid == 'auto' and not _clock_explains(
+                t, clock[0], pos, vel):
+            clock = None
+        if clock is None:
+            report.notes.append('samples placed at their stamps')
+        else:
+            t, period = clock
+            report.notes.append(f'driver clock {period * 1e3:.6f} ms from the stamps')
     report.missing_head_s = max(0.0, float(t[0] - grid[0]))
     report.missing_tail_s = max(0.0, float(grid[-1] - t[-1]))
     for what, length in (('head', report.missing_head_s), ('tail', report.missing_tail_s)):
@@ -260,20 +286,70 @@ def resample_joint_states(stamps_s: np.ndarray, names: Sequence[str], position: 
     out_vel = np.empty((j, grid.size))
     head = grid < t[0]
     tail = grid > t[-1]
+    # Across a few dropped samples (2..SHORT_DROP periods) positions are bridged by
+    # cubic Hermite through the two samples' positions and velocities; longer spans
+    # are filled (``filled``), not measured.
+    before = np.clip(np.searchsorted(t, grid, side='right') - 1, 0, t.size - 2)
+    span = t[before + 1] - t[before]
+    bridged = (span > 1.5 * period) & (span <= SHORT_DROP * period)
     for c in range(j):   # each joint on its own
         out_vel[c] = np.interp(grid, t, vel[:, c])
         if settings.method == 'linear':
             out_pos[c] = np.interp(grid, t, pos[:, c])
+            if bridged.any():
+                out_pos[c, bridged] = _hermite(grid[bridged], t, pos[:, c], vel[:, c])
         else:
             out_pos[c] = _hermite(grid, t, pos[:, c], vel[:, c])
         # Short missing head / tail: extrapolate with the edge sample's velocity.
         out_pos[c, head] = pos[0, c] + (grid[head] - t[0]) * vel[0, c]
         out_pos[c, tail] = pos[-1, c] + (grid[tail] - t[-1]) * vel[-1, c]
+    filled = head | tail
+    wide = np.flatnonzero(np.diff(t) > SHORT_DROP * period)
+    if wide.size:
+        inside = np.searchsorted(t, grid, side='right') - 1     # the sample before t_n
+        filled |= np.isin(inside, wide) & (grid > t[np.clip(inside, 0, t.size - 1)])
     if head.any():
         report.notes.append(f'head extrapolated over {report.missing_head_s:.6f} s')
     if tail.any():
         report.notes.append(f'tail extrapolated over {report.missing_tail_s:.6f} s')
-    return ResampledTrial(grid.copy(), tuple(reference_names), out_pos, out_vel, report)
+    return ResampledTrial(grid.copy(), tuple(reference_names), out_pos, out_vel, report, filled)
+
+
+def _clock_explains(t: np.ndarray, clock: np.ndarray, pos: np.ndarray,
+                    vel: np.ndarray) -> bool:
+    """The positions' steps fit the mean velocity times the clock's spacing better
+    than times the stamps' (sum of squares over the joints; a tie keeps the stamps).
+    """
+    dy = np.diff(pos, axis=0)
+    vm = 0.5 * (vel[1:] + vel[:-1])
+    on_stamps = float(np.sum((dy - vm * np.diff(t)[:, None]) ** 2))
+    on_clock = float(np.sum((dy - vm * np.diff(clock)[:, None]) ** 2))
+    return on_clock < on_stamps
+
+
+def driver_clock(t: np.ndarray, dt: float) -> tuple[np.ndarray, float] | None:
+    """The driver's regular sample clock behind jittered stamps ``t`` [s] (increasing):
+    index steps round((t_m − t_m−1)/T) with T the median spacing (a dropped sample is a
+    step of 2; the jitter must stay below T/4), then t ≈ a + b·i by least squares;
+    returns (a + b·i_m, b).
+    None when a stamp is T/3 or more off that clock (no regular clock: use the stamps)
+    or the period is not within a factor 2 of ``dt``.
+    """
+    spacing = np.diff(t)
+    period = float(np.median(spacing))
+    if not 0.5 * dt <= period <= 2.0 * dt:
+        return None
+    # index steps from consecutive spacings (a drop is a step of 2): no drift
+    steps = np.round(spacing / period)
+    if np.any(steps < 1):
+        return None
+    idx = np.concatenate([[0.0], np.cumsum(steps)])
+    b, a = np.polyfit(idx, t, 1)
+    period = float(b)
+    fit = a + period * idx
+    if float(np.max(np.abs(t - fit))) >= period / 3.0:
+        return None
+    return fit, period
 
 
 def _hermite(x: np.ndarray, t: np.ndarray, y: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 # jtc_learner parameter overrides (a template: it sets nothing).
 #
 # Every parameter, with its default, unit, range and description, is declared once,
-# in code: PARAMETERS of ilc_controller/ilc_controller/jtc_learner_node.py. List them with
+# in code: PARAMETERS of ilc_controller/ilc_controller/jtc_learner_params.py. List them with
 #   ros2 param describe /jtc_learner $(ros2 param list /jtc_learner)   (node running)
 #   ros2 param dump /jtc_learner                                    (the values in use)
 # Put here only what you change, e.g.

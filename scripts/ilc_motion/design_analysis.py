@@ -189,14 +189,13 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
         if explicit:
             raise ConfigError(f'config file {path} not found')
         return merged
+    from .yaml_values import load_yaml   # numbers as run_experiment reads them
     try:
-        import yaml
-    except ImportError as exc:  # pragma: no cover - PyYAML comes with the ROS wheels
-        raise ConfigError(f'reading {path} needs PyYAML: {exc}') from None
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
+        data = load_yaml(path.read_text(), str(path)) or {}
+    except OSError as exc:
         raise ConfigError(f'cannot read {path}: {exc}') from None
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: top level must be a mapping of node names')
     shared = data.get('shared') if isinstance(data.get('shared'), dict) else {}

@@ -139,15 +139,47 @@ class ExperimentConfig:
 
     @classmethod
     def from_yaml(cls, path: Path | str) -> 'ExperimentConfig':
-        """Read an experiment file; unknown keys or nodes raise ExperimentError."""
-        with open(path) as handle:
-            raw = yaml.safe_load(handle) or {}
+        """Read an experiment file (values as :mod:`ilc_motion.yaml_values` reads them:
+        1e-6 a number, NaN refused with its line and column); unknown keys or nodes, a
+        value of the wrong type raise ExperimentError naming the file and the key.
+        """
+        from .yaml_values import load_yaml
+        try:
+            raw = load_yaml(Path(path).read_text(), str(path)) or {}
+        except ValueError as exc:
+            raise ExperimentError(str(exc)) from None
+        return cls.from_mapping(raw, str(path))
+
+    @classmethod
+    def from_run(cls, run_dir: Path | str) -> 'ExperimentConfig':
+        """The experiment a run folder ran (its ``params.yaml``'s ``experiment``), to
+        resume it; ExperimentError naming the file when it is missing or not a run's.
+        """
+        path = Path(run_dir) / 'params.yaml'
+        from .yaml_values import load_yaml
+        try:
+            doc = load_yaml(path.read_text(), str(path))
+        except (OSError, ValueError) as exc:
+            raise ExperimentError(f'{run_dir} is not a run folder to resume: {exc}') from None
+        if not isinstance(doc, dict) or not isinstance(doc.get('experiment'), dict):
+            raise ExperimentError(f'{path}: no "experiment:" mapping (not a run\'s params.yaml)')
+        return cls.from_mapping(doc['experiment'], f'{path} experiment')
+
+    @classmethod
+    def from_mapping(cls, raw: Any, path: str) -> 'ExperimentConfig':
+        """An experiment from a read experiment file ``raw``; errors name ``path``."""
         if not isinstance(raw, dict):
             raise ExperimentError(f'{path}: an experiment file is a mapping')
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ExperimentError(f'{path}: unknown keys {unknown} (known: {sorted(known)})')
+        defaults = {f.name: f.default if f.default is not dataclasses.MISSING
+                    else f.default_factory() for f in dataclasses.fields(cls)}  # type: ignore[misc]
+        problems = [f'{key}: unknown key{_did_you_mean(str(key), defaults)}'
+                    for key in raw if key not in defaults]
+        problems += [f'{key} = {value!r} has type {type(value).__name__}, expected '
+                     f'{type(defaults[key]).__name__}'
+                     for key, value in raw.items() if key in defaults
+                     and not _same_kind(value, defaults[key])]
+        if problems:
+            raise ExperimentError(f'{path}: ' + '; '.join(problems))
         config = cls(**raw)
         from ilc_motion_common.params import flat_parameters
         # per-joint values nested as in a params file (gantry_x: {mass_kg: 0.9}) read as
@@ -180,6 +212,28 @@ class ExperimentConfig:
             raise ExperimentError(f'max_restarts must be >= 0, got {self.max_restarts}')
         if self.max_trial_reruns < 0:
             raise ExperimentError(f'max_trial_reruns must be >= 0, got {self.max_trial_reruns}')
+        if 'storage_dir' in (self.nodes or {}).get('ilc_learner', {}):
+            raise ExperimentError('ilc_learner.storage_dir belongs to the run folder '
+                                  '(<run folder>/learner): to continue a run, give '
+                                  '--resume RUN_DIR (or its --run-dir)')
+
+
+def _did_you_mean(name: str, known: Any) -> str:
+    """`` (did you mean X?)`` for the closest of ``known`` (names), else the list."""
+    import difflib
+    close = difflib.get_close_matches(name, sorted(known), n=1)
+    return f' (did you mean {close[0]}?)' if close else f' (known: {", ".join(sorted(known))})'
+
+
+def _same_kind(value: Any, default: Any) -> bool:
+    """True when ``value`` fits a field whose default is ``default`` (an int a float's)."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        return type(value) is type(default)
+    if isinstance(default, float):
+        return isinstance(value, (int, float))
+    if isinstance(default, dict):
+        return value is None or isinstance(value, dict)
+    return isinstance(value, type(default))
 
 
 def trial_phase(k: int, lffc_trials: int, pd_only: bool = False,
@@ -237,7 +291,7 @@ def parameter_problems(nodes: Mapping[str, Mapping[str, Any]],
     problems: list[str] = []
     for node, params in nodes.items():
         if node not in NODE_MODULES:
-            problems.append(f'nodes.{node}: unknown node (nodes: {", ".join(NODE_NAMES)})')
+            problems.append(f'nodes.{node}: unknown node{_did_you_mean(str(node), NODE_NAMES)}')
             continue
         for key in params:
             if key in SHARED_PARAMETERS:
@@ -349,7 +403,7 @@ def node_specs(config: ExperimentConfig, run_dir: Path, key_file: Path | None = 
     for name, package, executable in GRAPH:
         own = overrides[name]
         if name == 'ilc_learner':
-            own.setdefault('storage_dir', str((run_dir / 'learner').resolve()))
+            own['storage_dir'] = str((run_dir / 'learner').resolve())  # the run's own
             if config.pd_only:
                 own['enabled'] = False
         if key_file is not None:

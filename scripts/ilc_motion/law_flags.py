@@ -16,7 +16,6 @@ overrides. A per-joint value (``<joint>.<name>``) is set with ``--set`` only.
 from __future__ import annotations
 
 import argparse
-import math
 from typing import Any
 
 from ilc_controller.learner_params import PARAMETERS
@@ -25,9 +24,11 @@ from ilc_motion_common.graph_guard import KEY_PARAM_SPEC
 __all__ = ['add_law_flags', 'law_overrides', 'parse_value', 'flag_of', 'FLAG_PARAMETERS',
            'NOT_FLAGS']
 
-#: Learner parameters without a flag: the shared quantities (``--set shared.<name>``)
-#: and the run's graph key (the orchestrator sets it).
-NOT_FLAGS = frozenset({'joint_names', 'current_limit_a', KEY_PARAM_SPEC.name})
+#: Learner parameters without a flag: the shared quantities (``--set shared.<name>``),
+#: the run's graph key and the learner's store (the orchestrator sets them: the store is
+#: the run folder's ``learner/``, resumed by ``--resume RUN_DIR``).
+NOT_FLAGS = frozenset({'joint_names', 'current_limit_a', KEY_PARAM_SPEC.name,
+                       'storage_dir', 'resume'})
 #: The ParamSpecs that get a flag, in declaration order.
 FLAG_PARAMETERS = tuple(s for s in PARAMETERS if s.name not in NOT_FLAGS)
 #: argparse ``dest`` of a generated flag: this prefix + the parameter name.
@@ -35,24 +36,20 @@ _DEST = 'ilc_learner.'
 
 
 def parse_value(text: str, key: str = 'value') -> Any:
-    """A ``--set`` or flag value: YAML (``true`` bool, ``1`` int, ``1.0`` float, text),
-    and every number a user writes as a float, also those YAML 1.1 reads as text
-    (``1e-6``, ``2E3``); ArgumentTypeError naming ``key`` for NaN, ±inf or bad YAML.
+    """A ``--set`` or flag value, read as an experiment file's value is
+    (:func:`ilc_motion.yaml_values.load_yaml`: YAML, and every number a user writes as a
+    number, also those YAML 1.1 reads as text: ``1e-6``, ``2E3``); ArgumentTypeError
+    naming ``key`` for NaN, ±inf or bad YAML.
     """
-    import yaml
+    from .yaml_values import NonFiniteNumber, load_yaml
     try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+        return load_yaml(text, key)
+    except NonFiniteNumber:
+        raise argparse.ArgumentTypeError(f'{key} = {text!r} is not a finite number (NaN and '
+                                         'inf are refused)') from None
+    except ValueError as exc:
         raise argparse.ArgumentTypeError(f'{key} = {text!r} is not a valid value: {exc}') \
             from None
-    if isinstance(value, str):
-        try:
-            value = float(value)
-        except ValueError:
-            return value
-    if isinstance(value, float) and not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'{key} = {text!r} is not a finite number')
-    return value
 
 
 def flag_of(name: str) -> str:

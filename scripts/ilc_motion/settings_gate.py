@@ -110,10 +110,37 @@ def settings_refusals(config: Any) -> list[str]:
     return list(dict.fromkeys(lines))   # the same line once (joints sharing a value)
 
 
-def check_settings_first(config: Any, console: Any = None) -> None:
-    """Before any node starts: raise SettingsRefused listing :func:`settings_refusals`
-    when ``config.design_check`` is 'refuse', else print them as warnings.
+def run_reference(config: Any) -> Any:
+    """The reference trajectory_server will build from ``config`` (an
+    ``ExperimentConfig``): ``ReferenceArrays`` ((n_joints, N) arrays); ValueError or
+    OSError naming the problem (a CSV's file, row and column; a profile's parameter).
     """
+    from trajectory_server.trajectory_server_node import build_joint_references
+
+    from .experiment import node_specs
+    _, eff = node_specs(config, Path('.'))
+    return build_joint_references(eff['trajectory_server'])[0]
+
+
+def reference_refusals(config: Any) -> list[str]:
+    """:func:`run_reference` built here, before any node: one line naming its problem,
+    empty when it builds.
+    """
+    try:
+        run_reference(config)
+    except (ValueError, OSError) as exc:
+        return [f'trajectory_server reference: {exc}']
+    return []
+
+
+def check_settings_first(config: Any, console: Any = None) -> None:
+    """Before any node starts: raise SettingsRefused for a reference that cannot be
+    built (:func:`reference_refusals`, always), and listing :func:`settings_refusals`
+    when ``config.design_check`` is 'refuse', else print those as warnings.
+    """
+    bad_reference = reference_refusals(config)
+    if bad_reference:
+        raise SettingsRefused(bad_reference)
     lines = settings_refusals(config)
     if not lines:
         return

@@ -263,7 +263,8 @@ def value_problems(specs: Iterable[ParamSpec], values: Mapping[str, Any],
         spec = by_name.get(plain if joint else name)
         if spec is None:
             if name not in BUILTIN_PARAMETERS:
-                close = difflib.get_close_matches(plain, sorted(by_name), n=1)
+                close = difflib.get_close_matches(plain, sorted(by_name), n=1) or sorted(
+                    known for known in by_name if known.startswith(plain))[:1]
                 problems.append(f'{name}: unknown parameter'
                                 + (f' (did you mean {close[0]}?)' if close else ''))
             continue

@@ -355,24 +355,24 @@ def csv_profile(path: str | os.PathLike[str], dt: float | None = None) -> Refere
     lines = [ln for ln, _ in rows]
     t = data[:, 0]
     if abs(t[0]) > 1e-9:
-        raise ValueError(f'{path}: row {lines[0]}: time must start at 0, got {t[0]!r}')
+        raise ValueError(f'{path}: row {lines[0]}: time must start at 0, got {float(t[0])!r}')
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0.0)
     if bad.size:
         k = int(bad[0]) + 1
         raise ValueError(f'{path}: row {lines[k]}: time is not increasing '
-                         f'({t[k - 1]!r} -> {t[k]!r})')
+                         f'({float(t[k - 1])!r} -> {float(t[k])!r})')
     spacing = (t[-1] - t[0]) / (len(t) - 1)
     tol = 1e-6 * spacing
     bad = np.flatnonzero(np.abs(steps - spacing) > tol)
     if bad.size:
         k = int(bad[0]) + 1
         raise ValueError(f'{path}: row {lines[k]}: non-uniform time step '
-                         f'{steps[k - 1]!r} s (expected {spacing!r} s)')
+                         f'{float(steps[k - 1])!r} s (expected {float(spacing)!r} s)')
     # the times are uniform; prefer the nominal dt when it matches
     if dt is not None:
         if abs(spacing - dt) > 1e-6 * dt:
-            raise ValueError(f'{path}: time step {spacing!r} s does not match dt = {dt!r} s')
+            raise ValueError(f'{path}: time step {float(spacing)!r} s does not match dt = {dt!r} s')
         spacing = dt
     pos = data[:, 1]
     vel = data[:, 2] if data.shape[1] > 2 else np.gradient(pos, spacing, edge_order=2)

@@ -36,10 +36,21 @@ Every ilc_learner parameter has a flag of the same name with '-' for '_' (e.g.
 --set ilc_learner.<name>=VALUE (per-joint values: --set only). A --set value is read as
 YAML, and any number (1e-6, 2E3, .5) as a number; NaN and inf are refused.
 
+A stopped run (interrupted, failed, a full disk) continues with --resume RUN_DIR: the
+experiment RUN_DIR/params.yaml ran, with this command line's changes (e.g. --iterations
+40), written into RUN_DIR (bags, summary, learner/); the learner goes on from its last
+stored trial in RUN_DIR/learner, the summary keeps the earlier trials. Giving that run's
+--run-dir again does the same with the experiment of --config. An experiment that ends
+before the stored trials is refused (exit code 2); the learner's storage_dir is always
+the run folder's learner/.
+
 Exit codes: 0 done, 1 failed (a node died too often or stalled), 2 bad
 configuration, a refused law setting or a refused design, 3 done but a bag lost
-samples, 4 done but a trial applied a feed-forward that was not the learner's, 130 interrupted
-(SIGINT or SIGTERM: every node is stopped and every bag written so far is closed).
+samples, 4 done but a trial applied a feed-forward that was not the learner's, 5 the disk
+of the run folder is full, or too small for the run before it starts (ilc_motion.disk_space:
+one line naming the folder and its free space; the finished trials' bags are complete, the
+unfinished trial's bag is removed), 130 interrupted (SIGINT or SIGTERM: every node is
+stopped and every bag written so far is closed).
 
 Examples:
   scripts/ros_env.sh python scripts/run_experiment.py                # the paper's experiment
@@ -65,6 +76,7 @@ one_blas_thread()   # before numpy is imported; the node processes inherit it
 import yaml  # noqa: E402
 from ilc_motion.experiment import PAPER_EXPERIMENT  # noqa: E402
 from ilc_motion.law_flags import add_law_flags, law_overrides, parse_value  # noqa: E402
+from ilc_motion.errors import DiskFull  # noqa: E402
 from ilc_motion.orchestrator import (DesignRefused, ExperimentConfig,  # noqa: E402
                                      ExperimentError, Orchestrator, SettingsRefused,
                                      check_shared_parameters, config_with_overrides,
@@ -73,6 +85,7 @@ from ilc_motion.phase_timings import (add_to_summary, make_setup_seconds,  # noq
                                       phase_line)
 
 DEFAULT_CONFIG = PAPER_EXPERIMENT  # the paper's experiment
+EXIT_DISK_FULL = 5
 
 
 def _parse_set(items: list[str]) -> dict[str, dict]:
@@ -94,9 +107,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog='run_experiment.py', description=__doc__.split('\n\n')[0],
         epilog='\n\n'.join(__doc__.split('\n\n')[1:]),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--config', type=Path, default=DEFAULT_CONFIG, metavar='YAML',
+    parser.add_argument('--config', type=Path, default=None, metavar='YAML',
                         help='experiment file: per-node parameter overrides under "nodes:", '
-                             'and iterations / tolerance_m / timeouts (default: %(default)s)')
+                             'and iterations / tolerance_m / timeouts (default: '
+                             f"{DEFAULT_CONFIG}; with --resume: the run's own)")
+    parser.add_argument('--resume', type=Path, default=None, metavar='RUN_DIR',
+                        help='continue the stopped run in RUN_DIR, writing into it (its '
+                             'experiment, with the changes given here)')
     parser.add_argument('--iterations', type=int, default=None, metavar='K',
                         help='trials after trial 0 (default: from the config: 31, '
                              'i.e. 1 LFFC + 30 ILC; 0 with --pd-only)')
@@ -141,7 +158,10 @@ def experiment_config(args: argparse.Namespace) -> ExperimentConfig:
     ilc_learner flags, then --set; checked against the nodes' specs (ExperimentError,
     OSError, yaml.YAMLError, TypeError, argparse.ArgumentTypeError).
     """
-    config = ExperimentConfig.from_yaml(args.config)
+    if args.resume is not None and args.config is None:
+        config = ExperimentConfig.from_run(args.resume)
+    else:
+        config = ExperimentConfig.from_yaml(args.config or DEFAULT_CONFIG)
     iterations = args.iterations
     if iterations is None and args.pd_only:
         iterations = 0
@@ -165,15 +185,21 @@ def experiment_config(args: argparse.Namespace) -> ExperimentConfig:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from rich.console import Console
+    from rich.markup import escape
     console = Console(highlight=False)
     try:
         config = experiment_config(args)
     except (OSError, yaml.YAMLError, ExperimentError, TypeError,
             argparse.ArgumentTypeError) as exc:
-        console.print(f'[red]configuration error:[/] {exc}')
+        console.print(f'[red]configuration error:[/] {escape(str(exc))}', soft_wrap=True)
         return 2
 
-    orchestrator = Orchestrator(config, run_dir=args.run_dir, domain_id=args.domain_id,
+    if args.resume is not None and args.run_dir not in (None, args.resume):
+        console.print(f'[red]configuration error:[/] --resume {args.resume} and --run-dir '
+                      f'{args.run_dir} name two folders (--resume writes into its own)')
+        return 2
+    orchestrator = Orchestrator(config, run_dir=args.resume or args.run_dir,
+                                domain_id=args.domain_id,
                                 console=console)
 
     def on_signal(signum: int, _frame: object) -> None:
@@ -200,9 +226,15 @@ def main(argv: list[str] | None = None) -> int:
     except DesignRefused as exc:
         console.print(f'[red]refused:[/] {exc}')
         return 2
+    except DiskFull as exc:
+        console.print(f'error: {exc}', markup=False, soft_wrap=True)
+        return EXIT_DISK_FULL
     except ExperimentError as exc:
         console.print(f'[red]experiment failed:[/] {exc}')
         console.print(f'logs: {orchestrator.run_dir / "logs"}')
+        return 1
+    if not results:   # cannot happen: a run with no trial left is refused before it starts
+        console.print(f'[red]no trial ran[/]; {orchestrator.run_dir}')
         return 1
     first, last = results[0], results[-1]
     code = _outcome(console, orchestrator)
@@ -216,6 +248,9 @@ def main(argv: list[str] | None = None) -> int:
         t_report = time.monotonic()
         try:
             report = _report(console, orchestrator.run_dir)
+        except DiskFull as exc:
+            console.print(f'error: {exc}', markup=False, soft_wrap=True)
+            return EXIT_DISK_FULL
         except KeyboardInterrupt:
             console.print('[yellow]interrupted while building the report; the run is '
                           f'complete in {orchestrator.run_dir}[/]')
@@ -253,6 +288,13 @@ def _report(console: Any, run_dir: Path) -> Path | None:
         return build_report(run_dir, log=lambda msg: console.print(f'[yellow]{msg}[/]'),
                             workers=available_cpus())
     except (ReportError, OSError) as exc:
+        from ilc_motion.disk_space import disk_full_line, is_disk_full
+        if is_disk_full(exc):   # its figures may be 0 bytes or cut: none is kept
+            import shutil
+            shutil.rmtree(run_dir / 'report', ignore_errors=True)
+            raise DiskFull(disk_full_line(run_dir, exc, "while writing the report (its "
+                                          "partial folder removed); the trials' bags are "
+                                          'complete')) from exc
         console.print(f'[red]no report:[/] {exc}')
         return None
 

@@ -52,6 +52,7 @@ def check_design(config: Any, run_dir: Path, console: Any,
             with open(text_path, 'a') as handle:
                 handle.write(f'plot written to {plot_path}\n')
         except Exception as exc:  # noqa: BLE001 - the plot is an extra, not the verdict
+            plot_path.unlink(missing_ok=True)   # never a 0-byte or half-written figure
             console.print(f'[yellow]convergence.png not written: {escape(repr(exc))}[/]')
 
     plot = write_plot if result.can_plot else None

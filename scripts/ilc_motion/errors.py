@@ -43,3 +43,9 @@ class Rerun(Exception):
         super().__init__(reason)
         self.k = k
         self.reason = reason
+
+
+class DiskFull(ExperimentError):
+    """The run folder's disk is full (ENOSPC), or too small for the run before it
+    starts: the run stops, exit code 5; ``str()`` is the one line to print.
+    """

@@ -41,7 +41,8 @@ from .bag_policy import bag_holds_trial, check_bag
 from .console import print_progress, print_progress_header
 from .control import _Control
 from .design_check import check_design
-from .errors import DesignRefused, ExperimentError, NodeDied, Rerun, SettingsRefused
+from .disk_space import disk_full_line, is_disk_full
+from .errors import DesignRefused, DiskFull, ExperimentError, NodeDied, Rerun, SettingsRefused
 from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
                          ExperimentConfig, check_shared_parameters, config_with_overrides,
                          load_node_defaults, merge_node_overrides, node_specs,
@@ -49,6 +50,7 @@ from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
 from .launcher import DomainLease, LaunchError, NodeProcess, NodeSpec, wait_until
 from .reference_start import check_reference_start, start_error_row
 from .run_folder import DEFAULT_RUNS_DIR, RunFolder, TrialResult
+from .run_guards import RunGuards
 from .settings_gate import check_settings_first
 from .supervision import EventHook, Supervision
 
@@ -62,7 +64,7 @@ __all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused
 _FEEDFORWARD_ATOL_A = 1e-12
 
 
-class Orchestrator(Supervision, RunFolder):
+class Orchestrator(RunGuards, Supervision, RunFolder):
     """Runs one experiment; use :meth:`run` (it cleans up in ``finally``).
 
     Args:
@@ -128,6 +130,8 @@ class Orchestrator(Supervision, RunFolder):
         # law settings that cannot work (Nyquist, the model-free bound, ...): refused
         # before the run folder and any node process exist
         check_settings_first(cfg, self.console)
+        self._check_resume_first()  # a resumed run must have trials left (SettingsRefused)
+        self._check_disk_first()   # DiskFull before the run folder and any node exist
         plot = None  # convergence.png of the design check, written at the end
         try:
             domain_id = self._open_run_folder()  # folder, domain, graph key, params.yaml
@@ -139,6 +143,7 @@ class Orchestrator(Supervision, RunFolder):
             plot = check_design(cfg, self.run_dir, self.console,
                                 learning=bool(learner.get('enabled', True)))
             first = self._wait_ready()  # the first trial: 0, or where a learner resumed
+            self._keep_earlier_rows(first)
             t_ready = time.monotonic()
             self.phase_s['start'] = t_ready - t_start
             self._reference_ready(first, self.phase_s['start'])
@@ -148,8 +153,10 @@ class Orchestrator(Supervision, RunFolder):
             while k <= last:
                 try:
                     self._check_nodes()  # a node that died between trials
+                    self._check_room(k)   # DiskFull: no room for trial k
                     res = self._run_trial(k)
                 except NodeDied as died:  # the plant or the controller died in trial k
+                    self._died_of_full_disk(died)
                     self.current_trial = k
                     k = self._recover(died, k)
                     continue
@@ -174,12 +181,16 @@ class Orchestrator(Supervision, RunFolder):
             return self.results
         except LaunchError as exc:
             raise ExperimentError(str(exc)) from exc
+        except (OSError, ExperimentError) as exc:
+            if is_disk_full(exc) and not isinstance(exc, DiskFull):  # the one line to print
+                raise DiskFull(disk_full_line(self.run_dir, exc)) from exc
+            raise
         finally:
             self._critical += 1  # a signal now is only noted (pending_interrupt)
             try:
                 self.shutdown()
                 if self.results or self.events:
-                    self._write_summary()
+                    self._write_summary_if_room()
                 if plot is not None:
                     plot()
             finally:
@@ -207,7 +218,7 @@ class Orchestrator(Supervision, RunFolder):
         try:
             if recorder is not None:
                 with self._uninterruptible():
-                    recorder.start_bag(bag_path, trial=k)
+                    self._start_trial_bag(bag_path, k)
                     ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
             t0 = time.monotonic()
             control.publish_start(k, n)
@@ -226,8 +237,8 @@ class Orchestrator(Supervision, RunFolder):
             if recorder is not None:
                 dt_ns = control.reference.dt_ns
                 try:
-                    wait_until(lambda: bag_holds_trial(recorder, dt_ns, n, ff_replayed,
-                                                       self._wall_clock),
+                    wait_until(lambda: self._disk_ok(recorder) and bag_holds_trial(
+                                   recorder, dt_ns, n, ff_replayed, self._wall_clock),
                                self.config.bag_drain_timeout_s, poll_s=0.005,
                                what='the recorder to hold the whole trial')
                 except TimeoutError:
@@ -235,9 +246,7 @@ class Orchestrator(Supervision, RunFolder):
         finally:
             if recorder is not None:
                 with self._uninterruptible():
-                    summary = recorder.close_bag()
-                    if aborted:
-                        self._set_aside(bag_path)
+                    summary = self._close_trial_bag(bag_path, aborted)
         from ilc_motion_common.array_codec import PHASE_NAMES
         signals = control.trial_data[k]
         phase = PHASE_NAMES.get(control.trial_phase.get(k, -1), '?')
@@ -373,11 +382,10 @@ class Orchestrator(Supervision, RunFolder):
     def shutdown(self) -> None:
         """Close the bag, stop every node (SIGINT first), tear ROS down, release the domain."""
         if self._recorder is not None:
+            open_bag = self._recorder.open_bag_path
             try:
-                open_bag = self._recorder.open_bag_path
-                self._recorder.close_bag()
                 if open_bag is not None:  # interrupted mid-trial
-                    self._set_aside(open_bag)
+                    self._close_trial_bag(open_bag, aborted=True)
             except Exception as exc:  # never mask the original error
                 self.console.print(f'[red]closing the bag failed: {exc!r}[/]')
         stoppers = [threading.Thread(target=p.stop, kwargs={'timeout_s': 5.0})

@@ -445,6 +445,8 @@ class BagRecorder(Node):
         super().__init__(node_name, **node_kwargs)
         self._lock = threading.Lock()        # bag, counts, latched messages
         self._take_lock = threading.Lock()   # one thread takes at a time
+        #: the first OSError writing a bag (e.g. ENOSPC: a full disk), None while fine
+        self.write_failure: OSError | None = None
         self._bag: _OpenBag | None = None
         self._typestore: Any = None           # rosbags typestore of the bags (start_bag)
         self._specs: list[tuple[TopicSpec, str]] = []
@@ -644,6 +646,8 @@ class BagRecorder(Node):
                 try:
                     bag.write_many([(stamp, topic, data) for stamp, _, _, topic, data in batch])
                 except Exception as exc:  # keep recording; report at close
+                    if isinstance(exc, OSError) and self.write_failure is None:
+                        self.write_failure = exc   # e.g. ENOSPC: the orchestrator stops
                     names = sorted({topic for _, _, _, topic, _ in batch})
                     bag.summary.errors.append(
                         f'writing {len(batch)} messages of {", ".join(names)}: {exc!r}')

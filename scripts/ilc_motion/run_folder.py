@@ -7,6 +7,7 @@ set aside as ``bags/trial_<k>_aborted`` when a trial runs again.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import yaml
 
@@ -107,6 +108,21 @@ def git_state() -> dict[str, Any]:
         return {'commit': None, 'dirty': None}
 
 
+@contextlib.contextmanager
+def _replaced(path: Path, newline: str | None = None) -> Iterator[Any]:
+    """Write ``path`` through ``<path>.tmp``, renamed over it once complete; on any
+    error the temporary file is removed and ``path`` is left as it was.
+    """
+    tmp = path.with_name(path.name + '.tmp')
+    try:
+        with open(tmp, 'w', newline=newline) as handle:
+            yield handle
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 class RunFolder:
     """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: what it writes to its
     run folder.
@@ -170,8 +186,11 @@ class RunFolder:
         return target
 
     def _write_summary(self) -> None:
+        """summary.csv and summary.json, each written whole or not at all (a full disk
+        leaves the last complete one).
+        """
         rows = [r.row() for r in self.results]
-        with open(self.run_dir / 'summary.csv', 'w', newline='') as handle:
+        with _replaced(self.run_dir / 'summary.csv', newline='') as handle:
             writer = csv.DictWriter(handle, fieldnames=csv_fields(rows))
             writer.writeheader()
             writer.writerows(csv_row(row) for row in rows)
@@ -180,6 +199,6 @@ class RunFolder:
                'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
                'foreign_feedforward_trials': self.foreign_feedforward_trials,
                PHASE_TIMINGS_KEY: dict(self.phase_s)}
-        with open(self.run_dir / 'summary.json', 'w') as handle:
+        with _replaced(self.run_dir / 'summary.json') as handle:
             doc.update(start_summary(self.reference_start, self.start_errors, self.results))
             json.dump(doc, handle, indent=2)

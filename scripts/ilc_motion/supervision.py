@@ -56,6 +56,10 @@ def tail(text: str, lines: int = 20) -> str:
 
 #: How long a refused wall-clock trial waits for the learner's matching status [s].
 _REFUSAL_STATUS_WAIT_S = 5.0
+#: A wait this much longer than usual [s] says which node it waits for (then every
+#: WAIT_REPEAT_S).
+WAIT_NOTICE_S = 2.0
+WAIT_REPEAT_S = 10.0
 
 
 class Supervision:
@@ -311,14 +315,16 @@ class Supervision:
         assert control is not None
         from ilc_motion_common import topics
         deadline = time.monotonic() + timeout
+        usual = self.results[-1].trial_wall_s if self.results else 0.0
+        check = self._telling('slider_sim and pd_controller', f"trial {k}'s data",
+                              lambda: self._check_nodes(tolerate=NOT_IN_LOOP), usual)
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return False
             step = remaining if recorder is None else min(remaining,
                                                           self.config.start_resend_s)
-            if control.wait_for(lambda: k in control.trial_data, step,
-                                check=lambda: self._check_nodes(tolerate=NOT_IN_LOOP)):
+            if control.wait_for(lambda: k in control.trial_data, step, check=check):
                 return True
             if recorder is not None and recorder.bag_count(topics.SLIDER_STATE) == 0 \
                     and time.monotonic() < deadline:
@@ -394,7 +400,9 @@ class Supervision:
             try:
                 self._check_nodes()
                 if not control.wait_for(lambda: want in control.feedforward_tags, timeout,
-                                        check=self._check_nodes):
+                                        check=self._telling('ilc_learner',
+                                                            f'feed-forward {want}',
+                                                            self._check_nodes)):
                     raise ExperimentError(f'trial {want - 1}: ilc_learner published no '
                                           f'feed-forward {want} within {timeout:.0f} s\n'
                                           + self._log_tails())
@@ -406,6 +414,24 @@ class Supervision:
                     if resumed != want:
                         raise Rerun(resumed, f'the restarted learner resumed at trial '
                                      f'{resumed}: trial {want - 1} was not learned') from None
+
+    def _telling(self, node: str, what: str, check: Callable[[], None],
+                 usual_s: float = 0.0) -> Callable[[], None]:
+        """``check``, which also prints "waiting for <node>: <what> (<t> s)" once the
+        wait is :data:`WAIT_NOTICE_S` longer than ``usual_s`` [s], and every
+        :data:`WAIT_REPEAT_S` after.
+        """
+        t0 = time.monotonic()
+        next_at = [t0 + usual_s + WAIT_NOTICE_S]
+
+        def tell() -> None:
+            check()
+            now = time.monotonic()
+            if now >= next_at[0]:
+                next_at[0] = now + WAIT_REPEAT_S
+                self.console.print(f'[yellow]waiting for {node}: {what} '
+                                   f'({now - t0:.0f} s so far)[/]')
+        return tell
 
     def _stall_report(self, k: int) -> str:
         """Which node died or stalled in trial k, with the tails of the logs."""

@@ -116,6 +116,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         self.reference_start: dict[str, Any] | None = None  # r(0) vs the plant's start
         self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
         self.phase_s: dict[str, float] = {}  # 'start' (processes -> graph ready), 'trials' [s]
+        self.timing_probe: dict[str, Any] | None = None  # wall clock over DDS: the probe
 
     @property
     def recorder(self) -> Any:
@@ -135,6 +136,8 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         plot = None  # convergence.png of the design check, written at the end
         try:
             domain_id = self._open_run_folder()  # folder, domain, graph key, params.yaml
+            if self._wall_clock and not cfg.composed:   # before any node: a quiet machine
+                self._probe_timing(domain_id)
             t_start = time.monotonic()
             self._start_graph(domain_id)  # node processes, control node, recorder
             # While the node processes start: refuse a flagged ILC design (the nodes are

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .disk_space import check_free_space, disk_full_line, free_bytes, is_disk_full, trial_bytes
 from .errors import DiskFull, NodeDied, SettingsRefused
@@ -24,11 +24,14 @@ class RunGuards:
     config: Any
     console: Any
     results: list[TrialResult]
+    effective_params: dict[str, dict[str, Any]]
+    timing_probe: dict[str, Any] | None
     _control: Any
     _recorder: Any
 
-    def _set_aside(self, bag: Path) -> Path | None: ...   # RunFolder's
-    def _write_summary(self) -> None: ...                 # RunFolder's
+    if TYPE_CHECKING:   # RunFolder's (a definition here would shadow them)
+        def _set_aside(self, bag: Path) -> Path | None: ...
+        def _write_summary(self) -> None: ...
 
     def _stored_trials(self) -> list[int]:
         """Trials the run folder's learner store holds (a run to resume), ascending."""
@@ -146,3 +149,24 @@ class RunGuards:
         if aborted:
             self._set_aside(bag_path)
         return summary
+
+    def _probe_timing(self, domain_id: int) -> None:
+        """Wall clock with the PD over DDS: time the state -> command hop at the run's dt
+        before any trial (:mod:`.timing_probe`) and say whether this machine sustains it,
+        and what works instead when it does not (the run goes on).
+        """
+        from .timing_probe import probe_lines, probe_round_trips
+        dt = float(self.effective_params['slider_sim']['dt_s'])
+        limit = float(self.effective_params['ilc_learner']['max_command_miss_fraction'])
+        try:
+            timing, serial_p99 = probe_round_trips(domain_id, dt)
+        except RuntimeError as exc:
+            self.console.print(f'[yellow]timing probe not run: {exc}[/]')
+            return
+        lines, sustained = probe_lines(timing, dt, limit, serial_p99)
+        self.timing_probe = {'dt_s': dt, 'sustained': sustained,
+                             'round_trip_p99_s': serial_p99, **timing.__dict__}
+        from rich.markup import escape
+        for line in lines:
+            self.console.print(escape(line), style=None if sustained else 'yellow',
+                               soft_wrap=True)

@@ -26,7 +26,7 @@ def test_on_time_late_missing_by_the_next_sample_deadline() -> None:
         NOT_ARRIVED,                 # 3: never
         T0 + 9 * DT + 50_000,        # 4: 4 ms after its deadline: late
     ]
-    t = classify_commands(T0, DT, sent, arrival)
+    t = classify_commands(T0, DT, sent, arrival, tolerance_ns=0)
     assert (t.commands_on_time, t.commands_late, t.commands_missing) == (2, 2, 1)
     assert t.commands_on_time + t.commands_late + t.commands_missing == t.samples == 5
     latencies = sorted([250_000e-9, (2 * DT - 1 - DT - 50_000) * 1e-9,
@@ -34,6 +34,19 @@ def test_on_time_late_missing_by_the_next_sample_deadline() -> None:
     assert t.latency_max_s == pytest.approx(latencies[-1], abs=1e-12)
     assert t.latency_p50_s == pytest.approx((latencies[1] + latencies[2]) / 2, abs=1e-12)
     assert t.miss_fraction == pytest.approx(3 / 5)
+
+
+def test_jitter_within_one_sample_is_on_time_and_a_stall_is_late() -> None:
+    # by default a command up to one sample past its deadline is jitter (on time): the
+    # 5 % of commands a few µs late refused a quiet machine's DDS trials
+    sent = [T0 + n * DT + 50_000 for n in range(100)]
+    arrival = [T0 + (n + 1) * DT + 10_000 for n in range(100)]   # each 10 µs late
+    arrival[40:46] = [T0 + 52 * DT] * 6                       # one stall of ~6 ms
+    t = classify_commands(T0, DT, sent, arrival)
+    assert (t.commands_on_time, t.commands_late, t.commands_missing) == (94, 6, 0)
+    assert timing_refusal(t, 0.05) is not None and timing_refusal(t, 0.1) is None
+    strict = classify_commands(T0, DT, sent, arrival, tolerance_ns=0)
+    assert strict.commands_late == 100
 
 
 def test_nothing_arrived_has_no_latency_and_every_command_missing() -> None:

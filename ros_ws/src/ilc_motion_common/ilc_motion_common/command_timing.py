@@ -4,10 +4,14 @@ Pure Python / numpy (no rclpy). slider_sim in ``clock_mode: wall_clock`` integra
 sample n → n+1 at the absolute time t0 + (n+1)·dt whether or not command n has come
 (it holds the latest command it has), so every command of a trial is one of:
 
-- **on time**: arrived before sample n+1 was due (arrival < t0 + (n+1)·dt);
-- **late**: arrived after that, but before the trial's timing closed (it was
+- **on time**: arrived before sample n+1 was due, or at most the jitter tolerance
+  after (arrival < t0 + (n+1)·dt + tolerance; :data:`LATE_TOLERANCE_SAMPLES` samples
+  by default): a command a few µs late makes the plant hold the previous one for one
+  sample, which is jitter, not a stall;
+- **late** (a stall): arrived after that, but before the trial's timing closed (it was
   counted and, if it was the newest command, held from then on; never applied
-  retroactively to the samples already integrated);
+  retroactively to the samples already integrated): the plant ran more than one
+  extra sample on a held command;
 - **missing**: had not arrived when the timing closed (command N−1 received, or
   ``grace`` after sample N was due, whichever comes first).
 
@@ -15,7 +19,10 @@ The latency of command n is its arrival time minus the time state n was publishe
 [s] (missing commands have none). p50 / p99 / max over the commands that arrived.
 
 The learner refuses a trial whose (late + missing) / N exceeds its
-``max_command_miss_fraction`` (:func:`timing_refusal`).
+``max_command_miss_fraction`` (:func:`timing_refusal`): with the tolerance, a latency
+rule on the commands' lateness past their deadline, the fraction above that many
+samples (at 1 %: its p99 must stay within the tolerance), so stalls are counted and
+jitter is not.
 """
 from __future__ import annotations
 
@@ -26,10 +33,13 @@ from typing import Any, Sequence
 import numpy as np
 
 __all__ = ['NOT_ARRIVED', 'CommandTiming', 'classify_commands', 'timing_refusal',
-           'timing_from_msg', 'DEFAULT_MAX_MISS_FRACTION']
+           'timing_from_msg', 'DEFAULT_MAX_MISS_FRACTION', 'LATE_TOLERANCE_SAMPLES']
 
 #: Arrival time of a command that never came (any negative value means the same).
 NOT_ARRIVED = -1
+
+#: A command this many samples past its deadline still counts on time (jitter).
+LATE_TOLERANCE_SAMPLES = 1.0
 
 #: Default learner threshold: at most 1 % of a trial's commands late or missing.
 DEFAULT_MAX_MISS_FRACTION = 0.01
@@ -76,7 +86,8 @@ def timing_from_msg(msg: Any) -> CommandTiming:
 
 
 def classify_commands(start_ns: int, dt_ns: int, state_sent_ns: Sequence[int],
-                      arrival_ns: Sequence[int]) -> CommandTiming:
+                      arrival_ns: Sequence[int],
+                      tolerance_ns: int | None = None) -> CommandTiming:
     """Count on-time / late / missing commands and their latencies.
 
     Args:
@@ -86,6 +97,8 @@ def classify_commands(start_ns: int, dt_ns: int, state_sent_ns: Sequence[int],
         state_sent_ns: per sample n < N, when state n was published [ns].
         arrival_ns: per sample n < N, when command n first arrived [ns];
             negative (:data:`NOT_ARRIVED`) = it never did (before the timing closed).
+        tolerance_ns: how long after its deadline a command still counts on time [ns]
+            (default :data:`LATE_TOLERANCE_SAMPLES` · dt).
 
     Returns:
         The trial's :class:`CommandTiming`; on_time + late + missing = N.
@@ -98,7 +111,9 @@ def classify_commands(start_ns: int, dt_ns: int, state_sent_ns: Sequence[int],
         raise ValueError(f'state_sent_ns {sent.shape} and arrival_ns {arrival.shape} must '
                          'be 1-D of the same length N')
     n = arrival.size
-    deadline = start_ns + (np.arange(n, dtype=np.int64) + 1) * dt_ns
+    if tolerance_ns is None:
+        tolerance_ns = int(round(LATE_TOLERANCE_SAMPLES * dt_ns))
+    deadline = start_ns + (np.arange(n, dtype=np.int64) + 1) * dt_ns + tolerance_ns
     came = arrival >= 0
     on_time = came & (arrival < deadline)
     latency = (arrival[came] - sent[came]) * 1e-9

@@ -200,3 +200,24 @@ def test_a_resumed_run_continues_in_its_folder_like_an_uninterrupted_one(
     assert learner['storage_dir'] == str((part / 'learner').resolve())
     for k in range(4):
         assert _decoded(_mcap_file(part / 'bags' / f'trial_{k:04d}'), '/ilc/trial_data')
+
+
+# -- an orderly stop ---------------------------------------------------------------------
+
+def test_sigint_mid_trial_stops_slider_sim_without_a_fatal_line(tmp_path: Path) -> None:
+    import signal
+    run = tmp_path / 'run'
+    proc = _cli(tmp_path, ['--run-dir', str(run), '--no-report'], experiment(iterations=20),
+                popen=True)
+    try:   # trial 2's bag is open: slider_sim is busy in its callbacks
+        wait_until(lambda: (run / 'bags' / 'trial_0002').is_dir() or proc.poll() is not None,
+                   120.0, poll_s=0.005, what='trial 2 started')
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=40)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, out
+    log = (run / 'logs' / 'slider_sim.log').read_text()
+    assert '[FATAL]' not in log and 'Traceback' not in log, log

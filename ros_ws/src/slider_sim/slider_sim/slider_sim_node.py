@@ -636,8 +636,19 @@ class SliderSimNode(Node):
             f'{what}; {self.stale_commands} ignored so far', throttle_duration_sec=1.0)
 
 
+def _stop_on_sigint(_signum: int, _frame: object) -> None:
+    """SIGINT stops the node through rclpy's shutdown (its handler, which chains to this
+    one, has shut the context down): no KeyboardInterrupt raised inside a callback,
+    which the executor would log as ``[FATAL] Exception in 'subscriptions' callback``.
+    """
+    import rclpy
+    rclpy.try_shutdown()
+
+
 def main(args: list[str] | None = None) -> int:
-    """Run slider_sim; exit code 1 on a bad configuration."""
+    """Run slider_sim; exit code 1 on a bad configuration; SIGINT an orderly stop."""
+    import signal
+    signal.signal(signal.SIGINT, _stop_on_sigint)
     return run_node(SliderSimNode, 'slider_sim', args, lockstep=True)
 
 

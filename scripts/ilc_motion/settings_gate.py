@@ -68,7 +68,7 @@ def settings_refusals(config: Any) -> list[str]:
     """One line per law setting of ``config`` (an ``ExperimentConfig``) that cannot work
     (``settings_check.check_settings``, per joint); empty when learning is off.
     """
-    from ilc_controller.laws import MODEL_LAWS, settings_from_params
+    from ilc_controller.laws import MODEL_LAWS, multi_joint_refusal, settings_from_params
     from ilc_model.model_file import ModelFileError
     from ilc_controller.settings_check import LEARNER, check_settings
     from ilc_motion_common.params import joint_values
@@ -79,9 +79,9 @@ def settings_refusals(config: Any) -> list[str]:
     if config.pd_only or not learner.get('enabled', True):
         return []
     law, joints = str(learner['law']), [str(j) for j in learner['joint_names']]
-    if law in MODEL_LAWS and len(joints) > 1:
-        return [f'{LEARNER}law = {law} must be pd_type or model_free for {len(joints)} joints '
-                '(the model-based laws have a one-joint design model) (try pd_type)']
+    refusal = multi_joint_refusal(law, joints)
+    if refusal is not None:
+        return [f'{LEARNER}law = {law}: {refusal}']
     dt = float(eff['slider_sim']['dt_s'])
     limit = float(learner.get('current_limit_a', 0.0)) or math.inf
     overrides = config.nodes.get('ilc_learner', {})

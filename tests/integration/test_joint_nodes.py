@@ -266,7 +266,7 @@ def test_one_joint_learner_refuses_trial_data_of_other_joints(launch_node, ros_n
     assert probe.feedforward(1) is None and learner.is_running()
 
 
-@pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse'])
+@pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse', 'constrained'])
 def test_a_model_based_law_for_two_joints_exits_with_code_1(launch_node, law) -> None:
     exits_with_error(launch_node(spec(LEARNER, law=law, joint_names=list(JOINTS))),
                      f'law {law} has a one-joint design model; for several joints '

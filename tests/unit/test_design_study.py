@@ -57,8 +57,15 @@ def test_every_law_gets_a_verdict_on_the_users_plant(delay_loop) -> None:
     r = _smooth_move(300, 0.01)
     res = study(delay_loop, r, iterations=6, n_lift=100)
     by = {s.law: s for s in res.laws}
-    assert set(by) == {'pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free'}
+    assert set(by) == {'pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free',
+                       'mimo_norm_optimal', 'constrained'}
     assert by['norm_optimal'].verdict == 'monotonic'
+    # one joint: the MIMO law is the LTI norm-optimal law; the constrained law without
+    # limits its QP form
+    for name in ('mimo_norm_optimal', 'constrained'):
+        assert by[name].verdict == 'monotonic', name
+        np.testing.assert_allclose(by[name].max_abs_error_m, by['norm_optimal'].max_abs_error_m,
+                                   rtol=1e-4, atol=1e-12)
     assert by['norm_optimal'].max_abs_error_m[-1] < 1e-6 * by['norm_optimal'].max_abs_error_m[0]
     # the slider-sized defaults: model-free beta = 2e4 diverges, the 100 Hz Q is refused
     assert by['model_free'].verdict == 'divergent'
@@ -124,7 +131,7 @@ def _settings_that_run(name: str):
 
 
 @pytest.mark.parametrize('name', ['pd_type', 'norm_optimal', 'gradient', 'inverse',
-                                  'model_free'])
+                                  'model_free', 'mimo_norm_optimal', 'constrained'])
 def test_each_verdict_matches_the_offline_loop(tmp_path, name) -> None:
     """The study's prediction (lifted maps, FFT convolution) against offline_loop's
     time-domain simulation (lfilter of the interconnected loop) of the same file: the
@@ -168,8 +175,9 @@ def test_analyze_convergence_studies_the_users_model_file(tmp_path) -> None:
                            capture_output=True, text=True, timeout=300)
     assert every.returncode == 0, every.stdout + every.stderr
     data = json.loads(out.read_text())
-    assert [law['law'] for law in data['study']['laws']] == ['pd_type', 'norm_optimal',
-                                                            'gradient', 'inverse', 'model_free']
+    assert [law['law'] for law in data['study']['laws']] == [
+        'pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free', 'mimo_norm_optimal',
+        'constrained']
     assert all(law['verdict'] == 'monotonic' or law['verdict'] == 'asymptotic only'
                for law in data['study']['laws'])
     assert (tmp_path / 's.png').stat().st_size > 10_000

@@ -15,7 +15,7 @@ import pytest
 
 pytest.importorskip('rclpy')  # node_defaults imports the node modules (no ROS graph needed)
 
-from ilc_controller.laws import LAWS  # noqa: E402
+from ilc_controller.laws import LAWS, multi_joint_refusal  # noqa: E402
 from ilc_controller.learner_params import PARAMETERS  # noqa: E402
 from ilc_motion.experiment import PAPER_EXPERIMENT, ExperimentConfig  # noqa: E402
 from ilc_motion.law_flags import FLAG_PARAMETERS, NOT_FLAGS, flag_of, parse_value  # noqa: E402
@@ -193,9 +193,13 @@ def test_several_joints_name_the_joint_and_refuse_a_one_joint_law(run_experiment
     gantry = str(ROOT / 'scripts' / 'config' / 'gantry_xy.yaml')
     for law in LAWS:   # the gantry experiment passes with the laws it can run
         config = _config(run_experiment, ['--config', gantry, '--law', law])
+        joints = ['gantry_x', 'gantry_y']
         expected = [] if law in ('pd_type', 'model_free') else [
-            f'ilc_learner.law = {law} must be pd_type or model_free for 2 joints (the '
-            'model-based laws have a one-joint design model) (try pd_type)']
+            f'ilc_learner.law = {law}: {multi_joint_refusal(law, joints)}']
+        if law == 'mimo_norm_optimal':
+            assert 'coupled MIMO model' in expected[0] and 'offline' in expected[0]
+        elif law not in ('pd_type', 'model_free'):
+            assert 'one-joint design model' in expected[0] and 'pd_type' in expected[0]
         assert settings_refusals(config) == expected, law
     config = _config(run_experiment, ['--config', gantry, '--set',
                                       'ilc_learner.gantry_y.q_cutoff_hz=500'])

@@ -39,7 +39,7 @@ __all__ = ['LawStudy', 'DesignStudy', 'study', 'study_law', 'run_law', 'lifted_i
 #: An iteration whose max|e| exceeds this multiple of the first trial's has diverged.
 DIVERGED_FACTOR = 10.0
 #: Verdicts that flag a design: it must not run as is.
-FLAGGED_VERDICTS = ('divergent', 'refused', 'learns nothing')
+FLAGGED_VERDICTS = ('divergent', 'refused', 'learns nothing', 'no convergence (trials)')
 #: The predicted trials stop early past this multiple (the verdict is clear by then).
 _STOP_FACTOR = 1e6
 
@@ -57,6 +57,9 @@ class LawStudy:
     mean_rate : geometric mean of ‖e_k+1‖₂/‖e_k‖₂ over the iterations.
     diverged : the predicted error grew past ``DIVERGED_FACTOR`` × trial 0 or non-finite.
     learns : False when the lifted iteration is the identity (Δu never changes).
+    trials_only : the law is not linear (the constrained law with a rate or tube
+        limit): no lifted verdict, the verdict is the predicted trials' (the error
+        falls from trial 0 to the last at a mean rate < 1: 'converges (trials)').
     messages : notes (e.g. why a law could not be studied).
     """
 
@@ -70,6 +73,7 @@ class LawStudy:
     diverged: bool
     messages: tuple[str, ...] = ()
     learns: bool = True
+    trials_only: bool = False
 
     @property
     def verdict(self) -> str:
@@ -82,6 +86,10 @@ class LawStudy:
             return 'learns nothing'
         if self.diverged:
             return 'divergent'
+        if self.trials_only:
+            last, first = self.max_abs_error_m[-1], self.max_abs_error_m[0]
+            return ('converges (trials)' if last < first and self.mean_rate < 1.0
+                    else 'no convergence (trials)')
         return self.lifted.verdict if self.lifted is not None else 'not analysed'
 
 
@@ -216,6 +224,14 @@ def run_law(law: Any, loop: Any, reference: np.ndarray,
     return errors, excitations
 
 
+def _lifted(name: str, settings: Any, loop: Any, runs_on: Any,
+            n: int) -> tuple[LawPrediction, bool]:
+    """The lifted verdict of the law on ``runs_on`` (n samples) and whether it learns."""
+    m = lifted_iteration(law_on_loop(name, settings, loop, loop.dt), runs_on, n)
+    p = runs_on.to_output.lifted(n)
+    return law_prediction(runs_on.name, m, p, _dead_inputs(p)), bool(np.any(m != np.eye(n)))
+
+
 def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
               true_loop: Any = None, iterations: int = 10, n_lift: int = 200) -> LawStudy:
     """The study of law ``name`` (module docstring); ``settings`` None: its defaults."""
@@ -231,14 +247,18 @@ def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
     except ValueError as exc:
         return LawStudy(name, values, None, (), (), 0, math.nan, False, (str(exc),))
     n = int(min(n_lift, np.asarray(reference).size))
-    lifted, learns = None, True
-    try:
-        m = lifted_iteration(law_on_loop(name, settings, loop, loop.dt), runs_on, n)
-        p = runs_on.to_output.lifted(n)
-        lifted = law_prediction(runs_on.name, m, p, _dead_inputs(p))
-        learns = bool(np.any(m != np.eye(n)))
-    except ValueError as exc:
-        messages.append(f'no lifted verdict: {exc}')
+    trials_only = not getattr(settings, 'linear', True)
+    lifted: LawPrediction | None = None
+    learns = True
+    if trials_only:
+        messages.append('no lifted verdict: with its rate or tube limit the QP update is not '
+                        'a linear map of the trial (Δu_k+1 = M Δu_k + c does not hold); '
+                        "the verdict is the predicted trials'")
+    else:
+        try:
+            lifted, learns = _lifted(name, settings, loop, runs_on, n)
+        except ValueError as exc:
+            messages.append(f'no lifted verdict: {exc}')
     errors, excitations = run_law(law_on_loop(name, settings, loop, loop.dt), runs_on, reference,
                                   iterations)
     max_abs = tuple(float(np.max(np.abs(e))) for e in errors)
@@ -255,7 +275,7 @@ def study_law(name: str, loop: Any, reference: np.ndarray, settings: Any = None,
         messages.append('learns from the feedback signal u_fb, but this loop has no feedback '
                         'controller: u_fb = 0 and nothing is learned (use learning_signal error)')
     return LawStudy(name, values, lifted, max_abs, rms,
-                    excitations, rate, diverged, tuple(messages), learns)
+                    excitations, rate, diverged, tuple(messages), learns, trials_only)
 
 
 def study(loop: Any, reference: np.ndarray, laws: Iterable[str] = LAWS,

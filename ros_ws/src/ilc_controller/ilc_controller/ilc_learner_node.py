@@ -79,8 +79,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
 from ilc_controller.joint_laws import JointLaws
-from ilc_controller.laws import (MODEL_LAWS, default_model, make_law, model_from_file,
-                                 settings_from_params)
+from ilc_controller.laws import (default_model, make_law, model_from_file,
+                                 multi_joint_refusal, settings_from_params)
 from ilc_controller.learner_params import PARAMETERS, WIRED_LAWS  # noqa: F401 (re-exported)
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common import qos, topics
@@ -121,12 +121,9 @@ class ILCLearnerNode(Node):
         self._model_file = p['model_file']
         self._current_limit_a = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
         self._joints = tuple(p[JOINT_NAMES_SPEC.name])
-        if len(self._joints) > 1 and self._law_name in MODEL_LAWS:
-            raise ParameterError(
-                [f'law {self._law_name} has a one-joint design model; for several joints '
-                 f'(joint_names {list(self._joints)}) use law pd_type (or model_free), the '
-                 'decoupled laws with per-joint gains (<joint>.kp, <joint>.kd_s, ...)'],
-                self.get_fully_qualified_name())
+        refusal = multi_joint_refusal(self._law_name, self._joints)
+        if refusal is not None:
+            raise ParameterError([refusal], self.get_fully_qualified_name())
         try:
             # one law's settings per joint (pd_type: its per-joint gains)
             self._settings = [settings_from_params(self._law_name, joint_values(p, j))

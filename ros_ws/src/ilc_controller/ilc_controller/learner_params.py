@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from ilc_controller.divergence import DivergenceSettings
 from ilc_controller.ilc import ILCSettings
-from ilc_controller.laws import (LAWS, GradientSettings, InverseSettings, ModelFreeSettings,
+from ilc_controller.laws import (LAWS, ConstrainedSettings, GradientSettings, InverseSettings,
+                                 MimoNormOptimalSettings, ModelFreeSettings,
                                  NormOptimalSettings)
 from ilc_controller.laws.inverse import NMP_METHODS
 from ilc_motion_common.command_timing import DEFAULT_MAX_MISS_FRACTION
@@ -40,8 +41,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10,
               per_joint=True),
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
-              'gradient, inverse, model_free (ilc_controller.laws; model_free: the plan '
-              'alternates ILC and EXCITATION trials)', choices=WIRED_LAWS),
+              'gradient, inverse, model_free, mimo_norm_optimal, constrained '
+              '(ilc_controller.laws; model_free: the plan alternates ILC and EXCITATION '
+              'trials; mimo_norm_optimal live for one joint only)', choices=WIRED_LAWS),
     ParamSpec('model_file', '', "design model file (YAML or pickle) for norm_optimal / "
               "gradient / inverse (ilc_model.model_file; '' = from the Table-1 rigid "
               "plant and the default PD: norm_optimal linearised along every trial, the others "
@@ -77,6 +79,31 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('model_free_excitation_a', ModelFreeSettings.excitation_a,
               'model_free: amplitude a of the time-reversed error in the excitation '
               'trial [A], > 0', 1e-300, 1e300, per_joint=True),
+    ParamSpec('mimo_norm_optimal_error_weight', MimoNormOptimalSettings.error_weight,
+              'mimo_norm_optimal: weight Q of ‖e_k+1‖² per joint [1/m²]', 1e-300, 1e300),
+    ParamSpec('mimo_norm_optimal_change_weight', MimoNormOptimalSettings.change_weight,
+              'mimo_norm_optimal: weight S of ‖Δu_k+1 − Δu_k‖² per joint [1/A²]',
+              1e-300, 1e300),
+    ParamSpec('mimo_norm_optimal_input_weight', MimoNormOptimalSettings.input_weight,
+              'mimo_norm_optimal: weight R of ‖Δu_k+1‖² per joint [1/A²] (0 = none)',
+              0.0, 1e300),
+    ParamSpec('constrained_error_weight', ConstrainedSettings.error_weight,
+              'constrained: weight Q of ‖e_k+1‖² [1/m²]', 1e-300, 1e300),
+    ParamSpec('constrained_change_weight', ConstrainedSettings.change_weight,
+              'constrained: weight S of ‖Δu_k+1 − Δu_k‖² [1/A²]', 1e-300, 1e300),
+    ParamSpec('constrained_input_weight', ConstrainedSettings.input_weight,
+              'constrained: weight R of ‖Δu_k+1‖² [1/A²] (0 = none)', 0.0, 1e300),
+    ParamSpec('constrained_rate_limit_a_per_s', ConstrainedSettings.rate_limit_a_per_s,
+              'constrained: bound on |dΔu/dt| of the next feed-forward [A/s] (0 = none); '
+              'the current bound is current_limit_a', 0.0, 1e300),
+    ParamSpec('constrained_error_tube_m', ConstrainedSettings.error_tube_m,
+              'constrained: bound on the predicted |e_k+1| [m] (0 = none; an infeasible '
+              'tube refuses the update)', 0.0, 1e300),
+    ParamSpec('constrained_tolerance', ConstrainedSettings.tolerance,
+              'constrained: OSQP absolute and relative tolerance (scaled QP; the solution '
+              'is polished)', 1e-300, 1.0),
+    ParamSpec('constrained_max_iterations', ConstrainedSettings.max_iterations,
+              'constrained: OSQP iteration limit per update', 1, 100_000_000),
     ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
     ParamSpec('resume', True, 'resume from the last trial in storage_dir'),
     ParamSpec('divergence_patience', _GUARD.patience,

@@ -8,7 +8,11 @@ projected onto |Δu| <= current_limit_a, with ``limit_active``. Laws:
 - ``gradient``: adjoint ILC, β from the model's norm;
 - ``inverse``: stable model inverse (exact, non-minimum-phase zeros by stable
   inversion; ZPETC near the unit circle) with a zero-phase Q-filter;
-- ``model_free``: time-reversal gradient estimate from an extra excitation trial.
+- ``model_free``: time-reversal gradient estimate from an extra excitation trial;
+- ``mimo_norm_optimal``: norm-optimal on the coupled MIMO model of all joints
+  (``ilc_model.mimo_model``), O(N·n³) Riccati; one joint: the LTI norm-optimal law;
+- ``constrained``: norm-optimal with hard input, input-rate and error-tube limits, one
+  sparse QP per iteration (OSQP, state-space form).
 
 ``make_law(name, settings, model, dt, current_limit_a)`` builds one; ``settings``
 is the law's settings dataclass (``LAW_SETTINGS[name]``), ``model`` a
@@ -26,17 +30,21 @@ from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti
 
 from ..ilc import ILCSettings
 from .base import LearningLaw
+from .constrained import ConstrainedILC, ConstrainedSettings
 from .gradient import GradientILC, GradientSettings
 from .inverse import InverseILC, InverseSettings
+from .mimo_norm_optimal import MimoNormOptimalILC, MimoNormOptimalSettings
 from .model_free import ModelFreeILC, ModelFreeSettings
 from .norm_optimal import NormOptimalILC, NormOptimalSettings
 from .pd_type import PDTypeLaw
 
-__all__ = ['LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAWS', 'make_law', 'default_model',
+__all__ = ['multi_joint_refusal', 'LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAWS',
+           'make_law', 'default_model',
            'model_from_file', 'needs_excitation', 'settings_from_params',
            'LearningLaw', 'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
-           'ModelFreeSettings']
+           'ModelFreeSettings', 'MimoNormOptimalILC', 'MimoNormOptimalSettings',
+           'ConstrainedILC', 'ConstrainedSettings', 'MIMO_LAWS']
 
 LAW_SETTINGS: dict[str, type] = {
     'pd_type': ILCSettings,
@@ -44,10 +52,14 @@ LAW_SETTINGS: dict[str, type] = {
     'gradient': GradientSettings,
     'inverse': InverseSettings,
     'model_free': ModelFreeSettings,
+    'mimo_norm_optimal': MimoNormOptimalSettings,
+    'constrained': ConstrainedSettings,
 }
 LAWS = tuple(LAW_SETTINGS)
 #: laws that need a design model
-MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse')
+MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal', 'constrained')
+#: laws that learn all joints at once on the coupled model (``ilc_model.mimo_model``)
+MIMO_LAWS = ('mimo_norm_optimal',)
 #: laws that take the slider's model linearised along every trial (LTV) where it has one
 LTV_LAWS = ('norm_optimal',)
 #: The class of each law (its ``needs_excitation`` flag: the one home of which laws
@@ -55,7 +67,26 @@ LTV_LAWS = ('norm_optimal',)
 _LAW_CLASSES: dict[str, type[LearningLaw]] = {
     'pd_type': PDTypeLaw, 'norm_optimal': NormOptimalILC, 'gradient': GradientILC,
     'inverse': InverseILC, 'model_free': ModelFreeILC,
+    'mimo_norm_optimal': MimoNormOptimalILC, 'constrained': ConstrainedILC,
 }
+
+
+def multi_joint_refusal(name: str, joints: Any) -> str | None:
+    """Why the learner cannot run law ``name`` for the joints ``joints`` (None: it can):
+    the model-based laws have a one-joint design model in the learner (the MIMO law
+    needs the coupled model of all joints, which only the offline tools build).
+    """
+    joints = list(joints)
+    if len(joints) <= 1 or name not in MODEL_LAWS:
+        return None
+    if name in MIMO_LAWS:
+        return (f'law {name} learns all joints on their coupled MIMO model '
+                '(ilc_model.mimo_model.coupled_closed_loop), which the live learner does not '
+                f'build for joint_names {joints}: run it offline (scripts/law_tables.py '
+                'gantry), or use pd_type / model_free live')
+    return (f'law {name} has a one-joint design model; for several joints (joint_names '
+            f'{joints}) use law pd_type (or model_free), the decoupled laws with per-joint '
+            'gains (<joint>.kp, <joint>.kd_s, ...)')
 
 
 def needs_excitation(name: str) -> bool:
@@ -100,13 +131,9 @@ def make_law(name: str, settings: Any, model: Any, dt: float,
         raise ValueError(f'law {name!r} needs a design model')
     if name == 'pd_type':
         return PDTypeLaw(settings, dt, current_limit_a)
-    if name == 'norm_optimal':
-        return NormOptimalILC(settings, model, dt, current_limit_a)
-    if name == 'gradient':
-        return GradientILC(settings, model, dt, current_limit_a)
-    if name == 'inverse':
-        return InverseILC(settings, model, dt, current_limit_a)
-    return ModelFreeILC(settings, dt, current_limit_a)
+    if name == 'model_free':
+        return ModelFreeILC(settings, dt, current_limit_a)
+    return _LAW_CLASSES[name](settings, model, dt, current_limit_a)  # type: ignore[call-arg]
 
 
 def settings_from_params(name: str, params: dict[str, Any]) -> Any:

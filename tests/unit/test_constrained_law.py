@@ -159,3 +159,15 @@ def test_design_study_verdicts(tmp_path) -> None:
     assert limited.lifted is None and limited.trials_only
     assert limited.verdict == 'converges (trials)'
     assert any('not a linear map' in m for m in limited.messages)
+
+
+def test_frequency_view_is_the_norm_optimal_one_for_both_new_laws(model) -> None:
+    from ilc_controller.convergence import law_frequency_gain
+    from ilc_controller.laws import MimoNormOptimalSettings, NormOptimalSettings
+    f = np.linspace(0.0, 400.0, 50)
+    want = law_frequency_gain(make_law('norm_optimal', NormOptimalSettings(), model, DT),
+                              model, f)
+    for name, settings in (('constrained', ConstrainedSettings()),
+                           ('mimo_norm_optimal', MimoNormOptimalSettings())):
+        got = law_frequency_gain(make_law(name, settings, model, DT), model, f)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)

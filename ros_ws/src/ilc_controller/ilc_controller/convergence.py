@@ -782,7 +782,8 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
     |λ| < 1 everywhere: the learning circle |1 − X| < 1 with X = 1 − λ).
 
     - norm_optimal: λ = 1 − (q P̄_d P_t + r) / (q |P_d|² + s + r) (the stationary Riccati
-      solution is this Wiener filter);
+      solution is this Wiener filter); so are mimo_norm_optimal on one joint and
+      constrained where no limit is active (the QP's optimum is then this step);
     - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm);
     - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the stable inverse with its advance.
     """
@@ -790,13 +791,15 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
     name = getattr(law, 'name', '')
     if name == 'inverse':
         p_d = law.model
+    elif name == 'mimo_norm_optimal':
+        p_d = getattr(law, 'siso_model', None)       # one joint's DesignModel, else None
     else:
         p_d = getattr(getattr(law, 'source', None), 'model', None)
     if p_d is None or getattr(p_d, 'ltv', True):
         raise ValueError(f'{name}: the frequency view needs a fixed LTI design model')
     gd = p_d.frequency_response(f)
     gt = true_model.frequency_response(f)
-    if name == 'norm_optimal':
+    if name in ('norm_optimal', 'mimo_norm_optimal', 'constrained'):
         s = law.settings
         q, sw, r = s.error_weight, s.change_weight, s.input_weight
         return 1.0 - (q * np.conj(gd) * gt + r) / (q * np.abs(gd) ** 2 + sw + r)

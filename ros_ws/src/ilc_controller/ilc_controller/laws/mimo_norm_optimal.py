@@ -231,6 +231,8 @@ class MimoNormOptimalILC(LearningLaw):
                  joint_error_scale: Sequence[float] | float = 1.0,
                  joint_change_scale: Sequence[float] | float = 1.0) -> None:
         super().__init__(dt)
+        #: the one-joint DesignModel the law was built from (None for a MimoModel)
+        self.siso_model = model if isinstance(model, DesignModel) else None
         if isinstance(model, DesignModel):
             model = MimoModel.from_siso(model)
         if not isinstance(model, MimoModel):

@@ -553,6 +553,63 @@ def bench_law_updates(sizes: list[int], dt: float = 1e-3, min_time_s: float = 0.
     return out
 
 
+# -- 4c. the MIMO and the constrained laws ----------------------------------------------------
+
+def bench_mimo_update(n: int = 10_000, dt: float = 1e-3, repeats: int = 5) -> float:
+    """Best-of time [s] of one ``mimo_norm_optimal`` update for the two coupled joints of
+    the gantry (7 % coupling, its PDs) at N samples; one warm-up update (the gains).
+    """
+    import numpy as np
+
+    from ilc_controller.laws import MimoNormOptimalSettings, make_law
+    from ilc_model.mimo_model import coupled_closed_loop
+    from ilc_model.multi_axis import MultiAxisSimulation
+    from ilc_model.simulation import SliderSimulation
+    from ilc_model.slider import LinearFrictionPlant
+    sims = [SliderSimulation(LinearFrictionPlant.rigid(), dt, joint_index=j) for j in (0, 1)]
+    sim = MultiAxisSimulation(sims, ['x', 'y'], [0.0, 0.07, 0.07, 0.0])
+    law = make_law('mimo_norm_optimal', MimoNormOptimalSettings(),
+                   coupled_closed_loop(sim, [623.3, 207.8], [12.84, 4.10]), dt)
+    rng = np.random.default_rng(0)
+    trial = {'e': 1e-4 * rng.standard_normal((2, n))}
+    du = 1e-2 * rng.standard_normal((2, n))
+    law.update(du, trial)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        law.update(du, trial)
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_constrained_update(sizes: list[int], dt: float = 1e-3) -> dict[int, float]:
+    """Time [s] of a warm ``constrained`` update per N (Table-1 rigid loop, LTI): the
+    first update (OSQP set-up) on a move that needs more than the 1 A limit, then the
+    timed one on the error the model predicts for it (warm-started; best of 2).
+    """
+    import numpy as np
+
+    from ilc_controller.laws import ConstrainedSettings, make_law
+    from ilc_model.pd_loop import closed_loop_lti
+    from ilc_model.slider import LinearFrictionPlant
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), dt, 207.8, 4.10)
+    out = {}
+    for n in sizes:
+        t = np.arange(n)
+        e = 2e-3 * np.sin(2 * np.pi * t / 1000.0)
+        law = make_law('constrained', ConstrainedSettings(rate_limit_a_per_s=500.0), model, dt,
+                       1.0)
+        du = law.update(np.zeros(n), {'e': e})
+        trial = {'e': e - model.forward(du)}
+        times = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            law.update(du, trial)
+            times.append(time.perf_counter() - t0)
+        out[n] = min(times)
+    return out
+
+
 # -- 5. analysis of a 50-iteration run ---------------------------------------------------------
 
 def bench_analysis(work: Path, trials: int = 50, duration_s: float = 2.0,
@@ -669,6 +726,9 @@ def print_offline(args: argparse.Namespace) -> None:
     if at is not None:
         print(f'norm-optimal update N=10000: {at["norm-optimal"] / 1e3:.1f} ms')
         print(f'norm-optimal LTV update N=10000: {at["norm-optimal LTV"] / 1e3:.1f} ms')
+    print(f'MIMO norm-optimal update N=10000: {bench_mimo_update() * 1e3:.1f} ms')
+    for n, cost in bench_constrained_update([1_000, 10_000, 100_000]).items():
+        print(f'constrained update N={n}: {cost * 1e3:.1f} ms')
     with tempfile.TemporaryDirectory(prefix='ilc_bench_analysis_') as tmp:
         a = bench_analysis(Path(tmp), trials=args.analysis_trials,
                            duration_s=args.analysis_duration)

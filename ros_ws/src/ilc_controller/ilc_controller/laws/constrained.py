@@ -32,7 +32,6 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-import scipy.sparse as sp
 
 from .base import ModelBasedLaw, check_number, trial_signal
 
@@ -104,12 +103,14 @@ def _blocks(model: Any, n: int, sq: float) -> tuple[np.ndarray, ...]:
 
 
 def qp_matrices(model: Any, n: int, sq: float, s_plus_r: float, rate: bool,
-                tube: bool) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+                tube: bool) -> tuple[Any, Any]:
     """(P, A) of the QP over x = [δ (N), ξ̂_1..ξ̂_N−1 ((N−1)·ns)] (``_blocks``: Â, B̂, Ĉ,
     D̂ = √q D), the cost ½ Σ (√q e_n − ẑ_n)² + ½ (s + r) δ_n² + r u_n δ_n with
     ẑ_n = Ĉ_n ξ̂_n + D̂_n δ_n = √q z_n; constraint rows: dynamics (N−1)·ns, input N (δ_n),
-    [rate N−1], [tube N (ẑ_n)].
+    [rate N−1], [tube N (ẑ_n)]. Both scipy.sparse CSC (imported here, so that importing
+    the laws stays cheap).
     """
+    import scipy.sparse as sp
     ns = model.n_states
     a, b, c, d = _blocks(model, n, sq)
     nx = (n - 1) * ns

@@ -28,7 +28,7 @@ def test_pd_type_law_is_pd_type_ilc_to_the_digit():
     assert law.limit_active is False
 
 
-@pytest.mark.parametrize('name', [n for n in LAWS if n != 'model_free'])
+@pytest.mark.parametrize('name', [n for n in LAWS if n not in ('model_free', 'constrained')])
 def test_every_law_projects_onto_the_current_limit(name):
     plant = LinearFrictionPlant.rigid()
     model = default_model(name, plant, DT, 207.8, 4.10)
@@ -42,6 +42,27 @@ def test_every_law_projects_onto_the_current_limit(name):
     assert law.limit_active and law.limited_samples == int(np.count_nonzero(np.abs(free) > lim))
     np.testing.assert_array_equal(out, np.clip(free, -lim, lim))
     law2 = make_law(name, settings, model, DT, current_limit_a=10 * lim)
+    law2.update(np.zeros(500), tr)
+    assert not law2.limit_active
+
+
+def test_constrained_law_optimises_within_the_limit_instead_of_clipping():
+    """The constrained law's limit is a QP constraint: within it, and its optimum is not
+    the clipped unconstrained step (which the other laws return).
+    """
+    model = default_model('constrained', LinearFrictionPlant.rigid(), DT, 207.8, 4.10)
+    settings = LAW_SETTINGS['constrained']()
+    tr = _trial()
+    free = make_law('constrained', settings, model, DT).update(np.zeros(500), tr)
+    lim = 0.5 * float(np.max(np.abs(free)))
+    law = make_law('constrained', settings, model, DT, current_limit_a=lim)
+    out = law.update(np.zeros(500), tr)
+    assert np.max(np.abs(out)) <= lim and law.limit_active
+    assert np.max(np.abs(out - np.clip(free, -lim, lim))) > 0.01 * lim
+    e_clip = tr['e'] - model.forward(np.clip(free, -lim, lim))
+    e_qp = tr['e'] - model.forward(out)
+    assert np.linalg.norm(e_qp) < np.linalg.norm(e_clip)
+    law2 = make_law('constrained', settings, model, DT, current_limit_a=10 * lim)
     law2.update(np.zeros(500), tr)
     assert not law2.limit_active
 

@@ -38,7 +38,8 @@ import numpy as np
 
 from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
 from ilc_controller.joint_laws import JointLaws
-from ilc_controller.laws import MODEL_LAWS, make_law, model_from_file, settings_from_params
+from ilc_controller.laws import (MODEL_LAWS, make_law, model_from_file, multi_joint_refusal,
+                                 settings_from_params)
 from ilc_controller.learner_resume import rearm_excitation, replay_guard
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_EXCITATION,
@@ -81,10 +82,9 @@ def learner_config(params: Mapping[str, Any]) -> LearnerConfig:
     """
     joints = tuple(params['joint_names'])
     law = str(params['law'])
-    if len(joints) > 1 and law in MODEL_LAWS:
-        raise ValueError(f'law {law} has a one-joint design model; for several joints '
-                         f'(joint_names {list(joints)}) use law pd_type (or model_free), the '
-                         'decoupled laws with per-joint gains (<joint>.kp, <joint>.kd_s, ...)')
+    refusal = multi_joint_refusal(law, joints)
+    if refusal is not None:
+        raise ValueError(refusal)
     settings = tuple(settings_from_params(law, joint_values(params, j)) for j in joints)
     guard = DivergenceSettings(*(params[f'divergence_{f}'] for f in GUARD_FIELDS))
     limit = float(params.get('current_limit_a', 0.0))

@@ -12,6 +12,7 @@ from .array_codec import trial_start_msg as build_start
 
 from .graph_auth import KEY_PARAMETER, GraphKey, KeyFileError, load_key
 from .params import ParameterError, ParamSpec
+from .throttle import Throttle
 
 if TYPE_CHECKING:  # pragma: no cover
     from rclpy.node import Node
@@ -41,15 +42,19 @@ def load_node_key(node: 'Node', path: str) -> GraphKey | None:
 
 
 class RefusalLog:
-    """Counts and logs refused messages of one topic (ERROR, the first ones at once,
-    then throttled), naming the publishers other than ``producer`` on the topic (every
-    publisher for ``producer`` '').
+    """Counts and logs refused messages of one topic (ERROR: the first three at once,
+    then one a second), naming the publishers other than ``producer`` on the topic
+    (every publisher for ``producer`` ''). A refusal that is not logged costs a count
+    and a clock read: the publishers are looked up, and the logger called, only for a
+    line that is logged (:class:`ilc_motion_common.throttle.Throttle`), so a flood of
+    foreign messages costs the node little more than taking them.
     """
 
     def __init__(self, node: 'Node', topic: str, producer: str) -> None:
         self._node = node
         self._topic = topic
         self._producer = producer
+        self._throttle = Throttle(period_s=1.0, burst=3)
         self.count = 0
 
     def suspects(self) -> str:
@@ -82,12 +87,11 @@ class RefusalLog:
     def refuse(self, what: str, count: int = 1) -> None:
         """Count ``count`` refused messages (``what`` says which) and log them."""
         self.count += count
-        text = (f'REFUSED {self._topic} ({what}): not authenticated by the graph key '
-                f'({self.count} refused); {self.suspects()}')
-        if self.count <= 3:
-            self._node.get_logger().error(text)
-        else:
-            self._node.get_logger().error(text, throttle_duration_sec=1.0)
+        if not self._throttle.due():
+            return
+        self._node.get_logger().error(
+            f'REFUSED {self._topic} ({what}): not authenticated by the graph key '
+            f'({self.count} refused); {self.suspects()}')
 
 
 def received_reference(node: 'Node', msg: Any, key: GraphKey | None,

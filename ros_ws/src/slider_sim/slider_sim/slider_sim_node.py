@@ -65,6 +65,7 @@ from ilc_motion_common.joint_state_cdr import JointStateSample
 from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
 from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
+from ilc_motion_common.throttle import Throttle
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
                                       declare_parameters, joint_values)
@@ -256,6 +257,7 @@ class SliderSimNode(Node):
         self.duplicate_commands = 0   # a second answer to a resent state (harmless)
         self.bad_commands = 0
         self._refused_commands = RefusalLog(self, topics.SLIDER_COMMAND, 'pd_controller')
+        self._ignored_log = Throttle(period_s=1.0)   # stale / unexpected commands
         self._refused_starts = RefusalLog(self, topics.TRIAL_START, 'ilc_orchestrator')
         self._state_names = list(self._names)
         self._clock_msg = ClockMsg()
@@ -629,11 +631,13 @@ class SliderSimNode(Node):
             self.duplicate_commands += 1
             return
         self.stale_commands += 1
+        if not self._ignored_log.due():   # a flood costs a count, not a log call each
+            return
         what = ('no trial running' if not self._active else
                 f'expected sample {self._n} of trial {self._trial}')
         self.get_logger().warn(
             f'ignored command stamped {got / 1e9:.6f} s (sample {got / self._dt_ns:.1f}): '
-            f'{what}; {self.stale_commands} ignored so far', throttle_duration_sec=1.0)
+            f'{what}; {self.stale_commands} ignored so far')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,5 +1,10 @@
 """The orchestrator's control node: publishes ``trial/start``, follows the reference,
 the trial data and the feed-forward (only messages tagged with the run's graph key).
+
+One Δu per trial: the first tagged feed-forward of trial k stands (as in
+pd_controller); a different one tagged k later is not taken, it is counted in
+:attr:`_Control.conflicting_feedforwards` (the same values again, a latched
+re-delivery, are not).
 """
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ from typing import Any, Callable
 
 import numpy as np
 from ilc_motion_common import topics
+from ilc_motion_common.throttle import Throttle
 
 from .experiment import ORCHESTRATOR_NODE, trial_phase
 
@@ -40,7 +46,9 @@ class _Control:
         self.trial_phase: dict[int, int] = {}   # phase trial data k echoed (PHASE_*)
         self.trial_data_time: dict[int, float] = {}
         self.feedforward_tags: list[int] = []
-        self.feedforwards: dict[int, np.ndarray] = {}      # the learner's Δu_k by tag
+        self.feedforwards: dict[int, np.ndarray] = {}      # the first Δu_k by tag
+        self.conflicting_feedforwards: dict[int, int] = {}  # later, different Δu_k by tag
+        self._refusals: dict[str, Throttle] = {}
         self.command_timings: dict[int, Any] = {}  # wall clock: trial k's final CommandTiming
         self.learner_events: list[str] = []  # LearnerStatus.event, newest last (the last 16)
         self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START,
@@ -74,8 +82,10 @@ class _Control:
             self._cond.notify_all()
 
     def _refuse(self, topic: str, what: str) -> None:
-        self.node.get_logger().error(f"REFUSED {topic} without the graph key's tag: {what}",
-                                     throttle_duration_sec=1.0)
+        throttle = self._refusals.setdefault(topic, Throttle(period_s=1.0))
+        if throttle.due():
+            self.node.get_logger().error(f"REFUSED {topic} without the graph key's tag: "
+                                         f'{what} ({throttle.calls} refused)')
 
     def _on_trial(self, msg: Any) -> None:
         from ilc_motion_common.array_codec import (CodecError, read_trial_data,
@@ -113,8 +123,19 @@ class _Control:
             self.node.get_logger().error(f'malformed feed-forward: {exc}')
             return
         with self._cond:
+            first = self.feedforwards.get(k)
+            if first is not None and (first.shape != values.shape
+                                      or not np.array_equal(first, values)):
+                self.conflicting_feedforwards[k] = self.conflicting_feedforwards.get(k, 0) + 1
+                self.node.get_logger().warn(
+                    f'a second, different feed-forward tagged {k} ignored: the first one '
+                    f'stands ({self.conflicting_feedforwards[k]} for trial {k})')
+                return
+            # the same Δu_k again (a restarted learner, a latched re-delivery) still
+            # counts as a feed-forward received (feedforward_mark)
             self.feedforward_tags.append(k)
-            self.feedforwards[k] = np.array(values, copy=True)  # (n_joints, N)
+            if first is None:
+                self.feedforwards[k] = np.array(values, copy=True)  # (n_joints, N)
             for old in sorted(self.feedforwards)[:-4]:
                 del self.feedforwards[old]
             self._cond.notify_all()
@@ -213,3 +234,26 @@ class _Control:
         self._start_seq += 1
         self.start_pub.publish(trial_start_msg(k, self._start_seq, n_samples, self._key,
                                                self._phase_of(k)))
+
+
+def learners_record(storage_dir: str, k: int, shape: tuple[int, ...]) -> np.ndarray | None:
+    """Δu_k [A] as the learner recorded it in its trial store ``storage_dir``
+    (:class:`ilc_controller.trial_store.TrialStore`, written before it publishes Δu_k):
+    zeros for k = 0 (the learner publishes zeros tagged 0), trial k − 1's
+    ``next_delta_u`` otherwise, as ``shape`` (a one-joint store's 1-D array included).
+    None without a store or a stored trial k − 1, or when it does not fit ``shape``.
+    """
+    if not storage_dir:
+        return None
+    if k == 0:
+        return np.zeros(shape)
+    from ilc_controller.trial_store import TrialStore
+    path = TrialStore(storage_dir).path(k - 1)
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            stored = np.array(data['next_delta_u'], dtype=np.float64)
+    except (OSError, ValueError, KeyError):
+        return None
+    return stored.reshape(shape) if stored.size == int(np.prod(shape)) else None

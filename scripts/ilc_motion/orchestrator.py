@@ -39,7 +39,7 @@ import numpy as np
 
 from .bag_policy import bag_holds_trial, check_bag
 from .console import print_progress, print_progress_header
-from .control import _Control
+from .control import _Control, learners_record
 from .design_check import check_design
 from .errors import DesignRefused, ExperimentError, NodeDied, Rerun, SettingsRefused
 from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
@@ -275,7 +275,8 @@ class Orchestrator(Supervision, RunFolder):
                            phase=phase, max_abs_error_per_joint_m=per_joint, **timing_fields)
 
     def _check_applied_feedforward(self, k: int) -> None:
-        """An ILC / PD / EXCITATION trial must have applied the learner's Δu_k (an
+        """An ILC / PD / EXCITATION trial must have applied the learner's Δu_k, as its
+        trial store holds it (:func:`.control.learners_record`; an
         EXCITATION trial's Δu_k is the model-free law's excitation input, published by
         the learner as Feedforward k; an LFFC trial applies its own u_lffc). Anything
         else is an event, and the run ends non-zero.
@@ -286,9 +287,14 @@ class Orchestrator(Supervision, RunFolder):
         if control.trial_phase.get(k) == PHASE_LFFC:
             return
         applied = control.trial_data[k].get('u_ff')
-        learned = control.feedforwards.get(k)
         if applied is None:
             return
+        # the learner's own record, never the last Δu_k that arrived (any node with the
+        # key can send one); without a store, the first tagged Δu_k
+        learned = learners_record(self.effective_params.get('ilc_learner', {}).get(
+            'storage_dir', ''), k, applied.shape)
+        if learned is None:
+            learned = control.feedforwards.get(k)
         if learned is None or learned.shape != applied.shape or not np.allclose(
                 applied, learned, rtol=0.0, atol=_FEEDFORWARD_ATOL_A, equal_nan=False):
             diff = (float(np.max(np.abs(applied - learned)))

@@ -244,3 +244,63 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
     assert_same_learning_as_baseline(run, baseline, exact_bags=True)
     rows = {r['k']: r for r in summary(run)['trials']}
     assert rows[2]['messages_refused'] >= 40, rows[2]   # 20 states + 20 commands
+
+
+# -- a node with the key sends a second Δu --------------------------------------------------
+
+def test_a_second_different_feedforward_with_the_key_is_refused(baseline: Path,
+                                                                tmp_path: Path) -> None:
+    """A node that holds the graph key sends a second, different, correctly tagged Δu_2
+    (the learner's + 5 A) just after the learner's: the first valid Δu_2 stands in the
+    controller (an early main applied the 9 A, logged at INFO: trial 2 at 5.0e-2 m and
+    trials 3, 4 learned from it) and the orchestrator's verdict goes by the learner's
+    store (an early main kept the last Δu that arrived: a false exit 4). Every figure
+    equals the uninterrupted run's, no event; the controller's WARN names the sender
+    and its /diagnostics status of trial 2 counts the refusal.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ilc_motion_common.graph_auth import load_key
+    from ilc_motion_common.messages import feedforward_message
+    state: dict[str, Any] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_done' and k == 1:      # Δu_2 is out, trial/start 2 is not
+            intruder = state['intruder'] = Intruder(orch._lease.domain_id)
+            diagnostics = state['diagnostics'] = []
+            intruder.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                              diagnostics.append, 10)
+            wait_until(intruder.matched, 15.0, what='the intruder matched')
+            wait_until(lambda: 'intruder' in orch._control.node_names_on('ilc/feedforward',
+                                                                          'pub'),
+                       15.0, what="the intruder's name in the graph")
+            wait_until(lambda: any(m.trial == 2 for m in intruder.genuine), 10.0,
+                       what="the learner's Δu_2")
+            genuine = next(m for m in intruder.genuine if m.trial == 2)
+            key = load_key(str(orch.run_dir / 'graph.key'))
+            second = feedforward_message(2, np.frombuffer(genuine.values) + 5.0, key)
+            intruder.ff.publish(second)
+            pd_log = orch.processes['pd_controller'].log_text
+            wait_until(lambda: 'REFUSED a second, different feed-forward tagged 2' in pd_log()
+                       and orch._control.conflicting_feedforwards.get(2), 15.0,
+                       what='the controller and the orchestrator to refuse the second Δu_2')
+        elif event == 'trial_done' and k == 2 and 'intruder' in state:
+            wait_until(lambda: any(s.values and s.values[0].value == '2'
+                                   for d in state['diagnostics'] for s in d.status), 10.0,
+                       what="trial 2's /diagnostics")
+
+    run = tmp_path / 'run'
+    try:
+        orch = run_in_process(run, on_event)
+    finally:
+        if 'intruder' in state:
+            state['intruder'].close()
+    assert orch.foreign_feedforward_trials == [] and not orch.events
+    pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
+    line = next(t for t in pd_log.splitlines() if 'REFUSED a second, different' in t)
+    assert line.startswith('[WARN]') and 'intruder (gid' in line, line
+    statuses = [s for d in state['diagnostics'] for s in d.status
+                if s.values and s.values[0].value == '2']
+    values = {v.key: v.value for v in statuses[-1].values}
+    assert values['feedforwards_refused'] == '1', values
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)

@@ -273,3 +273,39 @@ def test_command_timing_carries_its_tag_in_the_frame_id() -> None:
     assert command_timing_authentic(unsigned, None)   # no key: nothing is checked
     nan = sign_command_timing(timing(latency_p50_s=float('nan')), KEY)
     assert command_timing_authentic(nan, KEY)         # NaN (none arrived) signs as bytes
+
+
+def test_the_verdict_goes_by_the_learners_store_not_the_last_feedforward(
+        tmp_path: Path) -> None:
+    """A keyed node's second Δu_3 (1e6 A, refused by the controller) arrived last: the
+    trial applied the learner's Δu_3, as its store records it, so no event (an early
+    main compared with the last Δu received and exited 4); a trial that applied
+    something else than the store's is still an event.
+    """
+    from types import SimpleNamespace
+
+    from rich.console import Console
+
+    from ilc_controller.trial_store import TrialStore
+    from ilc_motion.control import learners_record
+    from ilc_motion.orchestrator import ExperimentConfig, Orchestrator
+    from ilc_motion_common.array_codec import PHASE_ILC
+    store = TrialStore(tmp_path / 'learner')
+    learned = np.full((1, 6), 0.25)
+    store.save(2, {'e': np.zeros((1, 6))}, learned)
+    assert learners_record('', 3, (1, 6)) is None
+    assert learners_record(str(store.directory), 4, (1, 6)) is None   # trial 3 not stored
+    np.testing.assert_array_equal(learners_record(str(store.directory), 0, (1, 6)), 0.0)
+    np.testing.assert_array_equal(learners_record(str(store.directory), 3, (1, 6)), learned)
+    orch = Orchestrator(ExperimentConfig(), run_dir=tmp_path / 'run',
+                        console=Console(quiet=True))
+    orch.effective_params = {'ilc_learner': {'storage_dir': str(store.directory)}}
+    orch._control = SimpleNamespace(feedforwards={3: np.full((1, 6), 1e6)},
+                                    trial_phase={3: PHASE_ILC},
+                                    trial_data={3: {'u_ff': learned.copy()}})
+    orch._check_applied_feedforward(3)
+    assert orch.foreign_feedforward_trials == [] and not orch.events
+    orch._control.trial_data[3]['u_ff'] = learned + 9.0
+    orch._check_applied_feedforward(3)
+    assert orch.foreign_feedforward_trials == [3]
+    assert '9.000e+00' in orch.events[0]['detail']

@@ -49,6 +49,11 @@ n·dt grid) are counted, logged, never integrated silently; a trial with lost sa
 (NaN) is marked invalid (``health.valid`` false). A feed-forward tagged for another
 trial than the pending one is held for it and never displaces the one the pending
 trial needs (the newest few tags). A feed-forward above ``current_limit_a`` is refused.
+One Δu per trial: the first valid feed-forward tagged k stands for trial k (its reruns
+included); a different one tagged k later, even with the graph key's tag, is refused,
+logged at WARN with the topic's publishers and counted (``feedforwards_refused`` in
+the trial's /diagnostics status); the same values again (a latched re-delivery) are
+taken as the same Δu_k.
 
 With ``graph_key_file`` set (the orchestrator sets it), every input that steers the
 machine (reference, feed-forward, ``trial/start``, state) must carry the graph key's
@@ -57,6 +62,7 @@ the topic's other publishers. Commands and trial data are tagged.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import struct
 import sys
@@ -86,6 +92,7 @@ from ilc_motion_common.messages import RCLPY, lockstep_diagnostics
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
                                       declare_parameters, joint_values)
 from ilc_motion_common.reference_msg import ReferenceArrays
+from ilc_motion_common.throttle import Throttle
 
 _LFFC = LFFCSettings()  # the LFFC defaults (ilc_controller.lffc)
 
@@ -126,6 +133,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 
 #: Feed-forwards held at once, one per trial tag (the newest tags are kept).
 _FEEDFORWARDS_HELD = 4
+#: Trials whose first valid Δu is remembered (its digest), to refuse a different one.
+_FEEDFORWARDS_REMEMBERED = 64
 
 _NS_PER_S = 1_000_000_000
 
@@ -187,6 +196,10 @@ class PDControllerNode(Node):
         self._ref: ReferenceArrays | None = None  # latest reference
         # Feed-forwards Δu_k by tag k (the newest _FEEDFORWARDS_HELD tags).
         self._ff: dict[int, np.ndarray] = {}
+        # The digest of the first valid Δu_k by tag k, and the different ones refused.
+        self._ff_first: dict[int, bytes] = {}
+        self._ff_conflicts: dict[int, int] = {}
+        self._ff_conflict_log = Throttle(period_s=1.0, burst=3)
         self._pending_trial: int | None = None   # trial/start seen, not yet armed
         self._pending_phase = Phase.PD            # its phase (TrialStart.phase)
         self.ignored_states = 0                   # states while no trial was armed
@@ -268,6 +281,8 @@ class PDControllerNode(Node):
         except ValueError as exc:
             self.get_logger().error(f'feed-forward tagged {k} rejected: {exc}; {held}')
             return
+        if not self._first_feedforward(k, values):
+            return
         self._ff[k] = values.copy()
         for old in sorted(self._ff)[:-_FEEDFORWARDS_HELD]:
             del self._ff[old]
@@ -279,6 +294,25 @@ class PDControllerNode(Node):
             self.get_logger().warn(f'feed-forward tagged {k} held; trial {pending} still '
                                    f'waits for the feed-forward tagged {pending}')
         self._try_arm()
+
+    def _first_feedforward(self, k: int, values: np.ndarray) -> bool:
+        """Δu_k ``values`` [A] is the first valid one tagged k, or the same values
+        again; a different one is refused (False: counted, logged at WARN).
+        """
+        digest = hashlib.blake2b(values.tobytes(), digest_size=16).digest()
+        first = self._ff_first.setdefault(k, digest)
+        for old in sorted(self._ff_first)[:-_FEEDFORWARDS_REMEMBERED]:
+            del self._ff_first[old]
+        if first == digest:
+            return True
+        refused = self._ff_conflicts[k] = self._ff_conflicts.get(k, 0) + 1
+        if self._ff_conflict_log.due():
+            self.get_logger().warn(
+                f'REFUSED a second, different feed-forward tagged {k} (max |Δu| '
+                f'{float(np.max(np.abs(values), initial=0.0)):.3e} A; {refused} for trial '
+                f'{k}): the first valid Δu_{k} stands; '
+                f'{self._refused[topics.FEEDFORWARD].suspects()}')
+        return False
 
     def _on_trial_start(self, msg: TrialStart) -> None:
         try:
@@ -357,9 +391,13 @@ class PDControllerNode(Node):
         health = c.health()
         self._data_pub.publish(trial_data_msg(RCLPY, rec.trial, rec.phase, rec.dt, signals,
                                               health, self._key, stamp, self._joints))
-        self._diag_pub.publish(lockstep_diagnostics(rec.trial, rec.phase, health, peak,
-                                                    self.get_clock().now().to_msg(),
-                                                    ','.join(self._joints), peaks))
+        self._diag_pub.publish(lockstep_diagnostics(
+            rec.trial, rec.phase, health, peak, self.get_clock().now().to_msg(),
+            ','.join(self._joints), peaks,
+            {'feedforwards_refused': self._ff_conflicts.get(rec.trial, 0),
+             'messages_refused': sum(log.count for log in self._refused.values())}))
+        for old in [j for j in self._ff_conflicts if j < rec.trial]:
+            del self._ff_conflicts[old]
         if rec.phase is Phase.LFFC:
             self.get_logger().info(f'trial {rec.trial}: LFFC parameters at the end: '
                                    f'{self._lffc_text()}')

@@ -43,24 +43,29 @@ def _sci(value: float) -> str:
 
 def lockstep_diagnostics(trial: int, phase: int, health: Health, max_abs_error_m: float,
                          stamp: Any = None, hardware_id: str = 'slider',
-                         max_abs_error_per_joint_m: Mapping[str, float] | None = None) -> Any:
+                         max_abs_error_per_joint_m: Mapping[str, float] | None = None,
+                         refused: Mapping[str, int] | None = None) -> Any:
     """diagnostic_msgs/DiagnosticArray with one status for trial k: level OK (nothing
-    unexpected), WARN (valid, but duplicates / stale / bad states), ERROR (invalid:
-    lost samples or a conflicting duplicate); the counters as key/values, the overall
-    max|e| [m] and, with several joints, ``max_abs_error_m.<joint>`` for each joint
-    (``hardware_id``: the joint names, comma-separated).
+    unexpected), WARN (valid, but duplicates / stale / bad states, or a second, different
+    Δu refused: ``refused['feedforwards_refused']``), ERROR (invalid: lost samples or a
+    conflicting duplicate); the counters as key/values (``refused``'s counts among
+    them), the overall max|e| [m] and, with several joints, ``max_abs_error_m.<joint>``
+    for each joint (``hardware_id``: the joint names, comma-separated).
     """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     if not health.valid:
         level, text = DiagnosticStatus.ERROR, f'trial {trial} invalid (not learned)'
     elif not health.clean:
         level, text = DiagnosticStatus.WARN, f'trial {trial}: unexpected states'
+    elif refused and refused.get('feedforwards_refused'):
+        level, text = (DiagnosticStatus.WARN,
+                       f'trial {trial}: a second, different feed-forward refused')
     else:
         level, text = DiagnosticStatus.OK, f'trial {trial}: clean lockstep'
     values = {'trial': trial, 'phase': phase_name(phase), 'valid': int(health.valid),
               'lost': health.lost, 'duplicates': health.dup, 'stale': health.stale,
               'bad': health.bad,
-              'max_abs_error_m': _sci(max_abs_error_m)}
+              'max_abs_error_m': _sci(max_abs_error_m), **(refused or {})}
     if max_abs_error_per_joint_m is not None and len(max_abs_error_per_joint_m) > 1:
         values.update({f'max_abs_error_m.{joint}': _sci(float(peak))
                        for joint, peak in max_abs_error_per_joint_m.items()})

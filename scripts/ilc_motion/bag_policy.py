@@ -38,11 +38,15 @@ def bag_holds_trial(recorder: Any, dt_ns: int, n: int, ff_replayed: int,
 
 def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
               resolve_topic_name: Any, strict: bool,
-              console: Any, wall_clock: bool = False) -> tuple[bool, int, str | None]:
-    """Does the closed bag of trial k hold every sample: states 0..N, commands
-    0..N−1 (distinct stamps on the trial's grid, ``dt_ns`` [ns]: repeats are
-    duplicates, not extra samples; foreign stamps off the grid do not count)? Prints
-    what it holds on top. ``wall_clock``: commands absent from the bag are reported
+              console: Any, wall_clock: bool = False,
+              feedforwards: int = 1) -> tuple[bool, int, str | None]:
+    """Does the closed bag of trial k hold every message of every topic: states 0..N,
+    commands 0..N−1 (distinct stamps on the trial's grid, ``dt_ns`` [ns]: repeats are
+    duplicates, not extra samples; foreign stamps off the grid do not count), the
+    trial data and ``feedforwards`` feed-forwards (the latched Δu_k replayed at bag
+    start and Δu_{k+1})? A topic on which DDS reported messages lost is whole only by
+    these counts (Fast DDS cannot say whose message was lost). Prints what it holds
+    on top. ``wall_clock``: commands absent from the bag are reported
     (the plant's command timing counts them), they do not make the bag incomplete; the
     bag must hold the trial's final command timing.
 
@@ -67,6 +71,12 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
                           'not in the bag (wall-clock plant: see its command timing)[/]')
     elif commands != n:
         problems.append(f'{n - commands} of the N = {n} commands are not in it')
+    for topic, needed in ((topics.TRIAL_DATA, 1), (topics.FEEDFORWARD, feedforwards)):
+        got = summary.count(topic)
+        if got < needed:
+            lost = summary.messages_lost.get(resolve_topic_name(topic), 0)
+            problems.append(f'{got} of the {needed} {topic} message(s) are in it'
+                            + (f' (DDS reported {lost} lost)' if lost else ''))
     message = None
     if problems:
         message = (f'trial {k}: bag {bag_path} lost samples: ' + '; '.join(problems)

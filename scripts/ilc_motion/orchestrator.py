@@ -260,7 +260,7 @@ class Orchestrator(Supervision, RunFolder):
             complete, distinct, lost = check_bag(
                 k, bag_path, summary, n, control.reference.dt_ns,
                 self._recorder.resolve_topic_name, self.config.strict_bags, self.console,
-                self._wall_clock)
+                self._wall_clock, feedforwards=ff_replayed + 1)
             if lost is not None:
                 self.incomplete_bags.append(lost)
         timing_fields = {} if timing is None else {

@@ -304,3 +304,52 @@ def test_a_second_different_feedforward_with_the_key_is_refused(baseline: Path,
     values = {v.key: v.value for v in statuses[-1].values}
     assert values['feedforwards_refused'] == '1', values
     assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+
+
+# -- a flood from a foreign publisher -------------------------------------------------------
+
+FLOOD_S, FLOOD_HZ = 10.0, 1000.0
+
+
+@pytest.mark.xfail(strict=True, reason='issue 24 item 3 not met yet: under the flood the '
+                   'lockstep runs, but the learner (SingleThreadedExecutor) and the '
+                   "orchestrator's recorder fall behind: Δu_2 late or missing from bag 1")
+def test_a_flood_without_the_key_changes_nothing(baseline: Path, tmp_path: Path) -> None:
+    """A foreign publisher without the key sends 1,000 untagged messages a second on
+    each input topic of the graph (ilc_motion.flood) for 10 s from trial 1's start:
+    every figure equals the uninterrupted run's, no trial is rerun, and none takes
+    more than twice its time in the uninterrupted run (an early main halted the
+    lockstep: each refusal cost its node a logger call and a publisher look-up).
+    """
+    from ilc_motion.flood import Flood
+    state: dict[str, Any] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_started' and k == 1 and 'flood' not in state:
+            flood = state['flood'] = Flood(orch._lease.domain_id, FLOOD_HZ)
+            wait_until(lambda: flood.matched(1), 15.0, what='the flood matched')
+            flood.start()
+            state['until'] = time.monotonic() + FLOOD_S
+        elif event == 'trial_done' and 'flood' in state and time.monotonic() >= state['until']:
+            state['flood'].stop()
+
+    run = tmp_path / 'run'
+    try:
+        orch = run_in_process(run, on_event)
+    finally:
+        if 'flood' in state:
+            state['flood'].close()
+    flood = state['flood']
+    assert flood.stopped_at - flood.started_at >= FLOOD_S
+    rates = flood.achieved_hz()
+    print('flood: messages/s sent per topic', {t: round(hz) for t, hz in rates.items()})
+    # the stream topics' readers take them all; a latched reader that is full makes the
+    # flood's writer wait (qos.LATCHED_READER keeps every sample): those rates are lower
+    assert min(rates[t] for t in ('slider/state', 'slider/command', 'trial/start')) >= \
+        0.9 * FLOOD_HZ, rates
+    assert not orch.trial_reruns and not orch.events, orch.events
+    assert_same_learning_as_baseline(run, baseline, exact_bags=True)
+    quiet = {r['k']: r['trial_wall_s'] for r in summary(baseline)['trials']}
+    for row in summary(run)['trials']:
+        assert row['trial_wall_s'] <= 2.0 * quiet[row['k']], (row['k'], row['trial_wall_s'],
+                                                               quiet[row['k']])

@@ -1,0 +1,95 @@
+#!/usr/bin/env python3
+"""A foreign flood against the quiet run: the same experiment twice, the second with
+:class:`ilc_motion.flood.Flood` (untagged messages at ``--rate-hz`` on every input
+topic of the graph, from trial 1's start for ``--flood-s`` seconds). Prints each
+trial's lockstep wall time and max|e| of both runs, the reruns and events of the
+flooded one. Exit 0 when every figure is identical, nothing was rerun and no trial
+took more than ``--max-ratio`` times the quiet run's; 1 otherwise. Not a test: a
+measurement on a shared machine (say the load).
+
+    scripts/ros_env.sh python benchmarks/flood.py [--flood-s 60] [--rate-hz 1000]
+        [--iterations 4] [--composed]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'scripts'))
+
+
+def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str, Any]:
+    """One run (``flood_s`` 0: quiet); results, events, reruns and the flood's rate."""
+    from rich.console import Console
+
+    from ilc_motion.flood import Flood
+    from ilc_motion.launcher import wait_until
+    from ilc_motion.orchestrator import Orchestrator
+    state: dict[str, Any] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if flood_s <= 0:
+            return
+        if event == 'trial_started' and k == 1 and 'flood' not in state:
+            flood = state['flood'] = Flood(orch._lease.domain_id, rate_hz)
+            wait_until(lambda: flood.matched(1), 15.0, what='the flood matched')
+            flood.start()
+            state['until'] = time.monotonic() + flood_s
+        elif event == 'trial_done' and 'flood' in state and time.monotonic() >= state['until']:
+            state['flood'].stop()
+
+    orch = Orchestrator(config, run_dir=run_dir, console=Console(quiet=True),
+                        on_event=on_event)
+    try:
+        orch.run()
+    finally:
+        if 'flood' in state:
+            state['flood'].close()
+    flood = state.get('flood')
+    return {'rows': orch.results, 'events': orch.events, 'reruns': orch.trial_reruns,
+            'flood_hz': flood.achieved_hz() if flood else {},
+            'flood_s': (flood.stopped_at or 0) - (flood.started_at or 0) if flood else 0.0}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--flood-s', type=float, default=60.0)
+    parser.add_argument('--rate-hz', type=float, default=1000.0)
+    parser.add_argument('--iterations', type=int, default=4, help='ILC trials after trial 0')
+    parser.add_argument('--max-ratio', type=float, default=2.0)
+    parser.add_argument('--composed', action='store_true')
+    args = parser.parse_args(argv)
+    from ilc_motion.orchestrator import ExperimentConfig
+    from run_experiment import DEFAULT_CONFIG
+    config = ExperimentConfig.from_yaml(DEFAULT_CONFIG)
+    config.name, config.iterations, config.tolerance_m = 'flood', args.iterations, 0.0
+    config.composed = config.composed or args.composed
+    config.design_check = 'off'
+    with tempfile.TemporaryDirectory(prefix='flood-') as tmp:
+        quiet = run(config, Path(tmp) / 'quiet', 0.0, args.rate_hz)
+        flooded = run(config, Path(tmp) / 'flooded', args.flood_s, args.rate_hz)
+    rates = ', '.join(f'{t} {hz:.0f}' for t, hz in flooded['flood_hz'].items())
+    print(f'load average {os.getloadavg()[0]:.1f}; flood for {flooded["flood_s"]:.1f} s, '
+          f'messages/s sent: {rates}')
+    print(' k   quiet [s]  flooded [s]  ratio   max|e| quiet [m]      max|e| flooded [m]')
+    ok = not flooded['reruns'] and not flooded['events'] and \
+        len(quiet['rows']) == len(flooded['rows'])
+    for q, f in zip(quiet['rows'], flooded['rows']):
+        ratio = f.trial_wall_s / q.trial_wall_s
+        same = q.max_abs_error_m == f.max_abs_error_m
+        ok = ok and same and ratio <= args.max_ratio
+        print(f'{q.k:2d}  {q.trial_wall_s:9.2f}  {f.trial_wall_s:11.2f}  {ratio:5.2f}   '
+              f'{q.max_abs_error_m!r:20}  {f.max_abs_error_m!r:20}{"" if same else "  DIFFERS"}')
+    print(f'reruns {flooded["reruns"] or "none"}; events '
+          f'{[e["event"] for e in flooded["events"]] or "none"}')
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""A foreign publisher that floods the graph's input topics (a fault from outside).
+
+:class:`Flood` is a plain rclpy node (``flooder``, its own context, no graph key) in
+a run's domain that publishes well-formed but untagged messages on every topic a node
+of the graph reads, at ``rate_hz`` messages per second on each, with the QoS of the
+topic's own writers (so every reader matches it): a trial/start of trial 4294967295, a
+reference, a feed-forward of 1e6 A, trial data, states, commands of 1e3 A and a
+command timing. Each message is serialized once and published as bytes, so the
+sender's cost stays far below the receivers', each topic from its own thread: a
+reliable reader that keeps every sample (the latched readers, ``qos.LATCHED_READER``)
+makes a writer wait when it is full, so the rate a topic reaches is the rate its
+slowest reader takes (:meth:`Flood.achieved_hz`). The graph must refuse all of them
+and run as without them (issue 24, item 3).
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+#: Topics flooded (the graph's inputs: what a node of the graph subscribes to).
+FLOODED_TOPICS = ('trial/start', 'reference', 'ilc/feedforward', 'ilc/trial_data',
+                  'slider/state', 'slider/command', 'slider/command_timing')
+
+
+def _messages(n_values: int) -> dict[str, tuple[Any, Any, bytes]]:
+    """(type, writer QoS, serialized message) per flooded topic."""
+    import numpy as np
+    from ilc_interfaces.msg import CommandTiming, TrialData
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from ilc_motion_common import qos, topics
+    from ilc_motion_common.graph_guard import trial_start_msg
+    from ilc_motion_common.messages import feedforward_message
+    from ilc_interfaces.msg import Feedforward, TrialStart
+    state = JointState(name=[topics.SLIDER_JOINT], position=[1.0], velocity=[0.0],
+                       effort=[0.0])
+    state.header.frame_id = '1'
+    command = JointState(name=[topics.MOTOR_JOINT], effort=[1e3])
+    command.header.frame_id = '1'
+    reference = JointTrajectory(joint_names=[topics.SLIDER_JOINT], points=[
+        JointTrajectoryPoint(positions=[0.0], velocities=[0.0], accelerations=[0.0]),
+        JointTrajectoryPoint(positions=[1.0], velocities=[0.0], accelerations=[0.0])])
+    reference.points[1].time_from_start.nanosec = 1_000_000
+    data = TrialData(trial=1)
+    data.header.frame_id = '1'
+    built = {
+        topics.TRIAL_START: (TrialStart, qos.STREAM, trial_start_msg(4294967295, 1 << 31)),
+        topics.REFERENCE: (JointTrajectory, qos.LATCHED, reference),
+        topics.FEEDFORWARD: (Feedforward, qos.LATCHED,
+                             feedforward_message(1, np.full(n_values, 1e6))),
+        topics.TRIAL_DATA: (TrialData, qos.LATCHED, data),
+        topics.SLIDER_STATE: (JointState, qos.SAMPLE_WRITER, state),
+        topics.SLIDER_COMMAND: (JointState, qos.SAMPLE_WRITER, command),
+        topics.COMMAND_TIMING: (CommandTiming, qos.LATCHED, CommandTiming(trial=1)),
+    }
+    return {t: (kind, profile, serialize_message(msg)) for t, (kind, profile, msg)
+            in built.items()}
+
+
+class Flood:
+    """Publishes ``rate_hz`` untagged messages a second on each of ``topics``
+    (default :data:`FLOODED_TOPICS`) in ``domain_id`` while running
+    (:meth:`start` / :meth:`stop`); :attr:`sent` counts them per topic.
+
+    Args:
+        domain_id: the run's ROS_DOMAIN_ID.
+        rate_hz: messages per second on each topic.
+        n_values: values of the flooded feed-forward.
+    """
+
+    def __init__(self, domain_id: int, rate_hz: float = 1000.0,
+                 topics: tuple[str, ...] = FLOODED_TOPICS, n_values: int = 10) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        self.rate_hz = float(rate_hz)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('flooder', context=self.context)
+        built = _messages(n_values)
+        self._pubs = [(t, self.node.create_publisher(built[t][0], t, built[t][1]), built[t][2])
+                      for t in topics]
+        self.sent = dict.fromkeys(topics, 0)
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.started_at: float | None = None
+        self.stopped_at: float | None = None
+
+    def matched(self, readers: int = 1) -> bool:
+        """Every flooded topic has at least ``readers`` matched subscriptions."""
+        return all(p.get_subscription_count() >= readers for _, p, _ in self._pubs)
+
+    def start(self) -> 'Flood':
+        self._stop.clear()
+        self.started_at = time.monotonic()
+        self._threads = [threading.Thread(target=self._run, args=(topic, pub, raw),
+                                          name=f'flood {topic}', daemon=True)
+                         for topic, pub, raw in self._pubs]
+        for thread in self._threads:
+            thread.start()
+        return self
+
+    def _run(self, topic: str, pub: Any, raw: bytes) -> None:
+        period = 1.0 / self.rate_hz
+        start = time.monotonic()
+        n = 0
+        while not self._stop.is_set():
+            pub.publish(raw)
+            self.sent[topic] += 1
+            n += 1
+            # catch up after a late tick (the rate is a total, not a period)
+            delay = start + n * period - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
+
+    def achieved_hz(self) -> dict[str, float]:
+        """Messages per second sent on each topic over the flood so far."""
+        if self.started_at is None:
+            return dict.fromkeys(self.sent, 0.0)
+        span = max((self.stopped_at or time.monotonic()) - self.started_at, 1e-9)
+        return {topic: sent / span for topic, sent in self.sent.items()}
+
+    def stop(self) -> None:
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout=5.0)
+        if self.stopped_at is None and self.started_at is not None:
+            self.stopped_at = time.monotonic()
+
+    def close(self) -> None:
+        import rclpy
+        self.stop()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

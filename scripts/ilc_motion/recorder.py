@@ -485,8 +485,9 @@ class BagRecorder(Node):
                                       depth=max(int(profile.depth), stream_depth),
                                       reliability=profile.reliability,
                                       durability=profile.durability))
-            else:  # latched: every writer's last sample comes at a match (qos.LATCHED_READER)
-                profile = QoSProfile(history=HistoryPolicy.KEEP_LAST,
+            else:  # latched: every sample kept until taken, as qos.LATCHED_READER (a
+                # foreign writer's flood must not push the graph's message out)
+                profile = QoSProfile(history=ilc_qos.LATCHED_READER.history,
                                      depth=max(int(profile.depth), ilc_qos.LATCHED_READER.depth),
                                      reliability=profile.reliability,
                                      durability=profile.durability)

@@ -42,13 +42,16 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: The readers of the latched topics: as LATCHED, but their history keeps the last 10
-#: samples. At a match every TRANSIENT_LOCAL writer of the topic delivers its last
-#: sample at once; a depth-1 reader keeps only the one that came last, so a foreign
-#: writer's latched message (which the graph-key check then refuses) replaced the real
-#: one in about half the matches (measured: 9-13 of 20 matches lost the real reference;
-#: 0 of 20 with depth 10). Writers keep depth 1: a late joiner needs only the last.
-LATCHED_READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+#: The readers of the latched topics: as LATCHED, but their history keeps every sample
+#: until it is taken (KEEP_ALL; reliable, so a writer waits for a full reader instead
+#: of its samples being dropped). At a match every TRANSIENT_LOCAL writer of the topic
+#: delivers its last sample at once; a depth-1 reader keeps only the one that came
+#: last, so a foreign writer's latched message (which the graph-key check then
+#: refuses) replaced the real one in about half the matches (measured: 9-13 of 20
+#: matches lost the real reference; 0 of 20 with depth 10); and a foreign writer's
+#: flood (1,000 messages/s) pushed the real trial data out of a depth-10 reader
+#: before it was taken. Writers keep depth 1: a late joiner needs only the last.
+LATCHED_READER = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=10,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

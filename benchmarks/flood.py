@@ -38,7 +38,8 @@ def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str,
             return
         if event == 'trial_started' and k == 1 and 'flood' not in state:
             flood = state['flood'] = Flood(orch._lease.domain_id, rate_hz)
-            wait_until(lambda: flood.matched(1), 15.0, what='the flood matched')
+            skip = ('slider/state', 'slider/command') if config.composed else ()
+            wait_until(lambda: flood.matched(1, skip), 15.0, what='the flood matched')
             flood.start()
             state['until'] = time.monotonic() + flood_s
         elif event == 'trial_done' and 'flood' in state and time.monotonic() >= state['until']:

@@ -89,9 +89,12 @@ class Flood:
         self.started_at: float | None = None
         self.stopped_at: float | None = None
 
-    def matched(self, readers: int = 1) -> bool:
-        """Every flooded topic has at least ``readers`` matched subscriptions."""
-        return all(p.get_subscription_count() >= readers for _, p, _ in self._pubs)
+    def matched(self, readers: int = 1, skip: tuple[str, ...] = ()) -> bool:
+        """Every flooded topic but ``skip`` has at least ``readers`` matched
+        subscriptions (composed: nobody reads slider/state and slider/command over DDS).
+        """
+        return all(p.get_subscription_count() >= readers for t, p, _ in self._pubs
+                   if t not in skip)
 
     def start(self) -> 'Flood':
         self._stop.clear()

@@ -39,7 +39,7 @@ import numpy as np
 
 from .bag_policy import bag_holds_trial, check_bag
 from .console import print_progress, print_progress_header
-from .control import _Control
+from .control import _Control, learners_record
 from .design_check import check_design
 from .disk_space import disk_full_line, is_disk_full
 from .errors import DesignRefused, DiskFull, ExperimentError, NodeDied, Rerun, SettingsRefused
@@ -272,7 +272,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
             complete, distinct, lost = check_bag(
                 k, bag_path, summary, n, control.reference.dt_ns,
                 self._recorder.resolve_topic_name, self.config.strict_bags, self.console,
-                self._wall_clock)
+                self._wall_clock, feedforwards=ff_replayed + 1)
             if lost is not None:
                 self.incomplete_bags.append(lost)
         timing_fields = {} if timing is None else {
@@ -287,7 +287,8 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
                            phase=phase, max_abs_error_per_joint_m=per_joint, **timing_fields)
 
     def _check_applied_feedforward(self, k: int) -> None:
-        """An ILC / PD / EXCITATION trial must have applied the learner's Δu_k (an
+        """An ILC / PD / EXCITATION trial must have applied the learner's Δu_k, as its
+        trial store holds it (:func:`.control.learners_record`; an
         EXCITATION trial's Δu_k is the model-free law's excitation input, published by
         the learner as Feedforward k; an LFFC trial applies its own u_lffc). Anything
         else is an event, and the run ends non-zero.
@@ -298,9 +299,14 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         if control.trial_phase.get(k) == PHASE_LFFC:
             return
         applied = control.trial_data[k].get('u_ff')
-        learned = control.feedforwards.get(k)
         if applied is None:
             return
+        # the learner's own record, never the last Δu_k that arrived (any node with the
+        # key can send one); without a store, the first tagged Δu_k
+        learned = learners_record(self.effective_params.get('ilc_learner', {}).get(
+            'storage_dir', ''), k, applied.shape)
+        if learned is None:
+            learned = control.feedforwards.get(k)
         if learned is None or learned.shape != applied.shape or not np.allclose(
                 applied, learned, rtol=0.0, atol=_FEEDFORWARD_ATOL_A, equal_nan=False):
             diff = (float(np.max(np.abs(applied - learned)))

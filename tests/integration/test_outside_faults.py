@@ -244,3 +244,112 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
     assert_same_learning_as_baseline(run, baseline, exact_bags=True)
     rows = {r['k']: r for r in summary(run)['trials']}
     assert rows[2]['messages_refused'] >= 40, rows[2]   # 20 states + 20 commands
+
+
+# -- a node with the key sends a second Δu --------------------------------------------------
+
+def test_a_second_different_feedforward_with_the_key_is_refused(baseline: Path,
+                                                                tmp_path: Path) -> None:
+    """A node that holds the graph key sends a second, different, correctly tagged Δu_2
+    (the learner's + 5 A) just after the learner's: the first valid Δu_2 stands in the
+    controller (an early main applied the 9 A, logged at INFO: trial 2 at 5.0e-2 m and
+    trials 3, 4 learned from it) and the orchestrator's verdict goes by the learner's
+    store (an early main kept the last Δu that arrived: a false exit 4). Every figure
+    equals the uninterrupted run's, no event; the controller's WARN names the sender
+    and its /diagnostics status of trial 2 counts the refusal.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ilc_motion_common.graph_auth import load_key
+    from ilc_motion_common.messages import feedforward_message
+    state: dict[str, Any] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_done' and k == 1:      # Δu_2 is out, trial/start 2 is not
+            intruder = state['intruder'] = Intruder(orch._lease.domain_id)
+            diagnostics = state['diagnostics'] = []
+            intruder.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                              diagnostics.append, 10)
+            wait_until(intruder.matched, 15.0, what='the intruder matched')
+            wait_until(lambda: 'intruder' in orch._control.node_names_on('ilc/feedforward',
+                                                                          'pub'),
+                       15.0, what="the intruder's name in the graph")
+            wait_until(lambda: any(m.trial == 2 for m in intruder.genuine), 10.0,
+                       what="the learner's Δu_2")
+            genuine = next(m for m in intruder.genuine if m.trial == 2)
+            key = load_key(str(orch.run_dir / 'graph.key'))
+            second = feedforward_message(2, np.frombuffer(genuine.values) + 5.0, key)
+            intruder.ff.publish(second)
+            pd_log = orch.processes['pd_controller'].log_text
+            wait_until(lambda: 'REFUSED a second, different feed-forward tagged 2' in pd_log()
+                       and orch._control.conflicting_feedforwards.get(2), 15.0,
+                       what='the controller and the orchestrator to refuse the second Δu_2')
+        elif event == 'trial_done' and k == 2 and 'intruder' in state:
+            wait_until(lambda: any(s.values and s.values[0].value == '2'
+                                   for d in state['diagnostics'] for s in d.status), 10.0,
+                       what="trial 2's /diagnostics")
+
+    run = tmp_path / 'run'
+    try:
+        orch = run_in_process(run, on_event)
+    finally:
+        if 'intruder' in state:
+            state['intruder'].close()
+    assert orch.foreign_feedforward_trials == [] and not orch.events
+    pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
+    line = next(t for t in pd_log.splitlines() if 'REFUSED a second, different' in t)
+    assert line.startswith('[WARN]') and 'intruder (gid' in line, line
+    statuses = [s for d in state['diagnostics'] for s in d.status
+                if s.values and s.values[0].value == '2']
+    values = {v.key: v.value for v in statuses[-1].values}
+    assert values['feedforwards_refused'] == '1', values
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+
+
+# -- a flood from a foreign publisher -------------------------------------------------------
+
+FLOOD_S, FLOOD_HZ = 10.0, 1000.0
+
+
+@pytest.mark.xfail(strict=True, reason='issue 24 item 3 not met yet: under the flood the '
+                   'lockstep runs, but the learner (SingleThreadedExecutor) and the '
+                   "orchestrator's recorder fall behind: Δu_2 late or missing from bag 1")
+def test_a_flood_without_the_key_changes_nothing(baseline: Path, tmp_path: Path) -> None:
+    """A foreign publisher without the key sends 1,000 untagged messages a second on
+    each input topic of the graph (ilc_motion.flood) for 10 s from trial 1's start:
+    every figure equals the uninterrupted run's, no trial is rerun, and none takes
+    more than twice its time in the uninterrupted run (an early main halted the
+    lockstep: each refusal cost its node a logger call and a publisher look-up).
+    """
+    from ilc_motion.flood import Flood
+    state: dict[str, Any] = {}
+
+    def on_event(event: str, k: int, orch: Orchestrator) -> None:
+        if event == 'trial_started' and k == 1 and 'flood' not in state:
+            flood = state['flood'] = Flood(orch._lease.domain_id, FLOOD_HZ)
+            wait_until(lambda: flood.matched(1), 15.0, what='the flood matched')
+            flood.start()
+            state['until'] = time.monotonic() + FLOOD_S
+        elif event == 'trial_done' and 'flood' in state and time.monotonic() >= state['until']:
+            state['flood'].stop()
+
+    run = tmp_path / 'run'
+    try:
+        orch = run_in_process(run, on_event)
+    finally:
+        if 'flood' in state:
+            state['flood'].close()
+    flood = state['flood']
+    assert flood.stopped_at - flood.started_at >= FLOOD_S
+    rates = flood.achieved_hz()
+    print('flood: messages/s sent per topic', {t: round(hz) for t, hz in rates.items()})
+    # the stream topics' readers take them all; a latched reader that is full makes the
+    # flood's writer wait (qos.LATCHED_READER keeps every sample): those rates are lower
+    assert min(rates[t] for t in ('slider/state', 'slider/command', 'trial/start')) >= \
+        0.9 * FLOOD_HZ, rates
+    assert not orch.trial_reruns and not orch.events, orch.events
+    assert_same_learning_as_baseline(run, baseline, exact_bags=True)
+    quiet = {r['k']: r['trial_wall_s'] for r in summary(baseline)['trials']}
+    for row in summary(run)['trials']:
+        assert row['trial_wall_s'] <= 2.0 * quiet[row['k']], (row['k'], row['trial_wall_s'],
+                                                               quiet[row['k']])

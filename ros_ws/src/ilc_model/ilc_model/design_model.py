@@ -26,7 +26,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ['DesignModel', 'powers_times', 'causal_filter', 'ModelSource', 'FixedModel']
+__all__ = ['DesignModel', 'powers_times', 'causal_filter', 'ModelSource', 'FixedModel',
+           'power_iteration_norm']
 
 
 def powers_times(a: np.ndarray, x: np.ndarray, tol: float = 1e-20,
@@ -55,6 +56,25 @@ def powers_times(a: np.ndarray, x: np.ndarray, tol: float = 1e-20,
         peak = max(peak, size)
         calm = calm + 1 if size <= tol * peak else 0
     return np.array(rows)
+
+
+def power_iteration_norm(forward: Any, adjoint: Any, shape: tuple[int, ...],
+                         iterations: int = 60, seed: int = 0) -> float:
+    """Largest singular value of the map ``forward`` (adjoint ``adjoint``) on inputs of
+    ``shape``, by power iteration on PᵀP from a seeded random start; an estimate from
+    below.
+    """
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal(shape)
+    x /= np.linalg.norm(x)
+    sigma2 = 0.0
+    for _ in range(int(iterations)):
+        w = adjoint(forward(x))
+        sigma2 = float(np.linalg.norm(w))
+        if sigma2 == 0.0:
+            return 0.0
+        x = w / sigma2
+    return math.sqrt(sigma2)
 
 
 def causal_filter(h: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -228,17 +248,7 @@ class DesignModel:
         """Largest singular value of P on n samples, by power iteration on PᵀP
         (``forward``/``adjoint``, O(N) each) [m/A]; an estimate from below.
         """
-        rng = np.random.default_rng(seed)
-        x = rng.standard_normal(int(n))
-        x /= np.linalg.norm(x)
-        sigma2 = 0.0
-        for _ in range(int(iterations)):
-            w = self.adjoint(self.forward(x))
-            sigma2 = float(np.linalg.norm(w))
-            if sigma2 == 0.0:
-                return 0.0
-            x = w / sigma2
-        return math.sqrt(sigma2)
+        return power_iteration_norm(self.forward, self.adjoint, (int(n),), iterations, seed)
 
     def lifted(self, n: int) -> np.ndarray:
         """Dense P (n × n) for tests and short-horizon analysis only."""

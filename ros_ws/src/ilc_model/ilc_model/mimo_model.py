@@ -26,7 +26,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .design_model import DesignModel
+from .design_model import DesignModel, power_iteration_norm
 from .discretise import zoh
 
 __all__ = ['MimoModel', 'coupled_closed_loop']
@@ -135,17 +135,8 @@ class MimoModel:
 
     def operator_norm(self, n: int, iterations: int = 60, seed: int = 0) -> float:
         """Largest singular value of P on n samples (power iteration, O(N) each) [m/A]."""
-        rng = np.random.default_rng(seed)
-        x = rng.standard_normal((self.n_inputs, int(n)))
-        x /= np.linalg.norm(x)
-        sigma2 = 0.0
-        for _ in range(int(iterations)):
-            w = self.adjoint(self.forward(x))
-            sigma2 = float(np.linalg.norm(w))
-            if sigma2 == 0.0:
-                return 0.0
-            x = w / sigma2
-        return math.sqrt(sigma2)
+        return power_iteration_norm(self.forward, self.adjoint, (self.n_inputs, int(n)),
+                                    iterations, seed)
 
     def lifted(self, n: int) -> np.ndarray:
         """Dense P (p·n × m·n), blocks by channel (row block i = output i's n samples);

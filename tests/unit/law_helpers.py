@@ -15,3 +15,16 @@ def exact_model_norms(law, model, d: np.ndarray, iterations: int) -> tuple[list[
         norms.append(float(np.linalg.norm(e)))
         du = law.update(du, {'e': e})
     return norms, du
+
+
+# Textbook DC-motor position plant K/(s(τs+1)), K = 20 m/(A·s), τ = 0.05 s, with a
+# filtered PD controller (2 + 40 s)/(1 + 0.001 s) [A/m], both continuous (ZOH at dt): a
+# model file the project did not write the model of (test_design_study, test_mimo_law,
+# test_constrained_law).
+DC_MOTOR = """plant:
+  num: [20.0]
+  den: [0.05, 1.0, 0.0]
+controller:
+  num: [2.0, 40.0]
+  den: [0.001, 1.0]
+"""

@@ -16,13 +16,7 @@ from ilc_model.pd_loop import closed_loop_lti
 from ilc_model.slider import LinearFrictionPlant
 
 DT = 1e-3
-DC_MOTOR = """plant:
-  num: [20.0]
-  den: [0.05, 1.0, 0.0]
-controller:
-  num: [2.0, 40.0]
-  den: [0.001, 1.0]
-"""
+from law_helpers import DC_MOTOR  # noqa: E402  (the textbook DC motor)
 
 
 @pytest.fixture(params=['motor', 'slider'])

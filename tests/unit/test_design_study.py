@@ -22,15 +22,7 @@ DELAY_PLANT = """plant:
   den: [1.0, -1.6, 0.64]
   dt: 0.01
 """
-# Textbook DC-motor position plant K/(s(τs+1)), K = 20 m/(A·s), τ = 0.05 s, with a
-# filtered PD controller (2 + 40 s)/(1 + 0.001 s) [A/m], both continuous (ZOH at dt).
-DC_MOTOR = """plant:
-  num: [20.0]
-  den: [0.05, 1.0, 0.0]
-controller:
-  num: [2.0, 40.0]
-  den: [0.001, 1.0]
-"""
+from law_helpers import DC_MOTOR  # noqa: E402  (the textbook DC motor)
 
 
 def _smooth_move(n: int, dt: float) -> np.ndarray:

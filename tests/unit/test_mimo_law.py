@@ -19,14 +19,7 @@ from ilc_model.slider import LinearFrictionPlant, RigidParams
 
 DT = 1e-3
 PD = ((623.3, 12.84), (207.8, 4.10))
-# Textbook DC-motor position plant K/(s(τs+1)) with a filtered PD (as test_design_study).
-DC_MOTOR = """plant:
-  num: [20.0]
-  den: [0.05, 1.0, 0.0]
-controller:
-  num: [2.0, 40.0]
-  den: [0.001, 1.0]
-"""
+from law_helpers import DC_MOTOR  # noqa: E402  (the textbook DC motor)
 
 
 def _random_mimo(seed: int = 3) -> MimoModel:

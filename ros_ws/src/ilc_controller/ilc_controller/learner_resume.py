@@ -1,4 +1,5 @@
-"""Resuming a :class:`ilc_controller.learner.Learner` from its trial store (pure numpy).
+"""Resuming a :class:`ilc_controller.learner.Learner` (the ``learner`` argument; not
+imported here, which would make an import circle) from its trial store (pure numpy).
 
 After trials 0..j are stored: the divergence guard is rebuilt from their max|e| and
 the feed-forward each applied (and the recorded unfreeze requests), and a model_free
@@ -7,15 +8,12 @@ trial j, so that the EXCITATION trial j + 1 is learned from.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from ilc_controller.divergence import DivergenceGuard
 from ilc_motion_common.array_codec import PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC, PHASE_PD
-
-if TYPE_CHECKING:
-    from ilc_controller.learner import Learner
 
 __all__ = ['replay_guard', 'rearm_excitation', 'rows']
 
@@ -30,7 +28,7 @@ def rows(values: Any, shape: Sequence[int]) -> np.ndarray | None:
     return arr if arr.shape == tuple(shape) else None
 
 
-def replay_guard(learner: 'Learner', last: int) -> None:
+def replay_guard(learner: Any, last: int) -> None:
     """Rebuild ``learner.guard`` (and its peaks) from the stored trials 0..last and the
     recorded unfreeze requests.
     """
@@ -67,7 +65,7 @@ def replay_guard(learner: 'Learner', last: int) -> None:
             f'best Δu (trial {learner.guard.best_trial}) is published for every trial')
 
 
-def rearm_excitation(learner: 'Learner', j: int, stored: np.ndarray) -> bool:
+def rearm_excitation(learner: Any, j: int, stored: np.ndarray) -> bool:
     """Resumed after trial j (model_free): if j is a stored PD / LFFC / ILC trial (not
     EXCITATION; a store without phases: not re-armed) and the guard is not frozen, its
     Δu_{j+1} is the excitation input: compute it again from trial j (the law's pending

@@ -298,7 +298,8 @@ def test_a_second_different_feedforward_with_the_key_is_refused(baseline: Path,
     assert orch.foreign_feedforward_trials == [] and not orch.events
     pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
     line = next(t for t in pd_log.splitlines() if 'REFUSED a second, different' in t)
-    assert line.startswith('[WARN]') and 'intruder (gid' in line, line
+    # the sender is named by its gid (its node name too once DDS discovery has it)
+    assert line.startswith('[WARN]') and '(gid ' in line, line
     statuses = [s for d in state['diagnostics'] for s in d.status
                 if s.values and s.values[0].value == '2']
     values = {v.key: v.value for v in statuses[-1].values}

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from ilc_controller.convergence import analyze_law
-from ilc_controller.laws import LAW_SETTINGS, make_law
+from ilc_controller.laws import LAW_SETTINGS, LAWS, make_law
 from ilc_model.model_file import control_system, design_model_from_mapping
 from ilc_controller.design_study import lifted_iteration
 from ilc_controller.robustness import (StudyError, _models, draw_parameters,
@@ -173,7 +173,7 @@ def test_pool_and_local_dask_cluster_give_the_same_table() -> None:
         dask = run_study(study, n_lift=30, scheduler=cluster.scheduler_address)
     assert pool.table() == serial.table() == dask.table()
     assert pool.to_dict() == dask.to_dict()
-    assert len(pool.summaries) == 5 and all(s.analysed == 5 for s in pool.summaries)
+    assert len(pool.summaries) == len(LAWS) and all(s.analysed == 5 for s in pool.summaries)
 
 
 @pytest.mark.parametrize('change, words', [

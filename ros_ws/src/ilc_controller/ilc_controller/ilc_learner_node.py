@@ -35,6 +35,7 @@ from ilc_controller.laws import default_model
 from ilc_controller.learner import Learner, Outcome, TrialInput, learner_config
 from ilc_controller.learner_params import PARAMETERS, WIRED_LAWS  # noqa: F401 (re-exported)
 from ilc_controller.trial_store import TrialStore
+from ilc_motion_common.log_levels import log_at
 from ilc_motion_common import qos, topics
 from ilc_motion_common.array_codec import (EXCITATION_LAW_SUFFIX, PHASE_EXCITATION, CodecError,
                                            Feedforward as FeedforwardData,
@@ -103,14 +104,8 @@ class ILCLearnerNode(Node):
             + f", joints {list(config.joints)}, storage {p['storage_dir'] or 'none'}")
 
     def _log(self, level: str, text: str) -> None:
-        """The Learner's log (one call site per severity: rclpy wants that)."""
-        logger = self.get_logger()
-        if level == 'error':
-            logger.error(text)
-        elif level == 'warn':
-            logger.warning(text)
-        else:
-            logger.info(text)
+        """The Learner's log (``log_levels.log_at``)."""
+        log_at(self.get_logger(), level, text)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         lrn = self._learner

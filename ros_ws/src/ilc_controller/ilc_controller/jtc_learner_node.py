@@ -67,6 +67,7 @@ from ilc_controller.learner import learner_config
 from ilc_controller.resample import (ResampleError, ResampleReport,
                                      ResampleSettings, joint_columns, resample_joint_states)
 from ilc_controller.trial_store import TrialStore
+from ilc_motion_common.log_levels import log_at
 from ilc_motion_common import jtc_topics, qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, declare_parameters,
@@ -161,14 +162,8 @@ class JTCLearnerNode(Node):
             f"resampling {self._resample}")
 
     def _log(self, level: str, text: str) -> None:
-        """The Learner's log (one call site per severity: rclpy wants that)."""
-        logger = self.get_logger()
-        if level == 'error':
-            logger.error(text)
-        elif level == 'warn':
-            logger.warning(text)
-        else:
-            logger.info(text)
+        """The Learner's log (``log_levels.log_at``)."""
+        log_at(self.get_logger(), level, text)
 
     # ------------------------------------------------------------ inputs
     def _on_reference(self, msg: JointTrajectory) -> None:

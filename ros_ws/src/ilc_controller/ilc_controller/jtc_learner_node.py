@@ -69,10 +69,14 @@ from ilc_controller.resample import (ResampleError, ResampleReport,
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common.log_levels import log_at
 from ilc_motion_common import jtc_topics, qos, topics
+from ilc_motion_common.driver_inputs import REAL_DRIVER_SPEC, input_guard
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_auth import STATE, SampleTagVerifier, load_key
+from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, declare_parameters,
                                       joint_values)
-from ilc_motion_common.reference_msg import ReferenceMessageError, reference_from_msg
+from ilc_motion_common.reference_msg import (ReferenceAuthError, ReferenceMessageError,
+                                             reference_from_msg)
 
 #: builtin_interfaces/Time (sec int32, nanosec uint32) right after the 4-byte CDR
 #: encapsulation header: the first field of a JointState.
@@ -111,9 +115,16 @@ class JTCLearnerNode(Node):
             self._resample = ResampleSettings(p['max_gap_s'], p['resample_method'],
                                               p['stamp_grid'])
             self._store = TrialStore(p['storage_dir']) if p['storage_dir'] else None
+            key = load_key(p[KEY_PARAM_SPEC.name])
         except (ValueError, OSError) as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._settings = self._config.settings
+        self._guard = input_guard(key, p[REAL_DRIVER_SPEC.name], jtc_topics.DRIVER_INPUTS)
+        self._check_state = (SampleTagVerifier(key, STATE).ok
+                             if key and self._guard.tagged(jtc_topics.JOINT_STATES) else None)
+        self._refused = {t: RefusalLog(self, t, who) for t, who in (
+            (topics.REFERENCE, 'trajectory_server'), (jtc_topics.JOINT_STATES, ''))}
+        self._refused_states = 0    # untagged joint_states of the running trial
         self._ref = None
         self._learning: JTCLearning | None = None
         self._names: tuple[str, ...] = ()   # the reference's joints, once it came
@@ -160,6 +171,8 @@ class JTCLearnerNode(Node):
             f"{self.resolve_topic_name(jtc_topics.trajectory_topic(p['controller_name']))}, "
             f"{self._settings[0] if len(self._settings) == 1 else self._settings}, "
             f"resampling {self._resample}")
+        self.get_logger().info(self._guard.describe(
+            [self.resolve_topic_name(t) for t in self._refused]))
 
     def _log(self, level: str, text: str) -> None:
         """The Learner's log (``log_levels.log_at``)."""
@@ -167,8 +180,12 @@ class JTCLearnerNode(Node):
 
     # ------------------------------------------------------------ inputs
     def _on_reference(self, msg: JointTrajectory) -> None:
+        key = self._guard.key if self._guard.tagged(topics.REFERENCE) else None
         try:   # joint_names other than this node's are refused, naming both lists
-            ref = reference_from_msg(msg, joint_names=self._joints)
+            ref = reference_from_msg(msg, key, joint_names=self._joints)
+        except ReferenceAuthError as exc:
+            self._refused[topics.REFERENCE].refuse(str(exc))
+            return
         except ReferenceMessageError as exc:
             self._reason = f'reference rejected: {exc}'
             self.get_logger().error(self._reason)
@@ -206,6 +223,10 @@ class JTCLearnerNode(Node):
         t = sec * 1_000_000_000 + nsec
         self._latest_ns = max(self._latest_ns, t)
         if self._record_from_ns <= t <= self._record_to_ns:
+            if self._check_state is not None and not self._check_state(data):
+                self._refused_states += 1
+                self._refused[jtc_topics.JOINT_STATES].refuse('no graph key tag')
+                return
             self._samples.append((t, bytes(data)))
 
     def _decode_samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -252,6 +273,7 @@ class JTCLearnerNode(Node):
         self._send_after_ns = start + tfs_ns[-1]
         self._next_start_ns = self._send_after_ns + int(self._p['settle_s'] * 1e9)
         self._samples = []
+        self._refused_states = 0
         self._latest_ns = 0
         self._recording = True
         self._traj_pub.publish(msg)
@@ -280,7 +302,8 @@ class JTCLearnerNode(Node):
         try:
             if len(self._samples) < 2:
                 raise ResampleError(f'{len(self._samples)} joint_states samples in the '
-                                    'trial window (is the controller running?)')
+                                    'trial window (is the controller running?)'
+                                    + self._refused_text())
             stamps, pos, vel = self._decode_samples()
             # Relative to the start (ns -> s keeps the sub-microsecond digits).
             grid = np.arange(ref.n) * ref.dt
@@ -314,6 +337,12 @@ class JTCLearnerNode(Node):
         self._k, self._delta_u = k + 1, next_du
         self._publish_status()
         self._send_trial()
+
+    def _refused_text(self) -> str:
+        if not self._refused_states:
+            return ''
+        return (f'; {self._refused_states} refused as not tagged with the graph key '
+                f'({REAL_DRIVER_SPEC.name} is false: see docs/REAL_DRIVER.md)')
 
     def _refuse(self, k: int, reason: str) -> None:
         self._refusals += 1

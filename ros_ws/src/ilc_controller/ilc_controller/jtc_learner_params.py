@@ -11,6 +11,7 @@ from ilc_controller.laws import needs_excitation
 from ilc_controller.learner_params import PARAMETERS as LEARNER_PARAMETERS
 from ilc_controller.resample import METHODS, STAMP_GRIDS
 from ilc_motion_common import jtc_topics
+from ilc_motion_common.driver_inputs import REAL_DRIVER_SPEC
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC
 from ilc_motion_common.params import ParamSpec
 
@@ -89,4 +90,6 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     *RESAMPLE_PARAMETERS,
     ParamSpec('max_refusals', 3, 'trials refused in a row before giving up', 1, 1000),
     ParamSpec('storage_dir', '', "directory of the trial store ('' = no storage)"),
+    KEY_PARAM_SPEC,
+    REAL_DRIVER_SPEC,
 )

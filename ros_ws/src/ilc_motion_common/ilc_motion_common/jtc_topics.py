@@ -7,6 +7,11 @@ or remap applies; in the root namespace they are ``/joint_states`` and
 #: sensor_msgs/JointState of every joint (joint_state_broadcaster, or jtc_sim).
 JOINT_STATES = 'joint_states'
 
+#: The inputs of jtc_learner that a ros2_control driver publishes (untagged): taken
+#: without the graph key's tag when ``real_driver`` is true
+#: (:mod:`ilc_motion_common.driver_inputs`).
+DRIVER_INPUTS = (JOINT_STATES,)
+
 #: ilc_interfaces/JtcLearnerStatus of jtc_learner (latched).
 JTC_LEARNER_STATUS = 'ilc/jtc_learner_status'
 

@@ -91,7 +91,7 @@ def test_live_node_and_offline_tool_learn_the_same_delta_u(learn_from_bag: Modul
             msg = JointState(name=['slider'], position=[float(ys[0])], velocity=[float(vs[0])])
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
             node._on_joint_state(serialize_message(msg))
-        node._recording = False
+        assert node._recorder.due(node._window.record_to_ns + 1, 0.0)   # wait_s 0: over
         node._finish_trial()
         live = np.array(node._delta_u)                 # Δu_1 the node learned [N]
         node.destroy_node()

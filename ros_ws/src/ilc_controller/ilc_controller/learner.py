@@ -31,66 +31,28 @@ effort); e = r − y [m or rad].
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ilc_controller.divergence import DivergenceGuard, DivergenceSettings
+from ilc_controller.divergence import DivergenceGuard
 from ilc_controller.joint_laws import JointLaws
-from ilc_controller.laws import (MODEL_LAWS, make_law, model_from_file, multi_joint_refusal,
-                                 settings_from_params)
+from ilc_controller.laws import MODEL_LAWS, make_law, model_from_file
+from ilc_controller.learner_settings import LearnerConfig, learner_config
 from ilc_controller.learner_resume import rearm_excitation, replay_guard
 from ilc_controller.trial_store import TrialStore
 from ilc_motion_common.array_codec import (DISABLED, FROZEN, LEARNING, PHASE_EXCITATION,
                                            PHASE_ILC, PHASE_LFFC)
-from ilc_motion_common.params import joint_values
 
 __all__ = ['Learner', 'LearnerConfig', 'TrialInput', 'Outcome', 'learner_config', 'Log']
 
 #: ``log(level, text)``, level 'info', 'warn' or 'error' (the adapter's logger).
 Log = Callable[[str, str], None]
-GUARD_FIELDS = ('patience', 'bound_m', 'bound_factor', 'tolerance', 'unfreeze_after_trials',
-                'unfreeze_margin', 'max_unfreezes')
 
 
 def _no_log(level: str, text: str) -> None:
     """The default log: nothing."""
-
-
-@dataclass(frozen=True)
-class LearnerConfig:
-    """What the learner does: the law and its settings per joint (in ``joints``
-    order), learning on / off, resume from the store, the |Δu| limit (inf = none), the
-    divergence guard and the design model file ('' = the adapter's default model).
-    """
-
-    law: str
-    settings: tuple[Any, ...]
-    joints: tuple[str, ...]
-    enabled: bool = True
-    resume: bool = True
-    current_limit: float = math.inf
-    guard: DivergenceSettings = field(default_factory=DivergenceSettings)
-    model_file: str = ''
-
-
-def learner_config(params: Mapping[str, Any]) -> LearnerConfig:
-    """The config from parameter values (``declare_parameters``' result or the specs'
-    defaults with overrides; per-joint ``<joint>.<name>`` applied): the one place the
-    learners' settings are built. ValueError naming what is wrong.
-    """
-    joints = tuple(params['joint_names'])
-    law = str(params['law'])
-    refusal = multi_joint_refusal(law, joints)
-    if refusal is not None:
-        raise ValueError(refusal)
-    settings = tuple(settings_from_params(law, joint_values(params, j)) for j in joints)
-    guard = DivergenceSettings(*(params[f'divergence_{f}'] for f in GUARD_FIELDS))
-    limit = float(params.get('current_limit_a', 0.0))
-    return LearnerConfig(law, settings, joints, bool(params.get('enabled', True)),
-                         bool(params.get('resume', True)), limit if limit > 0.0 else math.inf,
-                         guard, str(params.get('model_file', '')))
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,13 @@ STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20_000,
 #: volatile (STREAM, compatible): the lockstep pair never sees old samples. Every
 #: sample names its trial in ``header.frame_id`` (``"<k>"`` or ``"<k>:<tag>"``), so
 #: the recorder keeps a re-sent sample of another trial out of this trial's bag.
+#: A JointTrajectoryController's trajectory input (``<controller>/joint_trajectory``):
+#: reliable, volatile, depth 10, as ros2_controllers subscribes it (jtc_sim, and
+#: jtc_learner's writer). The JTC mode's ``joint_states`` use STREAM.
+JTC_TRAJECTORY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
+
 SAMPLE_WRITER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM.depth,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)

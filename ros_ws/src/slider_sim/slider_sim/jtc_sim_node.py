@@ -37,7 +37,6 @@ import threading
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
@@ -183,17 +182,11 @@ class JTCSimNode(Node):
         self._state.name = list(self._joints)
         # Reliable, KEEP_LAST 20000 (20 s at 1 kHz): a reader that falls behind loses
         # nothing the writer could still resend.
-        self._js_pub = self.create_publisher(
-            JointState, jtc_topics.JOINT_STATES,
-            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE))
+        self._js_pub = self.create_publisher(JointState, jtc_topics.JOINT_STATES, qos.STREAM)
         self._status_pub = self.create_publisher(String, '~/status', qos.LATCHED)
         topic = jtc_topics.trajectory_topic(p['controller_name'])
         self.create_subscription(JointTrajectory, topic, self._on_trajectory,
-                                 QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                                            reliability=ReliabilityPolicy.RELIABLE,
-                                            durability=DurabilityPolicy.VOLATILE))
+                                 qos.JTC_TRAJECTORY)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='jtc-update', daemon=True)
         self._thread.start()

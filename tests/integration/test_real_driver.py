@@ -30,7 +30,7 @@ from ilc_motion.launcher import ros_environment, wait_until  # noqa: E402
 from ilc_motion_common import jtc_topics, qos  # noqa: E402
 from ilc_motion_common.graph_auth import create_key_file  # noqa: E402
 
-from test_jtc_loop import JTC_LEARNER, Statuses  # noqa: E402
+from test_jtc_loop import JTC_LEARNER, JTC_SIM, Statuses  # noqa: E402
 from test_nodes import STARTUP_S, TRAJ, spec  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings('ignore::DeprecationWarning')
@@ -120,4 +120,27 @@ def test_default_mode_refuses_the_untagged_driver(launch_node, ros_node, driver,
     assert 'refused as not tagged with the graph key' in last.reason, last.reason
     assert TrialStore(store).indices() == []
     log = learner.log_text()
-    assert 'REFUSED joint_states' in log and 'driver_standin' in log, log[-2000:]
+    # the refusal names the topic's publishers (the stand-in, or '(node not named yet)'
+    # while discovery has not told its node name yet)
+    assert 'REFUSED /joint_states (no graph key tag)' in log or \
+        'REFUSED joint_states (no graph key tag)' in log, log[-2000:]
+    assert 'publishers of joint_states' in log, log[-2000:]
+
+
+def test_default_mode_learns_from_a_keyed_jtc_sim(launch_node, ros_node,
+                                                  tmp_path: Path) -> None:
+    """The simulated graph with every input guarded: jtc_sim given the key tags its
+    joint_states, the learner (real_driver false) takes them and learns.
+    """
+    key, store = tmp_path / 'graph.key', tmp_path / 'store'
+    create_key_file(key)
+    statuses = Statuses(ros_node)
+    launch_node(spec(TRAJ, duration_s=0.5, graph_key_file=str(key)))
+    launch_node(spec(JTC_SIM, graph_key_file=str(key)))
+    learner = launch_node(learner_spec(key, store, max_refusals=1))
+    wait_until(lambda: statuses.state() in FINISHED, STARTUP_S + 60.0, poll_s=0.05,
+               what='jtc_learner done')
+    last = statuses.last()
+    assert last.state == JtcLearnerStatus.DONE, statuses.msgs[-3:]
+    assert TrialStore(store).indices() == [0, 1]
+    assert 'REFUSED' not in learner.log_text()

@@ -18,7 +18,9 @@ Topics (relative names; in the root namespace as on a ros2_control robot):
   start at the next update.
 - pub ``joint_states`` (sensor_msgs/JointState) at every update (1/dt_s): stamp
   = node-clock time of the sample, name = joint_names, per joint position [m],
-  velocity [m/s], effort [N] commanded from that sample.
+  velocity [m/s], effort [N] commanded from that sample; with ``graph_key_file``
+  ``header.frame_id`` = ``"<k>:<tag>"`` (the graph key's state tag, k the trajectories
+  taken so far), else '' as a real driver's (docs/REAL_DRIVER.md).
 - pub ``~/status`` (latched std_msgs/String) after each trajectory's last point:
   ``trajectory=<k>;updates=..;missed_samples=..;late_p50_us=..;late_p99_us=..;
   late_max_us=..`` (missed samples = samples without an update of their own).
@@ -43,6 +45,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ilc_motion_common import jtc_topics, qos
 from ilc_motion_common.executors import run_node
+from ilc_motion_common.graph_auth import sample_frame_id
+from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, load_node_key
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
                                       declare_parameters, joint_names_problems, joint_values,
                                       spec_defaults)
@@ -90,6 +94,11 @@ PARAMETERS: tuple[ParamSpec, ...] = physics_specs() + (
     ParamSpec('thread_priority', 0, 'SCHED_FIFO priority of the update thread, as '
               "controller_manager's thread_priority (0 = normal scheduling; needs "
               'CAP_SYS_NICE, else a warning and normal scheduling)', 0, 99),
+    dataclasses.replace(KEY_PARAM_SPEC, description=(
+        "file holding the graph key: joint_states are tagged with it in header.frame_id "
+        "(\"<k>:<tag>\", k the trajectories taken), so that a jtc_learner with the key and "
+        "real_driver false takes them; the trajectory input is not checked, as a real "
+        "JTC's ('' = untagged joint_states, as a real driver's: docs/REAL_DRIVER.md)")),
 )
 
 #: The JTC's per-joint gains (``gains.<joint>.<name>``): default, unit, range.
@@ -169,6 +178,7 @@ class JTCSimNode(Node):
         except ValueError as exc:
             raise ParameterError([str(exc)], self.get_fully_qualified_name()) from None
         self._priority = p['thread_priority']
+        self._key = load_node_key(self, p[KEY_PARAM_SPEC.name])
         self._allow_nonzero_end = p['allow_nonzero_velocity_at_trajectory_end']
         self._allow_partial = p['allow_partial_joints_goal']
         self._dt_ns = int(round(p['dt_s'] * 1e9))
@@ -269,6 +279,9 @@ class JTCSimNode(Node):
                 state.position = ys
                 state.velocity = vs
                 state.effort = efforts
+                if self._key is not None:   # one keyed BLAKE2b a sample
+                    state.header.frame_id = sample_frame_id(self._count, self._key.joints_state_tag(
+                        self._count, t_ns, ys, vs, efforts))
                 self._js_pub.publish(state)
                 n_next = n + 1
         except Exception as exc:  # pragma: no cover - surfaced in the log

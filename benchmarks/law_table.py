@@ -8,10 +8,10 @@ row each from the run's summary.json and convergence.txt. Not a test: a measurem
     scripts/ros_env.sh nice -n 10 python benchmarks/law_table.py --cases b c --laws gradient
     scripts/ros_env.sh python benchmarks/law_table.py --rows runs/law_table/b_gradient ...
 
-Cases (README "Learning laws"): (a) the default experiment; (b) the flexible plant,
+Cases (benchmarks/README.md, "Learning laws"): (a) the default experiment; (b) the flexible plant,
 (c) the rigid plant of 0.39 kg, both with the Table-1 rigid design model (0.3 kg, the
 default PD; an explicit ``model_file`` for the model-based laws); (d) (a) plus 1e-6 m
-position noise. Columns: the README table's, then "bags complete" (every trial's
+position noise. Columns: the benchmarks/README.md table's, then "bags complete" (every trial's
 ``bag_complete`` and N + 1 distinct states) and the design check's verdict line.
 """
 from __future__ import annotations
@@ -67,7 +67,7 @@ def run_args(case: str, law: str, run_dir: Path, design_file: Path) -> list[str]
 
 
 def _m(x: float) -> str:
-    """A length [m] as the README table writes it: 1.33e-5."""
+    """A length [m] as the benchmarks table writes it: 1.33e-5."""
     return f'{x:.2e}'.replace('e-0', 'e-').replace('e+0', 'e+')
 
 

@@ -18,7 +18,7 @@ LTI model, ``ilc_model.mimo_model.coupled_closed_loop``); max|e| per joint and i
 
 saturated: the Table-1 slider with its PD on the printer profile with moves of
 --move-time-s (more current than the drive's --limit-a, which the simulator enforces);
-laws: norm_optimal projected onto the limit (today's clip), constrained (the same limit
+laws: norm_optimal projected onto the limit (the other laws' clip), constrained (the same limit
 on the feed-forward as a QP constraint) and constrained with a rate limit too
 (--rate-limit-a-per-s); max|e|, RMS of e, the peak feed-forward and the peak commanded
 current (feed-forward + PD, before the drive's saturation) per iteration.

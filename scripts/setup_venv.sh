@@ -152,7 +152,7 @@ install_ilc_motion() {
 }
 
 # Byte-compile the venv's packages (one process per core). Python writes no .pyc files of its own
-# where PYTHONDONTWRITEBYTECODE=1 (it is set on this VM), so without them every process
+# where PYTHONDONTWRITEBYTECODE=1 (some machines set it), so without them every process
 # compiled numpy and scipy from source at each start: lockstep_host's imports took 3.2 s
 # instead of 1.0 s, the design check's 7.6 s instead of 0.8 s. Left out (a module of
 # them that a run imports is still compiled in memory): tests, pip, type checkers,

@@ -2,9 +2,8 @@
 
 Why: numpy's OpenBLAS runs a pool of one thread per core, whose threads spin after each
 parallel call. The orchestrator runs the design check while three node processes
-start on the same cores; on this 2-core VM, with two BLAS threads the check took
-1.7-2.1 s and the graph was ready 2.2-2.5 s after the processes started, with one
-0.56-0.67 s and 1.7-2.5 s (5 interleaved runs each, benchmarks/README.md). The
+start on the same cores; on 2 cores one BLAS thread made the check about 3x faster
+and the start shorter (figures in the commit that set it). The
 matrices here are small (the design check's are a few hundred square); one thread per
 process is the better default. Must run before numpy is imported; node processes
 inherit it (:func:`ilc_motion.launcher.ros_environment` passes the environment on).

@@ -1,6 +1,6 @@
 """Write many messages to a rosbags MCAP bag at once, the bytes ``Writer.write`` would write.
 
-``rosbags.rosbag2.Writer.write`` costs ~7 µs a message here (a ``BytesIO`` and five
+``rosbags.rosbag2.Writer.write`` costs several µs a message (a ``BytesIO`` and five
 small writes per MCAP Message record, the connection looked up in a list of
 dataclasses): at the composed host's 20,000 samples a second that was the bag
 recorder's largest cost (benchmarks/README.md). :class:`BulkWriter` appends the

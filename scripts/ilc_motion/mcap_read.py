@@ -1,9 +1,9 @@
 """Read a rosbags ``Reader``'s messages in bulk: what ``Reader.messages`` yields, faster.
 
-``rosbags.rosbag2.Reader.messages`` costs ~7 µs a message here (a ``BytesIO``, a
+``rosbags.rosbag2.Reader.messages`` costs several µs a message (a ``BytesIO``, a
 named tuple and a generator step per MCAP Message record, then a ``heapq.merge``
 comparing those tuples): reading the 20,000 states and commands of a 10 s trial bag
-took ~0.15 s, most of the report's time per bag (benchmarks/README.md).
+took a large part of a second, most of the report's time per bag (benchmarks/README.md).
 :func:`read_by_topic` walks each chunk's records with ``struct.unpack_from`` on the
 chunk's bytes instead, and gives each topic's messages in the order rosbags gives
 them. A unit test compares the two on bags of several chunks, shuffled and tied

@@ -354,15 +354,14 @@ def available_cpus() -> int:
 
 
 #: Bags holding fewer bytes than this in all are read in this process, whatever the
-#: workers: starting a worker (~1 s of imports here) would cost more than it saves (32
-#: MB: ~8 of the default 10 s trial bags, ~1 s of reading on one core here; at 33 MB two
-#: workers gave 6.6 s against 7.2 s in one process, most of either fixed costs).
+#: workers: starting a worker (about a second of imports) would cost more than it saves
+#: (32 MB: ~8 of the default 10 s trial bags, about as long to read on one core).
 PARALLEL_MIN_BYTES = 32 * 1024 * 1024
 
 
 class _Workers:
     """Up to ``workers`` worker processes for the report (none for ``workers`` < 2):
-    bag reading is pure Python (~0.12 s per 10 s trial here, 32 bags ~4 s on one core)
+    bag reading is pure Python (a tenth of a second or more per 10 s trial bag)
     and each figure ~0.4 s of matplotlib. The processes start at the first use.
     """
 

@@ -257,7 +257,7 @@ def test_feedforward_for_the_wrong_trial_is_ignored_until_the_right_tag(
 def test_feedforward_for_a_future_trial_never_displaces_the_pending_one(
         launch_node, probe: Probe) -> None:
     """Issue 7, fault 3: Δu_0 is held, a Δu tagged 1 (a future trial) arrives before
-    trial/start 0; trial 0 must still run with Δu_0 (today's main replaced it).
+    trial/start 0; trial 0 must still run with Δu_0 (it was once replaced).
     """
     n = 20
     plant, ff, pd = ready_controller(launch_node, probe, n)   # Δu_0 = 0 is held

@@ -42,7 +42,7 @@ def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
     """SIGSTOP slider_sim for 25 s in the middle of trial 2, then SIGCONT: the trial
     finishes with the uninterrupted run's figures and complete bags. When DDS drops a
     message while it re-matches the endpoints after the lease, the plant's stall resend
-    ends the wait (today's main stayed stuck with equal state and command counts and
+    ends the wait (before the fix it stayed stuck with equal state and command counts and
     failed at the trial deadline); whether a message is dropped depends on timing
     (seen in 2 of 3 runs here).
     """
@@ -71,7 +71,7 @@ def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
 def test_controller_paused_past_the_trial_deadline_reruns_the_trial(
         baseline: Path, tmp_path: Path) -> None:
     """pd_controller stopped for longer than trial_timeout_s: the trial stalls, its bag
-    is set aside and the trial runs again (today's main failed the run with exit 1).
+    is set aside and the trial runs again (before the fix it failed the run with exit 1).
     """
     paused: dict[str, Any] = {}
     timeout_s = 8.0
@@ -101,7 +101,7 @@ def test_controller_paused_past_the_trial_deadline_reruns_the_trial(
 def test_restarted_controller_gives_no_false_lost_samples_alarm(
         baseline: Path, tmp_path: Path) -> None:
     """Kill pd_controller mid-trial: it is restarted and the trial reruns. A resent state
-    0 answered twice is a duplicate, not a lost sample: no incomplete bag (today's main
+    0 answered twice is a duplicate, not a lost sample: no incomplete bag (before the fix it
     reported 'incomplete: 10001 commands' and exited 3).
     """
     killed: dict[str, bool] = {}

@@ -8,7 +8,7 @@ the learner's decision are. Every wait is on an event with a deadline.
 
 The forced-miss test runs at 100 Hz (dt 10 ms), not 500 Hz: its rerun must be learned,
 so its commands must come on time without the pause. The state → command latency of two
-Python nodes over DDS is 0.4-1.1 ms (p50) here, p99 up to 9 ms with two CPU hogs beside
+Python nodes over DDS is about 1 ms (p50) on a 2-core VM, p99 up to ~10 ms with two CPU hogs beside
 it: 2 ms deadlines are missed on a slower or loaded VM (CI once saw 839 of 1000 commands
 late in the rerun); of 10 ms ones, 1-3 of 200 were.
 """
@@ -29,7 +29,7 @@ from ilc_motion.orchestrator import ExperimentConfig, Orchestrator  # noqa: E402
 DT_S = 2e-3
 DURATION_S = 2.0
 N = int(round(DURATION_S / DT_S))
-#: The forced-miss test's sample time [s]: deadlines this VM met with two CPU hogs beside it.
+#: The forced-miss test's sample time [s]: deadlines a 2-core VM meets with two CPU hogs beside it.
 SLOW_DT_S = 10e-3
 SLOW_N = int(round(DURATION_S / SLOW_DT_S))
 

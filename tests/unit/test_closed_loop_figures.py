@@ -4,7 +4,7 @@ Rigid plant (paper eq. 4, tanh(1000 v) Coulomb), 1 kHz, 10 s printer profile
 (quintic 0 -> 0.1 m in 0.2 s, 0.5 s dwells), 2 N step disturbance from t = 8 s,
 PD Kp = 207.8 A/m, Kd = 4.10 A s/m (10 Hz, ζ = 0.7), ILC learning from the PD output
 (paper eq. 16) with kp = 1, kd = 0.0128 s = m/(km Kd), one-sample lead, no Q-filter.
-A whole 10 s trial takes ~40 ms (rigid) / ~160 ms (flexible) here, so the full
+A whole 10 s trial takes a fraction of a second in numpy, so the full
 30-iteration checks run by default.
 """
 

@@ -207,7 +207,7 @@ def test_fade_in_of_a_reference_at_rest_is_the_identity_and_zero_is_off():
 
 
 def test_printer_profile_is_unchanged():
-    """The default reference (it starts at rest by itself): figures of today's profile."""
+    """The default reference (it starts at rest by itself): figures of the current profile."""
     ref = printer_profile()
     assert ref.n == 10000
     assert ref.position[0] == 0.0 and ref.velocity[0] == 0.0 and ref.acceleration[0] == 0.0

@@ -2,7 +2,7 @@
 
 In ``lockstep_host`` the plant's states go to the controller and the controller's
 commands to the plant once per sample. Over DDS each hop, even inside one process,
-is a write, a listener event and an executor callback: ~50 µs here, half of a
+is a write, a listener event and an executor callback: about half of a
 composed step (benchmarks/README.md). As rclcpp's intra-process communication does
 for C++ components, the host instead calls the receiving node's handler with the
 very bytes that were published:
@@ -31,7 +31,7 @@ from typing import Any, Callable
 __all__ = ['DRAIN_LIMIT', 'Handler', 'IntraProcessPublisher', 'IntraProcessQueue']
 
 #: The most deliveries one executor task runs before it yields to the executor's other
-#: events (~3 ms of a composed lockstep trial here).
+#: events (a few ms of a composed lockstep trial).
 DRAIN_LIMIT = 64
 
 #: A receiving node's handler of one serialized message (the DDS callback's signature).

@@ -218,7 +218,7 @@ class PDControllerNode(Node):
         self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
         # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
-        # message conversion cost ~45 µs a sample here).
+        # message conversion costs several times the codec's per sample).
         self._stream_in_process = stream_in_process
         if not stream_in_process:
             self.create_subscription(JointState, topics.SLIDER_STATE, self._on_state,

@@ -80,7 +80,7 @@ def power_iteration_norm(forward: Any, adjoint: Any, shape: tuple[int, ...],
 def causal_filter(h: np.ndarray, x: np.ndarray) -> np.ndarray:
     """y[n] = Σ_j h[n − j] x[j], first len(x) samples: FFT convolution, O(N log N).
 
-    numpy's FFT, not ``scipy.signal``: importing scipy.signal costs 2.3 s of CPU here,
+    numpy's FFT, not ``scipy.signal``: importing scipy.signal costs seconds of CPU,
     which the orchestrator's design check (and every process start beside it) would wait for.
     """
     x = np.asarray(x, dtype=float)

@@ -17,7 +17,7 @@ def impulse_responses(a: np.ndarray, rows: np.ndarray, inputs: np.ndarray,
     """h[r, q, i] = rows[r] · a^(i−1) · inputs[:, q] for i = 1 .. n−1, h[..., 0] = 0: the
     Markov parameters of x_i+1 = a x_i + inputs u_i, outputs rows · x, in blocks of
     m = ⌈√n⌉ samples (a^j · inputs for j < m, then the rows times a^(m b) block by
-    block): 2√n small products instead of n (10,000 samples: 0.25 s → ms here).
+    block): 2√n small products instead of n (10,000 samples: ~100 products, not 10,000).
 
     Args:
         a: (s, s) state matrix; rows: (p, s) output rows; inputs: (s, q) input columns.

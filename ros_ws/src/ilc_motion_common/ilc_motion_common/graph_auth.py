@@ -9,7 +9,7 @@ How: the orchestrator makes a random 256-bit key per run, writes it to a file on
 its user can read (:func:`create_key_file`) and gives every node its path in the
 parameter ``graph_key_file``. Each steering message then carries a tag: keyed
 BLAKE2b(kind | content) with an 8-byte digest, hex (BLAKE2's keyed mode is a MAC;
-0.6 µs a sample here, against 2.4 µs for HMAC-SHA256). A receiver with the key
+about a quarter of HMAC-SHA256's cost). A receiver with the key
 refuses a message whose tag is missing or wrong. The key never travels over DDS.
 
 Where the tag is: always in ``header.frame_id``:
@@ -194,8 +194,7 @@ class SampleTagVerifier:
     without decoding their values: the tag covers the float64 bytes as they lie in the
     little-endian message (:meth:`GraphKey.sample_tag`). The bag recorder keeps what
     other nodes publish on the graph's stream topics out of the bags this way
-    (5-12 µs a message on this VM, as fast or slow as it ran; the structure check
-    1.8-4.2 µs of it).
+    (a few µs a message, about a third of it the structure check).
 
     Args:
         key: the graph's key.

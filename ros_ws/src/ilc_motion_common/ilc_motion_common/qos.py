@@ -1,4 +1,4 @@
-"""QoS profiles of the ilc-motion topics (see README, "Topics")."""
+"""QoS profiles of the ilc-motion topics (see docs/GRAPH.md, "Topics")."""
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
 
@@ -9,7 +9,7 @@ from . import topics
 #: than one sample in flight, but the recorder (another process, which can be
 #: starved of CPU for 100+ ms on a loaded machine) must still get every sample,
 #: so a reliable writer keeps 20,000 samples for it: two default trials, ~3 s at the
-#: composed rate (2000, 0.3 s there, lost samples under load; README, "Topics").
+#: composed rate (2000, 0.3 s there, lost samples under load; docs/GRAPH.md, "Topics").
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20_000,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)

@@ -269,7 +269,7 @@ class SliderSimNode(Node):
         self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
                                  qos.STREAM)
         # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
-        # message conversion cost ~45 µs a sample here).
+        # message conversion costs several times the codec's per sample).
         self._command_handler = self._on_command_wall if self._wall else self._on_command
         self._stream_in_process = stream_in_process
         if not stream_in_process:

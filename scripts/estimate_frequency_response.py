@@ -14,7 +14,14 @@ coherence is >= ``--min-coherence``). A dedicated excitation trial (u_ff,k+1 = u
 multisine) gives the most accurate response; two ILC iterations a rougher one (see the
 module).
 
+Output: FRF.npz (numpy, no pickle): the frequencies [Hz], the complex response P̂ [m/A],
+the coherence γ² and the number of averages; a summary line on stdout; with --plot a PNG
+of |P̂|, its phase and γ².
+
 Exit codes: 0 written, 1 bad input (the message says what), 2 bad arguments.
+
+Example: scripts/ros_env.sh python scripts/estimate_frequency_response.py
+    runs/<run>/bags/trial_0002 runs/<run>/bags/trial_0003 --out frf.npz --plot frf.png
 """
 from __future__ import annotations
 
@@ -48,7 +55,9 @@ def joint_signals(trial: Any, joint: int) -> dict[str, np.ndarray]:
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     from ilc_model.frequency_response import COHERENCE_THRESHOLD
-    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
+                                epilog=__doc__.split('\n\n', 2)[2],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('bag_k', type=Path, help='trial bag k')
     p.add_argument('bag_k1', type=Path, help='trial bag k+1 (same reference)')
     p.add_argument('--out', type=Path, required=True, help='the frequency response (.npz)')

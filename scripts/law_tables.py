@@ -155,7 +155,13 @@ def saturated_table(limit_a: float, move_time_s: float, iterations: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(
+        description=__doc__.split('\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog='Output: a markdown table on stdout, no files: gantry, max|e| [m] per joint,\n'
+               'law and iteration; saturated, max|e| and RMS of e [m], peak feed-forward and\n'
+               'commanded current [A], update time [s]. Exit codes: 0 printed, 2 bad\n'
+               'arguments. Example: scripts/ros_env.sh python scripts/law_tables.py gantry '
+               '--iterations 3')
     sub = p.add_subparsers(dest='case', required=True)
     g = sub.add_parser('gantry', help='coupled XY gantry: decoupled vs MIMO laws')
     g.add_argument('--coupling', type=float, default=0.07)

@@ -91,7 +91,9 @@ def render() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__.split('\n\n')[0],
-        epilog=f'Example: {COMMAND} --check   (exit 0 up to date, 1 stale)',
+        epilog=f'Output: docs/PARAMETERS.md (Markdown), or with --check nothing.\n'
+               f'Exit codes: 0 written or up to date, 1 stale (--check), 2 bad arguments.\n'
+               f'Example: {COMMAND} --check',
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--check', action='store_true',
                         help='do not write; exit 1 when the file differs from the code')

@@ -30,7 +30,13 @@ PATH is one bag directory (metadata.yaml + .mcap) or a run folder, whose trial b
 - Ctrl-C or SIGTERM stops cleanly (exit code 130). Discovery stays on this machine:
   ROS_AUTOMATIC_DISCOVERY_RANGE is set to LOCALHOST when unset.
 
+Output: the bags' messages on their topics (SI units as recorded: positions [m],
+currents [A], stamps [s]); a progress bar on stderr and a closing count on stdout
+(``--quiet``: neither).
+
 Exit codes: 0 done, 1 bad arguments / unreadable bag / no topic to replay, 130 Ctrl-C.
+
+Example: scripts/ros_env.sh python scripts/replay_bag.py runs/<run>/bags/trial_0005 --rate 1
 """
 from __future__ import annotations
 
@@ -144,7 +150,9 @@ def topic_qos(plan: TopicPlan, depth_cap: int) -> Any:
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description='Replay ilc-motion bags onto ROS 2 topics.')
+    p = argparse.ArgumentParser(description='Replay ilc-motion bags onto ROS 2 topics.',
+                                epilog=__doc__.split('\n\n', 2)[2],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('path', type=Path, help='a bag directory or a run folder')
     p.add_argument('--rate', type=float, default=1.0,
                    help='playback speed: 1 = original timing, 0 = as fast as possible')

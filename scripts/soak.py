@@ -14,10 +14,11 @@ the orchestrator, and checks / reports:
 - wall time per trial [s]: the lockstep part (trial/start to trial data) and the
   whole trial (bag open to result, incl. the recorder draining): mean, p95, max.
 
-Prints a table and writes ``soak.json`` into the run folder. Exit code 0 when no
+Output: a table on stdout and ``soak.json`` in the run folder. Exit codes: 0 when no
 sample was lost and no node restarted, 1 otherwise, 130 when interrupted.
 
-  make soak                                # 100 trials (~10 min here)
+Example:
+  make soak                                # 100 trials of 10 s
   make soak ARGS="--iterations 20"
 """
 from __future__ import annotations

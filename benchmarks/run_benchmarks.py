@@ -757,7 +757,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--pairs', type=int, default=12,
                         help='plain + recorded lockstep trial pairs, separate and composed '
                              "(default %(default)s; with 6 the overhead's 95 %% interval "
-                             'spanned 36-70 points here)')
+                             'was tens of points wide)')
     parser.add_argument('--ilc-max-exp', type=int, default=6,
                         help='ILC update benchmark up to N = 10^E (default %(default)s)')
     parser.add_argument('--analysis-trials', type=int, default=50,

@@ -105,10 +105,10 @@ uv_quietly() {
 }
 
 # The pinned packages (requirements.txt + constraints.txt), pip pinned among them. uv
-# installs them in ~11 s here, where pip took ~45 s (it asks every index for every
+# installs them several times faster than pip (which asks every index for every
 # package, one after another); pip, from the venv, when uv cannot be had or fails.
 # Neither byte-compiles: compile_site_packages does the ~2,600 modules that runs import,
-# on every core (pip would do all ~5,000 on one: 13 s here).
+# on every core (pip would do all ~5,000 on one).
 install_pinned() {
   local files=(-r "$root/requirements.txt" -c "$root/constraints.txt")
   echo "venv: installing the pinned packages with uv (requirements.txt + constraints.txt)"
@@ -124,7 +124,7 @@ install_pinned() {
 
 # uv into the venv: by the venv's pip if it has one, else by the base Python's (pip >=
 # 22.3 installs into another environment: --python), so that the venv is made without
-# pip (ensurepip took ~9 s here; uv then installs the pinned pip).
+# pip (ensurepip costs seconds; uv then installs the pinned pip).
 install_uv() {
   local log="$venv/pip.log" pip=("$venv/bin/python" -m pip)
   [ -x "$venv/bin/pip" ] || pip=("$python" -m pip --python "$venv/bin/python")

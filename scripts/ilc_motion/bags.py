@@ -144,8 +144,8 @@ def bag_typestore(connections: Collection[Any]) -> Any:
     """The typestore of a rosbag2 bag's connections, as AnyReader builds it: every
     type of the embedded schemas (``.msg`` or ``.idl``), each checked against the
     RIHS01 hash the bag stores; the Jazzy typestore when the bag embeds none. The
-    recorder writes the same schemas into every trial bag, and parsing them took ~60-85
-    ms a bag here (a third of reading one): each distinct set is parsed once.
+    recorder writes the same schemas into every trial bag, and parsing them took about
+    a third of reading a bag: each distinct set is parsed once.
 
     Raises:
         BagError: a schema does not give the type hash stored beside it.

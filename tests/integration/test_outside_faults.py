@@ -44,7 +44,7 @@ def test_plant_paused_longer_than_the_dds_lease_resumes(baseline: Path,
     message while it re-matches the endpoints after the lease, the plant's stall resend
     ends the wait (before the fix it stayed stuck with equal state and command counts and
     failed at the trial deadline); whether a message is dropped depends on timing
-    (seen in 2 of 3 runs here).
+    (seen in some runs, not all).
     """
     paused: dict[str, float] = {}
 

@@ -4,8 +4,8 @@ In ``lockstep_host`` the plant and the controller publish one message per sample
 ``slider/state`` and ``slider/command`` as always; the node in this process that reads
 each (the other hosted node) gets it without leaving the process. A bag recorder in
 another process subscribed to those topics costs the publishing thread an
-inter-process send and a cross-CPU wake-up per sample: +45-50 % of a composed trial
-here (benchmarks/README.md). So the hosted nodes' stream publishers are wrapped
+inter-process send and a cross-CPU wake-up per sample: about half of a composed
+trial again. So the hosted nodes' stream publishers are wrapped
 (:meth:`RecordTap.tap`): each sample's CDR bytes and publish time also go to a
 buffer, and every :data:`FLUSH_PERIOD_S` the buffer becomes one
 ``ilc_interfaces/SampleBatch`` on ``recorder/samples`` (``qos.SAMPLE_BATCH``), which

@@ -29,7 +29,7 @@ def spin_until_shutdown(executor: Executor, context: Optional[rclpy.Context] = N
 
     Uses ``spin_once(timeout_sec=period_s)`` in a loop, never the executor's own
     ``spin()``: with rclpy 7.1.6 wheels, ``EventsExecutor.spin()`` was *measured*
-    here to busy-loop at ~90 % CPU without ever running a callback, and to ignore
+    to busy-loop at ~90 % CPU without ever running a callback, and to ignore
     SIGINT/SIGTERM; ``spin_once`` with a timeout works. ``spin_once`` runs one
     callback, so the lockstep pair calls it twice a sample: ``context.ok()`` (a lock
     and a call into rcl, 8 % of the composed host's time when asked every time) is

@@ -2,9 +2,9 @@
 
 slider_sim and pd_controller exchange one JointState per sample and direction. rclpy
 turns every message received into Python objects (``JointState``, ``Header``,
-``Time``, three ``array('d')``) and every message sent back into C: measured here,
-30 µs to deserialize and 14 µs to serialize a one-joint JointState, about 90 µs of a
-300 µs composed lockstep step (benchmarks/README.md). The two nodes instead take
+``Time``, three ``array('d')``) and every message sent back into C: several times
+the codec's cost per one-joint JointState, about a third of a composed lockstep step
+(the figures: the commit that added this module). The two nodes instead take
 the serialized message (``raw=True`` subscription) and publish bytes built here,
 about 2 µs each way.
 

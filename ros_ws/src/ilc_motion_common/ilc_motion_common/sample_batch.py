@@ -5,8 +5,8 @@ always, and hands each one's CDR bytes to a :class:`SampleBuffer` too; every few
 the buffer's contents become one ``SampleBatch`` message for the bag recorder
 (:func:`SampleBuffer.take` gives the message's fields). Sending the recorder one
 message per sample costs the publishing thread an inter-process send and a
-cross-CPU wake-up for each sample (+45-50 % of a composed trial here,
-benchmarks/README.md); one message per batch costs that once per ~100 samples.
+cross-CPU wake-up for each sample (about half of a composed trial again); one message
+per batch costs that once per ~100 samples.
 
 Layout (ilc_interfaces/msg/SampleBatch.msg): sample i was published on
 ``topics[topic_index[i]]`` at ``stamp_ns[i]`` [ns since the epoch]; its bytes are

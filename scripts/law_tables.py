@@ -18,7 +18,7 @@ LTI model, ``ilc_model.mimo_model.coupled_closed_loop``); max|e| per joint and i
 
 saturated: the Table-1 slider with its PD on the printer profile with moves of
 --move-time-s (more current than the drive's --limit-a, which the simulator enforces);
-laws: norm_optimal projected onto the limit (today's clip), constrained (the same limit
+laws: norm_optimal projected onto the limit (the other laws' clip), constrained (the same limit
 on the feed-forward as a QP constraint) and constrained with a rate limit too
 (--rate-limit-a-per-s); max|e|, RMS of e, the peak feed-forward and the peak commanded
 current (feed-forward + PD, before the drive's saturation) per iteration.
@@ -155,7 +155,13 @@ def saturated_table(limit_a: float, move_time_s: float, iterations: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(
+        description=__doc__.split('\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog='Output: a markdown table on stdout, no files: gantry, max|e| [m] per joint,\n'
+               'law and iteration; saturated, max|e| and RMS of e [m], peak feed-forward and\n'
+               'commanded current [A], update time [s]. Exit codes: 0 printed, 2 bad\n'
+               'arguments. Example: scripts/ros_env.sh python scripts/law_tables.py gantry '
+               '--iterations 3')
     sub = p.add_subparsers(dest='case', required=True)
     g = sub.add_parser('gantry', help='coupled XY gantry: decoupled vs MIMO laws')
     g.add_argument('--coupling', type=float, default=0.07)

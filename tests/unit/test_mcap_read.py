@@ -1,6 +1,6 @@
 """ilc_motion.mcap_read.read_by_topic: each topic's messages as rosbags' Reader.messages
 yields them, in the same order, for bags of several chunks with shuffled and tied times,
-compressed chunks, a topic subset, no connections (every message); the fallback; a broken
+compressed chunks or messages, a topic subset, no connections (every message); a broken
 chunk refused as rosbags refuses it.
 """
 from __future__ import annotations
@@ -10,6 +10,7 @@ import struct
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 from rosbags.rosbag2 import (CompressionFormat, CompressionMode, Reader, ReaderError,
                              StoragePlugin, Writer)
 from rosbags.typesys import Stores, get_typestore
@@ -59,8 +60,7 @@ def test_same_messages_in_the_same_order_as_rosbags(tmp_path: Path,
     fallback), all topics and one.
     """
     _write(tmp_path / 'bag', 30_000, compression)
-    with Reader(tmp_path / 'bag') as reader:
-        assert compression == CompressionMode.MESSAGE or len(reader.storage.storages[0].chunks) >= 2
+    assert len(_chunks(tmp_path / 'bag')) >= 2
     fast, slow = _both(tmp_path / 'bag')
     assert sum(map(len, fast.values())) == 30_000 and set(fast) == {t for t, _ in TOPICS}
     assert fast == slow
@@ -74,10 +74,15 @@ def test_no_connections_give_every_message_as_rosbags(tmp_path: Path) -> None:
     assert sum(map(len, fast.values())) == 100 and fast == slow
 
 
+def _chunks(path: Path) -> list:
+    """The chunk index records of the bag's MCAP file (the mcap library's summary)."""
+    with next(path.glob('*.mcap')).open('rb') as f:
+        return make_reader(f).get_summary().chunk_indexes
+
+
 def _first_message_record(path: Path) -> int:
     """File offset of the first Message record in the first chunk (uncompressed bag)."""
-    with Reader(path) as reader:
-        chunk = reader.storage.storages[0].chunks[0]
+    chunk = min(_chunks(path), key=lambda c: c.chunk_start_offset)
     data = next(path.glob('*.mcap')).read_bytes()
     pos = chunk.chunk_start_offset + 9 + 40 + len(chunk.compression)   # the chunk's records
     while data[pos] != 0x05:

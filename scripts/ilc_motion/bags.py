@@ -274,7 +274,7 @@ def topic_counts(source: BagSource) -> dict[str, int]:
 
 #: Decoded reference arrays by (type, serialized bytes): the recorder re-writes the same
 #: latched reference into every trial bag, so a run's reference is decoded once.
-_REFERENCE_CACHE: dict[tuple[str, bytes], tuple[np.ndarray, ...]] = {}
+_REFERENCE_CACHE: dict[tuple[str, bytes], tuple[Any, ...]] = {}
 _REFERENCE_CACHE_SIZE = 4
 
 

@@ -34,7 +34,7 @@ import math
 import sys
 from pathlib import Path
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NoReturn, Sequence
 
 import numpy as np
 
@@ -69,7 +69,7 @@ class ConfigError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # usage errors exit 1: 2 means "flagged design"
+    def error(self, message: str) -> NoReturn:  # usage errors exit 1: 2 means "flagged design"
         self.print_usage(sys.stderr)
         print(f'{self.prog}: error: {message}', file=sys.stderr)
         raise SystemExit(EXIT_ERROR)
@@ -187,7 +187,7 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
     """
     merged = {node: node_defaults(node) for node in DESIGN_NODES}
     explicit = path is not None
-    path = path if explicit else DEFAULT_CONFIG
+    path = path if path is not None else DEFAULT_CONFIG
     if not path.is_file():
         if explicit:
             raise ConfigError(f'config file {path} not found')
@@ -201,7 +201,7 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
         raise ConfigError(str(exc)) from None
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: top level must be a mapping of node names')
-    shared = data.get('shared') if isinstance(data.get('shared'), dict) else {}
+    shared: dict[str, Any] = data['shared'] if isinstance(data.get('shared'), dict) else {}
     if isinstance(data.get('nodes'), dict):  # an experiment file or a run's params.yaml
         data = data['nodes']
     for key, value in shared.items():  # an experiment's shared quantities: every node's

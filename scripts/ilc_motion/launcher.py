@@ -20,7 +20,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Mapping, Sequence
+from typing import IO, Any, Callable, Mapping, Sequence
 
 import yaml
 
@@ -244,7 +244,7 @@ class NodeProcess:
             self.process.wait(timeout=5.0)
 
 
-def wait_until(predicate, timeout_s: float, poll_s: float = 0.01,
+def wait_until(predicate: Callable[[], object], timeout_s: float, poll_s: float = 0.01,
                what: str = 'condition') -> None:
     """Poll ``predicate`` until true or raise TimeoutError after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s

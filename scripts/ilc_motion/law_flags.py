@@ -16,6 +16,7 @@ overrides. A per-joint value (``<joint>.<name>``) is set with ``--set`` only.
 from __future__ import annotations
 
 import argparse
+from functools import partial
 from typing import Any
 
 from ilc_controller.learner_params import PARAMETERS
@@ -94,7 +95,7 @@ def add_law_flags(parser: argparse.ArgumentParser) -> list[str]:
                            metavar=None if spec.choices is not None else _METAVAR.get(
                                type(spec.default), 'VALUE'),
                            choices=spec.choices,
-                           type=lambda text, key=f'{flag}': parse_value(text, key),
+                           type=partial(parse_value, key=flag),
                            help=_help(spec))
         added.append(spec.name)
     return added

@@ -33,7 +33,8 @@ def check_reference_start(ref: Any, slider_params: Mapping[str, Any],
         f'joint {j}' for j in range(position.shape[0]))
     joints: dict[str, dict[str, Any]] = {}
     for j, name in enumerate(names):
-        x0 = float(joint_values(slider_params, name).get('initial_position_m', 0.0))
+        values: dict[str, Any] = joint_values(slider_params, name)
+        x0 = float(values.get('initial_position_m', 0.0))
         r0, v0, a0 = float(position[j, 0]), float(velocity[j, 0]), float(acceleration[j, 0])
         problems = start_from_rest_problems(r0, v0, a0, x0)
         if len(names) > 1:

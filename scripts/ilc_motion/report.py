@@ -606,7 +606,7 @@ def _tracking_figure(plt: Any, run: RunData, trial: TrialResult, title: str,
                      bound: float | None, out: Path) -> None:
     """r, y vs t; e vs t with the paper's bound; currents if the trial data has them."""
     sig = {name: np.atleast_2d(v) for name, v in (trial.signals or {}).items()}
-    currents = [s for s in ('u_fb', 'u_lffc', 'u_ff') if s in sig
+    currents: list[str] = [s for s in ('u_fb', 'u_lffc', 'u_ff') if s in sig
                 and sig[s].shape == trial.e.shape and np.any(sig[s])]
     if [c for c in currents if c != 'u_fb'] and 'u' in sig and sig['u'].shape == trial.e.shape:
         currents.append('u')
@@ -796,7 +796,7 @@ def _start_note(run: RunData, trial: TrialResult) -> str:
     if trial.t.size < 2:
         return ''
     s = start_split(np.zeros_like(trial.e), -trial.e, float(trial.t[1] - trial.t[0]))
-    start = run.summary.get('reference_start') if isinstance(run.summary, dict) else None
+    start: Any = run.summary.get('reference_start') if isinstance(run.summary, dict) else None
     away = isinstance(start, dict) and start.get('at_rest') is False
     if not (away or s.max_abs_error_start_m > s.max_abs_error_rest_m):
         return ''

@@ -199,8 +199,8 @@ class RunFolder:
                'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
                'foreign_feedforward_trials': self.foreign_feedforward_trials,
                PHASE_TIMINGS_KEY: dict(self.phase_s)}
-        if getattr(self, 'timing_probe', None) is not None:
-            doc['timing_probe'] = self.timing_probe
+        if (probe := getattr(self, 'timing_probe', None)) is not None:
+            doc['timing_probe'] = probe
         with _replaced(self.run_dir / 'summary.json') as handle:
             doc.update(start_summary(self.reference_start, self.start_errors, self.results))
             json.dump(doc, handle, indent=2)

@@ -79,7 +79,7 @@ def settings_refusals(config: Any) -> list[str]:
     if config.pd_only or not learner.get('enabled', True):
         return []
     law, joints = str(learner['law']), [str(j) for j in learner['joint_names']]
-    refusal = multi_joint_refusal(law, joints)
+    refusal: Any = multi_joint_refusal(law, joints)
     if refusal is not None:
         return [f'{LEARNER}law = {law}: {refusal}']
     dt = float(eff['slider_sim']['dt_s'])

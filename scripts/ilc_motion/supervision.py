@@ -89,6 +89,8 @@ class Supervision:
     _recorder: Any
     _spinner: Any
     _lease: Any
+    _write_processes: Any     # the orchestrator's methods
+    _set_aside: Any
 
     def interrupt(self, signum: int) -> None:
         """Body of a SIGINT/SIGTERM handler (main thread): raise KeyboardInterrupt now,

@@ -265,7 +265,7 @@ class ModelSource:
 
     ltv = False
 
-    def model_for(self, trial: Mapping[str, np.ndarray], n: int):  # pragma: no cover
+    def model_for(self, trial: Mapping[str, np.ndarray], n: int) -> Any:  # pragma: no cover
         raise NotImplementedError
 
     def check_dt(self, dt: float) -> None:  # pragma: no cover
@@ -280,7 +280,7 @@ class FixedModel(ModelSource):
         self.model = model
         self.ltv = bool(model.ltv)
 
-    def model_for(self, trial: Mapping[str, np.ndarray], n: int):
+    def model_for(self, trial: Mapping[str, np.ndarray], n: int) -> Any:
         self.model.check_samples(n)
         return self.model
 

@@ -123,7 +123,7 @@ def _sample_time(where: str, section: Mapping[str, Any]) -> float:
     return float(dt)
 
 
-def control_system(where: str, section: Any, dt: float, base: Path | None = None):
+def control_system(where: str, section: Any, dt: float, base: Path | None = None) -> Any:
     """A python-control LTI system (discrete at ``dt`` [s]) from one model section
     (numbers, or ``pickle: FILE`` relative to ``base``, the YAML file's folder).
     """

@@ -136,7 +136,7 @@ def decode(data: bytes) -> JointStateSample:
                 raise JointStateCdrError(f'bad name (length {length}) at byte {p - 4}')
             names.append(data[p:end].decode())
             p = end + 1
-        arrays = [names]
+        arrays: list[Sequence[object]] = [names]
         for _ in range(3):                         # position, velocity, effort
             p += -p % 4
             (n,) = u32(data, p)
@@ -214,7 +214,7 @@ class JointStateShape(NamedTuple):
 
     frame_start: int
     frame_end: int
-    arrays: tuple[tuple[int, int], tuple[int, int], tuple[int, int]]
+    arrays: tuple[tuple[int, int], ...]
 
 
 def _skeleton(data: bytes) -> tuple[tuple[tuple[int, int], ...], JointStateShape]:

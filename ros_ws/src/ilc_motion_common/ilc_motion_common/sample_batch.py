@@ -100,8 +100,8 @@ class Batch(NamedTuple):
 
     topics: list[str]
     topic_index: bytes
-    stamp_ns: array.array   # 'q'
-    size: array.array       # 'I'
+    stamp_ns: array.array[int]   # 'q'
+    size: array.array[int]       # 'I'
     data: memoryview
 
 

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -250,7 +250,7 @@ class TrialDisturbance:
         return self.force_n
 
 
-def _as_plant(sim, names: Sequence[str]):
+def _as_plant(sim: Any, names: Sequence[str]) -> Any:
     """A one-axis simulation or a list of them (one per joint) -> a
     :class:`ilc_model.multi_axis.MultiAxisSimulation` of ``names`` without coupling; a
     multi-axis object as it is.
@@ -262,7 +262,7 @@ def _as_plant(sim, names: Sequence[str]):
     return sim
 
 
-def _per_joint(value, n: int, name: str) -> tuple:
+def _per_joint(value: Any, n: int, name: str) -> tuple[Any, ...]:
     """A value for every joint, or one per joint (a sequence of n)."""
     if isinstance(value, (list, tuple)):
         if len(value) != n:
@@ -287,7 +287,7 @@ class JTCStandIn:
             joint), or one per joint (None where there is none), or None.
     """
 
-    def __init__(self, sim, joint_names: Sequence[str], gains: Sequence[JTCGains],
+    def __init__(self, sim: Any, joint_names: Sequence[str], gains: Sequence[JTCGains],
                  motor_constant_n_per_a: float | Sequence[float],
                  interpolation_method: str = 'splines',
                  disturbance: TrialDisturbance | Sequence[TrialDisturbance | None] | None = None

@@ -9,10 +9,10 @@ running graph and no rclpy: everything is computed from the standard and
 absolute as a bag stores them).
 
 Each function takes a bag directory or a :class:`Bag` (:func:`open_bag`: the bag
-read once, in one pass; the MCAP records walked in bulk by
-:func:`ilc_motion.mcap_read.read_by_topic`, which gives what ``Reader.messages``
-gives). ``sensor_msgs/JointState`` topics are decoded in bulk with numpy (messages of
-one layout at once; any other through the bag's deserializer),
+read once, in one pass, each topic's messages in ``Reader.messages``' order by
+:func:`ilc_motion.mcap_read.read_by_topic`). ``sensor_msgs/JointState`` topics are
+decoded in bulk with numpy (messages of one layout at once; any other through the bag's
+deserializer),
 and a reference whose bytes were decoded before is taken from a small cache.
 
 - :func:`read_reference` -> r, ṙ, r̈ of the ``reference`` topic.
@@ -252,7 +252,7 @@ def open_bag(path: Path | str, topics: Collection[str] | None = None) -> Bag:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
             msgtypes[c.topic] = c.msgtype
         wanted = [c for c in reader.connections if topics is None or c.topic in topics]
-        # reader.messages' messages of each topic, in its order, faster (mcap_read)
+        # reader.messages' messages of each topic, in its order (mcap_read)
         raw = read_by_topic(reader, wanted) if wanted else {}
         return Bag(path, counts, msgtypes, raw, deserialize)
 

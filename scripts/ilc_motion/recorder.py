@@ -11,9 +11,8 @@ AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
 
 - The recorder's own thread takes the serialized messages in batches every few ms
   (rcl take, no executor callback per message: half the recorder's CPU time per
-  trial, see benchmarks/README.md); a batch is written in receive order, in one bulk
-  write of MCAP records (:mod:`ilc_motion.mcap_bulk`: the bytes rosbags' ``Writer.write``
-  would write, ~4× faster per message).
+  trial, see benchmarks/README.md); a batch is written in receive order, all or none
+  of it (:mod:`ilc_motion.mcap_bulk`, through rosbags' public ``Writer.write``).
 - Timestamps are receive times [ns since the epoch]: the DDS reception time of each
   message (rmw ``received_timestamp``; the take time where the rmw gives none).
 - Latched topics that are re-sent by nobody during a trial (reference,
@@ -363,8 +362,8 @@ class _OpenBag:
         self.write_many([(stamp_ns, topic, data)])
 
     def write_many(self, messages: Iterable[tuple[int, str, bytes]]) -> None:
-        """Write messages (receive time [ns], topic, CDR bytes) in their order, in one
-        bulk write (:class:`~ilc_motion.mcap_bulk.BulkWriter`). A stamped message whose
+        """Write messages (receive time [ns], topic, CDR bytes) in their order, all or
+        none (:class:`~ilc_motion.mcap_bulk.BulkWriter`). A stamped message whose
         frame_id names another trial is kept out and counted; the header stamps of the
         others are kept (duplicates counted). The counts grow only once the messages are
         written.

@@ -26,7 +26,9 @@ AnyReader and ``mcap`` + ``mcap-ros2-support`` read the bags.
   missing or wrong, is kept out of every bag and out of the latched messages replayed at
   bag start; it is counted (:attr:`BagRecorder.unauthenticated`,
   ``BagSummary.unauthenticated``, with the topic's other publishers in
-  ``BagSummary.refused_from``) and logged as the nodes log their refusals. Without a key
+  ``BagSummary.refused_from``) and logged as the nodes log their refusals. A second,
+  different feed-forward tagged k (even with the key's tag) is refused the same way:
+  the bags hold the Δu_k the controller applied, the first valid one. Without a key
   every message is recorded, as ``ros2 bag record`` does. ``lffc/parameters`` and
   ``ilc/learner_status`` carry no tag: recorded from anyone.
 - Per bag, the recorder counts messages per topic and, for stamped topics
@@ -121,6 +123,35 @@ def _message_tags(authentic: Callable[[Any, GraphKey], bool]) -> Authenticator:
     return build
 
 
+#: Trials whose first tagged Δu the recorder remembers (its digest).
+_FEEDFORWARDS_REMEMBERED = 64
+
+
+def _first_feedforwards() -> Callable[[Any, GraphKey], bool]:
+    """The feed-forward test: tagged with the key and the first Δu_k of its trial k
+    (or the same values again), as pd_controller applies it. A second, different Δu_k
+    is kept out of the bag and counted with the refused messages: a bag holds the Δu
+    its trial applied only (a player such as Foxglove shows the last /ilc/feedforward
+    it read, which would otherwise be the refused one).
+    """
+    import hashlib
+
+    from ilc_motion_common.array_codec import read_feedforward
+    first: dict[int, bytes] = {}
+
+    def authentic(msg: Any, key: GraphKey) -> bool:
+        if not feedforward_authentic(msg, key):
+            return False
+        ff = read_feedforward(msg)
+        digest = hashlib.blake2b(ff.values.tobytes(), digest_size=16).digest()
+        if ff.trial not in first:
+            first[ff.trial] = digest
+            for old in sorted(first)[:-_FEEDFORWARDS_REMEMBERED]:
+                del first[old]
+        return first[ff.trial] == digest
+    return authentic
+
+
 def _start_authentic(msg: Any, key: GraphKey) -> bool:
     read_trial_start(msg, key)   # ValueError with a missing or wrong tag
     return True
@@ -175,7 +206,8 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
               authenticated=_message_tags(trial_data_authentic)),
     TopicSpec(topics.FEEDFORWARD, FEEDFORWARD_TYPE,
               ilc_qos.BY_TOPIC[topics.FEEDFORWARD], replay_at_bag_start=True,
-              authenticated=_message_tags(feedforward_authentic)),
+              authenticated=lambda key, deserialize: _message_tags(_first_feedforwards())(
+                  key, deserialize)),
     # Not replayed at bag start: a bag holds lffc/parameters only if its trial ran LFFC
     # (the report tells LFFC trials by it).
     TopicSpec(topics.LFFC_PARAMETERS, LFFC_PARAMETERS_TYPE,

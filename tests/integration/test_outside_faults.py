@@ -248,60 +248,62 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
 
 # -- a node with the key sends a second Δu --------------------------------------------------
 
-def test_a_second_different_feedforward_with_the_key_is_refused(baseline: Path,
-                                                                tmp_path: Path) -> None:
-    """A node that holds the graph key sends a second, different, correctly tagged Δu_2
-    (the learner's + 5 A) just after the learner's: the first valid Δu_2 stands in the
-    controller (an early main applied the 9 A, logged at INFO: trial 2 at 5.0e-2 m and
-    trials 3, 4 learned from it) and the orchestrator's verdict goes by the learner's
-    store (an early main kept the last Δu that arrived: a false exit 4). Every figure
-    equals the uninterrupted run's, no event; the controller's WARN names the sender
-    and its /diagnostics status of trial 2 counts the refusal.
-    """
-    from diagnostic_msgs.msg import DiagnosticArray
+SENDER = Path(__file__).with_name('keyed_feedforward_sender.py')
 
-    from ilc_motion_common.graph_auth import load_key
-    from ilc_motion_common.messages import feedforward_message
+
+@pytest.mark.parametrize('mode, value', [('offset', 5.0), ('fill', 1e6)],
+                         ids=['plus_5A', '1e6A'])
+def test_a_second_different_feedforward_with_the_key_is_refused(
+        baseline: Path, tmp_path: Path, mode: str, value: float) -> None:
+    """A separate process that holds the graph key sends a second, different, correctly
+    tagged Δu_2 a few ms after the learner's: the learner's + 5 A, or 1e6 A everywhere.
+    The first valid Δu_2 stands in the controller (an early main applied the 9 A, logged
+    at INFO: trial 2 at 5.0e-2 m and trials 3, 4 learned from it); the 1e6 A one is
+    refused by the current limit; the orchestrator's verdict goes by the learner's store
+    (an early main kept the last Δu that arrived: a false exit 4 for the 1e6 A). Every
+    figure equals the uninterrupted run's, no event; with + 5 A the controller's WARN
+    names the sender and its /diagnostics status of trial 2 counts one refusal; the
+    bags hold the applied Δu_2 only.
+    """
+    import ast
+    import subprocess
+    import sys
     state: dict[str, Any] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
-        if event == 'trial_done' and k == 1:      # Δu_2 is out, trial/start 2 is not
-            intruder = state['intruder'] = Intruder(orch._lease.domain_id)
-            diagnostics = state['diagnostics'] = []
-            intruder.node.create_subscription(DiagnosticArray, '/diagnostics',
-                                              diagnostics.append, 10)
-            wait_until(intruder.matched, 15.0, what='the intruder matched')
-            wait_until(lambda: 'intruder' in orch._control.node_names_on('ilc/feedforward',
-                                                                          'pub'),
-                       15.0, what="the intruder's name in the graph")
-            wait_until(lambda: any(m.trial == 2 for m in intruder.genuine), 10.0,
-                       what="the learner's Δu_2")
-            genuine = next(m for m in intruder.genuine if m.trial == 2)
-            key = load_key(str(orch.run_dir / 'graph.key'))
-            second = feedforward_message(2, np.frombuffer(genuine.values) + 5.0, key)
-            intruder.ff.publish(second)
+        if event == 'trial_data' and k == 1:     # before the learner publishes Δu_2
+            state['sender'] = subprocess.Popen(
+                [sys.executable, str(SENDER), str(orch._lease.domain_id),
+                 str(orch.run_dir / 'graph.key'), '2', mode, repr(value)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        elif event == 'trial_done' and k == 1:   # Δu_2 is out, trial/start 2 is not
+            sender = state['sender']
+            line = sender.stdout.readline()       # blocks until it sent (or gave up)
+            assert line.strip() == 'sent', line
             pd_log = orch.processes['pd_controller'].log_text
-            wait_until(lambda: 'REFUSED a second, different feed-forward tagged 2' in pd_log()
+            refusal = ('REFUSED a second, different feed-forward tagged 2' if mode == 'offset'
+                       else 'feed-forward tagged 2 rejected: max |Δu| 1.000e+06 A')
+            wait_until(lambda: refusal in pd_log()
                        and orch._control.conflicting_feedforwards.get(2), 15.0,
                        what='the controller and the orchestrator to refuse the second Δu_2')
-        elif event == 'trial_done' and k == 2 and 'intruder' in state:
-            wait_until(lambda: any(s.values and s.values[0].value == '2'
-                                   for d in state['diagnostics'] for s in d.status), 10.0,
-                       what="trial 2's /diagnostics")
 
     run = tmp_path / 'run'
     try:
         orch = run_in_process(run, on_event)
     finally:
-        if 'intruder' in state:
-            state['intruder'].close()
-    assert orch.foreign_feedforward_trials == [] and not orch.events
-    pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
-    line = next(t for t in pd_log.splitlines() if 'REFUSED a second, different' in t)
-    # the sender is named by its gid (its node name too once DDS discovery has it)
-    assert line.startswith('[WARN]') and '(gid ' in line, line
-    statuses = [s for d in state['diagnostics'] for s in d.status
-                if s.values and s.values[0].value == '2']
-    values = {v.key: v.value for v in statuses[-1].values}
-    assert values['feedforwards_refused'] == '1', values
+        sender = state.get('sender')
+        out = sender.communicate(input='', timeout=20.0)[0] if sender else ''
+    assert orch.foreign_feedforward_trials == [] and not orch.events, orch.events
     assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+    rows, rows0 = summary(run)['trials'], summary(baseline)['trials']
+    assert [r['rms_error_m'] for r in rows] == [r['rms_error_m'] for r in rows0]
+    # the bag of trial 2 holds the learner's Δu_2 only
+    feedforwards = [m for m in _decoded(_mcap_file(run / 'bags' / 'trial_0002'),
+                                        '/ilc/feedforward') if m.trial == 2]
+    assert len(feedforwards) == 1 and np.max(np.abs(feedforwards[0].values)) < 4.0
+    if mode == 'offset':
+        pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
+        line = next(t for t in pd_log.splitlines() if 'REFUSED a second, different' in t)
+        assert line.startswith('[WARN]') and 'intruder (gid' in line, line
+        values = ast.literal_eval(out.split('diagnostics ', 1)[1].strip())
+        assert values['feedforwards_refused'] == '1', values

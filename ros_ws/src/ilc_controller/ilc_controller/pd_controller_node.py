@@ -53,7 +53,7 @@ One Δu per trial: the first valid feed-forward tagged k stands for trial k (its
 included); a different one tagged k later, even with the graph key's tag, is refused,
 logged at WARN with the topic's publishers and counted (``feedforwards_refused`` in
 the trial's /diagnostics status); the same values again (a latched re-delivery) are
-taken as the same Δu_k.
+taken as the same Δu_k, counted (``feedforwards_repeated``), not warned about.
 
 With ``graph_key_file`` set (the orchestrator sets it), every input that steers the
 machine (reference, feed-forward, ``trial/start``, state) must carry the graph key's
@@ -199,6 +199,7 @@ class PDControllerNode(Node):
         # The digest of the first valid Δu_k by tag k, and the different ones refused.
         self._ff_first: dict[int, bytes] = {}
         self._ff_conflicts: dict[int, int] = {}
+        self._ff_repeats: dict[int, int] = {}     # the same Δu_k again, by tag k
         self._ff_conflict_log = Throttle(period_s=1.0, burst=3)
         self._pending_trial: int | None = None   # trial/start seen, not yet armed
         self._pending_phase = Phase.PD            # its phase (TrialStart.phase)
@@ -300,9 +301,14 @@ class PDControllerNode(Node):
         again; a different one is refused (False: counted, logged at WARN).
         """
         digest = hashlib.blake2b(values.tobytes(), digest_size=16).digest()
-        first = self._ff_first.setdefault(k, digest)
-        for old in sorted(self._ff_first)[:-_FEEDFORWARDS_REMEMBERED]:
-            del self._ff_first[old]
+        first = self._ff_first.get(k)
+        if first is None:
+            self._ff_first[k] = first = digest
+            for old in sorted(self._ff_first)[:-_FEEDFORWARDS_REMEMBERED]:
+                del self._ff_first[old]
+        elif first == digest:   # byte-identical: a latched re-delivery, harmless
+            self._ff_repeats[k] = self._ff_repeats.get(k, 0) + 1
+            return True
         if first == digest:
             return True
         refused = self._ff_conflicts[k] = self._ff_conflicts.get(k, 0) + 1
@@ -395,9 +401,11 @@ class PDControllerNode(Node):
             rec.trial, rec.phase, health, peak, self.get_clock().now().to_msg(),
             ','.join(self._joints), peaks,
             {'feedforwards_refused': self._ff_conflicts.get(rec.trial, 0),
+             'feedforwards_repeated': self._ff_repeats.get(rec.trial, 0),
              'messages_refused': sum(log.count for log in self._refused.values())}))
-        for old in [j for j in self._ff_conflicts if j < rec.trial]:
-            del self._ff_conflicts[old]
+        for counts in (self._ff_conflicts, self._ff_repeats):
+            for old in [j for j in counts if j < rec.trial]:
+                del counts[old]
         if rec.phase is Phase.LFFC:
             self.get_logger().info(f'trial {rec.trial}: LFFC parameters at the end: '
                                    f'{self._lffc_text()}')

@@ -231,9 +231,16 @@ class _Control:
     def publish_start(self, k: int, n_samples: int) -> None:
         """``trial/start`` k of N samples in the plan's phase, with the next seq, tagged."""
         from ilc_motion_common.graph_guard import trial_start_msg
-        self._start_seq += 1
+        self._start_seq += 1   # the attempt the start begins (graph_auth.sample_attempt)
         self.start_pub.publish(trial_start_msg(k, self._start_seq, n_samples, self._key,
                                                self._phase_of(k)))
+
+    @property
+    def next_attempt(self) -> int:
+        """The attempt id the next :meth:`publish_start` begins: its seq (the plant and
+        the controller tag the attempt's samples ``"<k>.<seq>:<tag>"``).
+        """
+        return self._start_seq + 1
 
 
 def learners_record(storage_dir: str, k: int, shape: tuple[int, ...]) -> np.ndarray | None:

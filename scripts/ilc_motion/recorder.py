@@ -228,16 +228,19 @@ _SAMPLE_CHECKS = {'sensor_msgs/msg/JointState': JointStateChecker().check}
 _LENGTH = struct.Struct('<I')  # CDR string length (frame_id, after the stamp)
 
 
-def _frame_trial(data: bytes) -> int | None:
-    """The trial index in a stamped message's ``header.frame_id`` ("<k>" or
-    "<k>:<tag>") read straight from the CDR bytes (4-byte encapsulation, stamp, then
-    the string's uint32 length incl. NUL and its characters); None when absent.
+def _frame_trial_attempt(data: bytes) -> tuple[int | None, int]:
+    """(trial, attempt) of a stamped message's ``header.frame_id`` ("<k>", "<k>:<tag>",
+    "<k>.<a>:<tag>") read straight from the CDR bytes (4-byte encapsulation, stamp, then
+    the string's uint32 length incl. NUL and its characters): trial None when absent,
+    attempt 0 without one.
     """
     if len(data) < 16:
-        return None
+        return None, 0
     (length,) = _LENGTH.unpack_from(data, 12)
-    text = bytes(data[16:16 + max(0, min(length - 1, 24))]).split(b':', 1)[0]
-    return int(text) if text.isdigit() else None
+    text = bytes(data[16:16 + max(0, min(length - 1, 32))]).split(b':', 1)[0]
+    named, _, attempt = text.partition(b'.')
+    return (int(named) if named.isdigit() else None,
+            int(attempt) if attempt.isdigit() else 0)
 
 
 def count_on_grid(stamps: Iterable[tuple[int, int]], dt_ns: int, count: int) -> int:
@@ -347,9 +350,12 @@ class _OpenBag:
     """The writer and the bookkeeping of the bag being written."""
 
     def __init__(self, path: Path, specs: Sequence[tuple[TopicSpec, str]],
-                 trial: int | None = None, typestore: Any = None) -> None:
+                 trial: int | None = None, typestore: Any = None,
+                 min_attempt: int = 0) -> None:
         """``typestore``: rosbags typestore of every recorded type (Jazzy +
         ilc_interfaces: the bag embeds their schemas); None builds one (~35 ms).
+        ``min_attempt``: a sample of an attempt 0 < a < min_attempt (a late sample of
+        an aborted attempt of the trial) is kept out, as one of another trial.
         """
         from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -358,6 +364,7 @@ class _OpenBag:
         typestore = interfaces_typestore() if typestore is None else typestore
         self.path = path
         self.trial = trial
+        self.min_attempt = min_attempt
         self.typestore = typestore
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
@@ -365,7 +372,8 @@ class _OpenBag:
         self.connections: dict[str, Any] = {}
         self.summary = BagSummary(path=path)
         self.stamps: dict[str, set[tuple[int, int]]] = {}
-        self._trial_of: dict[bytes, int | None] = {}   # frame_id bytes -> trial it names
+        # frame_id bytes -> the trial it names (-1: an earlier attempt of the bag's trial)
+        self._trial_of: dict[bytes, int | None] = {}
         for spec, resolved in specs:
             self.connections[resolved] = self.writer.add_connection(
                 resolved, spec.msgtype, typestore=typestore,
@@ -377,7 +385,9 @@ class _OpenBag:
                 self.summary.other_trial[resolved] = 0
 
     def _frame_trial(self, data: bytes) -> int | None:
-        """:func:`_frame_trial`, remembered per frame_id (a stream repeats one)."""
+        """The trial the frame_id names (:func:`_frame_trial_attempt`; -1 for an attempt
+        before ``min_attempt``), remembered per frame_id (a stream repeats one).
+        """
         if len(data) < 16:
             return None
         (length,) = _LENGTH.unpack_from(data, 12)
@@ -387,7 +397,10 @@ class _OpenBag:
         except KeyError:
             if len(self._trial_of) >= 64:   # a flood of frame_ids cannot grow it
                 self._trial_of.clear()
-            named = self._trial_of[frame] = _frame_trial(data)
+            named, attempt = _frame_trial_attempt(data)
+            if 0 < attempt < self.min_attempt:
+                named = -1
+            self._trial_of[frame] = named
             return named
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
@@ -725,10 +738,13 @@ class BagRecorder(Node):
                         unauthenticated[topic] = unauthenticated.get(topic, 0) + 1
 
     # -- bag control (any thread) ------------------------------------------------------
-    def start_bag(self, path: Path | str, trial: int | None = None) -> None:
+    def start_bag(self, path: Path | str, trial: int | None = None,
+                  min_attempt: int = 0) -> None:
         """Open a new bag at ``path`` (must not exist) and write the last latched
         messages received before (reference, feed-forward) into it. With ``trial``,
-        states and commands whose ``header.frame_id`` names another trial are kept out.
+        states and commands whose ``header.frame_id`` names another trial, or an
+        attempt 0 < a < ``min_attempt`` (the seq of the bag's first ``trial/start``:
+        a late sample of an aborted attempt), are kept out.
 
         Raises:
             RuntimeError: a bag is already open.
@@ -740,7 +756,7 @@ class BagRecorder(Node):
         with self._lock:
             if self._bag is not None:
                 raise RuntimeError(f'a bag is already open: {self._bag.path}')
-            bag = _OpenBag(path, self._specs, trial, self._typestore)
+            bag = _OpenBag(path, self._specs, trial, self._typestore, min_attempt)
             self._typestore = bag.typestore  # built once (~35 ms): the types do not change
             now = time.time_ns()
             for topic, data in self._latched.items():

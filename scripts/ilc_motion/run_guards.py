@@ -121,9 +121,12 @@ class RunGuards:
         return True
 
     def _start_trial_bag(self, bag_path: Path, k: int) -> None:
-        """Open trial k's bag; one a full disk left half-created is removed."""
+        """Open trial k's bag (for the attempt the next trial/start begins: samples of an
+        earlier attempt are kept out); one a full disk left half-created is removed.
+        """
         try:
-            self._recorder.start_bag(bag_path, trial=k)
+            self._recorder.start_bag(bag_path, trial=k,
+                                     min_attempt=self._control.next_attempt)
         except OSError as exc:
             if is_disk_full(exc):
                 shutil.rmtree(bag_path, ignore_errors=True)

@@ -20,6 +20,7 @@ rclpy = pytest.importorskip('rclpy')
 from builtin_interfaces.msg import Duration  # noqa: E402
 from ilc_interfaces.msg import Feedforward, LearnerStatus, TrialData, TrialStart  # noqa: E402
 from ilc_motion.launcher import wait_until  # noqa: E402
+from ilc_motion_common.graph_auth import sample_trial  # noqa: E402
 from ilc_motion_common.graph_guard import trial_start_msg  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from test_nodes import (DT, DT_NS, LEARNER, PD, STARTUP_S, TRAJ, Probe,  # noqa: E402
@@ -111,7 +112,7 @@ def test_two_joint_controller_answers_both_motors_as_the_numpy_controller(
                STARTUP_S, what='the controller to get the reference and Δu_0')
 
     def commands(k: int, i: int) -> list[JointState]:
-        return [m for m in probe.msgs[topics.SLIDER_COMMAND] if m.header.frame_id == str(k)
+        return [m for m in probe.msgs[topics.SLIDER_COMMAND] if sample_trial(m.header.frame_id) == k
                 and m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == i * DT_NS]
 
     def trial_data(k: int):

@@ -98,6 +98,65 @@ def test_controller_paused_past_the_trial_deadline_reruns_the_trial(
     assert_same_learning_as_baseline(run, baseline, exact_bags=False)
 
 
+@pytest.fixture(scope='module')
+def lffc_baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The uninterrupted run with an LFFC trial 1 (``lffc_trials: 1``)."""
+    run = tmp_path_factory.mktemp('lffc_baseline') / 'run'
+    orch = run_in_process(run, lffc_trials=1)
+    assert not orch.events and not orch.incomplete_bags
+    return run
+
+
+@pytest.mark.parametrize('k, phase', [(1, 'lffc'), (3, 'ilc')], ids=['lffc', 'ilc'])
+def test_plant_paused_past_the_trial_deadline_gives_a_rerun_that_repeats(
+        request: pytest.FixtureRequest, tmp_path: Path, k: int, phase: str) -> None:
+    """SIGSTOP slider_sim at 0.8 of trial k (the LFFC trial 1, the ILC trial 3)
+    for longer than trial_timeout_s, then SIGCONT: trial k is rerun and every figure of
+    the run (max|e| and RMS of every trial, the final Δu) equals the uninterrupted
+    run's. An early main started the LFFC rerun from the aborted attempt's adapted
+    parameters and took the aborted attempt's late states in the rerun (trial 1 rerun
+    twice at 9.93e-4 m instead of 2.476e-3 m, 4 of 5 trials off). Now each sample names
+    its attempt (the trial/start's seq): a late one is dropped and counted.
+    """
+    lffc_trials = 1 if phase == 'lffc' else 0
+    baseline = request.getfixturevalue('lffc_baseline' if lffc_trials else 'baseline')
+    paused: dict[str, Any] = {}
+    timeout_s = 8.0
+
+    def on_event(event: str, j: int, orch: Orchestrator) -> None:
+        if event == 'trial_started' and j == k and not paused:
+            # at 0.8 N: the printer reference moves (and the LFFC adapts) late in the trial
+            wait_until(lambda: orch.recorder.bag_count('slider/state') >= 4 * N // 5, 15.0,
+                       poll_s=0.002, what=f'0.8 of trial {j}')
+            pid = orch.processes['slider_sim'].pid
+            os.killpg(pid, signal.SIGSTOP)
+            paused['pid'] = pid
+            # resumed by a thread once the orchestrator has given up on this attempt
+            timer = paused['timer'] = threading.Timer(timeout_s + 4.0, os.killpg,
+                                                      (pid, signal.SIGCONT))
+            timer.start()
+
+    run = tmp_path / 'run'
+    try:
+        orch = run_in_process(run, on_event, trial_timeout_s=timeout_s,
+                              lffc_trials=lffc_trials)
+    finally:
+        if 'timer' in paused:
+            paused['timer'].join()
+    events = [e['event'] for e in orch.events]
+    assert list(orch.trial_reruns) == [k] and orch.trial_reruns[k] >= 1, orch.trial_reruns
+    assert set(events) <= {'trial_stalled', 'trial_rerun', 'trial_start_resent'}, events
+    assert_same_learning_as_baseline(run, baseline, exact_bags=False)
+    rows, rows0 = summary(run)['trials'], summary(baseline)['trials']
+    assert rows[k]['phase'] == phase
+    for name in ('max_abs_error_m', 'rms_error_m'):
+        assert [r[name] for r in rows] == [r[name] for r in rows0], name
+    # the aborted attempt's late samples were dropped (by the controller or the plant)
+    pd_log = (run / 'logs' / 'pd_controller.log').read_text(errors='replace')
+    sim_log = (run / 'logs' / 'slider_sim.log').read_text(errors='replace')
+    assert 'dropped a state of attempt' in pd_log or 'dropped a command of attempt' in sim_log
+
+
 def test_restarted_controller_gives_no_false_lost_samples_alarm(
         baseline: Path, tmp_path: Path) -> None:
     """Kill pd_controller mid-trial: it is restarted and the trial reruns. A resent state

@@ -309,3 +309,38 @@ def test_the_verdict_goes_by_the_learners_store_not_the_last_feedforward(
     orch._check_applied_feedforward(3)
     assert orch.foreign_feedforward_trials == [3]
     assert '9.000e+00' in orch.events[0]['detail']
+
+
+def test_an_attempt_is_in_the_frame_id_and_under_the_tag() -> None:
+    """A sample of attempt a > 0 of trial k is named "<k>.<a>:<tag>", its tag covers a:
+    a late sample of an aborted attempt (a = 3) is no sample of the rerun (a = 4), for
+    the nodes' checks and for the recorder's verifier on the CDR bytes; attempt 0 keeps
+    the bytes and the frame_id of a sample without one.
+    """
+    from ilc_motion_common.graph_auth import sample_attempt, sample_trial
+    assert KEY.state_tag(2, 5_000_000, 0.01, 0.2, 1.5, 0) == \
+        KEY.state_tag(2, 5_000_000, 0.01, 0.2, 1.5)
+    assert KEY.state_tag(2, 5_000_000, 0.01, 0.2, 1.5, 3) == \
+        KEY.joints_state_tag(2, 5_000_000, [0.01], [0.2], [1.5], 3)
+    assert KEY.command_tag(2, 5_000_000, 0.5, 3) == KEY.joints_command_tag(2, 5_000_000,
+                                                                            [0.5], 3)
+    tag = KEY.state_tag(2, 5_000_000, 0.01, 0.2, 1.5, 3)
+    assert KEY.state_ok(tag, 2, 5_000_000, 0.01, 0.2, 1.5, 3)
+    assert not KEY.state_ok(tag, 2, 5_000_000, 0.01, 0.2, 1.5, 4)
+    assert not KEY.state_ok(tag, 2, 5_000_000, 0.01, 0.2, 1.5)
+    assert not KEY.command_ok(KEY.command_tag(2, 5_000_000, 0.5, 3), 2, 5_000_000, 0.5, 4)
+    assert sample_frame_id(2, tag, 3) == f'2.3:{tag}' and sample_frame_id(2, None, 3) == '2.3'
+    assert sample_frame_id(2, tag, 0) == f'2:{tag}'
+    assert [sample_attempt(f) for f in (f'2.3:{tag}', '2.3', f'2:{tag}', '2', '', '2.x:y')] \
+        == [3, 3, 0, 0, 0, 0]
+    assert [sample_trial(f) for f in (f'2.3:{tag}', '2.3', f'2:{tag}', 'x.3')] == \
+        [2, 2, 2, None]
+    states = SampleTagVerifier(KEY, STATE)
+    y, v, f = [0.01], [0.2], [1.5]
+
+    def state(a: int, named: int) -> bytes:
+        t = KEY.joints_state_tag(2, 5_000_000, y, v, f, a)
+        return cdr.encode(0, 5_000_000, sample_frame_id(2, t, named), ['j0'], y, v, f)
+    assert states.ok(state(3, 3)) and states.ok(state(0, 0))
+    assert not states.ok(state(3, 4)) and not states.ok(state(3, 0))
+    assert not states.ok(state(0, 3))

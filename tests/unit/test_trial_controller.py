@@ -299,3 +299,33 @@ def test_two_uncoupled_joints_are_two_one_joint_closed_loops():
                 got = both[name] if name == 't' else both[name][j]
                 np.testing.assert_allclose(got, values, rtol=0.0, atol=1e-12, err_msg=name)
     assert np.max(np.abs(both['e'])) < 1e-2
+
+
+def test_a_rerun_of_an_lffc_trial_starts_from_its_start_parameters():
+    """LFFC trial 1 aborted half-way and armed again repeats trial 1 bit for bit (an
+    early main started the rerun from the aborted attempt's adapted parameters: the
+    issue's rerun of trial 1 at 9.93e-4 m instead of 2.476e-3 m); trial 2 then starts
+    from trial 1's end, as without the abort.
+    """
+    ref = printer_profile(dt=DT, duration_s=0.5)
+    sim = SliderSimulation(LinearFrictionPlant.rigid(), DT, disturbance=Disturbance(2.0, 0.3))
+
+    def lffc_runs(abort_at: int | None) -> list:
+        lffc = MRASFeedforward(LFFCSettings(30.0, 30.0, 30.0, 30.0))
+        tc = TrialController(PD, lffc)
+        if abort_at is not None:
+            sim.reset(1)
+            tc.arm(1, ref, None, Phase.LFFC)
+            for n in range(abort_at):
+                y, v = sim.measurement()
+                u = tc.receive_one(n * DT_NS, (y,), (v,))
+                assert u is not None
+                sim.step(u)
+            tc.abandon()
+            assert lffc.parameters != LFFCSettings(30.0, 30.0, 30.0, 30.0).initial_parameters
+        return [run_trial(sim, tc, ref, None, trial=k, phase=Phase.LFFC) for k in (1, 2)]
+
+    clean, rerun = lffc_runs(None), lffc_runs(3 * ref.n // 4)
+    for a, b in zip(clean, rerun):
+        for name in a.signals:
+            np.testing.assert_array_equal(a.signals[name], b.signals[name], err_msg=name)

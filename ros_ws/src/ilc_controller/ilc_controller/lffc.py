@@ -216,6 +216,12 @@ class MRASFeedforward:
         self._t0, self._t1, self._t2, self._t3 = (values[0] * self._as, values[1] * self._vs,
                                                   values[2], values[3])
 
+    def restore_normalized_parameters(self, theta: tuple[float, float, float, float]) -> None:
+        """Set θ exactly (the values :attr:`normalized_parameters` gave, in A): a rerun
+        of a trial starts bit for bit from its start-of-trial parameters.
+        """
+        self._t0, self._t1, self._t2, self._t3 = (float(t) for t in theta)
+
     def reset_parameters(self) -> None:
         """Back to the initial parameters of the settings; clears the stored regressor."""
         self.set_parameters(*self.settings.initial_parameters)

@@ -55,6 +55,16 @@ logged at WARN with the topic's publishers and counted (``feedforwards_refused``
 the trial's /diagnostics status); the same values again (a latched re-delivery) are
 taken as the same Δu_k, counted (``feedforwards_repeated``), not warned about.
 
+Attempts: a trial/start begins an attempt of trial k, its seq the attempt id; the
+commands carry it (``header.frame_id`` ``"<k>.<seq>:<tag>"``, the tag covering it,
+:mod:`ilc_motion_common.graph_auth`) and a state of another attempt (a late sample of
+an aborted attempt, e.g. from a plant that was paused past the trial's deadline) is
+dropped and counted (``late_states_dropped`` in /diagnostics); a state naming no
+attempt (``"<k>"``, made by hand) is taken as the running attempt's, and with the key
+its tag must still cover the running attempt. A rerun of an LFFC
+trial starts from that trial's start parameters
+(:class:`ilc_controller.trial_controller.TrialController`).
+
 With ``graph_key_file`` set (the orchestrator sets it), every input that steers the
 machine (reference, feed-forward, ``trial/start``, state) must carry the graph key's
 tag (:mod:`ilc_motion_common.graph_auth`); others are refused with an error naming
@@ -84,7 +94,7 @@ from ilc_motion_common.array_codec import (PHASE_NAMES, CodecError, feedforward_
                                            lffc_parameters_msg, read_feedforward,
                                            read_trial_start, trial_data_msg)
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.graph_auth import sample_frame_id, sample_tag
+from ilc_motion_common.graph_auth import sample_attempt, sample_frame_id, sample_tag
 from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
                                            received_reference)
 from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
@@ -178,6 +188,10 @@ class PDControllerNode(Node):
             (topics.REFERENCE, 'trajectory_server'), (topics.FEEDFORWARD, 'ilc_learner'),
             (topics.TRIAL_START, 'ilc_orchestrator'), (topics.SLIDER_STATE, 'slider_sim'))}
         self._start_seq = 0                       # seq of the last trial/start accepted
+        # The armed attempt: the seq of the trial/start that began it (states and
+        # commands carry it, "<k>.<seq>:<tag>"); states of another attempt are dropped.
+        self._attempt = 0
+        self.late_states = 0                      # dropped this trial (another attempt)
         # The joints, in order: the reference, feed-forward and states must name them.
         self._joints = tuple(p[JOINT_NAMES_SPEC.name])
         self._joint_list = list(self._joints)
@@ -345,6 +359,8 @@ class PDControllerNode(Node):
             tc.abandon()
         self._pending_trial = k
         self._pending_phase = Phase(start.phase)
+        self._attempt = seq
+        self.late_states = 0
         self._try_arm()
 
     def _try_arm(self) -> None:
@@ -402,6 +418,7 @@ class PDControllerNode(Node):
             ','.join(self._joints), peaks,
             {'feedforwards_refused': self._ff_conflicts.get(rec.trial, 0),
              'feedforwards_repeated': self._ff_repeats.get(rec.trial, 0),
+             'late_states_dropped': self.late_states,
              'messages_refused': sum(log.count for log in self._refused.values())}))
         for counts in (self._ff_conflicts, self._ff_repeats):
             for old in [j for j in counts if j < rec.trial]:
@@ -445,6 +462,10 @@ class PDControllerNode(Node):
                                f"controller's joint_names are {self._joint_list}")
             return
         stamp_ns = msg.sec * _NS_PER_S + msg.nanosec
+        attempt = sample_attempt(msg.frame_id)
+        if attempt and attempt != self._attempt:
+            self._late_state(msg.frame_id, stamp_ns)
+            return
         if self._key is not None and not self._authentic(msg, stamp_ns):
             return
         n = tc.next_sample
@@ -472,14 +493,15 @@ class PDControllerNode(Node):
         """
         key = self._key
         k = self._tc.trial
+        a = self._attempt
         if self._one:
             currents = [u]
-            tag = None if key is None else key.command_tag(k, stamp_ns, u)
+            tag = None if key is None else key.command_tag(k, stamp_ns, u, a)
         else:
             currents = u.tolist()
-            tag = None if key is None else key.joints_command_tag(k, stamp_ns, currents)
+            tag = None if key is None else key.joints_command_tag(k, stamp_ns, currents, a)
         self._cmd_pub.publish(joint_state_cdr.encode(
-            sec, nanosec, sample_frame_id(k, tag), self._motors, (), (), currents))
+            sec, nanosec, sample_frame_id(k, tag, a), self._motors, (), (), currents))
 
     def _authentic(self, msg: joint_state_cdr.JointStateSample, stamp_ns: int) -> bool:
         """The state carries the graph key's tag for this trial (else refused, logged)."""
@@ -488,16 +510,28 @@ class PDControllerNode(Node):
         try:
             if self._one:
                 ok = key.state_ok(tag, self._tc.trial, stamp_ns, msg.position[0],
-                                  msg.velocity[0], msg.effort[0])
+                                  msg.velocity[0], msg.effort[0], self._attempt)
             else:
                 ok = key.joints_state_ok(tag, self._tc.trial, stamp_ns, msg.position,
-                                        msg.velocity, msg.effort)
+                                        msg.velocity, msg.effort, self._attempt)
         except (IndexError, TypeError, ValueError, struct.error):
             ok = False
         if not ok:
             self._refused[topics.SLIDER_STATE].refuse(
                 f'trial {self._tc.trial}, stamp {stamp_ns / 1e9:.6f} s')
         return ok
+
+    def _late_state(self, frame_id: str, stamp_ns: int) -> None:
+        """A state of another attempt than the armed one (a late sample of an aborted
+        attempt): dropped, never answered or stored, counted (``late_states_dropped``
+        in the trial's /diagnostics status).
+        """
+        self.late_states += 1
+        self.get_logger().info(
+            f'dropped a state of attempt {sample_attempt(frame_id)} (frame_id '
+            f'{frame_id[:24]!r}, stamp {stamp_ns / 1e9:.6f} s): trial {self._tc.trial} runs '
+            f'attempt {self._attempt}; {self.late_states} dropped this trial',
+            throttle_duration_sec=1.0)
 
     def _refuse_state(self, what: str) -> None:
         """A state that is malformed or does not name the controller's joints: refused,

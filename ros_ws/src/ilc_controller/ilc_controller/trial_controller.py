@@ -31,7 +31,9 @@ u_fb = Kp·e + Kd·ė (:class:`ilc_controller.pd.PDController`) and
 - PD and ILC trials: u = u_fb + Δu_k[n] (in PD trials Δu_0 = 0 from the learner);
 - LFFC trials: u = u_fb + u_lffc[n], Δu_k is not applied; u_lffc = MRAS learning
   feed-forward (:class:`ilc_controller.lffc.MRASFeedforward`), whose parameters
-  then adapt with u_fb and carry over from one LFFC trial to the next.
+  then adapt with u_fb and carry over from one LFFC trial to the next. Arming an LFFC
+  trial k keeps its start parameters; arming k again (a rerun of an aborted or
+  refused attempt) restores them, so the rerun repeats trial k exactly.
 
 A feed-forward whose magnitude exceeds the current limit is refused
 (:meth:`TrialController.check_feedforward`), never clipped: the drive (slider_sim)
@@ -212,6 +214,8 @@ class TrialController:
         self._lffc_rd = self._lffc_rd_ll[0]
         self._lffc_rdd = self._lffc_rdd_ll[0]
         self._lffc_theta = self._theta_ll[0]
+        # (trial k, every joint's θ when LFFC trial k was first armed): a rerun's start
+        self._lffc_start: tuple[int, list[tuple[float, float, float, float]]] | None = None
 
     # ------------------------------------------------------ once per trial
     def _rows(self, name: str, values: Any) -> np.ndarray:
@@ -295,6 +299,7 @@ class TrialController:
                 raise ValueError(f'trial {trial} is an LFFC trial but the controller has no '
                                  'LFFC')
             rdd = self._rows('reference acceleration', reference.acceleration)
+            self._lffc_snapshot(int(trial))
             for j, lffc in enumerate(self.lffcs):
                 rd_ff, rdd_ff = lffc.reference_inputs(r[j], rd[j], rdd[j], dt)
                 self._lffc_rd_ll[j][:] = rd_ff.tolist()
@@ -316,6 +321,18 @@ class TrialController:
         self._faults_logged.clear()
         self.next_sample = 0
         self.active = True
+
+    def _lffc_snapshot(self, trial: int) -> None:
+        """LFFC trial ``trial`` armed: keep every joint's θ at its first arming, restore
+        them at a later one (a rerun starts from the start-of-trial parameters).
+        """
+        assert self.lffcs is not None
+        start = self._lffc_start
+        if start is not None and start[0] == trial:
+            for lffc, theta in zip(self.lffcs, start[1]):
+                lffc.restore_normalized_parameters(theta)
+        else:
+            self._lffc_start = (trial, [lf.normalized_parameters for lf in self.lffcs])
 
     def abandon(self) -> None:
         """Stop the active trial (no more states are answered until the next ``arm``)."""

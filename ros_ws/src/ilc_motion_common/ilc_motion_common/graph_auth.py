@@ -19,7 +19,10 @@ Where the tag is: always in ``header.frame_id``:
   trial index, the stamp and the values, so a replayed message of another trial is
   refused; with n joints the tag covers the n values of each field
   (:meth:`GraphKey.joints_state_tag`, :meth:`GraphKey.joints_command_tag`, the same
-  bytes as the one-joint tags for n = 1). ``reference`` (JointTrajectory):
+  bytes as the one-joint tags for n = 1). A sample of attempt a > 0 of trial k (the
+  seq of the ``trial/start`` that began it; a rerun is a new attempt) has
+  ``"<k>.<a>:<tag>"``, the tag covering a too (``attempt=`` of the tag methods), so a
+  late sample of an aborted attempt is told from the rerun's. ``reference`` (JointTrajectory):
   ``header.frame_id = "<tag>"``, over dt and every joint's r, ṙ, r̈.
 - ``trial/start`` (ilc_interfaces/TrialStart), ``ilc/trial_data`` (TrialData),
   ``ilc/feedforward`` (Feedforward): ``header.frame_id = "<k>:<tag>"``, the tag over
@@ -61,6 +64,7 @@ COMMAND_TIMING = b'W'
 _STATE = struct.Struct('<IQddd')    # trial, stamp [ns], position [m], velocity [m/s], effort [N]
 _COMMAND = struct.Struct('<IQd')    # trial, stamp [ns], current [A]
 _SAMPLE_HEAD = struct.Struct('<IQ')  # trial, stamp [ns]: what every sample tag starts with
+_ATTEMPT = struct.Struct('<I')       # the attempt a > 0, after the head (none for a = 0)
 
 #: The JointState fields (0 position, 1 velocity, 2 effort) a sample's tag covers after
 #: trial and stamp, in order, per kind: a state's n positions [m], n velocities [m/s] and
@@ -126,18 +130,26 @@ class GraphKey:
 
     # -- per sample (hot path: one struct.pack and one BLAKE2b, ~1 µs) -------------------
     def state_tag(self, trial: int, stamp_ns: int, position_m: float, velocity_mps: float,
-                  effort_n: float) -> str:
+                  effort_n: float, attempt: int = 0) -> str:
+        if attempt:
+            return self.sample_tag(STATE, trial, stamp_ns, struct.pack(
+                '<3d', position_m, velocity_mps, effort_n), attempt)
         return hashlib.blake2b(STATE + _STATE.pack(trial, stamp_ns, position_m, velocity_mps,
                                                    effort_n),
                                key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
 
-    def command_tag(self, trial: int, stamp_ns: int, current_a: float) -> str:
+    def command_tag(self, trial: int, stamp_ns: int, current_a: float,
+                    attempt: int = 0) -> str:
+        if attempt:
+            return self.sample_tag(COMMAND, trial, stamp_ns, struct.pack('<d', current_a),
+                                   attempt)
         return hashlib.blake2b(COMMAND + _COMMAND.pack(trial, stamp_ns, current_a),
                                key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
 
     # -- several joints: the same bytes as above for one joint (n values of each) -------
     def joints_state_tag(self, trial: int, stamp_ns: int, positions_m: Sequence[float],
-                         velocities_mps: Sequence[float], efforts_n: Sequence[float]) -> str:
+                         velocities_mps: Sequence[float], efforts_n: Sequence[float],
+                         attempt: int = 0) -> str:
         """Tag of a state of n joints: trial, stamp, the n positions, the n velocities,
         the n efforts; for one joint equal to :meth:`state_tag`.
         """
@@ -146,41 +158,47 @@ class GraphKey:
             raise ValueError(f'state of {n} position(s), {len(velocities_mps)} velocity(ies), '
                              f'{len(efforts_n)} effort(s): give n of each')
         return self.sample_tag(STATE, trial, stamp_ns, struct.pack(
-            f'<{3 * n}d', *positions_m, *velocities_mps, *efforts_n))
+            f'<{3 * n}d', *positions_m, *velocities_mps, *efforts_n), attempt)
 
     def joints_command_tag(self, trial: int, stamp_ns: int,
-                           currents_a: Sequence[float]) -> str:
+                           currents_a: Sequence[float], attempt: int = 0) -> str:
         """Tag of a command of n joints' currents; for one joint equal to
         :meth:`command_tag`.
         """
         return self.sample_tag(COMMAND, trial, stamp_ns,
-                               struct.pack(f'<{len(currents_a)}d', *currents_a))
+                               struct.pack(f'<{len(currents_a)}d', *currents_a), attempt)
 
-    def sample_tag(self, kind: bytes, trial: int, stamp_ns: int, values: bytes) -> str:
+    def sample_tag(self, kind: bytes, trial: int, stamp_ns: int, values: bytes,
+                   attempt: int = 0) -> str:
         """Tag of a state or command (``kind`` STATE or COMMAND) of trial ``trial``
         stamped ``stamp_ns`` [ns], whose :data:`SAMPLE_FIELDS` are ``values``:
-        little-endian float64 bytes, field after field. Every sample tag is this one.
+        little-endian float64 bytes, field after field, of attempt ``attempt`` (0: the
+        bytes of a sample without an attempt). Every sample tag is this one.
         """
-        return hashlib.blake2b(kind + _SAMPLE_HEAD.pack(trial, stamp_ns) + values,
+        head = _SAMPLE_HEAD.pack(trial, stamp_ns)
+        if attempt:
+            head += _ATTEMPT.pack(attempt)
+        return hashlib.blake2b(kind + head + values,
                                key=self._key, digest_size=_DIGEST_BYTES).hexdigest()
 
     def joints_state_ok(self, tag: str, trial: int, stamp_ns: int,
                         positions_m: Sequence[float], velocities_mps: Sequence[float],
-                        efforts_n: Sequence[float]) -> bool:
+                        efforts_n: Sequence[float], attempt: int = 0) -> bool:
         return self.same(tag, self.joints_state_tag(trial, stamp_ns, positions_m,
-                                                     velocities_mps, efforts_n))
+                                                     velocities_mps, efforts_n, attempt))
 
     def joints_command_ok(self, tag: str, trial: int, stamp_ns: int,
-                          currents_a: Sequence[float]) -> bool:
-        return self.same(tag, self.joints_command_tag(trial, stamp_ns, currents_a))
+                          currents_a: Sequence[float], attempt: int = 0) -> bool:
+        return self.same(tag, self.joints_command_tag(trial, stamp_ns, currents_a, attempt))
 
     def state_ok(self, tag: str, trial: int, stamp_ns: int, position_m: float,
-                 velocity_mps: float, effort_n: float) -> bool:
+                 velocity_mps: float, effort_n: float, attempt: int = 0) -> bool:
         return self.same(tag, self.state_tag(trial, stamp_ns, position_m, velocity_mps,
-                                              effort_n))
+                                              effort_n, attempt))
 
-    def command_ok(self, tag: str, trial: int, stamp_ns: int, current_a: float) -> bool:
-        return self.same(tag, self.command_tag(trial, stamp_ns, current_a))
+    def command_ok(self, tag: str, trial: int, stamp_ns: int, current_a: float,
+                   attempt: int = 0) -> bool:
+        return self.same(tag, self.command_tag(trial, stamp_ns, current_a, attempt))
 
     # -- once per trial --------------------------------------------------------------------
     def reference_tag(self, dt_ns: int, arrays: Iterable[bytes | memoryview]) -> str:
@@ -246,23 +264,28 @@ class SampleTagVerifier:
         colon = data.find(b':', start, end)
         if spans is None or colon < 0 or end - colon - 1 != TAG_HEX_CHARS:
             return False
-        named = data[start:colon]
-        if not named.isdigit():
+        named, dot, attempt = data[start:colon].partition(b'.')
+        if not named.isdigit() or (dot and not attempt.isdigit()):
             return False
         sec, nanosec = STAMP.unpack_from(data, STAMP_OFFSET)
         mac = self._mac.copy()
         try:
             mac.update(_SAMPLE_HEAD.pack(int(named), sec * 1_000_000_000 + nanosec))
-        except struct.error:            # a trial or stamp out of the tag's range
+            if dot:
+                mac.update(_ATTEMPT.pack(int(attempt)))
+        except struct.error:            # a trial, stamp or attempt out of the tag's range
             return False
         for span in spans:
             mac.update(data[span])
         return hmac.compare_digest(data[colon + 1:end], mac.hexdigest().encode())
 
 
-def sample_frame_id(trial: int, tag: str | None) -> str:
-    """``header.frame_id`` of a state or command: ``"<k>:<tag>"``, or ``"<k>"``."""
-    return f'{trial}:{tag}' if tag is not None else str(trial)
+def sample_frame_id(trial: int, tag: str | None, attempt: int = 0) -> str:
+    """``header.frame_id`` of a state or command: ``"<k>:<tag>"``, or ``"<k>"``; of
+    attempt a > 0, ``"<k>.<a>:<tag>"`` or ``"<k>.<a>"``.
+    """
+    named = f'{trial}.{attempt}' if attempt else str(trial)
+    return f'{named}:{tag}' if tag is not None else named
 
 
 def sample_tag(frame_id: str) -> str:
@@ -271,6 +294,16 @@ def sample_tag(frame_id: str) -> str:
 
 
 def sample_trial(frame_id: str) -> int | None:
-    """The trial index of a state's or command's ``header.frame_id`` (None when none)."""
-    head = frame_id.partition(':')[0]
+    """The trial index of a state's or command's ``header.frame_id`` (None when none;
+    ``"<k>"`` and ``"<k>.<a>"`` both name trial k).
+    """
+    head = frame_id.partition(':')[0].partition('.')[0]
     return int(head) if head.isdigit() else None
+
+
+def sample_attempt(frame_id: str) -> int:
+    """The attempt of a state's or command's ``header.frame_id`` (``"<k>.<a>..."``: a;
+    0 without one, or when it is not a number).
+    """
+    attempt = frame_id.partition(':')[0].partition('.')[2]
+    return int(attempt) if attempt.isdigit() else 0

@@ -40,6 +40,12 @@ latency p50 / p99 / max go out on
   in, or ``timing_grace_s`` after sample N was due). Stamps and ``clock`` as in
   lockstep (n·dt).
 
+Attempts: a ``trial/start`` begins an attempt of trial k, its seq the attempt id; the
+states carry it (``header.frame_id`` ``"<k>.<seq>:<tag>"``, the tag covering it,
+:mod:`ilc_motion_common.graph_auth`) and a command naming another attempt (a late one
+of an aborted attempt) is dropped, counted (``late_commands``) and never integrated; a
+command naming none (``"<k>"``, made by hand) is taken as the running attempt's.
+
 With ``graph_key_file`` set (the orchestrator sets it), commands and ``trial/start``
 must carry the graph key's tag (:mod:`ilc_motion_common.graph_auth`): others are
 refused and logged with the topic's other publishers; states are tagged.
@@ -60,7 +66,8 @@ from ilc_interfaces.msg import CommandTiming, TrialStart
 
 from ilc_motion_common import joint_state_cdr, qos, topics
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.graph_auth import sample_frame_id, sample_tag, sample_trial
+from ilc_motion_common.graph_auth import (sample_attempt, sample_frame_id, sample_tag,
+                                          sample_trial)
 from ilc_motion_common.joint_state_cdr import JointStateSample
 from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
 from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
@@ -249,7 +256,8 @@ class SliderSimNode(Node):
         self._exp_sec = 0             # stamp of the current sample's state
         self._exp_nsec = 0
         self._resends = 0
-        self._start_seq = 0           # seq of the last trial/start accepted
+        self._start_seq = 0           # seq of the last trial/start accepted: its attempt
+        self.late_commands = 0        # commands of an earlier attempt, dropped
         self._n_samples = 0           # N of the trial (0 = unknown: resend at the end too)
         self._stall_n = -1            # sample seen by the previous stall check
         self.stall_resends = 0        # states n > 0 resent this trial
@@ -395,8 +403,9 @@ class SliderSimNode(Node):
         self._command_handler(msg)
 
     def _on_command(self, msg: JointStateSample) -> None:
-        if not self._active or msg.sec != self._exp_sec or msg.nanosec != self._exp_nsec:
-            self._ignore_command(msg)
+        if (not self._active or msg.sec != self._exp_sec or msg.nanosec != self._exp_nsec
+                or sample_attempt(msg.frame_id) not in (0, self._start_seq)):
+            self._ignore_command(msg)   # a late command of an aborted attempt among them
             return
         currents = self._checked_currents(msg, self._n)
         if currents is None:
@@ -446,7 +455,8 @@ class SliderSimNode(Node):
                 return None
         key = self._key
         if key is not None and not key.joints_command_ok(
-                sample_tag(msg.frame_id), self._trial, n * self._dt_ns, currents):
+                sample_tag(msg.frame_id), self._trial, n * self._dt_ns, currents,
+                self._start_seq):
             self._refused_commands.refuse(f'trial {self._trial} sample {n}: {currents!r} A')
             return None
         return currents
@@ -502,7 +512,8 @@ class SliderSimNode(Node):
         now = time.monotonic_ns()
         m, off_grid = divmod(msg.sec * _NS_PER_S + msg.nanosec, self._dt_ns)
         with self._lock:
-            other = sample_trial(msg.frame_id) not in (None, self._trial)
+            other = (sample_trial(msg.frame_id) not in (None, self._trial)
+                     or sample_attempt(msg.frame_id) not in (0, self._start_seq))
             if self._closed or other or off_grid or not 0 <= m < self._n_samples:
                 self._ignore_command(msg)
                 return
@@ -608,9 +619,11 @@ class SliderSimNode(Node):
         """
         y, v, force = self._sim.sample()
         key = self._key
+        attempt = self._start_seq
         frame_id = sample_frame_id(
             self._trial, None if key is None else
-            key.joints_state_tag(self._trial, self._n * self._dt_ns, y, v, force))
+            key.joints_state_tag(self._trial, self._n * self._dt_ns, y, v, force, attempt),
+            attempt)
         self._state_pub.publish(joint_state_cdr.encode(
             self._exp_sec, self._exp_nsec, frame_id, self._state_names, y, v, force))
         if self._clock_subscribed:
@@ -626,6 +639,16 @@ class SliderSimNode(Node):
 
     def _ignore_command(self, msg: JointStateSample) -> None:
         got = msg.sec * _NS_PER_S + msg.nanosec
+        attempt = sample_attempt(msg.frame_id)
+        if attempt not in (0, self._start_seq):   # of an aborted attempt: never integrated
+            self.late_commands += 1
+            if self._ignored_log.due():
+                self.get_logger().info(
+                    f'dropped a command of attempt {attempt} of trial '
+                    f'{sample_trial(msg.frame_id)} (stamped {got / 1e9:.6f} s): the running '
+                    f'attempt is {self._start_seq} of trial {self._trial}; '
+                    f'{self.late_commands} dropped so far')
+            return
         if self._active and self._n > 0 and got == (self._n - 1) * self._dt_ns:
             # The controller answered a resent state n − 1 again: already integrated.
             self.duplicate_commands += 1

@@ -89,7 +89,9 @@ class ExperimentConfig:
             (alternating with EXCITATION trials for the model-free law).
         record: write one bag per trial.
         ready_timeout_s: deadline for the graph to become ready [s].
-        trial_timeout_s: deadline for one trial's data and next feed-forward [s].
+        trial_timeout_s: deadline for one trial's data (counted from its last new
+            state: a trial stalls when no state comes for this long) and for the next
+            feed-forward [s].
         bag_drain_timeout_s: deadline for the recorder to hold the whole trial [s].
         strict_bags: abort on a bag that lacks samples (default: warn, go on; the run
             then ends with :attr:`Orchestrator.incomplete_bags` non-empty).
@@ -100,7 +102,7 @@ class ExperimentConfig:
             learn the latched trial data of the last trial before that trial is run
             again [s].
         max_trial_reruns: how often one trial may run again after it stalled (no trial
-            data within trial_timeout_s while every node was alive).
+            state for trial_timeout_s while every node was alive).
         start_resend_s: with recording on, ``trial/start`` k is sent again (new seq)
             when the recorder has seen no state of trial k this long after the start
             [s] (a start lost while DDS re-matched a paused plant).

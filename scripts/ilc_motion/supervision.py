@@ -19,11 +19,11 @@ Faults (docs/ERRORS.md): a node process that exits is noticed within ~50 ms
   aside as ``trial_<k>_aborted``. No trial is lost, none is learned twice (the
   learner ignores trial data it has stored).
 - trajectory_server dies: restarted; the trial in progress is not affected.
-- a trial stalls (no trial data within ``trial_timeout_s`` although every node is
-  alive, e.g. a process paused longer than the DDS lease): its bag is set aside as
-  ``trial_<k>_aborted`` and the trial runs again, at most ``max_trial_reruns``
-  times. Shorter stalls recover inside the trial: the plant resends a state whose
-  command has not come (``slider_sim`` ``stall_resend_s``).
+- a trial stalls (no new state of the trial for ``trial_timeout_s`` and no trial data,
+  although every node is alive, e.g. a process paused longer than the DDS lease):
+  its bag is set aside as ``trial_<k>_aborted`` and the trial runs again, at most
+  ``max_trial_reruns`` times. Shorter stalls recover inside the trial: the plant
+  resends a state whose command has not come (``slider_sim`` ``stall_resend_s``).
 
 Every fault is printed and listed under ``events`` in summary.json.
 """
@@ -59,6 +59,8 @@ _REFUSAL_STATUS_WAIT_S = 5.0
 #: A wait this much longer than usual [s] says which node it waits for (then every
 #: WAIT_REPEAT_S).
 WAIT_NOTICE_S = 2.0
+#: How often a trial's progress (its distinct states in the bag) is looked at [s].
+_PROGRESS_POLL_S = 0.25
 WAIT_REPEAT_S = 10.0
 
 
@@ -306,15 +308,19 @@ class Supervision:
         return k
 
     def _await_trial_data(self, k: int, n: int, timeout: float) -> bool:
-        """Wait up to ``timeout`` for trial k's data; the plant and the controller must
-        stay alive (NodeDied otherwise). While the recorder has seen no state of the
-        trial, ``trial/start`` k is sent again every ``start_resend_s``. Returns False
-        on timeout.
+        """Wait for trial k's data until no new state of the trial has come for
+        ``timeout`` [s] (a stall; a trial that goes on slowly is not one: a deadline
+        from the start raced an attempt finishing just past it, whose late data the
+        learner learned while the orchestrator reran the trial); the plant and the
+        controller must stay alive (NodeDied otherwise). While the recorder has seen
+        no state of the trial, ``trial/start`` k is sent again every
+        ``start_resend_s``. Returns False on a stall.
         """
         control, recorder = self._control, self._recorder
         assert control is not None
         from ilc_motion_common import topics
-        deadline = time.monotonic() + timeout
+        now = time.monotonic()
+        deadline, resent, seen = now + timeout, now, 0
         usual = self.results[-1].trial_wall_s if self.results else 0.0
         check = self._telling('slider_sim and pd_controller', f"trial {k}'s data",
                               lambda: self._check_nodes(tolerate=NOT_IN_LOOP), usual)
@@ -322,15 +328,21 @@ class Supervision:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return False
-            step = remaining if recorder is None else min(remaining,
-                                                          self.config.start_resend_s)
+            step = remaining if recorder is None else min(remaining, _PROGRESS_POLL_S)
             if control.wait_for(lambda: k in control.trial_data, step, check=check):
                 return True
-            if recorder is not None and recorder.bag_count(topics.SLIDER_STATE) == 0 \
-                    and time.monotonic() < deadline:
+            if recorder is None:
+                continue
+            now = time.monotonic()
+            states = recorder.bag_distinct_stamps(topics.SLIDER_STATE)
+            if states > seen:                  # progress: the stall clock starts again
+                seen, deadline = states, now + timeout
+            elif states == 0 and now - resent >= self.config.start_resend_s \
+                    and now < deadline:
                 self._note('trial_start_resent', None, f'no state of trial {k} '
                            f'{self.config.start_resend_s:g} s after its start')
                 control.publish_start(k, n)
+                resent = now
 
     def _stalled(self, k: int, timeout: float) -> None:
         """Trial k gave no data within ``timeout`` with every node alive: raise

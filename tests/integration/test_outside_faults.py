@@ -111,7 +111,7 @@ def lffc_baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_plant_paused_past_the_trial_deadline_gives_a_rerun_that_repeats(
         request: pytest.FixtureRequest, tmp_path: Path, k: int, phase: str) -> None:
     """SIGSTOP slider_sim at 0.8 of trial k (the LFFC trial 1, the ILC trial 3)
-    for longer than trial_timeout_s, then SIGCONT: trial k is rerun and every figure of
+    for 12 s, longer than trial_timeout_s (8 s), then SIGCONT: trial k is rerun and every figure of
     the run (max|e| and RMS of every trial, the final Δu) equals the uninterrupted
     run's. An early main started the LFFC rerun from the aborted attempt's adapted
     parameters and took the aborted attempt's late states in the rerun (trial 1 rerun

@@ -610,6 +610,30 @@ def bench_constrained_update(sizes: list[int], dt: float = 1e-3) -> dict[int, fl
     return out
 
 
+def bench_constrained_total(n: int = 10_000, dt: float = 1e-3, limit_a: float = 3.0) -> float:
+    """Time [s] of the second ``constrained`` update with the limit on the total current
+    u_ff + u_fb (the Table-1 PD loop, ``FeedbackLoop``): printer moves of 0.1 s over N
+    samples, which need more than ``limit_a``, run on the linear loop (no clip).
+    """
+    import numpy as np
+
+    from ilc_controller.laws import ConstrainedSettings, make_law
+    from ilc_model.loop import FeedbackLoop
+    from ilc_model.pd_loop import sampled_closed_loop
+    from ilc_model.slider import LinearFrictionPlant
+    from trajectory_server.profiles import printer_profile
+    loop = FeedbackLoop.from_pd_loop(sampled_closed_loop(LinearFrictionPlant.rigid(), dt,
+                                                         207.8, 4.10))
+    r = printer_profile(dt=dt, duration_s=n * dt, move_time_s=0.1).position
+    free = loop.free(r)
+    law = make_law('constrained', ConstrainedSettings(), loop, dt, limit_a)
+    du = law.update(np.zeros(n), loop.trial(r, np.zeros(n), free))
+    trial = loop.trial(r, du, free)
+    t0 = time.perf_counter()
+    law.update(du, trial)
+    return time.perf_counter() - t0
+
+
 # -- 5. analysis of a 50-iteration run ---------------------------------------------------------
 
 def bench_analysis(work: Path, trials: int = 50, duration_s: float = 2.0,
@@ -729,6 +753,7 @@ def print_offline(args: argparse.Namespace) -> None:
     print(f'MIMO norm-optimal update N=10000: {bench_mimo_update() * 1e3:.1f} ms')
     for n, cost in bench_constrained_update([1_000, 10_000, 100_000]).items():
         print(f'constrained update N={n}: {cost * 1e3:.1f} ms')
+    print(f'constrained update, total current N=10000: {bench_constrained_total() * 1e3:.1f} ms')
     with tempfile.TemporaryDirectory(prefix='ilc_bench_analysis_') as tmp:
         a = bench_analysis(Path(tmp), trials=args.analysis_trials,
                            duration_s=args.analysis_duration)

@@ -18,10 +18,11 @@ LTI model, ``ilc_model.mimo_model.coupled_closed_loop``); max|e| per joint and i
 
 saturated: the Table-1 slider with its PD on the printer profile with moves of
 --move-time-s (more current than the drive's --limit-a, which the simulator enforces);
-laws: norm_optimal projected onto the limit (today's clip), constrained (the same limit
-on the feed-forward as a QP constraint) and constrained with a rate limit too
-(--rate-limit-a-per-s); max|e|, RMS of e, the peak feed-forward and the peak commanded
-current (feed-forward + PD, before the drive's saturation) per iteration.
+laws: norm_optimal projected onto the limit (today's clip), constrained with the limit
+on the feed-forward as a QP constraint, constrained with the limit on the total current
+(feed-forward + PD's predicted reply: ``ilc_model.loop.FeedbackLoop``), and that with a
+rate limit too (--rate-limit-a-per-s); max|e|, RMS of e, the peak feed-forward and the
+peak commanded current (feed-forward + PD, before the drive's saturation) per iteration.
 """
 from __future__ import annotations
 
@@ -120,7 +121,8 @@ def saturated_table(limit_a: float, move_time_s: float, iterations: int,
         NormOptimalSettings
     from ilc_controller.pd import PDController
     from ilc_model.disturbance import Disturbance
-    from ilc_model.pd_loop import closed_loop_lti
+    from ilc_model.loop import FeedbackLoop
+    from ilc_model.pd_loop import closed_loop_lti, sampled_closed_loop
     from ilc_model.simulation import SliderSimulation
     from ilc_model.slider import LinearFrictionPlant
     from trajectory_server.profiles import printer_profile
@@ -129,11 +131,15 @@ def saturated_table(limit_a: float, move_time_s: float, iterations: int,
     ref = printer_profile(dt=dt, duration_s=duration_s, move_time_s=move_time_s)
     pd = PDController(*SLIDER_PD)
     model = closed_loop_lti(plant, dt, *SLIDER_PD)
+    loop = FeedbackLoop.from_pd_loop(sampled_closed_loop(plant, dt, *SLIDER_PD))
     laws = {
         'norm_optimal, clipped': NormOptimalILC(NormOptimalSettings(), model, dt, limit_a),
-        'constrained': ConstrainedILC(ConstrainedSettings(), model, dt, limit_a),
-        'constrained, rate limit': ConstrainedILC(
-            ConstrainedSettings(rate_limit_a_per_s=rate_limit), model, dt, limit_a),
+        'constrained, feed-forward limit': ConstrainedILC(ConstrainedSettings(), model, dt,
+                                                          limit_a),
+        'constrained, total-current limit': ConstrainedILC(ConstrainedSettings(), loop, dt,
+                                                           limit_a),
+        'constrained, total-current and rate limit': ConstrainedILC(
+            ConstrainedSettings(rate_limit_a_per_s=rate_limit), loop, dt, limit_a),
     }
     out = ['| law | k | max abs e [m] | RMS e [m] | peak commanded current [A] | '
            'peak feed-forward [A] | update [s] |', '|---|---|---|---|---|---|---|']

@@ -10,6 +10,7 @@ from ilc_controller.ilc import ILCSettings
 
 from ilc_controller.laws.pd_type import PDTypeLaw
 from ilc_controller.laws import LAWS, LAW_SETTINGS, default_model, make_law, settings_from_params
+from ilc_model.pd_loop import closed_loop_lti
 from ilc_model.slider import LinearFrictionPlant
 
 DT = 1e-3
@@ -52,7 +53,9 @@ def test_constrained_law_optimises_within_the_limit_instead_of_clipping():
     """The constrained law's limit is a QP constraint: within it, and its optimum is not
     the clipped unconstrained step (which the other laws return).
     """
-    model = default_model('constrained', LinearFrictionPlant.rigid(), DT, 207.8, 4.10)
+    # the feed-forward limit alone (the output map): the total current's is
+    # test_constrained_total's
+    model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.10)
     settings = LAW_SETTINGS['constrained']()
     tr = _trial()
     free = make_law('constrained', settings, model, DT).update(np.zeros(500), tr)

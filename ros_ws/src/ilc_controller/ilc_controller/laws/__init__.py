@@ -25,12 +25,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ilc_model.model_file import model_source
-from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti
+from ilc_model.loop import FeedbackLoop
+from ilc_model.model_file import load_loop, model_source
+from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti, sampled_closed_loop
 
 from ..ilc import ILCSettings
 from .base import LearningLaw
-from .constrained import ConstrainedILC, ConstrainedSettings
+from .constrained import ConstrainedILC, ConstrainedSettings, loop_model
 from .gradient import GradientILC, GradientSettings
 from .inverse import InverseILC, InverseSettings
 from .mimo_norm_optimal import MimoNormOptimalILC, MimoNormOptimalSettings
@@ -103,9 +104,14 @@ def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) 
     """The design model of law ``name`` from a ``LinearFrictionPlant`` and the PD gains:
     ``LTV_LAWS``: friction linearised along every trial (``FrictionLinearisation``);
     the other ``MODEL_LAWS``: the LTI closed loop (Coulomb friction left out); others: None.
+    ``constrained``: the loop with the PD's reply too (``constrained.LoopModel``), so
+    that its limit bounds the total current u_ff + u_fb.
     """
     if name in LTV_LAWS:
         return FrictionLinearisation(plant, dt, pd_kp, pd_kd)
+    if name == 'constrained':
+        return loop_model(FeedbackLoop.from_pd_loop(sampled_closed_loop(plant, dt, pd_kp,
+                                                                        pd_kd)))
     if name in MODEL_LAWS:
         return closed_loop_lti(plant, dt, pd_kp, pd_kd)
     return None
@@ -113,8 +119,12 @@ def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) 
 
 def model_from_file(name: str, path: Any, dt: float) -> Any:
     """The design model of law ``name`` from the model file ``path`` for trials at ``dt``
-    [s] (``ilc_model.model_file``): a ``rigid_slider`` file LTV for ``LTV_LAWS``.
+    [s] (``ilc_model.model_file``): a ``rigid_slider`` file LTV for ``LTV_LAWS``;
+    ``constrained``: the file's loop with its controller's reply (``constrained.LoopModel``;
+    a plant without a controller: its DesignModel).
     """
+    if name == 'constrained':
+        return loop_model(load_loop(path, dt))
     return model_source(path, dt, ltv=name in LTV_LAWS, who=f'law {name!r}')
 
 

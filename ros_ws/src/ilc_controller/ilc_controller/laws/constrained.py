@@ -33,9 +33,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ilc_model.design_model import DesignModel
+
 from .base import ModelBasedLaw, check_number, trial_signal
 
-__all__ = ['ConstrainedSettings', 'ConstrainedILC', 'qp_matrices']
+__all__ = ['ConstrainedSettings', 'ConstrainedILC', 'LoopModel', 'loop_model', 'qp_matrices',
+           'feedback_states', 'interior_point']
 
 
 @dataclass(frozen=True)
@@ -48,7 +51,8 @@ class ConstrainedSettings:
     rate_limit_a_per_s : |d(Δu)/dt| bound [A/s] (0 = none).
     error_tube_m : |e_k+1| bound on the predicted error [m] (0 = none).
     tolerance : OSQP's absolute and relative tolerance (scaled variables), > 0.
-    max_iterations : OSQP's ADMM iteration limit, >= 1.
+    max_iterations : OSQP's ADMM iteration limit, >= 1; beyond it the interior-point
+        solver (Clarabel) solves the QP.
     """
 
     error_weight: float = 1e10
@@ -57,7 +61,7 @@ class ConstrainedSettings:
     rate_limit_a_per_s: float = 0.0
     error_tube_m: float = 0.0
     tolerance: float = 1e-7
-    max_iterations: int = 100000
+    max_iterations: int = 500
 
     @property
     def linear(self) -> bool:
@@ -87,7 +91,7 @@ def _per_sample(x: np.ndarray, n: int, shape: tuple[int, ...]) -> np.ndarray:
 def _blocks(model: Any, n: int, sq: float) -> tuple[np.ndarray, ...]:
     """The scaled model per sample: A (N, ns, ns), B, C (N, ns), D (N,) of the states
     ξ̂ = ξ / σ (σ_i: the peak of state i's impulse response, from the first sample's A,
-    B) and the output √q·z, so that every variable of the QP is O(1) in A.
+    B) and the output √q·z, so that every variable of the QP is O(1) in A; and σ (ns,).
     """
     from ilc_model.design_model import powers_times
     ns = model.n_states
@@ -99,20 +103,22 @@ def _blocks(model: Any, n: int, sq: float) -> tuple[np.ndarray, ...]:
         sigma = np.ones(ns)
     sigma = np.where(sigma > 0.0, sigma, 1.0)
     return (a * sigma[None, None, :] / sigma[None, :, None], b / sigma, sq * c * sigma,
-            sq * d)
+            sq * d, sigma)
 
 
 def qp_matrices(model: Any, n: int, sq: float, s_plus_r: float, rate: bool,
-                tube: bool) -> tuple[Any, Any]:
+                tube: bool, feedback: tuple[np.ndarray, float] | None = None
+                ) -> tuple[Any, Any]:
     """(P, A) of the QP over x = [δ (N), ξ̂_1..ξ̂_N−1 ((N−1)·ns)] (``_blocks``: Â, B̂, Ĉ,
     D̂ = √q D), the cost ½ Σ (√q e_n − ẑ_n)² + ½ (s + r) δ_n² + r u_n δ_n with
     ẑ_n = Ĉ_n ξ̂_n + D̂_n δ_n = √q z_n; constraint rows: dynamics (N−1)·ns, input N (δ_n),
-    [rate N−1], [tube N (ẑ_n)]. Both scipy.sparse CSC (imported here, so that importing
-    the laws stays cheap).
+    [rate N−1], [tube N (ẑ_n)], [total current N: (1 + d_f) δ_n + c_f σ ξ̂_n, the change
+    of u_ff + u_fb with ``feedback`` = (c_f (ns,), d_f), the map Δu → u_fb on the same
+    states]. Both scipy.sparse CSC (imported here, so that importing the laws stays cheap).
     """
     import scipy.sparse as sp
     ns = model.n_states
-    a, b, c, d = _blocks(model, n, sq)
+    a, b, c, d, sigma = _blocks(model, n, sq)
     nx = (n - 1) * ns
     i_x = n + np.arange(nx).reshape(n - 1, ns)      # column of ξ̂_k (k = 1 .. N−1)
     # P (upper triangle): δ_n δ_n: s + r + D̂²; ξ̂ ξ̂: Ĉ Ĉᵀ; ξ̂_n δ_n: D̂ Ĉ
@@ -147,33 +153,94 @@ def qp_matrices(model: Any, n: int, sq: float, s_plus_r: float, rate: bool,
         put(np.broadcast_to(row + np.arange(1, n)[:, None], (n - 1, ns)), i_x, c[1:])
         put(row + np.arange(n), np.arange(n), d)
         row += n
+    if feedback is not None:                                     # δ_n + Δu_fb,n
+        c_f = np.asarray(feedback[0], float) * sigma
+        put(np.broadcast_to(row + np.arange(1, n)[:, None], (n - 1, ns)), i_x,
+            np.broadcast_to(c_f, (n - 1, ns)))
+        put(row + np.arange(n), np.arange(n), np.full(n, 1.0 + float(feedback[1])))
+        row += n
     a_mat = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(row, n + nx))
     return p_mat, a_mat
+
+
+@dataclass(frozen=True, eq=False)
+class LoopModel(DesignModel):
+    """The map Δu [A] → y [m] of a loop (a ``DesignModel``, which every other user takes
+    it as) with the loop's map Δu → u_fb [A] beside it (``feedback``; None: no controller).
+    """
+
+    feedback: DesignModel | None = None
+
+
+def loop_model(loop: Any) -> LoopModel:
+    """The ``LoopModel`` of a ``ilc_model.loop.FeedbackLoop`` (its two maps)."""
+    out = loop.to_output
+    return LoopModel(out.a, out.b, out.c, out.d, out.dt, out.name, loop.to_feedback)
+
+
+def feedback_states(out: DesignModel, fb: DesignModel) -> tuple[DesignModel,
+                                                                 tuple[np.ndarray, float]]:
+    """(model, (c_f, d_f)): the map Δu → y (``out``) on states that also give the loop's
+    u_fb = c_f ξ + d_f Δu [A] (``fb``). Two maps on the same states (the PD loop) are
+    used as they are; otherwise both are stacked (block-diagonal A, the output row on the
+    first block, u_fb's on the second).
+    """
+    if out.ltv or fb.ltv:
+        raise ValueError('constrained ILC: the total-current limit needs an LTI loop')
+    if out.a.shape == fb.a.shape and np.array_equal(out.a, fb.a) \
+            and np.array_equal(out.b, fb.b):
+        return out, (np.asarray(fb.c, float), float(fb.d))
+    na, nf = out.n_states, fb.n_states
+    a = np.zeros((na + nf, na + nf))
+    a[:na, :na], a[na:, na:] = out.a, fb.a
+    both = DesignModel(a, np.concatenate([out.b, fb.b]),
+                       np.concatenate([out.c, np.zeros(nf)]), float(out.d), out.dt,
+                       name=f'{out.name} with u_fb')
+    return both, (np.concatenate([np.zeros(na), fb.c]), float(fb.d))
 
 
 class ConstrainedILC(ModelBasedLaw):
     """Constrained norm-optimal learner on e = r − y; ``update(delta_u, trial)``; the
     returned Δu is within ±current_limit_a by construction (``limit_active``: the
     optimum touches the limit). ``iterations`` / ``status``: OSQP's of the last update.
+
+    ``model``: a ``DesignModel`` or ``ModelSource`` (the limit bounds the feed-forward),
+    or a loop with a controller (a ``LoopModel``, or a ``ilc_model.loop.FeedbackLoop``):
+    then the limit bounds the total current u_ff + u_fb too, with u_fb predicted as
+    trial['u_fb'] + P_fb δ (the drive's limit is on the sum).
     """
 
     name = 'constrained'
 
     def __init__(self, settings: ConstrainedSettings, model: Any, dt: float,
                  current_limit_a: float = math.inf) -> None:
+        self.feedback: tuple[np.ndarray, float] | None = None
+        if hasattr(model, 'to_output'):                   # a FeedbackLoop
+            model = loop_model(model)
+        if isinstance(model, LoopModel) and model.feedback is not None:
+            model, self.feedback = feedback_states(model, model.feedback)
         super().__init__(settings, model, dt, current_limit_a)
         self._solver: Any = None
+        self._mats: tuple[Any, Any] = (None, None)
+        self._interior = False
         self._key: tuple[int, int] | None = None
         self.iterations = 0
         self.status = ''
+
+    @property
+    def limits_total(self) -> bool:
+        """The QP bounds the total current u_ff + u_fb (a loop and a finite limit)."""
+        return self.feedback is not None and math.isfinite(self.current_limit_a)
 
     def _setup(self, model: Any, n: int) -> Any:
         import osqp
         s = self.settings
         p_mat, a_mat = qp_matrices(model, n, math.sqrt(s.error_weight),
                                    s.change_weight + s.input_weight,
-                                   s.rate_limit_a_per_s > 0.0, s.error_tube_m > 0.0)
+                                   s.rate_limit_a_per_s > 0.0, s.error_tube_m > 0.0,
+                                   self.feedback if self.limits_total else None)
+        self._mats, self._interior = (p_mat, a_mat), False
         solver = osqp.OSQP()
         zeros = np.zeros(a_mat.shape[0])
         solver.setup(p_mat, np.zeros(a_mat.shape[1]), a_mat, zeros, zeros, verbose=False,
@@ -182,14 +249,14 @@ class ConstrainedILC(ModelBasedLaw):
                      eps_prim_inf=1e-8, eps_dual_inf=1e-8)
         return solver
 
-    def _bounds(self, model: Any, e: np.ndarray,
-                u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The linear cost and the bounds (l, u) of the QP for the data e [m] and the
-        feed-forward u [A].
+    def _bounds(self, model: Any, e: np.ndarray, u: np.ndarray,
+                u_fb: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The linear cost and the bounds (l, u) of the QP for the data e [m], the
+        feed-forward u [A] and (total-current limit) the trial's u_fb [A].
         """
         s, n = self.settings, e.size
         sq = math.sqrt(s.error_weight)
-        _, _, c, d = _blocks(model, n, sq)
+        _, _, c, d, _ = _blocks(model, n, sq)
         qlin = np.concatenate([s.input_weight * u - sq * e * d,
                                (-sq * e[1:, None] * c[1:]).ravel()])
         lim = self.current_limit_a
@@ -202,7 +269,39 @@ class ConstrainedILC(ModelBasedLaw):
         if s.error_tube_m > 0.0:
             lo.append(sq * (e - s.error_tube_m))
             hi.append(sq * (e + s.error_tube_m))
+        if u_fb is not None:
+            lo.append(-lim - u - u_fb)
+            hi.append(lim - u - u_fb)
         return qlin, np.concatenate(lo), np.concatenate(hi)
+
+    def _solve(self, qlin: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """The QP's solution x: OSQP warm-started; when it stops at its iteration limit
+        (or inaccurate), the interior-point solver from scratch, which then solves every
+        later QP of this set-up (a warm start from its solution did not bring OSQP under
+        its limit on the saturated move). ValueError when the QP is not solved.
+        """
+        import osqp
+        if self._interior:
+            x, self.iterations, self.status = interior_point(*self._mats, qlin, lo, hi,
+                                                                self.settings.tolerance)
+            if x is None:
+                raise ValueError(f'constrained ILC: the QP was not solved ({self.status})')
+            return x
+        self._solver.update(q=qlin, l=lo, u=hi)
+        res = self._solver.solve()
+        self.iterations, self.status = int(res.info.iter), str(res.info.status)
+        if res.info.status_val == osqp.constant('OSQP_SOLVED') and res.x is not None \
+                and np.all(np.isfinite(res.x)):
+            return np.asarray(res.x)
+        if res.info.status_val not in {osqp.constant(k) for k in (
+                'OSQP_SOLVED_INACCURATE', 'OSQP_MAX_ITER_REACHED')}:
+            raise ValueError(f'constrained ILC: the QP was not solved (OSQP: {res.info.status})')
+        x, iters, status = interior_point(*self._mats, qlin, lo, hi, self.settings.tolerance)
+        self.iterations, self.status = self.iterations + iters, f'{self.status}; {status}'
+        if x is None:
+            raise ValueError(f'constrained ILC: the QP was not solved ({self.status})')
+        self._interior = True
+        return x
 
     def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
         du = self._check_delta_u(delta_u)
@@ -216,23 +315,38 @@ class ConstrainedILC(ModelBasedLaw):
         key = (id(model), n)
         if self._solver is None or key != self._key or model.ltv:
             self._solver, self._key = self._setup(model, n), key
-        qlin, lo, hi = self._bounds(model, e, u0)
-        self._solver.update(q=qlin, l=lo, u=hi)
-        res = self._solver.solve()
-        self.iterations, self.status = int(res.info.iter), str(res.info.status)
-        # solved, solved inaccurate, or the iteration limit (its last iterate, ``status``
-        # says so); infeasible or non-convex: refused
-        import osqp
-        accepted = {osqp.constant(k) for k in ('OSQP_SOLVED', 'OSQP_SOLVED_INACCURATE',
-                                               'OSQP_MAX_ITER_REACHED')}
-        if res.info.status_val not in accepted or res.x is None \
-                or not np.all(np.isfinite(res.x)):
-            raise ValueError(f'constrained ILC: the QP was not solved (OSQP: {res.info.status})')
-        new = u0 + res.x[:n]
+        u_fb = trial_signal(trial, 'u_fb', n, self.name) if self.limits_total else None
+        x = self._solve(*self._bounds(model, e, u0, u_fb))
+        new = u0 + x[:n]
         if math.isfinite(lim):
-            new = np.clip(new, -lim, lim)              # OSQP's tolerance: stay inside
+            new = np.clip(new, -lim, lim)              # the solver's tolerance: stay inside
             self.limited_samples = int(np.count_nonzero(np.abs(new) >= lim * (1 - 1e-6)))
         else:
             self.limited_samples = 0
         self.limit_active = self.limited_samples > 0
         return new
+
+
+def interior_point(p_mat: Any, a_mat: Any, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   tol: float) -> tuple[np.ndarray | None, int, str]:
+    """Minimise ½xᵀPx + qᵀx s.t. lo <= Ax <= hi by Clarabel (interior point, sparse LDLᵀ of
+    the same banded KKT; rows lo = hi are equalities, infinite bounds are dropped):
+    (x, or None when not solved; iterations; status).
+    """
+    import clarabel
+    import scipy.sparse as sp
+    eq = lo == hi
+    up, dn = ~eq & np.isfinite(hi), ~eq & np.isfinite(lo)
+    a_csr = sp.csr_matrix(a_mat)
+    mat = sp.vstack([a_csr[eq], a_csr[up], -a_csr[dn]], format='csc')
+    b = np.concatenate([lo[eq], hi[up], -lo[dn]])
+    cones = [clarabel.ZeroConeT(int(eq.sum())),
+             clarabel.NonnegativeConeT(int(up.sum() + dn.sum()))]
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = max(1e-5 * tol, 1e-12)
+    sol = clarabel.DefaultSolver(sp.csc_matrix(p_mat), q, mat, b, cones, st).solve()
+    status = f'interior point: {sol.status}'
+    x = np.asarray(sol.x, float)
+    solved = str(sol.status) in ('Solved', 'AlmostSolved')
+    return (x if solved and np.all(np.isfinite(x)) else None), int(sol.iterations), status

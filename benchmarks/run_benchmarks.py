@@ -555,20 +555,22 @@ def bench_law_updates(sizes: list[int], dt: float = 1e-3, min_time_s: float = 0.
 
 # -- 4c. the MIMO and the constrained laws ----------------------------------------------------
 
-def bench_mimo_update(n: int = 10_000, dt: float = 1e-3, repeats: int = 5) -> float:
-    """Best-of time [s] of one ``mimo_norm_optimal`` update for the two coupled joints of
-    the gantry (7 % coupling, its PDs) at N samples; one warm-up update (the gains).
+def bench_mimo_update(n: int = 10_000, dt: float = 1e-3, repeats: int = 5,
+                      law_name: str = 'mimo_norm_optimal') -> float:
+    """Best-of time [s] of one ``law_name`` update (``mimo_norm_optimal`` or
+    ``mimo_gradient``) for the two coupled joints of the gantry (7 % coupling, its PDs)
+    at N samples; one warm-up update (the gains, the norm).
     """
     import numpy as np
 
-    from ilc_controller.laws import MimoNormOptimalSettings, make_law
+    from ilc_controller.laws import LAW_SETTINGS, make_law
     from ilc_model.mimo_model import coupled_closed_loop
     from ilc_model.multi_axis import MultiAxisSimulation
     from ilc_model.simulation import SliderSimulation
     from ilc_model.slider import LinearFrictionPlant
     sims = [SliderSimulation(LinearFrictionPlant.rigid(), dt, joint_index=j) for j in (0, 1)]
     sim = MultiAxisSimulation(sims, ['x', 'y'], [0.0, 0.07, 0.07, 0.0])
-    law = make_law('mimo_norm_optimal', MimoNormOptimalSettings(),
+    law = make_law(law_name, LAW_SETTINGS[law_name](),
                    coupled_closed_loop(sim, [623.3, 207.8], [12.84, 4.10]), dt)
     rng = np.random.default_rng(0)
     trial = {'e': 1e-4 * rng.standard_normal((2, n))}
@@ -751,6 +753,8 @@ def print_offline(args: argparse.Namespace) -> None:
         print(f'norm-optimal update N=10000: {at["norm-optimal"] / 1e3:.1f} ms')
         print(f'norm-optimal LTV update N=10000: {at["norm-optimal LTV"] / 1e3:.1f} ms')
     print(f'MIMO norm-optimal update N=10000: {bench_mimo_update() * 1e3:.1f} ms')
+    print(f'MIMO gradient update N=10000: {bench_mimo_update(law_name="mimo_gradient") * 1e3:.1f}'
+          ' ms')
     for n, cost in bench_constrained_update([1_000, 10_000, 100_000]).items():
         print(f'constrained update N={n}: {cost * 1e3:.1f} ms')
     print(f'constrained update, total current N=10000: {bench_constrained_total() * 1e3:.1f} ms')

@@ -50,7 +50,7 @@ def test_every_law_gets_a_verdict_on_the_users_plant(delay_loop) -> None:
     res = study(delay_loop, r, iterations=6, n_lift=100)
     by = {s.law: s for s in res.laws}
     assert set(by) == {'pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free',
-                       'mimo_norm_optimal', 'constrained'}
+                       'mimo_norm_optimal', 'constrained', 'mimo_gradient'}
     assert by['norm_optimal'].verdict == 'monotonic'
     # one joint: the MIMO law is the LTI norm-optimal law; the constrained law without
     # limits its QP form
@@ -169,7 +169,7 @@ def test_analyze_convergence_studies_the_users_model_file(tmp_path) -> None:
     data = json.loads(out.read_text())
     assert [law['law'] for law in data['study']['laws']] == [
         'pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free', 'mimo_norm_optimal',
-        'constrained']
+        'constrained', 'mimo_gradient']
     assert all(law['verdict'] == 'monotonic' or law['verdict'] == 'asymptotic only'
                for law in data['study']['laws'])
     assert (tmp_path / 's.png').stat().st_size > 10_000

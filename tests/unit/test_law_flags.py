@@ -196,7 +196,7 @@ def test_several_joints_name_the_joint_and_refuse_a_one_joint_law(run_experiment
         joints = ['gantry_x', 'gantry_y']
         expected = [] if law in ('pd_type', 'model_free') else [
             f'ilc_learner.law = {law}: {multi_joint_refusal(law, joints)}']
-        if law == 'mimo_norm_optimal':
+        if law in ('mimo_norm_optimal', 'mimo_gradient'):
             assert 'coupled MIMO model' in expected[0] and 'offline' in expected[0]
         elif law not in ('pd_type', 'model_free'):
             assert 'one-joint design model' in expected[0] and 'pd_type' in expected[0]

@@ -7,7 +7,8 @@ from __future__ import annotations
 from ilc_controller.divergence import DivergenceSettings
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.laws import (LAWS, ConstrainedSettings, GradientSettings, InverseSettings,
-                                 MimoNormOptimalSettings, ModelFreeSettings,
+                                 MimoGradientSettings, MimoNormOptimalSettings,
+                                 ModelFreeSettings,
                                  NormOptimalSettings)
 from ilc_controller.laws.inverse import NMP_METHODS
 from ilc_motion_common.command_timing import DEFAULT_MAX_MISS_FRACTION
@@ -41,9 +42,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10,
               per_joint=True),
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
-              'gradient, inverse, model_free, mimo_norm_optimal, constrained '
+              'gradient, inverse, model_free, mimo_norm_optimal, constrained, mimo_gradient '
               '(ilc_controller.laws; model_free: the plan alternates ILC and EXCITATION '
-              'trials; mimo_norm_optimal live for one joint only)', choices=WIRED_LAWS),
+              'trials; the mimo_ laws live for one joint only)', choices=WIRED_LAWS),
     ParamSpec('model_file', '', "design model file (YAML or pickle) for norm_optimal / "
               "gradient / inverse (ilc_model.model_file; '' = from the Table-1 rigid "
               "plant and the default PD: norm_optimal linearised along every trial, the others "
@@ -96,6 +97,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('mimo_norm_optimal_input_weight', MimoNormOptimalSettings.input_weight,
               'mimo_norm_optimal: weight R of ‖Δu_k+1‖² per joint [1/A²] (0 = none)',
               0.0, 1e300),
+    ParamSpec('mimo_gradient_step_fraction', MimoGradientSettings.step_fraction,
+              'mimo_gradient: step β as a fraction of the monotonic bound 2/‖P‖², in (0, 1)',
+              0.0, 1.0),
+    ParamSpec('mimo_gradient_power_iterations', MimoGradientSettings.power_iterations,
+              'mimo_gradient: power iterations for ‖P‖', 1, 10000),
     ParamSpec('constrained_error_weight', ConstrainedSettings.error_weight,
               'constrained: weight Q of ‖e_k+1‖² [1/m²]', 1e-300, 1e300),
     ParamSpec('constrained_change_weight', ConstrainedSettings.change_weight,

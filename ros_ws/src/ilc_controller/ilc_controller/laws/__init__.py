@@ -11,6 +11,8 @@ projected onto |Δu| <= current_limit_a, with ``limit_active``. Laws:
 - ``model_free``: time-reversal gradient estimate from an extra excitation trial;
 - ``mimo_norm_optimal``: norm-optimal on the coupled MIMO model of all joints
   (``ilc_model.mimo_model``), O(N·n³) Riccati; one joint: the LTI norm-optimal law;
+- ``mimo_gradient``: gradient (adjoint) ILC on the coupled MIMO model, O(N·n²) per
+  update, weights per joint;
 - ``constrained``: norm-optimal with hard input, input-rate and error-tube limits, one
   sparse QP per iteration (OSQP, state-space form).
 
@@ -34,6 +36,7 @@ from .base import LearningLaw
 from .constrained import ConstrainedILC, ConstrainedSettings, loop_model
 from .gradient import GradientILC, GradientSettings
 from .inverse import InverseILC, InverseSettings
+from .mimo_gradient import MimoGradientILC, MimoGradientSettings
 from .mimo_norm_optimal import MimoNormOptimalILC, MimoNormOptimalSettings
 from .model_free import ModelFreeILC, ModelFreeSettings
 from .norm_optimal import NormOptimalILC, NormOptimalSettings
@@ -45,7 +48,8 @@ __all__ = ['multi_joint_refusal', 'LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAW
            'LearningLaw', 'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
            'ModelFreeSettings', 'MimoNormOptimalILC', 'MimoNormOptimalSettings',
-           'ConstrainedILC', 'ConstrainedSettings', 'MIMO_LAWS']
+           'ConstrainedILC', 'ConstrainedSettings', 'MIMO_LAWS', 'MimoGradientILC',
+           'MimoGradientSettings']
 
 LAW_SETTINGS: dict[str, type] = {
     'pd_type': ILCSettings,
@@ -55,12 +59,14 @@ LAW_SETTINGS: dict[str, type] = {
     'model_free': ModelFreeSettings,
     'mimo_norm_optimal': MimoNormOptimalSettings,
     'constrained': ConstrainedSettings,
+    'mimo_gradient': MimoGradientSettings,
 }
 LAWS = tuple(LAW_SETTINGS)
 #: laws that need a design model
-MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal', 'constrained')
+MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal', 'constrained',
+              'mimo_gradient')
 #: laws that learn all joints at once on the coupled model (``ilc_model.mimo_model``)
-MIMO_LAWS = ('mimo_norm_optimal',)
+MIMO_LAWS = ('mimo_norm_optimal', 'mimo_gradient')
 #: laws that take the slider's model linearised along every trial (LTV) where it has one
 LTV_LAWS = ('norm_optimal',)
 #: The class of each law (its ``needs_excitation`` flag: the one home of which laws
@@ -69,6 +75,7 @@ _LAW_CLASSES: dict[str, type[LearningLaw]] = {
     'pd_type': PDTypeLaw, 'norm_optimal': NormOptimalILC, 'gradient': GradientILC,
     'inverse': InverseILC, 'model_free': ModelFreeILC,
     'mimo_norm_optimal': MimoNormOptimalILC, 'constrained': ConstrainedILC,
+    'mimo_gradient': MimoGradientILC,
 }
 
 

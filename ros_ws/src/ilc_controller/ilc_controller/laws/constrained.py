@@ -4,11 +4,14 @@ The norm-optimal step of ``norm_optimal`` with hard limits on the next feed-forw
 Δu_k+1 = Δu_k + δ [A]:
 
     min_δ  Σ_n q (e_n − z_n)² + s δ_n² + r (u_n + δ_n)²
-    s.t.   |u_n + δ_n| <= current_limit_a                      (the drive's current)
+    s.t.   |u_n + δ_n| <= current_limit_a                      (the feed-forward)
+           |u_n + δ_n + u_fb,n + w_n| <= current_limit_a        (the total, with a loop)
            |(u + δ)_n+1 − (u + δ)_n| <= rate_limit_a_per_s · dt  (0 = none)
            |e_n − z_n| <= error_tube_m                          (0 = none)
 
-with z = P δ the design model's prediction (e_k+1 = e_k − P δ). Solved in the sparse
+with z = P δ the design model's prediction (e_k+1 = e_k − P δ) and, given the loop
+(``LoopModel``), w = P_fb δ the PD's predicted reply (u_fb,k+1 = u_fb,k + P_fb δ, u_fb,k the
+trial's); the drive limits the total current. Solved in the sparse
 state-space form, never the lifted N × N matrix: the variables are δ_n, the states
 ξ_1 .. ξ_N−1, the dynamics ξ_n+1 = A_n ξ_n +
 B_n δ_n equality rows (z_n = C_n ξ_n + D_n δ_n enters the cost), so the KKT matrix is
@@ -17,8 +20,10 @@ scaled by the peak of its impulse response and the output by √q (every variabl
 For a fixed (LTI) model the matrices do not change
 from iteration to iteration: the solver is set up once and each update changes only
 the linear cost and the bounds, warm-started from the last iteration's solution
-(primal and dual). Solution polished (OSQP's active-set refinement); an update whose
-QP is not solved (e.g. an infeasible tube) raises ValueError.
+(primal and dual). Solution polished (OSQP's active-set refinement). When OSQP stops
+at max_iterations, the same sparse QP goes to Clarabel (interior point), which then
+solves the later updates too. An update whose QP is not solved (e.g. an infeasible tube)
+raises ValueError.
 
 Without active constraints the optimum is the ``norm_optimal`` step. With them the QP
 is not a linear map of e_k: the lifted convergence verdict of the design study does

@@ -13,15 +13,17 @@ step disturbance included, no measurement noise) and print a markdown table.
 gantry: the XY gantry of scripts/config/gantry_xy.yaml (X 0.9 kg, Y the Table-1 slider,
 their PDs) with the force coupling [[0, c], [c, 0]] (a frame out of square by asin c) and
 Coulomb friction times --coulomb-scale; laws: decoupled pd_type (the gantry's gains),
-decoupled norm_optimal (one LTI model per joint) and mimo_norm_optimal (the coupled
-LTI model, ``ilc_model.mimo_model.coupled_closed_loop``); max|e| per joint and iteration.
+decoupled norm_optimal (one LTI model per joint), mimo_norm_optimal and mimo_gradient (the
+coupled LTI model, ``ilc_model.mimo_model.coupled_closed_loop``); max|e| per joint and
+iteration.
 
 saturated: the Table-1 slider with its PD on the printer profile with moves of
 --move-time-s (more current than the drive's --limit-a, which the simulator enforces);
-laws: norm_optimal projected onto the limit (the other laws' clip), constrained (the same limit
-on the feed-forward as a QP constraint) and constrained with a rate limit too
-(--rate-limit-a-per-s); max|e|, RMS of e, the peak feed-forward and the peak commanded
-current (feed-forward + PD, before the drive's saturation) per iteration.
+laws: norm_optimal projected onto the limit (the other laws' clip), constrained with the limit
+on the feed-forward as a QP constraint, constrained with the limit on the total current
+(feed-forward + PD's predicted reply: ``ilc_model.loop.FeedbackLoop``), and that with a
+rate limit too (--rate-limit-a-per-s); max|e|, RMS of e, the peak feed-forward and the
+peak commanded current (feed-forward + PD, before the drive's saturation) per iteration.
 """
 from __future__ import annotations
 
@@ -74,7 +76,8 @@ def gantry_table(coupling: float, coulomb_scale: float, iterations: int,
     from ilc_controller.closed_loop import simulate_closed_loop
     from ilc_controller.ilc import ILCSettings
     from ilc_controller.joint_laws import JointLaws
-    from ilc_controller.laws import (MimoNormOptimalSettings, NormOptimalSettings, make_law)
+    from ilc_controller.laws import (MimoGradientSettings, MimoNormOptimalSettings,
+                                     NormOptimalSettings, make_law)
     from ilc_controller.pd import PDController
     from ilc_model.mimo_model import coupled_closed_loop
     from ilc_model.pd_loop import closed_loop_lti
@@ -90,6 +93,9 @@ def gantry_table(coupling: float, coulomb_scale: float, iterations: int,
              for p, (kp, kd) in zip(plants, GANTRY_PD)], names),
         'mimo_norm_optimal': make_law(
             'mimo_norm_optimal', MimoNormOptimalSettings(),
+            coupled_closed_loop(sim, [g[0] for g in GANTRY_PD], [g[1] for g in GANTRY_PD]), dt),
+        'mimo_gradient': make_law(
+            'mimo_gradient', MimoGradientSettings(),
             coupled_closed_loop(sim, [g[0] for g in GANTRY_PD], [g[1] for g in GANTRY_PD]), dt),
     }
     rows = {}
@@ -120,7 +126,8 @@ def saturated_table(limit_a: float, move_time_s: float, iterations: int,
         NormOptimalSettings
     from ilc_controller.pd import PDController
     from ilc_model.disturbance import Disturbance
-    from ilc_model.pd_loop import closed_loop_lti
+    from ilc_model.loop import FeedbackLoop
+    from ilc_model.pd_loop import closed_loop_lti, sampled_closed_loop
     from ilc_model.simulation import SliderSimulation
     from ilc_model.slider import LinearFrictionPlant
     from trajectory_server.profiles import printer_profile
@@ -129,11 +136,15 @@ def saturated_table(limit_a: float, move_time_s: float, iterations: int,
     ref = printer_profile(dt=dt, duration_s=duration_s, move_time_s=move_time_s)
     pd = PDController(*SLIDER_PD)
     model = closed_loop_lti(plant, dt, *SLIDER_PD)
+    loop = FeedbackLoop.from_pd_loop(sampled_closed_loop(plant, dt, *SLIDER_PD))
     laws = {
         'norm_optimal, clipped': NormOptimalILC(NormOptimalSettings(), model, dt, limit_a),
-        'constrained': ConstrainedILC(ConstrainedSettings(), model, dt, limit_a),
-        'constrained, rate limit': ConstrainedILC(
-            ConstrainedSettings(rate_limit_a_per_s=rate_limit), model, dt, limit_a),
+        'constrained, feed-forward limit': ConstrainedILC(ConstrainedSettings(), model, dt,
+                                                          limit_a),
+        'constrained, total-current limit': ConstrainedILC(ConstrainedSettings(), loop, dt,
+                                                           limit_a),
+        'constrained, total-current and rate limit': ConstrainedILC(
+            ConstrainedSettings(rate_limit_a_per_s=rate_limit), loop, dt, limit_a),
     }
     out = ['| law | k | max abs e [m] | RMS e [m] | peak commanded current [A] | '
            'peak feed-forward [A] | update [s] |', '|---|---|---|---|---|---|---|']

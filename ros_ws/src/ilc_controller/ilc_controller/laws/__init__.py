@@ -11,6 +11,8 @@ projected onto |Δu| <= current_limit_a, with ``limit_active``. Laws:
 - ``model_free``: time-reversal gradient estimate from an extra excitation trial;
 - ``mimo_norm_optimal``: norm-optimal on the coupled MIMO model of all joints
   (``ilc_model.mimo_model``), O(N·n³) Riccati; one joint: the LTI norm-optimal law;
+- ``mimo_gradient``: gradient (adjoint) ILC on the coupled MIMO model, O(N·n²) per
+  update, weights per joint;
 - ``constrained``: norm-optimal with hard input, input-rate and error-tube limits, one
   sparse QP per iteration (OSQP, state-space form).
 
@@ -25,14 +27,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ilc_model.model_file import model_source
-from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti
+from ilc_model.loop import FeedbackLoop
+from ilc_model.model_file import load_loop, model_source
+from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti, sampled_closed_loop
 
 from ..ilc import ILCSettings
 from .base import LearningLaw
-from .constrained import ConstrainedILC, ConstrainedSettings
+from .constrained import ConstrainedILC, ConstrainedSettings, loop_model
 from .gradient import GradientILC, GradientSettings
 from .inverse import InverseILC, InverseSettings
+from .mimo_gradient import MimoGradientILC, MimoGradientSettings
 from .mimo_norm_optimal import MimoNormOptimalILC, MimoNormOptimalSettings
 from .model_free import ModelFreeILC, ModelFreeSettings
 from .norm_optimal import NormOptimalILC, NormOptimalSettings
@@ -44,7 +48,8 @@ __all__ = ['multi_joint_refusal', 'LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAW
            'LearningLaw', 'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
            'ModelFreeSettings', 'MimoNormOptimalILC', 'MimoNormOptimalSettings',
-           'ConstrainedILC', 'ConstrainedSettings', 'MIMO_LAWS']
+           'ConstrainedILC', 'ConstrainedSettings', 'MIMO_LAWS', 'MimoGradientILC',
+           'MimoGradientSettings']
 
 LAW_SETTINGS: dict[str, type] = {
     'pd_type': ILCSettings,
@@ -54,12 +59,14 @@ LAW_SETTINGS: dict[str, type] = {
     'model_free': ModelFreeSettings,
     'mimo_norm_optimal': MimoNormOptimalSettings,
     'constrained': ConstrainedSettings,
+    'mimo_gradient': MimoGradientSettings,
 }
 LAWS = tuple(LAW_SETTINGS)
 #: laws that need a design model
-MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal', 'constrained')
+MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal', 'constrained',
+              'mimo_gradient')
 #: laws that learn all joints at once on the coupled model (``ilc_model.mimo_model``)
-MIMO_LAWS = ('mimo_norm_optimal',)
+MIMO_LAWS = ('mimo_norm_optimal', 'mimo_gradient')
 #: laws that take the slider's model linearised along every trial (LTV) where it has one
 LTV_LAWS = ('norm_optimal',)
 #: The class of each law (its ``needs_excitation`` flag: the one home of which laws
@@ -68,6 +75,7 @@ _LAW_CLASSES: dict[str, type[LearningLaw]] = {
     'pd_type': PDTypeLaw, 'norm_optimal': NormOptimalILC, 'gradient': GradientILC,
     'inverse': InverseILC, 'model_free': ModelFreeILC,
     'mimo_norm_optimal': MimoNormOptimalILC, 'constrained': ConstrainedILC,
+    'mimo_gradient': MimoGradientILC,
 }
 
 
@@ -103,9 +111,14 @@ def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) 
     """The design model of law ``name`` from a ``LinearFrictionPlant`` and the PD gains:
     ``LTV_LAWS``: friction linearised along every trial (``FrictionLinearisation``);
     the other ``MODEL_LAWS``: the LTI closed loop (Coulomb friction left out); others: None.
+    ``constrained``: the loop with the PD's reply too (``constrained.LoopModel``), so
+    that its limit bounds the total current u_ff + u_fb.
     """
     if name in LTV_LAWS:
         return FrictionLinearisation(plant, dt, pd_kp, pd_kd)
+    if name == 'constrained':
+        return loop_model(FeedbackLoop.from_pd_loop(sampled_closed_loop(plant, dt, pd_kp,
+                                                                        pd_kd)))
     if name in MODEL_LAWS:
         return closed_loop_lti(plant, dt, pd_kp, pd_kd)
     return None
@@ -113,8 +126,12 @@ def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) 
 
 def model_from_file(name: str, path: Any, dt: float) -> Any:
     """The design model of law ``name`` from the model file ``path`` for trials at ``dt``
-    [s] (``ilc_model.model_file``): a ``rigid_slider`` file LTV for ``LTV_LAWS``.
+    [s] (``ilc_model.model_file``): a ``rigid_slider`` file LTV for ``LTV_LAWS``;
+    ``constrained``: the file's loop with its controller's reply (``constrained.LoopModel``;
+    a plant without a controller: its DesignModel).
     """
+    if name == 'constrained':
+        return loop_model(load_loop(path, dt))
     return model_source(path, dt, ltv=name in LTV_LAWS, who=f'law {name!r}')
 
 

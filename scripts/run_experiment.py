@@ -282,7 +282,9 @@ def _outcome(console: Any, orchestrator: Orchestrator) -> int:
 
 def _report(console: Any, run_dir: Path) -> Path | None:
     """Build report.md and its figures from the run's bags; its path (None: failed)."""
-    from ilc_motion.report import ReportError, available_cpus, build_report
+    from ilc_motion.report import build_report
+    from ilc_motion.report_data import ReportError
+    from ilc_motion.report_workers import available_cpus
     console.print('building the report (report.md and figures, from the bags) ...')
     try:
         return build_report(run_dir, log=lambda msg: console.print(f'[yellow]{msg}[/]'),

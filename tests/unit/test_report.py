@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip('rosbags')
 pytest.importorskip('matplotlib')
 
-from ilc_motion import report  # noqa: E402
+from ilc_motion import report, report_load, report_workers  # noqa: E402
 from ilc_motion.synthetic import write_trial_bag  # noqa: E402
 from ilc_motion_common.array_codec import PHASE_LFFC  # noqa: E402
 
@@ -195,12 +195,12 @@ def test_worker_processes_read_the_same_run(tmp_path: Path, monkeypatch) -> None
     """load_run on 2 worker processes = in this process: trials in order, the same
     figures and arrays, the same unreadable bags and reasons.
     """
-    monkeypatch.setattr(report, 'PARALLEL_MIN_BYTES', 0)  # small bags: workers all the same
+    monkeypatch.setattr(report_workers, 'PARALLEL_MIN_BYTES', 0)  # small bags: workers all the same
     run = tmp_path / 'run'
     _make_run(run)                                     # trials 0 .. 3
     _truncate_mcap(_bag(run, 2))
     (run / 'bags' / 'trial_0004').mkdir()              # empty folder
-    here, there = report.load_run(run, workers=1), report.load_run(run, workers=2)
+    here, there = report_load.load_run(run, workers=1), report_load.load_run(run, workers=2)
     assert [t.k for t in there.trials] == [t.k for t in here.trials] == [0, 1, 3]
     for a, b in zip(here.trials, there.trials):
         assert (a.phase, a.max_abs_error_m, a.states, a.commands) == \
@@ -216,7 +216,7 @@ def test_worker_processes_write_the_same_report(tmp_path: Path, monkeypatch) -> 
     writes the same report.md and the same PNG bytes as in this process; bags smaller
     than PARALLEL_MIN_BYTES start no worker.
     """
-    monkeypatch.setattr(report, 'PARALLEL_MIN_BYTES', 0)
+    monkeypatch.setattr(report_workers, 'PARALLEL_MIN_BYTES', 0)
     run = tmp_path / 'run'
     _make_run(run)
     here = report.build_report(run, tmp_path / 'here', workers=1).parent
@@ -228,9 +228,9 @@ def test_worker_processes_write_the_same_report(tmp_path: Path, monkeypatch) -> 
     for name in names:
         assert (here / name).read_bytes() == (there / name).read_bytes(), name
 
-    monkeypatch.setattr(report, 'PARALLEL_MIN_BYTES', 1 << 40)
+    monkeypatch.setattr(report_workers, 'PARALLEL_MIN_BYTES', 1 << 40)
     started = []
-    monkeypatch.setattr(report._Workers, '_executor', lambda self: started.append(1))
+    monkeypatch.setattr(report_workers.Workers, '_executor', lambda self: started.append(1))
     report.build_report(run, tmp_path / 'small', workers=2)
     assert not started
 

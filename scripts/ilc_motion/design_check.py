@@ -32,7 +32,8 @@ def check_design(config: Any, run_dir: Path, console: Any,
     """
     if config.design_check == 'off' or config.pd_only or not learning:
         return None
-    from .design_analysis import analyze, build_parser
+    from .design_analysis import analyze
+    from .design_parser import build_parser
     text_path, plot_path = run_dir / 'convergence.txt', run_dir / 'convergence.png'
     args = build_parser().parse_args(['--config', str(run_dir / 'params.yaml')])
     try:

@@ -466,7 +466,8 @@ def test_the_default_design_check_does_not_import_scipy_signal():
     import subprocess
     import sys
     code = ('import sys\n'
-            'from ilc_motion.design_analysis import analyze, build_parser\n'
+            'from ilc_motion.design_analysis import analyze\n'
+            'from ilc_motion.design_parser import build_parser\n'
             'r = analyze(build_parser().parse_args([]))\n'
             'print(r.verdict)\n'
             'print("scipy.signal" in sys.modules)\n')

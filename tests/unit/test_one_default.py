@@ -106,8 +106,10 @@ def test_experiment_file_repeats_no_default(path: Path) -> None:
     ExperimentConfig.from_yaml(path)  # and it passes the specs
 
 
-def test_the_analysis_has_no_table_of_defaults() -> None:
-    source = (ROOT / 'scripts' / 'ilc_motion' / 'design_analysis.py').read_text()
+@pytest.mark.parametrize('module', ['design_analysis', 'design_config', 'design_law',
+                                    'design_parser', 'design_result'])
+def test_the_analysis_has_no_table_of_defaults(module: str) -> None:
+    source = (ROOT / 'scripts' / 'ilc_motion' / f'{module}.py').read_text()
     assert literal_defaults(source) == []
     assert 'DEFAULTS' not in source
 

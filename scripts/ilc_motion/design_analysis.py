@@ -38,7 +38,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ilc_controller.convergence import analyze_convergence, measured_learning_circle
+from ilc_controller.convergence import analyze_convergence
+from ilc_controller.learning_circles import measured_learning_circle
 from ilc_model.frequency_response import FrequencyResponse
 
 from .design_config import ConfigError, resolve_joints

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ilc_controller.convergence import analyze_law, default_frequency_grid, law_frequency_gain
+from ilc_controller.law_convergence import analyze_law, law_frequency_gain
+from ilc_controller.learning_circles import default_frequency_grid
 from ilc_controller.laws import LTV_LAWS, make_law
 from ilc_model.frequency_response import FrequencyResponse
 from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti

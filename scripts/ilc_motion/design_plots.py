@@ -19,7 +19,7 @@ def plot_learning_circle(
 ) -> None:
     """Nyquist plot of the (Q-weighted) learning map against the unit circle centred
     at 1, and |Q||1 − ·| over frequency, as a PNG; ``measured``: (freqs [Hz], map,
-    curve) of ``convergence.measured_learning_circle``, drawn as points.
+    curve) of ``learning_circles.measured_learning_circle``, drawn as points.
     """
     import matplotlib
 

@@ -7,7 +7,7 @@ loop is the model file's (plant and controller), else the configured rigid slide
 its PD (friction left out); ``--true-model-file`` a model file: the loop the laws are
 predicted on; a measured frequency response (.npz): each law's per-frequency iteration
 factor on it where it is coherent (pd_type: its learning circle |H_Q|²·|1 − L·P̂|; the
-laws with an LTI design model: ``convergence.law_frequency_gain``), > 1 flags the law.
+laws with an LTI design model: ``law_convergence.law_frequency_gain``), > 1 flags the law.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ def _measured(name: str, settings: Any, loop: Any, frf: Any,
     """
     import numpy as np
 
-    from ilc_controller.convergence import law_frequency_gain, measured_learning_circle
+    from ilc_controller.law_convergence import law_frequency_gain
+    from ilc_controller.learning_circles import measured_learning_circle
     from ilc_controller.design_study import law_on_loop
     mask = frf.reliable(threshold)
     if not np.any(mask):

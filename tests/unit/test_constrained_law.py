@@ -156,7 +156,7 @@ def test_design_study_verdicts(tmp_path) -> None:
 
 
 def test_frequency_view_is_the_norm_optimal_one_for_both_new_laws(model) -> None:
-    from ilc_controller.convergence import law_frequency_gain
+    from ilc_controller.law_convergence import law_frequency_gain
     from ilc_controller.laws import MimoNormOptimalSettings, NormOptimalSettings
     f = np.linspace(0.0, 400.0, 50)
     want = law_frequency_gain(make_law('norm_optimal', NormOptimalSettings(), model, DT),

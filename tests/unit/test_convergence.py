@@ -13,10 +13,12 @@ import pytest
 import scipy.signal
 
 from ilc_controller.closed_loop import simulate_closed_loop
-from ilc_controller.convergence import (analyze_convergence, continuous_learning_map,
-                                        lifted_iteration_matrix, lifted_learning_operator,
-                                        lifted_q_filter, linear_trial, predict_converged_error,
-                                        q_filter_gain, sampled_learning_map)
+from ilc_controller.convergence import analyze_convergence
+from ilc_controller.learning_circles import (continuous_learning_map, q_filter_gain,
+                                             sampled_learning_map)
+from ilc_controller.lifted_iteration import (lifted_iteration_matrix, lifted_learning_operator,
+                                             lifted_q_filter)
+from ilc_controller.linear_trial import linear_trial, predict_converged_error
 from ilc_model.lifted import impulse_responses, lifted_toeplitz
 from ilc_model.pd_loop import markov_parameters, sampled_closed_loop
 from ilc_controller.ilc import ILCSettings, pd_type_update, q_filter

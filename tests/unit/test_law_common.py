@@ -111,10 +111,10 @@ def test_settings_from_params():
 
 @pytest.mark.parametrize('name', ['norm_optimal', 'gradient', 'inverse'])
 def test_frequency_view_matches_the_lifted_iteration_mid_trial(name):
-    """λ(ω) of convergence.law_frequency_gain against the law itself: a windowed
+    """λ(ω) of law_convergence.law_frequency_gain against the law itself: a windowed
     37 Hz cosine through one update (e = −P Δu), gain read in the middle.
     """
-    from ilc_controller.convergence import law_frequency_gain
+    from ilc_controller.law_convergence import law_frequency_gain
     from ilc_model.pd_loop import closed_loop_lti
     model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.10)
     settings = LAW_SETTINGS[name](**({'error_weight': 1e8} if name == 'norm_optimal' else {}))

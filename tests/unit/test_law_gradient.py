@@ -55,7 +55,7 @@ def test_bad_settings(kwargs, field):
 
 
 def test_analysis_of_the_gradient_law_is_i_minus_beta_ptp():
-    from ilc_controller.convergence import analyze_law, lifted_law_matrix
+    from ilc_controller.law_convergence import analyze_law, lifted_law_matrix
     model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, 207.8, 4.1)
     n = 100
     law = GradientILC(GradientSettings(step_fraction=0.9), model, DT)

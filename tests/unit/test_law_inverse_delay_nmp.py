@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from ilc_controller.convergence import law_frequency_gain
+from ilc_controller.law_convergence import law_frequency_gain
 from ilc_controller.laws import InverseILC, InverseSettings
 from ilc_controller.laws.inverse import StableInverse
 from ilc_controller.laws.zeros import relative_degree, zeros_poles
@@ -124,7 +124,7 @@ def test_zpetc_on_request_is_zero_phase_but_not_exact():
 @pytest.mark.parametrize('make', [_nmp_continuous, _nmp_discrete])
 def test_frequency_view_of_the_stable_inversion(make):
     """P̂⁻¹·P = 1 on the unit circle; the rational form (b, a, advance) that
-    convergence.law_frequency_gain reads is the same response, so λ = 1 − γ.
+    law_convergence.law_frequency_gain reads is the same response, so λ = 1 − γ.
     """
     model = make()
     law = InverseILC(InverseSettings(gain=1.0, q_cutoff_hz=0.0), model, TS)

@@ -175,7 +175,7 @@ def test_a_delta_u_the_law_did_not_return_gets_the_full_step():
     """The estimate needs consecutive trials: another Δu (a restored one, the unit
     vectors of a lifted analysis) gives G = 1, so analyze_law sees the full-gain law.
     """
-    from ilc_controller.convergence import lifted_law_matrix
+    from ilc_controller.law_convergence import lifted_law_matrix
     model = closed_loop_lti(LinearFrictionPlant.rigid(), DT, KP, KD)
     rng = np.random.default_rng(0)
     e1, e2 = 1e-6 * rng.standard_normal((2, 400))

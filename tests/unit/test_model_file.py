@@ -95,7 +95,7 @@ def test_missing_file(tmp_path):
 @pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse'])
 def test_user_second_order_model_through_the_analysis_and_each_law(tmp_path, law,
                                                                    with_controller):
-    from ilc_controller.convergence import analyze_law
+    from ilc_controller.law_convergence import analyze_law
     from ilc_controller.laws import LAW_SETTINGS
     # plant only: a stable second-order plant (damped mass on a spring), no feedback
     stable_plant = {'a': [[0.999, 0.000995], [-1.0, 0.990]], 'b': [[9.5e-6], [0.019]],

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ilc_controller.convergence import analyze_law
+from ilc_controller.law_convergence import analyze_law
 from ilc_controller.laws import LAW_SETTINGS, LAWS, make_law
 from ilc_model.model_file import control_system, design_model_from_mapping
 from ilc_controller.design_study import lifted_iteration

@@ -8,7 +8,7 @@ loop's map Δu → y) and studied twice:
    Δu_k+1 = M Δu_k + c is measured by running the law's own ``update`` (model_free: its
    excitation trial too) on unit vectors through the loop's maps, so what is analysed is
    what runs; ρ(M) < 1 asymptotic, ‖M‖₂ < 1 monotonic convergence
-   (``convergence.law_prediction``).
+   (``law_convergence.law_prediction``).
 2. **Predicted trials** on the whole reference: the law iterated on the linear loop,
    e_k = r − y₀ − P Δu_k (``FeedbackLoop.trial``, O(N log N) a trial), giving max|e| and
    RMS of each iteration and the mean rate ‖e_k+1‖/‖e_k‖.
@@ -29,7 +29,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .convergence import LawPrediction, law_prediction
+from .law_convergence import LawPrediction, law_prediction
 from .laws import LAW_SETTINGS, LAWS, MODEL_LAWS, make_law
 
 __all__ = ['LawStudy', 'DesignStudy', 'study', 'study_law', 'run_law', 'lifted_iteration',

@@ -19,7 +19,7 @@ excluded). After k updates from a Δu that holds no noise, the geometric sum is
 partial: |X|² (1 − |λ|^2k) / (1 − |λ|²) (``iterations``; slow frequencies, |λ| near
 1, take about 1/(1 − |λ|²) iterations to reach their share). A fixed scalar gain γ
 (λ = 1 − γ, X = γ) gives σ²·2/(2 − γ): a full step (γ = 1) the RMS √2 σ. Per law
-(λ from ``convergence.law_frequency_gain``, X = λ0 − λ, except pd_type):
+(λ from ``law_convergence.law_frequency_gain``, X = λ0 − λ, except pd_type):
 
 - norm_optimal: X = G q P̄_d P_t / (q |P_d|² + s + r), with the noise shrinkage at its
   stationary gain G = noise_min_gain (``laws.noise_gain``: at the noise floor the
@@ -42,7 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from .convergence import law_frequency_gain, learning_operator_response, q_filter_gain
+from .law_convergence import law_frequency_gain
+from .learning_circles import learning_operator_response, q_filter_gain
 
 __all__ = ['NoiseFloor', 'predict_noise_floor', 'noise_floor_spectrum']
 

@@ -50,7 +50,7 @@ import numpy as np
 
 from ilc_model.model_file import loop_from_mapping, rigid_slider_source
 
-from .convergence import LawPrediction, analyze_law, law_prediction
+from .law_convergence import LawPrediction, analyze_law, law_prediction
 from .design_study import dead_inputs, law_on_loop, lifted_iteration
 from .laws import LAWS, LTV_LAWS, make_law
 from .robustness_report import LawSummary, SampleOutcome, StudyResult, summarise

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .convergence import LawPrediction
+from .law_convergence import LawPrediction
 
 __all__ = ['SampleOutcome', 'LawSummary', 'StudyResult', 'summarise']
 

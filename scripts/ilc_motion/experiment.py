@@ -32,7 +32,7 @@ NODE_NAMES = tuple(name for name, _, _ in GRAPH)
 #: the one home of every default, range and description.
 NODE_MODULES: dict[str, str] = {
     'trajectory_server': 'trajectory_server.trajectory_server_node',
-    'slider_sim': 'slider_sim.slider_sim_node',
+    'slider_sim': 'slider_sim.sim_params',
     'pd_controller': 'ilc_controller.pd_controller_node',
     'ilc_learner': 'ilc_controller.learner_params',   # no rclpy: the CLI reads it
 }

@@ -42,7 +42,7 @@ def test_gantry_trials_equal_the_numpy_closed_loop(tmp_path: Path) -> None:
     from ilc_controller.pd_controller_node import build_trial_controller
     from ilc_controller.trial_controller import Phase
     from ilc_motion import bags
-    from slider_sim.slider_sim_node import build_simulation
+    from slider_sim.sim_params import build_simulation
     from trajectory_server.trajectory_server_node import build_joint_references
 
     run = tmp_path / 'run'

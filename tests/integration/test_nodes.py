@@ -127,7 +127,7 @@ def default_simulation(**overrides: Any):
     """The simulator slider_sim builds from its default parameters (plus overrides):
     its one joint's SliderSimulation.
     """
-    from slider_sim.slider_sim_node import PARAMETERS, build_simulation
+    from slider_sim.sim_params import PARAMETERS, build_simulation
     params = {s.name: s.default for s in PARAMETERS}
     params.update(overrides)
     return build_simulation(params).joints[0]

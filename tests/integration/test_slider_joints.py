@@ -41,7 +41,7 @@ def command(n: int, currents: list[float], names: list[str] = MOTORS) -> JointSt
 def simulation(**overrides: Any):
     """The MultiAxisSimulation slider_sim builds from PARAMS (nested values flattened)."""
     from ilc_motion_common.params import flat_parameters, spec_defaults
-    from slider_sim.slider_sim_node import PARAMETERS, build_simulation
+    from slider_sim.sim_params import PARAMETERS, build_simulation
     return build_simulation({**spec_defaults(PARAMETERS),
                              **flat_parameters({**PARAMS, **overrides})})
 

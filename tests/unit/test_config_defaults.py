@@ -13,7 +13,7 @@ pytest.importorskip('rclpy')  # the node modules import rclpy (no ROS graph need
 from ilc_motion_common.params import ParamSpec  # noqa: E402
 
 NODES = [
-    ('slider_sim', 'slider_sim.slider_sim_node', 'slider_sim'),
+    ('slider_sim', 'slider_sim.sim_params', 'slider_sim'),
     ('trajectory_server', 'trajectory_server.trajectory_server_node', 'trajectory_server'),
     ('ilc_controller', 'ilc_controller.pd_controller_node', 'pd_controller'),
     ('ilc_controller', 'ilc_controller.ilc_learner_node', 'ilc_learner'),
@@ -37,7 +37,7 @@ def test_brief_defaults() -> None:
     """The defaults the project agreed on (paper Table 1, DESIGN.md)."""
     from ilc_controller.ilc_learner_node import PARAMETERS as LEARNER
     from ilc_controller.pd_controller_node import PARAMETERS as PD
-    from slider_sim.slider_sim_node import PARAMETERS as SIM
+    from slider_sim.sim_params import PARAMETERS as SIM
     from trajectory_server.trajectory_server_node import PARAMETERS as TRAJ
     from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
     pd = {s.name: s.default for s in PD}

@@ -247,7 +247,7 @@ def test_default_jtc_gains_are_the_lockstep_gains_times_km() -> None:
     pytest.importorskip('rclpy')
     from ilc_controller.pd_controller_node import PARAMETERS as PD
     from ilc_motion_common import jtc_topics
-    from slider_sim.slider_sim_node import PARAMETERS as SIM
+    from slider_sim.sim_params import PARAMETERS as SIM
     d = {s.name: s.default for s in PD + SIM}
     km = d['motor_constant_n_per_a']
     assert jtc_topics.DEFAULT_GAIN_P_N_PER_M == pytest.approx(effort_gain(d['kp_a_per_m'], km),
@@ -267,9 +267,9 @@ def test_spec_names_are_unique(module: str) -> None:
 
 def test_jtc_sim_takes_slider_sims_physics_specs() -> None:
     pytest.importorskip('rclpy')
-    from slider_sim import jtc_sim_node, slider_sim_node
+    from slider_sim import jtc_sim_node, sim_params
     ours = {s.name: s for s in jtc_sim_node.PARAMETERS}
-    for s in slider_sim_node.PARAMETERS:
+    for s in sim_params.PARAMETERS:
         if s.name in jtc_sim_node.PHYSICS_NAMES:
             # the same spec, settable per joint except the loop's dt_s and substeps
             per_joint = s.name not in jtc_sim_node.SHARED_PHYSICS

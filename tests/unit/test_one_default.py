@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / 'ros_ws' / 'src'
 #: module declaring the parameters of each package config file (config/<node>.yaml)
 CONFIG_MODULES = {
-    'slider_sim': 'slider_sim.slider_sim_node',
+    'slider_sim': 'slider_sim.sim_params',
     'jtc_sim': 'slider_sim.jtc_sim_node',
     'trajectory_server': 'trajectory_server.trajectory_server_node',
     'pd_controller': 'ilc_controller.pd_controller_node',

@@ -12,7 +12,7 @@ from ilc_motion_common.params import ParameterError, spec_defaults, value_proble
 from ilc_model.disturbance import Disturbance
 from ilc_model.slider import LinearFrictionPlant, RigidParams
 from ilc_model.simulation import SliderSimulation
-from slider_sim.slider_sim_node import PARAMETERS, build_simulation  # noqa: E402
+from slider_sim.sim_params import PARAMETERS, build_simulation  # noqa: E402
 
 DEFAULTS = spec_defaults(PARAMETERS)
 NOT_PER_JOINT = {'joint_names', 'dt_s', 'substeps', 'first_state_resend_s',

@@ -47,13 +47,13 @@ from ilc_motion_common.executors import run_node
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
                                       declare_parameters, joint_names_problems, joint_values,
                                       spec_defaults)
-from slider_sim import slider_sim_node
+from slider_sim import sim_params
 from ilc_model.multi_axis import MultiAxisSimulation
 from slider_sim.sample_clock import SampleClock
 from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
                             TrialDisturbance, trajectory_from_points)
 
-#: slider_sim's physics parameters used here (taken from slider_sim_node.PARAMETERS).
+#: slider_sim's physics parameters used here (taken from sim_params.PARAMETERS).
 PHYSICS_NAMES = ('model', 'dt_s', 'substeps', 'mass_kg', 'motor_constant_n_per_a',
                  'viscous_friction_ns_per_m', 'coulomb_friction_n', 'coulomb_slope_s_per_m',
                  'motor_mass_kg', 'belt_stiffness_n_per_m', 'belt_damping_ns_per_m',
@@ -71,7 +71,7 @@ def physics_specs() -> tuple[ParamSpec, ...]:
     """The physics subset of slider_sim's ParamSpecs (KeyError if one is gone), each
     settable per joint (``<joint>.mass_kg``) except :data:`SHARED_PHYSICS`.
     """
-    by_name = {s.name: s for s in slider_sim_node.PARAMETERS}
+    by_name = {s.name: s for s in sim_params.PARAMETERS}
     return tuple(by_name[name] if name in SHARED_PHYSICS
                  else dataclasses.replace(by_name[name], per_joint=True)
                  for name in PHYSICS_NAMES)
@@ -118,13 +118,13 @@ def plant_simulation(values: dict) -> tuple[MultiAxisSimulation, list[TrialDistu
     """
     # slider_sim's defaults for what jtc_sim does not declare (e.g. the varying
     # disturbances: off), then this node's values
-    physics = {**spec_defaults(slider_sim_node.PARAMETERS), **values}
+    physics = {**spec_defaults(sim_params.PARAMETERS), **values}
     names = list(physics[JOINT_NAMES_SPEC.name])
     per_joint = [joint_values(physics, j) for j in names]
     for j in names:   # timed per trajectory instead (below)
         physics[f'{j}.disturbance_force_n'] = 0.0
     physics['disturbance_force_n'] = 0.0
-    sim = slider_sim_node.build_simulation(physics)
+    sim = sim_params.build_simulation(physics)
     dists: list[TrialDisturbance | None] = []
     for axis, v in zip(sim.joints, per_joint):
         dist = None

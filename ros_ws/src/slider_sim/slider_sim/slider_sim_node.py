@@ -46,7 +46,6 @@ refused and logged with the topic's other publishers; states are tagged.
 """
 from __future__ import annotations
 
-import math
 import sys
 import threading
 import time
@@ -63,159 +62,15 @@ from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_frame_id, sample_tag, sample_trial
 from ilc_motion_common.joint_state_cdr import JointStateSample
 from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
-from ilc_motion_common.command_timing import NOT_ARRIVED, classify_commands
 from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
 from ilc_motion_common.throttle import Throttle
-from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A
-from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpec,
-                                      declare_parameters, joint_values)
-from ilc_motion_common.sampling import DEFAULT_DT_S
+from ilc_motion_common.params import JOINT_NAMES_SPEC, ParameterError, declare_parameters
+from slider_sim.command_check import command_problem
 from slider_sim.sample_clock import SampleClock
-from ilc_model.disturbance import Disturbance, VaryingDisturbance
-from ilc_model.slider import FlexibleParams, LinearFrictionPlant, RigidParams
-from ilc_model.multi_axis import MultiAxisSimulation, coupling_problems
-from ilc_model.simulation import SliderSimulation
-
-_BIG = 1e9  # generous upper bound of physical parameters
-
-_VARYING = VaryingDisturbance()  # the non-repeating disturbances' defaults (all off)
-
-#: Parameters of slider_sim: the one home of their defaults (config/slider_sim.yaml is a
-#: template that sets nothing).
-PARAMETERS: tuple[ParamSpec, ...] = (
-    JOINT_NAMES_SPEC,
-    ParamSpec('model', 'rigid', "plant model: 'rigid' (paper eq. 4) or 'flexible' "
-              '(motor, belt, slider and frame, Table 1)', choices=('rigid', 'flexible'),
-              per_joint=True),
-    ParamSpec('dt_s', DEFAULT_DT_S, 'sample time dt [s]', 1e-6, 1.0),
-    ParamSpec('substeps', 10, 'integration substeps per sample (ZOH, Coulomb held)', 1, 1000),
-    ParamSpec('mass_kg', 0.3, 'slider mass m [kg]', 1e-9, _BIG, per_joint=True),
-    ParamSpec('motor_constant_n_per_a', 5.7, 'motor constant km [N/A]', 1e-9, _BIG, per_joint=True),
-    ParamSpec('viscous_friction_ns_per_m', 3.0, 'viscous friction d [N·s/m]', 0.0, _BIG,
-              per_joint=True),
-    ParamSpec('coulomb_friction_n', 0.5, 'Coulomb friction level dc [N]', 0.0, _BIG,
-              per_joint=True),
-    ParamSpec('coulomb_slope_s_per_m', 1000.0, 'slope of dc·tanh(slope·v) [s/m]', 1e-9, _BIG,
-              per_joint=True),
-    ParamSpec('motor_mass_kg', 1e-5, 'flexible model: motor inertia as a mass [kg]',
-              1e-12, _BIG, per_joint=True),
-    ParamSpec('belt_stiffness_n_per_m', 80e3, 'flexible model: belt stiffness [N/m]',
-              1e-9, _BIG, per_joint=True),
-    ParamSpec('belt_damping_ns_per_m', 1.0, 'flexible model: belt damping [N·s/m]', 0.0, _BIG,
-              per_joint=True),
-    ParamSpec('frame_mass_kg', 0.8, 'flexible model: frame mass [kg]', 1e-9, _BIG, per_joint=True),
-    ParamSpec('frame_stiffness_n_per_m', 6e3, 'flexible model: frame-to-ground stiffness '
-              '[N/m]', 1e-9, _BIG, per_joint=True),
-    ParamSpec('frame_damping_ns_per_m', 6.0, 'flexible model: frame-to-ground damping '
-              '[N·s/m]', 0.0, _BIG, per_joint=True),
-    ParamSpec('disturbance_force_n', 2.0, 'repeating step force on the slider [N] '
-              '(0 = none)', -_BIG, _BIG, per_joint=True),
-    ParamSpec('disturbance_start_s', 8.0, 'trial time the step force starts [s]', 0.0, _BIG,
-              per_joint=True),
-    ParamSpec('disturbance_force_spread_n', _VARYING.force_spread_n,
-              'non-repeating step: trial k draws the '
-              'step size disturbance_force_n + U(-spread, +spread) [N] (0 = repeating)',
-              0.0, _BIG, per_joint=True),
-    ParamSpec('disturbance_start_spread_s', _VARYING.start_spread_s,
-              'non-repeating step: trial k draws the '
-              'start disturbance_start_s + U(-spread, +spread) [s], spread <= '
-              'disturbance_start_s (0 = repeating)', 0.0, _BIG, per_joint=True),
-    ParamSpec('disturbance_noise_std_n', _VARYING.noise_std_n,
-              'band-limited random force on the slider, '
-              'standard deviation [N], new per trial (0 = none)', 0.0, _BIG, per_joint=True),
-    ParamSpec('disturbance_noise_bandwidth_hz', _VARYING.noise_bandwidth_hz,
-              'band-limited random force: '
-              'Butterworth low-pass -3 dB cutoff [Hz], below 0.5/dt_s', 1e-6, 1e9,
-              per_joint=True),
-    ParamSpec('disturbance_noise_order', _VARYING.noise_order,
-              'band-limited random force: Butterworth order',
-              1, 8, per_joint=True),
-    ParamSpec('disturbance_seed', _VARYING.seed,
-              'seed of the non-repeating disturbances; trial k uses '
-              '(disturbance_seed, k), joint j > 0 (disturbance_seed, k, ·, j)', 0, 2**31 - 1,
-              per_joint=True),
-    ParamSpec('noise_std_m', 0.0, 'position measurement noise, standard deviation [m]',
-              0.0, 1.0, per_joint=True),
-    ParamSpec('noise_seed', 0, 'noise RNG seed; trial k uses (noise_seed, k), joint j > 0 '
-              '(noise_seed, k, 0, j)', 0, 2**31 - 1, per_joint=True),
-    ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'motor current saturation '
-              '|i| <= limit [A] (0 = none; a real drive always has one)', 0.0, _BIG,
-              per_joint=True),
-    ParamSpec('initial_position_m', 0.0, 'slider position at rest at each trial start [m]',
-              -_BIG, _BIG, per_joint=True),
-    ParamSpec('first_state_resend_s', 0.2, 'resend state 0 after this long without '
-              'command 0 [s]', 0.001, 60.0),
-    ParamSpec('max_first_state_resends', 100, 'give up resending state 0 after this many '
-              'resends (error logged)', 1, 1_000_000),
-    ParamSpec('stall_resend_s', 0.5, 'resend the current state n > 0 when its command has '
-              'not come for this long [s] (a stalled lockstep exchange)', 0.001, 60.0),
-    ParamSpec('clock_mode', 'lockstep', "'lockstep': integrate sample n when command n "
-              "arrives; 'wall_clock': one sample every dt of real time on the held "
-              'command, commands counted on time / late / missing',
-              choices=('lockstep', 'wall_clock')),
-    ParamSpec('timing_grace_s', 0.1, 'wall_clock: after sample N was due, commands still '
-              'count as late this long before the rest count as missing [s]', 0.0, 60.0),
-    ParamSpec('publish_clock', True, 'publish clock (sim time = state stamp) with every state'),
-    ParamSpec('force_coupling', [], "n×n row-major fractions: entry (i, j) of joint j's "
-              'motor force km·i (after its current limit) acts on joint i, held over the '
-              'sample; zero diagonal ([] = no coupling; e.g. an XY gantry out of square by '
-              'θ: [0.0, sin θ, sin θ, 0.0])'),
-    KEY_PARAM_SPEC,
-)
+from slider_sim.sim_params import PARAMETERS, build_simulation
+from slider_sim.wall_timing import WallClockLoop, WallTrial
 
 _NS_PER_S = 1_000_000_000
-
-
-def build_simulation(p: dict) -> MultiAxisSimulation:
-    """The simulator of every joint in ``p['joint_names']`` (default: the one joint
-    ``slider``) from declared parameter values (joint j's from
-    ``params.joint_values(p, j)``) and ``force_coupling``; ValueError on bad physics,
-    naming the joint when there are several.
-    """
-    names = list(p.get(JOINT_NAMES_SPEC.name, JOINT_NAMES_SPEC.default))
-    coupling = p.get('force_coupling', [])
-    if coupling:
-        problems = coupling_problems(coupling, len(names))
-        if problems:
-            raise ValueError(f'{problems[0]}; joint_names {names}')
-    axes = []
-    for j, name in enumerate(names):
-        try:
-            axes.append(build_axis(joint_values(p, name), j))
-        except ValueError as exc:
-            raise ValueError(f'joint {name!r}: {exc}' if len(names) > 1 else str(exc)) from None
-    return MultiAxisSimulation(axes, names, coupling or None)
-
-
-def build_axis(p: dict, joint_index: int = 0) -> SliderSimulation:
-    """One joint's simulator from its parameter values (plain names; ValueError on bad
-    physics); ``joint_index`` as in :class:`ilc_model.simulation.SliderSimulation`.
-    """
-    rigid = RigidParams(p['mass_kg'], p['motor_constant_n_per_a'],
-                        p['viscous_friction_ns_per_m'], p['coulomb_friction_n'],
-                        p['coulomb_slope_s_per_m'])
-    if p['model'] == 'flexible':
-        flex = FlexibleParams(p['motor_mass_kg'], p['belt_stiffness_n_per_m'],
-                              p['belt_damping_ns_per_m'], p['frame_mass_kg'],
-                              p['frame_stiffness_n_per_m'], p['frame_damping_ns_per_m'])
-        plant = LinearFrictionPlant.flexible(rigid, flex)
-    else:
-        plant = LinearFrictionPlant.rigid(rigid)
-    limit = p['current_limit_a'] if p['current_limit_a'] > 0.0 else math.inf
-    try:
-        varying = VaryingDisturbance(
-            p['disturbance_force_spread_n'], p['disturbance_start_spread_s'],
-            p['disturbance_noise_std_n'], p['disturbance_noise_bandwidth_hz'],
-            p['disturbance_noise_order'], p['disturbance_seed'])
-        disturbance = (Disturbance(p['disturbance_force_n'], p['disturbance_start_s'])
-                       if p['disturbance_force_n'] != 0.0 or varying.random_step else None)
-        return SliderSimulation(plant, p['dt_s'], p['substeps'], disturbance,
-                                p['noise_std_m'], p['noise_seed'], limit,
-                                p['initial_position_m'],
-                                varying if varying.random_step or varying.band_limited
-                                else None, joint_index)
-    except ValueError as exc:  # name the node's parameters, not the dataclass fields
-        raise ValueError(str(exc).replace('VaryingDisturbance.', 'disturbance_')) from None
 
 
 class SliderSimNode(Node):
@@ -263,6 +118,11 @@ class SliderSimNode(Node):
         self._clock_msg = ClockMsg()
 
         self._wall = p['clock_mode'] == 'wall_clock'
+        self._create_endpoints(p, stream_in_process)
+        self._log_ready(p)
+
+    def _create_endpoints(self, p: dict[str, Any], stream_in_process: bool) -> None:
+        """Publishers, subscriptions, timers (and the wall clock's thread)."""
         self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE,
                                                 qos.SAMPLE_WRITER)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
@@ -285,6 +145,8 @@ class SliderSimNode(Node):
             self._stall_timer = self.create_timer(
                 p['stall_resend_s'], self._on_stall_timer,
                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _log_ready(self, p: dict[str, Any]) -> None:
         joints = ('' if self._n_joints == 1 and self._names == JOINT_NAMES_SPEC.default else
                   f'joints {self._names}'
                   + (', force coupling' if self._sim.force_coupling is not None else '')
@@ -362,7 +224,7 @@ class SliderSimNode(Node):
         self._resends += 1
         self._publish_state()
         if self._wall:
-            self._sent[0] = time.monotonic_ns()
+            self._wt.sent[0] = time.monotonic_ns()
 
     def _on_stall_timer(self) -> None:
         """Resend state n when no command came since the previous check (n > 0; state 0
@@ -417,33 +279,23 @@ class SliderSimNode(Node):
         """The motor currents [A] of command n, one per joint in joint_names order, or
         None (bad or refused: logged, counted).
         """
-        waits = ('the held command stays' if self._wall else
-                 'the trial waits for a good command')
-        names = msg.name
-        if names != self._motors:
-            self.bad_commands += 1
-            self.get_logger().error(
-                f'trial {self._trial} sample {n}: command names {names}, expected '
-                f'{self._motors} (the motors of joint_names {self._names}, in order); '
-                f'ignored ({self.bad_commands} bad commands so far); {waits}',
-                throttle_duration_sec=1.0)
-            return None
         currents = list(msg.effort)
-        if len(currents) != self._n_joints:
+        problem = command_problem(msg.name, currents, self._motors, self._names,
+                                  f'trial {self._trial} sample {n}')
+        if problem is not None:
+            kind, text = problem
             self.bad_commands += 1
-            self.get_logger().error(
-                f'trial {self._trial} sample {n}: command has {len(currents)} effort values, '
-                f'expected {self._n_joints} (motor current [A] of {self._motors}); ignored '
-                f'({self.bad_commands} bad commands so far); {waits}',
-                throttle_duration_sec=1.0)
+            waits = ('the held command stays' if self._wall else
+                     'the trial waits for a good command')
+            text = f'{text} ({self.bad_commands} bad commands so far); {waits}'
+            # one call site each: rclpy throttles a log call site, not a message
+            if kind == 'names':
+                self.get_logger().error(text, throttle_duration_sec=1.0)
+            elif kind == 'count':
+                self.get_logger().error(text, throttle_duration_sec=1.0)
+            else:
+                self.get_logger().error(text)
             return None
-        for motor, current in zip(self._motors, currents):
-            if not math.isfinite(current):
-                self.bad_commands += 1
-                self.get_logger().error(
-                    f'trial {self._trial} sample {n}: non-finite motor current {current!r} A '
-                    f'of {motor} ignored ({self.bad_commands} bad commands so far); {waits}')
-                return None
         key = self._key
         if key is not None and not key.joints_command_ok(
                 sample_tag(msg.frame_id), self._trial, n * self._dt_ns, currents):
@@ -455,21 +307,11 @@ class SliderSimNode(Node):
     def _init_wall_clock(self, grace_s: float) -> None:
         self._lock = threading.Lock()       # the sim and the trial's timing records
         self._grace_ns = int(round(grace_s * 1e9))
-        self._gen = 0                       # trial generation (a new start abandons)
-        self._clock: SampleClock | None = None
-        self._closed = True                 # the current trial's timing is published
-        self._sent: list[int] = []          # per sample: when state n was published [ns]
-        self._arrival: list[int] = []       # per sample: when command n came [ns]
-        self._held = self._zero             # held motor currents [A] (zero-order hold)
-        self._held_n = -1                   # sample of the held command
-        self._go = threading.Event()        # command 0 came: the trial's clock runs
-        self._last_in = threading.Event()   # command N−1 came
-        self._stop = threading.Event()
+        self._wt = WallTrial(self._zero)    # the trial's timing record
         self._timing_pub = self.create_publisher(CommandTiming, topics.COMMAND_TIMING,
                                                  qos.LATCHED)
-        self._thread = threading.Thread(target=self._wall_loop, name='slider-wall-clock',
-                                        daemon=True)
-        self._thread.start()
+        self._loop = WallClockLoop(self._grace_ns, self._wall_trial, self._advance_wall,
+                                   self._close_wall, self._wall_loop_failed)
 
     def _start_wall_trial(self, k: int, seq: int, n_samples: int) -> None:
         if n_samples <= 0:
@@ -477,25 +319,19 @@ class SliderSimNode(Node):
                                     'needs the trial length N; trial not started')
             return
         with self._lock:
-            if self._active and not self._closed:
+            if self._active and not self._wt.closed:
                 self.get_logger().info(f'trial {k}: reset (trial {self._trial} stopped at '
                                        f'sample {self._n})')
             self._start_seq = seq
-            self._gen += 1
             self._reset_trial(k, n_samples)
-            self._closed = False
-            self._clock = None
-            self._sent = [0] * n_samples
-            self._arrival = [NOT_ARRIVED] * n_samples
-            self._held, self._held_n = self._zero, -1
-            self._go.clear()
-            self._last_in.clear()
-            announce = CommandTiming(trial=k, complete=False, dt_s=self._dt_ns / 1e9,
-                                     samples=n_samples)
+            self._wt.begin(n_samples)
+            self._loop.go.clear()
+            self._loop.last_in.clear()
+            announce = self._wt.announce(k, self._dt_ns, n_samples)
             self._timing_pub.publish(sign_command_timing(announce, self._key))
             self._update_clock_subscribers()
             self._publish_state()
-            self._sent[0] = time.monotonic_ns()
+            self._wt.sent[0] = time.monotonic_ns()
         self._resend_timer.reset()
 
     def _on_command_wall(self, msg: JointStateSample) -> None:
@@ -503,74 +339,54 @@ class SliderSimNode(Node):
         m, off_grid = divmod(msg.sec * _NS_PER_S + msg.nanosec, self._dt_ns)
         with self._lock:
             other = sample_trial(msg.frame_id) not in (None, self._trial)
-            if self._closed or other or off_grid or not 0 <= m < self._n_samples:
+            if self._wt.closed or other or off_grid or not 0 <= m < self._n_samples:
                 self._ignore_command(msg)
                 return
             currents = self._checked_currents(msg, m)
             if currents is None:
                 return
-            if self._arrival[m] != NOT_ARRIVED:
+            if not self._wt.arrived(m, now, currents):
                 self.duplicate_commands += 1
                 return
-            self._arrival[m] = now
-            if m > self._held_n:   # the newest command is held; older ones only counted
-                self._held, self._held_n = currents, m
-            if m == 0 and self._clock is None:
+            if m == 0 and self._wt.start_clock(self._dt_ns, now):
                 self._resend_timer.cancel()
-                self._clock = SampleClock(self._dt_ns, now)
-                self._go.set()
+                self._loop.go.set()
             if m == self._n_samples - 1:
-                self._last_in.set()
+                self._loop.last_in.set()
 
-    def _wall_loop(self) -> None:
-        """One sample every dt from command 0 on, then the trial's timing."""
-        try:
-            while not self._stop.is_set():
-                if not self._go.wait(0.1):
-                    continue
-                self._go.clear()
-                with self._lock:
-                    gen, clock, n_samples = self._gen, self._clock, self._n_samples
-                if clock is not None:
-                    self._run_wall_trial(gen, clock, n_samples)
-        except Exception as exc:  # pragma: no cover - surfaced in the log
-            if not self._stop.is_set() and self.context.ok():
-                self.get_logger().error(f'wall-clock loop stopped: {exc!r}')
-
-    def _run_wall_trial(self, gen: int, clock: SampleClock, n_samples: int) -> None:
-        wake_late = 0
-        for n in range(1, n_samples + 1):
-            now = clock.sleep_until(n, self._stop)
-            if self._stop.is_set():
-                return
-            wake_late = max(wake_late, now - clock.due_ns(n))
-            with self._lock:
-                if self._gen != gen:
-                    return  # replaced by a new trial/start
-                self._sim.step(self._held)
-                self._n = n
-                self._exp_sec, self._exp_nsec = divmod(n * self._dt_ns, _NS_PER_S)
-                if not n % 1000:
-                    self._update_clock_subscribers()
-                if n < n_samples:
-                    self._sent[n] = time.monotonic_ns()
-                self._publish_state()
-        close_ns = clock.due_ns(n_samples) + self._grace_ns
-        self._last_in.wait(max(0.0, (close_ns - time.monotonic_ns()) / 1e9))
+    def _wall_trial(self) -> tuple[int, SampleClock | None, int]:
+        """(generation, sample clock, N) of the wall-clock trial to run."""
         with self._lock:
-            if self._gen != gen:
+            return self._wt.gen, self._wt.clock, self._n_samples
+
+    def _wall_loop_failed(self, exc: Exception) -> None:
+        if self.context.ok():
+            self.get_logger().error(f'wall-clock loop stopped: {exc!r}')
+
+    def _advance_wall(self, gen: int, n: int) -> bool:
+        """Integrate sample n−1 → n on the held command and publish state n (False: the
+        trial ``gen`` was replaced by a new trial/start).
+        """
+        with self._lock:
+            if self._wt.gen != gen:
+                return False
+            self._sim.step(self._wt.held)
+            self._n = n
+            self._exp_sec, self._exp_nsec = divmod(n * self._dt_ns, _NS_PER_S)
+            if not n % 1000:
+                self._update_clock_subscribers()
+            if n < self._n_samples:
+                self._wt.sent[n] = time.monotonic_ns()
+            self._publish_state()
+        return True
+
+    def _close_wall(self, gen: int, wake_late: int) -> None:
+        """Publish and log the trial's command timing (unless it was replaced)."""
+        with self._lock:
+            if self._wt.gen != gen:
                 return
-            self._closed = True
-            timing = classify_commands(clock.start_ns, self._dt_ns, self._sent, self._arrival)
-            sec, nsec = divmod(n_samples * self._dt_ns, _NS_PER_S)
-            msg = CommandTiming(
-                trial=self._trial, complete=True, dt_s=self._dt_ns / 1e9, samples=n_samples,
-                commands_on_time=timing.commands_on_time, commands_late=timing.commands_late,
-                commands_missing=timing.commands_missing,
-                commands_duplicate=self.duplicate_commands,
-                latency_p50_s=timing.latency_p50_s, latency_p99_s=timing.latency_p99_s,
-                latency_max_s=timing.latency_max_s, wake_late_max_s=wake_late / 1e9)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+            msg, timing = self._wt.close(self._trial, self._dt_ns, self._n_samples,
+                                         self.duplicate_commands, wake_late)
             self._timing_pub.publish(sign_command_timing(msg, self._key))
         text = (f'trial {msg.trial} wall-clock timing: {timing.summary()}; loop woke up to '
                 f'{wake_late / 1e6:.3f} ms late')
@@ -597,8 +413,7 @@ class SliderSimNode(Node):
 
     def destroy_node(self) -> None:
         if self._wall:
-            self._stop.set()
-            self._thread.join(timeout=2.0)
+            self._loop.shutdown()
         super().destroy_node()
 
     # ------------------------------------------------------------- helpers

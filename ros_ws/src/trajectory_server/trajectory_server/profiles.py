@@ -7,13 +7,14 @@ are along the rail, positive away from the home end.
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
+
+from .csv_reference import read_csv_samples
 
 __all__ = ['Reference', 'printer_profile', 'sinusoid_profile', 'csv_profile', 'make_reference',
            'PROFILES', 'fade_in', 'start_from_rest_problems', 'START_TOLERANCES',
@@ -308,76 +309,7 @@ def csv_profile(path: str | os.PathLike[str], dt: float | None = None) -> Refere
     path = os.fspath(path)
     if dt is not None:
         dt = _positive('dt', dt)
-    rows: list[tuple[int, list[float]]] = []
-    header: list[str] | None = None
-    try:
-        fh = open(path, newline='', encoding='utf-8')
-    except OSError as exc:
-        raise ValueError(f'{path}: cannot open reference file: {exc.strerror}') from None
-    with fh:
-        for lineno, fields in enumerate(csv.reader(fh), start=1):
-            cells = [c.strip() for c in fields]
-            if not cells or all(c == '' for c in cells) or cells[0].startswith('#'):
-                continue
-            if header is None:
-                try:
-                    float(cells[0])
-                except ValueError:
-                    pass
-                else:
-                    raise ValueError(f'{path}: row {lineno}: header row required '
-                                     '(t,position[,velocity[,acceleration]]), got numbers')
-                if not 2 <= len(cells) <= 4:
-                    raise ValueError(f'{path}: row {lineno}: header must name 2 to 4 columns '
-                                     f'(t,position[,velocity[,acceleration]]), got {len(cells)}')
-                header = cells
-                continue
-            if len(cells) != len(header):
-                raise ValueError(f'{path}: row {lineno}: expected {len(header)} columns '
-                                 f'({",".join(header)}), got {len(cells)}')
-            values = []
-            for col, cell in zip(header, cells):
-                try:
-                    value = float(cell)
-                except ValueError:
-                    raise ValueError(f'{path}: row {lineno}: column {col!r}: '
-                                     f'not a number: {cell!r}') from None
-                if not math.isfinite(value):
-                    raise ValueError(f'{path}: row {lineno}: column {col!r}: '
-                                     f'not finite: {cell!r}')
-                values.append(value)
-            rows.append((lineno, values))
-    if header is None:
-        raise ValueError(f'{path}: empty reference file (header row required)')
-    if len(rows) < 3:
-        raise ValueError(f'{path}: need at least 3 data rows, got {len(rows)}')
-    data = np.array([v for _, v in rows])
-    lines = [ln for ln, _ in rows]
-    t = data[:, 0]
-    if abs(t[0]) > 1e-9:
-        raise ValueError(f'{path}: row {lines[0]}: time must start at 0, got {float(t[0])!r}')
-    steps = np.diff(t)
-    bad = np.flatnonzero(steps <= 0.0)
-    if bad.size:
-        k = int(bad[0]) + 1
-        raise ValueError(f'{path}: row {lines[k]}: time is not increasing '
-                         f'({float(t[k - 1])!r} -> {float(t[k])!r})')
-    spacing = (t[-1] - t[0]) / (len(t) - 1)
-    tol = 1e-6 * spacing
-    bad = np.flatnonzero(np.abs(steps - spacing) > tol)
-    if bad.size:
-        k = int(bad[0]) + 1
-        raise ValueError(f'{path}: row {lines[k]}: non-uniform time step '
-                         f'{float(steps[k - 1])!r} s (expected {float(spacing)!r} s)')
-    # the times are uniform; prefer the nominal dt when it matches
-    if dt is not None:
-        if abs(spacing - dt) > 1e-6 * dt:
-            raise ValueError(f'{path}: time step {float(spacing)!r} s does not match dt = {dt!r} s')
-        spacing = dt
-    pos = data[:, 1]
-    vel = data[:, 2] if data.shape[1] > 2 else np.gradient(pos, spacing, edge_order=2)
-    acc = data[:, 3] if data.shape[1] > 3 else np.gradient(vel, spacing, edge_order=2)
-    return Reference(float(spacing), pos, vel, acc)
+    return Reference(*read_csv_samples(path, dt))
 
 
 PROFILES: dict[str, Callable[..., Reference]] = {

@@ -111,7 +111,7 @@ def test_loop_with_a_controller_matches_the_design_model(motor: Path):
     loop (laws.model_from_file).
     """
     import control
-    from ilc_model.model_file import control_system
+    from ilc_model.lti_section import control_system
     ref = printer_profile(DT, 1.5)
     loop = load_loop(motor, ref)
     g, c = (control_system(k, MOTOR[k], DT) for k in ('plant', 'controller'))

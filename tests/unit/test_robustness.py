@@ -17,7 +17,8 @@ import pytest
 
 from ilc_controller.law_convergence import analyze_law
 from ilc_controller.laws import LAW_SETTINGS, LAWS, make_law
-from ilc_model.model_file import control_system, design_model_from_mapping
+from ilc_model.lti_section import control_system
+from ilc_model.model_file import design_model_from_mapping
 from ilc_controller.design_study import lifted_iteration
 from ilc_controller.robustness import (StudyError, _models, draw_parameters,
                                        perturbed_document, run_chunk, run_study,

@@ -5,7 +5,7 @@ at dt [s] for a feed-forward Δu [A] and give the trial data the laws take (keys
 [s], r, y [m], v [m/s], e = r − y [m], u_fb, u_ff = Δu, u = u_fb + u_ff [A]):
 
 - ``LinearLoop``: a model file's plant G (current [A] → position [m]) and optional
-  controller C (e [m] → current [A]), discrete at dt (``model_file.control_system``):
+  controller C (e [m] → current [A]), discrete at dt (``lti_section.control_system``):
   u = C(r − y_m) + Δu, y = G u, y_m = y + noise (what is recorded and fed back);
   without a controller u = Δu and u_fb = 0. Each channel of the interconnection
   (r, Δu, noise → y, u_fb) runs as ``scipy.signal.lfilter`` of its transfer
@@ -37,8 +37,9 @@ import numpy as np
 
 from .laws import MODEL_LAWS, LearningLaw, make_law, model_from_file
 from .metrics import trial_metrics
-from ilc_model.model_file import (PICKLE_SUFFIXES, ModelFileError, control_system,
-                                  load_control_pickle, read_document)
+from ilc_model.lti_section import control_system
+from ilc_model.model_file import (PICKLE_SUFFIXES, ModelFileError, load_control_pickle,
+                                  read_document)
 
 __all__ = ['TrialLoop', 'LinearLoop', 'SliderLoop', 'load_loop', 'model_file_dt', 'build_law',
            'TrialResult', 'LawRun', 'run_iterations', 'predicted_errors',

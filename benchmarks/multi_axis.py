@@ -93,7 +93,7 @@ def node_figures(samples: int, repeats: int) -> None:
                     msgs.append(serialize_message(msg))   # taken raw by the node
                 seq = [0]
 
-                def run(node=node, msgs=msgs) -> float:
+                def run(node=node, msgs=msgs, seq=seq) -> float:
                     seq[0] += 1
                     node._on_trial_start(trial_start_msg(seq[0], seq[0]))
                     t0 = time.perf_counter()

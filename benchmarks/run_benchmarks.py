@@ -682,7 +682,7 @@ def bench_hot_paths(steps: int = 5000, lffc_samples: int = 20_000) -> dict[str, 
             sim = SliderSimulation(getattr(LinearFrictionPlant, model)(), dt,
                                    disturbance=Disturbance(), varying=spec)
 
-            def run_steps() -> None:
+            def run_steps(sim=sim) -> None:
                 sim.reset(0)
                 for k in range(steps):
                     sim.step(0.3 if (k // 200) % 2 else -0.3)

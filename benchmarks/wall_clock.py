@@ -81,11 +81,11 @@ def main() -> int:
         refused = sum(timing_refusal(t, DEFAULT_MAX_MISS_FRACTION) is not None
                       for t in timing)
 
-        def worst(field: str) -> float:
+        def worst(field: str, timing=timing) -> float:
             values = [getattr(t, field) for t in timing if math.isfinite(getattr(t, field))]
             return max(values) if values else math.nan
 
-        def median(field: str) -> float:
+        def median(field: str, timing=timing) -> float:
             values = sorted(getattr(t, field) for t in timing)
             return values[len(values) // 2] if values else math.nan
 

@@ -65,28 +65,35 @@ def load_config(path: Path | None) -> dict[str, dict[str, Any]]:
                 merged[node][key] = value
     for node in DESIGN_NODES:
         section = data.get(node)
-        if section is None:
-            continue
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            section = section['ros__parameters']
-        if not isinstance(section, dict):
-            raise ConfigError(f'{path}: {node}: must be a mapping of parameters')
-        section = flat_parameters(section)  # gantry_x: {mass_kg: ..} -> gantry_x.mass_kg
-        known = set(merged[node]) | BUILTIN_PARAMETERS
-        unknown = sorted(key for key in set(section) - known
-                         if key.rpartition('.')[2] not in known)  # '<joint>.<name>'
-        if unknown:
-            hints = []
-            for key in unknown:
-                close = difflib.get_close_matches(key, sorted(known), n=1)
-                hints.append(f'{node}.{key}' + (f' (did you mean {close[0]}?)' if close else ''))
-            raise ConfigError(
-                f'{path}: unknown parameter(s) {", ".join(hints)}: the node does '
-                'not declare them, so they would be analysed as the default'
-            )
-        for key, value in section.items():
-            merged[node][key] = value
+        if section is not None:
+            merged[node].update(_node_section(path, node, section, set(merged[node])))
     return merged
+
+
+def _node_section(path: Path, node: str, section: Any, declared: set[str]) -> dict[str, Any]:
+    """The parameters of ``node``'s section of the file at ``path`` (flat
+    ``<joint>.<name>`` keys), each one the node declares (ConfigError otherwise).
+    """
+    if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+        section = section['ros__parameters']
+    if not isinstance(section, dict):
+        raise ConfigError(f'{path}: {node}: must be a mapping of parameters')
+    section = flat_parameters(section)  # gantry_x: {mass_kg: ..} -> gantry_x.mass_kg
+    known = declared | BUILTIN_PARAMETERS
+    unknown = sorted(key for key in set(section) - known
+                     if key.rpartition('.')[2] not in known)  # '<joint>.<name>'
+    if unknown:
+        raise ConfigError(
+            f'{path}: unknown parameter(s) {", ".join(_hint(node, k, known) for k in unknown)}: '
+            'the node does not declare them, so they would be analysed as the default'
+        )
+    return section
+
+
+def _hint(node: str, key: str, known: set[str]) -> str:
+    """``node.key`` with the closest declared name, if any."""
+    close = difflib.get_close_matches(key, sorted(known), n=1)
+    return f'{node}.{key}' + (f' (did you mean {close[0]}?)' if close else '')
 
 
 def design_joints(cfg: dict[str, dict[str, Any]]) -> list[tuple[str, dict[str, dict[str, Any]]]]:

@@ -192,7 +192,7 @@ def test_a_clean_trial_then_one_with_duplicates_keeps_the_controller_up(
         plant.probe.msgs[topics.SLIDER_COMMAND].clear()
         plant.start.publish(trial_start_msg(k, 0))
         # State 0 once, after the controller armed: no resend, so trial 0 is clean.
-        wait_until(lambda: f'trial {k} armed' in pd.log_text(), 10.0,
+        wait_until(lambda k=k: f'trial {k} armed' in pd.log_text(), 10.0,
                    what=f'the controller to arm trial {k}')
         plant.run(range(0, 10))
         if duplicate:
@@ -349,7 +349,8 @@ def test_bad_reference_is_rejected_by_controller_and_learner_and_the_old_one_kep
     for msg, message in cases:
         pub.publish(msg)
         for proc in (pd, learner):
-            wait_until(lambda proc=proc: f'reference rejected: {message}' in proc.log_text(),
+            wait_until(lambda proc=proc, message=message:
+                       f'reference rejected: {message}' in proc.log_text(),
                        10.0, what=f'{proc.spec.name} to reject: {message}')
     assert pd.is_running() and learner.is_running()
     assert 'reference: 37 samples' not in pd.log_text()

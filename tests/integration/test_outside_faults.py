@@ -202,7 +202,7 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
                                      feedforward_message(3, np.full(N, 1e6))),
                                     start=1):
                 intruder.ff.publish(msg)
-                wait_until(lambda: pd_log().count('REFUSED ilc/feedforward') >= i, 15.0,
+                wait_until(lambda i=i: pd_log().count('REFUSED ilc/feedforward') >= i, 15.0,
                            what=f'the controller to refuse feed-forward {i}')
             intruder.start.publish(trial_start_msg(4294967295, 1 << 31))
             sim_log = orch.processes['slider_sim'].log_text

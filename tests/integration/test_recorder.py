@@ -69,7 +69,8 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
             stray = JointState(name=['slider'], position=[9.0], velocity=[0.0], effort=[0.0])
             stray.header.stamp.sec = 99
             pubs[topics.SLIDER_STATE].publish(stray)
-            wait_until(lambda: recorder.received(topics.SLIDER_STATE) > before, 5.0)
+            wait_until(lambda before=before: recorder.received(topics.SLIDER_STATE) > before,
+                       5.0)
         recorder.start_bag(bag)
         pubs[topics.TRIAL_START].publish(trial_start_msg(trial, 0, n_samples, phase=phases[trial]))
         y = r - 0.01 * (trial + 1) * np.cos(np.arange(n_samples + 1))[:n_samples]
@@ -79,7 +80,8 @@ def test_recorder_counts_replays_latched_and_reads_back(recorder_graph, tmp_path
             state.header.stamp.sec, state.header.stamp.nanosec = divmod(n * 1_000_000, 10**9)
             before = recorder.received(topics.SLIDER_STATE)
             pubs[topics.SLIDER_STATE].publish(state)
-            wait_until(lambda: recorder.received(topics.SLIDER_STATE) > before, 5.0)
+            wait_until(lambda before=before: recorder.received(topics.SLIDER_STATE) > before,
+                       5.0)
             if n < n_samples:
                 cmd = JointState(name=['slider_motor'], effort=[0.1 * n])
                 cmd.header.stamp = state.header.stamp

@@ -159,7 +159,7 @@ def test_a_divergent_law_unfreezes_at_most_max_unfreezes_times():
     guard = DivergenceGuard(s)
     feed(guard, [1e-3, 1e-4])                      # best: trial 1, Δu = 1
     k, unfrozen = 2, []
-    for cycle in range(4):
+    for _cycle in range(4):
         for growth in (2e-4, 4e-4):                # diverges every time it learns
             guard.observe(k, growth, du(float(k)))
             k += 1

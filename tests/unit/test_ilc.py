@@ -76,7 +76,7 @@ def test_filtfilt_padding_would_break_the_norm_bound():
     """
     b, a = scipy.signal.butter(2, 100.0, fs=1.0 / DT)
     for kwargs in ({}, {'padlen': 0}, {'method': 'gust'}):
-        q = _lifted(lambda x: scipy.signal.filtfilt(b, a, x, **kwargs), 300)
+        q = _lifted(lambda x, kwargs=kwargs: scipy.signal.filtfilt(b, a, x, **kwargs), 300)
         assert np.linalg.norm(q, 2) > 1.0 + 1e-3
 
 

@@ -13,7 +13,8 @@ read once, in one pass; the MCAP records walked in bulk by
 :func:`ilc_motion.mcap_read.read_by_topic`, which gives what ``Reader.messages``
 gives). ``sensor_msgs/JointState`` topics are decoded in bulk with numpy (messages of
 one layout at once; any other through the bag's deserializer),
-and a reference whose bytes were decoded before is taken from a small cache.
+and a reference whose bytes were decoded before is taken from a small cache. Opening a
+bag (:class:`Bag`, :func:`open_bag`, the typestore): :mod:`ilc_motion.bag_store`.
 
 - :func:`read_reference` -> r, ṙ, r̈ of the ``reference`` topic.
 - :func:`read_states` -> t, y, v, F of ``slider/state`` (sorted by stamp, resent
@@ -28,12 +29,11 @@ and a reference whose bytes were decoded before is taken from a small cache.
 """
 from __future__ import annotations
 
-import functools
 import re
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Collection, Iterator, Union
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +44,9 @@ from ilc_motion_common.array_codec import read_feedforward as _read_ff
 from ilc_motion_common.array_codec import read_trial_data as _read_trial
 from ilc_motion_common.array_codec import read_trial_start as _read_start
 from ilc_motion_common.command_timing import CommandTiming, timing_from_msg
+
+from .bag_store import (Bag, BagError, BagSource, bag_of, messages_of, open_bag,
+                        topic_counts)
 
 __all__ = ['Bag', 'open_bag', 'ReferenceData', 'StateData', 'CommandData', 'BagError', 'ErrorData',
            'topic_counts', 'read_reference', 'read_states', 'read_commands',
@@ -66,10 +69,6 @@ FEEDFORWARD = bag_topic(_topics.FEEDFORWARD)
 LFFC_PARAMETERS = bag_topic(_topics.LFFC_PARAMETERS)
 LEARNER_STATUS = bag_topic(_topics.LEARNER_STATUS)
 COMMAND_TIMING = bag_topic(_topics.COMMAND_TIMING)
-
-
-class BagError(ValueError):
-    """The bag lacks a topic or its messages break the interface contract."""
 
 
 @dataclass(frozen=True)
@@ -135,143 +134,6 @@ class ErrorData:
     e: np.ndarray
 
 
-def _typestore() -> Any:
-    from rosbags.typesys import Stores, get_typestore
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
-def bag_typestore(connections: Collection[Any]) -> Any:
-    """The typestore of a rosbag2 bag's connections, as AnyReader builds it: every
-    type of the embedded schemas (``.msg`` or ``.idl``), each checked against the
-    RIHS01 hash the bag stores; the Jazzy typestore when the bag embeds none. The
-    recorder writes the same schemas into every trial bag, and parsing them took ~60-85
-    ms a bag here (a third of reading one): each distinct set is parsed once.
-
-    Raises:
-        BagError: a schema does not give the type hash stored beside it.
-    """
-    from rosbags.interfaces import MessageDefinitionFormat as Format
-    return _schemas_typestore(tuple(sorted(
-        {(c.msgtype, c.msgdef.format.name, c.msgdef.data, c.digest or '')
-         for c in connections if c.msgdef.format != Format.NONE})))
-
-
-@functools.lru_cache(maxsize=8)
-def _schemas_typestore(schemas: tuple[tuple[str, str, str, str], ...]) -> Any:
-    """:func:`bag_typestore` of (msgtype, format name, definition, RIHS01 hash) tuples."""
-    from rosbags.interfaces import MessageDefinitionFormat as Format
-    from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
-    if not schemas:
-        return _typestore()
-    types: dict[str, Any] = {}
-    sep = '=' * 80 + '\n'
-    for msgtype, fmt, data, _ in schemas:
-        if fmt == Format.MSG.name:
-            types.update(get_types_from_msg(data, msgtype))
-        elif data.startswith(f'{sep}IDL: '):   # several IDL files, each with a header
-            for part in data.split(sep)[1:]:
-                types.update(get_types_from_idl(part.split('\n', 1)[1]))
-        else:
-            types.update(get_types_from_idl(data))
-    typestore = get_typestore(Stores.EMPTY)
-    typestore.register(types)
-    for msgtype, _, _, digest in schemas:
-        if digest and (have := typestore.hash_rihs01(msgtype)) != digest:
-            raise BagError(f"message type {msgtype!r}: the bag's schema hashes to "
-                           f'{have}, the bag says {digest}')
-    return typestore
-
-
-class Bag:
-    """A trial bag read in one pass: the raw CDR messages of its topics, in bag order.
-
-    Every ``read_*`` function takes a path or a :class:`Bag`; with a path it opens
-    the bag itself. Opening a bag once with :func:`open_bag` and passing the
-    :class:`Bag` around saves re-reading the file (``metadata.yaml`` and the MCAP
-    index are parsed once, every chunk is read once).
-
-    Attributes:
-        path: the bag directory.
-        counts: messages per topic, from the bag's index.
-        msgtypes: ROS type name per topic, e.g. ``'sensor_msgs/msg/JointState'``.
-    """
-
-    def __init__(self, path: Path, counts: dict[str, int], msgtypes: dict[str, str],
-                 raw: dict[str, list[tuple[int, bytes]]],
-                 deserialize: Callable[[bytes, str], Any]) -> None:
-        self.path = path
-        self.counts = counts
-        self.msgtypes = msgtypes
-        self._raw = raw
-        self._deserialize = deserialize
-
-    def raw(self, topic: str) -> list[tuple[int, bytes]]:
-        """(receive time [ns], serialized CDR bytes) of ``topic``, in bag order."""
-        return self._raw.get(topic, [])
-
-    def deserialize(self, data: bytes, topic: str) -> Any:
-        """One message of ``topic`` deserialized (the bag's embedded schema)."""
-        return self._deserialize(data, self.msgtypes[topic])
-
-    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
-        """(receive time [ns], deserialized message) of ``topic``, in bag order."""
-        for timestamp, data in self.raw(topic):
-            yield timestamp, self.deserialize(data, topic)
-
-
-BagSource = Union[Path, str, Bag]
-
-
-def open_bag(path: Path | str, topics: Collection[str] | None = None) -> Bag:
-    """Read the messages of ``topics`` (default: every topic) of a bag in one pass.
-
-    Raises:
-        BagError: the embedded schemas do not match their stored hashes.
-        rosbags.rosbag2.ReaderError: the bag is unreadable (metadata, storage file).
-    """
-    from rosbags.rosbag2 import Reader
-    from rosbags.serde import SerdeError
-
-    from .mcap_read import read_by_topic
-    path = Path(path)
-    with Reader(path) as reader:
-        try:
-            typestore = bag_typestore(reader.connections)
-        except BagError as exc:
-            raise BagError(f'{path}: {exc}') from None
-
-        def deserialize(data: bytes, msgtype: str) -> Any:
-            try:
-                return typestore.deserialize_cdr(data, msgtype)
-            except SerdeError as err:
-                raise BagError(f'{path}: {msgtype}: {err}') from None
-
-        counts: dict[str, int] = {}
-        msgtypes: dict[str, str] = {}
-        for c in reader.connections:
-            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
-            msgtypes[c.topic] = c.msgtype
-        wanted = [c for c in reader.connections if topics is None or c.topic in topics]
-        # reader.messages' messages of each topic, in its order, faster (mcap_read)
-        raw = read_by_topic(reader, wanted) if wanted else {}
-        return Bag(path, counts, msgtypes, raw, deserialize)
-
-
-def _bag(source: BagSource, *topics: str) -> Bag:
-    """``source`` itself, or the bag at that path with ``topics`` read."""
-    return source if isinstance(source, Bag) else open_bag(source, topics)
-
-
-def _messages(source: BagSource, topic: str) -> Iterator[tuple[int, Any]]:
-    """(receive time [ns], deserialized message) of ``topic``, in bag order."""
-    yield from _bag(source, topic).messages(topic)
-
-
-def topic_counts(source: BagSource) -> dict[str, int]:
-    """Messages per topic, from the bag's index."""
-    return dict((source if isinstance(source, Bag) else open_bag(source, ())).counts)
-
-
 #: Decoded reference arrays by (type, serialized bytes): the recorder re-writes the same
 #: latched reference into every trial bag, so a run's reference is decoded once.
 _REFERENCE_CACHE: dict[tuple[str, bytes], tuple[np.ndarray, ...]] = {}
@@ -319,7 +181,7 @@ def read_reference(source: BagSource) -> ReferenceData:
     Raises:
         BagError: no reference, or a non-uniform ``time_from_start``.
     """
-    bag = _bag(source, REFERENCE)
+    bag = bag_of(source, REFERENCE)
     path = _bag_path(source)
     raws = bag.raw(REFERENCE)
     if not raws:
@@ -395,7 +257,7 @@ def _stamped(source: BagSource, topic: str
     receive times [ns], values (3, n_joints, M): position, velocity, effort; duplicates
     dropped; the joint names.
     """
-    bag = _bag(source, topic)
+    bag = bag_of(source, topic)
     raws = bag.raw(topic)
     stamps, values, names = _decode_joint_states(bag, topic, [data for _, data in raws])
     recv = np.array([ts for ts, _ in raws], dtype=np.int64)
@@ -434,7 +296,7 @@ def read_trial(source: BagSource, k: int | None = None) -> Trial:
     """
     path = _bag_path(source)
     found = None
-    for _, msg in _messages(source, TRIAL_DATA):
+    for _, msg in messages_of(source, TRIAL_DATA):
         if k is None or int(msg.trial) == k:
             found = msg
     if found is None:
@@ -458,7 +320,7 @@ def read_trial_data(source: BagSource, k: int | None = None) -> tuple[int, dict[
 def read_feedforward(source: BagSource) -> dict[int, np.ndarray]:
     """Every Δu_k [A] in the bag, by trial k (the last one per trial), (n_joints, N)."""
     out: dict[int, np.ndarray] = {}
-    for _, msg in _messages(source, FEEDFORWARD):
+    for _, msg in messages_of(source, FEEDFORWARD):
         try:
             ff = _read_ff(msg)
         except CodecError as exc:
@@ -472,7 +334,7 @@ def read_command_timing(source: BagSource) -> dict[int, CommandTiming]:
     (announcements left out; empty for a lockstep bag).
     """
     out: dict[int, CommandTiming] = {}
-    for _, msg in _messages(source, COMMAND_TIMING):
+    for _, msg in messages_of(source, COMMAND_TIMING):
         if msg.complete:
             out[int(msg.trial)] = timing_from_msg(msg)
     return out
@@ -480,7 +342,7 @@ def read_command_timing(source: BagSource) -> dict[int, CommandTiming]:
 
 def read_trial_start(source: BagSource) -> list[int]:
     """Trial indices published on ``trial/start`` during the bag."""
-    return [_read_start(msg, None).trial for _, msg in _messages(source, TRIAL_START)]
+    return [_read_start(msg, None).trial for _, msg in messages_of(source, TRIAL_START)]
 
 
 def error_from_bag(source: BagSource) -> ErrorData:
@@ -491,7 +353,7 @@ def error_from_bag(source: BagSource) -> ErrorData:
     Raises:
         BagError: a sample n < N has no state, or a stamp is not a multiple of dt.
     """
-    bag = _bag(source, REFERENCE, SLIDER_STATE)
+    bag = bag_of(source, REFERENCE, SLIDER_STATE)
     path = _bag_path(source)
     ref = read_reference(bag)
     states = read_states(bag)

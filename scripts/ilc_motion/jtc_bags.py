@@ -14,7 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
-from ilc_motion.bags import BagError, _messages, topic_counts
+from ilc_motion.bag_store import BagError, messages_of, topic_counts
 
 __all__ = ['JointStateSamples', 'Trajectory', 'read_joint_states', 'read_trajectories',
            'trajectory_to_yaml', 'trajectory_from_yaml', 'write_trajectory_bag',
@@ -73,7 +73,7 @@ def read_joint_states(path: Path | str, topic: str = '/joint_states',
     if topic_counts(path).get(topic, 0) == 0:
         raise BagError(f'{path}: no {topic} message (topics: {sorted(topic_counts(path))})')
     stamps, names, pos, vel = [], [], [], []
-    for _, msg in _messages(path, topic):
+    for _, msg in messages_of(path, topic):
         stamps.append(int(msg.header.stamp.sec) * _NS + int(msg.header.stamp.nanosec))
         names.append(tuple(msg.name))
         pos.append(msg.position)
@@ -120,7 +120,7 @@ def read_trajectories(path: Path | str, topic: str) -> list[Trajectory]:
     topic = _topic(topic)
     if topic_counts(path).get(topic, 0) == 0:
         raise BagError(f'{path}: no {topic} message (topics: {sorted(topic_counts(path))})')
-    return [_from_msg(msg, recv) for recv, msg in _messages(path, topic)]
+    return [_from_msg(msg, recv) for recv, msg in messages_of(path, topic)]
 
 
 def trajectory_to_yaml(traj: Trajectory) -> str:

@@ -22,6 +22,7 @@ import numpy as np
 from ilc_motion_common.array_codec import PHASE_NAMES, lffc_parameter_values
 
 from . import bags
+from .bag_store import messages_of
 from .report_data import (DEFAULT_DISTURBANCE_S, LFFC_PARAMETERS, BadBag, LffcParameters,
                           ReportError, RunData, TrialResult, node_param, short_error)
 from .report_workers import Workers
@@ -44,7 +45,7 @@ def read_lffc_parameters(path: bags.BagSource, state_receive_ns: np.ndarray | No
     recv: list[int] = []
     rows: list[np.ndarray] = []
     names: tuple[str, ...] = ('a_m', 'b_m', 'c_m', 'd_m')
-    for ts, msg in bags._messages(path, LFFC_PARAMETERS):
+    for ts, msg in messages_of(path, LFFC_PARAMETERS):
         recv.append(int(ts))
         rows.append(lffc_parameter_values(msg)[0])   # the first joint's
     if not rows:

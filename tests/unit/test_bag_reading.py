@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip('rosbags')
 pytest.importorskip('matplotlib')
 
-from ilc_motion import bags, report  # noqa: E402
+from ilc_motion import bag_store, bags, report  # noqa: E402
 from ilc_motion.synthetic import write_trial_bag  # noqa: E402
 from ilc_motion_common import joint_state_cdr  # noqa: E402
 
@@ -35,7 +35,7 @@ def _plain_states(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     from rosbags.highlevel import AnyReader
     seen: dict[int, tuple[int, list[float]]] = {}
     dup = 0
-    with AnyReader([path], default_typestore=bags._typestore()) as reader:
+    with AnyReader([path], default_typestore=bag_store.jazzy_typestore()) as reader:
         conns = [c for c in reader.connections if c.topic == STATE]
         for conn, recv, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
@@ -56,7 +56,7 @@ def _odd_state_bag(path: Path) -> None:
     big-endian message (decoded by the deserializer).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
-    ts = bags._typestore()
+    ts = bag_store.jazzy_typestore()
     T = ts.types
     f = np.float64
 
@@ -115,7 +115,7 @@ def test_truncated_joint_state_is_an_error(tmp_path: Path) -> None:
     """A message shorter than its counts say is not decoded from garbage: the
     deserializer sees it and raises.
     """
-    ts = bags._typestore()
+    ts = bag_store.jazzy_typestore()
     msg = ts.types['sensor_msgs/msg/JointState'](
         header=ts.types['std_msgs/msg/Header'](
             stamp=ts.types['builtin_interfaces/msg/Time'](sec=1, nanosec=2), frame_id=''),
@@ -148,7 +148,7 @@ def _joint_state_bytes(ts, ns: int, names: list[str], p: list[float], v: list[fl
 
 
 def test_joint_states_of_two_joints_decode_per_joint(tmp_path: Path) -> None:
-    ts = bags._typestore()
+    ts = bag_store.jazzy_typestore()
     fake = bags.Bag(tmp_path, {}, {STATE: 'sensor_msgs/msg/JointState'}, {},
                     lambda raw, typ: ts.deserialize_cdr(raw, typ))
     names = ['gantry_x', 'gantry_y']
@@ -176,7 +176,7 @@ def test_reference_and_trial_bag_readers_match_the_deserializer(tmp_path: Path) 
     write_trial_bag(path, 0, r, r - 1e-3 * np.cos(t), dt, delta_u=np.zeros(n),
                     next_delta_u=np.ones(n))
     from rosbags.highlevel import AnyReader
-    with AnyReader([path], default_typestore=bags._typestore()) as reader:
+    with AnyReader([path], default_typestore=bag_store.jazzy_typestore()) as reader:
         conns = [c for c in reader.connections if c.topic == bags.REFERENCE]
         (conn, _, raw), = list(reader.messages(connections=conns))
         pts = reader.deserialize(raw, conn.msgtype).points
@@ -210,11 +210,11 @@ def test_a_runs_schemas_are_parsed_once_and_checked_against_their_hashes(
     stores = []
     for path in paths:
         with Reader(path) as reader:
-            stores.append(bags.bag_typestore(reader.connections))
+            stores.append(bag_store.bag_typestore(reader.connections))
     assert stores[0] is stores[1]
     np.testing.assert_allclose(bags.error_from_bag(paths[1]).e, np.full((1, n), 1e-3), atol=1e-15)
 
-    ts = bags._typestore()
+    ts = bag_store.jazzy_typestore()
     bad = tmp_path / 'bad_hash'
     with Writer(bad, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         msgdef, _ = ts.generate_msgdef('sensor_msgs/msg/JointState')

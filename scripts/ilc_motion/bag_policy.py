@@ -60,6 +60,28 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
             for topic in (topics.SLIDER_STATE, topics.SLIDER_COMMAND)}
     states = count_on_grid(sets[topics.SLIDER_STATE], dt_ns, n + 1)
     commands = count_on_grid(sets[topics.SLIDER_COMMAND], dt_ns, n)
+    problems = _problems(k, summary, n, states, commands, resolve_topic_name, console,
+                         wall_clock, feedforwards)
+    message = None
+    if problems:
+        message = (f'trial {k}: bag {bag_path} lost samples: ' + '; '.join(problems)
+                   + " (the recorder did not get them before the writers' history "
+                   'moved on, e.g. starved of CPU)')
+        if strict:
+            raise ExperimentError(message)
+        console.print(f'[red]{escape(message)}[/] (the trial itself is fine: its '
+                      "figures come from the controller's trial data)")
+    _print_extras(k, summary, sets, states, commands, console)
+    return not problems, states, message
+
+
+def _problems(k: int, summary: Any, n: int, states: int, commands: int,
+              resolve_topic_name: Any, console: Any, wall_clock: bool,
+              feedforwards: int) -> list[str]:
+    """What trial k's bag lacks (states, commands, command timing, trial data,
+    feed-forwards); a wall-clock trial's missing commands are printed, not a problem.
+    """
+    from ilc_motion_common import topics
     problems = list(summary.errors)
     if states != n + 1:
         problems.append(f'{n + 1 - states} of the N + 1 = {n + 1} states are not in it')
@@ -77,15 +99,15 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
             lost = summary.messages_lost.get(resolve_topic_name(topic), 0)
             problems.append(f'{got} of the {needed} {topic} message(s) are in it'
                             + (f' (DDS reported {lost} lost)' if lost else ''))
-    message = None
-    if problems:
-        message = (f'trial {k}: bag {bag_path} lost samples: ' + '; '.join(problems)
-                   + " (the recorder did not get them before the writers' history "
-                   'moved on, e.g. starved of CPU)')
-        if strict:
-            raise ExperimentError(message)
-        console.print(f'[red]{escape(message)}[/] (the trial itself is fine: its '
-                      "figures come from the controller's trial data)")
+    return problems
+
+
+def _print_extras(k: int, summary: Any, sets: dict[str, Any], states: int, commands: int,
+                  console: Any) -> None:
+    """Print what trial k's bag holds on top: repeats, foreign stamps, refused batches,
+    unauthenticated messages, DDS losses.
+    """
+    from ilc_motion_common import topics
     extra = {topic: summary.count(topic) - count for topic, count in
              ((topics.SLIDER_STATE, states), (topics.SLIDER_COMMAND, commands))}
     off_grid = {topic: len(sets[topic]) - count for topic, count in
@@ -111,4 +133,3 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
                       'the bag was open: ' + ', '.join(f'{t} {n_lost}' for t, n_lost
                                                         in dds_lost.items())
                       + ' (samples of this trial missing from the bag are counted above)[/]')
-    return not problems, states, message

@@ -412,42 +412,16 @@ def trajectory_from_points(controller_joints: Sequence[str], joint_names: Sequen
         ValueError: naming what is wrong (the JTC logs and drops such a trajectory).
     """
     ctrl, names = list(controller_joints), list(joint_names)
-    n, j = len(ctrl), len(names)
-    if not allow_partial_joints_goal and j != n:
-        raise ValueError(f"joint_names {names} are not the controller's joints {ctrl} "
-                         '(a subset needs allow_partial_joints_goal: true)')
-    if not names:
-        raise ValueError('empty joint_names')
-    if len(set(names)) != j:
-        raise ValueError(f'joint_names {names} name a joint twice')
-    foreign = [x for x in names if x not in ctrl]
-    if foreign:
-        raise ValueError(f"joint_names {names}: {foreign} not among the controller's "
-                         f'joints {ctrl}')
-    m = len(time_from_start_ns)
-    if m == 0:
-        raise ValueError('empty trajectory')
-    tfs = np.asarray(time_from_start_ns, dtype=np.int64)
-    if start_ns and now_ns is not None and start_ns + int(tfs[-1]) < now_ns:
-        raise ValueError('trajectory ends in the past (header.stamp + last time_from_start)')
-    back = np.flatnonzero(np.diff(tfs) <= 0)
-    if back.size:
-        i = int(back[0]) + 1
-        raise ValueError(f'time_from_start of points {i - 1} and {i} is not strictly '
-                         f'increasing: {tfs[i - 1] / 1e9} s, {tfs[i] / 1e9} s')
+    _check_joints(ctrl, names, allow_partial_joints_goal)
+    tfs = _check_times(time_from_start_ns, start_ns, now_ns)
+    m, j = tfs.size, len(names)
     for i, q in enumerate(positions):
         if len(q) != j:
             raise ValueError(f'point {i} has {len(q)} positions for {j} joints '
                              '(allow_integration_in_goal_trajectories is not mirrored)')
-    fields = {}
-    for field, rows in (('velocities', velocities), ('accelerations', accelerations),
-                        ('effort', effort)):
-        for i, q in enumerate(rows):
-            if len(q) not in (0, j):
-                raise ValueError(f'point {i} has {len(q)} {field} for {j} joints '
-                                 f'(expected 0 or {j})')
-        fields[field] = (np.array(rows, dtype=float).reshape(m, j)
-                         if all(len(q) for q in rows) else None)
+    fields = {field: _optional_field(field, rows, m, j)
+              for field, rows in (('velocities', velocities), ('accelerations', accelerations),
+                                  ('effort', effort))}
     if not allow_nonzero_velocity_at_trajectory_end:
         for k, v in enumerate(velocities[-1]):
             if abs(v) > LAST_VELOCITY_TOLERANCE:
@@ -455,8 +429,8 @@ def trajectory_from_points(controller_joints: Sequence[str], joint_names: Sequen
                                  f'0: {v!r} (allow_nonzero_velocity_at_trajectory_end is '
                                  'false)')
     pos = np.array(positions, dtype=float).reshape(m, j)
-    if j != n:   # fill_partial_goal: the missing joints hold where they are
-        if current_positions is None or len(current_positions) != n:
+    if j != len(ctrl):   # fill_partial_goal: the missing joints hold where they are
+        if current_positions is None or len(current_positions) != len(ctrl):
             raise ValueError(f'a partial goal for {names} needs the current positions of '
                              f'{ctrl}')
         missing = [x for x in ctrl if x not in names]
@@ -471,3 +445,50 @@ def trajectory_from_points(controller_joints: Sequence[str], joint_names: Sequen
     cols = {f: (None if a is None else a[:, order]) for f, a in fields.items()}
     return SampledTrajectory(tfs, pos, cols['velocities'], cols['accelerations'],
                              cols['effort'], start_ns=start_ns)
+
+
+def _check_joints(ctrl: list[str], names: list[str], allow_partial: bool) -> None:
+    """The message's joint_names: the controller's (a subset with ``allow_partial``),
+    none twice.
+    """
+    if not allow_partial and len(names) != len(ctrl):
+        raise ValueError(f"joint_names {names} are not the controller's joints {ctrl} "
+                         '(a subset needs allow_partial_joints_goal: true)')
+    if not names:
+        raise ValueError('empty joint_names')
+    if len(set(names)) != len(names):
+        raise ValueError(f'joint_names {names} name a joint twice')
+    foreign = [x for x in names if x not in ctrl]
+    if foreign:
+        raise ValueError(f"joint_names {names}: {foreign} not among the controller's "
+                         f'joints {ctrl}')
+
+
+def _check_times(time_from_start_ns: Sequence[int], start_ns: int,
+                 now_ns: int | None) -> np.ndarray:
+    """time_from_start [ns] of the points: some, strictly increasing, not ending before
+    ``now_ns`` (with a start).
+    """
+    if len(time_from_start_ns) == 0:
+        raise ValueError('empty trajectory')
+    tfs = np.asarray(time_from_start_ns, dtype=np.int64)
+    if start_ns and now_ns is not None and start_ns + int(tfs[-1]) < now_ns:
+        raise ValueError('trajectory ends in the past (header.stamp + last time_from_start)')
+    back = np.flatnonzero(np.diff(tfs) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise ValueError(f'time_from_start of points {i - 1} and {i} is not strictly '
+                         f'increasing: {tfs[i - 1] / 1e9} s, {tfs[i] / 1e9} s')
+    return tfs
+
+
+def _optional_field(field: str, rows: Sequence[Sequence[float]], m: int,
+                    j: int) -> np.ndarray | None:
+    """An m × j array of a per-point field given at every point, else None (a point
+    with another number of values than 0 or j: ValueError).
+    """
+    for i, q in enumerate(rows):
+        if len(q) not in (0, j):
+            raise ValueError(f'point {i} has {len(q)} {field} for {j} joints '
+                             f'(expected 0 or {j})')
+    return np.array(rows, dtype=float).reshape(m, j) if all(len(q) for q in rows) else None

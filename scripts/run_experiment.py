@@ -202,6 +202,25 @@ def main(argv: list[str] | None = None) -> int:
                                 domain_id=args.domain_id,
                                 console=console)
 
+    _on_signals(orchestrator)
+    results = _run(console, orchestrator)
+    if isinstance(results, int):
+        return results
+    if not results:   # cannot happen: a run with no trial left is refused before it starts
+        console.print(f'[red]no trial ran[/]; {orchestrator.run_dir}')
+        return 1
+    first, last = results[0], results[-1]
+    code = _outcome(console, orchestrator)
+    if code == 0:
+        console.print(f'[bold green]done[/]: {len(results)} trials, max|e| '
+                      f'{first.max_abs_error_m:.3e} m (trial {first.k}) -> '
+                      f'{last.max_abs_error_m:.3e} m (trial {last.k}); {orchestrator.run_dir}')
+    return _report_and_timings(console, orchestrator, config.record and not args.no_report,
+                               code)
+
+
+def _on_signals(orchestrator: Orchestrator) -> None:
+    """SIGINT and SIGTERM interrupt the run once (the orchestrator's clean shutdown)."""
     def on_signal(signum: int, _frame: object) -> None:
         # One interrupt is enough: further signals must not break the clean shutdown
         # (which is bounded: every node gets SIGINT, SIGTERM, SIGKILL, 5 s each).
@@ -211,6 +230,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
 
+
+def _run(console: Any, orchestrator: Orchestrator) -> list[Any] | int:
+    """The trials' results, or the exit code of a run that stopped (printed why)."""
     try:
         results = orchestrator.run()
         if orchestrator.pending_interrupt is not None:  # signalled during the shutdown
@@ -233,18 +255,17 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f'[red]experiment failed:[/] {exc}')
         console.print(f'logs: {orchestrator.run_dir / "logs"}')
         return 1
-    if not results:   # cannot happen: a run with no trial left is refused before it starts
-        console.print(f'[red]no trial ran[/]; {orchestrator.run_dir}')
-        return 1
-    first, last = results[0], results[-1]
-    code = _outcome(console, orchestrator)
-    if code == 0:
-        console.print(f'[bold green]done[/]: {len(results)} trials, max|e| '
-                      f'{first.max_abs_error_m:.3e} m (trial {first.k}) -> '
-                      f'{last.max_abs_error_m:.3e} m (trial {last.k}); {orchestrator.run_dir}')
+    return results
+
+
+def _report_and_timings(console: Any, orchestrator: Orchestrator, build: bool,
+                        code: int) -> int:
+    """Build the report (``build``), add the phases' times to summary.json and print
+    them; the exit code (``code``, or that of a full disk or an interrupt).
+    """
     extra: dict[str, Any] = {'setup': make_setup_seconds()}
     report = None
-    if config.record and not args.no_report:
+    if build:
         t_report = time.monotonic()
         try:
             report = _report(console, orchestrator.run_dir)

@@ -6,6 +6,7 @@ simulator they describe (:func:`build_simulation`, one
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from ilc_model.disturbance import Disturbance, VaryingDisturbance
 from ilc_model.multi_axis import MultiAxisSimulation, coupling_problems
@@ -106,7 +107,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 )
 
 
-def build_simulation(p: dict) -> MultiAxisSimulation:
+def build_simulation(p: dict[str, Any]) -> MultiAxisSimulation:
     """The simulator of every joint in ``p['joint_names']`` (default: the one joint
     ``slider``) from declared parameter values (joint j's from
     ``params.joint_values(p, j)``) and ``force_coupling``; ValueError on bad physics,
@@ -127,7 +128,7 @@ def build_simulation(p: dict) -> MultiAxisSimulation:
     return MultiAxisSimulation(axes, names, coupling or None)
 
 
-def build_axis(p: dict, joint_index: int = 0) -> SliderSimulation:
+def build_axis(p: dict[str, Any], joint_index: int = 0) -> SliderSimulation:
     """One joint's simulator from its parameter values (plain names; ValueError on bad
     physics); ``joint_index`` as in :class:`ilc_model.simulation.SliderSimulation`.
     """

@@ -12,7 +12,7 @@ BUILD_LOG_TAIL := 40
 # Arguments passed through to the experiment, e.g. make run ARGS="--iterations 10"
 ARGS ?=
 
-# Set-up timing (printed at the end of make run, scripts/ilc_motion/phase_timings.py):
+# Set-up timing (printed at the end of make run, ilc_motion/phase_timings.py):
 # each set-up recipe this make runs appends "<MAKE_ID> <step> <nanoseconds>" to
 # SETUP_TIMES; make run passes MAKE_ID, so only this make's set-up is counted.
 MAKE_ID := $(shell date +%s%N)
@@ -42,7 +42,7 @@ endif
 
 venv: $(STAMP)
 
-# The installed packages and scripts/ilc_motion are byte-compiled after the build (as the
+# The installed packages (ilc_motion included) are byte-compiled after the build (as the
 # venv is, scripts/setup_venv.sh says why: no process compiles them again at its start).
 # colcon's output goes to $(BUILD_LOG): on success only its 'Finished' lines are shown, on
 # failure its last $(BUILD_LOG_TAIL) lines (the failing package's own error) and make
@@ -53,7 +53,7 @@ $(BUILD_STAMP): $(STAMP) $(SRC)
 	if (cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary-) \
 	    > $(BUILD_LOG) 2>&1; then \
 	  grep -E '^Finished <<<' $(BUILD_LOG) || tail -n 3 $(BUILD_LOG); \
-	  $(ROS_ENV) python -m compileall -q -j 0 ros_ws/install scripts/ilc_motion >/dev/null; \
+	  $(ROS_ENV) python -m compileall -q -j 0 ros_ws/install >/dev/null; \
 	  $(call setup_time,build,$$t0); \
 	else \
 	  status=$$?; tail -n $(BUILD_LOG_TAIL) $(BUILD_LOG); \

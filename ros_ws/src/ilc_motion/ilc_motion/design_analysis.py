@@ -55,9 +55,9 @@ from trajectory_server.trajectory_server_node import build_reference
 from .experiment import PAPER_EXPERIMENT as DEFAULT_CONFIG
 from .experiment import SHARED_PARAMETERS, node_defaults
 from .law_flags import add_law_flags, law_overrides
+from .repo import REPO_ROOT
 from .study_view import ALL_LAWS, study_analysis, uses_study
 
-ROOT = Path(__file__).resolve().parents[2]
 EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
 
 #: The nodes whose parameters describe the design (their defaults: the nodes' ParamSpecs).
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         help='experiment YAML with per-node overrides (default: '
-        f'{DEFAULT_CONFIG.relative_to(ROOT)} if it exists)',
+        f'{DEFAULT_CONFIG.relative_to(REPO_ROOT)} if it exists)',
     )
     p.add_argument(
         '--model', choices=('rigid', 'flexible'), help='design plant (default: slider_sim.model)'

@@ -19,6 +19,7 @@ from ilc_motion_common import topics
 
 from .errors import ExperimentError
 from .launcher import NodeSpec
+from .repo import CONFIG_DIR
 
 #: (node name, package, executable) of the graph, in start order.
 GRAPH: tuple[tuple[str, str, str], ...] = (
@@ -418,7 +419,7 @@ def node_specs(config: ExperimentConfig, run_dir: Path, key_file: Path | None = 
 
 #: The paper's experiment (``make run``'s default): the report judges a run against the
 #: paper's figures only when the run is this experiment.
-PAPER_EXPERIMENT = Path(__file__).resolve().parents[1] / 'config' / 'default_experiment.yaml'
+PAPER_EXPERIMENT = CONFIG_DIR / 'default_experiment.yaml'
 #: Experiment settings that change what a run measures (the others: timeouts,
 #: recording, process layout, do not).
 _SETUP_KEYS = ('name', 'iterations', 'tolerance_m', 'pd_only', 'lffc_trials')

@@ -25,8 +25,8 @@ import yaml
 from .experiment import paper_setup
 from .phase_timings import PHASE_TIMINGS_KEY
 from .reference_start import start_summary
+from .repo import REPO_ROOT
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_RUNS_DIR = REPO_ROOT / 'runs'
 
 

@@ -2,7 +2,7 @@
 
 Pure Python and numpy (no rclpy): messages are built through a
 :class:`MessageFactory` (rclpy classes in :mod:`ilc_motion_common.messages`, a
-rosbags typestore in ``scripts/ilc_motion/synthetic.py``) and read by attribute
+rosbags typestore in ``ilc_motion/synthetic.py``) and read by attribute
 access only, so the same readers decode an rclpy message and a rosbags one.
 
 - ``trial/start`` (``ilc_interfaces/TrialStart``): trial k, seq, samples N, phase.

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'scripts'))
 
 
 def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str, Any]:
@@ -67,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--composed', action='store_true')
     args = parser.parse_args(argv)
     from ilc_motion.orchestrator import ExperimentConfig
-    from run_experiment import DEFAULT_CONFIG
+    from ilc_motion.run_experiment import DEFAULT_CONFIG
     config = ExperimentConfig.from_yaml(DEFAULT_CONFIG)
     config.name, config.iterations, config.tolerance_m = 'flood', args.iterations, 0.0
     config.composed = config.composed or args.composed

@@ -1,6 +1,7 @@
 """Shared fixtures: a private ROS domain per test, node processes, a test node."""
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import os
 import sys
@@ -23,6 +24,8 @@ one_blas_thread()
 
 
 def _load_script(name: str, folder: Path = SCRIPTS) -> ModuleType:
+    if folder == SCRIPTS and importlib.util.find_spec(f'ilc_motion.{name}') is not None:
+        return importlib.import_module(f'ilc_motion.{name}')   # a tool of the package
     spec = importlib.util.spec_from_file_location(name, folder / f'{name}.py')
     assert spec is not None and spec.loader is not None, f'no script {name}.py in {folder}'
     module = importlib.util.module_from_spec(spec)
@@ -33,9 +36,10 @@ def _load_script(name: str, folder: Path = SCRIPTS) -> ModuleType:
 
 @pytest.fixture(scope='session')
 def load_script() -> Callable[[str], ModuleType]:
-    """``load_script('learn_from_bag')``: scripts/<name>.py as a module (``load_script(
-    'law_table', folder)``: folder/<name>.py). The scripts are commands, not part
-    of the installed package ilc_motion, so tests load them by path.
+    """``load_script('learn_from_bag')``: the tool's module ``ilc_motion.learn_from_bag``
+    (scripts/<name>.py is its wrapper); a script of scripts/ that is no tool of the
+    package (``fix_wheel_cmake_paths``), or ``load_script('law_table', folder)``
+    (folder/<name>.py), is loaded by path.
     """
     return _load_script
 

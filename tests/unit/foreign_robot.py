@@ -96,17 +96,10 @@ def offline_loop(robot: ForeignRobot, workdir: Path, iterations: int = 10,
     and learned by learn_from_bag (gains, kd_s = m/d, max gap 60 ms on the command
     line, plus ``extra``); the true max|e| [m] of every trial.
     """
-    import importlib.util
-
+    import ilc_motion.learn_from_bag as lfb
     from ilc_controller.jtc_trial import trial_command
     from ilc_motion.jtc_bags import Trajectory, trajectory_from_yaml
     from test_jtc_learn_from_bag import reference_rows, trial_bag
-    root = Path(__file__).resolve().parents[2]
-    spec = importlib.util.spec_from_file_location('learn_from_bag',
-                                                  root / 'scripts' / 'learn_from_bag.py')
-    assert spec is not None and spec.loader is not None
-    lfb = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(lfb)
     dt, r, rd, rdd = reference_rows()
     cmd = trial_command(['slider'], dt, r, rd, rdd, np.zeros_like(r), release_s=0.2)
     traj = Trajectory(START, 0, ('slider',), np.round(cmd.time_s * 1e9).astype(np.int64),
@@ -137,7 +130,6 @@ def main() -> int:
     import contextlib
     import io
     import tempfile
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, robot, extra in (

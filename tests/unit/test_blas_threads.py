@@ -48,7 +48,6 @@ def test_the_entry_points_set_it_before_numpy_is_imported(script: str) -> None:
     """
     scripts = Path(__file__).resolve().parents[2] / 'scripts'
     env = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
-    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(scripts), env.get('PYTHONPATH')]))
     out = subprocess.run([sys.executable, '-c', _PROBE, str(scripts / script)], env=env,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr

@@ -10,7 +10,6 @@ ZOH's) with no controller. References: the printer profile over 1.5-2 s.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -187,12 +186,8 @@ def test_the_slider_runs_its_nonlinear_loop(tmp_path: Path):
 
 # ------------------------------------------------------------------------- the command
 def _cli():
-    spec = importlib.util.spec_from_file_location('simulate_laws', ROOT / 'scripts' /
-                                                  'simulate_laws.py')
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.main
+    from ilc_motion.simulate_laws import main
+    return main
 
 
 def _main(argv: list[str]) -> int:

@@ -107,7 +107,8 @@ def test_experiment_file_repeats_no_default(path: Path) -> None:
 
 
 def test_the_analysis_has_no_table_of_defaults() -> None:
-    source = (ROOT / 'scripts' / 'ilc_motion' / 'design_analysis.py').read_text()
+    import ilc_motion.design_analysis
+    source = Path(ilc_motion.design_analysis.__file__).read_text()
     assert literal_defaults(source) == []
     assert 'DEFAULTS' not in source
 

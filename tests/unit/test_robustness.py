@@ -7,7 +7,6 @@ give the same table, bad specs raise a clear error, and the command's exit codes
 from __future__ import annotations
 
 import copy
-import importlib.util
 import json
 from pathlib import Path
 from typing import Any
@@ -212,12 +211,8 @@ def test_bad_runs_raise_a_clear_error() -> None:
 
 
 def _command() -> Any:
-    spec = importlib.util.spec_from_file_location('robustness_study',
-                                                  ROOT / 'scripts' / 'robustness_study.py')
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    import ilc_motion.robustness_study
+    return ilc_motion.robustness_study
 
 
 def test_command_exit_codes_and_json(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -19,6 +19,16 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'run_experiment = ilc_motion.run_experiment:main',
+            'build_report = ilc_motion.build_report:main',
+            'replay_bag = ilc_motion.replay_bag:main',
+            'learn_from_bag = ilc_motion.learn_from_bag:main',
+            'analyze_convergence = ilc_motion.analyze_convergence:main',
+            'simulate_laws = ilc_motion.simulate_laws:main',
+            'robustness_study = ilc_motion.robustness_study:main',
+            'soak = ilc_motion.soak:main',
+            'estimate_frequency_response = ilc_motion.estimate_frequency_response:main',
+            'law_tables = ilc_motion.law_tables:main',
         ],
     },
 )

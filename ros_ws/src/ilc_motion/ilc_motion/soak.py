@@ -38,7 +38,7 @@ one_blas_thread()   # before numpy is imported; the node processes inherit it
 import numpy as np  # noqa: E402
 from ilc_motion.orchestrator import (ExperimentConfig, Orchestrator,  # noqa: E402
                                      merge_node_overrides)
-from run_experiment import DEFAULT_CONFIG, _parse_set  # noqa: E402
+from ilc_motion.run_experiment import DEFAULT_CONFIG, _parse_set  # noqa: E402
 
 
 def vm_rss_kib(pid: int) -> int | None:

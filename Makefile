@@ -72,14 +72,27 @@ run: export ILC_MAKE_ID = $(MAKE_ID)
 run: build
 	$(ROS_ENV) python scripts/run_experiment.py $(ARGS)
 
-test: build
-	$(ROS_ENV) python -m pytest tests $(ARGS)
+# The tests live beside their packages (ros_ws/src/<package>/test; ilc_motion/test/integration
+# starts nodes and whole experiments). make test is colcon test: one pytest per package, one
+# package after the other, its output as it runs; then colcon test-result lists every failed
+# test, and make fails when a test failed or a package's tests could not run. ARGS go to
+# every pytest (make test ARGS="-x -k recorder"; one word per argument).
+COLCON := cd ros_ws && ../$(ROS_ENV) colcon
+PYTEST_ARGS = $(if $(strip $(ARGS)),--pytest-args $(foreach a,$(ARGS),' $(a)'))
+TEST_DIRS = $(wildcard ros_ws/src/*/test)
+INTEGRATION_DIR := ros_ws/src/ilc_motion/test/integration
 
+test: build
+	@status=0; ($(COLCON) test --executor sequential --event-handlers console_direct+ \
+	    --return-code-on-test-failure $(PYTEST_ARGS)) || status=$$?; \
+	($(COLCON) test-result --verbose) || { [ $$status -ne 0 ] || status=1; }; exit $$status
+
+# One pytest over the unit tests of every package, or over the integration tests alone.
 unit: build
-	$(ROS_ENV) python -m pytest tests/unit $(ARGS)
+	$(ROS_ENV) python -m pytest $(TEST_DIRS) --ignore=$(INTEGRATION_DIR) $(ARGS)
 
 integration: build
-	$(ROS_ENV) python -m pytest tests/integration $(ARGS)
+	$(ROS_ENV) python -m pytest $(INTEGRATION_DIR) $(ARGS)
 
 bench: build
 	$(ROS_ENV) python benchmarks/run_benchmarks.py $(ARGS)

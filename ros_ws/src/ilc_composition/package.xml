@@ -13,6 +13,7 @@
   <exec_depend>ilc_controller</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>ilc_testing</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

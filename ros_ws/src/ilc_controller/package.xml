@@ -20,6 +20,8 @@
   <exec_depend>python3-scipy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>ilc_testing</test_depend>
+  <test_depend>trajectory_server</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -13,6 +13,7 @@
   <!-- python-control: not packaged for Jazzy; pip install control (requirements-tools.txt) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>ilc_testing</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

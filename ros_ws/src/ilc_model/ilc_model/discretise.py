@@ -5,7 +5,7 @@
 reasons: it is batched over a leading axis (the friction-linearised loop discretises
 1025 damping levels at once), and it keeps ``scipy.signal`` out of the nodes' start
 (``import scipy.signal`` costs seconds of CPU on a 2-core machine). It agrees with
-``cont2discrete`` to round-off (tests/unit/test_discretise.py); user models given as
+``cont2discrete`` to round-off (ros_ws/src/ilc_model/test/test_discretise.py); user models given as
 continuous python-control systems are discretised by ``control.c2d``
 (``model_file``).
 """

@@ -9,7 +9,7 @@ the serialized message (``raw=True`` subscription) and publish bytes built here,
 about 2 µs each way.
 
 The bytes are those rclpy (rmw_fastrtps, Fast-CDR) writes for the same message, byte
-for byte (tests/unit/test_joint_state_cdr.py compares them with
+for byte (ros_ws/src/ilc_motion_common/test/test_joint_state_cdr.py compares them with
 ``rclpy.serialization.serialize_message`` and decodes its output): little-endian CDR
 with the 4-byte encapsulation header ``00 01 00 00``; alignment counts from the end
 of that header; ``stamp`` int32 sec + uint32 nanosec; a string is its uint32 length

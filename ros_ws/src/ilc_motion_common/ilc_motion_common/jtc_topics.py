@@ -24,6 +24,6 @@ def trajectory_topic(controller: str = DEFAULT_CONTROLLER) -> str:
 
 #: Default JTC gains of the slider joint, in effort units: p = km·Kp [N/m] and
 #: d = km·Kd [N·s/m] with the lockstep graph's defaults km = 5.7 N/A, Kp = 207.8 A/m,
-#: Kd = 4.1 A·s/m (tests/unit/test_jtc.py checks the products against those specs).
+#: Kd = 4.1 A·s/m (ros_ws/src/slider_sim/test/test_jtc.py checks the products against those specs).
 DEFAULT_GAIN_P_N_PER_M = 1184.46
 DEFAULT_GAIN_D_NS_PER_M = 23.37

@@ -57,8 +57,8 @@ LATCHED_READER = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=10,
 
 #: ``lffc/parameters`` (pd_controller, LFFC trials only): reliable, latched, depth 1.
 #: Kept out of BY_TOPIC until the recorder's DEFAULT_TOPICS records it
-#: (tests/integration/test_recorder.py publishes on every BY_TOPIC entry and waits for
-#: the recorder to match each one).
+#: (ros_ws/src/ilc_motion/test/integration/test_recorder.py publishes on every BY_TOPIC
+#: entry and waits for the recorder to match each one).
 LFFC_PARAMETERS = LATCHED
 
 #: QoS of every topic's writers, by name, for the recorder and the tests (a reader of a

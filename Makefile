@@ -12,7 +12,7 @@ BUILD_LOG_TAIL := 40
 # Arguments passed through to the experiment, e.g. make run ARGS="--iterations 10"
 ARGS ?=
 
-# Set-up timing (printed at the end of make run, scripts/ilc_motion/phase_timings.py):
+# Set-up timing (printed at the end of make run, ilc_motion/phase_timings.py):
 # each set-up recipe this make runs appends "<MAKE_ID> <step> <nanoseconds>" to
 # SETUP_TIMES; make run passes MAKE_ID, so only this make's set-up is counted.
 MAKE_ID := $(shell date +%s%N)
@@ -42,7 +42,7 @@ endif
 
 venv: $(STAMP)
 
-# The installed packages and scripts/ilc_motion are byte-compiled after the build (as the
+# The installed packages (ilc_motion included) are byte-compiled after the build (as the
 # venv is, scripts/setup_venv.sh says why: no process compiles them again at its start).
 # colcon's output goes to $(BUILD_LOG): on success only its 'Finished' lines are shown, on
 # failure its last $(BUILD_LOG_TAIL) lines (the failing package's own error) and make
@@ -53,7 +53,7 @@ $(BUILD_STAMP): $(STAMP) $(SRC)
 	if (cd ros_ws && ../$(ROS_ENV) colcon build --event-handlers console_cohesion- summary-) \
 	    > $(BUILD_LOG) 2>&1; then \
 	  grep -E '^Finished <<<' $(BUILD_LOG) || tail -n 3 $(BUILD_LOG); \
-	  $(ROS_ENV) python -m compileall -q -j 0 ros_ws/install scripts/ilc_motion >/dev/null; \
+	  $(ROS_ENV) python -m compileall -q -j 0 ros_ws/install >/dev/null; \
 	  $(call setup_time,build,$$t0); \
 	else \
 	  status=$$?; tail -n $(BUILD_LOG_TAIL) $(BUILD_LOG); \
@@ -72,14 +72,27 @@ run: export ILC_MAKE_ID = $(MAKE_ID)
 run: build
 	$(ROS_ENV) python scripts/run_experiment.py $(ARGS)
 
-test: build
-	$(ROS_ENV) python -m pytest tests $(ARGS)
+# The tests live beside their packages (ros_ws/src/<package>/test; ilc_motion/test/integration
+# starts nodes and whole experiments). make test is colcon test: one pytest per package, one
+# package after the other, its output as it runs; then colcon test-result lists every failed
+# test, and make fails when a test failed or a package's tests could not run. ARGS go to
+# every pytest (make test ARGS="-x -k recorder"; one word per argument).
+COLCON := cd ros_ws && ../$(ROS_ENV) colcon
+PYTEST_ARGS = $(if $(strip $(ARGS)),--pytest-args $(foreach a,$(ARGS),' $(a)'))
+TEST_DIRS = $(wildcard ros_ws/src/*/test)
+INTEGRATION_DIR := ros_ws/src/ilc_motion/test/integration
 
+test: build
+	@status=0; ($(COLCON) test --executor sequential --event-handlers console_direct+ \
+	    --return-code-on-test-failure $(PYTEST_ARGS)) || status=$$?; \
+	($(COLCON) test-result --verbose) || { [ $$status -ne 0 ] || status=1; }; exit $$status
+
+# One pytest over the unit tests of every package, or over the integration tests alone.
 unit: build
-	$(ROS_ENV) python -m pytest tests/unit $(ARGS)
+	$(ROS_ENV) python -m pytest $(TEST_DIRS) --ignore=$(INTEGRATION_DIR) $(ARGS)
 
 integration: build
-	$(ROS_ENV) python -m pytest tests/integration $(ARGS)
+	$(ROS_ENV) python -m pytest $(INTEGRATION_DIR) $(ARGS)
 
 bench: build
 	$(ROS_ENV) python benchmarks/run_benchmarks.py $(ARGS)

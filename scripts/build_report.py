@@ -1,20 +1,12 @@
 #!/usr/bin/env python3
 """Markdown + PNG report of a run folder, from its trial bags only.
 
-    scripts/ros_env.sh python scripts/build_report.py RUN_DIR [--out RUN_DIR/report]
-
-Exit code 0: report written; 1: no folder, no bags, or no readable bag.
-See scripts/ilc_motion/report.py.
+A thin wrapper: the tool is ``ilc_motion.build_report`` (``ros2 run ilc_motion
+build_report``); --help gives its arguments and exit codes.
 """
-from __future__ import annotations
-
 import sys
 
-from ilc_motion.blas_threads import one_blas_thread
-
-one_blas_thread()   # before numpy is imported; the report's workers inherit it
-
-from ilc_motion.report import main  # noqa: E402
+from ilc_motion.build_report import main
 
 if __name__ == '__main__':
     sys.exit(main())

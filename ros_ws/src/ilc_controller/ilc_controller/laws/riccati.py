@@ -25,7 +25,7 @@ with their impulse responses (``model.powers_times``, truncated where decayed to
 component forwards; the tail runs as the exact loop; the two are joined through
 the costate / state at the junction. The approximations: |P_n − P_∞| <= 1e-15
 relative in the head, the 1e-20 truncation and the FFT's rounding (~1e-15
-relative); tests/unit check 1e-9 against the dense solution.
+relative); the package's tests check 1e-9 against the dense solution.
 """
 
 from __future__ import annotations

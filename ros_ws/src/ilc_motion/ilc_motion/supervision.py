@@ -33,20 +33,19 @@ import contextlib
 import dataclasses
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator
+from typing import Any, Callable, Iterator
 
 from .console import print_fault
 from .errors import ExperimentError, NodeDied, Rerun
 from .experiment import NODE_ENDPOINTS, NOT_IN_LOOP
 from .launcher import NodeProcess, wait_until
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .orchestrator import Orchestrator
-
-#: ``on_event(event, k, orchestrator)`` hook (tests: fault injection). Events:
-#: 'trial_started' (trial/start k published), 'trial_data' (trial data k received),
-#: 'trial_done' (trial k's result recorded), 'node_restarted' (k = current trial).
-EventHook = Callable[[str, int, 'Orchestrator'], None]
+#: ``on_event(event, k, orchestrator)`` hook (tests: fault injection; the third argument
+#: is the running :class:`ilc_motion.orchestrator.Orchestrator`, typed Any so that this
+#: module does not import the one that imports it). Events: 'trial_started' (trial/start
+#: k published), 'trial_data' (trial data k received), 'trial_done' (trial k's result
+#: recorded), 'node_restarted' (k = current trial).
+EventHook = Callable[[str, int, Any], None]
 
 
 def tail(text: str, lines: int = 20) -> str:

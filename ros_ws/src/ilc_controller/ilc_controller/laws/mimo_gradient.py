@@ -25,7 +25,7 @@ from ilc_model.mimo_model import MimoModel
 
 from .base import LearningLaw
 from .gradient import GradientSettings
-from .mimo_norm_optimal import _weights
+from .mimo_norm_optimal import _weights, joint_limited, mimo_trial
 
 __all__ = ['MimoGradientSettings', 'MimoGradientILC']
 
@@ -106,25 +106,5 @@ class MimoGradientILC(LearningLaw):
 
     def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
         """Δu_k+1 (n_joints, N) [A] from Δu_k and trial k's error ``e`` (n_joints, N)."""
-        du = np.asarray(delta_u, dtype=float)
-        nj = self.model.n_inputs
-        one = du.ndim == 1 and nj == 1
-        if one:
-            du = du[None, :]
-        if du.ndim != 2 or du.shape[0] != nj or du.shape[1] == 0:
-            raise ValueError(f'Δu has shape {du.shape}, expected ({nj}, N)')
-        if 'e' not in trial:
-            raise ValueError(f"trial data has no 'e' signal (needed by the {self.name} law)")
-        e = np.asarray(trial['e'], dtype=float).reshape(self.model.n_outputs, -1)
-        if e.shape[1] != du.shape[1] or not np.all(np.isfinite(e)) \
-                or not np.all(np.isfinite(du)):
-            raise ValueError(f'trial e has shape {e.shape} (or non-finite values), Δu '
-                             f'{du.shape}')
-        new = du + self.step(e, du.shape[1])
-        lim = self.joint_limits_a[:, None]
-        over = np.abs(new) > lim
-        self.limited_samples = int(np.count_nonzero(over))
-        self.limit_active = self.limited_samples > 0
-        if self.limit_active:
-            new = np.clip(new, -lim, lim)
-        return new[0] if one else new
+        du, e, one = mimo_trial(self.name, self.model, delta_u, trial)
+        return joint_limited(self, du + self.step(e, du.shape[1]), one)

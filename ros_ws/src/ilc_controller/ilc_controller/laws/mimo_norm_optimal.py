@@ -252,25 +252,40 @@ class MimoNormOptimalILC(LearningLaw):
 
     def update(self, delta_u: np.ndarray, trial: Mapping[str, np.ndarray]) -> np.ndarray:
         """Δu_k+1 (n_joints, N) [A] from Δu_k and trial k's error ``e`` (n_joints, N)."""
-        du = np.asarray(delta_u, dtype=float)
-        nj = self.model.n_inputs
-        one = du.ndim == 1 and nj == 1
-        if one:
-            du = du[None, :]
-        if du.ndim != 2 or du.shape[0] != nj or du.shape[1] == 0:
-            raise ValueError(f'Δu has shape {du.shape}, expected ({nj}, N)')
-        if 'e' not in trial:
-            raise ValueError(f"trial data has no 'e' signal (needed by the {self.name} law)")
-        e = np.asarray(trial['e'], dtype=float).reshape(self.model.n_outputs, -1)
-        if e.shape[1] != du.shape[1] or not np.all(np.isfinite(e)) \
-                or not np.all(np.isfinite(du)):
-            raise ValueError(f'trial e has shape {e.shape} (or non-finite values), Δu '
-                             f'{du.shape}')
-        new = du + self.riccati.solve(e, du)
-        lim = self.joint_limits_a[:, None]
-        over = np.abs(new) > lim
-        self.limited_samples = int(np.count_nonzero(over))
-        self.limit_active = self.limited_samples > 0
-        if self.limit_active:
-            new = np.clip(new, -lim, lim)
-        return new[0] if one else new
+        du, e, one = mimo_trial(self.name, self.model, delta_u, trial)
+        return joint_limited(self, du + self.riccati.solve(e, du), one)
+
+
+def mimo_trial(name: str, model: MimoModel, delta_u: np.ndarray,
+               trial: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Δu_k (n_joints, N) [A], trial k's e (n_joints, N) [m], and whether Δu came as one
+    joint's 1-D array; ValueError (naming the law ``name``) for a wrong shape, a missing
+    or non-finite e.
+    """
+    du = np.asarray(delta_u, dtype=float)
+    nj = model.n_inputs
+    one = du.ndim == 1 and nj == 1
+    if one:
+        du = du[None, :]
+    if du.ndim != 2 or du.shape[0] != nj or du.shape[1] == 0:
+        raise ValueError(f'Δu has shape {du.shape}, expected ({nj}, N)')
+    if 'e' not in trial:
+        raise ValueError(f"trial data has no 'e' signal (needed by the {name} law)")
+    e = np.asarray(trial['e'], dtype=float).reshape(model.n_outputs, -1)
+    if e.shape[1] != du.shape[1] or not np.all(np.isfinite(e)) \
+            or not np.all(np.isfinite(du)):
+        raise ValueError(f'trial e has shape {e.shape} (or non-finite values), Δu '
+                         f'{du.shape}')
+    return du, e, one
+
+
+def joint_limited(law: Any, new: np.ndarray, one: bool) -> np.ndarray:
+    """``new`` (n_joints, N) [A] clipped to ``law.joint_limits_a`` per joint, setting
+    ``law.limited_samples`` / ``law.limit_active``; 1-D again when ``one``.
+    """
+    lim = law.joint_limits_a[:, None]
+    law.limited_samples = int(np.count_nonzero(np.abs(new) > lim))
+    law.limit_active = law.limited_samples > 0
+    if law.limit_active:
+        new = np.clip(new, -lim, lim)
+    return new[0] if one else new

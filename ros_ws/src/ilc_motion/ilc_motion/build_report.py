@@ -3,7 +3,8 @@
 
     scripts/ros_env.sh python scripts/build_report.py RUN_DIR [--out RUN_DIR/report]
 
-Exit code 0: report written; 1: no folder, no bags, or no readable bag.
+Exit code 0: report written; 1: no folder, no bags, or no readable bag; 2 bad
+arguments; 130 interrupted (``--help`` gives the inputs and outputs).
 See ros_ws/src/ilc_motion/ilc_motion/report.py.
 """
 from __future__ import annotations

@@ -5,16 +5,22 @@
 
 What ``ros2 bag record /joint_states /joint_trajectory_controller/joint_trajectory``
 records on a robot with a joint_trajectory_controller (effort interface), made without
-a robot: one joint ``slider`` (the paper's slider, 0.3 kg) under the JTC stand-in's
-PD (p = 1184.46 N/m, d = 23.37 N·s/m, ``slider_sim.jtc``, no ROS graph), following the
-printer reference of --duration-s [s] at dt = 1 ms, with --delta-u as the trajectory's
-effort feed-forward [N] (a ``NEXT.npy`` of scripts/learn_from_bag.py: shape (1, N);
-default none). Use it to try scripts/learn_from_bag.py before you have a bag of your own.
+a robot.
+
+Input: the options only, and optionally --delta-u NEXT.npy. The trial: one joint
+``slider`` (the paper's slider, 0.3 kg) under the JTC stand-in's PD (p = 1184.46 N/m,
+d = 23.37 N·s/m, ``slider_sim.jtc``, no ROS graph), following the printer reference of
+--duration-s [s] at dt = 1 ms, with --delta-u as the trajectory's effort feed-forward
+[N] (a ``NEXT.npy`` of scripts/learn_from_bag.py: shape (1, N); default none). Use it
+to try scripts/learn_from_bag.py before you have a bag of your own.
 
 Output: BAG, a rosbag2 (MCAP) directory with /joint_trajectory_controller/joint_trajectory
 (sec/nanosec stamps, positions [m], velocities [m/s], accelerations [m/s²], effort [N])
 and /joint_states at 1 kHz (positions [m], velocities [m/s]). Prints max|e| [m] of the
-trial. Exit codes: 0 written; 2 bad arguments (BAG exists, a --delta-u of another shape).
+trial.
+
+Exit codes: 0 written; 1 an unreadable --delta-u file (a traceback); 2 bad arguments
+(argparse: BAG exists, a --delta-u of another shape).
 """
 from __future__ import annotations
 
@@ -99,7 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='demo_jtc_bag', description=__doc__.split('\n\n')[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog='Inputs, outputs, units and exit codes: see the module docstring.\n'
+        epilog='\n\n'.join(__doc__.split('\n\n')[2:]) + '\n'
                'Example: scripts/ros_env.sh python scripts/demo_jtc_bag.py --out trial0 '
                '--duration-s 2')
     parser.add_argument('--out', type=Path, required=True, metavar='BAG',

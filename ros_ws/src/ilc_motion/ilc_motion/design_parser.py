@@ -20,6 +20,24 @@ __all__ = ['EXIT_OK', 'EXIT_ERROR', 'EXIT_FLAGGED', 'build_parser']
 
 EXIT_OK, EXIT_ERROR, EXIT_FLAGGED = 0, 1, 2
 DESCRIPTION = 'Convergence analysis of the ILC design before any trial runs.'
+EPILOG = """\
+Input: the experiment file (YAML, --config: an experiment's ``shared:`` / ``nodes:``, a
+run's params.yaml, or per-node mappings), then the flags; --model-file and
+--true-model-file: model files (YAML or pickle, ilc_model.model_file), or for
+--true-model-file a measured frequency response (.npz of estimate_frequency_response.py).
+
+Output: on stdout the learning circle (worst frequency [Hz]), the lifted spectral radius
+rho and largest singular value sigma, the predicted converged max|e| [m] and last the
+verdict (``design OK (...)``; a flagged verdict goes to stderr); --law all: a table of
+every law; --plot: the learning-circle PNG; --json: verdict, lines and study (JSON).
+
+Exit codes: 0 design OK (monotonic or asymptotically convergent); 1 bad arguments
+(usage errors included) or configuration; 2 flagged design (divergent, or the sampled
+learning circle > 1: transient growth on long trials).
+
+Example:
+  scripts/ros_env.sh python scripts/analyze_convergence.py --q-cutoff 100 --plot circle.png
+"""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -32,7 +50,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The command's arguments (usage errors exit 1: 2 means a flagged design)."""
     p = _Parser(
-        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
+        description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument(
         '--config',

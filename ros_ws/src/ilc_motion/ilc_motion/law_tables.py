@@ -168,7 +168,8 @@ def saturated_table(limit_a: float, move_time_s: float, iterations: int,
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         description=__doc__.split('\n\n')[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog='Output: a markdown table on stdout, no files: gantry, max|e| [m] per joint,\n'
+        epilog='Input: none but the options (the plants and references are built in).\n'
+               'Output: a markdown table on stdout, no files: gantry, max|e| [m] per joint,\n'
                'law and iteration; saturated, max|e| and RMS of e [m], peak feed-forward and\n'
                'commanded current [A], update time [s]. Exit codes: 0 printed, 2 bad\n'
                'arguments. Example: scripts/ros_env.sh python scripts/law_tables.py gantry '

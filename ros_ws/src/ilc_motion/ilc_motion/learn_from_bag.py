@@ -46,6 +46,11 @@ Outputs (NEXT is --out)
 Exit codes: 0 written; 1 bad input (unreadable, truncated, empty or foreign bag, a
 missing topic or joint, too large a gap, a refused trial: one line on stderr);
 2 bad arguments (missing gains, a bad value).
+
+Example (a bag of scripts/demo_jtc_bag.py, the slider's JTC gains):
+  scripts/ros_env.sh python scripts/demo_jtc_bag.py --out trial0
+  scripts/ros_env.sh python scripts/learn_from_bag.py trial0 --out next1 \
+      --jtc-p 1184.46 --jtc-d 23.37
 """
 from __future__ import annotations
 

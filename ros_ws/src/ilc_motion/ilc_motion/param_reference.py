@@ -92,7 +92,8 @@ def render() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__.split('\n\n')[0],
-        epilog=f'Output: docs/PARAMETERS.md (Markdown), or with --check nothing.\n'
+        epilog=f"Input: the nodes' ParamSpecs (no file); with --check, the file --out.\n"
+               f'Output: docs/PARAMETERS.md (Markdown), or with --check nothing.\n'
                f'Exit codes: 0 written or up to date, 1 stale (--check), 2 bad arguments.\n'
                f'Example: {COMMAND} --check',
         formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -4,7 +4,7 @@
     scripts/ros_env.sh python scripts/replay_bag.py PATH [--rate 1.0] [--topics T ...]
         [--domain-id D] [--wait-subscribers S] [--linger S] [--quiet]
 
-PATH is one bag directory (metadata.yaml + .mcap) or a run folder, whose trial bags
+Input: PATH, one bag directory (metadata.yaml + .mcap) or a run folder, whose trial bags
 (``bags/trial_NNNN``) are replayed one after the other in trial order.
 
 - ``--rate 1.0`` keeps the original timing, by the bag's receive timestamps
@@ -34,7 +34,8 @@ Output: the bags' messages on their topics (SI units as recorded: positions [m],
 currents [A], stamps [s]); a progress bar on stderr and a closing count on stdout
 (``--quiet``: neither).
 
-Exit codes: 0 done, 1 bad arguments / unreadable bag / no topic to replay, 130 Ctrl-C.
+Exit codes: 0 done, 1 no such PATH / unreadable bag / no topic to replay, 2 bad
+arguments (argparse: an unknown option, --rate < 0, --restamp <= 0), 130 Ctrl-C.
 
 Example: scripts/ros_env.sh python scripts/replay_bag.py runs/<run>/bags/trial_0005 --rate 1
 """

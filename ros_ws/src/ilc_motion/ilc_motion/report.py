@@ -42,6 +42,23 @@ from .report_workers import PARALLEL_MIN_BYTES, Workers, available_cpus, with_tr
 
 __all__ = ['ComparisonRow', 'paper_comparison', 'build_report', 'main']
 
+EPILOG = """\
+Input: RUN_DIR, a run folder of run_experiment.py: its trial bags (bags/trial_NNNN,
+rosbag2 MCAP; e = r - y [m] from the recorded reference and state), and if present its
+params.yaml and summary.json; or one bag directory.
+
+Output: OUT (default RUN_DIR/report)/report.md, the trials' figures (metres, amperes,
+seconds) as PNG next to it (fig6_pd_only.png, fig7_lffc_pd.png, fig8_ilc.png,
+fig9_last_iteration_error.png, learning_curve.png, ...); the last line on stdout is
+"report: <path of report.md>"; warnings (an unreadable bag, skipped) on stderr.
+
+Exit codes: 0 written; 1 no folder, no bag or no readable bag, or the report cannot be
+written; 2 bad arguments (argparse, --workers < 1); 130 interrupted.
+
+Example:
+  scripts/ros_env.sh python scripts/build_report.py runs/<run> --workers 2
+"""
+
 
 @dataclass(frozen=True)
 class ComparisonRow:
@@ -327,7 +344,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     import argparse
     parser = argparse.ArgumentParser(description='Markdown + PNG report of an ilc-motion run '
-                                     'folder, computed from its trial bags.')
+                                     'folder, computed from its trial bags.', epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('run_dir', type=Path, help='run folder (runs/<stamp>_<name>/)')
     parser.add_argument('--out', type=Path, default=None,
                         help='output folder (default RUN_DIR/report)')

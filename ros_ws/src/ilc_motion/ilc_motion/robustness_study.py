@@ -24,8 +24,9 @@ worst cases' parameters, models that failed to build (e.g. an unstable closed lo
 and analyses that failed, with reasons; --json writes every sample's figures.
 
 Exit codes: 0 every law converges on every model; 2 some law diverges on some model
-(or a model could not be built or analysed: the table says which); 1 bad input (one
-line naming the file and key).
+(or a model could not be built or analysed: the table says which), and a usage error
+(argparse: an unknown option, a missing --study); 1 bad input (one line naming the
+file and key).
 
 Example:
   scripts/ros_env.sh python scripts/robustness_study.py \

@@ -11,6 +11,11 @@ just after the time each phase took: make's set-up, start, trials, report, also 
 summary.json phase_timings_s).
 The report judges the figures against the paper's only for the paper's experiment.
 
+Input: the experiment file (YAML, --config: ``shared:`` and per-node parameters under
+``nodes:``, iterations, tolerance_m, timeouts), then the flags below. Output: the run
+folder above (SI units: positions [m], currents [A], times [s]); on stdout the trials'
+progress, ``done: K trials, max|e| ... m -> ... m`` and last the report's path.
+
 Before any trial (while the node processes start), the ILC design is checked by the
 convergence analysis (scripts/analyze_convergence.py; report in convergence.txt and
 convergence.png): a design it flags is refused unless --allow-unsafe-design is given.

@@ -14,8 +14,13 @@ the orchestrator, and checks / reports:
 - wall time per trial [s]: the lockstep part (trial/start to trial data) and the
   whole trial (bag open to result, incl. the recorder draining): mean, p95, max.
 
-Output: a table on stdout and ``soak.json`` in the run folder. Exit codes: 0 when no
-sample was lost and no node restarted, 1 otherwise, 130 when interrupted.
+Input: the experiment file (YAML, --config) and --set overrides, as run_experiment.py's.
+Output: a table on stdout (memory [MiB], slopes [KiB/trial], wall times [s], lost
+samples) and ``soak.json`` in the run folder (the same figures, every VmRSS sample).
+
+Exit codes: 0 when every trial ran, no sample was lost and no node restarted; 1
+otherwise (the run failed, a sample lost, a restart; an unreadable --config: a
+traceback); 2 bad arguments (argparse, --iterations < 1); 130 when interrupted.
 
 Example:
   make soak                                # 100 trials of 10 s

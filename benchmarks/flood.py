@@ -58,7 +58,10 @@ def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(
+        description="A foreign flood against the quiet run: prints each trial's wall time "
+                    '[s] and max|e| [m] in both runs.',
+        epilog=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--flood-s', type=float, default=60.0)
     parser.add_argument('--rate-hz', type=float, default=1000.0)
     parser.add_argument('--iterations', type=int, default=4, help='ILC trials after trial 0')

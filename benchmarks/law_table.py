@@ -111,7 +111,10 @@ def table_row(run_dir: Path, case_label: str, law: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(
+        description='The learning laws over ROS: prints one Markdown table row per case and '
+                    'law.',
+        epilog=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--cases', nargs='+', choices=sorted(CASES), default=['a'])
     parser.add_argument('--laws', nargs='+', choices=LAWS, default=['pd_type'])
     parser.add_argument('--out', type=Path, default=DEFAULT_RUNS_DIR / 'law_table',

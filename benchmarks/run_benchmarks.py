@@ -774,7 +774,10 @@ def print_offline(args: argparse.Namespace) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(
+        description='Benchmarks of the lockstep loop: prints one line of figures per benchmark.',
+        epilog='\n\n'.join(__doc__.split('\n\n')[1:]),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--role', choices=['ping', 'pong', 'inproc', 'callback'],
                         help=argparse.SUPPRESS)
     parser.add_argument('--round-trips', type=int, default=10_000,

@@ -24,9 +24,8 @@ worst cases' parameters, models that failed to build (e.g. an unstable closed lo
 and analyses that failed, with reasons; --json writes every sample's figures.
 
 Exit codes: 0 every law converges on every model; 2 some law diverges on some model
-(or a model could not be built or analysed: the table says which), and a usage error
-(argparse: an unknown option, a missing --study); 1 bad input (one line naming the
-file and key).
+(or a model could not be built or analysed: the table says which); 1 bad input (one
+line naming the file and key) or a usage error (an unknown option, a missing --study).
 
 Example:
   scripts/ros_env.sh python scripts/robustness_study.py \
@@ -44,7 +43,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, NoReturn, Sequence
 
 from ilc_motion.blas_threads import one_blas_thread
 
@@ -57,8 +56,15 @@ from ilc_motion.law_flags import add_law_flags, law_overrides  # noqa: E402
 EXIT_OK, EXIT_ERROR, EXIT_DIVERGES = 0, 1, 2
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # exit 1, one line: 2 means "a law diverges"
+        self.print_usage(sys.stderr)
+        print(f'{self.prog}: error: {message}', file=sys.stderr)
+        raise SystemExit(EXIT_ERROR)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog='robustness_study.py', description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--study', required=True, type=Path, help='the study file (YAML)')

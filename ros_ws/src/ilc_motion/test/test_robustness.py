@@ -247,3 +247,6 @@ def test_command_exit_codes_and_json(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert err.count('\n') == 0 and str(wrong) in err and 'plant.numerator' in err
     assert main(['--study', str(tmp_path / 'missing.yaml')]) == 1
     assert 'cannot read it' in capsys.readouterr().err
+    with pytest.raises(SystemExit) as usage:   # 1, never the 2 of "a law diverges"
+        main(['--no-such-option'])
+    assert usage.value.code == 1

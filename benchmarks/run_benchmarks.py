@@ -236,7 +236,7 @@ class _Bench:
         from ilc_interfaces.msg import Feedforward, TrialData, TrialStart
         from trajectory_msgs.msg import JointTrajectory
 
-        from ilc_motion.recorder import ExecutorThread, make_executor
+        from ilc_motion.executor_thread import ExecutorThread, make_executor
         from ilc_motion_common import qos, topics
         from ilc_motion_common.graph_guard import trial_start_msg
         from ilc_motion_common.messages import feedforward_message
@@ -270,7 +270,7 @@ class _Bench:
 
     def _spin(self, *nodes) -> None:
         """Spin ``nodes`` on a new executor thread (the old one stopped)."""
-        from ilc_motion.recorder import ExecutorThread, make_executor
+        from ilc_motion.executor_thread import ExecutorThread, make_executor
         self.executor = make_executor(self.context)
         for node in nodes:
             self.executor.add_node(node)
@@ -344,7 +344,7 @@ class _Bench:
 
     def lost(self, summary) -> list[tuple[int, str]]:
         """(missing, what) of a bag: states 0..N and commands 0..N−1 not on its grid."""
-        from ilc_motion.recorder import count_on_grid
+        from ilc_motion.bag_rules import count_on_grid
         dt_ns = int(round(self.dt * 1e9))
         sets = summary.stamp_sets
         return [(self.n + 1 - count_on_grid(sets.get('/slider/state', set()), dt_ns,

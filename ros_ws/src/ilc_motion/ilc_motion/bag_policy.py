@@ -15,7 +15,7 @@ from typing import Any
 from rich.markup import escape
 
 from .errors import ExperimentError
-from .recorder import count_on_grid
+from .bag_rules import count_on_grid
 
 
 def bag_holds_trial(recorder: Any, dt_ns: int, n: int, ff_replayed: int,

@@ -67,7 +67,8 @@ def write_bag(out: Path, traj, states) -> None:
     from rosbags.typesys import Stores, get_typestore
 
     from ilc_motion.jtc_bags import write_trajectory_bag
-    from ilc_motion.recorder import TopicSpec, _OpenBag
+    from ilc_motion.bag_writer import OpenBag
+    from ilc_motion.recorder_topics import TopicSpec
     from ilc_motion_common import jtc_topics
     topic = '/' + jtc_topics.trajectory_topic()
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -76,7 +77,7 @@ def write_bag(out: Path, traj, states) -> None:
         part_traj = write_trajectory_bag(Path(tmp) / 'traj', topic, traj, stamp_ns=traj.receive_ns)
         spec = TopicSpec(STATES, 'sensor_msgs/msg/JointState', QoSProfile(depth=10))
         part_js = Path(tmp) / 'js'
-        bag = _OpenBag(part_js, [(spec, STATES)])
+        bag = OpenBag(part_js, [(spec, STATES)])
         for t, ys, vs in states:
             msg = T['sensor_msgs/msg/JointState'](
                 header=T['std_msgs/msg/Header'](
@@ -87,7 +88,7 @@ def write_bag(out: Path, traj, states) -> None:
             bag.write(STATES, t + 200_000,
                       bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/JointState')))
         bag.close()
-        both = _OpenBag(out, [(TopicSpec(topic, 'trajectory_msgs/msg/JointTrajectory',
+        both = OpenBag(out, [(TopicSpec(topic, 'trajectory_msgs/msg/JointTrajectory',
                                          QoSProfile(depth=10)), topic), (spec, STATES)])
         with AnyReader([part_traj, part_js], default_typestore=ts) as reader:
             for conn, stamp, raw in reader.messages():

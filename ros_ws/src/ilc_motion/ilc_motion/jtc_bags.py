@@ -1,6 +1,6 @@
 """Bags of a robot with a JointTrajectoryController: /joint_states and the commanded
 JointTrajectory (reading with :mod:`ilc_motion.bags`, writing with
-:mod:`ilc_motion.recorder`'s bag writer), and JointTrajectory <-> YAML.
+:mod:`ilc_motion.bag_writer`), and JointTrajectory <-> YAML.
 
 The YAML is the message as ``ros2 topic pub`` takes it (header, joint_names,
 points with positions, velocities, accelerations, effort, time_from_start).
@@ -165,7 +165,8 @@ def write_trajectory_bag(path: Path | str, topic: str, traj: Trajectory,
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosbags.typesys import Stores, get_typestore
 
-    from ilc_motion.recorder import TopicSpec, _OpenBag
+    from ilc_motion.bag_writer import OpenBag
+    from ilc_motion.recorder_topics import TopicSpec
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
     zero = np.zeros(0)
@@ -189,7 +190,7 @@ def write_trajectory_bag(path: Path | str, topic: str, traj: Trajectory,
                      QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                                 reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.VOLATILE))
-    bag = _OpenBag(Path(path), [(spec, topic)])
+    bag = OpenBag(Path(path), [(spec, topic)])
     bag.write(topic, int(stamp_ns), bytes(ts.serialize_cdr(msg, JOINT_TRAJECTORY_TYPE)))
     bag.close()
     return Path(path)

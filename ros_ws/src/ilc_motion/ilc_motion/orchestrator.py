@@ -364,7 +364,8 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         import rclpy
         from rclpy.signals import SignalHandlerOptions
 
-        from .recorder import BagRecorder, ExecutorThread, make_executor
+        from .executor_thread import ExecutorThread, make_executor
+        from .recorder import BagRecorder
         os.environ['ROS_DOMAIN_ID'] = str(domain_id)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         os.environ.pop('ROS_STATIC_PEERS', None)

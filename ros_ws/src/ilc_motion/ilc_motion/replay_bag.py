@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from ilc_motion.recorder import message_class
+from ilc_motion.recorder_topics import message_class
 
 
 #: Pause after the subscribers were discovered [s]: DDS matches the two sides of a

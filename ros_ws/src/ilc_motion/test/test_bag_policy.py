@@ -8,7 +8,7 @@ from rich.console import Console
 
 from ilc_motion.bag_policy import check_bag
 from ilc_motion.errors import ExperimentError
-from ilc_motion.recorder import BagSummary
+from ilc_motion.bag_rules import BagSummary
 
 N, DT_NS = 5, 1_000_000
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip('rclpy')      # the bag writer (ilc_motion.recorder) imports rclpy
+pytest.importorskip('rclpy')      # the bag writer (ilc_motion.bag_writer) imports rclpy
 pytest.importorskip('rosbags')
 
 from foreign_robot import JITTERED, ForeignRobot, offline_loop  # noqa: E402

@@ -210,7 +210,7 @@ def test_shared_parameters_are_set_once_and_drifted_defaults_refused() -> None:
 
 
 def test_samples_on_the_grid_count_distinct_stamps_of_the_trial_only() -> None:
-    from ilc_motion.recorder import count_on_grid
+    from ilc_motion.bag_rules import count_on_grid
     dt = 1_000_000
     stamps = {(0, n * dt) for n in range(10)}
     assert count_on_grid(stamps, dt, 10) == 10

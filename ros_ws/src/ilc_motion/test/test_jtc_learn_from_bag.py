@@ -11,7 +11,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-pytest.importorskip('rclpy')   # the bag writer (ilc_motion.recorder) imports rclpy
+pytest.importorskip('rclpy')   # the bag writer (ilc_motion.bag_writer) imports rclpy
 pytest.importorskip('rosbags')
 
 # imports after the skips: their modules need rclpy / rosbags
@@ -81,14 +81,15 @@ def write_bag(path: Path, traj: Trajectory | None, states, names=('slider',),
     from rosbags.typesys import Stores, get_typestore
 
     from ilc_motion.jtc_bags import write_trajectory_bag
-    from ilc_motion.recorder import TopicSpec, _OpenBag
+    from ilc_motion.bag_writer import OpenBag
+    from ilc_motion.recorder_topics import TopicSpec
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
     if traj is not None:   # the trajectory in its own bag first, then merged by topic
         write_trajectory_bag(path, TOPIC, traj, stamp_ns=traj.receive_ns)
         return path
     spec = TopicSpec('/joint_states', 'sensor_msgs/msg/JointState', QoSProfile(depth=10))
-    bag = _OpenBag(path, [(spec, '/joint_states')])
+    bag = OpenBag(path, [(spec, '/joint_states')])
     for i, (t, ys, vs) in enumerate(states):   # received in list order, 0.2 ms after
         flip = reverse_every_other and i % 2 == 1
         order = slice(None, None, -1) if flip else slice(None)
@@ -113,7 +114,8 @@ def trial_bag(tmp_path: Path, traj, states, names=('slider',),
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    from ilc_motion.recorder import TopicSpec, _OpenBag
+    from ilc_motion.bag_writer import OpenBag
+    from ilc_motion.recorder_topics import TopicSpec
     parts = [write_bag(tmp_path / 'part_traj', traj, None),
              write_bag(tmp_path / 'part_js', None, states, names, reverse_every_other)]
     out = tmp_path / 'trial'
@@ -121,7 +123,7 @@ def trial_bag(tmp_path: Path, traj, states, names=('slider',),
               TOPIC),
              (TopicSpec('/joint_states', 'sensor_msgs/msg/JointState', QoSProfile(depth=10)),
               '/joint_states')]
-    bag = _OpenBag(out, specs)
+    bag = OpenBag(out, specs)
     with AnyReader(parts, default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         for conn, stamp, raw in reader.messages():
             bag.write(conn.topic, stamp, bytes(raw))

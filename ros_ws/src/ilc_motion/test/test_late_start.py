@@ -14,7 +14,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-pytest.importorskip('rclpy')      # the bag writer (ilc_motion.recorder) imports rclpy
+pytest.importorskip('rclpy')      # the bag writer (ilc_motion.bag_writer) imports rclpy
 pytest.importorskip('rosbags')
 
 from foreign_robot import JITTERED, MS, START, ForeignRobot  # noqa: E402

@@ -1,4 +1,4 @@
-"""The recorder's bag bookkeeping (ilc_motion.recorder._OpenBag.write_many): samples of
+"""The recorder's bag bookkeeping (ilc_motion.bag_writer.OpenBag.write_many): samples of
 another trial kept out, duplicate stamps counted, counts and times, what the bag holds.
 """
 from __future__ import annotations
@@ -9,7 +9,8 @@ from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 
-from ilc_motion.recorder import DEFAULT_TOPICS, _OpenBag
+from ilc_motion.bag_writer import OpenBag
+from ilc_motion.recorder_topics import DEFAULT_TOPICS
 
 STATE, COMMAND, REFERENCE = '/slider/state', '/slider/command', '/reference'
 
@@ -21,8 +22,8 @@ def _joint_state(n: int, frame_id: str) -> bytes:
     return serialize_message(msg)
 
 
-def _open(path: Path, trial: int | None) -> _OpenBag:
-    return _OpenBag(path, [(spec, '/' + spec.name) for spec in DEFAULT_TOPICS], trial)
+def _open(path: Path, trial: int | None) -> OpenBag:
+    return OpenBag(path, [(spec, '/' + spec.name) for spec in DEFAULT_TOPICS], trial)
 
 
 def test_samples_naming_another_trial_are_kept_out_and_counted(tmp_path: Path) -> None:

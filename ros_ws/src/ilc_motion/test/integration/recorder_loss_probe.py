@@ -21,7 +21,9 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from ilc_motion.recorder import BagRecorder, ExecutorThread, TopicSpec, make_executor
+from ilc_motion.executor_thread import ExecutorThread, make_executor
+from ilc_motion.recorder import BagRecorder
+from ilc_motion.recorder_topics import TopicSpec
 
 
 def main() -> int:

@@ -70,7 +70,7 @@ def _write_bag(path: Path, messages: dict[str, Any]) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from ilc_motion.interfaces import typestore
-    from ilc_motion.recorder import _bag_qos
+    from ilc_motion.bag_writer import bag_qos
     from ilc_motion_common import qos
 
     store = typestore()
@@ -80,7 +80,7 @@ def _write_bag(path: Path, messages: dict[str, Any]) -> None:
         for i, name in enumerate(NAMES):
             connection = writer.add_connection(
                 '/' + topic(name), f'ilc_interfaces/msg/{name}', typestore=store,
-                offered_qos_profiles=[_bag_qos(qos.LATCHED)])
+                offered_qos_profiles=[bag_qos(qos.LATCHED)])
             writer.write(connection, 1_000_000_000 + i, serialize_message(messages[name]))
     finally:
         writer.close()

@@ -15,7 +15,8 @@ def recorder_graph(domain_id: int):
     """(recorder, publisher node) in one private context, spun by an executor thread."""
     from rclpy.signals import SignalHandlerOptions
 
-    from ilc_motion.recorder import BagRecorder, ExecutorThread, make_executor
+    from ilc_motion.executor_thread import ExecutorThread, make_executor
+    from ilc_motion.recorder import BagRecorder
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -252,7 +253,8 @@ def test_composed_mode_records_the_tapped_samples_from_their_batches(domain_id: 
     from ilc_motion import bags
     from ilc_motion.composed import batched_topics
     from ilc_motion.launcher import wait_until
-    from ilc_motion.recorder import BagRecorder, ExecutorThread, make_executor
+    from ilc_motion.executor_thread import ExecutorThread, make_executor
+    from ilc_motion.recorder import BagRecorder
     from ilc_motion_common import joint_state_cdr, qos, topics
 
     context = rclpy.Context()

@@ -43,7 +43,8 @@ class _Graph:
         from rclpy.signals import SignalHandlerOptions
 
         from ilc_motion.experiment import TOPIC_PRODUCERS
-        from ilc_motion.recorder import BagRecorder, ExecutorThread, make_executor
+        from ilc_motion.executor_thread import ExecutorThread, make_executor
+        from ilc_motion.recorder import BagRecorder
         from ilc_motion_common.graph_auth import GraphKey
         self.key = GraphKey(KEY_BYTES)
         self.context = rclpy.Context()

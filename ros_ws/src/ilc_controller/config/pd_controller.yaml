@@ -1,7 +1,7 @@
 # pd_controller parameter overrides (a template: it sets nothing).
 #
 # Every parameter, with its default, unit, range and description, is declared once,
-# in code: PARAMETERS of ilc_controller/ilc_controller/pd_controller_node.py. List them with
+# in code: PARAMETERS of ilc_controller/ilc_controller/pd_controller_params.py. List them with
 #   ros2 param describe /pd_controller $(ros2 param list /pd_controller)   (node running)
 #   ros2 param dump /pd_controller                                    (the values in use)
 # Put here only what you change, e.g.

@@ -59,7 +59,7 @@ def slider_default_model(law: str, dt: float) -> Any:
     """The design model without a model file: the Table-1 rigid plant under the
     pd_controller's default PD gains.
     """
-    from ilc_controller.pd_controller_node import PARAMETERS as PD
+    from ilc_controller.pd_controller_params import PARAMETERS as PD
     from ilc_model.slider import LinearFrictionPlant
     pd = {spec.name: spec.default for spec in PD}
     return default_model(law, LinearFrictionPlant.rigid(), dt, pd['kp_a_per_m'],

@@ -24,7 +24,7 @@ NODES: tuple[tuple[str, str, str], ...] = (
     ('trajectory_server', 'trajectory_server',
      'trajectory_server.trajectory_server_node'),
     ('slider_sim', 'slider_sim', 'slider_sim.slider_sim_node'),
-    ('pd_controller', 'ilc_controller', 'ilc_controller.pd_controller_node'),
+    ('pd_controller', 'ilc_controller', 'ilc_controller.pd_controller_params'),
     ('ilc_learner', 'ilc_controller', 'ilc_controller.learner_params'),
     ('jtc_learner', 'ilc_controller', 'ilc_controller.jtc_learner_params'),
     ('jtc_sim', 'slider_sim', 'slider_sim.jtc_sim_node'),

@@ -27,7 +27,7 @@ CONFIG_MODULES = {
     'slider_sim': 'slider_sim.sim_params',
     'jtc_sim': 'slider_sim.jtc_sim_node',
     'trajectory_server': 'trajectory_server.trajectory_server_node',
-    'pd_controller': 'ilc_controller.pd_controller_node',
+    'pd_controller': 'ilc_controller.pd_controller_params',
     'ilc_learner': 'ilc_controller.ilc_learner_node',
     'jtc_learner': 'ilc_controller.jtc_learner_node',
 }

@@ -15,7 +15,7 @@ from ilc_motion_common.params import ParamSpec  # noqa: E402
 NODES = [
     ('slider_sim', 'slider_sim.sim_params', 'slider_sim'),
     ('trajectory_server', 'trajectory_server.trajectory_server_node', 'trajectory_server'),
-    ('ilc_controller', 'ilc_controller.pd_controller_node', 'pd_controller'),
+    ('ilc_controller', 'ilc_controller.pd_controller_params', 'pd_controller'),
     ('ilc_controller', 'ilc_controller.ilc_learner_node', 'ilc_learner'),
 ]
 
@@ -36,7 +36,7 @@ def test_every_parameter_has_a_description(package: str, module: str, node: str)
 def test_brief_defaults() -> None:
     """The defaults the project agreed on (paper Table 1, DESIGN.md)."""
     from ilc_controller.ilc_learner_node import PARAMETERS as LEARNER
-    from ilc_controller.pd_controller_node import PARAMETERS as PD
+    from ilc_controller.pd_controller_params import PARAMETERS as PD
     from slider_sim.sim_params import PARAMETERS as SIM
     from trajectory_server.trajectory_server_node import PARAMETERS as TRAJ
     from ilc_motion_common.limits import DEFAULT_CURRENT_LIMIT_A

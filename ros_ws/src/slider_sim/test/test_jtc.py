@@ -245,7 +245,7 @@ def test_two_joints_learn_as_two_one_joint_laws() -> None:
 
 def test_default_jtc_gains_are_the_lockstep_gains_times_km() -> None:
     pytest.importorskip('rclpy')
-    from ilc_controller.pd_controller_node import PARAMETERS as PD
+    from ilc_controller.pd_controller_params import PARAMETERS as PD
     from ilc_motion_common import jtc_topics
     from slider_sim.sim_params import PARAMETERS as SIM
     d = {s.name: s.default for s in PD + SIM}

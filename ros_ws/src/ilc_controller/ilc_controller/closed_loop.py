@@ -22,7 +22,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from .lffc import MRASFeedforward
-from .trial_controller import Phase, TrialController, TrialRecord, CommandLaw
+from .trial_controller import TrialController
+from .trial_record import CommandLaw, Phase, TrialRecord
 
 __all__ = ['run_trial', 'simulate_closed_loop']
 

@@ -191,7 +191,7 @@ class SliderLoop:
             excitation: bool = False) -> dict[str, np.ndarray]:
         """Trial ``trial``'s data: a PD trial for trial 0, an ILC (or EXCITATION) trial after."""
         from .closed_loop import simulate_closed_loop
-        from .trial_controller import Phase
+        from .trial_record import Phase
         phase = Phase.EXCITATION if excitation else (Phase.PD if trial == 0 else Phase.ILC)
         return simulate_closed_loop(self.sim, self.reference, self.pd, delta_u, trial,
                                     phase=phase)

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ilc_controller.feedforward_book import FeedforwardBook
-from ilc_controller.trial_controller import Phase
+from ilc_controller.trial_record import Phase
 from ilc_motion_common.array_codec import PHASE_NAMES
 
 __all__ = ['PHASES_RUN', 'Arming', 'ArmingDesk']

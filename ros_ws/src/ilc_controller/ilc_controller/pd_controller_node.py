@@ -78,7 +78,7 @@ from ilc_controller import pd_trial_report as report
 from ilc_controller.feedforward_book import Offer
 from ilc_controller.pd_arming import Arming, ArmingDesk
 from ilc_controller.pd_controller_params import PARAMETERS, build_trial_controller
-from ilc_controller.trial_controller import Phase, StateFault
+from ilc_controller.trial_record import Phase, StateFault
 from ilc_motion_common import joint_state_cdr, qos, topics
 from ilc_motion_common.array_codec import (PHASE_NAMES, CodecError, feedforward_authentic,
                                            lffc_parameters_msg, read_feedforward,

@@ -35,97 +35,26 @@ u_fb = Kp·e + Kd·ė (:class:`ilc_controller.pd.PDController`) and
   trial k keeps its start parameters; arming k again (a rerun of an aborted or
   refused attempt) restores them, so the rerun repeats trial k exactly.
 
-A feed-forward whose magnitude exceeds the current limit is refused
-(:meth:`TrialController.check_feedforward`), never clipped: the drive (slider_sim)
-saturates the current, a feed-forward it cannot apply is a fault.
+A feed-forward whose magnitude exceeds the current limit is refused, never clipped
+(:meth:`TrialController.check_feedforward`, :mod:`ilc_controller.trial_inputs`). The
+types of a trial are in :mod:`ilc_controller.trial_record`, the fault texts in
+:mod:`ilc_controller.state_faults`.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from enum import IntEnum
-from typing import Any, Protocol, Sequence, cast
+from dataclasses import replace
+from typing import Any, Sequence
 
 import numpy as np
 
-from ilc_motion_common.array_codec import PHASE_EXCITATION, PHASE_ILC, PHASE_LFFC, PHASE_PD
-from ilc_motion_common.lockstep import LockstepCounters
-from ilc_motion_common.topics import SLIDER_JOINT
+from .lffc import MRASFeedforward
+from .state_faults import FaultLog
+from .trial_inputs import (check_feedforward, delta_u_rows, joint_rows, per_joint_laws,
+                           reference_arrays)
+from .trial_record import CommandLaw, Phase, TrialRecord, lffc_parameter_signals
 
-from .lffc import PARAMETER_NAMES, MRASFeedforward
-
-__all__ = ['Phase', 'LFFC_SIGNALS', 'CommandLaw', 'StateFault', 'TrialRecord',
-           'TrialController']
-
-#: The extra signals of an LFFC trial, after TRIAL_SIGNALS: u_lffc [A] and the
-#: parameters a_m [A·s²/m], b_m [A·s/m], c_m [A], d_m [A] used at each sample.
-LFFC_SIGNALS: tuple[str, ...] = ('u_lffc',) + tuple(f'lffc_{p}' for p in PARAMETER_NAMES)
-
-#: Different bad-state faults logged at once per trial; repeats and more are throttled.
-_FAULTS_LOGGED_AT_ONCE = 10
-
-
-class Phase(IntEnum):
-    """What a trial applies besides the PD: PD (Δu_0, zero), LFFC (u_lffc, not Δu_k),
-    ILC (the learned Δu_k) or EXCITATION (the learner's Δu_k too: the model-free law's
-    excitation input, applied exactly as in an ILC trial). The values are
-    ``ilc_interfaces/TrialData``'s PHASE_* (:mod:`ilc_motion_common.array_codec`); the
-    experiment plan decides each trial's phase and ``trial/start`` carries it.
-    """
-
-    PD = PHASE_PD
-    LFFC = PHASE_LFFC
-    ILC = PHASE_ILC
-    EXCITATION = PHASE_EXCITATION
-
-
-class CommandLaw(Protocol):
-    """A feedback law: ``command(e [m], ė [m/s]) -> u_fb [A]`` (e.g. PDController)."""
-
-    def command(self, e_m: float, e_dot_mps: float) -> float: ...
-
-
-@dataclass(frozen=True)
-class StateFault:
-    """A state that was not the expected one, for the log.
-
-    ``kind``: 'bad' (also a conflicting duplicate: 'conflict'), 'duplicate', 'stale'
-    or 'lost'; ``text``: the log line; ``throttle``: a repeat of a flood (log it
-    throttled). Duplicates and stale states are warnings, the others errors.
-    """
-
-    kind: str
-    text: str
-    throttle: bool = False
-
-
-@dataclass(frozen=True)
-class TrialRecord:
-    """One finished (or abandoned) trial.
-
-    ``signals``: ``ilc_motion_common.array_codec.TRIAL_SIGNALS`` t [s], r [m], y [m],
-    v [m/s], e = r − y [m], u_fb [A], u_ff [A] (the feed-forward applied: Δu_k, or
-    u_lffc in an LFFC trial), u [A] (the command sent, before the drive's saturation),
-    then LFFC_SIGNALS in an LFFC trial; ``t`` has shape (N,), every other signal
-    (n_joints, N) (row j = ``joint_names[j]``), NaN at lost samples.
-    ``health``: the lockstep counters.
-    """
-
-    trial: int
-    phase: Phase
-    dt: float
-    signals: dict[str, np.ndarray]
-    health: LockstepCounters
-    joint_names: tuple[str, ...] = (SLIDER_JOINT,)
-
-    def joint_signals(self, j: int = 0) -> dict[str, np.ndarray]:
-        """Joint j's signals as 1-D (N,) views (``t`` included)."""
-        return {name: v if v.ndim == 1 else v[j] for name, v in self.signals.items()}
-
-    @property
-    def valid(self) -> bool:
-        """The trial may be learned from (nothing lost, no conflicting duplicate)."""
-        return self.health.valid
+__all__ = ['TrialController']
 
 
 class TrialController:
@@ -156,24 +85,7 @@ class TrialController:
         limit = float(current_limit_a)
         if math.isnan(limit) or limit <= 0.0:
             raise ValueError(f'current_limit_a must be > 0 (inf = none), got {current_limit_a!r}')
-        pds: list[CommandLaw] = (list(cast(Sequence[CommandLaw], pd))
-                                 if isinstance(pd, (list, tuple)) else [cast(CommandLaw, pd)])
-        if not pds:
-            raise ValueError('give one PD law per joint, got none')
-        if joint_names is None:
-            if len(pds) > 1:
-                raise ValueError(f'{len(pds)} PD laws: give the joint_names')
-            joint_names = (SLIDER_JOINT,)
-        names = tuple(str(j) for j in joint_names)
-        if len(names) != len(pds) or len(set(names)) != len(names):
-            raise ValueError(f'joint_names {list(names)}: expected {len(pds)} distinct names, '
-                             'one per PD law')
-        lffcs: list[MRASFeedforward] | None = None
-        if lffc is not None:
-            lffcs = (list(cast(Sequence[MRASFeedforward], lffc))
-                     if isinstance(lffc, (list, tuple)) else [cast(MRASFeedforward, lffc)])
-            if len(lffcs) != len(pds):
-                raise ValueError(f'{len(lffcs)} LFFCs for {len(pds)} joints {list(names)}')
+        pds, lffcs, names = per_joint_laws(pd, lffc, joint_names)
         self.joint_names = names
         self.n_joints = len(pds)
         self.pds = pds
@@ -191,10 +103,10 @@ class TrialController:
         self.dt = 0.0
         self.dt_ns = 0
         self.lffc_on = False
-        self.counters = LockstepCounters()        # this trial's unexpected states
+        self._fault_log = FaultLog()              # this trial's unexpected states
+        self.counters = self._fault_log.counters
         #: Faults of the last ``receive`` calls, oldest first; the caller logs and clears.
-        self.faults: list[StateFault] = []
-        self._faults_logged: set[str] = set()
+        self.faults = self._fault_log.faults
         # The armed trial: (n_joints, N) arrays, their rows as python lists (the
         # cheapest per-sample indexing); the one-joint path uses row 0 directly.
         nj = self.n_joints
@@ -218,16 +130,6 @@ class TrialController:
         self._lffc_start: tuple[int, list[tuple[float, float, float, float]]] | None = None
 
     # ------------------------------------------------------ once per trial
-    def _rows(self, name: str, values: Any) -> np.ndarray:
-        """``values`` as an (n_joints, N) float64 copy (1-D accepted for one joint)."""
-        arr = np.array(values, dtype=np.float64)
-        if arr.ndim == 1 and self.n_joints == 1:
-            arr = arr.reshape(1, -1)
-        if arr.ndim != 2 or arr.shape[0] != self.n_joints:
-            raise ValueError(f'{name} has shape {arr.shape}, expected ({self.n_joints}, N): '
-                             f'one row per joint {list(self.joint_names)}')
-        return arr
-
     def check_feedforward(self, values: np.ndarray, n_samples: int | None = None) -> float:
         """Return max |Δu| [A] (over every joint) of a feed-forward the controller can
         apply: (n_joints, N) values, or (N,) for one joint.
@@ -235,26 +137,7 @@ class TrialController:
         ValueError naming what is wrong otherwise (shape, length, non-finite values,
         above the current limit; with several joints, the joint).
         """
-        values = np.asarray(values, dtype=np.float64)
-        rows = values.reshape(1, -1) if values.ndim == 1 and self.n_joints == 1 else values
-        if rows.ndim != 2 or rows.shape[0] != self.n_joints:
-            raise ValueError(f'shape {values.shape}, expected ({self.n_joints}, N): one row '
-                             f'per joint {list(self.joint_names)}')
-        if n_samples is not None and rows.shape[1] != n_samples:
-            raise ValueError(f'{rows.shape[1]} values, the reference has {n_samples}'
-                             + (' per joint' if self.n_joints > 1 else ''))
-        several = self.n_joints > 1
-        peak = 0.0
-        for joint, row in zip(self.joint_names, rows):
-            where = f'joint {joint}: ' if several else ''
-            if not np.all(np.isfinite(row)):
-                raise ValueError(f'{where}non-finite values')
-            p = float(np.max(np.abs(row), initial=0.0))
-            if p > self.current_limit_a:
-                raise ValueError(f'{where}max |Δu| {p:.3e} A exceeds the current limit '
-                                 f'{self.current_limit_a:g} A (current_limit_a)')
-            peak = max(peak, p)
-        return peak
+        return check_feedforward(values, self.joint_names, self.current_limit_a, n_samples)
 
     def arm(self, trial: int, reference: Any, delta_u: np.ndarray | None, phase: Phase) -> None:
         """Start trial ``trial`` at sample 0 (abandons an active one).
@@ -268,37 +151,16 @@ class TrialController:
         The arrays are copied.
         """
         phase = Phase(phase)
-        names = getattr(reference, 'joint_names', None)
-        if names is not None and tuple(names) != self.joint_names:
-            raise ValueError(f'the reference is for joints {list(names)}, the controller '
-                             f'for {list(self.joint_names)}')
-        r = self._rows('reference position', reference.position)
-        rd = self._rows('reference velocity', reference.velocity)
+        r, rd, dt, dt_ns = reference_arrays(reference, self.joint_names)
         n = r.shape[1]
-        if rd.shape != r.shape or n == 0:
-            raise ValueError(f'reference: {n} positions and {rd.shape[1]} velocities, expected '
-                             'N > 0 of each')
-        dt = float(reference.dt)
-        dt_ns = int(getattr(reference, 'dt_ns', round(dt * 1e9)))
-        if not (math.isfinite(dt) and dt > 0.0 and dt_ns > 0):
-            raise ValueError(f'reference dt must be > 0, got {reference.dt!r}')
         nj = self.n_joints
-        if delta_u is None:
-            ff = np.zeros((nj, n))
-        else:
-            ff = np.array(delta_u, dtype=np.float64)
-            if ff.shape != (nj, n) and not (nj == 1 and ff.shape == (n,)):
-                raise ValueError(f'delta_u must have {n} values'
-                                 + (f' for each of {nj} joints' if nj > 1 else '')
-                                 + f', got shape {ff.shape}')
-            ff = ff.reshape(nj, n)
-            self.check_feedforward(ff, n)
+        ff = delta_u_rows(delta_u, self.joint_names, n, self.current_limit_a)
         lffc_on = phase is Phase.LFFC
         if lffc_on:
             if self.lffcs is None:
                 raise ValueError(f'trial {trial} is an LFFC trial but the controller has no '
                                  'LFFC')
-            rdd = self._rows('reference acceleration', reference.acceleration)
+            rdd = joint_rows('reference acceleration', reference.acceleration, self.joint_names)
             self._lffc_snapshot(int(trial))
             for j, lffc in enumerate(self.lffcs):
                 rd_ff, rdd_ff = lffc.reference_inputs(r[j], rd[j], rdd[j], dt)
@@ -316,9 +178,7 @@ class TrialController:
             self._ff_ll[j][:] = ff[j].tolist()
         self._Y, self._V, self._U_FB, self._U = (np.zeros((nj, n)) for _ in range(4))
         self._y, self._v, self._u_fb, self._u = self._Y[0], self._V[0], self._U_FB[0], self._U[0]
-        self.counters.reset()
-        self.faults.clear()
-        self._faults_logged.clear()
+        self._fault_log.reset()
         self.next_sample = 0
         self.active = True
 
@@ -356,17 +216,7 @@ class TrialController:
         if self.lffc_on and self.lffcs is not None:
             signals['u_ff'] = self._U_LFFC
             signals['u_lffc'] = self._U_LFFC
-            # θ (normalised) -> physical units exactly as MRASFeedforward.parameters does.
-            cols = [np.empty((self.n_joints, n)) for _ in range(4)]
-            for j, lffc in enumerate(self.lffcs):
-                s = lffc.settings
-                theta = np.array(self._theta_ll[j], dtype=np.float64).reshape(n, 4)
-                cols[0][j] = theta[:, 0] * (1.0 / float(s.acceleration_scale_mps2))
-                cols[1][j] = theta[:, 1] * (1.0 / float(s.velocity_scale_mps))
-                cols[2][j] = theta[:, 2]
-                cols[3][j] = theta[:, 3]
-            for name, col in zip(LFFC_SIGNALS[1:], cols):
-                signals[name] = col
+            signals.update(lffc_parameter_signals(self.lffcs, self._theta_ll, n))
         return TrialRecord(self.trial, self.phase, self.dt, signals, replace(self.counters),
                            self.joint_names)
 
@@ -510,23 +360,11 @@ class TrialController:
         self._bad(self.next_sample, what)
 
     def _bad(self, n: int, what: str) -> None:
-        c = self.counters
-        c.bad += 1
-        text = (f'trial {self.trial} sample {n}: bad state ({what}): not answered, not '
-                f'stored ({c.bad} bad states this trial); waiting for a good state {n}')
-        # Each different fault is logged at once (the first few per trial), repeats of a
-        # flood are throttled; the count in the trial data label is always exact.
-        logged = self._faults_logged
-        first = what not in logged and len(logged) < _FAULTS_LOGGED_AT_ONCE
-        if first:
-            logged.add(what)
-        self.faults.append(StateFault('bad', text, throttle=not first))
-        return None
+        self._fault_log.bad(self.trial, n, what)
 
     def _unexpected(self, stamp_ns: int, position: Sequence[float],
                     velocity: Sequence[float]) -> np.ndarray | None:
         n = self.next_sample
-        c = self.counters
         m, off_grid = divmod(stamp_ns, self.dt_ns)
         if off_grid:
             self._bad(n, f'stamp {stamp_ns / 1e9:.9f} s is not a multiple of dt')
@@ -539,41 +377,22 @@ class TrialController:
                     and all(position[j] == self._Y[j, n - 1] and velocity[j] == self._V[j, n - 1]
                             for j in range(nj)))
             if not same:
-                c.bad += 1
-                c.conflicts += 1
-                previous = self._Y[:, n - 1].tolist()
-                self.faults.append(StateFault('conflict', (
-                    f'trial {self.trial}: a second state {n - 1} with different values '
-                    f'(position {list(position)} vs '
-                    f'{previous[0] if nj == 1 else previous}'
-                    ' m): is a second plant publishing? Not answered; the trial is marked '
-                    'invalid')))
+                self._fault_log.conflict(self.trial, n - 1, position, self._Y[:, n - 1].tolist())
                 return None
-            c.dup += 1
-            if n > 1:  # a resend of state 0 is part of the start-up handshake
-                self.faults.append(StateFault('duplicate', (
-                    f'trial {self.trial}: duplicate state {n - 1} answered again with the '
-                    f'same command ({c.dup} duplicates this trial)'), throttle=True))
+            self._fault_log.duplicate(self.trial, n - 1)
             return self._U[:, n - 1].copy()
         if m < n or m >= self.n_samples:
-            c.stale += 1
-            self.faults.append(StateFault('stale', (
-                f'trial {self.trial}: stale state {m} ({stamp_ns / 1e9:.6f} s) ignored, '
-                f'expected state {n}; {c.stale} stale this trial'), throttle=True))
+            self._fault_log.stale(self.trial, m, stamp_ns, n)
             return None
         # m > n: states n .. m−1 never arrived. Never integrate over the gap: mark the
         # lost samples NaN, the trial invalid, and answer state m so the loop goes on.
         lost = m - n
-        c.lost += lost
+        self._fault_log.lost(self.trial, n, m)
         for buf in (self._Y, self._V, self._U_FB, self._U):
             buf[:, n:m] = np.nan
         if self.lffc_on:
             self._U_LFFC[:, n:m] = np.nan
             for theta in self._theta_ll:
                 theta[n:m] = [(math.nan,) * 4] * lost
-        self.faults.append(StateFault('lost', (
-            f'trial {self.trial}: state {m} arrived while expecting {n}: {lost} state(s) '
-            f'lost ({c.lost} this trial); samples {n}..{m - 1} are NaN and the trial will be '
-            'published with valid=0 (not learned)')))
         self.next_sample = m
         return self.receive(stamp_ns, position, velocity)

@@ -13,7 +13,7 @@ from ilc_controller.pd_arming import Arming, ArmingDesk
 from ilc_controller.pd_controller_params import PARAMETERS, build_trial_controller
 from ilc_controller.pd_trial_report import (diagnostic_counts, done_message, error_peaks,
                                             lffc_text, trial_stamp)
-from ilc_controller.trial_controller import Phase
+from ilc_controller.trial_record import Phase
 from ilc_motion_common.lockstep import LockstepCounters
 
 

@@ -10,7 +10,8 @@ import pytest
 from ilc_controller.closed_loop import run_trial, simulate_closed_loop
 from ilc_controller.lffc import LFFCSettings, MRASFeedforward
 from ilc_controller.pd import PDController
-from ilc_controller.trial_controller import LFFC_SIGNALS, Phase, TrialController
+from ilc_controller.trial_controller import TrialController
+from ilc_controller.trial_record import LFFC_SIGNALS, Phase
 from ilc_motion_common.array_codec import TRIAL_SIGNALS, Health
 from ilc_model.disturbance import Disturbance
 from ilc_model.slider import LinearFrictionPlant, RigidParams

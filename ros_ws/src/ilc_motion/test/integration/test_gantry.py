@@ -40,7 +40,7 @@ def _short_gantry(run_dir: Path) -> Orchestrator:
 def test_gantry_trials_equal_the_numpy_closed_loop(tmp_path: Path) -> None:
     from ilc_controller.closed_loop import run_trial
     from ilc_controller.pd_controller_params import build_trial_controller
-    from ilc_controller.trial_controller import Phase
+    from ilc_controller.trial_record import Phase
     from ilc_motion import bags
     from slider_sim.sim_params import build_simulation
     from trajectory_server.trajectory_server_node import build_joint_references

@@ -86,7 +86,8 @@ def test_two_joint_controller_answers_both_motors_as_the_numpy_controller(
     from diagnostic_msgs.msg import DiagnosticArray
     from ilc_controller.lffc import MRASFeedforward
     from ilc_controller.pd import PDController
-    from ilc_controller.trial_controller import Phase, TrialController
+    from ilc_controller.trial_controller import TrialController
+    from ilc_controller.trial_record import Phase
     from ilc_interfaces.msg import LffcParameters
     from ilc_motion_common.array_codec import lffc_parameter_values
     n = 200

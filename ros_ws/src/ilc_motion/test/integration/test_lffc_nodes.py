@@ -26,7 +26,7 @@ from ilc_motion_common import qos, topics  # noqa: E402
 from ilc_motion.experiment import trial_phase  # noqa: E402
 from ilc_motion_common.array_codec import (PHASE_ILC, PHASE_LFFC, PHASE_PD,  # noqa: E402
                                            TRIAL_SIGNALS, lffc_parameter_values)
-from ilc_controller.trial_controller import LFFC_SIGNALS  # noqa: E402
+from ilc_controller.trial_record import LFFC_SIGNALS  # noqa: E402
 
 from test_nodes import (DT, LEARNER, PD, SIM, STARTUP_S, TRAJ, Probe,  # noqa: E402
                         default_simulation, spec, wait_matched)

@@ -40,7 +40,8 @@ def simulate(duration_s: float, delta_u: np.ndarray | None):
     from ilc_model.slider import LinearFrictionPlant
     from ilc_motion.jtc_bags import Trajectory
     from ilc_motion_common import jtc_topics
-    from slider_sim.jtc import JTCGains, JTCStandIn, SampledTrajectory
+    from slider_sim.jtc import JTCGains, JTCStandIn
+    from slider_sim.jtc_trajectory import SampledTrajectory
     from trajectory_server.profiles import printer_profile
     ref = printer_profile(dt=0.001, duration_s=duration_s)
     r, rd, rdd = (a[None, :] for a in (ref.position, ref.velocity, ref.acceleration))

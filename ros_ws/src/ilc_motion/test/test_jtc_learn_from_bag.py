@@ -22,7 +22,8 @@ from ilc_controller.resample import resample_joint_states  # noqa: E402
 from ilc_motion.jtc_bags import (Trajectory, read_trajectories,  # noqa: E402
                                  trajectory_from_yaml)
 from ilc_motion_common import jtc_topics  # noqa: E402
-from slider_sim.jtc import JTCGains, JTCStandIn, SampledTrajectory  # noqa: E402
+from slider_sim.jtc import JTCGains, JTCStandIn  # noqa: E402
+from slider_sim.jtc_trajectory import SampledTrajectory  # noqa: E402
 from ilc_model.slider import LinearFrictionPlant, RigidParams
 from ilc_model.simulation import SliderSimulation  # noqa: E402
 from trajectory_server.profiles import printer_profile  # noqa: E402

@@ -25,7 +25,8 @@ from ilc_motion.jtc_bags import Trajectory, _from_msg  # noqa: E402
 from ilc_motion_common import jtc_topics  # noqa: E402
 from ilc_model.simulation import SliderSimulation  # noqa: E402
 from ilc_model.slider import LinearFrictionPlant  # noqa: E402
-from slider_sim.jtc import JTCGains, JTCStandIn, SampledTrajectory  # noqa: E402
+from slider_sim.jtc import JTCGains, JTCStandIn  # noqa: E402
+from slider_sim.jtc_trajectory import SampledTrajectory  # noqa: E402
 
 from test_jtc_learn_from_bag import G, MS, reference_rows, trial_bag  # noqa: E402
 

@@ -14,7 +14,7 @@ Topics (relative names; in the root namespace as on a ros2_control robot):
   optional accelerations [m/s²] and optional ``effort`` [N], the feed-forward
   added to the PD output, one value per joint of its joint_names (the
   controller's joints in any order, or a subset with ``allow_partial_joints_goal``;
-  checked by :func:`slider_sim.jtc.trajectory_from_points`). ``header.stamp`` 0 =
+  checked by :func:`slider_sim.jtc_trajectory.trajectory_from_points`). ``header.stamp`` 0 =
   start at the next update.
 - pub ``joint_states`` (sensor_msgs/JointState) at every update (1/dt_s): stamp
   = node-clock time of the sample, name = joint_names, per joint position [m],
@@ -53,8 +53,9 @@ from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, ParamSpe
 from slider_sim import sim_params
 from ilc_model.multi_axis import MultiAxisSimulation
 from slider_sim.sample_clock import SampleClock
-from slider_sim.jtc import (INTERPOLATION_METHODS, JTCGains, JTCStandIn, SampledTrajectory,
-                            TrialDisturbance, trajectory_from_points)
+from slider_sim.jtc import JTCGains, JTCStandIn, TrialDisturbance
+from slider_sim.jtc_trajectory import (INTERPOLATION_METHODS, SampledTrajectory,
+                                       trajectory_from_points)
 
 #: slider_sim's physics parameters used here (taken from sim_params.PARAMETERS).
 PHYSICS_NAMES = ('model', 'dt_s', 'substeps', 'mass_kg', 'motor_constant_n_per_a',
@@ -224,7 +225,7 @@ class JTCSimNode(Node):
 
     def _trajectory_from_msg(self, msg: JointTrajectory) -> SampledTrajectory:
         """Check a message as the JTC's validate_trajectory_msg does and put it in the
-        controller's joint order (:func:`slider_sim.jtc.trajectory_from_points`).
+        controller's joint order (:func:`slider_sim.jtc_trajectory.trajectory_from_points`).
         """
         pts = msg.points
         with self._lock:

@@ -13,8 +13,8 @@ from ilc_controller.learner import LearnerConfig
 from ilc_controller.jtc_trial import (EFFORT_LOOKAHEAD_SAMPLES, JTCLearning, delta_u_from_effort,
                                       effort_gain, trial_command, trial_signals)
 from ilc_controller.resample import ResampledTrial, ResampleReport
-from slider_sim.jtc import (JTCGains, JTCStandIn, SampledTrajectory, TrialDisturbance,
-                            jtc_effort, trajectory_from_points)
+from slider_sim.jtc import JTCGains, JTCStandIn, TrialDisturbance, jtc_effort
+from slider_sim.jtc_trajectory import SampledTrajectory, trajectory_from_points
 from ilc_model.slider import LinearFrictionPlant, RigidParams
 from ilc_model.simulation import SliderSimulation
 

@@ -74,6 +74,12 @@ def test_total_current_optimum_is_the_dense_qp(loop) -> None:
     total = new + u_fb + p_fb @ (new - u)
     assert np.max(np.abs(total)) <= lim * (1 + 1e-6)
     assert np.max(np.abs(total)) == pytest.approx(lim, rel=1e-6)          # active
+    # the next update reuses the interior-point set-up with new data: the optimum of a
+    # law set up afresh for that data
+    nxt = {'e': 0.8 * e, 'u_fb': -0.5 * u_fb}
+    again = law.update(new, nxt)
+    fresh = make_law('constrained', ConstrainedSettings(tolerance=1e-9), loop, DT, lim)
+    np.testing.assert_allclose(again, fresh.update(new, nxt), rtol=0, atol=1e-7)
 
 
 def test_without_u_fb_in_the_trial_the_update_is_refused(loop) -> None:

@@ -22,8 +22,10 @@ from iteration to iteration: the solver is set up once and each update changes o
 the linear cost and the bounds, warm-started from the last iteration's solution
 (primal and dual). Solution polished (OSQP's active-set refinement). When OSQP stops
 at max_iterations, the same sparse QP goes to Clarabel (interior point), which then
-solves the later updates too. An update whose QP is not solved (e.g. an infeasible tube)
-raises ValueError.
+solves the later updates too. The total-current QP goes to Clarabel from the start
+(ADMM needs thousands of iterations on it, the interior point some 15). Clarabel keeps
+its set-up between updates (only q and the bounds change). An update whose QP is not
+solved (e.g. an infeasible tube) raises ValueError.
 
 Without active constraints the optimum is the ``norm_optimal`` step. With them the QP
 is not a linear map of e_k: the lifted convergence verdict of the design study does
@@ -245,7 +247,12 @@ class ConstrainedILC(ModelBasedLaw):
                                    s.change_weight + s.input_weight,
                                    s.rate_limit_a_per_s > 0.0, s.error_tube_m > 0.0,
                                    self.feedback if self.limits_total else None)
-        self._mats, self._interior = (p_mat, a_mat), False
+        # the total-current rows: ADMM did not converge in 20 000 iterations, so the
+        # interior point solves these QPs from the first update on
+        self._mats, self._interior = (p_mat, a_mat), self.limits_total
+        self._ip_cache: dict[str, Any] = {}              # Clarabel's, for these P and A
+        if self._interior:
+            return 'interior point'                    # no OSQP set-up
         solver = osqp.OSQP()
         zeros = np.zeros(a_mat.shape[0])
         solver.setup(p_mat, np.zeros(a_mat.shape[1]), a_mat, zeros, zeros, verbose=False,
@@ -288,7 +295,8 @@ class ConstrainedILC(ModelBasedLaw):
         import osqp
         if self._interior:
             x, self.iterations, self.status = interior_point(*self._mats, qlin, lo, hi,
-                                                                self.settings.tolerance)
+                                                                self.settings.tolerance,
+                                                                self._ip_cache)
             if x is None:
                 raise ValueError(f'constrained ILC: the QP was not solved ({self.status})')
             return x
@@ -301,7 +309,8 @@ class ConstrainedILC(ModelBasedLaw):
         if res.info.status_val not in {osqp.constant(k) for k in (
                 'OSQP_SOLVED_INACCURATE', 'OSQP_MAX_ITER_REACHED')}:
             raise ValueError(f'constrained ILC: the QP was not solved (OSQP: {res.info.status})')
-        x, iters, status = interior_point(*self._mats, qlin, lo, hi, self.settings.tolerance)
+        x, iters, status = interior_point(*self._mats, qlin, lo, hi, self.settings.tolerance,
+                                          self._ip_cache)
         self.iterations, self.status = self.iterations + iters, f'{self.status}; {status}'
         if x is None:
             raise ValueError(f'constrained ILC: the QP was not solved ({self.status})')
@@ -333,24 +342,40 @@ class ConstrainedILC(ModelBasedLaw):
 
 
 def interior_point(p_mat: Any, a_mat: Any, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                   tol: float) -> tuple[np.ndarray | None, int, str]:
+                   tol: float, cache: dict[str, Any] | None = None
+                   ) -> tuple[np.ndarray | None, int, str]:
     """Minimise ½xᵀPx + qᵀx s.t. lo <= Ax <= hi by Clarabel (interior point, sparse LDLᵀ of
     the same banded KKT; rows lo = hi are equalities, infinite bounds are dropped):
-    (x, or None when not solved; iterations; status).
+    (x, or None when not solved; iterations; status). ``cache`` (a dict kept by the
+    caller for the same P and A): the solver is set up once and later calls change only
+    q and the bounds (the same rows equal, the same bounds finite), saving the set-up.
     """
     import clarabel
     import scipy.sparse as sp
     eq = lo == hi
     up, dn = ~eq & np.isfinite(hi), ~eq & np.isfinite(lo)
-    a_csr = sp.csr_matrix(a_mat)
-    mat = sp.vstack([a_csr[eq], a_csr[up], -a_csr[dn]], format='csc')
     b = np.concatenate([lo[eq], hi[up], -lo[dn]])
-    cones = [clarabel.ZeroConeT(int(eq.sum())),
-             clarabel.NonnegativeConeT(int(up.sum() + dn.sum()))]
-    st = clarabel.DefaultSettings()
-    st.verbose = False
-    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = max(1e-5 * tol, 1e-12)
-    sol = clarabel.DefaultSolver(sp.csc_matrix(p_mat), q, mat, b, cones, st).solve()
+    pattern = np.concatenate([eq, up, dn])
+    old = cache.get('solver') if cache is not None else None
+    if old is not None and np.array_equal(cache['pattern'], pattern):  # type: ignore[index]
+        solver = old
+        solver.update(q=q, b=b)
+    else:
+        a_csr = sp.csr_matrix(a_mat)
+        mat = sp.vstack([a_csr[eq], a_csr[up], -a_csr[dn]], format='csc')
+        cones = [clarabel.ZeroConeT(int(eq.sum())),
+                 clarabel.NonnegativeConeT(int(up.sum() + dn.sum()))]
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = max(1e-5 * tol, 1e-12)
+        # no cones to decompose, no infinite bounds left: skip both passes; refinement
+        # steps cost a solve each and did not change δ beyond 1e-11 A
+        st.presolve_enable = st.chordal_decomposition_enable = False
+        st.iterative_refinement_enable = False
+        solver = clarabel.DefaultSolver(sp.csc_matrix(p_mat), q, mat, b, cones, st)
+        if cache is not None:
+            cache['solver'], cache['pattern'] = solver, pattern
+    sol = solver.solve()
     status = f'interior point: {sol.status}'
     x = np.asarray(sol.x, float)
     solved = str(sol.status) in ('Solved', 'AlmostSolved')

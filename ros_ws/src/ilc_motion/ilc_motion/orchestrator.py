@@ -13,7 +13,8 @@ holds N + 1 states and N commands, close the bag, compute max|e|, RMS and
 
 The jobs around it live in their own modules: the experiment and the graph table
 (:mod:`.experiment`), the control node (:mod:`.control`), faults, restarts and reruns
-(:mod:`.supervision`, which describes them), the run folder (:mod:`.run_folder`), the
+(:class:`.supervision.Supervisor`, while the graph runs; its module describes them; the
+record of them: :mod:`.fault_record`), the run folder (:mod:`.run_folder`), the
 bag-completeness policy (:mod:`.bag_policy`), the law-settings check before anything
 starts (:mod:`.settings_gate`), the design check (:mod:`.design_check`) and the console
 (:mod:`.console`).
@@ -52,7 +53,8 @@ from .reference_start import check_reference_start, start_error_row
 from .run_folder import DEFAULT_RUNS_DIR, RunFolder, TrialResult
 from .run_guards import RunGuards
 from .settings_gate import check_settings_first
-from .supervision import EventHook, Supervision
+from .fault_record import FaultRecord, SignalDeferral
+from .supervision import EventHook, SupervisedGraph, Supervisor
 
 __all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused',
            'SettingsRefused', 'NodeDied',
@@ -64,7 +66,7 @@ __all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused
 _FEEDFORWARD_ATOL_A = 1e-12
 
 
-class Orchestrator(RunGuards, Supervision, RunFolder):
+class Orchestrator(RunGuards, RunFolder):
     """Runs one experiment; use :meth:`run` (it cleans up in ``finally``).
 
     Args:
@@ -97,16 +99,12 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         self.specs: dict[str, NodeSpec] = {}
         self.effective_params: dict[str, dict[str, Any]] = {}
         self.on_event = on_event
-        self.events: list[dict[str, Any]] = []   # faults and what was done about them
-        self.restarts: dict[str, int] = {}       # restarts per node
+        self.faults = FaultRecord(self.console)  # faults and what was done about them
+        self.signals = SignalDeferral()
+        self._supervisor: Supervisor | None = None  # while the graph runs
         self.aborted_bags: list[str] = []        # bags set aside (trial run again)
-        self.trial_reruns: dict[int, int] = {}   # reruns of a stalled trial, per trial
         self.foreign_feedforward_trials: list[int] = []  # applied Δu was not the learner's
         self._key: Any = None                    # the run's GraphKey
-        self.current_trial: int | None = None
-        self.pending_interrupt: int | None = None  # a signal deferred by a critical section
-        self._critical = 0
-        self._t_start = time.monotonic()
         self._context: Any = None
         self._spinner: Any = None
         self._recorder: Any = None
@@ -117,6 +115,34 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
         self.phase_s: dict[str, float] = {}  # 'start' (processes -> graph ready), 'trials' [s]
         self.timing_probe: dict[str, Any] | None = None  # wall clock over DDS: the probe
+
+    events = property(lambda self: self.faults.events, doc='FaultRecord.events')
+    restarts = property(lambda self: self.faults.restarts, doc='FaultRecord.restarts')
+    trial_reruns = property(lambda self: self.faults.trial_reruns,
+                            doc='FaultRecord.trial_reruns')
+    pending_interrupt = property(lambda self: self.signals.pending,
+                                 doc='a signal deferred by a critical section')
+
+    def interrupt(self, signum: int) -> None:
+        """Body of a SIGINT/SIGTERM handler (:meth:`SignalDeferral.interrupt`)."""
+        self.signals.interrupt(signum)
+
+    @property
+    def supervisor(self) -> Supervisor:
+        """The fault handling of the running graph (after the graph started)."""
+        assert self._supervisor is not None, 'the graph has not started'
+        return self._supervisor
+
+    def _hook(self, event: str, k: int) -> None:
+        if self.on_event is not None:
+            self.on_event(event, k, self)
+
+    def _rewind(self, k: int) -> int:
+        """Forget the results of trials >= k (their bags are set aside); returns k."""
+        for res in [r for r in self.results if r.k >= k]:
+            self._set_aside(self.run_dir / 'bags' / f'trial_{res.k:04d}')
+        self.results = [r for r in self.results if r.k < k]
+        return k
 
     @property
     def recorder(self) -> Any:
@@ -145,7 +171,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
             learner = self.effective_params.get('ilc_learner', {})
             plot = check_design(cfg, self.run_dir, self.console,
                                 learning=bool(learner.get('enabled', True)))
-            first = self._wait_ready()  # the first trial: 0, or where a learner resumed
+            first = self.supervisor.wait_ready()  # the first trial: 0, or where a learner resumed
             self._keep_earlier_rows(first)
             t_ready = time.monotonic()
             self.phase_s['start'] = t_ready - t_start
@@ -155,19 +181,20 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
             header = True
             while k <= last:
                 try:
-                    self._check_nodes()  # a node that died between trials
+                    self.supervisor.check_nodes()  # a node that died between trials
                     self._check_room(k)   # DiskFull: no room for trial k
                     res = self._run_trial(k)
                 except NodeDied as died:  # the plant or the controller died in trial k
                     self._died_of_full_disk(died)
-                    self.current_trial = k
-                    k = self._recover(died, k)
+                    self.faults.current_trial = k
+                    resumed = self.supervisor.recover(died, k)  # <= k
+                    k = self._rewind(resumed) if resumed < k else k
                     continue
                 except Rerun as rerun:
-                    self._note('trial_rerun', None, rerun.reason)
+                    self.faults.note('trial_rerun', None, rerun.reason)
                     k = self._rewind(rerun.k)
                     continue
-                with self._uninterruptible():
+                with self.signals.uninterruptible():
                     self.results.append(res)
                     self._write_summary()
                 if header:
@@ -189,7 +216,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
                 raise DiskFull(disk_full_line(self.run_dir, exc)) from exc
             raise
         finally:
-            self._critical += 1  # a signal now is only noted (pending_interrupt)
+            self.signals.critical += 1  # a signal now is only noted (pending_interrupt)
             try:
                 self.shutdown()
                 if self.results or self.events:
@@ -197,7 +224,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
                 if plot is not None:
                     plot()
             finally:
-                self._critical -= 1
+                self.signals.critical -= 1
 
     @property
     def _wall_clock(self) -> bool:
@@ -212,7 +239,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         n = control.reference.n
         recorder = self._recorder
         bag_path = self.run_dir / 'bags' / f'trial_{k:04d}'
-        self.current_trial = k
+        self.faults.current_trial = k
         control.forget_trial(k)  # a rerun waits for fresh data
         self._set_aside(bag_path)  # a bag of an earlier, abandoned run of trial k
         ff_replayed = 0  # the latched Δu_k the recorder re-wrote at bag start
@@ -220,7 +247,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
         aborted = True  # until the trial's data and Δu_{k+1} are in
         try:
             if recorder is not None:
-                with self._uninterruptible():
+                with self.signals.uninterruptible():
                     self._start_trial_bag(bag_path, k)
                     ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
             t0 = time.monotonic()
@@ -229,13 +256,14 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
             timeout = self.config.trial_timeout_s
             # The plant and the controller run the trial; the learner and the reference
             # server are not in the loop: if they die now, they are restarted after it.
-            if not self._await_trial_data(k, n, timeout):
-                self._stalled(k, timeout)
+            usual = self.results[-1].trial_wall_s if self.results else 0.0
+            if not self.supervisor.await_trial_data(k, n, timeout, usual):
+                self.supervisor.stalled(k, timeout)
             wall = control.trial_data_time[k] - t0
             self._hook('trial_data', k)
-            timing = self._check_command_timing(k, timeout)
+            timing = self.supervisor.check_command_timing(k, timeout)
             self._check_applied_feedforward(k)
-            self._await_feedforward(k + 1, timeout)
+            self.supervisor.await_feedforward(k + 1, timeout)
             aborted = False
             if recorder is not None:
                 dt_ns = control.reference.dt_ns
@@ -248,7 +276,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
                     pass  # reported by the count check below
         finally:
             if recorder is not None:
-                with self._uninterruptible():
+                with self.signals.uninterruptible():
                     summary = self._close_trial_bag(bag_path, aborted)
         from ilc_motion_common.array_codec import PHASE_NAMES
         signals = control.trial_data[k]
@@ -312,7 +340,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
             diff = (float(np.max(np.abs(applied - learned)))
                     if learned is not None and learned.shape == applied.shape else math.nan)
             self.foreign_feedforward_trials.append(k)
-            self._note('foreign_feedforward_applied', 'pd_controller',
+            self.faults.note('foreign_feedforward_applied', 'pd_controller',
                        f"trial {k} applied a feed-forward that is not the learner's Δu_{k} "
                        f'(max |difference| {diff:.3e} A, max |u_ff| '
                        f'{float(np.max(np.abs(applied))):.3e} A)')
@@ -339,7 +367,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
 
     def _start_graph(self, domain_id: int) -> None:
         """Start every node process, then the control node and the recorder."""
-        with self._uninterruptible():
+        with self.signals.uninterruptible():
             for spec in self._launch_specs:
                 self.specs[spec.name] = spec
                 self.processes[spec.name] = NodeProcess(spec, domain_id,
@@ -387,6 +415,12 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
                                          graph_key=self._key, producers=TOPIC_PRODUCERS)
             executor.add_node(self._recorder)
         self._spinner = ExecutorThread(executor).start()
+        graph = SupervisedGraph(self.processes, self.specs, self._control, self._recorder,
+                                self._spinner, domain_id)
+        self._supervisor = Supervisor(
+            config, self.run_dir, graph, self.faults, self.signals,
+            self.effective_params.get('ilc_learner', {}), self._wall_clock,
+            write_processes=self._write_processes, on_event=self._hook)
 
     def shutdown(self) -> None:
         """Close the bag, stop every node (SIGINT first), tear ROS down, release the domain."""
@@ -414,6 +448,7 @@ class Orchestrator(RunGuards, Supervision, RunFolder):
                 pass
         self._recorder = None
         self._control = None
+        self._supervisor = None
         if self._context is not None:
             import rclpy
             rclpy.try_shutdown(context=self._context)

@@ -29,16 +29,16 @@ Every fault is printed and listed under ``events`` in summary.json.
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
-from .console import print_fault
 from .errors import ExperimentError, NodeDied, Rerun
-from .experiment import NODE_ENDPOINTS, NOT_IN_LOOP
-from .launcher import NodeProcess, wait_until
+from .experiment import NODE_ENDPOINTS, NOT_IN_LOOP, ExperimentConfig
+from .fault_record import FaultRecord, SignalDeferral
+from .launcher import NodeProcess, NodeSpec, wait_until
 
 #: ``on_event(event, k, orchestrator)`` hook (tests: fault injection; the third argument
 #: is the running :class:`ilc_motion.orchestrator.Orchestrator`, typed Any so that this
@@ -63,88 +63,73 @@ _PROGRESS_POLL_S = 0.25
 WAIT_REPEAT_S = 10.0
 
 
-class Supervision:
-    """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: its fault handling.
-    Uses the orchestrator's ``config``, ``processes``, ``specs``, ``events``,
-    ``restarts``, ``trial_reruns``, ``results``, ``current_trial`` and its control
-    node, recorder and domain lease.
+@dataclass
+class SupervisedGraph:
+    """The running graph a :class:`Supervisor` watches: the node processes (the host's
+    dict: a restart replaces its entry), their specs, the control node, the recorder
+    (None without recording), the executor thread and the ROS_DOMAIN_ID.
     """
 
-    config: Any
-    console: Any
     processes: dict[str, NodeProcess]
-    specs: dict[str, Any]
-    events: list[dict[str, Any]]
-    restarts: dict[str, int]
-    trial_reruns: dict[int, int]
-    results: list[Any]
-    effective_params: dict[str, dict[str, Any]]
-    _wall_clock: bool
-    run_dir: Path
-    current_trial: int | None
-    pending_interrupt: int | None
-    on_event: Any
-    _critical: int
-    _t_start: float
-    _control: Any
-    _recorder: Any
-    _spinner: Any
-    _lease: Any
-    _write_processes: Any     # the orchestrator's methods
-    _set_aside: Any
+    specs: dict[str, NodeSpec]
+    control: Any
+    recorder: Any
+    spinner: Any
+    domain_id: int
 
-    def interrupt(self, signum: int) -> None:
-        """Body of a SIGINT/SIGTERM handler (main thread): raise KeyboardInterrupt now,
-        or, inside a critical section (opening or closing a bag, starting a node
-        process, shutting down), when that section ends, so that no bag is left
-        half-written and no started process is left untracked.
-        """
-        if self._critical:
-            self.pending_interrupt = signum
-            return
-        raise KeyboardInterrupt(f'signal {signum}')
 
-    @contextlib.contextmanager
-    def _uninterruptible(self) -> Iterator[None]:
-        self._critical += 1
-        try:
-            yield
-        finally:
-            self._critical -= 1
-        if not self._critical and self.pending_interrupt is not None:
-            raise KeyboardInterrupt(f'signal {self.pending_interrupt}')
+class Supervisor:
+    """Fault handling of a running experiment (see the module docstring).
 
-    def _check_nodes(self, tolerate: frozenset[str] = frozenset()) -> None:
+    Args:
+        config: the experiment (timeouts, ``max_restarts``, ``max_trial_reruns``, ...).
+        run_dir: the run folder (its ``logs/``).
+        graph: what is watched and restarted.
+        record: where faults are noted.
+        signals: the host's signal deferral (a restart is a critical section).
+        learner_params: ilc_learner's effective parameters.
+        wall_clock: slider_sim runs ``clock_mode: wall_clock``.
+        write_processes: the host's callback after a restart (``processes.json``).
+        on_event: the host's callback ``on_event(event, k)`` ('node_restarted').
+    """
+
+    def __init__(self, config: ExperimentConfig, run_dir: Path, graph: SupervisedGraph,
+                 record: FaultRecord, signals: SignalDeferral,
+                 learner_params: dict[str, Any], wall_clock: bool,
+                 write_processes: Callable[[], None],
+                 on_event: Callable[[str, int], None]) -> None:
+        self.config = config
+        self.run_dir = run_dir
+        self.graph = graph
+        self.record = record
+        self._signals = signals
+        self._learner = learner_params
+        self._wall_clock = wall_clock
+        self._write_processes = write_processes
+        self._on_event = on_event
+        self._control = graph.control
+        self._recorder = graph.recorder
+
+    def check_nodes(self, tolerate: frozenset[str] = frozenset()) -> None:
         """Raise NodeDied when a node process (not in ``tolerate``) has exited, with its
         log tail; ExperimentError when the executor thread failed.
         """
-        for name, proc in self.processes.items():
+        for name, proc in self.graph.processes.items():
             code = proc.poll()
             if code is not None and name not in tolerate:
                 raise NodeDied(name, code, proc.log_path, tail(proc.log_text()))
-        if self._spinner is not None and self._spinner.error is not None:
-            raise ExperimentError(f'executor thread failed: {self._spinner.error!r}')
-
-    def _note(self, event: str, node: str | None = None, detail: str = '') -> None:
-        """Record a fault event (summary.json ``events``) and print it."""
-        entry = {'t_s': round(time.monotonic() - self._t_start, 3),
-                 'monotonic_s': time.monotonic(), 'event': event, 'node': node,
-                 'trial': self.current_trial, 'detail': detail}
-        self.events.append(entry)
-        print_fault(self.console, entry)
-
-    def _hook(self, event: str, k: int) -> None:
-        if self.on_event is not None:
-            self.on_event(event, k, self)
+        spinner = self.graph.spinner
+        if spinner is not None and spinner.error is not None:
+            raise ExperimentError(f'executor thread failed: {spinner.error!r}')
 
     def _log_tails(self, lines: int = 8) -> str:
         parts = []
-        for name, proc in self.processes.items():
+        for name, proc in self.graph.processes.items():
             state = 'running' if proc.is_running() else f'exited {proc.poll()}'
             parts.append(f'--- {name} ({state}), {proc.log_path}:\n{tail(proc.log_text(), lines)}')
         return '\n'.join(parts)
 
-    def _wait_ready(self) -> int:
+    def wait_ready(self) -> int:
         """Wait for the graph; returns the first trial index (the first feed-forward tag)."""
         control = self._control
         assert control is not None
@@ -155,7 +140,7 @@ class Supervision:
             return max(0.1, deadline - time.monotonic())
 
         def stage(what: str, predicate: Callable[[], bool]) -> None:
-            if not control.wait_for(predicate, remaining(), check=self._check_nodes):
+            if not control.wait_for(predicate, remaining(), check=self.check_nodes):
                 raise ExperimentError(
                     f'graph not ready after {timeout:.0f} s: {what}\n' + self._log_tails())
 
@@ -199,7 +184,7 @@ class Supervision:
             return control.start_pub.get_subscription_count() >= want
 
         try:
-            wait_until(lambda: (self._check_nodes() or True) and matched() and count_matched(),
+            wait_until(lambda: (self.check_nodes() or True) and matched() and count_matched(),
                        remaining(), poll_s=0.02, what='plant and controller topics matched')
         except TimeoutError as exc:
             missing = [f'{kind} {topic}: {sorted(nodes - control.node_names_on(topic, kind))}'
@@ -220,14 +205,14 @@ class Supervision:
             ExperimentError: restarts exhausted, or the node did not come back in time.
         """
         control = self._control
-        assert control is not None and self._lease is not None
+        assert control is not None
         name = died.name
-        count = self.restarts.get(name, 0) + 1
+        count = self.record.restarts.get(name, 0) + 1
         if count > self.config.max_restarts:
             raise ExperimentError(f'{died}\n(node {name} exited {count} times; max_restarts '
                                   f'is {self.config.max_restarts}: giving up)')
-        self.restarts[name] = count
-        self._note('node_died', name, f'exit code {died.code}; restart {count} of '
+        self.record.restarts[name] = count
+        self.record.note('node_died', name, f'exit code {died.code}; restart {count} of '
                    f'{self.config.max_restarts}')
         from .composed import in_process_endpoints, process_nodes
         in_process = in_process_endpoints(self.config.composed)
@@ -236,15 +221,15 @@ class Supervision:
                if (node, topic, kind) not in in_process}
         mark = control.feedforward_mark()
         ref_mark = control.reference_count
-        spec = self.specs[name]
+        spec = self.graph.specs[name]
         if name == 'ilc_learner':
             spec = dataclasses.replace(spec, parameters={**spec.parameters, 'resume': True})
         log_dir = self.run_dir / 'logs'
         with open(log_dir / f'{name}.log', 'a') as handle:
             handle.write(f'--- [orchestrator] {name} exited with code {died.code}; '
                          f'restart {count} ---\n')
-        with self._uninterruptible():
-            self.processes[name] = NodeProcess(spec, self._lease.domain_id, log_dir).start()
+        with self._signals.uninterruptible():
+            self.graph.processes[name] = NodeProcess(spec, self.graph.domain_id, log_dir).start()
             self._write_processes()
 
         def up() -> bool:
@@ -252,7 +237,7 @@ class Supervision:
                        for (node, topic, kind), gids in old.items())
 
         def check() -> None:
-            self._check_nodes(tolerate=frozenset(self.processes) - {name})
+            self.check_nodes(tolerate=frozenset(self.graph.processes) - {name})
 
         timeout = self.config.restart_timeout_s
         if not control.wait_for(up, timeout, check=check):
@@ -262,9 +247,9 @@ class Supervision:
                 lambda: control.reference_count > ref_mark, timeout, check=check):
             raise ExperimentError(f'restarted trajectory_server sent no reference in '
                                   f'{timeout:.0f} s\n' + self._log_tails())
-        self._note('node_restarted', name, f'pid {self.processes[name].pid}')
-        self._hook('node_restarted', self.current_trial if self.current_trial is not None
-                   else -1)
+        self.record.note('node_restarted', name, f'pid {self.graph.processes[name].pid}')
+        current = self.record.current_trial
+        self._on_event('node_restarted', current if current is not None else -1)
         return mark
 
     def _await_learner_resumed(self, mark: int, want: int) -> int:
@@ -277,20 +262,20 @@ class Supervision:
         assert control is not None
         timeout = self.config.restart_timeout_s
         if not control.wait_for(lambda: control.feedforward_mark() > mark, timeout,
-                                check=self._check_nodes):
+                                check=self.check_nodes):
             raise ExperimentError(f'restarted ilc_learner published no feed-forward in '
                                   f'{timeout:.0f} s\n' + self._log_tails())
         control.wait_for(lambda: want in control.tags_since(mark),
-                         self.config.learner_resume_grace_s, check=self._check_nodes)
+                         self.config.learner_resume_grace_s, check=self.check_nodes)
         tags = control.tags_since(mark)
         resumed = want if want in tags else max(tags)
-        self._note('learner_resumed', 'ilc_learner',
+        self.record.note('learner_resumed', 'ilc_learner',
                    f'feed-forward tags {tags} after the restart; next trial {resumed}')
         return resumed
 
-    def _recover(self, died: NodeDied, k: int) -> int:
-        """Restart ``died.name``; returns the trial to run next (``k`` unless a
-        restarted learner resumed elsewhere).
+    def recover(self, died: NodeDied, k: int) -> int:
+        """Restart ``died.name``; returns the trial to run next: ``k``, or the earlier
+        trial a restarted learner resumed at (the host forgets the later results).
         """
         mark = self._restart_node(died)
         if died.name != 'ilc_learner':
@@ -299,32 +284,25 @@ class Supervision:
         if resumed > k:
             raise ExperimentError(f'the restarted learner resumed at trial {resumed}, '
                                   f'but trial {k} was never run')
-        return self._rewind(resumed) if resumed < k else k
+        return resumed
 
-    def _rewind(self, k: int) -> int:
-        """Forget the results of trials >= k (their bags are set aside); returns k."""
-        for res in [r for r in self.results if r.k >= k]:
-            self._set_aside(self.run_dir / 'bags' / f'trial_{res.k:04d}')
-        self.results = [r for r in self.results if r.k < k]
-        return k
-
-    def _await_trial_data(self, k: int, n: int, timeout: float) -> bool:
+    def await_trial_data(self, k: int, n: int, timeout: float, usual_s: float) -> bool:
         """Wait for trial k's data until no new state of the trial has come for
         ``timeout`` [s] (a stall; a trial that goes on slowly is not one: a deadline
         from the start raced an attempt finishing just past it, whose late data the
         learner learned while the orchestrator reran the trial); the plant and the
         controller must stay alive (NodeDied otherwise). While the recorder has seen
         no state of the trial, ``trial/start`` k is sent again every
-        ``start_resend_s``. Returns False on a stall.
+        ``start_resend_s``; ``usual_s``: how long the last trial took [s] (a longer wait
+        is told). Returns False on a stall.
         """
         control, recorder = self._control, self._recorder
         assert control is not None
         from ilc_motion_common import topics
         now = time.monotonic()
         deadline, resent, seen = now + timeout, now, 0
-        usual = self.results[-1].trial_wall_s if self.results else 0.0
         check = self._telling('slider_sim and pd_controller', f"trial {k}'s data",
-                              lambda: self._check_nodes(tolerate=NOT_IN_LOOP), usual)
+                              lambda: self.check_nodes(tolerate=NOT_IN_LOOP), usual_s)
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -340,27 +318,28 @@ class Supervision:
                 seen, deadline = states, now + timeout
             elif states == 0 and now - resent >= self.config.start_resend_s \
                     and now < deadline:
-                self._note('trial_start_resent', None, f'no state of trial {k} '
+                self.record.note('trial_start_resent', None, f'no state of trial {k} '
                            f'{self.config.start_resend_s:g} s after its start')
                 control.publish_start(k, n)
                 resent = now
 
-    def _stalled(self, k: int, timeout: float) -> None:
+    def stalled(self, k: int, timeout: float) -> None:
         """Trial k gave no data within ``timeout`` with every node alive: raise
         :class:`Rerun` (the bag is set aside) while reruns are left, else fail.
         """
         report = self._stall_report(k)
-        done = self.trial_reruns.get(k, 0)
+        done = self.record.trial_reruns.get(k, 0)
         if done >= self.config.max_trial_reruns:
             raise ExperimentError(f'trial {k}: no trial data after {timeout:.0f} s, '
                                   f'{done} rerun(s) already; ' + report)
-        self.trial_reruns[k] = done + 1
+        self.record.trial_reruns[k] = done + 1
         first_line = report.splitlines()[0] if report.strip() else ''
-        self._note('trial_stalled', None, f'no trial data after {timeout:.0f} s ({first_line}); '
-                   f'rerun {done + 1} of {self.config.max_trial_reruns}')
+        self.record.note('trial_stalled', None,
+                         f'no trial data after {timeout:.0f} s ({first_line}); '
+                         f'rerun {done + 1} of {self.config.max_trial_reruns}')
         raise Rerun(k, f'trial {k} stalled')
 
-    def _check_command_timing(self, k: int, timeout: float) -> Any:
+    def check_command_timing(self, k: int, timeout: float) -> Any:
         """Wall clock: trial k's command timing (None in lockstep). When the learner
         refuses to learn from it (:func:`ilc_motion_common.command_timing.timing_refusal`
         with its ``max_command_miss_fraction``), trial k runs again (:class:`Rerun`, its
@@ -371,22 +350,22 @@ class Supervision:
         control = self._control
         assert control is not None
         if not control.wait_for(lambda: k in control.command_timings, timeout,
-                                check=lambda: self._check_nodes(tolerate=NOT_IN_LOOP)):
+                                check=lambda: self.check_nodes(tolerate=NOT_IN_LOOP)):
             raise ExperimentError(f'trial {k}: slider_sim published no command timing '
                                   f'within {timeout:.0f} s of the trial data')
         timing = control.command_timings[k]
-        learner = self.effective_params.get('ilc_learner', {})
+        learner = self._learner
         if not learner.get('enabled', True):
             return timing
         from ilc_motion_common.command_timing import timing_refusal
         why = timing_refusal(timing, float(learner['max_command_miss_fraction']))
         if why is None:
             return timing
-        done = self.trial_reruns.get(k, 0)
+        done = self.record.trial_reruns.get(k, 0)
         if done >= self.config.max_trial_reruns:
             raise ExperimentError(f'trial {k}: the learner refuses its command timing ({why}), '
                                   f'{done} rerun(s) already')
-        self.trial_reruns[k] = done + 1
+        self.record.trial_reruns[k] = done + 1
         # the learner refuses it by the same rule: wait (a few seconds at most) until its
         # status says so and the recorder holds that status, so the set-aside bag shows it
         from ilc_motion_common import topics
@@ -396,13 +375,13 @@ class Supervision:
             lambda: event in control.learner_events
             and (recorder is None or recorder.bag_count(topics.LEARNER_STATUS) >= 2),
             _REFUSAL_STATUS_WAIT_S)
-        self._note('trial_timing_refused', None,
+        self.record.note('trial_timing_refused', None,
                    f'{why}; rerun {done + 1} of {self.config.max_trial_reruns}'
                    + ('' if seen else f" (the learner's {event} status was not seen and "
                       f'recorded within {_REFUSAL_STATUS_WAIT_S:g} s)'))
         raise Rerun(k, f'trial {k} command timing refused')
 
-    def _await_feedforward(self, want: int, timeout: float) -> None:
+    def await_feedforward(self, want: int, timeout: float) -> None:
         """Wait for Δu tagged ``want`` (= k + 1 after trial k). A node that died meanwhile
         is restarted; a restarted learner that did not learn trial ``want − 1`` from
         the latched trial data raises :class:`Rerun`.
@@ -411,11 +390,11 @@ class Supervision:
         assert control is not None
         while True:
             try:
-                self._check_nodes()
+                self.check_nodes()
                 if not control.wait_for(lambda: want in control.feedforward_tags, timeout,
                                         check=self._telling('ilc_learner',
                                                             f'feed-forward {want}',
-                                                            self._check_nodes)):
+                                                            self.check_nodes)):
                     raise ExperimentError(f'trial {want - 1}: ilc_learner published no '
                                           f'feed-forward {want} within {timeout:.0f} s\n'
                                           + self._log_tails())
@@ -442,14 +421,14 @@ class Supervision:
             now = time.monotonic()
             if now >= next_at[0]:
                 next_at[0] = now + WAIT_REPEAT_S
-                self.console.print(f'[yellow]waiting for {node}: {what} '
+                self.record.console.print(f'[yellow]waiting for {node}: {what} '
                                    f'({now - t0:.0f} s so far)[/]')
         return tell
 
     def _stall_report(self, k: int) -> str:
         """Which node died or stalled in trial k, with the tails of the logs."""
         from ilc_motion_common import topics
-        dead = [name for name, p in self.processes.items() if not p.is_running()]
+        dead = [name for name, p in self.graph.processes.items() if not p.is_running()]
         lines = []
         if dead:
             lines.append(f'dead nodes: {dead}')

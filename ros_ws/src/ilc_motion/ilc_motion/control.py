@@ -8,6 +8,7 @@ re-delivery, are not).
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any, Callable
@@ -17,6 +18,9 @@ from ilc_motion_common import topics
 from ilc_motion_common.throttle import Throttle
 
 from .experiment import ORCHESTRATOR_NODE, trial_phase
+
+#: Tolerance when comparing the applied feed-forward with the learner's Δu_k [A].
+_FEEDFORWARD_ATOL_A = 1e-12
 
 
 class _Control:
@@ -264,3 +268,32 @@ def learners_record(storage_dir: str, k: int, shape: tuple[int, ...]) -> np.ndar
     except (OSError, ValueError, KeyError):
         return None
     return stored.reshape(shape) if stored.size == int(np.prod(shape)) else None
+
+
+def foreign_feedforward(control: Any, k: int, storage_dir: str) -> str | None:
+    """Why trial k did not apply the learner's Δu_k [A] (None when it did): an ILC / PD
+    / EXCITATION trial's applied ``u_ff`` (``control.trial_data[k]``) must be Δu_k as the
+    learner's trial store ``storage_dir`` holds it (:func:`learners_record`; an
+    EXCITATION trial's Δu_k is the model-free law's excitation input, published by the
+    learner as Feedforward k), without a store the first tagged Δu_k
+    (``control.feedforwards``); an LFFC trial applies its own u_lffc.
+    """
+    from ilc_motion_common.array_codec import PHASE_LFFC
+    if control.trial_phase.get(k) == PHASE_LFFC:
+        return None
+    applied = control.trial_data[k].get('u_ff')
+    if applied is None:
+        return None
+    # the learner's own record, never the last Δu_k that arrived (any node with the
+    # key can send one)
+    learned = learners_record(storage_dir, k, applied.shape)
+    if learned is None:
+        learned = control.feedforwards.get(k)
+    if learned is not None and learned.shape == applied.shape and np.allclose(
+            applied, learned, rtol=0.0, atol=_FEEDFORWARD_ATOL_A, equal_nan=False):
+        return None
+    diff = (float(np.max(np.abs(applied - learned)))
+            if learned is not None and learned.shape == applied.shape else math.nan)
+    return (f"trial {k} applied a feed-forward that is not the learner's Δu_{k} "
+            f'(max |difference| {diff:.3e} A, max |u_ff| '
+            f'{float(np.max(np.abs(applied))):.3e} A)')

@@ -28,7 +28,6 @@ trial applied is the learner's Δu_k; a trial that applied another one is an eve
 """
 from __future__ import annotations
 
-import math
 import os
 import threading
 import time
@@ -36,11 +35,9 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .bag_policy import bag_holds_trial, check_bag
 from .console import print_progress, print_progress_header
-from .control import _Control, learners_record
+from .control import _Control, foreign_feedforward
 from .design_check import check_design
 from .disk_space import disk_full_line, is_disk_full
 from .errors import DesignRefused, DiskFull, ExperimentError, NodeDied, Rerun, SettingsRefused
@@ -61,9 +58,6 @@ __all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused
            'TrialResult', 'GRAPH', 'NODE_NAMES', 'SHARED_PARAMETERS', 'check_shared_parameters',
            'config_with_overrides', 'merge_node_overrides', 'resolve_shared',
            'load_node_defaults']
-
-#: Tolerance when comparing the applied feed-forward with the learner's Δu_k [A].
-_FEEDFORWARD_ATOL_A = 1e-12
 
 
 class Orchestrator(RunGuards, RunFolder):
@@ -315,35 +309,15 @@ class Orchestrator(RunGuards, RunFolder):
                            phase=phase, max_abs_error_per_joint_m=per_joint, **timing_fields)
 
     def _check_applied_feedforward(self, k: int) -> None:
-        """An ILC / PD / EXCITATION trial must have applied the learner's Δu_k, as its
-        trial store holds it (:func:`.control.learners_record`; an
-        EXCITATION trial's Δu_k is the model-free law's excitation input, published by
-        the learner as Feedforward k; an LFFC trial applies its own u_lffc). Anything
-        else is an event, and the run ends non-zero.
+        """A trial that applied a feed-forward other than the learner's Δu_k
+        (:func:`.control.foreign_feedforward`) is an event, and the run ends non-zero.
         """
-        control = self._control
-        assert control is not None
-        from ilc_motion_common.array_codec import PHASE_LFFC
-        if control.trial_phase.get(k) == PHASE_LFFC:
-            return
-        applied = control.trial_data[k].get('u_ff')
-        if applied is None:
-            return
-        # the learner's own record, never the last Δu_k that arrived (any node with the
-        # key can send one); without a store, the first tagged Δu_k
-        learned = learners_record(self.effective_params.get('ilc_learner', {}).get(
-            'storage_dir', ''), k, applied.shape)
-        if learned is None:
-            learned = control.feedforwards.get(k)
-        if learned is None or learned.shape != applied.shape or not np.allclose(
-                applied, learned, rtol=0.0, atol=_FEEDFORWARD_ATOL_A, equal_nan=False):
-            diff = (float(np.max(np.abs(applied - learned)))
-                    if learned is not None and learned.shape == applied.shape else math.nan)
+        assert self._control is not None
+        why = foreign_feedforward(self._control, k, self.effective_params.get(
+            'ilc_learner', {}).get('storage_dir', ''))
+        if why is not None:
             self.foreign_feedforward_trials.append(k)
-            self.faults.note('foreign_feedforward_applied', 'pd_controller',
-                       f"trial {k} applied a feed-forward that is not the learner's Δu_{k} "
-                       f'(max |difference| {diff:.3e} A, max |u_ff| '
-                       f'{float(np.max(np.abs(applied))):.3e} A)')
+            self.faults.note('foreign_feedforward_applied', 'pd_controller', why)
 
     # -- set-up and tear-down ---------------------------------------------------------------
     def _open_run_folder(self) -> int:

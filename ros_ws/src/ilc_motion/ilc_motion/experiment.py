@@ -34,7 +34,7 @@ NODE_NAMES = tuple(name for name, _, _ in GRAPH)
 NODE_MODULES: dict[str, str] = {
     'trajectory_server': 'trajectory_server.trajectory_server_node',
     'slider_sim': 'slider_sim.sim_params',
-    'pd_controller': 'ilc_controller.pd_controller_node',
+    'pd_controller': 'ilc_controller.pd_controller_params',   # no rclpy
     'ilc_learner': 'ilc_controller.learner_params',   # no rclpy: the CLI reads it
 }
 

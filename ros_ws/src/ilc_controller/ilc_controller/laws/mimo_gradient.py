@@ -20,12 +20,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ilc_model.design_model import DesignModel, power_iteration_norm
-from ilc_model.mimo_model import MimoModel
+from ilc_model.design_model import power_iteration_norm
 
 from .base import LearningLaw
 from .gradient import GradientSettings
-from .mimo_norm_optimal import _weights, joint_limited, mimo_trial
+from .mimo_norm_optimal import (_weights, joint_limited, joint_limits, mimo_law_model,
+                                mimo_trial)
 
 __all__ = ['MimoGradientSettings', 'MimoGradientILC']
 
@@ -52,19 +52,11 @@ class MimoGradientILC(LearningLaw):
                  joint_error_scale: Sequence[float] | float = 1.0,
                  joint_change_scale: Sequence[float] | float = 1.0) -> None:
         super().__init__(dt)
-        if isinstance(model, DesignModel) and not model.ltv:
-            model = MimoModel.from_siso(model)
-        if not isinstance(model, MimoModel):
-            raise ValueError(f'law {self.name!r} needs a MimoModel (or an LTI one-joint '
-                             f'DesignModel), got {type(model).__name__}')
-        model.check_dt(self.dt)
+        model = mimo_law_model(self.name, model, self.dt)
         self.settings, self.model = settings, model
         nj = model.n_inputs
-        lim = np.broadcast_to(np.asarray(current_limit_a, float), (nj,)).copy()
-        if np.any(np.isnan(lim)) or np.any(lim <= 0.0):
-            raise ValueError(f'current_limit_a must be > 0 A (inf = none), got {lim.tolist()}')
-        self.joint_limits_a = lim
-        self.current_limit_a = float(np.min(lim))
+        self.joint_limits_a = joint_limits(current_limit_a, nj)
+        self.current_limit_a = float(np.min(self.joint_limits_a))
         self.q = _weights(joint_error_scale, model.n_outputs, 'error scale')[:, None]
         s = _weights(joint_change_scale, nj, 'change scale')
         if np.any(s <= 0.0):

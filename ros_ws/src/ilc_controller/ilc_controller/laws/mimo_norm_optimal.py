@@ -233,19 +233,11 @@ class MimoNormOptimalILC(LearningLaw):
         super().__init__(dt)
         #: the one-joint DesignModel the law was built from (None for a MimoModel)
         self.siso_model = model if isinstance(model, DesignModel) else None
-        if isinstance(model, DesignModel):
-            model = MimoModel.from_siso(model)
-        if not isinstance(model, MimoModel):
-            raise ValueError(f'law {self.name!r} needs a MimoModel (or an LTI one-joint '
-                             f'DesignModel), got {type(model).__name__}')
-        model.check_dt(self.dt)
+        model = mimo_law_model(self.name, model, self.dt)
         self.settings, self.model = settings, model
         nj = model.n_inputs
-        lim = np.broadcast_to(np.asarray(current_limit_a, float), (nj,)).copy()
-        if np.any(np.isnan(lim)) or np.any(lim <= 0.0):
-            raise ValueError(f'current_limit_a must be > 0 A (inf = none), got {lim.tolist()}')
-        self.joint_limits_a = lim
-        self.current_limit_a = float(np.min(lim))
+        self.joint_limits_a = joint_limits(current_limit_a, nj)
+        self.current_limit_a = float(np.min(self.joint_limits_a))
         q = settings.error_weight * _weights(joint_error_scale, model.n_outputs, 'error scale')
         s = settings.change_weight * _weights(joint_change_scale, nj, 'change scale')
         self.riccati = MimoRiccati(model, q, s, settings.input_weight)
@@ -289,3 +281,27 @@ def joint_limited(law: Any, new: np.ndarray, one: bool) -> np.ndarray:
     if law.limit_active:
         new = np.clip(new, -lim, lim)
     return new[0] if one else new
+
+
+def mimo_law_model(name: str, model: Any, dt: float) -> MimoModel:
+    """``model`` as the MimoModel a MIMO law ``name`` runs on (a one-joint DesignModel
+    taken as one; MimoModel.from_siso refuses a time-varying one), checked against the
+    trial's sample time ``dt`` [s]; ValueError otherwise.
+    """
+    if isinstance(model, DesignModel):
+        model = MimoModel.from_siso(model)
+    if not isinstance(model, MimoModel):
+        raise ValueError(f'law {name!r} needs a MimoModel (or an LTI one-joint '
+                         f'DesignModel), got {type(model).__name__}')
+    model.check_dt(dt)
+    return model
+
+
+def joint_limits(current_limit_a: float | Sequence[float], n_joints: int) -> np.ndarray:
+    """The current limit per joint [A] (one value for all, or one each; inf = none);
+    ValueError for NaN or a limit <= 0.
+    """
+    lim = np.broadcast_to(np.asarray(current_limit_a, float), (n_joints,)).copy()
+    if np.any(np.isnan(lim)) or np.any(lim <= 0.0):
+        raise ValueError(f'current_limit_a must be > 0 A (inf = none), got {lim.tolist()}')
+    return lim

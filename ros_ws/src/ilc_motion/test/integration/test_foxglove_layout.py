@@ -1,11 +1,15 @@
-"""docs/foxglove/ilc_layout.json names only topics and fields that a recorded run's bags hold.
+"""The Foxglove layouts of docs/foxglove name only topics and fields that their run's bags hold.
 
-A short experiment (2 s trials: PD, then one ILC iteration) runs through the CLI; every
-message path of the layout is resolved on the messages of its topic in those bags
-(deserialized with the bags' own schemas): the topic must be recorded, every field and
-index must exist and end in numbers, and the series' label must name what it plots
-(``'<signal> <joint>'``: the Signal's name and joint, or the JointState's name at that
-index), so a reordered trial data or a renamed joint fails here, not in a user's Foxglove.
+Each layout has its run: ``ilc_layout.json`` the one-joint slider (the default
+experiment), ``gantry_layout.json`` the two-axis gantry (scripts/config/gantry_xy.yaml,
+joints gantry_x and gantry_y). A short run of each (2 s trials: PD, then one ILC
+iteration) goes through the CLI; every message path of the layout is resolved on the
+messages of its topic in those bags (deserialized with the bags' own schemas): the topic
+must be recorded, every field and index must exist and end in numbers, and the series'
+label must name what it plots (``'<signal> <joint>'``: the Signal's name and joint, the
+JointState's name or the status' joint at that index), so a reordered trial data or a
+renamed joint fails here, not in a user's Foxglove. Every joint of the run has its
+reference, position, error and feed-forward series (:data:`PER_JOINT`).
 """
 from __future__ import annotations
 
@@ -20,7 +24,16 @@ from typing import Any
 import pytest
 
 ROOT = Path(__file__).resolve().parents[5]
-LAYOUT = ROOT / 'docs' / 'foxglove' / 'ilc_layout.json'
+FOXGLOVE = ROOT / 'docs' / 'foxglove'
+#: layout file -> (the run's extra experiment flags, the run's joints)
+RUNS: dict[str, tuple[list[str], list[str]]] = {
+    'ilc_layout.json': ([], ['slider']),
+    'gantry_layout.json': (['--config', str(ROOT / 'scripts' / 'config' / 'gantry_xy.yaml'),
+                            '--composed'], ['gantry_x', 'gantry_y']),
+}
+#: the series every joint needs: reference, position, error, and Δu (the learner's next
+#: ``du`` or the trial's applied ``u_ff``)
+PER_JOINT = (('r',), ('y',), ('e',), ('du', 'u_ff'))
 _STEP = re.compile(r'\.([A-Za-z_]\w*)|\[(-?\d+)?(:)?(-?\d+)?\]')
 
 
@@ -85,33 +98,50 @@ def check_label(path: str, label: str, msg: Any, steps: list[tuple[str, Any]]) -
             f'{path} plots {signal.name!r} of {signal.joint!r}, labelled {label!r}')
     elif hasattr(msg, 'name') and steps[-1][0] == 'index':
         assert msg.name[steps[-1][1]] == joint, f'{path}: joint {msg.name!r}, label {label!r}'
+    elif hasattr(msg, 'joint_names') and steps[-1][0] == 'index':
+        assert msg.joint_names[steps[-1][1]] == joint, (
+            f'{path}: joint {list(msg.joint_names)}, label {label!r}')
     elif hasattr(msg, 'joint_names'):
         assert list(msg.joint_names) == [joint], f'{path}: joints {list(msg.joint_names)}'
 
 
-@pytest.fixture(scope='module')
-def bags(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    """The trial bags of a 2 s run: trial 0 PD, trial 1 ILC."""
+def test_every_layout_has_its_run_and_every_joint_its_series() -> None:
+    assert sorted(p.name for p in FOXGLOVE.glob('*.json')) == sorted(RUNS)
+    for name, (_, joints) in RUNS.items():
+        labels = {tuple(label.split()) for _, label in layout_paths(
+            json.loads((FOXGLOVE / name).read_text(encoding='utf-8')))}
+        missing = [f'{"/".join(what)} {joint}' for joint in joints for what in PER_JOINT
+                   if not any((w, joint) in labels for w in what)]
+        assert not missing, f'{name} lacks the series {missing}'
+
+
+@pytest.fixture(scope='module', params=sorted(RUNS))
+def layout_and_bags(request: pytest.FixtureRequest,
+                    tmp_path_factory: pytest.TempPathFactory) -> tuple[str, list[Path]]:
+    """A layout and the trial bags of a 2 s run of its experiment: trial 0 PD, trial 1 ILC."""
     pytest.importorskip('rclpy')
+    flags, _ = RUNS[request.param]
     run = tmp_path_factory.mktemp('foxglove') / 'run'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', COLUMNS='1000')
     env.pop('ROS_STATIC_PEERS', None)
     proc = subprocess.run(
-        [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), '--iterations', '1',
-         '--lffc-trials', '0', '--no-report', '--run-dir', str(run),
+        [sys.executable, str(ROOT / 'scripts' / 'run_experiment.py'), *flags,
+         '--iterations', '1', '--lffc-trials', '0', '--no-report', '--run-dir', str(run),
          '--set', 'trajectory_server.duration_s=2.0',
          '--set', 'slider_sim.disturbance_start_s=1.5'],
         env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, f'experiment failed:\n{proc.stdout}\n{proc.stderr}'
     found = sorted((run / 'bags').glob('trial_*'))
     assert len(found) == 2, found
-    return found
+    return request.param, found
 
 
-def test_every_topic_and_field_of_the_layout_is_in_the_bags(bags: list[Path]) -> None:
+def test_every_topic_and_field_of_the_layout_is_in_the_bags(
+        layout_and_bags: tuple[str, list[Path]]) -> None:
     from ilc_motion.bags import open_bag
+    name, bags = layout_and_bags
     opened = [open_bag(b) for b in bags]
-    paths = layout_paths(json.loads(LAYOUT.read_text(encoding='utf-8')))
+    paths = layout_paths(json.loads((FOXGLOVE / name).read_text(encoding='utf-8')))
     assert len(paths) >= 8, paths
     for path, label in paths:
         topic, steps = split_path(path)

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Per-sample cost of slider_sim's multi-axis plant (prints figures, asserts nothing).
 
 `scripts/ros_env.sh python benchmarks/multi_axis.py [--samples 10000] [--repeats 7]`:

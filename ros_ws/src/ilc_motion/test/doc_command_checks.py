@@ -98,8 +98,21 @@ def _no_abbreviations(parser: argparse.ArgumentParser) -> None:
                 _no_abbreviations(sub)
 
 
-def parse_problems(main: Callable[..., Any], args: list[str]) -> list[str]:
-    """What the tool's parser (and its own checks after parsing) refuses in ``args``."""
+def _positional_paths(parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                      earlier: str) -> list[str]:
+    """The positional file arguments (argparse ``type=Path``) that name nothing."""
+    words = []
+    for action in parser._actions:
+        value = getattr(namespace, action.dest, None)
+        if not action.option_strings and action.type is Path and value is not None:
+            words += [str(v) for v in (value if isinstance(value, list) else [value])]
+    return path_problems(words, earlier, every_word=True)
+
+
+def parse_problems(main: Callable[..., Any], args: list[str], earlier: str = '') -> list[str]:
+    """What the tool's parser (and its own checks after parsing) refuses in ``args``;
+    ``earlier``: the lines before it in its block (the files they made).
+    """
     parser = tool_parser(main)
     _no_abbreviations(parser)
     elided = [i for i, word in enumerate(args) if word in ('...', '…')]   # "and more"
@@ -113,7 +126,7 @@ def parse_problems(main: Callable[..., Any], args: list[str]) -> list[str]:
         lines = err.getvalue().strip().splitlines()
         return [] if stop.code == 0 else [lines[-1] if lines else f'exit {stop.code}']
     module = sys.modules.get(main.__module__)
-    problems = []
+    problems = _positional_paths(parser, namespace, earlier)
     laws = getattr(namespace, 'laws', None)
     if isinstance(laws, str):
         from ilc_controller.laws import LAWS
@@ -168,8 +181,10 @@ def _looks_like_path(word: str) -> bool:
     return ('/' in word or bool(_FILE_SUFFIX.search(word))) and not word.startswith('-')
 
 
-def path_problems(args: list[str], earlier: str) -> list[str]:
-    """The file words of ``args`` that name nothing (the module's rule for paths)."""
+def path_problems(args: list[str], earlier: str, every_word: bool = False) -> list[str]:
+    """The file words of ``args`` (``every_word``: all of them) that name nothing (the
+    rule for paths of doc_commands).
+    """
     out = []
     for i, word in enumerate(args):
         option, value = (args[i - 1] if i else ''), word
@@ -177,7 +192,8 @@ def path_problems(args: list[str], earlier: str) -> list[str]:
             option, _, value = word.partition(':=')
         elif word.startswith('--') and '=' in word:
             option, _, value = word.partition('=')
-        if option in OUTPUT_OPTIONS or not _looks_like_path(value) or value.startswith('/'):
+        if option in OUTPUT_OPTIONS or value.startswith('/') or not (
+                every_word or _looks_like_path(value)):
             continue
         if (ROOT / value).exists() or (ROOT / 'ros_ws' / value).exists() \
                 or is_placeholder(value) or value.startswith('runs/') or value in earlier:
@@ -199,7 +215,7 @@ def _script(words: list[str], earlier: str, direct: bool, inline: bool = False) 
         main = getattr(script_module(path), 'main', None)
         if main is None:
             return problems + [f'{words[0]}: no main()']
-        problems += parse_problems(main, words[1:])
+        problems += parse_problems(main, words[1:], earlier)
     return problems
 
 
@@ -232,7 +248,7 @@ def _make(words: list[str], earlier: str) -> list[str]:
             for goal in goals:
                 script = targets.get(goal)
                 if script is not None:
-                    problems += _script([script, *shlex.split(value)], earlier, direct=False)
+                    problems += _script([script, *shlex.split(value)], earlier, False)
     return problems
 
 
@@ -249,7 +265,7 @@ def _ros2_run(words: list[str], earlier: str, inline: bool) -> list[str]:
     problems = path_problems(rest, earlier)
     module = console_script(package, executable)
     if package == 'ilc_motion' and module is not None and (rest or not inline):
-        problems += parse_problems(importlib.import_module(module).main, tool_args)
+        problems += parse_problems(importlib.import_module(module).main, tool_args, earlier)
     return problems + ros_args_problems(executable, ros_args)
 
 

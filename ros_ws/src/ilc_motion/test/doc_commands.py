@@ -125,10 +125,10 @@ def _starts(text: str, words: tuple[str, ...]) -> bool:
                for w in words)
 
 
-def commands(doc: Path) -> list[Command]:
+def commands(doc: Path, root: Path = ROOT) -> list[Command]:
     """Every command ``doc`` shows (the module's rule), in the order of the file."""
     text = doc.read_text(encoding='utf-8')
-    rel = str(doc.relative_to(ROOT))
+    rel = str(doc.relative_to(root))
     out = []
     for index, block in _blocks(text):
         for number, line in _joined(block):

@@ -57,6 +57,7 @@ def test_run_or_checked_only_is_decided_for_every_command() -> None:
     ('make run ARGS="--law no_such_law"', 'invalid choice'),
     ('make run ARGS="--pd-onl"', 'unrecognized arguments: --pd-onl'),   # no abbreviation
     ('make nosuchtarget', 'no such target'),
+    ('scripts/ros_env.sh python scripts/replay_bag.py nosuchbag', 'nosuchbag: no such file'),
     ('scripts/ros_env.sh python scripts/run_experiment.py --config scripts/config/none.yaml',
      'no such file'),
     ('ros2 run trajectory_server trajectory_server --ros-args -p duration_s:=fast',
@@ -81,11 +82,7 @@ def test_a_block_is_read_as_the_docs_write_it(tmp_path: Path) -> None:
                    '--model-file made.yaml \\\n'
                    '        --dt 0.001   # comment\n\n'
                    '```yaml\nmake: not a command\n```\n', encoding='utf-8')
-    dc.ROOT, root = tmp_path, dc.ROOT
-    try:
-        found = dc.commands(doc)
-    finally:
-        dc.ROOT = root
+    found = dc.commands(doc, tmp_path)
     assert [(c.text, c.line, c.shell) for c in found] == [
         ('make unit', 1, False), ('printf "a" > made.yaml', 3, True),
         ('scripts/ros_env.sh python scripts/simulate_laws.py --model-file made.yaml '

@@ -13,7 +13,8 @@ What is a command (the rule):
 - an inline code span (it may wrap) that starts with ``make WORD``, a
   ``scripts/X.py`` or ``benchmarks/X.py`` followed by arguments, or ``ros2 run PACKAGE
   EXECUTABLE``; there a tool named without arguments is a mention of the tool (only
-  its existence is checked). ``colcon`` and ``cd`` spans are prose about the build.
+  its existence is checked); or ``cd ...`` / ``source ...`` chained with ``&&`` or ``;``
+  to a command (``cd ros_ws && colcon build``). A lone ``colcon build`` span is prose.
 
 ``a && b`` and ``a; b`` are checked part by part. A ``[...]`` group is optional (a
 synopsis): the command is checked without the groups and with each, the ``A | B`` of a
@@ -59,7 +60,8 @@ COMMANDS = ('make', 'scripts/', 'benchmarks/', 'python', 'ros2 run', 'colcon', '
 SHELL = ('printf', 'cd', 'export', 'ls', 'cat', 'echo', 'mkdir', 'head', 'source')
 _FENCE = re.compile(r'^```(\w*)[^\n]*\n(.*?)^```', re.M | re.S)
 _INLINE = re.compile(r'(?<!`)`([^`]+)`(?!`)')
-_INLINE_COMMAND = re.compile(r'make [\w-]+|(scripts|benchmarks)/\S+\.(py|sh) |ros2 run \S+ \S+')
+_INLINE_COMMAND = re.compile(r'make [\w-]+|(scripts|benchmarks)/\S+\.(py|sh) |ros2 run \S+ \S+'
+                             r'|(cd|source) [^;&]+(;|&&)')
 
 
 @dataclasses.dataclass(frozen=True)

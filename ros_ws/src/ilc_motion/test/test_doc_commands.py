@@ -57,6 +57,7 @@ def test_run_or_checked_only_is_decided_for_every_command() -> None:
     ('make run ARGS="--law no_such_law"', 'invalid choice'),
     ('make run ARGS="--pd-onl"', 'unrecognized arguments: --pd-onl'),   # no abbreviation
     ('make nosuchtarget', 'no such target'),
+    ('cd ros_ws && colcon biuld', 'colcon biuld: no such verb'),
     ('scripts/ros_env.sh python scripts/replay_bag.py nosuchbag', 'nosuchbag: no such file'),
     ('scripts/ros_env.sh python scripts/run_experiment.py --config scripts/config/none.yaml',
      'no such file'),

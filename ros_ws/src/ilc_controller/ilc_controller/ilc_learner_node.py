@@ -17,8 +17,9 @@ Topics (relative names, see docs/ARCHITECTURE.md):
 - pub ``ilc/learner_status`` (latched ilc_interfaces/LearnerStatus).
 - service ``~/unfreeze`` (std_srvs/Trigger): unfreeze a frozen divergence guard.
 
-Several joints (``joint_names``): one law per joint (pd_type or model_free), Δu is
-(n_joints, N). Faults: docs/ERRORS.md.
+Several joints (``joint_names``): one law per joint, or a MIMO law once over all
+(``joint_laws.joint_laws``; a model-based law on the coupled model file ``model_file``);
+Δu is (n_joints, N). Faults: docs/ERRORS.md.
 """
 from __future__ import annotations
 

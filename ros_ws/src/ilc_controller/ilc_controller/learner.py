@@ -6,8 +6,8 @@ and ``scripts/learn_from_bag.py`` (a recorded trial) are adapters that turn thei
 input into a :class:`TrialInput` and publish / write what :meth:`Learner.learn` gives.
 
 :meth:`Learner.start` (once the reference's N and dt are known) builds one law per
-joint (:func:`ilc_controller.laws.make_law` through
-:class:`ilc_controller.joint_laws.JointLaws`; a model-based law reads ``model_file``
+joint, or one MIMO law over all joints (:func:`ilc_controller.joint_laws.joint_laws`;
+a model-based law reads ``model_file``
 or the adapter's default model) and, with ``resume`` and a trial store holding trials
 0..j, resumes at trial j + 1 (the divergence guard replayed, a model_free excitation
 re-armed: :mod:`ilc_controller.learner_resume`). :meth:`Learner.learn` takes trial k
@@ -37,8 +37,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ilc_controller.divergence import DivergenceGuard
-from ilc_controller.joint_laws import JointLaws
-from ilc_controller.laws import MODEL_LAWS, make_law, model_from_file
+from ilc_controller.joint_laws import CoupledLaw, JointLaws, joint_laws
+from ilc_controller.laws import MODEL_LAWS, model_from_file
 from ilc_controller.learner_settings import LearnerConfig, learner_config
 from ilc_controller.learner_resume import rearm_excitation, replay_guard
 from ilc_controller.trial_store import TrialStore
@@ -104,7 +104,7 @@ class Learner:
         self.config, self.store, self._log = config, store, log
         self.unfreeze_service = unfreeze_service
         self._default_model = default_model
-        self.laws: JointLaws | None = None
+        self.laws: JointLaws | CoupledLaw | None = None
         self.n, self.dt = 0, 0.0
         self.expected: int | None = None       # the trial learned next
         self.delta_u = np.empty((len(config.joints), 0))   # Δu of ``expected``
@@ -113,8 +113,10 @@ class Learner:
         self.excitation_of: tuple[int, np.ndarray, dict[str, np.ndarray]] | None = None
 
     # ------------------------------------------------------------ start / resume
-    def make_laws(self, dt: float) -> JointLaws:
-        """One law per joint for trials at ``dt`` [s] (ValueError)."""
+    def make_laws(self, dt: float) -> JointLaws | CoupledLaw:
+        """The law over the joints for trials at ``dt`` [s] (``joint_laws.joint_laws``:
+        one per joint, or one MIMO law over all; ValueError).
+        """
         c = self.config
         model = None
         if c.model_file:
@@ -123,8 +125,7 @@ class Learner:
             if self._default_model is None:
                 raise ValueError(f'law {c.law} needs a design model: give a model file')
             model = self._default_model(c.law, dt)
-        return JointLaws([make_law(c.law, st, model, dt, c.current_limit) for st in c.settings],
-                         c.joints)
+        return joint_laws(c.law, c.settings, c.joints, model, dt, c.current_limit)
 
     def start(self, n: int, dt: float, delta_u: np.ndarray | None = None) -> Outcome:
         """Learn trials of ``n`` samples at ``dt`` [s]: the first Feedforward (trial 0

@@ -42,7 +42,7 @@ def learner_config(params: Mapping[str, Any]) -> LearnerConfig:
     """
     joints = tuple(params['joint_names'])
     law = str(params['law'])
-    refusal = multi_joint_refusal(law, joints)
+    refusal = multi_joint_refusal(law, joints, str(params.get('model_file', '')))
     if refusal is not None:
         raise ValueError(refusal)
     settings = tuple(settings_from_params(law, joint_values(params, j)) for j in joints)

@@ -73,6 +73,7 @@ def test_selectable_like_the_other_laws() -> None:
     params = {spec.name: spec.default for spec in PARAMETERS}
     params['mimo_gradient_step_fraction'] = 0.3
     assert settings_from_params('mimo_gradient', params).step_fraction == 0.3
-    assert 'coupled MIMO model' in multi_joint_refusal('mimo_gradient', ['x', 'y'])
+    assert 'coupled model file' in multi_joint_refusal('mimo_gradient', ['x', 'y'])
+    assert multi_joint_refusal('mimo_gradient', ['x', 'y'], 'gantry.yaml') is None
     with pytest.raises(ValueError, match='needs MimoGradientSettings'):
         make_law('mimo_gradient', object(), _gantry(), DT)

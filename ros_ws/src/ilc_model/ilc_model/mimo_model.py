@@ -38,7 +38,8 @@ class MimoModel:
 
     Attributes
     ----------
-    a (n, n), b (n, m), c (p, n), d (p, m); dt [s]; name (text, for messages).
+    a (n, n), b (n, m), c (p, n), d (p, m); dt [s]; name (text, for messages);
+    joint_names: the joint of each input and output, in order (empty: not named).
     """
 
     a: np.ndarray
@@ -47,6 +48,7 @@ class MimoModel:
     d: np.ndarray
     dt: float
     name: str = 'mimo model'
+    joint_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         a = np.atleast_2d(np.asarray(self.a, dtype=float))
@@ -68,6 +70,7 @@ class MimoModel:
         for key, arr in (('a', a), ('b', b), ('c', c), ('d', d)):
             object.__setattr__(self, key, arr)
         object.__setattr__(self, 'dt', float(self.dt))
+        object.__setattr__(self, 'joint_names', tuple(str(j) for j in self.joint_names))
 
     ltv = False
 
@@ -187,4 +190,5 @@ def coupled_closed_loop(sim: Any, kps: Sequence[float], kds: Sequence[float],
         c[i, s] = np.asarray(p.c_y, float)
     phi, gamma = zoh(a, b, dt)
     return MimoModel(phi - gamma @ k_pd, gamma, c, np.zeros((nj, nj)), dt,
-                     name=f'{nj}-joint coupled closed loop')
+                     name=f'{nj}-joint coupled closed loop',
+                     joint_names=tuple(str(j) for j in getattr(sim, 'joint_names', ())))

@@ -127,14 +127,37 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
     return resolve_joints(args)[0][1]
 
 
+def _coupled_joint(model_file: Path, joint: str,
+                   document: dict[str, Any]) -> tuple[dict[str, Any], Path | None]:
+    """(design document, model file) of joint ``joint``: a coupled model file's own
+    document of the joint (the coupling is not in the per-joint analysis) and no file;
+    another file as it is.
+    """
+    from ilc_model.coupled_file import coupled_joint_names, joint_documents, read_coupled
+    from ilc_model.errors import ModelFileError
+    try:
+        coupled = read_coupled(model_file)
+        if coupled is None:
+            return document, model_file
+        names = coupled_joint_names(coupled, f'model file {model_file}')
+        if joint not in names:
+            raise ConfigError(f'model file {model_file} has joints {list(names)}, not {joint}')
+        return joint_documents(coupled)[names.index(joint)], None
+    except ModelFileError as exc:
+        raise ConfigError(str(exc)) from None
+
+
 def resolve_joints(args: argparse.Namespace) -> list[tuple[str, dict[str, Any]]]:
     """(joint, :func:`resolve`'s design of that joint) for each joint, in order."""
-    return [(joint, _resolve_one(cfg, args))
+    return [(joint, _resolve_one(cfg, args, joint))
             for joint, cfg in design_joints(load_config(args.config))]
 
 
-def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace) -> dict[str, Any]:
-    """One joint's design from its configuration (``cfg``: node -> values)."""
+def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace,
+                 joint: str = '') -> dict[str, Any]:
+    """One joint's design from its configuration (``cfg``: node -> values); a coupled
+    model file (``ilc_model.coupled_file``) gives joint ``joint``'s own document.
+    """
     sim, pd, il, tr = (
         cfg['slider_sim'],
         cfg['pd_controller'],
@@ -165,6 +188,8 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace) -> di
         raise ConfigError(f'--n-lift must be >= 4, got {args.n_lift}')
     law = args.law or il.get('law', 'pd_type')
     model_file = args.model_file or (Path(il['model_file']) if il.get('model_file') else None)
+    if model_file is not None and joint:
+        design_document, model_file = _coupled_joint(model_file, joint, design_document)
     if law not in ('pd_type', ALL_LAWS):
         try:
             law_settings = settings_from_params(law, il)

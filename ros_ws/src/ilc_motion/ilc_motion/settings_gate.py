@@ -55,6 +55,29 @@ def plant_knowledge(learner: Mapping[str, Any], sim: Mapping[str, Any],
     return PlantKnowledge(model, any(float(pd[k]) != 0.0 for k in PD_KEYS), RUN_LOOP)
 
 
+def coupled_file_refusal(model_file: str, law: str, joints: list[str],
+                         dt: float) -> str | None:
+    """Why ``model_file`` ('' = the run's own, always fine) cannot be the model of law
+    ``law`` for the several ``joints`` at ``dt`` [s]: not a coupled model file of those
+    joints (``ilc_model.coupled_file``), or one that cannot be built.
+    """
+    if not model_file:
+        return None
+    from ilc_controller.joint_laws import joint_laws
+    from ilc_controller.laws import LAW_SETTINGS, model_from_file
+    from ilc_model.coupled_file import read_coupled
+    from ilc_model.model_file import ModelFileError
+    try:
+        if read_coupled(model_file) is None:
+            return (f'{model_file} is not a coupled model file (joints: ..., '
+                    f'ilc_model.coupled_file), which law {law} needs for joints {joints}')
+        settings = [LAW_SETTINGS[law]()] * len(joints)
+        joint_laws(law, settings, joints, model_from_file(law, model_file, dt), dt, math.inf)
+    except (ModelFileError, ValueError, OSError) as exc:
+        return str(exc)
+    return None
+
+
 def _trial_length(traj: Mapping[str, Any], dt: float) -> int | None:
     """N of one joint's reference (None: it cannot be built; trajectory_server says why)."""
     from trajectory_server.trajectory_server_node import build_reference
@@ -68,7 +91,7 @@ def settings_refusals(config: Any) -> list[str]:
     """One line per law setting of ``config`` (an ``ExperimentConfig``) that cannot work
     (``settings_check.check_settings``, per joint); empty when learning is off.
     """
-    from ilc_controller.laws import MODEL_LAWS, multi_joint_refusal, settings_from_params
+    from ilc_controller.laws import MODEL_LAWS, settings_from_params
     from ilc_model.model_file import ModelFileError
     from ilc_controller.settings_check import LEARNER, check_settings
     from ilc_motion_common.params import joint_values
@@ -79,15 +102,17 @@ def settings_refusals(config: Any) -> list[str]:
     if config.pd_only or not learner.get('enabled', True):
         return []
     law, joints = str(learner['law']), [str(j) for j in learner['joint_names']]
-    refusal: Any = multi_joint_refusal(law, joints)
-    if refusal is not None:
-        return [f'{LEARNER}law = {law}: {refusal}']
     dt = float(eff['slider_sim']['dt_s'])
+    several = len(joints) > 1 and law in MODEL_LAWS
+    if several:   # the run gives a coupled model file (ilc_motion.design_model) without one
+        why = coupled_file_refusal(str(learner.get('model_file') or ''), law, joints, dt)
+        if why is not None:
+            return [f'{LEARNER}model_file: {why}']
     limit = float(learner.get('current_limit_a', 0.0)) or math.inf
     overrides = config.nodes.get('ilc_learner', {})
     lines: list[str] = []
-    for joint in joints:
-        values = joint_values(learner, joint)
+    for joint in joints:   # several joints: each joint's loop of this run
+        values = {**joint_values(learner, joint), **({'model_file': ''} if several else {})}
         try:
             settings = settings_from_params(law, values)
         except ValueError as exc:

@@ -15,7 +15,7 @@ import pytest
 
 pytest.importorskip('rclpy')  # node_defaults imports the node modules (no ROS graph needed)
 
-from ilc_controller.laws import LAWS, multi_joint_refusal  # noqa: E402
+from ilc_controller.laws import LAWS  # noqa: E402
 from ilc_controller.learner_params import PARAMETERS  # noqa: E402
 from ilc_motion.experiment import PAPER_EXPERIMENT, ExperimentConfig  # noqa: E402
 from ilc_motion.law_flags import FLAG_PARAMETERS, NOT_FLAGS, flag_of, parse_value  # noqa: E402
@@ -189,18 +189,19 @@ def test_the_cli_exits_2_with_one_line(tmp_path: Path) -> None:
     print(f'refused in {elapsed:.2f} s')
 
 
-def test_several_joints_name_the_joint_and_refuse_a_one_joint_law(run_experiment) -> None:
+def test_several_joints_name_the_joint_and_check_the_model_file(run_experiment,
+                                                              tmp_path) -> None:
     gantry = str(ROOT / 'scripts' / 'config' / 'gantry_xy.yaml')
-    for law in LAWS:   # the gantry experiment passes with the laws it can run
+    for law in LAWS:   # every law: the run gives the model-based ones a coupled model file
         config = _config(run_experiment, ['--config', gantry, '--law', law])
-        joints = ['gantry_x', 'gantry_y']
-        expected = [] if law in ('pd_type', 'model_free') else [
-            f'ilc_learner.law = {law}: {multi_joint_refusal(law, joints)}']
-        if law in ('mimo_norm_optimal', 'mimo_gradient'):
-            assert 'coupled MIMO model' in expected[0] and 'offline' in expected[0]
-        elif law not in ('pd_type', 'model_free'):
-            assert 'one-joint design model' in expected[0] and 'pd_type' in expected[0]
-        assert settings_refusals(config) == expected, law
+        assert settings_refusals(config) == [], law
+    one_joint = tmp_path / 'slider.yaml'
+    one_joint.write_text('rigid_slider: {}\npd: {kp_a_per_m: 207.8, kd_as_per_m: 4.1}\n')
+    config = _config(run_experiment, ['--config', gantry, '--law', 'mimo_norm_optimal',
+                                      '--set', f'ilc_learner.model_file={one_joint}'])
+    [line] = settings_refusals(config)
+    assert line.startswith(f'ilc_learner.model_file: {one_joint} is not a coupled model '
+                           'file'), line
     config = _config(run_experiment, ['--config', gantry, '--set',
                                       'ilc_learner.gantry_y.q_cutoff_hz=500'])
     [line] = settings_refusals(config)

@@ -25,10 +25,14 @@ rebuilt along every trial) or None for the model-free laws.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
+from ilc_model.coupled_file import (coupled_joint_names, coupled_model, joint_documents,
+                                    read_coupled)
 from ilc_model.loop import FeedbackLoop
-from ilc_model.model_file import load_loop, model_source
+from ilc_model.model_file import (load_loop, loop_from_mapping, model_source,
+                                  rigid_slider_source)
 from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti, sampled_closed_loop
 
 from ..ilc import ILCSettings
@@ -43,8 +47,8 @@ from .norm_optimal import NormOptimalILC, NormOptimalSettings
 from .pd_type import PDTypeLaw
 
 __all__ = ['multi_joint_refusal', 'LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAWS',
-           'make_law', 'default_model', 'model_from_file', 'needs_excitation',
-           'settings_from_params', 'param_name',
+           'make_law', 'law_class', 'default_model', 'JointModels', 'model_from_file',
+           'needs_excitation', 'settings_from_params', 'param_name',
            'LearningLaw', 'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
            'ModelFreeSettings', 'MimoNormOptimalILC', 'MimoNormOptimalSettings',
@@ -79,22 +83,26 @@ _LAW_CLASSES: dict[str, type[LearningLaw]] = {
 }
 
 
-def multi_joint_refusal(name: str, joints: Any) -> str | None:
-    """Why the learner cannot run law ``name`` for the joints ``joints`` (None: it can):
-    the model-based laws have a one-joint design model in the learner (the MIMO law
-    needs the coupled model of all joints, which only the offline tools build).
+def multi_joint_refusal(name: str, joints: Any, model_file: str = '') -> str | None:
+    """Why the learner cannot run law ``name`` for the joints ``joints`` with its
+    ``model_file`` (None: it can): a model-based law for several joints needs a coupled
+    model file (``ilc_model.coupled_file``: the MIMO laws learn all joints at once on
+    the coupled model, the others each joint on its own).
     """
     joints = list(joints)
-    if len(joints) <= 1 or name not in MODEL_LAWS:
+    if len(joints) <= 1 or name not in MODEL_LAWS or model_file:
         return None
-    if name in MIMO_LAWS:
-        return (f'law {name} learns all joints on their coupled MIMO model '
-                '(ilc_model.mimo_model.coupled_closed_loop), which the live learner does not '
-                f'build for joint_names {joints}: run it offline (scripts/law_tables.py '
-                'gantry), or use pd_type / model_free live')
-    return (f'law {name} has a one-joint design model; for several joints (joint_names '
-            f'{joints}) use law pd_type (or model_free), the decoupled laws with per-joint '
-            'gains (<joint>.kp, <joint>.kd_s, ...)')
+    return (f'law {name} for several joints (joint_names {joints}) needs their coupled model '
+            'file (model_file, ilc_model.coupled_file; scripts/run_experiment.py writes one '
+            "from the run's parameters); without one use law pd_type (or model_free), the "
+            'decoupled laws with per-joint gains (<joint>.kp, <joint>.kd_s, ...)')
+
+
+def law_class(name: str) -> type[LearningLaw]:
+    """The class of law ``name`` (ValueError for an unknown law)."""
+    if name not in _LAW_CLASSES:
+        raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
+    return _LAW_CLASSES[name]
 
 
 def needs_excitation(name: str) -> bool:
@@ -102,9 +110,7 @@ def needs_excitation(name: str) -> bool:
     experiment plan alternates ILC and EXCITATION trials for it. ValueError for an
     unknown law.
     """
-    if name not in _LAW_CLASSES:
-        raise ValueError(f'law must be one of {list(LAWS)}, got {name!r}')
-    return bool(_LAW_CLASSES[name].needs_excitation)
+    return bool(law_class(name).needs_excitation)
 
 
 def default_model(name: str, plant: Any, dt: float, pd_kp: float, pd_kd: float) -> Any:
@@ -128,11 +134,38 @@ def model_from_file(name: str, path: Any, dt: float) -> Any:
     """The design model of law ``name`` from the model file ``path`` for trials at ``dt``
     [s] (``ilc_model.model_file``): a ``rigid_slider`` file LTV for ``LTV_LAWS``;
     ``constrained``: the file's loop with its controller's reply (``constrained.LoopModel``;
-    a plant without a controller: its DesignModel).
+    a plant without a controller: its DesignModel). A coupled model file
+    (``ilc_model.coupled_file``): its ``MimoModel`` for the ``MIMO_LAWS``, for the others
+    each joint's model (``JointModels``, as a ``rigid_slider`` file's).
     """
+    coupled = read_coupled(path)
+    if coupled is not None:
+        where = f'model file {path}'
+        if name in MIMO_LAWS:
+            return coupled_model(coupled, dt, where)
+        return JointModels(coupled_joint_names(coupled, where), tuple(
+            _joint_model(name, doc, dt, f'{where}: joint {joint}') for joint, doc in
+            zip(coupled_joint_names(coupled, where), joint_documents(coupled, where))))
     if name == 'constrained':
         return loop_model(load_loop(path, dt))
     return model_source(path, dt, ltv=name in LTV_LAWS, who=f'law {name!r}')
+
+
+def _joint_model(name: str, doc: Any, dt: float, where: str) -> Any:
+    """Law ``name``'s model of one joint's ``rigid_slider`` document (``model_from_file``)."""
+    if name == 'constrained':
+        return loop_model(loop_from_mapping(doc, dt, where))
+    return rigid_slider_source(doc, dt, name in LTV_LAWS, where)
+
+
+@dataclass(frozen=True)
+class JointModels:
+    """The design model of each joint ``joint_names`` (in order): a one-joint law on
+    several joints, one instance per joint (``joint_laws.joint_laws``).
+    """
+
+    joint_names: tuple[str, ...]
+    models: tuple[Any, ...]
 
 
 def make_law(name: str, settings: Any, model: Any, dt: float,

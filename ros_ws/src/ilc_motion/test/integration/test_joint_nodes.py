@@ -268,14 +268,9 @@ def test_one_joint_learner_refuses_trial_data_of_other_joints(launch_node, ros_n
     assert probe.feedforward(1) is None and learner.is_running()
 
 
-@pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse', 'constrained'])
-def test_a_model_based_law_for_two_joints_exits_with_code_1(launch_node, law) -> None:
+@pytest.mark.parametrize('law', ['norm_optimal', 'mimo_norm_optimal', 'constrained'])
+def test_a_model_based_law_for_two_joints_without_a_model_file_exits_with_code_1(
+        launch_node, law) -> None:
     exits_with_error(launch_node(spec(LEARNER, law=law, joint_names=list(JOINTS))),
-                     f'law {law} has a one-joint design model; for several joints '
-                     "(joint_names ['gantry_x', 'gantry_y']) use law pd_type")
-
-
-def test_the_mimo_law_for_two_joints_is_refused_as_offline_only(launch_node) -> None:
-    exits_with_error(launch_node(spec(LEARNER, law='mimo_norm_optimal',
-                                      joint_names=list(JOINTS))),
-                     'law mimo_norm_optimal learns all joints on their coupled MIMO model')
+                     f"law {law} for several joints (joint_names ['gantry_x', 'gantry_y']) "
+                     'needs their coupled model file')

@@ -44,11 +44,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
               'gradient, inverse, model_free, mimo_norm_optimal, constrained, mimo_gradient '
               '(ilc_controller.laws; model_free: the plan alternates ILC and EXCITATION '
-              'trials; the mimo_ laws live for one joint only)', choices=WIRED_LAWS),
-    ParamSpec('model_file', '', "design model file (YAML or pickle) for norm_optimal / "
-              "gradient / inverse (ilc_model.model_file; '' = from the Table-1 rigid "
-              "plant and the default PD: norm_optimal linearised along every trial, the others "
-              "LTI; an experiment writes the run's own rigid_slider file instead)"),
+              'trials; the mimo_ laws learn all joints at once)', choices=WIRED_LAWS),
+    ParamSpec('model_file', '', "design model file (YAML or pickle) for the model-based "
+              "laws (ilc_model.model_file; '' = from the Table-1 rigid plant and the default "
+              "PD: norm_optimal linearised along every trial, the others LTI; several joints: "
+              "a coupled model file, ilc_model.coupled_file; an experiment writes the run's "
+              "own file instead)"),
     ParamSpec('current_limit_a', DEFAULT_CURRENT_LIMIT_A, 'project every Δu onto |Δu| <= '
               "limit [A], the drive limit as slider_sim's (0 = none)",
               0.0, 1e9),

@@ -232,6 +232,7 @@ class ConstrainedILC(ModelBasedLaw):
         self._mats: tuple[Any, Any] = (None, None)
         self._interior = False
         self._key: tuple[int, int] | None = None
+        self._scaled_cd: tuple[np.ndarray, ...] = ()
         self.iterations = 0
         self.status = ''
 
@@ -250,6 +251,7 @@ class ConstrainedILC(ModelBasedLaw):
         # the total-current rows: ADMM did not converge in 20 000 iterations, so the
         # interior point solves these QPs from the first update on
         self._mats, self._interior = (p_mat, a_mat), self.limits_total
+        self._scaled_cd = _blocks(model, n, math.sqrt(s.error_weight))[2:4]   # Ĉ, D̂
         self._ip_cache: dict[str, Any] = {}              # Clarabel's, for these P and A
         if self._interior:
             return 'interior point'                    # no OSQP set-up
@@ -268,7 +270,7 @@ class ConstrainedILC(ModelBasedLaw):
         """
         s, n = self.settings, e.size
         sq = math.sqrt(s.error_weight)
-        _, _, c, d, _ = _blocks(model, n, sq)
+        c, d = self._scaled_cd                       # _blocks' Ĉ, D̂ of this set-up
         qlin = np.concatenate([s.input_weight * u - sq * e * d,
                                (-sq * e[1:, None] * c[1:]).ravel()])
         lim = self.current_limit_a

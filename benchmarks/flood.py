@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """A foreign flood against the quiet run: the same experiment twice, the second with
-:class:`ilc_motion.flood.Flood` (untagged messages at ``--rate-hz`` on every input
-topic of the graph, from trial 1's start for ``--flood-s`` seconds). Prints each
-trial's lockstep wall time and max|e| of both runs, the reruns and events of the
-flooded one. Exit 0 when every figure is identical, nothing was rerun and no trial
-took more than ``--max-ratio`` times the quiet run's; 1 otherwise. Not a test: a
-measurement on a shared machine (say the load).
+:class:`ilc_motion.flood.FloodProcess` (a foreign process: untagged messages at
+``--rate-hz`` on every input topic of the graph, from trial 1's start for
+``--flood-s`` seconds). Prints each trial's lockstep wall time and max|e| of both
+runs, the reruns and events of the flooded one. Exit 0 when every figure is
+identical, nothing was rerun and no trial took more than ``--max-ratio`` times the
+quiet run's; 1 otherwise. Not a test: a measurement on a shared machine (say the
+load).
 
     scripts/ros_env.sh python benchmarks/flood.py [--flood-s 60] [--rate-hz 1000]
         [--iterations 4] [--composed]
@@ -27,8 +28,7 @@ def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str,
     """One run (``flood_s`` 0: quiet); results, events, reruns and the flood's rate."""
     from rich.console import Console
 
-    from ilc_motion.flood import Flood
-    from ilc_motion.launcher import wait_until
+    from ilc_motion.flood import FloodProcess
     from ilc_motion.orchestrator import Orchestrator
     state: dict[str, Any] = {}
 
@@ -36,10 +36,8 @@ def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str,
         if flood_s <= 0:
             return
         if event == 'trial_started' and k == 1 and 'flood' not in state:
-            flood = state['flood'] = Flood(orch._lease.domain_id, rate_hz)
             skip = ('slider/state', 'slider/command') if config.composed else ()
-            wait_until(lambda: flood.matched(1, skip), 15.0, what='the flood matched')
-            flood.start()
+            state['flood'] = FloodProcess(orch._lease.domain_id, rate_hz, skip).start()
             state['until'] = time.monotonic() + flood_s
         elif event == 'trial_done' and 'flood' in state and time.monotonic() >= state['until']:
             state['flood'].stop()
@@ -54,7 +52,7 @@ def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str,
     flood = state.get('flood')
     return {'rows': orch.results, 'events': orch.events, 'reruns': orch.trial_reruns,
             'flood_hz': flood.achieved_hz() if flood else {},
-            'flood_s': (flood.stopped_at or 0) - (flood.started_at or 0) if flood else 0.0}
+            'flood_s': flood.span_s if flood else 0.0}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,8 +44,9 @@ from ilc_motion_common.array_codec import (EXCITATION_LAW_SUFFIX, PHASE_EXCITATI
 from ilc_motion_common.command_timing import (CommandTiming as Timing, timing_from_msg,
                                               timing_refusal)
 from ilc_motion_common.executors import run_node
-from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
-                                           received_reference)
+from ilc_motion_common.frame_gate import BARE_TAG, TRIAL_TAGGED
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, gated_subscription,
+                                           load_node_key, received_reference)
 from ilc_motion_common.messages import RCLPY
 from ilc_motion_common.params import ParameterError, declare_parameters
 
@@ -90,12 +91,13 @@ class ILCLearnerNode(Node):
         self._timing_wait: TrialData | None = None  # trial data waiting for its timing
         self._pub = self.create_publisher(Feedforward, topics.FEEDFORWARD, qos.LATCHED)
         self._status_pub = self.create_publisher(LearnerStatus, LEARNER_STATUS, qos.LATCHED)
-        self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
-                                 qos.LATCHED_READER)
-        self.create_subscription(TrialData, topics.TRIAL_DATA, self._on_trial_data,
-                                 qos.LATCHED_READER)
-        self.create_subscription(CommandTiming, topics.COMMAND_TIMING,
-                                 self._on_command_timing, qos.LATCHED_READER)
+        # through the frame gate: a foreign flood is refused before deserialization
+        for msg_type, topic, callback, shape in (
+                (JointTrajectory, topics.REFERENCE, self._on_reference, BARE_TAG),
+                (TrialData, topics.TRIAL_DATA, self._on_trial_data, TRIAL_TAGGED),
+                (CommandTiming, topics.COMMAND_TIMING, self._on_command_timing, TRIAL_TAGGED)):
+            gated_subscription(self, msg_type, topic, callback, qos.LATCHED_READER,
+                               self._key, self._refused[topic].refuse, shape)
         self.create_service(Trigger, UNFREEZE_SERVICE, self._on_unfreeze)
         self.get_logger().info(
             f"ready: {'learning' if config.enabled else 'disabled (Δu = 0)'}, law "
@@ -232,8 +234,11 @@ class ILCLearnerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run ilc_learner; exit code 1 on a bad configuration."""
-    return run_node(ILCLearnerNode, 'ilc_learner', args)
+    """Run ilc_learner; exit code 1 on a bad configuration. On the events executor of
+    the lockstep nodes: a SingleThreadedExecutor rebuilds its wait set for every
+    message, which a foreign flood turns into most of the learner's CPU.
+    """
+    return run_node(ILCLearnerNode, 'ilc_learner', args, lockstep=True)
 
 
 if __name__ == '__main__':

@@ -85,8 +85,9 @@ from ilc_motion_common.array_codec import (PHASE_NAMES, CodecError, feedforward_
                                            read_trial_start, trial_data_msg)
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import sample_attempt, sample_frame_id, sample_tag
-from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, load_node_key,
-                                           received_reference)
+from ilc_motion_common.frame_gate import BARE_TAG, TRIAL_TAGGED
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, gated_subscription,
+                                           load_node_key, received_reference)
 from ilc_motion_common.messages import RCLPY, lockstep_diagnostics
 from ilc_motion_common.params import (JOINT_NAMES_SPEC, ParameterError, declare_parameters,
                                       joint_values)
@@ -149,12 +150,17 @@ class PDControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._lffc_pub = self.create_publisher(LffcParameters, topics.LFFC_PARAMETERS,
                                                qos.LFFC_PARAMETERS)
-        self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
-                                 qos.LATCHED_READER)
-        self.create_subscription(Feedforward, topics.FEEDFORWARD, self._on_feedforward,
-                                 qos.LATCHED_READER)
-        self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
-                                 qos.STREAM)
+        # The steering topics through the frame gate: a foreign flood is refused
+        # before deserialization (graph_guard.gated_subscription).
+        for msg_type, topic, callback, profile, shape in (
+                (JointTrajectory, topics.REFERENCE, self._on_reference, qos.LATCHED_READER,
+                 BARE_TAG),
+                (Feedforward, topics.FEEDFORWARD, self._on_feedforward, qos.LATCHED_READER,
+                 TRIAL_TAGGED),
+                (TrialStart, topics.TRIAL_START, self._on_trial_start, qos.STREAM,
+                 TRIAL_TAGGED)):
+            gated_subscription(self, msg_type, topic, callback, profile, self._key,
+                               self._refused[topic].refuse, shape)
         # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
         # message conversion costs several times the codec's per sample).
         self._stream_in_process = stream_in_process

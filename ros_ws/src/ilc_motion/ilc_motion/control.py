@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from functools import partial
 from typing import Any, Callable
 
 import numpy as np
@@ -37,6 +38,8 @@ class _Control:
         from trajectory_msgs.msg import JointTrajectory
 
         from ilc_motion_common import qos, topics
+        from ilc_motion_common.frame_gate import BARE_TAG, TRIAL_TAGGED
+        from ilc_motion_common.graph_guard import gated_subscription
         self._key = key                     # GraphKey: only tagged messages count
         self.joint_names = tuple(joint_names or (topics.SLIDER_JOINT,))  # the run's joints
         self._start_seq = 0
@@ -57,14 +60,14 @@ class _Control:
         self.learner_events: list[str] = []  # LearnerStatus.event, newest last (the last 16)
         self.start_pub = self.node.create_publisher(TrialStart, topics.TRIAL_START,
                                                     qos.BY_TOPIC[topics.TRIAL_START])
-        self.node.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
-                                      qos.LATCHED_READER)
-        self.node.create_subscription(TrialData, topics.TRIAL_DATA, self._on_trial,
-                                      qos.LATCHED_READER)
-        self.node.create_subscription(Feedforward, topics.FEEDFORWARD, self._on_ff,
-                                      qos.LATCHED_READER)
-        self.node.create_subscription(CommandTiming, topics.COMMAND_TIMING, self._on_timing,
-                                      qos.LATCHED_READER)
+        # through the frame gate: a foreign flood is refused before deserialization
+        for msg_type, topic, callback, shape in (
+                (JointTrajectory, topics.REFERENCE, self._on_reference, BARE_TAG),
+                (TrialData, topics.TRIAL_DATA, self._on_trial, TRIAL_TAGGED),
+                (Feedforward, topics.FEEDFORWARD, self._on_ff, TRIAL_TAGGED),
+                (CommandTiming, topics.COMMAND_TIMING, self._on_timing, TRIAL_TAGGED)):
+            gated_subscription(self.node, msg_type, topic, callback, qos.LATCHED_READER,
+                               key, partial(self._refuse, topic), shape)
         self.node.create_subscription(LearnerStatus, topics.LEARNER_STATUS,
                                       self._on_learner_status, qos.LATCHED_READER)
 

@@ -11,12 +11,19 @@ reliable reader that keeps every sample (the latched readers, ``qos.LATCHED_READ
 makes a writer wait when it is full, so the rate a topic reaches is the rate its
 slowest reader takes (:meth:`Flood.achieved_hz`). The graph must refuse all of them
 and run as without them (issue 24, item 3).
+
+:class:`FloodProcess` runs a :class:`Flood` in a process of its own (``python -m
+ilc_motion.flood``, driven over its stdin and stdout), as a foreign node would be: its
+threads then take none of the graph's processes' CPU or interpreter lock.
 """
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import threading
 import time
-from typing import Any
+from typing import IO, Any
 
 #: Topics flooded (the graph's inputs: what a node of the graph subscribes to).
 FLOODED_TOPICS = ('trial/start', 'reference', 'ilc/feedforward', 'ilc/trial_data',
@@ -138,3 +145,94 @@ class Flood:
         self.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+class FloodProcess:
+    """A :class:`Flood` in a child process (same arguments); :meth:`start` once it has
+    matched, :meth:`stop` returns what it sent (also :attr:`sent`, :meth:`achieved_hz`).
+
+    Args:
+        domain_id, rate_hz: as :class:`Flood`.
+        skip: topics whose readers it does not wait for (composed: nobody reads
+            slider/state and slider/command over DDS).
+        match_timeout_s: how long the child waits for a reader on every topic [s].
+    """
+
+    def __init__(self, domain_id: int, rate_hz: float = 1000.0, skip: tuple[str, ...] = (),
+                 match_timeout_s: float = 15.0) -> None:
+        self.rate_hz = float(rate_hz)
+        self.sent: dict[str, int] = {}
+        self.span_s = 0.0
+        self._child = subprocess.Popen(
+            [sys.executable, '-m', 'ilc_motion.flood', str(domain_id), str(rate_hz),
+             str(match_timeout_s), *skip],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+    def _line(self) -> str:
+        out: IO[str] | None = self._child.stdout
+        return out.readline().strip() if out is not None else ''
+
+    def start(self) -> 'FloodProcess':
+        """Wait for the child to match every reader, then start the flood."""
+        ready = self._line()
+        if ready != 'matched':
+            raise RuntimeError(f'the flood process did not match its readers: {ready!r}')
+        self._send('start')
+        return self
+
+    def _send(self, line: str) -> None:
+        if self._child.stdin is not None:
+            self._child.stdin.write(line + '\n')
+            self._child.stdin.flush()
+
+    def stop(self) -> dict[str, int]:
+        """Stop the flood; messages sent per topic."""
+        if self._child.poll() is None and not self.sent:
+            self._send('stop')
+            report = json.loads(self._line() or '{}')
+            self.sent, self.span_s = report.get('sent', {}), report.get('span_s', 0.0)
+        return self.sent
+
+    def achieved_hz(self) -> dict[str, float]:
+        """Messages per second sent on each topic over the flood."""
+        return {t: n / max(self.span_s, 1e-9) for t, n in self.sent.items()}
+
+    def close(self) -> None:
+        """Stop the flood and end the child (killed after 10 s)."""
+        try:
+            self.stop()
+        except (OSError, ValueError):
+            pass
+        try:
+            self._child.communicate(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            self._child.kill()
+            self._child.communicate()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The child of :class:`FloodProcess`: ``DOMAIN RATE_HZ MATCH_TIMEOUT_S [SKIP...]``;
+    prints ``matched`` (or ``unmatched``), floods from a ``start`` line on stdin until
+    a ``stop`` line (or stdin's end), then prints its counts as JSON.
+    """
+    args = sys.argv[1:] if argv is None else argv
+    flood = Flood(int(args[0]), float(args[1]))
+    try:
+        deadline = time.monotonic() + float(args[2])
+        while not flood.matched(1, tuple(args[3:])) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        print('matched' if flood.matched(1, tuple(args[3:])) else 'unmatched', flush=True)
+        if sys.stdin.readline().strip() != 'start':
+            return 1
+        flood.start()
+        sys.stdin.readline()
+        flood.stop()
+        span = (flood.stopped_at or 0.0) - (flood.started_at or 0.0)
+        print(json.dumps({'sent': flood.sent, 'span_s': span}), flush=True)
+    finally:
+        flood.close()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -29,9 +29,11 @@ the node's services only). It subscribes with ``raw=True`` to every topic of the
   names another trial (counted in ``BagSummary.other_trial``).
 - The stream subscriptions keep all (``KEEP_ALL``, :func:`~ilc_motion.recorder_topics.reader_qos`):
   a busy machine delays the recording but loses nothing.
-- Loss is never silent: every recorded subscription has a ``message_lost`` event
-  callback (rclpy ``SubscriptionEventCallbacks``; served by the executor the node is
-  added to); the messages DDS reports lost are counted per topic
+- Loss is never silent: the bag's counts say whether it is whole
+  (:mod:`ilc_motion.bag_policy`); without a graph key every recorded subscription also
+  has a ``message_lost`` event callback (rclpy ``SubscriptionEventCallbacks``; served by
+  the executor the node is added to; ``loss_events``); the messages DDS reports lost
+  are counted per topic
   (:attr:`BagRecorder.messages_lost`, and ``BagSummary.messages_lost`` of the bag open
   when DDS reported them; the bag check prints them). Not an error of the bag by
   itself: a re-match's replay may lose samples of earlier trials only; whether the
@@ -99,6 +101,13 @@ class BagRecorder(Node):
         producers: relative topic name -> the node that publishes it (e.g.
             ``{'slider/state': 'slider_sim'}``): a refusal names the topic's other
             publishers (all of them for a topic not listed).
+        loss_events: count the ``message_lost`` events (:attr:`messages_lost`); None
+            (default): only without a ``graph_key``. Not for a recorder that foreign
+            writers reach (the run's, which has the key): under a flood
+            that loses samples, rmw_fastrtps's ``take_event`` and its ``on_sample_lost``
+            take the same two locks in opposite orders (ros2/rmw_fastrtps#890) and
+            deadlock the executor's thread with the interpreter lock held, so the
+            whole process stops; the bag's counts still say whether it is whole.
         **node_kwargs: passed to ``rclpy.node.Node`` (e.g. ``context``, ``namespace``).
     """
 
@@ -106,7 +115,7 @@ class BagRecorder(Node):
                  node_name: str = 'ilc_recorder', stream_depth: int | None = None,
                  drain_period_s: float = 0.005, batched: Iterable[str] = (),
                  graph_key: GraphKey | None = None, producers: Mapping[str, str] = {},
-                 **node_kwargs: Any) -> None:
+                 loss_events: bool | None = None, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._lock = threading.Lock()        # bag, counts, latched messages
         self._take_lock = threading.Lock()   # one thread takes at a time
@@ -124,6 +133,7 @@ class BagRecorder(Node):
         self.messages_lost: dict[str, int] = {}
         #: messages per topic not recorded since the start: not tagged with the graph key
         self.unauthenticated: dict[str, int] = self._refusals.counts
+        self._loss_events = graph_key is None if loss_events is None else loss_events
         self._authentic: dict[str, Callable[[bytes], bool]] = {}   # topic -> test
         self._batch_tags: dict[str, Callable[[bytes], bool]] = {}  # batched topic -> test
         topics = tuple(topics)
@@ -163,9 +173,7 @@ class BagRecorder(Node):
         name = self.resolve_topic_name(spec.name)
         sub = self.create_subscription(
             message_class(spec.msgtype), spec.name, _unused, reader_qos(spec, stream_depth),
-            raw=True,
-            event_callbacks=SubscriptionEventCallbacks(
-                message_lost=lambda info, topic=name: self._on_lost(topic, info)))
+            raw=True, event_callbacks=self._lost_callbacks(name))
         self._specs.append((spec, sub.topic_name))
         self._recorded.append((sub, spec, sub.topic_name))
         self._received[sub.topic_name] = 0
@@ -176,10 +184,16 @@ class BagRecorder(Node):
         name = self.resolve_topic_name(RECORDED_SAMPLES)
         self._batch_sub = self.create_subscription(
             message_class(SAMPLE_BATCH_TYPE), RECORDED_SAMPLES, _unused,
-            keep_all(ilc_qos.SAMPLE_BATCH), raw=True,
-            event_callbacks=SubscriptionEventCallbacks(
-                message_lost=lambda info, topic=name: self._on_lost(topic, info)))
+            keep_all(ilc_qos.SAMPLE_BATCH), raw=True, event_callbacks=self._lost_callbacks(name))
         self.messages_lost[name] = 0
+
+    def _lost_callbacks(self, topic: str) -> SubscriptionEventCallbacks | None:
+        """The ``message_lost`` event callback of ``topic``'s reader (none without
+        ``loss_events``).
+        """
+        if not self._loss_events:
+            return None
+        return SubscriptionEventCallbacks(message_lost=lambda info: self._on_lost(topic, info))
 
     def _authenticate(self, key: GraphKey, producers: dict[str, str]) -> None:
         """The tag test and the refusal log of every recorded topic whose spec has one

@@ -5,11 +5,12 @@ of the topic that is not the expected producer, from the graph API).
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 from .array_codec import PHASE_PD, TrialStart
 from .array_codec import trial_start_msg as build_start
 
+from .frame_gate import TRIAL_TAGGED, tag_shaped
 from .graph_auth import KEY_PARAMETER, GraphKey, KeyFileError, load_key
 from .params import ParameterError, ParamSpec
 from .throttle import Throttle
@@ -92,6 +93,27 @@ class RefusalLog:
         self._node.get_logger().error(
             f'REFUSED {self._topic} ({what}): not authenticated by the graph key '
             f'({self.count} refused); {self.suspects()}')
+
+
+def gated_subscription(node: 'Node', msg_type: Any, topic: str, callback: Callable[[Any], None],
+                       qos_profile: Any, key: GraphKey | None,
+                       refuse: Callable[[str], None], shape: Any = TRIAL_TAGGED) -> Any:
+    """A subscription of ``node`` to a steering topic, its messages through the frame gate
+    (:mod:`ilc_motion_common.frame_gate`) when the graph has a ``key``: taken serialized,
+    one whose frame_id does not have the tag's ``shape`` goes to ``refuse`` (e.g.
+    :meth:`RefusalLog.refuse`) undeserialized; the others are deserialized and handed to
+    ``callback``, which still checks the tag. Without a key: a plain subscription.
+    """
+    if key is None:
+        return node.create_subscription(msg_type, topic, callback, qos_profile)
+    from rclpy.serialization import deserialize_message
+
+    def on_data(data: bytes) -> None:
+        if tag_shaped(data, shape):
+            callback(deserialize_message(data, msg_type))
+        else:
+            refuse('no tag-shaped frame_id')
+    return node.create_subscription(msg_type, topic, on_data, qos_profile, raw=True)
 
 
 def received_reference(node: 'Node', msg: Any, key: GraphKey | None,

@@ -69,7 +69,8 @@ from ilc_motion_common.graph_auth import (sample_attempt, sample_frame_id, sampl
                                           sample_trial)
 from ilc_motion_common.joint_state_cdr import JointStateSample
 from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
-from ilc_motion_common.graph_guard import KEY_PARAM_SPEC, RefusalLog, load_node_key
+from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, gated_subscription,
+                                           load_node_key)
 from ilc_motion_common.throttle import Throttle
 from ilc_motion_common.params import JOINT_NAMES_SPEC, ParameterError, declare_parameters
 from slider_sim.command_check import command_problem
@@ -134,8 +135,8 @@ class SliderSimNode(Node):
         self._state_pub = self.create_publisher(JointState, topics.SLIDER_STATE,
                                                 qos.SAMPLE_WRITER)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, 10)
-        self.create_subscription(TrialStart, topics.TRIAL_START, self._on_trial_start,
-                                 qos.STREAM)
+        gated_subscription(self, TrialStart, topics.TRIAL_START, self._on_trial_start,
+                           qos.STREAM, self._key, self._refused_starts.refuse)
         # The hot path takes and sends serialized JointStates (joint_state_cdr: rclpy's
         # message conversion costs several times the codec's per sample).
         self._command_handler = self._on_command_wall if self._wall else self._on_command

@@ -35,11 +35,13 @@ def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float) -> dict[str,
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
         if flood_s <= 0:
             return
-        if event == 'trial_started' and k == 1 and 'flood' not in state:
+        if event == 'trial_started' and k == 0 and 'flood' not in state:   # it matches meanwhile
             skip = ('slider/state', 'slider/command') if config.composed else ()
-            state['flood'] = FloodProcess(orch._lease.domain_id, rate_hz, skip).start()
+            state['flood'] = FloodProcess(orch._lease.domain_id, rate_hz, skip)
+        elif event == 'trial_started' and k == 1 and 'until' not in state:
+            state['flood'].start()
             state['until'] = time.monotonic() + flood_s
-        elif event == 'trial_done' and 'flood' in state and time.monotonic() >= state['until']:
+        elif event == 'trial_done' and 'until' in state and time.monotonic() >= state['until']:
             state['flood'].stop()
 
     orch = Orchestrator(config, run_dir=run_dir, console=Console(quiet=True),

@@ -31,8 +31,10 @@ def test_a_flood_without_the_key_changes_no_figure(tmp_path: Path) -> None:
     state: dict[str, Any] = {}
 
     def on_event(event: str, k: int, orch: Orchestrator) -> None:
-        if event == 'trial_started' and k == 1 and 'flood' not in state:
-            state['flood'] = FloodProcess(orch._lease.domain_id, RATE_HZ).start()
+        if event == 'trial_started' and k == 0 and 'flood' not in state:   # it matches meanwhile
+            state['flood'] = FloodProcess(orch._lease.domain_id, RATE_HZ)
+        elif event == 'trial_started' and k == 1 and 'started' not in state:
+            state['started'] = state['flood'].start()
         elif event == 'trial_done' and k == 2 and 'flood' in state:
             state['flood'].stop()
 

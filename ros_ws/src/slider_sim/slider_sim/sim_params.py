@@ -157,3 +157,19 @@ def build_axis(p: dict[str, Any], joint_index: int = 0) -> SliderSimulation:
                                 else None, joint_index)
     except ValueError as exc:  # name the node's parameters, not the dataclass fields
         raise ValueError(str(exc).replace('VaryingDisturbance.', 'disturbance_')) from None
+
+
+def ready_text(p: dict[str, Any], sim: Any) -> str:
+    """slider_sim's "ready" line: its mode, joints, model and settings (``p``: its
+    parameters; ``sim``: the simulation :func:`build_simulation` made of them).
+    """
+    names = list(sim.joint_names)
+    joints = ('' if len(names) == 1 and names == JOINT_NAMES_SPEC.default else
+              f'joints {names}'
+              + (', force coupling' if sim.force_coupling is not None else '')
+              + ' (values per joint: ros2 param dump), ')
+    return (f"ready: {p['clock_mode']}, {joints}{p['model']} model, dt {p['dt_s']} s, "
+            f"{p['substeps']} substeps, "
+            f"disturbance {p['disturbance_force_n']} N from {p['disturbance_start_s']} s, "
+            f"noise {p['noise_std_m']} m, current limit "
+            f"{p['current_limit_a'] or 'none'} A")

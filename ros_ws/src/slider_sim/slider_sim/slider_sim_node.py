@@ -27,9 +27,9 @@ state n resent every ``stall_resend_s`` until the command comes or the trial end
 is replaced; the controller answers a repeat of the state it answered with the same
 command, so either lost direction recovers.
 
-``clock_mode: wall_clock``: the plant does not wait. After command 0 (state 0 is
-resent until it comes, as in lockstep; that arrival is t0) a dedicated thread
-integrates sample n−1 → n at t0 + n·dt of the monotonic clock
+``clock_mode: wall_clock`` (:mod:`slider_sim.wall_clock_mode`): the plant does not
+wait. After command 0 (state 0 is resent until it comes, as in lockstep; that arrival
+is t0) a dedicated thread integrates sample n−1 → n at t0 + n·dt of the monotonic clock
 (:class:`slider_sim.sample_clock.SampleClock`) with the newest command it has (zero-order
 hold; a command for an older sample than the held one is counted, never applied) and
 publishes state n, up to state N. Commands are counted on time / late / missing
@@ -53,7 +53,6 @@ refused and logged with the topic's other publishers; states are tagged.
 from __future__ import annotations
 
 import sys
-import threading
 import time
 from typing import Any, Callable
 
@@ -61,27 +60,26 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from ilc_interfaces.msg import CommandTiming, TrialStart
+from ilc_interfaces.msg import TrialStart
 
 from ilc_motion_common import joint_state_cdr, qos, topics
 from ilc_motion_common.executors import run_node
 from ilc_motion_common.graph_auth import (sample_attempt, sample_frame_id, sample_tag,
                                           sample_trial)
 from ilc_motion_common.joint_state_cdr import JointStateSample
-from ilc_motion_common.array_codec import read_trial_start, sign_command_timing
+from ilc_motion_common.array_codec import read_trial_start
 from ilc_motion_common.graph_guard import (KEY_PARAM_SPEC, RefusalLog, gated_subscription,
                                            load_node_key)
 from ilc_motion_common.throttle import Throttle
-from ilc_motion_common.params import JOINT_NAMES_SPEC, ParameterError, declare_parameters
+from ilc_motion_common.params import ParameterError, declare_parameters
 from slider_sim.command_check import command_problem
-from slider_sim.sample_clock import SampleClock
-from slider_sim.sim_params import PARAMETERS, build_simulation
-from slider_sim.wall_timing import WallClockLoop, WallTrial
+from slider_sim.sim_params import PARAMETERS, build_simulation, ready_text
+from slider_sim.wall_clock_mode import WallClockMode
 
 _NS_PER_S = 1_000_000_000
 
 
-class SliderSimNode(Node):
+class SliderSimNode(WallClockMode, Node):
     """The plant: in lockstep (publishes state n, integrates on command n, publishes
     n+1) or in wall-clock time (``clock_mode``).
     """
@@ -128,7 +126,7 @@ class SliderSimNode(Node):
 
         self._wall = p['clock_mode'] == 'wall_clock'
         self._create_endpoints(p, stream_in_process)
-        self._log_ready(p)
+        self.get_logger().info(ready_text(p, self._sim))
 
     def _create_endpoints(self, p: dict[str, Any], stream_in_process: bool) -> None:
         """Publishers, subscriptions, timers (and the wall clock's thread)."""
@@ -154,18 +152,6 @@ class SliderSimNode(Node):
             self._stall_timer = self.create_timer(
                 p['stall_resend_s'], self._on_stall_timer,
                 clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-    def _log_ready(self, p: dict[str, Any]) -> None:
-        joints = ('' if self._n_joints == 1 and self._names == JOINT_NAMES_SPEC.default else
-                  f'joints {self._names}'
-                  + (', force coupling' if self._sim.force_coupling is not None else '')
-                  + ' (values per joint: ros2 param dump), ')
-        self.get_logger().info(
-            f"ready: {p['clock_mode']}, {joints}{p['model']} model, dt {p['dt_s']} s, "
-            f"{p['substeps']} substeps, "
-            f"disturbance {p['disturbance_force_n']} N from {p['disturbance_start_s']} s, "
-            f"noise {p['noise_std_m']} m, current limit "
-            f"{p['current_limit_a'] or 'none'} A")
 
     # ----------------------------------------------------------- callbacks
     def _on_trial_start(self, msg: TrialStart) -> None:
@@ -313,99 +299,6 @@ class SliderSimNode(Node):
             self._refused_commands.refuse(f'trial {self._trial} sample {n}: {currents!r} A')
             return None
         return currents
-
-    # ---------------------------------------------------------- wall clock
-    def _init_wall_clock(self, grace_s: float) -> None:
-        self._lock = threading.Lock()       # the sim and the trial's timing records
-        self._grace_ns = int(round(grace_s * 1e9))
-        self._wt = WallTrial(self._zero)    # the trial's timing record
-        self._timing_pub = self.create_publisher(CommandTiming, topics.COMMAND_TIMING,
-                                                 qos.LATCHED)
-        self._loop = WallClockLoop(self._grace_ns, self._wall_trial, self._advance_wall,
-                                   self._close_wall, self._wall_loop_failed)
-
-    def _start_wall_trial(self, k: int, seq: int, n_samples: int) -> None:
-        if n_samples <= 0:
-            self.get_logger().error(f'trial/start {k}: samples {n_samples}: wall_clock mode '
-                                    'needs the trial length N; trial not started')
-            return
-        with self._lock:
-            if self._active and not self._wt.closed:
-                self.get_logger().info(f'trial {k}: reset (trial {self._trial} stopped at '
-                                       f'sample {self._n})')
-            self._start_seq = seq
-            self._reset_trial(k, n_samples)
-            self._wt.begin(n_samples)
-            self._loop.go.clear()
-            self._loop.last_in.clear()
-            announce = self._wt.announce(k, self._dt_ns, n_samples)
-            self._timing_pub.publish(sign_command_timing(announce, self._key))
-            self._update_clock_subscribers()
-            self._publish_state()
-            self._wt.sent[0] = time.monotonic_ns()
-        self._resend_timer.reset()
-
-    def _on_command_wall(self, msg: JointStateSample) -> None:
-        now = time.monotonic_ns()
-        m, off_grid = divmod(msg.sec * _NS_PER_S + msg.nanosec, self._dt_ns)
-        with self._lock:
-            other = (sample_trial(msg.frame_id) not in (None, self._trial)
-                     or sample_attempt(msg.frame_id) not in (0, self._start_seq))
-            if self._wt.closed or other or off_grid or not 0 <= m < self._n_samples:
-                self._ignore_command(msg)
-                return
-            currents = self._checked_currents(msg, m)
-            if currents is None:
-                return
-            if not self._wt.arrived(m, now, currents):
-                self.duplicate_commands += 1
-                return
-            if m == 0 and self._wt.start_clock(self._dt_ns, now):
-                self._resend_timer.cancel()
-                self._loop.go.set()
-            if m == self._n_samples - 1:
-                self._loop.last_in.set()
-
-    def _wall_trial(self) -> tuple[int, SampleClock | None, int]:
-        """(generation, sample clock, N) of the wall-clock trial to run."""
-        with self._lock:
-            return self._wt.gen, self._wt.clock, self._n_samples
-
-    def _wall_loop_failed(self, exc: Exception) -> None:
-        if self.context.ok():
-            self.get_logger().error(f'wall-clock loop stopped: {exc!r}')
-
-    def _advance_wall(self, gen: int, n: int) -> bool:
-        """Integrate sample n−1 → n on the held command and publish state n (False: the
-        trial ``gen`` was replaced by a new trial/start).
-        """
-        with self._lock:
-            if self._wt.gen != gen:
-                return False
-            self._sim.step(self._wt.held)
-            self._n = n
-            self._exp_sec, self._exp_nsec = divmod(n * self._dt_ns, _NS_PER_S)
-            if not n % 1000:
-                self._update_clock_subscribers()
-            if n < self._n_samples:
-                self._wt.sent[n] = time.monotonic_ns()
-            self._publish_state()
-        return True
-
-    def _close_wall(self, gen: int, wake_late: int) -> None:
-        """Publish and log the trial's command timing (unless it was replaced)."""
-        with self._lock:
-            if self._wt.gen != gen:
-                return
-            msg, timing = self._wt.close(self._trial, self._dt_ns, self._n_samples,
-                                         self.duplicate_commands, wake_late)
-            self._timing_pub.publish(sign_command_timing(msg, self._key))
-        text = (f'trial {msg.trial} wall-clock timing: {timing.summary()}; loop woke up to '
-                f'{wake_late / 1e6:.3f} ms late')
-        if timing.commands_late or timing.commands_missing:
-            self.get_logger().warn(text)
-        else:
-            self.get_logger().info(text)
 
     def wrap_stream_publisher(self, wrap: Callable[[Any], Any]) -> None:
         """Publish the states through ``wrap(state publisher)`` from now on (the composed

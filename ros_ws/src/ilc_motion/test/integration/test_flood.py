@@ -2,7 +2,8 @@
 (:class:`ilc_motion.flood.FloodProcess`, no graph key) sends 1,000 untagged messages a
 second on every input topic of the graph from trial 1's start to trial 2's end of the
 short experiment of test_orchestrator_faults (1 s trials, here 3): every figure equals
-the quiet run's, no trial is rerun, every bag is complete.
+the quiet run's, no trial is rerun, every bag is complete, and no flooded trial takes
+more than 10 times (plus 2 s) its quiet time.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from test_orchestrator_faults import run_in_process, summary  # noqa: E402
 
 ITERATIONS = 2          # trials 0..2
 RATE_HZ = 1000.0
+SLOWER_AT_MOST = 10.0   # a flooded trial's wall time over the quiet one's, plus 2 s
 
 
 def _figures(run: Path) -> dict[int, Any]:
@@ -56,6 +58,9 @@ def test_a_flood_without_the_key_changes_no_figure(tmp_path: Path) -> None:
     assert _figures(tmp_path / 'flooded') == _figures(tmp_path / 'quiet')
     assert all(row[3] for row in _figures(tmp_path / 'flooded').values())
     times = {row['k']: row['trial_wall_s'] for row in summary(tmp_path / 'quiet')['trials']}
-    print('trial wall time quiet / flooded [s]:', {
-        row['k']: (round(times[row['k']], 2), round(row['trial_wall_s'], 2))
-        for row in summary(tmp_path / 'flooded')['trials']})
+    walls = {row['k']: row['trial_wall_s'] for row in summary(tmp_path / 'flooded')['trials']}
+    print('trial wall time quiet / flooded [s]:',
+          {k: (round(times[k], 2), round(wall, 2)) for k, wall in walls.items()})
+    # a loose bound for a shared CI machine (the goal is 2x): the nodes' cost per foreign
+    # message must stay small (deserializing each one made the flooded trials 30-35x slower)
+    assert all(wall <= SLOWER_AT_MOST * times[k] + 2.0 for k, wall in walls.items()), walls

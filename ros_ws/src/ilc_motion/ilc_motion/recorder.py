@@ -29,48 +29,43 @@ the node's services only). It subscribes with ``raw=True`` to every topic of the
   names another trial (counted in ``BagSummary.other_trial``).
 - The stream subscriptions keep all (``KEEP_ALL``, :func:`~ilc_motion.recorder_topics.reader_qos`):
   a busy machine delays the recording but loses nothing.
-- Loss is never silent: every recorded subscription has a ``message_lost`` event
-  callback (rclpy ``SubscriptionEventCallbacks``; served by the executor the node is
-  added to); the messages DDS reports lost are counted per topic
+- Loss is never silent: the bag's counts say whether it is whole
+  (:mod:`ilc_motion.bag_policy`); without a graph key every recorded subscription also
+  has a ``message_lost`` event callback (rclpy ``SubscriptionEventCallbacks``; served by
+  the executor the node is added to; ``loss_events``); the messages DDS reports lost
+  are counted per topic
   (:attr:`BagRecorder.messages_lost`, and ``BagSummary.messages_lost`` of the bag open
   when DDS reported them; the bag check prints them). Not an error of the bag by
   itself: a re-match's replay may lose samples of earlier trials only; whether the
   bag's own trial is whole is the stamp check's to say.
 - Composed mode (``batched``): the composed host's state and command samples come in
   batches on ``recorder/samples`` (:mod:`ilc_motion.recorder_intake`).
+- The readers (subscriptions, loss events, tag tests) are set up by
+  :class:`ilc_motion.recorder_readers.RecorderReaders`.
 """
 from __future__ import annotations
 
 import threading
 import time
-from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping
 
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
-from ilc_motion_common import qos as ilc_qos
-from ilc_motion_common.array_codec import SAMPLE_BATCH_TYPE
-from ilc_motion_common.graph_auth import GraphKey, SampleTagVerifier
-from ilc_motion_common.graph_guard import RefusalLog
+from ilc_motion_common.graph_auth import GraphKey
 from ilc_motion_common.joint_state_cdr import JointStateCdrError
 from ilc_motion_common.sample_batch import SampleBatchError
-from ilc_motion_common.topics import RECORDED_SAMPLES
 
 from .bag_rules import BagSummary, count_on_grid
 from .bag_writer import OpenBag
 from .recorder_intake import Refusals, Taken, batch_samples, keep_authentic
-from .recorder_topics import DEFAULT_TOPICS, TopicSpec, keep_all, message_class, reader_qos
+from .recorder_readers import RecorderReaders
+from .recorder_topics import DEFAULT_TOPICS, TopicSpec
 
 __all__ = ['BagRecorder']
 
 
-def _unused(_data: bytes) -> None:
-    """Callback of the recorded subscriptions: never called (the recorder takes them)."""
-
-
-class BagRecorder(Node):
+class BagRecorder(RecorderReaders, Node):
     """rclpy node that records the graph's topics, one bag per trial.
 
     The recorded subscriptions are not served by an executor: the recorder's own
@@ -99,6 +94,13 @@ class BagRecorder(Node):
         producers: relative topic name -> the node that publishes it (e.g.
             ``{'slider/state': 'slider_sim'}``): a refusal names the topic's other
             publishers (all of them for a topic not listed).
+        loss_events: count the ``message_lost`` events (:attr:`messages_lost`); None
+            (default): only without a ``graph_key``. Not for a recorder that foreign
+            writers reach (the run's, which has the key): under a flood
+            that loses samples, rmw_fastrtps's ``take_event`` and its ``on_sample_lost``
+            take the same two locks in opposite orders (ros2/rmw_fastrtps#890) and
+            deadlock the executor's thread with the interpreter lock held, so the
+            whole process stops; the bag's counts still say whether it is whole.
         **node_kwargs: passed to ``rclpy.node.Node`` (e.g. ``context``, ``namespace``).
     """
 
@@ -106,7 +108,7 @@ class BagRecorder(Node):
                  node_name: str = 'ilc_recorder', stream_depth: int | None = None,
                  drain_period_s: float = 0.005, batched: Iterable[str] = (),
                  graph_key: GraphKey | None = None, producers: Mapping[str, str] = {},
-                 **node_kwargs: Any) -> None:
+                 loss_events: bool | None = None, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._lock = threading.Lock()        # bag, counts, latched messages
         self._take_lock = threading.Lock()   # one thread takes at a time
@@ -124,6 +126,7 @@ class BagRecorder(Node):
         self.messages_lost: dict[str, int] = {}
         #: messages per topic not recorded since the start: not tagged with the graph key
         self.unauthenticated: dict[str, int] = self._refusals.counts
+        self._loss_events = graph_key is None if loss_events is None else loss_events
         self._authentic: dict[str, Callable[[bytes], bool]] = {}   # topic -> test
         self._batch_tags: dict[str, Callable[[bytes], bool]] = {}  # batched topic -> test
         topics = tuple(topics)
@@ -156,70 +159,12 @@ class BagRecorder(Node):
                                         daemon=True)
         self._thread.start()
 
-    def _subscribe(self, spec: TopicSpec, stream_depth: int | None) -> None:
-        """Subscribe to ``spec``'s topic for the recorder's thread to take (a reader
-        that keeps what arrives until taken) and count its losses.
-        """
-        name = self.resolve_topic_name(spec.name)
-        sub = self.create_subscription(
-            message_class(spec.msgtype), spec.name, _unused, reader_qos(spec, stream_depth),
-            raw=True,
-            event_callbacks=SubscriptionEventCallbacks(
-                message_lost=lambda info, topic=name: self._on_lost(topic, info)))
-        self._specs.append((spec, sub.topic_name))
-        self._recorded.append((sub, spec, sub.topic_name))
-        self._received[sub.topic_name] = 0
-        self.messages_lost[sub.topic_name] = 0
-
-    def _subscribe_batches(self) -> None:
-        """Subscribe to the composed host's sample batches (``recorder/samples``)."""
-        name = self.resolve_topic_name(RECORDED_SAMPLES)
-        self._batch_sub = self.create_subscription(
-            message_class(SAMPLE_BATCH_TYPE), RECORDED_SAMPLES, _unused,
-            keep_all(ilc_qos.SAMPLE_BATCH), raw=True,
-            event_callbacks=SubscriptionEventCallbacks(
-                message_lost=lambda info, topic=name: self._on_lost(topic, info)))
-        self.messages_lost[name] = 0
-
-    def _authenticate(self, key: GraphKey, producers: dict[str, str]) -> None:
-        """The tag test and the refusal log of every recorded topic whose spec has one
-        (messages deserialized by rclpy: a rosbags typestore would cost ~0.4 s of CPU in
-        the start, the graph's busiest seconds).
-        """
-        from rclpy.serialization import deserialize_message
-        batched_carrier = RECORDED_SAMPLES
-        for spec, topic in self._specs:
-            if spec.authenticated is None:
-                continue
-            test = spec.authenticated(key, partial(deserialize_message,
-                                                   message_type=message_class(spec.msgtype)))
-            if isinstance(test, SampleTagVerifier):
-                test = test.verify if topic in self._batched else test.ok
-            if topic in self._batched:   # checked with the batch's structure check
-                self._batch_tags[topic] = test
-            else:
-                self._authentic[topic] = test
-            carrier = batched_carrier if topic in self._batched else spec.name
-            self._refusals.add_topic(topic, RefusalLog(self, carrier,
-                                                       producers.get(carrier, '')))
-
     @property
     def subscriptions(self) -> Iterator[Any]:
         """The node's subscriptions an executor may serve: not the recorded ones
         (the recorder's thread takes those itself).
         """
         return (s for s in super().subscriptions if id(s) not in self._hidden)
-
-    def _on_lost(self, topic: str, info: Any) -> None:
-        """``message_lost`` event of the subscription to ``topic``: count the loss
-        (since the start and in the open bag, whose summary then names it).
-        """
-        lost = int(info.total_count_change)
-        with self._lock:
-            self.messages_lost[topic] = self.messages_lost.get(topic, 0) + lost
-            if self._bag is not None:
-                counts = self._bag.summary.messages_lost
-                counts[topic] = counts.get(topic, 0) + lost
 
     # -- taking messages (the recorder's thread, or start/close_bag) ---------------------
     def _drain_loop(self) -> None:

@@ -179,91 +179,129 @@ class SliderSimulation:
             i = lim
         elif i < -lim:
             i = -lim
-        dist = self._dist_k
-        band = self._band
-        t0 = self.n * self.dt
-        h = self._h
-        dc, slope = self._dc, self._slope
-        tanh = math.tanh
         if self._rigid:
-            v, x = self._v, self._x
-            p00, p01, p10, p11 = self._p00, self._p01, self._p10, self._p11
-            gc0, gc1, gd0, gd1 = self._gc0, self._gc1, self._gd0, self._gd1
-            ui0, ui1 = self._gi0 * i, self._gi1 * i
-            if band is not None or external_force_n:  # forces held over the sample
-                if band is None:
-                    fb = float(external_force_n)
-                elif external_force_n:
-                    fb = band.at(self.n) + float(external_force_n)
-                else:
-                    fb = band.at(self.n)
-                for j in range(self.substeps):
-                    fc = -dc * tanh(slope * v)
-                    fd = fb if dist is None else dist.force_at(t0 + j * h) + fb
-                    v, x = (p00 * v + p01 * x + ui0 + gc0 * fc + gd0 * fd,
-                            p10 * v + p11 * x + ui1 + gc1 * fc + gd1 * fd)
-            elif dist is None:
-                for _ in range(self.substeps):
-                    fc = -dc * tanh(slope * v)
-                    v, x = (p00 * v + p01 * x + ui0 + gc0 * fc,
-                            p10 * v + p11 * x + ui1 + gc1 * fc)
-            else:
-                for j in range(self.substeps):
-                    fc = -dc * tanh(slope * v)
-                    fd = dist.force_at(t0 + j * h)
-                    v, x = (p00 * v + p01 * x + ui0 + gc0 * fc + gd0 * fd,
-                            p10 * v + p11 * x + ui1 + gc1 * fc + gd1 * fd)
-            self._v, self._x = v, x
+            self._step_rigid(i, external_force_n)
         else:
-            # Same arithmetic as the per-substep recursion
-            #   x[j+1] = phi x[j] + gamma_i i + gamma_c F_c[j] + gamma_d F_d[j],
-            # but with the free response and the impulse responses precomputed:
-            # per sample two matrix-vector products plus a scalar loop over the
-            # substeps for the (sequential) Coulomb force.
-            x0 = self._state
-            nsub = self.substeps
-            vrel = (self._mv @ x0 + self._wi * i).tolist()
-            hc, hd = self._hc, self._hd
-            fcs = [0.0] * nsub
-            fds = [0.0] * nsub
-            any_fd = False
-            held = band is not None or external_force_n  # forces held over the sample
-            if dist is not None or held:
-                fb = 0.0 if band is None else band.at(self.n)
-                if external_force_n:
-                    fb += float(external_force_n)
-                for j in range(nsub):
-                    f = fb if dist is None else dist.force_at(t0 + j * h)
-                    if held and dist is not None:
-                        f += fb
-                    if f:
-                        fds[j] = f
-                        any_fd = True
-                if any_fd:
-                    for m in range(nsub):
-                        f = fds[m]
-                        if f:
-                            for j in range(m + 1, nsub):
-                                vrel[j] += hd[j - 1 - m] * f
-            if dc:
-                for m in range(nsub):
-                    f = -dc * tanh(slope * vrel[m])
-                    fcs[m] = f
-                    for j in range(m + 1, nsub):
-                        vrel[j] += hc[j - 1 - m] * f
-            s = self._phi_s @ x0 + self._gi_s * i
-            if dc:
-                s += self._cc @ fcs
-            if any_fd:
-                s += self._cd @ fds
-            self._state = s
-            self._y, self._vr = (self._out @ s).tolist()
+            self._step_flexible(i, external_force_n)
         self.last_current_a = i
         self.last_force_n = self._km * i
         self.n += 1
         self._noise_now = self._next_noise()
 
     # ------------------------------------------------------------ internals
+    def _held_force(self, external_force_n: float) -> float | None:
+        """The force held over this sample [N]: the band-limited force plus
+        ``external_force_n``; None when both are off.
+        """
+        band = self._band
+        if band is None:
+            return float(external_force_n) if external_force_n else None
+        if external_force_n:
+            return band.at(self.n) + float(external_force_n)
+        return band.at(self.n)
+
+    def _step_rigid(self, i: float, external_force_n: float) -> None:
+        """One sample of the rigid plant (plain floats), current ``i`` [A] saturated."""
+        dist = self._dist_k
+        t0 = self.n * self.dt
+        h = self._h
+        dc, slope = self._dc, self._slope
+        tanh = math.tanh
+        v, x = self._v, self._x
+        p00, p01, p10, p11 = self._p00, self._p01, self._p10, self._p11
+        gc0, gc1, gd0, gd1 = self._gc0, self._gc1, self._gd0, self._gd1
+        ui0, ui1 = self._gi0 * i, self._gi1 * i
+        fb = self._held_force(external_force_n) \
+            if self._band is not None or external_force_n else None
+        if fb is not None:  # forces held over the sample
+            for j in range(self.substeps):
+                fc = -dc * tanh(slope * v)
+                fd = fb if dist is None else dist.force_at(t0 + j * h) + fb
+                v, x = (p00 * v + p01 * x + ui0 + gc0 * fc + gd0 * fd,
+                        p10 * v + p11 * x + ui1 + gc1 * fc + gd1 * fd)
+        elif dist is None:
+            for _ in range(self.substeps):
+                fc = -dc * tanh(slope * v)
+                v, x = (p00 * v + p01 * x + ui0 + gc0 * fc,
+                        p10 * v + p11 * x + ui1 + gc1 * fc)
+        else:
+            for j in range(self.substeps):
+                fc = -dc * tanh(slope * v)
+                fd = dist.force_at(t0 + j * h)
+                v, x = (p00 * v + p01 * x + ui0 + gc0 * fc + gd0 * fd,
+                        p10 * v + p11 * x + ui1 + gc1 * fc + gd1 * fd)
+        self._v, self._x = v, x
+
+    def _step_flexible(self, i: float, external_force_n: float) -> None:
+        """One sample of a plant of any order, current ``i`` [A] saturated.
+
+        Same arithmetic as the per-substep recursion
+          x[j+1] = phi x[j] + gamma_i i + gamma_c F_c[j] + gamma_d F_d[j],
+        but with the free response and the impulse responses precomputed: per sample
+        two matrix-vector products plus a scalar loop over the substeps for the
+        (sequential) Coulomb force.
+        """
+        x0 = self._state
+        vrel = (self._mv @ x0 + self._wi * i).tolist()
+        fds = self._disturbance_forces(external_force_n)
+        if fds is not None:
+            self._add_response(vrel, self._hd, fds)
+        fcs = self._coulomb_forces(vrel) if self._dc else None
+        s = self._phi_s @ x0 + self._gi_s * i
+        if fcs is not None:
+            s += self._cc @ fcs
+        if fds is not None:
+            s += self._cd @ fds
+        self._state = s
+        self._y, self._vr = (self._out @ s).tolist()
+
+    def _disturbance_forces(self, external_force_n: float) -> list[float] | None:
+        """Disturbance force [N] of each substep of this sample (the step disturbance
+        plus the held forces); None when every one is 0.
+        """
+        dist = self._dist_k
+        held = self._band is not None or external_force_n
+        if dist is None and not held:
+            return None
+        fb = self._held_force(external_force_n) if held else 0.0
+        t0, h = self.n * self.dt, self._h
+        fds = [0.0] * self.substeps
+        any_fd = False
+        for j in range(self.substeps):
+            f = fb if dist is None else dist.force_at(t0 + j * h)
+            if held and dist is not None:
+                f += fb
+            if f:
+                fds[j] = f
+                any_fd = True
+        return fds if any_fd else None
+
+    def _add_response(self, vrel: list[float], impulse: list[float],
+                      forces: list[float]) -> None:
+        """Add to ``vrel`` (velocity per substep) the response to ``forces`` (one per
+        substep) through ``impulse`` (the velocity's impulse response).
+        """
+        nsub = self.substeps
+        for m in range(nsub):
+            f = forces[m]
+            if f:
+                for j in range(m + 1, nsub):
+                    vrel[j] += impulse[j - 1 - m] * f
+
+    def _coulomb_forces(self, vrel: list[float]) -> list[float]:
+        """Coulomb force [N] of each substep, each one's response added to ``vrel``
+        before the next is taken (they are sequential).
+        """
+        dc, slope, tanh, hc = self._dc, self._slope, math.tanh, self._hc
+        nsub = self.substeps
+        fcs = [0.0] * nsub
+        for m in range(nsub):
+            f = -dc * tanh(slope * vrel[m])
+            fcs[m] = f
+            for j in range(m + 1, nsub):
+                vrel[j] += hc[j - 1 - m] * f
+        return fcs
+
     def _precompute_convolution(self) -> None:
         d = self.disc
         nsub, n = self.substeps, self.plant.n_states

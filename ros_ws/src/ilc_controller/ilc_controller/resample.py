@@ -220,87 +220,126 @@ def resample_joint_states(stamps_s: np.ndarray, names: Sequence[str], position: 
     t = np.asarray(stamps_s, dtype=float).ravel()
     grid = np.asarray(grid_t_s, dtype=float).ravel()
     order = _column_order(names, reference_names)
-    m, j = t.size, len(order)
-    pos = _as_2d('position', position, m, j)[:, order]
-    vel = _as_2d('velocity', velocity, m, j)[:, order]
+    pos = _as_2d('position', position, t.size, len(order))[:, order]
+    vel = _as_2d('velocity', velocity, t.size, len(order))[:, order]
+    _check_stamps(t, grid)
+    dt = float(grid[1] - grid[0])
+    keep = np.ones(t.size, dtype=bool)
+    keep[1:] = np.diff(t) > 0.0
+    report = ResampleReport(samples=t.size, duplicates=int(t.size - keep.sum()))
+    t, pos, vel = t[keep], pos[keep], vel[keep]
+    if t.size < 2:
+        raise ResampleError('fewer than 2 distinct stamps: cannot resample')
+    t, period = _sample_clock(t, dt, pos, vel, settings.stamp_grid, report)
+    _check_ends(t, grid, settings.max_gap_s, report)
+    _check_spacing(t, grid, dt, settings.max_gap_s, report)
+    out_pos, out_vel, filled = _on_grid(t, pos, vel, grid, period, settings.method)
+    if grid[0] < t[0]:
+        report.notes.append(f'head extrapolated over {report.missing_head_s:.6f} s')
+    if grid[-1] > t[-1]:
+        report.notes.append(f'tail extrapolated over {report.missing_tail_s:.6f} s')
+    return ResampledTrial(grid.copy(), tuple(reference_names), out_pos, out_vel, report, filled)
+
+
+def _check_stamps(t: np.ndarray, grid: np.ndarray) -> None:
+    """ResampleError: a grid of < 2 times, a non-finite stamp, < 2 samples, a step back."""
+    m = t.size
     if grid.size < 2:
         raise ResampleError(f'the reference grid needs >= 2 times, got {grid.size}')
     if not np.all(np.isfinite(t)):
         raise ResampleError(f'stamp {int(np.flatnonzero(~np.isfinite(t))[0])} is not finite')
     if m < 2:
         raise ResampleError(f'{m} samples: at least 2 are needed to resample')
-    dt = float(grid[1] - grid[0])
     back = np.flatnonzero(np.diff(t) < 0.0)
     if back.size:
         i = int(back[0]) + 1
         raise ResampleError(
             f'stamps are not monotonic: sample {i} at {t[i]:.9f} s is {t[i - 1] - t[i]:.6f} s '
             f'before sample {i - 1} ({back.size} such step(s) back); nothing learned')
-    keep = np.ones(m, dtype=bool)
-    keep[1:] = np.diff(t) > 0.0
-    report = ResampleReport(samples=m, duplicates=int(m - keep.sum()))
-    t, pos, vel = t[keep], pos[keep], vel[keep]
-    if t.size < 2:
-        raise ResampleError('fewer than 2 distinct stamps: cannot resample')
-    period = dt
-    if settings.stamp_grid != 'stamps':
-        clock = driver_clock(t, dt)
-        if clock is not None and settings.stamp_grid == 'auto' and not _clock_explains(
-                t, clock[0], pos, vel):
-            clock = None
-        if clock is None:
-            report.notes.append('samples placed at their stamps')
-        else:
-            t, period = clock
-            report.notes.append(f'driver clock {period * 1e3:.6f} ms from the stamps')
+
+
+def _sample_clock(t: np.ndarray, dt: float, pos: np.ndarray, vel: np.ndarray,
+                  stamp_grid: str, report: ResampleReport) -> tuple[np.ndarray, float]:
+    """The samples' times [s] and period [s]: the driver's clock behind the stamps
+    (:func:`driver_clock`) or the stamps themselves (``stamp_grid``, noted in ``report``).
+    """
+    if stamp_grid == 'stamps':
+        return t, dt
+    clock = driver_clock(t, dt)
+    if clock is not None and stamp_grid == 'auto' and not _clock_explains(
+            t, clock[0], pos, vel):
+        clock = None
+    if clock is None:
+        report.notes.append('samples placed at their stamps')
+        return t, dt
+    report.notes.append(f'driver clock {clock[1] * 1e3:.6f} ms from the stamps')
+    return clock
+
+
+def _check_ends(t: np.ndarray, grid: np.ndarray, max_gap_s: float,
+                report: ResampleReport) -> None:
+    """Missing head and tail [s] into ``report``; ResampleError: one > ``max_gap_s``."""
     report.missing_head_s = max(0.0, float(t[0] - grid[0]))
     report.missing_tail_s = max(0.0, float(grid[-1] - t[-1]))
     for what, length in (('head', report.missing_head_s), ('tail', report.missing_tail_s)):
-        if length > settings.max_gap_s:
+        if length > max_gap_s:
             raise ResampleError(
                 f'missing {what}: the samples {"start" if what == "head" else "end"} '
                 f'{length:.6f} s {"after the first" if what == "head" else "before the last"} '
-                f'reference time (max {settings.max_gap_s} s); {t.size} samples cover '
+                f'reference time (max {max_gap_s} s); {t.size} samples cover '
                 f'{t[0] - grid[0]:+.6f} .. {t[-1] - grid[0]:+.6f} s of a '
                 f'{grid[-1] - grid[0]:.6f} s reference')
-    # Spacings that matter: those of the samples bracketing the grid.
+
+
+def _check_spacing(t: np.ndarray, grid: np.ndarray, dt: float, max_gap_s: float,
+                   report: ResampleReport) -> None:
+    """Spacings bracketing the grid into ``report``; ResampleError: a gap > max_gap_s."""
     lo = max(0, int(np.searchsorted(t, grid[0], side='right')) - 1)
     hi = min(t.size - 1, int(np.searchsorted(t, grid[-1], side='left')))
     spacing = np.diff(t[lo:hi + 1])
-    if spacing.size:
-        report.period_mean_s = float(spacing.mean())
-        report.period_std_s = float(spacing.std())
-        report.period_p50_s = float(np.percentile(spacing, 50))
-        report.period_p99_s = float(np.percentile(spacing, 99))
-        report.period_max_s = report.longest_gap_s = float(spacing.max())
-        report.late_spacings = int(np.count_nonzero(spacing > 1.5 * dt))
-        big = np.flatnonzero(spacing > settings.max_gap_s)
-        if big.size:
-            worst = big[np.argsort(spacing[big])[::-1][:3]]
-            listing = ', '.join(f'{spacing[i]:.6f} s at {t[lo + i] - grid[0]:+.6f} s'
-                                for i in worst.tolist())
-            raise ResampleError(f'{big.size} gap(s) longer than max_gap_s = '
-                                f'{settings.max_gap_s} s in the samples: {listing}; '
-                                'trial refused')
+    if not spacing.size:
+        return
+    report.period_mean_s = float(spacing.mean())
+    report.period_std_s = float(spacing.std())
+    report.period_p50_s = float(np.percentile(spacing, 50))
+    report.period_p99_s = float(np.percentile(spacing, 99))
+    report.period_max_s = report.longest_gap_s = float(spacing.max())
+    report.late_spacings = int(np.count_nonzero(spacing > 1.5 * dt))
+    big = np.flatnonzero(spacing > max_gap_s)
+    if big.size:
+        worst = big[np.argsort(spacing[big])[::-1][:3]]
+        listing = ', '.join(f'{spacing[i]:.6f} s at {t[lo + i] - grid[0]:+.6f} s'
+                            for i in worst.tolist())
+        raise ResampleError(f'{big.size} gap(s) longer than max_gap_s = '
+                            f'{max_gap_s} s in the samples: {listing}; trial refused')
+
+
+def _on_grid(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, grid: np.ndarray,
+             period: float, method: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions and velocities (J, N) on ``grid``, and the grid points filled rather
+    than measured.
+
+    Across a few dropped samples (2..SHORT_DROP periods) positions are bridged by cubic
+    Hermite through the two samples' positions and velocities; longer spans are filled
+    (``filled``), not measured; a short missing head / tail is extrapolated with the
+    edge sample's velocity.
+    """
+    j = pos.shape[1]
     out_pos = np.empty((j, grid.size))
     out_vel = np.empty((j, grid.size))
     head = grid < t[0]
     tail = grid > t[-1]
-    # Across a few dropped samples (2..SHORT_DROP periods) positions are bridged by
-    # cubic Hermite through the two samples' positions and velocities; longer spans
-    # are filled (``filled``), not measured.
     before = np.clip(np.searchsorted(t, grid, side='right') - 1, 0, t.size - 2)
     span = t[before + 1] - t[before]
     bridged = (span > 1.5 * period) & (span <= SHORT_DROP * period)
     for c in range(j):   # each joint on its own
         out_vel[c] = np.interp(grid, t, vel[:, c])
-        if settings.method == 'linear':
+        if method == 'linear':
             out_pos[c] = np.interp(grid, t, pos[:, c])
             if bridged.any():
                 out_pos[c, bridged] = _hermite(grid[bridged], t, pos[:, c], vel[:, c])
         else:
             out_pos[c] = _hermite(grid, t, pos[:, c], vel[:, c])
-        # Short missing head / tail: extrapolate with the edge sample's velocity.
         out_pos[c, head] = pos[0, c] + (grid[head] - t[0]) * vel[0, c]
         out_pos[c, tail] = pos[-1, c] + (grid[tail] - t[-1]) * vel[-1, c]
     filled = head | tail
@@ -308,11 +347,7 @@ def resample_joint_states(stamps_s: np.ndarray, names: Sequence[str], position: 
     if wide.size:
         inside = np.searchsorted(t, grid, side='right') - 1     # the sample before t_n
         filled |= np.isin(inside, wide) & (grid > t[np.clip(inside, 0, t.size - 1)])
-    if head.any():
-        report.notes.append(f'head extrapolated over {report.missing_head_s:.6f} s')
-    if tail.any():
-        report.notes.append(f'tail extrapolated over {report.missing_tail_s:.6f} s')
-    return ResampledTrial(grid.copy(), tuple(reference_names), out_pos, out_vel, report, filled)
+    return out_pos, out_vel, filled
 
 
 def _clock_explains(t: np.ndarray, clock: np.ndarray, pos: np.ndarray,

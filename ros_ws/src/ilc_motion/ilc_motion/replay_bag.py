@@ -206,7 +206,6 @@ def replay(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.duration import Duration
     from rclpy.signals import SignalHandlerOptions
-    from rosbags.highlevel import AnyReader
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
@@ -214,41 +213,10 @@ def replay(args: argparse.Namespace) -> int:
     sent = [0]  # messages published so far (updated while replaying)
     try:
         node = rclpy.create_node('bag_replay', context=context)
-        pubs: dict[str, Any] = {}
-        for topic, plan in plans.items():
-            try:
-                cls = message_class(plan.msgtype)
-            except (ImportError, AttributeError):
-                print(f'warning: {topic}: type {plan.msgtype} not installed, skipped',
-                      file=sys.stderr)
-                continue
-            pubs[topic] = node.create_publisher(cls, topic, topic_qos(plan, args.depth))
-        if not pubs:
-            raise ReplayError('no replayable topic (message types not installed)')
-        deadline = time.monotonic() + max(0.0, args.wait_subscribers)
-        waited = False
-        while time.monotonic() < deadline and not all(
-                p.get_subscription_count() > 0 for p in pubs.values()):
-            waited = True
-            time.sleep(0.02)
-        if waited and any(p.get_subscription_count() > 0 for p in pubs.values()):
-            time.sleep(SETTLE_S)  # the subscribers' side of the match completes too
-        total = sum(plans[t].count for t in pubs)
+        pubs = _publishers(node, plans, args.depth)
+        _wait_for_subscribers(pubs, args.wait_subscribers)
         with _progress(args.quiet) as progress:
-            task = progress.add_task(f'replay (domain {domain}, rate '
-                                     f'{args.rate:g}{" = max" if args.rate == 0 else ""})',
-                                     total=total)
-            for bag in bags:
-                progress.update(task, description=f'{bag.name} (domain {domain})')
-                try:
-                    _replay_bag(bag, pubs, args.rate, progress, task, AnyReader, sent,
-                                _restamper(node, args.restamp))
-                except KeyboardInterrupt:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - a bag broken mid-way
-                    raise ReplayError(f'bag {bag} broke off after {sent[0]} messages: '
-                                      f'{type(exc).__name__}: {exc}') from None
-            progress.update(task, completed=sent[0])
+            _replay_bags(bags, pubs, plans, args, domain, progress, node, sent)
         for pub in pubs.values():
             pub.wait_for_all_acked(Duration(seconds=5.0))
         time.sleep(max(0.0, args.linger))
@@ -263,6 +231,60 @@ def replay(args: argparse.Namespace) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def _publishers(node: Any, plans: dict[str, Any], depth: int) -> dict[str, Any]:
+    """One publisher per planned topic whose message type is installed (the others are
+    skipped with a warning); ReplayError when none is.
+    """
+    pubs: dict[str, Any] = {}
+    for topic, plan in plans.items():
+        try:
+            cls = message_class(plan.msgtype)
+        except (ImportError, AttributeError):
+            print(f'warning: {topic}: type {plan.msgtype} not installed, skipped',
+                  file=sys.stderr)
+            continue
+        pubs[topic] = node.create_publisher(cls, topic, topic_qos(plan, depth))
+    if not pubs:
+        raise ReplayError('no replayable topic (message types not installed)')
+    return pubs
+
+
+def _wait_for_subscribers(pubs: dict[str, Any], wait_s: float) -> None:
+    """Wait up to ``wait_s`` [s] until every publisher has a subscriber."""
+    deadline = time.monotonic() + max(0.0, wait_s)
+    waited = False
+    while time.monotonic() < deadline and not all(
+            p.get_subscription_count() > 0 for p in pubs.values()):
+        waited = True
+        time.sleep(0.02)
+    if waited and any(p.get_subscription_count() > 0 for p in pubs.values()):
+        time.sleep(SETTLE_S)  # the subscribers' side of the match completes too
+
+
+def _replay_bags(bags: list[Path], pubs: dict[str, Any], plans: dict[str, Any],
+                 args: argparse.Namespace, domain: int, progress: Any, node: Any,
+                 sent: list[int]) -> None:
+    """Publish every bag's messages in turn (``sent[0]`` counts them); ReplayError for
+    a bag that breaks off.
+    """
+    from rosbags.highlevel import AnyReader
+    total = sum(plans[t].count for t in pubs)
+    task = progress.add_task(f'replay (domain {domain}, rate '
+                             f'{args.rate:g}{" = max" if args.rate == 0 else ""})',
+                             total=total)
+    for bag in bags:
+        progress.update(task, description=f'{bag.name} (domain {domain})')
+        try:
+            _replay_bag(bag, pubs, args.rate, progress, task, AnyReader, sent,
+                        _restamper(node, args.restamp))
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a bag broken mid-way
+            raise ReplayError(f'bag {bag} broke off after {sent[0]} messages: '
+                              f'{type(exc).__name__}: {exc}') from None
+    progress.update(task, completed=sent[0])
 
 
 #: The message type ``--restamp`` restamps.

@@ -76,6 +76,38 @@ def state(n: int, y, v, names=JOINTS) -> JointState:
     return msg
 
 
+def drive_trial(probe, states, pd, expected_tc, ref, rng, k: int, commands):
+    """Play the plant through trial k (state 0 resent until answered; in trial 0 state 50
+    also with the joints swapped, which must be refused); returns the commands' efforts
+    and the numpy TrialController's, one row per sample.
+    """
+    n = ref.position.shape[1]
+    got, expected = [], []
+    for i in range(n):
+        y = ref.position[:, i] + 1e-4 * rng.standard_normal(2)
+        v = ref.velocity[:, i] + 1e-3 * rng.standard_normal(2)
+        if i == 0:   # resend state 0 until the controller has armed (as slider_sim does)
+            def answered(y=y, v=v, k=k):
+                if not commands(k, 0):
+                    states.publish(state(0, y, v))
+                return commands(k, 0)
+            cmd = probe.wait_for(answered, 10.0, f'command 0 of trial {k}')[0]
+        else:
+            if i == 50 and k == 0:  # the joints in the other order: refused, counted bad
+                states.publish(state(i, y[::-1], v[::-1], names=JOINTS[::-1]))
+                wait_until(lambda: "slider/state names joints ['gantry_y', 'gantry_x']"
+                           in pd.log_text(), 10.0,
+                           what='the wrong joint names to be refused')
+                assert not commands(k, i) and pd.is_running()
+            states.publish(state(i, y, v))
+            cmd = probe.wait_for(lambda i=i, k=k: commands(k, i) and commands(k, i)[0],
+                                 10.0, f'command {i} of trial {k}')
+        assert list(cmd.name) == ['gantry_x_motor', 'gantry_y_motor']
+        got.append(list(cmd.effort))
+        expected.append(expected_tc.receive(i * DT_NS, y, v).tolist())
+    return got, expected
+
+
 @needs_joint_reference
 def test_two_joint_controller_answers_both_motors_as_the_numpy_controller(
         launch_node, ros_node) -> None:
@@ -134,29 +166,7 @@ def test_two_joint_controller_answers_both_motors_as_the_numpy_controller(
                        what='the controller to get Δu_1')
         expected_tc.arm(k, ref, du, phase)
         start.publish(trial_start_msg(k, k, phase=int(phase)))
-        got, expected = [], []
-        for i in range(n):
-            y = ref.position[:, i] + 1e-4 * rng.standard_normal(2)
-            v = ref.velocity[:, i] + 1e-3 * rng.standard_normal(2)
-            if i == 0:   # resend state 0 until the controller has armed (as slider_sim does)
-                def answered(y=y, v=v, k=k):
-                    if not commands(k, 0):
-                        states.publish(state(0, y, v))
-                    return commands(k, 0)
-                cmd = probe.wait_for(answered, 10.0, f'command 0 of trial {k}')[0]
-            else:
-                if i == 50 and k == 0:  # the joints in the other order: refused, counted bad
-                    states.publish(state(i, y[::-1], v[::-1], names=JOINTS[::-1]))
-                    wait_until(lambda: "slider/state names joints ['gantry_y', 'gantry_x']"
-                               in pd.log_text(), 10.0,
-                               what='the wrong joint names to be refused')
-                    assert not commands(k, i) and pd.is_running()
-                states.publish(state(i, y, v))
-                cmd = probe.wait_for(lambda i=i, k=k: commands(k, i) and commands(k, i)[0],
-                                     10.0, f'command {i} of trial {k}')
-            assert list(cmd.name) == ['gantry_x_motor', 'gantry_y_motor']
-            got.append(list(cmd.effort))
-            expected.append(expected_tc.receive(i * DT_NS, y, v).tolist())
+        got, expected = drive_trial(probe, states, pd, expected_tc, ref, rng, k, commands)
         np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-12,
                                    err_msg=f'trial {k}')
         data = probe.wait_for(lambda k=k: trial_data(k), 10.0, f'trial data {k}')

@@ -189,13 +189,13 @@ class SliderSimulation:
         self._noise_now = self._next_noise()
 
     # ------------------------------------------------------------ internals
-    def _held_force(self, external_force_n: float) -> float | None:
-        """The force held over this sample [N]: the band-limited force plus
-        ``external_force_n``; None when both are off.
+    def _held_force(self, external_force_n: float) -> float:
+        """The force held over this sample [N]: the band-limited force (when on) plus
+        ``external_force_n`` (called when one of them is on).
         """
         band = self._band
         if band is None:
-            return float(external_force_n) if external_force_n else None
+            return float(external_force_n)
         if external_force_n:
             return band.at(self.n) + float(external_force_n)
         return band.at(self.n)
@@ -211,9 +211,8 @@ class SliderSimulation:
         p00, p01, p10, p11 = self._p00, self._p01, self._p10, self._p11
         gc0, gc1, gd0, gd1 = self._gc0, self._gc1, self._gd0, self._gd1
         ui0, ui1 = self._gi0 * i, self._gi1 * i
-        fb = self._held_force(external_force_n) \
-            if self._band is not None or external_force_n else None
-        if fb is not None:  # forces held over the sample
+        if self._band is not None or external_force_n:  # forces held over the sample
+            fb = self._held_force(external_force_n)
             for j in range(self.substeps):
                 fc = -dc * tanh(slope * v)
                 fd = fb if dist is None else dist.force_at(t0 + j * h) + fb

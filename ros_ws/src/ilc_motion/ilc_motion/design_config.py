@@ -21,7 +21,8 @@ from ilc_motion_common.params import BUILTIN_PARAMETERS, flat_parameters, joint_
 from trajectory_server.trajectory_server_node import build_reference
 
 from .experiment import PAPER_EXPERIMENT as DEFAULT_CONFIG
-from .experiment import SHARED_PARAMETERS, node_defaults
+from .experiment import node_defaults
+from .graph_table import SHARED_PARAMETERS
 from .law_flags import law_overrides
 from .study_view import ALL_LAWS
 

@@ -1,6 +1,8 @@
 """An experiment as data: its settings (:class:`ExperimentConfig`, the experiment YAML
-overridden by the CLI), the graph table (which nodes, which packages, which endpoints
-make a node "up") and the quantities several nodes share.
+overridden by the CLI), the trial plan (phases), the nodes' parameters checked against
+their specs and the launch specs. The graph table (which nodes, which packages, which
+endpoints make a node "up", the quantities several nodes share) is
+:mod:`.graph_table`'s, re-exported here; whether a run is the paper's, :mod:`.paper_setup`.
 
 Nothing here starts a process or touches ROS; :mod:`ilc_motion.orchestrator` runs it.
 """
@@ -13,66 +15,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-from ilc_composition import RECORD_TAP
-from ilc_motion_common import topics
-
 from .errors import ExperimentError
+from .graph_table import (GRAPH, NODE_ENDPOINTS, NODE_MODULES, NODE_NAMES,  # noqa: F401
+                          NOT_IN_LOOP, ORCHESTRATOR_NODE, SHARED_PARAMETERS, TOPIC_PRODUCERS)
 from .launcher import NodeSpec
 from .repo import CONFIG_DIR
 
-#: (node name, package, executable) of the graph, in start order.
-GRAPH: tuple[tuple[str, str, str], ...] = (
-    ('trajectory_server', 'trajectory_server', 'trajectory_server'),
-    ('slider_sim', 'slider_sim', 'slider_sim'),
-    ('pd_controller', 'ilc_controller', 'pd_controller'),
-    ('ilc_learner', 'ilc_controller', 'ilc_learner'),
-)
-NODE_NAMES = tuple(name for name, _, _ in GRAPH)
-#: The module of each node whose ``PARAMETERS`` (ParamSpecs) declare its parameters:
-#: the one home of every default, range and description.
-NODE_MODULES: dict[str, str] = {
-    'trajectory_server': 'trajectory_server.trajectory_server_node',
-    'slider_sim': 'slider_sim.sim_params',
-    'pd_controller': 'ilc_controller.pd_controller_params',   # no rclpy
-    'ilc_learner': 'ilc_controller.learner_params',   # no rclpy: the CLI reads it
-}
-
 DESIGN_CHECKS = ('refuse', 'warn', 'off')
-
-#: Endpoints each node must have (again) before it counts as up: (topic, 'pub'|'sub').
-NODE_ENDPOINTS: dict[str, tuple[tuple[str, str], ...]] = {
-    'trajectory_server': ((topics.REFERENCE, 'pub'),),
-    'slider_sim': ((topics.TRIAL_START, 'sub'), (topics.SLIDER_STATE, 'pub'),
-                   (topics.SLIDER_COMMAND, 'sub')),
-    'pd_controller': ((topics.TRIAL_START, 'sub'), (topics.SLIDER_STATE, 'sub'),
-                      (topics.SLIDER_COMMAND, 'pub'), (topics.TRIAL_DATA, 'pub'),
-                      (topics.FEEDFORWARD, 'sub'), (topics.REFERENCE, 'sub')),
-    'ilc_learner': ((topics.TRIAL_DATA, 'sub'), (topics.FEEDFORWARD, 'pub'),
-                    (topics.REFERENCE, 'sub')),
-    RECORD_TAP: ((topics.RECORDED_SAMPLES, 'pub'),),   # lockstep_host's third node
-}
-#: The orchestrator's own node (it publishes trial/start).
-ORCHESTRATOR_NODE = 'ilc_orchestrator'
-#: Topic -> the node that publishes it: what a refusal of a message on it names the
-#: other publishers against (the recorder's, see ilc_motion.recorder).
-TOPIC_PRODUCERS: dict[str, str] = {
-    **{topic: node for node, endpoints in NODE_ENDPOINTS.items()
-       for topic, kind in endpoints if kind == 'pub'},
-    topics.TRIAL_START: ORCHESTRATOR_NODE,
-    topics.COMMAND_TIMING: 'slider_sim',   # wall-clock trials only
-}
-#: Nodes a running trial does not need (restarted once the trial's data is in).
-NOT_IN_LOOP = frozenset({'ilc_learner', 'trajectory_server'})
-
-#: Quantities several nodes declare that must agree: parameter -> nodes. An experiment
-#: sets one once, under ``shared:`` (or ``--set shared.<param>=<value>``), and the
-#: orchestrator gives it to every node listed; a node section setting it is refused.
-SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
-    'dt_s': ('trajectory_server', 'slider_sim'),
-    'current_limit_a': ('slider_sim', 'pd_controller', 'ilc_learner'),
-    'joint_names': ('trajectory_server', 'slider_sim', 'pd_controller', 'ilc_learner'),
-}
 
 
 @dataclass
@@ -422,34 +371,3 @@ def node_specs(config: ExperimentConfig, run_dir: Path, key_file: Path | None = 
 #: The paper's experiment (``make run``'s default): the report judges a run against the
 #: paper's figures only when the run is this experiment.
 PAPER_EXPERIMENT = CONFIG_DIR / 'default_experiment.yaml'
-#: Experiment settings that change what a run measures (the others: timeouts,
-#: recording, process layout, do not).
-_SETUP_KEYS = ('name', 'iterations', 'tolerance_m', 'pd_only', 'lffc_trials')
-#: Node parameters that belong to the run, not to the setup.
-_RUN_LOCAL = frozenset({'storage_dir', 'graph_key_file', 'resume'})
-
-
-def paper_setup(config: ExperimentConfig, effective: Mapping[str, Mapping[str, Any]]
-                ) -> dict[str, Any]:
-    """Is this run the paper's experiment (:data:`PAPER_EXPERIMENT`)? Compares the
-    experiment's name, iterations, tolerance and PD-only flag and every effective node
-    parameter (but the run-local ones) with the paper file's.
-
-    Returns:
-        ``{'is_paper': bool, 'file': path, 'differences': ['<key> = <run> (paper: <value>)']}``
-        (written to params.yaml; the report reads it).
-    """
-    try:
-        paper = ExperimentConfig.from_yaml(PAPER_EXPERIMENT)
-    except (OSError, yaml.YAMLError, ExperimentError) as exc:
-        return {'is_paper': False, 'file': str(PAPER_EXPERIMENT),
-                'differences': [f'the paper experiment file cannot be read: {exc}']}
-    _, paper_effective = node_specs(paper, Path('.'))
-    diffs = [f'{key} = {getattr(config, key)!r} (paper: {getattr(paper, key)!r})'
-             for key in _SETUP_KEYS if getattr(config, key) != getattr(paper, key)]
-    for node in NODE_NAMES:
-        run, ref = effective.get(node, {}), paper_effective[node]
-        for key in sorted((set(run) | set(ref)) - _RUN_LOCAL):
-            if run.get(key) != ref.get(key):
-                diffs.append(f'{node}.{key} = {run.get(key)!r} (paper: {ref.get(key)!r})')
-    return {'is_paper': not diffs, 'file': str(PAPER_EXPERIMENT), 'differences': diffs}

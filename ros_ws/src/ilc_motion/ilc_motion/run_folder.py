@@ -22,7 +22,7 @@ from typing import Any, Iterator
 
 import yaml
 
-from .experiment import paper_setup
+from .paper_setup import paper_setup
 from .phase_timings import PHASE_TIMINGS_KEY
 from .reference_start import start_summary
 from .repo import REPO_ROOT

@@ -36,8 +36,9 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .errors import ExperimentError, NodeDied, Rerun
-from .experiment import NODE_ENDPOINTS, NOT_IN_LOOP, ExperimentConfig
+from .experiment import ExperimentConfig
 from .fault_record import FaultRecord, SignalDeferral
+from .graph_table import NODE_ENDPOINTS, NOT_IN_LOOP
 from .launcher import NodeProcess, NodeSpec, wait_until
 
 #: ``on_event(event, k, orchestrator)`` hook (tests: fault injection; the third argument

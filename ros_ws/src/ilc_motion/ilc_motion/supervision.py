@@ -38,8 +38,9 @@ from typing import Any, Callable
 from .errors import ExperimentError, NodeDied, Rerun
 from .experiment import ExperimentConfig
 from .fault_record import FaultRecord, SignalDeferral
+from .graph_ready import wait_graph_ready
 from .graph_table import NODE_ENDPOINTS, NOT_IN_LOOP
-from .launcher import NodeProcess, NodeSpec, wait_until
+from .launcher import NodeProcess, NodeSpec
 
 #: ``on_event(event, k, orchestrator)`` hook (tests: fault injection; the third argument
 #: is the running :class:`ilc_motion.orchestrator.Orchestrator`, typed Any so that this
@@ -131,68 +132,12 @@ class Supervisor:
         return '\n'.join(parts)
 
     def wait_ready(self) -> int:
-        """Wait for the graph; returns the first trial index (the first feed-forward tag)."""
-        control = self._control
-        assert control is not None
-        timeout = self.config.ready_timeout_s
-        deadline = time.monotonic() + timeout
-
-        def remaining() -> float:
-            return max(0.1, deadline - time.monotonic())
-
-        def stage(what: str, predicate: Callable[[], bool]) -> None:
-            if not control.wait_for(predicate, remaining(), check=self.check_nodes):
-                raise ExperimentError(
-                    f'graph not ready after {timeout:.0f} s: {what}\n' + self._log_tails())
-
-        stage('no reference received from trajectory_server',
-              lambda: control.reference is not None or control.reference_error is not None)
-        if control.reference_error:
-            raise ExperimentError(f'reference rejected: {control.reference_error}')
-        stage('no feed-forward received from ilc_learner',
-              lambda: bool(control.feedforward_tags))
-        first = min(control.feedforward_tags)
-        from ilc_motion_common import topics
-        needs = [
-            (topics.TRIAL_START, 'sub', {'slider_sim', 'pd_controller'}),
-            (topics.SLIDER_STATE, 'pub', {'slider_sim'}),
-            (topics.SLIDER_STATE, 'sub', {'pd_controller'}),
-            (topics.SLIDER_COMMAND, 'pub', {'pd_controller'}),
-            (topics.SLIDER_COMMAND, 'sub', {'slider_sim'}),
-            (topics.TRIAL_DATA, 'sub', {'ilc_learner'}),
-        ]
-        from .composed import in_process_endpoints
-        in_process = in_process_endpoints(self.config.composed)
-        needs = [(topic, kind, {n for n in nodes if (n, topic, kind) not in in_process})
-                 for topic, kind, nodes in needs]
-        if self._recorder is not None:
-            from .composed import batched_topics, recorder_source
-            recorder = {self._recorder.get_name()}
-            batched = batched_topics(self.config.composed)
-            needs += [(topic, 'sub', recorder)
-                      for topic in (topics.SLIDER_STATE, topics.SLIDER_COMMAND)
-                      if topic not in batched]
-            if batched:
-                needs += [(topics.RECORDED_SAMPLES, 'pub', {recorder_source()}),
-                          (topics.RECORDED_SAMPLES, 'sub', recorder)]
-
-        def matched() -> bool:
-            return all(nodes <= control.node_names_on(topic, kind) for topic, kind, nodes in needs)
-
-        def count_matched() -> bool:
-            # Our own publisher is matched with the plant and the controller (+ recorder).
-            want = 2 + (1 if self._recorder is not None else 0)
-            return control.start_pub.get_subscription_count() >= want
-
-        try:
-            wait_until(lambda: (self.check_nodes() or True) and matched() and count_matched(),
-                       remaining(), poll_s=0.02, what='plant and controller topics matched')
-        except TimeoutError as exc:
-            missing = [f'{kind} {topic}: {sorted(nodes - control.node_names_on(topic, kind))}'
-                       for topic, kind, nodes in needs
-                       if not nodes <= control.node_names_on(topic, kind)]
-            raise ExperimentError(f'{exc}; missing {missing}\n' + self._log_tails()) from None
-        return first
+        """Wait for the graph (:func:`.graph_ready.wait_graph_ready`); returns the first
+        trial index (the first feed-forward tag).
+        """
+        assert self._control is not None
+        return wait_graph_ready(self.config, self._control, self._recorder, self.check_nodes,
+                                self._log_tails)
 
     def _restart_node(self, died: NodeDied) -> int:
         """Start ``died.name`` again with the same parameters (the learner with

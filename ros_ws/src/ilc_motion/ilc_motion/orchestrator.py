@@ -6,18 +6,20 @@ ready (reference latched and received, feed-forward of the first trial received,
 plant and controller subscriptions matched), then runs trial 0 (PD only) and ILC
 iterations 1, 2, ... following the lockstep protocol of docs/ARCHITECTURE.md:
 
-for every trial k: start the bag ``bags/trial_<k>``, publish ``trial/start`` k,
-wait for ``ilc/trial_data`` k and ``ilc/feedforward`` k + 1, wait until the bag
-holds N + 1 states and N commands, close the bag, compute max|e|, RMS and
-ε = Σ|r − y| and print a progress line.
+for every trial k (:class:`.trial_run.TrialRunner`): start the bag ``bags/trial_<k>``,
+publish ``trial/start`` k, wait for ``ilc/trial_data`` k and ``ilc/feedforward`` k + 1,
+wait until the bag holds N + 1 states and N commands, close the bag, compute max|e|,
+RMS and ε = Σ|r − y| and print a progress line.
 
-The jobs around it live in their own modules: the experiment and the graph table
-(:mod:`.experiment`), the control node (:mod:`.control`), faults, restarts and reruns
-(:class:`.supervision.Supervisor`, while the graph runs; its module describes them; the
-record of them: :mod:`.fault_record`), the run folder (:mod:`.run_folder`), the
-bag-completeness policy (:mod:`.bag_policy`), the law-settings check before anything
-starts (:mod:`.settings_gate`), the design check (:mod:`.design_check`) and the console
-(:mod:`.console`).
+The jobs around it live in their own modules, each a collaborator built with what it
+needs: the experiment (:mod:`.experiment`, :mod:`.graph_table`), the control node and
+the recorder (:mod:`.control`, started and stopped by :mod:`.graph_start`), faults,
+restarts and reruns (:class:`.supervision.Supervisor`, while the graph runs; the record
+of them: :mod:`.fault_record`), what the run writes to its folder
+(:class:`.run_folder.RunFolder`), its disk and a resumed run
+(:class:`.run_guards.RunGuards`), the bag-completeness policy (:mod:`.bag_policy`), the
+law-settings check before anything starts (:mod:`.settings_gate`), the design check
+(:mod:`.design_check`) and the console (:mod:`.console`).
 
 Trust: the run folder holds ``graph.key`` (mode 0600); every node gets its path
 (``graph_key_file``) and refuses steering messages without its tag
@@ -28,14 +30,11 @@ trial applied is the learner's Δu_k; a trial that applied another one is an eve
 """
 from __future__ import annotations
 
-import os
-import threading
 import time
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from .bag_policy import bag_holds_trial, check_bag
 from .console import print_progress, print_progress_header
 from .control import _Control, foreign_feedforward
 from .design_check import check_design
@@ -45,13 +44,17 @@ from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
                          ExperimentConfig, check_shared_parameters, config_with_overrides,
                          load_node_defaults, merge_node_overrides, node_specs,
                          plan_excitation, resolve_shared, trial_phase)
-from .launcher import DomainLease, LaunchError, NodeProcess, NodeSpec, wait_until
-from .reference_start import check_reference_start, start_error_row
+from .launcher import DomainLease, LaunchError, NodeProcess, NodeSpec
+from .reference_start import check_reference_start
+from .phase_timings import PHASE_TIMINGS_KEY
+from .reference_start import start_summary
 from .run_folder import DEFAULT_RUNS_DIR, RunFolder, TrialResult
 from .run_guards import RunGuards
 from .settings_gate import check_settings_first
 from .fault_record import FaultRecord, SignalDeferral
+from .graph_start import start_ros, stop_graph
 from .supervision import EventHook, SupervisedGraph, Supervisor
+from .trial_run import TrialRunner
 
 __all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused',
            'SettingsRefused', 'NodeDied',
@@ -60,7 +63,7 @@ __all__ = ['Orchestrator', 'ExperimentConfig', 'ExperimentError', 'DesignRefused
            'load_node_defaults']
 
 
-class Orchestrator(RunGuards, RunFolder):
+class Orchestrator:
     """Runs one experiment; use :meth:`run` (it cleans up in ``finally``).
 
     Args:
@@ -96,7 +99,7 @@ class Orchestrator(RunGuards, RunFolder):
         self.faults = FaultRecord(self.console)  # faults and what was done about them
         self.signals = SignalDeferral()
         self._supervisor: Supervisor | None = None  # while the graph runs
-        self.aborted_bags: list[str] = []        # bags set aside (trial run again)
+        self._trials: TrialRunner | None = None      # while the graph runs
         self.foreign_feedforward_trials: list[int] = []  # applied Δu was not the learner's
         self._key: Any = None                    # the run's GraphKey
         self._context: Any = None
@@ -109,11 +112,17 @@ class Orchestrator(RunGuards, RunFolder):
         self.start_errors: dict[int, dict[str, Any]] = {}   # per trial: start vs rest
         self.phase_s: dict[str, float] = {}  # 'start' (processes -> graph ready), 'trials' [s]
         self.timing_probe: dict[str, Any] | None = None  # wall clock over DDS: the probe
+        self.folder = RunFolder(self.run_dir, config)   # what the run writes to its folder
+        self.guards = RunGuards(self.folder, config, self.console)  # disk and resume
+        self._design_plot: Any = None  # convergence.png of the design check, written at the end
+        self._header_printed = False
 
     events = property(lambda self: self.faults.events, doc='FaultRecord.events')
     restarts = property(lambda self: self.faults.restarts, doc='FaultRecord.restarts')
     trial_reruns = property(lambda self: self.faults.trial_reruns,
                             doc='FaultRecord.trial_reruns')
+    aborted_bags = property(lambda self: self.folder.aborted_bags,
+                            doc='bags set aside (their trial ran again), from run_dir')
     pending_interrupt = property(lambda self: self.signals.pending,
                                  doc='a signal deferred by a critical section')
 
@@ -134,7 +143,7 @@ class Orchestrator(RunGuards, RunFolder):
     def _rewind(self, k: int) -> int:
         """Forget the results of trials >= k (their bags are set aside); returns k."""
         for res in [r for r in self.results if r.k >= k]:
-            self._set_aside(self.run_dir / 'bags' / f'trial_{res.k:04d}')
+            self.folder.set_aside(self.run_dir / 'bags' / f'trial_{res.k:04d}')
         self.results = [r for r in self.results if r.k < k]
         return k
 
@@ -147,60 +156,14 @@ class Orchestrator(RunGuards, RunFolder):
         """Run the experiment. Raises ExperimentError (or KeyboardInterrupt); every node
         is stopped and every bag closed in any case.
         """
-        cfg = self.config
         # law settings that cannot work (Nyquist, the model-free bound, ...): refused
         # before the run folder and any node process exist
-        check_settings_first(cfg, self.console)
-        self._check_resume_first()  # a resumed run must have trials left (SettingsRefused)
-        self._check_disk_first()   # DiskFull before the run folder and any node exist
-        plot = None  # convergence.png of the design check, written at the end
+        check_settings_first(self.config, self.console)
+        self.guards.check_resume_first()  # a resumed run must have trials left
+        self.guards.check_disk_first()   # DiskFull before the run folder and any node exist
         try:
-            domain_id = self._open_run_folder()  # folder, domain, graph key, params.yaml
-            if self._wall_clock and not cfg.composed:   # before any node: a quiet machine
-                self._probe_timing(domain_id)
-            t_start = time.monotonic()
-            self._start_graph(domain_id)  # node processes, control node, recorder
-            # While the node processes start: refuse a flagged ILC design (the nodes are
-            # stopped in ``finally``; no trial has run).
-            learner = self.effective_params.get('ilc_learner', {})
-            plot = check_design(cfg, self.run_dir, self.console,
-                                learning=bool(learner.get('enabled', True)))
-            first = self.supervisor.wait_ready()  # the first trial: 0, or where a learner resumed
-            self._keep_earlier_rows(first)
-            t_ready = time.monotonic()
-            self.phase_s['start'] = t_ready - t_start
-            self._reference_ready(first, self.phase_s['start'])
-            last = cfg.iterations  # trials 0 .. iterations (a resumed run ends there too)
-            k = first
-            header = True
-            while k <= last:
-                try:
-                    self.supervisor.check_nodes()  # a node that died between trials
-                    self._check_room(k)   # DiskFull: no room for trial k
-                    res = self._run_trial(k)
-                except NodeDied as died:  # the plant or the controller died in trial k
-                    self._died_of_full_disk(died)
-                    self.faults.current_trial = k
-                    resumed = self.supervisor.recover(died, k)  # <= k
-                    k = self._rewind(resumed) if resumed < k else k
-                    continue
-                except Rerun as rerun:
-                    self.faults.note('trial_rerun', None, rerun.reason)
-                    k = self._rewind(rerun.k)
-                    continue
-                with self.signals.uninterruptible():
-                    self.results.append(res)
-                    self._write_summary()
-                if header:
-                    print_progress_header(self.console)
-                    header = False
-                print_progress(self.console, res)
-                self._hook('trial_done', k)
-                if cfg.tolerance_m > 0 and res.max_abs_error_m <= cfg.tolerance_m:
-                    self.console.print(f'[green]max|e| {res.max_abs_error_m:.3e} m <= tolerance '
-                                       f'{cfg.tolerance_m:.3e} m after trial {k}[/]')
-                    break
-                k += 1
+            first, t_ready = self._start()
+            self._trial_loop(first)
             self.phase_s['trials'] = time.monotonic() - t_ready
             return self.results
         except LaunchError as exc:
@@ -214,11 +177,98 @@ class Orchestrator(RunGuards, RunFolder):
             try:
                 self.shutdown()
                 if self.results or self.events:
-                    self._write_summary_if_room()
-                if plot is not None:
-                    plot()
+                    RunGuards.write_if_room(self._write_summary)
+                if self._design_plot is not None:
+                    self._design_plot()
             finally:
                 self.signals.critical -= 1
+
+    def _start(self) -> tuple[int, float]:
+        """Run folder, timing probe, node processes, design check, graph ready; returns
+        the first trial (0, or where a resumed learner goes on) and when the graph was
+        ready (time.monotonic() [s]).
+        """
+        domain_id = self._open_run_folder()  # folder, domain, graph key, params.yaml
+        if self._wall_clock and not self.config.composed:  # before any node: a quiet machine
+            self.timing_probe = self.guards.probe_timing(domain_id, self.effective_params)
+        t_start = time.monotonic()
+        self._start_graph(domain_id)  # node processes, control node, recorder
+        # While the node processes start: refuse a flagged ILC design (the nodes are
+        # stopped in ``finally``; no trial has run).
+        learner = self.effective_params.get('ilc_learner', {})
+        self._design_plot = check_design(self.config, self.run_dir, self.console,
+                                         learning=bool(learner.get('enabled', True)))
+        first = self.supervisor.wait_ready()  # the first trial: 0, or where a learner resumed
+        rows = self.guards.earlier_rows(first)
+        if rows is not None:
+            self.results = rows
+        t_ready = time.monotonic()
+        self.phase_s['start'] = t_ready - t_start
+        self._reference_ready(first, self.phase_s['start'])
+        return first, t_ready
+
+    def _trial_loop(self, first: int) -> None:
+        """Trials ``first`` .. iterations (a resumed run ends there too), each run again
+        after a fault, until the last or the tolerance.
+        """
+        cfg = self.config
+        k = first
+        while k <= cfg.iterations:
+            res, k = self._attempt(k)
+            if res is None:
+                continue   # k: the trial to run (again)
+            self._record(res)
+            if cfg.tolerance_m > 0 and res.max_abs_error_m <= cfg.tolerance_m:
+                self.console.print(f'[green]max|e| {res.max_abs_error_m:.3e} m <= tolerance '
+                                   f'{cfg.tolerance_m:.3e} m after trial {k}[/]')
+                break
+            k += 1
+
+    def _attempt(self, k: int) -> tuple[TrialResult | None, int]:
+        """Run trial k once: (its result, k), or (None, the trial to run next) after a
+        node died (restarted) or the trial is to run again.
+        """
+        try:
+            self.supervisor.check_nodes()  # a node that died between trials
+            control = self._control
+            self.guards.check_room(k, None if control is None else control.reference)
+            return self._run_trial(k), k
+        except NodeDied as died:  # the plant or the controller died in trial k
+            self.guards.died_of_full_disk(died)
+            self.faults.current_trial = k
+            resumed = self.supervisor.recover(died, k)  # <= k
+            return None, (self._rewind(resumed) if resumed < k else k)
+        except Rerun as rerun:
+            self.faults.note('trial_rerun', None, rerun.reason)
+            return None, self._rewind(rerun.k)
+
+    def _record(self, res: TrialResult) -> None:
+        """Keep trial ``res.k``'s result, write the summary, print its progress line."""
+        with self.signals.uninterruptible():
+            self.results.append(res)
+            self._write_summary()
+        if not self._header_printed:
+            print_progress_header(self.console)
+            self._header_printed = True
+        print_progress(self.console, res)
+        self._hook('trial_done', res.k)
+
+    def _write_summary(self) -> None:
+        """summary.csv / summary.json (:meth:`RunFolder.write_summary`)."""
+        record: dict[str, Any] = {
+            'events': self.events, 'restarts': self.restarts,
+            'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
+            'foreign_feedforward_trials': self.foreign_feedforward_trials,
+            PHASE_TIMINGS_KEY: dict(self.phase_s)}
+        if self.timing_probe is not None:
+            record['timing_probe'] = self.timing_probe
+        record.update(start_summary(self.reference_start, self.start_errors, self.results))
+        self.folder.write_summary(self.results, self.n_samples, self.dt_s, record)
+
+    def _write_processes(self) -> None:
+        """processes.json (:meth:`RunFolder.write_processes`)."""
+        self.folder.write_processes(self.processes, self._lease.domain_id if self._lease
+                                    else None, self.restarts)
 
     @property
     def _wall_clock(self) -> bool:
@@ -227,86 +277,17 @@ class Orchestrator(RunGuards, RunFolder):
 
     # -- one trial ------------------------------------------------------------------------
     def _run_trial(self, k: int) -> TrialResult:
-        from ilc_motion_common import topics
-        control = self._control
-        assert control is not None and control.reference is not None
-        n = control.reference.n
-        recorder = self._recorder
-        bag_path = self.run_dir / 'bags' / f'trial_{k:04d}'
+        """Run trial k (:class:`.trial_run.TrialRunner`), keep its start error and a lost
+        sample's message.
+        """
+        assert self._trials is not None, 'the graph has not started'
         self.faults.current_trial = k
-        control.forget_trial(k)  # a rerun waits for fresh data
-        self._set_aside(bag_path)  # a bag of an earlier, abandoned run of trial k
-        ff_replayed = 0  # the latched Δu_k the recorder re-wrote at bag start
-        summary = None
-        aborted = True  # until the trial's data and Δu_{k+1} are in
-        try:
-            if recorder is not None:
-                with self.signals.uninterruptible():
-                    self._start_trial_bag(bag_path, k)
-                    ff_replayed = recorder.bag_count(topics.FEEDFORWARD)
-            t0 = time.monotonic()
-            control.publish_start(k, n)
-            self._hook('trial_started', k)
-            timeout = self.config.trial_timeout_s
-            # The plant and the controller run the trial; the learner and the reference
-            # server are not in the loop: if they die now, they are restarted after it.
-            usual = self.results[-1].trial_wall_s if self.results else 0.0
-            if not self.supervisor.await_trial_data(k, n, timeout, usual):
-                self.supervisor.stalled(k, timeout)
-            wall = control.trial_data_time[k] - t0
-            self._hook('trial_data', k)
-            timing = self.supervisor.check_command_timing(k, timeout)
-            self._check_applied_feedforward(k)
-            self.supervisor.await_feedforward(k + 1, timeout)
-            aborted = False
-            if recorder is not None:
-                dt_ns = control.reference.dt_ns
-                try:
-                    wait_until(lambda: self._disk_ok(recorder) and bag_holds_trial(
-                                   recorder, dt_ns, n, ff_replayed, self._wall_clock),
-                               self.config.bag_drain_timeout_s, poll_s=0.005,
-                               what='the recorder to hold the whole trial')
-                except TimeoutError:
-                    pass  # reported by the count check below
-        finally:
-            if recorder is not None:
-                with self.signals.uninterruptible():
-                    summary = self._close_trial_bag(bag_path, aborted)
-        from ilc_motion_common.array_codec import PHASE_NAMES
-        signals = control.trial_data[k]
-        phase = PHASE_NAMES.get(control.trial_phase.get(k, -1), '?')
-        control.forget_trials_before(k)
-        r, y = signals['r'], signals['y']          # (n_joints, N)
-        if r.shape[-1] != n:
-            raise ExperimentError(f'trial {k}: trial data has {r.shape[-1]} samples, '
-                                  f'reference {n}')
-        from ilc_controller.metrics import joint_metrics, trial_metrics
-        figures = trial_metrics(r, y)   # over every joint
-        per_joint = {name: m.max_abs_error_m
-                     for name, m in zip(control.joint_names, joint_metrics(r, y))}
-        self.start_errors[k] = start_error_row(k, r, y, control.reference.dt)
-        states = commands = None
-        complete = None
-        distinct = None
-        if summary is not None:
-            states = summary.count(topics.SLIDER_STATE)
-            commands = summary.count(topics.SLIDER_COMMAND)
-            complete, distinct, lost = check_bag(
-                k, bag_path, summary, n, control.reference.dt_ns,
-                self._recorder.resolve_topic_name, self.config.strict_bags, self.console,
-                self._wall_clock, feedforwards=ff_replayed + 1)
-            if lost is not None:
-                self.incomplete_bags.append(lost)
-        timing_fields = {} if timing is None else {
-            name: getattr(timing, name) for name in (
-                'commands_on_time', 'commands_late', 'commands_missing', 'latency_p50_s',
-                'latency_p99_s', 'latency_max_s')}
-        return TrialResult(k, *figures, trial_wall_s=wall, states_recorded=states,
-                           commands_recorded=commands, bag_complete=complete,
-                           states_distinct=None if summary is None else distinct,
-                           messages_refused=None if summary is None else
-                           sum(summary.unauthenticated.values()),
-                           phase=phase, max_abs_error_per_joint_m=per_joint, **timing_fields)
+        usual = self.results[-1].trial_wall_s if self.results else 0.0
+        outcome = self._trials.run(k, usual)
+        self.start_errors[k] = outcome.start_error
+        if outcome.lost is not None:
+            self.incomplete_bags.append(outcome.lost)
+        return outcome.result
 
     def _check_applied_feedforward(self, k: int) -> None:
         """A trial that applied a feed-forward other than the learner's Δu_k
@@ -334,7 +315,7 @@ class Orchestrator(RunGuards, RunFolder):
                                                                key_file)
         from .design_model import provide_design_model  # the learner's default design model
         provide_design_model(self.run_dir, self._launch_specs, self.effective_params)
-        self._write_params()
+        self.folder.write_params(self.effective_params, self._lease.domain_id)
         self.console.print(f'run folder [bold]{self.run_dir}[/] '
                            f'(ROS_DOMAIN_ID {self._lease.domain_id})')
         return self._lease.domain_id
@@ -363,39 +344,25 @@ class Orchestrator(RunGuards, RunFolder):
                            + (' (resumed)' if first else ''))
 
     def _start_ros(self, domain_id: int) -> None:
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
-
-        from .executor_thread import ExecutorThread, make_executor
-        from .recorder import BagRecorder
-        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        os.environ.pop('ROS_STATIC_PEERS', None)
-        self._context = rclpy.Context()
-        rclpy.init(context=self._context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        config = self.config
+        """The orchestrator's ROS side (:func:`.graph_start.start_ros`), then the
+        :class:`Supervisor` of the running graph.
+        """
+        cfg = self.config
         excitation = plan_excitation(self.effective_params)
-        self._control = _Control(self._context, self._key,
-                                 lambda k: trial_phase(k, config.lffc_trials, config.pd_only,
-                                                       excitation),
-                                 self.effective_params['trajectory_server']['joint_names'])
-        executor = make_executor(self._context, self.executor_kind)
-        executor.add_node(self._control.node)
-        if self.config.record:
-            from .composed import batched_topics
-            from .experiment import TOPIC_PRODUCERS
-            self._recorder = BagRecorder(context=self._context,
-                                         batched=batched_topics(self.config.composed),
-                                         graph_key=self._key, producers=TOPIC_PRODUCERS)
-            executor.add_node(self._recorder)
-        self._spinner = ExecutorThread(executor).start()
+        self._context, self._control, self._recorder, self._spinner = start_ros(
+            domain_id, cfg, self._key, self.executor_kind,
+            lambda k: trial_phase(k, cfg.lffc_trials, cfg.pd_only, excitation),
+            self.effective_params['trajectory_server']['joint_names'])
         graph = SupervisedGraph(self.processes, self.specs, self._control, self._recorder,
                                 self._spinner, domain_id)
         self._supervisor = Supervisor(
-            config, self.run_dir, graph, self.faults, self.signals,
+            cfg, self.run_dir, graph, self.faults, self.signals,
             self.effective_params.get('ilc_learner', {}), self._wall_clock,
             write_processes=self._write_processes, on_event=self._hook)
+        self._trials = TrialRunner(cfg, self.run_dir, self.console, self._control,
+                                   self._recorder, self._supervisor, self.guards,
+                                   self.signals, self._hook, self._wall_clock,
+                                   self._check_applied_feedforward)
 
     def shutdown(self) -> None:
         """Close the bag, stop every node (SIGINT first), tear ROS down, release the domain."""
@@ -403,31 +370,13 @@ class Orchestrator(RunGuards, RunFolder):
             open_bag = self._recorder.open_bag_path
             try:
                 if open_bag is not None:  # interrupted mid-trial
-                    self._close_trial_bag(open_bag, aborted=True)
+                    self.guards.close_trial_bag(self._recorder, open_bag, aborted=True)
             except Exception as exc:  # never mask the original error
                 self.console.print(f'[red]closing the bag failed: {exc!r}[/]')
-        stoppers = [threading.Thread(target=p.stop, kwargs={'timeout_s': 5.0})
-                    for p in self.processes.values()]
-        for t in stoppers:
-            t.start()
-        for t in stoppers:
-            t.join()
-        if self._spinner is not None:
-            self._spinner.stop()
-            self._spinner = None
-        for node in ([self._recorder] if self._recorder is not None else []) + \
-                ([self._control.node] if self._control is not None else []):
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
-        self._recorder = None
-        self._control = None
-        self._supervisor = None
-        if self._context is not None:
-            import rclpy
-            rclpy.try_shutdown(context=self._context)
-            self._context = None
+        stop_graph(self.processes, self._spinner, [self._recorder, self._control and
+                                                   self._control.node], self._context)
+        self._spinner = self._recorder = self._control = self._context = None
+        self._supervisor = self._trials = None
         if self._lease is not None:
             self._lease.release()
             self._lease = None

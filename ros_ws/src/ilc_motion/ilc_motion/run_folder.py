@@ -23,8 +23,6 @@ from typing import Any, Iterator
 import yaml
 
 from .paper_setup import paper_setup
-from .phase_timings import PHASE_TIMINGS_KEY
-from .reference_start import start_summary
 from .repo import REPO_ROOT
 
 DEFAULT_RUNS_DIR = REPO_ROOT / 'runs'
@@ -124,55 +122,49 @@ def _replaced(path: Path, newline: str | None = None) -> Iterator[Any]:
 
 
 class RunFolder:
-    """Mixin of :class:`ilc_motion.orchestrator.Orchestrator`: what it writes to its
-    run folder.
+    """What a run writes to its folder ``run_dir`` (created by the caller): params.yaml,
+    processes.json, summary.csv / summary.json, and the bags set aside
+    (:attr:`aborted_bags`, paths relative to ``run_dir``).
     """
 
-    run_dir: Path
-    config: Any
-    effective_params: dict[str, dict[str, Any]]
-    processes: dict[str, Any]
-    restarts: dict[str, int]
-    results: list[TrialResult]
-    events: list[dict[str, Any]]
-    aborted_bags: list[str]
-    trial_reruns: dict[int, int]
-    foreign_feedforward_trials: list[int]
-    n_samples: int | None
-    dt_s: float | None
-    reference_start: dict[str, Any] | None
-    start_errors: dict[int, dict[str, Any]]
-    phase_s: dict[str, float]
-    _lease: Any
+    def __init__(self, run_dir: Path, config: Any) -> None:
+        self.run_dir = run_dir
+        self.config = config
+        self.aborted_bags: list[str] = []
 
-    def _write_params(self) -> None:
+    def write_params(self, effective_params: dict[str, dict[str, Any]],
+                     domain_id: int | None) -> None:
+        """``params.yaml``: the experiment, every node's effective parameters, host, git
+        state, versions and whether it is the paper's set-up.
+        """
         doc = {
             'experiment': dataclasses.asdict(self.config),
-            'nodes': self.effective_params,
-            'domain_id': self._lease.domain_id if self._lease else None,
+            'nodes': effective_params,
+            'domain_id': domain_id,
             'run_dir': str(self.run_dir.resolve()),
             'started': datetime.now().isoformat(timespec='seconds'),
             'host': platform.node(),
             'cpus': os.cpu_count(),
             'git': git_state(),
             'versions': versions(),
-            'paper_setup': paper_setup(self.config, self.effective_params),
+            'paper_setup': paper_setup(self.config, effective_params),
         }
         with open(self.run_dir / 'params.yaml', 'w') as handle:
             yaml.safe_dump(doc, handle, sort_keys=False)
 
-    def _write_processes(self) -> None:
+    def write_processes(self, processes: dict[str, Any], domain_id: int | None,
+                        restarts: dict[str, int]) -> None:
         """``processes.json``: pids of the orchestrator and of the node processes."""
         doc = {'orchestrator': os.getpid(),
-               'domain_id': self._lease.domain_id if self._lease else None,
-               'nodes': {name: p.pid for name, p in self.processes.items()
+               'domain_id': domain_id,
+               'nodes': {name: p.pid for name, p in processes.items()
                          if p.process is not None},
-               'restarts': dict(self.restarts)}
+               'restarts': dict(restarts)}
         tmp = self.run_dir / 'processes.json.tmp'
         tmp.write_text(json.dumps(doc, indent=2))
         os.replace(tmp, self.run_dir / 'processes.json')
 
-    def _set_aside(self, bag: Path) -> Path | None:
+    def set_aside(self, bag: Path) -> Path | None:
         """Rename a closed bag of a trial that runs again to ``<bag>_aborted[_j]``."""
         if not bag.exists():
             return None
@@ -185,22 +177,18 @@ class RunFolder:
         self.aborted_bags.append(str(target.relative_to(self.run_dir)))
         return target
 
-    def _write_summary(self) -> None:
-        """summary.csv and summary.json, each written whole or not at all (a full disk
-        leaves the last complete one).
+    def write_summary(self, results: list[TrialResult], n_samples: int | None,
+                      dt_s: float | None, record: dict[str, Any]) -> None:
+        """summary.csv (one row per trial of ``results``) and summary.json (the name, N,
+        dt [s], the same rows, then ``record``: events, restarts, ...), each written
+        whole or not at all (a full disk leaves the last complete one).
         """
-        rows = [r.row() for r in self.results]
+        rows = [r.row() for r in results]
         with _replaced(self.run_dir / 'summary.csv', newline='') as handle:
             writer = csv.DictWriter(handle, fieldnames=csv_fields(rows))
             writer.writeheader()
             writer.writerows(csv_row(row) for row in rows)
-        doc = {'name': self.config.name, 'n_samples': self.n_samples, 'dt_s': self.dt_s,
-               'trials': rows, 'events': self.events, 'restarts': self.restarts,
-               'aborted_bags': self.aborted_bags, 'trial_reruns': self.trial_reruns,
-               'foreign_feedforward_trials': self.foreign_feedforward_trials,
-               PHASE_TIMINGS_KEY: dict(self.phase_s)}
-        if (probe := getattr(self, 'timing_probe', None)) is not None:
-            doc['timing_probe'] = probe
+        doc = {'name': self.config.name, 'n_samples': n_samples, 'dt_s': dt_s,
+               'trials': rows, **record}
         with _replaced(self.run_dir / 'summary.json') as handle:
-            doc.update(start_summary(self.reference_start, self.start_errors, self.results))
             json.dump(doc, handle, indent=2)

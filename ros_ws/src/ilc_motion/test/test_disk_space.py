@@ -1,6 +1,6 @@
 """Disk space of a run (ilc_motion.disk_space) and what a full disk leaves
-(run_guards.RunGuards with a recorder whose writes raise ENOSPC), and the YAML values a
-user writes (ilc_motion.yaml_values), without ROS.
+(run_guards.RunGuards.close_trial_bag with a recorder whose writes raise ENOSPC), and
+the YAML values a user writes (ilc_motion.yaml_values), without ROS.
 """
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import pytest
 
 from ilc_motion import disk_space
 from ilc_motion.disk_space import check_free_space, is_disk_full, run_bytes, trial_bytes
+from ilc_motion.run_folder import RunFolder
 from ilc_motion.run_guards import RunGuards
 from ilc_motion.timing_probe import probe_lines
 from ilc_motion.yaml_values import NonFiniteNumber, load_yaml
@@ -59,14 +60,12 @@ class _FullDiskRecorder:
 
 
 def test_a_bag_a_full_disk_cut_is_removed_and_the_error_raised(tmp_path: Path) -> None:
-    guards = RunGuards()
-    guards.run_dir = tmp_path
-    guards._recorder = _FullDiskRecorder()
+    guards = RunGuards(RunFolder(tmp_path, config=None), config=None, console=None)
     bag = tmp_path / 'bags' / 'trial_0002'
     bag.mkdir(parents=True)
     (bag / 'trial_0002.mcap').write_bytes(b'\x89MCAP0\r\n half')
     with pytest.raises(OSError) as raised:
-        guards._close_trial_bag(bag, aborted=False)
+        guards.close_trial_bag(_FullDiskRecorder(), bag, aborted=False)
     assert raised.value.errno == errno.ENOSPC
     assert not bag.exists()
 

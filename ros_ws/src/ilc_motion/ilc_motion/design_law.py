@@ -69,18 +69,7 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
     peaks = [] if args.no_predict else _predicted_peaks(d, law, args, lines)
     diverged = len(peaks) > 1 and (not math.isfinite(peaks[-1]) or peaks[-1] > peaks[0])
     circle = freq is not None and float(np.max(np.abs(freq[2]))) > 1.0 + 1e-9
-    flagged = bool(report.flagged or diverged or circle)
-    if flagged:
-        why = (
-            'the lifted iteration diverges'
-            if report.flagged
-            else 'the predicted error grows'
-            if diverged
-            else 'learning circle > 1 for the true model: growth on long trials'
-        )
-        verdict = f'FLAGGED design ({why}): do not run it as is'
-    else:
-        verdict = f'design OK ({(report.true or report.design).verdict})'
+    flagged, verdict = _law_verdict(report, diverged, circle)
     plot = None
     if peaks or freq is not None:
 
@@ -88,6 +77,22 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
             plot_law(name, freq, peaks, path, measured is not None)
 
     return DesignAnalysis(lines, flagged, verdict, report, plot)
+
+
+def _law_verdict(report: Any, diverged: bool, circle: bool) -> tuple[bool, str]:
+    """(flagged, the verdict line) of a law's analysis: flagged when the lifted iteration
+    diverges, the predicted error grows or the learning circle exceeds 1.
+    """
+    if not (report.flagged or diverged or circle):
+        return False, f'design OK ({(report.true or report.design).verdict})'
+    why = (
+        'the lifted iteration diverges'
+        if report.flagged
+        else 'the predicted error grows'
+        if diverged
+        else 'learning circle > 1 for the true model: growth on long trials'
+    )
+    return True, f'FLAGGED design ({why}): do not run it as is'
 
 
 def _design_model(d: dict[str, Any]) -> tuple[Any, str]:

@@ -84,7 +84,12 @@ def _nyquist_axes(ax: Any, ax2: Any, report: ConvergenceReport, measured: Any) -
         xm = 1.0 - cm / np.maximum(np.abs(1.0 - mm), 1e-300) * (1.0 - mm)
         ax.plot(xm.real, xm.imag, '.', color='k', ms=4, label='measured (coherent) X')
         ax2.semilogx(fm, cm, '.', color='k', ms=4, label='measured |Q|²|1 − L·P̂|')
-    pts = np.concatenate([xs, xc, [0, 2, 1 + 1j, 1 - 1j]])
+    _nyquist_frame(ax, np.concatenate([xs, xc]))
+
+
+def _nyquist_frame(ax: Any, x: np.ndarray) -> None:
+    """Limits (the points ``x`` within |X| < 10 and the circle), labels, legend, grid."""
+    pts = np.concatenate([x, [0, 2, 1 + 1j, 1 - 1j]])
     pts = pts[np.abs(pts) < 10]
     pad = 0.15
     ax.set_xlim(min(pts.real.min(), 0) - pad, max(pts.real.max(), 2) + pad)

@@ -116,7 +116,7 @@ def time_stats(values: list[float]) -> dict[str, float]:
             'max_s': float(a.max()), 'n': int(a.size)}
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
                                      epilog=__doc__.split('\n\n', 1)[1],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -132,12 +132,16 @@ def main(argv: list[str] | None = None) -> int:
                         help='override one node parameter (repeatable)')
     parser.add_argument('--composed', action='store_true',
                         help='slider_sim + pd_controller in one process (lockstep_host)')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
     args = parser.parse_args(argv)
     if args.iterations < 1:
         parser.error('--iterations must be >= 1')
 
     from rich.console import Console
-    from rich.table import Table
     console = Console(highlight=False, width=120)
     config = ExperimentConfig.from_yaml(args.config)
     config.name, config.iterations, config.tolerance_m = 'soak', args.iterations - 1, 0.0
@@ -162,39 +166,53 @@ def main(argv: list[str] | None = None) -> int:
         code, error = 130, 'interrupted'
     except Exception as exc:  # report what ran so far
         code, error = 1, f'{type(exc).__name__}: {exc}'
-    total_s = time.monotonic() - t0
+    doc = soak_summary(orch, probe, args.iterations, time.monotonic() - t0, error)
+    if orch.run_dir.is_dir():
+        (orch.run_dir / 'soak.json').write_text(json.dumps(doc, indent=2))
+    print_soak(console, doc, orch.run_dir / 'soak.json')
+    c = doc['counts']
+    if code == 0 and (c['lost_states'] or c['lost_commands'] or c['bags_exact'] != c['bags']
+                      or orch.restarts or c['bags'] != args.iterations):
+        code = 1
+    return code
 
+
+def soak_summary(orch: Any, probe: SoakProbe, requested: int, total_s: float,
+                 error: str | None) -> dict[str, Any]:
+    """soak.json: the bags' counts, memory, wall times [s], restarts, events, max|e| [m]."""
     n = orch.n_samples or 0
     rows = orch.results
-    lost_states = sum(max(0, n + 1 - (r.states_distinct or 0)) for r in rows)
-    lost_commands = sum(max(0, n - (r.commands_recorded or 0)) for r in rows)
-    extra_commands = sum(max(0, (r.commands_recorded or 0) - n) for r in rows)
-    exact = sum(1 for r in rows if r.states_distinct == n + 1 and r.commands_recorded == n)
-    memory = memory_report(probe.samples)
-    doc = {
-        'trials_requested': args.iterations, 'trials_done': len(rows), 'n_samples': n,
+    return {
+        'trials_requested': requested, 'trials_done': len(rows), 'n_samples': n,
         'total_wall_s': total_s, 'error': error,
-        'counts': {'bags_exact': exact, 'bags': len(rows), 'lost_states': lost_states,
-                   'lost_commands': lost_commands, 'extra_commands': extra_commands,
-                   'resent_states_recorded': sum((r.states_recorded or 0)
-                                                 - (r.states_distinct or 0) for r in rows),
-                   'incomplete_bags': orch.incomplete_bags},
-        'memory': memory, 'memory_samples': probe.samples,
+        'counts': {
+            'bags_exact': sum(1 for r in rows
+                              if r.states_distinct == n + 1 and r.commands_recorded == n),
+            'bags': len(rows),
+            'lost_states': sum(max(0, n + 1 - (r.states_distinct or 0)) for r in rows),
+            'lost_commands': sum(max(0, n - (r.commands_recorded or 0)) for r in rows),
+            'extra_commands': sum(max(0, (r.commands_recorded or 0) - n) for r in rows),
+            'resent_states_recorded': sum((r.states_recorded or 0)
+                                          - (r.states_distinct or 0) for r in rows),
+            'incomplete_bags': orch.incomplete_bags},
+        'memory': memory_report(probe.samples), 'memory_samples': probe.samples,
         'wall_lockstep': time_stats([r.trial_wall_s for r in rows]),
         'wall_trial': time_stats(list(probe.trial_wall_s.values())),
         'restarts': orch.restarts, 'events': orch.events,
         'max_abs_error_m': {'first': rows[0].max_abs_error_m if rows else None,
                             'last': rows[-1].max_abs_error_m if rows else None},
     }
-    if orch.run_dir.is_dir():
-        (orch.run_dir / 'soak.json').write_text(json.dumps(doc, indent=2))
 
-    table = Table(title=f'soak: {len(rows)} of {args.iterations} trials, N = {n}, '
-                        f'{total_s:.0f} s')
+
+def print_soak(console: Any, doc: dict[str, Any], json_path: Path) -> None:
+    """The memory table, the wall times and the bag counts of ``doc`` (soak.json)."""
+    from rich.table import Table
+    table = Table(title=f'soak: {doc["trials_done"]} of {doc["trials_requested"]} trials, '
+                        f'N = {doc["n_samples"]}, {doc["total_wall_s"]:.0f} s')
     for col in ('process', 'RSS start [MiB]', 'end [MiB]', 'max [MiB]', 'slope [KiB/trial]',
                 'after warm-up [KiB/trial]'):
         table.add_column(col, justify='right' if col != 'process' else 'left')
-    for name, m in memory.items():
+    for name, m in doc['memory'].items():
         late = m['slope_after_warmup_kib_per_trial']
         table.add_row(name, f'{m["start_mib"]:.1f}', f'{m["end_mib"]:.1f}',
                       f'{m["max_mib"]:.1f}', f'{m["slope_kib_per_trial"]:+.2f}',
@@ -207,15 +225,12 @@ def main(argv: list[str] | None = None) -> int:
                       f'p95 {st["p95_s"]:.2f} s, max {st["max_s"]:.2f} s')
     c = doc['counts']
     console.print(f'bags with exactly N + 1 states and N commands: {c["bags_exact"]} of '
-                  f'{c["bags"]}; lost states {lost_states}, lost commands {lost_commands}'
-                  f', extra commands {extra_commands}; restarts {orch.restarts or "none"}')
-    console.print(f'soak.json: {orch.run_dir / "soak.json"}')
-    if error:
-        console.print(f'[red]{error}[/]')
-    if code == 0 and (lost_states or lost_commands or exact != len(rows) or orch.restarts
-                      or len(rows) != args.iterations):
-        code = 1
-    return code
+                  f'{c["bags"]}; lost states {c["lost_states"]}, lost commands '
+                  f'{c["lost_commands"]}, extra commands {c["extra_commands"]}; restarts '
+                  f'{doc["restarts"] or "none"}')
+    console.print(f'soak.json: {json_path}')
+    if doc['error']:
+        console.print(f'[red]{doc["error"]}[/]')
 
 
 if __name__ == '__main__':

@@ -13,7 +13,7 @@ parameters, the trial data and Δu_{k+1}.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -157,7 +157,6 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
     rdd = np.gradient(rd, dt)
     du = np.zeros(n_samples) if delta_u is None else np.asarray(delta_u, dtype=np.float64)
     ufb = np.zeros(n_samples) if u_fb is None else np.asarray(u_fb, dtype=np.float64)
-    dt_ns = int(round(dt * 1e9))
     step_ns = int(wall_duration_s * 1e9 / max(n_samples, 1))
     params = sorted(lffc_parameters or [], key=lambda p: p[0])
     if phase is None:
@@ -180,30 +179,50 @@ def write_trial_bag(path: Path | str, k: int, r: np.ndarray, y: np.ndarray, dt: 
         put(REFERENCE, start_ns + 1, m.reference(dt, r, rd, rdd))
         put(FEEDFORWARD, start_ns + 2, m.feedforward(k, du))
         t0 = start_ns + 1000
-        p_i = 0
-        for n in range(n_samples + 1 if n_states is None else n_states):
-            recv = t0 + n * step_ns
-            put(SLIDER_STATE, recv, m.joint_state(n * dt_ns, 'slider', [y_states[n]],
-                                                     [0.0], [0.0]))
-            while p_i < len(params) and params[p_i][0] <= n * dt + 1e-12:
-                put(LFFC_PARAMETERS, recv + 1,
-                    codec.lffc_parameters_msg(m, k, n, params[p_i][1]))
-                p_i += 1
-            if n < n_samples:
-                u = float(ufb[n] + du[n] + (0.0 if u_lffc is None else u_lffc[n]))
-                put(SLIDER_COMMAND, recv + 2, m.joint_state(n * dt_ns, 'slider_motor',
-                                                                effort=[u]))
+        _put_samples(put, m, k, t0, step_ns, dt, n_samples + 1 if n_states is None
+                     else n_states, y_states, params, ufb + du + (0.0 if u_lffc is None
+                                                                  else u_lffc))
         end = t0 + (n_samples + 1) * step_ns
         if trial_data:
-            sig = {'t': np.arange(n_samples) * dt, 'r': r, 'y': y_states[:n_samples],
-                   'v': np.zeros(n_samples), 'e': r - y_states[:n_samples], 'u_fb': ufb,
-                   'u_ff': du}
-            if u_lffc is not None:
-                sig['u_lffc'] = np.asarray(u_lffc, dtype=np.float64)
-            sig['u'] = ufb + du + (0.0 if u_lffc is None else sig['u_lffc'])
+            sig = _trial_signals(dt, r, y_states[:n_samples], ufb, du, u_lffc)
             put(TRIAL_DATA, end, codec.trial_data_msg(m, k, phase, dt, sig, codec.Health()))
         if next_delta_u is not None:
             put(FEEDFORWARD, end + 1, m.feedforward(k + 1, next_delta_u))
     finally:
         writer.close()
     return path
+
+
+def _put_samples(put: Callable[[str, int, Any], None], m: Any, k: int, t0: int,
+                 step_ns: int, dt: float, count: int, y_states: np.ndarray,
+                 params: Sequence[tuple[float, Sequence[float]]], u: np.ndarray) -> None:
+    """States 0 .. count-1 (position ``y_states`` [m]) received every ``step_ns`` from
+    ``t0`` [ns], each with the LFFC parameters due by then and its command ``u`` [A]
+    (none after the last sample).
+    """
+    dt_ns = int(round(dt * 1e9))
+    p_i = 0
+    for n in range(count):
+        recv = t0 + n * step_ns
+        put(SLIDER_STATE, recv, m.joint_state(n * dt_ns, 'slider', [y_states[n]],
+                                                 [0.0], [0.0]))
+        while p_i < len(params) and params[p_i][0] <= n * dt + 1e-12:
+            put(LFFC_PARAMETERS, recv + 1, codec.lffc_parameters_msg(m, k, n, params[p_i][1]))
+            p_i += 1
+        if n < u.size:
+            put(SLIDER_COMMAND, recv + 2, m.joint_state(n * dt_ns, 'slider_motor',
+                                                            effort=[float(u[n])]))
+
+
+def _trial_signals(dt: float, r: np.ndarray, y: np.ndarray, ufb: np.ndarray,
+                   du: np.ndarray, u_lffc: np.ndarray | None) -> dict[str, np.ndarray]:
+    """The trial data's signals: t [s], r, y, v (0), e = r − y [m], u_fb, u_ff (Δu),
+    u_lffc (when given) and u [A].
+    """
+    n = r.size
+    sig = {'t': np.arange(n) * dt, 'r': r, 'y': y, 'v': np.zeros(n), 'e': r - y,
+           'u_fb': ufb, 'u_ff': du}
+    if u_lffc is not None:
+        sig['u_lffc'] = np.asarray(u_lffc, dtype=np.float64)
+    sig['u'] = ufb + du + (0.0 if u_lffc is None else sig['u_lffc'])
+    return sig

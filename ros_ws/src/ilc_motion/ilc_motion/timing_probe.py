@@ -116,13 +116,18 @@ def probe_round_trips(domain_id: int, dt_s: float, duration_s: float = PROBE_S
         if executor is not None:
             spinner.join(timeout=2.0)
             executor.shutdown(timeout_sec=1.0)
-        if echo.poll() is None:
-            os.killpg(echo.pid, signal.SIGINT)
-            try:
-                echo.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                os.killpg(echo.pid, signal.SIGKILL)
-                echo.wait()
+        _stop(echo)
+
+
+def _stop(echo: subprocess.Popen[bytes]) -> None:
+    """Stop the echo process (SIGINT, then SIGKILL after 5 s) unless it has exited."""
+    if echo.poll() is None:
+        os.killpg(echo.pid, signal.SIGINT)
+        try:
+            echo.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            os.killpg(echo.pid, signal.SIGKILL)
+            echo.wait()
 
 
 def _spin(executor: Any, context: Any) -> None:

@@ -16,8 +16,14 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ExperimentError
-from .graph_table import (GRAPH, NODE_ENDPOINTS, NODE_MODULES, NODE_NAMES,  # noqa: F401
-                          NOT_IN_LOOP, ORCHESTRATOR_NODE, SHARED_PARAMETERS, TOPIC_PRODUCERS)
+from .graph_table import GRAPH as GRAPH
+from .graph_table import NODE_ENDPOINTS as NODE_ENDPOINTS
+from .graph_table import NODE_MODULES as NODE_MODULES
+from .graph_table import NODE_NAMES as NODE_NAMES
+from .graph_table import NOT_IN_LOOP as NOT_IN_LOOP
+from .graph_table import ORCHESTRATOR_NODE as ORCHESTRATOR_NODE
+from .graph_table import SHARED_PARAMETERS as SHARED_PARAMETERS
+from .graph_table import TOPIC_PRODUCERS as TOPIC_PRODUCERS
 from .launcher import NodeSpec
 from .repo import CONFIG_DIR
 
@@ -123,7 +129,7 @@ class ExperimentConfig:
         if not isinstance(raw, dict):
             raise ExperimentError(f'{path}: an experiment file is a mapping')
         defaults = {f.name: f.default if f.default is not dataclasses.MISSING
-                    else f.default_factory() for f in dataclasses.fields(cls)}  # type: ignore[misc]
+                    else f.default_factory() for f in dataclasses.fields(cls)}  # type: ignore[operator]
         problems = [f'{key}: unknown key{_did_you_mean(str(key), defaults)}'
                     for key in raw if key not in defaults]
         problems += [f'{key} = {value!r} has type {type(value).__name__}, expected '

@@ -40,10 +40,9 @@ from .control import _Control, foreign_feedforward
 from .design_check import check_design
 from .disk_space import disk_full_line, is_disk_full
 from .errors import DesignRefused, DiskFull, ExperimentError, NodeDied, Rerun, SettingsRefused
-from .experiment import (GRAPH, NODE_NAMES, SHARED_PARAMETERS,  # noqa: F401
-                         ExperimentConfig, check_shared_parameters, config_with_overrides,
-                         load_node_defaults, merge_node_overrides, node_specs,
-                         plan_excitation, resolve_shared, trial_phase)
+from .experiment import (ExperimentConfig, check_shared_parameters,  # noqa: F401
+                         config_with_overrides, load_node_defaults, merge_node_overrides,
+                         node_specs, plan_excitation, resolve_shared, trial_phase)
 from .launcher import DomainLease, LaunchError, NodeProcess, NodeSpec
 from .reference_start import check_reference_start
 from .phase_timings import PHASE_TIMINGS_KEY
@@ -53,6 +52,7 @@ from .run_guards import RunGuards
 from .settings_gate import check_settings_first
 from .fault_record import FaultRecord, SignalDeferral
 from .graph_start import start_ros, stop_graph
+from .graph_table import GRAPH, NODE_NAMES, SHARED_PARAMETERS  # noqa: F401
 from .supervision import EventHook, SupervisedGraph, Supervisor
 from .trial_run import TrialRunner
 
@@ -334,6 +334,7 @@ class Orchestrator:
         """Take N and dt from the reference, check its start against the plant's;
         ``start_s``: node processes started -> graph ready [s].
         """
+        assert self._control is not None and self._control.reference is not None
         ref = self._control.reference
         self.n_samples, self.dt_s = ref.n, ref.dt
         self.reference_start = check_reference_start(

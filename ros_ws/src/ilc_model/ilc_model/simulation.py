@@ -245,9 +245,17 @@ class SliderSimulation:
         fds = self._disturbance_forces(external_force_n)
         if fds is not None:
             self._add_response(vrel, self._hd, fds)
-        fcs = self._coulomb_forces(vrel) if self._dc else None
         s = self._phi_s @ x0 + self._gi_s * i
-        if fcs is not None:
+        dc = self._dc
+        if dc:  # the Coulomb force of each substep, its response added before the next
+            slope, tanh, hc = self._slope, math.tanh, self._hc
+            nsub = self.substeps
+            fcs = [0.0] * nsub
+            for m in range(nsub):
+                f = -dc * tanh(slope * vrel[m])
+                fcs[m] = f
+                for j in range(m + 1, nsub):
+                    vrel[j] += hc[j - 1 - m] * f
             s += self._cc @ fcs
         if fds is not None:
             s += self._cd @ fds
@@ -286,20 +294,6 @@ class SliderSimulation:
             if f:
                 for j in range(m + 1, nsub):
                     vrel[j] += impulse[j - 1 - m] * f
-
-    def _coulomb_forces(self, vrel: list[float]) -> list[float]:
-        """Coulomb force [N] of each substep, each one's response added to ``vrel``
-        before the next is taken (they are sequential).
-        """
-        dc, slope, tanh, hc = self._dc, self._slope, math.tanh, self._hc
-        nsub = self.substeps
-        fcs = [0.0] * nsub
-        for m in range(nsub):
-            f = -dc * tanh(slope * vrel[m])
-            fcs[m] = f
-            for j in range(m + 1, nsub):
-                vrel[j] += hc[j - 1 - m] * f
-        return fcs
 
     def _precompute_convolution(self) -> None:
         d = self.disc

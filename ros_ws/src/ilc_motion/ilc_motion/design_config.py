@@ -191,13 +191,7 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace,
     model_file = args.model_file or (Path(il['model_file']) if il.get('model_file') else None)
     if model_file is not None and joint:
         design_document, model_file = _coupled_joint(model_file, joint, design_document)
-    if law not in ('pd_type', ALL_LAWS):
-        try:
-            law_settings = settings_from_params(law, il)
-        except (ValueError, KeyError) as exc:
-            raise ConfigError(f'ilc_learner: {exc}') from None
-    else:
-        law_settings = settings
+    law_settings = _law_settings(law, il, settings)
     return {
         'plant': plant,
         'model': sim['model'],
@@ -218,6 +212,18 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace,
         'noise_std_m': float(args.noise_std_m if args.noise_std_m is not None
                              else sim.get('noise_std_m', 0.0) or 0.0),
     }
+
+
+def _law_settings(law: str, il: dict[str, Any], pd_type_settings: Any) -> Any:
+    """The settings of ``law`` from the learner's values ``il`` (pd_type and 'all':
+    ``pd_type_settings``); ConfigError for a bad value.
+    """
+    if law in ('pd_type', ALL_LAWS):
+        return pd_type_settings
+    try:
+        return settings_from_params(law, il)
+    except (ValueError, KeyError) as exc:
+        raise ConfigError(f'ilc_learner: {exc}') from None
 
 
 def _apply_flags(sim: dict[str, Any], pd: dict[str, Any], il: dict[str, Any],

@@ -58,8 +58,12 @@ _MODULES: dict[Path, ModuleType] = {}
 
 
 def script_module(path: Path) -> ModuleType:
-    """The module of script ``path`` (a wrapper's import of its tool included)."""
+    """The module of script ``path`` (a wrapper's import of its tool included), its
+    folder on ``sys.path`` as ``python path`` puts it (benchmarks/ imports its siblings).
+    """
     if path not in _MODULES:
+        if str(path.parent) not in sys.path:
+            sys.path.append(str(path.parent))
         name = 'doc_tool_' + re.sub(r'\W', '_', str(path.relative_to(ROOT)))
         spec = importlib.util.spec_from_file_location(name, path)
         assert spec is not None and spec.loader is not None

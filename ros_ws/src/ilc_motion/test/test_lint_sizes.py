@@ -17,11 +17,7 @@ MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 60
 
 #: Modules (path from ros_ws/src) kept over MAX_MODULE_LINES, with the reason.
-MODULE_ALLOWLIST: dict[str, str] = {
-    'slider_sim/slider_sim/slider_sim_node.py': 'being split',
-    'ilc_controller/ilc_controller/pd_controller_node.py': 'being split',
-    'ilc_motion/ilc_motion/recorder.py': 'being split',
-}
+MODULE_ALLOWLIST: dict[str, str] = {}
 
 #: Functions (``path:qualified.name``) kept over MAX_FUNCTION_LINES, with the reason.
 FUNCTION_ALLOWLIST: dict[str, str] = {
@@ -32,9 +28,6 @@ FUNCTION_ALLOWLIST: dict[str, str] = {
         'a 25-line docstring for its 14 arguments and a 45-line body of one sequence (the '
         'messages of a bag in time order); a further split needs a helper of 16 arguments',
 }
-
-#: Whole files not counted at all (another change splits them).
-SKIPPED = {path for path, why in MODULE_ALLOWLIST.items() if why == 'being split'}
 
 
 def package_modules() -> list[Path]:
@@ -72,8 +65,6 @@ def too_long(paths: list[Path], root: Path = SRC) -> tuple[dict[str, int], dict[
     functions: dict[str, int] = {}
     for path in paths:
         rel = path.relative_to(root).as_posix()
-        if rel in SKIPPED:
-            continue
         text = path.read_text()
         if (n := len(text.splitlines())) > MAX_MODULE_LINES:
             modules[rel] = n
@@ -105,13 +96,10 @@ def test_no_function_over_60_lines() -> None:
 
 def test_the_allowlists_hold_only_what_is_still_needed() -> None:
     modules, functions = too_long(package_modules())
-    stale = [name for name in MODULE_ALLOWLIST
-             if name not in SKIPPED and name not in modules]
+    stale = [name for name in MODULE_ALLOWLIST if name not in modules]
     stale += [name for name in FUNCTION_ALLOWLIST if name not in functions]
     assert not stale, f'allowlisted but no longer too long (remove the entry): {stale}'
     assert all(why.strip() for why in {**MODULE_ALLOWLIST, **FUNCTION_ALLOWLIST}.values())
-    for name in SKIPPED:
-        assert (SRC / name).is_file(), f'{name} is skipped but does not exist'
 
 
 def test_the_counts_catch_a_long_function_and_module(tmp_path: Path) -> None:

@@ -13,8 +13,8 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from ilc_motion.experiment import ExperimentConfig  # noqa: E402
 from ilc_motion.orchestrator import Orchestrator  # noqa: E402
+from short_runs import short_run  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[5]
 COUPLED = ROOT / 'scripts' / 'config' / 'gantry_coupled.yaml'
@@ -23,16 +23,7 @@ JOINTS = ('gantry_x', 'gantry_y')
 
 def _run(run_dir: Path, law: str) -> Orchestrator:
     """gantry_coupled.yaml with 1 s trials, law ``law``: trial 0 (PD), 1 and 2 (ILC)."""
-    from rich.console import Console
-    config = ExperimentConfig.from_yaml(COUPLED)
-    config.iterations = 2
-    config.trial_timeout_s = 30.0
-    config.ready_timeout_s = 30.0
-    config.nodes['trajectory_server']['duration_s'] = 1.0
-    config.nodes['ilc_learner']['law'] = law
-    orch = Orchestrator(config, run_dir=run_dir, console=Console(width=120, highlight=False))
-    orch.run()
-    return orch
+    return short_run(COUPLED, run_dir, law, iterations=2)
 
 
 def test_the_mimo_law_beats_the_decoupled_law_on_both_joints(tmp_path: Path) -> None:

@@ -14,8 +14,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from ilc_motion.experiment import ExperimentConfig  # noqa: E402
-from ilc_motion.orchestrator import Orchestrator  # noqa: E402
+from short_runs import short_run  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[5]
 SATURATED = ROOT / 'scripts' / 'config' / 'saturated_move.yaml'
@@ -26,17 +25,8 @@ def _run(run_dir: Path, law: str) -> list[tuple[float, float, float]]:
     """saturated_move.yaml with 1 s trials, law ``law``; per trial (max|e| [m], peak
     |u_ff| [A], peak |u_fb + u_ff| [A]) from the bags.
     """
-    from rich.console import Console
-
     from ilc_motion import bags
-    config = ExperimentConfig.from_yaml(SATURATED)
-    config.iterations = 3
-    config.trial_timeout_s = 30.0
-    config.ready_timeout_s = 30.0
-    config.nodes['trajectory_server']['duration_s'] = 1.0
-    config.nodes['ilc_learner']['law'] = law
-    orch = Orchestrator(config, run_dir=run_dir, console=Console(width=120, highlight=False))
-    orch.run()
+    orch = short_run(SATURATED, run_dir, law, iterations=3)
     assert [r.k for r in orch.results] == [0, 1, 2, 3] and orch.events == []
     out = []
     for res in orch.results:

@@ -2,53 +2,71 @@
 it is not (``strict_bags``: the run fails; default: a warning, the run goes on and
 ends with exit code 3).
 
-A wall-clock trial (slider_sim ``clock_mode: wall_clock``) is whole with states
-0..N, the trial data, the feed-forward and its two ``slider/command_timing``
-messages (announcement and final counts); commands the plant counted missing are
-missing from the bag too, reported, not a lost bag.
+A trial's bag is whole with states 0..N, commands 0..N−1 and, of every other
+recorded topic, the messages its trial publishes
+(:func:`~ilc_motion.bag_rules.trial_message_counts`: the trial start, the reference,
+the trial data, the feed-forwards and learner statuses, an LFFC trial's LFFC
+parameters, a wall-clock trial's two ``slider/command_timing`` messages). In a
+wall-clock trial (slider_sim ``clock_mode: wall_clock``) commands the plant counted
+missing are missing from the bag too: reported, not a lost bag.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from rich.markup import escape
 
 from .errors import ExperimentError
-from .bag_rules import count_on_grid
+from .bag_rules import count_on_grid, short_counts, trial_message_counts
 
 
-def bag_holds_trial(recorder: Any, dt_ns: int, n: int, ff_replayed: int,
+def bag_holds_trial(recorder: Any, dt_ns: int, n: int, needed: Mapping[str, int],
                     wall_clock: bool = False) -> bool:
     """Whether the open bag holds the whole trial of N samples.
 
-    That is: states 0..N and commands 0..N−1 on the trial's grid (``dt_ns`` [ns]), the
-    trial data and a feed-forward more than the ``ff_replayed`` latched one(s) written
-    at bag start; ``wall_clock``: the trial's two command-timing messages instead of
-    every command.
+    That is: states 0..N and commands 0..N−1 on the trial's grid (``dt_ns`` [ns];
+    ``wall_clock``: the commands the plant's command timing counts instead), and at
+    least ``needed[topic]`` messages of every once-per-trial topic
+    (:func:`~ilc_motion.bag_rules.trial_message_counts`).
     """
     from ilc_motion_common import topics
-    commands_in = (recorder.bag_count(topics.COMMAND_TIMING) >= 2 if wall_clock
-                   else recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) >= n)
-    return (recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) >= n + 1
-            and commands_in
-            and recorder.bag_count(topics.TRIAL_DATA) >= 1
-            and recorder.bag_count(topics.FEEDFORWARD) >= ff_replayed + 1)
+    return ((wall_clock or recorder.bag_on_grid(topics.SLIDER_COMMAND, dt_ns, n) >= n)
+            and recorder.bag_on_grid(topics.SLIDER_STATE, dt_ns, n + 1) >= n + 1
+            and not short_counts(recorder.bag_count, needed))
+
+
+def trial_needs(n: int, replayed: Mapping[str, int], phase: int | None,
+                pd_params: Mapping[str, Any], wall_clock: bool = False) -> dict[str, int]:
+    """:func:`~ilc_motion.bag_rules.trial_message_counts` of a trial of N = ``n``
+    samples in ``phase`` (``PHASE_*``, as its trial data echoes it): an LFFC trial's
+    ``lffc/parameters`` every pd_controller ``lffc_publish_every`` samples (from
+    ``pd_params``, its effective parameters; else the parameter's default).
+    """
+    from ilc_motion_common.array_codec import PHASE_LFFC
+    every = None
+    if phase == PHASE_LFFC:
+        every = pd_params.get('lffc_publish_every')
+        if every is None:
+            from ilc_controller.pd_controller_params import PARAMETERS
+            every = next(p.default for p in PARAMETERS if p.name == 'lffc_publish_every')
+    return trial_message_counts(n, replayed, None if every is None else int(every),
+                                wall_clock)
 
 
 def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
               resolve_topic_name: Any, strict: bool,
-              console: Any, wall_clock: bool = False,
-              feedforwards: int = 1) -> tuple[bool, int, str | None]:
+              console: Any, needed: Mapping[str, int],
+              wall_clock: bool = False) -> tuple[bool, int, str | None]:
     """Does the closed bag of trial k hold every message of every topic: states 0..N,
     commands 0..N−1 (distinct stamps on the trial's grid, ``dt_ns`` [ns]: repeats are
-    duplicates, not extra samples; foreign stamps off the grid do not count), the
-    trial data and ``feedforwards`` feed-forwards (the latched Δu_k replayed at bag
-    start and Δu_{k+1})? A topic on which DDS reported messages lost is whole only by
-    these counts (Fast DDS cannot say whose message was lost). Prints what it holds
-    on top. ``wall_clock``: commands absent from the bag are reported
-    (the plant's command timing counts them), they do not make the bag incomplete; the
-    bag must hold the trial's final command timing.
+    duplicates, not extra samples; foreign stamps off the grid do not count) and at
+    least ``needed[topic]`` messages of each once-per-trial topic (relative name;
+    :func:`~ilc_motion.bag_rules.trial_message_counts`)? A topic on which DDS
+    reported messages lost is whole only by these counts (Fast DDS cannot say whose
+    message was lost). Prints what it holds on top. ``wall_clock``: commands absent
+    from the bag are reported (the plant's command timing counts them), they do not
+    make the bag incomplete.
 
     Returns:
         (complete, distinct states, the message of a bag that lost samples or None).
@@ -61,7 +79,7 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
     states = count_on_grid(sets[topics.SLIDER_STATE], dt_ns, n + 1)
     commands = count_on_grid(sets[topics.SLIDER_COMMAND], dt_ns, n)
     problems = _problems(k, summary, n, states, commands, resolve_topic_name, console,
-                         wall_clock, feedforwards)
+                         wall_clock, needed)
     message = None
     if problems:
         message = (f'trial {k}: bag {bag_path} lost samples: ' + '; '.join(problems)
@@ -77,28 +95,24 @@ def check_bag(k: int, bag_path: Path, summary: Any, n: int, dt_ns: int,
 
 def _problems(k: int, summary: Any, n: int, states: int, commands: int,
               resolve_topic_name: Any, console: Any, wall_clock: bool,
-              feedforwards: int) -> list[str]:
-    """What trial k's bag lacks (states, commands, command timing, trial data,
-    feed-forwards); a wall-clock trial's missing commands are printed, not a problem.
+              needed: Mapping[str, int]) -> list[str]:
+    """What trial k's bag lacks (states, commands, the ``needed`` messages of each
+    once-per-trial topic, with the topic and both counts named); a wall-clock trial's
+    missing commands are printed, not a problem.
     """
-    from ilc_motion_common import topics
     problems = list(summary.errors)
     if states != n + 1:
         problems.append(f'{n + 1 - states} of the N + 1 = {n + 1} states are not in it')
     if wall_clock:
-        if summary.count(topics.COMMAND_TIMING) < 2:
-            problems.append('the command timing of the trial is not in it')
         if commands != n:
             console.print(f'[yellow]trial {k}: {n - commands} of the N = {n} commands are '
                           'not in the bag (wall-clock plant: see its command timing)[/]')
     elif commands != n:
         problems.append(f'{n - commands} of the N = {n} commands are not in it')
-    for topic, needed in ((topics.TRIAL_DATA, 1), (topics.FEEDFORWARD, feedforwards)):
-        got = summary.count(topic)
-        if got < needed:
-            lost = summary.messages_lost.get(resolve_topic_name(topic), 0)
-            problems.append(f'{got} of the {needed} {topic} message(s) are in it'
-                            + (f' (DDS reported {lost} lost)' if lost else ''))
+    for topic, got, want in short_counts(summary.count, needed):
+        lost = summary.messages_lost.get(resolve_topic_name(topic), 0)
+        problems.append(f'{got} of the {want} {topic} message(s) are in it'
+                        + (f' (DDS reported {lost} lost)' if lost else ''))
     return problems
 
 

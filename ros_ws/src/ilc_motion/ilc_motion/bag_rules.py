@@ -7,15 +7,21 @@
   (:class:`FrameTrials`), counted in ``BagSummary.other_trial``.
 - :func:`count_on_grid`: how many of a trial's samples 0 .. N−1 a bag's stamps hold,
   the orchestrator's check that a bag holds exactly N + 1 states and N commands.
+- :func:`trial_message_counts`: how many messages of each once-per-trial topic (every
+  recorded topic but the stamped state and command) a complete trial bag holds, and
+  :func:`short_counts`, the topics a bag holds fewer of.
 """
 from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable, Mapping
 
-__all__ = ['BagSummary', 'FrameTrials', 'count_on_grid', 'frame_trial_attempt']
+from ilc_motion_common import topics
+
+__all__ = ['BagSummary', 'FrameTrials', 'count_on_grid', 'frame_trial_attempt',
+           'lffc_parameter_messages', 'short_counts', 'trial_message_counts']
 
 _LENGTH = struct.Struct('<I')  # CDR string length (frame_id, after the stamp)
 
@@ -83,6 +89,57 @@ def count_on_grid(stamps: Iterable[tuple[int, int]], dt_ns: int, count: int) -> 
         if 0 <= t < end and t % dt_ns == 0:
             hits += 1
     return hits
+
+
+def lffc_parameter_messages(n_samples: int, every: int) -> int:
+    """``lffc/parameters`` messages of an LFFC trial of N = ``n_samples`` samples:
+    pd_controller publishes one after every ``every`` samples (m = every, 2·every, ...)
+    and one at m = N.
+    """
+    if every < 1:
+        raise ValueError(f'lffc_publish_every must be >= 1, got {every}')
+    return n_samples // every + (1 if n_samples % every else 0)
+
+
+def trial_message_counts(n_samples: int, replayed: Mapping[str, int],
+                         lffc_every: int | None = None,
+                         wall_clock: bool = False) -> dict[str, int]:
+    """How many messages of each once-per-trial topic a whole trial's bag holds at least.
+
+    Per relative topic name (``ilc_motion_common.topics``), for N = ``n_samples``:
+
+    - ``trial/start``: 1, the one the orchestrator publishes once the bag is open
+      (not replayed at bag start);
+    - ``reference``: 1 (the latched reference replayed at bag start, or received in it);
+    - ``ilc/trial_data``: 1, the trial's;
+    - ``ilc/feedforward`` and ``ilc/learner_status``: those ``replayed`` at bag start
+      (the latched Δu_k and the learner's last status) + 1, the learner's Δu_{k+1} and
+      the status it publishes with it;
+    - ``lffc/parameters`` (``lffc_every`` given: an LFFC trial, pd_controller's
+      ``lffc_publish_every``): :func:`lffc_parameter_messages`;
+    - ``slider/command_timing`` (``wall_clock``): 2, the trial's announcement and its
+      final counts.
+
+    A topic not in the result may hold any number (none in a PD or ILC trial's
+    ``lffc/parameters``, in a lock-step trial's command timing).
+    """
+    counts = {topics.TRIAL_START: 1, topics.REFERENCE: 1, topics.TRIAL_DATA: 1,
+              topics.FEEDFORWARD: replayed.get(topics.FEEDFORWARD, 0) + 1,
+              topics.LEARNER_STATUS: replayed.get(topics.LEARNER_STATUS, 0) + 1}
+    if lffc_every is not None:
+        counts[topics.LFFC_PARAMETERS] = lffc_parameter_messages(n_samples, lffc_every)
+    if wall_clock:
+        counts[topics.COMMAND_TIMING] = 2
+    return counts
+
+
+def short_counts(count: Callable[[str], int], needed: Mapping[str, int]
+                 ) -> list[tuple[str, int, int]]:
+    """(topic, messages held, messages needed) of each topic of ``needed`` (see
+    :func:`trial_message_counts`) of which ``count(topic)`` says a bag holds fewer.
+    """
+    return [(topic, got, want) for topic, want in needed.items()
+            if (got := count(topic)) < want]
 
 
 @dataclass

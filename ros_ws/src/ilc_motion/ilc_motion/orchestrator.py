@@ -363,7 +363,8 @@ class Orchestrator:
         self._trials = TrialRunner(cfg, self.run_dir, self.console, self._control,
                                    self._recorder, self._supervisor, self.guards,
                                    self.signals, self._hook, self._wall_clock,
-                                   self._check_applied_feedforward)
+                                   self._check_applied_feedforward,
+                                   self.effective_params.get('pd_controller', {}))
 
     def shutdown(self) -> None:
         """Close the bag, stop every node (SIGINT first), tear ROS down, release the domain."""

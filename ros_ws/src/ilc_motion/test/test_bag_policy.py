@@ -8,9 +8,11 @@ from rich.console import Console
 
 from ilc_motion.bag_policy import check_bag
 from ilc_motion.errors import ExperimentError
-from ilc_motion.bag_rules import BagSummary
+from ilc_motion.bag_rules import BagSummary, trial_message_counts
 
 N, DT_NS = 5, 1_000_000
+#: one latched feed-forward and learner status replayed at bag start
+NEEDED = trial_message_counts(N, {'ilc/feedforward': 1, 'ilc/learner_status': 1})
 
 
 def _summary(trial_data: int = 1, feedforwards: int = 2, lost_ff: int = 0) -> BagSummary:
@@ -19,13 +21,14 @@ def _summary(trial_data: int = 1, feedforwards: int = 2, lost_ff: int = 0) -> Ba
     return BagSummary(
         path=Path('bag'), stamp_sets={'/slider/state': states, '/slider/command': commands},
         counts={'/slider/state': N + 1, '/slider/command': N, '/ilc/trial_data': trial_data,
-                '/ilc/feedforward': feedforwards},
+                '/ilc/feedforward': feedforwards, '/trial/start': 1, '/reference': 1,
+                '/ilc/learner_status': 2},
         messages_lost={'/ilc/feedforward': lost_ff} if lost_ff else {})
 
 
 def _check(summary: BagSummary, strict: bool = False) -> tuple[bool, int, str | None]:
     return check_bag(3, Path('bag'), summary, N, DT_NS, lambda t: '/' + t, strict,
-                     Console(quiet=True), feedforwards=2)
+                     Console(quiet=True), NEEDED)
 
 
 def test_every_sample_and_every_once_per_trial_message_make_it_complete() -> None:

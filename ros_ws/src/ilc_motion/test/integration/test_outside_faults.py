@@ -231,7 +231,8 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
     feed-forward tagged 2; the learner's own Δu_2 message copied with 1e6 A in it; a
     feed-forward tagged 3; trial/start 4294967295; and, during trial 2, commands of
     1e3 A with the current stamps and untagged states of 1 m naming trial 2, both with
-    the stream writers' QoS. Each is refused and logged with the sender; the run ends
+    the stream writers' QoS (sent while the plant is stopped, so that the trial runs when
+    they arrive). Each is refused and logged with the sender; the run ends
     as the uninterrupted one (an early main applied the 1e6 A: max|e| 5e3 m), and no
     foreign message is in a bag (the recorder used to record the states, the commands
     and the feed-forwards: the report then said max|e| 1 m).
@@ -270,15 +271,25 @@ def test_a_foreign_node_cannot_steer_the_machine(baseline: Path, tmp_path: Path)
                        what='the controller and the plant to refuse the trial/start')
         elif event == 'trial_started' and k == 2 and 'intruder' in state:
             _half_of_trial(orch, k)
-            for n in range(N // 2, N // 2 + 20):
-                cmd = JointState(name=['slider_motor'], effort=[1e3])
-                cmd.header.stamp.nanosec = n * 1_000_000
-                state['intruder'].command.publish(cmd)
-                forged = JointState(name=['slider'], position=[1.0], velocity=[0.0],
-                                    effort=[0.0])
-                forged.header.stamp.nanosec = n * 1_000_000
-                forged.header.frame_id = '2'
-                state['intruder'].state.publish(forged)
+            # the plant held still, so that the trial is still running when the forged
+            # states reach the controller (a 1 s trial can end before they arrive)
+            pid = orch.processes['slider_sim'].pid
+            os.killpg(pid, signal.SIGSTOP)
+            try:
+                for n in range(N // 2, N // 2 + 20):
+                    cmd = JointState(name=['slider_motor'], effort=[1e3])
+                    cmd.header.stamp.nanosec = n * 1_000_000
+                    state['intruder'].command.publish(cmd)
+                    forged = JointState(name=['slider'], position=[1.0], velocity=[0.0],
+                                        effort=[0.0])
+                    forged.header.stamp.nanosec = n * 1_000_000
+                    forged.header.frame_id = '2'
+                    state['intruder'].state.publish(forged)
+                pd_log = orch.processes['pd_controller'].log_text
+                wait_until(lambda: 'REFUSED slider/state' in pd_log(), 10.0,
+                           what='the controller to refuse the forged states')
+            finally:
+                os.killpg(pid, signal.SIGCONT)
 
     run = tmp_path / 'run'
     try:

@@ -3,7 +3,9 @@
 second on every input topic of the graph from trial 1's start to trial 2's end of the
 short experiment of test_orchestrator_faults (1 s trials, here 3): every figure equals
 the quiet run's, no trial is rerun, every bag is complete, and no flooded trial takes
-more than 10 times (plus 2 s) its quiet time.
+more than 10 times (plus 2 s) its quiet time. The one event allowed is a resent
+trial/start (the genuine start can wait behind the foreign ones in the nodes' readers
+longer than ``start_resend_s``).
 """
 from __future__ import annotations
 
@@ -53,7 +55,10 @@ def test_a_flood_without_the_key_changes_no_figure(tmp_path: Path) -> None:
     refused = sum(row['messages_refused'] or 0 for row in summary(tmp_path / 'flooded')['trials'])
     assert refused > 0
     assert not quiet.events and not quiet.trial_reruns
-    assert not flooded.trial_reruns and not flooded.events, flooded.events
+    # a start that waits behind the flood in the nodes' readers past start_resend_s is
+    # sent again (seen in CI, load ~2): the one event a flood may cause; never a rerun
+    assert not flooded.trial_reruns, flooded.trial_reruns
+    assert all(e['event'] == 'trial_start_resent' for e in flooded.events), flooded.events
     assert not flooded.incomplete_bags and not flooded.aborted_bags
     assert _figures(tmp_path / 'flooded') == _figures(tmp_path / 'quiet')
     assert all(row[3] for row in _figures(tmp_path / 'flooded').values())

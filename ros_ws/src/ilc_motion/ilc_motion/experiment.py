@@ -73,6 +73,11 @@ class ExperimentConfig:
         composed: run slider_sim and pd_controller as two nodes in one process
             (``ilc_composition lockstep_host``, :mod:`ilc_motion.composed`) instead
             of one process each.
+        dds_partition: '' (default): the graph's data is in the domain's default DDS
+            partition, seen by every node of the domain; a name: only in that partition
+            (:mod:`ilc_motion.dds_partition`, Fast DDS), so a node outside it costs the
+            graph nothing; a tool that should see the data loads the run's
+            ``dds_partition.xml``.
     """
 
     name: str = 'experiment'
@@ -94,6 +99,7 @@ class ExperimentConfig:
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
     shared: dict[str, Any] = field(default_factory=dict)
     composed: bool = False
+    dds_partition: str = ''
 
     @classmethod
     def from_yaml(cls, path: Path | str) -> 'ExperimentConfig':
@@ -160,6 +166,8 @@ class ExperimentConfig:
                      'restart_timeout_s', 'learner_resume_grace_s', 'start_resend_s'):
             if not getattr(self, name) > 0:
                 raise ExperimentError(f'{name} must be > 0')
+        from .dds_partition import check_partition_name
+        check_partition_name(self.dds_partition)
         if self.lffc_trials < 0:
             raise ExperimentError(f'lffc_trials must be >= 0, got {self.lffc_trials}')
         if 'lffc_trials' in (self.nodes or {}).get('pd_controller', {}):

@@ -103,6 +103,11 @@ class Flood:
         return all(p.get_subscription_count() >= readers for t, p, _ in self._pubs
                    if t not in skip)
 
+    def readers(self) -> dict[str, tuple[int, int]]:
+        """Per flooded topic: (readers on the graph, readers matched with the flood)."""
+        return {t: (self.node.count_subscribers(t), p.get_subscription_count())
+                for t, p, _ in self._pubs}
+
     def start(self) -> 'Flood':
         self._stop.clear()
         self.started_at = time.monotonic()
@@ -156,17 +161,26 @@ class FloodProcess:
         skip: topics whose readers it does not wait for (composed: nobody reads
             slider/state and slider/command over DDS).
         match_timeout_s: how long the child waits for a reader on every topic [s].
+        in_partition: False (default): the child leaves the run's DDS partition
+            (:mod:`.dds_partition`), as a foreign node would be; True: it joins it too.
+        require_match: :meth:`start` raises when the child has not matched every reader;
+            False: it floods anyway (a flood from outside the run's partition matches none).
     """
 
     def __init__(self, domain_id: int, rate_hz: float = 1000.0, skip: tuple[str, ...] = (),
-                 match_timeout_s: float = 15.0) -> None:
+                 match_timeout_s: float = 15.0, in_partition: bool = False,
+                 require_match: bool = True) -> None:
+        from .dds_partition import outside_environment
         self.rate_hz = float(rate_hz)
+        self.require_match = require_match
+        self.readers: dict[str, list[int]] = {}
         self.sent: dict[str, int] = {}
         self.span_s = 0.0
         self._child = subprocess.Popen(
             [sys.executable, '-m', 'ilc_motion.flood', str(domain_id), str(rate_hz),
              str(match_timeout_s), *skip],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+            env=None if in_partition else outside_environment())
 
     def _line(self) -> str:
         out: IO[str] | None = self._child.stdout
@@ -175,7 +189,7 @@ class FloodProcess:
     def start(self) -> 'FloodProcess':
         """Wait for the child to match every reader, then start the flood."""
         ready = self._line()
-        if ready != 'matched':
+        if ready != 'matched' and self.require_match:
             raise RuntimeError(f'the flood process did not match its readers: {ready!r}')
         self._send('start')
         return self
@@ -191,6 +205,7 @@ class FloodProcess:
             self._send('stop')
             report = json.loads(self._line() or '{}')
             self.sent, self.span_s = report.get('sent', {}), report.get('span_s', 0.0)
+            self.readers = report.get('readers', {})
         return self.sent
 
     def achieved_hz(self) -> dict[str, float]:
@@ -213,7 +228,9 @@ class FloodProcess:
 def main(argv: list[str] | None = None) -> int:
     """The child of :class:`FloodProcess`: ``DOMAIN RATE_HZ MATCH_TIMEOUT_S [SKIP...]``;
     prints ``matched`` (or ``unmatched``), floods from a ``start`` line on stdin until
-    a ``stop`` line (or stdin's end), then prints its counts as JSON.
+    a ``stop`` line (or stdin's end), then prints its counts and, per topic, the most
+    readers on the graph and matched seen at its start and at its stop
+    (:meth:`Flood.readers`) as JSON.
     """
     args = sys.argv[1:] if argv is None else argv
     flood = Flood(int(args[0]), float(args[1]))
@@ -224,11 +241,14 @@ def main(argv: list[str] | None = None) -> int:
         print('matched' if flood.matched(1, tuple(args[3:])) else 'unmatched', flush=True)
         if sys.stdin.readline().strip() != 'start':
             return 1
+        at_start = flood.readers()
         flood.start()
         sys.stdin.readline()
+        readers = {t: [max(a, b) for a, b in zip(at_start[t], now)]   # the most seen
+                   for t, now in flood.readers().items()}
         flood.stop()
         span = (flood.stopped_at or 0.0) - (flood.started_at or 0.0)
-        print(json.dumps({'sent': flood.sent, 'span_s': span}), flush=True)
+        print(json.dumps({'sent': flood.sent, 'span_s': span, 'readers': readers}), flush=True)
     finally:
         flood.close()
     return 0

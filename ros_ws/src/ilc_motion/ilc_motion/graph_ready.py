@@ -91,5 +91,10 @@ def wait_graph_ready(config: ExperimentConfig, control: Any, recorder: Any,
         missing = [f'{kind} {topic}: {sorted(nodes - control.node_names_on(topic, kind))}'
                    for topic, kind, nodes in needs
                    if not nodes <= control.node_names_on(topic, kind)]
+        if not missing:   # on the graph, yet not matched with our trial/start writer
+            missing = ['a reader of trial/start that matches ours: the nodes are on the '
+                       'graph but do not match this process (a DDS partition or QoS '
+                       'mismatch; dds_partition: only from a process that made no ROS '
+                       'context before)']
         raise ExperimentError(f'{exc}; missing {missing}\n' + log_tails()) from None
     return first

@@ -307,6 +307,7 @@ class Orchestrator:
         """
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / 'logs').mkdir(exist_ok=True)
+        self._join_partition()
         self._lease = DomainLease(self.domain_id_request)
         from ilc_motion_common.graph_auth import create_key_file
         key_file = self.run_dir / 'graph.key'
@@ -319,6 +320,14 @@ class Orchestrator:
         self.console.print(f'run folder [bold]{self.run_dir}[/] '
                            f'(ROS_DOMAIN_ID {self._lease.domain_id})')
         return self._lease.domain_id
+
+    def _join_partition(self) -> None:
+        """This process and its node processes into the experiment's DDS partition."""
+        from .dds_partition import PROFILE_ENV, join_partition
+        profile = join_partition(self.config.dds_partition, self.run_dir)
+        if profile is not None:
+            self.console.print(f'DDS partition [bold]{self.config.dds_partition}[/]: a tool '
+                               f'sees the data with {PROFILE_ENV}={profile}')
 
     def _start_graph(self, domain_id: int) -> None:
         """Start every node process, then the control node and the recorder."""

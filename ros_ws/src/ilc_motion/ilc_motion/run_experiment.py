@@ -136,6 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='run slider_sim and pd_controller as two nodes in one process '
                              '(ilc_composition lockstep_host; default: config, one process '
                              'per node)')
+    parser.add_argument('--dds-partition', default=None, metavar='NAME',
+                        help="keep the graph's data in DDS partition NAME (Fast DDS; a "
+                             'node outside it never receives it nor reaches the graph; '
+                             'default: config, none)')
     parser.add_argument('--strict-bags', action='store_true',
                         help='abort at the first bag that lacks samples (default: warn, '
                              'finish the experiment, exit code 3)')
@@ -176,6 +180,7 @@ def experiment_config(args: argparse.Namespace) -> ExperimentConfig:
         lffc_trials=args.lffc_trials,
         record=False if args.no_record else None,
         composed=True if args.composed else None,
+        dds_partition=args.dds_partition,
         strict_bags=True if args.strict_bags else None,
         design_check='warn' if args.allow_unsafe_design else None)
     flags = law_overrides(args)

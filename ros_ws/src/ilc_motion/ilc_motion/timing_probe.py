@@ -78,6 +78,8 @@ def probe_round_trips(domain_id: int, dt_s: float, duration_s: float = PROBE_S
     echo = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), '--echo'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
+    from .dds_partition import note_context
+    note_context()
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)

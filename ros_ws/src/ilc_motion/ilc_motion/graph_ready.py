@@ -94,7 +94,9 @@ def wait_graph_ready(config: ExperimentConfig, control: Any, recorder: Any,
         if not missing:   # on the graph, yet not matched with our trial/start writer
             missing = ['a reader of trial/start that matches ours: the nodes are on the '
                        'graph but do not match this process (a DDS partition or QoS '
-                       'mismatch; dds_partition: only from a process that made no ROS '
-                       'context before)']
-        raise ExperimentError(f'{exc}; missing {missing}\n' + log_tails()) from None
+                       'mismatch)']
+        hint = (f' (dds_partition {config.dds_partition}: every node, and this process '
+                "from its first ROS context on, must load the run's dds_partition.xml)"
+                if config.dds_partition else '')
+        raise ExperimentError(f'{exc}; missing {missing}{hint}\n' + log_tails()) from None
     return first

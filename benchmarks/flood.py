@@ -64,7 +64,8 @@ def run(config: Any, run_dir: Path, flood_s: float, rate_hz: float,
     return {'rows': orch.results, 'events': orch.events, 'reruns': orch.trial_reruns,
             'flood_hz': flood.achieved_hz() if flood else {},
             'flood_s': flood.span_s if flood else 0.0,
-            'readers': flood.readers if flood else {}}
+            'readers': flood.readers if flood else {},
+            'flood_cpu_s': flood.cpu_s if flood else 0.0}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -94,8 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         flooded = run(config, Path(tmp) / 'flooded', args.flood_s, args.rate_hz,
                       args.flood_inside)
     rates = ', '.join(f'{t} {hz:.0f}' for t, hz in flooded['flood_hz'].items())
-    print(f'load average {os.getloadavg()[0]:.1f}; flood for {flooded["flood_s"]:.1f} s, '
-          f'messages/s sent: {rates}')
+    print(f'load average {os.getloadavg()[0]:.1f}; flood for {flooded["flood_s"]:.1f} s '
+          f'(its own CPU: {flooded["flood_cpu_s"]:.1f} s), messages/s sent: {rates}')
     print('readers on the graph / matched with the flood: ' + ', '.join(
         f'{t} {g}/{m}' for t, (g, m) in flooded['readers'].items()))
     print(' k   quiet [s]  flooded [s]  ratio   max|e| quiet [m]      max|e| flooded [m]')

@@ -174,6 +174,7 @@ class FloodProcess:
         self.rate_hz = float(rate_hz)
         self.require_match = require_match
         self.readers: dict[str, list[int]] = {}
+        self.cpu_s = 0.0   # the flood's own CPU time (all its threads) [s]
         self.sent: dict[str, int] = {}
         self.span_s = 0.0
         self._child = subprocess.Popen(
@@ -206,6 +207,7 @@ class FloodProcess:
             report = json.loads(self._line() or '{}')
             self.sent, self.span_s = report.get('sent', {}), report.get('span_s', 0.0)
             self.readers = report.get('readers', {})
+            self.cpu_s = report.get('cpu_s', 0.0)
         return self.sent
 
     def achieved_hz(self) -> dict[str, float]:
@@ -230,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     prints ``matched`` (or ``unmatched``), floods from a ``start`` line on stdin until
     a ``stop`` line (or stdin's end), then prints its counts and, per topic, the most
     readers on the graph and matched seen at its start and at its stop
-    (:meth:`Flood.readers`) as JSON.
+    (:meth:`Flood.readers`) and its own CPU time over the flood as JSON.
     """
     args = sys.argv[1:] if argv is None else argv
     flood = Flood(int(args[0]), float(args[1]))
@@ -241,14 +243,15 @@ def main(argv: list[str] | None = None) -> int:
         print('matched' if flood.matched(1, tuple(args[3:])) else 'unmatched', flush=True)
         if sys.stdin.readline().strip() != 'start':
             return 1
-        at_start = flood.readers()
+        at_start, cpu_s = flood.readers(), time.process_time()
         flood.start()
         sys.stdin.readline()
         readers = {t: [max(a, b) for a, b in zip(at_start[t], now)]   # the most seen
                    for t, now in flood.readers().items()}
         flood.stop()
         span = (flood.stopped_at or 0.0) - (flood.started_at or 0.0)
-        print(json.dumps({'sent': flood.sent, 'span_s': span, 'readers': readers}), flush=True)
+        print(json.dumps({'sent': flood.sent, 'span_s': span, 'readers': readers,
+                          'cpu_s': time.process_time() - cpu_s}), flush=True)
     finally:
         flood.close()
     return 0

@@ -178,14 +178,15 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
     - norm_optimal: λ = 1 − (q P̄_d P_t + r) / (q |P_d|² + s + r) (the stationary Riccati
       solution is this Wiener filter); so are mimo_norm_optimal on one joint and
       constrained where no limit is active (the QP's optimum is then this step);
-    - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm);
+    - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm); so is
+      mimo_gradient on one joint;
     - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the stable inverse with its advance.
     """
     f = check_freqs(freqs_hz)
     name = getattr(law, 'name', '')
     if name == 'inverse':
         p_d = law.model
-    elif name == 'mimo_norm_optimal':
+    elif name in ('mimo_norm_optimal', 'mimo_gradient'):
         p_d = getattr(law, 'siso_model', None)       # one joint's DesignModel, else None
     else:
         p_d = getattr(getattr(law, 'source', None), 'model', None)
@@ -197,7 +198,7 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
         s = law.settings
         q, sw, r = s.error_weight, s.change_weight, s.input_weight
         return 1.0 - (q * np.conj(gd) * gt + r) / (q * np.abs(gd) ** 2 + sw + r)
-    if name == 'gradient':
+    if name in ('gradient', 'mimo_gradient'):
         beta = law.beta
         if not math.isfinite(beta):
             beta = law.settings.step_fraction * 2.0 / (1.001 * p_d.hinf_norm()) ** 2

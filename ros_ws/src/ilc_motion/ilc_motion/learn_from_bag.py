@@ -18,6 +18,11 @@ Inputs
     in the reference's joint order), or --controller-yaml, the controller's ros2_control
     parameter file (``gains: {<joint>: {p: .., d: ..}}`` as joint_trajectory_controller
     reads it). Not needed with --learning-signal error.
+  Or BAG is a trial bag of this project's runs (ilc/trial_data, runs/<run>/bags/trial_k):
+    then ilc_learner's own learner learns Δu_{k+1} [A] from it, with the run's learner
+    parameters (<run>/params.yaml) and design model (<run>/design_model.yaml; a MIMO law
+    over all joints at once) under the law flags, and writes NEXT.npy and NEXT.csv
+    (t_s, <joint>_A): the Δu_{k+1} the live learner published (ilc_motion.learn_trial_bag).
   REF (optional): the reference, a YAML JointTrajectory as written here or an
     ilc-motion bag with /reference; by default the commanded points on the uniform grid.
   The law: --law (pd_type, norm_optimal, gradient, inverse) and its parameters (the
@@ -62,6 +67,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ilc_motion.bags import BagError
+from ilc_motion.learn_trial_bag import is_trial_bag, learn_trial_bag
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_BAD_ARGS = 0, 1, 2
 #: argparse dest prefix of the generated parameter flags.
@@ -184,6 +190,18 @@ def learner_params(args: argparse.Namespace, names: Sequence[str]
     return params, p, d
 
 
+def _check_jtc_law(params: dict[str, Any]) -> None:
+    """ArgumentsError for a law that makes no sense on a JTC bag: constrained without a
+    rate limit or error tube (the JTC's effort is not limited here: it would be the
+    unconstrained norm-optimal step under another name).
+    """
+    if params['law'] == 'constrained' and not (params['constrained_rate_limit_a_per_s'] > 0.0
+                                               or params['constrained_error_tube_m'] > 0.0):
+        raise ArgumentsError('law constrained on a JTC bag needs a limit: the effort is not '
+                             'limited here; give --constrained-rate-limit-a-per-s or '
+                             '--constrained-error-tube-m, or use --law norm_optimal')
+
+
 def _reading(path: Path, read: Callable[..., Any], *args: Any) -> Any:
     """``read(path, *args)``; any failure of the bag reader as one BagError line."""
     try:
@@ -263,10 +281,13 @@ def learn(args: argparse.Namespace) -> str:
     out_bag = args.out
     if out_bag.exists():
         raise ArgumentsError(f'{out_bag} exists: choose another --out')
+    if args.bag.exists() and (trial := is_trial_bag(args.bag)) is not None:
+        return _learn_trial_bag(args, trial)
     topic = '/' + jtc_topics.trajectory_topic(args.controller)
     cmd = _commanded(args, topic)
     names, dt_ns, n, (r, rd, rdd) = _reference(args, cmd)
     params, p, d = learner_params(args, names)
+    _check_jtc_law(params)
     try:
         config = learner_config({**params, 'resume': False})
         resample = ResampleSettings(params['max_gap_s'], params['resample_method'],
@@ -307,6 +328,34 @@ def learn(args: argparse.Namespace) -> str:
             f'joint_states: {res.report.describe()}\n'
             f'next feed-forward: max|Δu| {float(np.max(np.abs(next_du))):.3f} N -> '
             + ', '.join(str(w) for w in written) + f' (topic {topic})')
+
+
+def _learn_trial_bag(args: argparse.Namespace, trial: Any) -> str:
+    """Learn from a trial bag of this project's runs (``ilc_motion.learn_trial_bag``):
+    the law's flags over the run's learner parameters; the JTC's gains do not apply.
+    """
+    from ilc_controller.jtc_learner_params import GAIN_PARAMETERS
+    from ilc_motion.law_flags import flag_of
+    names = tuple(trial.joint_names)
+    flags: dict[str, Any] = {}
+    for spec in _specs():
+        text = getattr(args, _DEST + spec.name)
+        if text is None:
+            continue
+        if spec in GAIN_PARAMETERS:
+            raise ArgumentsError(f'{flag_of(spec.name)}: {args.bag} is a trial bag of this '
+                                 "project (ilc/trial_data): it holds the PD's u_fb, no JTC "
+                                 'gains apply')
+        values = _values(text, spec, names)
+        flags[spec.name] = values[0]
+        if spec.per_joint:
+            flags.update({f'{j}.{spec.name}': v for j, v in zip(names, values)})
+    try:
+        return learn_trial_bag(args.bag, trial, args.out, flags)
+    except BagError:
+        raise
+    except ValueError as exc:
+        raise ArgumentsError(str(exc)) from None
 
 
 def write_outputs(out: Path, topic: str, names: Sequence[str], nxt: Any, next_du: np.ndarray,

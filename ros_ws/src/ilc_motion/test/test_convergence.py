@@ -423,7 +423,8 @@ def test_command_refuses_a_misspelt_parameter(command, tmp_path, capsys):
     assert command.main(['--config', str(cfg), '--n-lift', '100', '--no-predict']) == 0
 
 
-@pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse'])
+@pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal',
+                                 'mimo_gradient', 'constrained'])
 def test_command_analyses_the_other_laws(command, tmp_path, capsys, law):
     """The orchestrator's design check must not refuse the new laws: exit 0 and
     'design OK' for the defaults, with the prediction on the numpy closed loop.

@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ilc_model.design_model import power_iteration_norm
+from ilc_model.design_model import DesignModel, power_iteration_norm
 
 from .base import LearningLaw
 from .gradient import GradientSettings
@@ -52,6 +52,8 @@ class MimoGradientILC(LearningLaw):
                  joint_error_scale: Sequence[float] | float = 1.0,
                  joint_change_scale: Sequence[float] | float = 1.0) -> None:
         super().__init__(dt)
+        #: the one-joint DesignModel the law was built from (None for a MimoModel)
+        self.siso_model = model if isinstance(model, DesignModel) else None
         model = mimo_law_model(self.name, model, self.dt)
         self.settings, self.model = settings, model
         nj = model.n_inputs

@@ -92,9 +92,9 @@ def bench_law_updates(sizes: list[int], dt: float = 1e-3, min_time_s: float = 0.
 
 def bench_mimo_update(n: int = 10_000, dt: float = 1e-3, repeats: int = 5,
                       law_name: str = 'mimo_norm_optimal') -> float:
-    """Best-of time [s] of one ``law_name`` update (``mimo_norm_optimal`` or
-    ``mimo_gradient``) for the two coupled joints of the gantry (7 % coupling, its PDs)
-    at N samples; one warm-up update (the gains, the norm).
+    """Best-of time [s] of one ``law_name`` update (``mimo_norm_optimal``,
+    ``mimo_gradient`` or ``mimo_inverse``) for the two coupled joints of the gantry
+    (7 % coupling, its PDs) at N samples; one warm-up update (the gains, the norm).
     """
     import numpy as np
     from ilc_controller.laws import LAW_SETTINGS, make_law

@@ -86,6 +86,8 @@ def print_offline(args: argparse.Namespace) -> None:
     print(f'MIMO norm-optimal update N=10000: {bench_mimo_update() * 1e3:.1f} ms')
     print(f'MIMO gradient update N=10000: {bench_mimo_update(law_name="mimo_gradient") * 1e3:.1f}'
           ' ms')
+    print(f'MIMO inverse update N=10000: {bench_mimo_update(law_name="mimo_inverse") * 1e3:.1f}'
+          ' ms')
     for n, cost in bench_constrained_update([1_000, 10_000, 100_000]).items():
         print(f'constrained update N={n}: {cost * 1e3:.1f} ms')
     print(f'constrained update, total current N=10000: {bench_constrained_total() * 1e3:.1f} ms')

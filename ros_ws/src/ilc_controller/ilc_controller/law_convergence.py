@@ -180,13 +180,14 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
       constrained where no limit is active (the QP's optimum is then this step);
     - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm); so is
       mimo_gradient on one joint;
-    - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the stable inverse with its advance.
+    - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the stable inverse with its advance;
+      mimo_inverse on one joint: the same with P̂⁻¹ = 1/P_d (minimum phase only).
     """
     f = check_freqs(freqs_hz)
     name = getattr(law, 'name', '')
     if name == 'inverse':
         p_d = law.model
-    elif name in ('mimo_norm_optimal', 'mimo_gradient'):
+    elif name in ('mimo_norm_optimal', 'mimo_gradient', 'mimo_inverse'):
         p_d = getattr(law, 'siso_model', None)       # one joint's DesignModel, else None
     else:
         p_d = getattr(getattr(law, 'source', None), 'model', None)
@@ -203,15 +204,18 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
         if not math.isfinite(beta):
             beta = law.settings.step_fraction * 2.0 / (1.001 * p_d.hinf_norm()) ** 2
         return 1.0 - beta * np.conj(gd) * gt
-    if name == 'inverse':
-        z = np.exp(2j * np.pi * f * p_d.dt)
-        h_inv = law.inverse.frequency_response(f)
+    if name in ('inverse', 'mimo_inverse'):
         s = law.settings
-        qg = np.ones_like(f)
-        if s.q_cutoff_hz > 0.0:
-            import scipy.signal
-            sos = scipy.signal.butter(s.q_order, s.q_cutoff_hz, btype='low', fs=1.0 / p_d.dt,
-                                      output='sos')
-            qg = np.abs(sos_response(sos, z)) ** 2
-        return qg * (1.0 - s.gain * h_inv * gt)
+        # mimo_inverse on one joint (minimum phase only): P̂⁻¹ = 1/P_d exactly
+        h_inv = law.inverse.frequency_response(f) if name == 'inverse' else 1.0 / gd
+        return _q_gain(s.q_cutoff_hz, s.q_order, p_d.dt, f) * (1.0 - s.gain * h_inv * gt)
     raise ValueError(f'no frequency view for the law {name!r}')
+
+
+def _q_gain(cutoff_hz: float, order: int, dt: float, f: np.ndarray) -> np.ndarray:
+    """|H_Q(e^{jω dt})|² of the zero-phase Butterworth Q-filter at ``f`` [Hz] (1: none)."""
+    if cutoff_hz <= 0.0:
+        return np.ones_like(f)
+    import scipy.signal
+    sos = scipy.signal.butter(order, cutoff_hz, btype='low', fs=1.0 / dt, output='sos')
+    return np.abs(sos_response(sos, np.exp(2j * np.pi * f * dt))) ** 2

@@ -7,7 +7,8 @@ from __future__ import annotations
 from ilc_controller.divergence import DivergenceSettings
 from ilc_controller.ilc import ILCSettings
 from ilc_controller.laws import (LAWS, ConstrainedSettings, GradientSettings, InverseSettings,
-                                 MimoGradientSettings, MimoNormOptimalSettings,
+                                 MimoGradientSettings, MimoInverseSettings,
+                                 MimoNormOptimalSettings,
                                  ModelFreeSettings,
                                  NormOptimalSettings)
 from ilc_controller.laws.inverse import NMP_METHODS
@@ -42,7 +43,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('q_order', _ILC.q_order, 'Butterworth order of one Q-filter pass', 1, 10,
               per_joint=True),
     ParamSpec('law', 'pd_type', 'learning law: pd_type (paper eq. 14-23), norm_optimal, '
-              'gradient, inverse, model_free, mimo_norm_optimal, constrained, mimo_gradient '
+              'gradient, inverse, model_free, mimo_norm_optimal, constrained, mimo_gradient, '
+              'mimo_inverse '
               '(ilc_controller.laws; model_free: the plan alternates ILC and EXCITATION '
               'trials; the mimo_ laws learn all joints at once)', choices=WIRED_LAWS),
     ParamSpec('model_file', '', "design model file (YAML or pickle) for the model-based "
@@ -103,6 +105,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               0.0, 1.0),
     ParamSpec('mimo_gradient_power_iterations', MimoGradientSettings.power_iterations,
               'mimo_gradient: power iterations for ‖P‖', 1, 10000),
+    ParamSpec('mimo_inverse_gain', MimoInverseSettings.gain,
+              'mimo_inverse: learning gain γ in (0, 2)', 0.0, 2.0),
+    ParamSpec('mimo_inverse_q_cutoff_hz', MimoInverseSettings.q_cutoff_hz,
+              'mimo_inverse: zero-phase Q-filter cut-off [Hz] per joint (0 = none)', 0.0, 1e9),
+    ParamSpec('mimo_inverse_q_order', MimoInverseSettings.q_order,
+              'mimo_inverse: Butterworth order of one Q pass', 1, 10),
     ParamSpec('constrained_error_weight', ConstrainedSettings.error_weight,
               'constrained: weight Q of ‖e_k+1‖² [1/m²]', 1e-300, 1e300),
     ParamSpec('constrained_change_weight', ConstrainedSettings.change_weight,

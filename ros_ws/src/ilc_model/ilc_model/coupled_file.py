@@ -1,9 +1,10 @@
 """The coupled model of several joints as a model file (pure numpy / PyYAML).
 
-The MIMO laws (``mimo_norm_optimal``, ``mimo_gradient``) learn all joints at once on
-their coupled closed loop (``mimo_model.coupled_closed_loop``). This file kind holds
-what that model is built from: each joint's rigid slider and PD (as a ``rigid_slider``
-model file, ``ilc_model.model_file``) and slider_sim's ``force_coupling``:
+The MIMO laws (``mimo_norm_optimal``, ``mimo_gradient``, ``mimo_inverse``) learn all
+joints at once on their coupled closed loop (``mimo_model.coupled_closed_loop``). This
+file kind holds what that model is built from: each joint's rigid slider and PD (as a
+``rigid_slider`` model file, ``ilc_model.model_file``) and slider_sim's
+``force_coupling``:
 
     joints:
       - name: gantry_x

@@ -13,9 +13,9 @@ step disturbance included, no measurement noise) and print a markdown table.
 gantry: the XY gantry of scripts/config/gantry_xy.yaml (X 0.9 kg, Y the Table-1 slider,
 their PDs) with the force coupling [[0, c], [c, 0]] (a frame out of square by asin c) and
 Coulomb friction times --coulomb-scale; laws: decoupled pd_type (the gantry's gains),
-decoupled norm_optimal (one LTI model per joint), mimo_norm_optimal and mimo_gradient (the
-coupled LTI model, ``ilc_model.mimo_model.coupled_closed_loop``); max|e| per joint and
-iteration.
+decoupled norm_optimal (one LTI model per joint), mimo_norm_optimal, mimo_gradient and
+mimo_inverse at gains 0.5 and 1 (the coupled LTI model,
+``ilc_model.mimo_model.coupled_closed_loop``); max|e| per joint and iteration.
 
 saturated: the Table-1 slider with its PD on the printer profile with moves of
 --move-time-s (more current than the drive's --limit-a, which the simulator enforces);
@@ -76,8 +76,8 @@ def gantry_table(coupling: float, coulomb_scale: float, iterations: int,
     from ilc_controller.closed_loop import simulate_closed_loop
     from ilc_controller.ilc import ILCSettings
     from ilc_controller.joint_laws import JointLaws
-    from ilc_controller.laws import (MimoGradientSettings, MimoNormOptimalSettings,
-                                     NormOptimalSettings, make_law)
+    from ilc_controller.laws import (MimoGradientSettings, MimoInverseSettings,
+                                     MimoNormOptimalSettings, NormOptimalSettings, make_law)
     from ilc_controller.pd import PDController
     from ilc_model.mimo_model import coupled_closed_loop
     from ilc_model.pd_loop import closed_loop_lti
@@ -98,6 +98,10 @@ def gantry_table(coupling: float, coulomb_scale: float, iterations: int,
             'mimo_gradient', MimoGradientSettings(),
             coupled_closed_loop(sim, [g[0] for g in GANTRY_PD], [g[1] for g in GANTRY_PD]), dt),
     }
+    for gain in (MimoInverseSettings.gain, 1.0):
+        laws[f'mimo_inverse (gain {gain:g})'] = make_law(
+            'mimo_inverse', MimoInverseSettings(gain=gain),
+            coupled_closed_loop(sim, [g[0] for g in GANTRY_PD], [g[1] for g in GANTRY_PD]), dt)
     rows = {}
     for label, law in laws.items():
         du = np.zeros_like(ref.position)

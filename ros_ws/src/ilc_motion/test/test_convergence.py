@@ -424,7 +424,7 @@ def test_command_refuses_a_misspelt_parameter(command, tmp_path, capsys):
 
 
 @pytest.mark.parametrize('law', ['norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal',
-                                 'mimo_gradient', 'constrained'])
+                                 'mimo_gradient', 'constrained', 'mimo_inverse'])
 def test_command_analyses_the_other_laws(command, tmp_path, capsys, law):
     """The orchestrator's design check must not refuse the new laws: exit 0 and
     'design OK' for the defaults, with the prediction on the numpy closed loop.

@@ -50,7 +50,7 @@ def test_every_law_gets_a_verdict_on_the_users_plant(delay_loop) -> None:
     res = study(delay_loop, r, iterations=6, n_lift=100)
     by = {s.law: s for s in res.laws}
     assert set(by) == {'pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free',
-                       'mimo_norm_optimal', 'constrained', 'mimo_gradient'}
+                       'mimo_norm_optimal', 'constrained', 'mimo_gradient', 'mimo_inverse'}
     assert by['norm_optimal'].verdict == 'monotonic'
     # one joint: the MIMO law is the LTI norm-optimal law; the constrained law without
     # limits its QP form
@@ -61,7 +61,8 @@ def test_every_law_gets_a_verdict_on_the_users_plant(delay_loop) -> None:
     assert by['norm_optimal'].max_abs_error_m[-1] < 1e-6 * by['norm_optimal'].max_abs_error_m[0]
     # the slider-sized defaults: model-free beta = 2e4 diverges, the 100 Hz Q is refused
     assert by['model_free'].verdict == 'divergent'
-    assert by['inverse'].verdict == 'refused' and 'Nyquist' in by['inverse'].messages[0]
+    for name in ('inverse', 'mimo_inverse'):
+        assert by[name].verdict == 'refused' and 'Nyquist' in by[name].messages[0], name
     # pd_type from u_fb on a plant without feedback learns nothing, and says so
     assert by['pd_type'].max_abs_error_m[-1] == pytest.approx(by['pd_type'].max_abs_error_m[0])
     assert by['pd_type'].verdict == 'learns nothing'
@@ -163,13 +164,14 @@ def test_analyze_convergence_studies_the_users_model_file(tmp_path) -> None:
     every = subprocess.run(cmd + ['--law', 'all', '--json', str(out), '--plot',
                                   str(tmp_path / 's.png'), '--learning-signal', 'error',
                                   '--kp', '0.2', '--kd-s', '0', '--inverse-q-cutoff-hz', '0',
+                                  '--mimo-inverse-q-cutoff-hz', '0',
                                   '--model-free-step-size', '0.09'],
                            capture_output=True, text=True, timeout=300)
     assert every.returncode == 0, every.stdout + every.stderr
     data = json.loads(out.read_text())
     assert [law['law'] for law in data['study']['laws']] == [
         'pd_type', 'norm_optimal', 'gradient', 'inverse', 'model_free', 'mimo_norm_optimal',
-        'constrained', 'mimo_gradient']
+        'constrained', 'mimo_gradient', 'mimo_inverse']
     assert all(law['verdict'] == 'monotonic' or law['verdict'] == 'asymptotic only'
                for law in data['study']['laws'])
     assert (tmp_path / 's.png').stat().st_size > 10_000

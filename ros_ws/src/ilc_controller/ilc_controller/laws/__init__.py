@@ -13,6 +13,9 @@ projected onto |Δu| <= current_limit_a, with ``limit_active``. Laws:
   (``ilc_model.mimo_model``), O(N·n³) Riccati; one joint: the LTI norm-optimal law;
 - ``mimo_gradient``: gradient (adjoint) ILC on the coupled MIMO model, O(N·n²) per
   update, weights per joint;
+- ``mimo_inverse``: the exact inverse of the coupled MIMO model (a state recursion,
+  O(N·n²)) with a zero-phase Q-filter; refused for a non-square model, a singular first
+  Markov parameter or a zero on or outside the unit circle;
 - ``constrained``: norm-optimal with hard input, input-rate and error-tube limits, one
   sparse QP per iteration (OSQP, state-space form).
 
@@ -31,6 +34,7 @@ from typing import Any
 from ilc_model.coupled_file import (coupled_joint_names, coupled_model, joint_documents,
                                     read_coupled)
 from ilc_model.loop import FeedbackLoop
+from ilc_model.mimo_file import mimo_file_model, read_mimo
 from ilc_model.model_file import (load_loop, loop_from_mapping, model_source,
                                   rigid_slider_source)
 from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti, sampled_closed_loop
@@ -41,6 +45,7 @@ from .constrained import ConstrainedILC, ConstrainedSettings, loop_model
 from .gradient import GradientILC, GradientSettings
 from .inverse import InverseILC, InverseSettings
 from .mimo_gradient import MimoGradientILC, MimoGradientSettings
+from .mimo_inverse import MimoInverseILC, MimoInverseSettings
 from .mimo_norm_optimal import MimoNormOptimalILC, MimoNormOptimalSettings
 from .model_free import ModelFreeILC, ModelFreeSettings
 from .norm_optimal import NormOptimalILC, NormOptimalSettings
@@ -53,7 +58,7 @@ __all__ = ['multi_joint_refusal', 'LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAW
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
            'ModelFreeSettings', 'MimoNormOptimalILC', 'MimoNormOptimalSettings',
            'ConstrainedILC', 'ConstrainedSettings', 'MIMO_LAWS', 'MimoGradientILC',
-           'MimoGradientSettings']
+           'MimoGradientSettings', 'MimoInverseILC', 'MimoInverseSettings']
 
 LAW_SETTINGS: dict[str, type] = {
     'pd_type': ILCSettings,
@@ -64,13 +69,14 @@ LAW_SETTINGS: dict[str, type] = {
     'mimo_norm_optimal': MimoNormOptimalSettings,
     'constrained': ConstrainedSettings,
     'mimo_gradient': MimoGradientSettings,
+    'mimo_inverse': MimoInverseSettings,
 }
 LAWS = tuple(LAW_SETTINGS)
 #: laws that need a design model
 MODEL_LAWS = ('norm_optimal', 'gradient', 'inverse', 'mimo_norm_optimal', 'constrained',
-              'mimo_gradient')
+              'mimo_gradient', 'mimo_inverse')
 #: laws that learn all joints at once on the coupled model (``ilc_model.mimo_model``)
-MIMO_LAWS = ('mimo_norm_optimal', 'mimo_gradient')
+MIMO_LAWS = ('mimo_norm_optimal', 'mimo_gradient', 'mimo_inverse')
 #: laws that take the slider's model linearised along every trial (LTV) where it has one
 LTV_LAWS = ('norm_optimal',)
 #: The class of each law (its ``needs_excitation`` flag: the one home of which laws
@@ -79,7 +85,7 @@ _LAW_CLASSES: dict[str, type[LearningLaw]] = {
     'pd_type': PDTypeLaw, 'norm_optimal': NormOptimalILC, 'gradient': GradientILC,
     'inverse': InverseILC, 'model_free': ModelFreeILC,
     'mimo_norm_optimal': MimoNormOptimalILC, 'constrained': ConstrainedILC,
-    'mimo_gradient': MimoGradientILC,
+    'mimo_gradient': MimoGradientILC, 'mimo_inverse': MimoInverseILC,
 }
 
 
@@ -136,7 +142,8 @@ def model_from_file(name: str, path: Any, dt: float) -> Any:
     ``constrained``: the file's loop with its controller's reply (``constrained.LoopModel``;
     a plant without a controller: its DesignModel). A coupled model file
     (``ilc_model.coupled_file``): its ``MimoModel`` for the ``MIMO_LAWS``, for the others
-    each joint's model (``JointModels``, as a ``rigid_slider`` file's).
+    each joint's model (``JointModels``, as a ``rigid_slider`` file's). A MIMO plant
+    file (``ilc_model.mimo_file``): its ``MimoModel``, for the ``MIMO_LAWS`` only.
     """
     coupled = read_coupled(path)
     if coupled is not None:
@@ -146,6 +153,12 @@ def model_from_file(name: str, path: Any, dt: float) -> Any:
         return JointModels(coupled_joint_names(coupled, where), tuple(
             _joint_model(name, doc, dt, f'{where}: joint {joint}') for joint, doc in
             zip(coupled_joint_names(coupled, where), joint_documents(coupled, where))))
+    mimo = read_mimo(path)
+    if mimo is not None:
+        if name not in MIMO_LAWS:
+            raise ValueError(f'model file {path} is a MIMO plant (mimo_plant): law {name} '
+                             f'takes a one-joint model; use one of {list(MIMO_LAWS)}')
+        return mimo_file_model(mimo, dt, f'model file {path}')
     if name == 'constrained':
         return loop_model(load_loop(path, dt))
     return model_source(path, dt, ltv=name in LTV_LAWS, who=f'law {name!r}')

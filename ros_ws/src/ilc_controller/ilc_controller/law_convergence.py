@@ -19,7 +19,7 @@ from .learning_circles import check_freqs, sos_response
 from .lifted_iteration import RHO_TOL
 
 __all__ = ['LawPrediction', 'LawReport', 'lifted_law_matrix', 'law_prediction', 'analyze_law',
-           'law_frequency_gain']
+           'law_frequency_gain', 'coupled_law_prediction']
 
 
 @dataclass(frozen=True)
@@ -121,6 +121,39 @@ def law_prediction(name: str, m: np.ndarray, p: np.ndarray, dead: int) -> LawPre
     except np.linalg.LinAlgError:
         error_sigma = math.nan
     return LawPrediction(name, rho, sigma, verdict, error_sigma)
+
+
+def coupled_law_prediction(law: Any, model: Any, n: int) -> tuple[LawPrediction, int]:
+    """The verdict of a MIMO law over all joints (``laws.MIMO_LAWS``, built on ``model``,
+    an ``ilc_model.mimo_model.MimoModel``) on that coupled model, lifted on ``n`` samples
+    per joint (M from the law's own ``update`` on unit vectors, as ``lifted_law_matrix``),
+    and the dead samples per joint left out (the trailing inputs that reach no sample of
+    the window and the leading outputs no input reaches).
+    """
+    m, n = model.n_inputs, int(n)
+    p = model.lifted(n)                                   # (m n, m n), blocks by channel
+    size = m * n
+    zero = np.asarray(law.update(np.zeros((m, n)), {'e': np.zeros((m, n))}))
+    mm = np.empty((size, size))
+    for j in range(size):
+        u = np.zeros(size)
+        u[j] = 1.0
+        step = law.update(u.reshape(m, n), {'e': -p[:, j].reshape(m, n)})
+        mm[:, j] = (np.asarray(step) - zero).ravel()
+    tol = 1e-12 * max(float(np.max(np.abs(p))), 1e-300)
+    cols = (np.abs(p).sum(axis=0) > tol).reshape(m, n)   # input (i, t) reaches the window
+    rows = (np.abs(p).sum(axis=1) > tol).reshape(m, n)   # output (i, t) is reached
+    tail = min(n - 1 - int(np.flatnonzero(c)[-1]) if c.any() else n for c in cols)
+    lead = min(int(np.flatnonzero(r)[0]) if r.any() else n for r in rows)
+    dead = max(tail, lead)
+    live_in = [i * n + t for i in range(m) for t in range(n - dead)]
+    dead_in = [i * n + t for i in range(m) for t in range(n - dead, n)]
+    seen = [i * n + t for i in range(m) for t in range(dead, n)]
+    unseen = [i * n + t for i in range(m) for t in range(dead)]
+    order_in, order_out = live_in + dead_in, unseen + seen
+    return (law_prediction(getattr(model, 'name', 'coupled model'),
+                           mm[np.ix_(order_in, order_in)], p[np.ix_(order_out, order_in)],
+                           m * dead), dead)
 
 
 def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int = 200,

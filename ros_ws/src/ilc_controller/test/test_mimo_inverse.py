@@ -142,3 +142,32 @@ def test_it_is_a_mimo_law_with_its_settings() -> None:
     assert 'mimo_inverse' in LAWS and 'mimo_inverse' in MIMO_LAWS
     with pytest.raises(ValueError, match='gain'):
         MimoInverseSettings(gain=2.0)
+
+
+@pytest.mark.parametrize('name', ['mimo_inverse', 'mimo_norm_optimal'])
+def test_the_coupled_lifted_verdict_is_the_dense_iteration(name) -> None:
+    """law_convergence.coupled_law_prediction against the dense Δu iteration on the
+    coupled gantry model: M = I − γ P⁺ P (the inverse, no Q) and M = I − (PᵀQP + S)⁻¹PᵀQP
+    (norm-optimal), on the samples that are not dead.
+    """
+    from ilc_controller.law_convergence import coupled_law_prediction
+    from ilc_controller.laws import MimoNormOptimalSettings
+    model, n = _gantry_model(), 30
+    p = model.lifted(n)
+    if name == 'mimo_inverse':
+        law = make_law(name, MimoInverseSettings(gain=0.6, q_cutoff_hz=0.0), model, DT)
+        m = np.eye(2 * n) - 0.6 * np.linalg.pinv(p) @ p
+    else:
+        s = MimoNormOptimalSettings(error_weight=1e8)
+        law = make_law(name, s, model, DT)
+        m = np.eye(2 * n) - np.linalg.solve(s.error_weight * p.T @ p + np.eye(2 * n),
+                                             s.error_weight * p.T @ p)
+    pred, dead = coupled_law_prediction(law, model, n)
+    keep = [i * n + t for i in range(2) for t in range(n - dead)]
+    mo = m[np.ix_(keep, keep)]
+    assert dead == 1
+    assert pred.rho == pytest.approx(float(np.max(np.abs(np.linalg.eigvals(mo)))), rel=1e-9)
+    assert pred.sigma == pytest.approx(float(np.linalg.norm(mo, 2)), rel=1e-9)
+    assert pred.verdict == 'monotonic'
+    if name == 'mimo_inverse':
+        assert pred.rho == pytest.approx(0.4, rel=1e-9)

@@ -43,6 +43,7 @@ from ilc_controller.learning_circles import measured_learning_circle
 from ilc_model.frequency_response import FrequencyResponse
 
 from .design_config import ConfigError, resolve_joints
+from .design_coupled import coupled_analysis
 from .design_law import analyze_other_law
 from .design_parser import EXIT_ERROR, EXIT_FLAGGED, EXIT_OK, build_parser
 from .design_plots import plot_learning_circle
@@ -54,26 +55,33 @@ __all__ = ['analyze', 'write_json', 'main']
 
 def analyze(args: argparse.Namespace) -> DesignAnalysis:
     """Analyse the design ``args`` describes (see :func:`build_parser`), joint by joint
-    (the laws are decoupled: each joint's loop alone; a force coupling between the
-    joints is not in the analysis).
+    (each joint's loop alone) and, for a MIMO law over several joints, that law on the
+    joints' coupled model (``design_coupled``: the force coupling included).
 
     Raises:
         ConfigError: bad configuration or argument.
     """
-    results = [(joint, _analyze_one(d, args)) for joint, d in resolve_joints(args)]
+    designs = resolve_joints(args)
+    results = [(joint, _analyze_one(d, args)) for joint, d in designs]
     if len(results) == 1:
         return results[0][1]
     lines: list[str] = []
     for joint, res in results:
         lines += [f'joint {joint}:'] + [f'  {sub}' for line in res.lines
                                         for sub in line.splitlines()]
-    flagged = [(joint, res) for joint, res in results if res.flagged]
+    flagged = [(f'joint {joint}', res.verdict) for joint, res in results if res.flagged]
+    parts = [f'{joint}: {res.verdict.removeprefix("design OK (").removesuffix(")")}'
+             for joint, res in results]
+    coupled = coupled_analysis(designs, args)
+    if coupled is not None:
+        lines += coupled[0]
+        parts.append(f'coupled: {coupled[2]}')
+        if coupled[1]:
+            flagged.append(('coupled model', coupled[2]))
     if flagged:
-        verdict = 'FLAGGED design: ' + '; '.join(f'joint {j}: {r.verdict}' for j, r in flagged)
+        verdict = 'FLAGGED design: ' + '; '.join(f'{j}: {v}' for j, v in flagged)
     else:
-        verdict = 'design OK (' + '; '.join(
-            f'{joint}: {res.verdict.removeprefix("design OK (").removesuffix(")")}'
-            for joint, res in results) + ')'
+        verdict = 'design OK (' + '; '.join(parts) + ')'
 
     def plot(path: Path) -> None:
         """One plot per joint: ``<stem>_<joint><suffix>`` next to ``path``."""

@@ -159,12 +159,8 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace,
     """One joint's design from its configuration (``cfg``: node -> values); a coupled
     model file (``ilc_model.coupled_file``) gives joint ``joint``'s own document.
     """
-    sim, pd, il, tr = (
-        cfg['slider_sim'],
-        cfg['pd_controller'],
-        cfg['ilc_learner'],
-        cfg['trajectory_server'],
-    )
+    sim, pd, il, tr = (cfg['slider_sim'], cfg['pd_controller'], cfg['ilc_learner'],
+                       cfg['trajectory_server'])
     _apply_flags(sim, pd, il, args)
     try:
         dt = _num(sim, 'dt_s', 'slider_sim')
@@ -189,6 +185,7 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace,
         raise ConfigError(f'--n-lift must be >= 4, got {args.n_lift}')
     law = args.law or il.get('law', 'pd_type')
     model_file = args.model_file or (Path(il['model_file']) if il.get('model_file') else None)
+    given_model_file = model_file          # (a coupled file: the coupled analysis's)
     if model_file is not None and joint:
         design_document, model_file = _coupled_joint(model_file, joint, design_document)
     law_settings = _law_settings(law, il, settings)
@@ -206,6 +203,8 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace,
         'law_settings': law_settings,
         'model_file': model_file,
         'design_document': design_document,
+        'given_model_file': given_model_file,
+        'force_coupling': sim.get('force_coupling') or None,
         'true_model_file': args.true_model_file,
         'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0),
         'learner': il,

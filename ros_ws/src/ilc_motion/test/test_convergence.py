@@ -478,3 +478,19 @@ def test_the_default_design_check_does_not_import_scipy_signal():
                          timeout=120, check=True).stdout.split('\n')
     assert out[0].startswith('design OK'), out
     assert out[1] == 'False', out
+
+
+@pytest.mark.parametrize('law', ['mimo_norm_optimal', 'mimo_inverse'])
+def test_command_judges_a_mimo_law_on_the_coupled_model(command, capsys, law):
+    """gantry_coupled.yaml: beside each joint's loop, the MIMO law over both joints on
+    their coupled model (the 7 % coupling), which is what runs.
+    """
+    cfg = ROOT / 'scripts' / 'config' / 'gantry_coupled.yaml'
+    rc = command.main(['--config', str(cfg), '--law', law, '--n-lift', '40', '--no-predict'])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    [line] = [x for x in out.splitlines() if x.startswith('coupled model')]
+    assert '[0.0, 0.07, 0.07, 0.0]' in line and "['gantry_x', 'gantry_y'] at once" in line
+    assert 'coupled: monotonic)' in out.splitlines()[-1]
+    if law == 'mimo_inverse':     # γ = 0.5 (the Q-filter's edges aside)
+        assert float(line.split('rho = ')[1].split(',')[0]) == pytest.approx(0.5, abs=1e-3)

@@ -207,6 +207,7 @@ def _resolve_one(cfg: dict[str, dict[str, Any]], args: argparse.Namespace,
         'force_coupling': sim.get('force_coupling') or None,
         'true_model_file': args.true_model_file,
         'current_limit_a': float(il.get('current_limit_a', 0.0) or 0.0),
+        'sim_current_limit_a': float(sim.get('current_limit_a', 0.0) or 0.0) or math.inf,
         'learner': il,
         'noise_std_m': float(args.noise_std_m if args.noise_std_m is not None
                              else sim.get('noise_std_m', 0.0) or 0.0),

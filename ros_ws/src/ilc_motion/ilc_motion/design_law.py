@@ -15,7 +15,7 @@ import numpy as np
 
 from ilc_controller.law_convergence import analyze_law, law_frequency_gain
 from ilc_controller.learning_circles import default_frequency_grid
-from ilc_controller.laws import LTV_LAWS, make_law
+from ilc_controller.laws import make_law
 from ilc_model.frequency_response import FrequencyResponse
 from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti
 
@@ -65,6 +65,10 @@ def analyze_other_law(d: dict[str, Any], args: argparse.Namespace) -> DesignAnal
         f'dt = {dt:g} s; window from t = {i0 * dt:g} s',
         report.summary(),
     ]
+    if name == 'constrained' and math.isfinite(limit):
+        lines.append(f'note: the {limit:g} A limit makes the constrained update non-linear: '
+                     'the lifted figures are its step where no limit is active; the '
+                     'predicted trials include the limit')
     freq = _learning_circle(law, design, true_model, measured, dt, args, lines)
     peaks = [] if args.no_predict else _predicted_peaks(d, law, args, lines)
     diverged = len(peaks) > 1 and (not math.isfinite(peaks[-1]) or peaks[-1] > peaks[0])
@@ -99,8 +103,7 @@ def _design_model(d: dict[str, Any]) -> tuple[Any, str]:
     """The law's design model (the model file, else the configured rigid slider) and
     its description. Raises ValueError for a bad model file.
     """
-    from ilc_controller.laws import model_from_file
-    from ilc_model.model_file import rigid_slider_source
+    from ilc_controller.laws import document_model, model_from_file
 
     dt, name = d['dt'], d['law']
     if d['model_file'] is not None:
@@ -108,7 +111,7 @@ def _design_model(d: dict[str, Any]) -> tuple[Any, str]:
         design_text = f'model file {d["model_file"]}'
     else:
         doc = d['design_document']
-        design = rigid_slider_source(doc, dt, name in LTV_LAWS, 'the configured rigid slider')
+        design = document_model(name, doc, dt, 'the configured rigid slider')
         design_text = (
             f'rigid slider of the configured slider_sim (mass '
             f'{doc["rigid_slider"]["mass_kg"]:g} kg), PD {doc["pd"]["kp_a_per_m"]:g}/'
@@ -164,7 +167,7 @@ def _predicted_peaks(d: dict[str, Any], law: Any, args: argparse.Namespace,
     ref = d['reference']
     sim = SliderSimulation(
         d['plant'], d['dt'], disturbance=d['disturbance'],
-        initial_position_m=d['initial_position_m']
+        initial_position_m=d['initial_position_m'], current_limit_a=d['sim_current_limit_a']
     )
     pd = PDController(d['pd_kp'], d['pd_kd'])
     du = np.zeros(ref.n)
@@ -177,7 +180,8 @@ def _predicted_peaks(d: dict[str, Any], law: Any, args: argparse.Namespace,
         du = law.update(du, trial)
     lines.append(
         f'predicted max|e| on the numpy closed loop ({d["model"]} plant, Coulomb '
-        f'friction and disturbance included), trials 0..{len(peaks) - 1}: '
+        f'friction, disturbance and the drive\'s {d["sim_current_limit_a"]:g} A limit '
+        f'included), trials 0..{len(peaks) - 1}: '
         + ', '.join(f'{x:.3e}' for x in peaks)
         + ' m'
     )

@@ -494,3 +494,19 @@ def test_command_judges_a_mimo_law_on_the_coupled_model(command, capsys, law):
     assert 'coupled: monotonic)' in out.splitlines()[-1]
     if law == 'mimo_inverse':     # γ = 0.5 (the Q-filter's edges aside)
         assert float(line.split('rho = ')[1].split(',')[0]) == pytest.approx(0.5, abs=1e-3)
+
+
+def test_command_predicts_the_saturated_move_as_it_runs(command, capsys):
+    """saturated_move.yaml with the constrained law: the design model is the loop with
+    the PD's reply (the limit on the total current, as the live learner's), and the
+    predicted trials run on the drive's 3 A limit: the experiment CLI's figures
+    (docs/LAWS_MIMO_CONSTRAINED.md, Table 2) to 4 digits.
+    """
+    cfg = ROOT / 'scripts' / 'config' / 'saturated_move.yaml'
+    rc = command.main(['--config', str(cfg), '--n-lift', '40', '--law-iterations', '3'])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert 'the 3 A limit makes the constrained update non-linear' in out
+    [line] = [x for x in out.splitlines() if x.startswith('predicted max|e|')]
+    peaks = [float(x) for x in line.split(': ')[1].removesuffix(' m').split(', ')]
+    np.testing.assert_allclose(peaks, [1.774e-02, 3.751e-03, 1.338e-03, 1.063e-03], rtol=5e-4)

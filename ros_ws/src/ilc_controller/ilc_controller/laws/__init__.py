@@ -53,6 +53,7 @@ from .pd_type import PDTypeLaw
 
 __all__ = ['multi_joint_refusal', 'LAWS', 'LAW_SETTINGS', 'MODEL_LAWS', 'LTV_LAWS',
            'make_law', 'law_class', 'default_model', 'JointModels', 'model_from_file',
+           'document_model',
            'needs_excitation', 'settings_from_params', 'param_name',
            'LearningLaw', 'PDTypeLaw', 'NormOptimalILC', 'NormOptimalSettings', 'GradientILC',
            'GradientSettings', 'InverseILC', 'InverseSettings', 'ModelFreeILC',
@@ -151,7 +152,7 @@ def model_from_file(name: str, path: Any, dt: float) -> Any:
         if name in MIMO_LAWS:
             return coupled_model(coupled, dt, where)
         return JointModels(coupled_joint_names(coupled, where), tuple(
-            _joint_model(name, doc, dt, f'{where}: joint {joint}') for joint, doc in
+            document_model(name, doc, dt, f'{where}: joint {joint}') for joint, doc in
             zip(coupled_joint_names(coupled, where), joint_documents(coupled, where))))
     mimo = read_mimo(path)
     if mimo is not None:
@@ -164,8 +165,11 @@ def model_from_file(name: str, path: Any, dt: float) -> Any:
     return model_source(path, dt, ltv=name in LTV_LAWS, who=f'law {name!r}')
 
 
-def _joint_model(name: str, doc: Any, dt: float, where: str) -> Any:
-    """Law ``name``'s model of one joint's ``rigid_slider`` document (``model_from_file``)."""
+def document_model(name: str, doc: Any, dt: float, where: str) -> Any:
+    """Law ``name``'s model of one joint's ``rigid_slider`` document (``model_from_file``,
+    the design study): LTV for ``LTV_LAWS``; ``constrained``: the loop with the PD's reply
+    (``constrained.LoopModel``, its limit on the total current).
+    """
     if name == 'constrained':
         return loop_model(loop_from_mapping(doc, dt, where))
     return rigid_slider_source(doc, dt, name in LTV_LAWS, where)

@@ -77,3 +77,24 @@ def test_a_trial_bag_refuses_jtc_gains_and_a_model_law_without_a_model(
                                 '--law', 'mimo_norm_optimal']) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'model' in err[0]
+
+
+def test_a_mimo_law_on_a_one_joint_trial_bag_is_the_lti_law(
+        learn_from_bag: ModuleType, tmp_path: Path, capsys) -> None:
+    """One joint: mimo_norm_optimal on the model file's LTI loop, as the learner runs it."""
+    from ilc_controller.laws import MimoNormOptimalSettings, model_from_file
+    from ilc_motion.bags import read_trial
+    bag, r, _ = _own_bag(tmp_path)
+    model = tmp_path / 'slider.yaml'
+    model.write_text(SLIDER)
+    assert learn_from_bag.main([str(bag), '--out', str(tmp_path / 'next'), '--law',
+                                'mimo_norm_optimal', '--model-file', str(model)]) == 0
+    assert 'law mimo_norm_optimal' in capsys.readouterr().out
+    params = {s.name: s.default for s in PARAMETERS}
+    law = make_law('mimo_norm_optimal', MimoNormOptimalSettings(),
+                   model_from_file('mimo_norm_optimal', model, 1e-3), 1e-3,
+                   params['current_limit_a'])
+    want = law.update(np.zeros(r.size), read_trial(bag).joint_signals('slider'))
+    got = np.load(tmp_path / 'next.npy')
+    assert np.max(np.abs(want)) > 0.1
+    np.testing.assert_allclose(got[0], want, rtol=0, atol=1e-12)

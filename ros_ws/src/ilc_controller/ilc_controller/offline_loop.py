@@ -38,6 +38,7 @@ import numpy as np
 from .laws import MODEL_LAWS, LearningLaw, make_law, model_from_file
 from .metrics import trial_metrics
 from ilc_model.lti_section import control_system
+from ilc_model.mimo_file import refuse_mimo
 from ilc_model.model_file import (PICKLE_SUFFIXES, ModelFileError, load_control_pickle,
                                   read_document)
 
@@ -238,6 +239,7 @@ def load_loop(path: str | Path, reference: Any, noise_std_m: float = 0.0,
         doc, base = read_document(p), p.parent
     if isinstance(doc, Mapping) and 'rigid_slider' in doc:
         return SliderLoop(doc, reference, noise_std_m, seed, where)
+    refuse_mimo(doc, where)
     if not isinstance(doc, Mapping) or 'plant' not in doc:
         raise ModelFileError(f'{where}: top level must be a mapping with plant[, controller] '
                              '(or rigid_slider, pd)')

@@ -171,3 +171,15 @@ def test_the_coupled_lifted_verdict_is_the_dense_iteration(name) -> None:
     assert pred.verdict == 'monotonic'
     if name == 'mimo_inverse':
         assert pred.rho == pytest.approx(0.4, rel=1e-9)
+
+
+def test_the_one_joint_readers_refuse_a_mimo_plant_file_in_one_line(tank) -> None:
+    from types import SimpleNamespace
+
+    from ilc_controller.offline_loop import load_loop as offline_loop
+    from ilc_model.model_file import load_loop
+    ref = SimpleNamespace(dt=1.0, position=np.zeros(10))
+    for read in (lambda p: load_loop(p, 1.0), lambda p: offline_loop(p, ref)):
+        with pytest.raises(ValueError, match=r'MIMO plant \(mimo_plant\)') as exc:
+            read(tank())
+        assert '\n' not in str(exc.value)

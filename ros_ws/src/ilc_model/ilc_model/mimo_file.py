@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import ModelFileError
 
-__all__ = ['MIMO_KEY', 'is_mimo', 'read_mimo', 'mimo_file_model']
+__all__ = ['MIMO_KEY', 'is_mimo', 'read_mimo', 'mimo_file_model', 'refuse_mimo']
 
 #: The top-level key of a MIMO plant file.
 MIMO_KEY = 'mimo_plant'
@@ -36,6 +36,14 @@ _PLANT_KEYS = ('a', 'b', 'c', 'd', 'dt')
 def is_mimo(doc: Any) -> bool:
     """The parsed document is a MIMO plant file."""
     return isinstance(doc, Mapping) and MIMO_KEY in doc
+
+
+def refuse_mimo(doc: Any, where: str) -> None:
+    """ModelFileError when ``doc`` is a MIMO plant file where a one-joint loop is read."""
+    if is_mimo(doc):
+        raise ModelFileError(f'{where}: a MIMO plant ({MIMO_KEY}) is the model of the MIMO '
+                             'laws only (model_file of mimo_norm_optimal, mimo_gradient, '
+                             'mimo_inverse); this reads a one-joint loop')
 
 
 def read_mimo(path: str | Path) -> Any:

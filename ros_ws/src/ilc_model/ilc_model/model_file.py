@@ -104,6 +104,8 @@ def design_model_from_mapping(doc: Any, dt: float, where: str = 'model',
         raise ModelFileError(f'dt must be finite and > 0, got {dt!r}')
     if not isinstance(doc, Mapping):
         raise ModelFileError(f'{where}: top level must be a mapping with plant[, controller]')
+    from .mimo_file import refuse_mimo
+    refuse_mimo(doc, where)
     unknown = sorted(set(doc) - {'plant', 'controller'})
     if unknown:
         raise ModelFileError(f'{where}: unknown keys {unknown} (known: controller, plant; or '

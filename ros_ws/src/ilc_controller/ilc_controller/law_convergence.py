@@ -19,7 +19,7 @@ from .learning_circles import check_freqs, sos_response
 from .lifted_iteration import RHO_TOL
 
 __all__ = ['LawPrediction', 'LawReport', 'lifted_law_matrix', 'law_prediction', 'analyze_law',
-           'law_frequency_gain']
+           'law_frequency_gain', 'coupled_law_prediction']
 
 
 @dataclass(frozen=True)
@@ -123,6 +123,39 @@ def law_prediction(name: str, m: np.ndarray, p: np.ndarray, dead: int) -> LawPre
     return LawPrediction(name, rho, sigma, verdict, error_sigma)
 
 
+def coupled_law_prediction(law: Any, model: Any, n: int) -> tuple[LawPrediction, int]:
+    """The verdict of a MIMO law over all joints (``laws.MIMO_LAWS``, built on ``model``,
+    an ``ilc_model.mimo_model.MimoModel``) on that coupled model, lifted on ``n`` samples
+    per joint (M from the law's own ``update`` on unit vectors, as ``lifted_law_matrix``),
+    and the dead samples per joint left out (the trailing inputs that reach no sample of
+    the window and the leading outputs no input reaches).
+    """
+    m, n = model.n_inputs, int(n)
+    p = model.lifted(n)                                   # (m n, m n), blocks by channel
+    size = m * n
+    zero = np.asarray(law.update(np.zeros((m, n)), {'e': np.zeros((m, n))}))
+    mm = np.empty((size, size))
+    for j in range(size):
+        u = np.zeros(size)
+        u[j] = 1.0
+        step = law.update(u.reshape(m, n), {'e': -p[:, j].reshape(m, n)})
+        mm[:, j] = (np.asarray(step) - zero).ravel()
+    tol = 1e-12 * max(float(np.max(np.abs(p))), 1e-300)
+    cols = (np.abs(p).sum(axis=0) > tol).reshape(m, n)   # input (i, t) reaches the window
+    rows = (np.abs(p).sum(axis=1) > tol).reshape(m, n)   # output (i, t) is reached
+    tail = min(n - 1 - int(np.flatnonzero(c)[-1]) if c.any() else n for c in cols)
+    lead = min(int(np.flatnonzero(r)[0]) if r.any() else n for r in rows)
+    dead = max(tail, lead)
+    live_in = [i * n + t for i in range(m) for t in range(n - dead)]
+    dead_in = [i * n + t for i in range(m) for t in range(n - dead, n)]
+    seen = [i * n + t for i in range(m) for t in range(dead, n)]
+    unseen = [i * n + t for i in range(m) for t in range(dead)]
+    order_in, order_out = live_in + dead_in, unseen + seen
+    return (law_prediction(getattr(model, 'name', 'coupled model'),
+                           mm[np.ix_(order_in, order_in)], p[np.ix_(order_out, order_in)],
+                           m * dead), dead)
+
+
 def analyze_law(law: Any, design_model: Any, true_model: Any = None, n_lift: int = 200,
                 v: np.ndarray | None = None) -> LawReport:
     """Lifted convergence of ``law`` (built with ``design_model``) for the design model
@@ -178,14 +211,16 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
     - norm_optimal: λ = 1 − (q P̄_d P_t + r) / (q |P_d|² + s + r) (the stationary Riccati
       solution is this Wiener filter); so are mimo_norm_optimal on one joint and
       constrained where no limit is active (the QP's optimum is then this step);
-    - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm);
-    - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the stable inverse with its advance.
+    - gradient: λ = 1 − β P̄_d P_t (β of the last update, else from the H∞ norm); so is
+      mimo_gradient on one joint;
+    - inverse: λ = |H_Q|² (1 − γ P̂⁻¹ P_t), P̂⁻¹ the stable inverse with its advance;
+      mimo_inverse on one joint: the same with P̂⁻¹ = 1/P_d (minimum phase only).
     """
     f = check_freqs(freqs_hz)
     name = getattr(law, 'name', '')
     if name == 'inverse':
         p_d = law.model
-    elif name == 'mimo_norm_optimal':
+    elif name in ('mimo_norm_optimal', 'mimo_gradient', 'mimo_inverse'):
         p_d = getattr(law, 'siso_model', None)       # one joint's DesignModel, else None
     else:
         p_d = getattr(getattr(law, 'source', None), 'model', None)
@@ -197,20 +232,23 @@ def law_frequency_gain(law: Any, true_model: Any, freqs_hz: np.ndarray) -> np.nd
         s = law.settings
         q, sw, r = s.error_weight, s.change_weight, s.input_weight
         return 1.0 - (q * np.conj(gd) * gt + r) / (q * np.abs(gd) ** 2 + sw + r)
-    if name == 'gradient':
+    if name in ('gradient', 'mimo_gradient'):
         beta = law.beta
         if not math.isfinite(beta):
             beta = law.settings.step_fraction * 2.0 / (1.001 * p_d.hinf_norm()) ** 2
         return 1.0 - beta * np.conj(gd) * gt
-    if name == 'inverse':
-        z = np.exp(2j * np.pi * f * p_d.dt)
-        h_inv = law.inverse.frequency_response(f)
+    if name in ('inverse', 'mimo_inverse'):
         s = law.settings
-        qg = np.ones_like(f)
-        if s.q_cutoff_hz > 0.0:
-            import scipy.signal
-            sos = scipy.signal.butter(s.q_order, s.q_cutoff_hz, btype='low', fs=1.0 / p_d.dt,
-                                      output='sos')
-            qg = np.abs(sos_response(sos, z)) ** 2
-        return qg * (1.0 - s.gain * h_inv * gt)
+        # mimo_inverse on one joint (minimum phase only): P̂⁻¹ = 1/P_d exactly
+        h_inv = law.inverse.frequency_response(f) if name == 'inverse' else 1.0 / gd
+        return _q_gain(s.q_cutoff_hz, s.q_order, p_d.dt, f) * (1.0 - s.gain * h_inv * gt)
     raise ValueError(f'no frequency view for the law {name!r}')
+
+
+def _q_gain(cutoff_hz: float, order: int, dt: float, f: np.ndarray) -> np.ndarray:
+    """|H_Q(e^{jω dt})|² of the zero-phase Butterworth Q-filter at ``f`` [Hz] (1: none)."""
+    if cutoff_hz <= 0.0:
+        return np.ones_like(f)
+    import scipy.signal
+    sos = scipy.signal.butter(order, cutoff_hz, btype='low', fs=1.0 / dt, output='sos')
+    return np.abs(sos_response(sos, np.exp(2j * np.pi * f * dt))) ** 2

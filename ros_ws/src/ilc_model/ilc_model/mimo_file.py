@@ -18,14 +18,13 @@ feedback, or a loop the user closed already (there is no ``controller`` section)
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from .errors import ModelFileError
 
-__all__ = ['MIMO_KEY', 'is_mimo', 'read_mimo', 'mimo_file_model', 'refuse_mimo']
+__all__ = ['MIMO_KEY', 'is_mimo', 'mimo_file_model', 'refuse_mimo']
 
 #: The top-level key of a MIMO plant file.
 MIMO_KEY = 'mimo_plant'
@@ -44,17 +43,6 @@ def refuse_mimo(doc: Any, where: str) -> None:
         raise ModelFileError(f'{where}: a MIMO plant ({MIMO_KEY}) is the model of the MIMO '
                              'laws only (model_file of mimo_norm_optimal, mimo_gradient, '
                              'mimo_inverse); this reads a one-joint loop')
-
-
-def read_mimo(path: str | Path) -> Any:
-    """The parsed MIMO plant document of the model file ``path``, None for another kind."""
-    from .frequency_response import FREQUENCY_RESPONSE_SUFFIX
-    from .model_file import PICKLE_SUFFIXES, read_document
-    p = Path(path)
-    if p.suffix.lower() in (*PICKLE_SUFFIXES, FREQUENCY_RESPONSE_SUFFIX):
-        return None
-    doc = read_document(p)
-    return doc if is_mimo(doc) else None
 
 
 def _matrix(section: Mapping[str, Any], key: str, where: str) -> np.ndarray:

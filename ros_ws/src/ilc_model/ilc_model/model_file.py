@@ -133,6 +133,19 @@ def design_model_from_mapping(doc: Any, dt: float, where: str = 'model',
                        name=f'{where} closed loop' if 'controller' in doc else where)
 
 
+def read_mimo(path: str | Path) -> Any:
+    """The parsed MIMO plant document (``mimo_file``) of the model file ``path``, None
+    for another kind.
+    """
+    from .frequency_response import FREQUENCY_RESPONSE_SUFFIX
+    from .mimo_file import is_mimo
+    p = Path(path)
+    if p.suffix.lower() in (*PICKLE_SUFFIXES, FREQUENCY_RESPONSE_SUFFIX):
+        return None
+    doc = read_document(p)
+    return doc if is_mimo(doc) else None
+
+
 def read_document(p: Path) -> Any:
     """The parsed YAML of model file ``p`` (ModelFileError naming it when unreadable)."""
     import yaml

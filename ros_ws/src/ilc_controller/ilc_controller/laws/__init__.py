@@ -34,8 +34,8 @@ from typing import Any
 from ilc_model.coupled_file import (coupled_joint_names, coupled_model, joint_documents,
                                     read_coupled)
 from ilc_model.loop import FeedbackLoop
-from ilc_model.mimo_file import mimo_file_model, read_mimo
-from ilc_model.model_file import (load_loop, loop_from_mapping, model_source,
+from ilc_model.mimo_file import mimo_file_model
+from ilc_model.model_file import (load_loop, loop_from_mapping, model_source, read_mimo,
                                   rigid_slider_source)
 from ilc_model.pd_loop import FrictionLinearisation, closed_loop_lti, sampled_closed_loop
 

@@ -95,7 +95,9 @@ def _stamps(messages: list) -> set[int]:
 
 def assert_bag_complete(bag: Path, k: int, exact: bool = True) -> None:
     """States 0..N and commands 0..N−1 all in the bag; ``exact``: nothing more (no
-    resend answered twice, no foreign command).
+    state or command of another stamp, no foreign command). A command repeated with
+    the same values is the controller's answer to a resent state (the plant resends a
+    state whose command is late, e.g. on a loaded machine) and is allowed.
     """
     mcap = _mcap_file(bag)
     states = _stamps(_decoded(mcap, '/slider/state'))
@@ -103,7 +105,12 @@ def assert_bag_complete(bag: Path, k: int, exact: bool = True) -> None:
     assert len(states) == N + 1 or not exact, f'{bag}: {len(states)} distinct states'
     commands = _decoded(mcap, '/slider/command')
     assert {n * 1_000_000 for n in range(N)} <= _stamps(commands), f'{bag}: commands missing'
-    assert len(commands) == N or not exact, f'{bag}: {len(commands)} commands'
+    assert len(_stamps(commands)) == N or not exact, f'{bag}: {len(commands)} commands'
+    efforts: dict[int, list[float]] = {}
+    for m in commands:   # a repeated stamp: the same command again, never another one
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        assert efforts.setdefault(stamp, list(m.effort)) == list(m.effort) or not exact, \
+            f'{bag}: two different commands at {stamp} ns'
     data = _decoded(mcap, '/ilc/trial_data')
     assert [m.trial for m in data] == [k]
 

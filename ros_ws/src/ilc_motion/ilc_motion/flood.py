@@ -81,11 +81,10 @@ class Flood:
     def __init__(self, domain_id: int, rate_hz: float = 1000.0,
                  topics: tuple[str, ...] = FLOODED_TOPICS, n_values: int = 10) -> None:
         import rclpy
-        from rclpy.signals import SignalHandlerOptions
+
+        from .ros_context import new_context
         self.rate_hz = float(rate_hz)
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        self.context = new_context(domain_id)
         self.node = rclpy.create_node('flooder', context=self.context)
         built = _messages(n_values)
         self._pubs = [(t, self.node.create_publisher(built[t][0], t, built[t][1]), built[t][2])

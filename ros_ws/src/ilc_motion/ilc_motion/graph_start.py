@@ -23,19 +23,13 @@ def start_ros(domain_id: int, config: ExperimentConfig, key: Any, executor_kind:
     (``executor_kind``: 'events' or 'single'); returns (context, control, recorder,
     thread).
     """
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
     from .executor_thread import ExecutorThread, make_executor
     from .recorder import BagRecorder
+    from .ros_context import new_context
     os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_STATIC_PEERS', None)
-    from .dds_partition import note_context
-    note_context()
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id,
-               signal_handler_options=SignalHandlerOptions.NO)
+    context = new_context(domain_id)
     control = _Control(context, key, phase_of, joint_names)
     executor = make_executor(context, executor_kind)
     executor.add_node(control.node)

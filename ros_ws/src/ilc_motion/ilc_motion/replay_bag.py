@@ -205,10 +205,10 @@ def replay(args: argparse.Namespace) -> int:
 
     import rclpy
     from rclpy.duration import Duration
-    from rclpy.signals import SignalHandlerOptions
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    from ilc_motion.ros_context import new_context
+
+    context = new_context(domain)
     node = None
     sent = [0]  # messages published so far (updated while replaying)
     try:

@@ -69,20 +69,16 @@ def probe_round_trips(domain_id: int, dt_s: float, duration_s: float = PROBE_S
     when the echo process does not match in time.
     """
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Header
 
+    from ilc_motion.ros_context import new_context
     from ilc_motion_common.qos import STREAM
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
     echo = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), '--echo'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
-    from .dds_partition import note_context
-    note_context()
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id,
-               signal_handler_options=SignalHandlerOptions.NO)
+    context = new_context(domain_id)
     n = max(1, int(round(duration_s / dt_s)))
     arrival = [NOT_ARRIVED] * (n + _WARM_UP)
     executor = None

@@ -35,7 +35,8 @@ def check_design(config: Any, run_dir: Path, console: Any,
     from .design_analysis import analyze
     from .design_parser import build_parser
     text_path, plot_path = run_dir / 'convergence.txt', run_dir / 'convergence.png'
-    args = build_parser().parse_args(['--config', str(run_dir / 'params.yaml')])
+    from .experiment import PARAMS_FILE
+    args = build_parser().parse_args(['--config', str(run_dir / PARAMS_FILE)])
     try:
         result = analyze(args)
     except Exception as exc:  # noqa: BLE001 - any failure of the analysis stops the run

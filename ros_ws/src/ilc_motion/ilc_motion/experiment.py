@@ -30,6 +30,11 @@ from .repo import CONFIG_DIR
 DESIGN_CHECKS = ('refuse', 'warn', 'off')
 
 
+#: The run's settings in its folder (``run_folder.RunFolder.write_params``; read by
+#: :meth:`ExperimentConfig.from_run`).
+PARAMS_FILE = 'params.yaml'
+
+
 @dataclass
 class ExperimentConfig:
     """Settings of an experiment (the experiment YAML, overridden by the CLI).
@@ -119,7 +124,7 @@ class ExperimentConfig:
         """The experiment a run folder ran (its ``params.yaml``'s ``experiment``), to
         resume it; ExperimentError naming the file when it is missing or not a run's.
         """
-        path = Path(run_dir) / 'params.yaml'
+        path = Path(run_dir) / PARAMS_FILE
         from .yaml_values import load_yaml
         try:
             doc = load_yaml(path.read_text(), str(path))

@@ -29,9 +29,7 @@ def is_trial_bag(bag: Path) -> Any:
     from ilc_motion.bags import read_trial
     try:
         return read_trial(bag)
-    except BagError:
-        return None
-    except Exception:  # noqa: BLE001 - not a readable bag: the JTC path says why
+    except Exception:  # noqa: BLE001 - no trial data, or not a readable bag: the JTC path says why
         return None
 
 
@@ -40,8 +38,10 @@ def run_learner_params(bag: Path) -> tuple[dict[str, Any], Path | None]:
     ({}, None) when the bag is not in a run folder (``<run>/bags/<bag>``).
     """
     import yaml
+
+    from ilc_motion.experiment import PARAMS_FILE
     run = bag.resolve().parent.parent
-    path = run / 'params.yaml'
+    path = run / PARAMS_FILE
     if not path.is_file():
         return {}, None
     doc = yaml.safe_load(path.read_text()) or {}
@@ -55,12 +55,14 @@ def learner_parameters(bag: Path, flags: Mapping[str, Any], joints: Sequence[str
     docstring) and where they came from (text).
     """
     from ilc_controller.learner_params import PARAMETERS
+
+    from ilc_motion.design_model import DESIGN_MODEL_FILE
     params: dict[str, Any] = {s.name: s.default for s in PARAMETERS}
     run_params, run = run_learner_params(bag)
     params.update(run_params)
     source = f'the run {run}' if run is not None else "ilc_learner's defaults"
-    if run is not None and (run / 'design_model.yaml').is_file():
-        params['model_file'] = str(run / 'design_model.yaml')
+    if run is not None and (run / DESIGN_MODEL_FILE).is_file():
+        params['model_file'] = str(run / DESIGN_MODEL_FILE)
     params.update(flags)
     params.update({'joint_names': list(joints), 'resume': False, 'storage_dir': ''})
     return params, source

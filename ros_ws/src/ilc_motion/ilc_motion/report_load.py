@@ -233,7 +233,8 @@ def load_run_with(run_dir: Path | str, log: Any, pool: Workers) -> RunData:
     if not paths:
         raise ReportError(f'no trial bags in {run_dir} (expected {run_dir}/bags/trial_NNNN/)')
     warnings: list[str] = []
-    params = _load_optional(run_dir / 'params.yaml', warnings)
+    from .experiment import PARAMS_FILE
+    params = _load_optional(run_dir / PARAMS_FILE, warnings)
     summary = _load_optional(run_dir / 'summary.json', warnings)
     overrides = _phase_overrides(summary)
     trials: list[TrialResult] = []

@@ -23,6 +23,7 @@ from typing import Any, Iterator
 import yaml
 
 from .paper_setup import paper_setup
+from .experiment import PARAMS_FILE
 from .repo import REPO_ROOT
 
 DEFAULT_RUNS_DIR = REPO_ROOT / 'runs'
@@ -149,7 +150,7 @@ class RunFolder:
             'versions': versions(),
             'paper_setup': paper_setup(self.config, effective_params),
         }
-        with open(self.run_dir / 'params.yaml', 'w') as handle:
+        with open(self.run_dir / PARAMS_FILE, 'w') as handle:
             yaml.safe_dump(doc, handle, sort_keys=False)
 
     def write_processes(self, processes: dict[str, Any], domain_id: int | None,
